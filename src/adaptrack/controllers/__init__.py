@@ -1,0 +1,8 @@
+"""Controllers sharing one interface: Slotine–Li, computed torque, PD plus gravity."""
+
+from .base import Controller, TrackingErrors
+from .computed_torque import ComputedTorque
+from .pd_gravity import PDGravity
+from .slotine_li import SlotineLi
+
+__all__ = ["ComputedTorque", "Controller", "PDGravity", "SlotineLi", "TrackingErrors"]

@@ -1,0 +1,260 @@
+r"""Dynamic parameters: names, the full parameter vector, and parameterizations.
+
+The full parameter vector :math:`\theta` of an arm with :math:`n` moving bodies and :math:`n`
+joints holds, per body, the ten inertial parameters in Pinocchio's order (about the joint frame
+origin, in the joint frame's axes)
+
+.. math:: [m,\ m c_x,\ m c_y,\ m c_z,\ I_{xx},\ I_{xy},\ I_{yy},\ I_{xz},\ I_{yz},\ I_{zz}]
+
+followed by one viscous friction coefficient per joint. Each entry has a stable readable name,
+``<link>.<param>`` (``panda_link7.mc_z``) or ``<joint>.viscous`` (``panda_joint7.viscous``).
+
+A :class:`Parameterization` says which combinations the controller adapts. Every one is affine,
+
+.. math:: \theta = \theta_{\mathrm{known}} + P\,\phi,
+
+with :math:`\phi` the adapted vector, so that the adapted regressor is :math:`Y P` and the
+torque of the known part is :math:`Y\theta_{\mathrm{known}}`. Full, subset, payload-only and
+lumped parameterizations are special cases; laws of later versions (base parameters, physically
+consistent adaptation) use the same form.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidParameter, NameNotFound
+
+__all__ = [
+    "INERTIAL_NAMES",
+    "ParameterSpace",
+    "Parameterization",
+]
+
+#: Pinocchio's order of the ten inertial parameters of one body (note I_xy before I_yy).
+INERTIAL_NAMES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
+
+
+@dataclass(frozen=True)
+class ParameterSpace:
+    """Names and layout of the full parameter vector of one arm.
+
+    Attributes:
+        body_names: Link moved by each joint, in joint order.
+        joint_names: Joint names, in velocity order.
+    """
+
+    body_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    @classmethod
+    def for_robot(cls, robot) -> ParameterSpace:
+        """The parameter space of a :class:`~adaptrack.robots.Robot`."""
+        return cls(tuple(robot.body_names), tuple(robot.joint_names))
+
+    @property
+    def n_bodies(self) -> int:
+        """Number of moving bodies."""
+        return len(self.body_names)
+
+    @property
+    def n_inertial(self) -> int:
+        """Number of inertial parameters (10 per body)."""
+        return 10 * self.n_bodies
+
+    @property
+    def size(self) -> int:
+        """Length of the full parameter vector."""
+        return self.n_inertial + len(self.joint_names)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Name of every entry of the full parameter vector."""
+        inertial = tuple(f"{body}.{p}" for body in self.body_names for p in INERTIAL_NAMES)
+        return inertial + tuple(f"{joint}.viscous" for joint in self.joint_names)
+
+    def index(self, name: str) -> int:
+        """Position of ``name`` in the full vector; lists the names when unknown."""
+        try:
+            return self._index_map()[name]
+        except KeyError:
+            raise NameNotFound("parameter", name, self.names) from None
+
+    def _index_map(self) -> dict[str, int]:
+        cache = self.__dict__.get("_cached_index")
+        if cache is None:
+            cache = {n: i for i, n in enumerate(self.names)}
+            object.__setattr__(self, "_cached_index", cache)
+        return cache
+
+    def body_slice(self, body_index: int) -> slice:
+        """Slice of the ten parameters of body ``body_index`` (0-based, joint order)."""
+        return slice(10 * body_index, 10 * body_index + 10)
+
+    def theta_of(self, model: pin.Model, damping: np.ndarray | None = None) -> np.ndarray:
+        """The full parameter vector of a Pinocchio model (inertias and joint damping).
+
+        Args:
+            model: Model whose ``inertias`` (joints 1..n) fill the inertial part.
+            damping: Viscous coefficients [N m s/rad]; default ``model.damping``.
+
+        Returns:
+            Shape (size,).
+        """
+        if model.njoints - 1 != self.n_bodies:
+            raise InvalidParameter(
+                f"model has {model.njoints - 1} bodies, parameter space {self.n_bodies}"
+            )
+        theta = np.empty(self.size)
+        for j in range(self.n_bodies):
+            theta[10 * j : 10 * j + 10] = model.inertias[j + 1].toDynamicParameters()
+        theta[self.n_inertial :] = model.damping if damping is None else damping
+        return theta
+
+
+@dataclass(frozen=True)
+class Parameterization:
+    r"""An affine map from adapted parameters to the full vector, :math:`\theta = \theta_k + P\phi`.
+
+    Build one with :meth:`full`, :meth:`subset`, :meth:`payload_only` or :meth:`lumped`.
+
+    Attributes:
+        space: The full parameter space.
+        names: Names of the adapted parameters, shape (p,).
+        basis: :math:`P`, shape (space.size, p).
+        known: :math:`\theta_k`, the held part, shape (space.size,).
+        reading: :math:`L` with :math:`\phi = L\theta` on the parameterized set,
+            shape (p, space.size); reads the adapted values off any full vector.
+        columns: When :math:`P` only selects entries (full, subset, payload-only), their
+            indices; ``None`` for a general basis. Lets the regressor skip a matrix product.
+        kind: ``"full"``, ``"subset"``, ``"payload_only"`` or ``"lumped"``.
+    """
+
+    space: ParameterSpace
+    names: tuple[str, ...]
+    basis: np.ndarray
+    known: np.ndarray
+    reading: np.ndarray
+    columns: np.ndarray | None
+    kind: str
+
+    @property
+    def size(self) -> int:
+        """Number of adapted parameters."""
+        return len(self.names)
+
+    # -- constructors ---------------------------------------------------------------------------
+
+    @classmethod
+    def full(cls, space: ParameterSpace, *, friction: bool = True) -> Parameterization:
+        """Adapt every inertial parameter (and the viscous coefficients unless ``friction=False``)."""
+        names = space.names if friction else space.names[: space.n_inertial]
+        held = np.zeros(space.size)
+        return cls._selection(space, list(names), held, "full")
+
+    @classmethod
+    def subset(cls, space: ParameterSpace, names: Sequence[str], known_theta: np.ndarray) -> Parameterization:
+        """Adapt the named entries; hold the others at ``known_theta``."""
+        if len(names) == 0:
+            raise InvalidParameter("a subset parameterization needs at least one parameter name")
+        if len(set(names)) != len(names):
+            raise InvalidParameter(f"parameter names repeated in subset: {list(names)}")
+        return cls._selection(space, list(names), np.asarray(known_theta, float), "subset")
+
+    @classmethod
+    def payload_only(cls, space: ParameterSpace, body: str, known_theta: np.ndarray) -> Parameterization:
+        """Adapt the ten inertial parameters of ``body`` (the link that carries the payload)."""
+        if body not in space.body_names:
+            raise NameNotFound("body", body, space.body_names)
+        names = [f"{body}.{p}" for p in INERTIAL_NAMES]
+        return cls._selection(space, names, np.asarray(known_theta, float), "payload_only")
+
+    @classmethod
+    def lumped(
+        cls,
+        space: ParameterSpace,
+        combinations: Mapping[str, Mapping[str, float]],
+        known_theta: np.ndarray,
+    ) -> Parameterization:
+        r"""Adapt linear combinations :math:`\phi_k = \sum_i L_{ki}\theta_i` of full parameters.
+
+        Each full parameter may enter one combination only. The basis is the minimum-norm
+        right inverse of :math:`L` (column :math:`k` is :math:`L_k^T/\|L_k\|^2`), and the held
+        part is ``known_theta`` with the combined directions removed, so that
+        :math:`L(\theta_k + P\phi) = \phi` exactly.
+
+        Example: the lesson's :math:`[J, b, h]` on ``lesson_link`` is
+        ``{"J": {"link.I_yy": 1}, "b": {"joint.viscous": 1}, "h": {"link.mc_z": -9.81}}``
+        (:math:`h = m g l = -g\,(m c_z)` since the centre of mass hangs at :math:`-l` on z).
+
+        Args:
+            space: Full parameter space.
+            combinations: Adapted name -> {full parameter name: coefficient}.
+            known_theta: Values held for everything outside the combinations.
+        """
+        if not combinations:
+            raise InvalidParameter("a lumped parameterization needs at least one combination")
+        reading = np.zeros((len(combinations), space.size))
+        used: dict[int, str] = {}
+        for k, (name, terms) in enumerate(combinations.items()):
+            if not terms:
+                raise InvalidParameter(f"lumped parameter '{name}' has no terms")
+            for full_name, coefficient in terms.items():
+                i = space.index(full_name)
+                if i in used:
+                    raise InvalidParameter(
+                        f"parameter '{full_name}' enters both '{used[i]}' and '{name}'"
+                    )
+                if not np.isfinite(coefficient) or coefficient == 0.0:
+                    raise InvalidParameter(
+                        f"coefficient of '{full_name}' in '{name}' must be finite and non-zero"
+                    )
+                used[i] = name
+                reading[k, i] = float(coefficient)
+        basis = (reading / np.sum(reading**2, axis=1, keepdims=True)).T
+        known = np.asarray(known_theta, float)
+        known = known - basis @ (reading @ known)
+        return cls(space, tuple(combinations), basis, known, reading, None, "lumped")
+
+    @classmethod
+    def _selection(cls, space: ParameterSpace, names: list[str], held: np.ndarray, kind: str):
+        if held.shape != (space.size,):
+            raise InvalidParameter(f"known parameter vector must have shape ({space.size},), got {held.shape}")
+        columns = np.array([space.index(n) for n in names], dtype=int)
+        basis = np.zeros((space.size, len(names)))
+        basis[columns, np.arange(len(names))] = 1.0
+        known = held.copy()
+        known[columns] = 0.0
+        return cls(space, tuple(names), basis, known, basis.T.copy(), columns, kind)
+
+    # -- maps -----------------------------------------------------------------------------------
+
+    def to_full(self, phi: np.ndarray) -> np.ndarray:
+        r""":math:`\theta = \theta_k + P\phi`."""
+        return self.known + self.basis @ np.asarray(phi, float)
+
+    def from_full(self, theta: np.ndarray) -> np.ndarray:
+        r""":math:`\phi = L\theta`: the adapted values that a full vector implies."""
+        return self.reading @ np.asarray(theta, float)
+
+    def represents(self, theta: np.ndarray, atol: float = 1e-10) -> bool:
+        """Whether ``theta`` lies in the parameterized set (so the controller's model is exact)."""
+        theta = np.asarray(theta, float)
+        return bool(np.allclose(self.to_full(self.from_full(theta)), theta, rtol=0.0, atol=atol))
+
+    def adapted_regressor(self, regressor_full: np.ndarray) -> np.ndarray:
+        """:math:`Y P` from the full regressor, shape (nv, p)."""
+        if self.columns is not None:
+            return regressor_full[:, self.columns]
+        return regressor_full @ self.basis
+
+    def index(self, name: str) -> int:
+        """Position of an adapted parameter."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise NameNotFound("adapted parameter", name, self.names) from None

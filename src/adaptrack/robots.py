@@ -1,0 +1,575 @@
+"""Robot models: URDF loading through Pinocchio, joint locking, validation and payloads.
+
+A :class:`Robot` bundles a Pinocchio model with its visual and collision geometry and the
+metadata the rest of the toolkit needs (where it came from, which joints were locked, a
+sensible end-effector frame). Robots come from three places:
+
+* the URDFs bundled in the repository's ``robots/`` folder (``lesson_link``,
+  ``two_link_planar``);
+* the arms of the ``example-robot-data`` package, by name (``ur5``, ``panda``, ...);
+* any fixed-base URDF path.
+
+The toolkit handles fixed-base arms whose joints are revolute or prismatic (``nq == nv``); it
+rejects floating bases, continuous (unbounded) joints, spherical and planar joints with an
+:class:`~adaptrack.errors.UnsupportedJoint` naming the joint, and non-physical inertias (which
+Pinocchio accepts silently) with an :class:`~adaptrack.errors.InvalidInertia` naming the link.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInertia, ModelError, NameNotFound, UnsupportedJoint
+
+__all__ = [
+    "Payload",
+    "Robot",
+    "RobotInfo",
+    "available_robots",
+    "bundled_robots_dir",
+    "check_rigid_body",
+    "example_robot_data_dir",
+    "load_robot",
+]
+
+#: Joint models whose configuration and velocity have the same size and add (q + dt v).
+SUPPORTED_JOINTS = frozenset(
+    {
+        "JointModelRX",
+        "JointModelRY",
+        "JointModelRZ",
+        "JointModelRevoluteUnaligned",
+        "JointModelPX",
+        "JointModelPY",
+        "JointModelPZ",
+        "JointModelPrismaticUnaligned",
+    }
+)
+
+
+@dataclass(frozen=True)
+class _ErdArm:
+    urdf: str  # relative to example-robot-data's robots/ folder
+    locked: tuple[str, ...] = ()
+    end_effector: str = ""
+    description: str = ""
+
+
+#: Fixed-base arms of example-robot-data that the toolkit knows by name. Grippers are locked
+#: (at their neutral opening) so that the arm proper is what is controlled.
+ERD_ARMS: dict[str, _ErdArm] = {
+    "panda": _ErdArm(
+        "panda_description/urdf/panda.urdf",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+        "panda_hand_tcp",
+        "Franka Emika Panda, fingers locked",
+    ),
+    "ur3": _ErdArm("ur_description/urdf/ur3_robot.urdf", (), "tool0", "Universal Robots UR3"),
+    "ur5": _ErdArm("ur_description/urdf/ur5_robot.urdf", (), "tool0", "Universal Robots UR5"),
+    "ur10": _ErdArm("ur_description/urdf/ur10_robot.urdf", (), "tool0", "Universal Robots UR10"),
+    "xarm7": _ErdArm("xarm_description/urdf/xarm7.urdf", (), "link7", "UFactory xArm7"),
+    "z1": _ErdArm(
+        "z1_description/urdf/z1.urdf", ("jointGripper",), "gripperStator", "Unitree Z1"
+    ),
+    "so100": _ErdArm(
+        "so_arm_description/urdf/so100.urdf", ("gripper",), "", "SO-ARM100, gripper locked"
+    ),
+    "so101": _ErdArm(
+        "so_arm_description/urdf/so101.urdf", ("gripper",), "", "SO-ARM101, gripper locked"
+    ),
+    "talos_left_arm": _ErdArm(
+        "talos_data/robots/talos_left_arm.urdf",
+        ("gripper_left_joint",),
+        "",
+        "PAL TALOS left arm, gripper locked",
+    ),
+    "double_pendulum": _ErdArm(
+        "double_pendulum_description/urdf/double_pendulum.urdf", (), "", "Double pendulum"
+    ),
+    "asr_twodof": _ErdArm("asr_twodof_description/urdf/TwoDofs.urdf", (), "", "ASR two-DOF arm"),
+    "finger_edu": _ErdArm(
+        "finger_edu_description/robots/finger_edu.urdf", (), "", "TriFinger finger (edu)"
+    ),
+    "kinova": _ErdArm(
+        "kinova_description/robots/kinova.urdf", (), "", "Kinova Jaco2 (continuous joints)"
+    ),
+}
+
+#: URDFs bundled with the repository, by name (file ``robots/<name>.urdf``).
+BUNDLED = {
+    "lesson_link": "The lesson's single rotary link (J=2.5, b=0.8, h=5.0)",
+    "two_link_planar": "Planar two-link arm in a vertical plane",
+}
+
+_BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool"}
+
+
+def bundled_robots_dir() -> Path:
+    """Folder of the bundled URDFs (``robots/`` of the source tree, or ``$ADAPTRACK_ROBOTS``)."""
+    env = os.environ.get("ADAPTRACK_ROBOTS")
+    if env:
+        return Path(env).resolve()
+    return Path(__file__).resolve().parents[2] / "robots"
+
+
+@functools.lru_cache(maxsize=1)
+def example_robot_data_dir() -> Path:
+    """The installed ``share/example-robot-data`` folder (the package ships no Python module).
+
+    Raises:
+        ModelError: If example-robot-data is not installed.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:
+        raise ModelError("example-robot-data is not installed (pip install example-robot-data)")\
+            from exc
+    for entry in dist.files or ():
+        parts = Path(str(entry)).parts
+        if "example-robot-data" in parts and parts[-1].endswith(".urdf"):
+            located = Path(str(dist.locate_file(entry))).resolve()
+            index = len(located.parts) - 1 - located.parts[::-1].index("example-robot-data")
+            return Path(*located.parts[: index + 1])
+    raise ModelError("example-robot-data is installed but ships no URDF files")
+
+
+# ----------------------------------------------------------------------------------------------
+# Rigid-body checks
+# ----------------------------------------------------------------------------------------------
+
+
+def check_rigid_body(name: str, mass: float, inertia_com: np.ndarray, *, rtol: float = 1e-6) -> None:
+    r"""Check that (mass, inertia about the CoM) is a realizable rigid body.
+
+    A rigid body has :math:`m > 0`, a symmetric positive-definite rotational inertia about its
+    centre of mass, and principal moments that satisfy the triangle inequality
+    :math:`I_i + I_j \ge I_k` (equivalently, a positive semidefinite second moment of mass).
+
+    Args:
+        name: Link or payload name used in the error message.
+        mass: Mass in [kg].
+        inertia_com: Rotational inertia about the centre of mass in [kg m^2], shape (3, 3).
+        rtol: Relative tolerance (to the trace) for rounding in URDF files.
+
+    Raises:
+        InvalidInertia: Naming ``name`` and the violated condition.
+    """
+    inertia_com = np.asarray(inertia_com, dtype=float)
+    if inertia_com.shape != (3, 3):
+        raise InvalidInertia(name, f"inertia must be 3x3, got shape {inertia_com.shape}")
+    if not (np.isfinite(mass) and np.all(np.isfinite(inertia_com))):
+        raise InvalidInertia(name, "mass and inertia must be finite")
+    if mass <= 0.0:
+        raise InvalidInertia(name, f"mass must be > 0 kg, got {mass:g}")
+    if not np.allclose(inertia_com, inertia_com.T, rtol=0.0, atol=1e-12 + rtol * abs(np.trace(inertia_com))):
+        raise InvalidInertia(name, "inertia matrix is not symmetric")
+    moments = np.linalg.eigvalsh(0.5 * (inertia_com + inertia_com.T))
+    if moments[0] <= 0.0:
+        raise InvalidInertia(
+            name, f"inertia about the CoM is not positive definite (principal moments {_fmt(moments)})"
+        )
+    tol = rtol * float(np.sum(moments))
+    a, b, c = moments
+    if a + b < c - tol:
+        raise InvalidInertia(
+            name,
+            f"principal moments {_fmt(moments)} violate the triangle inequality "
+            f"({a:.6g} + {b:.6g} < {c:.6g})",
+        )
+
+
+def _fmt(values: Iterable[float]) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def _check_urdf_links(urdf_path: Path) -> None:
+    """Check every ``<inertial>`` of a URDF: Pinocchio merges and accepts them unchecked."""
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except ET.ParseError as exc:
+        raise ModelError(f"{urdf_path}: not valid XML ({exc})") from exc
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass_el = inertial.find("mass")
+        inertia_el = inertial.find("inertia")
+        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        values = {k: 0.0 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        if inertia_el is not None:
+            for key in values:
+                values[key] = float(inertia_el.get(key, "0"))
+        inertia = np.array(
+            [
+                [values["ixx"], values["ixy"], values["ixz"]],
+                [values["ixy"], values["iyy"], values["iyz"]],
+                [values["ixz"], values["iyz"], values["izz"]],
+            ]
+        )
+        if mass == 0.0 and not np.any(inertia):
+            continue  # a massless frame link (e.g. "world" or a tool frame)
+        check_rigid_body(f"link {name}", mass, inertia)
+
+
+def _check_joints(model: pin.Model) -> None:
+    for joint_id in range(1, model.njoints):
+        joint = model.joints[joint_id]
+        kind = joint.shortname()
+        name = model.names[joint_id]
+        if kind == "JointModelFreeFlyer":
+            raise UnsupportedJoint(name, kind, "floating base; only fixed-base arms are supported")
+        if kind in SUPPORTED_JOINTS:
+            continue
+        if kind.startswith("JointModelRUB"):
+            reason = (
+                f"continuous joint (nq={joint.nq}, nv={joint.nv}); give it limits "
+                "(type 'revolute') or lock it"
+            )
+        else:
+            reason = f"joint type not supported (nq={joint.nq}, nv={joint.nv}); lock it"
+        raise UnsupportedJoint(name, kind, reason)
+
+
+def _check_model_inertias(model: pin.Model, body_names: Sequence[str]) -> None:
+    for joint_id in range(1, model.njoints):
+        inertia = model.inertias[joint_id]
+        check_rigid_body(body_names[joint_id - 1], inertia.mass, inertia.inertia)
+
+
+# ----------------------------------------------------------------------------------------------
+# Payloads
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Payload:
+    r"""A rigid payload attached to a frame of the robot.
+
+    Attributes:
+        frame: Name of the frame the payload is rigidly attached to.
+        mass: Mass in [kg].
+        com: Centre of mass in the frame's coordinates in [m], shape (3,).
+        inertia: Rotational inertia about the centre of mass, in the frame's axes, in
+            [kg m^2], shape (3, 3).
+        shape: Optional primitive the payload was made from, for drawing:
+            ``("box", (x, y, z))``, ``("sphere", (r,))``, ``("cylinder", (r, length))``.
+        name: A label for reports.
+    """
+
+    frame: str
+    mass: float
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[tuple[float, float, float], ...] = ((0.0,) * 3,) * 3
+    shape: tuple[str, tuple[float, ...]] | None = None
+    name: str = "payload"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "com", tuple(float(x) for x in np.asarray(self.com, float).ravel()))
+        inertia = np.asarray(self.inertia, dtype=float)
+        if inertia.shape == (3,):
+            inertia = np.diag(inertia)
+        object.__setattr__(self, "inertia", tuple(tuple(float(x) for x in row) for row in inertia))
+        if len(self.com) != 3:
+            raise InvalidInertia(self.name, f"com must have 3 entries, got {len(self.com)}")
+        check_rigid_body(self.name, float(self.mass), inertia)
+
+    @classmethod
+    def box(cls, frame: str, mass: float, size: Sequence[float], com=(0.0, 0.0, 0.0), name="payload"):
+        """A solid box of edge lengths ``size`` [m] (frame-aligned) centred at ``com``."""
+        size = tuple(float(s) for s in size)
+        _positive(name, "size", size, 3)
+        inertia = pin.Inertia.FromBox(float(mass), *size).inertia if mass > 0 else np.zeros((3, 3))
+        return cls(frame, mass, com, inertia, ("box", size), name)
+
+    @classmethod
+    def sphere(cls, frame: str, mass: float, radius: float, com=(0.0, 0.0, 0.0), name="payload"):
+        """A solid sphere of radius ``radius`` [m] centred at ``com``."""
+        _positive(name, "radius", (float(radius),), 1)
+        inertia = pin.Inertia.FromSphere(float(mass), float(radius)).inertia if mass > 0 else np.zeros((3, 3))
+        return cls(frame, mass, com, inertia, ("sphere", (float(radius),)), name)
+
+    @classmethod
+    def cylinder(
+        cls, frame: str, mass: float, radius: float, length: float, com=(0.0, 0.0, 0.0), name="payload"
+    ):
+        """A solid cylinder, axis along the frame's z, centred at ``com``."""
+        _positive(name, "radius/length", (float(radius), float(length)), 2)
+        inertia = (
+            pin.Inertia.FromCylinder(float(mass), float(radius), float(length)).inertia
+            if mass > 0
+            else np.zeros((3, 3))
+        )
+        return cls(frame, mass, com, inertia, ("cylinder", (float(radius), float(length))), name)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """Rotational inertia about the CoM, shape (3, 3)."""
+        return np.array(self.inertia)
+
+    def spatial_inertia(self) -> pin.Inertia:
+        """The payload's spatial inertia in its frame's coordinates."""
+        return pin.Inertia(float(self.mass), np.array(self.com), self.inertia_matrix)
+
+
+def _positive(name: str, what: str, values: Sequence[float], count: int) -> None:
+    if len(values) != count or not all(math.isfinite(v) and v > 0 for v in values):
+        raise InvalidInertia(name, f"{what} must be {count} positive number(s), got {list(values)}")
+
+
+# ----------------------------------------------------------------------------------------------
+# Robot
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """One entry of :func:`available_robots`."""
+
+    name: str
+    dof: int
+    source: str
+    urdf: str
+    description: str = ""
+    status: str = "ok"
+
+
+@dataclass
+class Robot:
+    """A validated fixed-base arm.
+
+    Attributes:
+        name: Bundled or example-robot-data name, or the URDF file stem.
+        source: ``"bundled"``, ``"example-robot-data"`` or ``"urdf"``.
+        urdf_path: Absolute path of the URDF.
+        model: Pinocchio model (nominal: as described by the URDF, locked joints removed).
+        visual_model: Visual geometry, ``package://`` meshes resolved.
+        collision_model: Collision geometry.
+        locked_joints: Joints removed from the model, held at their reference position.
+        end_effector: A frame at the tool, for drawing paths and attaching payloads.
+        package_dirs: Folders used to resolve ``package://`` URIs.
+    """
+
+    name: str
+    source: str
+    urdf_path: Path
+    model: pin.Model
+    visual_model: pin.GeometryModel
+    collision_model: pin.GeometryModel
+    locked_joints: tuple[str, ...] = ()
+    end_effector: str = ""
+    package_dirs: tuple[str, ...] = ()
+    body_names: tuple[str, ...] = field(default=(), init=False)
+
+    def __post_init__(self) -> None:
+        self.body_names = tuple(_body_name(self.model, j) for j in range(1, self.model.njoints))
+        if not self.end_effector:
+            self.end_effector = self.body_names[-1]
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom."""
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the actuated joints, in velocity order."""
+        return tuple(self.model.names[j] for j in range(1, self.model.njoints))
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        """Names of all frames of the model."""
+        return tuple(f.name for f in self.model.frames)
+
+    def joint_id(self, name: str) -> int:
+        """Pinocchio joint index (1-based) of ``name``; lists the joints when unknown."""
+        if name in self.joint_names:
+            return int(self.model.getJointId(name))
+        raise NameNotFound("joint", name, self.joint_names)
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame index of ``name``; lists the frames when unknown."""
+        if self.model.existFrame(name):
+            return int(self.model.getFrameId(name))
+        raise NameNotFound("frame", name, self.frame_names)
+
+    def payload_joint(self, payload: Payload) -> int:
+        """Index (1-based) of the joint whose body carries ``payload``."""
+        return int(self.model.frames[self.frame_id(payload.frame)].parentJoint)
+
+    def payload_inertia_in_joint(self, payload: Payload) -> pin.Inertia:
+        """The payload's spatial inertia expressed in its carrying joint's frame."""
+        frame = self.model.frames[self.frame_id(payload.frame)]
+        return frame.placement.act(payload.spatial_inertia())
+
+    def with_payloads(self, payloads: Iterable[Payload]) -> pin.Model:
+        """A copy of the model with ``payloads`` rigidly added; the nominal model is untouched.
+
+        Returns:
+            A new Pinocchio model whose joint inertias include the payloads.
+        """
+        model = self.model.copy()
+        for payload in payloads:
+            joint = self.payload_joint(payload)
+            model.inertias[joint] = model.inertias[joint] + self.payload_inertia_in_joint(payload)
+        return model
+
+    def neutral(self) -> np.ndarray:
+        """Neutral configuration (zeros for revolute and prismatic joints), shape (nv,)."""
+        return pin.neutral(self.model)
+
+    def info(self) -> RobotInfo:
+        """Summary of this robot."""
+        return RobotInfo(self.name, self.nv, self.source, str(self.urdf_path))
+
+
+def _body_name(model: pin.Model, joint_id: int) -> str:
+    """Name of the link moved by ``joint_id``: its first body frame."""
+    for frame in model.frames:
+        if frame.type == pin.FrameType.BODY and frame.parentJoint == joint_id:
+            return frame.name
+    return model.names[joint_id]
+
+
+def _resolve(name_or_path: str | os.PathLike, base_dir: Path | None) -> tuple[str, str, Path, tuple[str, ...], str]:
+    text = str(name_or_path)
+    if text in BUNDLED:
+        path = bundled_robots_dir() / f"{text}.urdf"
+        return text, "bundled", path, (), _BUNDLED_END_EFFECTOR.get(text, "")
+    if text in ERD_ARMS:
+        arm = ERD_ARMS[text]
+        return text, "example-robot-data", example_robot_data_dir() / "robots" / arm.urdf, arm.locked, arm.end_effector
+    if text.endswith(".urdf") or os.sep in text or "/" in text:
+        path = Path(text).expanduser()
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        return path.stem, "urdf", path.resolve(), (), ""
+    raise NameNotFound("robot", text, [*BUNDLED, *ERD_ARMS, "<path/to/arm.urdf>"])
+
+
+def load_robot(
+    name_or_path: str | os.PathLike,
+    locked_joints: Sequence[str] | None = None,
+    *,
+    lock_positions: dict[str, float] | None = None,
+    base_dir: str | os.PathLike | None = None,
+    end_effector: str | None = None,
+) -> Robot:
+    """Load and validate a fixed-base arm.
+
+    Args:
+        name_or_path: A bundled name (``"lesson_link"``), an example-robot-data arm
+            (``"panda"``), or a path to a URDF file.
+        locked_joints: Joints to remove from the model; ``None`` keeps the default for named
+            arms (grippers locked) and locks nothing for a URDF path. These are in addition to
+            nothing: passing a list replaces the default.
+        lock_positions: Position of each locked joint in [rad] or [m] (default: neutral).
+        base_dir: Folder that a relative URDF path is resolved against.
+        end_effector: Frame used as the tool (default: the arm's known tool frame, else the
+            last link).
+
+    Returns:
+        The validated :class:`Robot`.
+
+    Raises:
+        NameNotFound: Unknown robot name, locked joint or end-effector frame.
+        UnsupportedJoint: Floating base or a joint type that is not revolute or prismatic.
+        InvalidInertia: A link with a non-physical inertia.
+        ModelError: A missing or unparsable URDF.
+    """
+    name, source, urdf_path, default_locked, default_ee = _resolve(
+        name_or_path, Path(base_dir) if base_dir is not None else None
+    )
+    if not urdf_path.is_file():
+        raise ModelError(f"URDF file not found: {urdf_path}")
+    package_dirs = _package_dirs(urdf_path)
+    _check_urdf_links(urdf_path)
+    try:
+        model, collision, visual = pin.buildModelsFromUrdf(str(urdf_path), package_dirs=list(package_dirs))
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"{urdf_path}: Pinocchio could not parse it ({exc})") from exc
+    locked = tuple(default_locked if locked_joints is None else locked_joints)
+    if locked:
+        all_joints = [model.names[j] for j in range(1, model.njoints)]
+        reference = pin.neutral(model)
+        ids = []
+        for joint in locked:
+            if joint not in all_joints:
+                raise NameNotFound("joint", joint, all_joints)
+            joint_id = model.getJointId(joint)
+            ids.append(joint_id)
+            if lock_positions and joint in lock_positions:
+                reference[model.joints[joint_id].idx_q] = float(lock_positions[joint])
+        try:
+            model, (visual, collision) = pin.buildReducedModel(
+                model, [visual, collision], ids, reference
+            )
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"{urdf_path}: cannot lock {list(locked)} ({exc})") from exc
+    if lock_positions:
+        unknown = set(lock_positions) - set(locked)
+        if unknown:
+            raise NameNotFound("locked joint", sorted(unknown)[0], locked)
+    if model.nv == 0:
+        raise ModelError(f"{urdf_path}: the model has no moving joint")
+    _check_joints(model)
+    robot = Robot(
+        name=name,
+        source=source,
+        urdf_path=urdf_path,
+        model=model,
+        visual_model=visual,
+        collision_model=collision,
+        locked_joints=locked,
+        end_effector=end_effector or default_ee,
+        package_dirs=package_dirs,
+    )
+    if not model.existFrame(robot.end_effector):
+        raise NameNotFound("frame", robot.end_effector, robot.frame_names)
+    _check_model_inertias(model, robot.body_names)
+    return robot
+
+
+def _package_dirs(urdf_path: Path) -> tuple[str, ...]:
+    """Folders that resolve ``package://NAME/...``: example-robot-data's share and the URDF's parents."""
+    dirs = []
+    try:
+        dirs.append(str(example_robot_data_dir().parent))
+    except ModelError:
+        pass
+    dirs.extend(str(p) for p in list(urdf_path.parents)[:4])
+    return tuple(dirs)
+
+
+@functools.lru_cache(maxsize=1)
+def available_robots() -> tuple[RobotInfo, ...]:
+    """Every robot the toolkit can load by name, with DOF and source.
+
+    Arms of example-robot-data that fail validation are listed with ``status`` giving the
+    reason, so a user sees why a known arm is not offered; those have ``dof == 0``.
+    """
+    entries = []
+    for name, description in BUNDLED.items():
+        entries.append(_info(name, description))
+    for name, arm in ERD_ARMS.items():
+        entries.append(_info(name, arm.description))
+    return tuple(entries)
+
+
+def _info(name: str, description: str) -> RobotInfo:
+    try:
+        robot = load_robot(name)
+    except (ModelError, NameNotFound) as exc:
+        source = "bundled" if name in BUNDLED else "example-robot-data"
+        return RobotInfo(name, 0, source, "", description, f"rejected: {exc}")
+    return RobotInfo(name, robot.nv, robot.source, str(robot.urdf_path), description)
