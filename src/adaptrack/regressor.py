@@ -94,7 +94,7 @@ class Dynamics:
         Fed with :math:`(\dot q_r, \ddot q_r)` this is *not* the Slotine–Li regressor; it is
         kept for tests and teaching. Returns a new array.
         """
-        y = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
+        y = np.reshape(pin.computeJointTorqueRegressor(self.model, self.data, q, v, a), (self.nv, self.n_inertial))
         return np.hstack([y, np.diag(v)])
 
     # -- model terms ----------------------------------------------------------------------------

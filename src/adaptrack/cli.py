@@ -1,0 +1,239 @@
+"""The ``adaptrack`` command line.
+
+Subcommands: ``run``, ``check``, ``show``, ``robots``. Exit codes: 0 ok, 2 bad input (one line
+naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
+quantity and joint named; what was computed so far is written and marked incomplete),
+1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import traceback
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other bad input
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"adaptrack: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="adaptrack", description="Slotine-Li adaptive control of URDF arms.")
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run a scenario and write CSV, summary and plots")
+    run.add_argument("scenario", type=Path)
+    run.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)")
+    run.add_argument("--quiet", action="store_true", help="print only the summary")
+    viz = run.add_argument_group("viewer")
+    viz.add_argument("--viz", action="store_true", help="play the run in meshcat (browser tab)")
+    viz.add_argument("--viz-host", default="127.0.0.1", help="meshcat server address (default 127.0.0.1)")
+    viz.add_argument("--no-browser", action="store_true", help="do not open a browser tab")
+    viz.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    viz.add_argument("--viz-timeout", type=float, default=None, help="close the viewer after this many seconds")
+    viz.add_argument("--html", type=Path, default=None, help="write a self-contained offline HTML animation")
+
+    check = sub.add_parser("check", help="validate a scenario without running it")
+    check.add_argument("scenario", type=Path)
+    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    show = sub.add_parser("show", help="print the scenario with every default filled in")
+    show.add_argument("scenario", type=Path)
+    show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    sub.add_parser("robots", help="list the bundled and example-robot-data arms")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    args = _parser().parse_args(argv)
+    if args.version:
+        from importlib.metadata import version
+
+        print(f"adaptrack {version('adaptrack')}")
+        return EXIT_OK
+    if args.command is None:
+        _parser().print_help()
+        return EXIT_BAD_INPUT
+    from .errors import AdaptrackError
+
+    try:
+        return {"run": _run, "check": _check, "show": _show, "robots": _robots}[args.command](args)
+    except AdaptrackError as exc:
+        print(f"adaptrack: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("adaptrack: interrupted", file=sys.stderr)
+        return 130
+    except Exception:  # an internal error is a bug: show everything
+        print("adaptrack: internal error (please report):", file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL
+
+
+def _load(args):
+    from .runner import prepare
+    from .scenario import load_scenario
+
+    file = load_scenario(args.scenario, args.overrides)
+    return prepare(file, getattr(args, "out", None))
+
+
+def _check(args) -> int:
+    prepared = _load(args)
+    for message in prepared.warnings:
+        print(f"warning: {message}", file=sys.stderr)
+    names = ", ".join(c.name for c in prepared.controllers)
+    print(f"{prepared.file.path}: ok ({prepared.robot.name}, {prepared.robot.nv} DOF; controllers: {names})")
+    return EXIT_OK
+
+
+def _show(args) -> int:
+    from ruamel.yaml import YAML
+
+    prepared = _load(args)
+    data = prepared.file.scenario.model_dump(mode="json")
+    data["name"] = prepared.file.name
+    data["resolved"] = {
+        "scenario": str(prepared.file.path),
+        "urdf": str(prepared.robot.urdf_path),
+        "locked_joints": list(prepared.robot.locked_joints),
+        "joints": list(prepared.robot.joint_names),
+        "end_effector": prepared.robot.end_effector,
+        "adapted_parameters": list(prepared.controllers[0].parameter_names),
+        "output_folder": str(prepared.out_dir),
+    }
+    yaml = YAML()
+    yaml.default_flow_style = None
+    buffer = io.StringIO()
+    yaml.dump(data, buffer)
+    print(buffer.getvalue(), end="")
+    return EXIT_OK
+
+
+def _robots(args) -> int:
+    from .robots import available_robots
+
+    rows = available_robots()
+    width = max(len(r.name) for r in rows)
+    print(f"{'name':<{width}}  dof  {'source':<18}  description")
+    for r in rows:
+        note = r.description if r.status == "ok" else f"{r.description} -- {r.status}"
+        dof = str(r.dof) if r.status == "ok" else "-"
+        print(f"{r.name:<{width}}  {dof:>3}  {r.source:<18}  {note}")
+    return EXIT_OK
+
+
+def _progress_factory(quiet: bool):
+    """A tqdm progress bar on a terminal, shown only for runs longer than about a second."""
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bars: dict[str, tqdm] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        bar = bars.get(name)
+        if bar is None:
+            bar = bars[name] = tqdm(total=total, desc=name, unit="step", delay=1.0, leave=False, file=sys.stderr)
+        bar.update(done - bar.n)
+
+    def close() -> None:
+        for bar in bars.values():
+            bar.close()
+
+    return progress, close
+
+
+def _run(args) -> int:
+    from .runner import write_outputs
+
+    if args.speed <= 0:
+        raise _bad("--speed must be > 0")
+    prepared = _load(args)  # every check happens before anything runs or is written
+    for message in prepared.warnings:
+        print(f"warning: {message}", file=sys.stderr)
+    progress, close = _progress_factory(args.quiet)
+    try:
+        outcome = prepared.execute(progress)
+    finally:
+        close()
+    written = write_outputs(outcome, plots=not args.no_plots)
+    _print_summary(outcome)
+    if not args.quiet:
+        print(f"wrote {len(written)} files to {prepared.out_dir}")
+    if outcome.diverged:
+        for exc in outcome.diverged.values():
+            print(f"adaptrack: error: {exc} (run incomplete; partial results kept)", file=sys.stderr)
+        return EXIT_DIVERGED
+    if args.viz or args.html:
+        from .vizcli import visualize
+
+        visualize(outcome, args)
+    return EXIT_OK
+
+
+def _bad(message: str):
+    from .errors import AdaptrackError
+
+    return AdaptrackError(message)
+
+
+def _print_summary(outcome) -> None:
+    from .runner import phase_table
+
+    main = outcome.main
+    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, "
+          f"{main.time[-1] if main.time.size else 0:g} s simulated in {outcome.wall_time:.2f} s")
+    print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
+    if main.theta_hat is not None and 0 < main.theta_hat.shape[1] <= 6:
+        names = ", ".join(n.split(".")[-1] if n.count(".") == 0 else n for n in main.parameter_names)
+        values = ", ".join(f"{v:.6f}" for v in main.theta_hat[-1])
+        print(f"Final estimates [{names}]: [{values}]")
+    print()
+    print(f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14}  status")
+    for name, result in outcome.results.items():
+        m = result.metrics()
+        status = "ok" if result.completed else "DIVERGED"
+        print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>15.6f} {m.max_abs_error:>14.6f}  {status}")
+    if main.event_times:
+        print("\nRMSE per payload phase (controller under test):")
+        for row in phase_table(outcome, main):
+            print(f"  {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, last 2 s {row['rmse_last2']:.6f} rad")
+    if main.theta_hat is not None and main.theta_hat.shape[0]:
+        index = _shown_parameters(main)
+        print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")
+        for i in index:
+            print(f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}")
+        if len(index) < main.theta_hat.shape[1]:
+            print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")
+
+
+def _shown_parameters(result) -> list[int]:
+    import numpy as np
+
+    p = result.theta_hat.shape[1]
+    if p <= 12:
+        return list(range(p))
+    gap = np.abs(result.theta_true[-1] - result.theta_hat[0])
+    return sorted(np.argsort(gap)[::-1][:10].tolist())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,495 @@
+"""Scenario files: a strict, documented YAML schema and its validation.
+
+A scenario says which robot, which payloads and when, which controller with which gains and
+parameterization, which trajectory, how long and how finely to simulate, what to write, and
+which baselines to compare. The schema is defined with pydantic models (unknown keys are
+rejected with a "did you mean"); YAML is read with ruamel.yaml as YAML 1.2, so ``1e-3`` is a
+number (PyYAML's YAML 1.1 reads it as a string). Field-by-field reference: ``docs/scenarios.md``.
+
+Validation happens in two passes, both before anything runs or is written:
+
+1. :func:`load_scenario` checks the file's structure, types and ranges;
+2. :func:`adaptrack.runner.prepare` resolves names against the robot (frames, joints,
+   parameters), checks shapes against its DOF, and checks the gains against the step.
+
+Every message names the file, the dotted field path and, where known, the line.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
+from .errors import ScenarioError
+
+__all__ = [
+    "Scenario",
+    "ScenarioFile",
+    "apply_overrides",
+    "field_error",
+    "load_scenario",
+]
+
+Number = float
+Vector = list[float]
+Matrix = list[list[float]]
+GainValue = Union[float, Vector, Matrix]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError("must be finite")
+    if isinstance(value, list):
+        for item in value:
+            _finite(item)
+    return value
+
+
+class RobotSpec(_Strict):
+    """``robot``: which arm, and which joints to lock."""
+
+    name: str | None = Field(None, description="bundled or example-robot-data name")
+    urdf: str | None = Field(None, description="URDF path, relative to the scenario file")
+    locked_joints: list[str] | None = Field(None, description="joints to lock (default: the arm's)")
+    lock_positions: dict[str, float] = Field(default_factory=dict, description="[rad] or [m]")
+    initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
+    initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
+    end_effector: str | None = Field(None, description="tool frame for paths (default: the arm's)")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSpec:
+        if (self.name is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'name' or 'urdf'")
+        return self
+
+
+class ShapeSpec(_Strict):
+    """A primitive: exactly one of ``box`` [x, y, z], ``sphere`` r, ``cylinder`` [r, length] (m)."""
+
+    box: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)] | None = None
+    sphere: Annotated[float, Field(gt=0)] | None = None
+    cylinder: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=2, max_length=2)] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ShapeSpec:
+        given = [k for k in ("box", "sphere", "cylinder") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of box, sphere, cylinder")
+        return self
+
+
+class PayloadSpec(_Strict):
+    """One payload: where, what, and when it is carried."""
+
+    name: str = "payload"
+    frame: str
+    mass: Annotated[float, Field(gt=0, description="[kg]")]
+    com: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    inertia: Vector | Matrix | None = Field(
+        None, description="about the CoM in the frame's axes [kg m^2]: 3 principal or 3x3"
+    )
+    shape: ShapeSpec | None = None
+    attach: Annotated[float, Field(ge=0, description="t_on [s]")] = 0.0
+    detach: float | None = Field(None, description="t_off [s]; null: stays attached")
+
+    @model_validator(mode="after")
+    def _inertia_or_shape(self) -> PayloadSpec:
+        if (self.inertia is None) == (self.shape is None):
+            raise ValueError("give exactly one of 'inertia' or 'shape'")
+        if self.detach is not None and self.detach <= self.attach:
+            raise ValueError(f"detach ({self.detach}) must be after attach ({self.attach})")
+        return self
+
+    _check_finite = field_validator("com", "inertia", "mass", "attach")(_finite)
+
+
+class RelativeGain(_Strict):
+    """``K_D`` relative to the nominal inertia: ``K_D = bandwidth * M(q0)`` [rad/s]."""
+
+    bandwidth: Annotated[float, Field(gt=0)]
+    diagonal: bool = False
+
+
+class GainsSpec(_Strict):
+    """Tracking gains: ``Lambda`` [1/s] and ``K_D`` [N m s/rad] (scalar, diagonal or matrix)."""
+
+    Lambda: GainValue
+    K_D: GainValue | RelativeGain = Field(union_mode="left_to_right")
+
+    _check_finite = field_validator("Lambda")(_finite)
+
+
+class ParameterizationSpec(_Strict):
+    """Which parameters are adapted."""
+
+    kind: Literal["full", "payload_only", "subset", "lumped"] = "full"
+    friction: bool = Field(True, description="full: also adapt the viscous coefficients")
+    body: str | None = Field(None, description="payload_only: the link (default: first payload's)")
+    parameters: list[str] | None = Field(None, description="subset: the adapted names")
+    combinations: dict[str, dict[str, float]] | None = Field(
+        None, description="lumped: name -> {full parameter: coefficient}"
+    )
+
+    @model_validator(mode="after")
+    def _fields_for_kind(self) -> ParameterizationSpec:
+        if self.kind == "subset" and not self.parameters:
+            raise ValueError("kind 'subset' needs 'parameters'")
+        if self.kind == "lumped" and not self.combinations:
+            raise ValueError("kind 'lumped' needs 'combinations'")
+        if self.kind != "subset" and self.parameters is not None:
+            raise ValueError(f"'parameters' only applies to kind 'subset', not '{self.kind}'")
+        if self.kind != "lumped" and self.combinations is not None:
+            raise ValueError(f"'combinations' only applies to kind 'lumped', not '{self.kind}'")
+        if self.kind != "payload_only" and self.body is not None:
+            raise ValueError(f"'body' only applies to kind 'payload_only', not '{self.kind}'")
+        return self
+
+
+class GammaGroups(_Strict):
+    """Γ per group of parameters (diagonal)."""
+
+    mass: Annotated[float, Field(gt=0)] | None = None
+    first_moment: Annotated[float, Field(gt=0)] | None = None
+    inertia: Annotated[float, Field(gt=0)] | None = None
+    viscous: Annotated[float, Field(gt=0)] | None = None
+    default: Annotated[float, Field(gt=0)] | None = None
+
+
+class AdaptationSpec(_Strict):
+    """The update law and its gain Γ."""
+
+    law: Literal["gradient"] = "gradient"
+    gamma: float | Vector | Matrix | GammaGroups | dict[str, Annotated[float, Field(gt=0)]] = Field(
+        1.0,
+        description="scalar, list per parameter, matrix, groups, or by parameter name",
+        union_mode="left_to_right",
+    )
+
+
+class InitialEstimates(_Strict):
+    """``initial_estimates``: the nominal model by default, scaled, or explicit values."""
+
+    source: Literal["nominal"] = "nominal"
+    scale: Annotated[float, Field(gt=0)] = 1.0
+    values: dict[str, float] = Field(default_factory=dict)
+
+
+class ControllerSpec(_Strict):
+    """The controller under test."""
+
+    type: Literal["slotine_li", "computed_torque", "pd_gravity"] = "slotine_li"
+    gains: GainsSpec
+    parameterization: ParameterizationSpec = ParameterizationSpec()
+    adaptation: AdaptationSpec = AdaptationSpec()
+    initial_estimates: InitialEstimates = InitialEstimates()
+
+
+class SineTerm(_Strict):
+    """One sine: amplitude [rad], angular frequency [rad/s], phase [rad]."""
+
+    amplitude: float
+    omega: Annotated[float, Field(ge=0)]
+    phase: float = 0.0
+
+
+class TrajectorySpec(_Strict):
+    """Desired motion: ``sines``, ``quintic`` or ``setpoint``."""
+
+    type: Literal["sines", "quintic", "setpoint"]
+    offsets: Vector | None = Field(None, description="sines: per-joint offsets [rad]")
+    sines: list[list[SineTerm]] | None = Field(None, description="sines: per joint, the terms")
+    times: Vector | None = Field(None, description="quintic: waypoint times [s]")
+    waypoints: Matrix | None = Field(None, description="quintic: positions, one row per time")
+    position: Vector | None = Field(None, description="setpoint: position [rad]")
+
+    @model_validator(mode="after")
+    def _fields_for_type(self) -> TrajectorySpec:
+        need = {"sines": ("sines",), "quintic": ("times", "waypoints"), "setpoint": ("position",)}
+        for key in need[self.type]:
+            if getattr(self, key) is None:
+                raise ValueError(f"type '{self.type}' needs '{key}'")
+        allowed = set(need[self.type]) | ({"offsets"} if self.type == "sines" else set())
+        for key in ("offsets", "sines", "times", "waypoints", "position"):
+            if key not in allowed and getattr(self, key) is not None:
+                raise ValueError(f"'{key}' does not apply to type '{self.type}'")
+        return self
+
+    _check_finite = field_validator("offsets", "times", "waypoints", "position")(_finite)
+
+
+class SimulationSpec(_Strict):
+    """Integration: step [s], duration [s], integrator."""
+
+    dt: Annotated[float, Field(gt=0, le=0.1)] = 1e-3
+    duration: Annotated[float, Field(gt=0, le=3600)]
+    integrator: Literal["rk4"] = "rk4"
+
+
+class OutputsSpec(_Strict):
+    """What to write, and where (relative to the scenario file unless absolute)."""
+
+    folder: str | None = Field(None, description="default: out/<scenario name> in the cwd")
+    plots: list[Literal["tracking", "error", "torque", "estimates"]] = [
+        "tracking",
+        "error",
+        "torque",
+        "estimates",
+    ]
+    lesson_csv: bool = Field(False, description="also write the lesson's CSV layout (1 DOF)")
+
+
+class Scenario(_Strict):
+    """A whole scenario file."""
+
+    name: str | None = None
+    description: str = ""
+    seed: int = 0
+    robot: RobotSpec
+    payloads: list[PayloadSpec] = []
+    controller: ControllerSpec
+    trajectory: TrajectorySpec
+    simulation: SimulationSpec
+    outputs: OutputsSpec = OutputsSpec()
+    compare: list[Literal["computed_torque", "pd_gravity"]] = []
+
+
+class ScenarioFile:
+    """A loaded, structurally valid scenario with the bookkeeping needed for messages.
+
+    Attributes:
+        path: Absolute path of the file.
+        scenario: The validated :class:`Scenario`.
+        raw: The plain data (after ``--set`` overrides).
+        sha256: Hash of the file's bytes plus the overrides.
+    """
+
+    def __init__(self, path: Path, scenario: Scenario, raw: dict, sha256: str, lines: dict):
+        self.path = path
+        self.scenario = scenario
+        self.raw = raw
+        self.sha256 = sha256
+        self._lines = lines
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder that relative paths resolve against."""
+        return self.path.parent
+
+    @property
+    def name(self) -> str:
+        """Scenario name (``name`` field, else the file stem)."""
+        return self.scenario.name or self.path.stem
+
+    def error(self, field: str, message: str) -> ScenarioError:
+        """A :class:`ScenarioError` naming this file, ``field`` and its line when known."""
+        return field_error(self.path, field, message, self._lines)
+
+
+def field_error(path: Path, field: str, message: str, lines: dict | None = None) -> ScenarioError:
+    """Format ``<file>:<line>: <field>: <message>`` as a :class:`ScenarioError`."""
+    line = _line_of(lines or {}, field)
+    where = f"{path}:{line}" if line else f"{path}"
+    return ScenarioError(f"{where}: {field}: {message}")
+
+
+def _line_of(lines: dict, field: str) -> int | None:
+    parts = field.split(".")
+    while parts:
+        key = ".".join(parts)
+        if key in lines:
+            return lines[key]
+        parts.pop()
+    return None
+
+
+def _plain(node: Any, prefix: str, lines: dict) -> Any:
+    """ruamel round-trip nodes -> plain Python, recording the line of every dotted path."""
+    if hasattr(node, "items"):
+        out = {}
+        for key, value in node.items():
+            path = f"{prefix}.{key}" if prefix else str(key)
+            try:
+                lines[path] = node.lc.key(key)[0] + 1
+            except (AttributeError, KeyError, TypeError):
+                pass
+            out[str(key) if not isinstance(key, str) else key] = _plain(value, path, lines)
+        return out
+    if isinstance(node, list):
+        out_list = []
+        for i, value in enumerate(node):
+            path = f"{prefix}.{i}"
+            try:
+                lines[path] = node.lc.item(i)[0] + 1
+            except (AttributeError, KeyError, TypeError, IndexError):
+                pass
+            out_list.append(_plain(value, path, lines))
+        return out_list
+    if isinstance(node, bool) or node is None:
+        return node
+    if isinstance(node, int):
+        return int(node)
+    if isinstance(node, float):
+        return float(node)
+    if isinstance(node, str):
+        return str(node)
+    return node
+
+
+def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
+    """Apply ``--set key.sub=value`` overrides (values parsed as YAML) to the plain data."""
+    yaml = YAML(typ="safe")
+    for item in overrides:
+        if "=" not in item:
+            raise ScenarioError(f"{path}: --set '{item}': expected key=value (e.g. simulation.dt=5e-4)")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ScenarioError(f"{path}: --set '{item}': empty key")
+        try:
+            value = yaml.load(text) if text.strip() else None
+        except YAMLError as exc:
+            raise ScenarioError(f"{path}: --set {key}: value is not valid YAML ({exc})") from exc
+        node: Any = raw
+        parts = key.split(".")
+        for depth, part in enumerate(parts[:-1]):
+            where = ".".join(parts[: depth + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"{path}: --set {key}: '{where}' is not a valid list index")
+                node = node[int(part)]
+            elif isinstance(node, dict):
+                node = node.setdefault(part, {})
+            else:
+                raise ScenarioError(f"{path}: --set {key}: '{where}' is not a mapping")
+        last = parts[-1]
+        if isinstance(node, list):
+            if not last.isdigit() or int(last) >= len(node):
+                raise ScenarioError(f"{path}: --set {key}: '{last}' is not a valid list index")
+            node[int(last)] = value
+        elif isinstance(node, dict):
+            node[last] = value
+        else:
+            raise ScenarioError(f"{path}: --set {key}: parent is not a mapping")
+    return raw
+
+
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> ScenarioFile:
+    """Read and structurally validate a scenario file.
+
+    Args:
+        path: The YAML file.
+        overrides: ``key.sub=value`` strings applied before validation.
+
+    Raises:
+        ScenarioError: Unreadable file, bad YAML, unknown keys, wrong types or ranges.
+    """
+    path = Path(path).expanduser().resolve()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
+    yaml = YAML(typ="rt")
+    yaml.version = (1, 2)
+    try:
+        document = yaml.load(data.decode("utf-8"))
+    except (YAMLError, UnicodeDecodeError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{where}: not valid YAML ({problem})") from exc
+    if not hasattr(document, "items"):
+        raise ScenarioError(f"{path}: the scenario must be a YAML mapping of sections (robot, controller, ...)")
+    lines: dict[str, int] = {}
+    raw = _plain(document, "", lines)
+    overrides = list(overrides or [])
+    raw = apply_overrides(raw, overrides, path)
+    digest = hashlib.sha256(data + "\n".join(overrides).encode()).hexdigest()
+    try:
+        scenario = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise _first_error(path, exc, lines) from None
+    return ScenarioFile(path, scenario, raw, digest, lines)
+
+
+def _first_error(path: Path, exc: ValidationError, lines: dict) -> ScenarioError:
+    errors = exc.errors()
+    # Prefer the most specific error: pydantic reports one per Union branch.
+    error = _pick(errors)
+    loc = [str(p) for p in error["loc"] if not _is_union_tag(p)]
+    field = ".".join(loc) if loc else "(top level)"
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        parent_model = _model_at(Scenario, loc[:-1])
+        names = sorted(parent_model.model_fields) if parent_model else []
+        close = difflib.get_close_matches(loc[-1], names, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        message = f"unknown key{hint} (allowed: {', '.join(names)})" if names else "unknown key"
+    elif kind == "missing":
+        message = "required field is missing"
+    elif kind == "literal_error":
+        expected = error.get("ctx", {}).get("expected", "")
+        message = f"got {error.get('input')!r}; allowed values: {expected}"
+    else:
+        message = error["msg"]
+        if message.startswith("Value error, "):
+            message = message[len("Value error, ") :]
+        if "input" in error and kind not in ("value_error",) and not isinstance(error["input"], dict):
+            message += f" (got {error['input']!r})"
+    return field_error(path, field, message, lines)
+
+
+def _is_union_tag(part: Any) -> bool:
+    text = str(part)
+    return (
+        text.startswith(("list[", "dict[", "function-", "constrained-"))
+        or text in ("float", "int", "str", "bool", "RelativeGain", "GammaGroups")
+        or text.startswith("json-or-python")
+    )
+
+
+def _pick(errors: list[dict]) -> dict:
+    specific = [e for e in errors if e["type"] in ("extra_forbidden", "missing", "literal_error", "value_error")]
+    pool = specific or errors
+    return max(pool, key=lambda e: len([p for p in e["loc"] if not _is_union_tag(p)]))
+
+
+def _model_at(model: type[BaseModel], loc: list[str]) -> type[BaseModel] | None:
+    current: Any = model
+    for part in loc:
+        if part.isdigit():
+            continue
+        if not (isinstance(current, type) and issubclass(current, BaseModel)):
+            return None
+        field = current.model_fields.get(part)
+        if field is None:
+            return None
+        current = _inner_model(field.annotation)
+    return current if isinstance(current, type) and issubclass(current, BaseModel) else None
+
+
+def _inner_model(annotation: Any) -> Any:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _inner_model(arg)
+        if found is not None:
+            return found
+    return None
