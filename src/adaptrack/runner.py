@@ -25,7 +25,7 @@ from .adaptation import Gradient
 from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
 from .errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound, SimulationDiverged
 from .gains import Gains, StiffnessWarning, check_step
-from .parameters import INERTIAL_NAMES, ParameterSpace, Parameterization
+from .parameters import ParameterSpace, Parameterization
 from .regressor import Dynamics
 from .results import Result, atomic_write_bytes, atomic_write_text
 from .robots import Payload, Robot, load_robot
@@ -33,7 +33,7 @@ from .scenario import GammaGroups, RelativeGain, ScenarioFile
 from .simulation import ScheduledPayload, Simulation
 from .trajectories import Quintic, Setpoint, SineSum, Trajectory
 
-__all__ = ["PreparedRun", "RunOutcome", "prepare", "write_outputs"]
+__all__ = ["PreparedRun", "RunOutcome", "csv_name", "lesson_csv", "phase_table", "prepare", "summary", "write_outputs"]
 
 
 @dataclass
@@ -519,5 +519,3 @@ def write_outputs(outcome: RunOutcome, *, plots: bool = True) -> list[Path]:
     return written
 
 
-__all__ += ["csv_name", "lesson_csv", "phase_table", "summary"]
-_ = INERTIAL_NAMES
