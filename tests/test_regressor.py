@@ -74,7 +74,7 @@ def test_slotine_li_regressor_identity(name, get_robot, rng, random_configuratio
         assert error.max() <= TOL, f"{name}: {label} off by {error.max():.3g} (relative)"
     # The samples actually exercise the Coriolis term (so the identity is not trivially met).
     if model.nv > 1:
-        assert np.max(np.abs(expected - _no_coriolis(model, data, q[0], dq[0], dq_r[0], ddq_r[0]))) > 0.0
+        assert np.max(np.abs(expected[0] - _no_coriolis(model, data, q[0], dq[0], dq_r[0], ddq_r[0]))) > 1e-6
 
 
 def _no_coriolis(model, data, q, dq, dq_r, ddq_r):

@@ -243,7 +243,7 @@ def test_payload_constructors_inertia():
         Payload.box("tool", 1.0, (0.1, -0.1, 0.1))
 
 
-def test_lock_joint_reduces_model(write_urdf):
+def test_lock_joint_reduces_model():
     robot = load_robot("two_link_planar", locked_joints=["elbow"], lock_positions={"elbow": 0.5})
     assert robot.nv == 1 and robot.joint_names == ("shoulder",)
     # The locked forearm's mass is merged into the upper arm.

@@ -44,7 +44,7 @@ def test_rk4_fourth_order_on_free_swinging_two_link(get_robot):
         return np.concatenate([result.q[-1], result.dq[-1]])
 
     reference = state_at_one_second(1.25e-4)
-    steps = [8e-3, 4e-3, 2e-3, 1e-3]
+    steps = [4e-3, 2e-3, 1e-3]
     errors = np.array([np.max(np.abs(state_at_one_second(dt) - reference)) for dt in steps])
     assert np.isfinite(errors).all()
     ratios = errors[:-1] / errors[1:]

@@ -57,6 +57,14 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
     sub.add_parser("robots", help="list the bundled and example-robot-data arms")
+
+    sweep = sub.add_parser("sweep", help="run a parameter sweep of a scenario on Dask (see adaptrack.sweep)")
+    sweep.add_argument("sweep", type=Path)
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler (default: local cluster)")
+    sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
+    sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -74,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import AdaptrackError
 
     try:
-        return {"run": _run, "check": _check, "show": _show, "robots": _robots}[args.command](args)
+        return {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep}[args.command](args)
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -187,6 +195,12 @@ def _run(args) -> int:
 
         visualize(outcome, args)
     return EXIT_OK
+
+
+def _sweep(args) -> int:
+    from .sweep import main as sweep_main
+
+    return sweep_main(args)
 
 
 def _bad(message: str):

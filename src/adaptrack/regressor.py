@@ -56,6 +56,15 @@ class Dynamics:
         self._regressor = np.zeros((self.nv, self.n_inertial + self.nv))
         self._v1 = np.zeros(self.nv)
         self._v2 = np.zeros(self.nv)
+        # Views reused by every call (no per-call slicing), and scratch vectors.
+        n, cols = self.n_inertial, self.n_inertial + self.nv
+        self._inertial = self._regressor[:, :n]
+        self._viscous = self._regressor[:, n:]
+        self._viscous_diagonal = self._regressor.reshape(-1)[n :: cols + 1][: self.nv]
+        self._tau = np.zeros(self.nv)
+        self._damping = model.damping  # a live view of the model's vector (follows later edits)
+        self._lower = np.tril_indices(self.nv, -1)
+        self._scratch = np.zeros(self.nv)
 
     # -- regressors -----------------------------------------------------------------------------
 
@@ -70,23 +79,25 @@ class Dynamics:
             dq_r: Reference velocity :math:`\dot q_r`, shape (nv,).
             ddq_r: Reference acceleration :math:`\ddot q_r`, shape (nv,).
         """
+        v1, v2 = self._polarized_velocities(dq, dq_r)
+        inertial = self._inertial
+        # The binding returns a copy of data.jointTorqueRegressor (one allocation per call).
+        y1 = pin.computeJointTorqueRegressor(self.model, self.data, q, v1, ddq_r)
+        np.multiply(y1, 2.0, out=inertial)
+        inertial -= pin.computeJointTorqueRegressor(self.model, self.data, q, v2, ddq_r)
+        # Viscous friction columns use the measured velocity, as the lesson does.
+        self._viscous[...] = 0.0
+        self._viscous_diagonal[...] = dq
+        return self._regressor
+
+    def _polarized_velocities(self, dq, dq_r) -> tuple[np.ndarray, np.ndarray]:
+        r""":math:`v_1 = (\dot q + \dot q_r/4)/\sqrt 2`, :math:`v_2 = \dot q - \dot q_r/4` (buffers)."""
         v1, v2 = self._v1, self._v2
         np.multiply(dq_r, 0.25, out=v2)
         np.add(dq, v2, out=v1)
         v1 *= _INV_SQRT2
         np.subtract(dq, v2, out=v2)
-        out = self._regressor
-        n = self.n_inertial
-        # computeJointTorqueRegressor returns (a reference to) data.jointTorqueRegressor.
-        y1 = pin.computeJointTorqueRegressor(self.model, self.data, q, v1, ddq_r)
-        np.multiply(y1, 2.0, out=out[:, :n])
-        y2 = pin.computeJointTorqueRegressor(self.model, self.data, q, v2, ddq_r)
-        out[:, :n] -= y2
-        # Viscous friction columns use the measured velocity, as the lesson does.
-        viscous = out[:, n:]
-        viscous[...] = 0.0
-        viscous[np.diag_indices(self.nv)] = dq
-        return out
+        return v1, v2
 
     def standard_regressor(self, q, v, a) -> np.ndarray:
         r"""Pinocchio's standard regressor with viscous columns: :math:`Ma + C(q,v)v + g + Bv`.
@@ -99,23 +110,25 @@ class Dynamics:
 
     # -- model terms ----------------------------------------------------------------------------
 
-    def reference_torque(self, q, dq, dq_r, ddq_r) -> np.ndarray:
-        r""":math:`M\ddot q_r + C(q,\dot q)\dot q_r + g + B\dot q` for this model (two RNEA passes)."""
-        v1, v2 = self._v1, self._v2
-        np.multiply(dq_r, 0.25, out=v2)
-        np.add(dq, v2, out=v1)
-        v1 *= _INV_SQRT2
-        np.subtract(dq, v2, out=v2)
-        tau = 2.0 * pin.rnea(self.model, self.data, q, v1, ddq_r)
+    def reference_torque(self, q, dq, dq_r, ddq_r, out: np.ndarray | None = None) -> np.ndarray:
+        r""":math:`M\ddot q_r + C(q,\dot q)\dot q_r + g + B\dot q` for this model (two RNEA passes).
+
+        Returns a new array unless ``out`` is given.
+        """
+        v1, v2 = self._polarized_velocities(dq, dq_r)
+        tau = np.empty(self.nv) if out is None else out
+        np.multiply(pin.rnea(self.model, self.data, q, v1, ddq_r), 2.0, out=tau)
         tau -= pin.rnea(self.model, self.data, q, v2, ddq_r)
-        tau += self.model.damping * dq
+        tau += np.multiply(self._damping, dq, out=self._scratch)
         return tau
 
     def mass_matrix(self, q) -> np.ndarray:
         """Symmetric joint-space inertia matrix M(q), shape (nv, nv); a new array."""
         pin.crba(self.model, self.data, q)
         upper = self.data.M
-        return np.triu(upper) + np.triu(upper, 1).T
+        mass = upper.copy()
+        mass[self._lower] = mass.T[self._lower]  # crba fills the upper triangle only
+        return mass
 
     def coriolis_matrix(self, q, dq) -> np.ndarray:
         r"""Pinocchio's :math:`C(q,\dot q)` (the one with :math:`\dot M - 2C` skew), a new array."""
@@ -132,9 +145,10 @@ class Dynamics:
 
         Pinocchio's ABA does not apply ``model.damping``; this does.
         """
-        effective = tau - self.model.damping * dq
-        ddq = pin.aba(self.model, self.data, q, dq, effective)
+        effective = np.multiply(self._damping, dq, out=self._tau)
+        np.subtract(tau, effective, out=effective)
+        ddq = pin.aba(self.model, self.data, q, dq, effective)  # the binding returns a copy
         if out is None:
-            return ddq.copy()
-        out[:] = ddq
+            return ddq
+        out[...] = ddq
         return out

@@ -8,6 +8,7 @@ trajectory; :func:`write_outputs` writes CSV, summary and plots atomically.
 
 from __future__ import annotations
 
+import difflib
 import importlib.metadata
 import json
 import math
@@ -215,16 +216,23 @@ def _payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPayload:
             else:
                 payload = Payload.cylinder(spec.frame, spec.mass, *shape.cylinder, spec.com, spec.name)
         else:
-            inertia = np.asarray(spec.inertia, dtype=float)
-            if inertia.shape not in ((3,), (3, 3)):
-                raise file.error(f"{where}.inertia", f"expected 3 principal moments or a 3x3 matrix, got shape {inertia.shape}")
+            try:
+                inertia = np.asarray(spec.inertia, dtype=float)
+                got = f"shape {inertia.shape}"
+            except ValueError:
+                inertia, got = None, "rows of different lengths"
+            if inertia is None or inertia.shape not in ((3,), (3, 3)):
+                raise file.error(f"{where}.inertia", f"expected 3 principal moments or a 3x3 matrix, got {got}")
             payload = Payload(spec.frame, spec.mass, tuple(spec.com), inertia, None, spec.name)
     except InvalidInertia as exc:
         raise file.error(f"{where}.inertia" if spec.inertia is not None else f"{where}.shape", str(exc)) from None
     t_off = math.inf if spec.detach is None else spec.detach
     if spec.attach >= file.scenario.simulation.duration:
         raise file.error(f"{where}.attach", f"{spec.attach} s is not before the end of the run ({file.scenario.simulation.duration} s)")
-    return ScheduledPayload(payload, spec.attach, t_off)
+    try:
+        return ScheduledPayload(payload, spec.attach, t_off)
+    except AdaptrackError as exc:
+        raise file.error(where, str(exc)) from None
 
 
 def _trajectory(file: ScenarioFile, nv: int) -> Trajectory:
@@ -243,6 +251,14 @@ def _trajectory(file: ScenarioFile, nv: int) -> Trajectory:
                 tuple(tuple(t.phase for t in row) for row in spec.sines),
             )
         if spec.type == "quintic":
+            times = list(spec.times)
+            for i in range(1, len(times)):
+                if not times[i] > times[i - 1]:
+                    raise file.error(
+                        f"trajectory.times.{i}",
+                        f"waypoint times must be strictly increasing, got {times[i]:g} after {times[i - 1]:g} "
+                        f"(times: {times})",
+                    )
             rows = spec.waypoints
             for i, row in enumerate(rows):
                 if len(row) != nv:
@@ -262,15 +278,23 @@ def _gains(file: ScenarioFile, nv: int, mass_matrix: np.ndarray) -> Gains:
     from .gains import as_spd
 
     try:
-        lam = as_spd("Lambda", spec.Lambda, nv)
+        lam = as_spd("Lambda", _array("Lambda", spec.Lambda), nv)
     except InvalidParameter as exc:
         raise file.error("controller.gains.Lambda", str(exc)) from None
     try:
         if isinstance(spec.K_D, RelativeGain):
             return Gains.from_bandwidth(mass_matrix, lam, spec.K_D.bandwidth, diagonal=spec.K_D.diagonal)
-        return Gains(lam, as_spd("K_D", spec.K_D, nv))
+        return Gains(lam, as_spd("K_D", _array("K_D", spec.K_D), nv))
     except InvalidParameter as exc:
         raise file.error("controller.gains.K_D", str(exc)) from None
+
+
+def _array(name: str, value) -> np.ndarray:
+    """``value`` as a float array; a matrix with rows of different lengths is an InvalidParameter."""
+    try:
+        return np.asarray(value, dtype=float)
+    except ValueError:
+        raise InvalidParameter(f"{name}: a matrix needs rows of equal length, got {value}") from None
 
 
 def _controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str) -> Controller:
@@ -291,7 +315,13 @@ def _controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: 
                 str(NameNotFound("adapted parameter", name, param.names)),
             )
         phi0[param.names.index(name)] = value
-    return SlotineLi(robot.model, param, law, gains, phi0)
+    if not np.all(np.isfinite(phi0)):
+        bad = param.names[int(np.flatnonzero(~np.isfinite(phi0))[0])]
+        raise file.error("controller.initial_estimates", f"initial estimate of '{bad}' is not finite")
+    try:
+        return SlotineLi(robot.model, param, law, gains, phi0)
+    except AdaptrackError as exc:
+        raise file.error("controller", str(exc)) from None
 
 
 def _parameterization(file, robot, space, nominal, payloads) -> Parameterization:
@@ -339,6 +369,12 @@ def _group(name: str) -> str:
     return "default"
 
 
+def _format_names(names, limit: int = 40) -> str:
+    names = list(names)
+    shown = ", ".join(names[:limit])
+    return shown + (f", ... ({len(names) - limit} more)" if len(names) > limit else "")
+
+
 def _gamma(file: ScenarioFile, param: Parameterization):
     gamma = file.scenario.controller.adaptation.gamma
     where = "controller.adaptation.gamma"
@@ -355,9 +391,26 @@ def _gamma(file: ScenarioFile, param: Parameterization):
         return np.array(values)
     if isinstance(gamma, dict):
         default = gamma.get("default")
-        for key in gamma:
-            if key != "default" and key not in param.names:
-                raise file.error(f"{where}.{key}", str(NameNotFound("adapted parameter", key, param.names)))
+        groups = [g for g in GammaGroups.model_fields if g != "default"]
+        unknown = [k for k in gamma if k != "default" and k not in param.names]
+        if unknown:
+            # A dict that is not all group names: a misspelt group, or groups mixed with names.
+            non_group = [k for k in unknown if k not in groups]
+            if non_group:
+                key = non_group[0]
+                close = difflib.get_close_matches(key, [*groups, "default", *param.names], n=1)
+                hint = f"; did you mean '{close[0]}'?" if close else ""
+                raise file.error(
+                    f"{where}.{key}",
+                    f"'{key}' is neither a group ({', '.join(groups)}, default) nor an adapted "
+                    f"parameter{hint} (adapted parameters: {_format_names(param.names)})",
+                )
+            key = unknown[0]
+            raise file.error(
+                f"{where}.{key}",
+                f"'{key}' is a group, but the other keys are parameter names; give gamma either by "
+                f"group ({', '.join(groups)}, default) or by adapted parameter name, not both",
+            )
         values = []
         for name in param.names:
             value = gamma.get(name, default)
@@ -365,10 +418,10 @@ def _gamma(file: ScenarioFile, param: Parameterization):
                 raise file.error(where, f"no gain for '{name}'; give it or a 'default'")
             values.append(value)
         return np.array(values)
-    array = np.asarray(gamma, dtype=float)
     try:
         from .gains import as_spd
 
+        array = _array("Gamma", gamma)
         as_spd("Gamma", array, param.size)
     except InvalidParameter as exc:
         raise file.error(where, f"{exc} (adapted parameters: {param.size})") from None

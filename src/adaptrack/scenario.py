@@ -55,11 +55,18 @@ class _Strict(BaseModel):
 
 
 def _finite(value: Any) -> Any:
+    if isinstance(value, bool):  # YAML true/false: never a number here (pydantic would take it as 1/0)
+        raise ValueError(f"must be a number, got {value!r}")
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError("must be finite")
     if isinstance(value, list):
         for item in value:
             _finite(item)
+    elif isinstance(value, dict):
+        for item in value.values():
+            _finite(item)
+    elif isinstance(value, BaseModel):
+        _finite(value.model_dump())
     return value
 
 
@@ -73,6 +80,8 @@ class RobotSpec(_Strict):
     initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
     initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
     end_effector: str | None = Field(None, description="tool frame for paths (default: the arm's)")
+
+    _check_finite = field_validator("lock_positions")(_finite)
 
     @model_validator(mode="after")
     def _one_source(self) -> RobotSpec:
@@ -119,6 +128,7 @@ class PayloadSpec(_Strict):
         return self
 
     _check_finite = field_validator("com", "inertia", "mass", "attach")(_finite)
+    _check_finite_before = field_validator("mass", "attach", "detach", mode="before")(_finite)
 
 
 class RelativeGain(_Strict):
@@ -183,6 +193,8 @@ class AdaptationSpec(_Strict):
         union_mode="left_to_right",
     )
 
+    _check_finite = field_validator("gamma", mode="before")(_finite)
+
 
 class InitialEstimates(_Strict):
     """``initial_estimates``: the nominal model by default, scaled, or explicit values."""
@@ -190,6 +202,8 @@ class InitialEstimates(_Strict):
     source: Literal["nominal"] = "nominal"
     scale: Annotated[float, Field(gt=0)] = 1.0
     values: dict[str, float] = Field(default_factory=dict)
+
+    _check_finite = field_validator("scale", "values", mode="before")(_finite)
 
 
 class ControllerSpec(_Strict):
@@ -241,6 +255,8 @@ class SimulationSpec(_Strict):
     dt: Annotated[float, Field(gt=0, le=0.1)] = 1e-3
     duration: Annotated[float, Field(gt=0, le=3600)]
     integrator: Literal["rk4"] = "rk4"
+
+    _check_finite = field_validator("dt", "duration", mode="before")(_finite)
 
 
 class OutputsSpec(_Strict):
@@ -366,23 +382,33 @@ def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
         try:
             value = yaml.load(text) if text.strip() else None
         except YAMLError as exc:
-            raise ScenarioError(f"{path}: --set {key}: value is not valid YAML ({exc})") from exc
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ScenarioError(f"{path}: --set {key}: value {text!r} is not valid YAML ({problem})") from exc
         node: Any = raw
         parts = key.split(".")
         for depth, part in enumerate(parts[:-1]):
             where = ".".join(parts[: depth + 1])
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise ScenarioError(f"{path}: --set {key}: '{where}' is not a valid list index")
+                    raise ScenarioError(
+                        f"{path}: --set {key}: '{where}' is not a valid list index ({len(node)} entries)"
+                    )
                 node = node[int(part)]
             elif isinstance(node, dict):
+                if part not in node and parts[depth + 1].isdigit():
+                    raise ScenarioError(
+                        f"{path}: --set {key}: '{where}' is not in the scenario, so it has no entry "
+                        f"{parts[depth + 1]}"
+                    )
                 node = node.setdefault(part, {})
             else:
                 raise ScenarioError(f"{path}: --set {key}: '{where}' is not a mapping")
         last = parts[-1]
         if isinstance(node, list):
             if not last.isdigit() or int(last) >= len(node):
-                raise ScenarioError(f"{path}: --set {key}: '{last}' is not a valid list index")
+                raise ScenarioError(
+                    f"{path}: --set {key}: '{last}' is not a valid list index ({len(node)} entries)"
+                )
             node[int(last)] = value
         elif isinstance(node, dict):
             node[last] = value
@@ -437,10 +463,9 @@ def _first_error(path: Path, exc: ValidationError, lines: dict) -> ScenarioError
     field = ".".join(loc) if loc else "(top level)"
     kind = error["type"]
     if kind == "extra_forbidden":
-        parent_model = _model_at(Scenario, loc[:-1])
-        names = sorted(parent_model.model_fields) if parent_model else []
-        close = difflib.get_close_matches(loc[-1], names, n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
+        names = _allowed_keys(loc)
+        close = _did_you_mean(loc[-1], names)
+        hint = f"; did you mean '{close}'?" if close else ""
         message = f"unknown key{hint} (allowed: {', '.join(names)})" if names else "unknown key"
     elif kind == "missing":
         message = "required field is missing"
@@ -465,10 +490,67 @@ def _is_union_tag(part: Any) -> bool:
     )
 
 
+#: Errors about the value itself (as opposed to "not a number", "not a list" from the branches of
+#: a union that were never meant): these name the actual mistake.
+_CONSTRAINTS = (
+    "greater_than", "greater_than_equal", "less_than", "less_than_equal", "too_short", "too_long",
+    "finite_number", "multiple_of",
+)
+
+
 def _pick(errors: list[dict]) -> dict:
-    specific = [e for e in errors if e["type"] in ("extra_forbidden", "missing", "literal_error", "value_error")]
-    pool = specific or errors
-    return max(pool, key=lambda e: len([p for p in e["loc"] if not _is_union_tag(p)]))
+    """The error to report: the most specific one, the deepest among those.
+
+    A misspelt key produces two errors at the same depth, "unknown key" and "required field is
+    missing" for the field it was meant to be; the unknown key (with its "did you mean") wins.
+    An unknown key without a close match loses to a range error at the same place (the value
+    was accepted by another branch of a union, e.g. Γ by parameter name rather than by group).
+    """
+
+    def rank(error: dict) -> tuple[int, int, int]:
+        loc = [str(p) for p in error["loc"] if not _is_union_tag(p)]
+        kind = error["type"]
+        if kind == "extra_forbidden":
+            fine = 5 if _did_you_mean(loc[-1], _allowed_keys(loc)) else 3
+        elif kind in ("literal_error", "value_error") or kind in _CONSTRAINTS:
+            fine = 4
+        elif kind == "missing":
+            fine = 2
+        else:
+            fine = 1
+        specific = fine > 1
+        return (int(specific), len(loc), fine)
+
+    best = errors[0]
+    best_rank = rank(best)
+    for error in errors[1:]:
+        r = rank(error)
+        if r > best_rank:
+            best, best_rank = error, r
+    return best
+
+
+def _allowed_keys(loc: list[str]) -> list[str]:
+    """Keys allowed in the mapping that holds ``loc[-1]``."""
+    parent_model = _model_at(Scenario, loc[:-1])
+    return sorted(parent_model.model_fields) if parent_model else []
+
+
+def _did_you_mean(key: str, names: list[str]) -> str | None:
+    """The allowed name closest to ``key``, ignoring case, ``_`` and ``-`` (``Kd`` -> ``K_D``)."""
+
+    def norm(text: str) -> str:
+        return text.lower().replace("_", "").replace("-", "")
+
+    for name in names:
+        if norm(name) == norm(key):
+            return name
+    by_norm = {norm(name): name for name in names}
+    close = difflib.get_close_matches(norm(key), list(by_norm), n=1)
+    if close:
+        return by_norm[close[0]]
+    close = difflib.get_close_matches(key, names, n=1)
+    return close[0] if close else None
 
 
 def _model_at(model: type[BaseModel], loc: list[str]) -> type[BaseModel] | None:

@@ -179,30 +179,55 @@ class Simulation:
         phase_steps = plant.phase_steps[1:] + [n + 1]
         phase = 0
         dyn = plant.dynamics[0]
-        evaluate = controller.evaluate
         forward = dyn.forward_dynamics
+        evaluate_into = controller.evaluate_into
+        isfinite = np.isfinite
 
-        def rhs(xs, qd, dqd, ddqd):
-            q = xs[:nv]
-            dq = xs[nv : 2 * nv]
-            tau, rate = evaluate(q, dq, qd, dqd, ddqd, xs[2 * nv :])
-            ddq = forward(q, dq, tau)
-            return np.concatenate([dq, ddq, rate]), tau
+        # Every stage works in preallocated buffers: the stage state xs, the four slopes k1..k4
+        # (each split into its dq, ddq and controller-rate views) and the torque. The arithmetic
+        # is the textbook RK4 below, operation for operation, so results are bit-identical to
+        #   k_i = f(x + c_i dt k_{i-1}),  x += dt/6 (k1 + 2 k2 + 2 k3 + k4).
+        xs = np.empty_like(x)
+        k1, k2, k3, k4 = (np.empty_like(x) for _ in range(4))
+        acc = np.empty_like(x)
+        tau = np.empty(nv)
+
+        def split(v):  # (q, dq, controller state) views of a state or slope vector
+            return v[:nv], v[nv : 2 * nv], v[2 * nv :]
+
+        X, XS, K1, K2, K3, K4 = map(split, (x, xs, k1, k2, k3, k4))
+
+        def rhs(state, qd, dqd, ddqd, out):
+            """Closed-loop slope at ``state`` into ``out``; the torque into ``tau``."""
+            q, dq, internal = state
+            out_dq, out_ddq, out_rate = out
+            evaluate_into(q, dq, qd, dqd, ddqd, internal, tau, out_rate)
+            out_dq[...] = dq
+            forward(q, dq, tau, out=out_ddq)
 
         report_every = max(1, n // 200)
+        sixth = dt / 6.0
         for k in range(n - 1):
             while k >= phase_steps[phase]:
                 phase += 1
                 dyn = plant.dynamics[phase]
                 forward = dyn.forward_dynamics
-            k1, tau = rhs(x, q_d[k], dq_d[k], ddq_d[k])
+            rhs(X, q_d[k], dq_d[k], ddq_d[k], K1)
             torques[k] = tau
-            k2, _ = rhs(x + half * k1, mq_d[k], mdq_d[k], mddq_d[k])
-            k3, _ = rhs(x + half * k2, mq_d[k], mdq_d[k], mddq_d[k])
-            k4, _ = rhs(x + dt * k3, q_d[k + 1], dq_d[k + 1], ddq_d[k + 1])
-            x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            if not (np.isfinite(x).all() and np.isfinite(tau).all()):
-                self._diverged(k, x, tau, states, torques, q_d, dq_d, started)
+            np.add(x, np.multiply(k1, half, out=xs), out=xs)
+            rhs(XS, mq_d[k], mdq_d[k], mddq_d[k], K2)
+            np.add(x, np.multiply(k2, half, out=xs), out=xs)
+            rhs(XS, mq_d[k], mdq_d[k], mddq_d[k], K3)
+            np.add(x, np.multiply(k3, dt, out=xs), out=xs)
+            rhs(XS, q_d[k + 1], dq_d[k + 1], ddq_d[k + 1], K4)
+            # x + (dt/6) * (k1 + 2 k2 + 2 k3 + k4), evaluated in the same order.
+            np.add(k1, np.multiply(k2, 2.0, out=acc), out=acc)
+            acc += np.multiply(k3, 2.0, out=k3)
+            acc += k4
+            acc *= sixth
+            x += acc
+            if not (isfinite(x).all() and isfinite(torques[k]).all()):
+                self._diverged(k, x, torques[k], states, torques, q_d, dq_d, started)
             states[k + 1] = x
             if progress is not None and k % report_every == 0:
                 progress(k, n - 1)

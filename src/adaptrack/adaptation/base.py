@@ -31,6 +31,10 @@ class AdaptationLaw(ABC):
             phi_hat: Current estimates, shape (p,).
         """
 
+    def rate_into(self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`rate` written into ``out`` (the simulation's hot path); override to avoid copies."""
+        out[:] = self.rate(regressor, s, phi_hat)
+
     @abstractmethod
     def lyapunov(self, phi_error: np.ndarray) -> np.ndarray:
         r"""The law's parameter term of the Lyapunov function, per sample.

@@ -28,12 +28,21 @@ class Gradient(AdaptationLaw):
         self._diagonal = np.count_nonzero(self.gamma - np.diag(np.diag(self.gamma))) == 0
         self._gamma_diag = np.diag(self.gamma).copy()
         self._gamma_inv = np.linalg.inv(self.gamma)
+        self._neg_gamma_diag = -self._gamma_diag
+        self._projected = np.empty(size)
 
     def rate(self, regressor, s, phi_hat):
         projected = regressor.T @ s
         if self._diagonal:
             return -self._gamma_diag * projected
         return -(self.gamma @ projected)
+
+    def rate_into(self, regressor, s, phi_hat, out):
+        projected = np.matmul(regressor.T, s, out=self._projected)
+        if self._diagonal:
+            np.multiply(self._neg_gamma_diag, projected, out=out)  # (-g) p == -(g p) exactly
+        else:
+            np.negative(np.matmul(self.gamma, projected, out=out), out=out)
 
     def lyapunov(self, phi_error):
         phi_error = np.atleast_2d(phi_error)

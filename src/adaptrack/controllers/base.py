@@ -54,6 +54,12 @@ class Controller(ABC):
         self.gains = gains
         self._diagonal_lambda = np.count_nonzero(gains.Lambda - np.diag(np.diag(gains.Lambda))) == 0
         self._lambda_diag = np.diag(gains.Lambda).copy()
+        # Work buffers of the in-place hot path (errors_into, evaluate_into).
+        nv = self._lambda_diag.size
+        self._err = TrackingErrors(*(np.empty(nv) for _ in range(5)))
+        self._lam_e = np.empty(nv)
+        self._lam_de = np.empty(nv)
+        self._kd_s = np.empty(nv)
 
     def initial_state(self) -> np.ndarray:
         """Initial internal state, shape (n_states,)."""
@@ -71,6 +77,25 @@ class Controller(ABC):
             lam_de = self.gains.Lambda @ de
         return TrackingErrors(e, de, de + lam_e, dq_d - lam_e, ddq_d - lam_de)
 
+    def errors_into(self, q, dq, q_d, dq_d, ddq_d) -> TrackingErrors:
+        """:meth:`errors` computed into the controller's own buffers (same operations, same bits).
+
+        The returned object and its arrays are reused by the next call.
+        """
+        err, lam_e, lam_de = self._err, self._lam_e, self._lam_de
+        np.subtract(q, q_d, out=err.e)
+        np.subtract(dq, dq_d, out=err.de)
+        if self._diagonal_lambda:
+            np.multiply(self._lambda_diag, err.e, out=lam_e)
+            np.multiply(self._lambda_diag, err.de, out=lam_de)
+        else:
+            np.matmul(self.gains.Lambda, err.e, out=lam_e)
+            np.matmul(self.gains.Lambda, err.de, out=lam_de)
+        np.add(err.de, lam_e, out=err.s)
+        np.subtract(dq_d, lam_e, out=err.dq_r)
+        np.subtract(ddq_d, lam_de, out=err.ddq_r)
+        return err
+
     def filtered_error(self, e: np.ndarray, de: np.ndarray) -> np.ndarray:
         r""":math:`s = \dot e + \Lambda e` for stacked samples, shapes (N, nv)."""
         return de + e @ self.gains.Lambda.T
@@ -87,6 +112,16 @@ class Controller(ABC):
         Returns:
             ``(tau, state_rate)`` of shapes (nv,) and (n_states,).
         """
+
+    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out) -> None:
+        """:meth:`evaluate` writing into ``tau_out`` (nv,) and ``rate_out`` (n_states,).
+
+        The simulation's hot path calls this; the built-in controllers override it to work in
+        their own buffers, with exactly the operations of :meth:`evaluate`.
+        """
+        tau, rate = self.evaluate(q, dq, q_d, dq_d, ddq_d, state)
+        tau_out[:] = tau
+        rate_out[:] = rate
 
     # Adaptive controllers override these.
     @property

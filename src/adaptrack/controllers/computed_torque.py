@@ -34,7 +34,11 @@ class ComputedTorque(Controller):
         self._empty = np.zeros(0)
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
-        err = self.errors(q, dq, q_d, dq_d, ddq_d)
-        tau = self.dynamics.reference_torque(q, dq, err.dq_r, err.ddq_r)
-        tau -= self.gains.K_D @ err.s
+        tau = np.empty(self.dynamics.nv)
+        self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, self._empty)
         return tau, self._empty
+
+    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
+        err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
+        self.dynamics.reference_torque(q, dq, err.dq_r, err.ddq_r, out=tau_out)
+        tau_out -= np.matmul(self.gains.K_D, err.s, out=self._kd_s)

@@ -28,6 +28,11 @@ class PDGravity(Controller):
         self._empty = np.zeros(0)
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
-        err = self.errors(q, dq, q_d, dq_d, ddq_d)
-        tau = pin.computeGeneralizedGravity(self.dynamics.model, self.dynamics.data, q) - self.gains.K_D @ err.s
+        tau = np.empty(self.dynamics.nv)
+        self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, self._empty)
         return tau, self._empty
+
+    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
+        err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
+        gravity = pin.computeGeneralizedGravity(self.dynamics.model, self.dynamics.data, q)
+        np.subtract(gravity, np.matmul(self.gains.K_D, err.s, out=self._kd_s), out=tau_out)

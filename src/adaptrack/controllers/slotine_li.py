@@ -60,6 +60,14 @@ class SlotineLi(Controller):
         self.n_states = parameterization.size + law.n_internal
         self._known = parameterization.known
         self._has_known = bool(np.any(self._known))
+        # Hot-path buffers and the cheapest exact way to form Y P (see _adapted_regressor).
+        nv, size = self.dynamics.nv, parameterization.size
+        # Same memory layout as Parameterization.adapted_regressor's result (a column selection
+        # is Fortran-ordered, a basis product C-ordered): BLAS sums in a layout-dependent order,
+        # and the hot path must reproduce it bit for bit.
+        order = "F" if parameterization.columns is not None else "C"
+        self._adapted = np.empty((nv, size), order=order)
+        self._known_tau = np.empty(nv)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -69,15 +77,29 @@ class SlotineLi(Controller):
         return np.concatenate([self.initial_estimates, np.zeros(self.law.n_internal)])
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
-        err = self.errors(q, dq, q_d, dq_d, ddq_d)
+        tau = np.empty(self.dynamics.nv)
+        rate = np.empty(self.parameterization.size)
+        self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, rate)
+        return tau, rate
+
+    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
+        r""":math:`\tau = Y P\hat\phi + Y\theta_k - K_D s` and the law's rate, in place."""
+        err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
         phi_hat = state[: self.parameterization.size]
         regressor_full = self.dynamics.slotine_li_regressor(q, dq, err.dq_r, err.ddq_r)
-        regressor = self.parameterization.adapted_regressor(regressor_full)
-        tau = regressor @ phi_hat
+        regressor = self._adapted_regressor(regressor_full)
+        np.matmul(regressor, phi_hat, out=tau_out)
         if self._has_known:
-            tau += regressor_full @ self._known
-        tau -= self.gains.K_D @ err.s
-        return tau, self.law.rate(regressor, err.s, phi_hat)
+            tau_out += np.matmul(regressor_full, self._known, out=self._known_tau)
+        tau_out -= np.matmul(self.gains.K_D, err.s, out=self._kd_s)
+        self.law.rate_into(regressor, err.s, phi_hat, rate_out)
+
+    def _adapted_regressor(self, regressor_full: np.ndarray) -> np.ndarray:
+        """:meth:`Parameterization.adapted_regressor` into a reused buffer (same values, same layout)."""
+        param = self.parameterization
+        if param.columns is not None:
+            return np.take(regressor_full, param.columns, axis=1, out=self._adapted, mode="clip")
+        return np.matmul(regressor_full, param.basis, out=self._adapted)
 
     def full_estimates(self, phi_hat: np.ndarray) -> np.ndarray:
         """The full parameter vector implied by the adapted estimates."""

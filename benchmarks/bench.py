@@ -1,0 +1,281 @@
+"""adaptrack benchmarks (issue 7): ``python benchmarks/bench.py [--quick] [--skip-sweep]``.
+
+Prints a table and writes ``benchmarks/results.json``. The machine may be shared and noisy, so
+every comparison alternates its two sides within this one run and reports medians:
+
+a. the lesson end to end: adaptrack's runner on ``scenarios/lesson.yaml`` (load, prepare, run,
+   write CSVs and summary.json, *no plots*) against the lesson's plain NumPy program
+   (``lesson_numpy.py``: simulate, RMSE, write its CSV, no plots);
+b. one continuous-RK4 step of the bundled scenarios' adaptive controller (lesson_link, two_link_planar,
+   ur5, panda) against its kernel floor, the Pinocchio calls the step needs:
+   4 stages x (2 computeJointTorqueRegressor + aba) on the same models;
+   (the sampled mode does not exist yet, so it is not measured);
+c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
+d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
+e. a 16-run sweep on 2 Dask workers against 1 worker (needs dask[distributed]).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SCENARIOS = ROOT / "scenarios"
+sys.path.insert(0, str(HERE))
+
+import lesson_numpy  # noqa: E402
+
+from adaptrack.runner import prepare, write_outputs  # noqa: E402
+from adaptrack.scenario import load_scenario  # noqa: E402
+
+warnings.simplefilter("ignore")
+
+TARGETS = {
+    "lesson_ratio_max": 1.0,
+    "step_over_floor_max": 1.5,
+    "update_median_us_max": 30.0,
+    "panda_rtf_min": 10.0,
+    "sweep_speedup_min": 1.8,
+}
+
+STEP_CASES = {  # robot -> (scenario, overrides): the adaptive controller of each bundled scenario
+    "lesson_link": ("lesson.yaml", []),
+    "two_link_planar": ("two_link.yaml", []),
+    "ur5": ("ur5_payload.yaml", []),
+    "panda": ("panda_payload.yaml", []),
+}
+
+
+def median(values):
+    return float(statistics.median(values))
+
+
+def _prepared(name, overrides):
+    return prepare(load_scenario(SCENARIOS / name, ["compare=[]", *overrides]))
+
+
+# -- a. lesson end to end -------------------------------------------------------------------------
+
+
+def bench_lesson(reps: int) -> dict:
+    adaptrack_times, numpy_times, run_times = [], [], []
+    rmse = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(reps):
+            started = time.perf_counter()
+            prepared = prepare(load_scenario(SCENARIOS / "lesson.yaml"), Path(tmp) / "adaptrack")
+            outcome = prepared.execute()
+            write_outputs(outcome, plots=False)
+            adaptrack_times.append(time.perf_counter() - started)
+            run_times.append(outcome.wall_time)
+            rmse["adaptrack"] = outcome.main.metrics().rmse
+            started = time.perf_counter()
+            rmse["numpy"], _ = lesson_numpy.run(tmp)
+            numpy_times.append(time.perf_counter() - started)
+    a, b = median(adaptrack_times), median(numpy_times)
+    return {
+        "adaptrack_s": a,
+        "adaptrack_simulation_only_s": median(run_times),
+        "numpy_s": b,
+        "ratio": a / b,
+        "rmse": rmse,
+        "what": "adaptrack: load+prepare+execute+write CSV/summary (no plots); numpy: simulate+RMSE+CSV",
+    }
+
+
+# -- b. one step against its Pinocchio floor ------------------------------------------------------
+
+
+def _floor(model, data, samples, stages: int = 4) -> float:
+    """Time per step of the step's Pinocchio calls, on states visited by the run."""
+    q, v, a = samples
+    reg, aba = pin.computeJointTorqueRegressor, pin.aba
+    started = time.perf_counter()
+    for k in range(q.shape[0]):
+        for _ in range(stages):
+            reg(model, data, q[k], v[k], a[k])
+            reg(model, data, q[k], a[k], a[k])
+            aba(model, data, q[k], v[k], a[k])
+    return (time.perf_counter() - started) / q.shape[0]
+
+
+def bench_steps(reps: int, duration: float) -> dict:
+    out = {}
+    for robot, (name, overrides) in STEP_CASES.items():
+        prepared = _prepared(name, [f"simulation.duration={duration}", *overrides])
+        sim = prepared.simulations[0]
+        sim.lyapunov = False  # time the loop, not the post-processing
+        result = sim.run()
+        model = prepared.robot.model
+        data = model.createData()
+        samples = (result.q, result.dq, np.ascontiguousarray(result.tau))
+        steps, floors = [], []
+        for _ in range(reps):  # interleaved
+            started = time.perf_counter()
+            sim.run()
+            steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
+            floors.append(_floor(model, data, samples))
+        step, floor = median(steps), median(floors)
+        out[robot] = {"nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
+                      "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
+    return out
+
+
+# -- c. controller update latency -----------------------------------------------------------------
+
+
+def bench_update(calls: int) -> dict:
+    prepared = _prepared("panda_payload.yaml", ["simulation.duration=1.0"])
+    sim = prepared.simulations[0]
+    controller = sim.controller
+    result = sim.run()
+    nv = prepared.robot.nv
+    q_d, dq_d, ddq_d = sim.trajectory.sample(result.time)
+    state = np.concatenate([result.theta_hat, np.zeros((result.time.size, controller.law.n_internal))], axis=1)
+    rows = result.time.size
+    timings = np.empty(calls)
+    clock = time.perf_counter_ns
+    evaluate = controller.evaluate
+    for i in range(calls):
+        k = i % rows
+        args = (result.q[k], result.dq[k], q_d[k], dq_d[k], ddq_d[k], state[k])
+        started = clock()
+        evaluate(*args)
+        timings[i] = clock() - started
+    timings /= 1e3
+    return {"robot": "panda", "nv": nv, "calls": calls, "median_us": float(np.median(timings)),
+            "p99_us": float(np.percentile(timings, 99)), "parameterization": "payload_only"}
+
+
+# -- d. real-time factor --------------------------------------------------------------------------
+
+
+def bench_rtf(reps: int) -> dict:
+    walls = []
+    for _ in range(reps):
+        prepared = _prepared("panda_payload.yaml", [])
+        sim = prepared.simulations[0]
+        started = time.perf_counter()
+        sim.run()
+        walls.append(time.perf_counter() - started)
+    wall = median(walls)
+    return {"simulated_s": sim.duration, "dt": sim.dt, "wall_s": wall, "rtf": sim.duration / wall,
+            "includes": "whole Simulation.run (loop + result + Lyapunov)"}
+
+
+# -- e. sweep scaling -----------------------------------------------------------------------------
+
+
+def bench_sweep(reps: int, runs: int = 16, duration: float = 1.0) -> dict | None:
+    try:
+        from adaptrack.sweep import Sweep, run_sweep
+    except ImportError as exc:
+        return {"skipped": f"{exc}"}
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return {"skipped": "dask[distributed] not installed"}
+    masses = list(np.round(np.linspace(0.5, 4.0, runs), 4))
+    sweep = Sweep.model_validate({
+        "base": str(SCENARIOS / "panda_payload.yaml"),
+        "set": {"simulation.duration": duration, "compare": []},
+        "grid": {"payloads.0.mass": [float(m) for m in masses]},
+    })
+    times = {1: [], 2: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(reps):
+            for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
+                started = time.perf_counter()
+                table = run_sweep(sweep, Path(tmp) / f"w{workers}", base_dir=SCENARIOS, workers=workers,
+                                  progress=False, plots=False)
+                times[workers].append(time.perf_counter() - started)
+                assert all(row["status"] == "ok" for row in table), table
+    one, two = median(times[1]), median(times[2])
+    return {"runs": runs, "duration_s": duration, "one_worker_s": one, "two_workers_s": two, "speedup": one / two,
+            "includes": "cluster start-up, scheduling, runs, CSV (no plots)", "cores": os.cpu_count()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument("--only", default="abcde", help="subset of the sections, e.g. 'bc'")
+    parser.add_argument("--out", type=Path, default=HERE / "results.json")
+    args = parser.parse_args()
+    reps = 3 if args.quick else 5
+    import adaptrack
+
+    results: dict = {
+        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cores": os.cpu_count(),
+                    "pinocchio": pin.__version__, "numpy": np.__version__, "load_avg": os.getloadavg()},
+        "adaptrack": str(Path(adaptrack.__file__).parent),
+        "targets": TARGETS,
+    }
+    if "a" in args.only:
+        results["lesson"] = bench_lesson(reps)
+    if "b" in args.only:
+        results["step"] = bench_steps(reps, duration=0.2 if args.quick else 0.5)
+    if "c" in args.only:
+        results["update"] = bench_update(5000 if args.quick else 20000)
+    if "d" in args.only:
+        results["rtf"] = bench_rtf(1 if args.quick else 3)
+    if "e" in args.only and not args.skip_sweep:
+        results["sweep"] = bench_sweep(1 if args.quick else 3)
+    results["machine"]["load_avg_end"] = os.getloadavg()
+    report(results)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+def report(r: dict) -> None:
+    t = r["targets"]
+    rows = []
+
+    def row(what, value, target, ok):
+        rows.append((what, value, target, "ok" if ok else "MISSED"))
+
+    if "lesson" in r:
+        x = r["lesson"]
+        row("a. lesson end to end / plain NumPy", f"{x['adaptrack_s']:.3f} s / {x['numpy_s']:.3f} s = {x['ratio']:.2f}x",
+            f"<= {t['lesson_ratio_max']}x", x["ratio"] <= t["lesson_ratio_max"])
+    for robot, x in r.get("step", {}).items():
+        row(f"b. RK4 step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x",
+            f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
+    if "update" in r:
+        x = r["update"]
+        row("c. SlotineLi.evaluate, Panda", f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us",
+            f"<= {t['update_median_us_max']} us", x["median_us"] <= t["update_median_us_max"])
+    if "rtf" in r:
+        x = r["rtf"]
+        row("d. Panda + payload, 20 s at 1 kHz", f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x",
+            f">= {t['panda_rtf_min']}x", x["rtf"] >= t["panda_rtf_min"])
+    if "sweep" in r:
+        x = r["sweep"]
+        if "skipped" in x:
+            rows.append(("e. sweep 16 runs, 2 vs 1 worker", "skipped: " + x["skipped"], "", ""))
+        else:
+            row("e. sweep 16 runs, 2 vs 1 worker", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
+                f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
+    rows.append(("(sampled mode)", "not implemented yet: not measured", "", ""))
+    widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
+    print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
+    for c in rows:
+        print("  ".join(str(v).ljust(w) for v, w in zip(c, widths)))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

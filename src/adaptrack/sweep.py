@@ -1,0 +1,527 @@
+"""Parameter sweeps: many variants of one scenario, run in parallel on Dask.
+
+A sweep file names a base scenario and what to vary, as dotted paths like the command line's
+``--set`` (``payloads.0.mass``, ``controller.gains.K_D.bandwidth``, ``seed``)::
+
+    name: panda_payload_mass
+    base: ../panda_payload.yaml          # relative to this file
+    set:                                 # fixed overrides of every run
+      simulation.duration: 10.0
+    grid:                                # cartesian product (lists, or {linspace: [a, b, n]})
+      payloads.0.mass: {linspace: [0.5, 4.0, 16]}
+    monte_carlo:                         # and/or seeded random draws, `runs` per grid point
+      seed: 0
+      runs: 8
+      vary:
+        payloads.0.com.2: {uniform: [0.0, 0.08]}
+    outputs:
+      folder: out/sweeps/panda_payload_mass
+      plots: [{x: payloads.0.mass, y: rmse_last5}]
+
+Every run is ``load_scenario(base, overrides)`` -> ``prepare`` -> ``execute``, exactly what
+``adaptrack run`` does (without writing the per-run files), on a Dask worker. A run that
+diverges, or whose variant does not validate, is recorded (``status``, ``message``) and the
+sweep goes on. The results table (``results.csv``: one row per run, the varied values and per
+controller ``rmse``, ``rmse_last5``, ``max_abs_error``, ``completed``) and the plots go to the
+output folder. Floats are written with ``repr``, so they read back bit for bit.
+
+By default the runs go to an in-process :class:`distributed.LocalCluster` with one
+single-threaded worker process per core; ``scheduler`` connects to an existing cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import os
+import sys
+import time as _time
+import traceback
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
+from .errors import AdaptrackError, ScenarioError
+
+__all__ = ["RunSpec", "Sweep", "SweepFile", "expand", "load_sweep", "run_one", "run_sweep"]
+
+METRICS = ("rmse", "rmse_last5", "max_abs_error", "completed")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Linspace(_Strict):
+    """``{linspace: [start, stop, num]}``: ``num`` evenly spaced values, both ends included."""
+
+    linspace: list[float]
+
+    @model_validator(mode="after")
+    def _three(self) -> Linspace:
+        if len(self.linspace) != 3 or self.linspace[2] != int(self.linspace[2]) or self.linspace[2] < 1:
+            raise ValueError(f"expected [start, stop, num] with an integer num >= 1, got {self.linspace}")
+        return self
+
+
+class Distribution(_Strict):
+    """One of ``uniform: [low, high]``, ``normal: [mean, std]``, ``integers: [low, high]``
+    (inclusive) or ``choice: [values...]``."""
+
+    uniform: tuple[float, float] | None = None
+    normal: tuple[float, Annotated[float, Field(ge=0)]] | None = None
+    integers: tuple[int, int] | None = None
+    choice: Annotated[list[Any], Field(min_length=1)] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Distribution:
+        given = [k for k in ("uniform", "normal", "integers", "choice") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of uniform, normal, integers, choice")
+        if self.uniform is not None and not self.uniform[0] < self.uniform[1]:
+            raise ValueError(f"uniform: low must be < high, got {list(self.uniform)}")
+        if self.integers is not None and not self.integers[0] <= self.integers[1]:
+            raise ValueError(f"integers: low must be <= high, got {list(self.integers)}")
+        return self
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        if self.uniform is not None:
+            return float(rng.uniform(*self.uniform))
+        if self.normal is not None:
+            return float(rng.normal(*self.normal))
+        if self.integers is not None:
+            return int(rng.integers(self.integers[0], self.integers[1], endpoint=True))
+        return self.choice[int(rng.integers(len(self.choice)))]
+
+
+class MonteCarlo(_Strict):
+    """Seeded random variants: ``runs`` draws (per grid point) of every ``vary`` entry."""
+
+    seed: int = 0
+    runs: Annotated[int, Field(ge=1, le=100_000)]
+    vary: Annotated[dict[str, Distribution], Field(min_length=1)]
+
+
+class PlotSpec(_Strict):
+    """A plot of metric ``y`` (per controller) against the varied value ``x``."""
+
+    x: str
+    y: Literal["rmse", "rmse_last5", "max_abs_error"] = "rmse_last5"
+
+
+class SweepOutputs(_Strict):
+    """Where the table and plots go (relative to the sweep file unless absolute)."""
+
+    folder: str | None = Field(None, description="default: out/sweeps/<name> in the cwd")
+    plots: list[PlotSpec] | None = Field(None, description="default: rmse_last5 against each numeric grid key")
+
+
+class Sweep(_Strict):
+    """A sweep file."""
+
+    name: str | None = None
+    description: str = ""
+    base: str = Field(description="the base scenario, relative to the sweep file")
+    set: dict[str, Any] = Field(default_factory=dict, description="overrides of every run")
+    grid: dict[str, list[Any] | Linspace] = Field(default_factory=dict)
+    monte_carlo: MonteCarlo | None = None
+    outputs: SweepOutputs = SweepOutputs()
+
+    @model_validator(mode="after")
+    def _check(self) -> Sweep:
+        if not self.grid and self.monte_carlo is None:
+            raise ValueError("give 'grid', 'monte_carlo' or both")
+        for key, values in self.grid.items():
+            if isinstance(values, list) and not values:
+                raise ValueError(f"grid.{key}: needs at least one value")
+        keys = [("set", k) for k in self.set] + [("grid", k) for k in self.grid]
+        keys += [("monte_carlo.vary", k) for k in (self.monte_carlo.vary if self.monte_carlo else {})]
+        seen: dict[str, str] = {}
+        for section, key in keys:
+            if not key or any(not part for part in key.split(".")):
+                raise ValueError(f"{section}: '{key}' is not a dotted path")
+            if key in seen:
+                raise ValueError(f"'{key}' is given in both {seen[key]} and {section}")
+            seen[key] = section
+        if self.outputs.plots:
+            varied = set(self.grid) | set(self.monte_carlo.vary if self.monte_carlo else ())
+            for plot in self.outputs.plots:
+                if plot.x not in varied:
+                    raise ValueError(f"outputs.plots: x '{plot.x}' is not a varied key ({', '.join(sorted(varied))})")
+        return self
+
+    @property
+    def varied(self) -> list[str]:
+        """The varied keys: grid first, then Monte-Carlo."""
+        return list(self.grid) + list(self.monte_carlo.vary if self.monte_carlo else ())
+
+
+class RunSpec(BaseModel):
+    """One run: its index, the varied values and the full list of ``--set`` overrides."""
+
+    index: int
+    values: dict[str, Any]
+    overrides: list[str]
+
+
+class SweepFile:
+    """A validated sweep file and its path."""
+
+    def __init__(self, path: Path, sweep: Sweep):
+        self.path = path
+        self.sweep = sweep
+
+    @property
+    def name(self) -> str:
+        return self.sweep.name or self.path.stem
+
+    @property
+    def base(self) -> Path:
+        base = Path(self.sweep.base).expanduser()
+        return base if base.is_absolute() else (self.path.parent / base).resolve()
+
+    def out_dir(self, override: str | Path | None = None) -> Path:
+        if override is not None:
+            return Path(override).expanduser().resolve()
+        folder = self.sweep.outputs.folder
+        if folder is None:
+            return (Path.cwd() / "out" / "sweeps" / self.name).resolve()
+        path = Path(folder).expanduser()
+        return (path if path.is_absolute() else self.path.parent / path).resolve()
+
+
+def load_sweep(path: str | Path) -> SweepFile:
+    """Read and validate a sweep file strictly (unknown keys, types, ranges).
+
+    Raises:
+        ScenarioError: One line naming the file, the field and (when known) the line.
+    """
+    from .scenario import _plain, field_error
+
+    path = Path(path).expanduser().resolve()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read sweep file ({getattr(exc, 'strerror', None) or exc})") from exc
+    yaml = YAML(typ="rt")
+    yaml.version = (1, 2)
+    try:
+        document = yaml.load(text)
+    except YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        raise ScenarioError(f"{where}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from exc
+    if not hasattr(document, "items"):
+        raise ScenarioError(f"{path}: a sweep file must be a YAML mapping (base, set, grid, monte_carlo, outputs)")
+    lines: dict[str, int] = {}
+    raw = _plain(document, "", lines)
+    try:
+        sweep = Sweep.model_validate(raw)
+    except ValidationError as exc:
+        error = max(exc.errors(), key=lambda e: (e["type"] in ("extra_forbidden", "missing", "value_error"), len(e["loc"])))
+        tags = ("list[", "dict[", "tuple[", "function-")
+        loc = [str(p) for p in error["loc"] if not str(p).startswith(tags)]
+        loc = [p for p in loc if p not in ("Linspace", "float", "int", "str", "bool")]
+        field = ".".join(loc) or "(top level)"
+        if error["type"] == "extra_forbidden":
+            message = "unknown key"
+        elif error["type"] == "missing":
+            message = "required field is missing"
+        else:
+            message = error["msg"].removeprefix("Value error, ")
+            if not isinstance(error.get("input"), dict | list):
+                message += f" (got {error.get('input')!r})"
+        raise field_error(path, field, message, lines) from None
+    file = SweepFile(path, sweep)
+    if not file.base.is_file():
+        raise field_error(path, "base", f"scenario file not found: {file.base}", lines)
+    return file
+
+
+def _values(spec: list[Any] | Linspace) -> list[Any]:
+    if isinstance(spec, Linspace):
+        start, stop, num = spec.linspace
+        return [float(v) for v in np.linspace(start, stop, int(num))]
+    return list(spec)
+
+
+def _override(key: str, value: Any) -> str:
+    return f"{key}={json.dumps(value)}"  # JSON is YAML: apply_overrides parses it back exactly
+
+
+def expand(sweep: Sweep) -> list[RunSpec]:
+    """Every run of the sweep, in a fixed order (grid in row-major order, then the draws)."""
+    grid_keys = list(sweep.grid)
+    points = list(itertools.product(*(_values(sweep.grid[k]) for k in grid_keys))) or [()]
+    mc = sweep.monte_carlo
+    rng = np.random.default_rng(mc.seed) if mc else None
+    fixed = [_override(k, v) for k, v in sweep.set.items()]
+    runs = []
+    for point in points:
+        for _ in range(mc.runs if mc else 1):
+            values = dict(zip(grid_keys, point))
+            if mc:
+                values.update({key: dist.draw(rng) for key, dist in mc.vary.items()})
+            overrides = fixed + [_override(k, v) for k, v in values.items()]
+            runs.append(RunSpec(index=len(runs), values=values, overrides=overrides))
+    return runs
+
+
+def run_one(base: str, overrides: list[str]) -> dict:
+    """Run one variant (this is the Dask task); never raises: failures become the row's status."""
+    import warnings
+
+    from .errors import SimulationDiverged
+    from .runner import prepare
+    from .scenario import load_scenario
+
+    started = _time.perf_counter()
+    row: dict[str, Any] = {"status": "ok", "message": "", "complete": False}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            outcome = prepare(load_scenario(base, overrides)).execute()
+        for name, result in outcome.results.items():
+            metrics = result.metrics()
+            row[f"{name}.rmse"] = metrics.rmse
+            row[f"{name}.rmse_last5"] = metrics.rmse_last
+            row[f"{name}.max_abs_error"] = metrics.max_abs_error
+            row[f"{name}.completed"] = result.completed
+        row["complete"] = outcome.complete
+        if outcome.diverged:
+            row["status"] = "diverged"
+            row["message"] = "; ".join(f"{name}: {exc}" for name, exc in outcome.diverged.items())
+    except SimulationDiverged as exc:  # defensive: execute() keeps diverged runs itself
+        row.update(status="diverged", message=str(exc))
+    except AdaptrackError as exc:
+        row.update(status="invalid", message=str(exc))
+    except Exception as exc:  # a bug; keep the sweep going and say where
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row.update(status="failed", message=f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})")
+    row["wall_time"] = _time.perf_counter() - started
+    row["worker_pid"] = os.getpid()
+    return row
+
+
+def _client(scheduler: str | None, workers: int | None):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
+    )
+    return Client(cluster), cluster
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: str | Path,
+    *,
+    base_dir: str | Path,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool | None = None,
+    plots: bool = True,
+    name: str = "sweep",
+) -> list[dict]:
+    """Run every variant on Dask and write ``results.csv``, ``sweep.json`` and the plots.
+
+    Args:
+        sweep: The validated sweep.
+        out_dir: Output folder.
+        base_dir: Folder that ``sweep.base`` is relative to.
+        scheduler: Address of an existing Dask scheduler; default: a local cluster.
+        workers: Worker processes of the local cluster (default: one per core).
+        progress: Show a tqdm bar (default: when stderr is a terminal).
+        plots: Write the PNG plots.
+
+    Returns:
+        The table: one dict per run, in run order.
+    """
+    base = Path(sweep.base).expanduser()
+    base = str(base if base.is_absolute() else (Path(base_dir) / base).resolve())
+    runs = expand(sweep)
+    _check_first(base, runs[0])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if progress is None:
+        progress = sys.stderr.isatty()
+    started = _time.perf_counter()
+    client, cluster = _client(scheduler, workers)
+    rows: list[dict | None] = [None] * len(runs)
+    try:
+        from distributed import as_completed
+
+        futures = client.map(run_one, [base] * len(runs), [r.overrides for r in runs], pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(runs), desc=name, unit="run", file=sys.stderr)
+        for future in as_completed(futures):
+            i = index[future.key]
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker died, or the task could not run
+                row = {"status": "failed", "message": f"{type(exc).__name__}: {exc}", "complete": False}
+            rows[i] = {"run": i, **runs[i].values, **row}
+            if bar is not None:
+                bar.update(1)
+                bad = sum(1 for r in rows if r is not None and r["status"] != "ok")
+                if bad:
+                    bar.set_postfix(not_ok=bad)
+        if bar is not None:
+            bar.close()
+        n_workers = len(client.scheduler_info().get("workers", {}))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    table = [r for r in rows if r is not None]
+    _write_table(out / "results.csv", table, sweep.varied)
+    meta = {
+        "name": name, "base": base, "runs": len(table), "workers": n_workers,
+        "scheduler": scheduler or "local", "wall_time": _time.perf_counter() - started,
+        "status": {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})},
+        "sweep": sweep.model_dump(mode="json"), "overrides": [r.overrides for r in runs],
+    }
+    (out / "sweep.json").write_text(json.dumps(meta, indent=2) + "\n")
+    if plots:
+        _plots(out, table, sweep)
+    return table
+
+
+def _check_first(base: str, run: RunSpec) -> None:
+    """Validate the first variant here, so that a wrong key fails the sweep at once (exit 2)."""
+    from .runner import prepare
+    from .scenario import load_scenario
+
+    prepare(load_scenario(base, run.overrides))
+
+
+def _columns(table: list[dict], varied: list[str]) -> list[str]:
+    controllers: list[str] = []
+    for row in table:
+        for key in row:
+            name = key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
+            if name and name not in controllers:
+                controllers.append(name)
+    metric_cols = [f"{c}.{m}" for c in controllers for m in METRICS]
+    return ["run", *varied, "status", *metric_cols, "complete", "wall_time", "worker_pid", "message"]
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    return str(value)
+
+
+def _write_table(path: Path, table: list[dict], varied: list[str]) -> None:
+    columns = _columns(table, varied)
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for row in table:
+            writer.writerow([_cell(row.get(c)) for c in columns])
+    os.replace(tmp, path)
+
+
+def read_table(path: str | Path) -> list[dict]:
+    """Read ``results.csv`` back (numbers as float, exactly as written)."""
+    rows = []
+    with Path(path).open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            parsed = {}
+            for key, text in row.items():
+                if text in ("True", "False"):
+                    parsed[key] = text == "True"
+                else:
+                    try:
+                        parsed[key] = float(text) if text != "" else None
+                    except ValueError:
+                        parsed[key] = text
+            rows.append(parsed)
+    return rows
+
+
+def _plots(out: Path, table: list[dict], sweep: Sweep) -> list[Path]:
+    specs = sweep.outputs.plots
+    if specs is None:
+        specs = [PlotSpec(x=k) for k in sweep.varied if all(_is_number(r.get(k)) for r in table)]
+    if not specs or not table:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    controllers = [c[: -len(".rmse")] for c in _columns(table, sweep.varied) if c.endswith(".rmse")]
+    written = []
+    for spec in specs:
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        for controller in controllers:
+            points = sorted(
+                (float(r[spec.x]), float(r[f"{controller}.{spec.y}"]))
+                for r in table
+                if _is_number(r.get(spec.x)) and _is_number(r.get(f"{controller}.{spec.y}"))
+                and r.get(f"{controller}.completed")
+            )
+            if points:
+                xs, ys = zip(*points)
+                ax.plot(xs, ys, "o-" if sweep.monte_carlo is None else "o", label=controller, ms=4)
+        failed = [float(r[spec.x]) for r in table if r["status"] != "ok" and _is_number(r.get(spec.x))]
+        for x in failed:
+            ax.axvline(x, color="red", alpha=0.3, lw=1)
+        ax.set_xlabel(spec.x)
+        ax.set_ylabel(f"{spec.y} [rad]")
+        ax.set_title(f"{sweep.name or 'sweep'}: {spec.y} against {spec.x}" + (" (red: not ok)" if failed else ""))
+        ax.grid(True, alpha=0.4)
+        ax.legend()
+        fig.tight_layout()
+        path = out / f"{spec.y}_vs_{spec.x.replace('.', '_')}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def main(args) -> int:
+    """``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots]``."""
+    file = load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise AdaptrackError("--workers must be >= 1")
+    runs = expand(file.sweep)
+    out = file.out_dir(args.out)
+    if not args.quiet:
+        where = args.scheduler or f"local cluster, {args.workers or os.cpu_count()} worker processes"
+        print(f"sweep {file.name}: {len(runs)} runs of {file.base.name} on {where}", file=sys.stderr)
+    table = run_sweep(file.sweep, out, base_dir=file.path.parent, scheduler=args.scheduler, workers=args.workers,
+                      progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name)
+    status = {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})}
+    print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
+    for row in table:
+        if row["status"] != "ok":
+            print(f"  run {row['run']} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}")
+    print(f"wrote {out / 'results.csv'}")
+    return 0
