@@ -4,7 +4,7 @@ The notebooks assert their key numbers in their cells (the lesson's RMSE and est
 Lyapunov identities, skew symmetry, identifiability ranks, the payload comparison), so a
 regression in the toolkit fails here. Each notebook runs with ``notebooks/`` as the working
 directory, a 300 s timeout per cell, and fails on the first cell error. New notebooks are picked
-up automatically.
+up automatically. Marked ``slow`` (about a minute or two in all): ``-m "not slow"`` skips them.
 
 The kernel is ipykernel running *this* interpreter (a kernel spec written to a temporary
 ``JUPYTER_PATH`` entry), so the notebooks see the same installed ``adaptrack`` as the tests, whatever
@@ -58,6 +58,7 @@ def test_notebooks_found():
     assert NOTEBOOKS, f"no notebooks in {NOTEBOOKS_DIR}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
 def test_notebook_runs(path: Path, kernel_name: str):
     notebook = nbformat.read(path, as_version=4)

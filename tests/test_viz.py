@@ -302,6 +302,7 @@ def test_screenshots_of_every_arm(browser, tmp_path):
     names = [i.name for i in available_robots() if i.status == "ok"]
     assert {"ur5", "panda"} <= set(names)
     pg = Page(browser)
+    pg.page.set_viewport_size({"width": 480, "height": 360})
     for name in names:
         robot = load_robot(name)
         t, q, _ = trajectory(robot, n=3)
@@ -309,11 +310,10 @@ def test_screenshots_of_every_arm(browser, tmp_path):
         out = write_html(tmp_path / f"{name}.html", robot, t, q, None, ghost=False, fps=2)
         pg.page.goto(out.as_uri())
         pg.page.wait_for_function("window.adaptrack && window.adaptrack.loaded", timeout=60000)
-        shown = pg.screenshot_pixels(str(ARTIFACTS / f"{name}.png"))
-        pg.js("() => { viewer.scene_tree.find(['meshcat','adaptrack']).object.visible=false; }")
-        hidden = pg.screenshot_pixels()
-        changed = int((np.abs(shown - hidden).sum(axis=2) > 30).sum())
-        assert changed > 0.01 * VIEW["width"] * VIEW["height"], (name, changed)
+        n = pg.js("() => { let k = 0; viewer.scene_tree.find(['meshcat','adaptrack','robot'])"
+                  ".object.traverse(c => { if (c.isMesh) k++; }); return k; }")
+        assert n == robot.visual_model.ngeoms, name
+        pg.screenshot_pixels(str(ARTIFACTS / f"{name}.png"))
     assert pg.errors == [], pg.errors
     pg.page.close()
 

@@ -150,10 +150,25 @@ class Parameterization:
     # -- constructors ---------------------------------------------------------------------------
 
     @classmethod
-    def full(cls, space: ParameterSpace, *, friction: bool = True) -> Parameterization:
-        """Adapt every inertial parameter (and the viscous coefficients unless ``friction=False``)."""
+    def full(
+        cls, space: ParameterSpace, *, friction: bool = True, known_theta: np.ndarray | None = None
+    ) -> Parameterization:
+        """Adapt every inertial parameter (and the viscous coefficients unless ``friction=False``).
+
+        Args:
+            space: Full parameter space.
+            friction: Also adapt the viscous coefficients.
+            known_theta: Values held for what is not adapted (the viscous coefficients when
+                ``friction=False``); required then, since holding friction at zero would give the
+                controller a model the URDF does not describe.
+        """
         names = space.names if friction else space.names[: space.n_inertial]
-        held = np.zeros(space.size)
+        if friction:
+            held = np.zeros(space.size)
+        elif known_theta is None:
+            raise InvalidParameter("full parameterization without friction needs known_theta")
+        else:
+            held = np.asarray(known_theta, float)
         return cls._selection(space, list(names), held, "full")
 
     @classmethod

@@ -280,13 +280,19 @@ def _gains(file: ScenarioFile, nv: int, mass_matrix: np.ndarray) -> Gains:
     try:
         lam = as_spd("Lambda", _array("Lambda", spec.Lambda), nv)
     except InvalidParameter as exc:
-        raise file.error("controller.gains.Lambda", str(exc)) from None
+        raise file.error("controller.gains.Lambda", _unprefixed(exc, "Lambda")) from None
     try:
         if isinstance(spec.K_D, RelativeGain):
             return Gains.from_bandwidth(mass_matrix, lam, spec.K_D.bandwidth, diagonal=spec.K_D.diagonal)
         return Gains(lam, as_spd("K_D", _array("K_D", spec.K_D), nv))
     except InvalidParameter as exc:
-        raise file.error("controller.gains.K_D", str(exc)) from None
+        raise file.error("controller.gains.K_D", _unprefixed(exc, "K_D")) from None
+
+
+def _unprefixed(exc: Exception, name: str) -> str:
+    """The message without the ``<name>: `` prefix that the field path already says."""
+    text = str(exc)
+    return text[len(name) + 2 :] if text.startswith(f"{name}: ") else text
 
 
 def _array(name: str, value) -> np.ndarray:
@@ -329,7 +335,7 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
     where = "controller.parameterization"
     try:
         if spec.kind == "full":
-            return Parameterization.full(space, friction=spec.friction)
+            return Parameterization.full(space, friction=spec.friction, known_theta=nominal)
         if spec.kind == "subset":
             for i, name in enumerate(spec.parameters):
                 if name not in space.names:
@@ -424,7 +430,7 @@ def _gamma(file: ScenarioFile, param: Parameterization):
         array = _array("Gamma", gamma)
         as_spd("Gamma", array, param.size)
     except InvalidParameter as exc:
-        raise file.error(where, f"{exc} (adapted parameters: {param.size})") from None
+        raise file.error(where, f"{_unprefixed(exc, 'Gamma')} (adapted parameters: {param.size})") from None
     return array
 
 
