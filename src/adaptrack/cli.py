@@ -24,8 +24,7 @@ __all__ = ["main"]
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, like every other bad input
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"adaptrack: error: {message}\n")
+        self.exit(EXIT_BAD_INPUT, f"adaptrack: error: {message} (see '{self.prog} --help')\n")
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -95,7 +95,7 @@ class ScenarioError(AdaptrackError):
 
 
 class SimulationDiverged(AdaptrackError):
-    """A simulation produced NaN or inf.
+    """A simulation produced NaN or inf (or, in the sampled / noisy modes, a state beyond ``bound``).
 
     Attributes:
         time: Simulated time in [s] of the first non-finite value.
@@ -104,11 +104,11 @@ class SimulationDiverged(AdaptrackError):
         result: The partial :class:`adaptrack.simulation.Result` up to the last finite sample.
     """
 
-    def __init__(self, time: float, quantity: str, index_name: str, result=None):
+    def __init__(self, time: float, quantity: str, index_name: str, result=None, *, bound: float | None = None):
         self.time = time
         self.quantity = quantity
         self.index_name = index_name
         self.result = result
-        super().__init__(
-            f"simulation diverged at t = {time:.6g} s: {quantity} of '{index_name}' is not finite"
-        )
+        self.bound = bound
+        what = "is not finite" if bound is None else f"exceeds {bound:g} in magnitude"
+        super().__init__(f"simulation diverged at t = {time:.6g} s: {quantity} of '{index_name}' {what}")

@@ -9,6 +9,12 @@ origin, in the joint frame's axes)
 followed by one viscous friction coefficient per joint. Each entry has a stable readable name,
 ``<link>.<param>`` (``panda_link7.mc_z``) or ``<joint>.viscous`` (``panda_joint7.viscous``).
 
+Two optional per-joint blocks can be appended (off by default, so the default layout never
+changes): ``<joint>.coulomb`` (:math:`f_c`, the column :math:`\tanh(\dot q/\varepsilon)`,
+``ParameterSpace(..., coulomb=True)``) and ``<joint>.armature`` (rotor inertia reflected to the
+joint, the column :math:`\ddot q_r`, ``armature=True``). Order: inertial, viscous, coulomb,
+armature.
+
 A :class:`Parameterization` says which combinations the controller adapts. Every one is affine,
 
 .. math:: \theta = \theta_{\mathrm{known}} + P\,\phi,
@@ -21,6 +27,7 @@ consistent adaptation) use the same form.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -30,6 +37,7 @@ import pinocchio as pin
 from .errors import InvalidParameter, NameNotFound
 
 __all__ = [
+    "DEFAULT_COULOMB_EPSILON",
     "INERTIAL_NAMES",
     "ParameterSpace",
     "Parameterization",
@@ -37,6 +45,8 @@ __all__ = [
 
 #: Pinocchio's order of the ten inertial parameters of one body (note I_xy before I_yy).
 INERTIAL_NAMES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
+#: Default velocity scale [rad/s] of the smooth Coulomb column f_c tanh(q'/eps) (plant and model).
+DEFAULT_COULOMB_EPSILON = 0.02
 
 
 @dataclass(frozen=True)
@@ -50,11 +60,36 @@ class ParameterSpace:
 
     body_names: tuple[str, ...]
     joint_names: tuple[str, ...]
+    coulomb: bool = False
+    armature: bool = False
+    coulomb_epsilon: float = DEFAULT_COULOMB_EPSILON
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.coulomb_epsilon) and self.coulomb_epsilon > 0):
+            raise InvalidParameter(f"coulomb_epsilon must be a positive number of rad/s, got {self.coulomb_epsilon}")
 
     @classmethod
-    def for_robot(cls, robot) -> ParameterSpace:
-        """The parameter space of a :class:`~adaptrack.robots.Robot`."""
-        return cls(tuple(robot.body_names), tuple(robot.joint_names))
+    def for_robot(
+        cls, robot, *, coulomb: bool = False, armature: bool = False, coulomb_epsilon: float = DEFAULT_COULOMB_EPSILON
+    ) -> ParameterSpace:
+        """The parameter space of a :class:`~adaptrack.robots.Robot` (optional joint blocks off)."""
+        return cls(tuple(robot.body_names), tuple(robot.joint_names), coulomb, armature, float(coulomb_epsilon))
+
+    @property
+    def n_joint_blocks(self) -> int:
+        """Number of per-joint blocks after the inertial part (viscous, then optional ones)."""
+        return 1 + int(self.coulomb) + int(self.armature)
+
+    @property
+    def joint_blocks(self) -> tuple[str, ...]:
+        """Suffixes of the per-joint blocks, in order (``viscous``, ``coulomb``, ``armature``)."""
+        return ("viscous",) + (("coulomb",) if self.coulomb else ()) + (("armature",) if self.armature else ())
+
+    def block_slice(self, suffix: str) -> slice:
+        """Slice of one per-joint block (``"viscous"``, ``"coulomb"``, ``"armature"``)."""
+        k = self.joint_blocks.index(suffix)
+        nj = len(self.joint_names)
+        return slice(self.n_inertial + k * nj, self.n_inertial + (k + 1) * nj)
 
     @property
     def n_bodies(self) -> int:
@@ -69,13 +104,14 @@ class ParameterSpace:
     @property
     def size(self) -> int:
         """Length of the full parameter vector."""
-        return self.n_inertial + len(self.joint_names)
+        return self.n_inertial + self.n_joint_blocks * len(self.joint_names)
 
     @property
     def names(self) -> tuple[str, ...]:
         """Name of every entry of the full parameter vector."""
         inertial = tuple(f"{body}.{p}" for body in self.body_names for p in INERTIAL_NAMES)
-        return inertial + tuple(f"{joint}.viscous" for joint in self.joint_names)
+        joints = tuple(f"{joint}.{block}" for block in self.joint_blocks for joint in self.joint_names)
+        return inertial + joints
 
     def index(self, name: str) -> int:
         """Position of ``name`` in the full vector; lists the names when unknown."""
@@ -95,12 +131,21 @@ class ParameterSpace:
         """Slice of the ten parameters of body ``body_index`` (0-based, joint order)."""
         return slice(10 * body_index, 10 * body_index + 10)
 
-    def theta_of(self, model: pin.Model, damping: np.ndarray | None = None) -> np.ndarray:
+    def theta_of(
+        self,
+        model: pin.Model,
+        damping: np.ndarray | None = None,
+        *,
+        coulomb: np.ndarray | None = None,
+        armature: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The full parameter vector of a Pinocchio model (inertias and joint damping).
 
         Args:
             model: Model whose ``inertias`` (joints 1..n) fill the inertial part.
             damping: Viscous coefficients [N m s/rad]; default ``model.damping``.
+            coulomb: Coulomb coefficients [N m] (coulomb block only); default ``model.friction``.
+            armature: Armatures [kg m^2] (armature block only); default ``model.armature``.
 
         Returns:
             Shape (size,).
@@ -112,7 +157,11 @@ class ParameterSpace:
         theta = np.empty(self.size)
         for j in range(self.n_bodies):
             theta[10 * j : 10 * j + 10] = model.inertias[j + 1].toDynamicParameters()
-        theta[self.n_inertial :] = model.damping if damping is None else damping
+        theta[self.block_slice("viscous")] = model.damping if damping is None else damping
+        if self.coulomb:
+            theta[self.block_slice("coulomb")] = model.friction if coulomb is None else coulomb
+        if self.armature:
+            theta[self.block_slice("armature")] = model.armature if armature is None else armature
         return theta
 
 
@@ -131,7 +180,10 @@ class Parameterization:
             shape (p, space.size); reads the adapted values off any full vector.
         columns: When :math:`P` only selects entries (full, subset, payload-only), their
             indices; ``None`` for a general basis. Lets the regressor skip a matrix product.
-        kind: ``"full"``, ``"subset"``, ``"payload_only"`` or ``"lumped"``.
+        kind: ``"full"``, ``"subset"``, ``"payload_only"``, ``"lumped"`` or ``"base"``.
+        null_basis: For ``base``: an orthonormal basis of the directions of the full space that
+            the regressor cannot see (shape (space.size, k)); :meth:`represents` ignores them.
+            ``None`` for the other kinds.
     """
 
     space: ParameterSpace
@@ -141,6 +193,7 @@ class Parameterization:
     reading: np.ndarray
     columns: np.ndarray | None
     kind: str
+    null_basis: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -236,6 +289,41 @@ class Parameterization:
         return cls(space, tuple(combinations), basis, known, reading, None, "lumped")
 
     @classmethod
+    def base(cls, space: ParameterSpace, base, known_theta: np.ndarray | None = None) -> Parameterization:
+        r"""Adapt the base parameters :math:`\phi_b = K	heta` (minimal identifiable combinations).
+
+        ``base`` is a :class:`~adaptrack.identification.BaseParameters` of this space (from
+        :func:`~adaptrack.identification.base_parameters`). :math:`P` selects the base
+        (independent) columns, so :math:`YP` is a column selection of the regressor and
+        :math:`Y P K	heta = Y	heta` for every state: the controller's model is exact for
+        *any* true :math:`	heta` of the analysed columns (payloads included).
+
+        Args:
+            space: Full parameter space (must be ``base.space``).
+            base: The base parameterization.
+            known_theta: Values held for columns left out of the analysis (e.g. friction when
+                the base was computed with ``friction=False``); required then.
+        """
+        if base.space != space:
+            raise InvalidParameter("base parameters were computed for another parameter space")
+        analysed = np.zeros(space.size, dtype=bool)
+        analysed[np.asarray(base.columns, dtype=int)] = True
+        if analysed.all():
+            held = np.zeros(space.size)
+        elif known_theta is None:
+            raise InvalidParameter("base parameters of a subset of the columns need known_theta for the rest")
+        else:
+            held = np.asarray(known_theta, float).copy()
+            if held.shape != (space.size,):
+                raise InvalidParameter(f"known parameter vector must have shape ({space.size},), got {held.shape}")
+            held[analysed] = 0.0
+        columns = np.asarray(base.independent, dtype=int)
+        basis = np.zeros((space.size, columns.size))
+        basis[columns, np.arange(columns.size)] = 1.0
+        return cls(space, tuple(base.names), basis, held, np.asarray(base.K, float).copy(), columns, "base",
+                   np.asarray(base.null_basis, float).copy())
+
+    @classmethod
     def _selection(cls, space: ParameterSpace, names: list[str], held: np.ndarray, kind: str):
         if held.shape != (space.size,):
             raise InvalidParameter(f"known parameter vector must have shape ({space.size},), got {held.shape}")
@@ -259,7 +347,12 @@ class Parameterization:
     def represents(self, theta: np.ndarray, atol: float = 1e-10) -> bool:
         """Whether ``theta`` lies in the parameterized set (so the controller's model is exact)."""
         theta = np.asarray(theta, float)
-        return bool(np.allclose(self.to_full(self.from_full(theta)), theta, rtol=0.0, atol=atol))
+        residual = self.to_full(self.from_full(theta)) - theta
+        if self.null_basis is not None and self.null_basis.size:
+            # Directions the regressor cannot see do not make the model inexact.
+            residual = residual - self.null_basis @ (self.null_basis.T @ residual)
+            atol = atol * max(1.0, float(np.max(np.abs(theta))))
+        return bool(np.allclose(residual, 0.0, rtol=0.0, atol=atol))
 
     def adapted_regressor(self, regressor_full: np.ndarray) -> np.ndarray:
         """:math:`Y P` from the full regressor, shape (nv, p)."""

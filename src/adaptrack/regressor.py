@@ -23,6 +23,16 @@ gravity terms enter with weights :math:`2 - 1 = 1`. The same identity with RNEA 
 
 Feeding :math:`(\dot q_r, \ddot q_r)` straight into :math:`Y_s` gives :math:`C(q,\dot q_r)\dot q_r`
 instead: wrong for two or more joints (exact for one), see :func:`standard_regressor`.
+
+Per-joint columns follow the inertial ones, in the order of
+:class:`~adaptrack.parameters.ParameterSpace`: viscous :math:`\dot q` (always), then optionally
+Coulomb :math:`\tanh(\dot q/\varepsilon)` (measured velocity, like the viscous column) and
+armature :math:`\ddot q_r` (:meth:`Dynamics.for_space` picks them from the space).
+
+The plant side (:meth:`Dynamics.forward_dynamics`) applies what ABA does not: viscous
+``model.damping`` and Coulomb ``model.friction`` as :math:`f_c\tanh(\dot q/\varepsilon_p)`.
+ABA, CRBA and RNEA include ``model.armature`` themselves (Pinocchio 3+); the joint-torque
+regressor does not, hence the optional armature column.
 """
 
 from __future__ import annotations
@@ -48,23 +58,82 @@ class Dynamics:
         n_inertial: Number of inertial parameters (10 per body).
     """
 
-    def __init__(self, model: pin.Model):
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        coulomb_epsilon: float | None = None,
+        armature: bool = False,
+        friction_epsilon: float | None = None,
+    ):
+        r"""
+        Args:
+            model: The Pinocchio model.
+            coulomb_epsilon: Add the Coulomb columns :math:`\tanh(\dot q/\varepsilon)` with
+                this :math:`\varepsilon` [rad/s] to the regressors (default: none).
+            armature: Add the armature columns (:math:`\ddot q_r`) to the regressors.
+            friction_epsilon: :math:`\varepsilon_p` [rad/s] of the Coulomb friction
+                ``model.friction`` applied by :meth:`forward_dynamics` (and
+                :meth:`reference_torque`). ``None`` (default): Coulomb friction is not applied
+                (the URDF's ``<dynamics friction>`` is ignored, as before); it is applied only
+                when this is given and ``model.friction`` is non-zero at construction.
+        """
         self.model = model
         self.data = model.createData()
         self.nv = int(model.nv)
         self.n_inertial = 10 * (model.njoints - 1)
-        self._regressor = np.zeros((self.nv, self.n_inertial + self.nv))
+        self.coulomb_epsilon = None if coulomb_epsilon is None else float(coulomb_epsilon)
+        self.armature_columns = bool(armature)
+        blocks = 1 + (self.coulomb_epsilon is not None) + self.armature_columns
+        self._regressor = np.zeros((self.nv, self.n_inertial + blocks * self.nv))
         self._v1 = np.zeros(self.nv)
         self._v2 = np.zeros(self.nv)
         # Views reused by every call (no per-call slicing), and scratch vectors.
-        n, cols = self.n_inertial, self.n_inertial + self.nv
+        n, cols = self.n_inertial, self.n_inertial + blocks * self.nv
         self._inertial = self._regressor[:, :n]
-        self._viscous = self._regressor[:, n:]
-        self._viscous_diagonal = self._regressor.reshape(-1)[n :: cols + 1][: self.nv]
+        self._viscous = self._regressor[:, n:]  # every per-joint block (only diagonals are set)
+        flat = self._regressor.reshape(-1)
+        self._viscous_diagonal = flat[n :: cols + 1][: self.nv]
+        start = n + self.nv
+        self._coulomb_diagonal = self._armature_diagonal = None
+        if self.coulomb_epsilon is not None:
+            self._coulomb_diagonal = flat[start :: cols + 1][: self.nv]
+            self._inv_eps = 1.0 / self.coulomb_epsilon
+            start += self.nv
+        if self.armature_columns:
+            self._armature_diagonal = flat[start :: cols + 1][: self.nv]
         self._tau = np.zeros(self.nv)
         self._damping = model.damping  # a live view of the model's vector (follows later edits)
+        self._friction = model.friction
+        self._has_friction = friction_epsilon is not None and bool(np.any(np.asarray(model.friction) != 0.0))
+        self._inv_eps_p = 1.0 / float(1.0 if friction_epsilon is None else friction_epsilon)
         self._lower = np.tril_indices(self.nv, -1)
         self._scratch = np.zeros(self.nv)
+        self._scratch2 = np.zeros(self.nv)
+
+    @classmethod
+    def for_space(cls, model: pin.Model, space, **kwargs) -> Dynamics:
+        """Dynamics whose regressor columns match :class:`~adaptrack.parameters.ParameterSpace` ``space``."""
+        return cls(
+            model,
+            coulomb_epsilon=space.coulomb_epsilon if space.coulomb else None,
+            armature=space.armature,
+            **kwargs,
+        )
+
+    @property
+    def n_columns(self) -> int:
+        """Number of regressor columns."""
+        return self._regressor.shape[1]
+
+    def _joint_columns(self, dq, acc) -> None:
+        """Fill the per-joint blocks: viscous q', Coulomb tanh(q'/eps), armature (acceleration)."""
+        self._viscous[...] = 0.0
+        self._viscous_diagonal[...] = dq
+        if self._coulomb_diagonal is not None:
+            np.tanh(np.multiply(dq, self._inv_eps, out=self._scratch2), out=self._coulomb_diagonal)
+        if self._armature_diagonal is not None:
+            self._armature_diagonal[...] = acc
 
     # -- regressors -----------------------------------------------------------------------------
 
@@ -85,9 +154,8 @@ class Dynamics:
         y1 = pin.computeJointTorqueRegressor(self.model, self.data, q, v1, ddq_r)
         np.multiply(y1, 2.0, out=inertial)
         inertial -= pin.computeJointTorqueRegressor(self.model, self.data, q, v2, ddq_r)
-        # Viscous friction columns use the measured velocity, as the lesson does.
-        self._viscous[...] = 0.0
-        self._viscous_diagonal[...] = dq
+        # Viscous (and Coulomb) friction columns use the measured velocity, as the lesson does.
+        self._joint_columns(dq, ddq_r)
         return self._regressor
 
     def _polarized_velocities(self, dq, dq_r) -> tuple[np.ndarray, np.ndarray]:
@@ -106,7 +174,12 @@ class Dynamics:
         kept for tests and teaching. Returns a new array.
         """
         y = np.reshape(pin.computeJointTorqueRegressor(self.model, self.data, q, v, a), (self.nv, self.n_inertial))
-        return np.hstack([y, np.diag(v)])
+        blocks = [y, np.diag(v)]
+        if self.coulomb_epsilon is not None:
+            blocks.append(np.diag(np.tanh(np.asarray(v, float) / self.coulomb_epsilon)))
+        if self.armature_columns:
+            blocks.append(np.diag(a))
+        return np.hstack(blocks)
 
     # -- model terms ----------------------------------------------------------------------------
 
@@ -120,7 +193,17 @@ class Dynamics:
         np.multiply(pin.rnea(self.model, self.data, q, v1, ddq_r), 2.0, out=tau)
         tau -= pin.rnea(self.model, self.data, q, v2, ddq_r)
         tau += np.multiply(self._damping, dq, out=self._scratch)
+        if self._has_friction:
+            tau += self.coulomb_torque(dq, out=self._scratch)
         return tau
+
+    def coulomb_torque(self, dq, out: np.ndarray | None = None) -> np.ndarray:
+        r"""The model's Coulomb friction :math:`f_c\tanh(\dot q/\varepsilon_p)` (``model.friction``)."""
+        out = np.empty(self.nv) if out is None else out
+        np.multiply(dq, self._inv_eps_p, out=out)
+        np.tanh(out, out=out)
+        out *= self._friction
+        return out
 
     def mass_matrix(self, q) -> np.ndarray:
         """Symmetric joint-space inertia matrix M(q), shape (nv, nv); a new array."""
@@ -141,11 +224,14 @@ class Dynamics:
     def forward_dynamics(self, q, dq, tau, out: np.ndarray | None = None) -> np.ndarray:
         r"""Joint accelerations of the plant: ABA with joint viscous friction applied.
 
-        .. math:: \ddot q = M^{-1}(\tau - B\dot q - C\dot q - g)
+        .. math:: \ddot q = M^{-1}(\tau - B\dot q - f_c\tanh(\dot q/\varepsilon_p) - C\dot q - g)
 
-        Pinocchio's ABA does not apply ``model.damping``; this does.
+        Pinocchio's ABA does not apply ``model.damping`` or ``model.friction``; this does
+        (``model.armature`` is inside ABA's M).
         """
         effective = np.multiply(self._damping, dq, out=self._tau)
+        if self._has_friction:  # Coulomb friction model.friction (smoothed), unknown to ABA
+            effective += self.coulomb_torque(dq, out=self._scratch2)
         np.subtract(tau, effective, out=effective)
         ddq = pin.aba(self.model, self.data, q, dq, effective)  # the binding returns a copy
         if out is None:

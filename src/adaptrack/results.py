@@ -14,7 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Metrics", "Result", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_bytes", "atomic_write_text"]
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _current_umask()
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -23,6 +32,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
         os.replace(tmp, path)
@@ -70,6 +80,91 @@ class Metrics:
         }
 
 
+@dataclass
+class Diagnostics:
+    r"""Post-hoc diagnostics of an adaptive run, on a coarser time grid (every 10 ms by default).
+
+    Attributes:
+        time: Sample times [s], shape (M,).
+        window: Length :math:`T_w` [s] of the sliding excitation window.
+        excitation_min_eig: :math:`\lambda_{\min}` of :math:`\int_{t-T_w}^t (YP)^T(YP)\,d\tau`
+            (adapted regressor), shape (M,). Persistent excitation: bounded away from zero.
+        excitation_cond: Its condition number (``inf`` when singular), shape (M,).
+        identifiable_error: :math:`\|K\tilde\theta\|` (base parameters of the robot), (M,).
+        excited_error: :math:`\|\Pi\tilde\theta\|` with :math:`\Pi` the projector on the row
+            space of this run's stacked regressor (what the run could see), shape (M,).
+        base_rank: Number of base parameters r.
+        excited_rank: Rank of the run's stacked regressor.
+        bodies: Adapted bodies of the physical-consistency check.
+        pseudo_inertia_min_eig: Smallest eigenvalue of each adapted body's pseudo-inertia,
+            shape (M, len(bodies)); < 0: the estimate is not a physical body. ``None`` for the
+            base parameterization (its full vector is a representative, not a body).
+    """
+
+    time: np.ndarray
+    window: float
+    excitation_min_eig: np.ndarray
+    excitation_cond: np.ndarray
+    identifiable_error: np.ndarray
+    excited_error: np.ndarray
+    base_rank: int
+    excited_rank: int
+    bodies: tuple[str, ...] = ()
+    pseudo_inertia_min_eig: np.ndarray | None = None
+
+    def summary(self) -> dict:
+        """JSON-ready summary: final and extreme values."""
+
+        def f(x):
+            x = float(x)
+            return x if np.isfinite(x) else None
+
+        settled = self.time >= min(self.window, float(self.time[-1]))
+        out = {
+            "window": self.window,
+            "excitation": {
+                "min_eig_final": f(self.excitation_min_eig[-1]),
+                "min_eig_min_after_window": f(np.min(self.excitation_min_eig[settled])),
+                "cond_final": f(self.excitation_cond[-1]),
+                "cond_max_after_window": f(np.max(self.excitation_cond[settled])),
+            },
+            "identifiable_error": {
+                "base_rank": self.base_rank,
+                "initial": f(self.identifiable_error[0]),
+                "final": f(self.identifiable_error[-1]),
+                "ratio": f(self.identifiable_error[-1] / self.identifiable_error[0]) if self.identifiable_error[0] > 0 else None,
+            },
+            "excited_error": {
+                "rank": self.excited_rank,
+                "initial": f(self.excited_error[0]),
+                "final": f(self.excited_error[-1]),
+            },
+        }
+        if self.pseudo_inertia_min_eig is not None:
+            out["physical"] = {
+                body: {"min_eig_min": f(np.min(self.pseudo_inertia_min_eig[:, i])),
+                       "min_eig_final": f(self.pseudo_inertia_min_eig[-1, i]),
+                       "always_physical": bool(np.all(self.pseudo_inertia_min_eig[:, i] > 0))}
+                for i, body in enumerate(self.bodies)
+            }
+        return out
+
+    def columns(self) -> tuple[list[str], np.ndarray]:
+        """Header and data of ``diagnostics.csv``."""
+        header = ["time", "excitation_min_eig", "excitation_cond", "identifiable_error", "excited_error"]
+        blocks = [self.time, self.excitation_min_eig, self.excitation_cond, self.identifiable_error, self.excited_error]
+        data = np.column_stack(blocks)
+        if self.pseudo_inertia_min_eig is not None:
+            header += [f"pseudo_inertia_min_eig_{b}" for b in self.bodies]
+            data = np.hstack([data, self.pseudo_inertia_min_eig])
+        return header, data
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write ``diagnostics.csv`` atomically (17 significant digits)."""
+        header, data = self.columns()
+        atomic_write_text(path, _csv_text(header, np.where(np.isfinite(data), data, np.nan)))
+
+
 def _rmse(e: np.ndarray) -> tuple[float, np.ndarray]:
     if e.shape[0] == 0:
         return float("nan"), np.full(e.shape[1], np.nan)
@@ -90,7 +185,8 @@ class Result:
         q_d, dq_d: Desired positions and velocities, shape (N, nv).
         e: Position error :math:`q - q_d`, shape (N, nv).
         s: Filtered error :math:`\\dot e + \\Lambda e`, shape (N, nv).
-        tau: Commanded joint torques [N m], shape (N, nv).
+        tau: Joint torques applied to the plant [N m], shape (N, nv) (after saturation and
+            torque noise; equal to the commanded torque in the ideal case).
         theta_hat: Adapted estimates, shape (N, p), or ``None``.
         theta_true: True values of the adapted parameters (per sample: payloads change them),
             shape (N, p), or ``None``.
@@ -100,6 +196,9 @@ class Result:
         event_times: Times at which the plant's payloads changed [s].
         completed: False when the run stopped early (diverged).
         wall_time: Wall-clock time of the run [s].
+        tau_command: Torques commanded by the controller, shape (N, nv), when they may differ
+            from the applied ones (saturation, torque noise, sampled mode); else ``None``.
+        diagnostics: Post-hoc :class:`Diagnostics`, or ``None``.
     """
 
     controller: str
@@ -121,6 +220,8 @@ class Result:
     event_times: tuple[float, ...] = ()
     completed: bool = True
     wall_time: float = 0.0
+    tau_command: np.ndarray | None = None
+    diagnostics: Diagnostics | None = None
 
     def metrics(self, window: float = 5.0) -> Metrics:
         """Tracking metrics; the final window covers samples with ``t >= t_end - window``."""
@@ -156,6 +257,9 @@ class Result:
         if self.theta_hat is not None:
             header += [f"{name}_hat" for name in self.parameter_names]
             blocks.append(self.theta_hat)
+        if self.tau_command is not None:
+            header += [f"tau_cmd_{joint}" for joint in self.joint_names]
+            blocks.append(self.tau_command)
         header.append("V")
         blocks.append((self.V if self.V is not None else np.full(self.time.shape, np.nan))[:, None])
         return header, np.hstack(blocks)
@@ -163,8 +267,10 @@ class Result:
     def to_csv(self, path: str | os.PathLike) -> None:
         """Write the trajectory CSV atomically.
 
-        Columns: ``time``; per joint ``q_<j>, dq_<j>, q_d_<j>, e_<j>, s_<j>, tau_<j>``; then
-        ``<parameter>_hat`` per adapted parameter; then ``V`` (empty when not defined). Numbers
+        Columns: ``time``; per joint ``q_<j>, dq_<j>, q_d_<j>, e_<j>, s_<j>, tau_<j>`` (``tau``
+        is the applied torque); then ``<parameter>_hat`` per adapted parameter; then, when the
+        commanded torque may differ (saturation, torque noise, sampled mode), ``tau_cmd_<j>``
+        per joint; then ``V`` (empty when not defined). Numbers
         are written with 17 significant digits, so equal runs give byte-identical files.
         """
         header, data = self.columns()

@@ -398,10 +398,17 @@ class Robot:
         raise NameNotFound("joint", name, self.joint_names)
 
     def frame_id(self, name: str) -> int:
-        """Pinocchio frame index of ``name``; lists the frames when unknown."""
-        if self.model.existFrame(name):
-            return int(self.model.getFrameId(name))
-        raise NameNotFound("frame", name, self.frame_names)
+        """Pinocchio frame index of ``name``; lists the frames when unknown.
+
+        When a link and a joint share a name (z1's ``gripperStator``), the link's frame wins.
+        """
+        matches = [i for i, frame in enumerate(self.model.frames) if frame.name == name]
+        if not matches:
+            raise NameNotFound("frame", name, self.frame_names)
+        for i in matches:
+            if self.model.frames[i].type == pin.FrameType.BODY:
+                return i
+        return matches[0]
 
     def payload_joint(self, payload: Payload) -> int:
         """Index (1-based) of the joint whose body carries ``payload``."""
@@ -534,8 +541,7 @@ def load_robot(
         end_effector=end_effector or default_ee,
         package_dirs=package_dirs,
     )
-    if not model.existFrame(robot.end_effector):
-        raise NameNotFound("frame", robot.end_effector, robot.frame_names)
+    robot.frame_id(robot.end_effector)  # raises, listing the frames, when unknown
     _check_model_inertias(model, robot.body_names)
     return robot
 

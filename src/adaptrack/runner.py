@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .adaptation import Gradient
+from .adaptation import Composite, Gradient, PhysicallyConsistent, Robust, body_groups
 from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
 from .errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound, SimulationDiverged
 from .gains import Gains, StiffnessWarning, check_step
@@ -30,9 +30,9 @@ from .parameters import ParameterSpace, Parameterization
 from .regressor import Dynamics
 from .results import Result, atomic_write_bytes, atomic_write_text
 from .robots import Payload, Robot, load_robot
-from .scenario import GammaGroups, RelativeGain, ScenarioFile
+from .scenario import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain, ScenarioFile
 from .simulation import ScheduledPayload, Simulation
-from .trajectories import Quintic, Setpoint, SineSum, Trajectory
+from .trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 
 __all__ = ["PreparedRun", "RunOutcome", "csv_name", "lesson_csv", "phase_table", "prepare", "summary", "write_outputs"]
 
@@ -132,7 +132,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     nv = robot.nv
 
     payloads = tuple(_payload(file, robot, i) for i in range(len(sc.payloads)))
-    trajectory = _trajectory(file, nv)
+    trajectory = _trajectory(file, nv, robot)
     q0 = _vector(file, "robot.initial_q", spec.initial_q, nv)
     dq0 = _vector(file, "robot.initial_dq", spec.initial_dq, nv)
     if q0 is None:
@@ -171,13 +171,76 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
                     q0=q0,
                     dq0=dq0,
                     check_stiffness=False,
+                    **_realism(file, robot),
                 )
             )
         except AdaptrackError as exc:
-            raise err("simulation", str(exc)) from None
+            raise err(_realism_field(str(exc)), str(exc)) from None
+    messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
     return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages)
+
+
+def _realism(file: ScenarioFile, robot: Robot) -> dict:
+    """Simulation keywords of the ``plant``, ``simulation`` (mode) and ``outputs.diagnostics`` sections."""
+    sc = file.scenario
+    plant, sim = sc.plant, sc.simulation
+    nv = robot.nv
+    for key in ("coulomb", "armature"):
+        value = getattr(plant, key)
+        if value is not None and not isinstance(value, str):
+            if len(value) != nv:
+                raise file.error(f"plant.{key}", f"expected {nv} values (one per joint), got {len(value)}")
+            if any(v < 0 for v in value):
+                raise file.error(f"plant.{key}", f"values must be >= 0, got {value}")
+    if plant.saturation:
+        limits = np.asarray(robot.model.effortLimit, float)
+        if not np.all((limits > 0) & np.isfinite(limits)):
+            raise file.error("plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+    noise = plant.sensor_noise
+    return {
+        "mode": sim.mode,
+        "control_rate": sim.control_rate,
+        "adaptation_integrator": sim.adaptation_integrator,
+        "saturation": plant.saturation,
+        "sensor_noise": None if noise is None else (noise.q, noise.dq),
+        "torque_noise": plant.torque_noise,
+        "seed": sc.seed,
+        "coulomb": plant.coulomb if plant.coulomb is None or isinstance(plant.coulomb, str) else np.asarray(plant.coulomb, float),
+        "coulomb_epsilon": plant.coulomb_smoothing,
+        "armature": None if plant.armature is None else np.asarray(plant.armature, float),
+        "diagnostics": sc.outputs.diagnostics,
+        "diagnostics_window": sc.outputs.diagnostics_window,
+    }
+
+
+def _realism_field(message: str) -> str:
+    for key, field_name in (("control period", "simulation.control_rate"), ("control_rate", "simulation.control_rate"),
+                            ("coulomb", "plant.coulomb"), ("armature", "plant.armature"),
+                            ("saturation", "plant.saturation"), ("diagnostics", "outputs.diagnostics_window")):
+        if key in message:
+            return field_name
+    return "simulation"
+
+
+def _sampling_warnings(file: ScenarioFile, mass_matrix: np.ndarray, gains: Gains) -> list[str]:
+    """Sampled mode: warn when the control period is long for the gains (T_c * lambda_max > 0.5)."""
+    sim = file.scenario.simulation
+    if sim.mode != "sampled":
+        return []
+    rate = max(
+        float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(mass_matrix, gains.K_D))))),
+        float(np.max(np.linalg.eigvalsh(gains.Lambda))),
+    )
+    ratio = rate / sim.control_rate
+    if ratio <= 0.5:
+        return []
+    verdict = "the sampled loop is likely unstable" if ratio > 2.0 else "expect degraded tracking"
+    return [
+        f"{file.path}: simulation.control_rate: T_c * lambda_max(M^-1 K_D, Lambda) = {ratio:.3g} > 0.5 at "
+        f"{sim.control_rate:g} Hz: {verdict} (use >= {2 * rate:.3g} Hz, or lower K_D)"
+    ]
 
 
 def _out_dir(file: ScenarioFile, override: str | Path | None) -> Path:
@@ -235,9 +298,11 @@ def _payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPayload:
         raise file.error(where, str(exc)) from None
 
 
-def _trajectory(file: ScenarioFile, nv: int) -> Trajectory:
+def _trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None) -> Trajectory:
     spec = file.scenario.trajectory
     try:
+        if spec.type == "fourier":
+            return _fourier(file, robot)
         if spec.type == "sines":
             if len(spec.sines) != nv:
                 raise file.error("trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}")
@@ -271,6 +336,43 @@ def _trajectory(file: ScenarioFile, nv: int) -> Trajectory:
         return Setpoint(tuple(spec.position))
     except InvalidParameter as exc:
         raise file.error(f"trajectory.{'times' if spec.type == 'quintic' else spec.type}", str(exc)) from None
+
+
+def _fourier(file: ScenarioFile, robot: Robot | None) -> Fourier:
+    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones."""
+    spec = file.scenario.trajectory
+    nv = robot.nv
+    model = robot.model
+    if spec.optimize is not None:
+        opt = spec.optimize
+        pspec = file.scenario.controller.parameterization
+        space = ParameterSpace.for_robot(
+            robot, coulomb=pspec.coulomb, armature=pspec.armature, coulomb_epsilon=pspec.coulomb_smoothing
+        )
+        trajectory, info = optimize_fourier(
+            robot, harmonics=opt.harmonics, base_frequency=spec.base_frequency,
+            seed=file.scenario.seed if opt.seed is None else opt.seed, iterations=opt.iterations,
+            time_budget=opt.time_budget, margin=opt.margin, max_velocity=opt.max_velocity, space=space,
+        )
+        if spec.offsets is not None:
+            raise file.error("trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them")
+        object.__setattr__(trajectory, "optimization", info)
+        return trajectory
+    for key in ("offsets", "a", "b"):
+        value = getattr(spec, key)
+        rows = len(value)
+        if rows != nv:
+            raise file.error(f"trajectory.{key}", f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}")
+    try:
+        trajectory = Fourier(spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b)))
+        lower, upper, _ = (np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit), None)
+        velocity = np.asarray(model.velocityLimit, float)
+        finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6)
+        velocity = np.where(np.isfinite(velocity) & (velocity > 0) & (velocity < 1e6), velocity, np.inf)
+        trajectory.check_limits(np.where(finite, lower, -np.inf), np.where(finite, upper, np.inf), velocity, robot.joint_names)
+    except InvalidParameter as exc:
+        raise file.error("trajectory", str(exc)) from None
+    return trajectory
 
 
 def _gains(file: ScenarioFile, nv: int, mass_matrix: np.ndarray) -> Gains:
@@ -309,10 +411,13 @@ def _controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: 
     if kind == "pd_gravity":
         return PDGravity(robot.model, gains)
     spec = file.scenario.controller
-    space = ParameterSpace.for_robot(robot)
+    pspec = spec.parameterization
+    space = ParameterSpace.for_robot(
+        robot, coulomb=pspec.coulomb, armature=pspec.armature, coulomb_epsilon=pspec.coulomb_smoothing
+    )
     nominal = space.theta_of(robot.model)
     param = _parameterization(file, robot, space, nominal, payloads)
-    law = Gradient(_gamma(file, param), param.size)
+    law = _law(file, robot, param)
     phi0 = param.from_full(nominal) * spec.initial_estimates.scale
     for name, value in spec.initial_estimates.values.items():
         if name not in param.names:
@@ -324,16 +429,91 @@ def _controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: 
     if not np.all(np.isfinite(phi0)):
         bad = param.names[int(np.flatnonzero(~np.isfinite(phi0))[0])]
         raise file.error("controller.initial_estimates", f"initial estimate of '{bad}' is not finite")
+    robust = _robust(file, param, law)
+    limits = np.asarray(robot.model.effortLimit, dtype=float).copy()
+    if spec.saturation_aware and not np.all((limits > 0) & np.isfinite(limits)):
+        raise file.error("controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
     try:
-        return SlotineLi(robot.model, param, law, gains, phi0)
+        return SlotineLi(robot.model, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
+                         saturation_aware=spec.saturation_aware, robust=robust)
     except AdaptrackError as exc:
-        raise file.error("controller", str(exc)) from None
+        where = {"physically_consistent": "controller.adaptation.law"}.get(law.name, "controller")
+        if robust is not None and "projection" in str(exc):
+            where = "controller.adaptation.robust.projection"
+        raise file.error(where, str(exc)) from None
+
+
+def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
+    """The update law of ``controller.adaptation`` (gradient, composite, physically consistent)."""
+    spec = file.scenario.controller.adaptation
+    where = "controller.adaptation"
+    if spec.law == "gradient":
+        return Gradient(_gamma(file, param), param.size)
+    if spec.law == "composite":
+        options = spec.composite or CompositeSpec()
+        gamma = _gamma(file, param)
+        weight = options.weight
+        if isinstance(weight, list) and len(weight) != robot.nv:
+            raise file.error(f"{where}.composite.weight", f"expected one value per joint ({robot.nv}), got {len(weight)}")
+        try:
+            return Composite(robot.model, param, gamma, filter_bandwidth=options.filter_bandwidth, weight=weight,
+                             forgetting=options.forgetting, gain_bound=options.gain_bound)
+        except InvalidParameter as exc:
+            field_name = f"{where}.composite.gain_bound" if "gain_bound" in str(exc) else f"{where}.composite"
+            raise file.error(field_name, str(exc)) from None
+    options = spec.physically_consistent or PhysicalLawSpec()
+    gamma = spec.gamma
+    if not isinstance(gamma, (int, float)) and not (isinstance(gamma, dict) and not isinstance(gamma, GammaGroups)):
+        raise file.error(
+            f"{where}.gamma",
+            "law 'physically_consistent' takes one gamma (scalar) for every body, or a mapping body -> gamma "
+            "(the log-det metric scales each body's ten parameters itself); the viscous gain is "
+            "physically_consistent.viscous_gamma",
+        )
+    try:
+        return PhysicallyConsistent(param, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule)
+    except InvalidParameter as exc:
+        field_name = f"{where}.gamma" if str(exc).startswith("gamma") else "controller.parameterization"
+        raise file.error(field_name, f"law 'physically_consistent': {exc}") from None
+
+
+def _robust(file: ScenarioFile, param: Parameterization, law) -> Robust | None:
+    """``controller.adaptation.robust`` resolved against the adapted parameters."""
+    spec = file.scenario.controller.adaptation.robust
+    if spec is None:
+        return None
+    where = "controller.adaptation.robust"
+    lower = upper = floor = layer = body_index = None
+    if spec.projection is not None:
+        proj = spec.projection
+        if proj.bounds:
+            lower, upper = np.full(param.size, -np.inf), np.full(param.size, np.inf)
+            for name, (lo, hi) in proj.bounds.items():
+                if name not in param.names:
+                    raise file.error(f"{where}.projection.bounds.{name}", str(NameNotFound("adapted parameter", name, param.names)))
+                lower[param.names.index(name)], upper[param.names.index(name)] = lo, hi
+        if proj.physical_floor is not None:
+            try:
+                body_index = body_groups(param)[1]
+            except InvalidParameter as exc:
+                raise file.error(f"{where}.projection.physical_floor", str(exc)) from None
+            floor, layer = proj.physical_floor, proj.physical_layer
+    try:
+        return Robust(sigma=spec.sigma, deadzone=spec.deadzone, lower=lower, upper=upper,
+                      physical_floor=floor, physical_layer=layer, body_index=body_index)
+    except InvalidParameter as exc:
+        raise file.error(where, str(exc)) from None
 
 
 def _parameterization(file, robot, space, nominal, payloads) -> Parameterization:
     spec = file.scenario.controller.parameterization
     where = "controller.parameterization"
     try:
+        if spec.kind == "base":
+            from .identification import base_parameters
+
+            base = base_parameters(robot, space, friction=spec.friction, seed=file.scenario.seed)
+            return Parameterization.base(space, base, None if spec.friction else nominal)
         if spec.kind == "full":
             return Parameterization.full(space, friction=spec.friction, known_theta=nominal)
         if spec.kind == "subset":
@@ -364,6 +544,10 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
 
 def _group(name: str) -> str:
     suffix = name.rsplit(".", 1)[-1]
+    if suffix.endswith("R") and suffix[:-1] in ("m", "viscous") + tuple(f"mc_{a}" for a in "xyz") + tuple(
+        f"I_{a}" for a in ("xx", "xy", "yy", "xz", "yz", "zz")
+    ):
+        suffix = suffix[:-1]  # a regrouped base parameter (identification.py) keeps its leading group
     if suffix == "m":
         return "mass"
     if suffix.startswith("mc_"):
@@ -517,13 +701,54 @@ def summary(outcome: RunOutcome) -> dict:
             "locked_joints": list(robot.locked_joints), "dof": robot.nv, "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator},
+        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator,
+                       **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
+                           "adaptation_integrator": sc.simulation.adaptation_integrator}
+                          if sc.simulation.mode == "sampled" else {})},
+        "plant": sc.plant.model_dump(mode="json"),
         "controller_under_test": prep.controllers[0].name,
         "controllers": controllers,
         "parameters": parameters,
+        **_identification_summary(prep, main),
         "wall_time": outcome.wall_time,
         "command": " ".join(sys.argv),
     }
+
+
+def _identification_summary(prep: PreparedRun, main: Result) -> dict:
+    """``trajectory_optimization``, ``base_parameters`` (kind base) and ``diagnostics`` entries."""
+    out: dict = {}
+    info = getattr(prep.trajectory, "optimization", None)
+    if info is not None:
+        traj = prep.trajectory
+        out["trajectory_optimization"] = {
+            **info, "base_frequency": traj.base_frequency, "offsets": list(traj.offsets),
+            "a": [list(r) for r in traj.a], "b": [list(r) for r in traj.b],
+        }
+    controller = prep.controllers[0]
+    param = getattr(controller, "parameterization", None)
+    if param is not None and param.kind == "base":
+        names = param.space.names
+        out["base_parameters"] = {
+            "rank": param.size,
+            "base": [{"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
+                     for k, n in enumerate(param.names)],
+            "unidentifiable": _unidentifiable(param),
+        }
+    if main.diagnostics is not None:
+        out["diagnostics"] = _clean(main.diagnostics.summary())
+        out["diagnostics"]["csv"] = "diagnostics.csv"
+    return out
+
+
+def _unidentifiable(param: Parameterization) -> list[str]:
+    """Analysed parameters that no base parameter reads (zero column of K)."""
+    space = param.space
+    read = np.any(param.reading != 0.0, axis=0)
+    analysed = np.ones(space.size, dtype=bool)
+    if not read[space.n_inertial :].any():  # friction blocks were held, not analysed
+        analysed[space.n_inertial :] = False
+    return [space.names[i] for i in np.flatnonzero(analysed & ~read)]
 
 
 def _clean(value):
@@ -561,6 +786,10 @@ def write_outputs(outcome: RunOutcome, *, plots: bool = True) -> list[Path]:
     for name, result in outcome.results.items():
         path = out / csv_name(outcome, name)
         result.to_csv(path)
+        written.append(path)
+    if outcome.main.diagnostics is not None:
+        path = out / "diagnostics.csv"
+        outcome.main.diagnostics.to_csv(path)
         written.append(path)
     if prep.file.scenario.outputs.lesson_csv:
         path = out / "lesson_results.csv"

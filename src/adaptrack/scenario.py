@@ -150,8 +150,11 @@ class GainsSpec(_Strict):
 class ParameterizationSpec(_Strict):
     """Which parameters are adapted."""
 
-    kind: Literal["full", "payload_only", "subset", "lumped"] = "full"
-    friction: bool = Field(True, description="full: also adapt the viscous coefficients")
+    kind: Literal["full", "payload_only", "subset", "lumped", "base"] = "full"
+    friction: bool = Field(True, description="full/base: also adapt the per-joint (friction) columns")
+    coulomb: bool = Field(False, description="add a Coulomb column <joint>.coulomb per joint")
+    armature: bool = Field(False, description="add an armature column <joint>.armature per joint")
+    coulomb_smoothing: Annotated[float, Field(gt=0, description="eps [rad/s] of tanh(q'/eps)")] = 0.02
     body: str | None = Field(None, description="payload_only: the link (default: first payload's)")
     parameters: list[str] | None = Field(None, description="subset: the adapted names")
     combinations: dict[str, dict[str, float]] | None = Field(
@@ -183,17 +186,90 @@ class GammaGroups(_Strict):
     default: Annotated[float, Field(gt=0)] | None = None
 
 
-class AdaptationSpec(_Strict):
-    """The update law and its gain Γ."""
+class CompositeSpec(_Strict):
+    """``adaptation.composite``: options of the composite law (Slotine & Li 1989)."""
 
-    law: Literal["gradient"] = "gradient"
+    filter_bandwidth: Annotated[float, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
+    weight: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] = Field(
+        1.0, description="R: prediction-error weight, scalar or one per joint"
+    )
+    forgetting: Annotated[float, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
+    gain_bound: Annotated[float, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
+
+    _check_finite = field_validator("filter_bandwidth", "weight", "forgetting", "gain_bound", mode="before")(_finite)
+
+    @model_validator(mode="after")
+    def _bound_with_forgetting(self) -> CompositeSpec:
+        if self.forgetting > 0 and self.gain_bound is None:
+            raise ValueError("'forgetting' > 0 needs 'gain_bound' (k0, the bound on ||P||_F)")
+        return self
+
+
+class PhysicalLawSpec(_Strict):
+    """``adaptation.physically_consistent``: options of the log-det natural-gradient law."""
+
+    viscous_gamma: Annotated[float, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
+    viscous_rule: Literal["log", "gradient"] = "log"
+
+    _check_finite = field_validator("viscous_gamma", mode="before")(_finite)
+
+
+class ProjectionSpec(_Strict):
+    """``adaptation.robust.projection``: per-parameter bounds and/or the physical set."""
+
+    bounds: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        default_factory=dict, description="adapted name -> [lower, upper] (null-free; use -.inf/.inf)"
+    )
+    physical_floor: Annotated[float, Field(ge=0)] | None = Field(
+        None, description="keep lambda_min(pseudo-inertia) >= this for every adapted body"
+    )
+    physical_layer: Annotated[float, Field(gt=0)] | None = Field(
+        None, description="boundary layer above the floor where the projection phases in (default: the floor)"
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> ProjectionSpec:
+        if not self.bounds and self.physical_floor is None:
+            raise ValueError("give 'bounds' and/or 'physical_floor'")
+        if self.physical_layer is not None and self.physical_floor is None:
+            raise ValueError("'physical_layer' needs 'physical_floor'")
+        for name, (lo, hi) in self.bounds.items():
+            if not lo < hi:
+                raise ValueError(f"bounds of '{name}': lower ({lo}) must be below upper ({hi})")
+        return self
+
+
+class RobustSpec(_Strict):
+    """``adaptation.robust``: modifications usable with every law."""
+
+    projection: ProjectionSpec | None = None
+    sigma: Annotated[float, Field(ge=0, description="sigma-modification leak [1/s]")] = 0.0
+    deadzone: Annotated[float, Field(ge=0, description="dead-zone radius on ||s|| [rad/s]")] = 0.0
+
+    _check_finite = field_validator("sigma", "deadzone", mode="before")(_finite)
+
+
+class AdaptationSpec(_Strict):
+    """The update law, its gain Γ and options."""
+
+    law: Literal["gradient", "composite", "physically_consistent"] = "gradient"
     gamma: float | Vector | Matrix | GammaGroups | dict[str, Annotated[float, Field(gt=0)]] = Field(
         1.0,
         description="scalar, list per parameter, matrix, groups, or by parameter name",
         union_mode="left_to_right",
     )
+    composite: CompositeSpec | None = None
+    physically_consistent: PhysicalLawSpec | None = None
+    robust: RobustSpec | None = None
 
     _check_finite = field_validator("gamma", mode="before")(_finite)
+
+    @model_validator(mode="after")
+    def _options_for_law(self) -> AdaptationSpec:
+        for key in ("composite", "physically_consistent"):
+            if getattr(self, key) is not None and self.law != key:
+                raise ValueError(f"'{key}' options only apply to law '{key}', not '{self.law}'")
+        return self
 
 
 class InitialEstimates(_Strict):
@@ -214,6 +290,9 @@ class ControllerSpec(_Strict):
     parameterization: ParameterizationSpec = ParameterizationSpec()
     adaptation: AdaptationSpec = AdaptationSpec()
     initial_estimates: InitialEstimates = InitialEstimates()
+    saturation_aware: bool = Field(
+        False, description="slotine_li: freeze adaptation on joints at their URDF effort limit"
+    )
 
 
 class SineTerm(_Strict):
@@ -224,10 +303,25 @@ class SineTerm(_Strict):
     phase: float = 0.0
 
 
-class TrajectorySpec(_Strict):
-    """Desired motion: ``sines``, ``quintic`` or ``setpoint``."""
+class FourierOptimizeSpec(_Strict):
+    """``trajectory.optimize``: coefficients chosen for the condition number of the base regressor."""
 
-    type: Literal["sines", "quintic", "setpoint"]
+    harmonics: Annotated[int, Field(ge=1, le=20)] = 5
+    seed: int | None = Field(None, description="default: the scenario's seed")
+    iterations: Annotated[int, Field(ge=1, le=100000)] = 300
+    time_budget: Annotated[float, Field(gt=0, le=3600)] = 30.0
+    margin: Annotated[float, Field(gt=0, le=1)] = 0.9
+    max_velocity: Annotated[float, Field(gt=0)] | None = None
+
+
+class TrajectorySpec(_Strict):
+    """Desired motion: ``sines``, ``quintic``, ``setpoint`` or ``fourier``."""
+
+    type: Literal["sines", "quintic", "setpoint", "fourier"]
+    base_frequency: Annotated[float, Field(gt=0)] | None = Field(None, description="fourier: f_f [Hz]")
+    a: Matrix | None = Field(None, description="fourier: sine coefficients [rad/s], one row per joint")
+    b: Matrix | None = Field(None, description="fourier: cosine coefficients [rad/s], one row per joint")
+    optimize: FourierOptimizeSpec | None = Field(None, description="fourier: optimise a, b (and offsets)")
     offsets: Vector | None = Field(None, description="sines: per-joint offsets [rad]")
     sines: list[list[SineTerm]] | None = Field(None, description="sines: per joint, the terms")
     times: Vector | None = Field(None, description="quintic: waypoint times [s]")
@@ -236,17 +330,27 @@ class TrajectorySpec(_Strict):
 
     @model_validator(mode="after")
     def _fields_for_type(self) -> TrajectorySpec:
-        need = {"sines": ("sines",), "quintic": ("times", "waypoints"), "setpoint": ("position",)}
+        need = {"sines": ("sines",), "quintic": ("times", "waypoints"), "setpoint": ("position",),
+                "fourier": ("base_frequency",)}
         for key in need[self.type]:
             if getattr(self, key) is None:
                 raise ValueError(f"type '{self.type}' needs '{key}'")
-        allowed = set(need[self.type]) | ({"offsets"} if self.type == "sines" else set())
-        for key in ("offsets", "sines", "times", "waypoints", "position"):
+        allowed = set(need[self.type]) | ({"offsets"} if self.type in ("sines", "fourier") else set())
+        if self.type == "fourier":
+            explicit = self.a is not None or self.b is not None
+            if explicit == (self.optimize is not None):
+                raise ValueError("type 'fourier' needs either both 'a' and 'b', or 'optimize'")
+            if explicit and (self.a is None or self.b is None):
+                raise ValueError("type 'fourier' needs both 'a' and 'b'")
+            if explicit and self.offsets is None:
+                raise ValueError("type 'fourier' with explicit coefficients needs 'offsets'")
+            allowed |= {"a", "b", "optimize"}
+        for key in ("offsets", "sines", "times", "waypoints", "position", "base_frequency", "a", "b", "optimize"):
             if key not in allowed and getattr(self, key) is not None:
                 raise ValueError(f"'{key}' does not apply to type '{self.type}'")
         return self
 
-    _check_finite = field_validator("offsets", "times", "waypoints", "position")(_finite)
+    _check_finite = field_validator("offsets", "times", "waypoints", "position", "a", "b")(_finite)
 
 
 class SimulationSpec(_Strict):
@@ -255,8 +359,41 @@ class SimulationSpec(_Strict):
     dt: Annotated[float, Field(gt=0, le=0.1)] = 1e-3
     duration: Annotated[float, Field(gt=0, le=3600)]
     integrator: Literal["rk4"] = "rk4"
+    mode: Literal["continuous", "sampled"] = "continuous"
+    control_rate: Annotated[float, Field(gt=0, description="sampled: f_c [Hz]")] | None = None
+    adaptation_integrator: Literal["euler", "rk4"] = "euler"
 
-    _check_finite = field_validator("dt", "duration", mode="before")(_finite)
+    _check_finite = field_validator("dt", "duration", "control_rate", mode="before")(_finite)
+
+    @model_validator(mode="after")
+    def _rate_for_mode(self) -> SimulationSpec:
+        if self.mode == "sampled" and self.control_rate is None:
+            raise ValueError("mode 'sampled' needs 'control_rate' [Hz]")
+        if self.mode != "sampled" and self.control_rate is not None:
+            raise ValueError("'control_rate' only applies to mode 'sampled'")
+        return self
+
+
+class SensorNoiseSpec(_Strict):
+    """``plant.sensor_noise``: standard deviations of the measurement noise."""
+
+    q: Annotated[float, Field(ge=0, description="[rad]")] = 0.0
+    dq: Annotated[float, Field(ge=0, description="[rad/s]")] = 0.0
+
+
+class PlantSpec(_Strict):
+    """``plant``: what the true arm has beyond the URDF and payloads."""
+
+    saturation: bool = Field(False, description="clip the torque at the URDF effort limits")
+    sensor_noise: SensorNoiseSpec | None = None
+    torque_noise: Annotated[float, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
+    coulomb: Vector | Literal["urdf"] | None = Field(
+        None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none"
+    )
+    coulomb_smoothing: Annotated[float, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
+    armature: Vector | None = Field(None, description="[kg m^2] per joint; default the URDF's (zero)")
+
+    _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before")(_finite)
 
 
 class OutputsSpec(_Strict):
@@ -270,6 +407,8 @@ class OutputsSpec(_Strict):
         "estimates",
     ]
     lesson_csv: bool = Field(False, description="also write the lesson's CSV layout (1 DOF)")
+    diagnostics: bool = Field(True, description="excitation, identifiable error, physical consistency")
+    diagnostics_window: Annotated[float, Field(gt=0, description="[s]")] = 2.0
 
 
 class Scenario(_Strict):
@@ -283,6 +422,7 @@ class Scenario(_Strict):
     controller: ControllerSpec
     trajectory: TrajectorySpec
     simulation: SimulationSpec
+    plant: PlantSpec = PlantSpec()
     outputs: OutputsSpec = OutputsSpec()
     compare: list[Literal["computed_torque", "pd_gravity"]] = []
 

@@ -6,6 +6,33 @@ payloads attached at the time — with the joint viscous friction applied. Contr
 
 Payload events (attach at ``t_on``, detach at ``t_off``) take effect at the first step boundary
 at or after the event time, so that RK4 never integrates across a jump of the plant.
+
+Realistic plants and digital control (all off by default; the ideal continuous loop is then
+the one above, bit for bit):
+
+* **Plant terms.** Coulomb friction :math:`f_c\tanh(\dot q/\varepsilon_p)` (``coulomb``, per
+  joint, or ``"urdf"`` for the URDF's ``<dynamics friction>`` = ``model.friction``; by default
+  none, as before) and joint armature
+  (``armature`` → ``model.armature``, which Pinocchio's ABA/CRBA include). The controller's
+  nominal model knows neither unless its parameter space has the Coulomb / armature columns.
+* **Torque saturation** (``saturation=True``): the plant receives :math:`\tau` clipped at the
+  URDF effort limits; :attr:`Result.tau` is the applied torque, :attr:`Result.tau_command` the
+  commanded one.
+* **Noise** (seeded by ``seed``; same seed → identical arrays, byte-identical CSV): sensor noise
+  on the measured :math:`q, \dot q` (``sensor_noise=(std_q, std_dq)``), relative torque noise
+  :math:`\tau_{applied} = \tau(1 + \sigma\xi)` (``torque_noise=σ``), drawn once per control
+  sample (continuous mode: once per step, held over its four RK4 stages). Independent streams, so
+  switching one on does not change the others' draws.
+* **Sampled control** (``mode="sampled"``, ``control_rate`` f_c Hz; 1/f_c must be a whole number
+  of steps ``dt``): at each sample instant the controller reads the (noisy) state and the desired
+  motion, computes :math:`\tau`, held by a zero-order hold for the period :math:`T_c = 1/f_c`
+  while the plant is integrated in RK4 substeps of ``dt``; the controller's states (estimates)
+  are integrated over :math:`T_c` with the measurements frozen, by explicit Euler (what a real
+  controller does, default) or RK4 (``adaptation_integrator``), and the new estimates take effect
+  at the next sample. Logged estimates are therefore held between samples.
+
+In the noisy / sampled modes a state beyond :data:`DIVERGENCE_BOUND` also counts as diverged (an
+unstable sampled loop grows geometrically long before it overflows).
 """
 
 from __future__ import annotations
@@ -20,13 +47,16 @@ import numpy as np
 from .controllers import Controller, SlotineLi
 from .errors import InvalidParameter, SimulationDiverged
 from .gains import check_step
-from .parameters import ParameterSpace
+from .parameters import DEFAULT_COULOMB_EPSILON, ParameterSpace
 from .regressor import Dynamics
-from .results import Result
+from .results import Diagnostics, Result
 from .robots import Payload, Robot
 from .trajectories import Trajectory
 
-__all__ = ["Plant", "ScheduledPayload", "Simulation", "simulate"]
+__all__ = ["DIVERGENCE_BOUND", "Plant", "ScheduledPayload", "Simulation", "simulate"]
+
+#: |state| above which the noisy / sampled loops report divergence.
+DIVERGENCE_BOUND = 1e8
 
 
 @dataclass(frozen=True)
@@ -51,12 +81,18 @@ class ScheduledPayload:
 
 
 class Plant:
-    """The true arm: the nominal robot plus a schedule of payloads.
+    r"""The true arm: the nominal robot plus a schedule of payloads.
 
     Args:
         robot: The nominal robot.
         payloads: Scheduled payloads.
         dt: Step used to snap events onto the grid [s].
+        space: Parameter space of :attr:`theta` (default: the robot's default layout; the
+            simulation passes the controller's, which may have Coulomb / armature blocks).
+        coulomb: Coulomb friction per joint [N m], or ``"urdf"`` for the URDF's
+            ``<dynamics friction>`` (``model.friction``); ``None`` (default): none.
+        coulomb_epsilon: :math:`\varepsilon_p` [rad/s] of :math:`f_c\tanh(\dot q/\varepsilon_p)`.
+        armature: Joint armature per joint [kg m^2] (default: the URDF's, usually zero).
 
     Attributes:
         phases: Sorted step indices at which the set of attached payloads changes, starting at 0.
@@ -64,12 +100,32 @@ class Plant:
         theta: Full true parameter vector of each phase.
     """
 
-    def __init__(self, robot: Robot, payloads: Sequence[ScheduledPayload] = (), dt: float = 1e-3):
+    def __init__(
+        self,
+        robot: Robot,
+        payloads: Sequence[ScheduledPayload] = (),
+        dt: float = 1e-3,
+        *,
+        space: ParameterSpace | None = None,
+        coulomb: np.ndarray | None = None,
+        coulomb_epsilon: float = DEFAULT_COULOMB_EPSILON,
+        armature: np.ndarray | None = None,
+    ):
         self.robot = robot
         self.payloads = tuple(payloads)
         for item in self.payloads:
             robot.frame_id(item.payload.frame)  # fails early, listing the frames
-        space = ParameterSpace.for_robot(robot)
+        space = ParameterSpace.for_robot(robot) if space is None else space
+        nv = robot.nv
+        if isinstance(coulomb, str):
+            if coulomb != "urdf":
+                raise InvalidParameter(f"coulomb: a list of N m per joint or 'urdf', got {coulomb!r}")
+            coulomb = np.asarray(robot.model.friction, dtype=float).copy()
+        self.coulomb = None if coulomb is None else _joint_vector("coulomb", coulomb, nv, robot)
+        self.armature = None if armature is None else _joint_vector("armature", armature, nv, robot)
+        if not (math.isfinite(coulomb_epsilon) and coulomb_epsilon > 0):
+            raise InvalidParameter(f"coulomb_epsilon must be > 0 rad/s, got {coulomb_epsilon}")
+        self.coulomb_epsilon = float(coulomb_epsilon)
         events = {0}
         for item in self.payloads:
             for t in (item.t_on, item.t_off):
@@ -83,13 +139,29 @@ class Plant:
             t = step * dt
             active = tuple(i for i, item in enumerate(self.payloads) if item.attached(t + 1e-12))
             model = robot.with_payloads(self.payloads[i].payload for i in active)
+            if self.coulomb is not None:
+                model.friction[:] = self.coulomb
+            if self.armature is not None:
+                model.armature[:] = self.armature
             self.attached.append(active)
-            self.dynamics.append(Dynamics(model))
+            eps = self.coulomb_epsilon if self.coulomb is not None else None
+            self.dynamics.append(Dynamics(model, friction_epsilon=eps))
             self.theta.append(space.theta_of(model))
 
     def phase_index(self, step: int) -> int:
         """Index of the phase that step ``step`` belongs to."""
         return int(np.searchsorted(self.phase_steps, step, side="right") - 1)
+
+
+def _joint_vector(label: str, value, nv: int, robot: Robot) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(nv, float(array))
+    if array.shape != (nv,) or not np.all(np.isfinite(array)) or np.any(array < 0):
+        raise InvalidParameter(
+            f"{label}: expected {nv} finite values >= 0 (joints {', '.join(robot.joint_names)}), got {value}"
+        )
+    return array
 
 
 class Simulation:
@@ -108,6 +180,17 @@ class Simulation:
             :func:`~adaptrack.gains.check_step`.
         lyapunov: Compute V along the run when the truth lies in the controller's
             parameterization.
+        mode: ``"continuous"`` (controller integrated jointly with the plant) or ``"sampled"``
+            (digital controller at ``control_rate`` Hz with a zero-order hold; module notes).
+        control_rate: f_c [Hz] of the sampled mode; 1/f_c must be a multiple of ``dt``.
+        adaptation_integrator: Sampled mode: ``"euler"`` or ``"rk4"`` over the control period.
+        saturation: Clip the plant's torque at the URDF effort limits.
+        sensor_noise: ``(std_q [rad], std_dq [rad/s])`` of the measurement noise, or ``None``.
+        torque_noise: Relative standard deviation of the applied torque (0.05 = 5 %).
+        seed: Seed of the noise streams.
+        coulomb, coulomb_epsilon, armature: Plant terms, see :class:`Plant`.
+        diagnostics: Compute the post-hoc diagnostics (:class:`~adaptrack.results.Diagnostics`).
+        diagnostics_window: Sliding window [s] of the excitation diagnostic.
     """
 
     def __init__(
@@ -123,6 +206,18 @@ class Simulation:
         dq0: np.ndarray | None = None,
         check_stiffness: bool = True,
         lyapunov: bool = True,
+        mode: str = "continuous",
+        control_rate: float | None = None,
+        adaptation_integrator: str = "euler",
+        saturation: bool = False,
+        sensor_noise: tuple[float, float] | None = None,
+        torque_noise: float = 0.0,
+        seed: int = 0,
+        coulomb: np.ndarray | None = None,
+        coulomb_epsilon: float = DEFAULT_COULOMB_EPSILON,
+        armature: np.ndarray | None = None,
+        diagnostics: bool = False,
+        diagnostics_window: float = 2.0,
     ):
         if not (math.isfinite(dt) and dt > 0):
             raise InvalidParameter(f"dt must be a positive number of seconds, got {dt}")
@@ -136,7 +231,17 @@ class Simulation:
         self.dt = float(dt)
         self.duration = float(duration)
         self.n_samples = int(round(duration / dt)) + 1
-        self.plant = Plant(robot, payloads, dt)
+        space = controller.parameterization.space if isinstance(controller, SlotineLi) else None
+        self.plant = Plant(
+            robot, payloads, dt, space=space, coulomb=coulomb, coulomb_epsilon=coulomb_epsilon, armature=armature
+        )
+        self._configure_realism(
+            mode, control_rate, adaptation_integrator, saturation, sensor_noise, torque_noise, seed
+        )
+        if not (math.isfinite(diagnostics_window) and diagnostics_window > 0):
+            raise InvalidParameter(f"diagnostics_window must be > 0 s, got {diagnostics_window}")
+        self.diagnostics = bool(diagnostics)
+        self.diagnostics_window = float(diagnostics_window)
         q_init, _, _ = trajectory.evaluate(0.0)
         self.q0 = np.array(q_init if q0 is None else q0, dtype=float)
         self.dq0 = np.zeros(robot.nv) if dq0 is None else np.array(dq0, dtype=float)
@@ -146,6 +251,63 @@ class Simulation:
         if check_stiffness:
             mass = Dynamics(robot.model).mass_matrix(self.q0)
             check_step(self.dt, mass, controller.gains, context=controller.name)
+
+    def _configure_realism(self, mode, control_rate, integrator, saturation, sensor_noise, torque_noise, seed):
+        if mode not in ("continuous", "sampled"):
+            raise InvalidParameter(f"mode must be 'continuous' or 'sampled', got {mode!r}")
+        if integrator not in ("euler", "rk4"):
+            raise InvalidParameter(f"adaptation_integrator must be 'euler' or 'rk4', got {integrator!r}")
+        self.mode = mode
+        self.adaptation_integrator = integrator
+        self.control_rate = None
+        self.control_steps = 1
+        if mode == "sampled":
+            if control_rate is None or not (math.isfinite(control_rate) and control_rate > 0):
+                raise InvalidParameter(f"sampled mode needs a control_rate > 0 Hz, got {control_rate}")
+            ratio = 1.0 / (float(control_rate) * self.dt)
+            steps = int(round(ratio))
+            if steps < 1 or abs(ratio - steps) > 1e-6 * max(1.0, ratio):
+                raise InvalidParameter(
+                    f"control period 1/{control_rate:g} Hz = {1.0 / control_rate:.6g} s is not a whole number of "
+                    f"steps dt = {self.dt:g} s; choose dt = {1.0 / control_rate:.6g} s / k"
+                )
+            self.control_rate = float(control_rate)
+            self.control_steps = steps
+        elif control_rate is not None:
+            raise InvalidParameter("control_rate applies to the sampled mode only")
+        self.saturation = bool(saturation)
+        limits = np.asarray(self.robot.model.effortLimit, dtype=float)
+        if self.saturation and not np.all((limits > 0) & np.isfinite(limits)):
+            raise InvalidParameter(
+                f"saturation needs positive finite effort limits in the URDF, got {limits.tolist()} "
+                f"(joints {', '.join(self.robot.joint_names)})"
+            )
+        self.torque_limits = limits
+        if sensor_noise is not None:
+            sensor_noise = tuple(float(v) for v in sensor_noise)
+            if len(sensor_noise) != 2 or not all(math.isfinite(v) and v >= 0 for v in sensor_noise):
+                raise InvalidParameter(f"sensor_noise must be (std_q, std_dq) >= 0, got {sensor_noise}")
+            if not any(sensor_noise):
+                sensor_noise = None
+        self.sensor_noise = sensor_noise
+        if not (math.isfinite(torque_noise) and torque_noise >= 0):
+            raise InvalidParameter(f"torque_noise must be >= 0, got {torque_noise}")
+        self.torque_noise = float(torque_noise)
+        self.seed = int(seed)
+        self._ideal = mode == "continuous" and not self.saturation and sensor_noise is None and self.torque_noise == 0.0
+
+    def _noise(self, count: int) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Seeded noise per control sample: q [rad], dq [rad/s] and the torque factor (1 + σξ)."""
+        nv = self.robot.nv
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(3)]
+        nq = ndq = ntau = None
+        if self.sensor_noise is not None:
+            std_q, std_dq = self.sensor_noise
+            nq = streams[0].normal(scale=std_q, size=(count, nv)) if std_q > 0 else None
+            ndq = streams[1].normal(scale=std_dq, size=(count, nv)) if std_dq > 0 else None
+        if self.torque_noise > 0:
+            ntau = 1.0 + streams[2].normal(scale=self.torque_noise, size=(count, nv))
+        return nq, ndq, ntau
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> Result:
         """Integrate the closed loop.
@@ -160,6 +322,8 @@ class Simulation:
             SimulationDiverged: On the first non-finite state or torque; its ``result`` holds
                 the samples up to the last finite one (``completed`` is False).
         """
+        if not self._ideal:
+            return self._run_general(progress)
         started = _time.perf_counter()
         nv = self.robot.nv
         controller = self.controller
@@ -239,15 +403,260 @@ class Simulation:
             self._diverged(n - 1, x, tau_last, states, torques, q_d, dq_d, started)
         if progress is not None:
             progress(n - 1, n - 1)
-        return self._result(states, torques, q_d, dq_d, n, started, completed=True)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
 
-    def _diverged(self, k, x, tau, states, torques, q_d, dq_d, started):
+    def _run_general(self, progress: Callable[[int, int], None] | None = None) -> Result:
+        """The noisy / saturated continuous loop and the sampled (digital, ZOH) loop."""
+        started = _time.perf_counter()
+        nv = self.robot.nv
+        controller = self.controller
+        n, dt = self.n_samples, self.dt
+        half = 0.5 * dt
+        grid = np.arange(n) * dt
+        q_d, dq_d, ddq_d = self.trajectory.sample(grid)
+        sampled = self.mode == "sampled"
+        m = self.control_steps
+        noise_q, noise_dq, noise_tau = self._noise((n - 1) // m + 1 if sampled else n)
+        limits = self.torque_limits if self.saturation else None
+        bound = DIVERGENCE_BOUND
+
+        x = np.concatenate([self.q0, self.dq0, controller.initial_state()])
+        states = np.empty((n, x.size))
+        torques = np.empty((n, nv))
+        commands = np.empty((n, nv))
+        self._commands = commands
+        states[0] = x
+        plant = self.plant
+        phase_steps = plant.phase_steps[1:] + [n + 1]
+        phase = 0
+        forward = plant.dynamics[0].forward_dynamics
+        evaluate_into = controller.evaluate_into
+        tau_cmd, tau_app, tau_scratch = np.empty(nv), np.empty(nv), np.empty(nv)
+        meas_q, meas_dq = np.empty(nv), np.empty(nv)
+
+        def measure(q, dq, i):
+            if noise_q is not None:
+                np.add(q, noise_q[i], out=meas_q)
+            else:
+                meas_q[...] = q
+            if noise_dq is not None:
+                np.add(dq, noise_dq[i], out=meas_dq)
+            else:
+                meas_dq[...] = dq
+            return meas_q, meas_dq
+
+        def actuate(i):
+            tau_app[...] = tau_cmd
+            if noise_tau is not None:
+                np.multiply(tau_app, noise_tau[i], out=tau_app)
+            if limits is not None:
+                np.clip(tau_app, -limits, limits, out=tau_app)
+
+        def check(k):
+            if not (np.all(np.abs(x) <= bound) and np.all(np.abs(tau_cmd) <= bound)):
+                self._diverged(k, x, tau_cmd, states, torques, q_d, dq_d, started, bound=bound)
+
+        report_every = max(1, n // 200)
+        if not sampled:
+            mq_d, mdq_d, mddq_d = self.trajectory.sample(grid[:-1] + half)
+            xs = np.empty_like(x)
+            k1, k2, k3, k4 = (np.empty_like(x) for _ in range(4))
+
+            def rhs(state, qd, dqd, ddqd, i, out):
+                q, dq = state[:nv], state[nv : 2 * nv]
+                mq, mdq = measure(q, dq, i)
+                evaluate_into(mq, mdq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
+                actuate(i)
+                out[:nv] = dq
+                forward(q, dq, tau_app, out=out[nv : 2 * nv])
+
+            for k in range(n - 1):
+                while k >= phase_steps[phase]:
+                    phase += 1
+                    forward = plant.dynamics[phase].forward_dynamics
+                rhs(x, q_d[k], dq_d[k], ddq_d[k], k, k1)
+                torques[k], commands[k] = tau_app, tau_cmd
+                np.add(x, k1 * half, out=xs)
+                rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k2)
+                np.add(x, k2 * half, out=xs)
+                rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k3)
+                np.add(x, k3 * dt, out=xs)
+                rhs(xs, q_d[k + 1], dq_d[k + 1], ddq_d[k + 1], k, k4)
+                x += (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                tau_cmd[...] = commands[k]
+                check(k)
+                states[k + 1] = x
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+            last = n - 1
+        else:
+            period = m * dt
+            p_state = x[: 2 * nv]  # plant state view
+            xi = x[2 * nv :]  # controller state view (held between samples)
+            ps = np.empty(2 * nv)
+            s1, s2, s3, s4 = (np.empty(2 * nv) for _ in range(4))
+            rate, r2, r3, r4 = (np.empty(xi.size) for _ in range(4))
+            stage = np.empty(xi.size)
+            pending = np.empty(xi.size)
+
+            def plant_rhs(state, out):
+                out[:nv] = state[nv:]
+                forward(state[:nv], state[nv:], tau_app, out=out[nv:])
+
+            def control(k, i, integrate):
+                mq, mdq = measure(p_state[:nv], p_state[nv:], i)
+                evaluate_into(mq, mdq, q_d[k], dq_d[k], ddq_d[k], xi, tau_cmd, rate)
+                actuate(i)
+                if not integrate or xi.size == 0:
+                    return
+                if self.adaptation_integrator == "euler":
+                    np.add(xi, period * rate, out=pending)
+                    return
+                # RK4 over the control period, measurements and desired motion frozen.
+                np.add(xi, 0.5 * period * rate, out=stage)
+                evaluate_into(mq, mdq, q_d[k], dq_d[k], ddq_d[k], stage, tau_scratch, r2)
+                np.add(xi, 0.5 * period * r2, out=stage)
+                evaluate_into(mq, mdq, q_d[k], dq_d[k], ddq_d[k], stage, tau_scratch, r3)
+                np.add(xi, period * r3, out=stage)
+                evaluate_into(mq, mdq, q_d[k], dq_d[k], ddq_d[k], stage, tau_scratch, r4)
+                pending[...] = xi + (period / 6.0) * (rate + 2.0 * r2 + 2.0 * r3 + r4)
+
+            for k in range(n - 1):
+                while k >= phase_steps[phase]:
+                    phase += 1
+                    forward = plant.dynamics[phase].forward_dynamics
+                if k % m == 0:
+                    control(k, k // m, True)
+                torques[k], commands[k] = tau_app, tau_cmd
+                plant_rhs(p_state, s1)
+                np.add(p_state, s1 * half, out=ps)
+                plant_rhs(ps, s2)
+                np.add(p_state, s2 * half, out=ps)
+                plant_rhs(ps, s3)
+                np.add(p_state, s3 * dt, out=ps)
+                plant_rhs(ps, s4)
+                p_state += (dt / 6.0) * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+                if (k + 1) % m == 0 and xi.size:
+                    xi[...] = pending  # the new estimates take effect at the next sample
+                check(k)
+                states[k + 1] = x
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+            last = n - 1
+            if last % m != 0:  # between samples: the held torque
+                torques[last], commands[last] = tau_app, tau_cmd
+                if progress is not None:
+                    progress(n - 1, n - 1)
+                return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+        # Torque at the last sample (a control instant).
+        if sampled:
+            control(last, last // m, False)
+        else:
+            mq, mdq = measure(x[:nv], x[nv : 2 * nv], last)
+            evaluate_into(mq, mdq, q_d[last], dq_d[last], ddq_d[last], x[2 * nv :], tau_cmd, np.empty(x.size - 2 * nv))
+            actuate(last)
+        torques[last], commands[last] = tau_app, tau_cmd
+        if not (np.all(np.abs(tau_cmd) <= bound)):
+            self._diverged(last, x, tau_cmd, states, torques, q_d, dq_d, started, bound=bound)
+        if progress is not None:
+            progress(n - 1, n - 1)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+
+    def _finish(self, result: Result) -> Result:
+        """Attach what the general loops logged (commanded torque) and the post-hoc diagnostics."""
+        commands = getattr(self, "_commands", None)
+        if commands is not None and not self._ideal:
+            result.tau_command = commands[: len(result.time)].copy()
+        if self.diagnostics:
+            result.diagnostics = self.compute_diagnostics(result)
+        return result
+
+    def compute_diagnostics(self, result: Result, stride: float = 0.01) -> Diagnostics | None:
+        r"""Post-hoc diagnostics of a run from its logged arrays (the hot loop is untouched).
+
+        Every ``stride`` seconds: the excitation :math:`\int_{t-T_w}^{t} (YP)^T(YP)\,d\tau` of the
+        adapted Slotine–Li regressor over the window :math:`T_w` (its smallest eigenvalue and
+        condition number), the parameter error within the identifiable subspace
+        :math:`\|K\tilde\theta\|` (base parameters of the robot) and within what this run
+        excited (:math:`\|\Pi\tilde\theta\|`, :math:`\Pi` the projector on the row space of
+        the run's stacked regressor), and the smallest eigenvalue of the pseudo-inertia of every
+        adapted body (< 0: not a physical body). ``None`` for a non-adaptive controller.
+        """
+        from .identification import base_parameters, row_space_projector
+        from .physical import min_eigenvalue
+
+        controller = self.controller
+        if not isinstance(controller, SlotineLi) or result.theta_hat is None or len(result.time) < 2:
+            return None
+        param = controller.parameterization
+        space = param.space
+        step = max(1, int(round(stride / self.dt)))
+        idx = np.arange(0, len(result.time), step)
+        h = step * self.dt
+        _, _, ddq_d = self.trajectory.sample(result.time[idx])
+        lam = controller.gains.Lambda
+        e, de = result.e[idx], result.dq[idx] - result.dq_d[idx]
+        dq_r = result.dq_d[idx] - e @ lam.T
+        ddq_r = ddq_d - de @ lam.T
+        dyn = Dynamics.for_space(self.robot.model, space)
+        p = param.size
+        grams = np.empty((idx.size, p, p))
+        rows = np.empty((idx.size, self.robot.nv, space.size))
+        for j, k in enumerate(idx):
+            full = dyn.slotine_li_regressor(result.q[k], result.dq[k], dq_r[j], ddq_r[j])
+            rows[j] = full
+            adapted = param.adapted_regressor(full)
+            grams[j] = adapted.T @ adapted * h
+        cumulative = np.cumsum(grams, axis=0)
+        w = max(1, int(round(self.diagnostics_window / h)))
+        windowed = cumulative.copy()
+        windowed[w:] -= cumulative[:-w]
+        eig = np.linalg.eigvalsh(windowed)
+        lam_min = eig[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.where(lam_min > 1e-12 * np.maximum(eig[:, -1], 1e-300), eig[:, -1] / lam_min, np.inf)
+        # Parameter error in the full space, per logged sample.
+        theta_hat_full = result.theta_hat[idx] @ param.basis.T + param.known
+        truth_full = np.array(self.plant.theta)[result.phase[idx]]
+        error_full = theta_hat_full - truth_full
+        if param.kind == "base":
+            K, rank = param.reading, param.size
+        else:
+            base = base_parameters(self.robot, space, seed=self.seed)
+            K, rank = base.K, base.rank
+        identifiable = np.linalg.norm(error_full @ K.T, axis=1)
+        projector = row_space_projector(rows.reshape(-1, space.size))
+        excited = np.linalg.norm(error_full @ projector, axis=1)
+        bodies, phys = (), None
+        if param.kind != "base":  # a base vector is a representative, not a physical body
+            adapted_bodies = [b for b in range(space.n_bodies) if np.any(param.basis[space.body_slice(b)])]
+            bodies = tuple(space.body_names[b] for b in adapted_bodies)
+            if adapted_bodies:
+                phys = np.column_stack([min_eigenvalue(theta_hat_full[:, space.body_slice(b)]) for b in adapted_bodies])
+        return Diagnostics(
+            time=result.time[idx].copy(),
+            window=self.diagnostics_window,
+            excitation_min_eig=lam_min,
+            excitation_cond=cond,
+            identifiable_error=identifiable,
+            excited_error=excited,
+            base_rank=int(rank),
+            excited_rank=int(round(np.trace(projector))),
+            bodies=bodies,
+            pseudo_inertia_min_eig=phys,
+        )
+
+    def _diverged(self, k, x, tau, states, torques, q_d, dq_d, started, bound=None):
         nv = self.robot.nv
         names = list(self.robot.joint_names)
-        if not np.isfinite(tau).all():
-            quantity, index, time = "tau", int(np.flatnonzero(~np.isfinite(tau))[0]), k * self.dt
+        if bound is not None:
+            ok = lambda v: np.isfinite(v) & (np.abs(v) <= bound)  # noqa: E731
         else:
-            bad = int(np.flatnonzero(~np.isfinite(x))[0])
+            ok = np.isfinite
+        if not ok(tau).all():
+            quantity, index, time = "tau", int(np.flatnonzero(~ok(tau))[0]), k * self.dt
+        else:
+            bad = int(np.flatnonzero(~ok(x))[0])
             time = (k + 1) * self.dt
             if bad < nv:
                 quantity, index = "q", bad
@@ -256,9 +665,9 @@ class Simulation:
             else:
                 quantity, index = "theta_hat", bad - 2 * nv
                 names = list(self.controller.parameter_names) or [str(i) for i in range(index + 1)]
-        partial = self._result(states, torques, q_d, dq_d, k + 1, started, completed=False)
+        partial = self._finish(self._result(states, torques, q_d, dq_d, k + 1, started, completed=False))
         label = names[index] if index < len(names) else str(index)
-        raise SimulationDiverged(time, quantity, label, partial)
+        raise SimulationDiverged(time, quantity, label, partial, bound=bound)
 
     def _result(self, states, torques, q_d, dq_d, count, started, *, completed) -> Result:
         nv = self.robot.nv
@@ -281,7 +690,7 @@ class Simulation:
             truth = truth_by_phase[phase]
             representable = all(controller.parameterization.represents(t) for t in self.plant.theta)
             if self.lyapunov and representable:
-                lyap = self._lyapunov(q, s, theta_hat - truth, phase, controller)
+                lyap = self._lyapunov(q, s, theta_hat - truth, phase, controller, states[:, 2 * nv + p :], theta_hat)
         return Result(
             controller=controller.name,
             robot=self.robot.name,
@@ -304,14 +713,14 @@ class Simulation:
             wall_time=_time.perf_counter() - started,
         )
 
-    def _lyapunov(self, q, s, phi_error, phase, controller: SlotineLi) -> np.ndarray:
+    def _lyapunov(self, q, s, phi_error, phase, controller: SlotineLi, internal=None, phi_hat=None) -> np.ndarray:
         r""":math:`V = \tfrac12 s^T M(q) s + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
         kinetic = np.empty(q.shape[0])
         for k in range(q.shape[0]):
             dyn = self.plant.dynamics[phase[k]]
             mass = dyn.mass_matrix(q[k])
             kinetic[k] = 0.5 * s[k] @ mass @ s[k]
-        return kinetic + controller.law.lyapunov(phi_error)
+        return kinetic + controller.law.lyapunov(phi_error, internal, phi_hat)  # the law's own function
 
 
 def simulate(robot: Robot, controller: Controller, trajectory: Trajectory, **kwargs) -> Result:

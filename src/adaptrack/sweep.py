@@ -32,6 +32,7 @@ single-threaded worker process per core; ``scheduler`` connects to an existing c
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import math
@@ -48,6 +49,7 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from .errors import AdaptrackError, ScenarioError
+from .results import atomic_write_text
 
 __all__ = ["RunSpec", "Sweep", "SweepFile", "expand", "load_sweep", "run_one", "run_sweep"]
 
@@ -434,13 +436,12 @@ def _cell(value: Any) -> str:
 
 def _write_table(path: Path, table: list[dict], varied: list[str]) -> None:
     columns = _columns(table, varied)
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(columns)
-        for row in table:
-            writer.writerow([_cell(row.get(c)) for c in columns])
-    os.replace(tmp, path)
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(columns)
+    for row in table:
+        writer.writerow([_cell(row.get(c)) for c in columns])
+    atomic_write_text(path, buffer.getvalue())
 
 
 def read_table(path: str | Path) -> list[dict]:

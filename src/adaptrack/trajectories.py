@@ -8,6 +8,7 @@ an array of times at once (shape (N, nv) each).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from .errors import InvalidParameter
 
-__all__ = ["Quintic", "Setpoint", "SineSum", "Trajectory", "sines"]
+__all__ = ["Fourier", "Quintic", "Setpoint", "SineSum", "Trajectory", "optimize_fourier", "sines"]
 
 
 class Trajectory(ABC):
@@ -162,3 +163,207 @@ def sines(offsets: Sequence[float], terms: Sequence[Sequence[tuple[float, float,
         tuple(tuple(float(w) for _, w, _ in row) for row in terms),
         tuple(tuple(float(p) for _, _, p in row) for row in terms),
     )
+
+
+@dataclass(frozen=True)
+class Fourier(Trajectory):
+    r"""A finite Fourier series per joint (Swevers, Ganseman, Tükel, De Schutter & Van Brussel 1997).
+
+    .. math:: q_{d,j}(t) = q_{0,j} + \sum_{l=1}^{L} \frac{a_{jl}}{\omega_f l}\sin(\omega_f l t)
+              - \frac{b_{jl}}{\omega_f l}\cos(\omega_f l t),\qquad \omega_f = 2\pi f_f
+
+    so :math:`\dot q_{d,j} = \sum_l a_{jl}\cos(\omega_f l t) + b_{jl}\sin(\omega_f l t)`: the
+    motion is periodic with period :math:`1/f_f`, and :math:`a, b` are velocity amplitudes.
+
+    Attributes:
+        base_frequency: :math:`f_f` [Hz] (> 0).
+        offsets: :math:`q_{0,j}` [rad], shape (nv,).
+        a, b: Coefficients [rad/s], shape (nv, L).
+    """
+
+    base_frequency: float
+    offsets: tuple[float, ...]
+    a: tuple[tuple[float, ...], ...]
+    b: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self) -> None:
+        nv = len(self.offsets)
+        a, b = np.asarray(self.a, float), np.asarray(self.b, float)
+        if a.ndim != 2 or a.shape[0] != nv or a.shape != b.shape:
+            raise InvalidParameter(
+                f"fourier: a and b must both have shape ({nv}, harmonics), got {a.shape} and {b.shape}"
+            )
+        if a.shape[1] < 1:
+            raise InvalidParameter("fourier: needs at least one harmonic")
+        if not (np.isfinite(self.base_frequency) and self.base_frequency > 0):
+            raise InvalidParameter(f"fourier: base_frequency must be > 0 Hz, got {self.base_frequency}")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(np.isfinite(self.offsets))):
+            raise InvalidParameter("fourier: offsets and coefficients must be finite")
+        object.__setattr__(self, "nv", nv)
+
+    @property
+    def harmonics(self) -> int:
+        """L, the number of harmonics."""
+        return len(self.a[0])
+
+    @property
+    def period(self) -> float:
+        """:math:`1/f_f` [s]."""
+        return 1.0 / self.base_frequency
+
+    def sample(self, times):
+        t = np.asarray(times, dtype=float)
+        a, b = np.asarray(self.a, float), np.asarray(self.b, float)
+        wl = 2.0 * np.pi * self.base_frequency * np.arange(1, a.shape[1] + 1)  # (L,)
+        arg = t[:, None] * wl[None, :]  # (N, L)
+        sin, cos = np.sin(arg), np.cos(arg)
+        q = np.asarray(self.offsets, float)[None, :] + (sin / wl) @ a.T - (cos / wl) @ b.T
+        dq = cos @ a.T + sin @ b.T
+        ddq = (-sin * wl) @ a.T + (cos * wl) @ b.T
+        return q, dq, ddq
+
+    def extremes(self, points: int = 2000) -> dict[str, np.ndarray]:
+        """Min/max of position and max |velocity| per joint over one period (dense sampling)."""
+        q, dq, ddq = self.sample(np.linspace(0.0, self.period, points, endpoint=False))
+        return {"q_min": q.min(axis=0), "q_max": q.max(axis=0), "dq_max": np.abs(dq).max(axis=0),
+                "ddq_max": np.abs(ddq).max(axis=0)}
+
+    def check_limits(self, lower, upper, velocity, joint_names: Sequence[str] | None = None) -> None:
+        """Raise :class:`InvalidParameter` naming the first joint whose limits the motion leaves."""
+        ext = self.extremes()
+        names = list(joint_names) if joint_names is not None else [str(j) for j in range(self.nv)]
+        for j in range(self.nv):
+            if ext["q_min"][j] < lower[j] - 1e-9 or ext["q_max"][j] > upper[j] + 1e-9:
+                raise InvalidParameter(
+                    f"fourier: joint '{names[j]}' moves over [{ext['q_min'][j]:.4g}, {ext['q_max'][j]:.4g}] rad, "
+                    f"outside its limits [{lower[j]:.4g}, {upper[j]:.4g}]"
+                )
+            if ext["dq_max"][j] > velocity[j] + 1e-9:
+                raise InvalidParameter(
+                    f"fourier: joint '{names[j]}' reaches {ext['dq_max'][j]:.4g} rad/s, above its velocity limit "
+                    f"{velocity[j]:.4g}"
+                )
+
+
+def _limits(model, margin: float, default_velocity: float):
+    lower = np.asarray(model.lowerPositionLimit, float)
+    upper = np.asarray(model.upperPositionLimit, float)
+    finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6) & (upper > lower)
+    lower = np.where(finite, lower, -np.pi)
+    upper = np.where(finite, upper, np.pi)
+    vmax = np.asarray(model.velocityLimit, float)
+    vmax = np.where(np.isfinite(vmax) & (vmax > 0) & (vmax < 1e6), vmax, default_velocity)
+    centre, half = 0.5 * (upper + lower), 0.5 * (upper - lower)
+    return centre - margin * half, centre + margin * half, margin * vmax
+
+
+def optimize_fourier(
+    robot,
+    *,
+    harmonics: int = 5,
+    base_frequency: float = 0.1,
+    seed: int = 0,
+    iterations: int = 300,
+    time_budget: float = 20.0,
+    margin: float = 0.9,
+    max_velocity: float | None = None,
+    samples: int = 64,
+    space=None,
+    friction: bool = True,
+) -> tuple[Fourier, dict]:
+    r"""A Fourier excitation trajectory minimising the condition number of the base regressor.
+
+    The objective is :math:`\operatorname{cond}(W_b)` of the standard regressor of the base
+    parameters (:func:`~adaptrack.identification.base_parameters`) stacked at ``samples`` points
+    of one period. Feasibility is built in: each joint's oscillation is scaled down until it
+    stays within ``margin`` of its position range and velocity limit (``max_velocity`` caps
+    it further), so the optimiser (L-BFGS-B from ``seed``-drawn starts, at most
+    ``iterations`` objective evaluations in all, stopped after ``time_budget`` seconds) works
+    unconstrained. Deterministic for a given seed unless the time budget cuts it short.
+
+    Returns:
+        ``(trajectory, info)``; ``info`` has ``cond``, ``evaluations``, ``seconds``, ``stopped``
+        (``"iterations"``, ``"time_budget"`` or ``"converged"``), ``base_rank``.
+    """
+    import scipy.optimize
+
+    from .identification import base_parameters
+    from .parameters import ParameterSpace
+    from .regressor import Dynamics
+
+    if harmonics < 1 or iterations < 1 or samples < 4 or not (0 < margin <= 1) or base_frequency <= 0:
+        raise InvalidParameter("optimize_fourier: harmonics >= 1, iterations >= 1, samples >= 4, 0 < margin <= 1, "
+                               "base_frequency > 0 required")
+    model = robot.model
+    nv = int(model.nv)
+    space = ParameterSpace.for_robot(robot) if space is None else space
+    base = base_parameters(robot, space, friction=friction, seed=seed)
+    dyn = Dynamics.for_space(model, space)
+    lo, hi, vlim = _limits(model, margin, 3.0)
+    if max_velocity is not None:
+        vlim = np.minimum(vlim, float(max_velocity))
+    wf = 2.0 * np.pi * base_frequency
+    wl = wf * np.arange(1, harmonics + 1)
+    t = np.arange(samples) / samples / base_frequency
+    arg = t[:, None] * wl[None, :]
+    S, C = np.sin(arg), np.cos(arg)
+    cols = base.independent
+    L = harmonics
+
+    def build(x):
+        offsets = lo + (hi - lo) * (0.5 + 0.5 * np.tanh(x[:nv]))  # inside the (margin) range
+        a = x[nv : nv + nv * L].reshape(nv, L)
+        b = x[nv + nv * L :].reshape(nv, L)
+        osc = (S / wl) @ a.T - (C / wl) @ b.T
+        vel = C @ a.T + S @ b.T
+        scale = np.ones(nv)
+        up, down = osc.max(axis=0), osc.min(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.minimum(scale, np.where(up > 0, (hi - offsets) / up, np.inf))
+            scale = np.minimum(scale, np.where(down < 0, (lo - offsets) / down, np.inf))
+            scale = np.minimum(scale, np.where(np.abs(vel).max(axis=0) > 0, vlim / np.abs(vel).max(axis=0), np.inf))
+        scale = np.clip(scale, 0.0, None) * 0.999  # dense-grid extremes can exceed the samples
+        return offsets, a * scale[:, None], b * scale[:, None]
+
+    def objective(x):
+        offsets, a, b = build(x)
+        traj = Fourier(base_frequency, tuple(offsets), tuple(map(tuple, a)), tuple(map(tuple, b)))
+        q, dq, ddq = traj.sample(t)
+        W = np.vstack([dyn.standard_regressor(q[k], dq[k], ddq[k])[:, cols] for k in range(samples)])
+        sv = np.linalg.svd(W, compute_uv=False)
+        return float(np.log(sv[0] / max(sv[-1], 1e-300)))
+
+    rng = np.random.default_rng(seed)
+    started = _time.perf_counter()
+    state = {"evals": 0, "best": np.inf, "x": None, "stopped": "converged"}
+
+    def tracked(x):
+        if state["evals"] >= iterations:
+            state["stopped"] = "iterations"
+            raise StopIteration
+        if _time.perf_counter() - started > time_budget:
+            state["stopped"] = "time_budget"
+            raise StopIteration
+        state["evals"] += 1
+        value = objective(x)
+        if value < state["best"]:
+            state["best"], state["x"] = value, x.copy()
+        return value
+
+    dim = nv * (1 + 2 * L)
+    while state["stopped"] == "converged" and state["evals"] < iterations:
+        x0 = np.concatenate([rng.normal(scale=0.3, size=nv), rng.normal(scale=1.0, size=2 * nv * L)])
+        try:
+            scipy.optimize.minimize(tracked, x0, method="L-BFGS-B", options={"maxfun": iterations, "maxiter": iterations})
+        except StopIteration:
+            break
+        if state["evals"] >= iterations:
+            state["stopped"] = "iterations"
+        if state["evals"] + 2 * dim > iterations:  # not enough left for another start
+            break
+    offsets, a, b = build(state["x"])
+    trajectory = Fourier(float(base_frequency), tuple(map(float, offsets)), tuple(map(tuple, a.tolist())),
+                         tuple(map(tuple, b.tolist())))
+    info = {"cond": float(np.exp(state["best"])), "evaluations": state["evals"],
+            "seconds": _time.perf_counter() - started, "stopped": state["stopped"], "base_rank": base.rank}
+    return trajectory, info

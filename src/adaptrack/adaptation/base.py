@@ -1,12 +1,61 @@
-r"""Interface of a parameter update law :math:`\dot{\hat\phi} = f(Y, s, \hat\phi, \dots)`."""
+r"""Interface of a parameter update law :math:`\dot{\hat\phi} = f(Y, s, \hat\phi, \dots)`.
+
+Two call paths:
+
+* :meth:`AdaptationLaw.rate_into` ``(Y P, s, φ̂, out)``: the gradient law's hot path, used by
+  :class:`~adaptrack.controllers.SlotineLi` when nothing else is needed (no internal states,
+  no robust modification, no saturation awareness); it is bit-identical to the lesson.
+* :meth:`AdaptationLaw.rate_context_into` ``(ctx, out)``: the general path. ``ctx`` is a
+  :class:`LawContext` filled by the controller with the measured state, the applied torque and
+  the law's internal states; ``out`` is the whole controller-state rate
+  ``[dφ̂/dt, d(internal)/dt]``. Laws with internal states (composite: filters and gain matrix)
+  or that need more than ``Y P`` and ``s`` (physically consistent) override it.
+
+A law's internal states are appended after φ̂ in the controller state and integrated jointly
+with the plant by the simulation's RK4.
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AdaptationLaw"]
+__all__ = ["AdaptationLaw", "LawContext"]
+
+
+@dataclass
+class LawContext:
+    r"""What an update law may use at one evaluation (filled in place by the controller).
+
+    Attributes:
+        q, dq: Measured joint positions and velocities, shape (nv,).
+        s: Filtered error as the law should use it (after dead-zone / saturation masking),
+            shape (nv,).
+        s_raw: The unmodified filtered error, shape (nv,).
+        regressor: Adapted Slotine–Li regressor :math:`Y P`, shape (nv, p).
+        regressor_full: Full Slotine–Li regressor :math:`Y`, shape (nv, n_theta).
+        tau: Torque commanded by the controller, shape (nv,).
+        tau_applied: Torque the plant receives as far as the controller knows (``tau`` clipped
+            at the torque limits when the controller is saturation aware), shape (nv,).
+        saturated: Joints at their torque limit, bool shape (nv,) (all False if unaware).
+        phi_hat: Current estimates, shape (p,).
+        internal: The law's internal states, shape (n_internal,).
+
+    """
+
+    q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dq: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    s_raw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    regressor: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    regressor_full: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tau_applied: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    phi_hat: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    internal: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class AdaptationLaw(ABC):
@@ -14,12 +63,20 @@ class AdaptationLaw(ABC):
 
     A law may carry its own internal states (e.g. a time-varying gain); ``n_internal`` says how
     many, and they are integrated with the rest of the closed loop. The gradient law has none.
+
+    Attributes:
+        name: Short name used in scenario files and reports.
+        n_internal: Size of the law's internal state (appended after the parameter estimates).
+        needs_context: Whether the law must be called through :meth:`rate_context_into`.
+        robust: Robust modifications (:class:`~adaptrack.adaptation.Robust`) applied by the
+            controller after the law's rate, or ``None``.
+
     """
 
-    #: Short name used in scenario files and reports.
     name: str = ""
-    #: Size of the law's internal state (appended after the parameter estimates).
     n_internal: int = 0
+    needs_context: bool = False
+    robust = None
 
     @abstractmethod
     def rate(self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
@@ -29,19 +86,52 @@ class AdaptationLaw(ABC):
             regressor: Adapted regressor :math:`Y P`, shape (nv, p).
             s: Filtered tracking error, shape (nv,).
             phi_hat: Current estimates, shape (p,).
+
         """
 
-    def rate_into(self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray, out: np.ndarray) -> None:
-        """:meth:`rate` written into ``out`` (the simulation's hot path); override to avoid copies."""
+    def rate_into(
+        self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray, out: np.ndarray
+    ) -> None:
+        """:meth:`rate` into ``out`` (the simulation's hot path); override to avoid copies."""
         out[:] = self.rate(regressor, s, phi_hat)
 
+    def rate_context_into(self, ctx: LawContext, out: np.ndarray) -> None:
+        """The general path: the whole rate ``[dφ̂/dt, d(internal)/dt]`` into ``out``.
+
+        The default calls :meth:`rate_into` (laws without internal states).
+        """
+        p = ctx.phi_hat.size
+        self.rate_into(ctx.regressor, ctx.s, ctx.phi_hat, out[:p])
+
+    def initial_internal(self) -> np.ndarray:
+        """Initial internal states, shape (n_internal,)."""
+        return np.zeros(self.n_internal)
+
+    def gain_times(self, ctx: LawContext, vector: np.ndarray) -> np.ndarray:
+        r"""Apply the law's current adaptation gain to ``vector``.
+
+        :math:`\Gamma v`, :math:`P(t)v` or :math:`\gamma\,(\nabla^2\psi)^{-1}v`; used by the
+        σ-modification and the projection.
+        """
+        raise NotImplementedError
+
     @abstractmethod
-    def lyapunov(self, phi_error: np.ndarray) -> np.ndarray:
+    def lyapunov(
+        self,
+        phi_error: np.ndarray,
+        internal: np.ndarray | None = None,
+        phi_hat: np.ndarray | None = None,
+    ) -> np.ndarray:
         r"""The law's parameter term of the Lyapunov function, per sample.
 
         Args:
             phi_error: :math:`\tilde\phi = \hat\phi - \phi`, shape (N, p).
+            internal: The law's internal states per sample, shape (N, n_internal) (e.g. the
+                composite law's :math:`P(t)`); may be omitted by laws without internal states.
+            phi_hat: :math:`\hat\phi` per sample, shape (N, p) (the Bregman divergence of the
+                physically consistent law needs the estimate itself, not only the error).
 
         Returns:
             Shape (N,).
+
         """

@@ -44,6 +44,10 @@ class Gradient(AdaptationLaw):
         else:
             np.negative(np.matmul(self.gamma, projected, out=out), out=out)
 
-    def lyapunov(self, phi_error):
+    def gain_times(self, ctx, vector):
+        return self.gamma @ vector
+
+    def lyapunov(self, phi_error, internal=None, phi_hat=None):
+        r""":math:`\tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
         phi_error = np.atleast_2d(phi_error)
         return 0.5 * np.einsum("ni,ij,nj->n", phi_error, self._gamma_inv, phi_error)

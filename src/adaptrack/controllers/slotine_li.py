@@ -5,6 +5,26 @@ r"""The Slotine–Li adaptive controller (Slotine & Li 1987; lesson, section 6).
 
 With the gradient law :math:`\dot{\hat\phi} = -\Gamma (YP)^T s` this is exactly the lesson's
 :math:`\dot{\hat\theta} = -\Gamma Y^T s` in the adapted coordinates.
+
+Two paths compute the law's rate. The *fast path* (a law without internal states or context,
+no robust modification, no saturation awareness — the lesson's case) calls
+``law.rate_into(YP, s, φ̂, out)`` and is bit-identical to the lesson's programs. Otherwise the
+controller fills a :class:`~adaptrack.adaptation.LawContext` (measured state, commanded and
+applied torque, internal states) and calls ``law.rate_context_into(ctx, out)``, then applies the
+:class:`~adaptrack.adaptation.Robust` modifications.
+
+**Saturation awareness** (``torque_limits`` + ``saturation_aware=True``). The controller assumes
+the plant clips the torque at ``±torque_limits`` (the URDF effort limits). Strategy *freeze*:
+
+* on every joint whose commanded torque is at or beyond its limit, the tracking error fed to the
+  law is zeroed, :math:`s_j \to 0` — the error there is caused by the missing torque, not by
+  the parameters, and adapting on it winds the estimates up (the adaptive analogue of
+  integrator anti-windup);
+* laws that model the torque (composite) are fed the *applied* torque
+  :math:`\operatorname{sat}(\tau)`, so their prediction error stays consistent.
+
+Off saturation nothing changes, so the ideal-case Lyapunov argument holds whenever no joint
+saturates.
 """
 
 from __future__ import annotations
@@ -12,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..adaptation import AdaptationLaw
+from ..adaptation import AdaptationLaw, LawContext, Robust
 from ..errors import InvalidParameter
 from ..gains import Gains
 from ..parameters import Parameterization
@@ -32,6 +52,11 @@ class SlotineLi(Controller):
         gains: :math:`\\Lambda`, :math:`K_D`.
         initial_estimates: :math:`\\hat\\phi(0)`, shape (p,).
         name: Label for reports.
+        torque_limits: Joint torque limits [N m], shape (nv,) (e.g. ``model.effortLimit``), used
+            when ``saturation_aware``.
+        saturation_aware: Freeze the tracking-driven adaptation on saturated joints and feed the
+            law the clipped torque (see the module notes).
+        robust: Robust modifications of the law's rate, or ``None``.
     """
 
     def __init__(
@@ -43,10 +68,14 @@ class SlotineLi(Controller):
         initial_estimates: np.ndarray,
         *,
         name: str = "slotine_li",
+        torque_limits: np.ndarray | None = None,
+        saturation_aware: bool = False,
+        robust: Robust | None = None,
     ):
         super().__init__(gains)
         self.name = name
-        self.dynamics = Dynamics(model)
+        # Regressor columns of the parameter space (optional Coulomb / armature blocks).
+        self.dynamics = Dynamics.for_space(model, parameterization.space)
         self.parameterization = parameterization
         self.law = law
         phi0 = np.asarray(initial_estimates, dtype=float)
@@ -68,17 +97,42 @@ class SlotineLi(Controller):
         order = "F" if parameterization.columns is not None else "C"
         self._adapted = np.empty((nv, size), order=order)
         self._known_tau = np.empty(nv)
+        # General path (laws with context or internal states, robust, saturation awareness).
+        if saturation_aware:
+            if torque_limits is None:
+                raise InvalidParameter("saturation_aware needs torque_limits")
+        if torque_limits is not None:
+            torque_limits = np.asarray(torque_limits, dtype=float)
+            if torque_limits.shape != (nv,) or np.any(~(torque_limits > 0)):
+                raise InvalidParameter(
+                    f"torque_limits: expected {nv} positive values, got {torque_limits}"
+                )
+        self.torque_limits = torque_limits
+        self.saturation_aware = bool(saturation_aware)
+        self.robust = robust if robust is not None and robust.active else None
+        if self.robust is not None:
+            self.robust.center = phi0.copy()
+            self.robust.check_initial(phi0, parameterization.names)
+        check = getattr(law, "check_initial", None)
+        if check is not None:
+            check(phi0)
+        self._fast = not (
+            law.needs_context or law.n_internal or self.robust is not None or self.saturation_aware
+        )
+        self._ctx = LawContext(
+            s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
+        )
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return self.parameterization.names
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([self.initial_estimates, np.zeros(self.law.n_internal)])
+        return np.concatenate([self.initial_estimates, self.law.initial_internal()])
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)
-        rate = np.empty(self.parameterization.size)
+        rate = np.empty(self.n_states)
         self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, rate)
         return tau, rate
 
@@ -92,7 +146,32 @@ class SlotineLi(Controller):
         if self._has_known:
             tau_out += np.matmul(regressor_full, self._known, out=self._known_tau)
         tau_out -= np.matmul(self.gains.K_D, err.s, out=self._kd_s)
-        self.law.rate_into(regressor, err.s, phi_hat, rate_out)
+        if self._fast:
+            self.law.rate_into(regressor, err.s, phi_hat, rate_out)
+            return
+        self._general_rate(q, dq, err.s, regressor, regressor_full, tau_out, state, rate_out)
+
+    def _general_rate(self, q, dq, s, regressor, regressor_full, tau, state, rate_out):
+        """Fill the law context, call the law, apply the robust modifications."""
+        p = self.parameterization.size
+        ctx = self._ctx
+        ctx.q, ctx.dq, ctx.s_raw = q, dq, s
+        ctx.regressor, ctx.regressor_full, ctx.tau = regressor, regressor_full, tau
+        ctx.phi_hat, ctx.internal = state[:p], state[p:]
+        if self.robust is not None:
+            self.robust.filter_s(s, ctx.s)
+        else:
+            ctx.s[...] = s
+        if self.saturation_aware:
+            limits = self.torque_limits
+            np.greater_equal(np.abs(tau), limits, out=ctx.saturated)
+            ctx.s[ctx.saturated] = 0.0
+            np.clip(tau, -limits, limits, out=ctx.tau_applied)
+        else:
+            ctx.tau_applied[...] = tau
+        self.law.rate_context_into(ctx, rate_out)
+        if self.robust is not None:
+            self.robust.modify(self.law, ctx, rate_out[:p])
 
     def _adapted_regressor(self, regressor_full: np.ndarray) -> np.ndarray:
         """:meth:`Parameterization.adapted_regressor` into a reused buffer (same values, same layout)."""

@@ -13,8 +13,6 @@ from __future__ import annotations
 import base64
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from .playback import check_trajectory, record_animation
@@ -220,19 +218,10 @@ def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: flo
     """
     text = scene_html(robot, times, q, q_d, payload_schedule, fps=fps, ghost=ghost,
                       title=title, autoplay=autoplay)
+    from ..results import atomic_write_text
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write_text(path, text)
     return path
 
 
