@@ -145,3 +145,41 @@ def test_gains_from_bandwidth(get_robot):
         Gains.from_bandwidth(mass, 5.0, -1.0)
     with pytest.raises(InvalidParameter, match="K_D: must be positive definite"):
         Gains.from_values(robot.nv, 1.0, [1.0, 0.0])
+
+
+def test_subclass_overriding_only_the_plain_methods_is_not_bypassed():
+    """A teaching variant that redefines ``rate`` (or ``evaluate``) is what the simulation runs."""
+    import numpy as np
+
+    from adaptrack import Gains, Gradient, ParameterSpace, Parameterization, SlotineLi, load_robot, sines
+    from adaptrack.simulation import Simulation
+
+    class WrongSign(Gradient):
+        def rate(self, regressor, s, phi_hat):
+            return -super().rate(regressor, s, phi_hat)
+
+    class Lazy(SlotineLi):
+        def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
+            tau, rate = super().evaluate(q, dq, q_d, dq_d, ddq_d, state)
+            return tau, 0.0 * rate
+
+    robot = load_robot("lesson_link")
+    space = ParameterSpace.for_robot(robot)
+    nominal = space.theta_of(robot.model)
+    lumped = {"J": {"link.I_yy": 1.0}, "b": {"joint.viscous": 1.0}, "h": {"link.mc_z": -9.81}}
+    param = Parameterization.lumped(space, lumped, nominal)
+    traj = sines([0.0], [[(0.6, 0.5, 0.0), (0.2, 1.2, 0.0)]])
+    gains = Gains.from_values(1, 3.0, 8.0)
+    phi0 = [1.2, 0.2, 2.0]
+
+    def final(controller):
+        return Simulation(robot, controller, traj, dt=1e-3, duration=0.1).run().theta_hat[-1]
+
+    right = final(SlotineLi(robot.model, param, Gradient([2, 1, 1.5], 3), gains, phi0))
+    wrong = final(SlotineLi(robot.model, param, WrongSign([2, 1, 1.5], 3), gains, phi0))
+    frozen = final(Lazy(robot.model, param, Gradient([2, 1, 1.5], 3), gains, phi0))
+    assert np.all(np.isfinite(right)) and np.all(np.isfinite(wrong))
+    # Over 0.1 s the two loops barely differ, so the estimate moves are nearly opposite.
+    np.testing.assert_allclose(wrong - phi0, -(right - phi0), rtol=0.05)
+    assert np.all(np.abs(right - phi0) > 1e-6)
+    np.testing.assert_array_equal(frozen, phi0)

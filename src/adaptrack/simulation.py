@@ -720,7 +720,7 @@ class Simulation:
             dyn = self.plant.dynamics[phase[k]]
             mass = dyn.mass_matrix(q[k])
             kinetic[k] = 0.5 * s[k] @ mass @ s[k]
-        return kinetic + controller.law.lyapunov(phi_error, internal, phi_hat)  # the law's own function
+        return kinetic + controller.law.lyapunov_along(phi_error, internal, phi_hat)  # the law's own function
 
 
 def simulate(robot: Robot, controller: Controller, trajectory: Trajectory, **kwargs) -> Result:

@@ -17,6 +17,7 @@ with the plant by the simulation's RK4.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
@@ -77,6 +78,24 @@ class AdaptationLaw(ABC):
     n_internal: int = 0
     needs_context: bool = False
     robust = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # A subclass that redefines only ``rate`` (e.g. a teaching variant of Gradient) must not
+        # be bypassed by an inherited, faster ``rate_into``.
+        if "rate" in cls.__dict__ and "rate_into" not in cls.__dict__:
+            cls.rate_into = AdaptationLaw.rate_into
+
+    def lyapunov_along(
+        self, phi_error: np.ndarray, internal: np.ndarray, phi_hat: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`lyapunov` along a run, passing the internal states only to laws that take them.
+
+        Laws written against the one-argument form ``lyapunov(phi_error)`` keep working.
+        """
+        if len(inspect.signature(self.lyapunov).parameters) >= 3:
+            return self.lyapunov(phi_error, internal, phi_hat)
+        return self.lyapunov(phi_error)
 
     @abstractmethod
     def rate(self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:

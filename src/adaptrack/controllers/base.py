@@ -50,6 +50,13 @@ class Controller(ABC):
     name: str = "controller"
     n_states: int = 0
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # A subclass that redefines only ``evaluate`` must not be bypassed by an inherited
+        # buffer-filling ``evaluate_into`` (the simulation calls the latter).
+        if "evaluate" in cls.__dict__ and "evaluate_into" not in cls.__dict__:
+            cls.evaluate_into = Controller.evaluate_into
+
     def __init__(self, gains: Gains):
         self.gains = gains
         self._diagonal_lambda = np.count_nonzero(gains.Lambda - np.diag(np.diag(gains.Lambda))) == 0

@@ -35,7 +35,7 @@ class ComputedTorque(Controller):
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)
-        self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, self._empty)
+        ComputedTorque.evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau, self._empty)
         return tau, self._empty
 
     def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):

@@ -133,7 +133,7 @@ class SlotineLi(Controller):
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)
         rate = np.empty(self.n_states)
-        self.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, rate)
+        SlotineLi.evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau, rate)  # not a subclass override
         return tau, rate
 
     def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
