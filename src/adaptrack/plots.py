@@ -51,37 +51,26 @@ def render_plots(outcome, which) -> dict[str, bytes]:
     joints = main.joint_names
     name = outcome.prepared.file.name
     out: dict[str, bytes] = {}
-    if "tracking" in which:
-        fig, axes = _figure(len(joints), f"{name}: tracking")
+    panels = {
+        "tracking": ("tracking.png", "tracking", "q", "[rad]"),
+        "error": ("error.png", "tracking error e = q - q_d", "e", "[rad]"),
+        "torque": ("torque.png", "joint torques", "tau", "[N m]"),
+    }
+    for key, (filename, title, signal, unit) in panels.items():
+        if key not in which:
+            continue
+        fig, axes = _figure(len(joints), f"{name}: {title}")
         for j, ax in enumerate(axes):
-            ax.plot(main.time, main.q_d[:, j], "k-", lw=1.2, label="desired")
+            if key == "tracking":
+                ax.plot(main.time, main.q_d[:, j], "k-", lw=1.2, label="desired")
             for label, result in outcome.results.items():
-                ax.plot(result.time, result.q[:, j], "--", lw=1.0, label=label)
-            ax.set_ylabel(f"{joints[j]}\n[rad]")
+                style = "--" if key == "tracking" else "-"
+                ax.plot(result.time, getattr(result, signal)[:, j], style, lw=1.0, label=label)
+            ax.set_ylabel(f"{joints[j]}\n{unit}")
             _events(ax, main.event_times)
         axes[0].legend(loc="upper right", fontsize=8)
         axes[-1].set_xlabel("time [s]")
-        out["tracking.png"] = _png(fig)
-    if "error" in which:
-        fig, axes = _figure(len(joints), f"{name}: tracking error e = q - q_d")
-        for j, ax in enumerate(axes):
-            for label, result in outcome.results.items():
-                ax.plot(result.time, result.e[:, j], lw=1.0, label=label)
-            ax.set_ylabel(f"{joints[j]}\n[rad]")
-            _events(ax, main.event_times)
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[-1].set_xlabel("time [s]")
-        out["error.png"] = _png(fig)
-    if "torque" in which:
-        fig, axes = _figure(len(joints), f"{name}: joint torques")
-        for j, ax in enumerate(axes):
-            for label, result in outcome.results.items():
-                ax.plot(result.time, result.tau[:, j], lw=1.0, label=label)
-            ax.set_ylabel(f"{joints[j]}\n[N m]")
-            _events(ax, main.event_times)
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[-1].set_xlabel("time [s]")
-        out["torque.png"] = _png(fig)
+        out[filename] = _png(fig)
     if "estimates" in which and main.theta_hat is not None:
         index = _chosen_parameters(main)
         fig, axes = _figure(len(index), f"{name}: estimates (solid) and true values (dashed)")

@@ -39,6 +39,7 @@ __all__ = [
     "bundled_robots_dir",
     "check_rigid_body",
     "example_robot_data_dir",
+    "finite_joint_limits",
     "load_robot",
 ]
 
@@ -245,6 +246,30 @@ def _check_model_inertias(model: pin.Model, body_names: Sequence[str]) -> None:
     for joint_id in range(1, model.njoints):
         inertia = model.inertias[joint_id]
         check_rigid_body(body_names[joint_id - 1], inertia.mass, inertia.inertia)
+
+
+def finite_joint_limits(model: pin.Model, default_velocity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint position and velocity limits with the missing ones filled in.
+
+    URDFs leave limits out (continuous-like revolute joints, ``1e308`` placeholders, zero
+    velocity limits); where a position limit is missing the range is [-pi, pi], where a velocity
+    limit is missing it is ``default_velocity``.
+
+    Args:
+        model: The Pinocchio model.
+        default_velocity: Velocity limit [rad/s] used where the URDF gives none.
+
+    Returns:
+        ``(lower, upper, velocity)``, each shape (nv,).
+    """
+    lower = np.asarray(model.lowerPositionLimit, float)
+    upper = np.asarray(model.upperPositionLimit, float)
+    finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6) & (upper > lower)
+    lower = np.where(finite, lower, -np.pi)
+    upper = np.where(finite, upper, np.pi)
+    velocity = np.asarray(model.velocityLimit, float)
+    velocity = np.where(np.isfinite(velocity) & (velocity > 0) & (velocity < 1e6), velocity, default_velocity)
+    return lower, upper, velocity
 
 
 # ----------------------------------------------------------------------------------------------

@@ -246,13 +246,9 @@ class Fourier(Trajectory):
 
 
 def _limits(model, margin: float, default_velocity: float):
-    lower = np.asarray(model.lowerPositionLimit, float)
-    upper = np.asarray(model.upperPositionLimit, float)
-    finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6) & (upper > lower)
-    lower = np.where(finite, lower, -np.pi)
-    upper = np.where(finite, upper, np.pi)
-    vmax = np.asarray(model.velocityLimit, float)
-    vmax = np.where(np.isfinite(vmax) & (vmax > 0) & (vmax < 1e6), vmax, default_velocity)
+    from .robots import finite_joint_limits
+
+    lower, upper, vmax = finite_joint_limits(model, default_velocity)
     centre, half = 0.5 * (upper + lower), 0.5 * (upper - lower)
     return centre - margin * half, centre + margin * half, margin * vmax
 
