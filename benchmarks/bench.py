@@ -99,16 +99,36 @@ def bench_lesson(reps: int) -> dict:
 # -- b. one step against its Pinocchio floor ------------------------------------------------------
 
 
-def _floor(model, data, samples, stages: int = 4) -> float:
-    """Time per step of the step's Pinocchio calls, on states visited by the run."""
+def _floor(model, data, samples, stages: int = 4, controller=None) -> float:
+    """Time per step of the step's Pinocchio calls, on states visited by the run.
+
+    The standard path: 4 x (2 computeJointTorqueRegressor + aba). A payload-only controller
+    (``controller._bodies``, the cheaper exact kernels) needs per stage 2 rnea + 2
+    jointBodyRegressor + computeJointJacobian per adapted body on its own model, + aba.
+    """
     q, v, a = samples
     reg, aba = pin.computeJointTorqueRegressor, pin.aba
+    bodies = getattr(controller, "_bodies", None)
     started = time.perf_counter()
-    for k in range(q.shape[0]):
-        for _ in range(stages):
-            reg(model, data, q[k], v[k], a[k])
-            reg(model, data, q[k], a[k], a[k])
-            aba(model, data, q[k], v[k], a[k])
+    if bodies is not None:
+        rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
+        bm, bd, joints = bodies.model, bodies.data, bodies.joints
+        for k in range(q.shape[0]):
+            for _ in range(stages):
+                rnea(bm, bd, q[k], v[k], a[k])
+                for j in joints:
+                    jbr(bm, bd, j)
+                rnea(bm, bd, q[k], a[k], a[k])
+                for j in joints:
+                    jbr(bm, bd, j)
+                    jac(bm, bd, q[k], j)
+                aba(model, data, q[k], v[k], a[k])
+    else:
+        for k in range(q.shape[0]):
+            for _ in range(stages):
+                reg(model, data, q[k], v[k], a[k])
+                reg(model, data, q[k], a[k], a[k])
+                aba(model, data, q[k], v[k], a[k])
     return (time.perf_counter() - started) / q.shape[0]
 
 
@@ -118,6 +138,7 @@ def bench_steps(reps: int, duration: float) -> dict:
         prepared = _prepared(name, [f"simulation.duration={duration}", *overrides])
         sim = prepared.simulations[0]
         sim.lyapunov = False  # time the loop, not the post-processing
+        sim.diagnostics = False  # (diagnostics are on by default: they are post-processing too)
         result = sim.run()
         model = prepared.robot.model
         data = model.createData()
@@ -127,9 +148,12 @@ def bench_steps(reps: int, duration: float) -> dict:
             started = time.perf_counter()
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-            floors.append(_floor(model, data, samples))
+            floors.append(_floor(model, data, samples, controller=sim.controller))
         step, floor = median(steps), median(floors)
-        out[robot] = {"nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
+        path = "payload-only kernels" if getattr(sim.controller, "_bodies", None) is not None else "standard kernels"
+        if getattr(sim, "_scalar", None) is not None:
+            path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
+        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
     return out
 
@@ -179,7 +203,7 @@ def bench_rtf(reps: int) -> dict:
 # -- e. sweep scaling -----------------------------------------------------------------------------
 
 
-def bench_sweep(reps: int, runs: int = 16, duration: float = 1.0) -> dict | None:
+def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | None:
     try:
         from adaptrack.sweep import Sweep, run_sweep
     except ImportError as exc:
@@ -195,7 +219,13 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 1.0) -> dict | None
         "grid": {"payloads.0.mass": [float(m) for m in masses]},
     })
     times = {1: [], 2: []}
+    warm = Sweep.model_validate({  # one short run per worker first: imports, URDF caches, page-in
+        "base": str(SCENARIOS / "panda_payload.yaml"), "set": {"simulation.duration": 0.05, "compare": []},
+        "grid": {"payloads.0.mass": [1.0, 2.0]},
+    })
     with tempfile.TemporaryDirectory() as tmp:
+        for workers in (1, 2):
+            run_sweep(warm, Path(tmp) / f"warm{workers}", base_dir=SCENARIOS, workers=workers, progress=False, plots=False)
         for rep in range(reps):
             for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
                 started = time.perf_counter()
@@ -233,7 +263,7 @@ def main() -> int:
     if "d" in args.only:
         results["rtf"] = bench_rtf(1 if args.quick else 3)
     if "e" in args.only and not args.skip_sweep:
-        results["sweep"] = bench_sweep(1 if args.quick else 3)
+        results["sweep"] = bench_sweep(1 if args.quick else 2)  # 2 reps: both orders
     results["machine"]["load_avg_end"] = os.getloadavg()
     report(results)
     args.out.write_text(json.dumps(results, indent=2) + "\n")

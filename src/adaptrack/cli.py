@@ -85,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # e.g. `adaptrack run ... | head`: the reader left, not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except KeyboardInterrupt:
         print("adaptrack: interrupted", file=sys.stderr)
         return 130

@@ -37,7 +37,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .errors import InvalidParameter
 from .parameters import ParameterSpace
@@ -216,7 +215,7 @@ def base_parameters(
     alive = norms > 1e-12 * scale
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
-    R = scipy.linalg.qr(Wn, mode="r")[0]
+    R = np.linalg.qr(Wn, mode="r")  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without importing scipy
     diag = np.abs(np.diag(R)) if R.shape[0] >= R.shape[1] else np.abs(np.concatenate([np.diag(R), np.zeros(R.shape[1] - R.shape[0])]))
     independent_local = np.flatnonzero(alive & (diag > tolerance))
     rank = int(independent_local.size)
@@ -264,6 +263,33 @@ def base_parameters(
     )
 
 
+_BASE_CACHE: dict = {}
+
+
+def _model_key(model) -> bytes:
+    """Fingerprint of what the base parameters depend on: kinematics, limits, gravity, parameters."""
+    parts = [np.array([model.nq, model.nv, model.njoints], float), np.asarray(model.gravity.linear, float)]
+    for placement, inertia in zip(model.jointPlacements, model.inertias):
+        parts += [placement.homogeneous.ravel(), inertia.toDynamicParameters()]
+    parts += [np.asarray(getattr(model, name), float) for name in
+              ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "damping", "armature", "friction")]
+    return "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
+
+
+def cached_base_parameters(robot, space: ParameterSpace | None = None, *, seed: int = 0) -> BaseParameters:
+    """:func:`base_parameters` memoized per (model, space, seed): a deterministic function of
+    them, so post-hoc diagnostics of repeated runs do not redo the SVD/QR. Treat the result as
+    read-only (it is shared)."""
+    space = ParameterSpace.for_robot(robot) if space is None else space
+    key = (_model_key(robot.model), space.names, space.coulomb, space.coulomb_epsilon, space.armature, int(seed))
+    base = _BASE_CACHE.get(key)
+    if base is None:
+        if len(_BASE_CACHE) > 64:
+            _BASE_CACHE.clear()
+        base = _BASE_CACHE[key] = base_parameters(robot, space, seed=seed)
+    return base
+
+
 def identifiable_error(base: BaseParameters, theta_hat: np.ndarray, theta_true: np.ndarray) -> np.ndarray:
     r"""The parameter error in base coordinates, :math:`K(\hat\theta - \theta)`, (r,) or (N, r).
 
@@ -287,6 +313,10 @@ def row_space_projector(regressors: np.ndarray | Sequence[np.ndarray], rtol: flo
     W = np.vstack(regressors) if not isinstance(regressors, np.ndarray) else regressors
     if W.size == 0:
         raise InvalidParameter("row_space_projector needs at least one regressor row")
+    if W.shape[0] > 2 * W.shape[1]:
+        # A long stack: the triangular factor of W = QR has W's singular values and right
+        # singular vectors; its SVD is (p, p) instead of (rows, p).
+        W = np.linalg.qr(W, mode="r")
     _, s, vt = np.linalg.svd(W, full_matrices=False)
     keep = s > rtol * (s[0] if s.size and s[0] > 0 else 1.0)
     V = vt[keep].T

@@ -238,3 +238,95 @@ class Dynamics:
             return ddq
         out[...] = ddq
         return out
+
+
+class BodyRegressor:
+    r"""The Slotine–Li terms when only whole bodies are adapted (payload-only), computed cheaply.
+
+    For adapted bodies :math:`j` the regressor columns are
+    :math:`J_j^T\,(2A_1 - A_2)`, with :math:`A_i` Pinocchio's ``jointBodyRegressor`` (local
+    frame) after the two polarized RNEA passes and :math:`J_j` the local joint Jacobian; the
+    known part :math:`Y\theta_k` is those same two RNEA passes (:math:`2\tau_1 - \tau_2`) on a
+    copy of the model carrying the *known* inertias (the adapted bodies' zeroed), plus the known
+    viscous torque. Equal to :meth:`Dynamics.slotine_li_regressor` at rounding level, at a third
+    of its cost (no full 10 n-column regressor is formed).
+
+    Args:
+        model: The controller's nominal model (structure).
+        bodies: Adapted bodies, 0-based joint order; the adapted columns are their ten
+            parameters each, in this order.
+        known: The held full parameter vector :math:`\theta_k` (adapted entries zero), in the
+            layout of a space without Coulomb / armature blocks.
+    """
+
+    def __init__(self, model: pin.Model, bodies, known: np.ndarray):
+        nv = int(model.nv)
+        n_inertial = 10 * (model.njoints - 1)
+        known = np.asarray(known, dtype=float)
+        if known.shape != (n_inertial + nv,):
+            raise ValueError("BodyRegressor needs a space with inertial and viscous blocks only")
+        self.model = pin.Model(model)
+        for b in range(model.njoints - 1):
+            values = known[10 * b : 10 * b + 10]
+            if values[0] == 0.0 and np.any(values != 0.0):
+                raise ValueError("a massless body with a first moment or inertia is not a Pinocchio inertia")
+            # (FromDynamicParameters divides by the mass: a zeroed body must be Inertia.Zero.)
+            inertia = pin.Inertia.Zero() if values[0] == 0.0 else pin.Inertia.FromDynamicParameters(values)
+            self.model.inertias[b + 1] = inertia
+        self.model.armature[:] = 0.0  # the joint-torque regressor has no armature either
+        self.data = self.model.createData()
+        self.joints = tuple(int(b) + 1 for b in bodies)
+        self.viscous = known[n_inertial:].copy()
+        self.regressor = np.empty((nv, 10 * len(self.joints)))
+        self.known_tau = np.empty(nv)
+        self._blocks = [self.regressor[:, 10 * i : 10 * i + 10] for i in range(len(self.joints))]
+        self._a = np.empty((6, 10))
+        self._scratch = np.empty(nv)
+        self._v1 = np.empty(nv)
+        self._v2 = np.empty(nv)
+
+    @classmethod
+    def for_parameterization(cls, model: pin.Model, param) -> BodyRegressor | None:
+        """The fast path for ``param`` if it adapts whole bodies only (at most 3), else ``None``."""
+        space = param.space
+        if param.columns is None or space.coulomb or space.armature or param.kind == "base":
+            return None
+        columns = np.asarray(param.columns)
+        if columns.size == 0 or columns.size % 10 or columns.size > 30:
+            return None
+        bodies = []
+        for i in range(0, columns.size, 10):
+            start = int(columns[i])
+            if start % 10 or start >= space.n_inertial or not np.array_equal(columns[i : i + 10], np.arange(start, start + 10)):
+                return None
+            bodies.append(start // 10)
+        if not np.all(param.known[columns] == 0.0):
+            return None
+        try:
+            return cls(model, bodies, param.known)
+        except ValueError:
+            return None
+
+    def evaluate(self, q, dq, dq_r, ddq_r) -> tuple[np.ndarray, np.ndarray]:
+        r"""Adapted columns :math:`YP` (nv, 10 k) and :math:`Y\theta_k` (nv,), internal buffers."""
+        model, data, a, joints = self.model, self.data, self._a, self.joints
+        v1, v2 = self._v1, self._v2
+        np.multiply(dq_r, 0.25, out=v2)
+        np.add(dq, v2, out=v1)
+        v1 *= _INV_SQRT2
+        np.subtract(dq, v2, out=v2)
+        tau = self.known_tau
+        np.multiply(pin.rnea(model, data, q, v1, ddq_r), 2.0, out=tau)
+        if len(joints) == 1:
+            np.multiply(pin.jointBodyRegressor(model, data, joints[0]), 2.0, out=a)
+            tau -= pin.rnea(model, data, q, v2, ddq_r)
+            a -= pin.jointBodyRegressor(model, data, joints[0])
+            np.matmul(pin.computeJointJacobian(model, data, q, joints[0]).T, a, out=self.regressor)
+        else:
+            firsts = [2.0 * pin.jointBodyRegressor(model, data, j) for j in joints]
+            tau -= pin.rnea(model, data, q, v2, ddq_r)
+            for j, first, block in zip(joints, firsts, self._blocks):
+                first -= pin.jointBodyRegressor(model, data, j)
+                np.matmul(pin.computeJointJacobian(model, data, q, j).T, first, out=block)
+        tau += np.multiply(self.viscous, dq, out=self._scratch)
+        return self.regressor, tau

@@ -43,6 +43,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from .controllers import Controller, SlotineLi
 from .errors import InvalidParameter, SimulationDiverged
@@ -324,6 +325,9 @@ class Simulation:
         """
         if not self._ideal:
             return self._run_general(progress)
+        self._scalar = self._scalar_model() if self.robot.nv == 1 else None
+        if self._scalar is not None:
+            return self._run_scalar(progress)
         started = _time.perf_counter()
         nv = self.robot.nv
         controller = self.controller
@@ -401,6 +405,127 @@ class Simulation:
         torques[-1] = tau_last
         if not np.isfinite(tau_last).all():
             self._diverged(n - 1, x, tau_last, states, torques, q_d, dq_d, started)
+        if progress is not None:
+            progress(n - 1, n - 1)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+
+    def _scalar_model(self):
+        r"""Coefficients of the 1-DOF fast path, or ``None`` when it does not apply.
+
+        With one joint, :math:`M` is constant and :math:`C = 0`, so the Slotine–Li regressor
+        row is :math:`\ddot q_r A + \cos q\,U + \sin q\,W + \dot q B + C_0` and the plant
+        :math:`\ddot q = (\tau - b\dot q - g_c\cos q - g_s\sin q - g_0)/M`. The coefficients
+        are read off Pinocchio once and checked at random states (relative 1e-12), else the
+        general loop runs. Applies to the gradient law with a diagonal gain on the fast path.
+        """
+        from .adaptation import Gradient
+
+        controller = self.controller
+        if type(controller) is not SlotineLi or not controller._fast or type(controller.law) is not Gradient:
+            return None
+        if not controller.law._diagonal:
+            return None
+        dyn, param = controller.dynamics, controller.parameterization
+        reg = lambda *a: dyn.slotine_li_regressor(*(np.array([v], float) for v in a))[0].copy()  # noqa: E731
+        y0, yh, yp = reg(0.0, 0, 0, 0), reg(0.5 * math.pi, 0, 0, 0), reg(math.pi, 0, 0, 0)
+        U, C0 = 0.5 * (y0 - yp), 0.5 * (y0 + yp)
+        W = yh - C0
+        A, B = reg(0.0, 0, 0, 1.0) - y0, reg(0.0, 1.0, 0, 0) - y0
+        rng = np.random.default_rng(12345)
+        for q, dq, dqr, ddqr in rng.normal(scale=2.0, size=(6, 4)):
+            model = ddqr * A + math.cos(q) * U + math.sin(q) * W + dq * B + C0
+            exact = reg(q, dq, dqr, ddqr)
+            if not np.allclose(model, exact, rtol=0.0, atol=1e-12 * max(1.0, float(np.max(np.abs(exact))))):
+                return None
+        P, known = param.basis, param.known
+        rows = tuple(tuple(float(c) for c in v @ P) for v in (A, U, W, B, C0))
+        known_terms = tuple(float(v @ known) for v in (A, U, W, B, C0))
+        plants = []
+        for pdyn in self.plant.dynamics:
+            if pdyn._has_friction:
+                return None
+            one = lambda q, dq, tau: float(pdyn.forward_dynamics(np.array([q]), np.array([dq]), np.array([tau]))[0])  # noqa: E731
+            mass = float(pdyn.mass_matrix(np.zeros(1))[0, 0])
+            g = [float(pdyn.gravity(np.array([v]))[0]) for v in (0.0, 0.5 * math.pi, math.pi)]
+            gc, g0 = 0.5 * (g[0] - g[2]), 0.5 * (g[0] + g[2])
+            gs, damping = g[1] - g0, float(pdyn._damping[0])
+            for q, dq, tau in rng.normal(scale=2.0, size=(6, 3)):
+                model = (tau - damping * dq - (gc * math.cos(q) + gs * math.sin(q) + g0)) / mass
+                exact = one(q, dq, tau)
+                if abs(model - exact) > 1e-12 * max(1.0, abs(exact), abs(tau) / mass):
+                    return None
+            plants.append((1.0 / mass, damping, gc, gs, g0))
+        gains = controller.gains
+        neg_gamma = tuple(float(v) for v in controller.law._neg_gamma_diag)
+        return rows, known_terms, plants, float(gains.Lambda[0, 0]), float(gains.K_D[0, 0]), neg_gamma
+
+    def _run_scalar(self, progress=None) -> Result:
+        """The ideal continuous loop for one joint in Python floats (see :meth:`_scalar_model`)."""
+        started = _time.perf_counter()
+        rows, known_terms, plants, lam, kd, neg_gamma = self._scalar
+        (ra, ru, rw, rb, rc), (ka, ku, kw, kb, kc) = rows, known_terms
+        p = len(neg_gamma)
+        idx = range(p)
+        n, dt = self.n_samples, self.dt
+        half, sixth = 0.5 * dt, dt / 6.0
+        grid = np.arange(n) * dt
+        q_d, dq_d, ddq_d = self.trajectory.sample(grid)
+        mq_d, mdq_d, mddq_d = self.trajectory.sample(grid[:-1] + half)
+        qd, dqd, ddqd = q_d[:, 0].tolist(), dq_d[:, 0].tolist(), ddq_d[:, 0].tolist()
+        mqd, mdqd, mddqd = mq_d[:, 0].tolist(), mdq_d[:, 0].tolist(), mddq_d[:, 0].tolist()
+        cos, sin, isfinite = math.cos, math.sin, math.isfinite
+        inv_m, damping, gc, gs, g0 = plants[0]
+
+        def f(q, dq, phi, q_des, dq_des, ddq_des):
+            """(dq, ddq, phi rates, tau) of the closed loop."""
+            e, de = q - q_des, dq - dq_des
+            s = de + lam * e
+            ddq_r = ddq_des - lam * de
+            try:
+                c, sn = cos(q), sin(q)
+            except ValueError:  # q = ±inf: NaN, as NumPy's cos/sin (divergence is caught below)
+                c = sn = math.nan
+            yp = [ddq_r * ra[i] + c * ru[i] + sn * rw[i] + dq * rb[i] + rc[i] for i in idx]
+            tau = ddq_r * ka + c * ku + sn * kw + dq * kb + kc
+            tau += sum(yp[i] * phi[i] for i in idx)
+            tau -= kd * s
+            ddq = (tau - damping * dq - (gc * c + gs * sn + g0)) * inv_m
+            return ddq, [neg_gamma[i] * (yp[i] * s) for i in idx], tau
+
+        x = [float(self.q0[0]), float(self.dq0[0]), *map(float, self.controller.initial_state())]
+        states = [x]
+        taus = []
+        phase_steps = self.plant.phase_steps[1:] + [n + 1]
+        phase = 0
+        report_every = max(1, n // 200)
+        for k in range(n - 1):
+            while k >= phase_steps[phase]:
+                phase += 1
+                inv_m, damping, gc, gs, g0 = plants[phase]
+            q, dq, phi = x[0], x[1], x[2:]
+            a1, r1, tau = f(q, dq, phi, qd[k], dqd[k], ddqd[k])
+            taus.append(tau)
+            q2, dq2 = q + half * dq, dq + half * a1
+            a2, r2, _ = f(q2, dq2, [phi[i] + half * r1[i] for i in idx], mqd[k], mdqd[k], mddqd[k])
+            q3, dq3 = q + half * dq2, dq + half * a2
+            a3, r3, _ = f(q3, dq3, [phi[i] + half * r2[i] for i in idx], mqd[k], mdqd[k], mddqd[k])
+            q4, dq4 = q + dt * dq3, dq + dt * a3
+            a4, r4, _ = f(q4, dq4, [phi[i] + dt * r3[i] for i in idx], qd[k + 1], dqd[k + 1], ddqd[k + 1])
+            x = [q + sixth * (dq + 2.0 * dq2 + 2.0 * dq3 + dq4), dq + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+                 *[phi[i] + sixth * (r1[i] + 2.0 * r2[i] + 2.0 * r3[i] + r4[i]) for i in idx]]
+            states.append(x)
+            if not (isfinite(tau) and all(map(isfinite, x))):
+                torques = np.array(taus + [0.0] * (n - k - 1))[:, None]
+                self._diverged(k, np.array(x), np.array([tau]), np.array(states + [x] * (n - k - 2)), torques,
+                               q_d, dq_d, started)
+            if progress is not None and k % report_every == 0:
+                progress(k, n - 1)
+        states = np.array(states)
+        tau_last, _ = self.controller.evaluate(states[-1, :1], states[-1, 1:2], q_d[-1], dq_d[-1], ddq_d[-1], states[-1, 2:])
+        taus.append(float(tau_last[0]))
+        torques = np.array(taus)[:, None]
+        if not np.isfinite(tau_last).all():
+            self._diverged(n - 1, states[-1], tau_last, states, torques, q_d, dq_d, started)
         if progress is not None:
             progress(n - 1, n - 1)
         return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
@@ -582,7 +707,7 @@ class Simulation:
         the run's stacked regressor), and the smallest eigenvalue of the pseudo-inertia of every
         adapted body (< 0: not a physical body). ``None`` for a non-adaptive controller.
         """
-        from .identification import base_parameters, row_space_projector
+        from .identification import cached_base_parameters, row_space_projector
         from .physical import min_eigenvalue
 
         controller = self.controller
@@ -622,7 +747,7 @@ class Simulation:
         if param.kind == "base":
             K, rank = param.reading, param.size
         else:
-            base = base_parameters(self.robot, space, seed=self.seed)
+            base = cached_base_parameters(self.robot, space, seed=self.seed)
             K, rank = base.K, base.rank
         identifiable = np.linalg.norm(error_full @ K.T, axis=1)
         projector = row_space_projector(rows.reshape(-1, space.size))
@@ -715,11 +840,15 @@ class Simulation:
 
     def _lyapunov(self, q, s, phi_error, phase, controller: SlotineLi, internal=None, phi_hat=None) -> np.ndarray:
         r""":math:`V = \tfrac12 s^T M(q) s + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
+        # 1/2 s^T M(q) s is the kinetic energy at velocity s: one O(n) pass instead of CRBA
+        # plus two products (equal to rounding; armature included, as in CRBA's M).
         kinetic = np.empty(q.shape[0])
-        for k in range(q.shape[0]):
-            dyn = self.plant.dynamics[phase[k]]
-            mass = dyn.mass_matrix(q[k])
-            kinetic[k] = 0.5 * s[k] @ mass @ s[k]
+        energy = pin.computeKineticEnergy
+        for index, dyn in enumerate(self.plant.dynamics):
+            model, data = dyn.model, dyn.data
+            rows = range(q.shape[0]) if len(self.plant.dynamics) == 1 else np.flatnonzero(phase == index)
+            for k in rows:
+                kinetic[k] = energy(model, data, q[k], s[k])
         return kinetic + controller.law.lyapunov_along(phi_error, internal, phi_hat)  # the law's own function
 
 

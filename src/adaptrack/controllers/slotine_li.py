@@ -36,7 +36,7 @@ from ..adaptation import AdaptationLaw, LawContext, Robust
 from ..errors import InvalidParameter
 from ..gains import Gains
 from ..parameters import Parameterization
-from ..regressor import Dynamics
+from ..regressor import BodyRegressor, Dynamics
 from .base import Controller
 
 __all__ = ["SlotineLi"]
@@ -119,6 +119,8 @@ class SlotineLi(Controller):
         self._fast = not (
             law.needs_context or law.n_internal or self.robust is not None or self.saturation_aware
         )
+        # Payload-only (whole bodies adapted, gradient-type law): the cheaper exact kernels.
+        self._bodies = BodyRegressor.for_parameterization(model, parameterization) if self._fast else None
         self._ctx = LawContext(
             s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
         )
@@ -140,6 +142,13 @@ class SlotineLi(Controller):
         r""":math:`\tau = Y P\hat\phi + Y\theta_k - K_D s` and the law's rate, in place."""
         err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
         phi_hat = state[: self.parameterization.size]
+        if self._bodies is not None:  # payload-only fast path (same values to rounding)
+            regressor, known_tau = self._bodies.evaluate(q, dq, err.dq_r, err.ddq_r)
+            np.matmul(regressor, phi_hat, out=tau_out)
+            tau_out += known_tau
+            tau_out -= np.matmul(self.gains.K_D, err.s, out=self._kd_s)
+            self.law.rate_into(regressor, err.s, phi_hat, rate_out)
+            return
         regressor_full = self.dynamics.slotine_li_regressor(q, dq, err.dq_r, err.ddq_r)
         regressor = self._adapted_regressor(regressor_full)
         np.matmul(regressor, phi_hat, out=tau_out)
