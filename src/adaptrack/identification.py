@@ -156,14 +156,10 @@ def random_states(
     Returns:
         q, dq, ddq, each shape (count, nv).
     """
+    from .robots import finite_joint_limits
+
     nv = model.nv
-    lower = np.asarray(model.lowerPositionLimit, float)
-    upper = np.asarray(model.upperPositionLimit, float)
-    finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6) & (upper > lower)
-    lower = np.where(finite, lower, -np.pi)
-    upper = np.where(finite, upper, np.pi)
-    vmax = np.asarray(model.velocityLimit, float)
-    vmax = np.where(np.isfinite(vmax) & (vmax > 0) & (vmax < 1e6), vmax, default_velocity)
+    lower, upper, vmax = finite_joint_limits(model, default_velocity)
     q = rng.uniform(lower, upper, size=(count, nv))
     dq = rng.uniform(-vmax, vmax, size=(count, nv))
     ddq = rng.normal(scale=acceleration, size=(count, nv))
