@@ -323,6 +323,13 @@ class Simulation:
             SimulationDiverged: On the first non-finite state or torque; its ``result`` holds
                 the samples up to the last finite one (``completed`` is False).
         """
+        # A diverging run overflows before the check catches it: report the divergence (time,
+        # quantity, joint), not numpy's overflow warnings.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._run(progress)
+
+    def _run(self, progress: Callable[[int, int], None] | None) -> Result:
+        """Dispatch to the loop that fits: general (realistic plant), scalar (1 DOF) or ideal."""
         if not self._ideal:
             return self._run_general(progress)
         self._scalar = self._scalar_model() if self.robot.nv == 1 else None
@@ -790,7 +797,9 @@ class Simulation:
             else:
                 quantity, index = "theta_hat", bad - 2 * nv
                 names = list(self.controller.parameter_names) or [str(i) for i in range(index + 1)]
-        partial = self._finish(self._result(states, torques, q_d, dq_d, k + 1, started, completed=False))
+        # Keep the samples whose state and torque are finite (sample k itself when only x_{k+1} is bad).
+        count = max(1, k if quantity == "tau" else k + 1)
+        partial = self._finish(self._result(states, torques, q_d, dq_d, count, started, completed=False))
         label = names[index] if index < len(names) else str(index)
         raise SimulationDiverged(time, quantity, label, partial, bound=bound)
 
