@@ -9,7 +9,7 @@ a. the lesson end to end: adaptrack's runner on ``scenarios/lesson.yaml`` (load,
 b. one continuous-RK4 step of the bundled scenarios' adaptive controller (lesson_link, two_link_planar,
    ur5, panda) against its kernel floor, the Pinocchio calls the step needs:
    4 stages x (2 computeJointTorqueRegressor + aba) on the same models;
-   (the sampled mode does not exist yet, so it is not measured);
+   the same in sampled mode at 1 kHz (floor: one controller evaluation's kernels + 4 aba);
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
 e. a 16-run sweep on 2 Dask workers against 1 worker (needs dask[distributed]).
@@ -56,6 +56,10 @@ STEP_CASES = {  # robot -> (scenario, overrides): the adaptive controller of eac
     "two_link_planar": ("two_link.yaml", []),
     "ur5": ("ur5_payload.yaml", []),
     "panda": ("panda_payload.yaml", []),
+    # Sampled digital control at 1 kHz (= dt): per step one controller evaluation (Euler
+    # adaptation over the period), then the plant's four RK4 stages under the held torque.
+    "two_link_planar sampled 1 kHz": ("two_link.yaml", ["simulation.mode=sampled", "simulation.control_rate=1000"]),
+    "panda sampled 1 kHz": ("panda_payload.yaml", ["simulation.mode=sampled", "simulation.control_rate=1000"]),
 }
 
 
@@ -99,7 +103,7 @@ def bench_lesson(reps: int) -> dict:
 # -- b. one step against its Pinocchio floor ------------------------------------------------------
 
 
-def _floor(model, data, samples, stages: int = 4, controller=None) -> float:
+def _floor(model, data, samples, stages: int = 4, controller=None, controller_stages: int | None = None) -> float:
     """Time per step of the step's Pinocchio calls, on states visited by the run.
 
     The standard path: 4 x (2 computeJointTorqueRegressor + aba). A payload-only controller
@@ -107,6 +111,7 @@ def _floor(model, data, samples, stages: int = 4, controller=None) -> float:
     jointBodyRegressor + computeJointJacobian per adapted body on its own model, + aba.
     """
     q, v, a = samples
+    controller_stages = stages if controller_stages is None else controller_stages
     reg, aba = pin.computeJointTorqueRegressor, pin.aba
     bodies = getattr(controller, "_bodies", None)
     started = time.perf_counter()
@@ -114,7 +119,7 @@ def _floor(model, data, samples, stages: int = 4, controller=None) -> float:
         rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
         bm, bd, joints = bodies.model, bodies.data, bodies.joints
         for k in range(q.shape[0]):
-            for _ in range(stages):
+            for _ in range(controller_stages):
                 rnea(bm, bd, q[k], v[k], a[k])
                 for j in joints:
                     jbr(bm, bd, j)
@@ -122,12 +127,14 @@ def _floor(model, data, samples, stages: int = 4, controller=None) -> float:
                 for j in joints:
                     jbr(bm, bd, j)
                     jac(bm, bd, q[k], j)
+            for _ in range(stages):
                 aba(model, data, q[k], v[k], a[k])
     else:
         for k in range(q.shape[0]):
-            for _ in range(stages):
+            for _ in range(controller_stages):
                 reg(model, data, q[k], v[k], a[k])
                 reg(model, data, q[k], a[k], a[k])
+            for _ in range(stages):
                 aba(model, data, q[k], v[k], a[k])
     return (time.perf_counter() - started) / q.shape[0]
 
@@ -143,12 +150,19 @@ def bench_steps(reps: int, duration: float) -> dict:
         model = prepared.robot.model
         data = model.createData()
         samples = (result.q, result.dq, np.ascontiguousarray(result.tau))
+        sampled = getattr(sim, "mode", "continuous") == "sampled"
+        # Controller evaluations per step: 4 RK4 stages, or in sampled mode one per control
+        # period (Euler adaptation) or four (RK4 adaptation), per dt of the plant.
+        kernel_stages = 4
+        if sampled:
+            per_period = 4 if getattr(sim, "adaptation_integrator", "euler") == "rk4" else 1
+            kernel_stages = max(1, round(per_period / sim.control_steps))  # exact at 1 kHz, dt = 1 ms
         steps, floors = [], []
         for _ in range(reps):  # interleaved
             started = time.perf_counter()
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-            floors.append(_floor(model, data, samples, controller=sim.controller))
+            floors.append(_floor(model, data, samples, controller=sim.controller, controller_stages=kernel_stages))
         step, floor = median(steps), median(floors)
         path = "payload-only kernels" if getattr(sim.controller, "_bodies", None) is not None else "standard kernels"
         if getattr(sim, "_scalar", None) is not None:
@@ -283,7 +297,7 @@ def report(r: dict) -> None:
         row("a. lesson end to end / plain NumPy", f"{x['adaptrack_s']:.3f} s / {x['numpy_s']:.3f} s = {x['ratio']:.2f}x",
             f"<= {t['lesson_ratio_max']}x", x["ratio"] <= t["lesson_ratio_max"])
     for robot, x in r.get("step", {}).items():
-        row(f"b. RK4 step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x",
+        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x",
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
     if "update" in r:
         x = r["update"]
@@ -300,7 +314,6 @@ def report(r: dict) -> None:
         else:
             row("e. sweep 16 runs, 2 vs 1 worker", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
                 f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
-    rows.append(("(sampled mode)", "not implemented yet: not measured", "", ""))
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:
