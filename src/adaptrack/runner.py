@@ -672,6 +672,8 @@ def summary(outcome: RunOutcome) -> dict:
             entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
         controllers[name] = entry
     parameters = {}
+    # The truth once per payload phase (one entry per phase, in time order, repeats kept).
+    first_of_phase = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
     if main.theta_hat is not None and main.theta_hat.shape[0]:
         for i, name in enumerate(main.parameter_names):
             parameters[name] = {
@@ -680,7 +682,7 @@ def summary(outcome: RunOutcome) -> dict:
                 "final": float(main.theta_hat[-1, i]),
             }
             if len(main.event_times):
-                parameters[name]["true_by_phase"] = sorted({float(v) for v in main.theta_true[:, i]}, key=list(main.theta_true[:, i]).index)
+                parameters[name]["true_by_phase"] = [float(main.theta_true[k, i]) for k in first_of_phase]
     payloads = []
     for item in prep.payloads:
         p = item.payload
