@@ -104,39 +104,36 @@ def bench_lesson(reps: int) -> dict:
 
 
 def _floor(model, data, samples, stages: int = 4, controller=None, controller_stages: int | None = None) -> float:
-    """Time per step of the step's Pinocchio calls, on states visited by the run.
+    """Time per step of the step's Pinocchio calls alone, on states visited by the run.
 
-    The standard path: 4 x (2 computeJointTorqueRegressor + aba). A payload-only controller
-    (``controller._bodies``, the cheaper exact kernels) needs per stage 2 rnea + 2
-    jointBodyRegressor + computeJointJacobian per adapted body on its own model, + aba.
+    The arguments are split into row arrays before the clock starts and the stage loops are
+    unrolled, so that the floor holds as little Python as a loop calling Pinocchio can.
+
+    The regressor plan: per controller stage 2 computeJointTorqueRegressor, per plant stage 1
+    aba. The payload-only plan (one adapted body, ``controller.compiled.joint``; the cheaper
+    exact kernels): per controller stage 2 rnea + 2 jointBodyRegressor + 1
+    computeJointJacobian on the controller's own model.
     """
     q, v, a = samples
     controller_stages = stages if controller_stages is None else controller_stages
-    reg, aba = pin.computeJointTorqueRegressor, pin.aba
-    bodies = getattr(controller, "_bodies", None)
-    started = time.perf_counter()
-    if bodies is not None:
-        rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
-        bm, bd, joints = bodies.model, bodies.data, bodies.joints
-        for k in range(q.shape[0]):
-            for _ in range(controller_stages):
-                rnea(bm, bd, q[k], v[k], a[k])
-                for j in joints:
-                    jbr(bm, bd, j)
-                rnea(bm, bd, q[k], a[k], a[k])
-                for j in joints:
-                    jbr(bm, bd, j)
-                    jac(bm, bd, q[k], j)
-            for _ in range(stages):
-                aba(model, data, q[k], v[k], a[k])
+    rows = [(np.ascontiguousarray(q[k]), np.ascontiguousarray(v[k]), np.ascontiguousarray(a[k])) for k in range(q.shape[0])]
+    compiled = getattr(controller, "compiled", None) if getattr(controller, "jit", False) else None
+    joint = getattr(compiled, "joint", None)
+    if joint is not None:
+        one = "rnea(bm, bd, qk, vk, ak); jbr(bm, bd, j); rnea(bm, bd, qk, ak, ak); jbr(bm, bd, j); jac(bm, bd, qk, j)"
+        names = {"rnea": pin.rnea, "jbr": pin.jointBodyRegressor, "jac": pin.computeJointJacobian,
+                 "bm": compiled.model, "bd": compiled.data, "j": joint}
     else:
-        for k in range(q.shape[0]):
-            for _ in range(controller_stages):
-                reg(model, data, q[k], v[k], a[k])
-                reg(model, data, q[k], a[k], a[k])
-            for _ in range(stages):
-                aba(model, data, q[k], v[k], a[k])
-    return (time.perf_counter() - started) / q.shape[0]
+        one = "reg(model, data, qk, vk, ak); reg(model, data, qk, ak, ak)"
+        names = {"reg": pin.computeJointTorqueRegressor}
+    # The plan inlined 'controller_stages' times and aba 'stages' times: no inner loops.
+    body = "; ".join([one] * controller_stages + ["aba(model, data, qk, vk, ak)"] * stages)
+    scope = {"aba": pin.aba, "model": model, "data": data, **names}
+    exec(f"def timed(rows):\n    for qk, vk, ak in rows:\n        {body}\n", scope)  # noqa: S102
+    timed = scope["timed"]
+    started = time.perf_counter()
+    timed(rows)
+    return (time.perf_counter() - started) / len(rows)
 
 
 def bench_steps(reps: int, duration: float) -> dict:
@@ -164,7 +161,8 @@ def bench_steps(reps: int, duration: float) -> dict:
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
             floors.append(_floor(model, data, samples, controller=sim.controller, controller_stages=kernel_stages))
         step, floor = median(steps), median(floors)
-        path = "payload-only kernels" if getattr(sim.controller, "_bodies", None) is not None else "standard kernels"
+        compiled = getattr(sim.controller, "compiled", None) if getattr(sim.controller, "jit", False) else None
+        path = "payload-only kernels" if getattr(compiled, "joint", None) is not None else "standard kernels"
         if getattr(sim, "_scalar", None) is not None:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
@@ -271,7 +269,7 @@ def main() -> int:
     if "a" in args.only:
         results["lesson"] = bench_lesson(reps)
     if "b" in args.only:
-        results["step"] = bench_steps(reps, duration=0.2 if args.quick else 0.5)
+        results["step"] = bench_steps(reps, duration=1.0 if args.quick else 2.0)
     if "c" in args.only:
         results["update"] = bench_update(5000 if args.quick else 20000)
     if "d" in args.only:

@@ -335,6 +335,9 @@ class Simulation:
         self._scalar = self._scalar_model() if self.robot.nv == 1 else None
         if self._scalar is not None:
             return self._run_scalar(progress)
+        friction = self._uniform_plant_friction()
+        if getattr(self.controller, "jit", False) and friction is not None:
+            return self._run_compiled(progress, *friction)
         started = _time.perf_counter()
         nv = self.robot.nv
         controller = self.controller
@@ -409,6 +412,51 @@ class Simulation:
         tau_last, _ = controller.evaluate(
             x[:nv], x[nv : 2 * nv], q_d[-1], dq_d[-1], ddq_d[-1], x[2 * nv :]
         )
+        torques[-1] = tau_last
+        if not np.isfinite(tau_last).all():
+            self._diverged(n - 1, x, tau_last, states, torques, q_d, dq_d, started)
+        if progress is not None:
+            progress(n - 1, n - 1)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+
+    def _uniform_plant_friction(self):
+        """(damping, coulomb or None, eps_p) shared by every payload phase, or ``None`` if not."""
+        first = self.plant.dynamics[0]
+        for dyn in self.plant.dynamics[1:]:
+            if not (np.array_equal(dyn._damping, first._damping) and np.array_equal(dyn._friction, first._friction)
+                    and dyn._has_friction == first._has_friction):
+                return None
+        coulomb = np.asarray(first._friction, float).copy() if first._has_friction else None
+        return np.asarray(first._damping, float).copy(), coulomb, 1.0 / first._inv_eps_p
+
+    def _run_compiled(self, progress, damping, coulomb, epsilon) -> Result:
+        r"""The ideal continuous loop on the compiled glue (:mod:`adaptrack.compiled`).
+
+        The same RK4 on :math:`[q, \dot q, \hat\phi]` as the NumPy loop of :meth:`_run`, with
+        the controller's terms and the RK4 bookkeeping compiled; results equal to rounding.
+        """
+        started = _time.perf_counter()
+        nv, n, dt = self.robot.nv, self.n_samples, self.dt
+        controller = self.controller
+        compiled = controller.compiled
+        compiled.bind_plant(dt, damping, coulomb, epsilon)
+        grid = np.arange(n) * dt
+        q_d, dq_d, ddq_d = self.trajectory.sample(grid)
+        mq_d, mdq_d, mddq_d = self.trajectory.sample(grid[:-1] + 0.5 * dt)
+        table = np.empty((2 * n - 1, 3 * nv))
+        table[0::2] = np.hstack([q_d, dq_d, ddq_d])
+        table[1::2] = np.hstack([mq_d, mdq_d, mddq_d])
+        x0 = np.concatenate([self.q0, self.dq0, controller.initial_state()])
+        states = np.empty((n, x0.size))
+        torques = np.empty((n, nv))
+        states[0] = x0
+        plant = self.plant
+        phases = [(step, dyn.model, dyn.data) for step, dyn in zip(plant.phase_steps, plant.dynamics)]
+        bad = compiled.run_rk4(x0, table, states, torques, phases, progress)
+        x = states[bad + 1] if bad >= 0 else states[-1]
+        if bad >= 0:
+            self._diverged(bad, x, torques[bad], states, torques, q_d, dq_d, started)
+        tau_last, _ = controller.evaluate(x[:nv], x[nv : 2 * nv], q_d[-1], dq_d[-1], ddq_d[-1], x[2 * nv :])
         torques[-1] = tau_last
         if not np.isfinite(tau_last).all():
             self._diverged(n - 1, x, tau_last, states, torques, q_d, dq_d, started)
@@ -528,8 +576,9 @@ class Simulation:
             if progress is not None and k % report_every == 0:
                 progress(k, n - 1)
         states = np.array(states)
-        tau_last, _ = self.controller.evaluate(states[-1, :1], states[-1, 1:2], q_d[-1], dq_d[-1], ddq_d[-1], states[-1, 2:])
-        taus.append(float(tau_last[0]))
+        *_, tau_last = f(x[0], x[1], x[2:], qd[-1], dqd[-1], ddqd[-1])
+        tau_last = np.array([tau_last])
+        taus.append(tau_last[0])
         torques = np.array(taus)[:, None]
         if not np.isfinite(tau_last).all():
             self._diverged(n - 1, states[-1], tau_last, states, torques, q_d, dq_d, started)

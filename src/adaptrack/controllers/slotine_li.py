@@ -57,6 +57,9 @@ class SlotineLi(Controller):
         saturation_aware: Freeze the tracking-driven adaptation on saturated joints and feed the
             law the clipped torque (see the module notes).
         robust: Robust modifications of the law's rate, or ``None``.
+        jit: Evaluate the gradient law through the compiled glue of
+            :mod:`adaptrack.compiled` (same formulas, results equal to rounding); ``False``
+            keeps the NumPy reference implementation below. Other laws always use the latter.
     """
 
     def __init__(
@@ -71,6 +74,7 @@ class SlotineLi(Controller):
         torque_limits: np.ndarray | None = None,
         saturation_aware: bool = False,
         robust: Robust | None = None,
+        jit: bool = True,
     ):
         super().__init__(gains)
         self.name = name
@@ -121,6 +125,10 @@ class SlotineLi(Controller):
         )
         # Payload-only (whole bodies adapted, gradient-type law): the cheaper exact kernels.
         self._bodies = BodyRegressor.for_parameterization(model, parameterization) if self._fast else None
+        from ..compiled import applies  # (Numba itself is imported on first use only)
+
+        self.jit = bool(jit) and applies(self)
+        self._compiled = None
         self._ctx = LawContext(
             s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
         )
@@ -140,6 +148,9 @@ class SlotineLi(Controller):
 
     def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
         r""":math:`\tau = Y P\hat\phi + Y\theta_k - K_D s` and the law's rate, in place."""
+        if self.jit:
+            self.compiled.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out)
+            return
         err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
         phi_hat = state[: self.parameterization.size]
         if self._bodies is not None:  # payload-only fast path (same values to rounding)
@@ -159,6 +170,15 @@ class SlotineLi(Controller):
             self.law.rate_into(regressor, err.s, phi_hat, rate_out)
             return
         self._general_rate(q, dq, err.s, regressor, regressor_full, tau_out, state, rate_out)
+
+    @property
+    def compiled(self):
+        """The compiled evaluator (:class:`~adaptrack.compiled.CompiledGradient`), built on first use."""
+        if self._compiled is None:
+            from ..compiled import CompiledGradient
+
+            self._compiled = CompiledGradient(self)
+        return self._compiled
 
     def _general_rate(self, q, dq, s, regressor, regressor_full, tau, state, rate_out):
         """Fill the law context, call the law, apply the robust modifications."""

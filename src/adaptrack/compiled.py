@@ -1,0 +1,557 @@
+r"""Compiled glue of the gradient-law Slotine–Li loop (Numba), around Pinocchio's kernels.
+
+The hot path of an adaptive run is, per RK4 stage: the tracking errors and the polarized
+velocities, two Pinocchio regressor (or RNEA) passes, the torque
+:math:`\tau = Y\hat\theta - K_D s`, the rate :math:`\dot{\hat\phi} = -\Gamma (YP)^T s`, the
+plant's effort and ABA, and the RK4 bookkeeping. Written with NumPy that is some 25 small array
+operations per stage at ~0.4 µs each, more than the Pinocchio work itself on a 7-DOF arm. Here
+everything between two Pinocchio calls is one compiled function, so a stage costs its Pinocchio
+calls plus two short dispatches.
+
+The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` with ``jit=False``,
+:meth:`Simulation` with the stage-by-stage loop): the same formulas, the same polarization
+(see :mod:`adaptrack.regressor`), the textbook RK4 combination in the same order; results agree
+to rounding (tests compare the two at 1e-12). Matrix–vector products are plain loops, so the
+results do not depend on the BLAS build either.
+
+Everything the kernels touch lives in one float64 array, the *workspace*, whose first slots
+hold its sizes, flags and offsets (:class:`Layout`): a compiled call costs ~0.13 µs per array
+argument, so each kernel takes the workspace plus the arrays that Pinocchio has just returned.
+
+Applies to :class:`~adaptrack.controllers.SlotineLi` with the plain gradient law (scalar,
+diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
+parameterization (column selection or general basis; Coulomb / armature columns). Two
+Pinocchio plans:
+
+* ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
+  ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
+  (see :class:`~adaptrack.regressor.BodyRegressor`);
+* ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["CompiledGradient", "Layout", "applies"]
+
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
+
+# -- workspace header: slot indices (the values stored there are floats) -------------------------
+H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT = range(10)
+(
+    O_X, O_XS, O_K, O_E, O_DE, O_DQ, O_S, O_DQR, O_DDQR, O_V1, O_V2, O_TAU, O_TAU0, O_EFF,
+    O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS,
+) = range(10, 36)
+HEADER = 36
+
+PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS = 0, 1, 2
+
+
+class Layout:
+    """Sizes and offsets of a workspace (also written into its header for the kernels).
+
+    Args:
+        nv: Joints.
+        p: Adapted parameters.
+        n_full: Columns of the full regressor (inertial + per-joint blocks).
+        n_inertial: Inertial columns (10 per body).
+        selection: Size of the parameterization's map (p column indices, or the f x p basis).
+        gamma: Size of the gain (p for a diagonal one, p*p for a full one).
+    """
+
+    def __init__(self, nv: int, p: int, n_full: int, n_inertial: int, selection: int, gamma: int):
+        n_state = 2 * nv + p
+        sizes = {
+            O_X: n_state, O_XS: n_state, O_K: 4 * n_state, O_E: nv, O_DE: nv, O_DQ: nv, O_S: nv,
+            O_DQR: nv, O_DDQR: nv, O_V1: nv, O_V2: nv, O_TAU: nv, O_TAU0: nv, O_EFF: nv,
+            O_LAM: nv * nv, O_KD: nv * nv, O_GAM: gamma, O_KNOWN: n_full, O_SEL: selection,
+            O_BPL: nv, O_FCPL: nv, O_TH: n_full, O_G: n_full, O_JS: 6, O_BKN: nv, O_AS: 60,
+        }
+        self.offsets: dict[int, int] = {}
+        position = HEADER
+        for slot in range(O_X, HEADER):
+            self.offsets[slot] = position
+            position += sizes[slot]
+        self.sizes = sizes
+        self.size = position
+        self.nv, self.p, self.n_state = nv, p, n_state
+
+    def view(self, ws: np.ndarray, slot: int, shape=None) -> np.ndarray:
+        """A view of one field of ``ws``."""
+        start = self.offsets[slot]
+        out = ws[start : start + self.sizes[slot]]
+        return out if shape is None else out.reshape(shape)
+
+
+# -- kernels ----------------------------------------------------------------------------------------
+# Numba is imported on first use (``_jit``): runs that never reach this path (the 1-DOF lesson,
+# the other laws) do not pay its import.
+
+_KERNELS = None
+
+
+def _compile():
+    import numba
+
+    njit = numba.njit(cache=True, nogil=True)
+
+    @njit
+    def reference(ws, q, dq, q_d, dq_d, ddq_d):
+        """Errors, s, dq_r, ddq_r and the polarized velocities v1, v2 (lesson, section 3)."""
+        n = int(ws[H_NV])
+        e, de, dqm = int(ws[O_E]), int(ws[O_DE]), int(ws[O_DQ])
+        for i in range(n):
+            ws[e + i] = q[i] - q_d[i]
+            ws[de + i] = dq[i] - dq_d[i]
+            ws[dqm + i] = dq[i]
+        lam = int(ws[O_LAM])
+        s, dqr, ddqr, v1, v2 = int(ws[O_S]), int(ws[O_DQR]), int(ws[O_DDQR]), int(ws[O_V1]), int(ws[O_V2])
+        for i in range(n):
+            lam_e = 0.0
+            lam_de = 0.0
+            for j in range(n):
+                lam_e += ws[lam + i * n + j] * ws[e + j]
+                lam_de += ws[lam + i * n + j] * ws[de + j]
+            ws[s + i] = ws[de + i] + lam_e
+            ws[dqr + i] = dq_d[i] - lam_e
+            ws[ddqr + i] = ddq_d[i] - lam_de
+            quarter = ws[dqr + i] * 0.25
+            ws[v1 + i] = (dq[i] + quarter) * _INV_SQRT2
+            ws[v2 + i] = dq[i] - quarter
+
+    @njit
+    def rate_and_feedback(ws, tau, rate):
+        """tau -= K_D s; rate = -Gamma P^T g with g = Y^T s in ws[O_G] (full-space layout)."""
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        s, kd, g, sel, gam = int(ws[O_S]), int(ws[O_KD]), int(ws[O_G]), int(ws[O_SEL]), int(ws[O_GAM])
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += ws[kd + i * n + j] * ws[s + j]
+            tau[i] -= acc
+        plan = int(ws[H_PLAN])
+        projected = ws[int(ws[O_TH]) : int(ws[O_TH]) + p]  # theta_hat scratch is free again
+        if plan == PLAN_COLUMNS:
+            for a in range(p):
+                projected[a] = ws[g + int(ws[sel + a])]
+        elif plan == PLAN_BASIS:
+            f = int(ws[H_F])
+            for a in range(p):
+                acc = 0.0
+                for c in range(f):
+                    acc += ws[sel + c * p + a] * ws[g + c]
+                projected[a] = acc
+        else:  # body plan: g already holds the p adapted entries
+            for a in range(p):
+                projected[a] = ws[g + a]
+        if int(ws[H_GAMMA_FULL]) == 0:
+            for a in range(p):
+                rate[a] = ws[gam + a] * projected[a]  # (-gamma) * projected
+        else:
+            for a in range(p):
+                acc = 0.0
+                for b in range(p):
+                    acc += ws[gam + a * p + b] * projected[b]
+                rate[a] = -acc
+
+    @njit
+    def terms_regressor(ws, y1, y2, phi, tau, rate):
+        """tau = Y theta_hat - K_D s and the gradient rate, from the two polarized regressors."""
+        n, p, f, nin = int(ws[H_NV]), int(ws[H_P]), int(ws[H_F]), int(ws[H_NIN])
+        th, g, known, sel = int(ws[O_TH]), int(ws[O_G]), int(ws[O_KNOWN]), int(ws[O_SEL])
+        s, dqm, ddqr = int(ws[O_S]), int(ws[O_DQ]), int(ws[O_DDQR])
+        # theta_hat = theta_k + P phi
+        if int(ws[H_PLAN]) == PLAN_COLUMNS:
+            for c in range(f):
+                ws[th + c] = ws[known + c]
+            for a in range(p):
+                ws[th + int(ws[sel + a])] += phi[a]
+        else:
+            for c in range(f):
+                acc = ws[known + c]
+                for a in range(p):
+                    acc += ws[sel + c * p + a] * phi[a]
+                ws[th + c] = acc
+        for c in range(f):
+            ws[g + c] = 0.0
+        coul_eps = ws[H_COUL_EPS]
+        armature = int(ws[H_ARMATURE])
+        for i in range(n):
+            si = ws[s + i]
+            acc = 0.0
+            for c in range(nin):
+                y = 2.0 * y1[i, c] - y2[i, c]
+                acc += y * ws[th + c]
+                ws[g + c] += y * si
+            # Per-joint blocks: viscous (measured dq), Coulomb tanh(dq/eps), armature (ddq_r).
+            col = nin + i
+            y = ws[dqm + i]
+            acc += y * ws[th + col]
+            ws[g + col] = y * si
+            if coul_eps > 0.0:
+                col += n
+                y = math.tanh(ws[dqm + i] / coul_eps)
+                acc += y * ws[th + col]
+                ws[g + col] = y * si
+            if armature:
+                col += n
+                y = ws[ddqr + i]
+                acc += y * ws[th + col]
+                ws[g + col] = y * si
+            tau[i] = acc
+        rate_and_feedback(ws, tau, rate)
+
+    @njit
+    def terms_body(ws, t1, a1, t2, a2, jac, phi, tau, rate):
+        """The same for one adapted body: Y_p = J^T (2 A1 - A2), known part 2 t1 - t2 + B_k dq."""
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        s, dqm, g, js, bkn, a_ = int(ws[O_S]), int(ws[O_DQ]), int(ws[O_G]), int(ws[O_JS]), int(ws[O_BKN]), int(ws[O_AS])
+        for r in range(6):
+            for c in range(10):
+                ws[a_ + r * 10 + c] = 2.0 * a1[r, c] - a2[r, c]
+        # J s (for Y_p^T s = A^T (J s)) and tau = J^T (A phi) + known
+        for r in range(6):
+            acc = 0.0
+            for i in range(n):
+                acc += jac[r, i] * ws[s + i]
+            ws[js + r] = acc
+        for c in range(p):
+            acc = 0.0
+            for r in range(6):
+                acc += ws[a_ + r * 10 + c] * ws[js + r]
+            ws[g + c] = acc
+        wrench = ws[int(ws[O_TH]) : int(ws[O_TH]) + 6]
+        for r in range(6):
+            acc = 0.0
+            for c in range(10):
+                acc += ws[a_ + r * 10 + c] * phi[c]
+            wrench[r] = acc
+        for i in range(n):
+            acc = 0.0
+            for r in range(6):
+                acc += jac[r, i] * wrench[r]
+            tau[i] = acc + (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i]
+        rate_and_feedback(ws, tau, rate)
+
+    @njit
+    def plant_effort(ws, dq, tau):
+        """ABA's torque input: tau - B dq - f_c tanh(dq / eps_p) (the plant's friction)."""
+        n = int(ws[H_NV])
+        eff, bpl, fcpl = int(ws[O_EFF]), int(ws[O_BPL]), int(ws[O_FCPL])
+        eps = ws[H_PLANT_EPS]
+        for i in range(n):
+            friction = ws[bpl + i] * dq[i]
+            if eps > 0.0:
+                friction += ws[fcpl + i] * math.tanh(dq[i] / eps)
+            ws[eff + i] = tau[i] - friction
+
+    # -- RK4 stage entries (the simulation loop) ----------------------------------------------------
+
+    @njit
+    def rk4_pre(ws, table, ddq, k, stage):
+        """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), then errors."""
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        x, xs = int(ws[O_X]), int(ws[O_XS])
+        if stage == 0:
+            for i in range(m):
+                ws[xs + i] = ws[x + i]
+            row = 2 * k
+        else:
+            prev = int(ws[O_K]) + (stage - 1) * m
+            for i in range(n):
+                ws[prev + n + i] = ddq[i]
+            h = ws[H_DT] if stage == 3 else 0.5 * ws[H_DT]
+            for i in range(m):
+                ws[xs + i] = ws[x + i] + ws[prev + i] * h
+            row = 2 * k + 1 if stage < 3 else 2 * k + 2
+        reference(ws, ws[xs : xs + n], ws[xs + n : xs + 2 * n], table[row, :n], table[row, n : 2 * n],
+                  table[row, 2 * n : 3 * n])
+
+    @njit
+    def _post(ws, stage):
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
+        for i in range(n):
+            ws[kc + i] = ws[xs + n + i]
+        if stage == 0:
+            t0 = int(ws[O_TAU0])
+            for i in range(n):
+                ws[t0 + i] = ws[tau + i]
+        plant_effort(ws, ws[xs + n : xs + 2 * n], ws[tau : tau + n])
+
+    @njit
+    def rk4_post_regressor(ws, y1, y2, stage):
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
+        terms_regressor(ws, y1, y2, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
+        _post(ws, stage)
+
+    @njit
+    def rk4_post_body(ws, t1, a1, t2, a2, jac, stage):
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
+        terms_body(ws, t1, a1, t2, a2, jac, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
+        _post(ws, stage)
+
+    @njit
+    def rk4_step(ws, table, ddq, states, torques, k):
+        """Close step k-1 and open step k (stage 0); returns False if x_k or tau_{k-1} is not finite.
+
+        Closing: x += dt/6 (k1 + 2 k2 + 2 k3 + k4) with k4's ABA result ``ddq``; logs
+        x_k and the torque of step k-1's first stage. ``k = 0`` only opens.
+        """
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        x, k1 = int(ws[O_X]), int(ws[O_K])
+        finite = True
+        if k > 0:
+            k2, k3, k4 = k1 + m, k1 + 2 * m, k1 + 3 * m
+            for i in range(n):
+                ws[k4 + n + i] = ddq[i]
+            sixth = ws[H_DT] / 6.0
+            for i in range(m):
+                acc = ws[k1 + i] + ws[k2 + i] * 2.0
+                acc += ws[k3 + i] * 2.0
+                acc += ws[k4 + i]
+                acc *= sixth
+                value = ws[x + i] + acc
+                ws[x + i] = value
+                states[k, i] = value
+                finite = finite and math.isfinite(value)
+            t0 = int(ws[O_TAU0])
+            for i in range(n):
+                torques[k - 1, i] = ws[t0 + i]
+                finite = finite and math.isfinite(ws[t0 + i])
+        if finite and k < states.shape[0] - 1:
+            rk4_pre(ws, table, ddq, k, 0)
+        return finite
+
+    # -- controller entries (one evaluation, SlotineLi.evaluate_into) -------------------------------
+
+    @njit
+    def evaluate_regressor(ws, y1, y2, state, tau, rate):
+        terms_regressor(ws, y1, y2, state[: int(ws[H_P])], tau, rate)
+
+    @njit
+    def evaluate_body(ws, t1, a1, t2, a2, jac, state, tau, rate):
+        terms_body(ws, t1, a1, t2, a2, jac, state[: int(ws[H_P])], tau, rate)
+
+    return {
+        "reference": reference,
+        "rk4_pre": rk4_pre,
+        "rk4_post_regressor": rk4_post_regressor,
+        "rk4_post_body": rk4_post_body,
+        "rk4_step": rk4_step,
+        "evaluate_regressor": evaluate_regressor,
+        "evaluate_body": evaluate_body,
+    }
+
+
+def kernels() -> dict:
+    """The compiled kernels (compiled, or loaded from Numba's on-disk cache, on first call)."""
+    global _KERNELS
+    if _KERNELS is None:
+        _KERNELS = _compile()
+    return _KERNELS
+
+
+def applies(controller) -> bool:
+    """Whether ``controller`` can run on the compiled path (see the module notes)."""
+    from .adaptation import Gradient
+    from .controllers import SlotineLi
+
+    return (
+        isinstance(controller, SlotineLi)
+        and type(controller).evaluate_into is SlotineLi.evaluate_into
+        and type(controller.law) is Gradient
+        and controller._fast
+    )
+
+
+class CompiledGradient:
+    """The compiled evaluation of one :class:`~adaptrack.controllers.SlotineLi` (gradient law).
+
+    Owns the workspace and the Pinocchio call plan; :meth:`evaluate_into` is the controller's
+    update, :meth:`bind_plant` + the RK4 entries serve :class:`~adaptrack.simulation.Simulation`.
+    """
+
+    def __init__(self, controller):
+        from .regressor import BodyRegressor
+
+        param = controller.parameterization
+        space = param.space
+        dyn = controller.dynamics
+        nv, p = dyn.nv, param.size
+        law = controller.law
+        gamma_full = not law._diagonal
+        bodies = BodyRegressor.for_parameterization(dyn.model, param)
+        if bodies is not None and len(bodies.joints) != 1:
+            bodies = None
+        if bodies is not None:
+            plan, selection = PLAN_BODY, 0
+        elif param.columns is not None:
+            plan, selection = PLAN_COLUMNS, p
+        else:
+            plan, selection = PLAN_BASIS, space.size * p
+        layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p)
+        ws = np.zeros(layout.size)
+        header = {
+            H_NV: nv, H_P: p, H_F: space.size, H_NIN: space.n_inertial, H_PLAN: plan,
+            H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
+            H_ARMATURE: int(space.armature), H_PLANT_EPS: 0.0, H_DT: 0.0,
+        }
+        for slot, value in header.items():
+            ws[slot] = value
+        for slot, offset in layout.offsets.items():
+            ws[slot] = offset
+        layout.view(ws, O_LAM)[:] = controller.gains.Lambda.reshape(-1)
+        layout.view(ws, O_KD)[:] = controller.gains.K_D.reshape(-1)
+        layout.view(ws, O_GAM)[:] = law.gamma.reshape(-1) if gamma_full else law._neg_gamma_diag
+        layout.view(ws, O_KNOWN)[:] = param.known
+        if plan == PLAN_COLUMNS:
+            layout.view(ws, O_SEL)[:] = param.columns
+        elif plan == PLAN_BASIS:
+            layout.view(ws, O_SEL)[:] = param.basis.reshape(-1)
+        if plan == PLAN_BODY:
+            layout.view(ws, O_BKN)[:] = bodies.viscous
+        self.layout, self.ws, self.plan = layout, ws, plan
+        self.nv, self.p = nv, p
+        self._k = kernels()
+        view = lambda slot: layout.view(ws, slot)  # noqa: E731
+        self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
+        xs = view(O_XS)
+        self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
+        self.x = view(O_X)
+        self._shape = (1,) if nv == 1 else None
+        if plan == PLAN_BODY:
+            self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
+        else:
+            self.model, self.data, self.joint = dyn.model, dyn.data, None
+
+    # -- the controller's update -------------------------------------------------------------------
+
+    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out) -> None:
+        """:math:`\\tau` and the rate into ``tau_out``, ``rate_out`` (see :class:`SlotineLi`)."""
+        k, ws, model, data = self._k, self.ws, self.model, self.data
+        k["reference"](ws, q, dq, q_d, dq_d, ddq_d)
+        v1, v2, a = self.v1, self.v2, self.ddq_r
+        shape = self._shape  # (the binding returns 1-D arrays for a 1-DOF arm's 1 x k matrices)
+        if self.joint is None:
+            reg = pin.computeJointTorqueRegressor
+            y1, y2 = reg(model, data, q, v1, a), reg(model, data, q, v2, a)
+            if shape is not None:
+                y1, y2 = y1.reshape(1, -1), y2.reshape(1, -1)
+            k["evaluate_regressor"](ws, y1, y2, state, tau_out, rate_out)
+        else:
+            j = self.joint
+            t1 = pin.rnea(model, data, q, v1, a)
+            a1 = pin.jointBodyRegressor(model, data, j)
+            t2 = pin.rnea(model, data, q, v2, a)
+            a2 = pin.jointBodyRegressor(model, data, j)
+            jac = pin.computeJointJacobian(model, data, q, j)
+            if shape is not None:
+                jac = jac.reshape(6, 1)
+            k["evaluate_body"](ws, t1, a1, t2, a2, jac, state, tau_out, rate_out)
+
+    # -- the simulation's continuous RK4 loop --------------------------------------------------------
+
+    def bind_plant(self, dt: float, damping: np.ndarray, coulomb: np.ndarray | None, epsilon: float) -> None:
+        """Set the step and the plant's joint friction (the same in every payload phase)."""
+        ws, layout = self.ws, self.layout
+        ws[H_DT] = dt
+        layout.view(ws, O_BPL)[:] = damping
+        if coulomb is not None and np.any(coulomb != 0.0):
+            layout.view(ws, O_FCPL)[:] = coulomb
+            ws[H_PLANT_EPS] = epsilon
+        else:
+            layout.view(ws, O_FCPL)[:] = 0.0
+            ws[H_PLANT_EPS] = 0.0
+
+    def run_rk4(self, x0, table, states, torques, phases, progress=None) -> int:
+        """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
+
+        Args:
+            x0: Initial state [q, dq, phi_hat].
+            table: Desired motion, shape (2 n - 1, 3 nv): grid point k at row 2k, the midpoint
+                of step k at row 2k + 1, each row [q_d, dq_d, ddq_d].
+            states, torques: Logs, shapes (n, 2 nv + p) and (n, nv); row 0 of ``states`` is set.
+            phases: ``[(first step, plant model, plant data), ...]``, sorted, from step 0.
+            progress: ``progress(k, total)`` now and then.
+
+        Returns:
+            ``-1`` when every step stayed finite, else the step k whose update was not finite.
+        """
+        kernels_ = self._k
+        pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
+        ws = self.ws
+        self.x[:] = x0
+        q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
+        model, data, j = self.model, self.data, self.joint
+        aba = pin.aba
+        n = states.shape[0]
+        report_every = max(1, n // 200)
+        switches = [first for first, _, _ in phases[1:]] + [n]
+        phase, next_switch = 0, switches[0]
+        _, plant_model, plant_data = phases[0]
+        ddq = effort  # not read when opening step 0
+        # The two plans' loops, written out: a stage is its Pinocchio calls and two dispatches.
+        if j is None:
+            post = kernels_["rk4_post_regressor"]
+            reg = pin.computeJointTorqueRegressor
+            if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
+                reg_1d = reg
+                reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            for k in range(n - 1):
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                if not step(ws, table, ddq, states, torques, k):
+                    return k - 1
+                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 0)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 1)
+                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 2)
+                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 3)
+                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+        else:
+            post = kernels_["rk4_post_body"]
+            rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
+            if self._shape is not None:
+                jac_1d = jac
+                jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+            for k in range(n - 1):
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                if not step(ws, table, ddq, states, torques, k):
+                    return k - 1
+                for stage in range(4):
+                    if stage:
+                        pre(ws, table, ddq, k, stage)
+                    t1 = rnea(model, data, q, v1, a)
+                    a1 = jbr(model, data, j)
+                    t2 = rnea(model, data, q, v2, a)
+                    post(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, q, j), stage)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+        if not step(ws, table, ddq, states, torques, n - 1):
+            return n - 2
+        return -1
