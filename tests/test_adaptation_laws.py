@@ -533,11 +533,14 @@ def test_composite_uses_applied_torque_when_saturation_aware(two_link_setup):
 
 
 def test_gradient_general_path_equals_fast_path(two_link_setup):
-    """The general path (here via an inactive-looking but present modification) matches bit for bit."""
+    """The general path (here via an inactive-looking but present modification) matches the NumPy
+    fast path bit for bit, and the compiled one to rounding."""
     robot, param, theta, gains = two_link_setup
     law = Gradient(0.5, param.size)
     phi0 = param.from_full(theta) * 0.5
-    fast = SlotineLi(robot.model, param, law, gains, phi0)
+    fast = SlotineLi(robot.model, param, law, gains, phi0, jit=False)
+    compiled = SlotineLi(robot.model, param, law, gains, phi0)
+    assert compiled.jit and not fast.jit
     general = SlotineLi(
         robot.model,
         param,
@@ -551,6 +554,9 @@ def test_gradient_general_path_equals_fast_path(two_link_setup):
     r1 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
     r2 = Simulation(robot, general, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
     assert np.array_equal(r1.theta_hat, r2.theta_hat) and np.array_equal(r1.V, r2.V)
+    r3 = Simulation(robot, compiled, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
+    assert np.abs(r3.theta_hat - r1.theta_hat).max() <= 1e-12 * np.abs(r1.theta_hat).max()
+    assert np.abs(r3.V - r1.V).max() <= 1e-12 * r1.V.max()
 
 
 def test_law_context_defaults():

@@ -41,12 +41,16 @@ __all__ = ["CompiledGradient", "Layout", "applies"]
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 # -- workspace header: slot indices (the values stored there are floats) -------------------------
-H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT = range(10)
+(
+    H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT,
+    H_PERIOD, H_SATURATION, H_BOUND,
+) = range(13)
 (
     O_X, O_XS, O_K, O_E, O_DE, O_DQ, O_S, O_DQR, O_DDQR, O_V1, O_V2, O_TAU, O_TAU0, O_EFF,
     O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS,
-) = range(10, 36)
-HEADER = 36
+    O_MQ, O_MDQ, O_TAPP, O_PEND, O_RATE, O_LIM,
+) = range(13, 45)
+HEADER = 45
 
 PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS = 0, 1, 2
 
@@ -70,6 +74,7 @@ class Layout:
             O_DQR: nv, O_DDQR: nv, O_V1: nv, O_V2: nv, O_TAU: nv, O_TAU0: nv, O_EFF: nv,
             O_LAM: nv * nv, O_KD: nv * nv, O_GAM: gamma, O_KNOWN: n_full, O_SEL: selection,
             O_BPL: nv, O_FCPL: nv, O_TH: n_full, O_G: n_full, O_JS: 6, O_BKN: nv, O_AS: 60,
+            O_MQ: nv, O_MDQ: nv, O_TAPP: nv, O_PEND: p, O_RATE: p, O_LIM: nv,
         }
         self.offsets: dict[int, int] = {}
         position = HEADER
@@ -334,6 +339,115 @@ def _compile():
             rk4_pre(ws, table, ddq, k, 0)
         return finite
 
+    # -- sampled (digital) control entries: ZOH torque, Euler adaptation over the period ---------------
+
+    @njit
+    def plant_pre(ws, ddq, stage):
+        """Plant-only RK4 stage under the held torque: stage state, dq slope and ABA's input."""
+        n = int(ws[H_NV])
+        m = 2 * n + int(ws[H_P])
+        x, xs, k0 = int(ws[O_X]), int(ws[O_XS]), int(ws[O_K])
+        if stage == 0:
+            for i in range(2 * n):
+                ws[xs + i] = ws[x + i]
+        else:
+            prev = k0 + (stage - 1) * m
+            for i in range(n):
+                ws[prev + n + i] = ddq[i]
+            h = ws[H_DT] if stage == 3 else 0.5 * ws[H_DT]
+            for i in range(2 * n):
+                ws[xs + i] = ws[x + i] + ws[prev + i] * h
+        kc = k0 + stage * m
+        for i in range(n):
+            ws[kc + i] = ws[xs + n + i]
+        tapp = int(ws[O_TAPP])
+        plant_effort(ws, ws[xs + n : xs + 2 * n], ws[tapp : tapp + n])
+
+    @njit
+    def sampled_step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
+        """Close step k-1 (plant RK4; the pending estimates at a sample boundary; logs; bound check),
+        then open step k: measure and form the errors at a control instant, else plant stage 0.
+
+        Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).
+        """
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        m = 2 * n + p
+        x, k1 = int(ws[O_X]), int(ws[O_K])
+        bound = ws[H_BOUND]
+        ok = True
+        if k > 0:
+            k2, k3, k4 = k1 + m, k1 + 2 * m, k1 + 3 * m
+            for i in range(n):
+                ws[k4 + n + i] = ddq[i]
+            sixth = ws[H_DT] / 6.0
+            for i in range(2 * n):
+                acc = ws[k1 + i] + ws[k2 + i] * 2.0
+                acc += ws[k3 + i] * 2.0
+                acc += ws[k4 + i]
+                acc *= sixth
+                ws[x + i] = ws[x + i] + acc
+            if control:  # k is a sample instant: the estimates computed at the last one take effect
+                pend = int(ws[O_PEND])
+                for a in range(p):
+                    ws[x + 2 * n + a] = ws[pend + a]
+            for i in range(m):
+                states[k, i] = ws[x + i]
+                ok = ok and abs(ws[x + i]) <= bound
+            tapp, tcmd = int(ws[O_TAPP]), int(ws[O_TAU])
+            for i in range(n):
+                torques[k - 1, i] = ws[tapp + i]
+                commands[k - 1, i] = ws[tcmd + i]
+                ok = ok and abs(ws[tcmd + i]) <= bound
+        if not ok or k >= states.shape[0] - 1:
+            return ok
+        if control:
+            i = k // int(round(ws[H_PERIOD] / ws[H_DT]))
+            mq, mdq = int(ws[O_MQ]), int(ws[O_MDQ])
+            for j in range(n):
+                ws[mq + j] = ws[x + j] + (noise_q[i, j] if noise_q.shape[0] else 0.0)
+                ws[mdq + j] = ws[x + n + j] + (noise_dq[i, j] if noise_dq.shape[0] else 0.0)
+            reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[2 * k, :n], table[2 * k, n : 2 * n],
+                      table[2 * k, 2 * n : 3 * n])
+        else:
+            plant_pre(ws, ddq, 0)
+        return ok
+
+    @njit
+    def _sampled_close(ws, noise_tau, i):
+        """After the controller terms: the pending Euler update, the applied torque, plant stage 0."""
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        x, pend, rate = int(ws[O_X]), int(ws[O_PEND]), int(ws[O_RATE])
+        period = ws[H_PERIOD]
+        for a in range(p):
+            ws[pend + a] = ws[x + 2 * n + a] + period * ws[rate + a]
+        tcmd, tapp, lim = int(ws[O_TAU]), int(ws[O_TAPP]), int(ws[O_LIM])
+        saturate = int(ws[H_SATURATION])
+        for j in range(n):
+            value = ws[tcmd + j]
+            if noise_tau.shape[0]:
+                value = value * noise_tau[i, j]
+            if saturate:
+                if value > ws[lim + j]:
+                    value = ws[lim + j]
+                elif value < -ws[lim + j]:
+                    value = -ws[lim + j]
+            ws[tapp + j] = value
+        plant_pre(ws, ws[tapp : tapp + n], 0)  # (ddq is not read at stage 0)
+
+    @njit
+    def sampled_regressor(ws, y1, y2, noise_tau, i):
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        x, tau, rate = int(ws[O_X]), int(ws[O_TAU]), int(ws[O_RATE])
+        terms_regressor(ws, y1, y2, ws[x + 2 * n : x + 2 * n + p], ws[tau : tau + n], ws[rate : rate + p])
+        _sampled_close(ws, noise_tau, i)
+
+    @njit
+    def sampled_body(ws, t1, a1, t2, a2, jac, noise_tau, i):
+        n, p = int(ws[H_NV]), int(ws[H_P])
+        x, tau, rate = int(ws[O_X]), int(ws[O_TAU]), int(ws[O_RATE])
+        terms_body(ws, t1, a1, t2, a2, jac, ws[x + 2 * n : x + 2 * n + p], ws[tau : tau + n], ws[rate : rate + p])
+        _sampled_close(ws, noise_tau, i)
+
     # -- controller entries (one evaluation, SlotineLi.evaluate_into) -------------------------------
 
     @njit
@@ -344,12 +458,78 @@ def _compile():
     def evaluate_body(ws, t1, a1, t2, a2, jac, state, tau, rate):
         terms_body(ws, t1, a1, t2, a2, jac, state[: int(ws[H_P])], tau, rate)
 
+    # -- the 1-DOF closed form (Simulation._scalar_model) --------------------------------------------
+
+    @njit
+    def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, start, stop):
+        """Steps start..stop-1 of the 1-DOF loop; returns the first non-finite step, or -1.
+
+        ``rows`` (5, p) and ``known`` (5,): the regressor row and the known torque as
+        ddq_r A + cos q U + sin q W + dq B + C0; ``plants`` (phases, 5): 1/M, b, g_c, g_s, g_0;
+        ``switches``: first step of each phase; ``gains``: [lambda, k_D, -gamma_1..p];
+        ``desired`` (6, n): q_d, dq_d, ddq_d at the grid points, then at the midpoints.
+        ``x`` (2 + p) is the state at ``start`` and is advanced in place.
+        """
+        p = rows.shape[1]
+        dt = gains[-1]
+        half, sixth = 0.5 * dt, dt / 6.0
+        lam, kd = gains[0], gains[1]
+        ks = np.empty((4, 2 + p))
+        xs = np.empty(2 + p)
+        phase = 0
+        while phase + 1 < switches.size and start >= switches[phase + 1]:
+            phase += 1
+        for k in range(start, stop):
+            while phase + 1 < switches.size and k >= switches[phase + 1]:
+                phase += 1
+            inv_m, damping, gc, gs, g0 = plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3], plants[phase, 4]
+            for stage in range(4):
+                if stage == 0:
+                    for i in range(2 + p):
+                        xs[i] = x[i]
+                    col, grid = k, 0
+                else:
+                    h = dt if stage == 3 else half
+                    for i in range(2 + p):
+                        xs[i] = x[i] + h * ks[stage - 1, i]
+                    col, grid = (k, 3) if stage < 3 else (k + 1, 0)
+                q, dq = xs[0], xs[1]
+                e, de = q - desired[grid, col], dq - desired[grid + 1, col]
+                s = de + lam * e
+                ddq_r = desired[grid + 2, col] - lam * de
+                c, sn = math.cos(q), math.sin(q)
+                tau = ddq_r * known[0] + c * known[1] + sn * known[2] + dq * known[3] + known[4]
+                adaptive = 0.0
+                for i in range(p):
+                    y = ddq_r * rows[0, i] + c * rows[1, i] + sn * rows[2, i] + dq * rows[3, i] + rows[4, i]
+                    adaptive += y * xs[2 + i]
+                    ks[stage, 2 + i] = gains[2 + i] * (y * s)
+                tau += adaptive
+                tau -= kd * s
+                ks[stage, 0] = dq
+                ks[stage, 1] = (tau - damping * dq - (gc * c + gs * sn + g0)) * inv_m
+                if stage == 0:
+                    taus[k] = tau
+            finite = math.isfinite(taus[k])
+            for i in range(2 + p):
+                x[i] = x[i] + sixth * (ks[0, i] + 2.0 * ks[1, i] + 2.0 * ks[2, i] + ks[3, i])
+                states[k + 1, i] = x[i]
+                finite = finite and math.isfinite(x[i])
+            if not finite:
+                return k
+        return -1
+
     return {
+        "scalar_rk4": scalar_rk4,
         "reference": reference,
         "rk4_pre": rk4_pre,
         "rk4_post_regressor": rk4_post_regressor,
         "rk4_post_body": rk4_post_body,
         "rk4_step": rk4_step,
+        "plant_pre": plant_pre,
+        "sampled_step": sampled_step,
+        "sampled_regressor": sampled_regressor,
+        "sampled_body": sampled_body,
         "evaluate_regressor": evaluate_regressor,
         "evaluate_body": evaluate_body,
     }
@@ -555,3 +735,83 @@ class CompiledGradient:
         if not step(ws, table, ddq, states, torques, n - 1):
             return n - 2
         return -1
+
+    def run_sampled(self, x0, table, states, torques, commands, phases, control_steps, noise, progress=None) -> int:
+        """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
+
+        Args:
+            x0, table, states, torques, phases, progress: As for :meth:`run_rk4`.
+            commands: Log of the commanded torque, shape (n, nv).
+            control_steps: Steps dt per control period.
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+
+        Returns:
+            ``-1`` when the run stayed within the bound, else the step k whose update left it.
+        """
+        kernels_ = self._k
+        step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
+        empty = np.zeros((0, self.nv))
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
+        ws = self.ws
+        self.x[:] = x0
+        q, dq, effort = self.stage_q, self.stage_dq, self.effort
+        mq = self.layout.view(ws, O_MQ)
+        v1, v2, a = self.v1, self.v2, self.ddq_r
+        model, data, j = self.model, self.data, self.joint
+        aba = pin.aba
+        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
+        if self._shape is not None:
+            reg_1d, jac_1d = reg, jac
+            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+        if j is None:
+            close = kernels_["sampled_regressor"]
+
+            def control(i):
+                close(ws, reg(model, data, mq, v1, a), reg(model, data, mq, v2, a), noise_tau, i)
+        else:
+            close, rnea, jbr = kernels_["sampled_body"], pin.rnea, pin.jointBodyRegressor
+
+            def control(i):
+                t1 = rnea(model, data, mq, v1, a)
+                a1 = jbr(model, data, j)
+                t2 = rnea(model, data, mq, v2, a)
+                close(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, mq, j), noise_tau, i)
+
+        n = states.shape[0]
+        report_every = max(1, n // 200)
+        switches = [first for first, _, _ in phases[1:]] + [n]
+        phase, next_switch = 0, switches[0]
+        _, plant_model, plant_data = phases[0]
+        ddq = effort
+        for k in range(n - 1):
+            if k == next_switch:
+                phase += 1
+                _, plant_model, plant_data = phases[phase]
+                next_switch = switches[phase]
+            sample = k % control_steps == 0
+            if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, sample):
+                return k - 1
+            if sample:
+                control(k // control_steps)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ws, ddq, 1)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ws, ddq, 2)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ws, ddq, 3)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            if progress is not None and k % report_every == 0:
+                progress(k, n - 1)
+        if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
+            return n - 2
+        return -1
+
+    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
+        """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""
+        ws = self.ws
+        ws[H_PERIOD] = period
+        ws[H_SATURATION] = float(limits is not None)
+        if limits is not None:
+            self.layout.view(ws, O_LIM)[:] = limits
+        ws[H_BOUND] = bound

@@ -464,6 +464,46 @@ class Simulation:
             progress(n - 1, n - 1)
         return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
 
+    def _run_compiled_sampled(self, progress, damping, coulomb, epsilon) -> Result:
+        """The sampled loop (Euler adaptation) on the compiled glue; the same as :meth:`_run_general`'s."""
+        started = _time.perf_counter()
+        nv, n, dt, m = self.robot.nv, self.n_samples, self.dt, self.control_steps
+        controller = self.controller
+        compiled = controller.compiled
+        compiled.bind_plant(dt, damping, coulomb, epsilon)
+        compiled.bind_sampled(m * dt, self.torque_limits if self.saturation else None, DIVERGENCE_BOUND)
+        q_d, dq_d, ddq_d = self.trajectory.sample(np.arange(n) * dt)
+        table = np.zeros((2 * n - 1, 3 * nv))
+        table[0::2] = np.hstack([q_d, dq_d, ddq_d])
+        noise = self._noise((n - 1) // m + 1)
+        x0 = np.concatenate([self.q0, self.dq0, controller.initial_state()])
+        states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
+        states[0] = x0
+        self._commands = commands
+        phases = [(step, dyn.model, dyn.data) for step, dyn in zip(self.plant.phase_steps, self.plant.dynamics)]
+        bad = compiled.run_sampled(x0, table, states, torques, commands, phases, m, noise, progress)
+        if bad >= 0:
+            self._diverged(bad, states[bad + 1], commands[bad], states, torques, q_d, dq_d, started,
+                           bound=DIVERGENCE_BOUND)
+        last = n - 1
+        x = states[-1]
+        if last % m == 0:  # the last sample is a control instant: the torque there
+            i = last // m
+            mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
+            mdq = x[nv : 2 * nv] + (noise[1][i] if noise[1] is not None else 0.0)
+            tau_cmd, _ = controller.evaluate(mq, mdq, q_d[last], dq_d[last], ddq_d[last], x[2 * nv :])
+            tau_app = tau_cmd * noise[2][i] if noise[2] is not None else tau_cmd.copy()
+            if self.saturation:
+                np.clip(tau_app, -self.torque_limits, self.torque_limits, out=tau_app)
+            torques[last], commands[last] = tau_app, tau_cmd
+            if not np.all(np.abs(tau_cmd) <= DIVERGENCE_BOUND):
+                self._diverged(last, x, tau_cmd, states, torques, q_d, dq_d, started, bound=DIVERGENCE_BOUND)
+        else:  # between samples: the held torque
+            torques[last], commands[last] = torques[last - 1], commands[last - 1]
+        if progress is not None:
+            progress(n - 1, n - 1)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+
     def _scalar_model(self):
         r"""Coefficients of the 1-DOF fast path, or ``None`` when it does not apply.
 
@@ -515,79 +555,55 @@ class Simulation:
         return rows, known_terms, plants, float(gains.Lambda[0, 0]), float(gains.K_D[0, 0]), neg_gamma
 
     def _run_scalar(self, progress=None) -> Result:
-        """The ideal continuous loop for one joint in Python floats (see :meth:`_scalar_model`)."""
+        """The ideal continuous loop for one joint, compiled (see :meth:`_scalar_model`)."""
+        from .compiled import kernels
+
         started = _time.perf_counter()
         rows, known_terms, plants, lam, kd, neg_gamma = self._scalar
-        (ra, ru, rw, rb, rc), (ka, ku, kw, kb, kc) = rows, known_terms
-        p = len(neg_gamma)
-        idx = range(p)
         n, dt = self.n_samples, self.dt
-        half, sixth = 0.5 * dt, dt / 6.0
         grid = np.arange(n) * dt
         q_d, dq_d, ddq_d = self.trajectory.sample(grid)
-        mq_d, mdq_d, mddq_d = self.trajectory.sample(grid[:-1] + half)
-        qd, dqd, ddqd = q_d[:, 0].tolist(), dq_d[:, 0].tolist(), ddq_d[:, 0].tolist()
-        mqd, mdqd, mddqd = mq_d[:, 0].tolist(), mdq_d[:, 0].tolist(), mddq_d[:, 0].tolist()
-        cos, sin, isfinite = math.cos, math.sin, math.isfinite
-        inv_m, damping, gc, gs, g0 = plants[0]
-
-        def f(q, dq, phi, q_des, dq_des, ddq_des):
-            """(dq, ddq, phi rates, tau) of the closed loop."""
-            e, de = q - q_des, dq - dq_des
-            s = de + lam * e
-            ddq_r = ddq_des - lam * de
-            try:
-                c, sn = cos(q), sin(q)
-            except ValueError:  # q = ±inf: NaN, as NumPy's cos/sin (divergence is caught below)
-                c = sn = math.nan
-            yp = [ddq_r * ra[i] + c * ru[i] + sn * rw[i] + dq * rb[i] + rc[i] for i in idx]
-            tau = ddq_r * ka + c * ku + sn * kw + dq * kb + kc
-            tau += sum(yp[i] * phi[i] for i in idx)
-            tau -= kd * s
-            ddq = (tau - damping * dq - (gc * c + gs * sn + g0)) * inv_m
-            return ddq, [neg_gamma[i] * (yp[i] * s) for i in idx], tau
-
-        x = [float(self.q0[0]), float(self.dq0[0]), *map(float, self.controller.initial_state())]
-        states = [x]
-        taus = []
-        phase_steps = self.plant.phase_steps[1:] + [n + 1]
-        phase = 0
-        report_every = max(1, n // 200)
-        for k in range(n - 1):
-            while k >= phase_steps[phase]:
-                phase += 1
-                inv_m, damping, gc, gs, g0 = plants[phase]
-            q, dq, phi = x[0], x[1], x[2:]
-            a1, r1, tau = f(q, dq, phi, qd[k], dqd[k], ddqd[k])
-            taus.append(tau)
-            q2, dq2 = q + half * dq, dq + half * a1
-            a2, r2, _ = f(q2, dq2, [phi[i] + half * r1[i] for i in idx], mqd[k], mdqd[k], mddqd[k])
-            q3, dq3 = q + half * dq2, dq + half * a2
-            a3, r3, _ = f(q3, dq3, [phi[i] + half * r2[i] for i in idx], mqd[k], mdqd[k], mddqd[k])
-            q4, dq4 = q + dt * dq3, dq + dt * a3
-            a4, r4, _ = f(q4, dq4, [phi[i] + dt * r3[i] for i in idx], qd[k + 1], dqd[k + 1], ddqd[k + 1])
-            x = [q + sixth * (dq + 2.0 * dq2 + 2.0 * dq3 + dq4), dq + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-                 *[phi[i] + sixth * (r1[i] + 2.0 * r2[i] + 2.0 * r3[i] + r4[i]) for i in idx]]
-            states.append(x)
-            if not (isfinite(tau) and all(map(isfinite, x))):
-                torques = np.array(taus + [0.0] * (n - k - 1))[:, None]
-                self._diverged(k, np.array(x), np.array([tau]), np.array(states + [x] * (n - k - 2)), torques,
-                               q_d, dq_d, started)
-            if progress is not None and k % report_every == 0:
-                progress(k, n - 1)
-        states = np.array(states)
-        *_, tau_last = f(x[0], x[1], x[2:], qd[-1], dqd[-1], ddqd[-1])
-        tau_last = np.array([tau_last])
-        taus.append(tau_last[0])
-        torques = np.array(taus)[:, None]
-        if not np.isfinite(tau_last).all():
-            self._diverged(n - 1, states[-1], tau_last, states, torques, q_d, dq_d, started)
+        mq_d, mdq_d, mddq_d = self.trajectory.sample(grid[:-1] + 0.5 * dt)
+        desired = np.zeros((6, n))
+        desired[:3] = np.vstack([q_d[:, 0], dq_d[:, 0], ddq_d[:, 0]])
+        desired[3:, : n - 1] = np.vstack([mq_d[:, 0], mdq_d[:, 0], mddq_d[:, 0]])
+        x = np.concatenate([self.q0, self.dq0, self.controller.initial_state()]).astype(float)
+        states = np.empty((n, x.size))
+        states[0] = x
+        taus = np.zeros(n)
+        args = (np.array(rows, float).reshape(5, -1), np.array(known_terms, float), np.array(plants, float),
+                np.array(self.plant.phase_steps, dtype=np.int64), np.array([lam, kd, *neg_gamma, dt], float), desired)
+        loop = kernels()["scalar_rk4"]
+        chunk = max(1, (n - 1) // 20) if progress is not None else n - 1
+        for start in range(0, n - 1, chunk):
+            stop = min(n - 1, start + chunk)
+            bad = loop(x, *args, states, taus, start, stop)
+            if bad >= 0:
+                self._diverged(bad, states[bad + 1], taus[bad : bad + 1], states, taus[:, None], q_d, dq_d, started)
+            if progress is not None:
+                progress(stop - 1, n - 1)
+        # The torque at the last sample: the same closed form, evaluated once more in Python.
+        (ra, ru, rw, rb, rc), (ka, ku, kw, kb, kc) = rows, known_terms
+        q, dq, phi = x[0], x[1], x[2:]
+        ddq_r = ddq_d[-1, 0] - lam * (dq - dq_d[-1, 0])
+        c, sn = math.cos(q), math.sin(q)
+        tau = ddq_r * ka + c * ku + sn * kw + dq * kb + kc
+        tau += sum((ddq_r * ra[i] + c * ru[i] + sn * rw[i] + dq * rb[i] + rc[i]) * phi[i] for i in range(phi.size))
+        tau -= kd * ((dq - dq_d[-1, 0]) + lam * (q - q_d[-1, 0]))
+        taus[-1] = tau
+        torques = taus[:, None]
+        if not math.isfinite(tau):
+            self._diverged(n - 1, states[-1], taus[-1:], states, torques, q_d, dq_d, started)
         if progress is not None:
             progress(n - 1, n - 1)
         return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
 
     def _run_general(self, progress: Callable[[int, int], None] | None = None) -> Result:
         """The noisy / saturated continuous loop and the sampled (digital, ZOH) loop."""
+        if self.mode == "sampled" and self.adaptation_integrator == "euler" and getattr(self.controller, "jit", False):
+            friction = self._uniform_plant_friction()
+            if friction is not None:
+                return self._run_compiled_sampled(progress, *friction)
         started = _time.perf_counter()
         nv = self.robot.nv
         controller = self.controller

@@ -1,0 +1,240 @@
+"""The compiled gradient-law path (adaptrack.compiled) against the NumPy reference implementation.
+
+Both compute the same formulas in a different order of floating-point operations (the
+compiled one with plain loops, the reference with NumPy/BLAS), so agreement to ~1e-12 over
+a closed-loop run is a comparison between two independent codings of the controller, the
+RK4 bookkeeping and the plant's friction.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import warnings
+
+import numpy as np
+import pytest
+
+from adaptrack.adaptation import Gradient
+from adaptrack.compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS
+from adaptrack.controllers import SlotineLi
+from adaptrack.errors import SimulationDiverged
+from adaptrack.gains import Gains
+from adaptrack.parameters import Parameterization, ParameterSpace
+from adaptrack.robots import Payload
+from adaptrack.runner import prepare
+from adaptrack.scenario import load_scenario
+from adaptrack.simulation import ScheduledPayload, Simulation
+from adaptrack.trajectories import sines
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
+
+
+def _close(a, b, rel=1e-12):
+    scale = max(1.0, float(np.max(np.abs(b))))
+    return float(np.max(np.abs(a - b))) <= rel * scale
+
+
+def _twin(controller: SlotineLi, **overrides) -> SlotineLi:
+    """The same controller on the NumPy reference path."""
+    kwargs = dict(name=controller.name, robust=None, jit=False)
+    kwargs.update(overrides)
+    return SlotineLi(controller.dynamics.model, controller.parameterization, controller.law, controller.gains,
+                     controller.initial_estimates, **kwargs)
+
+
+def _compare_runs(make_sim, fields=("q", "dq", "theta_hat", "tau", "V")):
+    compiled_sim, reference_sim = make_sim(True), make_sim(False)
+    assert compiled_sim.controller.jit and not reference_sim.controller.jit
+    a, b = compiled_sim.run(), reference_sim.run()
+    for field in fields:
+        if getattr(b, field) is None:
+            continue
+        assert _close(getattr(a, field), getattr(b, field)), field
+    return a, b
+
+
+def _two_link(param_kind="full", gamma=None, space_kwargs=None, **sim_kwargs):
+    from adaptrack.robots import load_robot
+
+    robot = load_robot("two_link_planar")
+    space = ParameterSpace.for_robot(robot, **(space_kwargs or {}))
+    theta = space.theta_of(robot.model)
+    if param_kind == "full":
+        param = Parameterization.full(space)
+    elif param_kind == "lumped":  # a general (non-selection) basis
+        names = space.names
+        param = Parameterization.lumped(
+            space,
+            {"m_sum": {names[0]: 1.0, names[10]: 1.0}, "first": {names[1]: 1.0, names[11]: 2.0}, "b0": {names[20]: 1.0}},
+            theta,
+        )
+    else:
+        raise ValueError(param_kind)
+    gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
+    gamma = 0.5 if gamma is None else gamma
+
+    def make(jit):
+        law = Gradient(gamma, param.size)
+        ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.7, jit=jit)
+        return Simulation(robot, ctrl, TWO_LINK_TRAJ, dt=1e-3, duration=1.5, **sim_kwargs)
+
+    return make
+
+
+@pytest.mark.parametrize(
+    "name, plan",
+    [("panda_payload.yaml", PLAN_BODY), ("ur5_payload.yaml", PLAN_BODY), ("two_link.yaml", PLAN_COLUMNS),
+     ("panda_full.yaml", PLAN_COLUMNS), ("xarm7_payload.yaml", PLAN_BODY), ("panda_base_parameters.yaml", PLAN_COLUMNS)],
+)
+def test_bundled_scenarios_compiled_equals_reference(name, plan):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.duration=1.0"]))
+    sim = prep.simulations[0]
+    assert sim.controller.jit and sim.controller.compiled.plan == plan
+    compiled = sim.run()
+    sim.controller.jit = False  # the same controller object, on the reference path
+    reference = sim.run()
+    sim.controller.jit = True
+    for field in ("q", "dq", "theta_hat", "tau", "V"):
+        assert _close(getattr(compiled, field), getattr(reference, field)), (name, field)
+
+
+def test_general_basis_full_gamma_and_joint_columns():
+    # A lumped (dense basis) parameterization, a full SPD Gamma, Coulomb + armature columns.
+    _compare_runs(_two_link("lumped"))
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(22, 22))
+    gamma = 0.05 * (a @ a.T) / 22 + 0.1 * np.eye(22)
+    _compare_runs(_two_link("full", gamma=gamma))
+    _compare_runs(_two_link("full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2],
+                            armature=[0.01, 0.02]), fields=("q", "dq", "theta_hat", "tau"))
+
+
+def test_plant_coulomb_friction_and_payload_schedule():
+    payload = Payload.box("forearm", mass=0.8, size=(0.1, 0.1, 0.1), com=(0.2, 0.0, 0.0), name="box")
+    schedule = [ScheduledPayload(payload, t_on=0.4, t_off=1.1)]
+    a, _ = _compare_runs(_two_link("full", coulomb=[0.4, 0.1], payloads=schedule), fields=("q", "dq", "theta_hat", "tau"))
+    assert list(np.unique(a.phase)) == [0, 1, 2]
+
+
+def test_one_dof_compiled_path_full_gamma(get_robot):
+    # A full (non-diagonal) Gamma keeps the 1-DOF arm off the scalar closed form: the n-DOF
+    # compiled path runs on a 1 x k regressor (the binding returns those as 1-D arrays).
+    robot = get_robot("lesson_link")
+    space = ParameterSpace.for_robot(robot)
+    param = Parameterization.full(space)
+    theta = space.theta_of(robot.model)
+    gamma = np.eye(param.size) * 0.5 + 0.01
+    traj = sines([0.0], [[(1.0, 1.0, 0.0)]])
+
+    def make(jit):
+        ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), Gains.from_values(1, [5.0], [10.0]),
+                         param.from_full(theta) * 0.5, jit=jit)
+        return Simulation(robot, ctrl, traj, dt=1e-3, duration=1.0)
+
+    sim = make(True)
+    sim.run()
+    assert sim._scalar is None
+    _compare_runs(make)
+
+
+@pytest.mark.parametrize("name", ["panda_payload.yaml", "two_link.yaml", "panda_base_parameters.yaml"])
+def test_controller_update_compiled_equals_reference(name, rng):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]"]))
+    ctrl = prep.controllers[0]
+    reference = _twin(ctrl)
+    nv = prep.robot.nv
+    for _ in range(25):
+        args = [rng.normal(size=nv) for _ in range(5)]
+        state = ctrl.initial_state() * (1.0 + 0.3 * rng.normal(size=ctrl.n_states))
+        tau_a, rate_a = ctrl.evaluate(*args, state)
+        tau_b, rate_b = reference.evaluate(*args, state)
+        assert _close(tau_a, tau_b) and _close(rate_a, rate_b, rel=1e-11)
+
+
+def test_divergence_on_the_compiled_path_is_reported_like_the_reference():
+    def make(jit):
+        return _two_link("full", gamma=1e9)(jit)
+
+    reports = []
+    for jit in (True, False):
+        with pytest.raises(SimulationDiverged) as info:
+            make(jit).run()
+        reports.append(info.value)
+    a, b = reports
+    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+    assert not a.result.completed and len(a.result.time) == len(b.result.time)
+    assert np.all(np.isfinite(a.result.q)) and np.all(np.isfinite(a.result.tau))
+
+
+def test_other_laws_stay_on_the_reference_path():
+    from adaptrack.adaptation import Composite
+    from adaptrack.robots import load_robot
+
+    robot = load_robot("two_link_planar")
+    space = ParameterSpace.for_robot(robot)
+    param = Parameterization.full(space)
+    gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
+    phi0 = param.from_full(space.theta_of(robot.model))
+    composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
+    assert not composite.jit
+
+    class Custom(SlotineLi):  # a subclass redefining the update must not be bypassed
+        def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
+            return super().evaluate(q, dq, q_d, dq_d, ddq_d, state)
+
+    assert not Custom(robot.model, param, Gradient(0.5, param.size), gains, phi0).jit
+
+
+def _sampled(*overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "two_link_sampled.yaml", ["compare=[]", *overrides]))
+    return prep.simulations[0]
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["simulation.duration=1.0"],
+        ["simulation.duration=1.003", "simulation.control_rate=250"],  # ends between two samples
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+    ],
+)
+def test_sampled_loop_compiled_equals_reference(overrides):
+    sim = _sampled(*overrides)
+    compiled = sim.run()
+    assert sim.controller.jit
+    sim.controller.jit = False
+    reference = sim.run()
+    for field in ("q", "dq", "theta_hat", "tau", "tau_command"):
+        assert _close(getattr(compiled, field), getattr(reference, field)), field
+
+
+def test_sampled_saturated_noisy_plant_compiled_equals_reference():
+    # Started 1.2 rad off the desired shoulder position: the first 0.2 s saturate (limits 60, 25 N m).
+    make = _two_link("full", mode="sampled", control_rate=500.0, saturation=True, torque_noise=0.03,
+                     sensor_noise=(1e-4, 1e-3), seed=7, q0=np.array([0.6, 0.8]), coulomb=[0.3, 0.1])
+    compiled, reference = _compare_runs(make, fields=("q", "dq", "theta_hat", "tau", "tau_command"))
+    limits = np.array([60.0, 25.0])
+    clipped = np.abs(compiled.tau_command) > limits
+    assert clipped.any() and np.allclose(np.abs(compiled.tau[clipped]), np.broadcast_to(limits, clipped.shape)[clipped])
+
+
+def test_sampled_divergence_compiled_equals_reference():
+    reports = []
+    for jit in (True, False):
+        sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
+        sim.controller.jit = jit
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run()
+        reports.append(info.value)
+    a, b = reports
+    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+    assert len(a.result.time) == len(b.result.time)
+    # An unstable loop amplifies rounding differences geometrically: compare its first second.
+    assert _close(a.result.q[:1000], b.result.q[:1000], rel=1e-9)
