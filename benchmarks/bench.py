@@ -216,38 +216,55 @@ def bench_rtf(reps: int) -> dict:
 
 
 def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | None:
+    """16 Panda runs on running local clusters of 1 and 2 workers, alternated; start-up apart.
+
+    The clusters are started (and warmed up: imports, compiled kernels, URDF caches) before the
+    clock starts, as a user's cluster is; the time to start one is reported on its own line.
+    """
     try:
-        from adaptrack.sweep import Sweep, run_sweep
+        from distributed import Client
+
+        from adaptrack.sweep import Sweep, local_cluster, run_sweep
     except ImportError as exc:
-        return {"skipped": f"{exc}"}
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        return {"skipped": "dask[distributed] not installed"}
-    masses = list(np.round(np.linspace(0.5, 4.0, runs), 4))
+        return {"skipped": f"dask[distributed] not installed ({exc})"}
+    masses = [float(m) for m in np.round(np.linspace(0.5, 4.0, runs), 4)]
     sweep = Sweep.model_validate({
         "base": str(SCENARIOS / "panda_payload.yaml"),
         "set": {"simulation.duration": duration, "compare": []},
-        "grid": {"payloads.0.mass": [float(m) for m in masses]},
+        "grid": {"payloads.0.mass": masses},
     })
-    times = {1: [], 2: []}
-    warm = Sweep.model_validate({  # one short run per worker first: imports, URDF caches, page-in
+    warm = Sweep.model_validate({
         "base": str(SCENARIOS / "panda_payload.yaml"), "set": {"simulation.duration": 0.05, "compare": []},
-        "grid": {"payloads.0.mass": [1.0, 2.0]},
+        "grid": {"payloads.0.mass": [1.0, 2.0, 3.0, 4.0]},
     })
+    times: dict[int, list[float]] = {1: [], 2: []}
+    startup: dict[int, float] = {}
+    clusters = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
-            run_sweep(warm, Path(tmp) / f"warm{workers}", base_dir=SCENARIOS, workers=workers, progress=False, plots=False)
-        for rep in range(reps):
-            for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
+        try:
+            for workers in (1, 2):
                 started = time.perf_counter()
-                table = run_sweep(sweep, Path(tmp) / f"w{workers}", base_dir=SCENARIOS, workers=workers,
-                                  progress=False, plots=False)
-                times[workers].append(time.perf_counter() - started)
-                assert all(row["status"] == "ok" for row in table), table
+                clusters[workers] = local_cluster(workers)
+                with Client(clusters[workers]) as client:
+                    client.wait_for_workers(workers)
+                startup[workers] = time.perf_counter() - started
+                run_sweep(warm, Path(tmp) / f"warm{workers}", base_dir=SCENARIOS,
+                          scheduler=clusters[workers].scheduler_address, progress=False, plots=False)
+            for rep in range(reps):
+                for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
+                    started = time.perf_counter()
+                    table = run_sweep(sweep, Path(tmp) / f"w{workers}", base_dir=SCENARIOS,
+                                      scheduler=clusters[workers].scheduler_address, progress=False, plots=False)
+                    times[workers].append(time.perf_counter() - started)
+                    assert all(row["status"] == "ok" for row in table), table
+        finally:
+            for cluster in clusters.values():
+                cluster.close()
     one, two = median(times[1]), median(times[2])
     return {"runs": runs, "duration_s": duration, "one_worker_s": one, "two_workers_s": two, "speedup": one / two,
-            "includes": "cluster start-up, scheduling, runs, CSV (no plots)", "cores": os.cpu_count()}
+            "all_s": times, "cluster_startup_s": startup,
+            "includes": "scheduling, 16 runs (prepare + simulate + summary), results.csv; not cluster start-up",
+            "cores": os.cpu_count()}
 
 
 def main() -> int:
@@ -275,7 +292,7 @@ def main() -> int:
     if "d" in args.only:
         results["rtf"] = bench_rtf(1 if args.quick else 3)
     if "e" in args.only and not args.skip_sweep:
-        results["sweep"] = bench_sweep(1 if args.quick else 2)  # 2 reps: both orders
+        results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
     report(results)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
@@ -310,8 +327,10 @@ def report(r: dict) -> None:
         if "skipped" in x:
             rows.append(("e. sweep 16 runs, 2 vs 1 worker", "skipped: " + x["skipped"], "", ""))
         else:
-            row("e. sweep 16 runs, 2 vs 1 worker", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
+            row("e. sweep 16 runs, 1 vs 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
                 f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
+            up = x["cluster_startup_s"]
+            rows.append(("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", ""))
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:

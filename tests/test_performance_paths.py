@@ -41,9 +41,13 @@ def test_body_regressor_matches_full_regressor(name):
 def test_payload_fast_path_matches_standard_controller():
     prep = _prepared("panda_payload.yaml", "simulation.duration=0.3")
     sim = prep.simulations[0]
+    assert sim.controller.jit and sim.controller.compiled.joint is not None  # compiled, payload-only kernels
     fast = sim.run()
+    sim.controller.jit = False
+    numpy_bodies = sim.run()  # NumPy, payload-only kernels
     sim.controller._bodies = None
-    slow = sim.run()
+    slow = sim.run()  # NumPy, full regressor
+    assert np.abs(fast.q - numpy_bodies.q).max() <= 1e-12
     assert np.abs(fast.q - slow.q).max() <= 1e-10
     assert np.abs(fast.theta_hat - slow.theta_hat).max() <= 1e-10
     assert np.abs(fast.tau - slow.tau).max() <= 1e-8

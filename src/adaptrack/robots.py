@@ -378,28 +378,54 @@ class Robot:
         source: ``"bundled"``, ``"example-robot-data"`` or ``"urdf"``.
         urdf_path: Absolute path of the URDF.
         model: Pinocchio model (nominal: as described by the URDF, locked joints removed).
-        visual_model: Visual geometry, ``package://`` meshes resolved.
-        collision_model: Collision geometry.
         locked_joints: Joints removed from the model, held at their reference position.
         end_effector: A frame at the tool, for drawing paths and attaching payloads.
         package_dirs: Folders used to resolve ``package://`` URIs.
+        lock_reference: Configuration of the full (unlocked) model at which the locked joints
+            are held; ``None`` when nothing is locked.
+
+    The geometry (:attr:`visual_model`, :attr:`collision_model`) is read on first use: the
+    dynamics never need it, and loading an arm's meshes costs more than a short simulation.
     """
 
     name: str
     source: str
     urdf_path: Path
     model: pin.Model
-    visual_model: pin.GeometryModel
-    collision_model: pin.GeometryModel
     locked_joints: tuple[str, ...] = ()
     end_effector: str = ""
     package_dirs: tuple[str, ...] = ()
+    lock_reference: np.ndarray | None = None
     body_names: tuple[str, ...] = field(default=(), init=False)
+    _geometry: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.body_names = tuple(_body_name(self.model, j) for j in range(1, self.model.njoints))
         if not self.end_effector:
             self.end_effector = self.body_names[-1]
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry, ``package://`` meshes resolved (loaded on first use)."""
+        return self._geometries()[0]
+
+    @property
+    def collision_model(self) -> pin.GeometryModel:
+        """Collision geometry (loaded on first use)."""
+        return self._geometries()[1]
+
+    def _geometries(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
+        if self._geometry is None:
+            dirs = list(self.package_dirs)
+            try:
+                full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
+                if self.locked_joints:
+                    ids = [full.getJointId(j) for j in self.locked_joints]
+                    _, (visual, collision) = pin.buildReducedModel(full, [visual, collision], ids, self.lock_reference)
+            except (RuntimeError, ValueError) as exc:
+                raise ModelError(f"{self.urdf_path}: Pinocchio could not load its geometry ({exc})") from exc
+            self._geometry = (visual, collision)
+        return self._geometry
 
     @property
     def nv(self) -> int:
@@ -527,10 +553,11 @@ def load_robot(
     package_dirs = _package_dirs(urdf_path)
     _check_urdf_links(urdf_path)
     try:
-        model, collision, visual = pin.buildModelsFromUrdf(str(urdf_path), package_dirs=list(package_dirs))
+        model = pin.buildModelFromUrdf(str(urdf_path))  # kinematics and inertias; meshes on demand
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"{urdf_path}: Pinocchio could not parse it ({exc})") from exc
     locked = tuple(default_locked if locked_joints is None else locked_joints)
+    reference = None
     if locked:
         all_joints = [model.names[j] for j in range(1, model.njoints)]
         reference = pin.neutral(model)
@@ -543,9 +570,7 @@ def load_robot(
             if lock_positions and joint in lock_positions:
                 reference[model.joints[joint_id].idx_q] = float(lock_positions[joint])
         try:
-            model, (visual, collision) = pin.buildReducedModel(
-                model, [visual, collision], ids, reference
-            )
+            model = pin.buildReducedModel(model, ids, reference)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"{urdf_path}: cannot lock {list(locked)} ({exc})") from exc
     if lock_positions:
@@ -560,11 +585,10 @@ def load_robot(
         source=source,
         urdf_path=urdf_path,
         model=model,
-        visual_model=visual,
-        collision_model=collision,
         locked_joints=locked,
         end_effector=end_effector or default_ee,
         package_dirs=package_dirs,
+        lock_reference=reference,
     )
     robot.frame_id(robot.end_effector)  # raises, listing the frames, when unknown
     _check_model_inertias(model, robot.body_names)

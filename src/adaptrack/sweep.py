@@ -36,6 +36,7 @@ import io
 import itertools
 import json
 import math
+import logging
 import os
 import sys
 import time as _time
@@ -311,18 +312,31 @@ def run_one(base: str, overrides: list[str]) -> dict:
     return row
 
 
+def local_cluster(workers: int | None = None):
+    """An in-process Dask cluster of ``workers`` single-threaded worker processes (default: one per core).
+
+    Listens on the loopback interface only; BLAS pools are kept at one thread per worker.
+    """
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+    n = workers or os.cpu_count() or 1
+    return LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
+        silence_logs=logging.ERROR,
+        env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
+    )
+
+
 def _client(scheduler: str | None, workers: int | None):
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError:
         raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
     if scheduler:
         return Client(scheduler), None
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-        env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
-    )
+    cluster = local_cluster(workers)
     return Client(cluster), cluster
 
 
