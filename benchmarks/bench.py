@@ -1,4 +1,4 @@
-"""adaptrack benchmarks (issue 7): ``python benchmarks/bench.py [--quick] [--skip-sweep]``.
+"""adaptrack benchmarks (issue 7): ``python benchmarks/bench.py [--quick] [--skip-sweep] [--with-numpy]``.
 
 Prints a table and writes ``benchmarks/results.json``. The machine may be shared and noisy, so
 every comparison alternates its two sides within this one run and reports medians:
@@ -6,13 +6,18 @@ every comparison alternates its two sides within this one run and reports median
 a. the lesson end to end: adaptrack's runner on ``scenarios/lesson.yaml`` (load, prepare, run,
    write CSVs and summary.json, *no plots*) against the lesson's plain NumPy program
    (``lesson_numpy.py``: simulate, RMSE, write its CSV, no plots);
-b. one continuous-RK4 step of the bundled scenarios' adaptive controller (lesson_link, two_link_planar,
-   ur5, panda) against its kernel floor, the Pinocchio calls the step needs:
-   4 stages x (2 computeJointTorqueRegressor + aba) on the same models;
-   the same in sampled mode at 1 kHz (floor: one controller evaluation's kernels + 4 aba);
+b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link_planar, ur5,
+   panda; continuous RK4, and sampled at 1 kHz) against its kernel floor: the Pinocchio calls
+   the step needs, called on the run's states in an unrolled loop with nothing else
+   (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
+   evaluation + 4 aba). Plans: 2 computeJointTorqueRegressor, or for one adapted body
+   2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.compiled);
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
-e. a 16-run sweep on 2 Dask workers against 1 worker (needs dask[distributed]).
+e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]).
+
+``--with-numpy`` also times the NumPy reference implementation (``SlotineLi(jit=False)``, the
+code path before the compiled glue) in b, c and d, interleaved with the compiled one.
 """
 
 from __future__ import annotations
@@ -136,7 +141,8 @@ def _floor(model, data, samples, stages: int = 4, controller=None, controller_st
     return (time.perf_counter() - started) / len(rows)
 
 
-def bench_steps(reps: int, duration: float) -> dict:
+def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
+    """Step cost against the floor; with ``with_numpy`` also the NumPy reference path (``jit=False``)."""
     out = {}
     for robot, (name, overrides) in STEP_CASES.items():
         prepared = _prepared(name, [f"simulation.duration={duration}", *overrides])
@@ -154,12 +160,18 @@ def bench_steps(reps: int, duration: float) -> dict:
         if sampled:
             per_period = 4 if getattr(sim, "adaptation_integrator", "euler") == "rk4" else 1
             kernel_stages = max(1, round(per_period / sim.control_steps))  # exact at 1 kHz, dt = 1 ms
-        steps, floors = [], []
+        steps, floors, numpy_steps = [], [], []
         for _ in range(reps):  # interleaved
             started = time.perf_counter()
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
             floors.append(_floor(model, data, samples, controller=sim.controller, controller_stages=kernel_stages))
+            if with_numpy:
+                sim.controller.jit = False
+                started = time.perf_counter()
+                sim.run()
+                numpy_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
+                sim.controller.jit = True
         step, floor = median(steps), median(floors)
         compiled = getattr(sim.controller, "compiled", None) if getattr(sim.controller, "jit", False) else None
         path = "payload-only kernels" if getattr(compiled, "joint", None) is not None else "standard kernels"
@@ -167,13 +179,17 @@ def bench_steps(reps: int, duration: float) -> dict:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
+        if with_numpy:
+            out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
+            out[robot]["numpy_ratio"] = median(numpy_steps) / floor
     return out
 
 
 # -- c. controller update latency -----------------------------------------------------------------
 
 
-def bench_update(calls: int) -> dict:
+def bench_update(calls: int, with_numpy: bool = False) -> dict:
+    """Latency of SlotineLi.evaluate on Panda (compiled; with ``with_numpy`` also the NumPy path)."""
     prepared = _prepared("panda_payload.yaml", ["simulation.duration=1.0"])
     sim = prepared.simulations[0]
     controller = sim.controller
@@ -182,34 +198,51 @@ def bench_update(calls: int) -> dict:
     q_d, dq_d, ddq_d = sim.trajectory.sample(result.time)
     state = np.concatenate([result.theta_hat, np.zeros((result.time.size, controller.law.n_internal))], axis=1)
     rows = result.time.size
-    timings = np.empty(calls)
     clock = time.perf_counter_ns
     evaluate = controller.evaluate
-    for i in range(calls):
-        k = i % rows
-        args = (result.q[k], result.dq[k], q_d[k], dq_d[k], ddq_d[k], state[k])
-        started = clock()
-        evaluate(*args)
-        timings[i] = clock() - started
-    timings /= 1e3
-    return {"robot": "panda", "nv": nv, "calls": calls, "median_us": float(np.median(timings)),
-            "p99_us": float(np.percentile(timings, 99)), "parameterization": "payload_only"}
+    paths = (True, False) if with_numpy else (True,)
+    timings = {path: np.empty(calls) for path in paths}
+    block = 1000
+    for first in range(0, calls, block):  # alternate the paths in blocks of calls
+        for path in paths:
+            controller.jit = path
+            out = timings[path]
+            for i in range(first, min(calls, first + block)):
+                k = i % rows
+                args = (result.q[k], result.dq[k], q_d[k], dq_d[k], ddq_d[k], state[k])
+                started = clock()
+                evaluate(*args)
+                out[i] = clock() - started
+    controller.jit = True
+    us = {path: t / 1e3 for path, t in timings.items()}
+    out = {"robot": "panda", "nv": nv, "calls": calls, "median_us": float(np.median(us[True])),
+           "p99_us": float(np.percentile(us[True], 99)), "parameterization": "payload_only"}
+    if with_numpy:
+        out["numpy_median_us"] = float(np.median(us[False]))
+        out["numpy_p99_us"] = float(np.percentile(us[False], 99))
+    return out
 
 
 # -- d. real-time factor --------------------------------------------------------------------------
 
 
-def bench_rtf(reps: int) -> dict:
-    walls = []
+def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
+    walls: dict[bool, list[float]] = {True: [], False: []}
     for _ in range(reps):
-        prepared = _prepared("panda_payload.yaml", [])
-        sim = prepared.simulations[0]
-        started = time.perf_counter()
-        sim.run()
-        walls.append(time.perf_counter() - started)
-    wall = median(walls)
-    return {"simulated_s": sim.duration, "dt": sim.dt, "wall_s": wall, "rtf": sim.duration / wall,
-            "includes": "whole Simulation.run (loop + result + Lyapunov)"}
+        for path in (True, False) if with_numpy else (True,):
+            prepared = _prepared("panda_payload.yaml", [])
+            sim = prepared.simulations[0]
+            sim.controller.jit = path
+            started = time.perf_counter()
+            sim.run()
+            walls[path].append(time.perf_counter() - started)
+    wall = median(walls[True])
+    what = "whole Simulation.run: loop, result, Lyapunov" + (", diagnostics" if sim.diagnostics else "")
+    out = {"simulated_s": sim.duration, "dt": sim.dt, "wall_s": wall, "rtf": sim.duration / wall, "includes": what}
+    if with_numpy:
+        out["numpy_wall_s"] = median(walls[False])
+        out["numpy_rtf"] = sim.duration / median(walls[False])
+    return out
 
 
 # -- e. sweep scaling -----------------------------------------------------------------------------
@@ -273,6 +306,8 @@ def main() -> int:
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--only", default="abcde", help="subset of the sections, e.g. 'bc'")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
+    parser.add_argument("--with-numpy", action="store_true",
+                        help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
     args = parser.parse_args()
     reps = 3 if args.quick else 5
     import adaptrack
@@ -286,11 +321,11 @@ def main() -> int:
     if "a" in args.only:
         results["lesson"] = bench_lesson(reps)
     if "b" in args.only:
-        results["step"] = bench_steps(reps, duration=1.0 if args.quick else 2.0)
+        results["step"] = bench_steps(reps, duration=1.0 if args.quick else 2.0, with_numpy=args.with_numpy)
     if "c" in args.only:
-        results["update"] = bench_update(5000 if args.quick else 20000)
+        results["update"] = bench_update(5000 if args.quick else 20000, with_numpy=args.with_numpy)
     if "d" in args.only:
-        results["rtf"] = bench_rtf(1 if args.quick else 3)
+        results["rtf"] = bench_rtf(1 if args.quick else 3, with_numpy=args.with_numpy)
     if "e" in args.only and not args.skip_sweep:
         results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
@@ -311,21 +346,27 @@ def report(r: dict) -> None:
         x = r["lesson"]
         row("a. lesson end to end / plain NumPy", f"{x['adaptrack_s']:.3f} s / {x['numpy_s']:.3f} s = {x['ratio']:.2f}x",
             f"<= {t['lesson_ratio_max']}x", x["ratio"] <= t["lesson_ratio_max"])
+    def numpy(x, text):  # the NumPy reference path, when measured (--with-numpy)
+        return f"  [NumPy path: {text.format(**x)}]" if any(k.startswith("numpy") for k in x) else ""
+
     for robot, x in r.get("step", {}).items():
-        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x",
+        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x"
+            + numpy(x, "{numpy_step_us:.1f} us = {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
     if "update" in r:
         x = r["update"]
-        row("c. SlotineLi.evaluate, Panda", f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us",
+        row("c. SlotineLi.evaluate, Panda", f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us"
+            + numpy(x, "median {numpy_median_us:.1f} us, p99 {numpy_p99_us:.1f} us"),
             f"<= {t['update_median_us_max']} us", x["median_us"] <= t["update_median_us_max"])
     if "rtf" in r:
         x = r["rtf"]
-        row("d. Panda + payload, 20 s at 1 kHz", f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x",
+        row("d. Panda + payload, 20 s at 1 kHz", f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
+            + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
             f">= {t['panda_rtf_min']}x", x["rtf"] >= t["panda_rtf_min"])
     if "sweep" in r:
         x = r["sweep"]
         if "skipped" in x:
-            rows.append(("e. sweep 16 runs, 2 vs 1 worker", "skipped: " + x["skipped"], "", ""))
+            rows.append(("e. sweep 16 runs, 1 vs 2 workers", "skipped: " + x["skipped"], "", ""))
         else:
             row("e. sweep 16 runs, 1 vs 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
                 f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])

@@ -8,8 +8,8 @@ RK4 bookkeeping and the plant's friction.
 
 from __future__ import annotations
 
-from pathlib import Path
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,6 +103,7 @@ def test_bundled_scenarios_compiled_equals_reference(name, plan):
 
 def test_general_basis_full_gamma_and_joint_columns():
     # A lumped (dense basis) parameterization, a full SPD Gamma, Coulomb + armature columns.
+    assert _two_link("lumped")(True).controller.compiled.plan == PLAN_BASIS
     _compare_runs(_two_link("lumped"))
     rng = np.random.default_rng(4)
     a = rng.normal(size=(22, 22))

@@ -20,8 +20,10 @@ argument, so each kernel takes the workspace plus the arrays that Pinocchio has 
 
 Applies to :class:`~adaptrack.controllers.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
-parameterization (column selection or general basis; Coulomb / armature columns). Two
-Pinocchio plans:
+parameterization (column selection or general basis; Coulomb / armature columns), in three
+loops of :class:`~adaptrack.simulation.Simulation`: the ideal continuous RK4 loop, the sampled
+loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
+(:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). Two Pinocchio plans:
 
 * ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
@@ -93,8 +95,9 @@ class Layout:
 
 
 # -- kernels ----------------------------------------------------------------------------------------
-# Numba is imported on first use (``_jit``): runs that never reach this path (the 1-DOF lesson,
-# the other laws) do not pay its import.
+# Numba is imported, and the kernels compiled or loaded from its on-disk cache (``cache=True``:
+# next to this file, in __pycache__), on the first call of ``kernels()``; runs that never reach
+# this path (the other laws, the fixed controllers) do not pay for it.
 
 _KERNELS = None
 

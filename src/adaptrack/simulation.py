@@ -518,6 +518,8 @@ class Simulation:
         controller = self.controller
         if type(controller) is not SlotineLi or not controller._fast or type(controller.law) is not Gradient:
             return None
+        if not controller.jit:  # the NumPy reference: no compiled code at all
+            return None
         if not controller.law._diagonal:
             return None
         dyn, param = controller.dynamics, controller.parameterization

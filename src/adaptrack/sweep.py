@@ -35,8 +35,8 @@ import csv
 import io
 import itertools
 import json
-import math
 import logging
+import math
 import os
 import sys
 import time as _time
