@@ -173,15 +173,18 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
                 numpy_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
                 sim.controller.jit = True
         step, floor = median(steps), median(floors)
+        # The ratio of each interleaved pair, then the median: a drift of the machine's speed
+        # between repetitions (it is shared) cancels within a pair.
+        ratio = median([a / b for a, b in zip(steps, floors)])
         compiled = getattr(sim.controller, "compiled", None) if getattr(sim.controller, "jit", False) else None
         path = "payload-only kernels" if getattr(compiled, "joint", None) is not None else "standard kernels"
         if getattr(sim, "_scalar", None) is not None:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
-        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": step / floor,
+        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
         if with_numpy:
             out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
-            out[robot]["numpy_ratio"] = median(numpy_steps) / floor
+            out[robot]["numpy_ratio"] = median([a / b for a, b in zip(numpy_steps, floors)])
     return out
 
 
@@ -249,9 +252,9 @@ def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
 
 
 def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | None:
-    """16 Panda runs on running local clusters of 1 and 2 workers, alternated; start-up apart.
+    """16 Panda runs on a running local cluster of 1, then 2 workers (alternated); start-up apart.
 
-    The clusters are started (and warmed up: imports, compiled kernels, URDF caches) before the
+    Each cluster is started (and warmed up: imports, compiled kernels, URDF caches) before the
     clock starts, as a user's cluster is; the time to start one is reported on its own line.
     """
     try:
@@ -271,31 +274,30 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | Non
         "grid": {"payloads.0.mass": [1.0, 2.0, 3.0, 4.0]},
     })
     times: dict[int, list[float]] = {1: [], 2: []}
-    startup: dict[int, float] = {}
-    clusters = {}
+    startup: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
-        try:
-            for workers in (1, 2):
+        for rep in range(reps):
+            for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
+                # A fresh cluster per measurement, alone on the machine; its start-up and a
+                # warm-up sweep (imports, compiled kernels, URDF caches) happen before the clock.
                 started = time.perf_counter()
-                clusters[workers] = local_cluster(workers)
-                with Client(clusters[workers]) as client:
-                    client.wait_for_workers(workers)
-                startup[workers] = time.perf_counter() - started
-                run_sweep(warm, Path(tmp) / f"warm{workers}", base_dir=SCENARIOS,
-                          scheduler=clusters[workers].scheduler_address, progress=False, plots=False)
-            for rep in range(reps):
-                for workers in (1, 2) if rep % 2 == 0 else (2, 1):  # alternate the order
+                cluster = local_cluster(workers)
+                try:
+                    with Client(cluster) as client:
+                        client.wait_for_workers(workers)
+                    startup[workers].append(time.perf_counter() - started)
+                    run_sweep(warm, Path(tmp) / "warm", base_dir=SCENARIOS, scheduler=cluster.scheduler_address,
+                              progress=False, plots=False)
                     started = time.perf_counter()
                     table = run_sweep(sweep, Path(tmp) / f"w{workers}", base_dir=SCENARIOS,
-                                      scheduler=clusters[workers].scheduler_address, progress=False, plots=False)
+                                      scheduler=cluster.scheduler_address, progress=False, plots=False)
                     times[workers].append(time.perf_counter() - started)
-                    assert all(row["status"] == "ok" for row in table), table
-        finally:
-            for cluster in clusters.values():
-                cluster.close()
+                finally:
+                    cluster.close()
+                assert all(row["status"] == "ok" for row in table), table
     one, two = median(times[1]), median(times[2])
     return {"runs": runs, "duration_s": duration, "one_worker_s": one, "two_workers_s": two, "speedup": one / two,
-            "all_s": times, "cluster_startup_s": startup,
+            "all_s": times, "cluster_startup_s": {w: median(v) for w, v in startup.items()},
             "includes": "scheduling, 16 runs (prepare + simulate + summary), results.csv; not cluster start-up",
             "cores": os.cpu_count()}
 
@@ -309,7 +311,7 @@ def main() -> int:
     parser.add_argument("--with-numpy", action="store_true",
                         help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
     args = parser.parse_args()
-    reps = 3 if args.quick else 5
+    reps = 3 if args.quick else 7
     import adaptrack
 
     results: dict = {
@@ -350,8 +352,8 @@ def report(r: dict) -> None:
         return f"  [NumPy path: {text.format(**x)}]" if any(k.startswith("numpy") for k in x) else ""
 
     for robot, x in r.get("step", {}).items():
-        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us / floor {x['floor_us']:.1f} us = {x['ratio']:.2f}x"
-            + numpy(x, "{numpy_step_us:.1f} us = {numpy_ratio:.2f}x"),
+        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
+            + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
     if "update" in r:
         x = r["update"]

@@ -725,14 +725,21 @@ class CompiledGradient:
                     next_switch = switches[phase]
                 if not step(ws, table, ddq, states, torques, k):
                     return k - 1
-                for stage in range(4):
-                    if stage:
-                        pre(ws, table, ddq, k, stage)
-                    t1 = rnea(model, data, q, v1, a)
-                    a1 = jbr(model, data, j)
-                    t2 = rnea(model, data, q, v2, a)
-                    post(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, q, j), stage)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 0)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 1)
+                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 2)
+                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 3)
+                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
                 if progress is not None and k % report_every == 0:
                     progress(k, n - 1)
         if not step(ws, table, ddq, states, torques, n - 1):
