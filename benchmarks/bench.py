@@ -46,8 +46,6 @@ import lesson_numpy  # noqa: E402
 from adaptrack.runner import prepare, write_outputs  # noqa: E402
 from adaptrack.scenario import load_scenario  # noqa: E402
 
-warnings.simplefilter("ignore")
-
 TARGETS = {
     "lesson_ratio_max": 1.0,
     "step_over_floor_max": 1.5,
@@ -310,7 +308,13 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     parser.add_argument("--with-numpy", action="store_true",
                         help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
+    parser.add_argument("--markdown", type=Path, metavar="RESULTS_JSON",
+                        help="print the README's table rows from a results file, run nothing")
     args = parser.parse_args()
+    warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return 0
     reps = 3 if args.quick else 7
     import adaptrack
 
@@ -335,6 +339,37 @@ def main() -> int:
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwrote {args.out}")
     return 0
+
+
+def markdown(r: dict) -> str:
+    """The README's table rows (compiled, NumPy path, target) from a results dict."""
+    t, lines = r["targets"], []
+
+    def line(what, compiled, numpy, target):
+        lines.append(f"| {what} | {compiled} | {numpy} | {target} |")
+
+    if "lesson" in r:
+        x = r["lesson"]
+        line("lesson end to end / plain NumPy lesson", f"{x['adaptrack_s']:.2f} s / {x['numpy_s']:.2f} s = {x['ratio']:.2f}×",
+             "", f"≤ {t['lesson_ratio_max']:g}×")
+    for robot, x in r.get("step", {}).items():
+        numpy = f"{x['numpy_step_us']:.0f} µs, {x['numpy_ratio']:.1f}×" if "numpy_step_us" in x else ""
+        line(f"step / floor, {robot}", f"{x['step_us']:.1f} µs / {x['floor_us']:.1f} µs: {x['ratio']:.2f}×", numpy,
+             f"≤ {t['step_over_floor_max']:g}×")
+    if "update" in r:
+        x = r["update"]
+        numpy = f"{x['numpy_median_us']:.1f} µs (p99 {x['numpy_p99_us']:.0f})" if "numpy_median_us" in x else ""
+        line("controller update, Panda, median", f"{x['median_us']:.1f} µs (p99 {x['p99_us']:.0f})", numpy,
+             f"≤ {t['update_median_us_max']:g} µs")
+    if "rtf" in r:
+        x = r["rtf"]
+        numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
+        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", numpy, f"≥ {t['panda_rtf_min']:g}×")
+    if "sweep" in r and "skipped" not in r["sweep"]:
+        x = r["sweep"]
+        line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
+             "", f"≥ {t['sweep_speedup_min']:g}×")
+    return "\n".join(lines)
 
 
 def report(r: dict) -> None:

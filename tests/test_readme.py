@@ -37,3 +37,16 @@ def test_every_cli_command_in_the_readme_exists():
     assert out.returncode == 0
     for command in set(re.findall(r"`adaptrack (\w+)", README)):
         assert command in out.stdout, command
+
+
+def test_benchmark_table_is_the_committed_results():
+    """The README's speed table is generated from benchmarks/results.json, not typed in."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import json
+
+        import bench
+    finally:
+        sys.path.pop(0)
+    table = bench.markdown(json.loads((ROOT / "benchmarks" / "results.json").read_text()))
+    assert table and table in README
