@@ -139,6 +139,55 @@ def _floor(model, data, samples, stages: int = 4, controller=None, controller_st
     return (time.perf_counter() - started) / len(rows)
 
 
+def profile_step(sim, step_us: float) -> dict:
+    """Where one step's time goes: each call of the compiled loop timed alone, times its count.
+
+    The loop's calls (the Pinocchio plan, aba, the compiled kernels) are timed one by one on
+    the workspace the run left behind; their sum per step is set against the measured step;
+    the rest is the Python loop itself (call overhead, locals) and what isolation hides
+    (caches shared by the calls in turn).
+    """
+    import timeit
+
+    compiled = sim.controller.compiled
+    k, ws, nv = compiled._k, compiled.ws, compiled.nv
+    q, dq, v1, v2, a, effort = compiled.stage_q, compiled.stage_dq, compiled.v1, compiled.v2, compiled.ddq_r, compiled.effort
+    model, data, j = compiled.model, compiled.data, compiled.joint
+    plant = sim.plant.dynamics[0]
+    n = 8
+    table = np.zeros((2 * n - 1, 3 * nv))
+    states, torques = np.zeros((n, compiled.layout.n_state)), np.zeros((n, nv))
+    ddq = pin.aba(plant.model, plant.data, q, dq, effort)
+    scope = {"pin": pin, "k": k, "ws": ws, "q": q, "dq": dq, "v1": v1, "v2": v2, "a": a, "effort": effort,
+             "m": model, "d": data, "j": j, "pm": plant.model, "pd": plant.data, "table": table, "ddq": ddq,
+             "states": states, "torques": torques}
+    if j is None:
+        scope["y"] = pin.computeJointTorqueRegressor(model, data, q, v1, a)
+        calls = {"computeJointTorqueRegressor": ("pin.computeJointTorqueRegressor(m, d, q, v1, a)", 8, "pinocchio"),
+                 "rk4_post_regressor": ("k['rk4_post_regressor'](ws, y, y, 1)", 4, "compiled")}
+    else:
+        scope["t"], scope["A"] = pin.rnea(model, data, q, v1, a), pin.jointBodyRegressor(model, data, j)
+        scope["J"] = pin.computeJointJacobian(model, data, q, j)
+        calls = {"rnea": ("pin.rnea(m, d, q, v1, a)", 8, "pinocchio"),
+                 "jointBodyRegressor": ("pin.jointBodyRegressor(m, d, j)", 8, "pinocchio"),
+                 "computeJointJacobian": ("pin.computeJointJacobian(m, d, q, j)", 4, "pinocchio"),
+                 "rk4_post_body": ("k['rk4_post_body'](ws, t, A, t, A, J, 1)", 4, "compiled")}
+    calls["aba"] = ("pin.aba(pm, pd, q, dq, effort)", 4, "pinocchio")
+    calls["rk4_pre"] = ("k['rk4_pre'](ws, table, ddq, 2, 1)", 3, "compiled")
+    calls["rk4_step"] = ("k['rk4_step'](ws, table, ddq, states, torques, 2)", 1, "compiled")
+    saved = ws.copy()
+    out: dict = {"calls": {}}
+    totals = {"pinocchio": 0.0, "compiled": 0.0}
+    for name, (stmt, count, kind) in calls.items():
+        each = min(timeit.repeat(stmt, number=2000, repeat=5, globals=scope)) / 2000 * 1e6
+        out["calls"][name] = {"us": each, "per_step": count, "kind": kind}
+        totals[kind] += each * count
+        ws[:] = saved  # (the kernels write the workspace; keep it a visited state)
+    out["pinocchio_us"], out["compiled_us"] = totals["pinocchio"], totals["compiled"]
+    out["rest_us"] = step_us - totals["pinocchio"] - totals["compiled"]
+    return out
+
+
 def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
     """Step cost against the floor; with ``with_numpy`` also the NumPy reference path (``jit=False``)."""
     out = {}
@@ -180,6 +229,8 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
+        if not sampled and getattr(sim.controller, "jit", False) and getattr(sim, "_scalar", None) is None:
+            out[robot]["profile"] = profile_step(sim, step * 1e6)
         if with_numpy:
             out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
             out[robot]["numpy_ratio"] = median([a / b for a, b in zip(numpy_steps, floors)])
@@ -390,6 +441,12 @@ def report(r: dict) -> None:
         row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
             + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
+    for robot, x in r.get("step", {}).items():
+        if "profile" in x:
+            f = x["profile"]
+            rows.append((f"   profile of a step, {robot}",
+                         f"Pinocchio {f['pinocchio_us']:.1f} us + compiled kernels {f['compiled_us']:.1f} us "
+                         f"+ Python loop and the rest {f['rest_us']:.1f} us", "", ""))
     if "update" in r:
         x = r["update"]
         row("c. SlotineLi.evaluate, Panda", f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us"
