@@ -1,6 +1,6 @@
 """The ``adaptrack`` command line.
 
-Subcommands: ``run``, ``check``, ``show``, ``robots``. Exit codes: 0 ok, 2 bad input (one line
+Subcommands: ``run``, ``check``, ``show``, ``robots``, ``sweep``, ``native``. Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
 1 internal error.
@@ -64,6 +64,8 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
     sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    native = sub.add_parser("native", help="status of the native loop (adaptrack.native); --build compiles it")
+    native.add_argument("--build", action="store_true", help="compile it now if it is not built (about a minute)")
     return parser
 
 
@@ -81,7 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import AdaptrackError
 
     try:
-        return {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep}[args.command](args)
+        if args.command in ("run", "sweep"):  # a bad ADAPTRACK_NATIVE fails before any work
+            from .native import mode
+
+            mode()
+        return {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
+                "native": _native}[args.command](args)
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -105,6 +112,22 @@ def _load(args):
 
     file = load_scenario(args.scenario, args.overrides)
     return prepare(file, getattr(args, "out", None))
+
+
+def _native(args) -> int:
+    import time
+
+    from . import native
+
+    if args.build:
+        started = time.perf_counter()
+        path = native.build()
+        native.bridge(wait=True)  # and load it: the layout check against this Pinocchio
+        print(f"built and loaded {path} ({time.perf_counter() - started:.1f} s)")
+        return EXIT_OK
+    for key, value in native.status().items():
+        print(f"{key}: {value}")
+    return EXIT_OK
 
 
 def _check(args) -> int:

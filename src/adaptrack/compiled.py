@@ -174,6 +174,7 @@ class CompiledGradient:
         self.layout, self.ws, self.plan = layout, ws, plan
         self.nv, self.p = nv, p
         self._k = kernels()
+        self.use_native: bool | None = None  # None: as ADAPTRACK_NATIVE says; False: never; True: build now
         view = lambda slot: layout.view(ws, slot)  # noqa: E731
         self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
         xs = view(O_XS)
@@ -242,6 +243,9 @@ class CompiledGradient:
         pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
         ws = self.ws
         self.x[:] = x0
+        bridge = self.native()
+        if bridge is not None:
+            return self._run_native(bridge, "rk4", table, states, torques, phases, progress)
         q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
         model, data, j = self.model, self.data, self.joint
         aba = pin.aba
@@ -330,6 +334,10 @@ class CompiledGradient:
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
         ws = self.ws
         self.x[:] = x0
+        bridge = self.native()
+        if bridge is not None:
+            return self._run_native(bridge, "sampled", table, states, torques, phases, progress,
+                                    (commands, noise_q, noise_dq, noise_tau), control_steps)
         q, dq, effort = self.stage_q, self.stage_dq, self.effort
         mq = self.layout.view(ws, O_MQ)
         v1, v2, a = self.v1, self.v2, self.ddq_r
@@ -382,6 +390,54 @@ class CompiledGradient:
         if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
             return n - 2
         return -1
+
+    # -- the same loops with no Python inside (adaptrack.native) --------------------------------------
+
+    def native(self):
+        """The loaded native bridge (:func:`adaptrack.native.bridge`), or ``None``: the loops above."""
+        if self.use_native is False:
+            return None
+        from . import native
+
+        return native.bridge(wait=True if self.use_native else None)
+
+    def _run_native(self, bridge, kind, table, states, torques, phases, progress, sampled=(), control_steps=1) -> int:
+        """``run_rk4`` / ``run_sampled`` as one compiled loop per chunk (:mod:`adaptrack._native_kernels`)."""
+        nv, ws = self.nv, self.ws
+        robot = np.array(bridge.address(self.model, self.data), dtype=np.uintp)
+        plants = np.array([bridge.address(m, d) for _, m, d in phases], dtype=np.uintp).reshape(-1, 2)
+        switches = np.array([first for first, _, _ in phases], dtype=np.int64)
+        ddq = np.zeros(nv)
+        if self.joint is None:
+            ncols = 10 * (self.model.njoints - 1)
+            scratch = (np.zeros((nv, ncols)), np.zeros((nv, ncols)), ddq)
+        else:
+            scratch = (int(self.joint), np.zeros(nv), np.zeros((6, 10)), np.zeros(nv), np.zeros((6, 10)),
+                       np.zeros((6, nv)), ddq)
+        plan = "regressor" if self.joint is None else "body"
+        loop = bridge.kernels[f"{kind}_{plan}"]
+        if kind == "rk4":
+            head, tail = (ws, table, states, torques, robot, plants, switches, *scratch), ()
+        else:
+            commands, *noise = sampled
+            head, tail = (ws, table, states, torques, commands, *noise, robot, plants, switches, *scratch), (control_steps,)
+        n = states.shape[0]
+        chunk = max(1, (n - 1) // 50) if progress is not None else n - 1
+        for start in range(0, n - 1, chunk):
+            stop = min(start + chunk, n - 1)
+            bad = loop(*head, *tail, start, stop)
+            if bad >= 0:
+                return bad
+            if progress is not None:
+                progress(stop - 1, n - 1)
+        k = self._k
+        if kind == "rk4":
+            finite = k["rk4_step"](ws, table, ddq, states, torques, n - 1)
+        else:
+            commands, noise_q, noise_dq, _ = sampled
+            finite = k["sampled_step"](ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1,
+                                       (n - 1) % control_steps == 0)
+        return -1 if finite else n - 2
 
     def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""

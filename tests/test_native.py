@@ -1,0 +1,296 @@
+"""The native loop (adaptrack.native): the C bridge and the Numba loops calling it.
+
+The native loop runs the same kernels in the same order as the Python loop of
+:class:`~adaptrack.compiled.CompiledGradient`, and its Pinocchio calls are the library's own
+instantiations, so the two must agree to the last bit: every comparison here is exact
+(``np.array_equal``), and the reference path's agreement is tests/test_compiled.py's.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_compiled import _sampled, _two_link
+
+from adaptrack import native
+from adaptrack.errors import SimulationDiverged
+from adaptrack.robots import BUNDLED, load_robot
+from adaptrack.runner import prepare
+from adaptrack.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+FIELDS = ("q", "dq", "theta_hat", "tau", "tau_command", "V")
+
+
+@pytest.fixture(scope="module")
+def bridge():
+    try:
+        return native.bridge(wait=True)
+    except native.NativeUnavailable as exc:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(f"no native bridge here: {exc}")
+
+
+def _both(sim):
+    """The run on the native loop and on the Python loop of the same kernels."""
+    compiled = sim.controller.compiled
+    try:
+        compiled.use_native = True
+        a = sim.run()
+        compiled.use_native = False
+        b = sim.run()
+    finally:
+        compiled.use_native = None
+    return a, b
+
+
+def _identical(a, b, fields=FIELDS):
+    for field in fields:
+        x, y = getattr(a, field, None), getattr(b, field, None)
+        if x is None and y is None:
+            continue
+        assert np.array_equal(x, y), field
+
+
+def _scenario_sim(name, *overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]", *overrides]))
+    return prep.simulations[0]
+
+
+# -- the C functions against the Python bindings --------------------------------------------------
+
+
+def _c(bridge, name, *argtypes):
+    fn = getattr(bridge._lib, name)
+    fn.argtypes, fn.restype = list(argtypes), None
+    return fn
+
+
+def _ptr(a):
+    return a.ctypes.data
+
+
+@pytest.mark.parametrize("name", [*BUNDLED, "panda", "ur5", "xarm7", "z1", "double_pendulum"])
+def test_each_call_equals_the_binding_to_the_last_bit(bridge, name, rng, random_configuration):
+    robot = load_robot(name)
+    model = robot.model
+    data, reference = model.createData(), model.createData()
+    m, d = bridge.address(model, data)
+    vp, i64 = ctypes.c_void_p, ctypes.c_int64
+    aba = _c(bridge, "adaptrack_aba", vp, vp, vp, vp, vp, vp)
+    rnea = _c(bridge, "adaptrack_rnea", vp, vp, vp, vp, vp, vp)
+    reg = _c(bridge, "adaptrack_regressor", vp, vp, vp, vp, vp, vp)
+    body = _c(bridge, "adaptrack_body_regressor", vp, vp, i64, vp)
+    jac = _c(bridge, "adaptrack_joint_jacobian", vp, vp, vp, i64, vp)
+    nv, joint = model.nv, model.njoints - 1
+    out, y, a6, j6 = np.zeros(nv), np.zeros((nv, 10 * joint)), np.zeros((6, 10)), np.zeros((6, nv))
+    for q in random_configuration(model, rng, 20):
+        v, w = rng.normal(size=nv), rng.normal(size=nv)
+        aba(m, d, _ptr(q), _ptr(v), _ptr(w), _ptr(out))
+        assert np.array_equal(out, pin.aba(model, reference, q, v, w))
+        reg(m, d, _ptr(q), _ptr(v), _ptr(w), _ptr(y))
+        assert np.array_equal(y, pin.computeJointTorqueRegressor(model, reference, q, v, w).reshape(nv, -1))
+        rnea(m, d, _ptr(q), _ptr(v), _ptr(w), _ptr(out))
+        assert np.array_equal(out, pin.rnea(model, reference, q, v, w))
+        body(m, d, joint, _ptr(a6))
+        assert np.array_equal(a6, pin.jointBodyRegressor(model, reference, joint))
+        jac(m, d, _ptr(q), joint, _ptr(j6))
+        assert np.array_equal(j6, pin.computeJointJacobian(model, reference, q, joint).reshape(6, nv))
+
+
+def test_addresses_are_checked(bridge, get_robot):
+    model = get_robot("two_link_planar").model
+    with pytest.raises(native.NativeUnavailable, match="not a pinocchio.Model"):
+        bridge.address(model, model)  # a Model where the Data goes
+    m1, _ = bridge.address(model, model.createData())
+    m2, _ = bridge.address(model, model.createData())
+    assert m1 == m2  # the object itself, not a copy
+
+
+# -- whole loops: native against the Python loop, bit for bit --------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name", ["two_link.yaml", "panda_payload.yaml", "ur5_payload.yaml", "panda_full.yaml", "xarm7_payload.yaml",
+             "panda_base_parameters.yaml"],
+)
+def test_bundled_scenarios_native_equals_python_loop(bridge, name):
+    a, b = _both(_scenario_sim(name, "simulation.duration=1.0"))
+    _identical(a, b)
+
+
+def test_payload_phases_on_both_plans(bridge):
+    # Body plan: Panda's payload swap (first switch at 4 s); regressor plan: a scheduled box
+    # on the two-link arm with Coulomb friction in the plant.
+    a, b = _both(_scenario_sim("panda_payload_swap.yaml", "simulation.duration=3.0", "payloads.0.attach=1.0",
+                               "payloads.0.detach=2.0", "payloads.1.attach=2.0"))
+    assert list(np.unique(a.phase)) == [0, 1, 2]
+    _identical(a, b)
+    from adaptrack.robots import Payload
+    from adaptrack.simulation import ScheduledPayload
+
+    box = Payload.box("forearm", mass=0.8, size=(0.1, 0.1, 0.1), com=(0.2, 0.0, 0.0), name="box")
+    sim = _two_link("full", coulomb=[0.4, 0.1], payloads=[ScheduledPayload(box, t_on=0.4, t_off=1.1)])(True)
+    a, b = _both(sim)
+    assert list(np.unique(a.phase)) == [0, 1, 2]
+    _identical(a, b)
+
+
+@pytest.mark.parametrize("variant", ["lumped", "full_gamma", "coulomb_armature"])
+def test_parameterizations_native_equals_python_loop(bridge, variant):
+    if variant == "lumped":
+        make = _two_link("lumped")
+    elif variant == "full_gamma":
+        g = np.random.default_rng(4).normal(size=(22, 22))
+        make = _two_link("full", gamma=0.05 * (g @ g.T) / 22 + 0.1 * np.eye(22))
+    else:
+        make = _two_link("full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2],
+                         armature=[0.01, 0.02])
+    _identical(*_both(make(True)))
+
+
+def test_one_dof_regressor_plan(bridge, get_robot):
+    # A full Gamma keeps the lesson link off the scalar closed form: a 1 x k regressor.
+    from adaptrack.adaptation import Gradient
+    from adaptrack.controllers import SlotineLi
+    from adaptrack.gains import Gains
+    from adaptrack.parameters import Parameterization, ParameterSpace
+    from adaptrack.simulation import Simulation
+    from adaptrack.trajectories import sines
+
+    robot = get_robot("lesson_link")
+    space = ParameterSpace.for_robot(robot)
+    param = Parameterization.full(space)
+    gamma = np.eye(param.size) * 0.5 + 0.01
+    ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), Gains.from_values(1, [5.0], [10.0]),
+                     param.from_full(space.theta_of(robot.model)) * 0.5)
+    sim = Simulation(robot, ctrl, sines([0.0], [[(1.0, 1.0, 0.0)]]), dt=1e-3, duration=1.0)
+    _identical(*_both(sim))
+    assert sim._scalar is None
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["simulation.duration=1.0"],
+        ["simulation.duration=1.003", "simulation.control_rate=250"],
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+    ],
+)
+def test_sampled_native_equals_python_loop(bridge, overrides):
+    _identical(*_both(_sampled(*overrides)))
+
+
+def test_sampled_saturated_and_body_plan(bridge):
+    make = _two_link("full", mode="sampled", control_rate=500.0, saturation=True, torque_noise=0.03,
+                     sensor_noise=(1e-4, 1e-3), seed=7, q0=np.array([0.6, 0.8]), coulomb=[0.3, 0.1])
+    _identical(*_both(make(True)))
+    sim = _scenario_sim("panda_payload.yaml", "simulation.duration=1.0", "simulation.mode=sampled",
+                        "simulation.control_rate=500", "plant.sensor_noise.q=1e-5", "plant.torque_noise=0.02")
+    assert sim.controller.compiled.joint is not None
+    _identical(*_both(sim))
+
+
+def test_divergence_reported_at_the_same_step(bridge):
+    reports = []
+    for use_native in (True, False):
+        sim = _two_link("full", gamma=1e9)(True)
+        sim.controller.compiled.use_native = use_native
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run()
+        reports.append(info.value)
+    for use_native in (True, False):
+        sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
+        sim.controller.compiled.use_native = use_native
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run()
+        reports.append(info.value)
+    for a, b in (reports[:2], reports[2:]):
+        assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+        _identical(a.result, b.result, ("q", "dq", "theta_hat", "tau"))
+
+
+def test_progress_is_reported_in_order(bridge):
+    sim = _scenario_sim("two_link.yaml", "simulation.duration=1.0")
+    sim.controller.compiled.use_native = True
+    seen = []
+    sim.run(progress=lambda done, total: seen.append((done, total)))
+    total = sim.n_samples - 1
+    assert len(seen) >= 10 and all(t == total for _, t in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1] == (total, total)
+
+
+def test_native_is_used_by_default_once_built(bridge):
+    sim = _scenario_sim("two_link.yaml", "simulation.duration=0.2")
+    assert sim.controller.compiled.native() is bridge
+
+
+# -- modes, failures, the command ------------------------------------------------------------------
+
+
+def _adaptrack(*args, env=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "adaptrack", *args], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, **(env or {})}, timeout=timeout)
+
+
+def test_bad_mode_is_one_line_exit_2(tmp_path):
+    done = _adaptrack("run", "scenarios/two_link.yaml", "--out", str(tmp_path / "out"), env={"ADAPTRACK_NATIVE": "fast"})
+    assert done.returncode == 2
+    assert done.stderr.strip() == "adaptrack: error: ADAPTRACK_NATIVE='fast': allowed values are auto, build, off"
+    assert not (tmp_path / "out").exists()
+
+
+def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
+    env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": "false", "ADAPTRACK_NATIVE": "build"}
+    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
+                      "--out", str(tmp_path / "a"), env=env)
+    assert done.returncode == 2, done.stderr
+    line = done.stderr.strip()
+    assert "\n" not in line and "the native bridge did not compile" in line and "build.log" in line
+    assert not (tmp_path / "a").exists()
+    # auto: the run goes on without the bridge; the background build fails and says so once.
+    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
+                      "--out", str(tmp_path / "b"), env={**env, "ADAPTRACK_NATIVE": "auto"})
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "b" / "summary.json").is_file()
+    failed = next((tmp_path / "cache").glob("native-*")) / "build.failed"
+    deadline = time.monotonic() + 60
+    while not failed.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert "did not compile" in failed.read_text()
+    status = _adaptrack("native", env={**env, "ADAPTRACK_NATIVE": "auto"})
+    assert status.returncode == 0 and "built: False" in status.stdout and "last_failure:" in status.stdout
+
+
+def test_missing_compiler_is_named(tmp_path):
+    env = {"ADAPTRACK_CACHE": str(tmp_path), "CXX": "/nonexistent/c++"}
+    done = _adaptrack("native", "--build", env=env)
+    assert done.returncode == 2
+    assert done.stderr.strip().startswith("adaptrack: error: the C++ compiler '/nonexistent/c++' did not start")
+
+
+def test_off_mode_and_status(bridge):
+    done = _adaptrack("native", env={"ADAPTRACK_NATIVE": "off"})
+    assert done.returncode == 0 and "mode: off" in done.stdout
+    done = _adaptrack("native")
+    assert done.returncode == 0 and "built: True" in done.stdout and str(bridge.path) in done.stdout
+    code = ("from adaptrack import native; from adaptrack.runner import prepare; "
+            "from adaptrack.scenario import load_scenario; "
+            "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
+            "s.run(); print(native.bridge() is None, s.controller.compiled.native() is None)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
+    assert done.returncode == 0 and done.stdout.split() == ["True", "True"], done.stderr
