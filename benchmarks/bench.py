@@ -8,16 +8,19 @@ a. the lesson end to end: adaptrack's runner on ``scenarios/lesson.yaml`` (load,
    (``lesson_numpy.py``: simulate, RMSE, write its CSV, no plots);
 b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link_planar, ur5,
    panda; continuous RK4, and sampled at 1 kHz) against its kernel floor: the Pinocchio calls
-   the step needs, called on the run's states in an unrolled loop with nothing else
-   (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
+   the step needs, called from Python on the run's states in an unrolled loop with nothing
+   else (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
    evaluation + 4 aba). Plans: 2 computeJointTorqueRegressor, or for one adapted body
-   2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.compiled);
+   2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.compiled). Timed: the
+   default path (the native loop, adaptrack.native, built first if needed) and, interleaved,
+   the Python loop of the same compiled kernels (``use_native=False``), profiled call by call;
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
 e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]).
 
 ``--with-numpy`` also times the NumPy reference implementation (``SlotineLi(jit=False)``, the
 code path before the compiled glue) in b, c and d, interleaved with the compiled one.
+``--no-native`` runs everything with ``ADAPTRACK_NATIVE=off`` (the Python loop).
 """
 
 from __future__ import annotations
@@ -207,12 +210,20 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         if sampled:
             per_period = 4 if getattr(sim, "adaptation_integrator", "euler") == "rk4" else 1
             kernel_stages = max(1, round(per_period / sim.control_steps))  # exact at 1 kHz, dt = 1 ms
-        steps, floors, numpy_steps = [], [], []
+        steps, floors, numpy_steps, loop_steps = [], [], [], []
+        compiled = sim.controller.compiled if getattr(sim.controller, "jit", False) else None
+        native = compiled is not None and compiled.native() is not None and getattr(sim, "_scalar", None) is None
         for _ in range(reps):  # interleaved
             started = time.perf_counter()
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
             floors.append(_floor(model, data, samples, controller=sim.controller, controller_stages=kernel_stages))
+            if native:  # the Python loop of the same kernels
+                compiled.use_native = False
+                started = time.perf_counter()
+                sim.run()
+                loop_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
+                compiled.use_native = None
             if with_numpy:
                 sim.controller.jit = False
                 started = time.perf_counter()
@@ -223,14 +234,20 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         # The ratio of each interleaved pair, then the median: a drift of the machine's speed
         # between repetitions (it is shared) cancels within a pair.
         ratio = median([a / b for a, b in zip(steps, floors)])
-        compiled = getattr(sim.controller, "compiled", None) if getattr(sim.controller, "jit", False) else None
         path = "payload-only kernels" if getattr(compiled, "joint", None) is not None else "standard kernels"
+        path = ("native loop, " if native else "Python loop, ") + path
         if getattr(sim, "_scalar", None) is not None:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
-        if not sampled and getattr(sim.controller, "jit", False) and getattr(sim, "_scalar", None) is None:
-            out[robot]["profile"] = profile_step(sim, step * 1e6)
+        if native:
+            out[robot]["loop_step_us"] = median(loop_steps) * 1e6
+            out[robot]["loop_ratio"] = median([a / b for a, b in zip(loop_steps, floors)])
+            if not sampled:  # where the Python loop's time goes (why the native loop exists)
+                compiled.use_native = False
+                sim.run()  # (leaves the workspace at a visited state)
+                compiled.use_native = None
+                out[robot]["profile"] = profile_step(sim, median(loop_steps) * 1e6)
         if with_numpy:
             out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
             out[robot]["numpy_ratio"] = median([a / b for a, b in zip(numpy_steps, floors)])
@@ -279,21 +296,27 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
 
 
 def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
-    walls: dict[bool, list[float]] = {True: [], False: []}
+    """Panda + payload, the whole Simulation.run: default path, Python loop, (NumPy path)."""
+    from adaptrack import native
+
+    paths = ["default"] + (["loop"] if native.bridge() is not None else []) + (["numpy"] if with_numpy else [])
+    walls: dict[str, list[float]] = {path: [] for path in paths}
     for _ in range(reps):
-        for path in (True, False) if with_numpy else (True,):
+        for path in paths:  # interleaved
             prepared = _prepared("panda_payload.yaml", [])
             sim = prepared.simulations[0]
-            sim.controller.jit = path
+            sim.controller.jit = path != "numpy"
+            if path == "loop":
+                sim.controller.compiled.use_native = False
             started = time.perf_counter()
             sim.run()
             walls[path].append(time.perf_counter() - started)
-    wall = median(walls[True])
+    wall = median(walls["default"])
     what = "whole Simulation.run: loop, result, Lyapunov" + (", diagnostics" if sim.diagnostics else "")
     out = {"simulated_s": sim.duration, "dt": sim.dt, "wall_s": wall, "rtf": sim.duration / wall, "includes": what}
-    if with_numpy:
-        out["numpy_wall_s"] = median(walls[False])
-        out["numpy_rtf"] = sim.duration / median(walls[False])
+    for path in paths[1:]:
+        out[f"{path}_wall_s"] = median(walls[path])
+        out[f"{path}_rtf"] = sim.duration / median(walls[path])
     return out
 
 
@@ -361,6 +384,7 @@ def main() -> int:
                         help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
     parser.add_argument("--markdown", type=Path, metavar="RESULTS_JSON",
                         help="print the README's table rows from a results file, run nothing")
+    parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
     if args.markdown:
@@ -368,12 +392,20 @@ def main() -> int:
         return 0
     reps = 3 if args.quick else 7
     import adaptrack
+    from adaptrack import native
+
+    if args.no_native:
+        os.environ["ADAPTRACK_NATIVE"] = "off"
+        bridge = None
+    else:
+        bridge = native.bridge(wait=True)  # built now if needed (about a minute, once), not timed
 
     results: dict = {
         "machine": {"python": platform.python_version(), "platform": platform.platform(), "cores": os.cpu_count(),
                     "pinocchio": pin.__version__, "numpy": np.__version__, "load_avg": os.getloadavg()},
         "adaptrack": str(Path(adaptrack.__file__).parent),
         "targets": TARGETS,
+        "native": str(bridge.path) if bridge is not None else None,
     }
     if "a" in args.only:
         results["lesson"] = bench_lesson(reps)
@@ -393,33 +425,35 @@ def main() -> int:
 
 
 def markdown(r: dict) -> str:
-    """The README's table rows (compiled, NumPy path, target) from a results dict."""
+    """The README's table rows (default path, Python loop, NumPy path, target) from a results dict."""
     t, lines = r["targets"], []
 
-    def line(what, compiled, numpy, target):
-        lines.append(f"| {what} | {compiled} | {numpy} | {target} |")
+    def line(what, default, loop, numpy, target):
+        lines.append(f"| {what} | {default} | {loop} | {numpy} | {target} |")
 
     if "lesson" in r:
         x = r["lesson"]
         line("lesson end to end / plain NumPy lesson", f"{x['adaptrack_s']:.2f} s / {x['numpy_s']:.2f} s = {x['ratio']:.2f}×",
-             "", f"≤ {t['lesson_ratio_max']:g}×")
+             "", "", f"≤ {t['lesson_ratio_max']:g}×")
     for robot, x in r.get("step", {}).items():
+        loop = f"{x['loop_step_us']:.1f} µs, {x['loop_ratio']:.2f}×" if "loop_step_us" in x else ""
         numpy = f"{x['numpy_step_us']:.0f} µs, {x['numpy_ratio']:.1f}×" if "numpy_step_us" in x else ""
-        line(f"step / floor, {robot}", f"{x['step_us']:.1f} µs / {x['floor_us']:.1f} µs: {x['ratio']:.2f}×", numpy,
+        line(f"step / floor, {robot}", f"{x['step_us']:.1f} µs / {x['floor_us']:.1f} µs: {x['ratio']:.2f}×", loop, numpy,
              f"≤ {t['step_over_floor_max']:g}×")
     if "update" in r:
         x = r["update"]
         numpy = f"{x['numpy_median_us']:.1f} µs (p99 {x['numpy_p99_us']:.0f})" if "numpy_median_us" in x else ""
-        line("controller update, Panda, median", f"{x['median_us']:.1f} µs (p99 {x['p99_us']:.0f})", numpy,
+        line("controller update, Panda, median", f"{x['median_us']:.1f} µs (p99 {x['p99_us']:.0f})", "", numpy,
              f"≤ {t['update_median_us_max']:g} µs")
     if "rtf" in r:
         x = r["rtf"]
+        loop = f"{x['loop_rtf']:.1f}×" if "loop_rtf" in x else ""
         numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
-        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", numpy, f"≥ {t['panda_rtf_min']:g}×")
+        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy, f"≥ {t['panda_rtf_min']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
-             "", f"≥ {t['sweep_speedup_min']:g}×")
+             "", "", f"≥ {t['sweep_speedup_min']:g}×")
     return "\n".join(lines)
 
 
@@ -438,13 +472,14 @@ def report(r: dict) -> None:
         return f"  [NumPy path: {text.format(**x)}]" if any(k.startswith("numpy") for k in x) else ""
 
     for robot, x in r.get("step", {}).items():
+        loop = f"  [Python loop: {x['loop_step_us']:.1f} us: {x['loop_ratio']:.2f}x]" if "loop_step_us" in x else ""
         row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
-            + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
+            + loop + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
     for robot, x in r.get("step", {}).items():
         if "profile" in x:
             f = x["profile"]
-            rows.append((f"   profile of a step, {robot}",
+            rows.append((f"   profile of a Python-loop step, {robot}",
                          f"Pinocchio {f['pinocchio_us']:.1f} us + compiled kernels {f['compiled_us']:.1f} us "
                          f"+ Python loop and the rest {f['rest_us']:.1f} us", "", ""))
     if "update" in r:
@@ -455,7 +490,7 @@ def report(r: dict) -> None:
     if "rtf" in r:
         x = r["rtf"]
         row("d. Panda + payload, 20 s at 1 kHz", f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
-            + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
+            + (f"  [Python loop: RTF {x['loop_rtf']:.1f}x]" if "loop_rtf" in x else "") + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
             f">= {t['panda_rtf_min']}x", x["rtf"] >= t["panda_rtf_min"])
     if "sweep" in r:
         x = r["sweep"]

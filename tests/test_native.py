@@ -294,3 +294,20 @@ def test_off_mode_and_status(bridge):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
     assert done.returncode == 0 and done.stdout.split() == ["True", "True"], done.stderr
+
+
+@pytest.mark.parametrize("name", ["panda_payload.yaml", "two_link.yaml", "panda_base_parameters.yaml"])
+def test_controller_update_native_equals_python(bridge, name, rng):
+    ctrl = _scenario_sim(name).controller
+    compiled = ctrl.compiled
+    nv = ctrl.dynamics.nv
+    for _ in range(25):
+        args = [rng.normal(size=nv) for _ in range(5)]
+        state = ctrl.initial_state() * (1.0 + 0.3 * rng.normal(size=ctrl.n_states))
+        compiled.use_native = True
+        tau_a, rate_a = ctrl.evaluate(*args, state)
+        assert compiled._native_update  # the native update ran
+        compiled.use_native = False
+        tau_b, rate_b = ctrl.evaluate(*args, state)
+        assert np.array_equal(tau_a, tau_b) and np.array_equal(rate_a, rate_b)
+    compiled.use_native = None

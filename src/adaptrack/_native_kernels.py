@@ -17,7 +17,10 @@ import numba
 from numba import types
 
 from ._kernels import (
+    evaluate_body,
+    evaluate_regressor,
     plant_pre,
+    reference,
     rk4_post_body,
     rk4_post_regressor,
     rk4_pre,
@@ -176,7 +179,39 @@ def sampled_body_loop(ws, table, states, torques, commands, noise_q, noise_dq, n
     return -1
 
 
+@njit
+def evaluate_regressor_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, robot, qbuf, y1, y2):
+    """One controller update (SlotineLi.evaluate_into), regressor plan: one call from Python."""
+    reference(ws, q, dq, q_d, dq_d, ddq_d)
+    for i in range(qbuf.size):
+        qbuf[i] = q[i]
+    base = ws.ctypes.data
+    v1, v2, a = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2]), base + 8 * int(ws[O_DDQR])
+    regressor(robot[0], robot[1], qbuf.ctypes.data, v1, a, y1.ctypes.data)
+    regressor(robot[0], robot[1], qbuf.ctypes.data, v2, a, y2.ctypes.data)
+    evaluate_regressor(ws, y1, y2, state, tau, rate)
+
+
+@njit
+def evaluate_body_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, robot, qbuf, joint, t1, a1, t2, a2, jac):
+    """One controller update, one adapted body."""
+    reference(ws, q, dq, q_d, dq_d, ddq_d)
+    for i in range(qbuf.size):
+        qbuf[i] = q[i]
+    base = ws.ctypes.data
+    v1, v2, a = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2]), base + 8 * int(ws[O_DDQR])
+    model, data, qp = robot[0], robot[1], qbuf.ctypes.data
+    rnea(model, data, qp, v1, a, t1.ctypes.data)
+    body_regressor(model, data, joint, a1.ctypes.data)
+    rnea(model, data, qp, v2, a, t2.ctypes.data)
+    body_regressor(model, data, joint, a2.ctypes.data)
+    joint_jacobian(model, data, qp, joint, jac.ctypes.data)
+    evaluate_body(ws, t1, a1, t2, a2, jac, state, tau, rate)
+
+
 KERNELS = {
+    "evaluate_regressor": evaluate_regressor_native,
+    "evaluate_body": evaluate_body_native,
     "rk4_regressor": rk4_regressor,
     "rk4_body": rk4_body,
     "sampled_regressor": sampled_regressor_loop,

@@ -174,7 +174,8 @@ class CompiledGradient:
         self.layout, self.ws, self.plan = layout, ws, plan
         self.nv, self.p = nv, p
         self._k = kernels()
-        self.use_native: bool | None = None  # None: as ADAPTRACK_NATIVE says; False: never; True: build now
+        self._use_native: bool | None = None
+        self._native_update = None  # (kernel, arguments...) once bound; () when not native
         view = lambda slot: layout.view(ws, slot)  # noqa: E731
         self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
         xs = view(O_XS)
@@ -191,6 +192,12 @@ class CompiledGradient:
     def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out) -> None:
         """:math:`\\tau` and the rate into ``tau_out``, ``rate_out`` (see :class:`SlotineLi`)."""
         k, ws, model, data = self._k, self.ws, self.model, self.data
+        if self._native_update is None:
+            self._native_update = self._bind_native_update()
+        if self._native_update:
+            fn, robot, qbuf, *scratch = self._native_update
+            fn(ws, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out, robot, qbuf, *scratch)
+            return
         k["reference"](ws, q, dq, q_d, dq_d, ddq_d)
         v1, v2, a = self.v1, self.v2, self.ddq_r
         shape = self._shape  # (the binding returns 1-D arrays for a 1-DOF arm's 1 x k matrices)
@@ -210,6 +217,20 @@ class CompiledGradient:
             if shape is not None:
                 jac = jac.reshape(6, 1)
             k["evaluate_body"](ws, t1, a1, t2, a2, jac, state, tau_out, rate_out)
+
+    def _bind_native_update(self):
+        """The native update and its arguments, or ``()`` when the native bridge is not loaded."""
+        bridge = self.native()
+        if bridge is None:
+            return ()
+        robot = np.array(bridge.address(self.model, self.data), dtype=np.uintp)
+        nv = self.nv
+        if self.joint is None:
+            ncols = 10 * (self.model.njoints - 1)
+            return (bridge.kernels["evaluate_regressor"], robot, np.zeros(self.model.nq), np.zeros((nv, ncols)),
+                    np.zeros((nv, ncols)))
+        return (bridge.kernels["evaluate_body"], robot, np.zeros(self.model.nq), int(self.joint), np.zeros(nv),
+                np.zeros((6, 10)), np.zeros(nv), np.zeros((6, 10)), np.zeros((6, nv)))
 
     # -- the simulation's continuous RK4 loop --------------------------------------------------------
 
@@ -392,6 +413,16 @@ class CompiledGradient:
         return -1
 
     # -- the same loops with no Python inside (adaptrack.native) --------------------------------------
+
+    @property
+    def use_native(self) -> bool | None:
+        """``None``: as ``ADAPTRACK_NATIVE`` says; ``False``: never; ``True``: build it now if needed."""
+        return self._use_native
+
+    @use_native.setter
+    def use_native(self, value: bool | None) -> None:
+        self._use_native = value
+        self._native_update = None  # re-bound on the next update
 
     def native(self):
         """The loaded native bridge (:func:`adaptrack.native.bridge`), or ``None``: the loops above."""
