@@ -266,6 +266,7 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
                       "--out", str(tmp_path / "b"), env={**env, "ADAPTRACK_NATIVE": "auto"})
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "b" / "summary.json").is_file()
+    assert "compiling the native loop in the background" in done.stderr
     failed = next((tmp_path / "cache").glob("native-*")) / "build.failed"
     deadline = time.monotonic() + 60
     while not failed.exists() and time.monotonic() < deadline:
@@ -273,6 +274,10 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
     assert "did not compile" in failed.read_text()
     status = _adaptrack("native", env={**env, "ADAPTRACK_NATIVE": "auto"})
     assert status.returncode == 0 and "built: False" in status.stdout and "last_failure:" in status.stdout
+    # A failed build is not retried on its own: the next run starts none and says nothing.
+    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
+                      "--out", str(tmp_path / "c"), env={**env, "ADAPTRACK_NATIVE": "auto"})
+    assert done.returncode == 0 and "native" not in done.stderr, done.stderr
 
 
 def test_missing_compiler_is_named(tmp_path):

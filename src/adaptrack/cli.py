@@ -87,8 +87,15 @@ def main(argv: list[str] | None = None) -> int:
             from .native import mode
 
             mode()
-        return {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
+        code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
                 "native": _native}[args.command](args)
+        if args.command in ("run", "sweep"):
+            from .native import background_build
+
+            if background_build() is not None:
+                print("adaptrack: note: compiling the native loop in the background (about a minute, once per "
+                      "installation); later runs use it (`adaptrack native` shows its status)", file=sys.stderr)
+        return code
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -26,7 +26,6 @@ always had; results are the same to the last bit (``tests/test_native.py``).
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import hashlib
 import os
 import subprocess
@@ -37,6 +36,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import AdaptrackError
+
+try:  # POSIX file locks guard the shared cache
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
 
 SOURCE = Path(__file__).with_name("_native.cpp")
 MODES = ("auto", "build", "off")
@@ -68,8 +72,10 @@ class Toolchain:
 
     def command(self, output: Path) -> list[str]:
         """The compiler command line building the bridge into ``output``."""
+        # (macOS: Python's own symbols resolve when the interpreter loads the bridge)
+        platform = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
         return [
-            self.compiler, *FLAGS, *(f"-D{d}" for d in DEFINES), *(f"-I{i}" for i in self.includes),
+            self.compiler, *FLAGS, *platform, *(f"-D{d}" for d in DEFINES), *(f"-I{i}" for i in self.includes),
             str(SOURCE), "-o", str(output), f"-L{self.libdir}", *(f"-l{lib}" for lib in self.libraries),
             f"-Wl,-rpath,{self.libdir}",
         ]
@@ -102,6 +108,8 @@ def toolchain() -> Toolchain:
     """Locate the compiler and the installed Pinocchio's headers, Eigen, Boost.Python and libraries."""
     import pinocchio
 
+    if fcntl is None:
+        raise NativeUnavailable(f"the native loop is not supported on {sys.platform} (it needs POSIX file locks)")
     compiler = os.environ.get("CXX") or next(
         (c for c in ("c++", "g++", "clang++") if _which(c)), None)
     if compiler is None:
@@ -121,8 +129,8 @@ def toolchain() -> Toolchain:
     libdir = prefix / "lib"
     python = f"boost_python{sys.version_info[0]}{sys.version_info[1]}"
     for lib in ("pinocchio_default", python):
-        if not any(libdir.glob(f"lib{lib}.so*")):
-            raise NativeUnavailable(f"lib{lib}.so is not in {libdir}")
+        if not any(libdir.glob(f"lib{lib}.so*")) and not any(libdir.glob(f"lib{lib}*.dylib")):
+            raise NativeUnavailable(f"lib{lib} is not in {libdir}")
     return Toolchain(compiler, tuple(includes), str(libdir), ("pinocchio_default", python), pinocchio.__version__)
 
 
@@ -241,10 +249,18 @@ def failure() -> str | None:
     return _failure
 
 
+_background: Path | None = None
+
+
 def _build_in_background(path: Path) -> None:
-    """Start one detached build, unless one failed before for this key or is running."""
+    """Start one detached build, unless one failed before for this key or is running.
+
+    A failed build is not retried on its own (``build.failed`` says why); ``adaptrack native
+    --build`` retries it and, when it succeeds, clears the marker.
+    """
+    global _background
     marker = path.parent / "build.failed"
-    if marker.exists():
+    if marker.exists() or _background is not None:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -253,12 +269,18 @@ def _build_in_background(path: Path) -> None:
     except OSError:
         return  # a build is running
     lock.close()
+    _background = path
     code = ("import sys\nfrom pathlib import Path\nfrom adaptrack import native\n"
             "try:\n    native.build()\nexcept Exception as exc:\n"
             f"    Path({str(marker)!r}).write_text(str(exc))\n    sys.exit(1)\n")
     subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                      stderr=subprocess.DEVNULL, start_new_session=True,
                      env={**os.environ, "ADAPTRACK_NATIVE": "off"})
+
+
+def background_build() -> Path | None:
+    """The library a background build was started for by this process, if one was."""
+    return _background
 
 
 def status() -> dict:
