@@ -47,6 +47,15 @@ Arguments &arguments(const Model &model) {
   return args;
 }
 
+// The arguments (q, v, a) copied into the per-thread vectors.
+Arguments &load(const Model &m, const double *q, const double *v, const double *a) {
+  Arguments &args = arguments(m);
+  args.q = Eigen::Map<const Vector>(q, m.nq);
+  args.v = Eigen::Map<const Vector>(v, m.nv);
+  args.a = Eigen::Map<const Vector>(a, m.nv);
+  return args;
+}
+
 template <typename T>
 void *address(PyObject *object) {
   bp::object held{bp::handle<>(bp::borrowed(object))};
@@ -78,10 +87,7 @@ void adaptrack_aba(const void *model, void *data, const double *q, const double 
                    double *ddq) {
   const Model &m = *static_cast<const Model *>(model);
   Data &d = *static_cast<Data *>(data);
-  Arguments &args = arguments(m);
-  args.q = Eigen::Map<const Vector>(q, m.nq);
-  args.v = Eigen::Map<const Vector>(v, m.nv);
-  args.a = Eigen::Map<const Vector>(tau, m.nv);
+  Arguments &args = load(m, q, v, tau);
   Eigen::Map<Vector>(ddq, m.nv) = pinocchio::aba(m, d, args.q, args.v, args.a);
 }
 
@@ -90,10 +96,7 @@ void adaptrack_rnea(const void *model, void *data, const double *q, const double
                     double *tau) {
   const Model &m = *static_cast<const Model *>(model);
   Data &d = *static_cast<Data *>(data);
-  Arguments &args = arguments(m);
-  args.q = Eigen::Map<const Vector>(q, m.nq);
-  args.v = Eigen::Map<const Vector>(v, m.nv);
-  args.a = Eigen::Map<const Vector>(a, m.nv);
+  Arguments &args = load(m, q, v, a);
   Eigen::Map<Vector>(tau, m.nv) = pinocchio::rnea(m, d, args.q, args.v, args.a);
 }
 
@@ -102,10 +105,7 @@ void adaptrack_regressor(const void *model, void *data, const double *q, const d
                          double *out) {
   const Model &m = *static_cast<const Model *>(model);
   Data &d = *static_cast<Data *>(data);
-  Arguments &args = arguments(m);
-  args.q = Eigen::Map<const Vector>(q, m.nq);
-  args.v = Eigen::Map<const Vector>(v, m.nv);
-  args.a = Eigen::Map<const Vector>(a, m.nv);
+  Arguments &args = load(m, q, v, a);
   const auto &y = pinocchio::computeJointTorqueRegressor(m, d, args.q, args.v, args.a);
   Eigen::Map<RowMajor>(out, y.rows(), y.cols()) = y;
 }

@@ -42,6 +42,16 @@ njit = numba.njit(cache=True, nogil=True)
 
 
 @njit
+def _addresses(ws):
+    """Addresses of the workspace vectors the Pinocchio calls read and write."""
+    n = int(ws[H_NV])
+    base = ws.ctypes.data
+    q = base + 8 * int(ws[O_XS])  # the stage state [q, dq, ...]
+    return (q, q + 8 * n, base + 8 * int(ws[O_MQ]), base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2]),
+            base + 8 * int(ws[O_DDQR]), base + 8 * int(ws[O_EFF]))
+
+
+@njit
 def _phase(switches, k, phase):
     while phase + 1 < switches.size and k >= switches[phase + 1]:
         phase += 1
@@ -55,12 +65,7 @@ def rk4_regressor(ws, table, states, torques, robot, plants, switches, y1, y2, d
     ``robot``: [model, data] addresses; ``plants`` (phases, 2): the plant's per payload phase,
     entered at the steps ``switches``; ``y1``, ``y2``, ``ddq``: scratch, kept across calls.
     """
-    n = int(ws[H_NV])
-    base = ws.ctypes.data
-    q = base + 8 * int(ws[O_XS])
-    dq = q + 8 * n
-    v1, v2 = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2])
-    a, effort = base + 8 * int(ws[O_DDQR]), base + 8 * int(ws[O_EFF])
+    q, dq, _, v1, v2, a, effort = _addresses(ws)
     model, data = robot[0], robot[1]
     y1p, y2p, out = y1.ctypes.data, y2.ctypes.data, ddq.ctypes.data
     phase = _phase(switches, start, 0)
@@ -82,12 +87,7 @@ def rk4_regressor(ws, table, states, torques, robot, plants, switches, y1, y2, d
 @njit
 def rk4_body(ws, table, states, torques, robot, plants, switches, joint, t1, a1, t2, a2, jac, ddq, start, stop):
     """Continuous RK4, one adapted body: per stage 2 RNEA + 2 body regressors + the Jacobian."""
-    n = int(ws[H_NV])
-    base = ws.ctypes.data
-    q = base + 8 * int(ws[O_XS])
-    dq = q + 8 * n
-    v1, v2 = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2])
-    a, effort = base + 8 * int(ws[O_DDQR]), base + 8 * int(ws[O_EFF])
+    q, dq, _, v1, v2, a, effort = _addresses(ws)
     model, data = robot[0], robot[1]
     t1p, a1p, t2p, a2p, jp, out = t1.ctypes.data, a1.ctypes.data, t2.ctypes.data, a2.ctypes.data, jac.ctypes.data, ddq.ctypes.data
     phase = _phase(switches, start, 0)
@@ -126,13 +126,7 @@ def _plant_stages(ws, plants, phase, q, dq, effort, ddq):
 def sampled_regressor_loop(ws, table, states, torques, commands, noise_q, noise_dq, noise_tau, robot, plants,
                            switches, y1, y2, ddq, control_steps, start, stop):
     """Sampled control (ZOH, Euler adaptation), regressor plan, plant on RK4."""
-    n = int(ws[H_NV])
-    base = ws.ctypes.data
-    q = base + 8 * int(ws[O_XS])
-    dq = q + 8 * n
-    mq = base + 8 * int(ws[O_MQ])
-    v1, v2 = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2])
-    a, effort = base + 8 * int(ws[O_DDQR]), base + 8 * int(ws[O_EFF])
+    q, dq, mq, v1, v2, a, effort = _addresses(ws)
     model, data = robot[0], robot[1]
     y1p, y2p = y1.ctypes.data, y2.ctypes.data
     phase = _phase(switches, start, 0)
@@ -153,13 +147,7 @@ def sampled_regressor_loop(ws, table, states, torques, commands, noise_q, noise_
 def sampled_body_loop(ws, table, states, torques, commands, noise_q, noise_dq, noise_tau, robot, plants, switches,
                       joint, t1, a1, t2, a2, jac, ddq, control_steps, start, stop):
     """Sampled control, one adapted body."""
-    n = int(ws[H_NV])
-    base = ws.ctypes.data
-    q = base + 8 * int(ws[O_XS])
-    dq = q + 8 * n
-    mq = base + 8 * int(ws[O_MQ])
-    v1, v2 = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2])
-    a, effort = base + 8 * int(ws[O_DDQR]), base + 8 * int(ws[O_EFF])
+    q, dq, mq, v1, v2, a, effort = _addresses(ws)
     model, data = robot[0], robot[1]
     t1p, a1p, t2p, a2p, jp = t1.ctypes.data, a1.ctypes.data, t2.ctypes.data, a2.ctypes.data, jac.ctypes.data
     phase = _phase(switches, start, 0)
@@ -185,8 +173,7 @@ def evaluate_regressor_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, rob
     reference(ws, q, dq, q_d, dq_d, ddq_d)
     for i in range(qbuf.size):
         qbuf[i] = q[i]
-    base = ws.ctypes.data
-    v1, v2, a = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2]), base + 8 * int(ws[O_DDQR])
+    _, _, _, v1, v2, a, _ = _addresses(ws)
     regressor(robot[0], robot[1], qbuf.ctypes.data, v1, a, y1.ctypes.data)
     regressor(robot[0], robot[1], qbuf.ctypes.data, v2, a, y2.ctypes.data)
     evaluate_regressor(ws, y1, y2, state, tau, rate)
@@ -198,8 +185,7 @@ def evaluate_body_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, robot, q
     reference(ws, q, dq, q_d, dq_d, ddq_d)
     for i in range(qbuf.size):
         qbuf[i] = q[i]
-    base = ws.ctypes.data
-    v1, v2, a = base + 8 * int(ws[O_V1]), base + 8 * int(ws[O_V2]), base + 8 * int(ws[O_DDQR])
+    _, _, _, v1, v2, a, _ = _addresses(ws)
     model, data, qp = robot[0], robot[1], qbuf.ctypes.data
     rnea(model, data, qp, v1, a, t1.ctypes.data)
     body_regressor(model, data, joint, a1.ctypes.data)
