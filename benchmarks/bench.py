@@ -142,6 +142,71 @@ def _floor(model, data, samples, stages: int = 4, controller=None, controller_st
     return (time.perf_counter() - started) / len(rows)
 
 
+_NATIVE_FLOORS: dict = {}
+
+
+def _native_floor(model, samples, controller, controller_stages: int, stages: int = 4) -> float:
+    """The floor's calls made from compiled code through the native bridge: Pinocchio's C++ alone.
+
+    The same calls on the same states as :func:`_floor`, from a Numba loop (no Python, no
+    bindings): what the native loop cannot go below; its step minus this is its kernels and loop.
+    """
+    import numba
+
+    from adaptrack import native
+    from adaptrack import _native_kernels as nk
+
+    if not _NATIVE_FLOORS:
+        @numba.njit
+        def regressor_plan(m, d, q, v, a, y, out, cstages, stages):
+            nq, nv = q.shape[1], v.shape[1]
+            for k in range(q.shape[0]):
+                qk, vk, ak = q.ctypes.data + 8 * nq * k, v.ctypes.data + 8 * nv * k, a.ctypes.data + 8 * nv * k
+                for _ in range(cstages):
+                    nk.regressor(m, d, qk, vk, ak, y.ctypes.data)
+                    nk.regressor(m, d, qk, ak, ak, y.ctypes.data)
+                for _ in range(stages):
+                    nk.aba(m, d, qk, vk, ak, out.ctypes.data)
+
+        @numba.njit
+        def body_plan(m, d, bm, bd, j, q, v, a, t, body, jac, out, cstages, stages):
+            nq, nv = q.shape[1], v.shape[1]
+            for k in range(q.shape[0]):
+                qk, vk, ak = q.ctypes.data + 8 * nq * k, v.ctypes.data + 8 * nv * k, a.ctypes.data + 8 * nv * k
+                for _ in range(cstages):
+                    nk.rnea(bm, bd, qk, vk, ak, t.ctypes.data)
+                    nk.body_regressor(bm, bd, j, body.ctypes.data)
+                    nk.rnea(bm, bd, qk, ak, ak, t.ctypes.data)
+                    nk.body_regressor(bm, bd, j, body.ctypes.data)
+                    nk.joint_jacobian(bm, bd, qk, j, jac.ctypes.data)
+                for _ in range(stages):
+                    nk.aba(m, d, qk, vk, ak, out.ctypes.data)
+
+        _NATIVE_FLOORS.update(regressor=regressor_plan, body=body_plan)
+    bridge = native.bridge()
+    q, v, a = (np.ascontiguousarray(x) for x in samples)
+    data = model.createData()
+    m, d = bridge.address(model, data)
+    compiled = controller.compiled
+    nv = model.nv
+    if compiled.joint is None:
+        y = np.zeros((nv, 10 * (model.njoints - 1)))
+        args = (m, d, q, v, a, y, np.zeros(nv), controller_stages, stages)
+        run = _NATIVE_FLOORS["regressor"]
+    else:
+        bm, bd = bridge.address(compiled.model, compiled.data)
+        args = (m, d, bm, bd, int(compiled.joint), q, v, a, np.zeros(nv), np.zeros((6, 10)), np.zeros((6, nv)),
+                np.zeros(nv), controller_stages, stages)
+        run = _NATIVE_FLOORS["body"]
+    run(*args)  # compile, warm
+    times = []
+    for _ in range(3):
+        started = time.perf_counter()
+        run(*args)
+        times.append((time.perf_counter() - started) / q.shape[0])
+    return median(times)
+
+
 def profile_step(sim, step_us: float) -> dict:
     """Where one step's time goes: each call of the compiled loop timed alone, times its count.
 
@@ -241,6 +306,7 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
         if native:
+            out[robot]["native_floor_us"] = _native_floor(model, samples, sim.controller, kernel_stages) * 1e6
             out[robot]["loop_step_us"] = median(loop_steps) * 1e6
             out[robot]["loop_ratio"] = median([a / b for a, b in zip(loop_steps, floors)])
             if not sampled:  # where the Python loop's time goes (why the native loop exists)
@@ -476,6 +542,10 @@ def report(r: dict) -> None:
         row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
             + loop + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
+    for robot, x in r.get("step", {}).items():
+        if "native_floor_us" in x:
+            rows.append((f"   native step, {robot}", f"Pinocchio C++ calls {x['native_floor_us']:.1f} us + kernels and "
+                         f"loop {x['step_us'] - x['native_floor_us']:.1f} us", "", ""))
     for robot, x in r.get("step", {}).items():
         if "profile" in x:
             f = x["profile"]
