@@ -29,6 +29,12 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
   (see :class:`~adaptrack.regressor.BodyRegressor`);
 * ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else).
+
+When the native bridge is built (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4`,
+:meth:`CompiledGradient.run_sampled` and the controller update run the same kernels in the
+same order from one compiled loop that calls Pinocchio's C++ directly
+(:mod:`adaptrack._native_kernels`): no Python per step, results identical to the last bit.
+``CompiledGradient.use_native = False`` keeps the Python loops below.
 """
 
 from __future__ import annotations
