@@ -185,6 +185,13 @@ CASES = [
     Case("dt-string", "two_link", set_("simulation.dt", "fast"), "simulation.dt", ["valid number", "'fast'"]),
     Case("dt-list", "two_link", set_("simulation.dt", [1e-3]), "simulation.dt", ["valid number", "[0.001]"]),
     Case("dt-boolean", "two_link", set_("simulation.dt", True), "simulation.dt", ["must be a number"]),
+    # Booleans are never numbers, in lists and gain shorthands too (pydantic alone takes them as 1/0).
+    Case("Lambda-boolean", "two_link", set_("controller.gains.Lambda", True), "controller.gains.Lambda",
+         ["must be a number", "boolean"]),
+    Case("com-boolean", "two_link_payload", set_("payloads.0.com", [True, 0.0, 0.0]), "payloads.0.com.0",
+         ["must be a number", "boolean"]),
+    Case("offsets-boolean", "two_link", set_("trajectory.offsets", [False, 0.0]), "trajectory.offsets.0",
+         ["must be a number", "boolean"]),
     Case("mass-string", "two_link_payload", set_("payloads.0.mass", "heavy"), "payloads.0.mass",
          ["valid number", "'heavy'"]),
     Case("mass-list", "two_link_payload", set_("payloads.0.mass", [1.0, 2.0]), "payloads.0.mass", ["valid number"]),

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
+    BeforeValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -44,10 +45,18 @@ __all__ = [
     "load_scenario",
 ]
 
-Number = float
-Vector = list[float]
-Matrix = list[list[float]]
-GainValue = Union[float, Vector, Matrix]
+def _not_bool(value: Any) -> Any:
+    if isinstance(value, bool):  # YAML true/false: never a number here (pydantic would take it as 1/0)
+        raise ValueError(f"must be a number, got a boolean ({str(value).lower()})")
+    return value
+
+
+#: A real number as the schema takes it: an int or a float, never a boolean.
+Real = Annotated[float, BeforeValidator(_not_bool)]
+Number = Real
+Vector = list[Real]
+Matrix = list[list[Real]]
+GainValue = Union[Real, Vector, Matrix]
 
 
 class _Strict(BaseModel):
@@ -56,7 +65,7 @@ class _Strict(BaseModel):
 
 def _finite(value: Any) -> Any:
     if isinstance(value, bool):  # YAML true/false: never a number here (pydantic would take it as 1/0)
-        raise ValueError(f"must be a number, got {value!r}")
+        raise ValueError(f"must be a number, got a boolean ({str(value).lower()})")
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError("must be finite")
     if isinstance(value, list):
@@ -76,7 +85,7 @@ class RobotSpec(_Strict):
     name: str | None = Field(None, description="bundled or example-robot-data name")
     urdf: str | None = Field(None, description="URDF path, relative to the scenario file")
     locked_joints: list[str] | None = Field(None, description="joints to lock (default: the arm's)")
-    lock_positions: dict[str, float] = Field(default_factory=dict, description="[rad] or [m]")
+    lock_positions: dict[str, Real] = Field(default_factory=dict, description="[rad] or [m]")
     initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
     initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
     end_effector: str | None = Field(None, description="tool frame for paths (default: the arm's)")
@@ -93,9 +102,9 @@ class RobotSpec(_Strict):
 class ShapeSpec(_Strict):
     """A primitive: exactly one of ``box`` [x, y, z], ``sphere`` r, ``cylinder`` [r, length] (m)."""
 
-    box: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)] | None = None
-    sphere: Annotated[float, Field(gt=0)] | None = None
-    cylinder: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=2, max_length=2)] | None = None
+    box: Annotated[list[Annotated[Real, Field(gt=0)]], Field(min_length=3, max_length=3)] | None = None
+    sphere: Annotated[Real, Field(gt=0)] | None = None
+    cylinder: Annotated[list[Annotated[Real, Field(gt=0)]], Field(min_length=2, max_length=2)] | None = None
 
     @model_validator(mode="after")
     def _exactly_one(self) -> ShapeSpec:
@@ -110,14 +119,14 @@ class PayloadSpec(_Strict):
 
     name: str = "payload"
     frame: str
-    mass: Annotated[float, Field(gt=0, description="[kg]")]
+    mass: Annotated[Real, Field(gt=0, description="[kg]")]
     com: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
     inertia: Vector | Matrix | None = Field(
         None, description="about the CoM in the frame's axes [kg m^2]: 3 principal or 3x3"
     )
     shape: ShapeSpec | None = None
-    attach: Annotated[float, Field(ge=0, description="t_on [s]")] = 0.0
-    detach: float | None = Field(None, description="t_off [s]; null: stays attached")
+    attach: Annotated[Real, Field(ge=0, description="t_on [s]")] = 0.0
+    detach: Real | None = Field(None, description="t_off [s]; null: stays attached")
 
     @model_validator(mode="after")
     def _inertia_or_shape(self) -> PayloadSpec:
@@ -134,7 +143,7 @@ class PayloadSpec(_Strict):
 class RelativeGain(_Strict):
     """``K_D`` relative to the nominal inertia: ``K_D = bandwidth * M(q0)`` [rad/s]."""
 
-    bandwidth: Annotated[float, Field(gt=0)]
+    bandwidth: Annotated[Real, Field(gt=0)]
     diagonal: bool = False
 
 
@@ -154,10 +163,10 @@ class ParameterizationSpec(_Strict):
     friction: bool = Field(True, description="full/base: also adapt the per-joint (friction) columns")
     coulomb: bool = Field(False, description="add a Coulomb column <joint>.coulomb per joint")
     armature: bool = Field(False, description="add an armature column <joint>.armature per joint")
-    coulomb_smoothing: Annotated[float, Field(gt=0, description="eps [rad/s] of tanh(q'/eps)")] = 0.02
+    coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps [rad/s] of tanh(q'/eps)")] = 0.02
     body: str | None = Field(None, description="payload_only: the link (default: first payload's)")
     parameters: list[str] | None = Field(None, description="subset: the adapted names")
-    combinations: dict[str, dict[str, float]] | None = Field(
+    combinations: dict[str, dict[str, Real]] | None = Field(
         None, description="lumped: name -> {full parameter: coefficient}"
     )
 
@@ -179,22 +188,22 @@ class ParameterizationSpec(_Strict):
 class GammaGroups(_Strict):
     """Γ per group of parameters (diagonal)."""
 
-    mass: Annotated[float, Field(gt=0)] | None = None
-    first_moment: Annotated[float, Field(gt=0)] | None = None
-    inertia: Annotated[float, Field(gt=0)] | None = None
-    viscous: Annotated[float, Field(gt=0)] | None = None
-    default: Annotated[float, Field(gt=0)] | None = None
+    mass: Annotated[Real, Field(gt=0)] | None = None
+    first_moment: Annotated[Real, Field(gt=0)] | None = None
+    inertia: Annotated[Real, Field(gt=0)] | None = None
+    viscous: Annotated[Real, Field(gt=0)] | None = None
+    default: Annotated[Real, Field(gt=0)] | None = None
 
 
 class CompositeSpec(_Strict):
     """``adaptation.composite``: options of the composite law (Slotine & Li 1989)."""
 
-    filter_bandwidth: Annotated[float, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
-    weight: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] = Field(
+    filter_bandwidth: Annotated[Real, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
+    weight: Annotated[Real, Field(gt=0)] | list[Annotated[Real, Field(gt=0)]] = Field(
         1.0, description="R: prediction-error weight, scalar or one per joint"
     )
-    forgetting: Annotated[float, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
-    gain_bound: Annotated[float, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
+    forgetting: Annotated[Real, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
+    gain_bound: Annotated[Real, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
 
     _check_finite = field_validator("filter_bandwidth", "weight", "forgetting", "gain_bound", mode="before")(_finite)
 
@@ -208,7 +217,7 @@ class CompositeSpec(_Strict):
 class PhysicalLawSpec(_Strict):
     """``adaptation.physically_consistent``: options of the log-det natural-gradient law."""
 
-    viscous_gamma: Annotated[float, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
+    viscous_gamma: Annotated[Real, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
     viscous_rule: Literal["log", "gradient"] = "log"
 
     _check_finite = field_validator("viscous_gamma", mode="before")(_finite)
@@ -217,13 +226,13 @@ class PhysicalLawSpec(_Strict):
 class ProjectionSpec(_Strict):
     """``adaptation.robust.projection``: per-parameter bounds and/or the physical set."""
 
-    bounds: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+    bounds: dict[str, Annotated[list[Real], Field(min_length=2, max_length=2)]] = Field(
         default_factory=dict, description="adapted name -> [lower, upper] (null-free; use -.inf/.inf)"
     )
-    physical_floor: Annotated[float, Field(ge=0)] | None = Field(
+    physical_floor: Annotated[Real, Field(ge=0)] | None = Field(
         None, description="keep lambda_min(pseudo-inertia) >= this for every adapted body"
     )
-    physical_layer: Annotated[float, Field(gt=0)] | None = Field(
+    physical_layer: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="boundary layer above the floor where the projection phases in (default: the floor)"
     )
 
@@ -243,8 +252,8 @@ class RobustSpec(_Strict):
     """``adaptation.robust``: modifications usable with every law."""
 
     projection: ProjectionSpec | None = None
-    sigma: Annotated[float, Field(ge=0, description="sigma-modification leak [1/s]")] = 0.0
-    deadzone: Annotated[float, Field(ge=0, description="dead-zone radius on ||s|| [rad/s]")] = 0.0
+    sigma: Annotated[Real, Field(ge=0, description="sigma-modification leak [1/s]")] = 0.0
+    deadzone: Annotated[Real, Field(ge=0, description="dead-zone radius on ||s|| [rad/s]")] = 0.0
 
     _check_finite = field_validator("sigma", "deadzone", mode="before")(_finite)
 
@@ -253,7 +262,7 @@ class AdaptationSpec(_Strict):
     """The update law, its gain Γ and options."""
 
     law: Literal["gradient", "composite", "physically_consistent"] = "gradient"
-    gamma: float | Vector | Matrix | GammaGroups | dict[str, Annotated[float, Field(gt=0)]] = Field(
+    gamma: Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]] = Field(
         1.0,
         description="scalar, list per parameter, matrix, groups, or by parameter name",
         union_mode="left_to_right",
@@ -276,8 +285,8 @@ class InitialEstimates(_Strict):
     """``initial_estimates``: the nominal model by default, scaled, or explicit values."""
 
     source: Literal["nominal"] = "nominal"
-    scale: Annotated[float, Field(gt=0)] = 1.0
-    values: dict[str, float] = Field(default_factory=dict)
+    scale: Annotated[Real, Field(gt=0)] = 1.0
+    values: dict[str, Real] = Field(default_factory=dict)
 
     _check_finite = field_validator("scale", "values", mode="before")(_finite)
 
@@ -298,9 +307,9 @@ class ControllerSpec(_Strict):
 class SineTerm(_Strict):
     """One sine: amplitude [rad], angular frequency [rad/s], phase [rad]."""
 
-    amplitude: float
-    omega: Annotated[float, Field(ge=0)]
-    phase: float = 0.0
+    amplitude: Real
+    omega: Annotated[Real, Field(ge=0)]
+    phase: Real = 0.0
 
 
 class FourierOptimizeSpec(_Strict):
@@ -309,16 +318,16 @@ class FourierOptimizeSpec(_Strict):
     harmonics: Annotated[int, Field(ge=1, le=20)] = 5
     seed: int | None = Field(None, description="default: the scenario's seed")
     iterations: Annotated[int, Field(ge=1, le=100000)] = 300
-    time_budget: Annotated[float, Field(gt=0, le=3600)] = 30.0
-    margin: Annotated[float, Field(gt=0, le=1)] = 0.9
-    max_velocity: Annotated[float, Field(gt=0)] | None = None
+    time_budget: Annotated[Real, Field(gt=0, le=3600)] = 30.0
+    margin: Annotated[Real, Field(gt=0, le=1)] = 0.9
+    max_velocity: Annotated[Real, Field(gt=0)] | None = None
 
 
 class TrajectorySpec(_Strict):
     """Desired motion: ``sines``, ``quintic``, ``setpoint`` or ``fourier``."""
 
     type: Literal["sines", "quintic", "setpoint", "fourier"]
-    base_frequency: Annotated[float, Field(gt=0)] | None = Field(None, description="fourier: f_f [Hz]")
+    base_frequency: Annotated[Real, Field(gt=0)] | None = Field(None, description="fourier: f_f [Hz]")
     a: Matrix | None = Field(None, description="fourier: sine coefficients [rad/s], one row per joint")
     b: Matrix | None = Field(None, description="fourier: cosine coefficients [rad/s], one row per joint")
     optimize: FourierOptimizeSpec | None = Field(None, description="fourier: optimise a, b (and offsets)")
@@ -356,11 +365,11 @@ class TrajectorySpec(_Strict):
 class SimulationSpec(_Strict):
     """Integration: step [s], duration [s], integrator."""
 
-    dt: Annotated[float, Field(gt=0, le=0.1)] = 1e-3
-    duration: Annotated[float, Field(gt=0, le=3600)]
+    dt: Annotated[Real, Field(gt=0, le=0.1)] = 1e-3
+    duration: Annotated[Real, Field(gt=0, le=3600)]
     integrator: Literal["rk4"] = "rk4"
     mode: Literal["continuous", "sampled"] = "continuous"
-    control_rate: Annotated[float, Field(gt=0, description="sampled: f_c [Hz]")] | None = None
+    control_rate: Annotated[Real, Field(gt=0, description="sampled: f_c [Hz]")] | None = None
     adaptation_integrator: Literal["euler", "rk4"] = "euler"
 
     _check_finite = field_validator("dt", "duration", "control_rate", mode="before")(_finite)
@@ -377,8 +386,8 @@ class SimulationSpec(_Strict):
 class SensorNoiseSpec(_Strict):
     """``plant.sensor_noise``: standard deviations of the measurement noise."""
 
-    q: Annotated[float, Field(ge=0, description="[rad]")] = 0.0
-    dq: Annotated[float, Field(ge=0, description="[rad/s]")] = 0.0
+    q: Annotated[Real, Field(ge=0, description="[rad]")] = 0.0
+    dq: Annotated[Real, Field(ge=0, description="[rad/s]")] = 0.0
 
 
 class PlantSpec(_Strict):
@@ -386,11 +395,11 @@ class PlantSpec(_Strict):
 
     saturation: bool = Field(False, description="clip the torque at the URDF effort limits")
     sensor_noise: SensorNoiseSpec | None = None
-    torque_noise: Annotated[float, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
+    torque_noise: Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
     coulomb: Vector | Literal["urdf"] | None = Field(
         None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none"
     )
-    coulomb_smoothing: Annotated[float, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
+    coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
     armature: Vector | None = Field(None, description="[kg m^2] per joint; default the URDF's (zero)")
 
     _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before")(_finite)
@@ -408,7 +417,7 @@ class OutputsSpec(_Strict):
     ]
     lesson_csv: bool = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: bool = Field(True, description="excitation, identifiable error, physical consistency")
-    diagnostics_window: Annotated[float, Field(gt=0, description="[s]")] = 2.0
+    diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0
 
 
 class Scenario(_Strict):
