@@ -20,8 +20,13 @@ def _figure(rows: int, title: str):
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(rows, 1, figsize=(9, 1.9 * rows + 1.2), sharex=True, squeeze=False)
-    fig.suptitle(title)
+    height = 1.9 * rows + 1.2
+    fig, axes = plt.subplots(rows, 1, figsize=(9, height), sharex=True, squeeze=False)
+    # Fixed margins in inches (title, x label, two-line y labels): matplotlib's tight_layout
+    # would draw every figure twice to measure them, a third of the plotting time.
+    fig.subplots_adjust(left=1.1 / 9, right=1 - 0.25 / 9, top=1 - 0.55 / height, bottom=0.55 / height,
+                        hspace=0.25 * 1.9 / 1.5)
+    fig.suptitle(title, y=1 - 0.12 / height, va="top")
     return fig, axes[:, 0]
 
 
@@ -29,7 +34,6 @@ def _png(fig) -> bytes:
     import matplotlib.pyplot as plt
 
     buffer = io.BytesIO()
-    fig.tight_layout()
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
     return buffer.getvalue()
