@@ -239,3 +239,40 @@ def test_sampled_divergence_compiled_equals_reference():
     assert len(a.result.time) == len(b.result.time)
     # An unstable loop amplifies rounding differences geometrically: compare its first second.
     assert _close(a.result.q[:1000], b.result.q[:1000], rel=1e-9)
+
+
+@pytest.mark.parametrize("name, overrides", [("panda_payload.yaml", ["simulation.duration=2.0"]),
+                                             ("two_link.yaml", ["simulation.duration=2.0"]),
+                                             ("panda_payload_swap.yaml", ["simulation.duration=3.0", "payloads.0.attach=1.0",
+                                                                          "payloads.0.detach=2.0", "payloads.1.attach=2.0"])])
+def test_computed_torque_compiled_equals_reference(name, overrides):
+    # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
+    from adaptrack.compiled import PLAN_KNOWN
+    from adaptrack.controllers import ComputedTorque
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / name, overrides))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+    assert sim.controller.jit and sim.controller.compiled.plan == PLAN_KNOWN
+    compiled = sim.run()
+    sim.controller.jit = False
+    reference = sim.run()
+    sim.controller.jit = True
+    for field in ("q", "dq", "tau"):
+        assert _close(getattr(compiled, field), getattr(reference, field)), (name, field)
+    assert compiled.theta_hat is None or compiled.theta_hat.size == 0
+
+
+def test_computed_torque_sampled_stays_on_the_reference_loop():
+    from adaptrack.controllers import ComputedTorque
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "two_link_sampled.yaml", ["simulation.duration=0.5",
+                                                                           "compare=[computed_torque]"]))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+    a = sim.run()
+    sim.controller.jit = False
+    b = sim.run()
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)

@@ -316,3 +316,16 @@ def test_controller_update_native_equals_python(bridge, name, rng):
         tau_b, rate_b = ctrl.evaluate(*args, state)
         assert np.array_equal(tau_a, tau_b) and np.array_equal(rate_a, rate_b)
     compiled.use_native = None
+
+
+def test_computed_torque_native_equals_python_loop(bridge):
+    from adaptrack.controllers import ComputedTorque
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "panda_payload_swap.yaml", ["simulation.duration=3.0",
+                       "payloads.0.attach=1.0", "payloads.0.detach=2.0", "payloads.1.attach=2.0"]))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+    a, b = _both(sim)
+    assert list(np.unique(a.phase)) == [0, 1, 2]
+    _identical(a, b, ("q", "dq", "tau"))

@@ -206,6 +206,15 @@ def terms_body(ws, t1, a1, t2, a2, jac, phi, tau, rate):
     rate_and_feedback(ws, tau, rate)
 
 @njit
+def terms_known(ws, t1, t2, tau):
+    """Computed torque on the fixed model: tau = 2 t1 - t2 + B dq - K_D s (two polarized RNEAs)."""
+    n = int(ws[H_NV])
+    dqm, bkn = int(ws[O_DQ]), int(ws[O_BKN])
+    for i in range(n):
+        tau[i] = (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i]
+    rate_and_feedback(ws, tau, tau[:0])  # (nothing adapted: only the feedback)
+
+@njit
 def plant_effort(ws, dq, tau):
     """ABA's torque input: tau - B dq - f_c tanh(dq / eps_p) (the plant's friction)."""
     n = int(ws[H_NV])
@@ -267,6 +276,12 @@ def rk4_post_body(ws, t1, a1, t2, a2, jac, stage):
     m = 2 * n + p
     xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
     terms_body(ws, t1, a1, t2, a2, jac, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
+    _post(ws, stage)
+
+@njit
+def rk4_post_known(ws, t1, t2, stage):
+    n, tau = int(ws[H_NV]), int(ws[O_TAU])
+    terms_known(ws, t1, t2, ws[tau : tau + n])
     _post(ws, stage)
 
 @njit
@@ -488,6 +503,7 @@ KERNELS = {
     "rk4_pre": rk4_pre,
     "rk4_post_regressor": rk4_post_regressor,
     "rk4_post_body": rk4_post_body,
+    "rk4_post_known": rk4_post_known,
     "rk4_step": rk4_step,
     "plant_pre": plant_pre,
     "sampled_step": sampled_step,

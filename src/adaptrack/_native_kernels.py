@@ -22,6 +22,7 @@ from ._kernels import (
     plant_pre,
     reference,
     rk4_post_body,
+    rk4_post_known,
     rk4_post_regressor,
     rk4_pre,
     rk4_step,
@@ -105,6 +106,28 @@ def rk4_body(ws, table, states, torques, robot, plants, switches, joint, t1, a1,
             body_regressor(model, data, joint, a2p)
             joint_jacobian(model, data, q, joint, jp)
             rk4_post_body(ws, t1, a1, t2, a2, jac, stage)
+            aba(pm, pd, q, dq, effort, out)
+    return -1
+
+
+@njit
+def rk4_known(ws, table, states, torques, robot, plants, switches, t1, t2, ddq, start, stop):
+    """Continuous RK4, computed torque on a fixed model: per stage 2 RNEA, ABA on the plant."""
+    q, dq, _, v1, v2, a, effort = _addresses(ws)
+    model, data = robot[0], robot[1]
+    t1p, t2p, out = t1.ctypes.data, t2.ctypes.data, ddq.ctypes.data
+    phase = _phase(switches, start, 0)
+    for k in range(start, stop):
+        phase = _phase(switches, k, phase)
+        pm, pd = plants[phase, 0], plants[phase, 1]
+        if not rk4_step(ws, table, ddq, states, torques, k):
+            return k - 1
+        for stage in range(4):
+            if stage > 0:
+                rk4_pre(ws, table, ddq, k, stage)
+            rnea(model, data, q, v1, a, t1p)
+            rnea(model, data, q, v2, a, t2p)
+            rk4_post_known(ws, t1, t2, stage)
             aba(pm, pd, q, dq, effort, out)
     return -1
 
@@ -200,6 +223,7 @@ KERNELS = {
     "evaluate_body": evaluate_body_native,
     "rk4_regressor": rk4_regressor,
     "rk4_body": rk4_body,
+    "rk4_known": rk4_known,
     "sampled_regressor": sampled_regressor_loop,
     "sampled_body": sampled_body_loop,
 }

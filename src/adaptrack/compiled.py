@@ -28,7 +28,9 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
 * ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
   (see :class:`~adaptrack.regressor.BodyRegressor`);
-* ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else).
+* ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else);
+* ``known``: :class:`~adaptrack.controllers.ComputedTorque` (nothing adapted): 2 ``rnea`` on
+  its fixed model, in the continuous loop.
 
 When the native bridge is built (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4`,
 :meth:`CompiledGradient.run_sampled` and the controller update run the same kernels in the
@@ -60,7 +62,7 @@ _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 ) = range(13, 45)
 HEADER = 45
 
-PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS = 0, 1, 2
+PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS, PLAN_KNOWN = 0, 1, 2, 3
 
 
 class Layout:
@@ -121,8 +123,11 @@ def kernels() -> dict:
 def applies(controller) -> bool:
     """Whether ``controller`` can run on the compiled path (see the module notes)."""
     from .adaptation import Gradient
-    from .controllers import SlotineLi
+    from .controllers import ComputedTorque, SlotineLi
 
+    if isinstance(controller, ComputedTorque):  # the fixed model's torque, without its Coulomb term
+        return (type(controller).evaluate_into is ComputedTorque.evaluate_into
+                and not controller.dynamics._has_friction)
     return (
         isinstance(controller, SlotineLi)
         and type(controller).evaluate_into is SlotineLi.evaluate_into
@@ -139,6 +144,42 @@ class CompiledGradient:
     """
 
     def __init__(self, controller):
+        from .controllers import ComputedTorque
+
+        if isinstance(controller, ComputedTorque):
+            self._init_known(controller)
+        else:
+            self._init_adaptive(controller)
+        self._k = kernels()
+        self._use_native: bool | None = None
+        self._native_update = None  # (kernel, arguments...) once bound; () when not native
+        layout, ws, nv = self.layout, self.ws, self.nv
+        view = lambda slot: layout.view(ws, slot)  # noqa: E731
+        self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
+        xs = view(O_XS)
+        self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
+        self.x = view(O_X)
+        self._shape = (1,) if nv == 1 else None
+
+    def _init_known(self, controller) -> None:
+        """Computed torque: no adapted parameter; the fixed model's damping as the known term."""
+        dyn = controller.dynamics
+        nv = dyn.nv
+        layout = Layout(nv, 0, 0, 0, 0, 0)
+        ws = np.zeros(layout.size)
+        header = {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN, H_GAMMA_FULL: 0, H_COUL_EPS: 0.0,
+                  H_ARMATURE: 0, H_PLANT_EPS: 0.0, H_DT: 0.0}
+        for slot, value in header.items():
+            ws[slot] = value
+        for slot, offset in layout.offsets.items():
+            ws[slot] = offset
+        layout.view(ws, O_LAM)[:] = controller.gains.Lambda.reshape(-1)
+        layout.view(ws, O_KD)[:] = controller.gains.K_D.reshape(-1)
+        layout.view(ws, O_BKN)[:] = dyn._damping
+        self.layout, self.ws, self.plan, self.nv, self.p = layout, ws, PLAN_KNOWN, nv, 0
+        self.model, self.data, self.joint = dyn.model, dyn.data, None
+
+    def _init_adaptive(self, controller) -> None:
         from .regressor import BodyRegressor
 
         param = controller.parameterization
@@ -179,15 +220,6 @@ class CompiledGradient:
             layout.view(ws, O_BKN)[:] = bodies.viscous
         self.layout, self.ws, self.plan = layout, ws, plan
         self.nv, self.p = nv, p
-        self._k = kernels()
-        self._use_native: bool | None = None
-        self._native_update = None  # (kernel, arguments...) once bound; () when not native
-        view = lambda slot: layout.view(ws, slot)  # noqa: E731
-        self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
-        xs = view(O_XS)
-        self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
-        self.x = view(O_X)
-        self._shape = (1,) if nv == 1 else None
         if plan == PLAN_BODY:
             self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
         else:
@@ -282,8 +314,30 @@ class CompiledGradient:
         phase, next_switch = 0, switches[0]
         _, plant_model, plant_data = phases[0]
         ddq = effort  # not read when opening step 0
-        # The two plans' loops, written out: a stage is its Pinocchio calls and two dispatches.
-        if j is None:
+        # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches.
+        if self.plan == PLAN_KNOWN:
+            post, rnea = kernels_["rk4_post_known"], pin.rnea
+            for k in range(n - 1):
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                if not step(ws, table, ddq, states, torques, k):
+                    return k - 1
+                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 0)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 1)
+                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 2)
+                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, table, ddq, k, 3)
+                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+        elif j is None:
             post = kernels_["rk4_post_regressor"]
             reg = pin.computeJointTorqueRegressor
             if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
@@ -355,6 +409,8 @@ class CompiledGradient:
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
         """
+        if self.plan == PLAN_KNOWN:
+            raise ValueError("the compiled sampled loop is for the adaptive controller (see Simulation)")
         kernels_ = self._k
         step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
         empty = np.zeros((0, self.nv))
@@ -445,13 +501,15 @@ class CompiledGradient:
         plants = np.array([bridge.address(m, d) for _, m, d in phases], dtype=np.uintp).reshape(-1, 2)
         switches = np.array([first for first, _, _ in phases], dtype=np.int64)
         ddq = np.zeros(nv)
-        if self.joint is None:
+        if self.plan == PLAN_KNOWN:
+            scratch = (np.zeros(nv), np.zeros(nv), ddq)
+        elif self.joint is None:
             ncols = 10 * (self.model.njoints - 1)
             scratch = (np.zeros((nv, ncols)), np.zeros((nv, ncols)), ddq)
         else:
             scratch = (int(self.joint), np.zeros(nv), np.zeros((6, 10)), np.zeros(nv), np.zeros((6, 10)),
                        np.zeros((6, nv)), ddq)
-        plan = "regressor" if self.joint is None else "body"
+        plan = "known" if self.plan == PLAN_KNOWN else "regressor" if self.joint is None else "body"
         loop = bridge.kernels[f"{kind}_{plan}"]
         if kind == "rk4":
             head, tail = (ws, table, states, torques, robot, plants, switches, *scratch), ()

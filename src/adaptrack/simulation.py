@@ -602,7 +602,8 @@ class Simulation:
 
     def _run_general(self, progress: Callable[[int, int], None] | None = None) -> Result:
         """The noisy / saturated continuous loop and the sampled (digital, ZOH) loop."""
-        if self.mode == "sampled" and self.adaptation_integrator == "euler" and getattr(self.controller, "jit", False):
+        if (self.mode == "sampled" and self.adaptation_integrator == "euler" and getattr(self.controller, "jit", False)
+                and self.controller.n_states > 0):  # (the compiled sampled loop is the adaptive one's)
             friction = self._uniform_plant_friction()
             if friction is not None:
                 return self._run_compiled_sampled(progress, *friction)

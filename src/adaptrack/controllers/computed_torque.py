@@ -25,13 +25,30 @@ class ComputedTorque(Controller):
         model: The model the controller believes (viscous friction from ``model.damping``).
         gains: :math:`\\Lambda`, :math:`K_D`.
         name: Label for reports.
+        jit: Let :class:`~adaptrack.simulation.Simulation`'s ideal continuous loop run this
+            controller on the compiled path (:mod:`adaptrack.compiled`, plan ``known``: the same
+            formula, results equal to rounding); ``False``, or a fixed model with Coulomb
+            friction, keeps the NumPy loop. :meth:`evaluate` itself is always NumPy.
     """
 
-    def __init__(self, model: pin.Model, gains: Gains, *, name: str = "computed_torque"):
+    def __init__(self, model: pin.Model, gains: Gains, *, name: str = "computed_torque", jit: bool = True):
         super().__init__(gains)
         self.name = name
         self.dynamics = Dynamics(model)
         self._empty = np.zeros(0)
+        from ..compiled import applies
+
+        self.jit = bool(jit) and applies(self)
+        self._compiled = None
+
+    @property
+    def compiled(self):
+        """The compiled loop's workspace (:class:`~adaptrack.compiled.CompiledGradient`, plan ``known``)."""
+        if self._compiled is None:
+            from ..compiled import CompiledGradient
+
+            self._compiled = CompiledGradient(self)
+        return self._compiled
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)
