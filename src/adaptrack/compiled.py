@@ -136,6 +136,18 @@ def applies(controller) -> bool:
     )
 
 
+def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
+    """A zeroed workspace with its header (the given slots; the others 0), offsets and gains."""
+    ws = np.zeros(layout.size)
+    for slot, value in header.items():
+        ws[slot] = value
+    for slot, offset in layout.offsets.items():
+        ws[slot] = offset
+    layout.view(ws, O_LAM)[:] = gains.Lambda.reshape(-1)
+    layout.view(ws, O_KD)[:] = gains.K_D.reshape(-1)
+    return ws
+
+
 class CompiledGradient:
     """The compiled evaluation of one :class:`~adaptrack.controllers.SlotineLi` (gradient law).
 
@@ -166,15 +178,7 @@ class CompiledGradient:
         dyn = controller.dynamics
         nv = dyn.nv
         layout = Layout(nv, 0, 0, 0, 0, 0)
-        ws = np.zeros(layout.size)
-        header = {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN, H_GAMMA_FULL: 0, H_COUL_EPS: 0.0,
-                  H_ARMATURE: 0, H_PLANT_EPS: 0.0, H_DT: 0.0}
-        for slot, value in header.items():
-            ws[slot] = value
-        for slot, offset in layout.offsets.items():
-            ws[slot] = offset
-        layout.view(ws, O_LAM)[:] = controller.gains.Lambda.reshape(-1)
-        layout.view(ws, O_KD)[:] = controller.gains.K_D.reshape(-1)
+        ws = _workspace(layout, controller.gains, {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN})
         layout.view(ws, O_BKN)[:] = dyn._damping
         self.layout, self.ws, self.plan, self.nv, self.p = layout, ws, PLAN_KNOWN, nv, 0
         self.model, self.data, self.joint = dyn.model, dyn.data, None
@@ -198,18 +202,11 @@ class CompiledGradient:
         else:
             plan, selection = PLAN_BASIS, space.size * p
         layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p)
-        ws = np.zeros(layout.size)
-        header = {
+        ws = _workspace(layout, controller.gains, {
             H_NV: nv, H_P: p, H_F: space.size, H_NIN: space.n_inertial, H_PLAN: plan,
             H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
-            H_ARMATURE: int(space.armature), H_PLANT_EPS: 0.0, H_DT: 0.0,
-        }
-        for slot, value in header.items():
-            ws[slot] = value
-        for slot, offset in layout.offsets.items():
-            ws[slot] = offset
-        layout.view(ws, O_LAM)[:] = controller.gains.Lambda.reshape(-1)
-        layout.view(ws, O_KD)[:] = controller.gains.K_D.reshape(-1)
+            H_ARMATURE: int(space.armature),
+        })
         layout.view(ws, O_GAM)[:] = law.gamma.reshape(-1) if gamma_full else law._neg_gamma_diag
         layout.view(ws, O_KNOWN)[:] = param.known
         if plan == PLAN_COLUMNS:
@@ -315,8 +312,14 @@ class CompiledGradient:
         _, plant_model, plant_data = phases[0]
         ddq = effort  # not read when opening step 0
         # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches.
-        if self.plan == PLAN_KNOWN:
-            post, rnea = kernels_["rk4_post_known"], pin.rnea
+        if j is None:  # two calls per stage: polarized regressors, or the fixed model's RNEAs
+            if self.plan == PLAN_KNOWN:
+                post, call = kernels_["rk4_post_known"], pin.rnea
+            else:
+                post, call = kernels_["rk4_post_regressor"], pin.computeJointTorqueRegressor
+                if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
+                    reg_1d = call
+                    call = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
             for k in range(n - 1):
                 if k == next_switch:
                     phase += 1
@@ -324,42 +327,16 @@ class CompiledGradient:
                     next_switch = switches[phase]
                 if not step(ws, table, ddq, states, torques, k):
                     return k - 1
-                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 0)
+                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 0)
                 ddq = aba(plant_model, plant_data, q, dq, effort)
                 pre(ws, table, ddq, k, 1)
-                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 1)
+                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 1)
                 ddq = aba(plant_model, plant_data, q, dq, effort)
                 pre(ws, table, ddq, k, 2)
-                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 2)
+                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 2)
                 ddq = aba(plant_model, plant_data, q, dq, effort)
                 pre(ws, table, ddq, k, 3)
-                post(ws, rnea(model, data, q, v1, a), rnea(model, data, q, v2, a), 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
-        elif j is None:
-            post = kernels_["rk4_post_regressor"]
-            reg = pin.computeJointTorqueRegressor
-            if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
-                reg_1d = reg
-                reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-            for k in range(n - 1):
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                if not step(ws, table, ddq, states, torques, k):
-                    return k - 1
-                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 0)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 1)
-                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 2)
-                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 3)
-                post(ws, reg(model, data, q, v1, a), reg(model, data, q, v2, a), 3)
+                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 3)
                 ddq = aba(plant_model, plant_data, q, dq, effort)
                 if progress is not None and k % report_every == 0:
                     progress(k, n - 1)

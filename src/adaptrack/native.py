@@ -28,6 +28,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -111,7 +112,7 @@ def toolchain() -> Toolchain:
     if fcntl is None:
         raise NativeUnavailable(f"the native loop is not supported on {sys.platform} (it needs POSIX file locks)")
     compiler = os.environ.get("CXX") or next(
-        (c for c in ("c++", "g++", "clang++") if _which(c)), None)
+        (c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
     if compiler is None:
         raise NativeUnavailable("no C++ compiler (c++, g++ or clang++; or set CXX)")
     # pinocchio/__init__.py lives in <prefix>/lib/pythonX.Y/site-packages/pinocchio (pip's
@@ -132,12 +133,6 @@ def toolchain() -> Toolchain:
         if not any(libdir.glob(f"lib{lib}.so*")) and not any(libdir.glob(f"lib{lib}*.dylib")):
             raise NativeUnavailable(f"lib{lib} is not in {libdir}")
     return Toolchain(compiler, tuple(includes), str(libdir), ("pinocchio_default", python), pinocchio.__version__)
-
-
-def _which(name: str) -> bool:
-    from shutil import which
-
-    return which(name) is not None
 
 
 def library_path(chain: Toolchain | None = None) -> Path:
@@ -242,11 +237,6 @@ def bridge(wait: bool | None = None) -> Bridge | None:
             raise NativeUnavailable(str(exc)) from None
         return None
     return _bridge
-
-
-def failure() -> str | None:
-    """Why the bridge was not loaded in this process, if it was tried and failed."""
-    return _failure
 
 
 _background: Path | None = None

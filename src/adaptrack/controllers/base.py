@@ -68,6 +68,19 @@ class Controller(ABC):
         self._lam_de = np.empty(nv)
         self._kd_s = np.empty(nv)
 
+    #: Whether the simulation may run this controller on the compiled loops (set by subclasses).
+    jit: bool = False
+    _compiled = None
+
+    @property
+    def compiled(self):
+        """The compiled workspace (:class:`~adaptrack.compiled.CompiledGradient`), built on first use."""
+        if self._compiled is None:
+            from ..compiled import CompiledGradient
+
+            self._compiled = CompiledGradient(self)
+        return self._compiled
+
     def initial_state(self) -> np.ndarray:
         """Initial internal state, shape (n_states,)."""
         return np.zeros(0)

@@ -39,16 +39,6 @@ class ComputedTorque(Controller):
         from ..compiled import applies
 
         self.jit = bool(jit) and applies(self)
-        self._compiled = None
-
-    @property
-    def compiled(self):
-        """The compiled loop's workspace (:class:`~adaptrack.compiled.CompiledGradient`, plan ``known``)."""
-        if self._compiled is None:
-            from ..compiled import CompiledGradient
-
-            self._compiled = CompiledGradient(self)
-        return self._compiled
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)

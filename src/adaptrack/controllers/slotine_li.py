@@ -128,7 +128,6 @@ class SlotineLi(Controller):
         from ..compiled import applies  # (Numba itself is imported on first use only)
 
         self.jit = bool(jit) and applies(self)
-        self._compiled = None
         self._ctx = LawContext(
             s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
         )
@@ -170,15 +169,6 @@ class SlotineLi(Controller):
             self.law.rate_into(regressor, err.s, phi_hat, rate_out)
             return
         self._general_rate(q, dq, err.s, regressor, regressor_full, tau_out, state, rate_out)
-
-    @property
-    def compiled(self):
-        """The compiled evaluator (:class:`~adaptrack.compiled.CompiledGradient`), built on first use."""
-        if self._compiled is None:
-            from ..compiled import CompiledGradient
-
-            self._compiled = CompiledGradient(self)
-        return self._compiled
 
     def _general_rate(self, q, dq, s, regressor, regressor_full, tau, state, rate_out):
         """Fill the law context, call the law, apply the robust modifications."""
