@@ -31,148 +31,35 @@ single-threaded worker process per core; ``scheduler`` connects to an existing c
 
 from __future__ import annotations
 
-import csv
-import io
 import itertools
 import json
 import logging
-import math
 import os
 import sys
 import time as _time
 import traceback
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ValidationError
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from .errors import AdaptrackError, ScenarioError
-from .results import atomic_write_text
+from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.sweep's)
+    METRICS,
+    Distribution,
+    Linspace,
+    MonteCarlo,
+    PlotSpec,
+    RunSpec,
+    Sweep,
+    SweepOutputs,
+)
+from .sweep_table import plot_table, read_table, write_table  # noqa: F401 (read_table: re-exported)
 
 __all__ = ["RunSpec", "Sweep", "SweepFile", "expand", "load_sweep", "run_one", "run_sweep"]
-
-METRICS = ("rmse", "rmse_last5", "max_abs_error", "completed")
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Linspace(_Strict):
-    """``{linspace: [start, stop, num]}``: ``num`` evenly spaced values, both ends included."""
-
-    linspace: list[float]
-
-    @model_validator(mode="after")
-    def _three(self) -> Linspace:
-        if len(self.linspace) != 3 or self.linspace[2] != int(self.linspace[2]) or self.linspace[2] < 1:
-            raise ValueError(f"expected [start, stop, num] with an integer num >= 1, got {self.linspace}")
-        return self
-
-
-class Distribution(_Strict):
-    """One of ``uniform: [low, high]``, ``normal: [mean, std]``, ``integers: [low, high]``
-    (inclusive) or ``choice: [values...]``."""
-
-    uniform: tuple[float, float] | None = None
-    normal: tuple[float, Annotated[float, Field(ge=0)]] | None = None
-    integers: tuple[int, int] | None = None
-    choice: Annotated[list[Any], Field(min_length=1)] | None = None
-
-    @model_validator(mode="after")
-    def _exactly_one(self) -> Distribution:
-        given = [k for k in ("uniform", "normal", "integers", "choice") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError("give exactly one of uniform, normal, integers, choice")
-        if self.uniform is not None and not self.uniform[0] < self.uniform[1]:
-            raise ValueError(f"uniform: low must be < high, got {list(self.uniform)}")
-        if self.integers is not None and not self.integers[0] <= self.integers[1]:
-            raise ValueError(f"integers: low must be <= high, got {list(self.integers)}")
-        return self
-
-    def draw(self, rng: np.random.Generator) -> Any:
-        if self.uniform is not None:
-            return float(rng.uniform(*self.uniform))
-        if self.normal is not None:
-            return float(rng.normal(*self.normal))
-        if self.integers is not None:
-            return int(rng.integers(self.integers[0], self.integers[1], endpoint=True))
-        return self.choice[int(rng.integers(len(self.choice)))]
-
-
-class MonteCarlo(_Strict):
-    """Seeded random variants: ``runs`` draws (per grid point) of every ``vary`` entry."""
-
-    seed: int = 0
-    runs: Annotated[int, Field(ge=1, le=100_000)]
-    vary: Annotated[dict[str, Distribution], Field(min_length=1)]
-
-
-class PlotSpec(_Strict):
-    """A plot of metric ``y`` (per controller) against the varied value ``x``."""
-
-    x: str
-    y: Literal["rmse", "rmse_last5", "max_abs_error"] = "rmse_last5"
-
-
-class SweepOutputs(_Strict):
-    """Where the table and plots go (relative to the sweep file unless absolute)."""
-
-    folder: str | None = Field(None, description="default: out/sweeps/<name> in the cwd")
-    plots: list[PlotSpec] | None = Field(None, description="default: rmse_last5 against each numeric grid key")
-
-
-class Sweep(_Strict):
-    """A sweep file."""
-
-    name: str | None = None
-    description: str = ""
-    base: str = Field(description="the base scenario, relative to the sweep file")
-    set: dict[str, Any] = Field(default_factory=dict, description="overrides of every run")
-    grid: dict[str, list[Any] | Linspace] = Field(default_factory=dict)
-    monte_carlo: MonteCarlo | None = None
-    outputs: SweepOutputs = SweepOutputs()
-
-    @model_validator(mode="after")
-    def _check(self) -> Sweep:
-        if not self.grid and self.monte_carlo is None:
-            raise ValueError("give 'grid', 'monte_carlo' or both")
-        for key, values in self.grid.items():
-            if isinstance(values, list) and not values:
-                raise ValueError(f"grid.{key}: needs at least one value")
-        keys = [("set", k) for k in self.set] + [("grid", k) for k in self.grid]
-        keys += [("monte_carlo.vary", k) for k in (self.monte_carlo.vary if self.monte_carlo else {})]
-        seen: dict[str, str] = {}
-        for section, key in keys:
-            if not key or any(not part for part in key.split(".")):
-                raise ValueError(f"{section}: '{key}' is not a dotted path")
-            if key in seen:
-                raise ValueError(f"'{key}' is given in both {seen[key]} and {section}")
-            seen[key] = section
-        if self.outputs.plots:
-            varied = set(self.grid) | set(self.monte_carlo.vary if self.monte_carlo else ())
-            for plot in self.outputs.plots:
-                if plot.x not in varied:
-                    raise ValueError(f"outputs.plots: x '{plot.x}' is not a varied key ({', '.join(sorted(varied))})")
-        return self
-
-    @property
-    def varied(self) -> list[str]:
-        """The varied keys: grid first, then Monte-Carlo."""
-        return list(self.grid) + list(self.monte_carlo.vary if self.monte_carlo else ())
-
-
-class RunSpec(BaseModel):
-    """One run: its index, the varied values and the full list of ``--set`` overrides."""
-
-    index: int
-    values: dict[str, Any]
-    overrides: list[str]
-
-
 class SweepFile:
     """A validated sweep file and its path."""
 
@@ -406,7 +293,7 @@ def run_sweep(
         if cluster is not None:
             cluster.close()
     table = [r for r in rows if r is not None]
-    _write_table(out / "results.csv", table, sweep.varied)
+    write_table(out / "results.csv", table, sweep.varied)
     meta = {
         "name": name, "base": base, "runs": len(table), "workers": n_workers,
         "scheduler": scheduler or "local", "wall_time": _time.perf_counter() - started,
@@ -415,7 +302,7 @@ def run_sweep(
     }
     (out / "sweep.json").write_text(json.dumps(meta, indent=2) + "\n")
     if plots:
-        _plots(out, table, sweep)
+        plot_table(out, table, sweep)
     return table
 
 
@@ -425,100 +312,6 @@ def _check_first(base: str, run: RunSpec) -> None:
     from .scenario import load_scenario
 
     prepare(load_scenario(base, run.overrides))
-
-
-def _columns(table: list[dict], varied: list[str]) -> list[str]:
-    controllers: list[str] = []
-    for row in table:
-        for key in row:
-            name = key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
-            if name and name not in controllers:
-                controllers.append(name)
-    metric_cols = [f"{c}.{m}" for c in controllers for m in METRICS]
-    return ["run", *varied, "status", *metric_cols, "complete", "wall_time", "worker_pid", "message"]
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (list, dict)):
-        return json.dumps(value)
-    return str(value)
-
-
-def _write_table(path: Path, table: list[dict], varied: list[str]) -> None:
-    columns = _columns(table, varied)
-    buffer = io.StringIO(newline="")
-    writer = csv.writer(buffer)
-    writer.writerow(columns)
-    for row in table:
-        writer.writerow([_cell(row.get(c)) for c in columns])
-    atomic_write_text(path, buffer.getvalue())
-
-
-def read_table(path: str | Path) -> list[dict]:
-    """Read ``results.csv`` back (numbers as float, exactly as written)."""
-    rows = []
-    with Path(path).open(newline="") as handle:
-        for row in csv.DictReader(handle):
-            parsed = {}
-            for key, text in row.items():
-                if text in ("True", "False"):
-                    parsed[key] = text == "True"
-                else:
-                    try:
-                        parsed[key] = float(text) if text != "" else None
-                    except ValueError:
-                        parsed[key] = text
-            rows.append(parsed)
-    return rows
-
-
-def _plots(out: Path, table: list[dict], sweep: Sweep) -> list[Path]:
-    specs = sweep.outputs.plots
-    if specs is None:
-        specs = [PlotSpec(x=k) for k in sweep.varied if all(_is_number(r.get(k)) for r in table)]
-    if not specs or not table:
-        return []
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    controllers = [c[: -len(".rmse")] for c in _columns(table, sweep.varied) if c.endswith(".rmse")]
-    written = []
-    for spec in specs:
-        fig, ax = plt.subplots(figsize=(7, 4.2))
-        for controller in controllers:
-            points = sorted(
-                (float(r[spec.x]), float(r[f"{controller}.{spec.y}"]))
-                for r in table
-                if _is_number(r.get(spec.x)) and _is_number(r.get(f"{controller}.{spec.y}"))
-                and r.get(f"{controller}.completed")
-            )
-            if points:
-                xs, ys = zip(*points)
-                ax.plot(xs, ys, "o-" if sweep.monte_carlo is None else "o", label=controller, ms=4)
-        failed = [float(r[spec.x]) for r in table if r["status"] != "ok" and _is_number(r.get(spec.x))]
-        for x in failed:
-            ax.axvline(x, color="red", alpha=0.3, lw=1)
-        ax.set_xlabel(spec.x)
-        ax.set_ylabel(f"{spec.y} [rad]")
-        ax.set_title(f"{sweep.name or 'sweep'}: {spec.y} against {spec.x}" + (" (red: not ok)" if failed else ""))
-        ax.grid(True, alpha=0.4)
-        ax.legend()
-        fig.tight_layout()
-        path = out / f"{spec.y}_vs_{spec.x.replace('.', '_')}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(path)
-    return written
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def main(args) -> int:

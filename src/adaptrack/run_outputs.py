@@ -1,0 +1,209 @@
+"""A run's output files: CSVs, ``summary.json`` (and its phase table), the lesson's CSV, plots."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import math
+import platform
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .parameters import Parameterization
+from .results import Result, atomic_write_bytes, atomic_write_text
+
+if TYPE_CHECKING:
+    from .runner import PreparedRun, RunOutcome
+
+__all__ = ["csv_name", "lesson_csv", "phase_table", "summary", "write_outputs"]
+
+
+def _versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for dist in ("adaptrack", "pin", "numpy", "example-robot-data", "meshcat", "pydantic", "ruamel.yaml"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = "not installed"
+    return versions
+
+
+def csv_name(outcome: RunOutcome, controller: str) -> str:
+    """``trajectory.csv`` for the controller under test, ``trajectory_<name>.csv`` for baselines."""
+    return "trajectory.csv" if controller == outcome.prepared.controllers[0].name else f"trajectory_{controller}.csv"
+
+
+def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
+    """RMSE per payload phase, and over each phase's last 2 s (how well it recovered)."""
+    times = [0.0, *result.event_times, float(result.time[-1]) + 1e-9] if result.time.size else [0.0]
+    rows = []
+    for t0, t1 in zip(times[:-1], times[1:]):
+        settled = max(t0, t1 - 2.0)
+        rows.append(
+            {"t_start": t0, "t_end": min(t1, float(result.time[-1])), "rmse": result.rmse_between(t0, t1),
+             "rmse_last2": result.rmse_between(settled, t1)}
+        )
+    return rows
+
+
+def summary(outcome: RunOutcome) -> dict:
+    """The ``summary.json`` content."""
+    prep = outcome.prepared
+    sc = prep.file.scenario
+    robot = prep.robot
+    main = outcome.main
+    controllers = {}
+    for name, result in outcome.results.items():
+        metrics = result.metrics()
+        entry = {
+            **_clean(metrics.as_dict(result.joint_names)),
+            "completed": result.completed,
+            "wall_time": result.wall_time,
+            "csv": csv_name(outcome, name),
+            "phases": _clean(phase_table(outcome, result)),
+        }
+        if name in outcome.diverged:
+            exc = outcome.diverged[name]
+            entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
+        controllers[name] = entry
+    parameters = {}
+    # The truth once per payload phase (one entry per phase, in time order, repeats kept).
+    first_of_phase = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
+    if main.theta_hat is not None and main.theta_hat.shape[0]:
+        for i, name in enumerate(main.parameter_names):
+            parameters[name] = {
+                "true": float(main.theta_true[-1, i]),
+                "initial": float(main.theta_hat[0, i]),
+                "final": float(main.theta_hat[-1, i]),
+            }
+            if len(main.event_times):
+                parameters[name]["true_by_phase"] = [float(main.theta_true[k, i]) for k in first_of_phase]
+    payloads = []
+    for item in prep.payloads:
+        p = item.payload
+        payloads.append(
+            {"name": p.name, "frame": p.frame, "mass": p.mass, "com": list(p.com),
+             "inertia": [list(r) for r in p.inertia], "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
+             "t_on": item.t_on, "t_off": None if math.isinf(item.t_off) else item.t_off}
+        )
+    return {
+        "scenario": str(prep.file.path),
+        "name": prep.file.name,
+        "scenario_sha256": prep.file.sha256,
+        "seed": sc.seed,
+        "complete": outcome.complete,
+        "versions": _versions(),
+        "robot": {
+            "name": robot.name, "source": robot.source, "urdf": str(robot.urdf_path),
+            "locked_joints": list(robot.locked_joints), "dof": robot.nv, "joints": list(robot.joint_names),
+        },
+        "payloads": payloads,
+        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator,
+                       **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
+                           "adaptation_integrator": sc.simulation.adaptation_integrator}
+                          if sc.simulation.mode == "sampled" else {})},
+        "plant": sc.plant.model_dump(mode="json"),
+        "controller_under_test": prep.controllers[0].name,
+        "controllers": controllers,
+        "parameters": parameters,
+        **_identification_summary(prep, main),
+        "wall_time": outcome.wall_time,
+        "command": " ".join(sys.argv),
+    }
+
+
+def _identification_summary(prep: PreparedRun, main: Result) -> dict:
+    """``trajectory_optimization``, ``base_parameters`` (kind base) and ``diagnostics`` entries."""
+    out: dict = {}
+    info = getattr(prep.trajectory, "optimization", None)
+    if info is not None:
+        traj = prep.trajectory
+        out["trajectory_optimization"] = {
+            **info, "base_frequency": traj.base_frequency, "offsets": list(traj.offsets),
+            "a": [list(r) for r in traj.a], "b": [list(r) for r in traj.b],
+        }
+    controller = prep.controllers[0]
+    param = getattr(controller, "parameterization", None)
+    if param is not None and param.kind == "base":
+        names = param.space.names
+        out["base_parameters"] = {
+            "rank": param.size,
+            "base": [{"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
+                     for k, n in enumerate(param.names)],
+            "unidentifiable": _unidentifiable(param),
+        }
+    if main.diagnostics is not None:
+        out["diagnostics"] = _clean(main.diagnostics.summary())
+        out["diagnostics"]["csv"] = "diagnostics.csv"
+    return out
+
+
+def _unidentifiable(param: Parameterization) -> list[str]:
+    """Analysed parameters that no base parameter reads (zero column of K)."""
+    space = param.space
+    read = np.any(param.reading != 0.0, axis=0)
+    analysed = np.ones(space.size, dtype=bool)
+    if not read[space.n_inertial :].any():  # friction blocks were held, not analysed
+        analysed[space.n_inertial :] = False
+    return [space.names[i] for i in np.flatnonzero(analysed & ~read)]
+
+
+def _clean(value):
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def lesson_csv(result: Result) -> str:
+    """The lesson's own layout: ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat``."""
+    import io
+
+    names = [n.split(".")[-1] for n in result.parameter_names]
+    header = ",".join(["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]])
+    data = np.column_stack([result.time, result.q[:, 0], result.q_d[:, 0], result.e[:, 0], result.s[:, 0], result.tau[:, 0], result.theta_hat])
+    buffer = io.StringIO()
+    np.savetxt(buffer, data, delimiter=",", header=header, comments="")
+    return buffer.getvalue()
+
+
+def write_outputs(outcome: RunOutcome, *, plots: bool = True) -> list[Path]:
+    """Write CSVs, summary.json and plots into the run's folder, each atomically.
+
+    Returns:
+        The written paths.
+    """
+    prep = outcome.prepared
+    out = prep.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, result in outcome.results.items():
+        path = out / csv_name(outcome, name)
+        result.to_csv(path)
+        written.append(path)
+    if outcome.main.diagnostics is not None:
+        path = out / "diagnostics.csv"
+        outcome.main.diagnostics.to_csv(path)
+        written.append(path)
+    if prep.file.scenario.outputs.lesson_csv:
+        path = out / "lesson_results.csv"
+        atomic_write_text(path, lesson_csv(outcome.main))
+        written.append(path)
+    if plots and prep.file.scenario.outputs.plots:
+        from .plots import render_plots
+
+        for filename, png in render_plots(outcome, prep.file.scenario.outputs.plots).items():
+            atomic_write_bytes(out / filename, png)
+            written.append(out / filename)
+    path = out / "summary.json"
+    atomic_write_text(path, json.dumps(summary(outcome), indent=2) + "\n")
+    written.append(path)
+    return written
+
+
