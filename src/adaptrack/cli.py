@@ -1,6 +1,7 @@
 """The ``adaptrack`` command line.
 
-Subcommands: ``run``, ``check``, ``show``, ``robots``, ``sweep``, ``native``. Exit codes: 0 ok, 2 bad input (one line
+Subcommands: ``run``, ``check``, ``show``, ``robots``, ``scenarios``, ``init``, ``sweep``,
+``native``. A ``SCENARIO`` argument is a file or the name of a bundled scenario (``lesson``). Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
 1 internal error.
@@ -33,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a scenario and write CSV, summary and plots")
-    run.add_argument("scenario", type=Path)
+    run.add_argument("scenario", type=Path, help="a scenario file, or a bundled name (`adaptrack scenarios`)")
     run.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -56,6 +57,10 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
     sub.add_parser("robots", help="list the bundled and example-robot-data arms")
+    sub.add_parser("scenarios", help="list the bundled scenarios and sweeps (run one by name)")
+    init = sub.add_parser("init", help="copy a bundled scenario (and the bundled URDF it uses) for editing")
+    init.add_argument("name", help="a bundled scenario or sweep name (`adaptrack scenarios`)")
+    init.add_argument("folder", nargs="?", type=Path, default=Path("."), help="destination (default: here)")
 
     sweep = sub.add_parser("sweep", help="run a parameter sweep of a scenario on Dask (see adaptrack.sweep)")
     sweep.add_argument("sweep", type=Path)
@@ -88,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
 
             mode()
         code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
-                "native": _native}[args.command](args)
+                "native": _native, "scenarios": _scenarios, "init": _init}[args.command](args)
         if args.command in ("run", "sweep"):
             from .native import background_build
 
@@ -114,10 +119,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _load(args):
+    from .bundled import resolve_scenario
     from .runner import prepare
     from .scenario import load_scenario
 
-    file = load_scenario(args.scenario, args.overrides)
+    file = load_scenario(resolve_scenario(args.scenario), args.overrides)
     return prepare(file, getattr(args, "out", None))
 
 
@@ -182,6 +188,30 @@ def _robots(args) -> int:
     return EXIT_OK
 
 
+def _scenarios(args) -> int:
+    from .bundled import bundled_scenarios
+
+    rows = bundled_scenarios()
+    width = max(len(r.name) for r in rows)
+    robot_width = max(len(r.robot) for r in rows)
+    print(f"{'name':<{width}}  {'kind':<8}  {'robot':<{robot_width}}  description")
+    for r in rows:
+        print(f"{r.name:<{width}}  {r.kind:<8}  {r.robot:<{robot_width}}  {r.description}")
+    print(f"\n(in {rows[0].path.parent}; `adaptrack run NAME` runs one, `adaptrack init NAME` copies one)")
+    return EXIT_OK
+
+
+def _init(args) -> int:
+    from .bundled import bundled_scenarios, init_scenario
+
+    written = init_scenario(args.name, args.folder)
+    for path in written:
+        print(f"wrote {path}")
+    command = "sweep" if args.name in {e.name for e in bundled_scenarios() if e.kind == "sweep"} else "run"
+    print(f"edit it, then: adaptrack {command} {written[0]}")
+    return EXIT_OK
+
+
 def _progress_factory(quiet: bool):
     """A tqdm progress bar on a terminal, shown only for runs longer than about a second."""
     if quiet or not sys.stderr.isatty():
@@ -232,8 +262,10 @@ def _run(args) -> int:
 
 
 def _sweep(args) -> int:
+    from .bundled import resolve_scenario
     from .sweep import main as sweep_main
 
+    args.sweep = resolve_scenario(args.sweep, "sweep")
     return sweep_main(args)
 
 

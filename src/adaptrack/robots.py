@@ -115,11 +115,10 @@ _BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool"}
 
 
 def bundled_robots_dir() -> Path:
-    """Folder of the bundled URDFs (``robots/`` of the source tree, or ``$ADAPTRACK_ROBOTS``)."""
-    env = os.environ.get("ADAPTRACK_ROBOTS")
-    if env:
-        return Path(env).resolve()
-    return Path(__file__).resolve().parents[2] / "robots"
+    """Folder of the bundled URDFs: ``$ADAPTRACK_ROBOTS``, else :func:`adaptrack.bundled.bundled_dir`."""
+    from .bundled import bundled_dir
+
+    return bundled_dir("robots")
 
 
 @functools.lru_cache(maxsize=1)

@@ -1,0 +1,242 @@
+"""The robots and scenarios that ship with adaptrack, found the same way in every installation.
+
+The repository keeps them at its top level (``robots/``, ``scenarios/``); a wheel or a
+``pip install .`` carries copies inside the package (``adaptrack/_bundled/``, made by the
+build hook in ``setup.py``); an editable install or a source checkout on ``PYTHONPATH`` reads
+the repository's folders directly. :func:`bundled_dir` hides the difference.
+
+On top of that: :func:`bundled_scenarios` lists them (``adaptrack scenarios``),
+:func:`resolve_scenario` lets a bundled name stand for its file (``adaptrack run lesson``), and
+:func:`init_scenario` copies one, with the bundled URDF it needs, into a folder for editing
+(``adaptrack init lesson``).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from .errors import AdaptrackError, ModelError, ScenarioError
+
+__all__ = [
+    "BundledScenario",
+    "bundled_dir",
+    "bundled_scenarios",
+    "init_scenario",
+    "resolve_scenario",
+]
+
+_PACKAGE = Path(__file__).resolve().parent
+_SOURCE_TREE = _PACKAGE.parents[1]  # src/adaptrack -> the repository root
+
+Kind = Literal["robots", "scenarios"]
+
+
+def bundled_dir(kind: Kind) -> Path:
+    """Folder of the bundled URDFs (``"robots"``) or scenario files (``"scenarios"``).
+
+    ``$ADAPTRACK_ROBOTS`` overrides the robots folder. Otherwise the copy inside an installed
+    package wins, then the source tree's top-level folder.
+
+    Raises:
+        ModelError: If neither exists (a broken installation), naming both places looked at.
+    """
+    if kind == "robots" and os.environ.get("ADAPTRACK_ROBOTS"):
+        return Path(os.environ["ADAPTRACK_ROBOTS"]).resolve()
+    installed = _PACKAGE / "_bundled" / kind
+    if installed.is_dir():
+        return installed
+    source = _SOURCE_TREE / kind
+    if source.is_dir():
+        return source
+    raise ModelError(f"the bundled {kind} folder is missing (looked in {installed} and {source}); "
+                     "reinstall adaptrack")
+
+
+@dataclass(frozen=True)
+class BundledScenario:
+    """One bundled scenario or sweep file.
+
+    Attributes:
+        name: What ``adaptrack run NAME`` (or ``sweep NAME``) accepts: the file stem.
+        kind: ``"scenario"`` or ``"sweep"`` (the files under ``scenarios/sweeps/``).
+        path: Absolute path of the file.
+        robot: ``robot.name`` or ``robot.urdf`` of the scenario (of the base, for a sweep).
+        description: The file's ``description`` field.
+    """
+
+    name: str
+    kind: Literal["scenario", "sweep"]
+    path: Path
+    robot: str
+    description: str
+
+
+def _read_yaml(path: Path) -> dict:
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    yaml = YAML(typ="safe", pure=True)
+    yaml.version = (1, 2)
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"))
+    except (OSError, YAMLError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read it ({exc})") from exc
+    return data if isinstance(data, dict) else {}
+
+
+def _robot_of(data: dict) -> str:
+    robot = data.get("robot")
+    if isinstance(robot, dict):
+        return str(robot.get("name") or robot.get("urdf") or "?")
+    return "?"
+
+
+def bundled_scenarios() -> tuple[BundledScenario, ...]:
+    """The bundled scenarios (``scenarios/*.yaml``) then sweeps (``scenarios/sweeps/*.yaml``)."""
+    root = bundled_dir("scenarios")
+    entries = []
+    for path in sorted(root.glob("*.yaml")):
+        data = _read_yaml(path)
+        entries.append(BundledScenario(path.stem, "scenario", path, _robot_of(data),
+                                       str(data.get("description", ""))))
+    for path in sorted((root / "sweeps").glob("*.yaml")):
+        data = _read_yaml(path)
+        base = data.get("base")
+        robot = _robot_of(_read_yaml((path.parent / base).resolve())) if isinstance(base, str) else "?"
+        entries.append(BundledScenario(path.stem, "sweep", path, robot, str(data.get("description", ""))))
+    return tuple(entries)
+
+
+def _names(kind: str) -> list[str]:
+    return [entry.name for entry in bundled_scenarios() if entry.kind == kind]
+
+
+def resolve_scenario(argument: str | os.PathLike, kind: Literal["scenario", "sweep"] = "scenario") -> Path:
+    """The file that a command-line ``SCENARIO`` argument means.
+
+    An existing file is itself; a bare name (no folder, no ``.yaml``) that is not a file is
+    looked up among the bundled scenarios (or sweeps) of that kind. Anything else is returned
+    unchanged, so that reading it reports the missing file.
+
+    Args:
+        argument: A path or a bundled name such as ``"lesson"``.
+        kind: Which bundled files a bare name may refer to.
+
+    Raises:
+        ScenarioError: A bare name that is neither a file nor a bundled name; the message lists
+            the bundled names.
+    """
+    path = Path(argument)
+    text = str(argument)
+    if path.exists() or "/" in text or os.sep in text or path.suffix in (".yaml", ".yml"):
+        return path
+    for entry in bundled_scenarios():
+        if entry.kind == kind and entry.name == text:
+            return entry.path
+    raise ScenarioError(f"{text}: no such file, and no bundled {kind} of that name "
+                        f"(bundled: {', '.join(_names(kind))}; `adaptrack scenarios` lists them)")
+
+
+def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
+    """Copy a bundled scenario, and the bundled URDF it uses, into ``folder`` for editing.
+
+    The scenario becomes ``folder/<name>.yaml``. When it runs a bundled robot (``robot.name:
+    lesson_link``), the URDF is copied to ``folder/robots/`` and the copy's ``robot.name`` line
+    becomes ``robot.urdf: robots/<robot>.urdf`` (with the bundled robot's tool frame as
+    ``end_effector``), so edits to the URDF take effect; every other byte of the file is kept.
+    Arms of example-robot-data stay referenced by name (that package is installed with
+    adaptrack). A sweep is copied with its base scenario beside it (the copy's ``base:`` line
+    rewritten to match).
+
+    Args:
+        name: A bundled scenario or sweep name (``adaptrack scenarios``).
+        folder: Destination folder, created if missing.
+
+    Returns:
+        The files written.
+
+    Raises:
+        ScenarioError: Unknown name (the bundled names are listed), or a file that exists
+            already at a destination (nothing is written then).
+    """
+    entry = next((e for e in bundled_scenarios() if e.name == name), None)
+    if entry is None:
+        raise ScenarioError(f"{name}: no bundled scenario or sweep of that name (bundled: "
+                            f"{', '.join(e.name for e in bundled_scenarios())})")
+    folder = Path(folder)
+    plan: list[tuple[Path, bytes]] = []  # everything is decided before anything is written
+    scenario_path, scenario_dest = entry.path, folder / entry.path.name
+    if entry.kind == "sweep":  # the base goes beside the sweep, and the copy's `base:` says so
+        base = _read_yaml(entry.path).get("base")
+        if not isinstance(base, str):
+            raise ScenarioError(f"{entry.path}: field 'base' must name the base scenario")
+        scenario_path = (entry.path.parent / base).resolve()
+        scenario_dest = folder / scenario_path.name
+        text = _rewrite_key_line(entry.path, ("base",), base, scenario_path.name)
+        plan.append((folder / entry.path.name, text.encode("utf-8")))
+    plan.extend(_scenario_copy(scenario_path, scenario_dest))
+    for dest, _ in plan:
+        if dest.exists():
+            raise ScenarioError(f"{dest}: exists already; nothing was written (choose another folder "
+                                "or remove it)")
+    written = []
+    for dest, content in plan:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_bytes(content)
+        written.append(dest)
+    return written
+
+
+def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:
+    """The scenario's bytes (robot line rewritten for a bundled robot) and its URDF's."""
+    from .robots import _BUNDLED_END_EFFECTOR, BUNDLED
+
+    data = _read_yaml(path)
+    robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
+    robot_name = robot.get("name")
+    if robot_name not in BUNDLED:
+        return [(dest, path.read_bytes())]
+    urdf = f"robots/{robot_name}.urdf"
+    text = _rewrite_key_line(path, ("robot", "name"), robot_name, urdf, new_key="urdf")
+    if "end_effector" not in robot:  # the bundled robot's tool frame, which a bare URDF lacks
+        lines = text.splitlines(keepends=True)
+        index = _key_line(path, text, ("robot", "urdf"))
+        line = lines[index]
+        if line.lstrip().startswith("urdf:"):  # block style: one key per line
+            indent = line[: len(line) - len(line.lstrip())]
+            lines.insert(index + 1, f"{indent}end_effector: {_BUNDLED_END_EFFECTOR[robot_name]}\n")
+        text = "".join(lines)
+    urdf_source = bundled_dir("robots") / f"{robot_name}.urdf"
+    return [(dest, text.encode("utf-8")), (dest.parent / urdf, urdf_source.read_bytes())]
+
+
+def _key_line(path: Path, text: str, keys: tuple[str, ...]) -> int:
+    """0-based line of the key at ``keys`` (ruamel's round-trip loader keeps positions)."""
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="rt")
+    yaml.version = (1, 2)
+    node = yaml.load(text)
+    try:
+        for key in keys[:-1]:
+            node = node[key]
+        return int(node.lc.key(keys[-1])[0])
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise AdaptrackError(f"{path}: could not locate its {'.'.join(keys)} line") from exc
+
+
+def _rewrite_key_line(path: Path, keys: tuple[str, ...], old: str, new: str, new_key: str | None = None) -> str:
+    """The file's text with ``keys: old`` replaced by ``new_key: new`` on its own line only."""
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    index = _key_line(path, text, keys)
+    pattern = re.compile(r"\b" + re.escape(keys[-1]) + r"(\s*:\s*)([\"']?)" + re.escape(old) + r"\2")
+    replaced, count = pattern.subn(f"{new_key or keys[-1]}: {new}", lines[index], count=1)
+    if count != 1:
+        raise AdaptrackError(f"{path}: could not rewrite its {'.'.join(keys)} line for the copy")
+    lines[index] = replaced
+    return "".join(lines)
