@@ -4,5 +4,6 @@ from .base import Controller, TrackingErrors
 from .computed_torque import ComputedTorque
 from .pd_gravity import PDGravity
 from .slotine_li import SlotineLi
+from .step import StepController
 
-__all__ = ["ComputedTorque", "Controller", "PDGravity", "SlotineLi", "TrackingErrors"]
+__all__ = ["ComputedTorque", "Controller", "PDGravity", "SlotineLi", "StepController", "TrackingErrors"]

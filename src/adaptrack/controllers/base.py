@@ -143,6 +143,24 @@ class Controller(ABC):
         tau_out[:] = tau
         rate_out[:] = rate
 
+    def stepper(self, trajectory, control_rate: float, *, adaptation_integrator: str = "euler",
+                timing: bool = True):
+        """This controller one sample at a time (:class:`~adaptrack.controllers.step.StepController`).
+
+        Args:
+            trajectory: Desired motion.
+            control_rate: Sample rate f_c [Hz].
+            adaptation_integrator: ``"euler"`` or ``"rk4"`` over the sample period.
+            timing: Record the time of every :meth:`StepController.step` call.
+
+        Returns:
+            A :class:`~adaptrack.controllers.step.StepController`: ``tau = ctrl.step(t, q, dq)``.
+        """
+        from .step import StepController
+
+        return StepController(self, trajectory, control_rate, adaptation_integrator=adaptation_integrator,
+                              timing=timing)
+
     # Adaptive controllers override these.
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -1,0 +1,147 @@
+r"""The controller one sample at a time: the API a robot loop (or a foreign simulator) calls.
+
+.. code-block:: python
+
+    ctrl = controller.stepper(trajectory, control_rate=1000.0)
+    for each sample:  tau = ctrl.step(t, q, dq)
+
+At each call the controller reads the measured state and the desired motion at ``t``, returns
+the torque to hold for one sample period :math:`T_c = 1/f_c` (zero-order hold), and advances
+its own states (the estimates :math:`\hat\phi` and a law's internal states) over :math:`T_c`
+with the measurements frozen — by explicit Euler (what a real controller does, default) or
+RK4. This is the digital controller of the sampled simulation (``mode="sampled"``) exactly:
+:meth:`StepController.update` is the one implementation of the per-sample update, and the
+sampled simulation calls it too, so a plain Python loop of :meth:`StepController.step` gives
+its results bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from ..errors import InvalidParameter
+from .base import Controller
+
+__all__ = ["StepController"]
+
+
+class StepController:
+    r"""A controller sampled at ``control_rate`` with its states advanced by itself.
+
+    Args:
+        controller: Any :class:`~adaptrack.controllers.Controller` (adaptive or fixed).
+        trajectory: Desired motion :math:`q_d(t)` (a :class:`~adaptrack.trajectories.Trajectory`).
+        control_rate: :math:`f_c` [Hz]; the state update covers :math:`T_c = 1/f_c`.
+        adaptation_integrator: ``"euler"`` (default) or ``"rk4"`` over :math:`T_c`.
+        timing: Record the time of every call (:attr:`worst_call_time`, :attr:`call_count`,
+            :attr:`mean_call_time`); two clock reads per call.
+
+    Attributes:
+        period: :math:`T_c` [s].
+        state: The controller's internal state, shape (n_states,) (estimates first).
+    """
+
+    def __init__(self, controller: Controller, trajectory, control_rate: float, *,
+                 adaptation_integrator: str = "euler", timing: bool = True):
+        if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
+            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r}")
+        if adaptation_integrator not in ("euler", "rk4"):
+            raise InvalidParameter(f"adaptation_integrator must be 'euler' or 'rk4', got {adaptation_integrator!r}")
+        nv = controller.gains.Lambda.shape[0]
+        if trajectory.nv != nv:
+            raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
+        self.controller = controller
+        self.trajectory = trajectory
+        self.control_rate = float(control_rate)
+        self.period = 1.0 / self.control_rate
+        self.adaptation_integrator = adaptation_integrator
+        self.timing = bool(timing)
+        self.nv = nv
+        size = controller.n_states
+        self.state = np.empty(size)
+        self._tau = np.empty(nv)
+        self._rate = np.empty(size)
+        self._pending = np.empty(size)
+        self._stage = np.empty(size)
+        self._r2, self._r3, self._r4 = (np.empty(size) for _ in range(3))
+        self._tau_scratch = np.empty(nv)
+        self.reset()
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts."""
+        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
+        if initial.shape != self.state.shape:
+            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
+        self.state[...] = initial
+        self.worst_call_time = 0.0
+        self.total_call_time = 0.0
+        self.call_count = 0
+
+    @property
+    def estimates(self) -> np.ndarray:
+        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy; empty for fixed controllers)."""
+        return self.state[: len(self.controller.parameter_names)].copy()
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`estimates`."""
+        return self.controller.parameter_names
+
+    @property
+    def mean_call_time(self) -> float:
+        """Mean time of a :meth:`step` call [s] (0 before the first)."""
+        return self.total_call_time / self.call_count if self.call_count else 0.0
+
+    def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """One control sample: the torque to hold until the next one.
+
+        Args:
+            t: Time [s] of the sample (the desired motion is evaluated there).
+            q: Measured joint positions [rad], shape (nv,).
+            dq: Measured joint velocities [rad/s], shape (nv,).
+
+        Returns:
+            The commanded torque [N m], shape (nv,) (a new array). The controller's states have
+            been advanced by :attr:`period`: the new estimates act from the next call on.
+        """
+        started = _time.perf_counter() if self.timing else 0.0
+        q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
+        tau = self.update(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_d, dq_d, ddq_d).copy()
+        if self.timing:
+            elapsed = _time.perf_counter() - started
+            self.call_count += 1
+            self.total_call_time += elapsed
+            if elapsed > self.worst_call_time:
+                self.worst_call_time = elapsed
+        return tau
+
+    def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
+        r"""The per-sample update with the desired motion given (shared with the sampled simulation).
+
+        Computes :math:`\tau` from the current state, then advances the state over
+        :attr:`period` with ``q, dq`` and the desired motion frozen.
+
+        Returns:
+            The torque [N m], shape (nv,): the controller's own buffer, overwritten next call.
+        """
+        controller, xi, rate, period = self.controller, self.state, self._rate, self.period
+        controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, xi, self._tau, rate)
+        if xi.size == 0:
+            return self._tau
+        pending = self._pending
+        if self.adaptation_integrator == "euler":
+            np.add(xi, period * rate, out=pending)
+        else:  # RK4 over the control period, measurements and desired motion frozen
+            stage, r2, r3, r4, scratch = self._stage, self._r2, self._r3, self._r4, self._tau_scratch
+            np.add(xi, 0.5 * period * rate, out=stage)
+            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r2)
+            np.add(xi, 0.5 * period * r2, out=stage)
+            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r3)
+            np.add(xi, period * r3, out=stage)
+            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r4)
+            pending[...] = xi + (period / 6.0) * (rate + 2.0 * r2 + 2.0 * r3 + r4)
+        xi[...] = pending
+        return self._tau
