@@ -40,6 +40,7 @@ __all__ = [
     "example_robot_data_dir",
     "finite_joint_limits",
     "load_robot",
+    "lock_joints",
 ]
 
 #: Joint models whose configuration and velocity have the same size and add (q + dt v).
@@ -254,7 +255,7 @@ class Robot:
                 full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
                 if self.locked_joints:
                     ids = [full.getJointId(j) for j in self.locked_joints]
-                    _, (visual, collision) = pin.buildReducedModel(full, [visual, collision], ids, self.lock_reference)
+                    _, (visual, collision) = lock_joints(full, ids, self.lock_reference, [visual, collision])
             except (RuntimeError, ValueError) as exc:
                 raise ModelError(f"{self.urdf_path}: Pinocchio could not load its geometry ({exc})") from exc
             self._geometry = (visual, collision)
@@ -345,7 +346,8 @@ def _resolve(name_or_path: str | os.PathLike, base_dir: Path | None) -> tuple[st
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
         return path.stem, "urdf", path.resolve(), (), ""
-    raise NameNotFound("robot", text, [*BUNDLED, *ERD_ARMS, "<path/to/arm.urdf>"])
+    loadable = [info.name for info in available_robots() if info.status == "ok"]
+    raise NameNotFound("robot", text, [*loadable, "<path/to/arm.urdf>"])
 
 
 def load_robot(
@@ -403,7 +405,7 @@ def load_robot(
             if lock_positions and joint in lock_positions:
                 reference[model.joints[joint_id].idx_q] = float(lock_positions[joint])
         try:
-            model = pin.buildReducedModel(model, ids, reference)
+            model = lock_joints(model, ids, reference)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"{urdf_path}: cannot lock {list(locked)} ({exc})") from exc
     if lock_positions:
@@ -426,6 +428,44 @@ def load_robot(
     robot.frame_id(robot.end_effector)  # raises, listing the frames, when unknown
     check_model_inertias(model, robot.body_names)
     return robot
+
+
+def lock_joints(model: pin.Model, joint_ids: Sequence[int], reference: np.ndarray, geometries=None):
+    """``pin.buildReducedModel`` by joint index, safe when a joint shares its name with a link.
+
+    Pinocchio looks each locked joint's frame up by name, and fails ("several frames match")
+    when a link has the same name (so100's joint and link ``gripper``). The locked joints are
+    given unique names for the reduction and their original names back afterwards; a link
+    and a fixed-joint frame may then share a name, which :meth:`Robot.frame_id` resolves to the
+    link.
+
+    Args:
+        model: The full model (left unchanged).
+        joint_ids: Indices of the joints to lock.
+        reference: Configuration of the full model at which they are held, shape (nq,).
+        geometries: Optional list of geometry models to reduce along with it.
+
+    Returns:
+        The reduced model, or ``(model, [geometry, ...])`` when ``geometries`` is given.
+    """
+    model = model.copy()
+    original = {}
+    for joint_id in joint_ids:
+        name = model.names[joint_id]
+        unique = f"{name}#locked{joint_id}"
+        original[unique] = name
+        model.names[joint_id] = unique
+        for i, frame in enumerate(model.frames):
+            if frame.type == pin.FrameType.JOINT and frame.parentJoint == joint_id and frame.name == name:
+                model.frames[i].name = unique
+    if geometries is None:
+        reduced = pin.buildReducedModel(model, list(joint_ids), reference)
+    else:
+        reduced, geometries = pin.buildReducedModel(model, list(geometries), list(joint_ids), reference)
+    for i, frame in enumerate(reduced.frames):
+        if frame.name in original:
+            reduced.frames[i].name = original[frame.name]
+    return reduced if geometries is None else (reduced, geometries)
 
 
 def _package_dirs(urdf_path: Path) -> tuple[str, ...]:
