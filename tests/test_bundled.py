@@ -104,6 +104,9 @@ def test_init_of_a_sweep_brings_its_base_and_the_copy_checks(tmp_path, capsys):
     written = init_scenario("panda_payload_mass", tmp_path)
     assert written == [tmp_path / "panda_payload_mass.yaml", tmp_path / "panda_payload.yaml"]
     assert "base: panda_payload.yaml\n" in written[0].read_text()
+    code, out, err = run(["check", written[0]], capsys)
+    assert code == 0, err
+    assert f"{written[0]}: ok (16 variants of panda_payload.yaml, each valid;" in out
 
 
 def test_init_never_overwrites_and_writes_nothing_then(tmp_path, capsys):

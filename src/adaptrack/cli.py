@@ -48,7 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     viz.add_argument("--viz-timeout", type=float, default=None, help="close the viewer after this many seconds")
     viz.add_argument("--html", type=Path, default=None, help="write a self-contained offline HTML animation")
 
-    check = sub.add_parser("check", help="validate a scenario without running it")
+    check = sub.add_parser("check", help="validate a scenario, or a sweep file and each of its variants, without running")
     check.add_argument("scenario", type=Path)
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
@@ -143,7 +143,40 @@ def _native(args) -> int:
     return EXIT_OK
 
 
+def _is_sweep_file(path: Path) -> bool:
+    """A sweep file has a top-level ``base`` (the scenario schema has no such key)."""
+    from ruamel.yaml import YAML
+
+    try:
+        data = YAML(typ="safe", pure=True).load(path.read_text(encoding="utf-8"))
+    except Exception:  # unreadable or not YAML: the scenario loader says so properly
+        return False
+    return isinstance(data, dict) and "base" in data
+
+
+def _check_sweep(args, path: Path) -> int:
+    from .sweep import check_sweep, load_sweep
+
+    if args.overrides:
+        raise _bad(f"{path}: --set does not apply to a sweep file (put fixed overrides in its 'set:')")
+    file = load_sweep(path)
+    count, first = check_sweep(file)
+    for message in first.warnings:
+        print(f"warning: {message}", file=sys.stderr)
+    names = ", ".join(c.name for c in first.controllers)
+    print(f"{file.path}: ok ({count} variants of {file.base.name}, each valid; {first.robot.name}, "
+          f"{first.robot.nv} DOF; controllers: {names}; output folder {file.out_dir()})")
+    return EXIT_OK
+
+
 def _check(args) -> int:
+    from .bundled import bundled_scenarios, resolve_scenario
+
+    sweeps = {e.name for e in bundled_scenarios() if e.kind == "sweep"}
+    bare_sweep = str(args.scenario) in sweeps and not args.scenario.exists()
+    path = resolve_scenario(args.scenario, "sweep" if bare_sweep else "scenario")
+    if _is_sweep_file(path):
+        return _check_sweep(args, path)
     prepared = _load(args)
     for message in prepared.warnings:
         print(f"warning: {message}", file=sys.stderr)

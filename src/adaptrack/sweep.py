@@ -25,6 +25,9 @@ sweep goes on. The results table (``results.csv``: one row per run, the varied v
 controller ``rmse``, ``rmse_last5``, ``max_abs_error``, ``completed``) and the plots go to the
 output folder. Floats are written with ``repr``, so they read back bit for bit.
 
+The file format is documented key by key in ``docs/sweeps.md``; :func:`check_sweep` validates
+every variant without running it (``adaptrack check SWEEP.yaml``).
+
 By default the runs go to an in-process :class:`distributed.LocalCluster` with one
 single-threaded worker process per core; ``scheduler`` connects to an existing cluster.
 """
@@ -59,7 +62,7 @@ from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are a
 )
 from .sweep_table import plot_table, read_table, write_table  # noqa: F401 (read_table: re-exported)
 
-__all__ = ["RunSpec", "Sweep", "SweepFile", "expand", "load_sweep", "run_one", "run_sweep"]
+__all__ = ["RunSpec", "Sweep", "SweepFile", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
 class SweepFile:
     """A validated sweep file and its path."""
 
@@ -216,13 +219,21 @@ def local_cluster(workers: int | None = None):
     )
 
 
+#: Seconds to wait for an existing scheduler (``--scheduler``) before giving up.
+CONNECT_TIMEOUT = 10.0
+
+
 def _client(scheduler: str | None, workers: int | None):
     try:
         from distributed import Client
     except ImportError:
         raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
     if scheduler:
-        return Client(scheduler), None
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT), None
+        except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
+            raise AdaptrackError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                                 f"({type(exc).__name__}: {exc}); nothing was run or written") from None
     cluster = local_cluster(workers)
     return Client(cluster), cluster
 
@@ -256,8 +267,7 @@ def run_sweep(
     base = str(base if base.is_absolute() else (Path(base_dir) / base).resolve())
     runs = expand(sweep)
     _check_first(base, runs[0])
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)  # created only once there is a table to write: a sweep that does not start leaves nothing
     if progress is None:
         progress = sys.stderr.isatty()
     started = _time.perf_counter()
@@ -293,6 +303,7 @@ def run_sweep(
         if cluster is not None:
             cluster.close()
     table = [r for r in rows if r is not None]
+    out.mkdir(parents=True, exist_ok=True)
     write_table(out / "results.csv", table, sweep.varied)
     meta = {
         "name": name, "base": base, "runs": len(table), "workers": n_workers,
@@ -312,6 +323,34 @@ def _check_first(base: str, run: RunSpec) -> None:
     from .scenario import load_scenario
 
     prepare(load_scenario(base, run.overrides))
+
+
+def check_sweep(file: SweepFile) -> tuple[int, Any]:
+    """Validate every variant of a sweep as ``adaptrack check`` validates one scenario.
+
+    Each variant's scenario is loaded with its overrides and prepared (robot, names, gains,
+    parameterization resolved), nothing is simulated or written.
+
+    Returns:
+        ``(number of variants, the first variant's PreparedRun)``.
+
+    Raises:
+        ScenarioError: The first variant that does not validate, named by index and values,
+            with the scenario's own one-line message.
+    """
+    from .runner import prepare
+    from .scenario import load_scenario
+
+    first = None
+    runs = expand(file.sweep)
+    for run in runs:
+        try:
+            prepared = prepare(load_scenario(file.base, run.overrides))
+        except AdaptrackError as exc:
+            values = ", ".join(f"{k}={v!r}" for k, v in run.values.items())
+            raise ScenarioError(f"{file.path}: variant {run.index} ({values}): {exc}") from None
+        first = first or prepared
+    return len(runs), first
 
 
 def main(args) -> int:
