@@ -1,97 +1,624 @@
-"""PNG plots of a run: tracking, tracking error, torques, estimates against the truth.
+r"""The plots of a run, as a control engineer reads them.
 
-matplotlib is imported here only (Agg backend), so the rest of the toolkit does not need it.
+One set of figures serves the PNG files of a run folder, :meth:`RunOutcome.plot
+<adaptrack.runner.RunOutcome.plot>` in a notebook and the interactive report page
+(:mod:`adaptrack.report`): :func:`figure_specs` computes backend-free :class:`FigureSpec`
+objects (decimated series, labels with units, payload events, limit lines, notes) and
+:func:`render_matplotlib` / :func:`render_plots` draw them with matplotlib (Agg). Every time
+figure shares its x axis [s]; every controller is drawn on the same axes; every panel has its
+own legend; payload events are labelled vertical lines on every panel.
+
+The figures (file stems):
+
+``tracking``
+    :math:`q_j(t)` per joint, the desired :math:`q_{d,j}` drawn wide and light underneath, so
+    that a controller tracking it well stays visible on top.
+``error``
+    :math:`e_j = q_j - q_{d,j}` per joint and :math:`\|e\|` on a log scale.
+``lyapunov``
+    :math:`\|s\|` (log) and, where it is defined, :math:`V(t)` (log).
+``torque``
+    :math:`\tau_j` per joint against the URDF effort limits :math:`\pm\tau_{\max,j}`.
+``cartesian``
+    End-effector position error :math:`p(q) - p(q_d)` [mm] per axis and its norm (log).
+``estimates``
+    Estimates (solid) against the truth (dashed), grouped by kind with units (mass, first
+    moments, inertias, friction, ...), each marked by what the run's data determine.
+``identification``
+    Parameter-error norms in the identifiable subspace and in what the run excited (log), and
+    the excitation :math:`\lambda_{\min}` of the windowed :math:`\int Y^TY\,dt` (log).
+
+matplotlib is imported by the renderer only, so the rest of the toolkit does not need it.
 """
 
 from __future__ import annotations
 
 import io
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["render_plots"]
+__all__ = [
+    "ALL_PLOTS",
+    "Event",
+    "FigureSpec",
+    "PanelSpec",
+    "TraceSpec",
+    "figure_specs",
+    "render_matplotlib",
+    "render_plots",
+]
 
-_MAX_ESTIMATE_PANELS = 12
+#: Figure stems in drawing order (``outputs.plots`` accepts these names).
+ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification")
 
-
-def _figure(rows: int, title: str):
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    height = 1.9 * rows + 1.2
-    fig, axes = plt.subplots(rows, 1, figsize=(9, height), sharex=True, squeeze=False)
-    # Fixed margins in inches (title, x label, two-line y labels): matplotlib's tight_layout
-    # would draw every figure twice to measure them, a third of the plotting time.
-    fig.subplots_adjust(left=1.1 / 9, right=1 - 0.25 / 9, top=1 - 0.55 / height, bottom=0.55 / height,
-                        hspace=0.25 * 1.9 / 1.5)
-    fig.suptitle(title, y=1 - 0.12 / height, va="top")
-    return fig, axes[:, 0]
-
-
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return buffer.getvalue()
+#: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
+MAX_POINTS = 2400
+_LINES_PER_PANEL = 8
+_CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+_PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+_G = 9.81
 
 
-def _events(ax, times) -> None:
-    for t in times:
-        ax.axvline(t, color="0.4", linestyle=":", linewidth=1)
+@dataclass(frozen=True)
+class Event:
+    """A payload event drawn as a labelled vertical line.
+
+    Attributes:
+        time: Time of the event [s].
+        label: What happened, e.g. ``"box_1kg attached"``.
+    """
+
+    time: float
+    label: str
 
 
-def render_plots(outcome, which) -> dict[str, bytes]:
-    """Render the requested plots; returns ``{file name: PNG bytes}``.
+@dataclass
+class TraceSpec:
+    """One plotted series.
+
+    Attributes:
+        label: Legend entry.
+        x: Abscissa (time [s]), shape (n,).
+        y: Ordinate, shape (n,); NaN leaves a gap.
+        color: CSS colour.
+        dash: Drawn dashed (truths, limits).
+        width: Line width [pt].
+        group: Controller the trace belongs to (the report's toggles), or ``""``.
+        role: ``"controller"``, ``"desired"``, ``"estimate"``, ``"truth"`` or ``"limit"``.
+    """
+
+    label: str
+    x: np.ndarray
+    y: np.ndarray
+    color: str
+    dash: bool = False
+    width: float = 1.1
+    group: str = ""
+    role: str = "controller"
+
+
+@dataclass
+class PanelSpec:
+    """One axes: a y label with units, traces, optional log scale and a note.
+
+    Attributes:
+        ylabel: Quantity and unit, e.g. ``"panda_joint1 [rad]"``.
+        traces: Series, drawn in order.
+        log: Logarithmic y axis.
+        note: Text shown in the panel (what is absent and why, what was marked).
+    """
+
+    ylabel: str
+    traces: list[TraceSpec] = field(default_factory=list)
+    log: bool = False
+    note: str = ""
+
+
+@dataclass
+class FigureSpec:
+    """One figure: stacked panels sharing the time axis.
+
+    Attributes:
+        key: File stem (``tracking`` -> ``tracking.png``).
+        title: Figure title.
+        panels: Panels, top to bottom.
+        events: Payload events, drawn on every panel and labelled on the top one.
+        caption: One or two lines under the title (what the dashed lines are, ...).
+        xlabel: Label of the shared x axis.
+    """
+
+    key: str
+    title: str
+    panels: list[PanelSpec]
+    events: list[Event] = field(default_factory=list)
+    caption: str = ""
+    xlabel: str = "time [s]"
+
+    @property
+    def filename(self) -> str:
+        """PNG file name."""
+        return f"{self.key}.png"
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------------
+
+
+def decimate(x: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max decimation: each of ``max_points/2`` buckets keeps its extreme samples.
+
+    Peaks survive (a plain stride would skip them); NaNs are kept as gaps.
 
     Args:
-        outcome: A :class:`~adaptrack.runner.RunOutcome`.
-        which: Subset of ``["tracking", "error", "torque", "estimates"]``.
+        x: Abscissa, shape (n,), non-decreasing.
+        y: Ordinate, shape (n,).
+        max_points: Largest number of points returned.
+
+    Returns:
+        ``(x, y)`` with at most ``max_points`` samples, in order.
     """
-    main = outcome.main
-    joints = main.joint_names
-    name = outcome.prepared.file.name
-    out: dict[str, bytes] = {}
-    panels = {
-        "tracking": ("tracking.png", "tracking", "q", "[rad]"),
-        "error": ("error.png", "tracking error e = q - q_d", "e", "[rad]"),
-        "torque": ("torque.png", "joint torques", "tau", "[N m]"),
-    }
-    for key, (filename, title, signal, unit) in panels.items():
-        if key not in which:
+    n = len(x)
+    if n <= max_points:
+        return np.asarray(x, float), np.asarray(y, float)
+    buckets = max(1, max_points // 2)
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    keep = [0, n - 1]
+    finite = np.where(np.isfinite(y), y, 0.0)
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
             continue
-        fig, axes = _figure(len(joints), f"{name}: {title}")
-        for j, ax in enumerate(axes):
-            if key == "tracking":
-                ax.plot(main.time, main.q_d[:, j], "k-", lw=1.2, label="desired")
-            for label, result in outcome.results.items():
-                style = "--" if key == "tracking" else "-"
-                ax.plot(result.time, getattr(result, signal)[:, j], style, lw=1.0, label=label)
-            ax.set_ylabel(f"{joints[j]}\n{unit}")
-            _events(ax, main.event_times)
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[-1].set_xlabel("time [s]")
-        out[filename] = _png(fig)
-    if "estimates" in which and main.theta_hat is not None:
-        index = _chosen_parameters(main)
-        fig, axes = _figure(len(index), f"{name}: estimates (solid) and true values (dashed)")
-        for ax, i in zip(axes, index):
-            ax.plot(main.time, main.theta_hat[:, i], lw=1.2)
-            ax.plot(main.time, main.theta_true[:, i], "k--", lw=1.0)
-            ax.set_ylabel(main.parameter_names[i], fontsize=8)
-            _events(ax, main.event_times)
-        axes[-1].set_xlabel("time [s] (dotted: payload events)")
-        out["estimates.png"] = _png(fig)
+        seg = finite[a:b]
+        keep.append(a + int(np.argmin(seg)))
+        keep.append(a + int(np.argmax(seg)))
+    nan_idx = np.flatnonzero(~np.isfinite(y))
+    index = np.unique(np.concatenate([np.array(keep), nan_idx[:max_points // 10]]))
+    return np.asarray(x, float)[index], np.asarray(y, float)[index]
+
+
+def _positive(y: np.ndarray) -> np.ndarray:
+    """For a log axis: non-positive values become gaps."""
+    y = np.asarray(y, float)
+    return np.where(y > 0, y, np.nan)
+
+
+def _joint_unit(model, j: int, derivative: int = 0) -> str:
+    """Unit of joint ``j``'s position (derivative 0), velocity (1) or effort (2)."""
+    prismatic = False
+    if model is not None:
+        for joint in model.joints[1:]:
+            if joint.idx_v <= j < joint.idx_v + joint.nv:
+                prismatic = "P" in joint.shortname().replace("Planar", "")
+                break
+    if derivative == 2:
+        return "N" if prismatic else "N m"
+    base = "m" if prismatic else "rad"
+    return base if derivative == 0 else f"{base}/s"
+
+
+def controller_colors(names) -> dict[str, str]:
+    """A fixed colour per controller, in order."""
+    return {n: _CONTROLLER_COLORS[i % len(_CONTROLLER_COLORS)] for i, n in enumerate(names)}
+
+
+def payload_events(payloads, t_end: float) -> list[Event]:
+    """Labelled events of a payload schedule; simultaneous events share one line.
+
+    Args:
+        payloads: :class:`~adaptrack.simulation.ScheduledPayload` items.
+        t_end: Duration of the run [s]; later events are left out.
+    """
+    at: dict[float, list[str]] = {}
+    for item in payloads:
+        name = item.payload.name
+        if item.t_on <= t_end + 1e-12:
+            at.setdefault(round(float(item.t_on), 9), []).append(f"{name} attached")
+        if math.isfinite(item.t_off) and item.t_off <= t_end + 1e-12:
+            at.setdefault(round(float(item.t_off), 9), []).append(f"{name} detached")
+    order = {"detached": 0, "attached": 1}
+    return [Event(t, ", ".join(sorted(labels, key=lambda s: order[s.rsplit(" ", 1)[1]])))
+            for t, labels in sorted(at.items())]
+
+
+# ----------------------------------------------------------------------------------------------
+# parameter groups and units
+# ----------------------------------------------------------------------------------------------
+
+_KINDS = {  # suffix -> (group, unit)
+    "m": ("mass", "kg"),
+    "mc_x": ("first moments m c", "kg m"), "mc_y": ("first moments m c", "kg m"),
+    "mc_z": ("first moments m c", "kg m"),
+    "I_xx": ("inertias", "kg m^2"), "I_xy": ("inertias", "kg m^2"), "I_yy": ("inertias", "kg m^2"),
+    "I_xz": ("inertias", "kg m^2"), "I_yz": ("inertias", "kg m^2"), "I_zz": ("inertias", "kg m^2"),
+    "viscous": ("viscous friction", "N m s/rad"),
+    "coulomb": ("Coulomb friction", "N m"),
+    "armature": ("armature", "kg m^2"),
+}
+
+
+def parameter_group(parameterization, k: int) -> tuple[str, str | None]:
+    """Group and unit of adapted parameter ``k`` (unit ``None``: a combination of mixed units).
+
+    Named parameters carry the unit of their kind; a lumped combination carries it when all its
+    terms are of one kind with coefficients of magnitude 1, and N m when they are first moments
+    scaled by g (a gravity torque, like the lesson's h = m g l).
+    """
+    names = parameterization.names
+    kind = parameterization.kind
+    if kind not in ("lumped", "base"):
+        return _KINDS.get(names[k].rsplit(".", 1)[-1], ("other", None))
+    row = parameterization.reading[k]
+    full = parameterization.space.names
+    terms = [(full[i].rsplit(".", 1)[-1], float(row[i])) for i in np.flatnonzero(row)]
+    kinds = {_KINDS.get(s, ("other", None)) for s, _ in terms}
+    if len(kinds) == 1:
+        group, unit = next(iter(kinds))
+        magnitudes = {abs(c) for _, c in terms}
+        if all(abs(c - 1.0) < 1e-12 for c in magnitudes):
+            return group, unit
+        if unit == "kg m" and all(abs(c - _G) < 0.02 for c in magnitudes):
+            return "gravity torques (g times first moments)", "N m"
+    return ("base parameters (combinations)" if kind == "base" else "combinations"), None
+
+
+def _fixed_links(robot, body: str) -> list[str]:
+    """Links rigidly attached to ``body`` (merged into its inertia by the URDF parser)."""
+    import pinocchio as pin
+
+    model = robot.model
+    joint = next((f.parentJoint for f in model.frames if f.name == body and f.type == pin.FrameType.BODY), None)
+    if joint is None:
+        return []
+    return [f.name for f in model.frames
+            if f.parentJoint == joint and f.type == pin.FrameType.BODY and f.name != body]
+
+
+def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray | None, duration: float,
+                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray] | None:
+    r"""Time constants of the adaptation, per mode and per estimate.
+
+    With the closed loop settled, :math:`s \approx K_D^{-1} YP\tilde\phi`, and the gradient law
+    :math:`\dot{\hat\phi} = -\Gamma (YP)^T s` gives :math:`\dot{\tilde\phi} \approx -\Gamma
+    (YP)^T K_D^{-1} (YP)\tilde\phi`. Averaged over the run (duration :math:`T`) its modes are
+    the eigenvectors :math:`w_k` of :math:`\Gamma^{1/2} F \Gamma^{1/2} / T`, with :math:`F =`
+    :attr:`Diagnostics.information_matrix <adaptrack.results.Diagnostics.information_matrix>`,
+    and their time constants the inverse eigenvalues :math:`1/r_k`. An estimate belongs to the
+    modes that hold at least ``share`` of its (:math:`\Gamma^{-1/2}`-scaled) direction; its
+    time constant is the slowest of them (``inf``: a direction the run does not excite).
+
+    Args:
+        information: :math:`F`, shape (p, p), or ``None``.
+        gamma: The adaptation gain :math:`\Gamma`, shape (p, p), or ``None`` (laws without one).
+        duration: :math:`T` [s].
+        share: Share of a direction that makes a mode count for an estimate.
+
+    Returns:
+        ``(per_estimate, modes)``: time constants [s] per estimate, shape (p,), and of the
+        modes in increasing order, shape (p,); ``None`` without the data.
+    """
+    if information is None or gamma is None or not duration > 0:
+        return None
+    gamma = np.asarray(gamma, float)
+    if gamma.shape != information.shape or not (np.all(np.isfinite(information)) and np.all(np.isfinite(gamma))):
+        return None
+    mu_g, v_g = np.linalg.eigh(0.5 * (gamma + gamma.T))
+    root = v_g @ np.diag(np.sqrt(np.clip(mu_g, 0.0, None))) @ v_g.T
+    rates, w = np.linalg.eigh(root @ (0.5 * (information + information.T)) @ root / duration)
+    top = float(rates[-1]) if rates.size and rates[-1] > 0 else 1.0
+    with np.errstate(divide="ignore"):
+        tau = np.where(rates > 1e-12 * top, 1.0 / np.maximum(rates, 1e-300), np.inf)
+    directions = np.linalg.solve(root, np.eye(len(rates)))  # column i: Gamma^-1/2 e_i
+    directions /= np.linalg.norm(directions, axis=0, keepdims=True)
+    shares = (w.T @ directions) ** 2  # (mode, estimate)
+    per_estimate = np.array([np.max(tau[shares[:, i] >= share]) if np.any(shares[:, i] >= share)
+                             else np.max(tau[np.argmax(shares[:, i])]) for i in range(len(tau))])
+    return per_estimate, np.sort(tau)
+
+
+# ----------------------------------------------------------------------------------------------
+# the figures
+# ----------------------------------------------------------------------------------------------
+
+
+def figure_specs(results, *, robot=None, payloads=(), parameterization=None, name: str = "run",
+                 which=ALL_PLOTS, max_points: int = MAX_POINTS, gamma=None) -> list[FigureSpec]:
+    """The figures of a run, computed once for every renderer.
+
+    Args:
+        results: Controller name -> :class:`~adaptrack.results.Result`; the first one is the
+            controller under test (its estimates and diagnostics are drawn).
+        robot: The nominal :class:`~adaptrack.robots.Robot` (effort limits, end-effector
+            kinematics, units); without it the torque limits and the Cartesian figure are left
+            out with a note.
+        payloads: The plant's payload schedule (labels of the events); without it events are
+            labelled "payload change".
+        parameterization: The adapted :class:`~adaptrack.parameters.Parameterization` of the
+            controller under test (groups, units, what the truth includes).
+        name: Scenario name, in the titles.
+        which: Figure stems to compute (see :data:`ALL_PLOTS`).
+        max_points: Points per series at most (min/max decimation).
+        gamma: Adaptation gain of the controller under test, shape (p, p) (which estimates
+            converge slowly, :func:`adaptation_time_constants`), or ``None``.
+
+    Returns:
+        The figures, in :data:`ALL_PLOTS` order; a figure that does not apply (no estimates, no
+        diagnostics) is absent.
+    """
+    results = dict(results)
+    if not results:
+        return []
+    main = next(iter(results.values()))
+    t_end = float(main.time[-1]) if main.time.size else 0.0
+    if payloads:
+        events = payload_events(payloads, t_end)
+    else:
+        events = [Event(float(t), "payload change") for t in main.event_times]
+    colors = controller_colors(results)
+    model = robot.model if robot is not None else None
+    joints = main.joint_names
+    out: list[FigureSpec] = []
+    dec = lambda x, y: decimate(x, y, max_points)  # noqa: E731
+
+    def controller_traces(signal, j=None, transform=None):
+        traces = []
+        for label, result in results.items():
+            y = getattr(result, signal)
+            if y is None:
+                continue
+            y = y[:, j] if j is not None else y
+            if transform is not None:
+                y = transform(y)
+            x, yd = dec(result.time, y)
+            traces.append(TraceSpec(label, x, yd, colors[label], group=label))
+        return traces
+
+    if "tracking" in which:
+        panels = []
+        for j, joint in enumerate(joints):
+            x, y = dec(main.time, main.q_d[:, j])
+            desired = TraceSpec("desired q_d", x, y, "#b0b0b0", width=4.0, role="desired")
+            panels.append(PanelSpec(f"{joint} [{_joint_unit(model, j)}]", [desired, *controller_traces("q", j)]))
+        out.append(FigureSpec("tracking", f"{name}: joint positions q against the desired q_d", panels, events,
+                              caption="grey band: desired q_d; lines: actual q of each controller"))
+    if "error" in which:
+        panels = [PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
+                  for j, joint in enumerate(joints)]
+        unit = _joint_unit(model, 0) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
+        panels.append(PanelSpec(f"||e|| [{unit}]", controller_traces("e", transform=lambda e: _positive(np.linalg.norm(e, axis=1))), log=True))
+        out.append(FigureSpec("error", f"{name}: tracking error e = q - q_d", panels, events,
+                              caption="per joint, then its Euclidean norm on a log scale"))
+    if "lyapunov" in which:
+        unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
+        s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: _positive(np.linalg.norm(s, axis=1))), log=True)
+        v_panel = PanelSpec("V [J]", controller_traces("V", transform=_positive), log=True)
+        missing = [label for label, r in results.items() if r.V is None]
+        if missing:
+            v_panel.note = ("V not defined for " + ", ".join(missing)
+                            + ": it needs an adaptive controller whose parameterization holds the plant")
+        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
+                              events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
+    if "torque" in which:
+        panels = []
+        limits = np.asarray(model.effortLimit, float) if model is not None else None
+        for j, joint in enumerate(joints):
+            panel = PanelSpec(f"tau {joint} [{_joint_unit(model, j, 2)}]", controller_traces("tau", j))
+            limit = float(limits[j]) if limits is not None and j < limits.size else math.nan
+            if math.isfinite(limit) and 0 < limit < 1e9:
+                peak = max(float(np.nanmax(np.abs(r.tau[:, j]))) if r.tau.size else 0.0 for r in results.values())
+                for sign in (1.0, -1.0):
+                    panel.traces.append(TraceSpec(
+                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)" if sign > 0 else "",
+                        np.array([0.0, t_end]), np.array([sign * limit, sign * limit]), "#000000", dash=True,
+                        width=1.0, role="limit"))
+            else:
+                panel.note = "no effort limit in the URDF" if robot is not None else "effort limits need the robot"
+            panels.append(panel)
+        out.append(FigureSpec("torque", f"{name}: applied joint torques against the URDF effort limits", panels, events,
+                              caption="dashed: +-effort limit of the joint (peak: largest |tau| of any controller, % of the limit)"))
+    if "cartesian" in which:
+        spec = _cartesian(results, robot, colors, name, events, max_points)
+        if spec is not None:
+            out.append(spec)
+    if "estimates" in which and main.theta_hat is not None and main.theta_hat.size:
+        out.append(_estimates(main, parameterization, robot, name, events, max_points, gamma))
+    if "identification" in which and main.diagnostics is not None:
+        out.append(_identification(main, name, events, max_points))
     return out
 
 
-def _chosen_parameters(result) -> list[int]:
-    """All estimates when few; else those whose truth or estimate moves the most."""
-    p = result.theta_hat.shape[1]
-    if p <= _MAX_ESTIMATE_PANELS:
-        return list(range(p))
-    spread = np.abs(result.theta_hat[-1] - result.theta_hat[0]) + np.ptp(result.theta_true, axis=0)
-    return sorted(np.argsort(spread)[::-1][:_MAX_ESTIMATE_PANELS].tolist())
+def _cartesian(results, robot, colors, name, events, max_points) -> FigureSpec | None:
+    """End-effector position error [mm], from forward kinematics of q and q_d."""
+    if robot is None:
+        return None
+    import pinocchio as pin
+
+    model = robot.model
+    if model.nq != model.nv:
+        return None  # joints with nq != nv (continuous, free) would need their own embedding
+    data = model.createData()
+    frame = model.getFrameId(robot.end_effector)
+
+    def positions(q):
+        out = np.empty((len(q), 3))
+        for k, qk in enumerate(q):
+            pin.framesForwardKinematics(model, data, qk)
+            out[k] = data.oMf[frame].translation
+        return out
+
+    axes = ["x", "y", "z"]
+    panels = [PanelSpec(f"{a} error [mm]") for a in axes] + [PanelSpec("|p - p_d| [mm]", log=True)]
+    for label, result in results.items():
+        n = len(result.time)
+        index = np.unique(np.linspace(0, n - 1, min(n, max_points)).astype(int)) if n else np.zeros(0, int)
+        if not index.size:
+            continue
+        error_mm = 1e3 * (positions(result.q[index]) - positions(result.q_d[index]))
+        t = result.time[index]
+        for a in range(3):
+            panels[a].traces.append(TraceSpec(label, t, error_mm[:, a], colors[label], group=label))
+        panels[3].traces.append(TraceSpec(label, t, _positive(np.linalg.norm(error_mm, axis=1)), colors[label], group=label))
+    return FigureSpec("cartesian", f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
+                      panels, events, caption="world frame, millimetres; forward kinematics of the nominal model")
+
+
+def _seconds(t: float) -> str:
+    return "inf" if not math.isfinite(t) else f"{t:.3g} s"
+
+
+def _estimates(main, parameterization, robot, name, events, max_points, gamma=None) -> FigureSpec:
+    p = main.theta_hat.shape[1]
+    names = list(main.parameter_names)
+    groups: dict[str, list[int]] = {}
+    units: dict[str, str | None] = {}
+    for k in range(p):
+        if parameterization is not None and parameterization.size == p:
+            group, unit = parameter_group(parameterization, k)
+        else:
+            group, unit = _KINDS.get(names[k].rsplit(".", 1)[-1], ("estimates", None))
+        groups.setdefault(group, []).append(k)
+        units[group] = unit
+    diagnostics = main.diagnostics
+    duration = float(main.time[-1] - main.time[0]) if main.time.size else 0.0
+    constants = (adaptation_time_constants(getattr(diagnostics, "information_matrix", None), gamma, duration)
+                 if diagnostics is not None else None)
+    bounds = [0.0, *[t for t in main.event_times if 0 < t < duration], duration]
+    longest_phase = max(b - a for a, b in zip(bounds[:-1], bounds[1:])) if duration > 0 else 0.0
+    marks = None
+    if constants is not None:
+        marks = ["not excited" if not math.isfinite(t) else f"slow: tau {t:.2g} s" if t > longest_phase / 3 else ""
+                 for t in constants[0]]
+    bodies = {n.split(".", 1)[0] for n in names if "." in n}
+    short = len(bodies) == 1 and all("." in n for n in names)
+    panels = []
+    for group, members in groups.items():
+        for start in range(0, len(members), _LINES_PER_PANEL):
+            chunk = members[start:start + _LINES_PER_PANEL]
+            unit = units[group]
+            panel = PanelSpec(f"{group} [{unit}]" if unit else f"{group} [mixed units]")
+            for c, k in enumerate(chunk):
+                color = _PARAM_COLORS[c % len(_PARAM_COLORS)]
+                label = names[k].split(".", 1)[1] if short else names[k]
+                mark = f" ({marks[k]})" if marks is not None and marks[k] else ""
+                x, y = decimate(main.time, main.theta_hat[:, k], max_points)
+                panel.traces.append(TraceSpec(f"{label}{mark}", x, y, color, width=1.4, role="estimate"))
+                if main.theta_true is not None:
+                    x, y = decimate(main.time, main.theta_true[:, k], max_points)
+                    panel.traces.append(TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth"))
+            panels.append(panel)
+    caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
+    if constants is not None:
+        caption.append(f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
+                       f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates in a mode slower than 1/3 of"
+                       f" the longest payload phase ({longest_phase:.3g} s)")
+    if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
+        body = next(iter(bodies))
+        fixed = [f for f in _fixed_links(robot, body) if f != body]
+        if fixed:
+            caption.append(f"true: {body} with the links fixed to it ({', '.join(fixed)}) and the payload while attached")
+    title = f"{name}: estimates of {next(iter(bodies))}" if short else f"{name}: parameter estimates"
+    return FigureSpec("estimates", title, panels, events, caption="; ".join(caption))
+
+
+def _identification(main, name, events, max_points) -> FigureSpec:
+    d = main.diagnostics
+    err = PanelSpec("||theta_hat - theta|| [SI, mixed]", log=True)
+    for label, y, color in (
+        (f"identifiable subspace (base, rank {d.base_rank})", d.identifiable_error, "#1f77b4"),
+        (f"excited by this run (rank {d.excited_rank})", d.excited_error, "#ff7f0e"),
+    ):
+        x, yd = decimate(d.time, _positive(y), max_points)
+        err.traces.append(TraceSpec(label, x, yd, color, width=1.3, role="estimate"))
+    exc = PanelSpec("lambda_min(int (YP)^T(YP) dt) [SI]", log=True)
+    x, y = decimate(d.time, _positive(d.excitation_min_eig), max_points)
+    exc.traces.append(TraceSpec(f"lambda_min, {d.window:g} s window", x, y, "#2ca02c",
+                                width=1.3, role="estimate"))
+    if d.time.size and d.time[-1] > d.window:
+        exc.note = f"the first {d.window:g} s fill the window"
+    return FigureSpec("identification", f"{name}: parameter error and excitation", [err, exc], events,
+                      caption="K: base parameters of the robot; Pi: projector on the row space of this run's regressor")
+
+
+# ----------------------------------------------------------------------------------------------
+# matplotlib
+# ----------------------------------------------------------------------------------------------
+
+_WIDTH = 10.5  # in
+_LEFT, _RIGHT = 1.05, 2.75  # in: y labels; the legends sit right of the axes
+
+
+def render_matplotlib(spec: FigureSpec):
+    """Draw one figure with matplotlib; returns the ``matplotlib.figure.Figure``.
+
+    Every panel gets its own legend (right of the axes, so it hides no data), payload events
+    are dotted vertical lines on every panel and labelled on the top one, and the x range
+    starts slightly before 0 so that an event at t = 0 stays visible.
+    """
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    rows = len(spec.panels)
+    top_in = 0.75 + (0.18 if spec.caption else 0.0) + (0.2 if spec.events else 0.0)
+    height = 1.75 * rows + top_in + 0.5
+    fig = Figure(figsize=(_WIDTH, height))
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    fig.subplots_adjust(left=_LEFT / _WIDTH, right=1 - _RIGHT / _WIDTH, top=1 - top_in / height,
+                        bottom=0.5 / height, hspace=0.28)
+    fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
+    if spec.caption:
+        fig.text(0.5, 1 - 0.42 / height, spec.caption, ha="center", va="top", fontsize=7.5, color="0.3", wrap=True)
+    t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
+    for ax, panel in zip(axes, spec.panels):
+        for tr in panel.traces:
+            ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
+                    label=tr.label or "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
+        if panel.log:
+            ax.set_yscale("log")
+        ax.set_ylabel(panel.ylabel, fontsize=8)
+        ax.tick_params(labelsize=7.5)
+        ax.grid(True, alpha=0.3, lw=0.5)
+        for ev in spec.events:
+            ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
+        if panel.note:
+            ax.text(0.01, 0.04, panel.note, transform=ax.transAxes, fontsize=7, color="0.25", va="bottom",
+                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8", "pad": 2})
+        if any(tr.label for tr in panel.traces):
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
+    axes[0].set_xlim(-0.01 * t_max, t_max * 1.005)
+    for ev in spec.events:
+        axes[0].annotate(ev.label, xy=(ev.time, 1.0), xycoords=("data", "axes fraction"), xytext=(2, 3),
+                         textcoords="offset points", fontsize=7, color="0.2", rotation=0, va="bottom")
+    axes[-1].set_xlabel(spec.xlabel, fontsize=8.5)
+    return fig
+
+
+def png_bytes(fig, dpi: int = 100) -> bytes:
+    """PNG of a matplotlib figure (no timestamp metadata, so equal figures give equal bytes)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:
+    """:func:`figure_specs` of a :class:`~adaptrack.runner.RunOutcome`."""
+    prep = outcome.prepared
+    controller = prep.controllers[0]
+    law = getattr(controller, "law", None)
+    return figure_specs(outcome.results, robot=prep.robot, payloads=prep.payloads,
+                        parameterization=getattr(controller, "parameterization", None),
+                        name=prep.file.name, which=which, max_points=max_points,
+                        gamma=getattr(law, "gamma", None))
+
+
+def render_plots(outcome, which=ALL_PLOTS) -> dict[str, bytes]:
+    """Render the requested figures of a run; returns ``{file name: PNG bytes}``.
+
+    Args:
+        outcome: A :class:`~adaptrack.runner.RunOutcome`.
+        which: Subset of :data:`ALL_PLOTS`.
+    """
+    return {spec.filename: png_bytes(render_matplotlib(spec)) for spec in outcome_specs(outcome, which)}

@@ -99,6 +99,11 @@ class Diagnostics:
         pseudo_inertia_min_eig: Smallest eigenvalue of each adapted body's pseudo-inertia,
             shape (M, len(bodies)); < 0: the estimate is not a physical body. ``None`` for the
             base parameterization (its full vector is a representative, not a body).
+        information_matrix: :math:`F = \int_0^T (YP)^T K_D^{-1} (YP)\,dt` over the run, shape
+            (p, p). With the closed loop settled (:math:`s \approx K_D^{-1} YP\tilde\phi`) the
+            gradient law gives :math:`\dot{\tilde\phi} \approx -\Gamma (YP)^T K_D^{-1} (YP)
+            \tilde\phi`, so the eigenvalues of :math:`\Gamma F / T` are the mean rates [1/s] at
+            which combinations of the estimates converge (``None`` when not computed).
     """
 
     time: np.ndarray
@@ -111,6 +116,7 @@ class Diagnostics:
     excited_rank: int
     bodies: tuple[str, ...] = ()
     pseudo_inertia_min_eig: np.ndarray | None = None
+    information_matrix: np.ndarray | None = None
 
     def summary(self) -> dict:
         """JSON-ready summary: final and extreme values."""

@@ -407,12 +407,16 @@ class OutputsSpec(_Strict):
     """What to write, and where (relative to the scenario file unless absolute)."""
 
     folder: str | None = Field(None, description="default: out/<scenario name> in the cwd")
-    plots: list[Literal["tracking", "error", "torque", "estimates"]] = [
+    plots: list[Literal["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]] = [
         "tracking",
         "error",
+        "lyapunov",
         "torque",
+        "cartesian",
         "estimates",
+        "identification",
     ]
+    report: bool = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     lesson_csv: bool = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: bool = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0
