@@ -391,8 +391,11 @@ def test_summary_of_a_payload_run(panda_run):
     # the plant carries the payload: true mass of the link = nominal + 2 kg
     m = summary["parameters"]["panda_link7.m"]
     assert m["true"] == pytest.approx(m["initial"] + 2.0, abs=1e-9)
-    # plots were requested (no --no-plots): one PNG per kind
-    assert {p.name for p in out.glob("*.png")} == {"tracking.png", "error.png", "torque.png", "estimates.png"}
+    # plots were requested (no --no-plots): one PNG per figure, and the report page
+    from adaptrack.plots import ALL_PLOTS
+
+    assert {p.name for p in out.glob("*.png")} == {f"{k}.png" for k in ALL_PLOTS}
+    assert (out / "report.html").stat().st_size > 1_000_000
 
 
 def test_trajectory_csv_layout(two_link_run):
@@ -433,7 +436,8 @@ def test_show_prints_every_default(capsys):
     assert shown["controller"]["adaptation"]["law"] == "gradient"
     assert shown["controller"]["initial_estimates"]["source"] == "nominal"
     assert shown["controller"]["initial_estimates"]["scale"] == 1.0
-    assert shown["outputs"]["plots"] == ["tracking", "error", "torque", "estimates"]
+    assert shown["outputs"]["plots"] == ["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]
+    assert shown["outputs"]["report"] is True
     assert shown["outputs"]["folder"] is None
     assert shown["payloads"] == [] and shown["compare"] == [] and shown["seed"] == 0
     assert shown["robot"]["initial_q"] == [0.0]

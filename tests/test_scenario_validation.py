@@ -379,7 +379,7 @@ CASES = [
     Case("lesson-csv-without-adaptation", "lesson", set_("controller.type", "computed_torque"), "outputs.lesson_csv",
          ["adaptive controller"]),
     Case("plots-unknown", "lesson", set_("outputs.plots", ["trackin"]), "outputs.plots.0",
-         ["allowed values: 'tracking', 'error', 'torque' or 'estimates'"]),
+         ["allowed values: 'tracking', 'error', 'lyapunov', 'torque', 'cartesian', 'estimates' or 'identification'"]),
 ]
 
 

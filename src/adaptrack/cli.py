@@ -36,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario and write CSV, summary and plots")
     run.add_argument("scenario", type=Path, help="a scenario file, or a bundled name (`adaptrack scenarios`)")
     run.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
+    run.add_argument("--no-report", action="store_true", help="skip report.html (outputs.report: false in YAML)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -67,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler (default: local cluster)")
     sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
-    sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     native = sub.add_parser("native", help="status of the native loop (adaptrack.native); --build compiles it")
     native.add_argument("--build", action="store_true", help="compile it now if it is not built (about a minute)")
@@ -279,7 +280,7 @@ def _run(args) -> int:
         outcome = prepared.execute(progress)
     finally:
         close()
-    written = write_outputs(outcome, plots=not args.no_plots)
+    written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")

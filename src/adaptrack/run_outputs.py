@@ -173,8 +173,13 @@ def lesson_csv(result: Result) -> str:
     return buffer.getvalue()
 
 
-def write_outputs(outcome: RunOutcome, *, plots: bool = True) -> list[Path]:
-    """Write CSVs, summary.json and plots into the run's folder, each atomically.
+def write_outputs(outcome: RunOutcome, *, plots: bool = True, report: bool | None = None) -> list[Path]:
+    """Write CSVs, summary.json, plots and ``report.html`` into the run's folder, each atomically.
+
+    Args:
+        outcome: The run.
+        plots: Write the PNG plots of ``outputs.plots``.
+        report: Write ``report.html`` when ``outputs.report`` is on (default: as ``plots``).
 
     Returns:
         The written paths.
@@ -201,9 +206,14 @@ def write_outputs(outcome: RunOutcome, *, plots: bool = True) -> list[Path]:
         for filename, png in render_plots(outcome, prep.file.scenario.outputs.plots).items():
             atomic_write_bytes(out / filename, png)
             written.append(out / filename)
+    content = summary(outcome)
     path = out / "summary.json"
-    atomic_write_text(path, json.dumps(summary(outcome), indent=2) + "\n")
+    atomic_write_text(path, json.dumps(content, indent=2) + "\n")
     written.append(path)
+    if (plots if report is None else report) and prep.file.scenario.outputs.report:
+        from .report import write_run_report
+
+        written.append(write_run_report(outcome, out / "report.html", content))
     return written
 
 

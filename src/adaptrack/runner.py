@@ -91,6 +91,36 @@ class RunOutcome:
         """Whether every run reached the end."""
         return not self.diverged
 
+    def plot(self, which=None, *, max_points: int | None = None) -> dict:
+        """The run's figures (:mod:`adaptrack.plots`) as matplotlib figures, for a notebook.
+
+        Args:
+            which: Figure stems (default: all of :data:`adaptrack.plots.ALL_PLOTS` that apply).
+            max_points: Points per series at most (default :data:`adaptrack.plots.MAX_POINTS`).
+
+        Returns:
+            ``{stem: matplotlib.figure.Figure}``, in drawing order (the same figures as the PNGs).
+        """
+        from .plots import ALL_PLOTS, MAX_POINTS, outcome_specs, render_matplotlib
+
+        specs = outcome_specs(self, which or ALL_PLOTS, max_points or MAX_POINTS)
+        return {spec.key: render_matplotlib(spec) for spec in specs}
+
+    def report(self, path: str | Path, **options) -> Path:
+        """Write the run's self-contained, offline ``report.html`` (:mod:`adaptrack.report`).
+
+        Args:
+            path: Output file.
+            **options: As :func:`adaptrack.report.run_report_html` (``points``, ``animation``,
+                ``fps``).
+
+        Returns:
+            The path written.
+        """
+        from .report import write_run_report
+
+        return write_run_report(self, path, **options)
+
 
 # ----------------------------------------------------------------------------------------------
 # prepare: the second validation pass

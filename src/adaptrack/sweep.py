@@ -249,7 +249,7 @@ def run_sweep(
     plots: bool = True,
     name: str = "sweep",
 ) -> list[dict]:
-    """Run every variant on Dask and write ``results.csv``, ``sweep.json`` and the plots.
+    """Run every variant on Dask and write ``results.csv``, ``sweep.json``, the plots and ``report.html``.
 
     Args:
         sweep: The validated sweep.
@@ -258,7 +258,7 @@ def run_sweep(
         scheduler: Address of an existing Dask scheduler; default: a local cluster.
         workers: Worker processes of the local cluster (default: one per core).
         progress: Show a tqdm bar (default: when stderr is a terminal).
-        plots: Write the PNG plots.
+        plots: Write the PNG plots and the sweep's ``report.html`` (:mod:`adaptrack.report`).
 
     Returns:
         The table: one dict per run, in run order.
@@ -314,6 +314,10 @@ def run_sweep(
     (out / "sweep.json").write_text(json.dumps(meta, indent=2) + "\n")
     if plots:
         plot_table(out, table, sweep)
+        from .report import write_sweep_report
+
+        write_sweep_report(out / "report.html", table, sweep.varied, name=name, meta=meta,
+                           monte_carlo=sweep.monte_carlo is not None)
     return table
 
 

@@ -1,0 +1,228 @@
+"""The figures of a run (adaptrack.plots): what they show, checked on real runs and real math."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from adaptrack.plots import (
+    ALL_PLOTS,
+    Event,
+    adaptation_time_constants,
+    decimate,
+    outcome_specs,
+    payload_events,
+    render_matplotlib,
+)
+from adaptrack.runner import prepare
+from adaptrack.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def swap():
+    """panda_payload_swap cut at 15 s: both payload events (4 s and 14 s), two controllers."""
+    outcome = prepare(load_scenario(SCENARIOS / "panda_payload_swap.yaml", ["simulation.duration=15"])).execute()
+    return outcome, {s.key: s for s in outcome_specs(outcome)}
+
+
+@pytest.fixture(scope="module")
+def lesson():
+    outcome = prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=4"])).execute()
+    return outcome, {s.key: s for s in outcome_specs(outcome)}
+
+
+def _legend_texts(ax) -> list[str]:
+    legend = ax.get_legend()
+    return [] if legend is None else [t.get_text() for t in legend.get_texts()]
+
+
+def test_every_figure_of_the_swap_is_there(swap):
+    _, specs = swap
+    assert list(specs) == list(ALL_PLOTS)
+
+
+@pytest.mark.parametrize("key", ["tracking", "error", "lyapunov", "torque", "cartesian"])
+def test_every_panel_has_a_legend_with_every_controller_and_a_unit(swap, key):
+    outcome, specs = swap
+    fig = render_matplotlib(specs[key])
+    axes = fig.axes
+    assert len(axes) == len(specs[key].panels)
+    for ax, panel in zip(axes, specs[key].panels):
+        texts = _legend_texts(ax)
+        drawn = {t.label for t in panel.traces if t.role == "controller"}
+        # V is absent for computed torque; the panel says so instead of drawing nothing silently
+        if key == "lyapunov" and panel.ylabel.startswith("V"):
+            assert drawn == {"slotine_li"}
+            assert "V not defined for computed_torque" in panel.note
+        else:
+            assert drawn == set(outcome.results), (key, panel.ylabel)
+        assert drawn <= set(texts), (key, panel.ylabel, texts)
+        label = ax.get_ylabel()
+        assert "[" in label and label.endswith("]"), label
+    assert axes[-1].get_xlabel() == "time [s]"
+
+
+def test_units_in_the_labels(swap):
+    _, specs = swap
+    assert specs["tracking"].panels[0].ylabel == "panda_joint1 [rad]"
+    assert specs["error"].panels[-1].ylabel == "||e|| [rad]" and specs["error"].panels[-1].log
+    assert specs["lyapunov"].panels[0].ylabel == "||s|| [rad/s]"
+    assert specs["lyapunov"].panels[1].ylabel == "V [J]"
+    assert specs["torque"].panels[0].ylabel == "tau panda_joint1 [N m]"
+    assert [p.ylabel for p in specs["cartesian"].panels] == ["x error [mm]", "y error [mm]", "z error [mm]",
+                                                             "|p - p_d| [mm]"]
+    assert [p.ylabel for p in specs["estimates"].panels] == ["mass [kg]", "first moments m c [kg m]",
+                                                             "inertias [kg m^2]"]
+
+
+@pytest.mark.parametrize("key", ALL_PLOTS)
+def test_payload_events_are_labelled_lines_on_every_panel(swap, key):
+    _, specs = swap
+    spec = specs[key]
+    assert [(e.time, e.label) for e in spec.events] == [
+        (4.0, "box_1kg attached"), (14.0, "box_1kg detached, cylinder_3kg attached")]
+    fig = render_matplotlib(spec)
+    for ax in fig.axes:
+        vertical = {ln.get_xdata()[0] for ln in ax.get_lines()
+                    if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1] and ln.get_linestyle() == ":"}
+        assert vertical == {4.0, 14.0}, (key, ax.get_ylabel())
+    top = [t.get_text() for t in fig.axes[0].texts]
+    assert "box_1kg attached" in top and "box_1kg detached, cylinder_3kg attached" in top
+    # an event at t = 0 stays visible: the axis starts before it
+    assert fig.axes[0].get_xlim()[0] < 0
+
+
+def test_torque_panels_carry_the_urdf_effort_limits(swap):
+    outcome, specs = swap
+    limits = outcome.prepared.robot.model.effortLimit
+    fig = render_matplotlib(specs["torque"])
+    for j, ax in enumerate(fig.axes):
+        dashed = sorted(float(ln.get_ydata()[0]) for ln in ax.get_lines()
+                        if ln.get_linestyle() == "--" and np.ptp(ln.get_ydata()) == 0)
+        assert dashed == pytest.approx([-limits[j], limits[j]], rel=0, abs=0)
+        peak = max(np.max(np.abs(r.tau[:, j])) for r in outcome.results.values())
+        entry = [t for t in _legend_texts(ax) if t.startswith("effort limit")]
+        assert entry == [f"effort limit +-{limits[j]:g} N m (peak {100 * peak / limits[j]:.0f} %)"]
+        # the limits are inside the drawn range: a reader sees how much of them is used
+        lo, hi = ax.get_ylim()
+        assert lo < -limits[j] and hi > limits[j]
+
+
+def test_estimates_against_the_truth_with_groups_marks_and_what_the_truth_is(swap):
+    outcome, specs = swap
+    spec = specs["estimates"]
+    fig = render_matplotlib(spec)
+    mass = _legend_texts(fig.axes[0])
+    assert mass == ["m", "m true"]
+    inertia_labels = _legend_texts(fig.axes[2])
+    assert len(inertia_labels) == 12 and "I_zz true" in inertia_labels
+    # the truth is link 7 with the hand (fixed links merged by the URDF parser) and the payload
+    assert "true: panda_link7 with the links fixed to it (panda_link8, panda_hand" in spec.caption
+    assert "adaptation time constants" in spec.caption
+    # the true mass is the nominal link-7 mass, then + 1 kg box, then + 3 kg cylinder
+    main = outcome.main
+    m_true = main.theta_true[:, 0]
+    nominal = m_true[0]
+    assert m_true[main.time < 4.0] == pytest.approx(nominal)
+    assert m_true[(main.time >= 4.0) & (main.time < 14.0)] == pytest.approx(nominal + 1.0)
+    assert m_true[main.time >= 14.0] == pytest.approx(nominal + 3.0)
+
+
+def test_lesson_estimates_have_the_lessons_units(lesson):
+    _, specs = lesson
+    labels = [p.ylabel for p in specs["estimates"].panels]
+    assert labels == ["inertias [kg m^2]", "viscous friction [N m s/rad]",
+                      "gravity torques (g times first moments) [N m]"]
+    estimates = [t.label for p in specs["estimates"].panels for t in p.traces if t.role == "estimate"]
+    assert [label.split(" ")[0] for label in estimates] == ["J", "b", "h"]
+    # in 4 s the lesson's estimates do not converge (its point about excitation): marked slow
+    assert all("(slow: tau" in label for label in estimates), estimates
+    # no payload, no robot-side effort limit problem: the lesson link's limit is drawn
+    assert any(t.role == "limit" for t in specs["torque"].panels[0].traces)
+    # one controller only: no Cartesian figure is missing (1-DOF arm, its tool frame exists)
+    assert "cartesian" in specs
+
+
+def test_cartesian_error_matches_the_jacobian_to_first_order(swap):
+    """p(q) - p(q_d) against J(q_d) e, an independent first-order computation."""
+    outcome, specs = swap
+    robot = outcome.prepared.robot
+    model, data = robot.model, robot.model.createData()
+    frame = model.getFrameId(robot.end_effector)
+    main = outcome.main
+    panels = specs["cartesian"].panels
+    trace = next(t for t in panels[0].traces if t.label == main.controller)
+    checked = 0
+    for k in np.linspace(0, len(trace.x) - 1, 12).astype(int):
+        i = int(np.argmin(np.abs(main.time - trace.x[k])))
+        q_d, e = main.q_d[i], main.e[i]
+        J = pin.computeFrameJacobian(model, data, q_d, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+        first_order = 1e3 * J @ e
+        got = np.array([next(t for t in p.traces if t.label == main.controller).y[k] for p in panels[:3]])
+        bound = 1e3 * 5.0 * np.linalg.norm(e) ** 2 + 1e-9  # second-order remainder [mm]
+        assert np.linalg.norm(got - first_order) <= bound, (k, got, first_order)
+        norm = next(t for t in panels[3].traces if t.label == main.controller).y[k]
+        if np.isnan(norm):  # a log axis leaves zero out (t = 0: e = 0)
+            assert np.linalg.norm(got) == 0.0
+        else:
+            assert norm == pytest.approx(np.linalg.norm(got), rel=1e-12)
+        checked += 1
+    assert checked == 12
+
+
+def test_decimation_keeps_every_extreme_and_the_ends(rng):
+    x = np.linspace(0.0, 10.0, 50_001)
+    y = np.cumsum(rng.standard_normal(x.size))
+    y[12345] = 1e3  # a spike a stride would miss
+    xd, yd = decimate(x, y, 1000)
+    assert len(xd) <= 1002 and np.all(np.diff(xd) > 0)
+    assert yd.max() == 1e3 and yd.min() == y.min()
+    assert xd[0] == x[0] and xd[-1] == x[-1]
+    # every kept sample is an original sample
+    index = np.searchsorted(x, xd)
+    assert np.array_equal(y[index], yd)
+    short_x, short_y = decimate(x[:10], y[:10], 1000)
+    assert np.array_equal(short_y, y[:10])
+
+
+def test_adaptation_time_constants_are_those_of_the_linear_error_dynamics(rng):
+    """Modes of  d/dt phi~ = -Gamma F / T phi~  by a non-symmetric eigen-solver, independently."""
+    p, T = 5, 7.0
+    A = rng.standard_normal((p, p))
+    F = A @ A.T + 0.1 * np.eye(p)
+    gamma = np.diag(rng.uniform(0.1, 5.0, p))
+    per_estimate, modes = adaptation_time_constants(F, gamma, T)
+    rates = np.sort(np.linalg.eigvals(gamma @ F / T).real)[::-1]
+    assert modes == pytest.approx(1.0 / rates, rel=1e-10)
+    assert np.all(np.isin(per_estimate, modes))
+    # a decoupled, unexcited direction has an infinite time constant
+    F[:, 0] = F[0, :] = 0.0
+    per_estimate, modes = adaptation_time_constants(F, gamma, T)
+    assert np.isinf(per_estimate[0]) and np.isfinite(per_estimate[1:]).all()
+    assert adaptation_time_constants(F, None, T) is None
+    assert adaptation_time_constants(F, np.ones(p), T) is None  # not a matrix gain: no claim
+
+
+def test_payload_events_merge_simultaneous_changes():
+    from adaptrack.robots import Payload
+    from adaptrack.simulation import ScheduledPayload
+
+    box = ScheduledPayload(Payload.box("tool", 1.0, (0.1, 0.1, 0.1), name="box"), 0.0, 5.0)
+    can = ScheduledPayload(Payload.box("tool", 2.0, (0.1, 0.1, 0.1), name="can"), 5.0)
+    late = ScheduledPayload(Payload.box("tool", 2.0, (0.1, 0.1, 0.1), name="late"), 30.0)
+    assert payload_events([box, can, late], 10.0) == [Event(0.0, "box attached"),
+                                                      Event(5.0, "box detached, can attached")]
+
+
+def test_outcome_plot_returns_the_same_figures(lesson):
+    outcome, specs = lesson
+    figures = outcome.plot()
+    assert list(figures) == list(specs)
+    assert len(figures["error"].axes) == 2  # one joint and the norm
+    assert list(outcome.plot(["torque"])) == ["torque"]
