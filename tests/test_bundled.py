@@ -123,3 +123,19 @@ def test_init_unknown_name(tmp_path):
     with pytest.raises(ScenarioError, match=r"^nope: no bundled scenario or sweep of that name \(bundled: lesson, "):
         init_scenario("nope", tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_line_imports_nothing_heavy_before_it_needs_to_and_uses_one_blas_thread(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import adaptrack.cli as cli; "
+            "heavy = sorted(m for m in ('numpy', 'pinocchio', 'numba', 'pydantic') if m in sys.modules); "
+            "cli.main(['scenarios']); print(heavy, os.environ['OPENBLAS_NUM_THREADS'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[-1] == "[] 1"
+    kept = subprocess.run([sys.executable, "-c", "import os, adaptrack.cli as c; c.main(['scenarios']); "
+                           "print(os.environ['OPENBLAS_NUM_THREADS'])"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120, env={**__import__("os").environ, "OPENBLAS_NUM_THREADS": "2"})
+    assert kept.stdout.splitlines()[-1] == "2"  # the user's choice stands

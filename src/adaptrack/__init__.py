@@ -7,35 +7,80 @@ The main names, re-exported for convenience::
 
 Scenario files and the command line live in :mod:`adaptrack.scenario`, :mod:`adaptrack.runner`
 and :mod:`adaptrack.cli`; the meshcat viewer in :mod:`adaptrack.viz` (imported on demand).
+
+The names are imported on first use (PEP 562), so ``import adaptrack.cli`` or
+``import adaptrack.errors`` does not pay for Pinocchio, Numba and pydantic until a command
+needs them.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-from .adaptation import AdaptationLaw, Gradient
-from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
-from .errors import (
-    AdaptrackError,
-    InvalidInertia,
-    InvalidParameter,
-    ModelError,
-    NameNotFound,
-    ScenarioError,
-    SimulationDiverged,
-    StiffnessError,
-    UnsupportedJoint,
-)
-from .gains import Gains, StiffnessWarning, check_step
-from .parameters import INERTIAL_NAMES, ParameterSpace, Parameterization
-from .regressor import Dynamics
-from .results import Metrics, Result
-from .robots import Payload, Robot, RobotInfo, available_robots, load_robot
-from .simulation import Plant, ScheduledPayload, Simulation, simulate
-from .trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
+import importlib
+from typing import TYPE_CHECKING
 
-try:
-    __version__ = version("adaptrack")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0"
+#: Public name -> the submodule that defines it.
+_EXPORTS = {
+    "AdaptationLaw": "adaptation",
+    "Gradient": "adaptation",
+    "ComputedTorque": "controllers",
+    "Controller": "controllers",
+    "PDGravity": "controllers",
+    "SlotineLi": "controllers",
+    "AdaptrackError": "errors",
+    "InvalidInertia": "errors",
+    "InvalidParameter": "errors",
+    "ModelError": "errors",
+    "NameNotFound": "errors",
+    "ScenarioError": "errors",
+    "SimulationDiverged": "errors",
+    "StiffnessError": "errors",
+    "UnsupportedJoint": "errors",
+    "Gains": "gains",
+    "StiffnessWarning": "gains",
+    "check_step": "gains",
+    "INERTIAL_NAMES": "parameters",
+    "ParameterSpace": "parameters",
+    "Parameterization": "parameters",
+    "Dynamics": "regressor",
+    "Metrics": "results",
+    "Result": "results",
+    "Payload": "robots",
+    "Robot": "robots",
+    "RobotInfo": "robots",
+    "available_robots": "robots",
+    "load_robot": "robots",
+    "Plant": "simulation",
+    "ScheduledPayload": "simulation",
+    "Simulation": "simulation",
+    "simulate": "simulation",
+    "Quintic": "trajectories",
+    "Setpoint": "trajectories",
+    "SineSum": "trajectories",
+    "Trajectory": "trajectories",
+    "sines": "trajectories",
+}
+
+if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
+    from .adaptation import AdaptationLaw, Gradient
+    from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
+    from .errors import (
+        AdaptrackError,
+        InvalidInertia,
+        InvalidParameter,
+        ModelError,
+        NameNotFound,
+        ScenarioError,
+        SimulationDiverged,
+        StiffnessError,
+        UnsupportedJoint,
+    )
+    from .gains import Gains, StiffnessWarning, check_step
+    from .parameters import INERTIAL_NAMES, Parameterization, ParameterSpace
+    from .regressor import Dynamics
+    from .results import Metrics, Result
+    from .robots import Payload, Robot, RobotInfo, available_robots, load_robot
+    from .simulation import Plant, ScheduledPayload, Simulation, simulate
+    from .trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
 
 __all__ = [
     "INERTIAL_NAMES",
@@ -78,3 +123,23 @@ __all__ = [
     "simulate",
     "sines",
 ]
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("adaptrack")
+        except PackageNotFoundError:  # running from a source tree without installation
+            value = "0.0.0"
+    elif name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    else:
+        raise AttributeError(f"module 'adaptrack' has no attribute {name!r}")
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -75,8 +76,26 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: BLAS libraries' thread-count variables that the command line sets to 1 unless already set.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _single_threaded_blas() -> None:
+    """One BLAS thread, unless the user chose otherwise.
+
+    The toolkit's matrices are small (at most a few hundred columns: regressor stacks, Gram
+    matrices), where threads only add synchronisation; on a machine whose cores are shared they
+    spin against other processes: the QR of a Panda run's stacked regressor (14000 x 77) took
+    3.3 s with OpenBLAS's default threads and 0.1 s on one, measured side by side on the
+    project's 2-core machine under load. Must run before NumPy is imported, hence here.
+    """
+    for variable in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(variable, "1")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
+    _single_threaded_blas()
     args = _parser().parse_args(argv)
     if args.version:
         from importlib.metadata import version
@@ -106,8 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # e.g. `adaptrack run ... | head`: the reader left, not an error
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except KeyboardInterrupt:

@@ -6,13 +6,14 @@ its metrics; :meth:`Result.to_csv` writes them atomically.
 
 from __future__ import annotations
 
-import io
 import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .csv_format import csv_bytes
 
 __all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_bytes", "atomic_write_text"]
 
@@ -166,9 +167,9 @@ class Diagnostics:
         return header, data
 
     def to_csv(self, path: str | os.PathLike) -> None:
-        """Write ``diagnostics.csv`` atomically (17 significant digits)."""
+        """Write ``diagnostics.csv`` atomically (shortest round-trip floats; non-finite: empty)."""
         header, data = self.columns()
-        atomic_write_text(path, _csv_text(header, np.where(np.isfinite(data), data, np.nan)))
+        atomic_write_bytes(path, csv_bytes(header, np.where(np.isfinite(data), data, np.nan)))
 
 
 def _rmse(e: np.ndarray) -> tuple[float, np.ndarray]:
@@ -276,16 +277,9 @@ class Result:
         Columns: ``time``; per joint ``q_<j>, dq_<j>, q_d_<j>, e_<j>, s_<j>, tau_<j>`` (``tau``
         is the applied torque); then ``<parameter>_hat`` per adapted parameter; then, when the
         commanded torque may differ (saturation, torque noise, sampled mode), ``tau_cmd_<j>``
-        per joint; then ``V`` (empty when not defined). Numbers
-        are written with 17 significant digits, so equal runs give byte-identical files.
+        per joint; then ``V`` (empty when not defined). Numbers are written with the fewest
+        digits that read back as the same double (:func:`adaptrack.csv_format.csv_bytes`), so
+        the file holds the logged values bit for bit and equal runs give byte-identical files.
         """
         header, data = self.columns()
-        atomic_write_text(path, _csv_text(header, data))
-
-
-def _csv_text(header: list[str], data: np.ndarray) -> str:
-    buffer = io.StringIO()
-    buffer.write(",".join(header) + "\n")
-    if data.size:
-        np.savetxt(buffer, data, delimiter=",", fmt="%.17g")
-    return buffer.getvalue().replace("nan", "")
+        atomic_write_bytes(path, csv_bytes(header, data))

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .csv_format import csv_bytes
 from .parameters import Parameterization
 from .results import Result, atomic_write_bytes, atomic_write_text
 
@@ -163,14 +164,10 @@ def _clean(value):
 
 def lesson_csv(result: Result) -> str:
     """The lesson's own layout: ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat``."""
-    import io
-
     names = [n.split(".")[-1] for n in result.parameter_names]
-    header = ",".join(["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]])
+    header = ["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]]
     data = np.column_stack([result.time, result.q[:, 0], result.q_d[:, 0], result.e[:, 0], result.s[:, 0], result.tau[:, 0], result.theta_hat])
-    buffer = io.StringIO()
-    np.savetxt(buffer, data, delimiter=",", header=header, comments="")
-    return buffer.getvalue()
+    return csv_bytes(header, data).decode("utf-8")
 
 
 def write_outputs(outcome: RunOutcome, *, plots: bool = True, report: bool | None = None) -> list[Path]:
