@@ -134,9 +134,10 @@ def resolve_scenario(argument: str | os.PathLike, kind: Literal["scenario", "swe
     text = str(argument)
     if path.exists() or "/" in text or os.sep in text or path.suffix in (".yaml", ".yml"):
         return path
-    for entry in bundled_scenarios():
-        if entry.kind == kind and entry.name == text:
-            return entry.path
+    root = bundled_dir("scenarios")  # by file name: parsing every bundled file would cost ~0.3 s
+    candidate = (root if kind == "scenario" else root / "sweeps") / f"{text}.yaml"
+    if candidate.is_file():
+        return candidate
     raise ScenarioError(f"{text}: no such file, and no bundled {kind} of that name "
                         f"(bundled: {', '.join(_names(kind))}; `adaptrack scenarios` lists them)")
 

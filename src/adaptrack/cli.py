@@ -188,10 +188,10 @@ def _check_sweep(args, path: Path) -> int:
 
 
 def _check(args) -> int:
-    from .bundled import bundled_scenarios, resolve_scenario
+    from .bundled import bundled_dir, resolve_scenario
 
-    sweeps = {e.name for e in bundled_scenarios() if e.kind == "sweep"}
-    bare_sweep = str(args.scenario) in sweeps and not args.scenario.exists()
+    bare = not args.scenario.exists() and args.scenario.name == str(args.scenario)
+    bare_sweep = bare and (bundled_dir("scenarios") / "sweeps" / f"{args.scenario}.yaml").is_file()
     path = resolve_scenario(args.scenario, "sweep" if bare_sweep else "scenario")
     if _is_sweep_file(path):
         return _check_sweep(args, path)
