@@ -124,3 +124,28 @@ def test_bad_settings_are_rejected_with_the_allowed_values():
     robot = load_robot("panda")
     with pytest.raises(ModelError, match="neither a link nor a joint"):
         MujocoPlant(robot, [ScheduledPayload(Payload.sphere("universe", 1.0, 0.05))])
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["plant.integrator=rk4"], "plant: 'integrator' applies to engine 'mujoco' only (engine is 'pinocchio')"),
+        (["plant.engine=mujoco", "plant.timestep=0.0003"],
+         "plant.timestep: 0.0003 s must divide simulation.dt = 0.001 s (choose dt / k, e.g. 0.0005)"),
+        (["plant.engine=mujoco", "plant.integrator=rk45"],
+         "plant.integrator: got 'rk45'; allowed values: 'implicitfast', 'rk4' or 'euler'"),
+        (["plant.engine=ode"], "plant.engine: got 'ode'; allowed values: 'pinocchio' or 'mujoco'"),
+        (["plant.engine=mujoco", "plant.frictionloss=[0.1, 0.2]"], "plant.frictionloss: expected 1 values"),
+    ],
+)
+def test_bad_plant_settings_in_a_scenario_are_one_line_errors(overrides, message, capsys):
+    from adaptrack.cli import main
+
+    args = ["check", str(SCENARIOS / "lesson.yaml")]
+    for item in overrides:
+        args += ["--set", item]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(f"adaptrack: error: {SCENARIOS / 'lesson.yaml'}")
+    assert message in err, err

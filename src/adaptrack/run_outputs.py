@@ -66,6 +66,9 @@ def summary(outcome: RunOutcome) -> dict:
             "csv": csv_name(outcome, name),
             "phases": _clean(phase_table(outcome, result)),
         }
+        timing = getattr(prep.simulations[list(outcome.results).index(name)], "step_timing", None)
+        if timing is not None:
+            entry["step_time"] = timing
         if name in outcome.diverged:
             exc = outcome.diverged[name]
             entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
@@ -107,6 +110,7 @@ def summary(outcome: RunOutcome) -> dict:
                            "adaptation_integrator": sc.simulation.adaptation_integrator}
                           if sc.simulation.mode == "sampled" else {})},
         "plant": sc.plant.model_dump(mode="json"),
+        "engine": _engine_summary(prep),
         "controller_under_test": prep.controllers[0].name,
         "controllers": controllers,
         "parameters": parameters,
@@ -114,6 +118,22 @@ def summary(outcome: RunOutcome) -> dict:
         "wall_time": outcome.wall_time,
         "command": " ".join(sys.argv),
     }
+
+
+def _engine_summary(prep: PreparedRun) -> dict:
+    """Who simulated the arm, with the settings in force (defaults resolved)."""
+    sim = prep.simulations[0]
+    settings = getattr(sim, "mujoco", None)
+    if settings is None:
+        return {"plant": "pinocchio", "integrator": "rk4", "step": sim.dt,
+                "control": sim.mode if sim.mode == "sampled" else "continuous"}
+    try:
+        version = importlib.metadata.version("mujoco")
+    except importlib.metadata.PackageNotFoundError:
+        version = "not installed"
+    return {"plant": "mujoco", "mujoco": version, **settings.as_dict(), "control": "sampled",
+            "control_rate": sim.control_rate, "log_step": sim.dt,
+            "payloads": "one model per payload phase, payload bodies welded to their frames"}
 
 
 def _identification_summary(prep: PreparedRun, main: Result) -> dict:

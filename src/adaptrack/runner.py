@@ -182,6 +182,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
             raise err(f"compare.{i}", f"'{kind}' listed twice")
         controllers.append(resolve_controller(file, robot, payloads, gains, kind))
 
+    realism = _realism(file, robot)
     simulations = []
     for controller in controllers:
         try:
@@ -196,7 +197,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
                     q0=q0,
                     dq0=dq0,
                     check_stiffness=False,
-                    **_realism(file, robot),
+                    **realism,
                 )
             )
         except AdaptrackError as exc:
@@ -212,7 +213,7 @@ def _realism(file: ScenarioFile, robot: Robot) -> dict:
     sc = file.scenario
     plant, sim = sc.plant, sc.simulation
     nv = robot.nv
-    for key in ("coulomb", "armature"):
+    for key in ("coulomb", "armature", "damping", "frictionloss"):
         value = getattr(plant, key)
         if value is not None and not isinstance(value, str):
             if len(value) != nv:
@@ -224,7 +225,7 @@ def _realism(file: ScenarioFile, robot: Robot) -> dict:
         if not np.all((limits > 0) & np.isfinite(limits)):
             raise file.error("plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
     noise = plant.sensor_noise
-    return {
+    options = {
         "mode": sim.mode,
         "control_rate": sim.control_rate,
         "adaptation_integrator": sim.adaptation_integrator,
@@ -237,6 +238,48 @@ def _realism(file: ScenarioFile, robot: Robot) -> dict:
         "armature": None if plant.armature is None else np.asarray(plant.armature, float),
         "diagnostics": sc.outputs.diagnostics,
         "diagnostics_window": sc.outputs.diagnostics_window,
+    }
+    if plant.engine == "mujoco":
+        options.update(_mujoco_options(file, robot, options))
+    return options
+
+
+def _mujoco_options(file: ScenarioFile, robot: Robot, options: dict) -> dict:
+    """The MuJoCo plant's settings (``plant.engine: mujoco``), the controller sampled.
+
+    The controller runs at ``simulation.control_rate``, or at 1/``simulation.dt`` when the
+    scenario is continuous (``dt`` is then the control period and the logging step); MuJoCo steps
+    at ``plant.timestep`` (default ``dt``). ``plant.coulomb`` becomes MuJoCo's ``frictionloss``
+    (its exact dry friction; the Pinocchio plant's tanh smoothing does not apply).
+    """
+    from .mujoco_plant import MujocoSettings
+
+    plant, sim = file.scenario.plant, file.scenario.simulation
+    frictionloss = plant.frictionloss
+    if plant.coulomb is not None:
+        frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
+    timestep = float(plant.timestep) if plant.timestep is not None else float(sim.dt)
+    ratio = sim.dt / timestep
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        raise file.error("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
+                         f"(choose dt / k, e.g. {sim.dt / 2:g})")
+    settings = MujocoSettings(
+        integrator=plant.integrator or "implicitfast",
+        timestep=timestep,
+        armature=None if plant.armature is None else tuple(plant.armature),
+        damping=None if plant.damping is None else tuple(plant.damping),
+        frictionloss=None if frictionloss is None else tuple(float(v) for v in frictionloss),
+        ctrlrange=True if plant.ctrlrange is None else plant.ctrlrange,
+        contacts=bool(plant.contacts),
+    )
+    if plant.saturation and not settings.ctrlrange:
+        raise file.error("plant.ctrlrange", "plant.saturation needs the motors' ctrlrange (true)")
+    return {
+        "mode": "sampled",
+        "control_rate": sim.control_rate if sim.mode == "sampled" else 1.0 / float(sim.dt),
+        "saturation": False,  # MuJoCo's ctrlrange clips
+        "coulomb": None,
+        "mujoco": settings,
     }
 
 

@@ -399,8 +399,31 @@ class PlantSpec(_Strict):
     )
     coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
     armature: Vector | None = Field(None, description="[kg m^2] per joint; default the URDF's (zero)")
+    engine: Literal["pinocchio", "mujoco"] = Field(
+        "pinocchio", description="who simulates the arm: Pinocchio's ABA with RK4, or MuJoCo"
+    )
+    integrator: Literal["implicitfast", "rk4", "euler"] | None = Field(
+        None, description="mujoco: MuJoCo's integrator (default implicitfast)"
+    )
+    timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
+    damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
+    frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
+    ctrlrange: bool | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
+    contacts: bool | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
 
-    _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before")(_finite)
+    _check_finite = field_validator(
+        "coulomb", "armature", "torque_noise", "coulomb_smoothing", "timestep", "damping", "frictionloss", mode="before"
+    )(_finite)
+
+    @model_validator(mode="after")
+    def _mujoco_fields(self) -> PlantSpec:
+        if self.engine != "mujoco":
+            for name in ("integrator", "timestep", "damping", "frictionloss", "ctrlrange", "contacts"):
+                if getattr(self, name) is not None:
+                    raise ValueError(f"'{name}' applies to engine 'mujoco' only (engine is '{self.engine}')")
+        elif self.coulomb is not None and self.frictionloss is not None:
+            raise ValueError("give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
+        return self
 
 
 class OutputsSpec(_Strict):

@@ -192,6 +192,9 @@ class Simulation:
         coulomb, coulomb_epsilon, armature: Plant terms, see :class:`Plant`.
         diagnostics: Compute the post-hoc diagnostics (:class:`~adaptrack.results.Diagnostics`).
         diagnostics_window: Sliding window [s] of the excitation diagnostic.
+        mujoco: :class:`~adaptrack.mujoco_plant.MujocoSettings` to run the plant in MuJoCo
+            instead (the sampled mode only: the controller through its step API; ``dt`` is the
+            logging step, a whole number of MuJoCo timesteps), or ``None``.
     """
 
     def __init__(
@@ -219,6 +222,7 @@ class Simulation:
         armature: np.ndarray | None = None,
         diagnostics: bool = False,
         diagnostics_window: float = 2.0,
+        mujoco=None,
     ):
         if not (math.isfinite(dt) and dt > 0):
             raise InvalidParameter(f"dt must be a positive number of seconds, got {dt}")
@@ -249,6 +253,10 @@ class Simulation:
         if self.q0.shape != (robot.nv,) or self.dq0.shape != (robot.nv,):
             raise InvalidParameter(f"q0 and dq0 must have shape ({robot.nv},)")
         self.lyapunov = lyapunov
+        self.mujoco = mujoco
+        self.mujoco_plant = None
+        if mujoco is not None:
+            self._configure_mujoco(mujoco, coulomb)
         if check_stiffness:
             mass = Dynamics(robot.model).mass_matrix(self.q0)
             check_step(self.dt, mass, controller.gains, context=controller.name)
@@ -297,6 +305,54 @@ class Simulation:
         self.seed = int(seed)
         self._ideal = mode == "continuous" and not self.saturation and sensor_noise is None and self.torque_noise == 0.0
 
+    def _configure_mujoco(self, settings, coulomb) -> None:
+        from .mujoco_plant import MujocoPlant
+
+        if self.mode != "sampled":
+            raise InvalidParameter("the MuJoCo plant runs the controller sampled: mode must be 'sampled'")
+        if coulomb is not None:
+            raise InvalidParameter("coulomb is the Pinocchio plant's smoothed friction; MuJoCo's is frictionloss")
+        ratio = self.dt / settings.timestep
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+            raise InvalidParameter(
+                f"timestep {settings.timestep:g} s must divide the logging step dt = {self.dt:g} s"
+            )
+        if self.saturation and not settings.ctrlrange:
+            raise InvalidParameter("saturation: the MuJoCo plant clips at its ctrlrange, which is off")
+        events = [step * self.dt for step in self.plant.phase_steps]
+        armature = settings.armature
+        if armature is None and self.plant.armature is not None:
+            armature = tuple(self.plant.armature)
+            from dataclasses import replace
+
+            settings = replace(settings, armature=armature)
+            self.mujoco = settings
+        self.mujoco_plant = MujocoPlant(self.robot, self.plant.payloads, settings, event_times=events)
+
+    def _run_mujoco(self, progress) -> Result:
+        """The sampled loop on the MuJoCo plant (:func:`~adaptrack.mujoco_plant.mujoco_loop`)."""
+        from types import SimpleNamespace
+
+        from .mujoco_plant import mujoco_loop, step_timing
+
+        started = _time.perf_counter()
+        n, dt, m = self.n_samples, self.dt, self.control_steps
+        q_d, dq_d, _ = self.trajectory.sample(np.arange(n) * dt)
+        problem = SimpleNamespace(
+            controller=self.controller, dt=dt, n_samples=n, q0=self.q0, dq0=self.dq0, control_steps=m,
+            adaptation_integrator=self.adaptation_integrator, noise=self._noise((n - 1) // m + 1),
+            bound=DIVERGENCE_BOUND, phase_steps=self.plant.phase_steps,
+        )
+        states, torques, commands, bad = mujoco_loop(
+            problem, self.mujoco_plant, self.trajectory, self.control_rate, progress
+        )
+        self._commands = commands
+        self.step_timing = step_timing(problem.step_controller)
+        if bad >= 0:
+            self._diverged(bad, states[min(bad + 1, n - 1)], commands[bad], states, torques, q_d, dq_d, started,
+                           bound=DIVERGENCE_BOUND)
+        return self._finish(self._result(states, torques, q_d, dq_d, n, started, completed=True))
+
     def _noise(self, count: int) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
         """Seeded noise per control sample: q [rad], dq [rad/s] and the torque factor (1 + σξ)."""
         nv = self.robot.nv
@@ -329,7 +385,9 @@ class Simulation:
             return self._run(progress)
 
     def _run(self, progress: Callable[[int, int], None] | None) -> Result:
-        """Dispatch to the loop that fits: general (realistic plant), scalar (1 DOF) or ideal."""
+        """Dispatch to the loop that fits: MuJoCo, general (realistic plant), scalar (1 DOF) or ideal."""
+        if self.mujoco_plant is not None:
+            return self._run_mujoco(progress)
         if not self._ideal:
             return self._run_general(progress)
         self._scalar = self._scalar_model() if self.robot.nv == 1 else None

@@ -83,6 +83,29 @@ class SineSum(Trajectory):
                 ddq[:, j] -= a * w * w * sin
         return q, dq, ddq
 
+    def evaluate(self, t):
+        """One instant, for the step API: a few microseconds, equal bit for bit to :meth:`sample`.
+
+        The same operations as :meth:`sample` in the same order (the sines of every term from one
+        NumPy call, the sums per joint term by term).
+        """
+        plan = self.__dict__.get("_plan")
+        if plan is None:
+            terms = [(j, a, w, p) for j in range(self.nv)
+                     for a, w, p in zip(self.amplitudes[j], self.omegas[j], self.phases[j])]
+            plan = (np.array([w for _, _, w, _ in terms], float), np.array([p for *_, p in terms], float),
+                    [(j, a, a * w, a * w * w) for j, a, w, _ in terms])
+            object.__setattr__(self, "_plan", plan)
+        omegas, phases, terms = plan
+        arg = omegas * float(t) + phases
+        sines, cosines = np.sin(arg).tolist(), np.cos(arg).tolist()
+        q, dq, ddq = [float(v) for v in self.offsets], [0.0] * self.nv, [0.0] * self.nv
+        for i, (j, a, aw, aww) in enumerate(terms):
+            q[j] += a * sines[i]
+            dq[j] += aw * cosines[i]
+            ddq[j] -= aww * sines[i]
+        return np.array(q), np.array(dq), np.array(ddq)
+
 
 @dataclass(frozen=True)
 class Setpoint(Trajectory):

@@ -4,6 +4,6 @@ from .base import Controller, TrackingErrors
 from .computed_torque import ComputedTorque
 from .pd_gravity import PDGravity
 from .slotine_li import SlotineLi
-from .step import StepController
+from .step import SampledController, StepController
 
-__all__ = ["ComputedTorque", "Controller", "PDGravity", "SlotineLi", "StepController", "TrackingErrors"]
+__all__ = ["ComputedTorque", "Controller", "PDGravity", "SampledController", "SlotineLi", "StepController", "TrackingErrors"]

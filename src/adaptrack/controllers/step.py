@@ -10,7 +10,7 @@ the torque to hold for one sample period :math:`T_c = 1/f_c` (zero-order hold), 
 its own states (the estimates :math:`\hat\phi` and a law's internal states) over :math:`T_c`
 with the measurements frozen — by explicit Euler (what a real controller does, default) or
 RK4. This is the digital controller of the sampled simulation (``mode="sampled"``) exactly:
-:meth:`StepController.update` is the one implementation of the per-sample update, and the
+:class:`SampledController` is the one implementation of the per-sample update, and the
 sampled simulation calls it too, so a plain Python loop of :meth:`StepController.step` gives
 its results bit for bit.
 """
@@ -25,7 +25,69 @@ import numpy as np
 from ..errors import InvalidParameter
 from .base import Controller
 
-__all__ = ["StepController"]
+__all__ = ["SampledController", "StepController"]
+
+
+class SampledController:
+    r"""The per-sample update of a digital controller (one implementation for every loop).
+
+    At a sample the controller computes :math:`\tau` from its current states, then integrates
+    the states over the period :math:`T_c` with the measurement and desired motion frozen —
+    explicit Euler or RK4 — into :attr:`pending`; the caller makes them current at the next
+    sample (the sampled simulation logs the held states until then).
+
+    Args:
+        controller: The controller.
+        period: :math:`T_c` [s].
+        integrator: ``"euler"`` or ``"rk4"``.
+
+    Attributes:
+        tau_command: The last commanded torque [N m], shape (nv,) (reused by the next call).
+        pending: The states at the next sample, shape (n_states,).
+    """
+
+    def __init__(self, controller: Controller, period: float, integrator: str = "euler"):
+        if integrator not in ("euler", "rk4"):
+            raise InvalidParameter(f"adaptation_integrator must be 'euler' or 'rk4', got {integrator!r}")
+        self.controller = controller
+        self.period = float(period)
+        self.integrator = integrator
+        nv = controller.gains.Lambda.shape[0]
+        size = controller.n_states
+        self.tau_command = np.empty(nv)
+        self.pending = np.empty(size)
+        self._rate, self._r2, self._r3, self._r4, self._stage = (np.empty(size) for _ in range(5))
+        self._tau_scratch = np.empty(nv)
+
+    def update(self, q, dq, q_d, dq_d, ddq_d, state, integrate: bool = True) -> np.ndarray:
+        """Torque [N m] for the measured ``q``, ``dq`` (shape (nv,)); the next states into :attr:`pending`.
+
+        Args:
+            q, dq: Measured joint positions [rad] and velocities [rad/s].
+            q_d, dq_d, ddq_d: Desired motion at the sample.
+            state: The controller's states now, shape (n_states,) (not modified).
+            integrate: Also integrate the states over the period (``False`` at the last sample).
+
+        Returns:
+            The commanded torque (:attr:`tau_command`, reused by the next call).
+        """
+        evaluate_into, period = self.controller.evaluate_into, self.period
+        rate, tau = self._rate, self.tau_command
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, rate)
+        if not integrate or state.size == 0:
+            return tau
+        if self.integrator == "euler":
+            np.add(state, period * rate, out=self.pending)
+            return tau
+        stage, scratch, r2, r3, r4 = self._stage, self._tau_scratch, self._r2, self._r3, self._r4
+        np.add(state, 0.5 * period * rate, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r2)
+        np.add(state, 0.5 * period * r2, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r3)
+        np.add(state, period * r3, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r4)
+        self.pending[...] = state + (period / 6.0) * (rate + 2.0 * r2 + 2.0 * r3 + r4)
+        return tau
 
 
 class StepController:
@@ -36,20 +98,20 @@ class StepController:
         trajectory: Desired motion :math:`q_d(t)` (a :class:`~adaptrack.trajectories.Trajectory`).
         control_rate: :math:`f_c` [Hz]; the state update covers :math:`T_c = 1/f_c`.
         adaptation_integrator: ``"euler"`` (default) or ``"rk4"`` over :math:`T_c`.
-        timing: Record the time of every call (:attr:`worst_call_time`, :attr:`call_count`,
-            :attr:`mean_call_time`); two clock reads per call.
+        timing: Record the time of every call (:attr:`first_call_time`, :attr:`worst_call_time`,
+            :attr:`mean_call_time`, :attr:`call_count`); two clock reads per call.
 
     Attributes:
         period: :math:`T_c` [s].
         state: The controller's internal state, shape (n_states,) (estimates first).
+        first_call_time: Time of the first :meth:`step` call [s] (it may load compiled kernels).
+        worst_call_time: The longest :meth:`step` call after the first [s].
     """
 
     def __init__(self, controller: Controller, trajectory, control_rate: float, *,
                  adaptation_integrator: str = "euler", timing: bool = True):
         if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
             raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r}")
-        if adaptation_integrator not in ("euler", "rk4"):
-            raise InvalidParameter(f"adaptation_integrator must be 'euler' or 'rk4', got {adaptation_integrator!r}")
         nv = controller.gains.Lambda.shape[0]
         if trajectory.nv != nv:
             raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
@@ -57,17 +119,11 @@ class StepController:
         self.trajectory = trajectory
         self.control_rate = float(control_rate)
         self.period = 1.0 / self.control_rate
+        self._digital = SampledController(controller, self.period, adaptation_integrator)
         self.adaptation_integrator = adaptation_integrator
         self.timing = bool(timing)
         self.nv = nv
-        size = controller.n_states
-        self.state = np.empty(size)
-        self._tau = np.empty(nv)
-        self._rate = np.empty(size)
-        self._pending = np.empty(size)
-        self._stage = np.empty(size)
-        self._r2, self._r3, self._r4 = (np.empty(size) for _ in range(3))
-        self._tau_scratch = np.empty(nv)
+        self.state = np.empty(controller.n_states)
         self.reset()
 
     def reset(self, state: np.ndarray | None = None) -> None:
@@ -76,6 +132,7 @@ class StepController:
         if initial.shape != self.state.shape:
             raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
         self.state[...] = initial
+        self.first_call_time = 0.0
         self.worst_call_time = 0.0
         self.total_call_time = 0.0
         self.call_count = 0
@@ -92,8 +149,8 @@ class StepController:
 
     @property
     def mean_call_time(self) -> float:
-        """Mean time of a :meth:`step` call [s] (0 before the first)."""
-        return self.total_call_time / self.call_count if self.call_count else 0.0
+        """Mean time of the :meth:`step` calls after the first [s] (0 before the second)."""
+        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """One control sample: the torque to hold until the next one.
@@ -113,35 +170,22 @@ class StepController:
         if self.timing:
             elapsed = _time.perf_counter() - started
             self.call_count += 1
+            if self.call_count == 1:  # may load or compile kernels: reported on its own
+                self.first_call_time = elapsed
+                return tau
             self.total_call_time += elapsed
             if elapsed > self.worst_call_time:
                 self.worst_call_time = elapsed
         return tau
 
     def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
-        r"""The per-sample update with the desired motion given (shared with the sampled simulation).
-
-        Computes :math:`\tau` from the current state, then advances the state over
-        :attr:`period` with ``q, dq`` and the desired motion frozen.
+        """:meth:`step` with the desired motion given: :meth:`SampledController.update`, then the
+        pending states made current.
 
         Returns:
             The torque [N m], shape (nv,): the controller's own buffer, overwritten next call.
         """
-        controller, xi, rate, period = self.controller, self.state, self._rate, self.period
-        controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, xi, self._tau, rate)
-        if xi.size == 0:
-            return self._tau
-        pending = self._pending
-        if self.adaptation_integrator == "euler":
-            np.add(xi, period * rate, out=pending)
-        else:  # RK4 over the control period, measurements and desired motion frozen
-            stage, r2, r3, r4, scratch = self._stage, self._r2, self._r3, self._r4, self._tau_scratch
-            np.add(xi, 0.5 * period * rate, out=stage)
-            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r2)
-            np.add(xi, 0.5 * period * r2, out=stage)
-            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r3)
-            np.add(xi, period * r3, out=stage)
-            controller.evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r4)
-            pending[...] = xi + (period / 6.0) * (rate + 2.0 * r2 + 2.0 * r3 + r4)
-        xi[...] = pending
-        return self._tau
+        tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
+        if self.state.size:
+            self.state[...] = self._digital.pending
+        return tau
