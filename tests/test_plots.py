@@ -226,3 +226,14 @@ def test_outcome_plot_returns_the_same_figures(lesson):
     assert list(figures) == list(specs)
     assert len(figures["error"].axes) == 2  # one joint and the norm
     assert list(outcome.plot(["torque"])) == ["torque"]
+
+
+def test_result_plot_alone_says_what_it_lacks(lesson):
+    outcome, _ = lesson
+    figures = outcome.main.plot()
+    assert "cartesian" not in figures  # needs the robot's kinematics
+    torque = figures["torque"].axes[0]
+    assert any("effort limits need the robot" in t.get_text() for t in torque.texts)
+    with_robot = outcome.main.plot(["torque", "cartesian"], robot=outcome.prepared.robot)
+    assert list(with_robot) == ["torque", "cartesian"]
+    assert any(t.startswith("effort limit") for t in _legend_texts(with_robot["torque"].axes[0]))

@@ -175,6 +175,12 @@ _UNITS = {"rmse": "rad", "rmse_last5": "rad", "max_abs_error": "rad", "wall_time
           "rmse_last2": "rad"}
 
 
+def _column_label(column: str) -> str:
+    """``slotine_li.rmse`` -> ``slotine_li.rmse [rad]``; ``wall_time`` -> ``wall_time [s]``."""
+    unit = _UNITS.get(column.rsplit(".", 1)[-1])
+    return f"{column} [{unit}]" if unit else column
+
+
 def _label(key: str) -> str:
     unit = _UNITS.get(key)
     return f"{key} [{unit}]" if unit else key
@@ -353,7 +359,7 @@ _RUN_JS = """
       window.viewer = viewer;
     }
     const slider = document.getElementById("time");
-    slider.max = data.duration; slider.step = Math.max(data.duration / 2000, 1e-3);
+    slider.max = data.duration; slider.step = "any";
     slider.addEventListener("input", () => setTime(parseFloat(slider.value)));
     document.getElementById("play").addEventListener("click", togglePlay);
     for (const box of document.querySelectorAll("input.controller")) {
@@ -460,7 +466,7 @@ def run_report_html(outcome, summary: dict | None = None, *, points: int = REPOR
         f'<label style="color:{colors[name]}"><input type="checkbox" class="controller" value="{html.escape(name)}" '
         f'checked> {html.escape(name)}</label>' for name in outcome.results)
     controls = (f'<div id="controls"><button id="play">play</button>'
-                f'<input type="range" id="time" min="0" max="{duration:g}" value="0" step="0.01">'
+                f'<input type="range" id="time" min="0" max="{duration:g}" value="0" step="any">'
                 f'<span id="time-label">0.00 s</span><span>controllers: {toggles}</span>'
                 f'<span id="status" class="bad"></span></div>')
     status = "complete" if outcome.complete else '<b class="bad">incomplete: a controller diverged</b>'
@@ -620,8 +626,7 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
             sort_key = "" if v is None else (repr(float(v)) if _is_number(v) else html.escape(str(v)))
             cells.append(f'<td data-v="{sort_key}">{_fmt(v)}</td>')
         body_rows.append(f'<tr class="{"bad" if r in bad else ""}">' + "".join(cells) + "</tr>")
-    head = "".join(f"<th>{html.escape(_label(c.rsplit('.', 1)[-1]) if '.' in c and c.rsplit('.', 1)[-1] in _UNITS else c)}"
-                   f"{'' if '.' not in c or c.rsplit('.', 1)[-1] not in _UNITS else ''}</th>" for c in columns)
+    head = "".join(f"<th>{html.escape(_column_label(c))}</th>" for c in columns)
     runs_table = (f'<table class="metrics sortable" id="runs"><thead><tr>{head}</tr></thead>'
                   f'<tbody>{"".join(body_rows)}</tbody></table>')
     meta = meta or {}

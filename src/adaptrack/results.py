@@ -252,6 +252,35 @@ class Result:
             return {}
         return dict(zip(self.parameter_names, map(float, self.theta_hat[-1])))
 
+    def plot(self, which=None, *, robot=None, payloads=(), parameterization=None, name: str | None = None,
+             max_points: int | None = None) -> dict:
+        """This run's figures (:mod:`adaptrack.plots`) as matplotlib figures, e.g. in a notebook.
+
+        :meth:`RunOutcome.plot <adaptrack.runner.RunOutcome.plot>` draws every controller of a
+        scenario on the same axes; this draws one result alone.
+
+        Args:
+            which: Figure stems (default: every one of :data:`adaptrack.plots.ALL_PLOTS` that
+                applies).
+            robot: The nominal :class:`~adaptrack.robots.Robot`: effort limits and the
+                Cartesian error need it (absent without it, with a note).
+            payloads: The payload schedule (:class:`~adaptrack.simulation.ScheduledPayload`),
+                for the event labels.
+            parameterization: The controller's parameterization (groups and units of the
+                estimates).
+            name: Title prefix (default: robot and controller).
+            max_points: Points per series at most (default :data:`adaptrack.plots.MAX_POINTS`).
+
+        Returns:
+            ``{stem: matplotlib.figure.Figure}`` in drawing order.
+        """
+        from .plots import ALL_PLOTS, MAX_POINTS, figure_specs, render_matplotlib
+
+        specs = figure_specs({self.controller: self}, robot=robot, payloads=payloads,
+                             parameterization=parameterization, name=name or f"{self.robot} / {self.controller}",
+                             which=which or ALL_PLOTS, max_points=max_points or MAX_POINTS)
+        return {spec.key: render_matplotlib(spec) for spec in specs}
+
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Header and data of the CSV layout (see :meth:`to_csv`)."""
         header = ["time"]
