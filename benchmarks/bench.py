@@ -16,7 +16,10 @@ b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link
    the Python loop of the same compiled kernels (``use_native=False``), profiled call by call;
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
-e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]).
+e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]);
+f. whole ``adaptrack`` processes (issue 16): time to the first simulated step, ``run
+   panda_payload`` with and without plots against the sum of its two bare loops, ``run lesson``
+   against the seed's Python program with its CSV and plots; medians of >= 5 fresh processes.
 
 ``--with-numpy`` also times the NumPy reference implementation (``SlotineLi(jit=False)``, the
 code path before the compiled glue) in b, c and d, interleaved with the compiled one.
@@ -30,6 +33,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -386,6 +390,93 @@ def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
     return out
 
 
+# -- f. whole processes ---------------------------------------------------------------------------
+
+PROCESS_TARGETS = {  # issue 16: what a user's run costs, not only the loop
+    "first_step_max_s": 0.5,
+    "panda_no_plots_over_loops_max": 2.5,
+    "panda_plots_over_loops_max": 3.5,
+    "lesson_over_seed_max": 0.5,
+}
+
+
+def _process_wall(argv: list[str], cwd: Path) -> float:
+    """Wall time of one fresh process, from spawn to exit; it must succeed."""
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT / "src")}
+    started = time.perf_counter()
+    done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed ({done.returncode}): {done.stderr[-2000:]}")
+    return wall
+
+
+def _bare_loops(prepared) -> float:
+    """Seconds of the run's simulations alone (every controller, diagnostics off), in this process."""
+    total = 0.0
+    for sim in prepared.simulations:
+        sim.diagnostics = False
+        started = time.perf_counter()
+        sim.run()
+        total += time.perf_counter() - started
+    return total
+
+
+def bench_process(reps: int) -> dict:
+    """Whole ``adaptrack`` processes against the loops they run, and the lesson against the seed's program.
+
+    Per repetition, in turn: a one-step Panda run (the process's time to its first simulated
+    step, an upper bound: start, imports, load, prepare, kernels, one step, its tiny outputs,
+    exit), ``run panda_payload --no-plots``, the same with plots, the two bare loops of that
+    run in this (warm) process, ``run lesson`` (with its plots) and the seed's program
+    (``lesson_numpy.py --plots``: simulate, CSV, its two PNGs). The report page (a later,
+    separate output) is switched off throughout. Medians over ``reps``.
+    """
+    adaptrack = [sys.executable, "-m", "adaptrack"]
+    cases = {
+        "first_step_panda": adaptrack + ["run", "panda_payload", "--set", "simulation.duration=0.001", "--set", "compare=[]",
+                                         "--no-plots", "--no-report", "--quiet", "--out", "first"],
+        "first_step_lesson": adaptrack + ["run", "lesson", "--set", "simulation.duration=0.001", "--no-plots",
+                                          "--no-report", "--quiet", "--out", "first_lesson"],
+        "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
+        "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
+        "lesson": adaptrack + ["run", "lesson", "--no-report", "--quiet", "--out", "l"],
+        "lesson_seed": [sys.executable, str(HERE / "lesson_numpy.py"), ".", "--plots"],
+    }
+    walls: dict[str, list[float]] = {name: [] for name in [*cases, "panda_bare_loops"]}
+    sizes: dict[str, int] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        for argv in cases.values():  # warm-up: file caches, Numba's on-disk cache, the bridge
+            _process_wall(argv, cwd)
+        prepared = _prepared("panda_payload.yaml", ["compare=[computed_torque]"])
+        _bare_loops(prepared)
+        for _ in range(reps):
+            for name, argv in cases.items():
+                walls[name].append(_process_wall(argv, cwd))
+            walls["panda_bare_loops"].append(_bare_loops(_prepared("panda_payload.yaml", ["compare=[computed_torque]"])))
+        for path in sorted((cwd / "p").iterdir()):
+            sizes[path.name] = path.stat().st_size
+    m = {name: median(values) for name, values in walls.items()}
+    return {
+        "median_s": m,
+        "all_s": walls,
+        "first_step_s": m["first_step_panda"],
+        "first_step_lesson_s": m["first_step_lesson"],
+        "panda_no_plots_over_loops": m["panda_no_plots"] / m["panda_bare_loops"],
+        "panda_plots_over_loops": m["panda_plots"] / m["panda_bare_loops"],
+        "lesson_over_seed": m["lesson"] / m["lesson_seed"],
+        "panda_output_bytes": sizes,
+        "targets": PROCESS_TARGETS,
+        "what": {
+            "first_step": "whole process of a 1-step run (upper bound of the time to the first simulated step)",
+            "panda_bare_loops": "Simulation.run of slotine_li + computed_torque, diagnostics off, warm process",
+            "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
+            "report": "report.html switched off (--no-report) in every adaptrack process",
+        },
+    }
+
+
 # -- e. sweep scaling -----------------------------------------------------------------------------
 
 
@@ -444,7 +535,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--skip-sweep", action="store_true")
-    parser.add_argument("--only", default="abcde", help="subset of the sections, e.g. 'bc'")
+    parser.add_argument("--only", default="abcdef", help="subset of the sections, e.g. 'bc'")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     parser.add_argument("--with-numpy", action="store_true",
                         help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
@@ -481,6 +572,8 @@ def main() -> int:
         results["update"] = bench_update(5000 if args.quick else 20000, with_numpy=args.with_numpy)
     if "d" in args.only:
         results["rtf"] = bench_rtf(1 if args.quick else 3, with_numpy=args.with_numpy)
+    if "f" in args.only:
+        results["process"] = bench_process(3 if args.quick else 5)
     if "e" in args.only and not args.skip_sweep:
         results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
@@ -516,6 +609,16 @@ def markdown(r: dict) -> str:
         loop = f"{x['loop_rtf']:.1f}×" if "loop_rtf" in x else ""
         numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
         line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy, f"≥ {t['panda_rtf_min']:g}×")
+    if "process" in r:
+        x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
+        line("whole process to its first simulated step, Panda (lesson)", f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
+             "", "", f"≤ {pt['first_step_max_s']:g} s")
+        line("`run panda_payload --no-plots` / its two bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+             f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
+        line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+             f"{x['panda_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_plots_over_loops_max']:g}×")
+        line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
+             f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
@@ -571,6 +674,20 @@ def report(r: dict) -> None:
                 f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
             up = x["cluster_startup_s"]
             rows.append(("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", ""))
+    if "process" in r:
+        x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
+        row("f. process to first simulated step, Panda", f"{x['first_step_s']:.2f} s (lesson {x['first_step_lesson_s']:.2f} s)",
+            f"<= {pt['first_step_max_s']} s", x["first_step_s"] <= pt["first_step_max_s"])
+        row("f. run panda_payload --no-plots / bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+            f"{x['panda_no_plots_over_loops']:.2f}x", f"<= {pt['panda_no_plots_over_loops_max']}x",
+            x["panda_no_plots_over_loops"] <= pt["panda_no_plots_over_loops_max"])
+        row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+            f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
+            x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
+        row("f. run lesson / seed's Python program", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}x",
+            f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])
+        sizes = ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in x["panda_output_bytes"].items())
+        rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:

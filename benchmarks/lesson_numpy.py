@@ -1,9 +1,10 @@
-"""The lesson's program (Chapter 18, Lesson 4, section 9) in plain NumPy, without the plots.
+"""The lesson's program (Chapter 18, Lesson 4, section 9) in plain NumPy (its plots optional).
 
 Same equations, gains, step and horizon as ``scenarios/lesson.yaml``:
 ``J q'' + b q' + h sin q = tau``, ``tau = Y theta_hat - k_s s``, ``theta_hat' = -Gamma Y s``,
 fixed-step RK4 at 1 ms for 20 s. Used by ``bench.py`` as the reference for the lesson's end-to-end
-time; ``python benchmarks/lesson_numpy.py`` prints the lesson's numbers.
+time; ``python benchmarks/lesson_numpy.py [OUT_DIR [--plots]]`` prints the lesson's numbers
+(and writes its CSV, and its two PNGs with ``--plots``, as the seed program does).
 """
 
 from __future__ import annotations
@@ -76,8 +77,35 @@ def simulate() -> dict[str, np.ndarray]:
     return {"time": time, "state": state, "q_d": q_d, "s": s_history, "torque": torque}
 
 
-def run(out_dir: str | Path | None = None) -> tuple[float, np.ndarray]:
-    """Simulate, compute the RMSE and (with ``out_dir``) write the lesson's CSV: the job end to end."""
+def plot(out_dir: str | Path, result: dict[str, np.ndarray]) -> None:
+    """The seed program's two figures: tracking and estimates, 9 x 5 in at 180 dpi, as it saves them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    time, state = result["time"], result["state"]
+    fig, ax = plt.subplots(figsize=(9, 5))
+    ax.plot(time, result["q_d"], label="desired")
+    ax.plot(time, state[:, 0], "--", label="actual")
+    ax.set(xlabel="time [s]", ylabel="angle [rad]")
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(Path(out_dir) / "Chapter18_Lesson4_tracking.png", dpi=180)
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for column, label in zip(range(2, 5), ["J_hat", "b_hat", "h_hat"]):
+        ax.plot(time, state[:, column], label=label)
+    ax.set(xlabel="time [s]", ylabel="parameter estimate")
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(Path(out_dir) / "Chapter18_Lesson4_parameters.png", dpi=180)
+
+
+def run(out_dir: str | Path | None = None, plots: bool = False) -> tuple[float, np.ndarray]:
+    """Simulate, compute the RMSE and (with ``out_dir``) write the lesson's CSV (and, with
+    ``plots``, its two figures): the seed program's job end to end."""
     result = simulate()
     time, state, q_d = result["time"], result["state"], result["q_d"]
     tracking_error = state[:, 0] - q_d
@@ -86,10 +114,13 @@ def run(out_dir: str | Path | None = None) -> tuple[float, np.ndarray]:
         output = np.column_stack((time, state[:, 0], q_d, tracking_error, result["s"], result["torque"], state[:, 2:5]))
         header = "time,q,q_d,error,s,torque,J_hat,b_hat,h_hat"
         np.savetxt(Path(out_dir) / "Chapter18_Lesson4_results.csv", output, delimiter=",", header=header, comments="")
+        if plots:
+            plot(out_dir, result)
     return rmse, state[-1, 2:5]
 
 
-if __name__ == "__main__":
-    rmse, final = run(sys.argv[1] if len(sys.argv) > 1 else None)
+if __name__ == "__main__":  # python lesson_numpy.py [OUT_DIR [--plots]]
+    args = [a for a in sys.argv[1:] if a != "--plots"]
+    rmse, final = run(args[0] if args else None, plots="--plots" in sys.argv[1:])
     print(f"Tracking RMSE: {rmse:.6f} rad")
     print("Final estimates:", final)
