@@ -457,6 +457,10 @@ def bench_process(reps: int) -> dict:
             walls["panda_bare_loops"].append(_bare_loops(_prepared("panda_payload.yaml", ["compare=[computed_torque]"])))
         for path in sorted((cwd / "p").iterdir()):
             sizes[path.name] = path.stat().st_size
+        variants = {"parquet": ["--set", "outputs.format=parquet"], "csv_every_10": ["--set", "outputs.every=10"]}
+        for label, extra in variants.items():  # not timed: what the output options save on disk
+            _process_wall(cases["panda_no_plots"][:-1] + [label] + extra, cwd)
+            sizes.update({f"{label}/{p.name}": p.stat().st_size for p in sorted((cwd / label).iterdir())})
     m = {name: median(values) for name, values in walls.items()}
     return {
         "median_s": m,
@@ -617,6 +621,11 @@ def markdown(r: dict) -> str:
              f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
         line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
              f"{x['panda_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_plots_over_loops_max']:g}×")
+        size = x["panda_output_bytes"]
+        per_run = {label: sum(v for k, v in size.items() if k.startswith(prefix) and "trajectory" in k)
+                   for label, prefix in (("CSV", "trajectory"), ("Parquet", "parquet/"), ("CSV, every 10", "csv_every_10/"))}
+        line("Panda 20 s run, trajectory files (both controllers)", ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in per_run.items()),
+             "", "", "")
         line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
              f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .csv_format import csv_bytes
+from .table_format import csv_bytes
 
 __all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_bytes", "atomic_write_text"]
 
@@ -307,7 +307,7 @@ class Result:
         is the applied torque); then ``<parameter>_hat`` per adapted parameter; then, when the
         commanded torque may differ (saturation, torque noise, sampled mode), ``tau_cmd_<j>``
         per joint; then ``V`` (empty when not defined). Numbers are written with the fewest
-        digits that read back as the same double (:func:`adaptrack.csv_format.csv_bytes`), so
+        digits that read back as the same double (:func:`adaptrack.table_format.csv_bytes`), so
         the file holds the logged values bit for bit and equal runs give byte-identical files.
         """
         header, data = self.columns()

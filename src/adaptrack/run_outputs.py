@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .csv_format import csv_bytes
+from .table_format import TABLE_FORMATS, csv_bytes, decimation, encode_table
 from .parameters import Parameterization
 from .results import Result, atomic_write_bytes, atomic_write_text
 
@@ -33,8 +33,21 @@ def _versions() -> dict[str, str]:
 
 
 def csv_name(outcome: RunOutcome, controller: str) -> str:
-    """``trajectory.csv`` for the controller under test, ``trajectory_<name>.csv`` for baselines."""
-    return "trajectory.csv" if controller == outcome.prepared.controllers[0].name else f"trajectory_{controller}.csv"
+    """``trajectory.csv`` for the controller under test, ``trajectory_<name>.csv`` for baselines.
+
+    The suffix follows ``outputs.format`` (``.parquet`` for Parquet).
+    """
+    suffix = TABLE_FORMATS[outcome.prepared.file.scenario.outputs.format]
+    stem = "trajectory" if controller == outcome.prepared.controllers[0].name else f"trajectory_{controller}"
+    return stem + suffix
+
+
+def _table_file(path: Path, header: list[str], data: np.ndarray, outputs, metadata: dict) -> Path:
+    """One table, decimated by ``outputs.every``, encoded as ``outputs.format``, written atomically."""
+    rows = decimation(len(data), outputs.every)
+    atomic_write_bytes(path, encode_table(header, data[rows], outputs.format,
+                                          {**metadata, "every": outputs.every, "rows": len(rows)}))
+    return path
 
 
 def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
@@ -63,7 +76,8 @@ def summary(outcome: RunOutcome) -> dict:
             **_clean(metrics.as_dict(result.joint_names)),
             "completed": result.completed,
             "wall_time": result.wall_time,
-            "csv": csv_name(outcome, name),
+            "file": csv_name(outcome, name),
+            **({"csv": csv_name(outcome, name)} if sc.outputs.format == "csv" else {}),
             "phases": _clean(phase_table(outcome, result)),
         }
         timing = getattr(prep.simulations[list(outcome.results).index(name)], "step_timing", None)
@@ -99,6 +113,8 @@ def summary(outcome: RunOutcome) -> dict:
         "scenario_sha256": prep.file.sha256,
         "seed": sc.seed,
         "complete": outcome.complete,
+        "outputs": {"format": sc.outputs.format, "every": sc.outputs.every,
+                    "rows_written": int(len(decimation(len(main.time), sc.outputs.every)))},
         "versions": _versions(),
         "robot": {
             "name": robot.name, "source": robot.source, "urdf": str(robot.urdf_path),
@@ -158,7 +174,10 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
         }
     if main.diagnostics is not None:
         out["diagnostics"] = _clean(main.diagnostics.summary())
-        out["diagnostics"]["csv"] = "diagnostics.csv"
+        fmt = prep.file.scenario.outputs.format
+        out["diagnostics"]["file"] = f"diagnostics{TABLE_FORMATS[fmt]}"
+        if fmt == "csv":
+            out["diagnostics"]["csv"] = "diagnostics.csv"
     return out
 
 
@@ -182,12 +201,12 @@ def _clean(value):
     return value
 
 
-def lesson_csv(result: Result) -> str:
-    """The lesson's own layout: ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat``."""
+def lesson_csv(result: Result, every: int = 1) -> str:
+    """The lesson's own layout: ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat`` (one row in ``every``)."""
     names = [n.split(".")[-1] for n in result.parameter_names]
     header = ["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]]
     data = np.column_stack([result.time, result.q[:, 0], result.q_d[:, 0], result.e[:, 0], result.s[:, 0], result.tau[:, 0], result.theta_hat])
-    return csv_bytes(header, data).decode("utf-8")
+    return csv_bytes(header, data[decimation(len(data), every)]).decode("utf-8")
 
 
 def write_outputs(outcome: RunOutcome, *, plots: bool = True, report: bool | None = None) -> list[Path]:
@@ -205,17 +224,19 @@ def write_outputs(outcome: RunOutcome, *, plots: bool = True, report: bool | Non
     out = prep.out_dir
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    outputs = prep.file.scenario.outputs
+    meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     for name, result in outcome.results.items():
-        path = out / csv_name(outcome, name)
-        result.to_csv(path)
+        header, data = result.columns()
+        written.append(_table_file(out / csv_name(outcome, name), header, data, outputs, {**meta, "controller": name}))
+    if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
+        header, data = outcome.main.diagnostics.columns()
+        path = out / f"diagnostics{TABLE_FORMATS[outputs.format]}"
+        atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
         written.append(path)
-    if outcome.main.diagnostics is not None:
-        path = out / "diagnostics.csv"
-        outcome.main.diagnostics.to_csv(path)
-        written.append(path)
-    if prep.file.scenario.outputs.lesson_csv:
+    if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
         path = out / "lesson_results.csv"
-        atomic_write_text(path, lesson_csv(outcome.main))
+        atomic_write_text(path, lesson_csv(outcome.main, outputs.every))
         written.append(path)
     if plots and prep.file.scenario.outputs.plots:
         from .plots import render_plots

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.csv_format import csv_bytes
+from adaptrack.table_format import csv_bytes
 
 
 def digits(token: str) -> int:
