@@ -19,7 +19,9 @@ d. real-time factor of Panda with its payload (panda_payload.yaml, main controll
 e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]);
 f. whole ``adaptrack`` processes (issue 16): time to the first simulated step, ``run
    panda_payload`` with and without plots against the sum of its two bare loops, ``run lesson``
-   against the seed's Python program with its CSV and plots; medians of >= 5 fresh processes.
+   against the seed's Python program with its CSV and plots; medians of >= 5 fresh processes;
+g. the real-time factor of every bundled scenario's controller under test (each law, plant
+   option and mode), against >= 10x for the two-link arm and >= 5x for Panda.
 
 ``--with-numpy`` also times the NumPy reference implementation (``SlotineLi(jit=False)``, the
 code path before the compiled glue) in b, c and d, interleaved with the compiled one.
@@ -481,6 +483,40 @@ def bench_process(reps: int) -> dict:
     }
 
 
+# -- g. every bundled scenario's controller ------------------------------------------------------
+
+RTF_TARGETS = {"two_link_planar": 10.0, "panda": 5.0}  # issue 16: every law and plant option
+
+
+def bench_scenarios(reps: int, horizon: float = 10.0) -> dict:
+    """Real-time factor of each bundled scenario's controller under test (its law, plant options and
+    mode), the bare ``Simulation.run`` (diagnostics off) after a warm-up, at most ``horizon`` s simulated."""
+    out = {}
+    for path in sorted(SCENARIOS.glob("*.yaml")):
+        file = load_scenario(path, ["compare=[]"])
+        duration = min(float(file.scenario.simulation.duration), horizon)
+        prepared = prepare(load_scenario(path, ["compare=[]", f"simulation.duration={duration!r}"]))
+        sim = prepared.simulations[0]
+        sim.diagnostics = False
+        walls = []
+        for rep in range(reps + 1):  # the first run loads the kernels: not counted
+            started = time.perf_counter()
+            sim.run()
+            if rep:
+                walls.append(time.perf_counter() - started)
+        wall = median(walls)
+        robot = prepared.robot.name
+        sc = file.scenario
+        out[path.stem] = {
+            "robot": robot, "controller": sc.controller.type,
+            "law": sc.controller.adaptation.law if sc.controller.type == "slotine_li" else None,
+            "mode": sc.simulation.mode, "engine": getattr(sc.plant, "engine", "pinocchio"),
+            "simulated_s": duration, "wall_s": wall, "rtf": duration / wall,
+            "target_rtf": RTF_TARGETS.get(robot),
+        }
+    return out
+
+
 # -- e. sweep scaling -----------------------------------------------------------------------------
 
 
@@ -539,7 +575,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--skip-sweep", action="store_true")
-    parser.add_argument("--only", default="abcdef", help="subset of the sections, e.g. 'bc'")
+    parser.add_argument("--only", default="abcdefg", help="subset of the sections, e.g. 'bc'")
+    parser.add_argument("--update", action="store_true", help="keep the other sections of --out, replace only those run")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     parser.add_argument("--with-numpy", action="store_true",
                         help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
@@ -578,9 +615,17 @@ def main() -> int:
         results["rtf"] = bench_rtf(1 if args.quick else 3, with_numpy=args.with_numpy)
     if "f" in args.only:
         results["process"] = bench_process(3 if args.quick else 5)
+    if "g" in args.only:
+        results["scenarios"] = bench_scenarios(2 if args.quick else 3)
     if "e" in args.only and not args.skip_sweep:
         results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
+    if args.update and args.out.is_file():  # a later section joins an earlier full run; its own load noted
+        earlier = json.loads(args.out.read_text())
+        for key in [k for k in results if k not in ("machine", "adaptrack", "targets", "native")]:
+            earlier[key] = results[key]
+            earlier.setdefault("machine_of", {})[key] = results["machine"]
+        results = earlier
     report(results)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwrote {args.out}")
@@ -628,6 +673,10 @@ def markdown(r: dict) -> str:
              "", "", "")
         line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
              f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
+    for name, x in r.get("scenarios", {}).items():
+        target = f"≥ {x['target_rtf']:g}×" if x.get("target_rtf") else ""
+        law = f"{x['law']}, " if x.get("law") else ""
+        line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor", f"{x['rtf']:.1f}×", "", "", target)
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
@@ -697,6 +746,10 @@ def report(r: dict) -> None:
             f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])
         sizes = ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in x["panda_output_bytes"].items())
         rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
+    for name, x in r.get("scenarios", {}).items():
+        target = x.get("target_rtf")
+        row(f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']})", f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
+            f">= {target}x" if target else "", target is None or x["rtf"] >= target)
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:
