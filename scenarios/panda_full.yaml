@@ -39,4 +39,4 @@ trajectory:
 simulation:
   dt: 1e-3
   duration: 20.0
-compare: [computed_torque]
+compare: [fixed_model]

@@ -44,4 +44,4 @@ trajectory:
 simulation:
   dt: 1e-3
   duration: 26.0
-compare: [computed_torque]
+compare: [fixed_model]

@@ -385,7 +385,7 @@ def test_summary_of_a_payload_run(panda_run):
     assert np.allclose(payload["inertia"], np.diag([box, box, box]), rtol=1e-12, atol=1e-15)
     assert payload["t_on"] == 0.0 and payload["t_off"] is None
     assert payload["shape"] == {"box": [0.08, 0.08, 0.08]}
-    assert set(summary["controllers"]) == {"slotine_li", "computed_torque"}
+    assert set(summary["controllers"]) == {"slotine_li", "fixed_model"}
     names = list(summary["parameters"])
     assert len(names) == 10 and all(n.startswith("panda_link7.") for n in names)
     # the plant carries the payload: true mass of the link = nominal + 2 kg

@@ -242,18 +242,18 @@ def test_sampled_divergence_compiled_equals_reference():
 
 
 @pytest.mark.parametrize("name, overrides", [("panda_payload.yaml", ["simulation.duration=2.0"]),
-                                             ("two_link.yaml", ["simulation.duration=2.0"]),
+                                             ("two_link.yaml", ["simulation.duration=2.0", "compare=[fixed_model]"]),
                                              ("panda_payload_swap.yaml", ["simulation.duration=3.0", "payloads.0.attach=1.0",
                                                                           "payloads.0.detach=2.0", "payloads.1.attach=2.0"])])
-def test_computed_torque_compiled_equals_reference(name, overrides):
+def test_fixed_model_compiled_equals_reference(name, overrides):
     # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
     from adaptrack.compiled import PLAN_KNOWN
-    from adaptrack.controllers import ComputedTorque
+    from adaptrack.controllers import FixedModel
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, overrides))
-    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     assert sim.controller.jit and sim.controller.compiled.plan == PLAN_KNOWN
     compiled = sim.run()
     sim.controller.jit = False
@@ -264,14 +264,14 @@ def test_computed_torque_compiled_equals_reference(name, overrides):
     assert compiled.theta_hat is None or compiled.theta_hat.size == 0
 
 
-def test_computed_torque_sampled_stays_on_the_reference_loop():
-    from adaptrack.controllers import ComputedTorque
+def test_fixed_model_sampled_stays_on_the_reference_loop():
+    from adaptrack.controllers import FixedModel
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / "two_link_sampled.yaml", ["simulation.duration=0.5",
-                                                                           "compare=[computed_torque]"]))
-    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+                                                                           "compare=[fixed_model]"]))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     a = sim.run()
     sim.controller.jit = False
     b = sim.run()

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.adaptation import Gradient
-from adaptrack.controllers import ComputedTorque, PDGravity, SlotineLi
+from adaptrack.controllers import PD, ComputedTorque, FixedModel, PDGains, PDGravity, SlotineLi
 from adaptrack.errors import InvalidParameter
 from adaptrack.gains import Gains
 from adaptrack.parameters import ParameterSpace, Parameterization
@@ -38,7 +38,7 @@ def _reference(gains, q, dq, q_d, dq_d, ddq_d):
 
 def test_tracking_errors(setup):
     robot, gains, (q, dq, q_d, dq_d, ddq_d) = setup
-    ctrl = ComputedTorque(robot.model, gains)
+    ctrl = FixedModel(robot.model, gains)
     err = ctrl.errors(q, dq, q_d, dq_d, ddq_d)
     e, s, dq_r, ddq_r = _reference(gains, q, dq, q_d, dq_d, ddq_d)
     assert np.allclose(err.e, e, atol=1e-15) and np.allclose(err.s, s, atol=1e-15)
@@ -46,27 +46,67 @@ def test_tracking_errors(setup):
     assert np.allclose(err.s, dq - err.dq_r, atol=1e-14)  # s = q̇ − q̇_r
     # Non-diagonal Lambda goes through the matrix branch.
     full = Gains.from_values(2, [[4.0, 1.0], [1.0, 6.0]], 2.0)
-    err2 = ComputedTorque(robot.model, full).errors(q, dq, q_d, dq_d, ddq_d)
+    err2 = FixedModel(robot.model, full).errors(q, dq, q_d, dq_d, ddq_d)
     assert np.allclose(err2.s, (dq - dq_d) + full.Lambda @ (q - q_d), atol=1e-15)
-    stacked = ComputedTorque(robot.model, full).filtered_error(np.array([q - q_d]), np.array([dq - dq_d]))
+    stacked = FixedModel(robot.model, full).filtered_error(np.array([q - q_d]), np.array([dq - dq_d]))
     assert np.allclose(stacked[0], err2.s, atol=1e-15)
 
 
-def test_computed_torque(setup):
+def test_fixed_model(setup):
     robot, gains, (q, dq, q_d, dq_d, ddq_d) = setup
-    tau, rate = ComputedTorque(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    tau, rate = FixedModel(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
     _, s, dq_r, ddq_r = _reference(gains, q, dq, q_d, dq_d, ddq_d)
     expected = _terms(robot.model, q, dq, dq_r, ddq_r) - gains.K_D @ s
     assert np.isfinite(tau).all() and rate.shape == (0,)
     assert np.allclose(tau, expected, rtol=0, atol=1e-10)
 
 
-def test_pd_gravity(setup):
+def test_computed_torque_is_inverse_dynamics(setup):
+    # tau = M(q)(q''_d - K_v e' - K_p e) + C(q, q') q' + g(q) + B q', each term from its own Pinocchio call.
+    robot, gains, (q, dq, q_d, dq_d, ddq_d) = setup
+    pd = PDGains([[30.0, 2.0], [2.0, 20.0]], [[9.0, 1.0], [1.0, 7.0]])
+    tau, rate = ComputedTorque(robot.model, gains, pd).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    e, de = q - q_d, dq - dq_d
+    acc = ddq_d - pd.K_v @ de - pd.K_p @ e
+    data = robot.model.createData()
+    pin.crba(robot.model, data, q)
+    mass = np.triu(data.M) + np.triu(data.M, 1).T
+    coriolis = pin.computeCoriolisMatrix(robot.model, data, q, dq)
+    gravity = pin.computeGeneralizedGravity(robot.model, data, q)
+    expected = mass @ acc + coriolis @ dq + gravity + robot.model.damping * dq
+    assert np.isfinite(tau).all() and rate.shape == (0,)
+    assert np.allclose(tau, expected, rtol=0, atol=1e-10)
+    # It differs from the fixed-model (Slotine-Li) law with the same model: another controller.
+    tau_fixed, _ = FixedModel(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    assert np.max(np.abs(tau - tau_fixed)) > 1e-3
+
+
+def test_computed_torque_default_gains_have_slotine_li_poles(setup):
+    # K_v = Lambda + M^-1 K_D, K_p = M^-1 K_D Lambda: the error polynomial factors into Slotine-Li's two
+    # first-order loops, so the poles are eig(Lambda) and eig(M^-1 K_D).
+    robot, gains, _ = setup
+    q0 = np.array([0.3, -0.4])
+    ct = ComputedTorque(robot.model, gains, q0=q0)
+    mass = ct.dynamics.mass_matrix(q0)
+    system = np.block([[np.zeros((2, 2)), np.eye(2)], [-ct.pd_gains.K_p, -ct.pd_gains.K_v]])
+    poles = np.sort(np.linalg.eigvals(system).real)
+    expected = np.sort(np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real)
+    assert np.allclose(poles, expected, rtol=1e-9)
+    assert "derived" in ct.pd_gains.source
+
+
+def test_pd_gravity_and_pd(setup):
     robot, gains, (q, dq, q_d, dq_d, ddq_d) = setup
     tau, _ = PDGravity(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
     _, s, _, _ = _reference(gains, q, dq, q_d, dq_d, ddq_d)
     gravity = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    # Default gains K_p = K_D Lambda, K_v = K_D: the old g - K_D s.
     assert np.allclose(tau, gravity - gains.K_D @ s, rtol=0, atol=1e-12)
+    pd = PDGains([[40.0, 0.0], [0.0, 25.0]], [[6.0, 0.0], [0.0, 4.0]])
+    tau, _ = PDGravity(robot.model, gains, pd).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    assert np.allclose(tau, gravity - pd.K_p @ (q - q_d) - pd.K_v @ (dq - dq_d), rtol=0, atol=1e-12)
+    tau, _ = PD(robot.model, gains, pd).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    assert np.allclose(tau, -pd.K_p @ (q - q_d) - pd.K_v @ (dq - dq_d), rtol=0, atol=1e-12)
 
 
 def test_slotine_li_torque_and_gradient_rate(setup, rng):
@@ -99,14 +139,14 @@ def _column(robot, space, i, q, dq, dq_r, ddq_r):
     return (_terms(model, q, dq, dq_r, ddq_r) - _terms(robot.model, q, dq, dq_r, ddq_r)) / delta
 
 
-def test_slotine_li_with_true_estimates_is_computed_torque(setup):
+def test_slotine_li_with_true_estimates_is_the_fixed_model(setup):
     robot, gains, (q, dq, q_d, dq_d, ddq_d) = setup
     space = ParameterSpace.for_robot(robot)
     theta = space.theta_of(robot.model)
     subset = Parameterization.subset(space, ["forearm.m", "forearm.mc_x", "elbow.viscous"], theta)
     ctrl = SlotineLi(robot.model, subset, Gradient(1.0, 3), gains, subset.from_full(theta))
     tau_a, _ = ctrl.evaluate(q, dq, q_d, dq_d, ddq_d, ctrl.initial_state())
-    tau_c, _ = ComputedTorque(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
+    tau_c, _ = FixedModel(robot.model, gains).evaluate(q, dq, q_d, dq_d, ddq_d, np.zeros(0))
     assert np.isfinite(tau_a).all()
     assert np.allclose(tau_a, tau_c, rtol=0, atol=1e-10)
     assert np.allclose(ctrl.full_estimates(ctrl.initial_state()), theta, rtol=0, atol=1e-15)

@@ -318,14 +318,14 @@ def test_controller_update_native_equals_python(bridge, name, rng):
     compiled.use_native = None
 
 
-def test_computed_torque_native_equals_python_loop(bridge):
-    from adaptrack.controllers import ComputedTorque
+def test_fixed_model_native_equals_python_loop(bridge):
+    from adaptrack.controllers import FixedModel
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / "panda_payload_swap.yaml", ["simulation.duration=3.0",
                        "payloads.0.attach=1.0", "payloads.0.detach=2.0", "payloads.1.attach=2.0"]))
-    sim = next(s for s in prep.simulations if isinstance(s.controller, ComputedTorque))
+    sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     a, b = _both(sim)
     assert list(np.unique(a.phase)) == [0, 1, 2]
     _identical(a, b, ("q", "dq", "tau"))

@@ -159,7 +159,7 @@ CASES = [
     Case("unknown-top-level-2", "two_link", rename("simulation", "simulaton"), "simulaton",
          ["did you mean 'simulation'?"]),
     Case("unknown-gains-Kd", "two_link", rename("controller.gains.K_D", "Kd"), "controller.gains.Kd",
-         ["unknown key", "did you mean 'K_D'?", "allowed: K_D, Lambda"]),
+         ["unknown key", "did you mean 'K_D'?", "allowed: K_D, K_p, K_v, Lambda"]),
     Case("unknown-durration", "two_link", rename("simulation.duration", "durration"), "simulation.durration",
          ["did you mean 'duration'?", "allowed: adaptation_integrator, control_rate, dt, duration, integrator, mode"]),
     Case("unknown-robot-key", "two_link", set_("robot.nme", "x"), "robot.nme", ["did you mean 'name'?"]),
@@ -295,7 +295,7 @@ CASES = [
          "controller.gains.K_D", ["RK4's stability limit"]),
     # --- controller -----------------------------------------------------------------------------
     Case("controller-type-unknown", "two_link", set_("controller.type", "slotine"), "controller.type",
-         ["got 'slotine'", "allowed values: 'slotine_li', 'computed_torque' or 'pd_gravity'"]),
+         ["got 'slotine'", "allowed values: 'slotine_li', 'fixed_model', 'computed_torque', 'pd_gravity' or 'pd'"]),
     Case("parameterization-kind-unknown", "two_link", set_("controller.parameterization.kind", "ful"),
          "controller.parameterization.kind", ["allowed values: 'full', 'payload_only', 'subset', 'lumped' or 'base'"]),
     Case("subset-unknown-parameter", "two_link",
@@ -371,7 +371,7 @@ CASES = [
          ["type 'setpoint' needs 'position'"]),
     # --- compare / outputs ----------------------------------------------------------------------
     Case("compare-unknown", "two_link", set_("compare", ["computed_torq"]), "compare.0",
-         ["got 'computed_torq'", "allowed values: 'computed_torque' or 'pd_gravity'"]),
+         ["got 'computed_torq'", "allowed values: 'fixed_model', 'computed_torque', 'pd_gravity' or 'pd'"]),
     Case("compare-twice", "two_link", set_("compare", ["computed_torque", "computed_torque"]), "compare.1",
          ["listed twice"]),
     Case("lesson-csv-multi-dof", "two_link", set_("outputs", {"lesson_csv": True}), "outputs.lesson_csv",

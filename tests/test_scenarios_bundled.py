@@ -9,7 +9,7 @@ the run. The runs are real ``adaptrack run`` processes, two at a time.
 Claims checked:
 
 * ``ur5_payload``, ``panda_payload``: the adaptive controller's RMSE over the last 5 s is at
-  least 5x lower than computed torque's on the nominal (payload-free) model;
+  least 5x lower than the fixed-model baseline's on the nominal (payload-free) model;
 * ``panda_payload_swap``: ``summary.json`` reports the RMSE per payload phase for each
   controller, and tracking recovers after each event;
 * ``two_link`` (ideal case): V is logged and never increases by more than 1e-8 V(0) per step.
@@ -134,15 +134,15 @@ def test_bundled_scenario_runs(path: Path, runs):
 
 
 @pytest.mark.parametrize("name", ["ur5_payload", "panda_payload"])
-def test_adaptive_beats_computed_torque_on_an_unknown_payload(name: str, runs):
+def test_adaptive_beats_the_fixed_model_on_an_unknown_payload(name: str, runs):
     proc, out = runs[name]
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["simulation"]["duration"] == 20.0, "asserted on the full run"
     adaptive = summary["controllers"]["slotine_li"]["rmse_last5"]
-    ct = summary["controllers"]["computed_torque"]["rmse_last5"]
-    print(f"{name}: rmse_last5 adaptive {adaptive:.6f} rad, computed torque {ct:.6f} rad, ratio {ct / adaptive:.1f}")
-    assert adaptive * 5 <= ct, f"adaptive {adaptive:.6g} rad vs computed torque {ct:.6g} rad"
+    ct = summary["controllers"]["fixed_model"]["rmse_last5"]
+    print(f"{name}: rmse_last5 adaptive {adaptive:.6f} rad, fixed model {ct:.6f} rad, ratio {ct / adaptive:.1f}")
+    assert adaptive * 5 <= ct, f"adaptive {adaptive:.6g} rad vs fixed model {ct:.6g} rad"
     assert adaptive < 0.01, "the adaptive controller tracks to within 10 mrad at the end"
 
 
@@ -156,7 +156,7 @@ def test_swap_reports_and_recovers_per_phase(runs):
       transient after the event has died out, not merely stayed small);
     * after an event, it is lower than the RMSE over the first second after the event
       (the error decreases while the estimates adapt);
-    * it is below 5 mrad (0.3 deg), which is more than 10x below what computed torque on the
+    * it is below 5 mrad (0.3 deg), which is more than 10x below what the fixed model on the
       nominal model keeps in the same window while it carries the payload.
     """
     proc, out = runs["panda_payload_swap"]
@@ -177,7 +177,7 @@ def test_swap_reports_and_recovers_per_phase(runs):
             assert p["rmse_last2"] == pytest.approx(math.sqrt(np.mean(e[settled] ** 2)), rel=1e-9), (name, t0)
 
     adaptive = summary["controllers"]["slotine_li"]
-    ct = summary["controllers"]["computed_torque"]
+    ct = summary["controllers"]["fixed_model"]
     header, data = read_csv(out / "trajectory.csv")
     t, e = data[:, 0], errors(header, data)
     report = []
@@ -187,7 +187,7 @@ def test_swap_reports_and_recovers_per_phase(runs):
         first = math.sqrt(np.mean(e[(t >= t0) & (t < t0 + 1.0)] ** 2))
         last2 = p["rmse_last2"]
         report.append(f"[{t0:g}, {t1:g}] s: rmse {p['rmse']:.6f}, first 1 s {first:.6f}, last 2 s {last2:.6f}, "
-                      f"peak |e| {peak:.6f}; computed torque last 2 s {ct['phases'][i]['rmse_last2']:.6f}")
+                      f"peak |e| {peak:.6f}; fixed model last 2 s {ct['phases'][i]['rmse_last2']:.6f}")
         assert last2 <= peak / 4, report[-1]
         assert last2 < 0.005, report[-1]
         if i > 0:  # after an event

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from adaptrack.adaptation import Gradient
-from adaptrack.controllers import ComputedTorque, Controller, PDGravity, SlotineLi
+from adaptrack.controllers import Controller, FixedModel, PDGravity, SlotineLi
 from adaptrack.errors import SimulationDiverged, StiffnessError
 from adaptrack.gains import Gains, StiffnessWarning, check_step
 from adaptrack.parameters import ParameterSpace, Parameterization
@@ -133,7 +133,7 @@ def panda_runs():
     gamma = np.array([20.0, 2.0, 2.0, 2.0, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2])
     gains = Gains.from_bandwidth(Dynamics(robot.model).mass_matrix(PANDA_Q0), 8.0, 10.0)
     adaptive = SlotineLi(robot.model, param, Gradient(gamma, param.size), gains, param.from_full(theta))
-    baseline = ComputedTorque(robot.model, gains)  # the nominal, payload-free model
+    baseline = FixedModel(robot.model, gains)  # the nominal, payload-free model
     runs = {
         ctrl.name: Simulation(robot, ctrl, traj, dt=1e-3, duration=15.0, payloads=schedule).run()
         for ctrl in (adaptive, baseline)
@@ -152,13 +152,13 @@ def test_panda_payload_lyapunov_non_increasing(panda_runs):
     assert result.V[-1] < 0.5 * result.V[0]
 
 
-def test_panda_adaptive_beats_nominal_computed_torque(panda_runs):
+def test_panda_adaptive_beats_the_nominal_fixed_model(panda_runs):
     _, runs = panda_runs
     for result in runs.values():
         assert result.completed and np.isfinite(result.e).all()
     adaptive = runs["slotine_li"].metrics().rmse_last
-    nominal = runs["computed_torque"].metrics().rmse_last
-    print(f"\npanda + 2 kg: last-5-s RMSE adaptive {adaptive:.6g} rad, nominal computed torque {nominal:.6g} rad, "
+    nominal = runs["fixed_model"].metrics().rmse_last
+    print(f"\npanda + 2 kg: last-5-s RMSE adaptive {adaptive:.6g} rad, nominal fixed model {nominal:.6g} rad, "
           f"ratio {nominal / adaptive:.3g}")
     assert adaptive * 5.0 <= nominal
     # The adapted mass moved towards the truth.

@@ -24,6 +24,8 @@ _EXPORTS = {
     "Gradient": "adaptation",
     "ComputedTorque": "controllers",
     "Controller": "controllers",
+    "FixedModel": "controllers",
+    "PD": "controllers",
     "PDGravity": "controllers",
     "SlotineLi": "controllers",
     "AdaptrackError": "errors",
@@ -62,7 +64,7 @@ _EXPORTS = {
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .adaptation import AdaptationLaw, Gradient
-    from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
+    from .controllers import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi
     from .errors import (
         AdaptrackError,
         InvalidInertia,
@@ -84,11 +86,13 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
 
 __all__ = [
     "INERTIAL_NAMES",
+    "PD",
     "AdaptationLaw",
     "AdaptrackError",
     "ComputedTorque",
     "Controller",
     "Dynamics",
+    "FixedModel",
     "Gains",
     "Gradient",
     "InvalidInertia",

@@ -10,20 +10,24 @@ from __future__ import annotations
 
 import difflib
 import math
+from pathlib import Path
 
 import numpy as np
 
 from .adaptation import Composite, Gradient, PhysicallyConsistent, Robust, body_groups
-from .controllers import ComputedTorque, Controller, PDGravity, SlotineLi
+from .controllers import PD, ComputedTorque, Controller, FixedModel, PDGains, PDGravity, SlotineLi, default_gains
 from .errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from .gains import Gains
 from .parameters import ParameterSpace, Parameterization
+from .model_choice import ModelChoice, ModelKind
+from .regressor import Dynamics
 from .robots import Payload, Robot
 from .scenario import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain, ScenarioFile
+from .scenario_schema import ModelSpec
 from .simulation import ScheduledPayload
 from .trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 
-__all__ = ["resolve_controller", "resolve_gains", "resolve_payload", "resolve_trajectory"]
+__all__ = ["pd_gains_of", "resolve_controller", "resolve_gains", "resolve_payload", "resolve_trajectory"]
 
 
 def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPayload:
@@ -170,18 +174,80 @@ def _array(name: str, value) -> np.ndarray:
         raise InvalidParameter(f"{name}: a matrix needs rows of equal length, got {value}") from None
 
 
-def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str) -> Controller:
-    """The controller ``kind`` (the one under test or a baseline) with its law and estimates."""
+def _model_choice(file: ScenarioFile, spec) -> ModelChoice:
+    if spec == "nominal":
+        return ModelChoice()
+    if spec == "true":
+        return ModelChoice(ModelKind.TRUE)
+    assert isinstance(spec, ModelSpec)
+    if spec.scaled is not None:
+        return ModelChoice(ModelKind.SCALED, factor=spec.scaled)
+    if spec.perturbed is not None:
+        return ModelChoice(ModelKind.PERTURBED, relative=spec.perturbed.relative, seed=spec.perturbed.seed)
+    path = Path(spec.urdf).expanduser()
+    return ModelChoice(ModelKind.URDF, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
+
+
+def _controller_models(file: ScenarioFile, robot: Robot, spec, where: str, plant_models) -> tuple[ModelChoice, tuple]:
+    choice = _model_choice(file, spec)
+    try:
+        return choice, choice.build(robot, plant_models)
+    except NameNotFound as exc:
+        raise file.error(f"{where}.urdf", str(exc)) from None
+    except AdaptrackError as exc:
+        raise file.error(where if choice.kind is not ModelKind.URDF else f"{where}.urdf", str(exc)) from None
+
+
+def pd_gains_of(file: ScenarioFile, where: str, K_p, K_v, nv: int) -> PDGains:
+    """``K_p``, ``K_v`` of ``where`` as SPD matrices (scalar, diagonal or matrix each)."""
+    from .gains import as_spd
+
+    matrices = []
+    for key, value in (("K_p", K_p), ("K_v", K_v)):
+        try:
+            matrices.append(as_spd(key, _array(key, value), nv))
+        except InvalidParameter as exc:
+            raise file.error(f"{where}.{key}", _unprefixed(exc, key)) from None
+    return PDGains(*matrices, source="given")
+
+
+def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str, model_spec="nominal",
+                       model_where: str = "controller.model", plant_models=(), q0=None,
+                       pd_gains: PDGains | None = None, name: str | None = None) -> Controller:
+    """The controller ``kind`` (the one under test or a baseline) on its model, with its law and estimates.
+
+    Args:
+        model_spec: The ``model`` entry (``"nominal"``, ``"true"`` or a :class:`ModelSpec`).
+        model_where: Its field path, for messages.
+        plant_models: The plant's model per payload phase (for ``model: true``).
+        q0: Initial configuration (default computed-torque gains).
+        pd_gains: Given ``K_p``, ``K_v`` (computed torque, PD), else derived.
+        name: Label (default: ``kind``).
+    """
+    choice, models = _controller_models(file, robot, model_spec, model_where, plant_models)
+    built = _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, name or kind)
+    built.model_choice = choice
+    return built
+
+
+def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, label) -> Controller:
+    model = models if len(models) > 1 else models[0]
+    if kind == "fixed_model":
+        return FixedModel(model, gains, name=label)
     if kind == "computed_torque":
-        return ComputedTorque(robot.model, gains)
+        pd = pd_gains or default_gains(Dynamics(models[0]).mass_matrix(q0), gains)
+        return ComputedTorque(model, gains, pd, name=label)
     if kind == "pd_gravity":
-        return PDGravity(robot.model, gains)
+        return PDGravity(model, gains, pd_gains, name=label)
+    if kind == "pd":
+        return PD(model, gains, pd_gains, name=label)
     spec = file.scenario.controller
     pspec = spec.parameterization
     space = ParameterSpace.for_robot(
         robot, coulomb=pspec.coulomb, armature=pspec.armature, coulomb_epsilon=pspec.coulomb_smoothing
     )
-    nominal = space.theta_of(robot.model)
+    believed = models[0]  # adaptive: the model at t = 0 gives the initial estimates and the known part
+    nominal = space.theta_of(believed)
     param = _parameterization(file, robot, space, nominal, payloads)
     law = _law(file, robot, param)
     phi0 = param.from_full(nominal) * spec.initial_estimates.scale
@@ -200,8 +266,8 @@ def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains,
     if spec.saturation_aware and not np.all((limits > 0) & np.isfinite(limits)):
         raise file.error("controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
     try:
-        return SlotineLi(robot.model, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
-                         saturation_aware=spec.saturation_aware, robust=robust)
+        return SlotineLi(believed, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
+                         saturation_aware=spec.saturation_aware, robust=robust, name=label)
     except AdaptrackError as exc:
         where = {"physically_consistent": "controller.adaptation.law"}.get(law.name, "controller")
         if robust is not None and "projection" in str(exc):

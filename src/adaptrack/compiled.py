@@ -29,7 +29,7 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
   (see :class:`~adaptrack.regressor.BodyRegressor`);
 * ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else);
-* ``known``: :class:`~adaptrack.controllers.ComputedTorque` (nothing adapted): 2 ``rnea`` on
+* ``known``: :class:`~adaptrack.controllers.FixedModel` (nothing adapted): 2 ``rnea`` on
   its fixed model, in the continuous loop.
 
 When the native bridge is built (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4`,
@@ -123,11 +123,11 @@ def kernels() -> dict:
 def applies(controller) -> bool:
     """Whether ``controller`` can run on the compiled path (see the module notes)."""
     from .adaptation import Gradient
-    from .controllers import ComputedTorque, SlotineLi
+    from .controllers import FixedModel, SlotineLi
 
-    if isinstance(controller, ComputedTorque):  # the fixed model's torque, without its Coulomb term
-        return (type(controller).evaluate_into is ComputedTorque.evaluate_into
-                and not controller.dynamics._has_friction)
+    if isinstance(controller, FixedModel):  # the fixed model's torque, without its Coulomb term
+        return (type(controller).evaluate_into is FixedModel.evaluate_into
+                and not controller.dynamics._has_friction and not controller.phase_scheduled)
     return (
         isinstance(controller, SlotineLi)
         and type(controller).evaluate_into is SlotineLi.evaluate_into
@@ -156,9 +156,9 @@ class CompiledGradient:
     """
 
     def __init__(self, controller):
-        from .controllers import ComputedTorque
+        from .controllers import FixedModel
 
-        if isinstance(controller, ComputedTorque):
+        if isinstance(controller, FixedModel):
             self._init_known(controller)
         else:
             self._init_adaptive(controller)

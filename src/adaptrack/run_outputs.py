@@ -79,6 +79,7 @@ def summary(outcome: RunOutcome) -> dict:
             "file": csv_name(outcome, name),
             **({"csv": csv_name(outcome, name)} if sc.outputs.format == "csv" else {}),
             "phases": _clean(phase_table(outcome, result)),
+            **_controller_record(prep, name),
         }
         timing = getattr(prep.simulations[list(outcome.results).index(name)], "step_timing", None)
         if timing is not None:
@@ -150,6 +151,27 @@ def _engine_summary(prep: PreparedRun) -> dict:
     return {"plant": "mujoco", "mujoco": version, **settings.as_dict(), "control": "sampled",
             "control_rate": sim.control_rate, "log_step": sim.dt,
             "payloads": "one model per payload phase, payload bodies welded to their frames"}
+
+
+def _controller_record(prep: PreparedRun, name: str) -> dict:
+    """``type``, ``model`` and ``gains`` of one controller for summary.json (what the comparison compares)."""
+    from .controllers import PD, ComputedTorque, FixedModel, PDGravity, SlotineLi
+
+    controller = next((c for c in prep.controllers if c.name == name), None)
+    if controller is None:
+        return {}
+    kinds = {SlotineLi: "slotine_li", FixedModel: "fixed_model", ComputedTorque: "computed_torque",
+             PDGravity: "pd_gravity", PD: "pd"}
+    choice = getattr(controller, "model_choice", None)
+    gains = {"Lambda": controller.gains.Lambda.tolist(), "K_D": controller.gains.K_D.tolist()}
+    pd = getattr(controller, "pd_gains", None)
+    if pd is not None:
+        gains = pd.as_dict()
+    return {
+        "type": kinds.get(type(controller), type(controller).__name__),
+        "model": choice.as_dict() if choice is not None else "nominal",
+        "gains": gains,
+    }
 
 
 def _identification_summary(prep: PreparedRun, main: Result) -> dict:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .assemble import resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
+from .assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
 from .controllers import Controller
 from .errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged
 from .gains import Gains, StiffnessWarning, check_step
@@ -26,7 +26,8 @@ from .results import Result
 from .robots import Robot, load_robot
 from .run_outputs import csv_name, lesson_csv, phase_table, summary, write_outputs
 from .scenario import ScenarioFile
-from .simulation import ScheduledPayload, Simulation
+from .scenario_schema import BaselineSpec
+from .simulation import Plant, ScheduledPayload, Simulation
 from .trajectories import Trajectory
 
 __all__ = ["PreparedRun", "RunOutcome", "csv_name", "lesson_csv", "phase_table", "prepare", "summary", "write_outputs"]
@@ -155,6 +156,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     except AdaptrackError as exc:
         raise err("robot.urdf" if spec.urdf else "robot.name", str(exc)) from None
     nv = robot.nv
+    robot.set_gravity(sc.simulation.gravity)  # before any model is derived: plant, controllers, regressor
 
     payloads = tuple(resolve_payload(file, robot, i) for i in range(len(sc.payloads)))
     trajectory = resolve_trajectory(file, nv, robot)
@@ -173,14 +175,28 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
             raise err("controller.gains.K_D", f"{exc} (simulation.dt = {sc.simulation.dt})") from None
     messages += [f"{file.path}: controller.gains: {w.message}" for w in caught]
 
-    main = resolve_controller(file, robot, payloads, gains, sc.controller.type)
+    plant_models = _plant_models(file, robot, payloads)
+    spec_gains = sc.controller.gains
+    main_pd = None
+    if spec_gains.K_p is not None:
+        if sc.controller.type not in ("computed_torque", "pd", "pd_gravity"):
+            raise err("controller.gains.K_p", f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'")
+        main_pd = pd_gains_of(file, "controller.gains", spec_gains.K_p, spec_gains.K_v, nv)
+    main = resolve_controller(file, robot, payloads, gains, sc.controller.type, sc.controller.model, "controller.model",
+                              plant_models, q0, main_pd)
     controllers: list[Controller] = [main]
-    for i, kind in enumerate(sc.compare):
-        if kind == sc.controller.type and kind != "slotine_li":
+    for i, entry in enumerate(sc.compare):
+        kind, label = (entry, entry) if isinstance(entry, str) else (entry.type, entry.name or entry.type)
+        model = "nominal" if isinstance(entry, str) else entry.model
+        if isinstance(entry, str) and kind == sc.controller.type and sc.controller.model == "nominal":
             raise err(f"compare.{i}", f"'{kind}' is already the controller under test")
-        if kind in [c.name for c in controllers]:
-            raise err(f"compare.{i}", f"'{kind}' listed twice")
-        controllers.append(resolve_controller(file, robot, payloads, gains, kind))
+        if label in [c.name for c in controllers]:
+            raise err(f"compare.{i}", f"'{label}' listed twice (give the entry a 'name')")
+        pd = None
+        if isinstance(entry, BaselineSpec) and entry.gains is not None:
+            pd = pd_gains_of(file, f"compare.{i}.gains", entry.gains.K_p, entry.gains.K_v, nv)
+        controllers.append(resolve_controller(file, robot, payloads, gains, kind, model, f"compare.{i}.model",
+                                              plant_models, q0, pd, name=label))
 
     realism = _realism(file, robot)
     simulations = []
@@ -206,6 +222,17 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
     return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages)
+
+
+def _plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:
+    """The plant's true model of each payload phase (what ``model: true`` believes)."""
+    realism = _realism(file, robot)
+    try:
+        plant = Plant(robot, payloads, file.scenario.simulation.dt, coulomb=realism["coulomb"],
+                      coulomb_epsilon=realism["coulomb_epsilon"], armature=realism["armature"])
+    except AdaptrackError as exc:
+        raise file.error(_realism_field(str(exc)), str(exc)) from None
+    return tuple(dyn.model for dyn in plant.dynamics)
 
 
 def _realism(file: ScenarioFile, robot: Robot) -> dict:

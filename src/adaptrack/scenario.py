@@ -29,6 +29,7 @@ from ruamel.yaml.error import YAMLError
 from .errors import ScenarioError
 from .scenario_schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.scenario's)
     AdaptationSpec,
+    BaselineSpec,
     CompositeSpec,
     ControllerSpec,
     FourierOptimizeSpec,
@@ -37,6 +38,7 @@ from .scenario_schema import (  # noqa: F401 (re-exported: the schema's names ar
     GammaGroups,
     InitialEstimates,
     Matrix,
+    ModelSpec,
     Number,
     OutputsSpec,
     ParameterizationSpec,
@@ -263,8 +265,8 @@ def _first_error(path: Path, exc: ValidationError, lines: dict) -> ScenarioError
 def _is_union_tag(part: Any) -> bool:
     text = str(part)
     return (
-        text.startswith(("list[", "dict[", "function-", "constrained-"))
-        or text in ("float", "int", "str", "bool", "RelativeGain", "GammaGroups")
+        text.startswith(("list[", "dict[", "function-", "constrained-", "literal["))
+        or text in ("float", "int", "str", "bool", "RelativeGain", "GammaGroups", "ModelSpec", "BaselineSpec")
         or text.startswith("json-or-python")
     )
 
@@ -291,6 +293,8 @@ def _pick(errors: list[dict]) -> dict:
         kind = error["type"]
         if kind == "extra_forbidden":
             fine = 5 if _did_you_mean(loc[-1], _allowed_keys(loc)) else 3
+        elif kind == "literal_error" and isinstance(error.get("input"), dict):
+            fine = 1  # a mapping never meant the word branch of a union (model: {scaled: ...})
         elif kind in ("literal_error", "value_error") or kind in _CONSTRAINTS:
             fine = 4
         elif kind == "missing":

@@ -14,18 +14,25 @@ from pydantic import BeforeValidator, BaseModel, ConfigDict, Field, field_valida
 
 __all__ = [
     "AdaptationSpec",
+    "BaselineSpec",
+    "BaselineType",
     "CompositeSpec",
     "ControllerSpec",
+    "ControllerType",
     "FourierOptimizeSpec",
     "GainValue",
     "GainsSpec",
     "GammaGroups",
     "InitialEstimates",
     "Matrix",
+    "ModelField",
+    "ModelSpec",
     "Number",
     "OutputsSpec",
+    "PDGainsSpec",
     "ParameterizationSpec",
     "PayloadSpec",
+    "PerturbedSpec",
     "PhysicalLawSpec",
     "PlantSpec",
     "ProjectionSpec",
@@ -146,12 +153,91 @@ class RelativeGain(_Strict):
 
 
 class GainsSpec(_Strict):
-    """Tracking gains: ``Lambda`` [1/s] and ``K_D`` [N m s/rad] (scalar, diagonal or matrix)."""
+    """Tracking gains: ``Lambda`` [1/s] and ``K_D`` [N m s/rad] (scalar, diagonal or matrix).
+
+    ``K_p``, ``K_v``: the PD gains of ``computed_torque`` ([1/s^2], [1/s]), ``pd`` and
+    ``pd_gravity`` ([N m/rad], [N m s/rad]) when it is the controller under test; default
+    derived from ``Lambda`` and ``K_D`` (docs/baselines.md).
+    """
 
     Lambda: GainValue
     K_D: GainValue | RelativeGain = Field(union_mode="left_to_right")
+    K_p: GainValue | None = None
+    K_v: GainValue | None = None
 
-    _check_finite = field_validator("Lambda")(_finite)
+    _check_finite = field_validator("Lambda", "K_p", "K_v")(_finite)
+
+    @model_validator(mode="after")
+    def _both_pd(self) -> GainsSpec:
+        if (self.K_p is None) != (self.K_v is None):
+            raise ValueError("give both 'K_p' and 'K_v', or neither")
+        return self
+
+
+class PDGainsSpec(_Strict):
+    """``compare[i].gains``: the PD gains of a ``computed_torque``, ``pd`` or ``pd_gravity`` baseline."""
+
+    K_p: GainValue
+    K_v: GainValue
+
+    _check_finite = field_validator("K_p", "K_v")(_finite)
+
+
+class PerturbedSpec(_Strict):
+    """``model.perturbed``: each body's parameters times (1 + relative * N(0, 1)), made physical."""
+
+    relative: Annotated[Real, Field(ge=0, le=10)]
+    seed: int = 0
+
+    _check_finite = field_validator("relative", mode="before")(_finite)
+
+
+class ModelSpec(_Strict):
+    """``model`` given as a mapping: exactly one of ``scaled``, ``perturbed``, ``urdf``."""
+
+    scaled: Annotated[Real, Field(gt=0, le=100, description="every inertial parameter times this")] | None = None
+    perturbed: PerturbedSpec | None = None
+    urdf: str | None = Field(None, description="another URDF of the same arm, relative to the scenario")
+
+    _check_finite = field_validator("scaled", mode="before")(_finite)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ModelSpec:
+        given = [k for k in ("scaled", "perturbed", "urdf") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of scaled, perturbed, urdf (or the word nominal or true)")
+        return self
+
+
+def _model_word(value: Any) -> Any:
+    if value is True:  # YAML reads a bare `true` as a boolean: the true plant (the oracle)
+        return "true"
+    if value is False:
+        raise ValueError("got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}")
+    return value
+
+
+#: The controller's model: ``nominal``, ``true``, or a :class:`ModelSpec` mapping.
+ModelField = Annotated[Union[Literal["nominal", "true"], ModelSpec], BeforeValidator(_model_word)]
+
+#: Controller types (``fixed_model`` is Slotine–Li frozen; ``computed_torque`` inverse dynamics).
+ControllerType = Literal["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]
+BaselineType = Literal["fixed_model", "computed_torque", "pd_gravity", "pd"]
+
+
+class BaselineSpec(_Strict):
+    """One ``compare`` entry written as a mapping."""
+
+    type: BaselineType
+    name: str | None = Field(None, description="label (default: the type); names the CSV")
+    model: ModelField = "nominal"
+    gains: PDGainsSpec | None = None
+
+    @model_validator(mode="after")
+    def _gains_for_type(self) -> BaselineSpec:
+        if self.gains is not None and self.type == "fixed_model":
+            raise ValueError("'gains' (K_p, K_v) do not apply to 'fixed_model' (it uses controller.gains Lambda, K_D)")
+        return self
 
 
 class ParameterizationSpec(_Strict):
@@ -292,8 +378,9 @@ class InitialEstimates(_Strict):
 class ControllerSpec(_Strict):
     """The controller under test."""
 
-    type: Literal["slotine_li", "computed_torque", "pd_gravity"] = "slotine_li"
+    type: ControllerType = "slotine_li"
     gains: GainsSpec
+    model: ModelField = Field("nominal", description="the model the controller believes (initial estimates of slotine_li)")
     parameterization: ParameterizationSpec = ParameterizationSpec()
     adaptation: AdaptationSpec = AdaptationSpec()
     initial_estimates: InitialEstimates = InitialEstimates()
@@ -461,4 +548,4 @@ class Scenario(_Strict):
     simulation: SimulationSpec
     plant: PlantSpec = PlantSpec()
     outputs: OutputsSpec = OutputsSpec()
-    compare: list[Literal["computed_torque", "pd_gravity"]] = []
+    compare: list[Annotated[Union[BaselineType, BaselineSpec], Field(union_mode="left_to_right")]] = []

@@ -416,6 +416,7 @@ class Simulation:
         phase = 0
         dyn = plant.dynamics[0]
         forward = dyn.forward_dynamics
+        controller.enter_phase(0)
         evaluate_into = controller.evaluate_into
         isfinite = np.isfinite
 
@@ -448,6 +449,7 @@ class Simulation:
                 phase += 1
                 dyn = plant.dynamics[phase]
                 forward = dyn.forward_dynamics
+                controller.enter_phase(phase)
             rhs(X, q_d[k], dq_d[k], ddq_d[k], K1)
             torques[k] = tau
             np.add(x, np.multiply(k1, half, out=xs), out=xs)
@@ -688,6 +690,7 @@ class Simulation:
         phase_steps = plant.phase_steps[1:] + [n + 1]
         phase = 0
         forward = plant.dynamics[0].forward_dynamics
+        controller.enter_phase(0)
         evaluate_into = controller.evaluate_into
         tau_cmd, tau_app, tau_scratch = np.empty(nv), np.empty(nv), np.empty(nv)
         meas_q, meas_dq = np.empty(nv), np.empty(nv)
@@ -732,6 +735,7 @@ class Simulation:
                 while k >= phase_steps[phase]:
                     phase += 1
                     forward = plant.dynamics[phase].forward_dynamics
+                    controller.enter_phase(phase)
                 rhs(x, q_d[k], dq_d[k], ddq_d[k], k, k1)
                 torques[k], commands[k] = tau_app, tau_cmd
                 np.add(x, k1 * half, out=xs)
@@ -783,6 +787,7 @@ class Simulation:
                 while k >= phase_steps[phase]:
                     phase += 1
                     forward = plant.dynamics[phase].forward_dynamics
+                    controller.enter_phase(phase)
                 if k % m == 0:
                     control(k, k // m, True)
                 torques[k], commands[k] = tau_app, tau_cmd

@@ -7,6 +7,7 @@ r"""The controller interface and the filtered tracking error of the lesson.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,6 +161,33 @@ class Controller(ABC):
 
         return StepController(self, trajectory, control_rate, adaptation_integrator=adaptation_integrator,
                               timing=timing)
+
+    # -- the controller's model, possibly one per plant payload phase --------------------------
+
+    def _set_models(self, model) -> None:
+        """Keep one :class:`~adaptrack.regressor.Dynamics` per model; ``self.dynamics`` is the current one."""
+        from ..regressor import Dynamics
+
+        models = tuple(model) if isinstance(model, Sequence) else (model,)
+        if not models:
+            raise ValueError("a controller needs at least one model")
+        self._phase_dynamics = tuple(Dynamics(m) for m in models)
+        self.dynamics = self._phase_dynamics[0]
+
+    @property
+    def phase_scheduled(self) -> bool:
+        """Whether the model changes with the plant's payload phase (``model: true``)."""
+        return len(getattr(self, "_phase_dynamics", ())) > 1
+
+    def enter_phase(self, index: int) -> None:
+        """Called by the engines when the plant enters payload phase ``index`` (0 at the start).
+
+        A controller on the true model (one model per phase) switches to that phase's model;
+        every other controller ignores it.
+        """
+        dynamics = getattr(self, "_phase_dynamics", ())
+        if len(dynamics) > 1:
+            self.dynamics = dynamics[min(index, len(dynamics) - 1)]
 
     # Adaptive controllers override these.
     @property
