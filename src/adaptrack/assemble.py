@@ -361,7 +361,19 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
                             f"{where}.combinations.{lumped}.{name}",
                             str(NameNotFound("parameter", name, space.names)),
                         )
-            return Parameterization.lumped(space, spec.combinations, nominal)
+            lumped = Parameterization.lumped(space, spec.combinations, nominal)
+            if any(len(terms) > 1 for terms in spec.combinations.values()):
+                from .identification import cached_base_parameters
+                from .parameters import lumped_unexplained
+
+                unexplained = lumped_unexplained(lumped, cached_base_parameters(robot, space, seed=file.scenario.seed).null_basis)
+                if unexplained:
+                    raise file.error(
+                        f"{where}.combinations",
+                        f"the combinations do not determine the torque: {_format_names(unexplained)} enter the dynamics "
+                        "in ways the combinations leave unexplained (add a combination, or change the coefficients)",
+                    )
+            return lumped
         body = spec.body
         if body is None:
             if not payloads:

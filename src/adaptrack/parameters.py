@@ -41,6 +41,7 @@ __all__ = [
     "INERTIAL_NAMES",
     "ParameterSpace",
     "Parameterization",
+    "lumped_unexplained",
 ]
 
 #: Pinocchio's order of the ten inertial parameters of one body (note I_xy before I_yy).
@@ -250,10 +251,15 @@ class Parameterization:
     ) -> Parameterization:
         r"""Adapt linear combinations :math:`\phi_k = \sum_i L_{ki}\theta_i` of full parameters.
 
-        Each full parameter may enter one combination only. The basis is the minimum-norm
-        right inverse of :math:`L` (column :math:`k` is :math:`L_k^T/\|L_k\|^2`), and the held
-        part is ``known_theta`` with the combined directions removed, so that
-        :math:`L(\theta_k + P\phi) = \phi` exactly.
+        A full parameter may enter several combinations (Slotine & Li's two-link
+        :math:`a_1 = I_1 + m_1l_{c1}^2 + I_e + m_el_{ce}^2 + m_el_1^2` and
+        :math:`a_2 = I_e + m_el_{ce}^2` share the second link's inertia); :math:`L` must have full
+        row rank. The lift back to named parameters is the least-norm right inverse
+        :math:`P = L^T(LL^T)^{-1}` (for disjoint combinations column :math:`k` is
+        :math:`L_k^T/\|L_k\|^2`), and the held part is ``known_theta`` with the combined
+        directions removed, so that :math:`L(\theta_k + P\phi) = \phi` exactly. Whether the
+        combinations determine the torque (the regressor sees nothing of the involved parameters
+        but the combinations) depends on the robot: :func:`lumped_unexplained` checks it.
 
         Example: the lesson's :math:`[J, b, h]` on ``lesson_link`` is
         ``{"J": {"link.I_yy": 1}, "b": {"joint.viscous": 1}, "h": {"link.mc_z": -9.81}}``
@@ -263,30 +269,36 @@ class Parameterization:
             space: Full parameter space.
             combinations: Adapted name -> {full parameter name: coefficient}.
             known_theta: Values held for everything outside the combinations.
+
+        Raises:
+            InvalidParameter: An empty combination, a zero or non-finite coefficient, or
+                combinations that are linearly dependent (naming them).
         """
         if not combinations:
             raise InvalidParameter("a lumped parameterization needs at least one combination")
+        names = tuple(combinations)
         reading = np.zeros((len(combinations), space.size))
-        used: dict[int, str] = {}
         for k, (name, terms) in enumerate(combinations.items()):
             if not terms:
                 raise InvalidParameter(f"lumped parameter '{name}' has no terms")
             for full_name, coefficient in terms.items():
                 i = space.index(full_name)
-                if i in used:
-                    raise InvalidParameter(
-                        f"parameter '{full_name}' enters both '{used[i]}' and '{name}'"
-                    )
                 if not np.isfinite(coefficient) or coefficient == 0.0:
                     raise InvalidParameter(
                         f"coefficient of '{full_name}' in '{name}' must be finite and non-zero"
                     )
-                used[i] = name
                 reading[k, i] = float(coefficient)
-        basis = (reading / np.sum(reading**2, axis=1, keepdims=True)).T
+        gram = reading @ reading.T
+        if np.count_nonzero(gram - np.diag(np.diag(gram))) == 0:
+            basis = (reading / np.sum(reading**2, axis=1, keepdims=True)).T  # disjoint: the exact diagonal case
+        else:
+            singular = np.linalg.svd(reading, compute_uv=False)
+            if singular[-1] <= 1e-10 * singular[0]:
+                raise InvalidParameter(f"lumped combinations are linearly dependent: {_dependent(reading, names)}")
+            basis = np.linalg.solve(gram, reading).T  # L^T (L L^T)^-1, the least-norm lift
         known = np.asarray(known_theta, float)
         known = known - basis @ (reading @ known)
-        return cls(space, tuple(combinations), basis, known, reading, None, "lumped")
+        return cls(space, names, basis, known, reading, None, "lumped")
 
     @classmethod
     def base(cls, space: ParameterSpace, base, known_theta: np.ndarray | None = None) -> Parameterization:
@@ -366,3 +378,42 @@ class Parameterization:
             return self.names.index(name)
         except ValueError:
             raise NameNotFound("adapted parameter", name, self.names) from None
+
+
+def _dependent(reading: np.ndarray, names: Sequence[str]) -> str:
+    """The linear relation among the rows of ``reading``, e.g. ``1 * a1 - 1 * a2 - 1 * a3 = 0``."""
+    relation = np.linalg.svd(reading.T)[2][-1]
+    relation = relation / relation[np.argmax(np.abs(relation))]
+    terms = [f"{c:+.6g} * {n}" for c, n in zip(relation, names) if abs(c) > 1e-9]
+    return " ".join(terms).lstrip("+") + " = 0 (give independent combinations)"
+
+
+def lumped_unexplained(param: Parameterization, null_basis: np.ndarray, *, rtol: float = 1e-8) -> tuple[str, ...]:
+    r"""Parameters through which the torque depends on more than the lumped combinations.
+
+    Within the parameters that enter the combinations, every direction :math:`d` with
+    :math:`Ld = 0` must be invisible to the regressor (:math:`Yd = 0` for every state, i.e. in
+    the span of ``null_basis``); otherwise the least-norm lift puts a value on a direction the
+    dynamics feel and the controller's model is not what the combinations say.
+
+    Args:
+        param: A ``lumped`` parameterization.
+        null_basis: Orthonormal basis of the directions the regressor cannot see, shape
+            (space.size, k) (:attr:`~adaptrack.identification.BaseParameters.null_basis`).
+        rtol: Tolerance relative to the largest entry.
+
+    Returns:
+        The names left unexplained (empty when the combinations determine the torque).
+    """
+    involved = np.flatnonzero(np.any(param.reading != 0.0, axis=0))
+    local = param.reading[:, involved]
+    _, singular, vt = np.linalg.svd(local)
+    rank = int(np.sum(singular > 1e-10 * singular[0]))
+    free = np.zeros((param.space.size, vt.shape[0] - rank))
+    free[involved] = vt[rank:].T  # directions within the involved parameters that L does not read
+    if free.shape[1] == 0:
+        return ()
+    if null_basis is not None and null_basis.size:
+        free = free - null_basis @ (null_basis.T @ free)
+    seen = np.max(np.abs(free), axis=1) > rtol
+    return tuple(param.space.names[i] for i in np.flatnonzero(seen))

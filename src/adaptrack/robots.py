@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import ModelError, NameNotFound, UnsupportedJoint
+from .errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
 from .rigid_body import Payload, check_model_inertias, check_urdf_links, check_rigid_body
 
 __all__ = [
@@ -315,6 +315,25 @@ class Robot:
             joint = self.payload_joint(payload)
             model.inertias[joint] = model.inertias[joint] + self.payload_inertia_in_joint(payload)
         return model
+
+    def set_gravity(self, gravity) -> None:
+        """Set the gravity vector [m/s^2] of :attr:`model` (base frame), shape (3,).
+
+        Models derived afterwards (payload copies, the plant, every controller's model) carry it,
+        and so do the regressors, which read ``model.gravity``.
+
+        Raises:
+            InvalidParameter: Not three finite numbers.
+        """
+        vector = np.asarray(gravity, dtype=float)
+        if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+            raise InvalidParameter(f"gravity: expected 3 finite values [m/s^2], got {gravity}")
+        self.model.gravity = pin.Motion(vector, np.zeros(3))
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """The model's gravity vector [m/s^2], shape (3,)."""
+        return np.array(self.model.gravity.linear, dtype=float)
 
     def neutral(self) -> np.ndarray:
         """Neutral configuration (zeros for revolute and prismatic joints), shape (nv,)."""

@@ -123,6 +123,7 @@ def summary(outcome: RunOutcome) -> dict:
         },
         "payloads": payloads,
         "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator,
+                       "gravity": list(sc.simulation.gravity),
                        **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
                            "adaptation_integrator": sc.simulation.adaptation_integrator}
                           if sc.simulation.mode == "sampled" else {})},

@@ -456,8 +456,12 @@ class SimulationSpec(_Strict):
     mode: Literal["continuous", "sampled"] = "continuous"
     control_rate: Annotated[Real, Field(gt=0, description="sampled: f_c [Hz]")] | None = None
     adaptation_integrator: Literal["euler", "rk4"] = "euler"
+    gravity: Annotated[list[Annotated[Real, Field(ge=-1000, le=1000)]], Field(min_length=3, max_length=3)] = Field(
+        default_factory=lambda: [0.0, 0.0, -9.81],
+        description="[m/s^2] in the base frame: plant, every controller's model and the regressor",
+    )
 
-    _check_finite = field_validator("dt", "duration", "control_rate", mode="before")(_finite)
+    _check_finite = field_validator("dt", "duration", "control_rate", "gravity", mode="before")(_finite)
 
     @model_validator(mode="after")
     def _rate_for_mode(self) -> SimulationSpec:
