@@ -110,9 +110,10 @@ ERD_ARMS: dict[str, _ErdArm] = {
 BUNDLED = {
     "lesson_link": "The lesson's single rotary link (J=2.5, b=0.8, h=5.0)",
     "two_link_planar": "Planar two-link arm in a vertical plane",
+    "slotine_li_two_link": "Slotine & Li's two-link example (horizontal plane, the book's parameters)",
 }
 
-_BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool"}
+_BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool", "slotine_li_two_link": "tool"}
 
 
 def bundled_robots_dir() -> Path:
