@@ -1,9 +1,9 @@
 # Panda picks up an unknown 2 kg box at t = 0 (held at the hand's TCP). The adaptive controller
 # adapts only the ten inertial parameters of the link that carries it (panda_link7, hand
-# included), starting from the nominal payload-free values; computed torque on the nominal
+# included), starting from the nominal payload-free values; the fixed model (Slotine–Li frozen) on the nominal
 # model, with the same Lambda and K_D, is the baseline.
 name: panda_payload
-description: Panda carrying an unknown 2 kg box, payload-only adaptation vs computed torque
+description: Panda carrying an unknown 2 kg box, payload-only adaptation vs the fixed model
 robot:
   name: panda
 payloads:

@@ -1,6 +1,6 @@
 # Panda runs payload-free for 4 s, picks up an unknown 1 kg box, and at 14 s swaps it for a
 # heavier 3 kg cylinder with an offset centre of mass. Payload-only adaptation of panda_link7;
-# computed torque on the nominal model (same Lambda, K_D) is the baseline. The summary reports
+# the fixed model (Slotine–Li frozen) on the nominal model (same Lambda, K_D) is the baseline. The summary reports
 # the RMSE per phase: tracking recovers after each event.
 name: panda_payload_swap
 description: Panda picks up a 1 kg box at 4 s, swaps it for a 3 kg cylinder at 14 s

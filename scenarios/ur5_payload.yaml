@@ -1,7 +1,7 @@
 # UR5 carrying an unknown 3 kg tool at its flange (tool0), payload-only adaptation of the wrist
-# link that carries it, against computed torque on the nominal model with the same gains.
+# link that carries it, against the fixed model (Slotine–Li frozen) on the nominal model with the same gains.
 name: ur5_payload
-description: UR5 with an unknown 3 kg tool, payload-only adaptation vs computed torque
+description: UR5 with an unknown 3 kg tool, payload-only adaptation vs the fixed model
 robot:
   name: ur5
 payloads:

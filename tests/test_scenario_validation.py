@@ -161,7 +161,7 @@ CASES = [
     Case("unknown-gains-Kd", "two_link", rename("controller.gains.K_D", "Kd"), "controller.gains.Kd",
          ["unknown key", "did you mean 'K_D'?", "allowed: K_D, K_p, K_v, Lambda"]),
     Case("unknown-durration", "two_link", rename("simulation.duration", "durration"), "simulation.durration",
-         ["did you mean 'duration'?", "allowed: adaptation_integrator, control_rate, dt, duration, integrator, mode"]),
+         ["did you mean 'duration'?", "allowed: adaptation_integrator, control_rate, dt, duration, gravity, integrator, mode"]),
     Case("unknown-robot-key", "two_link", set_("robot.nme", "x"), "robot.nme", ["did you mean 'name'?"]),
     Case("unknown-payload-key", "two_link_payload", set_("payloads.0.masss", 1.0), "payloads.0.masss",
          ["did you mean 'mass'?"]),

@@ -43,7 +43,7 @@ def test_check_validates_the_bundled_sweep_and_counts_its_variants(argument, cap
     code, out, err = run(["check", argument], capsys)
     assert code == 0, err
     assert out.startswith(f"{BUNDLED_SWEEP}: ok (16 variants of panda_payload.yaml, each valid; panda, 7 DOF; "
-                          "controllers: slotine_li, computed_torque; output folder ")
+                          "controllers: slotine_li, fixed_model; output folder ")
 
 
 def test_the_worked_example_checks_as_the_page_says(folder, capsys):

@@ -109,7 +109,7 @@ def test_run_panda_payload_from_an_empty_folder(built, tmp_path):
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "out" / "panda_payload" / "summary.json").read_text())
     assert summary["complete"] is True
-    assert set(summary["controllers"]) == {"slotine_li", "computed_torque"}
+    assert set(summary["controllers"]) == {"slotine_li", "fixed_model"}
 
 
 def test_init_copies_the_lesson_and_its_urdf_and_the_copy_runs_the_same(built, tmp_path):
