@@ -114,7 +114,8 @@ def test_bundled_scenario_runs(path: Path, runs):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is True
     data = _data(path)
-    expected = {data["controller"].get("type", "slotine_li"), *(data.get("compare") or [])}
+    baselines = [c if isinstance(c, str) else c.get("name", c["type"]) for c in data.get("compare") or []]
+    expected = {data["controller"].get("type", "slotine_li"), *baselines}
     assert set(summary["controllers"]) == expected
     duration = _short_duration(path) or float(data["simulation"]["duration"])
     n = int(round(duration / float(data["simulation"].get("dt", 1e-3)))) + 1
