@@ -466,6 +466,7 @@ def mujoco_loop(problem, plant: MujocoPlant, trajectory, control_rate: float, pr
     held = ctrl.state.copy()
     phase_steps = list(problem.phase_steps[1:]) + [n + 1]
     phase = 0
+    controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
     tau_cmd = np.zeros(nv)
     tau_app = np.zeros(nv)
     report_every = max(1, n // 200)
@@ -473,6 +474,7 @@ def mujoco_loop(problem, plant: MujocoPlant, trajectory, control_rate: float, pr
         while k >= phase_steps[phase]:
             phase += 1
             plant.set_phase(phase)
+            controller.enter_phase(phase)
         if k % m == 0:
             i = k // m
             q, dq = plant.q, plant.dq
