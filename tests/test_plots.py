@@ -59,7 +59,7 @@ def test_every_panel_has_a_legend_with_every_controller_and_a_unit(swap, key):
         # V is absent for computed torque; the panel says so instead of drawing nothing silently
         if key == "lyapunov" and panel.ylabel.startswith("V"):
             assert drawn == {"slotine_li"}
-            assert "V not defined for computed_torque" in panel.note
+            assert panel.note == "V not defined for computed_torque: not adaptive (no parameter error term)"
         else:
             assert drawn == set(outcome.results), (key, panel.ylabel)
         assert drawn <= set(texts), (key, panel.ylabel, texts)
@@ -119,9 +119,11 @@ def test_estimates_against_the_truth_with_groups_marks_and_what_the_truth_is(swa
     spec = specs["estimates"]
     fig = render_matplotlib(spec)
     mass = _legend_texts(fig.axes[0])
-    assert mass == ["m", "m true"]
+    assert mass == ["m", "true values (dashed)"]
     inertia_labels = _legend_texts(fig.axes[2])
-    assert len(inertia_labels) == 12 and "I_zz true" in inertia_labels
+    assert [t.split(" ")[0] for t in inertia_labels] == ["I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz", "true"]
+    truths = [t for p in spec.panels for t in p.traces if t.role == "truth"]
+    assert len(truths) == 10 and all(t.dash and not t.legend for t in truths)
     # the truth is link 7 with the hand (fixed links merged by the URDF parser) and the payload
     assert "true: panda_link7 with the links fixed to it (panda_link8, panda_hand" in spec.caption
     assert "adaptation time constants" in spec.caption
@@ -138,7 +140,7 @@ def test_lesson_estimates_have_the_lessons_units(lesson):
     _, specs = lesson
     labels = [p.ylabel for p in specs["estimates"].panels]
     assert labels == ["inertias [kg m^2]", "viscous friction [N m s/rad]",
-                      "gravity torques (g times first moments) [N m]"]
+                      "gravity torque g m c [N m]"]
     estimates = [t.label for p in specs["estimates"].panels for t in p.traces if t.role == "estimate"]
     assert [label.split(" ")[0] for label in estimates] == ["J", "b", "h"]
     # in 4 s the lesson's estimates do not converge (its point about excitation): marked slow

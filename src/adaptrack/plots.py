@@ -55,7 +55,7 @@ ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates"
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
-_LINES_PER_PANEL = 8
+_LINES_PER_PANEL = 7
 _CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _G = 9.81
@@ -86,7 +86,9 @@ class TraceSpec:
         dash: Drawn dashed (truths, limits).
         width: Line width [pt].
         group: Controller the trace belongs to (the report's toggles), or ``""``.
-        role: ``"controller"``, ``"desired"``, ``"estimate"``, ``"truth"`` or ``"limit"``.
+        role: ``"controller"``, ``"desired"``, ``"estimate"``, ``"truth"``, ``"limit"`` or
+            ``"key"`` (an empty series that only explains a line style in the legend).
+        legend: Listed in the legend (a truth is named by hover only; one key explains them).
     """
 
     label: str
@@ -97,6 +99,7 @@ class TraceSpec:
     width: float = 1.1
     group: str = ""
     role: str = "controller"
+    legend: bool = True
 
 
 @dataclass
@@ -259,7 +262,7 @@ def parameter_group(parameterization, k: int) -> tuple[str, str | None]:
         if all(abs(c - 1.0) < 1e-12 for c in magnitudes):
             return group, unit
         if unit == "kg m" and all(abs(c - _G) < 0.02 for c in magnitudes):
-            return "gravity torques (g times first moments)", "N m"
+            return "gravity torque g m c", "N m"
     return ("base parameters (combinations)" if kind == "base" else "combinations"), None
 
 
@@ -393,10 +396,15 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
         s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: _positive(np.linalg.norm(s, axis=1))), log=True)
         v_panel = PanelSpec("V [J]", controller_traces("V", transform=_positive), log=True)
-        missing = [label for label, r in results.items() if r.V is None]
-        if missing:
-            v_panel.note = ("V not defined for " + ", ".join(missing)
-                            + ": it needs an adaptive controller whose parameterization holds the plant")
+        fixed = [label for label, r in results.items() if r.V is None and r.theta_hat is None]
+        outside = [label for label, r in results.items() if r.V is None and r.theta_hat is not None]
+        reasons = []
+        if fixed:
+            reasons.append("V not defined for " + ", ".join(fixed) + ": not adaptive (no parameter error term)")
+        if outside:
+            reasons.append("V not computed for " + ", ".join(outside)
+                           + ": the plant's parameters lie outside its parameterization")
+        v_panel.note = "; ".join(reasons)
         out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
                               events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
     if "torque" in which:
@@ -464,7 +472,9 @@ def _cartesian(results, robot, colors, name, events, max_points) -> FigureSpec |
 
 
 def _seconds(t: float) -> str:
-    return "inf" if not math.isfinite(t) else f"{t:.3g} s"
+    if not math.isfinite(t):
+        return "inf"
+    return f"{t:.0f} s" if t >= 10 else f"{t:.2g} s"
 
 
 def _estimates(main, parameterization, robot, name, events, max_points, gamma=None) -> FigureSpec:
@@ -487,7 +497,7 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
     longest_phase = max(b - a for a, b in zip(bounds[:-1], bounds[1:])) if duration > 0 else 0.0
     marks = None
     if constants is not None:
-        marks = ["not excited" if not math.isfinite(t) else f"slow: tau {t:.2g} s" if t > longest_phase / 3 else ""
+        marks = ["not excited" if not math.isfinite(t) else f"slow: tau {_seconds(t)}" if t > longest_phase / 3 else ""
                  for t in constants[0]]
     bodies = {n.split(".", 1)[0] for n in names if "." in n}
     short = len(bodies) == 1 and all("." in n for n in names)
@@ -505,13 +515,18 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
                 panel.traces.append(TraceSpec(f"{label}{mark}", x, y, color, width=1.4, role="estimate"))
                 if main.theta_true is not None:
                     x, y = decimate(main.time, main.theta_true[:, k], max_points)
-                    panel.traces.append(TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth"))
+                    panel.traces.append(TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth",
+                                                  legend=False))
+            if main.theta_true is not None:
+                panel.traces.append(TraceSpec("true values (dashed)", np.zeros(0), np.zeros(0), "#555555", dash=True,
+                                              width=1.0, role="key"))
             panels.append(panel)
     caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
     if constants is not None:
         caption.append(f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
                        f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates in a mode slower than 1/3 of"
-                       f" the longest payload phase ({longest_phase:.3g} s)")
+                       + (f" the longest payload phase ({longest_phase:.3g} s)" if len(bounds) > 2 else
+                          f" the run ({longest_phase:.3g} s)"))
     if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
         body = next(iter(bodies))
         fixed = [f for f in _fixed_links(robot, body) if f != body]
@@ -563,11 +578,13 @@ def render_matplotlib(spec: FigureSpec):
 
     rows = len(spec.panels)
     top_in = 0.75 + (0.18 if spec.caption else 0.0) + (0.2 if spec.events else 0.0)
-    height = 1.75 * rows + top_in + 0.5
+    # a panel is tall enough for its legend (about 0.13 in per entry)
+    heights = [max(1.75, 0.135 * sum(1 for tr in p.traces if tr.label and tr.legend) + 0.35) for p in spec.panels]
+    height = sum(heights) + 0.3 * (rows - 1) + top_in + 0.5
     fig = Figure(figsize=(_WIDTH, height))
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})[:, 0]
     fig.subplots_adjust(left=_LEFT / _WIDTH, right=1 - _RIGHT / _WIDTH, top=1 - top_in / height,
-                        bottom=0.5 / height, hspace=0.28)
+                        bottom=0.5 / height, hspace=0.3 * rows / max(sum(heights), 1e-9))
     fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
     if spec.caption:
         fig.text(0.5, 1 - 0.42 / height, spec.caption, ha="center", va="top", fontsize=7.5, color="0.3", wrap=True)
@@ -575,18 +592,20 @@ def render_matplotlib(spec: FigureSpec):
     for ax, panel in zip(axes, spec.panels):
         for tr in panel.traces:
             ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
-                    label=tr.label or "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
+                    label=tr.label if tr.label and tr.legend else "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
         if panel.log:
             ax.set_yscale("log")
-        ax.set_ylabel(panel.ylabel, fontsize=8)
+        ax.set_ylabel(_wrap_label(panel.ylabel), fontsize=8)
         ax.tick_params(labelsize=7.5)
         ax.grid(True, alpha=0.3, lw=0.5)
         for ev in spec.events:
             ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
-        if panel.note:
-            ax.text(0.01, 0.04, panel.note, transform=ax.transAxes, fontsize=7, color="0.25", va="bottom",
-                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8", "pad": 2})
-        if any(tr.label for tr in panel.traces):
+        if panel.note:  # in the right margin, below the legend: a note never hides data
+            import textwrap
+
+            ax.text(1.01, 0.0, textwrap.fill(panel.note, 48), transform=ax.transAxes, fontsize=6.5, color="0.25",
+                    va="bottom", ha="left")
+        if any(tr.label and tr.legend for tr in panel.traces):
             ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
     axes[0].set_xlim(-0.01 * t_max, t_max * 1.005)
     for ev in spec.events:
@@ -594,6 +613,14 @@ def render_matplotlib(spec: FigureSpec):
                          textcoords="offset points", fontsize=7, color="0.2", rotation=0, va="bottom")
     axes[-1].set_xlabel(spec.xlabel, fontsize=8.5)
     return fig
+
+
+def _wrap_label(label: str, width: int = 24) -> str:
+    """A long "quantity [unit]" label on two lines: the panels are short."""
+    if len(label) <= width or " [" not in label:
+        return label
+    head, unit = label.rsplit(" [", 1)
+    return f"{head}\n[{unit}"
 
 
 def png_bytes(fig, dpi: int = 100) -> bytes:

@@ -22,6 +22,7 @@ import gzip
 import html
 import json
 import math
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -97,7 +98,7 @@ def figure_json(spec: FigureSpec) -> dict:
                                                       "</span>" if spec.caption else ""),
                   "x": 0.01, "xanchor": "left", "y": 0.995, "yanchor": "top", "font": {"size": 14}},
         "height": height_px,
-        "margin": {"l": 78, "r": 250, "t": (70 if spec.events else 50) + (18 if spec.caption else 0), "b": 45},
+        "margin": {"l": 78, "r": 200, "t": (70 if spec.events else 50) + (18 if spec.caption else 0), "b": 45},
         "hovermode": "x",
         "showlegend": True,
         "plot_bgcolor": "white",
@@ -112,7 +113,9 @@ def figure_json(spec: FigureSpec) -> dict:
         axis = "y" if k == 1 else f"y{k}"
         legend = "legend" if k == 1 else f"legend{k}"
         layout["yaxis" if k == 1 else f"yaxis{k}"] = {
-            "domain": [max(0.0, top - span), top], "title": {"text": html.escape(panel.ylabel), "font": {"size": 11}},
+            "domain": [max(0.0, top - span), top],
+            "title": {"text": html.escape(panel.ylabel).replace(" [", "<br>[") if len(panel.ylabel) > 24
+                      else html.escape(panel.ylabel), "font": {"size": 11}},
             "type": "log" if panel.log else "linear", "showgrid": True, "gridcolor": "#eee",
             "exponentformat": "power" if panel.log else "B", "linecolor": "#444", "mirror": True,
             "zeroline": False,
@@ -123,7 +126,8 @@ def figure_json(spec: FigureSpec) -> dict:
             data.append({
                 "type": "scattergl" if tr.x.size > 5000 else "scatter", "mode": "lines",
                 "x": _numbers(tr.x), "y": _numbers(tr.y), "xaxis": "x", "yaxis": axis,
-                "name": html.escape(tr.label) if tr.label else "", "showlegend": bool(tr.label), "legend": legend,
+                "name": html.escape(tr.label) if tr.label else "", "showlegend": bool(tr.label and tr.legend),
+                "legend": legend,
                 "line": {"color": tr.color, "width": tr.width * (1.0 if tr.role != "desired" else 1.2),
                          "dash": "dash" if tr.dash else "solid"},
                 "opacity": 0.6 if tr.role == "desired" else 1.0,
@@ -131,9 +135,9 @@ def figure_json(spec: FigureSpec) -> dict:
             })
         if panel.note:
             layout["annotations"].append({
-                "text": html.escape(panel.note), "xref": "paper", "yref": f"{axis} domain", "x": 0.005, "y": 0.03,
-                "xanchor": "left", "yanchor": "bottom", "showarrow": False, "font": {"size": 10, "color": "#444"},
-                "bgcolor": "rgba(255,255,255,0.85)",
+                "text": "<br>".join(html.escape(line) for line in textwrap.wrap(panel.note, 44)), "xref": "paper",
+                "yref": f"{axis} domain", "x": 1.01, "y": 0.0, "xanchor": "left", "yanchor": "bottom", "align": "left",
+                "showarrow": False, "font": {"size": 10, "color": "#444"},
             })
     for ev in spec.events:
         layout["shapes"].append({"type": "line", "xref": "x", "yref": "paper", "x0": ev.time, "x1": ev.time,
