@@ -59,7 +59,8 @@ def test_every_panel_has_a_legend_with_every_controller_and_a_unit(swap, key):
         # V is absent for computed torque; the panel says so instead of drawing nothing silently
         if key == "lyapunov" and panel.ylabel.startswith("V"):
             assert drawn == {"slotine_li"}
-            assert panel.note == "V not defined for computed_torque: not adaptive (no parameter error term)"
+            baseline = outcome.prepared.controllers[1].name
+            assert panel.note == f"V not defined for {baseline}: not adaptive (no parameter error term)"
         else:
             assert drawn == set(outcome.results), (key, panel.ylabel)
         assert drawn <= set(texts), (key, panel.ylabel, texts)

@@ -114,7 +114,9 @@ def test_run_report_is_offline_and_loads_without_errors(swap_run, swap_page):
     assert "https://" not in text.split("<script", 1)[0]  # no stylesheet or font from a CDN
     # the metrics tables are there: per controller, per payload phase
     body = pg.js("() => document.body.innerText")
-    for needle in ("Per controller", "Per payload phase", "slotine_li", "computed_torque", "panda_link7.m"):
+    controllers = pg.js("() => window.report.data.controllers")
+    assert controllers[0] == "slotine_li" and len(controllers) == 2  # under test, then the scenario's baseline
+    for needle in ("Per controller", "Per payload phase", *controllers, "panda_link7.m"):
         assert needle in body, needle
 
 
@@ -122,7 +124,7 @@ def test_every_plot_is_drawn(swap_page):
     pg = swap_page
     keys = pg.js("() => window.report.plots.map(d => d.id)")
     assert keys == [f"plot-{k}" for k in ALL_PLOTS]
-    colors = controller_colors(["slotine_li", "computed_torque"])
+    colors = controller_colors(pg.js("() => window.report.data.controllers"))
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     for key in ALL_PLOTS:
         image = pg.pixels(f"#plot-{key}", str(ARTIFACTS / f"report_plot_{key}.png"))
@@ -130,9 +132,10 @@ def test_every_plot_is_drawn(swap_page):
         if key not in ("estimates", "identification"):  # these draw the controller under test only
             for name, color in colors.items():
                 assert _color_pixels(image, color) > 200, (key, name)
-        # Plotly drew one curve element per trace
+        # Plotly drew one curve element per trace with data (legend keys have none)
         n_traces, n_paths = pg.js(f"""() => {{ const gd = document.getElementById('plot-{key}');
-            return [gd.data.length, gd.querySelectorAll('.scatterlayer .trace').length]; }}""")
+            return [gd.data.filter(t => t.x.length > 0).length,
+                    gd.querySelectorAll('.scatterlayer .trace').length]; }}""")
         assert n_paths == n_traces > 0, key
 
 
@@ -198,25 +201,25 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
 
 def test_toggling_a_controller_hides_its_traces(swap_page):
     pg = swap_page
-    red = controller_colors(["slotine_li", "computed_torque"])["computed_torque"]
+    controllers = pg.js("() => window.report.data.controllers")
+    baseline = controllers[1]
+    red = controller_colors(controllers)[baseline]
     before = _color_pixels(pg.pixels("#plot-tracking"), red)
     assert before > 500
-    pg.page.locator('input.controller[value="computed_torque"]').uncheck()
-    hidden = pg.js("""() => window.report.plots.map(gd => gd.data.filter(t => t.meta === 'computed_torque')
-                                                      .every(t => t.visible === false))""")
+    pg.page.locator(f'input.controller[value="{baseline}"]').uncheck()
+    hidden = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta === name)
+                                                         .every(t => t.visible === false))""", baseline)
     assert all(hidden)
     after = _color_pixels(pg.pixels("#plot-tracking"), red)
     assert after < 0.05 * before, (before, after)
-    others = pg.js("""() => window.report.plots.map(gd => gd.data.filter(t => t.meta !== 'computed_torque')
-                                                      .every(t => t.visible !== false))""")
+    others = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta !== name)
+                                                         .every(t => t.visible !== false))""", baseline)
     assert all(others)
-    pg.page.locator('input.controller[value="computed_torque"]').check()
+    pg.page.locator(f'input.controller[value="{baseline}"]').check()
     assert _color_pixels(pg.pixels("#plot-tracking"), red) > 0.9 * before
     assert pg.errors == []
 
 
-# ----------------------------------------------------------------------------------------------
-# sweep
 # ----------------------------------------------------------------------------------------------
 
 SWEEP = f"""
