@@ -201,7 +201,7 @@ def metrics_tables(summary: dict) -> str:
     controllers: dict = summary.get("controllers", {})
     if not controllers:
         return "<p>No controller results.</p>"
-    skip = {"csv"}
+    skip = {"csv", "file"}  # the trajectory file of each controller: the folder shows it
     scalars: list[str] = []
     flat: dict[str, list[str]] = {}
     lists: list[str] = []
