@@ -5,9 +5,10 @@ asserted run shortened (long enough to cover their payload events). Claims check
 
 * every scenario completes on MuJoCo and writes the files a Pinocchio run writes, with the same
   CSV columns; ``summary.json`` records the engine and its settings, and the step API's timing;
-* ``panda_payload``, ``ur5_payload``, ``panda_payload_swap`` (full runs): in every payload
-  phase's last 2 s, the adaptive controller's RMSE is at least 5x lower than computed torque's
-  on the nominal model;
+* ``panda_payload``, ``ur5_payload``, ``panda_payload_swap`` (full runs, with
+  ``compare=[computed_torque, fixed_model]``): in every payload phase's last 2 s, the adaptive
+  controller's RMSE is at least 5x lower than computed torque's (inverse dynamics + PD) on the
+  nominal, payload-free model, and than the fixed-model (frozen Slotine–Li) baseline's;
 * the lesson on MuJoCo (implicitfast, 1 ms, 1 kHz control): its RMSE is reported beside the
   Pinocchio plant's and lies within 1 % of the lesson's published 0.034508 rad.
 """
@@ -51,6 +52,8 @@ def _run(path: Path, out: Path, engine: str = "mujoco") -> subprocess.CompletedP
     duration = _duration(path)
     if duration is not None:
         args += ["--set", f"simulation.duration={duration}"]
+    if path.stem in PAYLOAD_CLAIMS:  # both baselines on the nominal model, whatever the file compares
+        args += ["--set", "compare=[computed_torque, fixed_model]"]
     return subprocess.run(args, capture_output=True, text=True, timeout=1200)
 
 
@@ -101,7 +104,15 @@ def test_a_mujoco_run_writes_what_a_pinocchio_run_writes(runs):
 @pytest.mark.parametrize("name", PAYLOAD_CLAIMS)
 def test_adaptive_beats_computed_torque_on_mujoco_in_every_payload_phase(name, runs):
     summary = json.loads((runs[name][1] / "summary.json").read_text())
-    adaptive, baseline = summary["controllers"]["slotine_li"], summary["controllers"]["computed_torque"]
+    adaptive = summary["controllers"]["slotine_li"]
+    for baseline in ("computed_torque", "fixed_model"):
+        assert summary["controllers"][baseline]["model"] == "nominal"
+        ratios = _ratios(summary, adaptive, summary["controllers"][baseline])
+        print(f"\n{name} on MuJoCo: {baseline} / adaptive RMSE, last 2 s of each payload phase: {ratios}")
+        assert ratios and min(ratios) >= 5.0, (baseline, ratios)
+
+
+def _ratios(summary, adaptive, baseline) -> list[float]:
     ratios = []
     for mine, theirs in zip(adaptive["phases"], baseline["phases"], strict=True):
         if not summary["payloads"] or not any(
@@ -111,8 +122,7 @@ def test_adaptive_beats_computed_torque_on_mujoco_in_every_payload_phase(name, r
             continue  # no payload attached: nothing unknown to adapt to
         assert math.isfinite(mine["rmse_last2"]) and mine["rmse_last2"] > 0
         ratios.append(theirs["rmse_last2"] / mine["rmse_last2"])
-    print(f"\n{name} on MuJoCo: computed torque / adaptive RMSE, last 2 s of each payload phase: {ratios}")
-    assert ratios and min(ratios) >= 5.0, ratios
+    return ratios
 
 
 def test_the_lesson_on_mujoco_beside_the_pinocchio_plant(runs):
