@@ -178,7 +178,9 @@ def test_lesson_diagnostics_show_poor_excitation():
     diag = outcome.main.diagnostics
     assert diag is not None  # on by default (outputs.diagnostics)
     assert np.all(diag.excitation_min_eig[200:] > 0) and np.all(np.isfinite(diag.excitation_cond[200:]))
-    assert diag.pseudo_inertia_min_eig is not None
+    # J, b, h are combinations, not a body's ten parameters: no physical-consistency verdict, and why.
+    assert diag.pseudo_inertia_min_eig is None and diag.bodies == ()
+    assert "no body has all ten inertial parameters estimated" in diag.summary()["physical"]["absent"]
 
 
 def test_urdf_friction_only_on_request(get_robot):

@@ -289,10 +289,10 @@ CASES = [
     Case("bandwidth-negative", "ur5_payload", set_("controller.gains.K_D", {"bandwidth": -3.0}),
          "controller.gains.K_D.bandwidth", ["greater than 0"]),
     Case("gains-too-stiff-for-dt", "two_link", set_("controller.gains.K_D", [1e5, 1e5]), "controller.gains.K_D",
-         ["RK4's stability limit 2.785", "use dt <=", "simulation.dt = 0.001"]),
+         ["fastest closed-loop mode lambda =", "RK4 is unstable at dt = 0.001 s", "use dt <=", "simulation.dt = 0.001"]),
     Case("bandwidth-too-stiff-for-dt", "two_link",
          chain(set_("controller.gains.K_D", {"bandwidth": 5000.0}), set_("controller.gains.Lambda", 6.0)),
-         "controller.gains.K_D", ["RK4's stability limit"]),
+         "controller.gains.K_D", ["RK4 is unstable at dt"]),
     # --- controller -----------------------------------------------------------------------------
     Case("controller-type-unknown", "two_link", set_("controller.type", "slotine"), "controller.type",
          ["got 'slotine'", "allowed values: 'slotine_li', 'fixed_model', 'computed_torque', 'pd_gravity' or 'pd'"]),

@@ -269,7 +269,7 @@ def test_check_step_thresholds():
 def test_simulation_refuses_stiff_gains(get_robot):
     robot = get_robot("two_link_planar")
     ctrl = PDGravity(robot.model, Gains.from_values(2, 5.0, 1e5))
-    with pytest.raises(StiffnessError, match="pd_gravity: dt"):
+    with pytest.raises(StiffnessError, match="pd_gravity: fastest closed-loop mode .* RK4 is unstable at dt = 0.001 s"):
         Simulation(robot, ctrl, Setpoint((0.0, 0.0)), dt=1e-3, duration=1.0)
     # Opting out is possible.
     Simulation(robot, ctrl, Setpoint((0.0, 0.0)), dt=1e-3, duration=1.0, check_stiffness=False)

@@ -330,23 +330,37 @@ def _print_summary(outcome) -> None:
     from .runner import phase_table
 
     main = outcome.main
-    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, "
-          f"{main.time[-1] if main.time.size else 0:g} s simulated in {outcome.wall_time:.2f} s")
+    stopped = outcome.diverged.get(outcome.prepared.controllers[0].name)
+    if stopped is not None:  # the same instant as the error line: where the state stopped being finite
+        simulated = f"diverged at t = {stopped.time:g} s (finite samples kept to {main.time[-1] if main.time.size else 0:g} s)"
+    else:
+        simulated = f"{main.time[-1] if main.time.size else 0:g} s simulated"
+    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s")
     print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
     if main.theta_hat is not None and 0 < main.theta_hat.shape[1] <= 6:
         names = ", ".join(n.split(".")[-1] if n.count(".") == 0 else n for n in main.parameter_names)
         values = ", ".join(f"{v:.6f}" for v in main.theta_hat[-1])
         print(f"Final estimates [{names}]: [{values}]")
     print()
-    print(f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14}  status")
+    print(f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} {'tau RMS [N m]':>14}  status")
     for name, result in outcome.results.items():
         m = result.metrics()
         status = "ok" if result.completed else "DIVERGED"
-        print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>15.6f} {m.max_abs_error:>14.6f}  {status}")
+        effort = result.effort()["torque_rms"]
+        print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>15.6f} {m.max_abs_error:>14.6f} {effort:>14.4g}  {status}")
     if main.event_times:
-        print("\nRMSE per payload phase (controller under test):")
-        for row in phase_table(outcome, main):
-            print(f"  {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, last 2 s {row['rmse_last2']:.6f} rad")
+        print("\nPer payload phase (every controller; recovery: back within 2x the error before the event):")
+        for name, result in outcome.results.items():
+            recovery = {round(r["t_event"], 9): r for r in result.recovery_times()}
+            for row in phase_table(outcome, result):
+                line = (f"  {name:<18} {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, "
+                        f"last 2 s {row['rmse_last2']:.6f} rad, tau RMS {row['torque_rms']:.4g} N m")
+                event = recovery.get(round(row["t_start"], 9))
+                if event is not None:
+                    line += (f", recovered in {event['recovery_time']:.3f} s" if event["recovered"] else ", not recovered")
+                print(line)
+    for note in _estimate_notes(main):
+        print(f"note: {note}")
     if main.theta_hat is not None and main.theta_hat.shape[0]:
         index = _shown_parameters(main)
         print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")
@@ -354,6 +368,24 @@ def _print_summary(outcome) -> None:
             print(f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}")
         if len(index) < main.theta_hat.shape[1]:
             print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")
+
+
+def _estimate_notes(result) -> list[str]:
+    """Notes on the final estimates: not a physical body, not identified by the run, V absent."""
+    notes = []
+    diag = result.diagnostics
+    if diag is not None and diag.pseudo_inertia_min_eig is not None and diag.pseudo_inertia_min_eig.shape[0]:
+        final = diag.pseudo_inertia_min_eig[-1]
+        for body, value in zip(diag.bodies, final):
+            if not value > 0:
+                notes.append(f"the final estimates of {body} are not a realizable rigid body "
+                             f"(pseudo-inertia eigenvalue {value:.3g} < 0)")
+    if diag is not None and result.theta_hat is not None and diag.excited_rank < result.theta_hat.shape[1]:
+        notes.append(f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
+                     "the final estimates are not identified by this run (they need not approach the truth)")
+    if result.theta_hat is not None and result.V is None and result.V_note:
+        notes.append(f"V not computed: {result.V_note}")
+    return notes
 
 
 def _shown_parameters(result) -> list[int]:

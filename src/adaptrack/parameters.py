@@ -366,6 +366,25 @@ class Parameterization:
             atol = atol * max(1.0, float(np.max(np.abs(theta))))
         return bool(np.allclose(residual, 0.0, rtol=0.0, atol=atol))
 
+    def unrepresented(self, theta: np.ndarray, null_basis: np.ndarray | None, *, rtol: float = 1e-9) -> tuple[str, ...]:
+        r"""Names through which ``theta`` differs from the parameterized set in a way the torque shows.
+
+        The residual :math:`r = \theta_k + PL\theta - \theta` with its part in the regressor's null
+        space (``null_basis``, shape (space.size, k): directions of zero torque at every state)
+        removed; empty when the controller's model can equal ``theta`` in the identifiable sense.
+
+        Args:
+            theta: A full parameter vector, shape (space.size,).
+            null_basis: Orthonormal basis of the unseen directions, or ``None``.
+            rtol: Tolerance relative to the largest entry of ``theta``.
+        """
+        theta = np.asarray(theta, float)
+        residual = self.to_full(self.from_full(theta)) - theta
+        if null_basis is not None and null_basis.size:
+            residual = residual - null_basis @ (null_basis.T @ residual)
+        scale = max(1.0, float(np.max(np.abs(theta))))
+        return tuple(self.space.names[i] for i in np.flatnonzero(np.abs(residual) > rtol * scale))
+
     def adapted_regressor(self, regressor_full: np.ndarray) -> np.ndarray:
         """:math:`Y P` from the full regressor, shape (nv, p)."""
         if self.columns is not None:

@@ -98,13 +98,15 @@ class Diagnostics:
         excited_rank: Rank of the run's stacked regressor.
         bodies: Adapted bodies of the physical-consistency check.
         pseudo_inertia_min_eig: Smallest eigenvalue of each adapted body's pseudo-inertia,
-            shape (M, len(bodies)); < 0: the estimate is not a physical body. ``None`` for the
+            shape (M, len(bodies)); < 0: the estimate is not a physical body (only bodies whose
+            ten parameters are all estimated). ``None`` for the
             base parameterization (its full vector is a representative, not a body).
         information_matrix: :math:`F = \int_0^T (YP)^T K_D^{-1} (YP)\,dt` over the run, shape
             (p, p). With the closed loop settled (:math:`s \approx K_D^{-1} YP\tilde\phi`) the
             gradient law gives :math:`\dot{\tilde\phi} \approx -\Gamma (YP)^T K_D^{-1} (YP)
             \tilde\phi`, so the eigenvalues of :math:`\Gamma F / T` are the mean rates [1/s] at
             which combinations of the estimates converge (``None`` when not computed).
+        physical_note: Why there is no physical-consistency check (``None`` when there is).
     """
 
     time: np.ndarray
@@ -118,6 +120,7 @@ class Diagnostics:
     bodies: tuple[str, ...] = ()
     pseudo_inertia_min_eig: np.ndarray | None = None
     information_matrix: np.ndarray | None = None
+    physical_note: str | None = None
 
     def summary(self) -> dict:
         """JSON-ready summary: final and extreme values."""
@@ -154,6 +157,8 @@ class Diagnostics:
                        "always_physical": bool(np.all(self.pseudo_inertia_min_eig[:, i] > 0))}
                 for i, body in enumerate(self.bodies)
             }
+        else:
+            out["physical"] = {"absent": self.physical_note or "no adapted body"}
         return out
 
     def columns(self) -> tuple[list[str], np.ndarray]:
@@ -206,6 +211,7 @@ class Result:
         tau_command: Torques commanded by the controller, shape (N, nv), when they may differ
             from the applied ones (saturation, torque noise, sampled mode); else ``None``.
         diagnostics: Post-hoc :class:`Diagnostics`, or ``None``.
+        V_note: Why :attr:`V` is ``None`` (``None`` when it is computed).
     """
 
     controller: str
@@ -229,6 +235,7 @@ class Result:
     wall_time: float = 0.0
     tau_command: np.ndarray | None = None
     diagnostics: Diagnostics | None = None
+    V_note: str | None = None
 
     def metrics(self, window: float = 5.0) -> Metrics:
         """Tracking metrics; the final window covers samples with ``t >= t_end - window``."""
@@ -245,6 +252,53 @@ class Result:
         """RMSE [rad] of the samples with ``t0 <= t < t1``."""
         mask = (self.time >= t0) & (self.time < t1)
         return _rmse(self.e[mask])[0]
+
+    def torque_rms_between(self, t0: float, t1: float) -> float:
+        """RMS of the applied torque [N m] over every joint, samples with ``t0 <= t < t1`` (control effort)."""
+        mask = (self.time >= t0) & (self.time < t1)
+        return _rmse(self.tau[mask])[0]
+
+    def effort(self) -> dict:
+        """Control effort: RMS of the applied torque [N m], over all joints and per joint."""
+        total, per_joint = _rmse(self.tau)
+        return {"torque_rms": total, "torque_rms_per_joint": dict(zip(self.joint_names, map(float, per_joint)))}
+
+    def recovery_times(self, *, factor: float = 2.0, window: float = 1.0, floor: float = 1e-6) -> list[dict]:
+        r"""Recovery after each payload event: time until the error is back within ``factor`` x its level before.
+
+        The level before an event is the RMS of :math:`\|e\|` over the ``window`` seconds before it
+        (within the previous phase), floored at ``floor`` [rad] so that an exact tracker's
+        rounding-level error does not make recovery unreachable. Recovered at the first instant
+        after the event from which :math:`\|e\|` stays below ``factor`` x that level until the
+        next event (or the end of the run).
+
+        Returns:
+            One entry per event reached: ``t_event``, ``level_before`` [rad], ``threshold`` [rad],
+            ``recovery_time`` [s] after the event, or ``None`` with ``"recovered": False``.
+        """
+        if not self.time.size:
+            return []
+        norm = np.linalg.norm(self.e, axis=1)
+        end = float(self.time[-1])
+        events = [t for t in self.event_times if t <= end]
+        out = []
+        for i, t_event in enumerate(events):
+            start = events[i - 1] if i else 0.0
+            before = (self.time >= max(start, t_event - window)) & (self.time < t_event)
+            level = max(float(np.sqrt(np.mean(norm[before] ** 2))) if before.any() else 0.0, floor)
+            stop = events[i + 1] if i + 1 < len(events) else end + 1e-9
+            after = np.flatnonzero((self.time >= t_event) & (self.time < stop))
+            threshold = factor * level
+            above = np.flatnonzero(norm[after] > threshold)
+            entry = {"t_event": t_event, "level_before": level, "threshold": threshold}
+            if above.size == 0:
+                entry.update(recovered=True, recovery_time=0.0)
+            elif above[-1] + 1 < after.size:
+                entry.update(recovered=True, recovery_time=float(self.time[after[above[-1] + 1]] - t_event))
+            else:
+                entry.update(recovered=False, recovery_time=None)
+            out.append(entry)
+        return out
 
     def final_estimates(self) -> dict[str, float]:
         """Adapted parameter estimates at the last sample, by name."""

@@ -51,14 +51,22 @@ def _table_file(path: Path, header: list[str], data: np.ndarray, outputs, metada
 
 
 def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
-    """RMSE per payload phase, and over each phase's last 2 s (how well it recovered)."""
-    times = [0.0, *result.event_times, float(result.time[-1]) + 1e-9] if result.time.size else [0.0]
+    """Per payload phase reached by the run: RMSE, RMSE over its last 2 s, torque RMS (effort).
+
+    A run that stopped early (diverged) has rows only for the phases it reached; the last row
+    ends at its last finite sample.
+    """
+    if not result.time.size:
+        return []
+    end = float(result.time[-1])
+    reached = [t for t in result.event_times if t <= end]
+    times = [0.0, *reached, end + 1e-9]
     rows = []
     for t0, t1 in zip(times[:-1], times[1:]):
         settled = max(t0, t1 - 2.0)
         rows.append(
-            {"t_start": t0, "t_end": min(t1, float(result.time[-1])), "rmse": result.rmse_between(t0, t1),
-             "rmse_last2": result.rmse_between(settled, t1)}
+            {"t_start": t0, "t_end": min(t1, end), "rmse": result.rmse_between(t0, t1),
+             "rmse_last2": result.rmse_between(settled, t1), "torque_rms": result.torque_rms_between(t0, t1)}
         )
     return rows
 
@@ -79,6 +87,9 @@ def summary(outcome: RunOutcome) -> dict:
             "file": csv_name(outcome, name),
             **({"csv": csv_name(outcome, name)} if sc.outputs.format == "csv" else {}),
             "phases": _clean(phase_table(outcome, result)),
+            "effort": _clean(result.effort()),
+            "recovery": _clean(result.recovery_times()),
+            "lyapunov": {"computed": True} if result.V is not None else {"computed": False, "reason": result.V_note},
             **_controller_record(prep, name),
         }
         timing = getattr(prep.simulations[list(outcome.results).index(name)], "step_timing", None)

@@ -19,7 +19,7 @@ import numpy as np
 
 from .assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
 from .controllers import Controller
-from .errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged
+from .errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged, StiffnessError
 from .gains import Gains, StiffnessWarning, check_step
 from .regressor import Dynamics
 from .results import Result
@@ -167,13 +167,6 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     dynamics = Dynamics(robot.model)
     gains = resolve_gains(file, nv, dynamics.mass_matrix(q0))
     messages: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", StiffnessWarning)
-        try:
-            check_step(sc.simulation.dt, dynamics.mass_matrix(q0), gains)
-        except InvalidParameter as exc:
-            raise err("controller.gains.K_D", f"{exc} (simulation.dt = {sc.simulation.dt})") from None
-    messages += [f"{file.path}: controller.gains: {w.message}" for w in caught]
 
     plant_models = _plant_models(file, robot, payloads)
     spec_gains = sc.controller.gains
@@ -218,10 +211,34 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
             )
         except AdaptrackError as exc:
             raise err(_realism_field(str(exc)), str(exc)) from None
+    messages += _step_checks(file, simulations, trajectory, q0, dq0)
     messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
     return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages)
+
+
+def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[str]:
+    """The RK4 step against each controller's closed loop on the plant (every payload phase).
+
+    Refuses (``controller.gains.K_D`` or ``compare.<i>``) when RK4 is unstable for a damped mode,
+    and returns the warnings of the too-coarse ones.
+    """
+    from .step_check import check_closed_loop_step
+
+    dt = file.scenario.simulation.dt
+    messages = []
+    for i, sim in enumerate(simulations):
+        where = "controller.gains" if i == 0 else f"compare.{i - 1}"
+        start_dq = np.zeros_like(q0) if dq0 is None else dq0
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", StiffnessWarning)
+            try:
+                check_closed_loop_step(dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name)
+            except StiffnessError as exc:
+                raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
+        messages += [f"{file.path}: {where}: {w.message}" for w in caught]
+    return messages
 
 
 def _plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:

@@ -47,7 +47,6 @@ import pinocchio as pin
 
 from .controllers import Controller, SlotineLi
 from .errors import InvalidParameter, SimulationDiverged
-from .gains import check_step
 from .parameters import DEFAULT_COULOMB_EPSILON, ParameterSpace
 from .regressor import Dynamics
 from .results import Diagnostics, Result
@@ -177,10 +176,11 @@ class Simulation:
         payloads: Scheduled payloads of the true plant.
         q0: Initial positions (default: the desired position at t = 0).
         dq0: Initial velocities (default: zero).
-        check_stiffness: Check dt against the gains (warn / refuse), see
-            :func:`~adaptrack.gains.check_step`.
+        check_stiffness: Check dt against the fastest mode of this closed loop (plant of every
+            payload phase, this controller), warn / refuse: see
+            :func:`~adaptrack.step_check.check_closed_loop_step`.
         lyapunov: Compute V along the run when the truth lies in the controller's
-            parameterization.
+            parameterization in the identifiable sense (else :attr:`Result.V_note` says why).
         mode: ``"continuous"`` (controller integrated jointly with the plant) or ``"sampled"``
             (digital controller at ``control_rate`` Hz with a zero-order hold; module notes).
         control_rate: f_c [Hz] of the sampled mode; 1/f_c must be a multiple of ``dt``.
@@ -257,9 +257,11 @@ class Simulation:
         self.mujoco_plant = None
         if mujoco is not None:
             self._configure_mujoco(mujoco, coulomb)
-        if check_stiffness:
-            mass = Dynamics(robot.model).mass_matrix(self.q0)
-            check_step(self.dt, mass, controller.gains, context=controller.name)
+        if check_stiffness:  # the closed loop actually simulated: plant per phase, this controller
+            from .step_check import check_closed_loop_step
+
+            self.step_report = check_closed_loop_step(self.dt, controller, self.plant, trajectory, self.q0, self.dq0,
+                                                      context=controller.name)
 
     def _configure_realism(self, mode, control_rate, integrator, saturation, sensor_noise, torque_noise, seed):
         if mode not in ("continuous", "sampled"):
@@ -894,11 +896,19 @@ class Simulation:
         projector = row_space_projector(rows.reshape(-1, space.size))
         excited = np.linalg.norm(error_full @ projector, axis=1)
         bodies, phys = (), None
-        if param.kind != "base":  # a base vector is a representative, not a physical body
-            adapted_bodies = [b for b in range(space.n_bodies) if np.any(param.basis[space.body_slice(b)])]
+        physical_note = "base parameters: a base vector is a representative of its class, not a physical body"
+        if param.kind != "base":
+            # Only bodies whose ten parameters are all estimated (the adapted coordinates determine
+            # them): the pseudo-inertia of a body of which only combinations are estimated depends on
+            # an arbitrary lift (the least-norm one of lumped), not on the estimates.
+            adapted_bodies = [b for b in range(space.n_bodies)
+                              if np.linalg.matrix_rank(param.basis[space.body_slice(b)]) == 10]
             bodies = tuple(space.body_names[b] for b in adapted_bodies)
             if adapted_bodies:
                 phys = np.column_stack([min_eigenvalue(theta_hat_full[:, space.body_slice(b)]) for b in adapted_bodies])
+                physical_note = None
+            else:
+                physical_note = "no body has all ten inertial parameters estimated (the others are not estimates of a body)"
         return Diagnostics(
             time=result.time[idx].copy(),
             window=self.diagnostics_window,
@@ -911,6 +921,7 @@ class Simulation:
             bodies=bodies,
             pseudo_inertia_min_eig=phys,
             information_matrix=weighted,
+            physical_note=physical_note,
         )
 
     def _diverged(self, k, x, tau, states, torques, q_d, dq_d, started, bound=None):
@@ -957,9 +968,11 @@ class Simulation:
             names = controller.parameter_names
             truth_by_phase = np.array([controller.parameterization.from_full(t) for t in self.plant.theta])
             truth = truth_by_phase[phase]
-            representable = all(controller.parameterization.represents(t) for t in self.plant.theta)
-            if self.lyapunov and representable:
+            note = self._lyapunov_note(controller)
+            if note is None:
                 lyap = self._lyapunov(q, s, theta_hat - truth, phase, controller, states[:, 2 * nv + p :], theta_hat)
+        else:
+            note = f"not an adaptive controller ({controller.name})"
         return Result(
             controller=controller.name,
             robot=self.robot.name,
@@ -980,7 +993,37 @@ class Simulation:
             event_times=tuple(step * self.dt for step in self.plant.phase_steps[1:]),
             completed=completed,
             wall_time=_time.perf_counter() - started,
+            V_note=note,
         )
+
+    def _lyapunov_note(self, controller: SlotineLi) -> str | None:
+        """Why V is not computed, or ``None`` when it is.
+
+        V is the Lyapunov function only when the controller's model can equal the plant's in
+        every payload phase, in the identifiable sense: directions of the parameters that the
+        regressor never sees (zero torque at every state) do not count.
+        """
+        if not self.lyapunov:
+            return "not requested (lyapunov=False)"
+        note = getattr(self, "_lyapunov_reason", False)
+        if note is not False:
+            return note
+        param = controller.parameterization
+        note = None
+        if not all(param.represents(t) for t in self.plant.theta):
+            from .identification import cached_base_parameters
+
+            null = cached_base_parameters(self.robot, param.space, seed=self.seed).null_basis
+            for index, theta in enumerate(self.plant.theta):
+                unexplained = param.unrepresented(theta, null)
+                if unexplained:
+                    when = self.plant.phase_steps[index] * self.dt
+                    shown = ", ".join(unexplained[:5]) + (f" (+{len(unexplained) - 5} more)" if len(unexplained) > 5 else "")
+                    note = (f"the controller's parameterization cannot represent the plant of payload phase {index} "
+                            f"(from t = {when:g} s): {shown} differ from their held values in ways the torque shows")
+                    break
+        self._lyapunov_reason = note
+        return note
 
     def _lyapunov(self, q, s, phi_error, phase, controller: SlotineLi, internal=None, phi_hat=None) -> np.ndarray:
         r""":math:`V = \tfrac12 s^T M(q) s + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
