@@ -402,8 +402,9 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         if fixed:
             reasons.append("V not defined for " + ", ".join(fixed) + ": not adaptive (no parameter error term)")
         if outside:
-            reasons.append("V not computed for " + ", ".join(outside)
-                           + ": the plant's parameters lie outside its parameterization")
+            reasons += [f"V not computed for {label}: "
+                        + (getattr(results[label], "V_note", None) or "the plant's parameters lie outside its parameterization")
+                        for label in outside]
         v_panel.note = "; ".join(reasons)
         out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
                               events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
