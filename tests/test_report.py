@@ -261,11 +261,16 @@ def test_sweep_report(sweep_page):
         assert _ink(image) > 0.01, key
         for name, color in colors.items():
             assert _color_pixels(image, color) > 30, (key, name)
+    # the axis spans the completed runs (0.5 to 2), the diverging gain is named beside it
+    layout = pg.js("(id) => { const gd = document.getElementById(id);"
+                   " return {range: gd.layout.xaxis.range, notes: gd.layout.annotations.map(a => a.text)}; }", keys[0])
+    assert layout["range"][0] < 0.5 and 2.0 < layout["range"][1] < 3.0
+    assert layout["notes"] == ["failed runs outside the axis at 1e+12"]
     # the diverged run is listed with its message
     failed = pg.js("() => Array.from(document.querySelectorAll('table.bad tbody tr')).map(r => r.innerText)")
     assert len(failed) == 1 and "diverged" in failed[0] and "1e+12" in failed[0]
     message = next(r["message"] for r in table if r["status"] != "ok")
-    assert message.split(":")[0] in failed[0]
+    assert message in failed[0]  # as written, quotes and all (escaped once, shown as text)
     # sortable by any column: sort by slotine_li.rmse, then reverse
     header = pg.js("() => Array.from(document.querySelectorAll('#runs th')).map(th => th.innerText)")
     col = header.index("slotine_li.rmse [rad]")

@@ -310,6 +310,7 @@ table.summary td { text-align: left; } table.summary thead { display: none; }
 #viewer { width: 460px; height: 420px; border: 1px solid #ccc; position: relative; overflow: hidden; }
 .plot { margin-bottom: 14px; border: 1px solid #eee; }
 .note { color: #555; font-size: 12px; }
+#runs td:last-child { text-align: left; min-width: 28em; }
 .sortable th { cursor: pointer; user-select: none; } .sortable th:after { content: " \\2195"; color: #aaa; }
 """
 
@@ -571,6 +572,26 @@ def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[s
                      "x": [p[0] for p in points], "y": [p[1] for p in points], "name": html.escape(controller),
                      "meta": controller, "marker": {"color": colors[controller], "size": 7},
                      "line": {"color": colors[controller], "width": 1.5}})
+    xs = [p[0] for points in series.values() for p in points]
+    xaxis: dict[str, Any] = {"title": {"text": html.escape(x_name)}, "gridcolor": "#eee", "linecolor": "#444",
+                             "mirror": True}
+    note = ""
+    if xs:
+        lo, hi = min(xs), max(xs)
+        if lo > 0 and hi / lo > 100:  # values over decades (gains, masses): a log axis
+            xaxis["type"] = "log"
+        # the axis spans the completed runs; a failed run far outside (a diverging gain) is named
+        outside = [x for x, _ in failed if not lo <= x <= hi]
+        if outside:
+            note = "failed runs outside the axis at " + ", ".join(f"{x:g}" for x in sorted(set(outside)))
+            failed = [(x, m) for x, m in failed if lo <= x <= hi]
+        if hi > lo:
+            if xaxis.get("type") == "log":
+                pad = 0.05 * (math.log10(hi) - math.log10(lo))
+                xaxis["range"] = [math.log10(lo) - pad, math.log10(hi) + pad]
+            else:
+                pad = 0.05 * (hi - lo)
+                xaxis["range"] = [lo - pad, hi + pad]
     shapes = [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
                "line": {"color": "rgba(200,0,0,0.35)", "width": 2}} for x, _ in failed]
     if failed:
@@ -579,9 +600,12 @@ def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[s
                      "visible": "legendonly"})
     layout = {"title": {"text": html.escape(title), "x": 0.01, "xanchor": "left", "font": {"size": 14}},
               "height": 360, "margin": {"l": 80, "r": 230, "t": 50, "b": 50}, "plot_bgcolor": "white",
-              "xaxis": {"title": {"text": html.escape(x_name)}, "gridcolor": "#eee", "linecolor": "#444", "mirror": True},
+              "xaxis": xaxis,
               "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444", "mirror": True},
-              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"}, "hovermode": "closest"}
+              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"}, "hovermode": "closest",
+              "annotations": [{"text": html.escape(note), "xref": "paper", "yref": "paper", "x": 1.01, "y": 0.0,
+                               "xanchor": "left", "yanchor": "bottom", "showarrow": False,
+                               "font": {"size": 10, "color": "#b00020"}}] if note else []}
     return {"key": key, "data": data, "layout": layout}
 
 
@@ -621,7 +645,7 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
     bad = [r for r in table if r.get("status") != "ok" or any(r.get(f"{c}.completed") is False for c in controllers)]
     bad_rows = [[r.get("run"), *[r.get(k) for k in varied], r.get("status"),
                  ", ".join(c for c in controllers if r.get(f"{c}.completed") is False) or "&ndash;",
-                 html.escape(str(r.get("message") or ""))] for r in bad]
+                 str(r.get("message") or "")] for r in bad]
     body_rows = []
     for r in table:
         cells = []
