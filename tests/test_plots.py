@@ -140,10 +140,12 @@ def test_estimates_against_the_truth_with_groups_marks_and_what_the_truth_is(swa
 def test_lesson_estimates_have_the_lessons_units(lesson):
     _, specs = lesson
     labels = [p.ylabel for p in specs["estimates"].panels]
-    assert labels == ["inertias [kg m^2]", "viscous friction [N m s/rad]",
+    # a coefficient may carry a unit its number does not show: "x coeff", except g (a torque)
+    assert labels == ["lumped inertias [kg m^2 x coeff]", "lumped viscous friction [N m s/rad x coeff]",
                       "gravity torque g m c [N m]"]
     estimates = [t.label for p in specs["estimates"].panels for t in p.traces if t.role == "estimate"]
-    assert [label.split(" ")[0] for label in estimates] == ["J", "b", "h"]
+    assert [label.split(" (")[0] for label in estimates] == ["J = 1 link.I_yy", "b = 1 joint.viscous",
+                                                             "h = -9.81 link.mc_z"]
     # in 4 s the lesson's estimates do not converge (its point about excitation): marked slow
     assert all("(slow: tau" in label for label in estimates), estimates
     # no payload, no robot-side effort limit problem: the lesson link's limit is drawn
@@ -200,14 +202,19 @@ def test_adaptation_time_constants_are_those_of_the_linear_error_dynamics(rng):
     A = rng.standard_normal((p, p))
     F = A @ A.T + 0.1 * np.eye(p)
     gamma = np.diag(rng.uniform(0.1, 5.0, p))
-    per_estimate, modes = adaptation_time_constants(F, gamma, T)
+    per_estimate, modes, unexcited = adaptation_time_constants(F, gamma, T)
     rates = np.sort(np.linalg.eigvals(gamma @ F / T).real)[::-1]
     assert modes == pytest.approx(1.0 / rates, rel=1e-10)
-    assert np.all(np.isin(per_estimate, modes))
+    assert np.all(np.isin(per_estimate, modes)) and np.all(unexcited < 1e-12)
     # a decoupled, unexcited direction has an infinite time constant
     F[:, 0] = F[0, :] = 0.0
-    per_estimate, modes = adaptation_time_constants(F, gamma, T)
+    per_estimate, modes, unexcited = adaptation_time_constants(F, gamma, T)
     assert np.isinf(per_estimate[0]) and np.isfinite(per_estimate[1:]).all()
+    assert unexcited[0] == pytest.approx(1.0) and np.all(unexcited[1:] < 1e-12)
+    # only the sum of estimates 1 and 2 excited (Gamma = I): each half unexcited, determined in combination
+    v = np.array([0.0, 1.0, 1.0, 0.0, 0.0])
+    per_estimate, modes, unexcited = adaptation_time_constants(np.outer(v, v), np.eye(p), T)
+    assert unexcited[1:3] == pytest.approx([0.5, 0.5]) and per_estimate[1] == pytest.approx(T / 2.0)
     assert adaptation_time_constants(F, None, T) is None
     assert adaptation_time_constants(F, np.ones(p), T) is None  # not a matrix gain: no claim
 
@@ -240,3 +247,16 @@ def test_result_plot_alone_says_what_it_lacks(lesson):
     with_robot = outcome.main.plot(["torque", "cartesian"], robot=outcome.prepared.robot)
     assert list(with_robot) == ["torque", "cartesian"]
     assert any(t.startswith("effort limit") for t in _legend_texts(with_robot["torque"].axes[0]))
+
+
+def test_log_axes_ignore_exact_zeros_and_fall_back_to_linear_within_a_decade():
+    from adaptrack.plots import LOG_DECADES, PanelSpec, TraceSpec, log_axis
+
+    t = np.arange(4.0)
+    wide = PanelSpec("||s|| [rad/s]", [TraceSpec("a", t, np.array([0.0, 1e-15, 1e-3, 1.0]), "#000")], log=True)
+    lo, hi = log_axis(wide)
+    assert lo == pytest.approx(10.0 ** -LOG_DECADES / 1.6) and hi == pytest.approx(1.6)
+    narrow = PanelSpec("V [J]", [TraceSpec("a", t, np.array([175.0, 180.0, 200.0, 210.0]), "#000")], log=True)
+    assert log_axis(narrow) is None
+    assert log_axis(PanelSpec("x", [TraceSpec("a", t, np.full(4, np.nan), "#000")], log=True)) is None
+    assert log_axis(PanelSpec("x", [TraceSpec("a", t, t + 1.0, "#000")], log=False)) is None

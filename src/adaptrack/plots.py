@@ -244,9 +244,11 @@ _KINDS = {  # suffix -> (group, unit)
 def parameter_group(parameterization, k: int) -> tuple[str, str | None]:
     """Group and unit of adapted parameter ``k`` (unit ``None``: a combination of mixed units).
 
-    Named parameters carry the unit of their kind; a lumped combination carries it when all its
-    terms are of one kind with coefficients of magnitude 1, and N m when they are first moments
-    scaled by g (a gravity torque, like the lesson's h = m g l).
+    Named parameters carry the unit of their kind. A lumped combination's coefficients may carry
+    units that their numbers do not show (the textbook's a3 = l1 (m c) with l1 = 1 m), so its
+    unit is its terms' unit "x coeff" (the coefficients' own unit), except first moments
+    scaled by g, a gravity torque in N m (the lesson's h = m g l). A base parameter that is one
+    parameter of the full vector carries its unit; a regrouped one is a combination.
     """
     names = parameterization.names
     kind = parameterization.kind
@@ -256,14 +258,26 @@ def parameter_group(parameterization, k: int) -> tuple[str, str | None]:
     full = parameterization.space.names
     terms = [(full[i].rsplit(".", 1)[-1], float(row[i])) for i in np.flatnonzero(row)]
     kinds = {_KINDS.get(s, ("other", None)) for s, _ in terms}
+    if kind == "base":
+        if len(terms) == 1 and abs(abs(terms[0][1]) - 1.0) < 1e-12:
+            return _KINDS.get(terms[0][0], ("other", None))
+        return "base parameters (regrouped)", None
     if len(kinds) == 1:
         group, unit = next(iter(kinds))
-        magnitudes = {abs(c) for _, c in terms}
-        if all(abs(c - 1.0) < 1e-12 for c in magnitudes):
-            return group, unit
-        if unit == "kg m" and all(abs(c - _G) < 0.02 for c in magnitudes):
+        if unit == "kg m" and all(abs(abs(c) - _G) < 0.02 for _, c in terms):
             return "gravity torque g m c", "N m"
-    return ("base parameters (combinations)" if kind == "base" else "combinations"), None
+        if unit is not None:
+            return f"lumped {group}", f"{unit} x coeff"
+    return "lumped combinations", None
+
+
+def lumped_definition(parameterization, k: int, width: int = 28) -> str:
+    """``"J = 1 link.I_yy"``: what lumped parameter ``k`` combines (shortened to ``width``)."""
+    row = parameterization.reading[k]
+    full = parameterization.space.names
+    text = " + ".join(f"{row[i]:g} {full[i]}" for i in np.flatnonzero(row)).replace("+ -", "- ")
+    text = f"{parameterization.names[k]} = {text}"
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def _fixed_links(robot, body: str) -> list[str]:
@@ -288,8 +302,8 @@ def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray 
     the eigenvectors :math:`w_k` of :math:`\Gamma^{1/2} F \Gamma^{1/2} / T`, with :math:`F =`
     :attr:`Diagnostics.information_matrix <adaptrack.results.Diagnostics.information_matrix>`,
     and their time constants the inverse eigenvalues :math:`1/r_k`. An estimate belongs to the
-    modes that hold at least ``share`` of its (:math:`\Gamma^{-1/2}`-scaled) direction; its
-    time constant is the slowest of them (``inf``: a direction the run does not excite).
+    excited modes that hold at least ``share`` of its (:math:`\Gamma^{-1/2}`-scaled) direction;
+    its time constant is the slowest of them.
 
     Args:
         information: :math:`F`, shape (p, p), or ``None``.
@@ -298,8 +312,11 @@ def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray 
         share: Share of a direction that makes a mode count for an estimate.
 
     Returns:
-        ``(per_estimate, modes)``: time constants [s] per estimate, shape (p,), and of the
-        modes in increasing order, shape (p,); ``None`` without the data.
+        ``(per_estimate, modes, unexcited)``: time constants [s] per estimate over the modes
+        the run excites, shape (p,) (``inf``: none); of the modes in increasing order, shape
+        (p,) (``inf``: not excited); and the share of each estimate's direction that the run
+        does not excite at all, shape (p,) (> 0: the estimate is determined only in
+        combination with others, if at all); ``None`` without the data.
     """
     if information is None or gamma is None or not duration > 0:
         return None
@@ -315,9 +332,18 @@ def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray 
     directions = np.linalg.solve(root, np.eye(len(rates)))  # column i: Gamma^-1/2 e_i
     directions /= np.linalg.norm(directions, axis=0, keepdims=True)
     shares = (w.T @ directions) ** 2  # (mode, estimate)
-    per_estimate = np.array([np.max(tau[shares[:, i] >= share]) if np.any(shares[:, i] >= share)
-                             else np.max(tau[np.argmax(shares[:, i])]) for i in range(len(tau))])
-    return per_estimate, np.sort(tau)
+    excited = np.isfinite(tau)
+    unexcited_share = np.sum(shares[~excited], axis=0)
+    per_estimate = np.empty(len(tau))
+    for i in range(len(tau)):
+        counted = excited & (shares[:, i] >= share)
+        if counted.any():
+            per_estimate[i] = np.max(tau[counted])
+        elif excited.any() and unexcited_share[i] < 0.999:
+            per_estimate[i] = tau[excited][np.argmax(shares[excited, i])]
+        else:
+            per_estimate[i] = np.inf
+    return per_estimate, np.sort(tau), unexcited_share
 
 
 # ----------------------------------------------------------------------------------------------
@@ -498,8 +524,9 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
     longest_phase = max(b - a for a, b in zip(bounds[:-1], bounds[1:])) if duration > 0 else 0.0
     marks = None
     if constants is not None:
-        marks = ["not excited" if not math.isfinite(t) else f"slow: tau {_seconds(t)}" if t > longest_phase / 3 else ""
-                 for t in constants[0]]
+        marks = ["not excited" if u > 0.999 or not math.isfinite(t) else "not determined alone" if u >= 0.25
+                 else f"slow: tau {_seconds(t)}" if t > longest_phase / 3 else ""
+                 for t, u in zip(constants[0], constants[2])]
     bodies = {n.split(".", 1)[0] for n in names if "." in n}
     short = len(bodies) == 1 and all("." in n for n in names)
     panels = []
@@ -511,6 +538,8 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
             for c, k in enumerate(chunk):
                 color = _PARAM_COLORS[c % len(_PARAM_COLORS)]
                 label = names[k].split(".", 1)[1] if short else names[k]
+                if parameterization is not None and parameterization.kind == "lumped" and parameterization.size == p:
+                    label = lumped_definition(parameterization, k)
                 mark = f" ({marks[k]})" if marks is not None and marks[k] else ""
                 x, y = decimate(main.time, main.theta_hat[:, k], max_points)
                 panel.traces.append(TraceSpec(f"{label}{mark}", x, y, color, width=1.4, role="estimate"))
@@ -525,7 +554,8 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
     caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
     if constants is not None:
         caption.append(f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
-                       f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates in a mode slower than 1/3 of"
+                       f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates the run does not excite, or only"
+                       f" in combination with others (a quarter or more of them unexcited), or in a mode slower than 1/3 of"
                        + (f" the longest payload phase ({longest_phase:.3g} s)" if len(bounds) > 2 else
                           f" the run ({longest_phase:.3g} s)"))
     if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
@@ -594,8 +624,10 @@ def render_matplotlib(spec: FigureSpec):
         for tr in panel.traces:
             ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
                     label=tr.label if tr.label and tr.legend else "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
-        if panel.log:
+        y_range = log_axis(panel)
+        if y_range is not None:
             ax.set_yscale("log")
+            ax.set_ylim(*y_range)
         ax.set_ylabel(_wrap_label(panel.ylabel), fontsize=8)
         ax.tick_params(labelsize=7.5)
         ax.grid(True, alpha=0.3, lw=0.5)
@@ -614,6 +646,30 @@ def render_matplotlib(spec: FigureSpec):
                          textcoords="offset points", fontsize=7, color="0.2", rotation=0, va="bottom")
     axes[-1].set_xlabel(spec.xlabel, fontsize=8.5)
     return fig
+
+
+#: A log panel shows at most this many decades below its largest value (V, ||s|| start at 0).
+LOG_DECADES = 10
+
+
+def log_axis(panel: PanelSpec) -> tuple[float, float] | None:
+    """The y range of a log panel, or ``None`` when a linear axis reads better.
+
+    The range runs from the smallest positive value (at most :data:`LOG_DECADES` below the
+    largest, so an exact zero at t = 0 does not stretch it) to the largest, with a margin; data
+    within one decade is drawn on a linear axis instead (a log axis would label no tick).
+    """
+    if not panel.log:
+        return None
+    values = [tr.y[np.isfinite(tr.y) & (tr.y > 0)] for tr in panel.traces if tr.y.size]
+    values = [v for v in values if v.size]
+    if not values:
+        return None
+    hi = max(float(v.max()) for v in values)
+    lo = max(min(float(v.min()) for v in values), hi * 10.0 ** -LOG_DECADES)
+    if hi < 10.0 * lo:
+        return None
+    return lo / 1.6, hi * 1.6
 
 
 def _wrap_label(label: str, width: int = 24) -> str:

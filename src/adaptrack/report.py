@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .plots import FigureSpec, controller_colors, outcome_specs
+from .plots import FigureSpec, controller_colors, log_axis, outcome_specs
 from .results import atomic_write_text
 
 __all__ = ["REPORT_POINTS", "figure_json", "run_report_html", "sweep_report_html", "write_run_report",
@@ -112,14 +112,17 @@ def figure_json(spec: FigureSpec) -> dict:
         top = 1.0 - (k - 1) * (span + gap)
         axis = "y" if k == 1 else f"y{k}"
         legend = "legend" if k == 1 else f"legend{k}"
+        y_range = log_axis(panel)
         layout["yaxis" if k == 1 else f"yaxis{k}"] = {
             "domain": [max(0.0, top - span), top],
             "title": {"text": html.escape(panel.ylabel).replace(" [", "<br>[") if len(panel.ylabel) > 24
                       else html.escape(panel.ylabel), "font": {"size": 11}},
-            "type": "log" if panel.log else "linear", "showgrid": True, "gridcolor": "#eee",
-            "exponentformat": "power" if panel.log else "B", "linecolor": "#444", "mirror": True,
+            "type": "log" if y_range else "linear", "showgrid": True, "gridcolor": "#eee",
+            "exponentformat": "power" if y_range else "B", "linecolor": "#444", "mirror": True,
             "zeroline": False,
         }
+        if y_range:
+            layout["yaxis" if k == 1 else f"yaxis{k}"]["range"] = [math.log10(y_range[0]), math.log10(y_range[1])]
         layout[legend] = {"x": 1.01, "xanchor": "left", "y": top, "yanchor": "top", "font": {"size": 10},
                           "bgcolor": "rgba(255,255,255,0.8)", "tracegroupgap": 0}
         for tr in panel.traces:
