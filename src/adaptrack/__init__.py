@@ -28,6 +28,7 @@ _EXPORTS = {
     "PD": "controllers",
     "PDGravity": "controllers",
     "SlotineLi": "controllers",
+    "StepController": "controllers",
     "AdaptrackError": "errors",
     "InvalidInertia": "errors",
     "InvalidParameter": "errors",
@@ -51,6 +52,8 @@ _EXPORTS = {
     "RobotInfo": "robots",
     "available_robots": "robots",
     "load_robot": "robots",
+    "MujocoPlant": "mujoco_plant",
+    "MujocoSettings": "mujoco_plant",
     "Plant": "simulation",
     "ScheduledPayload": "simulation",
     "Simulation": "simulation",
@@ -64,7 +67,8 @@ _EXPORTS = {
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .adaptation import AdaptationLaw, Gradient
-    from .controllers import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi
+    from .controllers import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi, StepController
+    from .mujoco_plant import MujocoPlant, MujocoSettings
     from .errors import (
         AdaptrackError,
         InvalidInertia,
@@ -99,6 +103,8 @@ __all__ = [
     "InvalidParameter",
     "Metrics",
     "ModelError",
+    "MujocoPlant",
+    "MujocoSettings",
     "NameNotFound",
     "PDGravity",
     "ParameterSpace",
@@ -116,6 +122,7 @@ __all__ = [
     "SimulationDiverged",
     "SineSum",
     "SlotineLi",
+    "StepController",
     "StiffnessError",
     "StiffnessWarning",
     "Trajectory",
