@@ -12,8 +12,9 @@ b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link
    else (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
    evaluation + 4 aba). Plans: 2 computeJointTorqueRegressor, or for one adapted body
    2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.compiled). Timed: the
-   default path (the native loop, adaptrack.native, built first if needed) and, interleaved,
-   the Python loop of the same compiled kernels (``use_native=False``), profiled call by call;
+   default engine (``auto``: the native engine, adaptrack.native, built first if needed) and,
+   interleaved, the numba engine (the Python loop of the same compiled kernels), profiled call
+   by call;
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
 e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]);
@@ -23,8 +24,9 @@ f. whole ``adaptrack`` processes (issue 16): time to the first simulated step, `
 g. the real-time factor of every bundled scenario's controller under test (each law, plant
    option and mode), against >= 10x for the two-link arm and >= 5x for Panda.
 
-``--with-numpy`` also times the NumPy reference implementation (``SlotineLi(jit=False)``, the
-code path before the compiled glue) in b, c and d, interleaved with the compiled one.
+``--with-numpy`` also times the reference engine (``engine="reference"``, the NumPy loop) in b
+and d, interleaved with the default one. c times the controller's own update (its NumPy
+equations: controllers are not accelerated, engines are).
 ``--no-native`` runs everything with ``ADAPTRACK_NATIVE=off`` (the Python loop).
 """
 
@@ -52,6 +54,7 @@ sys.path.insert(0, str(HERE))
 
 import lesson_numpy  # noqa: E402
 
+from adaptrack.compiled import kernels, workspace_for  # noqa: E402
 from adaptrack.runner import prepare, write_outputs  # noqa: E402
 from adaptrack.scenario import load_scenario  # noqa: E402
 
@@ -115,21 +118,29 @@ def bench_lesson(reps: int) -> dict:
 # -- b. one step against its Pinocchio floor ------------------------------------------------------
 
 
-def _floor(model, data, samples, stages: int = 4, controller=None, controller_stages: int | None = None) -> float:
+def _workspace(sim):
+    """The compiled workspace of ``sim``'s plan, or ``None`` (reference engine, 1-DOF closed form)."""
+    plan = sim.plan
+    if plan.engine in ("numba", "native") and plan.name != "scalar":
+        return workspace_for(sim.controller)
+    return None
+
+
+def _floor(model, data, samples, stages: int = 4, workspace=None, controller_stages: int | None = None) -> float:
     """Time per step of the step's Pinocchio calls alone, on states visited by the run.
 
     The arguments are split into row arrays before the clock starts and the stage loops are
     unrolled, so that the floor holds as little Python as a loop calling Pinocchio can.
 
     The regressor plan: per controller stage 2 computeJointTorqueRegressor, per plant stage 1
-    aba. The payload-only plan (one adapted body, ``controller.compiled.joint``; the cheaper
+    aba. The payload-only plan (one adapted body, ``workspace.joint``; the cheaper
     exact kernels): per controller stage 2 rnea + 2 jointBodyRegressor + 1
     computeJointJacobian on the controller's own model.
     """
     q, v, a = samples
     controller_stages = stages if controller_stages is None else controller_stages
     rows = [(np.ascontiguousarray(q[k]), np.ascontiguousarray(v[k]), np.ascontiguousarray(a[k])) for k in range(q.shape[0])]
-    compiled = getattr(controller, "compiled", None) if getattr(controller, "jit", False) else None
+    compiled = workspace
     joint = getattr(compiled, "joint", None)
     if joint is not None:
         one = "rnea(bm, bd, qk, vk, ak); jbr(bm, bd, j); rnea(bm, bd, qk, ak, ak); jbr(bm, bd, j); jac(bm, bd, qk, j)"
@@ -151,7 +162,7 @@ def _floor(model, data, samples, stages: int = 4, controller=None, controller_st
 _NATIVE_FLOORS: dict = {}
 
 
-def _native_floor(model, samples, controller, controller_stages: int, stages: int = 4) -> float:
+def _native_floor(model, samples, workspace, controller_stages: int, stages: int = 4) -> float:
     """The floor's calls made from compiled code through the native bridge: Pinocchio's C++ alone.
 
     The same calls on the same states as :func:`_floor`, from a Numba loop (no Python, no
@@ -193,7 +204,7 @@ def _native_floor(model, samples, controller, controller_stages: int, stages: in
     q, v, a = (np.ascontiguousarray(x) for x in samples)
     data = model.createData()
     m, d = bridge.address(model, data)
-    compiled = controller.compiled
+    compiled = workspace
     nv = model.nv
     if compiled.joint is None:
         y = np.zeros((nv, 10 * (model.njoints - 1)))
@@ -223,8 +234,8 @@ def profile_step(sim, step_us: float) -> dict:
     """
     import timeit
 
-    compiled = sim.controller.compiled
-    k, ws, nv = compiled._k, compiled.ws, compiled.nv
+    compiled = workspace_for(sim.controller)
+    k, ws, nv = kernels(), compiled.ws, compiled.nv
     q, dq, v1, v2, a, effort = compiled.stage_q, compiled.stage_dq, compiled.v1, compiled.v2, compiled.ddq_r, compiled.effort
     model, data, j = compiled.model, compiled.data, compiled.joint
     plant = sim.plant.dynamics[0]
@@ -263,7 +274,7 @@ def profile_step(sim, step_us: float) -> dict:
 
 
 def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
-    """Step cost against the floor; with ``with_numpy`` also the NumPy reference path (``jit=False``)."""
+    """Step cost against the floor; with ``with_numpy`` also the reference engine (the NumPy loop)."""
     out = {}
     for robot, (name, overrides) in STEP_CASES.items():
         prepared = _prepared(name, [f"simulation.duration={duration}", *overrides])
@@ -282,43 +293,44 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
             per_period = 4 if getattr(sim, "adaptation_integrator", "euler") == "rk4" else 1
             kernel_stages = max(1, round(per_period / sim.control_steps))  # exact at 1 kHz, dt = 1 ms
         steps, floors, numpy_steps, loop_steps = [], [], [], []
-        compiled = sim.controller.compiled if getattr(sim.controller, "jit", False) else None
-        native = compiled is not None and compiled.native() is not None and getattr(sim, "_scalar", None) is None
+        compiled = _workspace(sim)
+        scalar = sim.plan.name == "scalar"
+        native = sim.plan.engine == "native"
         for _ in range(reps):  # interleaved
             started = time.perf_counter()
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-            floors.append(_floor(model, data, samples, controller=sim.controller, controller_stages=kernel_stages))
+            floors.append(_floor(model, data, samples, workspace=compiled, controller_stages=kernel_stages))
             if native:  # the Python loop of the same kernels
-                compiled.use_native = False
+                sim.engine = "numba"
                 started = time.perf_counter()
                 sim.run()
                 loop_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-                compiled.use_native = None
+                sim.engine = "auto"
             if with_numpy:
-                sim.controller.jit = False
+                sim.engine = "reference"
                 started = time.perf_counter()
                 sim.run()
                 numpy_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-                sim.controller.jit = True
+                sim.engine = "auto"
         step, floor = median(steps), median(floors)
         # The ratio of each interleaved pair, then the median: a drift of the machine's speed
         # between repetitions (it is shared) cancels within a pair.
         ratio = median([a / b for a, b in zip(steps, floors)])
         path = "payload-only kernels" if getattr(compiled, "joint", None) is not None else "standard kernels"
-        path = ("native loop, " if native else "Python loop, ") + path
-        if getattr(sim, "_scalar", None) is not None:
+        path = ("native engine, " if native else f"{sim.plan.engine} engine, ") + path
+        if scalar:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
         if native:
-            out[robot]["native_floor_us"] = _native_floor(model, samples, sim.controller, kernel_stages) * 1e6
+            out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
             out[robot]["loop_step_us"] = median(loop_steps) * 1e6
             out[robot]["loop_ratio"] = median([a / b for a, b in zip(loop_steps, floors)])
             if not sampled:  # where the Python loop's time goes (why the native loop exists)
-                compiled.use_native = False
+                sim.engine = "numba"
                 sim.run()  # (leaves the workspace at a visited state)
-                compiled.use_native = None
+                sim.engine = "auto"
                 out[robot]["profile"] = profile_step(sim, median(loop_steps) * 1e6)
         if with_numpy:
             out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
@@ -330,7 +342,7 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
 
 
 def bench_update(calls: int, with_numpy: bool = False) -> dict:
-    """Latency of SlotineLi.evaluate on Panda (compiled; with ``with_numpy`` also the NumPy path)."""
+    """Latency of SlotineLi.evaluate on Panda: the controller's own (NumPy) update, as a robot loop calls it."""
     prepared = _prepared("panda_payload.yaml", ["simulation.duration=1.0"])
     sim = prepared.simulations[0]
     controller = sim.controller
@@ -341,12 +353,11 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
     rows = result.time.size
     clock = time.perf_counter_ns
     evaluate = controller.evaluate
-    paths = (True, False) if with_numpy else (True,)
+    paths = (True,)
     timings = {path: np.empty(calls) for path in paths}
     block = 1000
-    for first in range(0, calls, block):  # alternate the paths in blocks of calls
+    for first in range(0, calls, block):
         for path in paths:
-            controller.jit = path
             out = timings[path]
             for i in range(first, min(calls, first + block)):
                 k = i % rows
@@ -354,13 +365,10 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
                 started = clock()
                 evaluate(*args)
                 out[i] = clock() - started
-    controller.jit = True
     us = {path: t / 1e3 for path, t in timings.items()}
     out = {"robot": "panda", "nv": nv, "calls": calls, "median_us": float(np.median(us[True])),
            "p99_us": float(np.percentile(us[True], 99)), "parameterization": "payload_only"}
-    if with_numpy:
-        out["numpy_median_us"] = float(np.median(us[False]))
-        out["numpy_p99_us"] = float(np.percentile(us[False], 99))
+    out["what"] = "SlotineLi.evaluate: the controller's NumPy equations (engines accelerate loops, not controllers)"
     return out
 
 
@@ -377,9 +385,7 @@ def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
         for path in paths:  # interleaved
             prepared = _prepared("panda_payload.yaml", [])
             sim = prepared.simulations[0]
-            sim.controller.jit = path != "numpy"
-            if path == "loop":
-                sim.controller.compiled.use_native = False
+            sim.engine = {"default": "auto", "loop": "numba", "numpy": "reference"}[path]
             started = time.perf_counter()
             sim.run()
             walls[path].append(time.perf_counter() - started)
@@ -579,7 +585,7 @@ def main() -> int:
     parser.add_argument("--update", action="store_true", help="keep the other sections of --out, replace only those run")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     parser.add_argument("--with-numpy", action="store_true",
-                        help="also time the NumPy reference path (SlotineLi jit=False) in b, c, d: before/after")
+                        help="also time the reference engine (the NumPy loop) in b and d")
     parser.add_argument("--markdown", type=Path, metavar="RESULTS_JSON",
                         help="print the README's table rows from a results file, run nothing")
     parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")

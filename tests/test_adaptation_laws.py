@@ -538,9 +538,7 @@ def test_gradient_general_path_equals_fast_path(two_link_setup):
     robot, param, theta, gains = two_link_setup
     law = Gradient(0.5, param.size)
     phi0 = param.from_full(theta) * 0.5
-    fast = SlotineLi(robot.model, param, law, gains, phi0, jit=False)
-    compiled = SlotineLi(robot.model, param, law, gains, phi0)
-    assert compiled.jit and not fast.jit
+    fast = SlotineLi(robot.model, param, law, gains, phi0)
     general = SlotineLi(
         robot.model,
         param,
@@ -550,11 +548,11 @@ def test_gradient_general_path_equals_fast_path(two_link_setup):
         torque_limits=np.array([1e9, 1e9]),
         saturation_aware=True,
     )
-    assert fast._fast and not general._fast
-    r1 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
+    assert not fast.declaration.modifications and general.declaration.modifications == ("saturation_aware",)
+    r1 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="reference").run()
     r2 = Simulation(robot, general, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
     assert np.array_equal(r1.theta_hat, r2.theta_hat) and np.array_equal(r1.V, r2.V)
-    r3 = Simulation(robot, compiled, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
+    r3 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="numba").run()
     assert np.abs(r3.theta_hat - r1.theta_hat).max() <= 1e-12 * np.abs(r1.theta_hat).max()
     assert np.abs(r3.V - r1.V).max() <= 1e-12 * r1.V.max()
 

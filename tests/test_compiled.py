@@ -1,4 +1,4 @@
-"""The compiled gradient-law path (adaptrack.compiled) against the NumPy reference implementation.
+"""The numba engine (adaptrack.compiled's kernels) against the reference engine (NumPy loops).
 
 Both compute the same formulas in a different order of floating-point operations (the
 compiled one with plain loops, the reference with NumPy/BLAS), so agreement to ~1e-12 over
@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from adaptrack.adaptation import Gradient
-from adaptrack.compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS
 from adaptrack.controllers import SlotineLi
 from adaptrack.errors import SimulationDiverged
 from adaptrack.gains import Gains
@@ -30,22 +29,18 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
 
 
+#: The compiled side and the reference side of each comparison.
+ENGINE = {True: "numba", False: "reference"}
+
+
 def _close(a, b, rel=1e-12):
     scale = max(1.0, float(np.max(np.abs(b))))
     return float(np.max(np.abs(a - b))) <= rel * scale
 
 
-def _twin(controller: SlotineLi, **overrides) -> SlotineLi:
-    """The same controller on the NumPy reference path."""
-    kwargs = dict(name=controller.name, robust=None, jit=False)
-    kwargs.update(overrides)
-    return SlotineLi(controller.dynamics.model, controller.parameterization, controller.law, controller.gains,
-                     controller.initial_estimates, **kwargs)
-
-
 def _compare_runs(make_sim, fields=("q", "dq", "theta_hat", "tau", "V")):
     compiled_sim, reference_sim = make_sim(True), make_sim(False)
-    assert compiled_sim.controller.jit and not reference_sim.controller.jit
+    assert compiled_sim.plan.engine == "numba" and reference_sim.plan.engine == "reference"
     a, b = compiled_sim.run(), reference_sim.run()
     for field in fields:
         if getattr(b, field) is None:
@@ -76,34 +71,34 @@ def _two_link(param_kind="full", gamma=None, space_kwargs=None, **sim_kwargs):
 
     def make(jit):
         law = Gradient(gamma, param.size)
-        ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.7, jit=jit)
-        return Simulation(robot, ctrl, TWO_LINK_TRAJ, dt=1e-3, duration=1.5, **sim_kwargs)
+        ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.7)
+        return Simulation(robot, ctrl, TWO_LINK_TRAJ, dt=1e-3, duration=1.5, engine=ENGINE[jit], **sim_kwargs)
 
     return make
 
 
 @pytest.mark.parametrize(
     "name, plan",
-    [("panda_payload.yaml", PLAN_BODY), ("ur5_payload.yaml", PLAN_BODY), ("two_link.yaml", PLAN_COLUMNS),
-     ("panda_full.yaml", PLAN_COLUMNS), ("xarm7_payload.yaml", PLAN_BODY), ("panda_base_parameters.yaml", PLAN_COLUMNS)],
+    [("panda_payload.yaml", "body"), ("ur5_payload.yaml", "body"), ("two_link.yaml", "columns"),
+     ("panda_full.yaml", "columns"), ("xarm7_payload.yaml", "body"), ("panda_base_parameters.yaml", "columns")],
 )
 def test_bundled_scenarios_compiled_equals_reference(name, plan):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.duration=1.0"]))
     sim = prep.simulations[0]
-    assert sim.controller.jit and sim.controller.compiled.plan == plan
+    sim.engine = "numba"
+    assert sim.plan.name == plan
     compiled = sim.run()
-    sim.controller.jit = False  # the same controller object, on the reference path
+    sim.engine = "reference"  # the same controller object, on the reference engine
     reference = sim.run()
-    sim.controller.jit = True
     for field in ("q", "dq", "theta_hat", "tau", "V"):
         assert _close(getattr(compiled, field), getattr(reference, field)), (name, field)
 
 
 def test_general_basis_full_gamma_and_joint_columns():
     # A lumped (dense basis) parameterization, a full SPD Gamma, Coulomb + armature columns.
-    assert _two_link("lumped")(True).controller.compiled.plan == PLAN_BASIS
+    assert _two_link("lumped")(True).plan.name == "basis"
     _compare_runs(_two_link("lumped"))
     rng = np.random.default_rng(4)
     a = rng.normal(size=(22, 22))
@@ -132,29 +127,13 @@ def test_one_dof_compiled_path_full_gamma(get_robot):
 
     def make(jit):
         ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), Gains.from_values(1, [5.0], [10.0]),
-                         param.from_full(theta) * 0.5, jit=jit)
-        return Simulation(robot, ctrl, traj, dt=1e-3, duration=1.0)
+                         param.from_full(theta) * 0.5)
+        return Simulation(robot, ctrl, traj, dt=1e-3, duration=1.0, engine=ENGINE[jit])
 
     sim = make(True)
     sim.run()
-    assert sim._scalar is None
+    assert sim.last_plan.name == "columns"  # not the scalar closed form
     _compare_runs(make)
-
-
-@pytest.mark.parametrize("name", ["panda_payload.yaml", "two_link.yaml", "panda_base_parameters.yaml"])
-def test_controller_update_compiled_equals_reference(name, rng):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]"]))
-    ctrl = prep.controllers[0]
-    reference = _twin(ctrl)
-    nv = prep.robot.nv
-    for _ in range(25):
-        args = [rng.normal(size=nv) for _ in range(5)]
-        state = ctrl.initial_state() * (1.0 + 0.3 * rng.normal(size=ctrl.n_states))
-        tau_a, rate_a = ctrl.evaluate(*args, state)
-        tau_b, rate_b = reference.evaluate(*args, state)
-        assert _close(tau_a, tau_b) and _close(rate_a, rate_b, rel=1e-11)
 
 
 def test_divergence_on_the_compiled_path_is_reported_like_the_reference():
@@ -174,6 +153,8 @@ def test_divergence_on_the_compiled_path_is_reported_like_the_reference():
 
 def test_other_laws_stay_on_the_reference_path():
     from adaptrack.adaptation import Composite
+    from adaptrack.compiled import refusal
+    from adaptrack.errors import InvalidParameter
     from adaptrack.robots import load_robot
 
     robot = load_robot("two_link_planar")
@@ -182,13 +163,25 @@ def test_other_laws_stay_on_the_reference_path():
     gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    assert not composite.jit
+    assert composite.declaration.law.form == "composite" and refusal(composite) is not None
+    sim = Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01)
+    assert sim.plan.engine == "reference"
+    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'composite'"):
+        Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
 
     class Custom(SlotineLi):  # a subclass redefining the update must not be bypassed
         def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
             return super().evaluate(q, dq, q_d, dq_d, ddq_d, state)
 
-    assert not Custom(robot.model, param, Gradient(0.5, param.size), gains, phi0).jit
+    custom = Custom(robot.model, param, Gradient(0.5, param.size), gains, phi0)
+    assert custom.declaration.form == "custom" and refusal(custom) is not None
+
+    class TeachingGradient(Gradient):  # a law redefining its rate is not the gradient law any more
+        def rate(self, regressor, s, phi_hat):
+            return super().rate(regressor, s, phi_hat)
+
+    teaching = SlotineLi(robot.model, param, TeachingGradient(0.5, param.size), gains, phi0)
+    assert teaching.declaration.law.form == "custom" and refusal(teaching) is not None
 
 
 def _sampled(*overrides):
@@ -208,9 +201,10 @@ def _sampled(*overrides):
 )
 def test_sampled_loop_compiled_equals_reference(overrides):
     sim = _sampled(*overrides)
+    sim.engine = "numba"
     compiled = sim.run()
-    assert sim.controller.jit
-    sim.controller.jit = False
+    assert sim.last_plan.engine == "numba"
+    sim.engine = "reference"
     reference = sim.run()
     for field in ("q", "dq", "theta_hat", "tau", "tau_command"):
         assert _close(getattr(compiled, field), getattr(reference, field)), field
@@ -230,7 +224,7 @@ def test_sampled_divergence_compiled_equals_reference():
     reports = []
     for jit in (True, False):
         sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
-        sim.controller.jit = jit
+        sim.engine = ENGINE[jit]
         with pytest.raises(SimulationDiverged) as info:
             sim.run()
         reports.append(info.value)
@@ -247,18 +241,17 @@ def test_sampled_divergence_compiled_equals_reference():
                                                                           "payloads.0.detach=2.0", "payloads.1.attach=2.0"])])
 def test_fixed_model_compiled_equals_reference(name, overrides):
     # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
-    from adaptrack.compiled import PLAN_KNOWN
     from adaptrack.controllers import FixedModel
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, overrides))
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
-    assert sim.controller.jit and sim.controller.compiled.plan == PLAN_KNOWN
+    sim.engine = "numba"
+    assert sim.plan.name == "known"
     compiled = sim.run()
-    sim.controller.jit = False
+    sim.engine = "reference"
     reference = sim.run()
-    sim.controller.jit = True
     for field in ("q", "dq", "tau"):
         assert _close(getattr(compiled, field), getattr(reference, field)), (name, field)
     assert compiled.theta_hat is None or compiled.theta_hat.size == 0
@@ -272,7 +265,8 @@ def test_fixed_model_sampled_stays_on_the_reference_loop():
         prep = prepare(load_scenario(SCENARIOS / "two_link_sampled.yaml", ["simulation.duration=0.5",
                                                                            "compare=[fixed_model]"]))
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
+    assert sim.plan.engine == "reference"  # auto: no compiled plan for a sampled baseline
     a = sim.run()
-    sim.controller.jit = False
+    sim.engine = "reference"
     b = sim.run()
     assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)

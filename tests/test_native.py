@@ -43,15 +43,14 @@ def bridge():
 
 
 def _both(sim):
-    """The run on the native loop and on the Python loop of the same kernels."""
-    compiled = sim.controller.compiled
+    """The run on the native engine and on the numba engine (the Python loop of the same kernels)."""
     try:
-        compiled.use_native = True
+        sim.engine = "native"
         a = sim.run()
-        compiled.use_native = False
+        sim.engine = "numba"
         b = sim.run()
     finally:
-        compiled.use_native = None
+        sim.engine = "auto"
     return a, b
 
 
@@ -179,7 +178,7 @@ def test_one_dof_regressor_plan(bridge, get_robot):
                      param.from_full(space.theta_of(robot.model)) * 0.5)
     sim = Simulation(robot, ctrl, sines([0.0], [[(1.0, 1.0, 0.0)]]), dt=1e-3, duration=1.0)
     _identical(*_both(sim))
-    assert sim._scalar is None
+    assert sim.last_plan.name == "columns"
 
 
 @pytest.mark.parametrize(
@@ -200,7 +199,8 @@ def test_sampled_saturated_and_body_plan(bridge):
     _identical(*_both(make(True)))
     sim = _scenario_sim("panda_payload.yaml", "simulation.duration=1.0", "simulation.mode=sampled",
                         "simulation.control_rate=500", "plant.sensor_noise.q=1e-5", "plant.torque_noise=0.02")
-    assert sim.controller.compiled.joint is not None
+    sim.engine = "native"
+    assert sim.plan.name == "body"
     _identical(*_both(sim))
 
 
@@ -208,13 +208,13 @@ def test_divergence_reported_at_the_same_step(bridge):
     reports = []
     for use_native in (True, False):
         sim = _two_link("full", gamma=1e9)(True)
-        sim.controller.compiled.use_native = use_native
+        sim.engine = "native" if use_native else "numba"
         with pytest.raises(SimulationDiverged) as info:
             sim.run()
         reports.append(info.value)
     for use_native in (True, False):
         sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
-        sim.controller.compiled.use_native = use_native
+        sim.engine = "native" if use_native else "numba"
         with pytest.raises(SimulationDiverged) as info:
             sim.run()
         reports.append(info.value)
@@ -225,7 +225,7 @@ def test_divergence_reported_at_the_same_step(bridge):
 
 def test_progress_is_reported_in_order(bridge):
     sim = _scenario_sim("two_link.yaml", "simulation.duration=1.0")
-    sim.controller.compiled.use_native = True
+    sim.engine = "native"
     seen = []
     sim.run(progress=lambda done, total: seen.append((done, total)))
     total = sim.n_samples - 1
@@ -235,7 +235,7 @@ def test_progress_is_reported_in_order(bridge):
 
 def test_native_is_used_by_default_once_built(bridge):
     sim = _scenario_sim("two_link.yaml", "simulation.duration=0.2")
-    assert sim.controller.compiled.native() is bridge
+    assert sim.plan.engine == "native" and native.bridge() is bridge
 
 
 # -- modes, failures, the command ------------------------------------------------------------------
@@ -253,31 +253,88 @@ def test_bad_mode_is_one_line_exit_2(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def _fake_compiler(folder: Path) -> str:
+    """A "compiler" that answers --version and fails to compile anything."""
+    script = folder / "fake-c++"
+    script.write_text('#!/bin/sh\nif [ "$1" = "--version" ]; then echo fake 1.0; exit 0; fi\n'
+                      'echo "fake-c++: error: cannot compile" >&2\nexit 1\n')
+    script.chmod(0o755)
+    return str(script)
+
+
+def _short_run(tmp_path, name, env, scenario="scenarios/two_link.yaml"):
+    return _adaptrack("run", scenario, "--set", "simulation.duration=0.1", "--no-plots",
+                      "--out", str(tmp_path / name), env=env)
+
+
 def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
-    env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": "false", "ADAPTRACK_NATIVE": "build"}
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
-                      "--out", str(tmp_path / "a"), env=env)
+    env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": _fake_compiler(tmp_path), "ADAPTRACK_NATIVE": "build"}
+    done = _short_run(tmp_path, "a", env)
     assert done.returncode == 2, done.stderr
     line = done.stderr.strip()
     assert "\n" not in line and "the native bridge did not compile" in line and "build.log" in line
     assert not (tmp_path / "a").exists()
-    # auto: the run goes on without the bridge; the background build fails and says so once.
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
-                      "--out", str(tmp_path / "b"), env={**env, "ADAPTRACK_NATIVE": "auto"})
+    # auto: nothing is built unasked; the run goes on on the numba engine and says nothing.
+    done = _short_run(tmp_path, "b", {**env, "ADAPTRACK_NATIVE": "auto"})
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "b" / "summary.json").is_file()
-    assert "compiling the native loop in the background" in done.stderr
-    failed = next((tmp_path / "cache").glob("native-*")) / "build.failed"
-    deadline = time.monotonic() + 60
-    while not failed.exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert "did not compile" in failed.read_text()
+    assert "native" not in done.stderr, done.stderr  # a build that failed is not hinted at again
     status = _adaptrack("native", env={**env, "ADAPTRACK_NATIVE": "auto"})
-    assert status.returncode == 0 and "built: False" in status.stdout and "last_failure:" in status.stdout
-    # A failed build is not retried on its own: the next run starts none and says nothing.
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.1", "--no-plots",
-                      "--out", str(tmp_path / "c"), env={**env, "ADAPTRACK_NATIVE": "auto"})
-    assert done.returncode == 0 and "native" not in done.stderr, done.stderr
+    assert status.returncode == 0 and "built: False" in status.stdout
+    assert "last_failure: the native bridge did not compile" in status.stdout
+    build = _adaptrack("native", "--build", env={**env, "ADAPTRACK_NATIVE": "auto"})
+    assert build.returncode == 2 and build.stderr.count("\n") == 1 and "did not compile" in build.stderr
+
+
+def test_broken_compiler_is_refused_before_any_build(tmp_path):
+    env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": "false"}
+    status = _adaptrack("native", env=env)
+    assert status.returncode == 0 and "available: False" in status.stdout
+    assert "reason: the C++ compiler 'false' does not work" in status.stdout
+    done = _short_run(tmp_path, "a", env)
+    assert done.returncode == 0 and "hint" not in done.stderr and "native" not in done.stderr, done.stderr
+    build = _adaptrack("native", "--build", env=env)
+    assert build.returncode == 2
+    assert build.stderr.strip() == ("adaptrack: error: the C++ compiler 'false' does not work "
+                                    "(`false --version` exited 1)")
+    assert not list((tmp_path / "cache").glob("native-*/build.running"))
+
+
+def test_hint_only_where_the_native_loop_would_serve(tmp_path):
+    env = {"ADAPTRACK_CACHE": str(tmp_path / "cache")}  # an empty cache, a working compiler
+    done = _short_run(tmp_path, "a", env)
+    hints = [line for line in done.stderr.splitlines() if "hint" in line]
+    assert done.returncode == 0 and hints == [native.HINT.format(cost=native.HINT_COST, gain=native.HINT_GAIN)]
+    assert not list((tmp_path / "cache").glob("native-*/*.so"))  # nothing was built
+    done = _short_run(tmp_path, "b", env, scenario="scenarios/lesson.yaml")  # the 1-DOF closed form: no gain
+    assert done.returncode == 0 and "hint" not in done.stderr
+    done = _short_run(tmp_path, "c", {**env, "ADAPTRACK_NATIVE": "off"})
+    assert done.returncode == 0 and "hint" not in done.stderr
+
+
+def test_status_shows_a_running_build(tmp_path, monkeypatch):
+    monkeypatch.setenv("ADAPTRACK_CACHE", str(tmp_path / "cache"))
+    folder = native.library_path().parent
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import fcntl, json, os, sys, time; from pathlib import Path\n"
+         f"folder = Path({str(folder)!r}); folder.mkdir(parents=True)\n"
+         "lock = open(folder / 'build.lock', 'w'); fcntl.flock(lock, fcntl.LOCK_EX)\n"
+         "(folder / 'build.running').write_text(json.dumps({'pid': os.getpid(), 'started': time.time()}))\n"
+         "print('ready', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "ready"
+        status = _adaptrack("native", env={"ADAPTRACK_CACHE": str(tmp_path / "cache")})
+        line = next(li for li in status.stdout.splitlines() if li.startswith("build_running:"))
+        assert line.endswith(f"(pid {holder.pid})") and " since 20" in line
+        done = _short_run(tmp_path, "a", {"ADAPTRACK_CACHE": str(tmp_path / "cache")})
+        assert done.returncode == 0 and "hint" not in done.stderr  # a build is on its way
+    finally:
+        holder.kill()
+        holder.wait()
+    status = _adaptrack("native", env={"ADAPTRACK_CACHE": str(tmp_path / "cache")})
+    assert "build_running" not in status.stdout  # the marker of a dead builder is stale
 
 
 def test_missing_compiler_is_named(tmp_path):
@@ -295,27 +352,10 @@ def test_off_mode_and_status(bridge):
     code = ("from adaptrack import native; from adaptrack.runner import prepare; "
             "from adaptrack.scenario import load_scenario; "
             "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
-            "s.run(); print(native.bridge() is None, s.controller.compiled.native() is None)")
+            "s.run(); print(native.bridge() is None, s.last_plan.engine)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
-    assert done.returncode == 0 and done.stdout.split() == ["True", "True"], done.stderr
-
-
-@pytest.mark.parametrize("name", ["panda_payload.yaml", "two_link.yaml", "panda_base_parameters.yaml"])
-def test_controller_update_native_equals_python(bridge, name, rng):
-    ctrl = _scenario_sim(name).controller
-    compiled = ctrl.compiled
-    nv = ctrl.dynamics.nv
-    for _ in range(25):
-        args = [rng.normal(size=nv) for _ in range(5)]
-        state = ctrl.initial_state() * (1.0 + 0.3 * rng.normal(size=ctrl.n_states))
-        compiled.use_native = True
-        tau_a, rate_a = ctrl.evaluate(*args, state)
-        assert compiled._native_update  # the native update ran
-        compiled.use_native = False
-        tau_b, rate_b = ctrl.evaluate(*args, state)
-        assert np.array_equal(tau_a, tau_b) and np.array_equal(rate_a, rate_b)
-    compiled.use_native = None
+    assert done.returncode == 0 and done.stdout.split() == ["True", "numba"], done.stderr
 
 
 def test_fixed_model_native_equals_python_loop(bridge):

@@ -6,7 +6,6 @@ import warnings
 import numpy as np
 import pytest
 
-from adaptrack import simulation as simulation_module
 from adaptrack.identification import base_parameters, cached_base_parameters, row_space_projector
 from adaptrack.regressor import BodyRegressor
 from adaptrack.runner import prepare
@@ -41,9 +40,10 @@ def test_body_regressor_matches_full_regressor(name):
 def test_payload_fast_path_matches_standard_controller():
     prep = _prepared("panda_payload.yaml", "simulation.duration=0.3")
     sim = prep.simulations[0]
-    assert sim.controller.jit and sim.controller.compiled.joint is not None  # compiled, payload-only kernels
+    sim.engine = "numba"
+    assert sim.plan.name == "body"  # compiled, payload-only kernels
     fast = sim.run()
-    sim.controller.jit = False
+    sim.engine = "reference"
     numpy_bodies = sim.run()  # NumPy, payload-only kernels
     sim.controller._bodies = None
     slow = sim.run()  # NumPy, full regressor
@@ -53,14 +53,14 @@ def test_payload_fast_path_matches_standard_controller():
     assert np.abs(fast.tau - slow.tau).max() <= 1e-8
 
 
-def test_scalar_lesson_path_matches_general_loop(monkeypatch):
+def test_scalar_lesson_path_matches_general_loop():
     prep = _prepared("lesson.yaml", "simulation.duration=3.0")
     sim = prep.simulations[0]
     fast = sim.run()
-    assert sim._scalar is not None
+    assert sim.last_plan.engine == "numba" and sim.last_plan.name == "scalar"
     again = sim.run()
     assert np.array_equal(again.q, fast.q) and np.array_equal(again.tau, fast.tau)  # reproducible
-    monkeypatch.setattr(simulation_module.Simulation, "_scalar_model", lambda self: None)
+    sim.engine = "reference"
     slow = sim.run()
     for field in ("q", "dq", "theta_hat", "s", "V"):
         ref = getattr(slow, field)

@@ -13,54 +13,11 @@ import math
 import numba
 import numpy as np
 
-from .compiled import (  # the workspace layout
-    _INV_SQRT2,
-    H_ARMATURE,
-    H_BOUND,
-    H_COUL_EPS,
-    H_DT,
-    H_F,
-    H_GAMMA_FULL,
-    H_NIN,
-    H_NV,
-    H_P,
-    H_PERIOD,
-    H_PLAN,
-    H_PLANT_EPS,
-    H_SATURATION,
-    O_AS,
-    O_BKN,
-    O_BPL,
-    O_DDQR,
-    O_DE,
-    O_DQ,
-    O_DQR,
-    O_E,
-    O_EFF,
-    O_FCPL,
-    O_G,
-    O_GAM,
-    O_JS,
-    O_K,
-    O_KD,
-    O_KNOWN,
-    O_LAM,
-    O_LIM,
-    O_MDQ,
-    O_MQ,
-    O_PEND,
-    O_RATE,
-    O_S,
-    O_SEL,
-    O_TAPP,
-    O_TAU,
-    O_TAU0,
-    O_TH,
-    O_V1,
-    O_V2,
-    O_X,
-    O_XS,
-    PLAN_BASIS,
+from .compiled_layout import (  # the workspace layout
+    INV_SQRT2, H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
+    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_AS, O_BKN, O_BPL, O_DDQR, O_DE, O_DQ, O_DQR,
+    O_E, O_EFF, O_FCPL, O_G, O_GAM, O_JS, O_K, O_KD, O_KNOWN, O_LAM, O_LIM, O_MDQ, O_MQ, O_PEND,
+    O_RATE, O_S, O_SEL, O_TAPP, O_TAU, O_TAU0, O_TH, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
     PLAN_COLUMNS,
 )
 
@@ -88,7 +45,7 @@ def reference(ws, q, dq, q_d, dq_d, ddq_d):
         ws[dqr + i] = dq_d[i] - lam_e
         ws[ddqr + i] = ddq_d[i] - lam_de
         quarter = ws[dqr + i] * 0.25
-        ws[v1 + i] = (dq[i] + quarter) * _INV_SQRT2
+        ws[v1 + i] = (dq[i] + quarter) * INV_SQRT2
         ws[v2 + i] = dq[i] - quarter
 
 @njit
@@ -426,17 +383,7 @@ def sampled_body(ws, t1, a1, t2, a2, jac, noise_tau, i):
     terms_body(ws, t1, a1, t2, a2, jac, ws[x + 2 * n : x + 2 * n + p], ws[tau : tau + n], ws[rate : rate + p])
     _sampled_close(ws, noise_tau, i)
 
-# -- controller entries (one evaluation, SlotineLi.evaluate_into) -------------------------------
-
-@njit
-def evaluate_regressor(ws, y1, y2, state, tau, rate):
-    terms_regressor(ws, y1, y2, state[: int(ws[H_P])], tau, rate)
-
-@njit
-def evaluate_body(ws, t1, a1, t2, a2, jac, state, tau, rate):
-    terms_body(ws, t1, a1, t2, a2, jac, state[: int(ws[H_P])], tau, rate)
-
-# -- the 1-DOF closed form (Simulation._scalar_model) --------------------------------------------
+# -- the 1-DOF closed form (the numba engine's scalar plan) --------------------------------------------
 
 @njit
 def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, start, stop):
@@ -499,7 +446,6 @@ def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, s
 
 KERNELS = {
     "scalar_rk4": scalar_rk4,
-    "reference": reference,
     "rk4_pre": rk4_pre,
     "rk4_post_regressor": rk4_post_regressor,
     "rk4_post_body": rk4_post_body,
@@ -509,6 +455,4 @@ KERNELS = {
     "sampled_step": sampled_step,
     "sampled_regressor": sampled_regressor,
     "sampled_body": sampled_body,
-    "evaluate_regressor": evaluate_regressor,
-    "evaluate_body": evaluate_body,
 }

@@ -17,10 +17,7 @@ import numba
 from numba import types
 
 from ._kernels import (
-    evaluate_body,
-    evaluate_regressor,
     plant_pre,
-    reference,
     rk4_post_body,
     rk4_post_known,
     rk4_post_regressor,
@@ -30,7 +27,7 @@ from ._kernels import (
     sampled_regressor,
     sampled_step,
 )
-from .compiled import H_NV, O_DDQR, O_EFF, O_MQ, O_V1, O_V2, O_XS
+from .compiled_layout import H_NV, O_DDQR, O_EFF, O_MQ, O_V1, O_V2, O_XS
 
 _ptr = types.uintp
 aba = types.ExternalFunction("adaptrack_aba", types.void(_ptr, _ptr, _ptr, _ptr, _ptr, _ptr))
@@ -190,37 +187,7 @@ def sampled_body_loop(ws, table, states, torques, commands, noise_q, noise_dq, n
     return -1
 
 
-@njit
-def evaluate_regressor_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, robot, qbuf, y1, y2):
-    """One controller update (SlotineLi.evaluate_into), regressor plan: one call from Python."""
-    reference(ws, q, dq, q_d, dq_d, ddq_d)
-    for i in range(qbuf.size):
-        qbuf[i] = q[i]
-    _, _, _, v1, v2, a, _ = _addresses(ws)
-    regressor(robot[0], robot[1], qbuf.ctypes.data, v1, a, y1.ctypes.data)
-    regressor(robot[0], robot[1], qbuf.ctypes.data, v2, a, y2.ctypes.data)
-    evaluate_regressor(ws, y1, y2, state, tau, rate)
-
-
-@njit
-def evaluate_body_native(ws, q, dq, q_d, dq_d, ddq_d, state, tau, rate, robot, qbuf, joint, t1, a1, t2, a2, jac):
-    """One controller update, one adapted body."""
-    reference(ws, q, dq, q_d, dq_d, ddq_d)
-    for i in range(qbuf.size):
-        qbuf[i] = q[i]
-    _, _, _, v1, v2, a, _ = _addresses(ws)
-    model, data, qp = robot[0], robot[1], qbuf.ctypes.data
-    rnea(model, data, qp, v1, a, t1.ctypes.data)
-    body_regressor(model, data, joint, a1.ctypes.data)
-    rnea(model, data, qp, v2, a, t2.ctypes.data)
-    body_regressor(model, data, joint, a2.ctypes.data)
-    joint_jacobian(model, data, qp, joint, jac.ctypes.data)
-    evaluate_body(ws, t1, a1, t2, a2, jac, state, tau, rate)
-
-
 KERNELS = {
-    "evaluate_regressor": evaluate_regressor_native,
-    "evaluate_body": evaluate_body_native,
     "rk4_regressor": rk4_regressor,
     "rk4_body": rk4_body,
     "rk4_known": rk4_known,

@@ -1,7 +1,7 @@
 """The ``adaptrack`` command line.
 
 Subcommands: ``run``, ``check``, ``show``, ``robots``, ``scenarios``, ``init``, ``sweep``,
-``native``. A ``SCENARIO`` argument is a file or the name of a bundled scenario (``lesson``). Exit codes: 0 ok, 2 bad input (one line
+``native``, ``engines``. A ``SCENARIO`` argument is a file or the name of a bundled scenario (``lesson``). Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
 1 internal error.
@@ -73,6 +73,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     native = sub.add_parser("native", help="status of the native loop (adaptrack.native); --build compiles it")
     native.add_argument("--build", action="store_true", help="compile it now if it is not built (about a minute)")
+    sub.add_parser("engines", help="the simulation engines and whether each is usable here")
     return parser
 
 
@@ -113,13 +114,7 @@ def main(argv: list[str] | None = None) -> int:
 
             mode()
         code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
-                "native": _native, "scenarios": _scenarios, "init": _init}[args.command](args)
-        if args.command in ("run", "sweep"):
-            from .native import background_build
-
-            if background_build() is not None:
-                print("adaptrack: note: compiling the native loop in the background (about a minute, once per "
-                      "installation); later runs use it (`adaptrack native` shows its status)", file=sys.stderr)
+                "native": _native, "scenarios": _scenarios, "init": _init, "engines": _engines}[args.command](args)
         return code
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
@@ -152,9 +147,12 @@ def _native(args) -> int:
 
     if args.build:
         started = time.perf_counter()
-        path = native.build()
+        path, built = native.build()
         native.bridge(wait=True)  # and load it: the layout check against this Pinocchio
-        print(f"built and loaded {path} ({time.perf_counter() - started:.1f} s)")
+        if built:
+            print(f"built and loaded {path} ({time.perf_counter() - started:.1f} s)")
+        else:
+            print(f"already built: loaded {path} (sha256 verified)")
         return EXIT_OK
     for key, value in native.status().items():
         print(f"{key}: {value}")
@@ -185,6 +183,27 @@ def _check_sweep(args, path: Path) -> int:
     print(f"{file.path}: ok ({count} variants of {file.base.name}, each valid; {first.robot.name}, "
           f"{first.robot.nv} DOF; controllers: {names}; output folder {file.out_dir()})")
     return EXIT_OK
+
+
+def _engines(args) -> int:
+    from .engines import available_engines
+
+    rows = available_engines()
+    width = max(len(r.name) for r in rows)
+    for r in rows:
+        print(f"{r.name:<{width}}  {'usable' if r.usable else 'not usable: ' + r.reason}  ({r.description})")
+    return EXIT_OK
+
+
+def _native_hint(prepared) -> None:
+    """After a run that the numba engine served in a loop the native engine also has: the build hint."""
+    plans = [sim.last_plan for sim in prepared.simulations if sim.last_plan is not None]
+    if any(plan.engine == "numba" and plan.name != "scalar" for plan in plans):
+        from .native import hint
+
+        line = hint()
+        if line:
+            print(line, file=sys.stderr)
 
 
 def _check(args) -> int:
@@ -301,6 +320,7 @@ def _run(args) -> int:
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")
+        _native_hint(prepared)
     if outcome.diverged:
         for exc in outcome.diverged.values():
             print(f"adaptrack: error: {exc} (run incomplete; partial results kept)", file=sys.stderr)

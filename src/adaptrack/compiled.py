@@ -8,8 +8,8 @@ operations per stage at ~0.4 µs each, more than the Pinocchio work itself on a 
 everything between two Pinocchio calls is one compiled function, so a stage costs its Pinocchio
 calls plus two short dispatches.
 
-The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` with ``jit=False``,
-:meth:`Simulation` with the stage-by-stage loop): the same formulas, the same polarization
+The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` in the loops of
+:mod:`adaptrack.engines.reference`): the same formulas, the same polarization
 (see :mod:`adaptrack.regressor`), the textbook RK4 combination in the same order; results agree
 to rounding (tests compare the two at 1e-12). Matrix–vector products are plain loops, so the
 results do not depend on the BLAS build either.
@@ -21,7 +21,7 @@ argument, so each kernel takes the workspace plus the arrays that Pinocchio has 
 Applies to :class:`~adaptrack.controllers.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
 parameterization (column selection or general basis; Coulomb / armature columns), in three
-loops of :class:`~adaptrack.simulation.Simulation`: the ideal continuous RK4 loop, the sampled
+loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
 (:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). Two Pinocchio plans:
 
@@ -32,74 +32,30 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
 * ``known``: :class:`~adaptrack.controllers.FixedModel` (nothing adapted): 2 ``rnea`` on
   its fixed model, in the continuous loop.
 
-When the native bridge is built (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4`,
-:meth:`CompiledGradient.run_sampled` and the controller update run the same kernels in the
-same order from one compiled loop that calls Pinocchio's C++ directly
-(:mod:`adaptrack._native_kernels`): no Python per step, results identical to the last bit.
-``CompiledGradient.use_native = False`` keeps the Python loops below.
+Given the native bridge (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4` and
+:meth:`CompiledGradient.run_sampled` run the same kernels in the same order from one compiled
+loop that calls Pinocchio's C++ directly (:mod:`adaptrack._native_kernels`): no Python per step,
+results identical to the last bit. Which loop runs is the engines' choice
+(:mod:`adaptrack.engines`: ``numba`` the Python loop, ``native`` the bridge); a controller
+never knows.
 """
 
 from __future__ import annotations
 
-import math
+import weakref
 
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["CompiledGradient", "Layout", "applies"]
+from .compiled_layout import (  # noqa: F401 (the layout, re-exported)
+    HEADER, H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
+    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_AS, O_BKN, O_BPL, O_DDQR, O_DE, O_DQ, O_DQR,
+    O_E, O_EFF, O_FCPL, O_G, O_GAM, O_JS, O_K, O_KD, O_KNOWN, O_LAM, O_LIM, O_MDQ, O_MQ, O_PEND,
+    O_RATE, O_S, O_SEL, O_TAPP, O_TAU, O_TAU0, O_TH, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
+    PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, INV_SQRT2, Layout,
+)
 
-_INV_SQRT2 = 1.0 / math.sqrt(2.0)
-
-# -- workspace header: slot indices (the values stored there are floats) -------------------------
-(
-    H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT,
-    H_PERIOD, H_SATURATION, H_BOUND,
-) = range(13)
-(
-    O_X, O_XS, O_K, O_E, O_DE, O_DQ, O_S, O_DQR, O_DDQR, O_V1, O_V2, O_TAU, O_TAU0, O_EFF,
-    O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS,
-    O_MQ, O_MDQ, O_TAPP, O_PEND, O_RATE, O_LIM,
-) = range(13, 45)
-HEADER = 45
-
-PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS, PLAN_KNOWN = 0, 1, 2, 3
-
-
-class Layout:
-    """Sizes and offsets of a workspace (also written into its header for the kernels).
-
-    Args:
-        nv: Joints.
-        p: Adapted parameters.
-        n_full: Columns of the full regressor (inertial + per-joint blocks).
-        n_inertial: Inertial columns (10 per body).
-        selection: Size of the parameterization's map (p column indices, or the f x p basis).
-        gamma: Size of the gain (p for a diagonal one, p*p for a full one).
-    """
-
-    def __init__(self, nv: int, p: int, n_full: int, n_inertial: int, selection: int, gamma: int):
-        n_state = 2 * nv + p
-        sizes = {
-            O_X: n_state, O_XS: n_state, O_K: 4 * n_state, O_E: nv, O_DE: nv, O_DQ: nv, O_S: nv,
-            O_DQR: nv, O_DDQR: nv, O_V1: nv, O_V2: nv, O_TAU: nv, O_TAU0: nv, O_EFF: nv,
-            O_LAM: nv * nv, O_KD: nv * nv, O_GAM: gamma, O_KNOWN: n_full, O_SEL: selection,
-            O_BPL: nv, O_FCPL: nv, O_TH: n_full, O_G: n_full, O_JS: 6, O_BKN: nv, O_AS: 60,
-            O_MQ: nv, O_MDQ: nv, O_TAPP: nv, O_PEND: p, O_RATE: p, O_LIM: nv,
-        }
-        self.offsets: dict[int, int] = {}
-        position = HEADER
-        for slot in range(O_X, HEADER):
-            self.offsets[slot] = position
-            position += sizes[slot]
-        self.sizes = sizes
-        self.size = position
-        self.nv, self.p, self.n_state = nv, p, n_state
-
-    def view(self, ws: np.ndarray, slot: int, shape=None) -> np.ndarray:
-        """A view of one field of ``ws``."""
-        start = self.offsets[slot]
-        out = ws[start : start + self.sizes[slot]]
-        return out if shape is None else out.reshape(shape)
+__all__ = ["CompiledGradient", "Layout", "kernels", "refusal", "workspace_for"]
 
 
 # -- kernels ----------------------------------------------------------------------------------------
@@ -120,20 +76,39 @@ def kernels() -> dict:
     return _KERNELS
 
 
-def applies(controller) -> bool:
-    """Whether ``controller`` can run on the compiled path (see the module notes)."""
-    from .adaptation import Gradient
-    from .controllers import FixedModel, SlotineLi
+def refusal(controller) -> str | None:
+    """Why ``controller`` cannot run on the compiled loops (``None``: it can), from its declaration.
 
-    if isinstance(controller, FixedModel):  # the fixed model's torque, without its Coulomb term
-        return (type(controller).evaluate_into is FixedModel.evaluate_into
-                and not controller.dynamics._has_friction and not controller.phase_scheduled)
-    return (
-        isinstance(controller, SlotineLi)
-        and type(controller).evaluate_into is SlotineLi.evaluate_into
-        and type(controller.law) is Gradient
-        and controller._fast
-    )
+    The loops hold the Slotine–Li controller with the plain gradient law (no robust
+    modification, no saturation awareness, no law states), and the fixed-model controller
+    (Slotine–Li frozen) on one model without Coulomb friction.
+    """
+    declared = controller.declaration
+    if declared.form == "fixed_model":
+        if controller.dynamics.coulomb is not None:
+            return "a fixed model with a Coulomb friction term (not in the compiled kernels)"
+        if controller.phase_scheduled:
+            return "a model per payload phase (model: true) has no compiled plan"
+        return None
+    if declared.form != "slotine_li":
+        return f"controller '{declared.form}' has no compiled plan"
+    law = declared.law
+    if law.form != "gradient":
+        return f"law '{law.name}' ({law.form}) has no compiled plan"
+    if declared.modifications:
+        return f"{', '.join(declared.modifications)} not in the compiled kernels"
+    return None
+
+
+_WORKSPACES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def workspace_for(controller) -> CompiledGradient:
+    """The compiled workspace of ``controller`` (built on first use, then kept with the controller)."""
+    workspace = _WORKSPACES.get(controller)
+    if workspace is None:
+        workspace = _WORKSPACES[controller] = CompiledGradient(controller)
+    return workspace
 
 
 def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
@@ -151,20 +126,16 @@ def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
 class CompiledGradient:
     """The compiled evaluation of one :class:`~adaptrack.controllers.SlotineLi` (gradient law).
 
-    Owns the workspace and the Pinocchio call plan; :meth:`evaluate_into` is the controller's
-    update, :meth:`bind_plant` + the RK4 entries serve :class:`~adaptrack.simulation.Simulation`.
+    Owns the workspace and the Pinocchio call plan; :meth:`bind_plant` and the RK4 entries
+    (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``numba`` and ``native`` engines.
     """
 
     def __init__(self, controller):
-        from .controllers import FixedModel
-
-        if isinstance(controller, FixedModel):
+        if controller.declaration.form == "fixed_model":
             self._init_known(controller)
         else:
             self._init_adaptive(controller)
         self._k = kernels()
-        self._use_native: bool | None = None
-        self._native_update = None  # (kernel, arguments...) once bound; () when not native
         layout, ws, nv = self.layout, self.ws, self.nv
         view = lambda slot: layout.view(ws, slot)  # noqa: E731
         self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
@@ -179,7 +150,7 @@ class CompiledGradient:
         nv = dyn.nv
         layout = Layout(nv, 0, 0, 0, 0, 0)
         ws = _workspace(layout, controller.gains, {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN})
-        layout.view(ws, O_BKN)[:] = dyn._damping
+        layout.view(ws, O_BKN)[:] = dyn.damping
         self.layout, self.ws, self.plan, self.nv, self.p = layout, ws, PLAN_KNOWN, nv, 0
         self.model, self.data, self.joint = dyn.model, dyn.data, None
 
@@ -190,8 +161,8 @@ class CompiledGradient:
         space = param.space
         dyn = controller.dynamics
         nv, p = dyn.nv, param.size
-        law = controller.law
-        gamma_full = not law._diagonal
+        gamma = controller.declaration.law.gain
+        gamma_full = np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0
         bodies = BodyRegressor.for_parameterization(dyn.model, param)
         if bodies is not None and len(bodies.joints) != 1:
             bodies = None
@@ -207,7 +178,7 @@ class CompiledGradient:
             H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
             H_ARMATURE: int(space.armature),
         })
-        layout.view(ws, O_GAM)[:] = law.gamma.reshape(-1) if gamma_full else law._neg_gamma_diag
+        layout.view(ws, O_GAM)[:] = gamma.reshape(-1) if gamma_full else -np.diag(gamma)
         layout.view(ws, O_KNOWN)[:] = param.known
         if plan == PLAN_COLUMNS:
             layout.view(ws, O_SEL)[:] = param.columns
@@ -221,51 +192,6 @@ class CompiledGradient:
             self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
         else:
             self.model, self.data, self.joint = dyn.model, dyn.data, None
-
-    # -- the controller's update -------------------------------------------------------------------
-
-    def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out) -> None:
-        """:math:`\\tau` and the rate into ``tau_out``, ``rate_out`` (see :class:`SlotineLi`)."""
-        k, ws, model, data = self._k, self.ws, self.model, self.data
-        if self._native_update is None:
-            self._native_update = self._bind_native_update()
-        if self._native_update:
-            fn, robot, qbuf, *scratch = self._native_update
-            fn(ws, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out, robot, qbuf, *scratch)
-            return
-        k["reference"](ws, q, dq, q_d, dq_d, ddq_d)
-        v1, v2, a = self.v1, self.v2, self.ddq_r
-        shape = self._shape  # (the binding returns 1-D arrays for a 1-DOF arm's 1 x k matrices)
-        if self.joint is None:
-            reg = pin.computeJointTorqueRegressor
-            y1, y2 = reg(model, data, q, v1, a), reg(model, data, q, v2, a)
-            if shape is not None:
-                y1, y2 = y1.reshape(1, -1), y2.reshape(1, -1)
-            k["evaluate_regressor"](ws, y1, y2, state, tau_out, rate_out)
-        else:
-            j = self.joint
-            t1 = pin.rnea(model, data, q, v1, a)
-            a1 = pin.jointBodyRegressor(model, data, j)
-            t2 = pin.rnea(model, data, q, v2, a)
-            a2 = pin.jointBodyRegressor(model, data, j)
-            jac = pin.computeJointJacobian(model, data, q, j)
-            if shape is not None:
-                jac = jac.reshape(6, 1)
-            k["evaluate_body"](ws, t1, a1, t2, a2, jac, state, tau_out, rate_out)
-
-    def _bind_native_update(self):
-        """The native update and its arguments, or ``()`` when the native bridge is not loaded."""
-        bridge = self.native()
-        if bridge is None:
-            return ()
-        robot = np.array(bridge.address(self.model, self.data), dtype=np.uintp)
-        nv = self.nv
-        if self.joint is None:
-            ncols = 10 * (self.model.njoints - 1)
-            return (bridge.kernels["evaluate_regressor"], robot, np.zeros(self.model.nq), np.zeros((nv, ncols)),
-                    np.zeros((nv, ncols)))
-        return (bridge.kernels["evaluate_body"], robot, np.zeros(self.model.nq), int(self.joint), np.zeros(nv),
-                np.zeros((6, 10)), np.zeros(nv), np.zeros((6, 10)), np.zeros((6, nv)))
 
     # -- the simulation's continuous RK4 loop --------------------------------------------------------
 
@@ -281,7 +207,7 @@ class CompiledGradient:
             layout.view(ws, O_FCPL)[:] = 0.0
             ws[H_PLANT_EPS] = 0.0
 
-    def run_rk4(self, x0, table, states, torques, phases, progress=None) -> int:
+    def run_rk4(self, x0, table, states, torques, phases, progress=None, bridge=None) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
 
         Args:
@@ -291,6 +217,8 @@ class CompiledGradient:
             states, torques: Logs, shapes (n, 2 nv + p) and (n, nv); row 0 of ``states`` is set.
             phases: ``[(first step, plant model, plant data), ...]``, sorted, from step 0.
             progress: ``progress(k, total)`` now and then.
+            bridge: The loaded native bridge (:func:`adaptrack.native.bridge`): the same
+                kernels in one compiled loop per chunk; ``None``: the Python loop below.
 
         Returns:
             ``-1`` when every step stayed finite, else the step k whose update was not finite.
@@ -299,7 +227,6 @@ class CompiledGradient:
         pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
         ws = self.ws
         self.x[:] = x0
-        bridge = self.native()
         if bridge is not None:
             return self._run_native(bridge, "rk4", table, states, torques, phases, progress)
         q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
@@ -374,7 +301,8 @@ class CompiledGradient:
             return n - 2
         return -1
 
-    def run_sampled(self, x0, table, states, torques, commands, phases, control_steps, noise, progress=None) -> int:
+    def run_sampled(self, x0, table, states, torques, commands, phases, control_steps, noise, progress=None,
+                    bridge=None) -> int:
         """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
 
         Args:
@@ -382,6 +310,7 @@ class CompiledGradient:
             commands: Log of the commanded torque, shape (n, nv).
             control_steps: Steps dt per control period.
             noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            bridge: As for :meth:`run_rk4`.
 
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
@@ -394,7 +323,6 @@ class CompiledGradient:
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
         ws = self.ws
         self.x[:] = x0
-        bridge = self.native()
         if bridge is not None:
             return self._run_native(bridge, "sampled", table, states, torques, phases, progress,
                                     (commands, noise_q, noise_dq, noise_tau), control_steps)
@@ -452,24 +380,6 @@ class CompiledGradient:
         return -1
 
     # -- the same loops with no Python inside (adaptrack.native) --------------------------------------
-
-    @property
-    def use_native(self) -> bool | None:
-        """``None``: as ``ADAPTRACK_NATIVE`` says; ``False``: never; ``True``: build it now if needed."""
-        return self._use_native
-
-    @use_native.setter
-    def use_native(self, value: bool | None) -> None:
-        self._use_native = value
-        self._native_update = None  # re-bound on the next update
-
-    def native(self):
-        """The loaded native bridge (:func:`adaptrack.native.bridge`), or ``None``: the loops above."""
-        if self.use_native is False:
-            return None
-        from . import native
-
-        return native.bridge(wait=True if self.use_native else None)
 
     def _run_native(self, bridge, kind, table, states, torques, phases, progress, sampled=(), control_steps=1) -> int:
         """``run_rk4`` / ``run_sampled`` as one compiled loop per chunk (:mod:`adaptrack._native_kernels`)."""

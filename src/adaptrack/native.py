@@ -7,32 +7,42 @@ bridge (``_native.cpp``, shipped with the package) exposes the step's Pinocchio 
 RNEA, the joint-torque and body regressors, the joint Jacobian) as C functions, and the loops
 of :mod:`adaptrack._native_kernels` call them straight from Numba, once per simulation chunk.
 
-The bridge is compiled on first use with the machine's C++ compiler against the installed
-Pinocchio's own headers and libraries (about a minute, once per installation), cached under
-``$ADAPTRACK_CACHE`` (default ``~/.cache/adaptrack``), keyed by the source, the Pinocchio and
-Python versions and the flags. Until it exists the simulation runs on the compiled path it has
-always had; results are the same to the last bit (``tests/test_native.py``).
+The bridge is compiled on request (``adaptrack native --build``, or ``ADAPTRACK_NATIVE=build``)
+with the machine's C++ compiler against the installed Pinocchio's own headers and libraries,
+once per installation, cached under ``$ADAPTRACK_CACHE`` (default ``~/.cache/adaptrack``), keyed
+by the source's bytes, the Pinocchio and Python versions and the flags. Nothing is built
+unasked: until it exists the ``numba`` engine runs (:mod:`adaptrack.engines`), with results
+equal to the last bit (``tests/test_native.py``).
+
+The cache is verified before anything is loaded from it: the library's sha256, recorded at
+build time beside it, must match, and neither the library nor its folder may be writable by
+others than their owner (whoever can write there would run code in every process that loads
+it). Any failure to verify or load falls back to the ``numba`` engine with one warning line,
+and ``adaptrack native`` says why.
 
 ``ADAPTRACK_NATIVE`` selects the behaviour:
 
-- ``auto`` (default): use the bridge when it is built; otherwise start building it in a
-  background process and run this simulation without it;
+- ``auto`` (default): use the bridge when it is built and verifies; never build it unasked;
 - ``build``: build it now if needed (blocking) and use it; an error if it cannot be built;
 - ``off``: never use it.
 
-``adaptrack native`` prints the status, ``adaptrack native --build`` builds it.
+``adaptrack native`` prints the status (built, verified, a build running since when and in
+which process, the last failure); ``adaptrack native --build`` builds it, or says that it
+loaded the one already built.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,7 +94,9 @@ class Toolchain:
     def key(self) -> str:
         """Cache key: source, versions, command line."""
         digest = hashlib.sha256(SOURCE.read_bytes())
-        digest.update(" ".join(self.command(Path("out"))).encode())
+        # The command line without the source's own path: every checkout of the same source
+        # (worktrees, a wheel, a clone) shares one build.
+        digest.update(" ".join(self.command(Path("out"))).replace(str(SOURCE), SOURCE.name).encode())
         digest.update(f"{self.pinocchio} {sys.version_info[:2]} {sys.platform}".encode())
         return digest.hexdigest()[:16]
 
@@ -115,6 +127,7 @@ def toolchain() -> Toolchain:
         (c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
     if compiler is None:
         raise NativeUnavailable("no C++ compiler (c++, g++ or clang++; or set CXX)")
+    _check_compiler(compiler)
     # pinocchio/__init__.py lives in <prefix>/lib/pythonX.Y/site-packages/pinocchio (pip's
     # cmeel wheels, conda, robotpkg alike); the headers in <prefix>/include.
     prefix = Path(pinocchio.__file__).resolve().parents[4]
@@ -135,38 +148,118 @@ def toolchain() -> Toolchain:
     return Toolchain(compiler, tuple(includes), str(libdir), ("pinocchio_default", python), pinocchio.__version__)
 
 
+def _check_compiler(compiler: str) -> None:
+    """A compiler that cannot even say its version cannot build: refuse before starting a build."""
+    try:
+        done = subprocess.run([compiler, "--version"], capture_output=True, timeout=30)
+    except OSError as exc:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} did not start: {exc.strerror}") from None
+    except subprocess.TimeoutExpired:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} did not answer `--version` within 30 s") from None
+    if done.returncode != 0:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} does not work (`{compiler} --version` exited "
+                                f"{done.returncode})")
+
+
 def library_path(chain: Toolchain | None = None) -> Path:
     """Where the bridge for this installation is (or will be) cached."""
     chain = chain or toolchain()
     return cache_dir() / f"native-{chain.key()}" / "adaptrack_native.so"
 
 
-def build(chain: Toolchain | None = None) -> Path:
-    """Compile the bridge into the cache unless it is there (atomic; one build at a time)."""
+def digest_path(library: Path) -> Path:
+    """The file holding the library's sha256, written at build time."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def verify(library: Path) -> None:
+    """Check the cached library before loading it: ownership, permissions, recorded sha256.
+
+    Raises:
+        NativeUnavailable: Naming the file and what is wrong with it.
+    """
+    for item in (library.parent, library):
+        info = item.stat()
+        if hasattr(os, "getuid") and info.st_uid != os.getuid():
+            raise NativeUnavailable(f"{item} belongs to another user (uid {info.st_uid}); not loaded")
+        if info.st_mode & 0o022:
+            raise NativeUnavailable(f"{item} is writable by group or others (mode {info.st_mode & 0o777:o}); not "
+                                    "loaded (chmod go-w it, or rebuild)")
+    record = digest_path(library)
+    if not record.is_file():
+        raise NativeUnavailable(f"{library} has no recorded sha256 ({record.name}); rebuild it with "
+                                "`adaptrack native --build`")
+    expected = record.read_text().split()[0] if record.read_text().split() else ""
+    actual = _sha256(library)
+    if actual != expected:
+        raise NativeUnavailable(f"{library} does not match its recorded sha256 (truncated or replaced); rebuild it "
+                                "with `adaptrack native --build`")
+
+
+def _running_marker(folder: Path) -> Path:
+    return folder / "build.running"
+
+
+def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
+    """Compile the bridge into the cache unless a verified one is there (atomic; one build at a time).
+
+    Returns:
+        ``(library, built)``: ``built`` is False when a verified library was already there.
+
+    Raises:
+        NativeUnavailable: The compiler did not start or the source did not compile (the
+            compiler's output is in ``build.log``, the reason in ``build.failed``).
+    """
     chain = chain or toolchain()
     target = library_path(chain)
-    if target.is_file():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with open(target.parent / "build.lock", "w") as lock:
+    folder = target.parent
+    folder.mkdir(parents=True, exist_ok=True, mode=0o755)
+    with open(folder / "build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # a second builder waits here, then finds the result
         if target.is_file():
-            return target
-        fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
-        os.close(fd)
+            try:
+                verify(target)
+                return target, False
+            except NativeUnavailable:
+                pass  # not trusted: built again below
+        marker = _running_marker(folder)
+        marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
         try:
-            done = subprocess.run(chain.command(Path(tmp)), capture_output=True, text=True)
-        except OSError as exc:
-            os.unlink(tmp)
-            raise NativeUnavailable(f"the C++ compiler {chain.compiler!r} did not start: {exc.strerror}") from None
-        if done.returncode != 0:
-            os.unlink(tmp)
-            log = target.parent / "build.log"
-            log.write_text(" ".join(chain.command(Path(tmp))) + "\n\n" + done.stderr)
-            raise NativeUnavailable(f"the native bridge did not compile (the compiler's output: {log})")
-        os.replace(tmp, target)
-    (target.parent / "build.failed").unlink(missing_ok=True)
-    return target
+            _compile(chain, target)
+        except NativeUnavailable as exc:
+            (folder / "build.failed").write_text(str(exc))
+            raise
+        finally:
+            marker.unlink(missing_ok=True)
+    (folder / "build.failed").unlink(missing_ok=True)
+    return target, True
+
+
+def _compile(chain: Toolchain, target: Path) -> None:
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    os.close(fd)
+    try:
+        done = subprocess.run(chain.command(Path(tmp)), capture_output=True, text=True)
+    except OSError as exc:
+        os.unlink(tmp)
+        raise NativeUnavailable(f"the C++ compiler {chain.compiler!r} did not start: {exc.strerror}") from None
+    if done.returncode != 0:
+        os.unlink(tmp)
+        log = target.parent / "build.log"
+        log.write_text(" ".join(chain.command(Path(tmp))) + "\n\n" + done.stderr)
+        raise NativeUnavailable(f"the native bridge did not compile (the compiler's output: {log})")
+    os.chmod(tmp, 0o755)
+    record = digest_path(target)
+    record.write_text(f"{_sha256(Path(tmp))}  {target.name}\n")
+    os.replace(tmp, target)
 
 
 class Bridge:
@@ -204,11 +297,23 @@ _bridge: Bridge | None = None
 _failure: str | None = None
 
 
+def _load(path: Path) -> Bridge:
+    """Verify and load ``path``; any failure is a :class:`NativeUnavailable` saying why."""
+    verify(path)
+    try:
+        return Bridge(path)
+    except (OSError, AttributeError, RuntimeError, ImportError) as exc:
+        raise NativeUnavailable(f"{path} did not load as the native bridge ({type(exc).__name__}: {exc})") from None
+
+
 def bridge(wait: bool | None = None) -> Bridge | None:
-    """The loaded bridge, or ``None`` when it is off or not built yet (see the module's modes).
+    """The loaded bridge, or ``None`` when it is off, not built, or does not verify/load.
+
+    A library that is there but does not verify or load is reported once, as one warning
+    line on stderr; :func:`status` keeps the reason.
 
     Args:
-        wait: Build now if needed (``ADAPTRACK_NATIVE=build``); ``None`` follows the mode.
+        wait: Build now if needed (as ``ADAPTRACK_NATIVE=build``); ``None`` follows the mode.
 
     Raises:
         NativeUnavailable: with ``wait`` (or mode ``build``) when it cannot be built or loaded.
@@ -222,59 +327,82 @@ def bridge(wait: bool | None = None) -> Bridge | None:
     wait = current == "build" if wait is None else wait
     if _failure is not None and not wait:
         return None
+    path = None
     try:
         chain = toolchain()
         path = library_path(chain)
-        if not path.is_file():
-            if not wait:
-                _build_in_background(path)
-                return None
+        if wait:
             build(chain)
-        _bridge = Bridge(path)
+        elif not path.is_file():
+            return None  # not built: nothing to say (``hint`` says it after a run)
+        _bridge = _load(path)
     except (NativeUnavailable, OSError) as exc:
         _failure = str(exc)
         if wait:
             raise NativeUnavailable(str(exc)) from None
+        if path is not None and path.is_file():  # there, but not trusted or not loadable
+            print(f"adaptrack: warning: native loop not used: {exc}", file=sys.stderr)
         return None
     return _bridge
 
 
-_background: Path | None = None
-
-
-def _build_in_background(path: Path) -> None:
-    """Start one detached build, unless one failed before for this key or is running.
-
-    A failed build is not retried on its own (``build.failed`` says why); ``adaptrack native
-    --build`` retries it and, when it succeeds, clears the marker.
-    """
-    global _background
-    marker = path.parent / "build.failed"
-    if marker.exists() or _background is not None:
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
+def unavailable() -> str | None:
+    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded)."""
     try:
-        lock = open(path.parent / "build.lock", "w")
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if mode() == "off":
+            return "ADAPTRACK_NATIVE=off"
+        if bridge() is not None:
+            return None
+    except NativeUnavailable as exc:
+        return str(exc)
+    if _failure is not None:
+        return _failure
+    return "not built (`adaptrack native --build` compiles it once)"
+
+
+def build_running(folder: Path) -> dict | None:
+    """``{"pid", "started"}`` of a build running in ``folder`` (lock held, process alive), or ``None``."""
+    marker = _running_marker(folder)
+    try:
+        info = json.loads(marker.read_text())
+        os.kill(int(info["pid"]), 0)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    try:
+        with open(folder / "build.lock") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(lock, fcntl.LOCK_UN)
+        return None  # nobody holds the lock: a stale marker
     except OSError:
-        return  # a build is running
-    lock.close()
-    _background = path
-    code = ("import sys\nfrom pathlib import Path\nfrom adaptrack import native\n"
-            "try:\n    native.build()\nexcept Exception as exc:\n"
-            f"    Path({str(marker)!r}).write_text(str(exc))\n    sys.exit(1)\n")
-    subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                     stderr=subprocess.DEVNULL, start_new_session=True,
-                     env={**os.environ, "ADAPTRACK_NATIVE": "off"})
+        return info
 
 
-def background_build() -> Path | None:
-    """The library a background build was started for by this process, if one was."""
-    return _background
+#: The one-line hint after a run that the native loop would have served, when it is not built
+#: and a build can start (measured by benchmarks/native_build.py, see docs/architecture.md).
+HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
+        "the Panda step then runs {gain} faster")
+HINT_COST = "about 1 min and 1.5 GB on a 2-core machine"
+HINT_GAIN = "about 1.3x"
+
+
+def hint() -> str | None:
+    """The hint line, or ``None`` when it does not apply (built, off, failed, running, cannot start)."""
+    try:
+        if mode() != "auto":
+            return None
+        chain = toolchain()
+    except NativeUnavailable:
+        return None
+    path = library_path(chain)
+    if path.is_file() or _failure is not None or (path.parent / "build.failed").exists():
+        return None
+    if path.parent.is_dir() and build_running(path.parent) is not None:
+        return None
+    return HINT.format(cost=HINT_COST, gain=HINT_GAIN)
 
 
 def status() -> dict:
-    """What ``adaptrack native`` prints: mode, toolchain, cache path, built or not, why not."""
+    """What ``adaptrack native`` prints: mode, toolchain, cache path, built, verified, running, last failure."""
     out: dict = {"mode": os.environ.get("ADAPTRACK_NATIVE", "auto")}
     try:
         chain = toolchain()
@@ -285,7 +413,21 @@ def status() -> dict:
     path = library_path(chain)
     out.update(available=True, compiler=chain.compiler, pinocchio=chain.pinocchio, library=str(path),
                built=path.is_file())
+    if path.is_file():
+        try:
+            verify(path)
+            out["verified"] = True
+        except NativeUnavailable as exc:
+            out["verified"] = False
+            out["not_loaded"] = str(exc)
+    if path.parent.is_dir():
+        running = build_running(path.parent)
+        if running is not None:
+            started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(running["started"])))
+            out["build_running"] = f"since {started} (pid {running['pid']})"
     failed = path.parent / "build.failed"
     if failed.exists():
         out["last_failure"] = failed.read_text().strip()
+    if _failure is not None and "not_loaded" not in out:
+        out["not_loaded"] = _failure
     return out

@@ -122,6 +122,21 @@ class Dynamics:
         )
 
     @property
+    def damping(self) -> np.ndarray:
+        """Joint viscous friction B [N m s/rad] applied by :meth:`forward_dynamics`, shape (nv,) (a copy)."""
+        return np.asarray(self._damping, float).copy()
+
+    @property
+    def coulomb(self) -> np.ndarray | None:
+        """Coulomb friction f_c [N m] applied by :meth:`forward_dynamics`, shape (nv,), or ``None`` (none)."""
+        return np.asarray(self._friction, float).copy() if self._has_friction else None
+
+    @property
+    def coulomb_smoothing(self) -> float:
+        r""":math:`\varepsilon_p` [rad/s] of the smoothed Coulomb term :math:`f_c\tanh(\dot q/\varepsilon_p)`."""
+        return 1.0 / self._inv_eps_p
+
+    @property
     def n_columns(self) -> int:
         """Number of regressor columns."""
         return self._regressor.shape[1]

@@ -117,7 +117,7 @@ def _line_of(lines: dict, field: str) -> int | None:
     return None
 
 
-def _plain(node: Any, prefix: str, lines: dict) -> Any:
+def plain_data(node: Any, prefix: str, lines: dict) -> Any:
     """ruamel round-trip nodes -> plain Python, recording the line of every dotted path."""
     if hasattr(node, "items"):
         out = {}
@@ -127,7 +127,7 @@ def _plain(node: Any, prefix: str, lines: dict) -> Any:
                 lines[path] = node.lc.key(key)[0] + 1
             except (AttributeError, KeyError, TypeError):
                 pass
-            out[str(key) if not isinstance(key, str) else key] = _plain(value, path, lines)
+            out[str(key) if not isinstance(key, str) else key] = plain_data(value, path, lines)
         return out
     if isinstance(node, list):
         out_list = []
@@ -137,7 +137,7 @@ def _plain(node: Any, prefix: str, lines: dict) -> Any:
                 lines[path] = node.lc.item(i)[0] + 1
             except (AttributeError, KeyError, TypeError, IndexError):
                 pass
-            out_list.append(_plain(value, path, lines))
+            out_list.append(plain_data(value, path, lines))
         return out_list
     if isinstance(node, bool) or node is None:
         return node
@@ -225,7 +225,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     if not hasattr(document, "items"):
         raise ScenarioError(f"{path}: the scenario must be a YAML mapping of sections (robot, controller, ...)")
     lines: dict[str, int] = {}
-    raw = _plain(document, "", lines)
+    raw = plain_data(document, "", lines)
     overrides = list(overrides or [])
     raw = apply_overrides(raw, overrides, path)
     digest = hashlib.sha256(data + "\n".join(overrides).encode()).hexdigest()

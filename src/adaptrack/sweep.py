@@ -95,7 +95,7 @@ def load_sweep(path: str | Path) -> SweepFile:
     Raises:
         ScenarioError: One line naming the file, the field and (when known) the line.
     """
-    from .scenario import _plain, field_error
+    from .scenario import field_error, plain_data
 
     path = Path(path).expanduser().resolve()
     try:
@@ -113,7 +113,7 @@ def load_sweep(path: str | Path) -> SweepFile:
     if not hasattr(document, "items"):
         raise ScenarioError(f"{path}: a sweep file must be a YAML mapping (base, set, grid, monte_carlo, outputs)")
     lines: dict[str, int] = {}
-    raw = _plain(document, "", lines)
+    raw = plain_data(document, "", lines)
     try:
         sweep = Sweep.model_validate(raw)
     except ValidationError as exc:

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AdaptationLaw", "LawContext"]
+__all__ = ["AdaptationLaw", "LawContext", "LawDeclaration"]
 
 
 @dataclass
@@ -59,6 +59,30 @@ class LawContext:
     internal: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
+@dataclass(frozen=True)
+class LawDeclaration:
+    r"""What an update law is, as plain data (engines read this, never the law's internals).
+
+    Attributes:
+        name: The law's name (as in scenario files).
+        form: The equations: ``"gradient"`` for :math:`\dot{\hat\phi} = -\Gamma (YP)^T s`
+            exactly; ``"custom"`` for anything else (a law defined elsewhere, a subclass that
+            redefines the rate) — it runs on the reference engine.
+        time: ``"continuous"``: a rate integrated with the loop.
+        internal_states: Size of the law's own states (appended after the estimates).
+        needs_context: Whether the law reads more than ``Y P`` and ``s`` (a :class:`LawContext`).
+        gain: The constant adaptation gain :math:`\Gamma`, shape (p, p), for a gradient-form law;
+            ``None`` otherwise.
+    """
+
+    name: str
+    form: str = "custom"
+    time: str = "continuous"
+    internal_states: int = 0
+    needs_context: bool = False
+    gain: np.ndarray | None = None
+
+
 class AdaptationLaw(ABC):
     """An update law for the adapted parameters.
 
@@ -78,13 +102,23 @@ class AdaptationLaw(ABC):
     n_internal: int = 0
     needs_context: bool = False
     robust = None
+    #: The equations this class implements (see :class:`LawDeclaration`); a subclass that
+    #: redefines the rate without saying what it is becomes ``"custom"``.
+    form: str = "custom"
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if "form" not in cls.__dict__ and any(m in cls.__dict__ for m in ("rate", "rate_into", "rate_context_into")):
+            cls.form = "custom"
         # A subclass that redefines only ``rate`` (e.g. a teaching variant of Gradient) must not
         # be bypassed by an inherited, faster ``rate_into``.
         if "rate" in cls.__dict__ and "rate_into" not in cls.__dict__:
             cls.rate_into = AdaptationLaw.rate_into
+
+    @property
+    def declaration(self) -> LawDeclaration:
+        """What this law is (:class:`LawDeclaration`)."""
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None)
 
     def lyapunov_along(
         self, phi_error: np.ndarray, internal: np.ndarray, phi_hat: np.ndarray

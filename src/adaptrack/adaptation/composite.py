@@ -70,6 +70,7 @@ class Composite(AdaptationLaw):
     """
 
     name = "composite"
+    form = "composite"
     needs_context = True
 
     def __init__(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..gains import as_spd
-from .base import AdaptationLaw
+from .base import AdaptationLaw, LawDeclaration
 
 __all__ = ["Gradient"]
 
@@ -22,6 +22,7 @@ class Gradient(AdaptationLaw):
     """
 
     name = "gradient"
+    form = "gradient"
 
     def __init__(self, gamma, size: int):
         self.gamma = as_spd("Gamma", gamma, size)
@@ -30,6 +31,12 @@ class Gradient(AdaptationLaw):
         self._gamma_inv = np.linalg.inv(self.gamma)
         self._neg_gamma_diag = -self._gamma_diag
         self._projected = np.empty(size)
+
+    @property
+    def declaration(self) -> LawDeclaration:
+        """A gradient law with the constant gain :attr:`gamma` (a copy)."""
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context,
+                              self.gamma.copy())
 
     def rate(self, regressor, s, phi_hat):
         projected = regressor.T @ s

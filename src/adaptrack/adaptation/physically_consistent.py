@@ -101,6 +101,7 @@ class PhysicallyConsistent(AdaptationLaw):
     """
 
     name = "physically_consistent"
+    form = "physically_consistent"
     needs_context = True
 
     def __init__(

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..adaptation.base import LawDeclaration
 from ..gains import Gains
 
-__all__ = ["Controller", "TrackingErrors"]
+__all__ = ["Controller", "ControllerDeclaration", "TrackingErrors"]
 
 
 @dataclass
@@ -36,11 +37,33 @@ class TrackingErrors:
     ddq_r: np.ndarray
 
 
+@dataclass(frozen=True)
+class ControllerDeclaration:
+    """What a controller is, as plain data: engines decide from this whether they can run it.
+
+    Attributes:
+        form: The equations: ``"slotine_li"``, ``"computed_torque"``, ``"pd_gravity"``, or
+            ``"custom"`` (a controller defined elsewhere, or a subclass that redefines the
+            update: it runs on the reference engine).
+        n_states: Size of the internal state integrated with the loop.
+        law: The update law's declaration (adaptive controllers), else ``None``.
+        modifications: What changes the law's input or output (``"robust"``,
+            ``"saturation_aware"``), sorted; empty for the plain law.
+    """
+
+    form: str
+    n_states: int = 0
+    law: LawDeclaration | None = None
+    modifications: tuple[str, ...] = ()
+
+
 class Controller(ABC):
     """A joint-torque controller, possibly with internal (adaptive) states.
 
-    Subclasses implement :meth:`evaluate`; the simulation integrates the returned state rate
-    jointly with the plant (the lesson's continuous mode).
+    Subclasses implement :meth:`evaluate` (their equations, on NumPy) and say what they are
+    (:attr:`form`, :attr:`declaration`); the engines (:mod:`adaptrack.engines`) integrate the
+    returned state rate jointly with the plant (the lesson's continuous mode), on the
+    reference loop or on an accelerated one that accepts the declaration.
 
     Attributes:
         name: Label used in reports and file names.
@@ -50,9 +73,14 @@ class Controller(ABC):
 
     name: str = "controller"
     n_states: int = 0
+    #: The equations this class implements (see :class:`ControllerDeclaration`); a subclass that
+    #: redefines the update without saying what it is becomes ``"custom"``.
+    form: str = "custom"
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if "form" not in cls.__dict__ and ("evaluate" in cls.__dict__ or "evaluate_into" in cls.__dict__):
+            cls.form = "custom"
         # A subclass that redefines only ``evaluate`` must not be bypassed by an inherited
         # buffer-filling ``evaluate_into`` (the simulation calls the latter).
         if "evaluate" in cls.__dict__ and "evaluate_into" not in cls.__dict__:
@@ -69,18 +97,10 @@ class Controller(ABC):
         self._lam_de = np.empty(nv)
         self._kd_s = np.empty(nv)
 
-    #: Whether the simulation may run this controller on the compiled loops (set by subclasses).
-    jit: bool = False
-    _compiled = None
-
     @property
-    def compiled(self):
-        """The compiled workspace (:class:`~adaptrack.compiled.CompiledGradient`), built on first use."""
-        if self._compiled is None:
-            from ..compiled import CompiledGradient
-
-            self._compiled = CompiledGradient(self)
-        return self._compiled
+    def declaration(self) -> ControllerDeclaration:
+        """What this controller is (:class:`ControllerDeclaration`); never how it is run."""
+        return ControllerDeclaration(self.form, self.n_states)
 
     def initial_state(self) -> np.ndarray:
         """Initial internal state, shape (n_states,)."""

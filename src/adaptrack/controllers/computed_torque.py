@@ -80,6 +80,8 @@ class ComputedTorque(Controller):
         name: Label for reports.
     """
 
+    form = "computed_torque"
+
     def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, pd_gains: PDGains | None = None, *,
                  q0: np.ndarray | None = None, name: str = "computed_torque", **legacy):
         if "jit" in legacy:  # the 0.2 signature: that controller is FixedModel now

@@ -17,7 +17,6 @@ import numpy as np
 import pinocchio as pin
 
 from ..gains import Gains
-from ..regressor import Dynamics
 from .base import Controller
 
 __all__ = ["FixedModel"]
@@ -32,21 +31,18 @@ class FixedModel(Controller):
             :meth:`~adaptrack.controllers.Controller.enter_phase`.
         gains: :math:`\\Lambda`, :math:`K_D`.
         name: Label for reports.
-        jit: Let :class:`~adaptrack.simulation.Simulation`'s ideal continuous loop run this
-            controller on the compiled path (:mod:`adaptrack.compiled`, plan ``known``: the same
-            formula, results equal to rounding); ``False``, a per-phase model or a fixed model
-            with Coulomb friction keeps the NumPy loop. :meth:`evaluate` itself is always NumPy.
+
+    The compiled engines run it (plan ``known``: two polarized RNEAs of the fixed model per
+    stage) unless the model has a Coulomb term or changes with the payload phase.
     """
 
-    def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, *, name: str = "fixed_model",
-                 jit: bool = True):
+    form = "fixed_model"
+
+    def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, *, name: str = "fixed_model"):
         super().__init__(gains)
         self.name = name
         self._set_models(model)
         self._empty = np.zeros(0)
-        from ..compiled import applies
-
-        self.jit = bool(jit) and applies(self)
 
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)

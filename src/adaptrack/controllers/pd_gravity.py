@@ -38,6 +38,7 @@ class PD(Controller):
         name: Label for reports.
     """
 
+    form = "pd"
     _gravity = False
 
     def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, pd_gains: PDGains | None = None, *,
@@ -68,4 +69,5 @@ class PD(Controller):
 class PDGravity(PD):
     """PD plus the fixed model's gravity torque :math:`\\hat g(q)` (arguments as :class:`PD`)."""
 
+    form = "pd_gravity"
     _gravity = True

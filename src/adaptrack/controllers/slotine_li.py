@@ -37,7 +37,7 @@ from ..errors import InvalidParameter
 from ..gains import Gains
 from ..parameters import Parameterization
 from ..regressor import BodyRegressor, Dynamics
-from .base import Controller
+from .base import Controller, ControllerDeclaration
 
 __all__ = ["SlotineLi"]
 
@@ -57,10 +57,9 @@ class SlotineLi(Controller):
         saturation_aware: Freeze the tracking-driven adaptation on saturated joints and feed the
             law the clipped torque (see the module notes).
         robust: Robust modifications of the law's rate, or ``None``.
-        jit: Evaluate the gradient law through the compiled glue of
-            :mod:`adaptrack.compiled` (same formulas, results equal to rounding); ``False``
-            keeps the NumPy reference implementation below. Other laws always use the latter.
     """
+
+    form = "slotine_li"
 
     def __init__(
         self,
@@ -74,7 +73,6 @@ class SlotineLi(Controller):
         torque_limits: np.ndarray | None = None,
         saturation_aware: bool = False,
         robust: Robust | None = None,
-        jit: bool = True,
     ):
         super().__init__(gains)
         self.name = name
@@ -125,12 +123,16 @@ class SlotineLi(Controller):
         )
         # Payload-only (whole bodies adapted, gradient-type law): the cheaper exact kernels.
         self._bodies = BodyRegressor.for_parameterization(model, parameterization) if self._fast else None
-        from ..compiled import applies  # (Numba itself is imported on first use only)
-
-        self.jit = bool(jit) and applies(self)
         self._ctx = LawContext(
             s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
         )
+
+    @property
+    def declaration(self) -> ControllerDeclaration:
+        """Slotine–Li with its law's declaration and the active modifications."""
+        modifications = tuple(sorted(name for name, on in (("robust", self.robust is not None),
+                                                           ("saturation_aware", self.saturation_aware)) if on))
+        return ControllerDeclaration(self.form, self.n_states, self.law.declaration, modifications)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -147,9 +149,6 @@ class SlotineLi(Controller):
 
     def evaluate_into(self, q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out):
         r""":math:`\tau = Y P\hat\phi + Y\theta_k - K_D s` and the law's rate, in place."""
-        if self.jit:
-            self.compiled.evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau_out, rate_out)
-            return
         err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
         phi_hat = state[: self.parameterization.size]
         if self._bodies is not None:  # payload-only fast path (same values to rounding)

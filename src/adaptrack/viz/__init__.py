@@ -89,7 +89,7 @@ def show_run(
     Returns:
         Why the wait ended: ``"enter"``, ``"interrupt"``, ``"timeout"`` or ``"no-input"``.
     """
-    from .offline import _frame_samples
+    from .offline import frame_samples
     from .playback import check_trajectory
 
     times, q, q_d = check_trajectory(times, q, q_d, robot.model.nv)
@@ -99,7 +99,7 @@ def show_run(
     with ViewerServer(host=host, port=port) as server:
         out(f"meshcat viewer: {server.url}")
         scene = RobotScene(server.vis, robot, ghost=ghost, payload_schedule=payload_schedule,
-                           frame_q=_frame_samples(q, q_d))
+                           frame_q=frame_samples(q, q_d))
         scene.set_paths(q, q_d)
         if open_browser and server.open_browser():
             time.sleep(1.5)  # let the page connect before live playback

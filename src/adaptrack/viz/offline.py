@@ -147,7 +147,7 @@ def build_offline_scene(robot, times, q, q_d=None, payload_schedule=(), *, fps=3
     times, q, q_d = check_trajectory(times, q, q_d, robot.model.nv)
     vis = offline_visualizer()
     scene = RobotScene(vis, robot, ghost=ghost, payload_schedule=payload_schedule,
-                       frame_q=_frame_samples(q, q_d))
+                       frame_q=frame_samples(q, q_d))
     if paths:
         scene.set_paths(q, q_d)
     scene.set_state(float(times[0]), q[0], None if q_d is None else q_d[0])
@@ -156,7 +156,8 @@ def build_offline_scene(robot, times, q, q_d=None, payload_schedule=(), *, fps=3
     return vis.window, scene, meta
 
 
-def _frame_samples(q, q_d):
+def frame_samples(q, q_d):
+    """Up to 12 evenly spaced configurations of ``q`` (and of ``q_d``), stacked: shape (k, nq)."""
     import numpy as np
 
     idx = np.unique(np.linspace(0, len(q) - 1, min(len(q), 12)).astype(int))

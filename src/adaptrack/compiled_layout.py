@@ -1,0 +1,65 @@
+"""The compiled workspace's layout: header slots, field offsets and plan codes.
+
+One float64 array (the *workspace*) holds everything the kernels of :mod:`adaptrack._kernels`
+touch; its first slots hold its sizes, flags and offsets (the ``H_*`` and ``O_*`` indices
+below). :mod:`adaptrack.compiled` builds it, the kernels read it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+INV_SQRT2 = 1.0 / math.sqrt(2.0)
+
+# -- workspace header: slot indices (the values stored there are floats) -------------------------
+(
+    H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT,
+    H_PERIOD, H_SATURATION, H_BOUND,
+) = range(13)
+(
+    O_X, O_XS, O_K, O_E, O_DE, O_DQ, O_S, O_DQR, O_DDQR, O_V1, O_V2, O_TAU, O_TAU0, O_EFF,
+    O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS,
+    O_MQ, O_MDQ, O_TAPP, O_PEND, O_RATE, O_LIM,
+) = range(13, 45)
+HEADER = 45
+
+PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS, PLAN_KNOWN = 0, 1, 2, 3
+
+
+class Layout:
+    """Sizes and offsets of a workspace (also written into its header for the kernels).
+
+    Args:
+        nv: Joints.
+        p: Adapted parameters.
+        n_full: Columns of the full regressor (inertial + per-joint blocks).
+        n_inertial: Inertial columns (10 per body).
+        selection: Size of the parameterization's map (p column indices, or the f x p basis).
+        gamma: Size of the gain (p for a diagonal one, p*p for a full one).
+    """
+
+    def __init__(self, nv: int, p: int, n_full: int, n_inertial: int, selection: int, gamma: int):
+        n_state = 2 * nv + p
+        sizes = {
+            O_X: n_state, O_XS: n_state, O_K: 4 * n_state, O_E: nv, O_DE: nv, O_DQ: nv, O_S: nv,
+            O_DQR: nv, O_DDQR: nv, O_V1: nv, O_V2: nv, O_TAU: nv, O_TAU0: nv, O_EFF: nv,
+            O_LAM: nv * nv, O_KD: nv * nv, O_GAM: gamma, O_KNOWN: n_full, O_SEL: selection,
+            O_BPL: nv, O_FCPL: nv, O_TH: n_full, O_G: n_full, O_JS: 6, O_BKN: nv, O_AS: 60,
+            O_MQ: nv, O_MDQ: nv, O_TAPP: nv, O_PEND: p, O_RATE: p, O_LIM: nv,
+        }
+        self.offsets: dict[int, int] = {}
+        position = HEADER
+        for slot in range(O_X, HEADER):
+            self.offsets[slot] = position
+            position += sizes[slot]
+        self.sizes = sizes
+        self.size = position
+        self.nv, self.p, self.n_state = nv, p, n_state
+
+    def view(self, ws: np.ndarray, slot: int, shape=None) -> np.ndarray:
+        """A view of one field of ``ws``."""
+        start = self.offsets[slot]
+        out = ws[start : start + self.sizes[slot]]
+        return out if shape is None else out.reshape(shape)

@@ -1,0 +1,34 @@
+"""Engines: the closed loop, written once per engine, chosen by name or ``"auto"``.
+
+Layering (``docs/architecture.md``): engines sit above the control layer (controllers and
+laws declare what they are, :attr:`~adaptrack.controllers.Controller.declaration`) and below
+the runs (:class:`~adaptrack.simulation.Simulation` builds a :class:`Problem`, picks an engine
+with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
+
+* ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller;
+* ``numba``: Numba kernels between Pinocchio's Python calls, and the 1-DOF closed form;
+* ``native``: one Numba loop calling Pinocchio's C++ through the bridge (built on request).
+"""
+
+from .base import Divergence, Engine, LoopOutcome, Plan, Problem
+from .plant import Plant, ScheduledPayload
+from .reference import apply_torque, measure
+from .registry import EngineStatus, available_engines, choose, engine, engine_names, register
+
+__all__ = [
+    "Divergence",
+    "Engine",
+    "EngineStatus",
+    "LoopOutcome",
+    "Plan",
+    "Plant",
+    "Problem",
+    "ScheduledPayload",
+    "apply_torque",
+    "available_engines",
+    "choose",
+    "engine",
+    "engine_names",
+    "measure",
+    "register",
+]

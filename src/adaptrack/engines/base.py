@@ -1,0 +1,156 @@
+"""What every engine shares: the problem it is given, the plan it answers with, what it returns.
+
+An engine is a module under :mod:`adaptrack.engines` holding one :class:`Engine`. Given a
+:class:`Problem` (a declared controller, a plant, the desired motion on the grid, the mode), it
+says whether it can run it (:meth:`Engine.plan`: a :class:`Plan`, or the reason it cannot) and
+runs it (:meth:`Engine.run`), returning the logged arrays as a :class:`LoopOutcome`. It never
+builds the :class:`~adaptrack.results.Result`: that is the run layer's
+(:class:`~adaptrack.simulation.Simulation`), the same for every engine.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Divergence", "Engine", "LoopOutcome", "Plan", "Problem"]
+
+
+@dataclass
+class Problem:
+    r"""One closed-loop run as the engines see it (built by the simulation, read-only for them).
+
+    Attributes:
+        controller: The controller (its :attr:`~adaptrack.controllers.Controller.declaration`
+            says what it is).
+        plant: The true arm, :class:`~adaptrack.engines.plant.Plant` (Pinocchio RK4).
+        trajectory: The desired motion (:class:`~adaptrack.trajectories.Trajectory`).
+        joint_names: Joint names, for messages.
+        dt: Integration step [s].
+        n_samples: Logged samples (steps + 1).
+        q0, dq0: Initial state, shape (nv,).
+        q_d, dq_d, ddq_d: Desired motion at every grid point, shape (n_samples, nv).
+        midpoints: Desired motion at every step's midpoint ``(q_d, dq_d, ddq_d)``, each shape
+            (n_samples - 1, nv).
+        mode: ``"continuous"`` or ``"sampled"``.
+        control_steps: Steps ``dt`` per control period (1 in the continuous mode).
+        adaptation_integrator: Sampled mode: ``"euler"`` or ``"rk4"``.
+        torque_limits: Effort limits [N m] of the saturated plant, shape (nv,), or ``None``.
+        noise: ``(q [rad], dq [rad/s], torque factor)`` per control sample (per step in the
+            continuous mode), each shape (samples, nv) or ``None``.
+        ideal: No saturation, no noise, continuous: the lesson's loop.
+        bound: ``|state|`` beyond which the noisy / sampled loops report divergence
+            (``None``: only non-finite values count).
+    """
+
+    controller: object
+    plant: object
+    trajectory: object
+    joint_names: tuple[str, ...]
+    dt: float
+    n_samples: int
+    q0: np.ndarray
+    dq0: np.ndarray
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+    midpoints: tuple[np.ndarray, np.ndarray, np.ndarray]
+    mode: str = "continuous"
+    control_steps: int = 1
+    adaptation_integrator: str = "euler"
+    torque_limits: np.ndarray | None = None
+    noise: tuple = (None, None, None)
+    ideal: bool = True
+    bound: float | None = None
+
+    @property
+    def nv(self) -> int:
+        """Joints."""
+        return self.q0.size
+
+    @property
+    def sampled(self) -> bool:
+        """Whether the controller runs at sample instants (zero-order hold)."""
+        return self.mode == "sampled"
+
+    def initial_state(self) -> np.ndarray:
+        r""":math:`x_0 = [q_0, \dot q_0, \xi_0]` (plant, then controller states)."""
+        return np.concatenate([self.q0, self.dq0, self.controller.initial_state()])
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How an engine would run a problem.
+
+    Attributes:
+        engine: The engine's name.
+        name: The plan's name (e.g. ``"loop"``, ``"regressor"``, ``"body"``, ``"scalar"``).
+        rank: Preference under ``engine="auto"``: the lowest rank among the usable plans wins.
+        note: One line on what the plan does.
+    """
+
+    engine: str
+    name: str
+    rank: int
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where a loop stopped: step ``k`` whose update (or torque) left the finite / bounded set.
+
+    Attributes:
+        k: The step index.
+        x: The state after the step (or at it, for a torque), shape (2 nv + n_states,).
+        tau: The torque at the step, shape (nv,).
+        bound: The bound that was checked, or ``None`` (finiteness only).
+    """
+
+    k: int
+    x: np.ndarray
+    tau: np.ndarray
+    bound: float | None = None
+
+
+@dataclass
+class LoopOutcome:
+    """What a loop logged.
+
+    Attributes:
+        states: ``[q, dq, controller states]`` per sample, shape (n_samples, 2 nv + n_states).
+        torques: Torque the plant received per sample, shape (n_samples, nv).
+        commands: Commanded torque per sample (realistic plants), or ``None`` (equal to ``torques``).
+        divergence: Where the loop stopped, or ``None`` when it reached the end.
+    """
+
+    states: np.ndarray
+    torques: np.ndarray
+    commands: np.ndarray | None = None
+    divergence: Divergence | None = None
+
+
+class Engine(ABC):
+    """One way of running a closed loop.
+
+    Attributes:
+        name: The name ``Simulation(..., engine=name)`` takes.
+        description: One line for ``adaptrack engines``.
+    """
+
+    name: str = ""
+    description: str = ""
+
+    def unavailable(self) -> str | None:
+        """Why this engine cannot run on this machine, or ``None`` when it can (cheap, cached)."""
+        return None
+
+    @abstractmethod
+    def plan(self, problem: Problem) -> Plan | str:
+        """The plan for ``problem``, or the reason (one line) this engine does not apply to it."""
+
+    @abstractmethod
+    def run(self, problem: Problem, plan: Plan, progress: Callable[[int, int], None] | None = None) -> LoopOutcome:
+        """Integrate ``problem`` with ``plan`` (from :meth:`plan`); ``progress(done, total)`` now and then."""

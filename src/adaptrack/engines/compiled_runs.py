@@ -1,0 +1,122 @@
+"""The runs shared by the ``numba`` and ``native`` engines: a problem through a compiled workspace.
+
+Both engines hold the same kernels (:mod:`adaptrack._kernels`) and workspace
+(:class:`~adaptrack.compiled.CompiledGradient`); ``numba`` drives them from a Python loop of
+Pinocchio's bindings, ``native`` from one compiled loop through the C++ bridge. Which
+declarations they accept is :func:`compiled_refusal`'s answer; what they return is the
+reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, refusal, workspace_for
+from .base import Divergence, LoopOutcome, Problem
+
+__all__ = ["compiled_refusal", "plan_name", "run_compiled_continuous", "run_compiled_sampled"]
+
+
+def compiled_refusal(problem: Problem) -> str | None:
+    """Why the compiled loops cannot run ``problem`` (``None``: they can)."""
+    reason = refusal(problem.controller)
+    if reason is not None:
+        return reason
+    if problem.sampled:
+        if problem.controller.declaration.form != "slotine_li":
+            return "the compiled sampled loop is the adaptive controller's"
+        if problem.adaptation_integrator != "euler":
+            return "the compiled sampled loop integrates the estimates with Euler only"
+    elif not problem.ideal:
+        return "noise or saturation in the continuous mode (the compiled loop is the ideal one)"
+    if problem.plant.uniform_friction() is None:
+        return "the plant's joint friction changes between payload phases"
+    return None
+
+
+def plan_name(problem: Problem) -> str:
+    """The workspace's Pinocchio plan (:mod:`adaptrack.compiled`).
+
+    ``"known"``: computed torque (two RNEAs of the fixed model); ``"body"``: one adapted body
+    (RNEA, body regressors, Jacobian); ``"columns"`` / ``"basis"``: two joint-torque regressors,
+    the adapted parameters a column selection or a general basis.
+    """
+    plan = workspace_for(problem.controller).plan
+    return {PLAN_KNOWN: "known", PLAN_BODY: "body", PLAN_COLUMNS: "columns", PLAN_BASIS: "basis"}[plan]
+
+
+def _desired_table(problem: Problem, midpoints: bool) -> np.ndarray:
+    """Desired motion rows: grid point k at row 2k, the midpoint of step k at row 2k + 1."""
+    n, nv = problem.n_samples, problem.nv
+    table = np.zeros((2 * n - 1, 3 * nv))
+    table[0::2] = np.hstack([problem.q_d, problem.dq_d, problem.ddq_d])
+    if midpoints:
+        table[1::2] = np.hstack(problem.midpoints)
+    return table
+
+
+def _phases(problem: Problem):
+    plant = problem.plant
+    return [(step, dyn.model, dyn.data) for step, dyn in zip(plant.phase_steps, plant.dynamics)]
+
+
+def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutcome:
+    """The ideal continuous RK4 loop on the workspace (``bridge``: the native loop, else the Python one)."""
+    nv, n = problem.nv, problem.n_samples
+    controller = problem.controller
+    workspace = workspace_for(controller)
+    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    x0 = problem.initial_state()
+    states = np.empty((n, x0.size))
+    torques = np.empty((n, nv))
+    states[0] = x0
+    bad = workspace.run_rk4(x0, _desired_table(problem, True), states, torques, _phases(problem), progress, bridge)
+    if bad >= 0:
+        return LoopOutcome(states, torques, None, Divergence(bad, states[bad + 1].copy(), torques[bad].copy()))
+    x = states[-1]
+    tau_last, _ = controller.evaluate(x[:nv], x[nv : 2 * nv], problem.q_d[-1], problem.dq_d[-1], problem.ddq_d[-1],
+                                      x[2 * nv :])
+    torques[-1] = tau_last
+    if not np.isfinite(tau_last).all():
+        return LoopOutcome(states, torques, None, Divergence(n - 1, x.copy(), tau_last.copy()))
+    if progress is not None:
+        progress(n - 1, n - 1)
+    return LoopOutcome(states, torques)
+
+
+def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome:
+    """The sampled loop (ZOH, Euler adaptation) on the workspace; the reference sampled loop's arithmetic."""
+    nv, n, m = problem.nv, problem.n_samples, problem.control_steps
+    controller = problem.controller
+    workspace = workspace_for(controller)
+    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    limits = problem.torque_limits
+    workspace.bind_sampled(m * problem.dt, limits, problem.bound)
+    noise = problem.noise
+    x0 = problem.initial_state()
+    states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
+    states[0] = x0
+    bad = workspace.run_sampled(x0, _desired_table(problem, False), states, torques, commands, _phases(problem), m,
+                                noise, progress, bridge)
+    if bad >= 0:
+        return LoopOutcome(states, torques, commands,
+                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
+    last = n - 1
+    x = states[-1]
+    if last % m == 0:  # the last sample is a control instant: the torque there
+        i = last // m
+        mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
+        mdq = x[nv : 2 * nv] + (noise[1][i] if noise[1] is not None else 0.0)
+        tau_cmd, _ = controller.evaluate(mq, mdq, problem.q_d[last], problem.dq_d[last], problem.ddq_d[last],
+                                         x[2 * nv :])
+        tau_app = tau_cmd * noise[2][i] if noise[2] is not None else tau_cmd.copy()
+        if limits is not None:
+            np.clip(tau_app, -limits, limits, out=tau_app)
+        torques[last], commands[last] = tau_app, tau_cmd
+        if not np.all(np.abs(tau_cmd) <= problem.bound):
+            return LoopOutcome(states, torques, commands, Divergence(last, x.copy(), tau_cmd.copy(), problem.bound))
+    else:  # between samples: the held torque
+        torques[last], commands[last] = torques[last - 1], commands[last - 1]
+    if progress is not None:
+        progress(n - 1, n - 1)
+    return LoopOutcome(states, torques, commands)

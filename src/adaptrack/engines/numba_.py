@@ -1,0 +1,44 @@
+"""The ``numba`` engine: the compiled kernels of :mod:`adaptrack.compiled` in a Python loop.
+
+Per RK4 stage: Pinocchio's Python bindings (two regressors, or two RNEAs and the body
+regressors, then ABA) and two dispatches into Numba kernels that do everything between them.
+For one joint it has a cheaper plan still, the closed form of :mod:`adaptrack.engines.scalar`.
+Accepts the declarations :func:`~adaptrack.engines.compiled_runs.compiled_refusal` accepts.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+from .base import Engine, LoopOutcome, Plan, Problem
+from .compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from .scalar import scalar_model
+
+__all__ = ["NumbaEngine"]
+
+
+class NumbaEngine(Engine):
+    """Numba kernels between Pinocchio's Python calls (and the 1-DOF closed form)."""
+
+    name = "numba"
+    description = "Numba kernels between Pinocchio's Python calls; the 1-DOF closed form"
+
+    def unavailable(self) -> str | None:
+        if importlib.util.find_spec("numba") is None:
+            return "numba is not installed"
+        return None
+
+    def plan(self, problem: Problem) -> Plan | str:
+        reason = compiled_refusal(problem)
+        if reason is not None:
+            return reason
+        if problem.nv == 1 and scalar_model(problem) is not None:
+            return Plan(self.name, "scalar", rank=10, note="1-DOF closed form, no Pinocchio call per step")
+        return Plan(self.name, plan_name(problem), rank=30, note="Numba kernels between Pinocchio's Python calls")
+
+    def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
+        if plan.name == "scalar":
+            return scalar_model(problem).run(problem, progress)
+        if problem.sampled:
+            return run_compiled_sampled(problem, None, progress)
+        return run_compiled_continuous(problem, None, progress)

@@ -1,0 +1,97 @@
+"""The engines known to adaptrack, which of them are usable here, and the choice for a problem.
+
+One module per engine (:mod:`~adaptrack.engines.reference`, :mod:`~adaptrack.engines.numba_`,
+:mod:`~adaptrack.engines.native_`); :func:`register` adds one (e.g. a plant of another
+simulator). ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
+lowest rank; the reference engine applies to everything, so ``auto`` always finds one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import InvalidParameter
+from .base import Engine, Plan, Problem
+from .native_ import NativeEngine
+from .numba_ import NumbaEngine
+from .reference import ReferenceEngine
+
+__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "register"]
+
+_ENGINES: dict[str, Engine] = {}
+
+
+def register(item: Engine) -> Engine:
+    """Add ``item`` to the registry under ``item.name`` (replacing one of that name)."""
+    _ENGINES[item.name] = item
+    return item
+
+
+for _item in (ReferenceEngine(), NumbaEngine(), NativeEngine()):
+    register(_item)
+
+
+@dataclass(frozen=True)
+class EngineStatus:
+    """One engine as ``adaptrack engines`` shows it.
+
+    Attributes:
+        name: The engine's name.
+        usable: Whether it can run on this machine now.
+        reason: Why not (``None`` when usable).
+        description: What it is.
+    """
+
+    name: str
+    usable: bool
+    reason: str | None
+    description: str
+
+
+def engine_names() -> tuple[str, ...]:
+    """Registered engine names, in registration order."""
+    return tuple(_ENGINES)
+
+
+def engine(name: str) -> Engine:
+    """The engine called ``name``; an error listing the names that exist."""
+    try:
+        return _ENGINES[name]
+    except KeyError:
+        raise InvalidParameter(f"engine {name!r} is not known; allowed values: auto, {', '.join(_ENGINES)}") from None
+
+
+def available_engines() -> tuple[EngineStatus, ...]:
+    """Every registered engine with whether it is usable here, and why not."""
+    out = []
+    for item in _ENGINES.values():
+        reason = item.unavailable()
+        out.append(EngineStatus(item.name, reason is None, reason, item.description))
+    return tuple(out)
+
+
+def choose(problem: Problem, name: str = "auto") -> tuple[Engine, Plan]:
+    """The engine and plan that run ``problem``: the named one, or under ``"auto"`` the best usable one.
+
+    Raises:
+        InvalidParameter: The named engine is unknown, not usable here, or does not apply
+            (the message says why).
+    """
+    if name != "auto":
+        item = engine(name)
+        reason = item.unavailable()
+        if reason is None:
+            plan = item.plan(problem)
+            if isinstance(plan, Plan):
+                return item, plan
+            reason = plan
+        raise InvalidParameter(f"engine {name!r} cannot run this simulation: {reason}")
+    best: tuple[Engine, Plan] | None = None
+    for item in _ENGINES.values():
+        if item.unavailable() is not None:
+            continue
+        plan = item.plan(problem)
+        if isinstance(plan, Plan) and (best is None or plan.rank < best[1].rank):
+            best = (item, plan)
+    assert best is not None  # the reference engine applies to every problem
+    return best

@@ -1,0 +1,104 @@
+"""A run's logged arrays as a :class:`~adaptrack.results.Result` (the same for every engine).
+
+The tracking errors, the filtered error, the estimates against the truth of each payload phase
+and the Lyapunov function along the run; and the :class:`~adaptrack.errors.SimulationDiverged`
+error with the partial result when a loop stopped early.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+import pinocchio as pin
+
+from .controllers import SlotineLi
+from .errors import SimulationDiverged
+from .results import Result
+
+__all__ = ["lyapunov_along_run", "raise_diverged", "result_of_run"]
+
+
+def raise_diverged(sim, k, x, tau, states, torques, q_d, dq_d, started, bound=None):
+    """Raise :class:`SimulationDiverged` for step ``k`` with the partial result (samples up to the last finite one)."""
+    nv = sim.robot.nv
+    names = list(sim.robot.joint_names)
+    if bound is not None:
+        ok = lambda v: np.isfinite(v) & (np.abs(v) <= bound)  # noqa: E731
+    else:
+        ok = np.isfinite
+    if not ok(tau).all():
+        quantity, index, time = "tau", int(np.flatnonzero(~ok(tau))[0]), k * sim.dt
+    else:
+        bad = int(np.flatnonzero(~ok(x))[0])
+        time = (k + 1) * sim.dt
+        if bad < nv:
+            quantity, index = "q", bad
+        elif bad < 2 * nv:
+            quantity, index = "dq", bad - nv
+        else:
+            quantity, index = "theta_hat", bad - 2 * nv
+            names = list(sim.controller.parameter_names) or [str(i) for i in range(index + 1)]
+    # Keep the samples whose state and torque are finite (sample k itself when only x_{k+1} is bad).
+    count = max(1, k if quantity == "tau" else k + 1)
+    partial = sim.finish(result_of_run(sim, states, torques, q_d, dq_d, count, started, completed=False))
+    label = names[index] if index < len(names) else str(index)
+    raise SimulationDiverged(time, quantity, label, partial, bound=bound)
+
+def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed) -> Result:
+    """The :class:`~adaptrack.results.Result` of the first ``count`` logged samples of ``sim``."""
+    nv = sim.robot.nv
+    controller = sim.controller
+    states = states[:count]
+    q = states[:, :nv]
+    dq = states[:, nv : 2 * nv]
+    e = q - q_d[:count]
+    s = controller.filtered_error(e, dq - dq_d[:count])
+    time = np.arange(count) * sim.dt
+    steps = np.arange(count)
+    phase = np.searchsorted(sim.plant.phase_steps, steps, side="right") - 1
+    theta_hat = truth = lyap = None
+    names: tuple[str, ...] = ()
+    if isinstance(controller, SlotineLi):
+        p = controller.parameterization.size
+        theta_hat = states[:, 2 * nv : 2 * nv + p].copy()
+        names = controller.parameter_names
+        truth_by_phase = np.array([controller.parameterization.from_full(t) for t in sim.plant.theta])
+        truth = truth_by_phase[phase]
+        representable = all(controller.parameterization.represents(t) for t in sim.plant.theta)
+        if sim.lyapunov and representable:
+            lyap = lyapunov_along_run(sim, q, s, theta_hat - truth, phase, controller, states[:, 2 * nv + p :], theta_hat)
+    return Result(
+        controller=controller.name,
+        robot=sim.robot.name,
+        joint_names=tuple(sim.robot.joint_names),
+        parameter_names=names,
+        time=time,
+        q=q.copy(),
+        dq=dq.copy(),
+        q_d=q_d[:count].copy(),
+        dq_d=dq_d[:count].copy(),
+        e=e,
+        s=s,
+        tau=torques[:count].copy(),
+        theta_hat=theta_hat,
+        theta_true=truth,
+        V=lyap,
+        phase=phase,
+        event_times=tuple(step * sim.dt for step in sim.plant.phase_steps[1:]),
+        completed=completed,
+        wall_time=_time.perf_counter() - started,
+    )
+
+def lyapunov_along_run(sim, q, s, phi_error, phase, controller: SlotineLi, internal=None, phi_hat=None) -> np.ndarray:
+    r""":math:`V = \tfrac12 s^T M(q) s + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
+    # 1/2 s^T M(q) s is the kinetic energy at velocity s: one O(n) pass instead of CRBA
+    # plus two products (equal to rounding; armature included, as in CRBA's M).
+    kinetic = np.empty(q.shape[0])
+    energy = pin.computeKineticEnergy
+    for index, dyn in enumerate(sim.plant.dynamics):
+        model, data = dyn.model, dyn.data
+        rows = range(q.shape[0]) if len(sim.plant.dynamics) == 1 else np.flatnonzero(phase == index)
+        for k in rows:
+            kinetic[k] = energy(model, data, q[k], s[k])
+    return kinetic + controller.law.lyapunov_along(phi_error, internal, phi_hat)  # the law's own function

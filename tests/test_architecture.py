@@ -1,0 +1,90 @@
+"""The layered structure of docs/architecture.md, checked: import contracts, sizes, privacy.
+
+* import-linter's contracts in pyproject.toml (layers cli > runs > engines > control > math,
+  control never imports an engine or an accelerator, no cycles between sibling modules);
+* no module over 500 lines, :class:`~adaptrack.simulation.Simulation` at most 250;
+* no private attribute read across modules: ``x._name`` only on ``self`` / ``cls``, and no
+  ``from module import _name`` (a private *module* of a package may be imported by its siblings).
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "adaptrack"
+MODULES = sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_import_contracts_are_kept():
+    command = shutil.which("lint-imports")
+    if command is None:
+        pytest.fail("import-linter is not installed (it is in the 'test' extra)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([command, "--config", str(ROOT / "pyproject.toml")], cwd=ROOT, capture_output=True,
+                          text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert "0 broken" in done.stdout and "broken" not in done.stdout.split("0 broken")[0].split("Contracts")[-1]
+
+
+def test_a_broken_contract_is_caught(tmp_path):
+    # The same tool on a copy of the package in which a controller imports the engines.
+    copy = tmp_path / "src" / "adaptrack"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    base = copy / "controllers" / "base.py"
+    base.write_text(base.read_text() + "\nfrom ..engines import registry  # noqa\n")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "src")}
+    code = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
+    done = subprocess.run([sys.executable, "-c", code, "--config", str(tmp_path / "pyproject.toml")],
+                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode != 0
+    assert "control never imports engines or an accelerator BROKEN" in done.stdout
+    assert "adaptrack.controllers.base -> adaptrack.engines" in done.stdout
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_module_over_500_lines(path):
+    assert len(path.read_text().splitlines()) <= 500
+
+
+def test_simulation_class_is_at_most_250_lines():
+    tree = ast.parse((PACKAGE / "simulation.py").read_text())
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Simulation")
+    assert cls.end_lineno - cls.lineno + 1 <= 250
+
+
+def private_reads(source: str) -> list[str]:
+    """``x._name`` with ``x`` not ``self``/``cls``, and ``from m import _name`` (not a module)."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                found.append(f"line {node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, ast.ImportFrom) and node.module not in (None, "__future__"):
+            target = PACKAGE.joinpath(*node.module.split("."))  # approximate: relative imports of submodules
+            for alias in node.names:
+                private = alias.name.startswith("_") and not alias.name.startswith("__")
+                is_module = (target / f"{alias.name}.py").exists() or (PACKAGE / f"{alias.name}.py").exists()
+                if private and not is_module:
+                    found.append(f"line {node.lineno}: from {node.module} import {alias.name}")
+    return found
+
+
+def test_the_privacy_rule_finds_what_it_should():
+    assert private_reads("def f(dyn):\n    return dyn._damping\n") == ["line 2: dyn._damping"]
+    assert private_reads("from .scenario import _plain\n") == ["line 1: from scenario import _plain"]
+    assert private_reads("class A:\n    def f(self):\n        return self._x, cls._y\n") == []
+    assert private_reads("from . import _kernels\nfrom ._kernels import KERNELS\n") == []
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_private_attribute_read_across_modules(path):
+    assert private_reads(path.read_text()) == []
