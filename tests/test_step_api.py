@@ -78,22 +78,22 @@ def _plain_loop(sim, ctrl: StepController):
 DURATION = {"panda_payload_swap": 14.5}
 
 CASES = [
-    ("two_link_sampled", 500.0, "euler", False),
-    ("two_link", 1000.0, "rk4", False),
-    ("panda_payload", 1000.0, "euler", False),
-    ("panda_payload_swap", 500.0, "euler", False),
-    ("panda_payload", 1000.0, "euler", True),
-    ("two_link_composite", 1000.0, "euler", True),
+    ("two_link_sampled", 500.0, "euler"),
+    ("two_link", 1000.0, "rk4"),
+    ("panda_payload", 1000.0, "euler"),
+    ("panda_payload_swap", 500.0, "euler"),
+    ("two_link_composite", 1000.0, "euler"),
 ]
 
 
-@pytest.mark.parametrize(("scenario", "rate", "integrator", "jit"), CASES)
-def test_plain_loop_of_step_equals_the_sampled_simulation_bit_for_bit(scenario, rate, integrator, jit):
+@pytest.mark.parametrize(("scenario", "rate", "integrator"), CASES)
+def test_plain_loop_of_step_equals_the_sampled_simulation_bit_for_bit(scenario, rate, integrator):
     prepared = _prepared(scenario, rate, integrator, duration=DURATION.get(scenario, 1.5))
     for sim in prepared.simulations:
         controller = sim.controller
-        if hasattr(controller, "jit") and controller.jit and not jit:
-            controller.jit = False  # the NumPy reference controller
+        # The reference engine: its sampled loop calls StepController.update, as step() does
+        # (the compiled engines agree with it to rounding, tests/test_compiled.py).
+        sim.engine = "reference"
         reference = sim.run()
         assert reference.completed
         ctrl = controller.stepper(prepared.trajectory, rate, adaptation_integrator=integrator)

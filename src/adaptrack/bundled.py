@@ -21,6 +21,16 @@ from typing import Literal
 
 from .errors import AdaptrackError, ModelError, ScenarioError
 
+#: URDFs bundled with the package, by name (file ``robots/<name>.urdf``), with a description.
+BUNDLED_ROBOTS = {
+    "lesson_link": "The lesson's single rotary link (J=2.5, b=0.8, h=5.0)",
+    "two_link_planar": "Planar two-link arm in a vertical plane",
+    "slotine_li_two_link": "Slotine & Li's two-link example (horizontal plane, the book's parameters)",
+}
+
+#: The tool frame of each bundled robot (a bare URDF copied by ``adaptrack init`` lacks the default).
+BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool", "slotine_li_two_link": "tool"}
+
 __all__ = [
     "BundledScenario",
     "bundled_dir",
@@ -194,12 +204,10 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
 
 def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:
     """The scenario's bytes (robot line rewritten for a bundled robot) and its URDF's."""
-    from .robots import _BUNDLED_END_EFFECTOR, BUNDLED
-
     data = _read_yaml(path)
     robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
     robot_name = robot.get("name")
-    if robot_name not in BUNDLED:
+    if robot_name not in BUNDLED_ROBOTS:
         return [(dest, path.read_bytes())]
     urdf = f"robots/{robot_name}.urdf"
     text = _rewrite_key_line(path, ("robot", "name"), robot_name, urdf, new_key="urdf")
@@ -209,7 +217,7 @@ def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:
         line = lines[index]
         if line.lstrip().startswith("urdf:"):  # block style: one key per line
             indent = line[: len(line) - len(line.lstrip())]
-            lines.insert(index + 1, f"{indent}end_effector: {_BUNDLED_END_EFFECTOR[robot_name]}\n")
+            lines.insert(index + 1, f"{indent}end_effector: {BUNDLED_END_EFFECTOR[robot_name]}\n")
         text = "".join(lines)
     urdf_source = bundled_dir("robots") / f"{robot_name}.urdf"
     return [(dest, text.encode("utf-8")), (dest.parent / urdf, urdf_source.read_bytes())]

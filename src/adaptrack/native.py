@@ -347,13 +347,20 @@ def bridge(wait: bool | None = None) -> Bridge | None:
 
 
 def unavailable() -> str | None:
-    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded)."""
+    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded).
+
+    Raises:
+        NativeUnavailable: In mode ``build``, when the bridge cannot be built or loaded.
+    """
+    current = mode()
+    if current == "off":
+        return "ADAPTRACK_NATIVE=off"
     try:
-        if mode() == "off":
-            return "ADAPTRACK_NATIVE=off"
         if bridge() is not None:
             return None
     except NativeUnavailable as exc:
+        if current == "build":
+            raise
         return str(exc)
     if _failure is not None:
         return _failure
@@ -378,11 +385,14 @@ def build_running(folder: Path) -> dict | None:
 
 
 #: The one-line hint after a run that the native loop would have served, when it is not built
-#: and a build can start (measured by benchmarks/native_build.py, see docs/architecture.md).
+#: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
+#: development machine (84 s user+system CPU, 3.07 GB peak RSS of the compiler; 8 min wall while
+#: the machine was shared); gain: the Panda step of the numba engine over the native one in
+#: benchmarks/results.json. docs/architecture.md has the measurements.
 HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
         "the Panda step then runs {gain} faster")
-HINT_COST = "about 1 min and 1.5 GB on a 2-core machine"
-HINT_GAIN = "about 1.3x"
+HINT_COST = "measured: 84 s of CPU, 3.1 GB of memory"
+HINT_GAIN = "about 1.5x"
 
 
 def hint() -> str | None:

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .bundled import BUNDLED_END_EFFECTOR, BUNDLED_ROBOTS, bundled_dir
 from .errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
 from .rigid_body import Payload, check_model_inertias, check_urdf_links, check_rigid_body
 
@@ -106,20 +107,12 @@ ERD_ARMS: dict[str, _ErdArm] = {
     ),
 }
 
-#: URDFs bundled with the repository, by name (file ``robots/<name>.urdf``).
-BUNDLED = {
-    "lesson_link": "The lesson's single rotary link (J=2.5, b=0.8, h=5.0)",
-    "two_link_planar": "Planar two-link arm in a vertical plane",
-    "slotine_li_two_link": "Slotine & Li's two-link example (horizontal plane, the book's parameters)",
-}
-
-_BUNDLED_END_EFFECTOR = {"lesson_link": "link", "two_link_planar": "tool", "slotine_li_two_link": "tool"}
+#: URDFs bundled with the repository, by name (file ``robots/<name>.urdf``); see :mod:`adaptrack.bundled`.
+BUNDLED = BUNDLED_ROBOTS
 
 
 def bundled_robots_dir() -> Path:
     """Folder of the bundled URDFs: ``$ADAPTRACK_ROBOTS``, else :func:`adaptrack.bundled.bundled_dir`."""
-    from .bundled import bundled_dir
-
     return bundled_dir("robots")
 
 
@@ -357,7 +350,7 @@ def _resolve(name_or_path: str | os.PathLike, base_dir: Path | None) -> tuple[st
     text = str(name_or_path)
     if text in BUNDLED:
         path = bundled_robots_dir() / f"{text}.urdf"
-        return text, "bundled", path, (), _BUNDLED_END_EFFECTOR.get(text, "")
+        return text, "bundled", path, (), BUNDLED_END_EFFECTOR.get(text, "")
     if text in ERD_ARMS:
         arm = ERD_ARMS[text]
         return text, "example-robot-data", example_robot_data_dir() / "robots" / arm.urdf, arm.locked, arm.end_effector

@@ -46,6 +46,7 @@ unstable sampled loop grows geometrically long before it overflows).
 from __future__ import annotations
 
 import math
+import sys
 import time as _time
 from collections.abc import Callable, Sequence
 
@@ -54,6 +55,7 @@ import numpy as np
 from .controllers import Controller, SlotineLi
 from .engines import Plan, Plant, Problem, ScheduledPayload, choose
 from .engines import engine as engine_named
+from .engines.compiled_runs import CompiledEngineFailed
 from .errors import InvalidParameter
 from .gains import check_step
 from .parameters import DEFAULT_COULOMB_EPSILON
@@ -259,11 +261,18 @@ class Simulation:
         started = _time.perf_counter()
         problem = self.problem()
         engine, plan = choose(problem, self.engine)
-        self.last_plan = plan
         # A diverging run overflows before the check catches it: report the divergence (time,
         # quantity, joint), not numpy's overflow warnings.
         with np.errstate(over="ignore", invalid="ignore"):
-            outcome = engine.run(problem, plan, progress)
+            try:
+                outcome = engine.run(problem, plan, progress)
+            except CompiledEngineFailed as exc:  # e.g. a corrupt Numba cache: say so once, go on
+                if self.engine != "auto":
+                    raise
+                print(f"adaptrack: warning: compiled engines not used: {exc}", file=sys.stderr)
+                engine, plan = choose(problem, self.engine)
+                outcome = engine.run(problem, plan, progress)
+        self.last_plan = plan
         self._commands = outcome.commands
         n = self.n_samples
         states, torques, q_d, dq_d = outcome.states, outcome.torques, problem.q_d, problem.dq_d

@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import math
 import time as _time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InvalidParameter
-from .base import Controller
+
+if TYPE_CHECKING:
+    from .base import Controller
 
 __all__ = ["SampledController", "StepController"]
 

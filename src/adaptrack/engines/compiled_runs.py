@@ -9,12 +9,61 @@ reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays t
 
 from __future__ import annotations
 
+import importlib.util
+import traceback
+from pathlib import Path
+
 import numpy as np
 
-from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, refusal, workspace_for
+from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
+from ..errors import InvalidParameter
 from .base import Divergence, LoopOutcome, Problem
 
-__all__ = ["compiled_refusal", "plan_name", "run_compiled_continuous", "run_compiled_sampled"]
+__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "guarded", "plan_name",
+           "run_compiled_continuous", "run_compiled_sampled"]
+
+_BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
+
+
+class CompiledEngineFailed(InvalidParameter):
+    """The compiled kernels could not be loaded (a corrupt or unusable Numba cache): the message says why."""
+
+
+def compiled_unavailable() -> str | None:
+    """Why the compiled kernels cannot be used in this process, or ``None`` (imports them once)."""
+    if _BROKEN:
+        return _BROKEN[0]
+    if importlib.util.find_spec("numba") is None:
+        return "numba is not installed"
+    try:
+        kernels()
+    except Exception as exc:  # e.g. RuntimeError: Numba found no writable cache folder
+        _BROKEN.append(f"the compiled kernels did not load ({type(exc).__name__}: {exc})")
+        return _BROKEN[0]
+    return None
+
+
+def _from_numba_cache(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while Numba loaded its on-disk cache."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    return any("numba" in frame.filename and "caching" in frame.filename for frame in frames)
+
+
+def guarded(run, *args):
+    """``run(*args)``; a failure inside Numba's cache loading marks the kernels unusable for the process.
+
+    Raises:
+        CompiledEngineFailed: Naming the cache folder to delete (the caller falls back).
+    """
+    try:
+        return run(*args)
+    except Exception as exc:
+        if not _from_numba_cache(exc):
+            raise
+        folder = Path(__file__).resolve().parents[1] / "__pycache__"
+        _BROKEN.append(f"Numba's cache of the compiled kernels did not load ({type(exc).__name__}: {exc}); "
+                       f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR")
+        raise CompiledEngineFailed(_BROKEN[-1]) from None
 
 
 def compiled_refusal(problem: Problem) -> str | None:

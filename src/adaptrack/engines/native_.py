@@ -8,7 +8,14 @@ same order as the ``numba`` engine, results identical to the last bit.
 from __future__ import annotations
 
 from .base import Engine, LoopOutcome, Plan, Problem
-from .compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from .compiled_runs import (
+    compiled_refusal,
+    compiled_unavailable,
+    guarded,
+    plan_name,
+    run_compiled_continuous,
+    run_compiled_sampled,
+)
 
 __all__ = ["NativeEngine"]
 
@@ -22,7 +29,7 @@ class NativeEngine(Engine):
     def unavailable(self) -> str | None:
         from .. import native
 
-        return native.unavailable()
+        return compiled_unavailable() or native.unavailable()
 
     def plan(self, problem: Problem) -> Plan | str:
         reason = compiled_refusal(problem)
@@ -35,5 +42,5 @@ class NativeEngine(Engine):
 
         bridge = native.bridge(wait=False)
         if problem.sampled:
-            return run_compiled_sampled(problem, bridge, progress)
-        return run_compiled_continuous(problem, bridge, progress)
+            return guarded(run_compiled_sampled, problem, bridge, progress)
+        return guarded(run_compiled_continuous, problem, bridge, progress)

@@ -8,10 +8,15 @@ Accepts the declarations :func:`~adaptrack.engines.compiled_runs.compiled_refusa
 
 from __future__ import annotations
 
-import importlib.util
-
 from .base import Engine, LoopOutcome, Plan, Problem
-from .compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from .compiled_runs import (
+    compiled_refusal,
+    compiled_unavailable,
+    guarded,
+    plan_name,
+    run_compiled_continuous,
+    run_compiled_sampled,
+)
 from .scalar import scalar_model
 
 __all__ = ["NumbaEngine"]
@@ -24,9 +29,7 @@ class NumbaEngine(Engine):
     description = "Numba kernels between Pinocchio's Python calls; the 1-DOF closed form"
 
     def unavailable(self) -> str | None:
-        if importlib.util.find_spec("numba") is None:
-            return "numba is not installed"
-        return None
+        return compiled_unavailable()
 
     def plan(self, problem: Problem) -> Plan | str:
         reason = compiled_refusal(problem)
@@ -38,7 +41,7 @@ class NumbaEngine(Engine):
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         if plan.name == "scalar":
-            return scalar_model(problem).run(problem, progress)
+            return guarded(scalar_model(problem).run, problem, progress)
         if problem.sampled:
-            return run_compiled_sampled(problem, None, progress)
-        return run_compiled_continuous(problem, None, progress)
+            return guarded(run_compiled_sampled, problem, None, progress)
+        return guarded(run_compiled_continuous, problem, None, progress)
