@@ -53,7 +53,7 @@ import numpy as np
 from .errors import InvalidParameter, ModelError
 from .robots import Robot
 
-__all__ = ["INTEGRATORS", "MujocoPlant", "MujocoSettings", "mujoco_loop", "mujoco_urdf", "step_timing"]
+__all__ = ["INTEGRATORS", "MujocoPlant", "MujocoSettings", "mujoco_urdf"]
 
 #: MuJoCo integrators a scenario may name, by their MuJoCo names.
 INTEGRATORS = ("implicitfast", "rk4", "euler")
@@ -424,89 +424,3 @@ class MujocoPlant:
         scratch.ctrl[self.actuator_index] = tau
         self._mj.mj_forward(model, scratch)
         return scratch.qacc[self.dof_index].copy()
-
-
-def mujoco_loop(problem, plant: MujocoPlant, trajectory, control_rate: float, progress=None):
-    r"""The closed loop on MuJoCo, written as a robot driver would write it.
-
-    Every ``problem.control_steps`` logged steps of ``problem.dt``: read the (noisy) state,
-    ``tau = ctrl.step(t, q, dq)`` (:class:`~adaptrack.controllers.step.StepController`), apply the
-    (noisy) torque to the motors, let MuJoCo run ``dt / timestep`` steps per logged step with the
-    command held. The logged estimates are held between samples, as the sampled simulation logs
-    them.
-
-    Args:
-        problem: The run (attributes as :class:`adaptrack.engines.base.Problem`: ``controller``,
-            ``dt``, ``n_samples``, ``q0``, ``dq0``, ``control_steps``, ``adaptation_integrator``,
-            ``noise``, ``bound``) plus ``phase_steps`` (logged step of each payload phase start).
-        plant: The MuJoCo plant; its phases are those of ``phase_steps``.
-        trajectory: Desired motion, evaluated by the step API at each sample time.
-        control_rate: f_c [Hz].
-        progress: ``progress(done, total)`` now and then.
-
-    Returns:
-        ``(states, torques, commands, bad)``: logged ``[q, dq, estimates]`` (n, 2 nv + n_states),
-        applied and commanded torques (n, nv), and the step at which the state left the bound
-        (-1: none).
-    """
-    controller = problem.controller
-    nv, n, dt, m = len(problem.q0), problem.n_samples, problem.dt, problem.control_steps
-    substeps = int(round(dt / plant.settings.timestep))
-    noise_q, noise_dq, noise_tau = problem.noise
-    bound = problem.bound if problem.bound is not None else math.inf
-    ctrl = controller.stepper(trajectory, control_rate, adaptation_integrator=problem.adaptation_integrator)
-    problem.step_controller = ctrl  # the caller reads its timing
-    plant.reset(problem.q0, problem.dq0)
-    size = controller.n_states
-    states = np.empty((n, 2 * nv + size))
-    torques = np.empty((n, nv))
-    commands = np.empty((n, nv))
-    x = states[0]
-    x[:nv], x[nv : 2 * nv], x[2 * nv :] = problem.q0, problem.dq0, ctrl.state
-    held = ctrl.state.copy()
-    phase_steps = list(problem.phase_steps[1:]) + [n + 1]
-    phase = 0
-    controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
-    tau_cmd = np.zeros(nv)
-    tau_app = np.zeros(nv)
-    report_every = max(1, n // 200)
-    for k in range(n):
-        while k >= phase_steps[phase]:
-            phase += 1
-            plant.set_phase(phase)
-            controller.enter_phase(phase)
-        if k % m == 0:
-            i = k // m
-            q, dq = plant.q, plant.dq
-            if noise_q is not None:
-                q = q + noise_q[i]
-            if noise_dq is not None:
-                dq = dq + noise_dq[i]
-            tau_cmd = ctrl.step(k * dt, q, dq)
-            tau_app = tau_cmd * noise_tau[i] if noise_tau is not None else tau_cmd
-            plant.set_torque(tau_app)
-            tau_app = plant.applied_torque(tau_app)
-            if not np.all(np.abs(tau_cmd) <= bound):
-                torques[k], commands[k] = tau_app, tau_cmd
-                return states, torques, commands, k
-        torques[k], commands[k] = tau_app, tau_cmd
-        if k == n - 1:
-            break
-        plant.step(substeps)
-        if (k + 1) % m == 0:
-            held = ctrl.state.copy()
-        row = states[k + 1]
-        row[:nv], row[nv : 2 * nv], row[2 * nv :] = plant.q, plant.dq, held
-        if not np.all(np.abs(row) <= bound):
-            return states, torques, commands, k
-        if progress is not None and k % report_every == 0:
-            progress(k, n - 1)
-    if progress is not None:
-        progress(n - 1, n - 1)
-    return states, torques, commands, -1
-
-
-def step_timing(ctrl) -> dict:
-    """Timing of a :class:`~adaptrack.controllers.step.StepController`'s calls [us] (for summaries)."""
-    return {"calls": ctrl.call_count, "first_us": 1e6 * ctrl.first_call_time, "mean_us": 1e6 * ctrl.mean_call_time,
-            "worst_us": 1e6 * ctrl.worst_call_time}

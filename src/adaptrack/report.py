@@ -434,20 +434,17 @@ def _blob(element_id: str, payload: str) -> str:
     return f'<script type="application/octet-stream" id="{element_id}">{payload}</script>'
 
 
-def run_report_html(outcome, summary: dict | None = None, *, points: int = REPORT_POINTS,
+def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
                     animation: bool = True, fps: float = 15.0) -> str:
     """The report page of one run, as a string (see :func:`write_run_report`).
 
     Args:
         outcome: A :class:`~adaptrack.runner.RunOutcome`.
-        summary: Its ``summary.json`` content (computed when ``None``).
+        summary: Its ``summary.json`` content (:func:`adaptrack.run_outputs.summary`).
         points: Points per plotted series at most.
         animation: Include the meshcat animation (controller under test, ghost: desired).
         fps: Key frames per second of the recorded animation (the viewer interpolates).
     """
-    from .run_outputs import summary as run_summary
-
-    summary = run_summary(outcome) if summary is None else summary
     prep = outcome.prepared
     specs = outcome_specs(outcome, max_points=points)
     main = outcome.main
@@ -496,13 +493,13 @@ def run_report_html(outcome, summary: dict | None = None, *, points: int = REPOR
     return _page(f"adaptrack report - {prep.file.name}", header, body, scripts)
 
 
-def write_run_report(outcome, path: str | Path, summary: dict | None = None, **options) -> Path:
+def write_run_report(outcome, path: str | Path, summary: dict, **options) -> Path:
     """Write a run's self-contained, offline ``report.html`` atomically.
 
     Args:
         outcome: A :class:`~adaptrack.runner.RunOutcome`.
         path: Output file.
-        summary: Its ``summary.json`` content (computed when ``None``).
+        summary: Its ``summary.json`` content (:func:`adaptrack.run_outputs.summary`).
         **options: As :func:`run_report_html`.
 
     Returns:
@@ -625,9 +622,9 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
         monte_carlo: Draws rather than a grid (points are not joined).
     """
     from .sweep_schema import METRICS
-    from .sweep_table import _columns
+    from .sweep_table import table_columns
 
-    columns = _columns(table, varied)
+    columns = table_columns(table, varied)
     controllers = [c[: -len(".rmse")] for c in columns if c.endswith(".rmse")]
     colors = controller_colors(controllers)
     numeric = [k for k in varied if table and all(_is_number(r.get(k)) for r in table)]

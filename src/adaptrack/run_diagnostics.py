@@ -46,12 +46,15 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
     dyn = Dynamics.for_space(sim.robot.model, space)
     p = param.size
     grams = np.empty((idx.size, p, p))
+    K_D = controller.gains.K_D
+    weighted = np.zeros((p, p))  # int (YP)^T K_D^-1 (YP) dt: the slow parameter dynamics
     rows = np.empty((idx.size, sim.robot.nv, space.size))
     for j, k in enumerate(idx):
         full = dyn.slotine_li_regressor(result.q[k], result.dq[k], dq_r[j], ddq_r[j])
         rows[j] = full
         adapted = param.adapted_regressor(full)
         grams[j] = adapted.T @ adapted * h
+        weighted += adapted.T @ np.linalg.solve(K_D, adapted) * h
     cumulative = np.cumsum(grams, axis=0)
     w = max(1, int(round(sim.diagnostics_window / h)))
     windowed = cumulative.copy()
@@ -89,4 +92,5 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         excited_rank=int(round(np.trace(projector))),
         bodies=bodies,
         pseudo_inertia_min_eig=phys,
+        information_matrix=weighted,
     )

@@ -120,7 +120,7 @@ class RunOutcome:
         """
         from .report import write_run_report
 
-        return write_run_report(self, path, **options)
+        return write_run_report(self, path, summary(self), **options)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -56,6 +56,7 @@ from .controllers import Controller, SlotineLi
 from .engines import Plan, Plant, Problem, ScheduledPayload, choose
 from .engines import engine as engine_named
 from .engines.compiled_runs import CompiledEngineFailed
+from .engines.mujoco_ import mujoco_plant_for
 from .errors import InvalidParameter
 from .gains import check_step
 from .parameters import DEFAULT_COULOMB_EPSILON
@@ -98,6 +99,9 @@ class Simulation:
         coulomb, coulomb_epsilon, armature: Plant terms, see :class:`Plant`.
         diagnostics: Compute the post-hoc diagnostics (:class:`~adaptrack.results.Diagnostics`).
         diagnostics_window: Sliding window [s] of the excitation diagnostic.
+        mujoco: :class:`~adaptrack.mujoco_plant.MujocoSettings` to run the plant in MuJoCo
+            instead (the sampled mode only: the controller through its step API; ``dt`` is the
+            logging step, a whole number of MuJoCo timesteps), or ``None``.
         engine: ``"auto"`` or an engine's name (:func:`adaptrack.engines.engine_names`);
             settable later (:attr:`engine`).
     """
@@ -127,6 +131,7 @@ class Simulation:
         armature: np.ndarray | None = None,
         diagnostics: bool = False,
         diagnostics_window: float = 2.0,
+        mujoco=None,
         engine: str = "auto",
     ):
         if not (math.isfinite(dt) and dt > 0):
@@ -162,6 +167,9 @@ class Simulation:
             engine_named(engine)  # an unknown name fails here, listing the known ones
         self.engine = engine
         self.last_plan: Plan | None = None  # the plan of the last run()
+        self.mujoco, self.mujoco_plant, self.step_timing = mujoco, None, None
+        if mujoco is not None:
+            self.mujoco, self.mujoco_plant = mujoco_plant_for(self, mujoco, coulomb)
         if check_stiffness:
             mass = Dynamics(robot.model).mass_matrix(self.q0)
             check_step(self.dt, mass, controller.gains, context=controller.name)
@@ -233,10 +241,10 @@ class Simulation:
         noise = self._noise((n - 1) // self.control_steps + 1 if sampled else n) if not self._ideal else (None,) * 3
         return Problem(
             self.controller, self.plant, self.trajectory, tuple(self.robot.joint_names), dt, n, self.q0, self.dq0, q_d, dq_d, ddq_d,
-            midpoints, mode=self.mode, control_steps=self.control_steps,
+            midpoints, mode=self.mode, control_steps=self.control_steps, control_rate=self.control_rate,
             adaptation_integrator=self.adaptation_integrator,
             torque_limits=self.torque_limits if self.saturation else None, noise=noise, ideal=self._ideal,
-            bound=None if self._ideal else DIVERGENCE_BOUND,
+            bound=None if self._ideal else DIVERGENCE_BOUND, mujoco_plant=self.mujoco_plant,
         )
 
     @property
@@ -273,6 +281,7 @@ class Simulation:
                 engine, plan = choose(problem, self.engine)
                 outcome = engine.run(problem, plan, progress)
         self.last_plan = plan
+        self.step_timing = outcome.info.get("step_timing")
         self._commands = outcome.commands
         n = self.n_samples
         states, torques, q_d, dq_d = outcome.states, outcome.torques, problem.q_d, problem.dq_d

@@ -12,10 +12,11 @@ from typing import Any
 from .results import atomic_write_text
 from .sweep_schema import METRICS, PlotSpec, Sweep
 
-__all__ = ["plot_table", "read_table", "write_table"]
+__all__ = ["plot_table", "read_table", "table_columns", "write_table"]
 
 
-def _columns(table: list[dict], varied: list[str]) -> list[str]:
+def table_columns(table: list[dict], varied: list[str]) -> list[str]:
+    """The results table's columns: run, the varied keys, status, each controller's metrics, the rest."""
     controllers: list[str] = []
     for row in table:
         for key in row:
@@ -38,7 +39,7 @@ def _cell(value: Any) -> str:
 
 def write_table(path: Path, table: list[dict], varied: list[str]) -> None:
     """Write ``results.csv`` atomically: one row per run, the varied keys first, floats as ``repr``."""
-    columns = _columns(table, varied)
+    columns = table_columns(table, varied)
     buffer = io.StringIO(newline="")
     writer = csv.writer(buffer)
     writer.writerow(columns)
@@ -81,7 +82,7 @@ def plot_table(out: Path, table: list[dict], sweep: Sweep) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    controllers = [c[: -len(".rmse")] for c in _columns(table, sweep.varied) if c.endswith(".rmse")]
+    controllers = [c[: -len(".rmse")] for c in table_columns(table, sweep.varied) if c.endswith(".rmse")]
     written = []
     for spec in specs:
         fig, ax = plt.subplots(figsize=(7, 4.2))

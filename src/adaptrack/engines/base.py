@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,7 @@ class Problem:
             (n_samples - 1, nv).
         mode: ``"continuous"`` or ``"sampled"``.
         control_steps: Steps ``dt`` per control period (1 in the continuous mode).
+        control_rate: f_c [Hz] of the sampled mode (``None`` in the continuous mode).
         adaptation_integrator: Sampled mode: ``"euler"`` or ``"rk4"``.
         torque_limits: Effort limits [N m] of the saturated plant, shape (nv,), or ``None``.
         noise: ``(q [rad], dq [rad/s], torque factor)`` per control sample (per step in the
@@ -44,6 +45,8 @@ class Problem:
         ideal: No saturation, no noise, continuous: the lesson's loop.
         bound: ``|state|`` beyond which the noisy / sampled loops report divergence
             (``None``: only non-finite values count).
+        mujoco_plant: The MuJoCo plant (:class:`~adaptrack.mujoco_plant.MujocoPlant`) when the
+            run is on it (then only the ``mujoco`` engine applies), else ``None``.
     """
 
     controller: object
@@ -60,11 +63,13 @@ class Problem:
     midpoints: tuple[np.ndarray, np.ndarray, np.ndarray]
     mode: str = "continuous"
     control_steps: int = 1
+    control_rate: float | None = None
     adaptation_integrator: str = "euler"
     torque_limits: np.ndarray | None = None
     noise: tuple = (None, None, None)
     ideal: bool = True
     bound: float | None = None
+    mujoco_plant: object | None = None
 
     @property
     def nv(self) -> int:
@@ -124,12 +129,14 @@ class LoopOutcome:
         torques: Torque the plant received per sample, shape (n_samples, nv).
         commands: Commanded torque per sample (realistic plants), or ``None`` (equal to ``torques``).
         divergence: Where the loop stopped, or ``None`` when it reached the end.
+        info: What else the engine reports (e.g. ``step_timing`` of the step API).
     """
 
     states: np.ndarray
     torques: np.ndarray
     commands: np.ndarray | None = None
     divergence: Divergence | None = None
+    info: dict = field(default_factory=dict)
 
 
 class Engine(ABC):

@@ -68,6 +68,8 @@ def guarded(run, *args):
 
 def compiled_refusal(problem: Problem) -> str | None:
     """Why the compiled loops cannot run ``problem`` (``None``: they can)."""
+    if problem.mujoco_plant is not None:
+        return "the plant is MuJoCo's (engine 'mujoco')"
     reason = refusal(problem.controller)
     if reason is not None:
         return reason

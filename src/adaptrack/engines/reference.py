@@ -84,6 +84,7 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     phase_steps = plant.phase_steps[1:] + [n + 1]
     phase = 0
     forward = plant.dynamics[0].forward_dynamics
+    problem.controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
     evaluate_into = controller.evaluate_into
     tau_cmd, tau_app = np.empty(nv), np.empty(nv)
     meas_q, meas_dq = np.empty(nv), np.empty(nv)
@@ -105,6 +106,7 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
         while k >= phase_steps[phase]:
             phase += 1
             forward = plant.dynamics[phase].forward_dynamics
+            problem.controller.enter_phase(phase)
         rhs(x, q_d[k], dq_d[k], ddq_d[k], k, k1)
         torques[k], commands[k] = tau_app, tau_cmd
         np.add(x, k1 * half, out=xs)
@@ -149,6 +151,7 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
     phase_steps = plant.phase_steps[1:] + [n + 1]
     phase = 0
     forward = plant.dynamics[0].forward_dynamics
+    problem.controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
     digital = StepController(problem.controller, problem.trajectory, 1.0 / (m * dt),
                              adaptation_integrator=problem.adaptation_integrator, timing=False)
     digital.period = m * dt  # the plant's own grid: the same bits as the compiled loops' period
@@ -175,6 +178,7 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
         while k >= phase_steps[phase]:
             phase += 1
             forward = plant.dynamics[phase].forward_dynamics
+            problem.controller.enter_phase(phase)
         if k % m == 0:
             control(k, k // m)
         torques[k], commands[k] = tau_app, tau_cmd
@@ -216,7 +220,9 @@ class ReferenceEngine(Engine):
     name = "reference"
     description = "NumPy loop (continuous RK4, or sampled with ZOH): every controller, the reference"
 
-    def plan(self, problem: Problem) -> Plan:
+    def plan(self, problem: Problem) -> Plan | str:
+        if problem.mujoco_plant is not None:
+            return "the plant is MuJoCo's (engine 'mujoco')"
         return Plan(self.name, "sampled" if problem.sampled else "continuous", rank=100,
                     note="the controller's own NumPy equations, stage by stage")
 

@@ -1,8 +1,7 @@
 """The engines known to adaptrack, which of them are usable here, and the choice for a problem.
 
 One module per engine (:mod:`~adaptrack.engines.reference`, :mod:`~adaptrack.engines.numba_`,
-:mod:`~adaptrack.engines.native_`); :func:`register` adds one (e.g. a plant of another
-simulator). ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
+:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`); :func:`register` adds one. ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
 lowest rank; the reference engine applies to everything, so ``auto`` always finds one.
 """
 
@@ -12,6 +11,7 @@ from dataclasses import dataclass
 
 from ..errors import InvalidParameter
 from .base import Engine, Plan, Problem
+from .mujoco_ import MujocoEngine
 from .native_ import NativeEngine
 from .numba_ import NumbaEngine
 from .reference import ReferenceEngine
@@ -27,7 +27,7 @@ def register(item: Engine) -> Engine:
     return item
 
 
-for _item in (ReferenceEngine(), NumbaEngine(), NativeEngine()):
+for _item in (ReferenceEngine(), NumbaEngine(), NativeEngine(), MujocoEngine()):
     register(_item)
 
 
@@ -93,5 +93,7 @@ def choose(problem: Problem, name: str = "auto") -> tuple[Engine, Plan]:
         plan = item.plan(problem)
         if isinstance(plan, Plan) and (best is None or plan.rank < best[1].rank):
             best = (item, plan)
-    assert best is not None  # the reference engine applies to every problem
+    if best is None:  # only when the one engine that applies (e.g. mujoco) is not usable here
+        reasons = "; ".join(f"{i.name}: {i.unavailable() or i.plan(problem)}" for i in _ENGINES.values())
+        raise InvalidParameter(f"no engine can run this simulation ({reasons})")
     return best
