@@ -113,7 +113,7 @@ def test_computed_torque_on_a_scaled_model_matches_a_hand_written_controller(arm
 
 def test_fixed_model_equals_the_old_computed_torque_bit_for_bit(arm):
     robot, gains, trajectory, schedule = arm
-    new = _run(robot, FixedModel(robot.model, gains, jit=False), trajectory, payloads=schedule)
+    new = _run(robot, FixedModel(robot.model, gains), trajectory, payloads=schedule, engine="reference")
     old = _run(robot, OldComputedTorque(robot.model, gains), trajectory, payloads=schedule)
     for field in ("q", "dq", "tau", "e"):
         assert np.array_equal(getattr(new, field), getattr(old, field)), field

@@ -12,7 +12,6 @@ import ctypes
 import os
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 

@@ -212,6 +212,19 @@ class Dynamics:
             tau += self.coulomb_torque(dq, out=self._scratch)
         return tau
 
+    def add_joint_friction(self, dq, tau: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+        r"""``tau += B q̇ (+ f_c tanh(q̇/ε_p))``: the model's joint friction added in place.
+
+        Args:
+            dq: Joint velocities [rad/s], shape (nv,).
+            tau: Torque to add to [N m], shape (nv,) (modified).
+            scratch: Work buffer, shape (nv,).
+        """
+        tau += np.multiply(self._damping, dq, out=scratch)
+        if self._has_friction:
+            tau += self.coulomb_torque(dq, out=scratch)
+        return tau
+
     def coulomb_torque(self, dq, out: np.ndarray | None = None) -> np.ndarray:
         r"""The model's Coulomb friction :math:`f_c\tanh(\dot q/\varepsilon_p)` (``model.friction``)."""
         out = np.empty(self.nv) if out is None else out

@@ -18,7 +18,6 @@ Pinocchio accepts silently) with an :class:`~adaptrack.errors.InvalidInertia` na
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .bundled import BUNDLED_END_EFFECTOR, BUNDLED_ROBOTS, bundled_dir
+from .robot_catalog import ERD_ARMS, example_robot_data_dir
 from .errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
 from .rigid_body import Payload, check_model_inertias, check_urdf_links, check_rigid_body
 
@@ -59,54 +59,6 @@ SUPPORTED_JOINTS = frozenset(
 )
 
 
-@dataclass(frozen=True)
-class _ErdArm:
-    urdf: str  # relative to example-robot-data's robots/ folder
-    locked: tuple[str, ...] = ()
-    end_effector: str = ""
-    description: str = ""
-
-
-#: Fixed-base arms of example-robot-data that the toolkit knows by name. Grippers are locked
-#: (at their neutral opening) so that the arm proper is what is controlled.
-ERD_ARMS: dict[str, _ErdArm] = {
-    "panda": _ErdArm(
-        "panda_description/urdf/panda.urdf",
-        ("panda_finger_joint1", "panda_finger_joint2"),
-        "panda_hand_tcp",
-        "Franka Emika Panda, fingers locked",
-    ),
-    "ur3": _ErdArm("ur_description/urdf/ur3_robot.urdf", (), "tool0", "Universal Robots UR3"),
-    "ur5": _ErdArm("ur_description/urdf/ur5_robot.urdf", (), "tool0", "Universal Robots UR5"),
-    "ur10": _ErdArm("ur_description/urdf/ur10_robot.urdf", (), "tool0", "Universal Robots UR10"),
-    "xarm7": _ErdArm("xarm_description/urdf/xarm7.urdf", (), "link7", "UFactory xArm7"),
-    "z1": _ErdArm(
-        "z1_description/urdf/z1.urdf", ("jointGripper",), "gripperStator", "Unitree Z1"
-    ),
-    "so100": _ErdArm(
-        "so_arm_description/urdf/so100.urdf", ("gripper",), "", "SO-ARM100, gripper locked"
-    ),
-    "so101": _ErdArm(
-        "so_arm_description/urdf/so101.urdf", ("gripper",), "", "SO-ARM101, gripper locked"
-    ),
-    "talos_left_arm": _ErdArm(
-        "talos_data/robots/talos_left_arm.urdf",
-        ("gripper_left_joint",),
-        "",
-        "PAL TALOS left arm, gripper locked",
-    ),
-    "double_pendulum": _ErdArm(
-        "double_pendulum_description/urdf/double_pendulum.urdf", (), "", "Double pendulum"
-    ),
-    "asr_twodof": _ErdArm("asr_twodof_description/urdf/TwoDofs.urdf", (), "", "ASR two-DOF arm"),
-    "finger_edu": _ErdArm(
-        "finger_edu_description/robots/finger_edu.urdf", (), "", "TriFinger finger (edu)"
-    ),
-    "kinova": _ErdArm(
-        "kinova_description/robots/kinova.urdf", (), "", "Kinova Jaco2 (continuous joints)"
-    ),
-}
-
 #: URDFs bundled with the repository, by name (file ``robots/<name>.urdf``); see :mod:`adaptrack.bundled`.
 BUNDLED = BUNDLED_ROBOTS
 
@@ -114,27 +66,6 @@ BUNDLED = BUNDLED_ROBOTS
 def bundled_robots_dir() -> Path:
     """Folder of the bundled URDFs: ``$ADAPTRACK_ROBOTS``, else :func:`adaptrack.bundled.bundled_dir`."""
     return bundled_dir("robots")
-
-
-@functools.lru_cache(maxsize=1)
-def example_robot_data_dir() -> Path:
-    """The installed ``share/example-robot-data`` folder (the package ships no Python module).
-
-    Raises:
-        ModelError: If example-robot-data is not installed.
-    """
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as exc:
-        raise ModelError("example-robot-data is not installed (pip install example-robot-data)")\
-            from exc
-    for entry in dist.files or ():
-        parts = Path(str(entry)).parts
-        if "example-robot-data" in parts and parts[-1].endswith(".urdf"):
-            located = Path(str(dist.locate_file(entry))).resolve()
-            index = len(located.parts) - 1 - located.parts[::-1].index("example-robot-data")
-            return Path(*located.parts[: index + 1])
-    raise ModelError("example-robot-data is installed but ships no URDF files")
 
 
 def _check_joints(model: pin.Model) -> None:

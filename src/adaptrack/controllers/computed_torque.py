@@ -117,6 +117,4 @@ class ComputedTorque(Controller):
         acc = np.subtract(ddq_d, np.matmul(self.pd_gains.K_v, de, out=self._acc), out=self._acc)
         acc -= np.matmul(self.pd_gains.K_p, e, out=self._scratch)
         tau_out[...] = pin.rnea(dyn.model, dyn.data, q, dq, acc)  # M a + C(q, q̇) q̇ + g
-        tau_out += np.multiply(dyn._damping, dq, out=self._scratch)
-        if dyn._has_friction:
-            tau_out += dyn.coulomb_torque(dq, out=self._scratch)
+        dyn.add_joint_friction(dq, tau_out, self._scratch)
