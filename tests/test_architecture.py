@@ -54,8 +54,8 @@ def test_a_broken_contract_is_caught(tmp_path):
 #: (not yet moved so as not to break their work in progress). The test fails once one of them
 #: is under the limit (take it off the list) and for any other module over it.
 OVER_LIMIT = {
-    "plots.py": "issue 13 (the field's plots), 624 lines when it landed",
-    "report.py": "issue 13 (report.html), 669 lines when it landed",
+    "plots.py": "issue 13 (the field's plots), 708 lines",
+    "report.py": "issue 13 (report.html), 700 lines",
 }
 
 

@@ -76,11 +76,19 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
     projector = row_space_projector(rows.reshape(-1, space.size))
     excited = np.linalg.norm(error_full @ projector, axis=1)
     bodies, phys = (), None
-    if param.kind != "base":  # a base vector is a representative, not a physical body
-        adapted_bodies = [b for b in range(space.n_bodies) if np.any(param.basis[space.body_slice(b)])]
+    physical_note = "base parameters: a base vector is a representative of its class, not a physical body"
+    if param.kind != "base":
+        # Only bodies whose ten parameters are all estimated (the adapted coordinates determine
+        # them): the pseudo-inertia of a body of which only combinations are estimated depends on
+        # an arbitrary lift (the least-norm one of lumped), not on the estimates.
+        adapted_bodies = [b for b in range(space.n_bodies)
+                          if np.linalg.matrix_rank(param.basis[space.body_slice(b)]) == 10]
         bodies = tuple(space.body_names[b] for b in adapted_bodies)
         if adapted_bodies:
             phys = np.column_stack([min_eigenvalue(theta_hat_full[:, space.body_slice(b)]) for b in adapted_bodies])
+            physical_note = None
+        else:
+            physical_note = "no body has all ten inertial parameters estimated (the others are not estimates of a body)"
     return Diagnostics(
         time=result.time[idx].copy(),
         window=sim.diagnostics_window,
@@ -93,4 +101,5 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         bodies=bodies,
         pseudo_inertia_min_eig=phys,
         information_matrix=weighted,
+        physical_note=physical_note,
     )

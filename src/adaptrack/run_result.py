@@ -8,6 +8,7 @@ error with the partial result when a loop stopped early.
 from __future__ import annotations
 
 import time as _time
+import weakref
 
 import numpy as np
 import pinocchio as pin
@@ -16,7 +17,7 @@ from .controllers import SlotineLi
 from .errors import SimulationDiverged
 from .results import Result
 
-__all__ = ["lyapunov_along_run", "raise_diverged", "result_of_run"]
+__all__ = ["lyapunov_along_run", "lyapunov_note", "raise_diverged", "result_of_run"]
 
 
 def raise_diverged(sim, k, x, tau, states, torques, q_d, dq_d, started, bound=None):
@@ -65,9 +66,11 @@ def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed)
         names = controller.parameter_names
         truth_by_phase = np.array([controller.parameterization.from_full(t) for t in sim.plant.theta])
         truth = truth_by_phase[phase]
-        representable = all(controller.parameterization.represents(t) for t in sim.plant.theta)
-        if sim.lyapunov and representable:
+        note = lyapunov_note(sim, controller)
+        if note is None:
             lyap = lyapunov_along_run(sim, q, s, theta_hat - truth, phase, controller, states[:, 2 * nv + p :], theta_hat)
+    else:
+        note = f"not an adaptive controller ({controller.name})"
     return Result(
         controller=controller.name,
         robot=sim.robot.name,
@@ -88,7 +91,41 @@ def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed)
         event_times=tuple(step * sim.dt for step in sim.plant.phase_steps[1:]),
         completed=completed,
         wall_time=_time.perf_counter() - started,
+        V_note=note,
     )
+
+
+_NOTES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # simulation -> (its V note,), once
+
+
+def lyapunov_note(sim, controller: SlotineLi) -> str | None:
+    """Why V is not computed for ``sim``, or ``None`` when it is (worked out once per simulation).
+
+    V is the Lyapunov function only when the controller's model can equal the plant's in
+    every payload phase, in the identifiable sense: directions of the parameters that the
+    regressor never sees (zero torque at every state) do not count.
+    """
+    if not sim.lyapunov:
+        return "not requested (lyapunov=False)"
+    if sim in _NOTES:
+        return _NOTES[sim][0]
+    param = controller.parameterization
+    note = None
+    if not all(param.represents(t) for t in sim.plant.theta):
+        from .identification import cached_base_parameters
+
+        null = cached_base_parameters(sim.robot, param.space, seed=sim.seed).null_basis
+        for index, theta in enumerate(sim.plant.theta):
+            unexplained = param.unrepresented(theta, null)
+            if unexplained:
+                when = sim.plant.phase_steps[index] * sim.dt
+                shown = ", ".join(unexplained[:5]) + (f" (+{len(unexplained) - 5} more)" if len(unexplained) > 5 else "")
+                note = (f"the controller's parameterization cannot represent the plant of payload phase {index} "
+                        f"(from t = {when:g} s): {shown} differ from their held values in ways the torque shows")
+                break
+    _NOTES[sim] = (note,)
+    return note
+
 
 def lyapunov_along_run(sim, q, s, phi_error, phase, controller: SlotineLi, internal=None, phi_hat=None) -> np.ndarray:
     r""":math:`V = \tfrac12 s^T M(q) s + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""

@@ -58,9 +58,7 @@ from .engines import engine as engine_named
 from .engines.compiled_runs import CompiledEngineFailed
 from .engines.mujoco_ import mujoco_plant_for
 from .errors import InvalidParameter
-from .gains import check_step
 from .parameters import DEFAULT_COULOMB_EPSILON
-from .regressor import Dynamics
 from .results import Diagnostics, Result
 from .run_result import raise_diverged, result_of_run
 from .robots import Robot
@@ -84,10 +82,11 @@ class Simulation:
         payloads: Scheduled payloads of the true plant.
         q0: Initial positions (default: the desired position at t = 0).
         dq0: Initial velocities (default: zero).
-        check_stiffness: Check dt against the gains (warn / refuse), see
-            :func:`~adaptrack.gains.check_step`.
+        check_stiffness: Check dt against the fastest mode of this closed loop (plant of every
+            payload phase, this controller), warn / refuse: see
+            :func:`~adaptrack.step_check.check_closed_loop_step`.
         lyapunov: Compute V along the run when the truth lies in the controller's
-            parameterization.
+            parameterization in the identifiable sense (else :attr:`Result.V_note` says why).
         mode: ``"continuous"`` (controller integrated jointly with the plant) or ``"sampled"``
             (digital controller at ``control_rate`` Hz with a zero-order hold; module notes).
         control_rate: f_c [Hz] of the sampled mode; 1/f_c must be a multiple of ``dt``.
@@ -170,9 +169,11 @@ class Simulation:
         self.mujoco, self.mujoco_plant, self.step_timing = mujoco, None, None
         if mujoco is not None:
             self.mujoco, self.mujoco_plant = mujoco_plant_for(self, mujoco, coulomb)
-        if check_stiffness:
-            mass = Dynamics(robot.model).mass_matrix(self.q0)
-            check_step(self.dt, mass, controller.gains, context=controller.name)
+        if check_stiffness:  # the closed loop actually simulated: plant per phase, this controller
+            from .step_check import check_closed_loop_step
+
+            self.step_report = check_closed_loop_step(self.dt, controller, self.plant, trajectory, self.q0, self.dq0,
+                                                      context=controller.name)
 
     def _configure_realism(self, mode, control_rate, integrator, saturation, sensor_noise, torque_noise, seed):
         if mode not in ("continuous", "sampled"):
