@@ -381,6 +381,10 @@ def _print_summary(outcome) -> None:
                 print(line)
     for note in _estimate_notes(main):
         print(f"note: {note}")
+    for name, result in outcome.results.items():
+        warning = (result.integration or {}).get("warning")
+        if warning:
+            print(f"warning: {name}: {warning}", file=sys.stderr)
     if main.theta_hat is not None and main.theta_hat.shape[0]:
         index = _shown_parameters(main)
         print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")

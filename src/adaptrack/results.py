@@ -212,6 +212,8 @@ class Result:
             from the applied ones (saturation, torque noise, sampled mode); else ``None``.
         diagnostics: Post-hoc :class:`Diagnostics`, or ``None``.
         V_note: Why :attr:`V` is ``None`` (``None`` when it is computed).
+        integration: The integration-accuracy estimate (:func:`adaptrack.accuracy.integration_accuracy`),
+            when the run was prepared from a scenario.
     """
 
     controller: str
@@ -236,6 +238,7 @@ class Result:
     tau_command: np.ndarray | None = None
     diagnostics: Diagnostics | None = None
     V_note: str | None = None
+    integration: dict | None = None
 
     def metrics(self, window: float = 5.0) -> Metrics:
         """Tracking metrics; the final window covers samples with ``t >= t_end - window``."""

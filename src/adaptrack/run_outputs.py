@@ -89,6 +89,7 @@ def summary(outcome: RunOutcome) -> dict:
             "phases": _clean(phase_table(outcome, result)),
             "effort": _clean(result.effort()),
             "recovery": _clean(result.recovery_times()),
+            **({"integration": _clean(result.integration)} if result.integration is not None else {}),
             "lyapunov": {"computed": True} if result.V is not None else {"computed": False, "reason": result.V_note},
             **_controller_record(prep, name),
         }

@@ -46,6 +46,8 @@ class PreparedRun:
         simulations: One simulation per controller, same plant and trajectory.
         out_dir: Output folder.
         warnings: Messages from the checks (e.g. stiffness) to show the user.
+        refine: Per simulation, ``refine(dt, duration)`` builds the same run with another step and
+            duration (the integration-accuracy estimate), or ``None`` where it does not apply.
     """
 
     file: ScenarioFile
@@ -56,13 +58,14 @@ class PreparedRun:
     simulations: list[Simulation]
     out_dir: Path
     warnings: list[str] = field(default_factory=list)
+    refine: list = field(default_factory=list)
 
     def execute(self, progress: Callable[[str, int, int], None] | None = None) -> RunOutcome:
         """Run every simulation; a diverged run is kept (partial) and the others still run."""
         results: dict[str, Result] = {}
         diverged: dict[str, SimulationDiverged] = {}
         started = _time.perf_counter()
-        for sim in self.simulations:
+        for index, sim in enumerate(self.simulations):
             name = sim.controller.name
             callback = (lambda done, total, _n=name: progress(_n, done, total)) if progress else None
             try:
@@ -70,7 +73,17 @@ class PreparedRun:
             except SimulationDiverged as exc:
                 results[name] = exc.result
                 diverged[name] = exc
+            results[name].integration = self._accuracy(index, results[name])
         return RunOutcome(self, results, diverged, _time.perf_counter() - started)
+
+    def _accuracy(self, index: int, result: Result) -> dict:
+        """The step-doubling estimate of :mod:`adaptrack.accuracy` for simulation ``index`` (or why not)."""
+        from .accuracy import integration_accuracy
+
+        refine = self.refine[index] if index < len(self.refine) else None
+        if isinstance(refine, str) or refine is None:
+            return {"absent": refine or "not prepared from a scenario"}
+        return integration_accuracy(refine, result)
 
 
 @dataclass
@@ -212,10 +225,27 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
         except AdaptrackError as exc:
             raise err(_realism_field(str(exc)), str(exc)) from None
     messages += _step_checks(file, simulations, trajectory, q0, dq0)
+    refine = [_refiner(file, robot, sim.controller, trajectory, payloads, q0, dq0, realism) for sim in simulations]
     messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
-    return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages)
+    return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages,
+                       refine)
+
+
+def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq0, realism):
+    """``refine(dt, duration)`` -> the same simulation with another step (or the reason it does not apply)."""
+    if not file.scenario.outputs.diagnostics:
+        return "outputs.diagnostics is false"
+    if realism.get("mujoco") is not None:
+        return "the MuJoCo plant integrates with its own scheme (plant.engine: mujoco)"
+    options = {**realism, "diagnostics": False}
+
+    def refine(dt: float, duration: float) -> Simulation:
+        return Simulation(robot, controller, trajectory, dt=dt, duration=duration, payloads=payloads, q0=q0, dq0=dq0,
+                          check_stiffness=False, lyapunov=False, **options)
+
+    return refine
 
 
 def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[str]:

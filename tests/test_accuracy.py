@@ -1,0 +1,57 @@
+"""The integration-accuracy estimate (step doubling) against the error measured with a much finer step."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adaptrack.accuracy import integration_accuracy
+from adaptrack.runner import prepare
+from adaptrack.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+@pytest.mark.parametrize("dt", [0.004, 0.008])
+def test_estimate_matches_the_error_against_a_16x_finer_step(dt):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+    result = prep.simulations[0].run()
+    estimate = integration_accuracy(prep.refine[0], result)
+    reference = prep.refine[0](dt / 16, 8.0).run()
+    assert np.isfinite(reference.q).all()
+    last = result.time >= 3.0 - 1e-9
+    true_q = float(np.sqrt(np.mean((result.q - reference.q[::16])[last] ** 2)))
+    true_dq = float(np.sqrt(np.mean((result.dq - reference.dq[::16])[last] ** 2)))
+    assert estimate["compared_over"] == [3.0, 8.0]
+    assert estimate["q_error"] == pytest.approx(true_q, rel=0.1)
+    assert estimate["dq_error"] == pytest.approx(true_dq, rel=0.1)
+    assert estimate["warning"] is None  # adaptive tracking error >> integration error here
+
+
+def test_warns_when_the_tracking_error_is_integration_error(tmp_path):
+    # Computed torque on the exact model: after the start-up transient the tracking error is the
+    # integration error itself, so the estimate is about 100 % of it and the run says so.
+    proc = subprocess.run([sys.executable, "-m", "adaptrack", "run", SCENARIOS / "two_link.yaml", "--out", tmp_path,
+                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set", "simulation.duration=8",
+                           "--set", "controller.type=computed_torque", "--set", "compare=[]"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    entry = json.loads((tmp_path / "summary.json").read_text())["controllers"]["computed_torque"]["integration"]
+    assert 0.5 < entry["q_ratio"] < 2.0, entry
+    assert entry["warning"] and "exceeds 10%" in entry["warning"]
+    assert "warning: computed_torque: integration error estimate over 3-8 s" in proc.stderr, proc.stderr
+
+
+def test_absent_with_a_reason():
+    prep = prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=0.5", "outputs.diagnostics=false"]))
+    outcome = prep.execute()
+    assert outcome.main.integration == {"absent": "outputs.diagnostics is false"}
