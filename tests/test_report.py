@@ -283,3 +283,25 @@ def test_sweep_report(sweep_page):
     numbers = [float(v) for v in values if v not in ("", "nan")]
     assert numbers == sorted(numbers, reverse=True)
     assert pg.errors == []
+
+
+def test_metrics_tables_show_every_summary_entry_with_units():
+    """summary.json's per-controller entries, nested or not, become tables; units in the headers."""
+    from adaptrack.report import metrics_tables
+
+    summary = {"controllers": {
+        "slotine_li": {"rmse": 0.01, "completed": True, "csv": "trajectory.csv",
+                       "phases": [{"t_start": 0.0, "t_end": 4.0, "rmse": 0.02}],
+                       "effort": {"torque_rms": 3.0, "torque_rms_per_joint": {"j1": 1.0, "j2": 2.0}},
+                       "gains": {"Lambda": [[8.0, 0.0], [0.0, 8.0]], "K_D": [[2.0, 0.5], [0.5, 3.0]]},
+                       "rmse_per_joint": {"j1": 0.1, "j2": 0.2}},
+        "pd_gravity": {"rmse": float("nan"), "completed": False,
+                       "diverged": {"message": "simulation diverged at t = 0.1 s: q of 'j1' is not finite"}},
+    }}
+    text = metrics_tables(summary)
+    for needle in ("<th>rmse [rad]</th>", "<th>t_start [s]</th>", "<th>torque_rms [N m]</th>",
+                   "<th>j2 [N m]</th>", "<th>j1 [rad]</th>", "<th>Lambda [1/s]</th>", "diag(8, 8)",
+                   "2&times;2 matrix", "Per payload phase",
+                   "simulation diverged at t = 0.1 s: q of &#x27;j1&#x27; is not finite"):
+        assert needle in text, needle
+    assert "trajectory.csv" not in text  # file names are the folder's business

@@ -165,9 +165,38 @@ def _fmt(value: Any) -> str:
         return "&ndash;" if not math.isfinite(value) else f"{value:.6g}"
     if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) for v in value):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    if isinstance(value, (dict, list)):
+    matrix = _matrix(value)
+    if matrix is not None:
+        if np.count_nonzero(matrix - np.diag(np.diag(matrix))) == 0:
+            return "diag(" + ", ".join(f"{v:.4g}" for v in np.diag(matrix)) + ")"
+        rows = "<br>".join(" ".join(f"{v:.4g}" for v in row) for row in matrix)
+        return f"<details><summary>{matrix.shape[0]}&times;{matrix.shape[1]} matrix</summary><code>{rows}</code></details>"
+    if isinstance(value, dict):
+        return "<br>".join(f"{html.escape(str(k))}: {_fmt(v)}" for k, v in value.items())
+    if isinstance(value, list):
         return html.escape(json.dumps(value))
     return html.escape(str(value))
+
+
+def _matrix(value: Any) -> np.ndarray | None:
+    """A list of equal-length lists of numbers as an array (gains), else ``None``."""
+    if not (isinstance(value, list) and value and all(isinstance(r, list) and r for r in value)):
+        return None
+    if len({len(r) for r in value}) != 1 or not all(_is_number(v) for r in value for v in r):
+        return None
+    return np.array(value, dtype=float)
+
+
+def _flatten(value: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}`` (lists and matrices are kept as values)."""
+    out: dict = {}
+    for key, item in value.items():
+        name = f"{prefix}{key}"
+        if isinstance(item, dict) and item:
+            out.update(_flatten(item, f"{name}."))
+        else:
+            out[name] = item
+    return out
 
 
 def _table(columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id: str = "",
@@ -175,11 +204,14 @@ def _table(columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = "".join("<tr>" + "".join(f"<td>{v if raw else _fmt(v)}</td>" for v in row) + "</tr>" for row in rows)
     ident = f' id="{table_id}"' if table_id else ""
-    return f'<table class="{cls}"{ident}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+    return (f'<div class="scroll"><table class="{cls}"{ident}><thead><tr>{head}</tr></thead>'
+            f"<tbody>{body}</tbody></table></div>")
 
 
 _UNITS = {"rmse": "rad", "rmse_last5": "rad", "max_abs_error": "rad", "wall_time": "s", "t_start": "s", "t_end": "s",
-          "rmse_last2": "rad"}
+          "rmse_last2": "rad", "torque_rms": "N m", "torque_rms_per_joint": "N m", "recovery_time": "s", "t_event": "s",
+          "level_before": "rad", "threshold": "rad", "Lambda": "1/s", "K_D": "N m s/rad", "K_p": "N m/rad",
+          "K_v": "N m s/rad", "effort_rms": "N m", "rmse_per_joint": "rad", "rmse_last5_per_joint": "rad"}
 
 
 def _column_label(column: str) -> str:
@@ -188,8 +220,14 @@ def _column_label(column: str) -> str:
     return f"{column} [{unit}]" if unit else column
 
 
-def _label(key: str) -> str:
-    unit = _UNITS.get(key)
+def _label(key: str, table: str = "") -> str:
+    """A column name with its unit: ``torque_rms_per_joint.panda_joint1 [N m]``.
+
+    The unit comes from the column's last name part, else an earlier one, else the table's
+    name (``rmse_per_joint`` columns are joints, in rad).
+    """
+    parts = (f"{table}.{key}" if table else key).split(".")
+    unit = _UNITS.get(parts[-1]) or next((_UNITS[p] for p in reversed(parts[:-1]) if p in _UNITS), None)
     return f"{key} [{unit}]" if unit else key
 
 
@@ -213,9 +251,10 @@ def metrics_tables(summary: dict) -> str:
         for key, value in entry.items():
             if key in skip or key == "diverged":
                 continue
-            if isinstance(value, dict) and all(not isinstance(v, (dict, list)) for v in value.values()):
+            if isinstance(value, dict) and all(not isinstance(v, list) or _matrix(v) is not None
+                                               for v in _flatten(value).values()):
                 cols = flat.setdefault(key, [])
-                cols.extend(c for c in value if c not in cols)
+                cols.extend(c for c in _flatten(value) if c not in cols)
             elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
                 if key not in lists:
                     lists.append(key)
@@ -236,8 +275,12 @@ def metrics_tables(summary: dict) -> str:
         title = "Per payload phase" if key == "phases" else key
         parts += [f"<h3>{html.escape(title)}</h3>", _table(["controller", *[_label(c) for c in cols]], rows, cls="metrics")]
     for key, cols in flat.items():
-        rows = [[name, *[(entry.get(key) or {}).get(c) for c in cols]] for name, entry in controllers.items()]
-        parts += [f"<h3>{html.escape(key)}</h3>", _table(["controller", *cols], rows, cls="metrics")]
+        rows = [[name, *[_flatten(entry.get(key) or {}).get(c) for c in cols]] for name, entry in controllers.items()]
+        # nested entries (torque_rms_per_joint.panda_joint1) are headed by their last part
+        prefixes = sorted({c.rsplit(".", 1)[0] for c in cols if "." in c})
+        title = key + (f" (then {', '.join(prefixes)})" if prefixes else "")
+        heads = [_label(c, key).rsplit(".", 1)[-1] if "." in c else _label(c, key) for c in cols]
+        parts += [f"<h3>{html.escape(title)}</h3>", _table(["controller", *heads], rows, cls="metrics")]
     for key in other:
         rows = [[name, entry.get(key)] for name, entry in controllers.items()]
         parts += [f"<h3>{html.escape(key)}</h3>", _table(["controller", key], rows, cls="metrics")]
@@ -304,6 +347,7 @@ td, th { border: 1px solid #d7d7d7; padding: 3px 8px; text-align: right; vertica
 th { background: #f0f2f4; } td:first-child, th:first-child { text-align: left; }
 table.summary td { text-align: left; } table.summary thead { display: none; }
 .bad { color: #b00020; }
+.scroll { overflow-x: auto; max-width: 100%; }
 #controls { position: sticky; top: 0; z-index: 10; background: rgba(255,255,255,0.96); border-bottom: 1px solid #ddd;
             padding: 6px 18px; display: flex; gap: 18px; align-items: center; flex-wrap: wrap; font-size: 13px; }
 #controls input[type=range] { width: 340px; }
@@ -655,8 +699,8 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
             cells.append(f'<td data-v="{sort_key}">{_fmt(v)}</td>')
         body_rows.append(f'<tr class="{"bad" if r in bad else ""}">' + "".join(cells) + "</tr>")
     head = "".join(f"<th>{html.escape(_column_label(c))}</th>" for c in columns)
-    runs_table = (f'<table class="metrics sortable" id="runs"><thead><tr>{head}</tr></thead>'
-                  f'<tbody>{"".join(body_rows)}</tbody></table>')
+    runs_table = (f'<div class="scroll"><table class="metrics sortable" id="runs"><thead><tr>{head}</tr></thead>'
+                  f'<tbody>{"".join(body_rows)}</tbody></table></div>')
     meta = meta or {}
     status = ", ".join(f"{n} {s}" for s, n in (meta.get("status") or {}).items())
     header = (f"<h1>adaptrack sweep report: {html.escape(name)}</h1>"
