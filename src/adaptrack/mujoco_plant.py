@@ -289,6 +289,7 @@ class MujocoPlant:
         self.dof_index = np.array([first.jnt_dofadr[first.joint(j).id] for j in robot.joint_names])
         self.actuator_index = np.array([first.actuator(f"motor:{j}").id for j in robot.joint_names])
         self.datas = [mujoco.MjData(m) for m in self.models]
+        self._scratch: dict = {}  # phase -> MjData for acceleration()
         self.phase = 0
         self.data = self.datas[0]
         self.model = self.models[0]
@@ -415,10 +416,9 @@ class MujocoPlant:
         """
         index = self.phase if phase is None else phase
         model = self.models[index]
-        scratch = getattr(self, "_scratch", {}).get(index)
+        scratch = self._scratch.get(index)
         if scratch is None:
-            scratch = self._mj.MjData(model)
-            self._scratch = {**getattr(self, "_scratch", {}), index: scratch}
+            scratch = self._scratch[index] = self._mj.MjData(model)
         scratch.qpos[self.qpos_index] = q
         scratch.qvel[self.dof_index] = dq
         scratch.ctrl[self.actuator_index] = tau

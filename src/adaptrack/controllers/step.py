@@ -105,7 +105,6 @@ class StepController:
             :attr:`mean_call_time`, :attr:`call_count`); two clock reads per call.
 
     Attributes:
-        period: :math:`T_c` [s].
         state: The controller's internal state, shape (n_states,) (estimates first).
         first_call_time: Time of the first :meth:`step` call [s] (it may load compiled kernels).
         worst_call_time: The longest :meth:`step` call after the first [s].
@@ -121,8 +120,7 @@ class StepController:
         self.controller = controller
         self.trajectory = trajectory
         self.control_rate = float(control_rate)
-        self.period = 1.0 / self.control_rate
-        self._digital = SampledController(controller, self.period, adaptation_integrator)
+        self._digital = SampledController(controller, 1.0 / self.control_rate, adaptation_integrator)
         self.adaptation_integrator = adaptation_integrator
         self.timing = bool(timing)
         self.nv = nv
@@ -139,6 +137,15 @@ class StepController:
         self.worst_call_time = 0.0
         self.total_call_time = 0.0
         self.call_count = 0
+
+    @property
+    def period(self) -> float:
+        """:math:`T_c` [s] of the state update (a loop on a grid sets it to its own ``m dt``)."""
+        return self._digital.period
+
+    @period.setter
+    def period(self, value: float) -> None:
+        self._digital.period = float(value)
 
     @property
     def estimates(self) -> np.ndarray:
@@ -182,8 +189,9 @@ class StepController:
         return tau
 
     def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
-        """:meth:`step` with the desired motion given: :meth:`SampledController.update`, then the
-        pending states made current.
+        """:meth:`step` with the desired motion given (no trajectory evaluation, no timing).
+
+        :meth:`SampledController.update`, then the pending states made current.
 
         Returns:
             The torque [N m], shape (nv,): the controller's own buffer, overwritten next call.
