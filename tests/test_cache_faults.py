@@ -125,3 +125,16 @@ def test_truncated_numba_cache_falls_back_to_the_reference_engine(tmp_path):
     b = json.loads((tmp_path / "b" / "summary.json").read_text())["controllers"]["slotine_li"]["rmse"]
     assert abs(a - b) <= 1e-12 * a  # the reference engine: the same run to rounding
     shutil.rmtree(tmp_path / "numba")
+
+
+def test_unusable_numba_cache_folder_still_runs(tmp_path):
+    # A cache folder that cannot be created (under a regular file: root cannot write there
+    # either, unlike a read-only folder): Numba keeps the kernels in memory, the run completes.
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    env = {"NUMBA_CACHE_DIR": str(blocker / "numba"), "ADAPTRACK_NATIVE": "off"}
+    done = _adaptrack("run", "scenarios/lesson.yaml", "--no-plots", "--set", "simulation.duration=1.0",
+                      "--out", str(tmp_path / "out"), env=env)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["complete"] is True

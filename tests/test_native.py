@@ -343,6 +343,12 @@ def test_missing_compiler_is_named(tmp_path):
     assert done.stderr.strip().startswith("adaptrack: error: the C++ compiler '/nonexistent/c++' did not start")
 
 
+def test_build_says_it_loaded_the_one_already_built(bridge):
+    done = _adaptrack("native", "--build")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == f"already built: loaded {bridge.path} (sha256 verified)"
+
+
 def test_off_mode_and_status(bridge):
     done = _adaptrack("native", env={"ADAPTRACK_NATIVE": "off"})
     assert done.returncode == 0 and "mode: off" in done.stdout

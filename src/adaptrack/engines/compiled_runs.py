@@ -10,6 +10,7 @@ reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays t
 from __future__ import annotations
 
 import importlib.util
+import sys
 import traceback
 from pathlib import Path
 
@@ -39,6 +40,7 @@ def compiled_unavailable() -> str | None:
         kernels()
     except Exception as exc:  # e.g. RuntimeError: Numba found no writable cache folder
         _BROKEN.append(f"the compiled kernels did not load ({type(exc).__name__}: {exc})")
+        print(f"adaptrack: warning: compiled engines not used: {_BROKEN[0]}", file=sys.stderr)
         return _BROKEN[0]
     return None
 

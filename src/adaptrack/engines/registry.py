@@ -16,7 +16,7 @@ from .native_ import NativeEngine
 from .numba_ import NumbaEngine
 from .reference import ReferenceEngine
 
-__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "register"]
+__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "register", "unregister"]
 
 _ENGINES: dict[str, Engine] = {}
 
@@ -25,6 +25,11 @@ def register(item: Engine) -> Engine:
     """Add ``item`` to the registry under ``item.name`` (replacing one of that name)."""
     _ENGINES[item.name] = item
     return item
+
+
+def unregister(name: str) -> None:
+    """Remove the engine ``name`` (a built-in one too); unknown names are ignored."""
+    _ENGINES.pop(name, None)
 
 
 for _item in (ReferenceEngine(), NumbaEngine(), NativeEngine(), MujocoEngine()):
