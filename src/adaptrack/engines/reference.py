@@ -90,14 +90,23 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     meas_q, meas_dq = np.empty(nv), np.empty(nv)
     xs = np.empty_like(x)
     k1, k2, k3, k4 = (np.empty_like(x) for _ in range(4))
+    acc = np.empty_like(x)
+    sixth = dt / 6.0
+
+    plain = noise_q is None and noise_dq is None and noise_tau is None and limits is None
+    if plain:  # the lesson's loop: the controller reads the state itself, the plant gets its torque
+        tau_app = tau_cmd
 
     def rhs(state, qd, dqd, ddqd, i, out):
         """Closed-loop slope at ``state`` into ``out``; the torques into ``tau_cmd``, ``tau_app``."""
         q, dq = state[:nv], state[nv : 2 * nv]
-        mq, mdq = measure(q, dq, None if noise_q is None else noise_q[i], None if noise_dq is None else noise_dq[i],
-                          meas_q, meas_dq)
-        evaluate_into(mq, mdq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
-        apply_torque(tau_cmd, None if noise_tau is None else noise_tau[i], limits, tau_app)
+        if plain:
+            evaluate_into(q, dq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
+        else:
+            mq, mdq = measure(q, dq, None if noise_q is None else noise_q[i],
+                              None if noise_dq is None else noise_dq[i], meas_q, meas_dq)
+            evaluate_into(mq, mdq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
+            apply_torque(tau_cmd, None if noise_tau is None else noise_tau[i], limits, tau_app)
         out[:nv] = dq
         forward(q, dq, tau_app, out=out[nv : 2 * nv])
 
@@ -109,13 +118,18 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
             problem.controller.enter_phase(phase)
         rhs(x, q_d[k], dq_d[k], ddq_d[k], k, k1)
         torques[k], commands[k] = tau_app, tau_cmd
-        np.add(x, k1 * half, out=xs)
+        np.add(x, np.multiply(k1, half, out=xs), out=xs)
         rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k2)
-        np.add(x, k2 * half, out=xs)
+        np.add(x, np.multiply(k2, half, out=xs), out=xs)
         rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k3)
-        np.add(x, k3 * dt, out=xs)
+        np.add(x, np.multiply(k3, dt, out=xs), out=xs)
         rhs(xs, q_d[k + 1], dq_d[k + 1], ddq_d[k + 1], k, k4)
-        x += (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        # x + (dt/6) (k1 + 2 k2 + 2 k3 + k4), in this order, in place (the same bits).
+        np.add(k1, np.multiply(k2, 2.0, out=acc), out=acc)
+        acc += np.multiply(k3, 2.0, out=k3)
+        acc += k4
+        acc *= sixth
+        x += acc
         if not (ok(x).all() and ok(commands[k]).all()):
             return _outcome(problem, states, torques, commands, Divergence(k, x.copy(), commands[k].copy(), bound))
         states[k + 1] = x
@@ -125,7 +139,8 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     mq, mdq = measure(x[:nv], x[nv : 2 * nv], None if noise_q is None else noise_q[last],
                       None if noise_dq is None else noise_dq[last], meas_q, meas_dq)
     evaluate_into(mq, mdq, q_d[last], dq_d[last], ddq_d[last], x[2 * nv :], tau_cmd, np.empty(x.size - 2 * nv))
-    apply_torque(tau_cmd, None if noise_tau is None else noise_tau[last], limits, tau_app)
+    if not plain:
+        apply_torque(tau_cmd, None if noise_tau is None else noise_tau[last], limits, tau_app)
     torques[last], commands[last] = tau_app, tau_cmd
     if not ok(tau_cmd).all():
         return _outcome(problem, states, torques, commands, Divergence(last, x.copy(), tau_cmd.copy(), bound))
