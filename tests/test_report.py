@@ -109,7 +109,7 @@ def test_run_report_is_offline_and_loads_without_errors(swap_run, swap_page):
     pg = swap_page
     assert pg.blocked == [] and pg.errors == []
     size = (swap_run / "report.html").stat().st_size
-    assert size < 12_000_000, size  # small enough to attach (about 7.6 MB: meshes, Plotly, data)
+    assert size < 12_000_000, size  # small enough to attach (about 7.8 MB: meshes, Plotly, data)
     text = (swap_run / "report.html").read_text()
     assert "https://" not in text.split("<script", 1)[0]  # no stylesheet or font from a CDN
     # the metrics tables are there: per controller, per payload phase
@@ -175,7 +175,8 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
     nodes = meta["robot_nodes"]
     fps = pg.js("() => window.report.data.scene.fps")
     poses = {}
-    for t in (30 / fps, 150 / fps, 300 / fps):  # key frames of the animation
+    duration = pg.js("() => window.report.data.duration")
+    for t in (int(f * duration * fps) / fps for f in (0.1, 0.45, 0.9)):  # key frames of the animation
         pg.page.locator("#time").fill(f"{t}")
         assert pg.js("() => window.report.time") == pytest.approx(t, abs=1e-9)
         cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")

@@ -164,21 +164,23 @@ def decimate(x: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
         ``(x, y)`` with at most ``max_points`` samples, in order.
     """
     n = len(x)
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
     if n <= max_points:
-        return np.asarray(x, float), np.asarray(y, float)
+        return x, y
     buckets = max(1, max_points // 2)
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    keep = [0, n - 1]
-    finite = np.where(np.isfinite(y), y, 0.0)
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b <= a:
-            continue
-        seg = finite[a:b]
-        keep.append(a + int(np.argmin(seg)))
-        keep.append(a + int(np.argmax(seg)))
-    nan_idx = np.flatnonzero(~np.isfinite(y))
-    index = np.unique(np.concatenate([np.array(keep), nan_idx[:max_points // 10]]))
-    return np.asarray(x, float)[index], np.asarray(y, float)[index]
+    size = -(-n // buckets)  # ceil: every bucket but the last is full
+    finite = np.isfinite(y)
+    lo_val = np.where(finite, y, np.inf)
+    hi_val = np.where(finite, y, -np.inf)
+    pad = buckets * size - n
+    lo_val = np.concatenate([lo_val, np.full(pad, np.inf)]).reshape(buckets, size)
+    hi_val = np.concatenate([hi_val, np.full(pad, -np.inf)]).reshape(buckets, size)
+    offsets = np.arange(buckets) * size
+    keep = np.concatenate([[0, n - 1], offsets + np.argmin(lo_val, axis=1), offsets + np.argmax(hi_val, axis=1),
+                           np.flatnonzero(~finite)[: max_points // 10]])
+    index = np.unique(np.clip(keep, 0, n - 1))
+    return x[index], y[index]
 
 
 def _positive(y: np.ndarray) -> np.ndarray:

@@ -18,6 +18,7 @@ survive); the CSVs keep every sample.
 from __future__ import annotations
 
 import base64
+import functools
 import gzip
 import html
 import json
@@ -54,10 +55,16 @@ def _numbers(values: np.ndarray) -> list:
     return out
 
 
-def _packed(data: bytes | str) -> str:
+def _packed(data: bytes | str, level: int = 6) -> str:
     """gzip (no timestamp, so equal input gives equal pages) and base64."""
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    return base64.b64encode(gzip.compress(raw, compresslevel=9, mtime=0)).decode("ascii")
+    return base64.b64encode(gzip.compress(raw, compresslevel=level, mtime=0)).decode("ascii")
+
+
+@functools.lru_cache(maxsize=None)
+def _packed_asset(which: str) -> str:
+    """Plotly's or meshcat's JavaScript, packed once per process (a sweep writes many pages)."""
+    return _packed(_plotly_js() if which == "plotly" else _meshcat_js())
 
 
 def _asset(package: str, *parts: str) -> str:
@@ -479,7 +486,7 @@ def _blob(element_id: str, payload: str) -> str:
 
 
 def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
-                    animation: bool = True, fps: float = 15.0) -> str:
+                    animation: bool = True, fps: float = 10.0) -> str:
     """The report page of one run, as a string (see :func:`write_run_report`).
 
     Args:
@@ -506,7 +513,8 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
         index = np.unique(np.append(np.arange(0, main.time.size, stride), main.time.size - 1))
         window, _, meta = build_offline_scene(prep.robot, main.time[index], main.q[index], main.q_d[index], schedule,
                                               fps=fps, autoplay=False)
-        scene_blob = _packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]))
+        # meshes and key frames are floats: a harder gzip level gains little and costs seconds
+        scene_blob = _packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]), level=1)
         data["scene"] = {"meta": meta, "fps": fps}
         scene_note = (f"arm: {html.escape(main.controller)} (controller under test); translucent ghost: the desired"
                       " motion; payloads shown while attached")
@@ -530,8 +538,8 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
             f'<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
             ' checkboxes above show or hide a controller on every chart; a legend click hides one trace.</p>'
             f'<div id="layout"><div id="plots"></div>{viewer}</div></main>')
-    scripts = (_blob("plotly-js", _packed(_plotly_js()))
-               + (_blob("meshcat-js", _packed(_meshcat_js())) + _blob("scene-data", scene_blob) if "scene" in data else "")
+    scripts = (_blob("plotly-js", _packed_asset("plotly"))
+               + (_blob("meshcat-js", _packed_asset("meshcat")) + _blob("scene-data", scene_blob) if "scene" in data else "")
                + _blob("report-data", _packed(json.dumps(data, separators=(",", ":"))))
                + f"<script>{_LOADER}{_RUN_JS}</script>")
     return _page(f"adaptrack report - {prep.file.name}", header, body, scripts)
@@ -718,7 +726,7 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
             f'<h2>Metrics against the varied fields</h2>{no_plot}<div id="plots"></div>'
             f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>')
     data = {"name": name, "figures": figures}
-    scripts = (_blob("plotly-js", _packed(_plotly_js())) + _blob("report-data", _packed(json.dumps(data)))
+    scripts = (_blob("plotly-js", _packed_asset("plotly")) + _blob("report-data", _packed(json.dumps(data)))
                + f"<script>{_LOADER}{_SWEEP_JS}</script>")
     return _page(f"adaptrack sweep report - {name}", header, body, scripts)
 
