@@ -329,7 +329,7 @@ def test_summary_identifies_the_run(two_link_run):
     versions = summary["versions"]
     for dist in ("python", "adaptrack", "pin", "numpy", "pydantic", "ruamel.yaml"):
         assert versions.get(dist) and versions[dist] != "not installed", dist
-    assert summary["wall_time"] > 0
+    assert summary["volatile"]["wall_time"] > 0
     assert summary["simulation"] == {"dt": 0.001, "duration": 1.0, "integrator": "rk4", "gravity": [0.0, 0.0, -9.81]}
     assert summary["controller_under_test"] == "slotine_li"
 

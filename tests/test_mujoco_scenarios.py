@@ -83,7 +83,7 @@ def test_bundled_scenario_runs_on_mujoco(path: Path, runs):
     for name, entry in summary["controllers"].items():
         assert entry["completed"] is True, name
         assert math.isfinite(entry["rmse"]) and entry["rmse"] < 1.0, (name, entry["rmse"])
-        timing = entry["step_time"]
+        timing = summary["volatile"]["step_time_by_controller"][name]  # measured: a volatile field
         assert timing["calls"] > 0 and 0 < timing["mean_us"] <= timing["worst_us"], timing
         assert (out / entry["csv"]).exists()
 

@@ -161,7 +161,7 @@ CASES = [
     Case("unknown-gains-Kd", "two_link", rename("controller.gains.K_D", "Kd"), "controller.gains.Kd",
          ["unknown key", "did you mean 'K_D'?", "allowed: K_D, K_p, K_v, Lambda"]),
     Case("unknown-durration", "two_link", rename("simulation.duration", "durration"), "simulation.durration",
-         ["did you mean 'duration'?", "allowed: adaptation_integrator, control_rate, dt, duration, gravity, integrator, mode"]),
+         ["did you mean 'duration'?", "allowed: adaptation_integrator, control_rate, dt, duration, gravity, integrator, max_samples, mode"]),
     Case("unknown-robot-key", "two_link", set_("robot.nme", "x"), "robot.nme", ["did you mean 'name'?"]),
     Case("unknown-payload-key", "two_link_payload", set_("payloads.0.masss", 1.0), "payloads.0.masss",
          ["did you mean 'mass'?"]),
@@ -182,7 +182,7 @@ CASES = [
     Case("robot-both-name-and-urdf", "two_link", set_("robot.urdf", "arm.urdf"), "robot",
          ["exactly one of 'name' or 'urdf'"]),
     # --- wrong types ----------------------------------------------------------------------------
-    Case("dt-string", "two_link", set_("simulation.dt", "fast"), "simulation.dt", ["valid number", "'fast'"]),
+    Case("dt-string", "two_link", set_("simulation.dt", "fast"), "simulation.dt", ["must be a number, got a string", "'fast'"]),
     Case("dt-list", "two_link", set_("simulation.dt", [1e-3]), "simulation.dt", ["valid number", "[0.001]"]),
     Case("dt-boolean", "two_link", set_("simulation.dt", True), "simulation.dt", ["must be a number"]),
     # Booleans are never numbers, in lists and gain shorthands too (pydantic alone takes them as 1/0).
@@ -193,10 +193,10 @@ CASES = [
     Case("offsets-boolean", "two_link", set_("trajectory.offsets", [False, 0.0]), "trajectory.offsets.0",
          ["must be a number", "boolean"]),
     Case("mass-string", "two_link_payload", set_("payloads.0.mass", "heavy"), "payloads.0.mass",
-         ["valid number", "'heavy'"]),
+         ["must be a number, got a string", "'heavy'"]),
     Case("mass-list", "two_link_payload", set_("payloads.0.mass", [1.0, 2.0]), "payloads.0.mass", ["valid number"]),
     Case("Lambda-string", "two_link", set_("controller.gains.Lambda", "six"), "controller.gains.Lambda",
-         ["valid number", "'six'"]),
+         ["must be a number, got a string", "'six'"]),
     Case("locked-joints-string", "two_link", set_("robot.locked_joints", "elbow"), "robot.locked_joints",
          ["valid list"]),
     Case("payloads-mapping", "two_link_payload", set_("payloads", {"frame": "tool"}), "payloads", ["valid list"]),
@@ -279,7 +279,7 @@ CASES = [
     Case("K_D-ragged", "two_link", set_("controller.gains.K_D", [[1.0, 2.0], [3.0]]), "controller.gains.K_D",
          ["rows of equal length"]),
     Case("K_D-string", "two_link", set_("controller.gains.K_D", "high"), "controller.gains.K_D",
-         ["valid number", "'high'"]),
+         ["must be a number, got a string", "'high'"]),
     Case("Lambda-zero", "two_link", set_("controller.gains.Lambda", 0.0), "controller.gains.Lambda",
          ["positive definite"]),
     Case("Lambda-nan", "two_link", set_("controller.gains.Lambda", float("nan")), "controller.gains.Lambda",
@@ -471,7 +471,7 @@ SET_CASES = [
     ("set-index-of-missing-list", "payloads.0.mass=3", None, ["--set payloads.0.mass", "'payloads' is not in the scenario"]),
     ("set-index-out-of-range", "trajectory.sines.5=[]", None, ["not a valid list index", "1 entries"]),
     ("set-bad-value", "simulation.dt=[1", None, ["--set simulation.dt", "not valid YAML"]),
-    ("set-bad-type", "simulation.duration=long", "simulation.duration", ["valid number", "'long'"]),
+    ("set-bad-type", "simulation.duration=long", "simulation.duration", ["must be a number, got a string", "'long'"]),
     ("set-bad-range", "simulation.dt=-1", "simulation.dt", ["greater than 0"]),
 ]
 

@@ -36,6 +36,13 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
     where = f"payloads.{index}"
     if not robot.model.existFrame(spec.frame):
         raise file.error(f"{where}.frame", str(NameNotFound("frame", spec.frame, robot.frame_names)))
+    if robot.model.frames[robot.model.getFrameId(spec.frame)].parentJoint == 0:
+        moving = [f.name for f in robot.model.frames if f.parentJoint != 0]
+        raise file.error(
+            f"{where}.frame",
+            f"frame '{spec.frame}' is fixed to the world (on no moving joint): a payload there has no effect; "
+            f"frames on moving links: {_format_names(moving)}",
+        )
     try:
         if spec.shape is not None:
             shape = spec.shape

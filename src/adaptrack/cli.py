@@ -30,29 +30,19 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .cli_options import add_run_options
+
     parser = _Parser(prog="adaptrack", description="Slotine-Li adaptive control of URDF arms.")
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a scenario and write CSV, summary and plots")
     run.add_argument("scenario", type=Path, help="a scenario file, or a bundled name (`adaptrack scenarios`)")
-    run.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
-    run.add_argument("--no-report", action="store_true", help="skip report.html (outputs.report: false in YAML)")
-    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)")
-    run.add_argument("--quiet", action="store_true", help="print only the summary")
-    viz = run.add_argument_group("viewer")
-    viz.add_argument("--viz", action="store_true", help="play the run in meshcat (browser tab)")
-    viz.add_argument("--viz-host", default="127.0.0.1", help="meshcat server address (default 127.0.0.1)")
-    viz.add_argument("--no-browser", action="store_true", help="do not open a browser tab")
-    viz.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
-    viz.add_argument("--viz-timeout", type=float, default=None, help="close the viewer after this many seconds")
-    viz.add_argument("--html", type=Path, default=None, help="write a self-contained offline HTML animation")
+    add_run_options(run)
 
-    check = sub.add_parser("check", help="validate a scenario, or a sweep file and each of its variants, without running")
+    check = sub.add_parser("check", help="validate a scenario (and the run's options), or a sweep file and each of its variants, without running")
     check.add_argument("scenario", type=Path)
-    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    add_run_options(check)
 
     show = sub.add_parser("show", help="print the scenario with every default filled in")
     show.add_argument("scenario", type=Path)
@@ -71,6 +61,9 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
     sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--resume", action="store_true",
+                       help="keep the finished runs of an interrupted sweep in the output folder, run the others")
+    sweep.add_argument("--strict", action="store_true", help="exit 3 when any run diverged, was invalid or failed")
     native = sub.add_parser("native", help="status of the native loop (adaptrack.native); --build compiles it")
     native.add_argument("--build", action="store_true", help="compile it now if it is not built (about a minute)")
     sub.add_parser("engines", help="the simulation engines and whether each is usable here")
@@ -94,6 +87,13 @@ def _single_threaded_blas() -> None:
         os.environ.setdefault(variable, "1")
 
 
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP end a run like Ctrl-C does: cleanup (staging folder, viewer) runs."""
+    from .run_folder import install_signal_handlers
+
+    return install_signal_handlers()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     _single_threaded_blas()
@@ -108,7 +108,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     from .errors import AdaptrackError
 
+    import signal
+
+    previous_handlers = {}
     try:
+        if args.command in ("run", "sweep"):
+            previous_handlers = _install_signal_handlers()
         if args.command in ("run", "sweep"):  # a bad ADAPTRACK_NATIVE fails before any work
             from .native import mode
 
@@ -122,13 +127,28 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `adaptrack run ... | head`: the reader left, not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
-    except KeyboardInterrupt:
-        print("adaptrack: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", 2)
+        print(f"adaptrack: interrupted ({_signal_name(signum)})", file=sys.stderr)
+        return 128 + signum
     except Exception:  # an internal error is a bug: show everything
         print("adaptrack: internal error (please report):", file=sys.stderr)
         traceback.print_exc()
         return EXIT_INTERNAL
+    finally:
+        if "adaptrack.run_folder" in sys.modules:  # a signal may have come before a folder's try
+            sys.modules["adaptrack.run_folder"].abort_open_folders()
+        for signum, handler in previous_handlers.items():
+            signal.signal(signum, handler)
+
+
+def _signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
 def _load(args):
@@ -161,11 +181,11 @@ def _native(args) -> int:
 
 def _is_sweep_file(path: Path) -> bool:
     """A sweep file has a top-level ``base`` (the scenario schema has no such key)."""
-    from ruamel.yaml import YAML
+    from .bounded_yaml import load_text, read_file
 
     try:
-        data = YAML(typ="safe", pure=True).load(path.read_text(encoding="utf-8"))
-    except Exception:  # unreadable or not YAML: the scenario loader says so properly
+        data = load_text(read_file(path).decode("utf-8"), str(path), typ="safe")
+    except Exception:  # unreadable, not YAML or beyond the limits: the scenario loader says so properly
         return False
     return isinstance(data, dict) and "base" in data
 
@@ -206,8 +226,15 @@ def _native_hint(prepared) -> None:
             print(line, file=sys.stderr)
 
 
+def _run_option_warnings(args, prepared) -> list[str]:
+    from .cli_options import check_run_options
+
+    return check_run_options(args, prepared)
+
+
 def _check(args) -> int:
     from .bundled import bundled_dir, resolve_scenario
+    from .runner import open_run_folder
 
     bare = not args.scenario.exists() and args.scenario.name == str(args.scenario)
     bare_sweep = bare and (bundled_dir("scenarios") / "sweeps" / f"{args.scenario}.yaml").is_file()
@@ -215,8 +242,10 @@ def _check(args) -> int:
     if _is_sweep_file(path):
         return _check_sweep(args, path)
     prepared = _load(args)
-    for message in prepared.warnings:
+    for message in prepared.warnings + _run_option_warnings(args, prepared):
         print(f"warning: {message}", file=sys.stderr)
+    # writable, not a file, room enough: what run checks first
+    open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report)).abort()
     names = ", ".join(c.name for c in prepared.controllers)
     print(f"{prepared.file.path}: ok ({prepared.robot.name}, {prepared.robot.nv} DOF; controllers: {names})")
     return EXIT_OK
@@ -304,19 +333,21 @@ def _progress_factory(quiet: bool):
 
 
 def _run(args) -> int:
-    from .runner import write_outputs
+    from .runner import open_run_folder, write_outputs
 
-    if args.speed <= 0:
-        raise _bad("--speed must be > 0")
     prepared = _load(args)  # every check happens before anything runs or is written
-    for message in prepared.warnings:
+    for message in prepared.warnings + _run_option_warnings(args, prepared):
         print(f"warning: {message}", file=sys.stderr)
+    folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
     progress, close = _progress_factory(args.quiet)
     try:
         outcome = prepared.execute(progress)
+    except BaseException:
+        folder.abort()
+        raise
     finally:
         close()
-    written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
+    written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report), folder=folder)
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")

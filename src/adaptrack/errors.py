@@ -14,6 +14,7 @@ __all__ = [
     "InvalidParameter",
     "ModelError",
     "NameNotFound",
+    "OutputError",
     "ScenarioError",
     "SimulationDiverged",
     "StiffnessError",
@@ -92,6 +93,10 @@ class StiffnessError(InvalidParameter):
 
 class ScenarioError(AdaptrackError):
     """A scenario file that does not validate; the message names file, field and line."""
+
+
+class OutputError(AdaptrackError):
+    """An output folder that cannot be written (a file in the way, read-only, disk full...)."""
 
 
 class SimulationDiverged(AdaptrackError):

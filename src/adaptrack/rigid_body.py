@@ -66,6 +66,39 @@ def _fmt(values: Iterable[float]) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
 
 
+def _number(urdf_path: Path, link: str, element: str, attribute: str, text: str) -> float:
+    """A URDF attribute as a finite float, or a :class:`ModelError` naming where it is."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ModelError(
+            f"{urdf_path}: link '{link}': <{element} {attribute}=\"{text}\">: expected a finite number (SI units, no suffix)"
+        )
+    return value
+
+
+def urdf_mimic_joints(urdf_path: Path) -> dict[str, str]:
+    """``{joint: the joint it mimics}`` for every ``<mimic>`` tag of a URDF.
+
+    Pinocchio builds a mimic joint as an independent joint, so the coupling is lost: a mimic
+    joint must be locked to be used (the grippers of the example-robot-data arms are).
+
+    Raises:
+        ModelError: The file is not valid XML.
+    """
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except ET.ParseError as exc:
+        raise ModelError(f"{urdf_path}: not valid XML ({exc})") from exc
+    return {
+        joint.get("name", "?"): joint.find("mimic").get("joint", "?")
+        for joint in root.iter("joint")
+        if joint.find("mimic") is not None
+    }
+
+
 def check_urdf_links(urdf_path: Path) -> None:
     """Check every ``<inertial>`` of a URDF: Pinocchio merges and accepts them unchecked.
 
@@ -84,11 +117,11 @@ def check_urdf_links(urdf_path: Path) -> None:
         name = link.get("name", "?")
         mass_el = inertial.find("mass")
         inertia_el = inertial.find("inertia")
-        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        mass = _number(urdf_path, name, "mass", "value", mass_el.get("value", "0")) if mass_el is not None else 0.0
         values = {k: 0.0 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
         if inertia_el is not None:
             for key in values:
-                values[key] = float(inertia_el.get(key, "0"))
+                values[key] = _number(urdf_path, name, "inertia", key, inertia_el.get(key, "0"))
         inertia = np.array(
             [
                 [values["ixx"], values["ixy"], values["ixz"]],

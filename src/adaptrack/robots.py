@@ -29,7 +29,7 @@ import pinocchio as pin
 from .bundled import BUNDLED_END_EFFECTOR, BUNDLED_ROBOTS, bundled_dir
 from .robot_catalog import ERD_ARMS, example_robot_data_dir
 from .errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
-from .rigid_body import Payload, check_model_inertias, check_urdf_links, check_rigid_body
+from .rigid_body import Payload, check_model_inertias, check_rigid_body, check_urdf_links, urdf_mimic_joints
 
 __all__ = [
     "Payload",
@@ -322,7 +322,7 @@ def load_robot(
         NameNotFound: Unknown robot name, locked joint or end-effector frame.
         UnsupportedJoint: Floating base or a joint type that is not revolute or prismatic.
         InvalidInertia: A link with a non-physical inertia.
-        ModelError: A missing or unparsable URDF.
+        ModelError: A missing or unparsable URDF, or a mimic joint that is not locked.
     """
     name, source, urdf_path, default_locked, default_ee = _resolve(
         name_or_path, Path(base_dir) if base_dir is not None else None
@@ -356,6 +356,12 @@ def load_robot(
         unknown = set(lock_positions) - set(locked)
         if unknown:
             raise NameNotFound("locked joint", sorted(unknown)[0], locked)
+    for joint, leader in urdf_mimic_joints(urdf_path).items():
+        if joint not in locked:
+            raise ModelError(
+                f"{urdf_path}: joint '{joint}' mimics '{leader}' (<mimic> tag): mimic couplings are not supported; "
+                f"lock it (robot.locked_joints) or remove the tag"
+            )
     if model.nv == 0:
         raise ModelError(f"{urdf_path}: the model has no moving joint")
     _check_joints(model)

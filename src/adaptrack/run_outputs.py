@@ -15,11 +15,12 @@ import numpy as np
 from .table_format import TABLE_FORMATS, csv_bytes, decimation, encode_table
 from .parameters import Parameterization
 from .results import Result, atomic_write_bytes, atomic_write_text
+from .run_folder import RunFolder
 
 if TYPE_CHECKING:
     from .runner import PreparedRun, RunOutcome
 
-__all__ = ["csv_name", "lesson_csv", "phase_table", "summary", "write_outputs"]
+__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "open_run_folder", "phase_table", "summary", "write_outputs"]
 
 
 def _versions() -> dict[str, str]:
@@ -83,7 +84,6 @@ def summary(outcome: RunOutcome) -> dict:
         entry = {
             **_clean(metrics.as_dict(result.joint_names)),
             "completed": result.completed,
-            "wall_time": result.wall_time,
             "file": csv_name(outcome, name),
             **({"csv": csv_name(outcome, name)} if sc.outputs.format == "csv" else {}),
             "phases": _clean(phase_table(outcome, result)),
@@ -93,9 +93,6 @@ def summary(outcome: RunOutcome) -> dict:
             "lyapunov": {"computed": True} if result.V is not None else {"computed": False, "reason": result.V_note},
             **_controller_record(prep, name),
         }
-        timing = getattr(prep.simulations[list(outcome.results).index(name)], "step_timing", None)
-        if timing is not None:
-            entry["step_time"] = timing
         if name in outcome.diverged:
             exc = outcome.diverged[name]
             entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
@@ -145,9 +142,25 @@ def summary(outcome: RunOutcome) -> dict:
         "controllers": controllers,
         "parameters": parameters,
         **_identification_summary(prep, main),
-        "wall_time": outcome.wall_time,
-        "command": " ".join(sys.argv),
+        # Everything that differs between two runs of the same scenario and seed, in one block:
+        # outside it, summary.json is byte-identical (like the CSVs).
+        "volatile": {
+            "wall_time": outcome.wall_time,
+            "wall_time_by_controller": {name: result.wall_time for name, result in outcome.results.items()},
+            **_step_times(prep, outcome),
+            "command": " ".join(sys.argv),
+        },
     }
+
+
+def _step_times(prep: PreparedRun, outcome: RunOutcome) -> dict:
+    """``step_time_by_controller``: the measured time per controller step (MuJoCo plant), if any."""
+    times = {}
+    for i, name in enumerate(outcome.results):
+        timing = getattr(prep.simulations[i], "step_timing", None)
+        if timing is not None:
+            times[name] = timing
+    return {"step_time_by_controller": times} if times else {}
 
 
 def _engine_summary(prep: PreparedRun) -> dict:
@@ -244,49 +257,100 @@ def lesson_csv(result: Result, every: int = 1) -> str:
     return csv_bytes(header, data[decimation(len(data), every)]).decode("utf-8")
 
 
-def write_outputs(outcome: RunOutcome, *, plots: bool = True, report: bool | None = None) -> list[Path]:
-    """Write CSVs, summary.json, plots and ``report.html`` into the run's folder, each atomically.
+#: Characters per CSV value (17 significant digits, sign, point, exponent, comma), for the estimate.
+_CSV_CHARS_PER_VALUE = 25
+#: Allowance per PNG plot [bytes] (the bundled scenarios' plots are 40-150 KB).
+_PNG_BYTES = 400_000
+#: Fixed part of the allowance for report.html [bytes] (Plotly and meshcat inlined).
+_REPORT_BYTES = 4_000_000
+#: Per sample, logged value and controller [bytes] of report.html's compressed data.
+_REPORT_BYTES_PER_VALUE = 4
+
+
+def estimate_output_bytes(prep: PreparedRun, *, plots: bool = True, report: bool | None = None) -> int:
+    """Upper estimate of the size [bytes] of a run's output files, checked against the free space.
+
+    Per controller: one CSV row per sample, with ``time``, six columns per joint, one per
+    adapted parameter, the commanded torques and ``V``; plus the lesson CSV, the diagnostics
+    (at most one row per 10 ms), a PNG allowance per plot, an allowance for report.html, and
+    1 MB for summary.json.
+    """
+    sc = prep.file.scenario
+    n = sc.simulation.n_samples
+    nv = prep.robot.nv
+    total = 1 << 20
+    for controller in prep.controllers:
+        columns = 2 + 7 * nv + len(controller.parameter_names)
+        total += n * columns * _CSV_CHARS_PER_VALUE
+    if sc.outputs.lesson_csv:
+        total += n * (6 + len(prep.controllers[0].parameter_names)) * _CSV_CHARS_PER_VALUE
+    if sc.outputs.diagnostics:
+        total += (n // 10 + 1) * (5 + 16) * _CSV_CHARS_PER_VALUE
+    if plots:
+        total += len(sc.outputs.plots) * _PNG_BYTES
+    if (plots if report is None else report) and sc.outputs.report:
+        total += _REPORT_BYTES + n * (1 + 7 * nv) * len(prep.controllers) * _REPORT_BYTES_PER_VALUE
+    return total
+
+
+def open_run_folder(prep: PreparedRun, *, plots: bool = True, report: bool | None = None) -> RunFolder:
+    """The run's :class:`~adaptrack.run_folder.RunFolder`, opened (and so checked) now.
+
+    Raises:
+        OutputError: The folder cannot take the run (see :class:`~adaptrack.run_folder.RunFolder`).
+    """
+    estimate = estimate_output_bytes(prep, plots=plots, report=report)
+    return RunFolder(prep.out_dir, estimate, what=prep.out_source)
+
+
+def write_outputs(
+    outcome: RunOutcome, *, plots: bool = True, report: bool | None = None, folder: RunFolder | None = None
+) -> list[Path]:
+    """Write CSVs, plots, ``report.html`` and summary.json as one transaction (:mod:`adaptrack.run_folder`).
+
+    The files go to a staging folder; summary.json comes last, with a ``manifest`` (size and
+    sha256 of every other file); then the staging folder replaces the run's folder as a whole.
+    On any failure the run's folder is left exactly as it was.
 
     Args:
-        outcome: The run.
+        outcome: The finished run.
         plots: Write the PNG plots of ``outputs.plots``.
         report: Write ``report.html`` when ``outputs.report`` is on (default: as ``plots``).
+        folder: A folder opened before the run (:func:`open_run_folder`); default: open it now.
 
     Returns:
-        The written paths.
+        The paths of the written files, in the run's folder.
+
+    Raises:
+        OutputError: The outputs could not be written (nothing changed).
     """
     prep = outcome.prepared
-    out = prep.out_dir
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
     outputs = prep.file.scenario.outputs
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
-    for name, result in outcome.results.items():
-        header, data = result.columns()
-        written.append(_table_file(out / csv_name(outcome, name), header, data, outputs, {**meta, "controller": name}))
-    if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
-        header, data = outcome.main.diagnostics.columns()
-        path = out / f"diagnostics{TABLE_FORMATS[outputs.format]}"
-        atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
-        written.append(path)
-    if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
-        path = out / "lesson_results.csv"
-        atomic_write_text(path, lesson_csv(outcome.main, outputs.every))
-        written.append(path)
-    if plots and prep.file.scenario.outputs.plots:
-        from .plots import render_plots
+    folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
+    with folder:
+        for name, result in outcome.results.items():
+            header, data = result.columns()
+            _table_file(folder.path(csv_name(outcome, name)), header, data, outputs, {**meta, "controller": name})
+        if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
+            header, data = outcome.main.diagnostics.columns()
+            path = folder.path(f"diagnostics{TABLE_FORMATS[outputs.format]}")
+            atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
+        if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
+            atomic_write_text(folder.path("lesson_results.csv"), lesson_csv(outcome.main, outputs.every))
+        if plots and prep.file.scenario.outputs.plots:
+            from .plots import render_plots
 
-        for filename, png in render_plots(outcome, prep.file.scenario.outputs.plots).items():
-            atomic_write_bytes(out / filename, png)
-            written.append(out / filename)
-    content = summary(outcome)
-    path = out / "summary.json"
-    atomic_write_text(path, json.dumps(content, indent=2) + "\n")
-    written.append(path)
-    if (plots if report is None else report) and prep.file.scenario.outputs.report:
-        from .report import write_run_report
+            for filename, png in render_plots(outcome, prep.file.scenario.outputs.plots).items():
+                atomic_write_bytes(folder.path(filename), png)
+        content = summary(outcome)
+        if (plots if report is None else report) and prep.file.scenario.outputs.report:
+            from .report import write_run_report
 
-        written.append(write_run_report(outcome, out / "report.html", content))
-    return written
+            write_run_report(outcome, folder.path("report.html"), content)
+        content["manifest"] = folder.manifest()
+        atomic_write_text(folder.path("summary.json"), json.dumps(content, indent=2) + "\n")
+        folder.commit()
+    return [prep.out_dir / name for name in folder.names]
 
 

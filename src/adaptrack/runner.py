@@ -24,13 +24,33 @@ from .gains import Gains, StiffnessWarning, check_step
 from .regressor import Dynamics
 from .results import Result
 from .robots import Robot, load_robot
-from .run_outputs import csv_name, lesson_csv, phase_table, summary, write_outputs
+from .run_outputs import (
+    csv_name,
+    estimate_output_bytes,
+    lesson_csv,
+    open_run_folder,
+    phase_table,
+    summary,
+    write_outputs,
+)
 from .scenario import ScenarioFile
 from .scenario_schema import BaselineSpec
 from .simulation import Plant, ScheduledPayload, Simulation
 from .trajectories import Trajectory
 
-__all__ = ["PreparedRun", "RunOutcome", "csv_name", "lesson_csv", "phase_table", "prepare", "summary", "write_outputs"]
+__all__ = [
+    "PreparedRun",
+    "RunOutcome",
+    "check_sample_count",
+    "csv_name",
+    "estimate_output_bytes",
+    "lesson_csv",
+    "open_run_folder",
+    "phase_table",
+    "prepare",
+    "summary",
+    "write_outputs",
+]
 
 
 @dataclass
@@ -48,6 +68,7 @@ class PreparedRun:
         warnings: Messages from the checks (e.g. stiffness) to show the user.
         refine: Per simulation, ``refine(dt, duration)`` builds the same run with another step and
             duration (the integration-accuracy estimate), or ``None`` where it does not apply.
+        out_source: Where ``out_dir`` came from, for messages (``--out``, ``outputs.folder``).
     """
 
     file: ScenarioFile
@@ -59,6 +80,7 @@ class PreparedRun:
     out_dir: Path
     warnings: list[str] = field(default_factory=list)
     refine: list = field(default_factory=list)
+    out_source: str = "output folder"
 
     def execute(self, progress: Callable[[str, int, int], None] | None = None) -> RunOutcome:
         """Run every simulation; a diverged run is kept (partial) and the others still run."""
@@ -170,6 +192,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
         raise err("robot.urdf" if spec.urdf else "robot.name", str(exc)) from None
     nv = robot.nv
     robot.set_gravity(sc.simulation.gravity)  # before any model is derived: plant, controllers, regressor
+    check_sample_count(file, nv)
 
     payloads = tuple(resolve_payload(file, robot, i) for i in range(len(sc.payloads)))
     trajectory = resolve_trajectory(file, nv, robot)
@@ -229,8 +252,14 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
+    if out_dir is not None:
+        out_source = "--out"
+    elif sc.outputs.folder is not None:
+        out_source = f"{file.path}: outputs.folder"
+    else:
+        out_source = "output folder (default out/<name>)"
     return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages,
-                       refine)
+                       refine, out_source)
 
 
 def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq0, realism):
@@ -269,6 +298,39 @@ def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[s
                 raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
         messages += [f"{file.path}: {where}: {w.message}" for w in caught]
     return messages
+
+
+#: Logged float64 values per sample and joint of every run (q, dq, q_d, dq_d, e, s, tau).
+_LOGGED_PER_JOINT = 7
+
+
+def check_sample_count(file: ScenarioFile, nv: int) -> None:
+    """Refuse a run logging more than ``simulation.max_samples`` samples (default 4 000 000).
+
+    The message gives a lower bound on the memory the logged signals need: per controller and
+    sample, the time and seven float64 per joint (estimates, the Lyapunov function and
+    diagnostics come on top).
+
+    Raises:
+        ScenarioError: On ``simulation.duration`` (or ``simulation.max_samples`` when it was
+            given and is exceeded).
+    """
+    from .scenario_schema import DEFAULT_MAX_SAMPLES
+
+    sim = file.scenario.simulation
+    cap = DEFAULT_MAX_SAMPLES if sim.max_samples is None else sim.max_samples
+    n = sim.n_samples
+    if n <= cap:
+        return
+    runs = 1 + len(file.scenario.compare)
+    gib = n * runs * 8 * (1 + _LOGGED_PER_JOINT * nv) / 2**30
+    field_name = "simulation.max_samples" if sim.max_samples is not None else "simulation.duration"
+    raise file.error(
+        field_name,
+        f"duration / dt + 1 = {n} samples, over the cap of {cap} (simulation.max_samples); the logged signals "
+        f"would need at least {gib:.3g} GiB ({runs} run(s), {nv} joints); use a larger dt or a shorter duration, "
+        f"or raise simulation.max_samples explicitly",
+    )
 
 
 def _plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:

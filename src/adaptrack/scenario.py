@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
-from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from .bounded_yaml import load_text, read_file
 from .errors import ScenarioError
 from .scenario_schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.scenario's)
     AdaptationSpec,
@@ -152,7 +152,6 @@ def plain_data(node: Any, prefix: str, lines: dict) -> Any:
 
 def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
     """Apply ``--set key.sub=value`` overrides (values parsed as YAML) to the plain data."""
-    yaml = YAML(typ="safe")
     for item in overrides:
         if "=" not in item:
             raise ScenarioError(f"{path}: --set '{item}': expected key=value (e.g. simulation.dt=5e-4)")
@@ -161,7 +160,7 @@ def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
         if not key:
             raise ScenarioError(f"{path}: --set '{item}': empty key")
         try:
-            value = yaml.load(text) if text.strip() else None
+            value = load_text(text, f"{path}: --set {key.strip()}", typ="safe") if text.strip() else None
         except YAMLError as exc:
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
             raise ScenarioError(f"{path}: --set {key}: value {text!r} is not valid YAML ({problem})") from exc
@@ -209,14 +208,9 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
         ScenarioError: Unreadable file, bad YAML, unknown keys, wrong types or ranges.
     """
     path = Path(path).expanduser().resolve()
+    data = read_file(path, "scenario file")
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
-    yaml = YAML(typ="rt")
-    yaml.version = (1, 2)
-    try:
-        document = yaml.load(data.decode("utf-8"))
+        document = load_text(data.decode("utf-8"), str(path))
     except (YAMLError, UnicodeDecodeError) as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)

@@ -6,7 +6,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
-from .schema_types import GainValue, Matrix, Real, Strict, Vector, finite
+from .schema_types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
 
 __all__ = [
     "AdaptationSpec",
@@ -34,7 +34,7 @@ class RelativeGain(Strict):
     """``K_D`` relative to the nominal inertia: ``K_D = bandwidth * M(q0)`` [rad/s]."""
 
     bandwidth: Annotated[Real, Field(gt=0)]
-    diagonal: bool = False
+    diagonal: Flag = False
 
 
 class GainsSpec(Strict):
@@ -72,7 +72,7 @@ class PerturbedSpec(Strict):
     """``model.perturbed``: each body's parameters times (1 + relative * N(0, 1)), made physical."""
 
     relative: Annotated[Real, Field(ge=0, le=10)]
-    seed: int = 0
+    seed: Annotated[Integer, Field(ge=0, le=2**63 - 1)] = 0
 
     _check_finite = field_validator("relative", mode="before")(finite)
 
@@ -82,7 +82,7 @@ class ModelSpec(Strict):
 
     scaled: Annotated[Real, Field(gt=0, le=100, description="every inertial parameter times this")] | None = None
     perturbed: PerturbedSpec | None = None
-    urdf: str | None = Field(None, description="another URDF of the same arm, relative to the scenario")
+    urdf: Text | None = Field(None, description="another URDF of the same arm, relative to the scenario")
 
     _check_finite = field_validator("scaled", mode="before")(finite)
 
@@ -114,7 +114,7 @@ class BaselineSpec(Strict):
     """One ``compare`` entry written as a mapping."""
 
     type: BaselineType
-    name: str | None = Field(None, description="label (default: the type); names the CSV")
+    name: PlainName | None = Field(None, description="label (default: the type); names the CSV")
     model: ModelField = "nominal"
     gains: PDGainsSpec | None = None
 
@@ -129,11 +129,11 @@ class ParameterizationSpec(Strict):
     """Which parameters are adapted."""
 
     kind: Literal["full", "payload_only", "subset", "lumped", "base"] = "full"
-    friction: bool = Field(True, description="full/base: also adapt the per-joint (friction) columns")
-    coulomb: bool = Field(False, description="add a Coulomb column <joint>.coulomb per joint")
-    armature: bool = Field(False, description="add an armature column <joint>.armature per joint")
+    friction: Flag = Field(True, description="full/base: also adapt the per-joint (friction) columns")
+    coulomb: Flag = Field(False, description="add a Coulomb column <joint>.coulomb per joint")
+    armature: Flag = Field(False, description="add an armature column <joint>.armature per joint")
     coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps [rad/s] of tanh(q'/eps)")] = 0.02
-    body: str | None = Field(None, description="payload_only: the link (default: first payload's)")
+    body: Text | None = Field(None, description="payload_only: the link (default: first payload's)")
     parameters: list[str] | None = Field(None, description="subset: the adapted names")
     combinations: dict[str, dict[str, Real]] | None = Field(
         None, description="lumped: name -> {full parameter: coefficient}"
@@ -269,6 +269,12 @@ class ControllerSpec(Strict):
     parameterization: ParameterizationSpec = ParameterizationSpec()
     adaptation: AdaptationSpec = AdaptationSpec()
     initial_estimates: InitialEstimates = InitialEstimates()
-    saturation_aware: bool = Field(
+    saturation_aware: Flag = Field(
         False, description="slotine_li: freeze adaptation on joints at their URDF effort limit"
     )
+
+    @model_validator(mode="after")
+    def _options_for_type(self) -> ControllerSpec:
+        if self.saturation_aware and self.type != "slotine_li":
+            raise ValueError(f"'saturation_aware' only applies to type 'slotine_li', not '{self.type}'")
+        return self

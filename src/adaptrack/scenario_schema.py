@@ -7,6 +7,7 @@ numbers and messages live in :mod:`adaptrack.scenario`; the field-by-field refer
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
 from pydantic import BeforeValidator, Field, field_validator, model_validator
@@ -31,7 +32,23 @@ from .scenario_controller_schema import (  # noqa: F401 (re-exported)
     RelativeGain,
     RobustSpec,
 )
-from .schema_types import GainValue, Matrix, Number, Real, Strict, Vector, finite, not_bool  # noqa: F401
+from .schema_types import (  # noqa: F401
+    Flag,
+    GainValue,
+    Integer,
+    Matrix,
+    Number,
+    PlainName,
+    Real,
+    Strict,
+    Text,
+    Vector,
+    finite,
+    not_bool,
+)
+
+#: Default cap on the number of logged samples (3600 s at 1 ms fits; beyond it, say so).
+DEFAULT_MAX_SAMPLES = 4_000_000
 
 __all__ = [
     "AdaptationSpec",
@@ -75,13 +92,13 @@ __all__ = [
 class RobotSpec(Strict):
     """``robot``: which arm, and which joints to lock."""
 
-    name: str | None = Field(None, description="bundled or example-robot-data name")
-    urdf: str | None = Field(None, description="URDF path, relative to the scenario file")
+    name: Text | None = Field(None, description="bundled or example-robot-data name")
+    urdf: Text | None = Field(None, description="URDF path, relative to the scenario file")
     locked_joints: list[str] | None = Field(None, description="joints to lock (default: the arm's)")
     lock_positions: dict[str, Real] = Field(default_factory=dict, description="[rad] or [m]")
     initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
     initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
-    end_effector: str | None = Field(None, description="tool frame for paths (default: the arm's)")
+    end_effector: Text | None = Field(None, description="tool frame for paths (default: the arm's)")
 
     _check_finite = field_validator("lock_positions")(finite)
 
@@ -110,8 +127,8 @@ class ShapeSpec(Strict):
 class PayloadSpec(Strict):
     """One payload: where, what, and when it is carried."""
 
-    name: str = "payload"
-    frame: str
+    name: Text = "payload"
+    frame: Text
     mass: Annotated[Real, Field(gt=0, description="[kg]")]
     com: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
     inertia: Vector | Matrix | None = Field(
@@ -144,9 +161,9 @@ class SineTerm(Strict):
 class FourierOptimizeSpec(Strict):
     """``trajectory.optimize``: coefficients chosen for the condition number of the base regressor."""
 
-    harmonics: Annotated[int, Field(ge=1, le=20)] = 5
-    seed: int | None = Field(None, description="default: the scenario's seed")
-    iterations: Annotated[int, Field(ge=1, le=100000)] = 300
+    harmonics: Annotated[Integer, Field(ge=1, le=20)] = 5
+    seed: Annotated[Integer, Field(ge=0, le=2**63 - 1)] | None = Field(None, description="default: the scenario's seed")
+    iterations: Annotated[Integer, Field(ge=1, le=100000)] = 300
     time_budget: Annotated[Real, Field(gt=0, le=3600)] = 30.0
     margin: Annotated[Real, Field(gt=0, le=1)] = 0.9
     max_velocity: Annotated[Real, Field(gt=0)] | None = None
@@ -200,6 +217,9 @@ class SimulationSpec(Strict):
     mode: Literal["continuous", "sampled"] = "continuous"
     control_rate: Annotated[Real, Field(gt=0, description="sampled: f_c [Hz]")] | None = None
     adaptation_integrator: Literal["euler", "rk4"] = "euler"
+    max_samples: Annotated[Integer, Field(ge=1)] | None = Field(
+        None, description=f"cap on duration/dt + 1 (default {DEFAULT_MAX_SAMPLES}); raise it explicitly for longer runs"
+    )
     gravity: Annotated[list[Annotated[Real, Field(ge=-1000, le=1000)]], Field(min_length=3, max_length=3)] = Field(
         default_factory=lambda: [0.0, 0.0, -9.81],
         description="[m/s^2] in the base frame: plant, every controller's model and the regressor",
@@ -207,8 +227,17 @@ class SimulationSpec(Strict):
 
     _check_finite = field_validator("dt", "duration", "control_rate", "gravity", mode="before")(finite)
 
+    @property
+    def n_samples(self) -> int:
+        """Number of logged samples, ``round(duration / dt) + 1`` (the loop's own count)."""
+        return int(round(self.duration / self.dt)) + 1
+
     @model_validator(mode="after")
     def _rate_for_mode(self) -> SimulationSpec:
+        if self.duration < self.dt:
+            raise ValueError(f"duration ({self.duration:g} s) must be at least one step dt ({self.dt:g} s)")
+        if not math.isfinite(self.duration / self.dt):
+            raise ValueError(f"duration / dt is not a finite number of steps (dt = {self.dt:g} s)")
         if self.mode == "sampled" and self.control_rate is None:
             raise ValueError("mode 'sampled' needs 'control_rate' [Hz]")
         if self.mode != "sampled" and self.control_rate is not None:
@@ -226,7 +255,7 @@ class SensorNoiseSpec(Strict):
 class PlantSpec(Strict):
     """``plant``: what the true arm has beyond the URDF and payloads."""
 
-    saturation: bool = Field(False, description="clip the torque at the URDF effort limits")
+    saturation: Flag = Field(False, description="clip the torque at the URDF effort limits")
     sensor_noise: SensorNoiseSpec | None = None
     torque_noise: Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
     coulomb: Vector | Literal["urdf"] | None = Field(
@@ -243,8 +272,8 @@ class PlantSpec(Strict):
     timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
     damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
     frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
-    ctrlrange: bool | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
-    contacts: bool | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
+    ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
+    contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
 
     _check_finite = field_validator(
         "coulomb", "armature", "torque_noise", "coulomb_smoothing", "timestep", "damping", "frictionloss", mode="before"
@@ -264,7 +293,7 @@ class PlantSpec(Strict):
 class OutputsSpec(Strict):
     """What to write, and where (relative to the scenario file unless absolute)."""
 
-    folder: str | None = Field(None, description="default: out/<scenario name> in the cwd")
+    folder: Text | None = Field(None, description="default: out/<scenario name> in the cwd")
     plots: list[Literal["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]] = [
         "tracking",
         "error",
@@ -274,21 +303,21 @@ class OutputsSpec(Strict):
         "estimates",
         "identification",
     ]
-    report: bool = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
+    report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal["csv", "parquet"] = Field("csv", description="trajectory and diagnostics tables")
     every: Annotated[int, BeforeValidator(not_bool),
                      Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
-    lesson_csv: bool = Field(False, description="also write the lesson's CSV layout (1 DOF)")
-    diagnostics: bool = Field(True, description="excitation, identifiable error, physical consistency")
+    lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
+    diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0
 
 
 class Scenario(Strict):
     """A whole scenario file."""
 
-    name: str | None = None
+    name: PlainName | None = Field(None, description="names the output folder out/<name>: no path separators")
     description: str = ""
-    seed: int = 0
+    seed: Annotated[Integer, Field(ge=0, le=2**63 - 1, description="random seed (noise, optimizers)")] = 0
     robot: RobotSpec
     payloads: list[PayloadSpec] = []
     controller: ControllerSpec

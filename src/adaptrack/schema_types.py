@@ -5,20 +5,52 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import Strict as PydanticStrict
 
-__all__ = ["GainValue", "Matrix", "Number", "Real", "Strict", "Vector", "finite", "not_bool"]
+__all__ = [
+    "Flag",
+    "GainValue",
+    "Integer",
+    "Matrix",
+    "Number",
+    "PlainName",
+    "Real",
+    "Strict",
+    "Text",
+    "Vector",
+    "finite",
+    "not_bool",
+]
 
 
 def not_bool(value: Any) -> Any:
     """Refuse a boolean where a number is expected (YAML true/false)."""
     if isinstance(value, bool):  # YAML true/false: never a number here (pydantic would take it as 1/0)
         raise ValueError(f"must be a number, got a boolean ({str(value).lower()})")
+    if isinstance(value, str):  # pydantic would read "0.5" as 0.5: a quoted number is a mistake
+        raise ValueError(f"must be a number, got a string ({value!r})")
     return value
 
 
-#: A real number as the schema takes it: an int or a float, never a boolean.
+def _name_without_path(value: Any) -> Any:
+    if isinstance(value, str) and (
+        not value.strip() or any(c in value for c in "/\\\0") or value in (".", "..")
+    ):
+        raise ValueError(f"must be a plain name (no path separators, not empty, not '.' or '..'), got {value!r}")
+    return value
+
+
+#: A real number as the schema takes it: an int or a float, never a boolean or a string.
 Real = Annotated[float, BeforeValidator(not_bool)]
+#: A boolean as the schema takes it: YAML true/false only (never 'yes', 1 or "true").
+Flag = Annotated[bool, PydanticStrict()]
+#: An integer: never a boolean, a float or a string.
+Integer = Annotated[int, PydanticStrict()]
+#: A non-empty string.
+Text = Annotated[str, Field(min_length=1)]
+#: A name used in file names (the output folder, a CSV): no path separators, not empty.
+PlainName = Annotated[str, BeforeValidator(_name_without_path)]
 Number = Real
 Vector = list[Real]
 Matrix = list[list[Real]]

@@ -34,6 +34,7 @@ single-threaded worker process per core; ``scheduler`` connects to an existing c
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import logging
@@ -46,9 +47,9 @@ from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
-from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from .bounded_yaml import load_text, read_file
 from .errors import AdaptrackError, ScenarioError
 from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.sweep's)
     METRICS,
@@ -60,7 +61,17 @@ from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are a
     Sweep,
     SweepOutputs,
 )
-from .sweep_table import plot_table, read_table, write_table  # noqa: F401 (read_table: re-exported)
+from .results import atomic_write_text
+from .sweep_table import (  # noqa: F401 (read_table, write_table: re-exported)
+    TableLog,
+    columns_for,
+    finished_rows,
+    plot_table,
+    read_table,
+    row_cells,
+    write_rows,
+    write_table,
+)
 
 __all__ = ["RunSpec", "Sweep", "SweepFile", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
 class SweepFile:
@@ -98,14 +109,13 @@ def load_sweep(path: str | Path) -> SweepFile:
     from .scenario import field_error, plain_data
 
     path = Path(path).expanduser().resolve()
+    data = read_file(path, "sweep file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read sweep file ({getattr(exc, 'strerror', None) or exc})") from exc
-    yaml = YAML(typ="rt")
-    yaml.version = (1, 2)
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: cannot read sweep file (not UTF-8: {exc.reason} at byte {exc.start})") from None
     try:
-        document = yaml.load(text)
+        document = load_text(text, str(path))
     except YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
@@ -223,17 +233,40 @@ def local_cluster(workers: int | None = None):
 CONNECT_TIMEOUT = 10.0
 
 
+def check_scheduler_address(address: str) -> None:
+    """Refuse a ``--scheduler`` that is not a Dask address (``tcp://host:port``, ``tls://...``).
+
+    Raises:
+        AdaptrackError: One line naming the address and the expected form.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    form = "expected e.g. tcp://127.0.0.1:8786"
+    try:
+        scheme, location = parse_address(address, strict=False)
+        if scheme in ("tcp", "tls", "ws", "wss", "ucx"):
+            host, port = parse_host_port(location)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError("bad host or port")
+        elif scheme != "inproc":
+            raise ValueError(f"unknown protocol '{scheme}'")
+    except (ValueError, TypeError) as exc:
+        raise AdaptrackError(f"--scheduler {address!r}: not a Dask scheduler address ({exc}); {form}") from None
+
+
 def _client(scheduler: str | None, workers: int | None):
     try:
         from distributed import Client
     except ImportError:
         raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
     if scheduler:
+        check_scheduler_address(scheduler)
         try:
             return Client(scheduler, timeout=CONNECT_TIMEOUT), None
         except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
+            message = str(exc).splitlines()[0] if str(exc) else ""
             raise AdaptrackError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
-                                 f"({type(exc).__name__}: {exc}); nothing was run or written") from None
+                                 f"({type(exc).__name__}: {message}); nothing was run or written") from None
     cluster = local_cluster(workers)
     return Client(cluster), cluster
 
@@ -248,8 +281,15 @@ def run_sweep(
     progress: bool | None = None,
     plots: bool = True,
     name: str = "sweep",
+    resume: bool = False,
 ) -> list[dict]:
-    """Run every variant on Dask and write ``results.csv``, ``sweep.json``, the plots and ``report.html``.
+    """Run every variant on Dask; ``results.csv`` grows by one row per finished run.
+
+    Each finished run is appended to ``results.csv`` at once (:class:`TableLog`), so an
+    interrupted sweep (SIGINT, SIGTERM, a crash) keeps a consistent table of what finished, and
+    ``sweep.json`` says ``"complete": false``. At the end the table is rewritten in run order,
+    ``sweep.json`` is completed and the plots and ``report.html`` are drawn. A sweep that cannot
+    start (its first variant invalid, no scheduler) leaves no folder.
 
     Args:
         sweep: The validated sweep.
@@ -259,59 +299,86 @@ def run_sweep(
         workers: Worker processes of the local cluster (default: one per core).
         progress: Show a tqdm bar (default: when stderr is a terminal).
         plots: Write the PNG plots and the sweep's ``report.html`` (:mod:`adaptrack.report`).
+        name: The sweep's name (messages, sweep.json).
+        resume: Keep the finished runs of an earlier, interrupted run of the same sweep in
+            ``out_dir`` and run only the others (runs that ``failed`` are run again).
 
     Returns:
-        The table: one dict per run, in run order.
+        The table: one dict per run, in run order (resumed rows as read back by
+        :func:`read_table`).
+
+    Raises:
+        AdaptrackError: ``resume`` on a folder whose sweep.json or results.csv belongs to a
+            different sweep.
     """
     base = Path(sweep.base).expanduser()
     base = str(base if base.is_absolute() else (Path(base_dir) / base).resolve())
     runs = expand(sweep)
-    _check_first(base, runs[0])
-    out = Path(out_dir)  # created only once there is a table to write: a sweep that does not start leaves nothing
+    controllers = _check_first(base, runs[0])
+    columns = columns_for(controllers, sweep.varied)
+    fingerprint = hashlib.sha256(json.dumps([base, [r.overrides for r in runs]]).encode()).hexdigest()
+    out = Path(out_dir)
+    kept = _resumable(out, fingerprint, columns) if resume else {}
+    todo = [r for r in runs if r.index not in kept]
     if progress is None:
         progress = sys.stderr.isatty()
     started = _time.perf_counter()
-    client, cluster = _client(scheduler, workers)
-    rows: list[dict | None] = [None] * len(runs)
-    try:
-        from distributed import as_completed
-
-        futures = client.map(run_one, [base] * len(runs), [r.overrides for r in runs], pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(runs), desc=name, unit="run", file=sys.stderr)
-        for future in as_completed(futures):
-            i = index[future.key]
-            try:
-                row = future.result()
-            except Exception as exc:  # the worker died, or the task could not run
-                row = {"status": "failed", "message": f"{type(exc).__name__}: {exc}", "complete": False}
-            rows[i] = {"run": i, **runs[i].values, **row}
-            if bar is not None:
-                bar.update(1)
-                bad = sum(1 for r in rows if r is not None and r["status"] != "ok")
-                if bad:
-                    bar.set_postfix(not_ok=bad)
-        if bar is not None:
-            bar.close()
-        n_workers = len(client.scheduler_info().get("workers", {}))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    table = [r for r in rows if r is not None]
-    out.mkdir(parents=True, exist_ok=True)
-    write_table(out / "results.csv", table, sweep.varied)
+    # Connect first: a sweep that cannot start (no scheduler) leaves no folder behind.
+    client, cluster = _client(scheduler, workers) if todo else (None, None)
     meta = {
-        "name": name, "base": base, "runs": len(table), "workers": n_workers,
-        "scheduler": scheduler or "local", "wall_time": _time.perf_counter() - started,
-        "status": {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})},
+        "name": name, "base": base, "runs": len(runs), "complete": False, "runs_sha256": fingerprint,
+        "resumed": len(kept), "scheduler": scheduler or "local",
         "sweep": sweep.model_dump(mode="json"), "overrides": [r.overrides for r in runs],
     }
-    (out / "sweep.json").write_text(json.dumps(meta, indent=2) + "\n")
+    rows: dict[int, dict] = {}
+    log = None
+    n_workers = 0
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "sweep.json", json.dumps(meta, indent=2) + "\n")
+        log = TableLog(out / "results.csv", columns, [kept[i] for i in sorted(kept)])
+        if todo:
+            from distributed import as_completed
+
+            futures = client.map(run_one, [base] * len(todo), [r.overrides for r in todo], pure=False)
+            index = {f.key: r.index for f, r in zip(futures, todo)}
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(runs), initial=len(kept), desc=name, unit="run", file=sys.stderr)
+            for future in as_completed(futures):
+                i = index[future.key]
+                try:
+                    row = future.result()
+                except Exception as exc:  # the worker died, or the task could not run
+                    row = {"status": "failed", "message": f"{type(exc).__name__}: {exc}", "complete": False}
+                rows[i] = {"run": i, **runs[i].values, **row}
+                log.append(rows[i])
+                if bar is not None:
+                    bar.update(1)
+                    bad = sum(1 for r in rows.values() if r["status"] != "ok")
+                    if bad:
+                        bar.set_postfix(not_ok=bad)
+            if bar is not None:
+                bar.close()
+            n_workers = len(client.scheduler_info().get("workers", {}))
+    finally:
+        if log is not None:
+            log.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    resumed = {int(r["run"]): {**r, "run": int(r["run"])} for r in read_table(out / "results.csv") if int(r["run"]) in kept}
+    table = [rows[i] if i in rows else resumed[i] for i in sorted({*rows, *resumed})]
+    cells = {**kept, **{i: row_cells(columns, row) for i, row in rows.items()}}
+    write_rows(out / "results.csv", columns, [cells[i] for i in sorted(cells)])
+    meta.update({
+        "complete": True, "workers": n_workers, "wall_time": _time.perf_counter() - started,
+        "status": {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})},
+    })
+    atomic_write_text(out / "sweep.json", json.dumps(meta, indent=2) + "\n")
     if plots:
         plot_table(out, table, sweep)
         from .report import write_sweep_report
@@ -321,12 +388,35 @@ def run_sweep(
     return table
 
 
-def _check_first(base: str, run: RunSpec) -> None:
-    """Validate the first variant here, so that a wrong key fails the sweep at once (exit 2)."""
+def _resumable(out: Path, fingerprint: str, columns: list[str]) -> dict[int, list[str]]:
+    """Finished rows of an earlier run of this sweep in ``out`` (none if there is none)."""
+    meta_path, table_path = out / "sweep.json", out / "results.csv"
+    if not meta_path.is_file() or not table_path.is_file():
+        return {}
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise AdaptrackError(f"--resume: {meta_path} cannot be read ({exc}); remove the folder to start anew") from None
+    if meta.get("runs_sha256") != fingerprint:
+        raise AdaptrackError(
+            f"--resume: {out} holds a different sweep (other base scenario or runs); use another --out or remove it"
+        )
+    rows = finished_rows(table_path, columns)
+    if rows is None:
+        raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; use another --out or remove it")
+    return {i: cells for i, cells in rows.items() if cells[columns.index("status")] != "failed"}
+
+
+def _check_first(base: str, run: RunSpec) -> list[str]:
+    """Validate the first variant here, so that a wrong key fails the sweep at once (exit 2).
+
+    Returns:
+        The names of its controllers (the columns of the results table).
+    """
     from .runner import prepare
     from .scenario import load_scenario
 
-    prepare(load_scenario(base, run.overrides))
+    return [c.name for c in prepare(load_scenario(base, run.overrides)).controllers]
 
 
 def check_sweep(file: SweepFile) -> tuple[int, Any]:
@@ -357,22 +447,33 @@ def check_sweep(file: SweepFile) -> tuple[int, Any]:
     return len(runs), first
 
 
+#: Exit code of ``adaptrack sweep --strict`` when a run diverged, was invalid or failed.
+EXIT_NOT_OK = 3
+
+
 def main(args) -> int:
-    """``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots]``."""
+    """``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots] [--resume] [--strict]``."""
     file = load_sweep(args.sweep)
     if args.workers is not None and args.workers < 1:
         raise AdaptrackError("--workers must be >= 1")
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
     runs = expand(file.sweep)
     out = file.out_dir(args.out)
     if not args.quiet:
         where = args.scheduler or f"local cluster, {args.workers or os.cpu_count()} worker processes"
         print(f"sweep {file.name}: {len(runs)} runs of {file.base.name} on {where}", file=sys.stderr)
     table = run_sweep(file.sweep, out, base_dir=file.path.parent, scheduler=args.scheduler, workers=args.workers,
-                      progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name)
+                      progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name,
+                      resume=args.resume)
     status = {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})}
     print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
     for row in table:
         if row["status"] != "ok":
-            print(f"  run {row['run']} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}")
+            print(f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}")
     print(f"wrote {out / 'results.csv'}")
+    not_ok = sum(n for s, n in status.items() if s != "ok")
+    if args.strict and not_ok:
+        print(f"adaptrack: error: --strict: {not_ok} of {len(table)} runs did not finish ok", file=sys.stderr)
+        return EXIT_NOT_OK
     return 0

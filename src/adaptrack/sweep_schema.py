@@ -7,9 +7,11 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["METRICS", "Distribution", "Linspace", "MonteCarlo", "PlotSpec", "RunSpec", "Sweep", "SweepOutputs"]
+__all__ = ["MAX_SWEEP_RUNS", "METRICS", "Distribution", "Linspace", "MonteCarlo", "PlotSpec", "RunSpec", "Sweep", "SweepOutputs"]
 
 METRICS = ("rmse", "rmse_last5", "max_abs_error", "completed")
+#: Most runs a sweep may have (grid points times Monte-Carlo draws).
+MAX_SWEEP_RUNS = 100_000
 
 
 class _Strict(BaseModel):
@@ -23,9 +25,18 @@ class Linspace(_Strict):
 
     @model_validator(mode="after")
     def _three(self) -> Linspace:
-        if len(self.linspace) != 3 or self.linspace[2] != int(self.linspace[2]) or self.linspace[2] < 1:
+        if len(self.linspace) != 3 or not all(np.isfinite(self.linspace)):
+            raise ValueError(f"expected [start, stop, num] of finite numbers, got {self.linspace}")
+        if self.linspace[2] != int(self.linspace[2]) or self.linspace[2] < 1:
             raise ValueError(f"expected [start, stop, num] with an integer num >= 1, got {self.linspace}")
+        if self.linspace[2] > MAX_SWEEP_RUNS:
+            raise ValueError(f"num = {self.linspace[2]:.0f} values: more runs than the limit of {MAX_SWEEP_RUNS}")
         return self
+
+    @property
+    def count(self) -> int:
+        """Number of values."""
+        return int(self.linspace[2])
 
 
 class Distribution(_Strict):
@@ -107,6 +118,15 @@ class Sweep(_Strict):
             if key in seen:
                 raise ValueError(f"'{key}' is given in both {seen[key]} and {section}")
             seen[key] = section
+        runs = 1
+        for values in self.grid.values():
+            runs *= values.count if isinstance(values, Linspace) else len(values)
+        runs *= self.monte_carlo.runs if self.monte_carlo else 1
+        if runs > MAX_SWEEP_RUNS:
+            raise ValueError(f"the sweep has {runs} runs; the limit is {MAX_SWEEP_RUNS} runs")
+        if self.name is not None and (not self.name.strip() or any(c in self.name for c in "/\\\0")
+                                      or self.name in (".", "..")):
+            raise ValueError(f"name: must be a plain name (no path separators, not empty), got {self.name!r}")
         if self.outputs.plots:
             varied = set(self.grid) | set(self.monte_carlo.vary if self.monte_carlo else ())
             for plot in self.outputs.plots:

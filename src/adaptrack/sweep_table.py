@@ -6,13 +6,30 @@ import csv
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 from .results import atomic_write_text
 from .sweep_schema import METRICS, PlotSpec, Sweep
 
-__all__ = ["plot_table", "read_table", "table_columns", "write_table"]
+__all__ = [
+    "TableLog",
+    "columns_for",
+    "finished_rows",
+    "plot_table",
+    "read_table",
+    "row_cells",
+    "table_columns",
+    "write_rows",
+    "write_table",
+]
+
+
+def columns_for(controllers: list[str], varied: list[str]) -> list[str]:
+    """The columns of ``results.csv`` for these controllers and varied keys."""
+    metric_cols = [f"{c}.{m}" for c in controllers for m in METRICS]
+    return ["run", *varied, "status", *metric_cols, "complete", "wall_time", "worker_pid", "message"]
 
 
 def table_columns(table: list[dict], varied: list[str]) -> list[str]:
@@ -23,8 +40,86 @@ def table_columns(table: list[dict], varied: list[str]) -> list[str]:
             name = key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
             if name and name not in controllers:
                 controllers.append(name)
-    metric_cols = [f"{c}.{m}" for c in controllers for m in METRICS]
-    return ["run", *varied, "status", *metric_cols, "complete", "wall_time", "worker_pid", "message"]
+    return columns_for(controllers, varied)
+
+
+def row_cells(columns: list[str], row: dict) -> list[str]:
+    """The cell texts of one row (floats as ``repr``, so they read back bit for bit)."""
+    return [_cell(row.get(c)) for c in columns]
+
+
+def _line(columns: list[str], row: dict) -> str:
+    buffer = io.StringIO(newline="")
+    csv.writer(buffer).writerow(row_cells(columns, row))
+    return buffer.getvalue()
+
+
+def write_rows(path: Path, columns: list[str], rows: list[list[str]]) -> None:
+    """Write ``results.csv`` atomically from cell texts (kept rows are copied as they were)."""
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(columns)
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+class TableLog:
+    """``results.csv`` grown one finished run at a time, so an interrupted sweep keeps its rows.
+
+    Opening writes the header (and the rows kept from an earlier, interrupted sweep) to a
+    temporary file that replaces ``path`` atomically; :meth:`append` then adds each finished
+    run as one ``write`` of one whole line to a file opened with ``O_APPEND``, flushed to disk
+    at once. A crash can at worst leave the last line without its newline; :func:`finished_rows`
+    drops such a line when the sweep is resumed.
+
+    Args:
+        path: The table.
+        columns: Its header.
+        kept: Raw rows (lists of cell texts) to keep, in order.
+    """
+
+    def __init__(self, path: Path, columns: list[str], kept: list[list[str]] = ()):
+        self.path = Path(path)
+        self.columns = list(columns)
+        buffer = io.StringIO(newline="")
+        writer = csv.writer(buffer)
+        writer.writerow(self.columns)
+        for cells in kept:
+            writer.writerow(cells)
+        atomic_write_text(self.path, buffer.getvalue())
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+
+    def append(self, row: dict) -> None:
+        """Add one finished run (one ``write`` call, then ``fsync``)."""
+        data = _line(self.columns, row).encode("utf-8")
+        written = os.write(self._fd, data)
+        if written != len(data):  # a short write (disk full): never leave half a line behind
+            raise OSError(f"short write to {self.path} ({written} of {len(data)} bytes)")
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        """Close the file. Idempotent."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def finished_rows(path: Path, columns: list[str]) -> dict[int, list[str]] | None:
+    """Raw rows of an earlier ``results.csv`` by run index, or ``None`` when it has other columns.
+
+    A last line without its newline (a write cut short) and rows of the wrong length are dropped.
+    """
+    text = Path(path).read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.reader(io.StringIO(text, newline="")))
+    if not rows or rows[0] != columns:
+        return None
+    out = {}
+    for cells in rows[1:]:
+        if len(cells) == len(columns) and cells[0].isdigit():
+            out[int(cells[0])] = cells
+    return out
 
 
 def _cell(value: Any) -> str:
@@ -37,9 +132,16 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def write_table(path: Path, table: list[dict], varied: list[str]) -> None:
-    """Write ``results.csv`` atomically: one row per run, the varied keys first, floats as ``repr``."""
-    columns = table_columns(table, varied)
+def write_table(path: Path, table: list[dict], varied: list[str], *, columns: list[str] | None = None) -> None:
+    """Write ``results.csv`` atomically: one row per run, the varied keys first, floats as ``repr``.
+
+    Args:
+        path: The table.
+        table: One dict per run.
+        varied: The varied keys.
+        columns: The header (default: from the controllers found in ``table``).
+    """
+    columns = table_columns(table, varied) if columns is None else columns
     buffer = io.StringIO(newline="")
     writer = csv.writer(buffer)
     writer.writerow(columns)

@@ -20,6 +20,7 @@ meshcat is imported only when these are used.
 from __future__ import annotations
 
 import math
+import signal
 import time
 
 from .offline import export_html, notebook_viewer, scene_html, write_html
@@ -105,7 +106,9 @@ def show_run(
             time.sleep(1.5)  # let the page connect before live playback
         try:
             play(scene, times, q, q_d, speed=speed, fps=fps)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
+            if getattr(exc, "signum", signal.SIGINT) != signal.SIGINT:
+                raise  # SIGTERM / SIGHUP turned into an exception by the CLI: the run must end
             return "interrupt"
         record_animation(scene, times, q, q_d, fps=fps, play=True)
         how = "Enter or Ctrl-C" if timeout is None else (

@@ -13,12 +13,29 @@ import os
 import sys
 
 
+def _die_with_parent(parent: int) -> None:
+    """Ask Linux for SIGTERM when the parent dies (even by SIGKILL); exit now if it already has."""
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's close() and atexit remain
+        pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        sys.exit(0)
+
+
 def main(argv=None) -> None:
     """Start the bridge, print ``zmq_url=`` and ``web_url=`` lines, serve until killed."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=None)
+    parser.add_argument("--parent", type=int, default=None, help="exit when this process dies")
     args = parser.parse_args(argv)
+    if args.parent is not None:
+        _die_with_parent(args.parent)
 
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
@@ -36,7 +53,12 @@ def main(argv=None) -> None:
             return app
 
     bridge = _Bridge(host="127.0.0.1", port=args.port)
-    shown = web_host if web_host not in ("0.0.0.0", "", "::") else "127.0.0.1"
+    if web_host in ("0.0.0.0", "", "::"):  # every interface: name this machine, as others reach it
+        import socket
+
+        shown = socket.gethostname()
+    else:
+        shown = f"[{web_host}]" if ":" in web_host else web_host
     bridge.web_url = f"http://{shown}:{bridge.fileserver_port}/static/"
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)

@@ -1,4 +1,10 @@
-"""A meshcat server subprocess, bound to 127.0.0.1 by default, with clean shutdown."""
+"""A meshcat server subprocess, bound to 127.0.0.1 by default, that dies with its run.
+
+The server runs in the run's own process group (a Ctrl-C at the terminal reaches both), is
+stopped by :meth:`ViewerServer.close` on normal exit, on an exception and (through the CLI's
+handlers, which raise) on SIGINT, SIGTERM and SIGHUP; and it asks the kernel to send it
+SIGTERM when its parent dies (``PR_SET_PDEATHSIG``), which covers even SIGKILL of the run.
+"""
 
 from __future__ import annotations
 
@@ -18,13 +24,13 @@ __all__ = ["ViewerServer", "wait_for_user"]
 
 
 class ViewerServer:
-    """Context manager running a meshcat server in its own process group.
+    """Context manager running a meshcat server in the caller's process group.
 
     The web server listens on ``host`` only (meshcat's own ``meshcat-server`` listens on every
     interface); the ZMQ control socket is always on 127.0.0.1. Leaving the context (or
-    :meth:`close`) closes the ZMQ socket, sends SIGTERM to the server's process group and
-    SIGKILL after ``kill_timeout`` seconds, so no process is left behind and nothing waits for
-    a browser.
+    :meth:`close`) closes the ZMQ socket, sends SIGTERM to the server and SIGKILL after
+    ``kill_timeout`` seconds, so no process is left behind and nothing waits for a browser.
+    The server also exits when this process dies (``PR_SET_PDEATHSIG``).
 
     Args:
         host: Interface the web page is served on.
@@ -59,13 +65,13 @@ class ViewerServer:
         """Start the server and connect a visualizer. Idempotent."""
         if self.proc is not None:
             return self
-        args = [sys.executable, "-u", "-m", "adaptrack.viz._bridge", "--host", self.host]
+        args = [sys.executable, "-u", "-m", "adaptrack.viz._bridge", "--host", self.host,
+                "--parent", str(os.getpid())]
         if self.port is not None:
             args += ["--port", str(int(self.port))]
         self._stderr = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
             args, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
-            start_new_session=True,
         )
         atexit.register(self.close)
         try:
@@ -134,7 +140,7 @@ class ViewerServer:
         return wait_for_user(timeout, prompt=prompt)
 
     def close(self, kill_timeout: float = 3.0) -> None:
-        """Disconnect and stop the server process group (SIGTERM, then SIGKILL). Idempotent."""
+        """Disconnect and stop the server (SIGTERM, then SIGKILL). Idempotent."""
         if self._socket is not None:
             try:
                 self._socket.close(linger=0)
@@ -150,14 +156,14 @@ class ViewerServer:
             pass
         if proc.poll() is None:
             try:
-                os.killpg(proc.pid, signal.SIGTERM)
-            except (ProcessLookupError, PermissionError):
-                proc.terminate()
+                proc.send_signal(signal.SIGTERM)
+            except ProcessLookupError:
+                pass
             try:
                 proc.wait(kill_timeout)
             except subprocess.TimeoutExpired:
                 try:
-                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.kill()
                 except ProcessLookupError:
                     pass
                 proc.wait(kill_timeout)
@@ -213,5 +219,7 @@ def wait_for_user(timeout: float | None = None, *, prompt: str | None = None,
                 if line:
                     return "enter"
                 interactive = False  # end of file: only the timeout is left
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if getattr(exc, "signum", signal.SIGINT) != signal.SIGINT:
+            raise  # SIGTERM / SIGHUP turned into an exception by the CLI: the run must end
         return "interrupt"
