@@ -79,3 +79,22 @@ def test_a_run_csv_holds_the_logged_arrays_bit_for_bit(tmp_path, get_robot):
     assert back.shape == data.shape
     assert np.array_equal(back, data, equal_nan=True)
     assert back[~np.isnan(back)].tobytes() == data[~np.isnan(data)].tobytes()
+
+
+def test_streamed_file_equals_the_encoded_bytes_across_chunks(tmp_path, monkeypatch):
+    """write_table_file (a chunk of rows at a time) writes exactly csv_bytes's bytes."""
+    import adaptrack.table_format as table_format
+    from adaptrack.table_format import csv_bytes, decimation, write_table_file
+
+    monkeypatch.setattr(table_format, "CHUNK_ROWS", 97)  # many chunks, the last one short
+    rng = np.random.default_rng(7)
+    data = rng.standard_normal((1000, 5)) * 10.0 ** rng.integers(-20, 20, (1000, 5))
+    data[::13, 2] = np.nan
+    data[4, 1], data[5, 0] = np.inf, -0.0
+    header = ["time", "q_a", "dq_a", "tau_a", "V"]
+    path = tmp_path / "t.csv"
+    write_table_file(path, header, data, "csv")
+    assert path.read_bytes() == csv_bytes(header, data)
+    rows = decimation(len(data), 7)
+    write_table_file(path, header, data, "csv", rows=rows)
+    assert path.read_bytes() == csv_bytes(header, data[rows])

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .table_format import TABLE_FORMATS, csv_bytes, decimation, encode_table
+from .table_format import TABLE_FORMATS, csv_bytes, decimation, encode_table, write_table_file
 from .parameters import Parameterization
 from .results import Result, atomic_write_bytes, atomic_write_text
 from .run_folder import RunFolder
@@ -44,10 +44,10 @@ def csv_name(outcome: RunOutcome, controller: str) -> str:
 
 
 def _table_file(path: Path, header: list[str], data: np.ndarray, outputs, metadata: dict) -> Path:
-    """One table, decimated by ``outputs.every``, encoded as ``outputs.format``, written atomically."""
+    """One table, decimated by ``outputs.every``, as ``outputs.format``, streamed into the staging folder."""
     rows = decimation(len(data), outputs.every)
-    atomic_write_bytes(path, encode_table(header, data[rows], outputs.format,
-                                          {**metadata, "every": outputs.every, "rows": len(rows)}))
+    write_table_file(path, header, data, outputs.format, {**metadata, "every": outputs.every, "rows": len(rows)},
+                     rows=None if outputs.every == 1 else rows)
     return path
 
 

@@ -23,7 +23,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["TABLE_FORMATS", "csv_bytes", "decimation", "encode_table", "parquet_bytes"]
+__all__ = ["TABLE_FORMATS", "csv_bytes", "decimation", "encode_table", "parquet_bytes", "write_table_file"]
+
+#: Rows formatted at a time by :func:`write_table_file` (bounds the memory of writing a table).
+CHUNK_ROWS = 16384
 
 #: ``outputs.format`` values and their file suffixes.
 TABLE_FORMATS = {"csv": ".csv", "parquet": ".parquet"}
@@ -72,6 +75,41 @@ def csv_bytes(header: Sequence[str], data: np.ndarray) -> bytes:
     buffer = io.BytesIO()
     pa_csv.write_csv(table, buffer, pa_csv.WriteOptions(include_header=False, quoting_style="none"))
     return head + buffer.getvalue()
+
+
+def write_table_file(path, header: Sequence[str], data: np.ndarray, fmt: str, metadata: dict[str, str] | None = None,
+                     rows: np.ndarray | None = None) -> None:
+    """Write a table to ``path`` as :func:`encode_table` would, a chunk of rows at a time.
+
+    The CSV is formatted :data:`CHUNK_ROWS` rows at a time straight into the file, so writing
+    costs memory for one chunk, not for the whole text (the bytes are the same as
+    :func:`csv_bytes`'s: each row is formatted on its own). Parquet is encoded whole.
+
+    Args:
+        path: The file (written in place: the caller provides atomicity, e.g. a staging folder).
+        header: Column names, shape (n_columns,).
+        data: Values, shape (n_rows, n_columns).
+        fmt: A key of :data:`TABLE_FORMATS`.
+        metadata: Parquet schema metadata.
+        rows: Row indices to write (``outputs.every``), default all.
+    """
+    if fmt != "csv":
+        with open(path, "wb") as handle:
+            handle.write(encode_table(header, data if rows is None else data[rows], fmt, metadata))
+        return
+    import pyarrow.csv as pa_csv
+
+    header = [str(name) for name in header]
+    _checked(header, data[:0])
+    index = np.arange(len(data)) if rows is None else np.asarray(rows)
+    options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
+    names = [f"c{j}" for j in range(len(header))]
+    with open(path, "wb") as handle:
+        handle.write((",".join(header) + "\n").encode("utf-8"))
+        for start in range(0, len(index), CHUNK_ROWS):
+            part = index[start : start + CHUNK_ROWS]
+            chunk = np.asarray(data[part[0] : part[-1] + 1] if rows is None else data[part], dtype=np.float64)
+            pa_csv.write_csv(_arrow_table(header, chunk, names=names), handle, options)
 
 
 def parquet_bytes(header: Sequence[str], data: np.ndarray, metadata: dict[str, str] | None = None) -> bytes:
