@@ -117,8 +117,30 @@ def cache_dir() -> Path:
     return Path(base) / "adaptrack"
 
 
+_TOOLCHAINS: dict[str | None, Toolchain | NativeUnavailable] = {}
+
+
 def toolchain() -> Toolchain:
-    """Locate the compiler and the installed Pinocchio's headers, Eigen, Boost.Python and libraries."""
+    """Locate the compiler and the installed Pinocchio's headers, Eigen, Boost.Python and libraries.
+
+    Looked up once per process and ``$CXX`` (the compiler check starts a process).
+
+    Raises:
+        NativeUnavailable: Naming what is missing.
+    """
+    key = os.environ.get("CXX")
+    if key not in _TOOLCHAINS:
+        try:
+            _TOOLCHAINS[key] = _locate_toolchain()
+        except NativeUnavailable as exc:
+            _TOOLCHAINS[key] = exc
+    found = _TOOLCHAINS[key]
+    if isinstance(found, NativeUnavailable):
+        raise NativeUnavailable(str(found))
+    return found
+
+
+def _locate_toolchain() -> Toolchain:
     import pinocchio
 
     if fcntl is None:
