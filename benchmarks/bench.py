@@ -494,14 +494,14 @@ def bench_process(reps: int) -> dict:
 RTF_TARGETS = {"two_link_planar": 10.0, "panda": 5.0}  # issue 16: every law and plant option
 
 
-def bench_scenarios(reps: int, horizon: float = 10.0) -> dict:
+def bench_scenarios(reps: int) -> dict:
     """Real-time factor of each bundled scenario's controller under test (its law, plant options and
-    mode), the bare ``Simulation.run`` (diagnostics off) after a warm-up, at most ``horizon`` s simulated."""
+    mode): the bare ``Simulation.run`` of its whole duration (diagnostics off), after a warm-up run."""
     out = {}
     for path in sorted(SCENARIOS.glob("*.yaml")):
         file = load_scenario(path, ["compare=[]"])
-        duration = min(float(file.scenario.simulation.duration), horizon)
-        prepared = prepare(load_scenario(path, ["compare=[]", f"simulation.duration={duration!r}"]))
+        duration = float(file.scenario.simulation.duration)
+        prepared = prepare(file)
         sim = prepared.simulations[0]
         sim.diagnostics = False
         walls = []
@@ -632,8 +632,8 @@ def main() -> int:
             earlier[key] = results[key]
             earlier.setdefault("machine_of", {})[key] = results["machine"]
         results = earlier
+    args.out.write_text(json.dumps(results, indent=2) + "\n")  # before the report: a crash there loses nothing
     report(results)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwrote {args.out}")
     return 0
 
@@ -736,7 +736,7 @@ def report(r: dict) -> None:
         else:
             row("e. sweep 16 runs, 1 vs 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
                 f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
-            up = x["cluster_startup_s"]
+            up = {int(k): v for k, v in x["cluster_startup_s"].items()}  # JSON made the keys strings
             rows.append(("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", ""))
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]

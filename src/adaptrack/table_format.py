@@ -6,9 +6,10 @@ or an output-folder transaction does), so whoever owns the files decides how the
 Every float is written with the fewest decimal digits that read back as the same double
 (``0.1``, ``-0``, ``1e+22``, ``0.6666666666666666``): Python's ``float()``, NumPy's
 ``loadtxt`` and pandas all return the logged value bit for bit. The formatting is Apache
-Arrow's C++ CSV writer (pyarrow), about twice as fast as ``np.savetxt`` with ``%.17g`` and a
-quarter smaller. NaN (a value that does not apply, such as ``V`` for a non-adaptive
-controller) is an empty cell; ``inf`` is written as ``inf``.
+Arrow's C++ CSV writer (pyarrow), about twice as fast as ``np.savetxt`` with ``%.17g`` (the
+files are barely smaller: a simulation's values mostly need 16 or 17 digits anyway). NaN (a
+value that does not apply, such as ``V`` for a non-adaptive controller) is an empty cell;
+``inf`` is written as ``inf``.
 
 :func:`parquet_bytes` writes the same table as Apache Parquet (``outputs.format: parquet``):
 one ``double`` column per CSV column, same names and order, NaN stored as null, zstd
