@@ -50,22 +50,10 @@ def test_a_broken_contract_is_caught(tmp_path):
     assert "adaptrack.controllers.base -> adaptrack.engines" in done.stdout
 
 
-#: Modules that landed over the limit this round in another engineer's area, still to be split
-#: (not yet moved so as not to break their work in progress). The test fails once one of them
-#: is under the limit (take it off the list) and for any other module over it.
-OVER_LIMIT = {
-    "plots.py": "issue 13 (the field's plots), 708 lines",
-    "report.py": "issue 13 (report.html), 700 lines",
-}
-
-
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_no_module_over_500_lines(path):
     lines = len(path.read_text().splitlines())
-    if str(path.relative_to(PACKAGE)) in OVER_LIMIT:
-        assert lines > 500, f"{path.name} is within the limit now: take it off OVER_LIMIT"
-    else:
-        assert lines <= 500
+    assert lines <= 500, f"{path.name} has {lines} lines"
 
 
 def test_simulation_class_is_at_most_250_lines():

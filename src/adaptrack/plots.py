@@ -33,11 +33,12 @@ matplotlib is imported by the renderer only, so the rest of the toolkit does not
 
 from __future__ import annotations
 
-import io
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
+
+from .figure_spec import MAX_POINTS, Event, FigureSpec, PanelSpec, TraceSpec, decimate
+from .plot_render import LOG_DECADES, log_axis, png_bytes, render_matplotlib
 
 __all__ = [
     "ALL_PLOTS",
@@ -50,137 +51,18 @@ __all__ = [
     "render_plots",
 ]
 
+# Re-exported from the modules they moved to (figure_spec, plot_render).
+_MOVED = (MAX_POINTS, LOG_DECADES, decimate, log_axis, png_bytes)
+
 #: Figure stems in drawing order (``outputs.plots`` accepts these names).
 ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification")
 
-#: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
-MAX_POINTS = 2400
 _LINES_PER_PANEL = 7
 _CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _G = 9.81
 
 
-@dataclass(frozen=True)
-class Event:
-    """A payload event drawn as a labelled vertical line.
-
-    Attributes:
-        time: Time of the event [s].
-        label: What happened, e.g. ``"box_1kg attached"``.
-    """
-
-    time: float
-    label: str
-
-
-@dataclass
-class TraceSpec:
-    """One plotted series.
-
-    Attributes:
-        label: Legend entry.
-        x: Abscissa (time [s]), shape (n,).
-        y: Ordinate, shape (n,); NaN leaves a gap.
-        color: CSS colour.
-        dash: Drawn dashed (truths, limits).
-        width: Line width [pt].
-        group: Controller the trace belongs to (the report's toggles), or ``""``.
-        role: ``"controller"``, ``"desired"``, ``"estimate"``, ``"truth"``, ``"limit"`` or
-            ``"key"`` (an empty series that only explains a line style in the legend).
-        legend: Listed in the legend (a truth is named by hover only; one key explains them).
-    """
-
-    label: str
-    x: np.ndarray
-    y: np.ndarray
-    color: str
-    dash: bool = False
-    width: float = 1.1
-    group: str = ""
-    role: str = "controller"
-    legend: bool = True
-
-
-@dataclass
-class PanelSpec:
-    """One axes: a y label with units, traces, optional log scale and a note.
-
-    Attributes:
-        ylabel: Quantity and unit, e.g. ``"panda_joint1 [rad]"``.
-        traces: Series, drawn in order.
-        log: Logarithmic y axis.
-        note: Text shown in the panel (what is absent and why, what was marked).
-    """
-
-    ylabel: str
-    traces: list[TraceSpec] = field(default_factory=list)
-    log: bool = False
-    note: str = ""
-
-
-@dataclass
-class FigureSpec:
-    """One figure: stacked panels sharing the time axis.
-
-    Attributes:
-        key: File stem (``tracking`` -> ``tracking.png``).
-        title: Figure title.
-        panels: Panels, top to bottom.
-        events: Payload events, drawn on every panel and labelled on the top one.
-        caption: One or two lines under the title (what the dashed lines are, ...).
-        xlabel: Label of the shared x axis.
-    """
-
-    key: str
-    title: str
-    panels: list[PanelSpec]
-    events: list[Event] = field(default_factory=list)
-    caption: str = ""
-    xlabel: str = "time [s]"
-
-    @property
-    def filename(self) -> str:
-        """PNG file name."""
-        return f"{self.key}.png"
-
-
-# ----------------------------------------------------------------------------------------------
-# helpers
-# ----------------------------------------------------------------------------------------------
-
-
-def decimate(x: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """Min/max decimation: each of ``max_points/2`` buckets keeps its extreme samples.
-
-    Peaks survive (a plain stride would skip them); NaNs are kept as gaps.
-
-    Args:
-        x: Abscissa, shape (n,), non-decreasing.
-        y: Ordinate, shape (n,).
-        max_points: Largest number of points returned.
-
-    Returns:
-        ``(x, y)`` with at most ``max_points`` samples, in order.
-    """
-    n = len(x)
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    if n <= max_points:
-        return x, y
-    buckets = max(1, max_points // 2)
-    size = -(-n // buckets)  # ceil: every bucket but the last is full
-    finite = np.isfinite(y)
-    lo_val = np.where(finite, y, np.inf)
-    hi_val = np.where(finite, y, -np.inf)
-    pad = buckets * size - n
-    lo_val = np.concatenate([lo_val, np.full(pad, np.inf)]).reshape(buckets, size)
-    hi_val = np.concatenate([hi_val, np.full(pad, -np.inf)]).reshape(buckets, size)
-    offsets = np.arange(buckets) * size
-    keep = np.concatenate([[0, n - 1], offsets + np.argmin(lo_val, axis=1), offsets + np.argmax(hi_val, axis=1),
-                           np.flatnonzero(~finite)[: max_points // 10]])
-    index = np.unique(np.clip(keep, 0, n - 1))
-    return x[index], y[index]
 
 
 def _positive(y: np.ndarray) -> np.ndarray:
@@ -586,107 +468,6 @@ def _identification(main, name, events, max_points) -> FigureSpec:
         exc.note = f"the first {d.window:g} s fill the window"
     return FigureSpec("identification", f"{name}: parameter error and excitation", [err, exc], events,
                       caption="K: base parameters of the robot; Pi: projector on the row space of this run's regressor")
-
-
-# ----------------------------------------------------------------------------------------------
-# matplotlib
-# ----------------------------------------------------------------------------------------------
-
-_WIDTH = 10.5  # in
-_LEFT, _RIGHT = 1.05, 2.75  # in: y labels; the legends sit right of the axes
-
-
-def render_matplotlib(spec: FigureSpec):
-    """Draw one figure with matplotlib; returns the ``matplotlib.figure.Figure``.
-
-    Every panel gets its own legend (right of the axes, so it hides no data), payload events
-    are dotted vertical lines on every panel and labelled on the top one, and the x range
-    starts slightly before 0 so that an event at t = 0 stays visible.
-    """
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        matplotlib.use("Agg", force=True)
-    from matplotlib.figure import Figure
-
-    rows = len(spec.panels)
-    top_in = 0.75 + (0.18 if spec.caption else 0.0) + (0.2 if spec.events else 0.0)
-    # a panel is tall enough for its legend (about 0.13 in per entry)
-    heights = [max(1.75, 0.135 * sum(1 for tr in p.traces if tr.label and tr.legend) + 0.35) for p in spec.panels]
-    height = sum(heights) + 0.3 * (rows - 1) + top_in + 0.5
-    fig = Figure(figsize=(_WIDTH, height))
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})[:, 0]
-    fig.subplots_adjust(left=_LEFT / _WIDTH, right=1 - _RIGHT / _WIDTH, top=1 - top_in / height,
-                        bottom=0.5 / height, hspace=0.3 * rows / max(sum(heights), 1e-9))
-    fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
-    if spec.caption:
-        fig.text(0.5, 1 - 0.42 / height, spec.caption, ha="center", va="top", fontsize=7.5, color="0.3", wrap=True)
-    t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
-    for ax, panel in zip(axes, spec.panels):
-        for tr in panel.traces:
-            ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
-                    label=tr.label if tr.label and tr.legend else "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
-        y_range = log_axis(panel)
-        if y_range is not None:
-            ax.set_yscale("log")
-            ax.set_ylim(*y_range)
-        ax.set_ylabel(_wrap_label(panel.ylabel), fontsize=8)
-        ax.tick_params(labelsize=7.5)
-        ax.grid(True, alpha=0.3, lw=0.5)
-        for ev in spec.events:
-            ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
-        if panel.note:  # in the right margin, below the legend: a note never hides data
-            import textwrap
-
-            ax.text(1.01, 0.0, textwrap.fill(panel.note, 48), transform=ax.transAxes, fontsize=6.5, color="0.25",
-                    va="bottom", ha="left")
-        if any(tr.label and tr.legend for tr in panel.traces):
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
-    axes[0].set_xlim(-0.01 * t_max, t_max * 1.005)
-    for ev in spec.events:
-        axes[0].annotate(ev.label, xy=(ev.time, 1.0), xycoords=("data", "axes fraction"), xytext=(2, 3),
-                         textcoords="offset points", fontsize=7, color="0.2", rotation=0, va="bottom")
-    axes[-1].set_xlabel(spec.xlabel, fontsize=8.5)
-    return fig
-
-
-#: A log panel shows at most this many decades below its largest value (V, ||s|| start at 0).
-LOG_DECADES = 10
-
-
-def log_axis(panel: PanelSpec) -> tuple[float, float] | None:
-    """The y range of a log panel, or ``None`` when a linear axis reads better.
-
-    The range runs from the smallest positive value (at most :data:`LOG_DECADES` below the
-    largest, so an exact zero at t = 0 does not stretch it) to the largest, with a margin; data
-    within one decade is drawn on a linear axis instead (a log axis would label no tick).
-    """
-    if not panel.log:
-        return None
-    values = [tr.y[np.isfinite(tr.y) & (tr.y > 0)] for tr in panel.traces if tr.y.size]
-    values = [v for v in values if v.size]
-    if not values:
-        return None
-    hi = max(float(v.max()) for v in values)
-    lo = max(min(float(v.min()) for v in values), hi * 10.0 ** -LOG_DECADES)
-    if hi < 10.0 * lo:
-        return None
-    return lo / 1.6, hi * 1.6
-
-
-def _wrap_label(label: str, width: int = 24) -> str:
-    """A long "quantity [unit]" label on two lines: the panels are short."""
-    if len(label) <= width or " [" not in label:
-        return label
-    head, unit = label.rsplit(" [", 1)
-    return f"{head}\n[{unit}"
-
-
-def png_bytes(fig, dpi: int = 100) -> bytes:
-    """PNG of a matplotlib figure (no timestamp metadata, so equal figures give equal bytes)."""
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
-    return buffer.getvalue()
 
 
 def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:

@@ -51,6 +51,7 @@ from ruamel.yaml.error import YAMLError
 
 from .bounded_yaml import load_text, read_file
 from .errors import AdaptrackError, ScenarioError
+from .results import atomic_write_text
 from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.sweep's)
     METRICS,
     Distribution,
@@ -61,7 +62,6 @@ from .sweep_schema import (  # noqa: F401 (re-exported: the schema's names are a
     Sweep,
     SweepOutputs,
 )
-from .results import atomic_write_text
 from .sweep_table import (  # noqa: F401 (read_table, write_table: re-exported)
     TableLog,
     columns_for,
@@ -381,7 +381,7 @@ def run_sweep(
     atomic_write_text(out / "sweep.json", json.dumps(meta, indent=2) + "\n")
     if plots:
         plot_table(out, table, sweep)
-        from .report import write_sweep_report
+        from .sweep_report import write_sweep_report
 
         write_sweep_report(out / "report.html", table, sweep.varied, name=name, meta=meta,
                            monte_carlo=sweep.monte_carlo is not None)
