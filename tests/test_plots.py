@@ -196,6 +196,59 @@ def test_decimation_keeps_every_extreme_and_the_ends(rng):
     assert np.array_equal(short_y, y[:10])
 
 
+def test_decimation_by_chunks_keeps_every_bucket_extreme_and_reads_no_full_length_series(rng):
+    """A derived series (a norm per row) read chunk by chunk: the same points as the whole array,
+    every bucket's own min and max among them (a spike on a chunk boundary too), never a block
+    longer than a chunk."""
+    n, max_points, chunk = 200_001, 1400, 10_000
+    x = np.linspace(0.0, 20.0, n)
+    e = np.cumsum(rng.standard_normal((n, 3)), axis=0) * 1e-3
+    size = -(-n // (max_points // 2))
+    boundary = size * -(-chunk // size)  # first row of the second chunk
+    e[boundary] = [50.0, 0.0, 0.0]       # a one-sample spike right on it
+    e[boundary - 1] = [0.0, 0.0, 0.0]    # and the series' minimum just before it
+    e[777] = np.nan                      # a gap
+    requested = []
+
+    def norm_rows(start, stop):
+        requested.append(stop - start)
+        return np.linalg.norm(e[start:stop], axis=1)
+
+    xd, yd = decimate(x, norm_rows, max_points, chunk=chunk)
+    whole = np.linalg.norm(e, axis=1)
+    xw, yw = decimate(x, whole, max_points)
+    assert np.array_equal(xd, xw) and np.array_equal(yd, yw, equal_nan=True)
+    assert max(requested) <= -(-chunk // size) * size < n
+    assert yd[np.nanargmax(yd)] == 50.0 and np.nanmin(yd) == 0.0 and np.isnan(yd).sum() == 1
+    index = np.searchsorted(x, xd)
+    assert np.array_equal(whole[index], yd, equal_nan=True)
+    kept = set(index.tolist())
+    for start in range(0, n, size):  # every bucket's extremes, found independently
+        block = whole[start:start + size]
+        finite = np.flatnonzero(np.isfinite(block))
+        lo = start + finite[np.argmin(block[finite])]
+        hi = start + finite[np.argmax(block[finite])]
+        assert lo in kept and hi in kept, start
+    assert len(xd) <= max_points + 3
+
+
+def test_log_axis_powers_are_drawn_without_mathtext():
+    from adaptrack.plot_render import unicode_power
+
+    assert unicode_power(r"$\mathdefault{10^{-4}}$") == "10\u207b\u2074"
+    assert unicode_power(r"$\mathdefault{10^{0}}$") == "10\u2070"
+    assert unicode_power(r"$\mathdefault{2\times10^{13}}$") == "2\u00d710\u00b9\u00b3"
+    assert unicode_power("0.5") == "0.5"
+    spec = outcome_specs(prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=2"])).execute(),
+                         which=("error",))[0]
+    fig = render_matplotlib(spec)
+    fig.canvas.draw()
+    log_ax = fig.axes[-1]
+    assert log_ax.get_yscale() == "log"
+    labels = [t.get_text() for t in log_ax.get_yticklabels() if t.get_text()]
+    assert labels and all("$" not in t and t.startswith("10") for t in labels), labels
+
+
 def test_adaptation_time_constants_are_those_of_the_linear_error_dynamics(rng):
     """Modes of  d/dt phi~ = -Gamma F / T phi~  by a non-symmetric eigen-solver, independently."""
     p, T = 5, 7.0

@@ -11,10 +11,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "decimate"]
+__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "decimate", "signal_rows"]
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
+#: Rows of a series read at a time by :func:`decimate` (so a derived series never exists at full length).
+DECIMATION_CHUNK = 65_536
 
 
 @dataclass(frozen=True)
@@ -106,34 +108,85 @@ class FigureSpec:
 # ----------------------------------------------------------------------------------------------
 
 
-def decimate(x: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,
+             chunk: int = DECIMATION_CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """Min/max decimation: each of ``max_points/2`` buckets keeps its extreme samples.
 
-    Peaks survive (a plain stride would skip them); NaNs are kept as gaps.
+    Peaks survive (a plain stride would skip them); NaNs are kept as gaps (the first
+    ``max_points/10`` of them). The series is read chunk by chunk (whole buckets at a time), so a
+    derived series (a norm, a difference of logged signals) never exists at full length: pass
+    ``y`` as a function of a row range.
 
     Args:
         x: Abscissa, shape (n,), non-decreasing.
-        y: Ordinate, shape (n,).
-        max_points: Largest number of points returned.
+        y: Ordinate, shape (n,), or a function ``y(start, stop)`` returning rows
+            ``start:stop`` of it, shape (stop - start,).
+        max_points: Largest number of points returned (its half is the number of buckets).
+        chunk: Rows read at a time, at least (rounded up to whole buckets).
 
     Returns:
-        ``(x, y)`` with at most ``max_points`` samples, in order.
+        ``(x, y)`` with at most ``max_points`` samples (more only by the kept NaNs), in order;
+        every one is a sample of the series.
     """
-    n = len(x)
     x = np.asarray(x, float)
-    y = np.asarray(y, float)
+    n = len(x)
+    rows = y if callable(y) else (lambda a, b, _y=np.asarray(y, float): _y[a:b])
     if n <= max_points:
-        return x, y
+        return x, np.asarray(rows(0, n), float)
     buckets = max(1, max_points // 2)
     size = -(-n // buckets)  # ceil: every bucket but the last is full
-    finite = np.isfinite(y)
-    lo_val = np.where(finite, y, np.inf)
-    hi_val = np.where(finite, y, -np.inf)
-    pad = buckets * size - n
-    lo_val = np.concatenate([lo_val, np.full(pad, np.inf)]).reshape(buckets, size)
-    hi_val = np.concatenate([hi_val, np.full(pad, -np.inf)]).reshape(buckets, size)
-    offsets = np.arange(buckets) * size
-    keep = np.concatenate([[0, n - 1], offsets + np.argmin(lo_val, axis=1), offsets + np.argmax(hi_val, axis=1),
-                           np.flatnonzero(~finite)[: max_points // 10]])
-    index = np.unique(np.clip(keep, 0, n - 1))
-    return x[index], y[index]
+    step = size * max(1, -(-chunk // size))
+    kept_index, kept_value = [], []
+    gaps_left = max_points // 10
+    for start in range(0, n, step):
+        stop = min(n, start + step)
+        values = np.asarray(rows(start, stop), float)
+        finite = np.isfinite(values)
+        count = -(-(stop - start) // size)
+        pad = count * size - (stop - start)
+        lo = np.concatenate([np.where(finite, values, np.inf), np.full(pad, np.inf)]).reshape(count, size)
+        hi = np.concatenate([np.where(finite, values, -np.inf), np.full(pad, -np.inf)]).reshape(count, size)
+        offsets = np.arange(count) * size
+        local = [offsets + np.argmin(lo, axis=1), offsets + np.argmax(hi, axis=1)]
+        if gaps_left > 0:
+            gaps = np.flatnonzero(~finite)[:gaps_left]
+            gaps_left -= gaps.size
+            local.append(gaps)
+        if start == 0:
+            local.append(np.zeros(1, int))
+        if stop == n:
+            local.append(np.full(1, stop - start - 1))
+        local_index = np.unique(np.clip(np.concatenate(local), 0, stop - start - 1))
+        kept_index.append(start + local_index)
+        kept_value.append(values[local_index])
+    index = np.concatenate(kept_index)
+    return x[index], np.concatenate(kept_value)
+
+
+def signal_rows(result, signal: str, column: int | None = None, transform=None):
+    """Rows ``start:stop`` of a logged signal as a function, for :func:`~adaptrack.figure_spec.decimate`.
+
+    The one place where the figures read a :class:`~adaptrack.results.Result`'s series: a
+    derived series (``transform``, e.g. a norm per row) is computed one chunk at a time, never
+    at full length.
+
+    Args:
+        result: The run's :class:`~adaptrack.results.Result`.
+        signal: Attribute name (``"q"``, ``"e"``, ``"s"``, ``"tau"``, ``"V"``, ...).
+        column: Column to take (a joint), or ``None`` for the whole row.
+        transform: Function of the block of rows (after ``column``), or ``None``.
+
+    Returns:
+        ``rows(start, stop) -> ndarray``, or ``None`` when the result does not carry the signal.
+    """
+    values = getattr(result, signal)
+    if values is None:
+        return None
+
+    def rows(start: int, stop: int) -> np.ndarray:
+        block = values[start:stop]
+        if column is not None:
+            block = block[:, column]
+        return transform(block) if transform is not None else block
+
+    return rows

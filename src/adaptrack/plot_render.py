@@ -7,6 +7,8 @@ need it.
 from __future__ import annotations
 
 import io
+import re
+import textwrap
 
 import numpy as np
 
@@ -17,6 +19,34 @@ __all__ = ["LOG_DECADES", "log_axis", "png_bytes", "render_matplotlib"]
 
 _WIDTH = 10.5  # in
 _LEFT, _RIGHT = 1.05, 2.75  # in: y labels; the legends sit right of the axes
+_CAPTION_CHARS = 175  # characters per caption line at 7.5 pt across the figure's width
+_SUPERSCRIPT = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
+_MATHTEXT_POWER = re.compile(r"^\$\\mathdefault\{(?:(?P<m>[0-9.]+)\\times)?(?P<b>10)\^\{(?P<e>-?[0-9]+)\}\}\$$")
+
+
+def unicode_power(label: str) -> str:
+    r"""``"$\mathdefault{10^{-4}}$"`` as ``"10⁻⁴"`` (``"2×10⁻⁴"``): the same label without mathtext.
+
+    matplotlib's log-axis labels are mathtext, whose parser costs ~20 ms per new label; the
+    superscript digits of the default font draw the same power as plain text. Any other
+    label is returned unchanged.
+    """
+    match = _MATHTEXT_POWER.match(label)
+    if match is None:
+        return label
+    mantissa = f"{match['m']}\u00d7" if match["m"] else ""
+    return f"{mantissa}10{match['e'].translate(_SUPERSCRIPT)}"
+
+
+def _unicode_log_formatter():
+    """A log-axis tick formatter like matplotlib's, drawing powers as plain text."""
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    class UnicodeLogFormatter(LogFormatterSciNotation):
+        def __call__(self, x, pos=None):
+            return unicode_power(super().__call__(x, pos))
+
+    return UnicodeLogFormatter()
 
 
 def render_matplotlib(spec: FigureSpec):
@@ -43,7 +73,9 @@ def render_matplotlib(spec: FigureSpec):
                         bottom=0.5 / height, hspace=0.3 * rows / max(sum(heights), 1e-9))
     fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
     if spec.caption:
-        fig.text(0.5, 1 - 0.42 / height, spec.caption, ha="center", va="top", fontsize=7.5, color="0.3", wrap=True)
+        # wrapped here, not by matplotlib's wrap=True (which measures the text once per word)
+        fig.text(0.5, 1 - 0.42 / height, textwrap.fill(spec.caption, _CAPTION_CHARS), ha="center", va="top",
+                 fontsize=7.5, color="0.3")
     t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
     for ax, panel in zip(axes, spec.panels):
         for tr in panel.traces:
@@ -52,6 +84,7 @@ def render_matplotlib(spec: FigureSpec):
         y_range = log_axis(panel)
         if y_range is not None:
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(_unicode_log_formatter())
             ax.set_ylim(*y_range)
         ax.set_ylabel(_wrap_label(panel.ylabel), fontsize=8)
         ax.tick_params(labelsize=7.5)
@@ -59,8 +92,6 @@ def render_matplotlib(spec: FigureSpec):
         for ev in spec.events:
             ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
         if panel.note:  # in the right margin, below the legend: a note never hides data
-            import textwrap
-
             ax.text(1.01, 0.0, textwrap.fill(panel.note, 48), transform=ax.transAxes, fontsize=6.5, color="0.25",
                     va="bottom", ha="left")
         if any(tr.label and tr.legend for tr in panel.traces):

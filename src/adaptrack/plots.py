@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from .figure_spec import MAX_POINTS, Event, FigureSpec, PanelSpec, TraceSpec, decimate
+from .figure_spec import MAX_POINTS, Event, FigureSpec, PanelSpec, TraceSpec, decimate, signal_rows
 from .plot_render import LOG_DECADES, log_axis, png_bytes, render_matplotlib
 
 __all__ = [
@@ -61,8 +61,6 @@ _LINES_PER_PANEL = 7
 _CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _G = 9.81
-
-
 
 
 def _positive(y: np.ndarray) -> np.ndarray:
@@ -277,20 +275,17 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
     def controller_traces(signal, j=None, transform=None):
         traces = []
         for label, result in results.items():
-            y = getattr(result, signal)
-            if y is None:
+            rows = signal_rows(result, signal, j, transform)
+            if rows is None:
                 continue
-            y = y[:, j] if j is not None else y
-            if transform is not None:
-                y = transform(y)
-            x, yd = dec(result.time, y)
+            x, yd = dec(result.time, rows)
             traces.append(TraceSpec(label, x, yd, colors[label], group=label))
         return traces
 
     if "tracking" in which:
         panels = []
         for j, joint in enumerate(joints):
-            x, y = dec(main.time, main.q_d[:, j])
+            x, y = dec(main.time, signal_rows(main, "q_d", j))
             desired = TraceSpec("desired q_d", x, y, "#b0b0b0", width=4.0, role="desired")
             panels.append(PanelSpec(f"{joint} [{_joint_unit(model, j)}]", [desired, *controller_traces("q", j)]))
         out.append(FigureSpec("tracking", f"{name}: joint positions q against the desired q_d", panels, events,
@@ -425,10 +420,10 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
                 if parameterization is not None and parameterization.kind == "lumped" and parameterization.size == p:
                     label = lumped_definition(parameterization, k)
                 mark = f" ({marks[k]})" if marks is not None and marks[k] else ""
-                x, y = decimate(main.time, main.theta_hat[:, k], max_points)
+                x, y = decimate(main.time, signal_rows(main, "theta_hat", k), max_points)
                 panel.traces.append(TraceSpec(f"{label}{mark}", x, y, color, width=1.4, role="estimate"))
                 if main.theta_true is not None:
-                    x, y = decimate(main.time, main.theta_true[:, k], max_points)
+                    x, y = decimate(main.time, signal_rows(main, "theta_true", k), max_points)
                     panel.traces.append(TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth",
                                                   legend=False))
             if main.theta_true is not None:
