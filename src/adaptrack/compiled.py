@@ -55,7 +55,7 @@ from .compiled_layout import (  # noqa: F401 (the layout, re-exported)
     PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, INV_SQRT2, Layout,
 )
 
-__all__ = ["CompiledGradient", "Layout", "kernels", "refusal", "workspace_for"]
+__all__ = ["CompiledGradient", "Layout", "chunk_plan", "kernels", "refusal", "workspace_for"]
 
 
 # -- kernels ----------------------------------------------------------------------------------------
@@ -109,6 +109,28 @@ def workspace_for(controller) -> CompiledGradient:
     if workspace is None:
         workspace = _WORKSPACES[controller] = CompiledGradient(controller)
     return workspace
+
+
+def chunk_plan(steps: int, size: int, control_steps: int = 1):
+    """The drivers' chunks: ``(base, start, stop)``, each a window of views from row ``base``.
+
+    The loops take views ``states[base:]``, ``torques[base:]`` (and ``commands``, noise rows
+    from ``base // control_steps``) and a desired table from grid point ``base``, and run the
+    *local* steps ``start .. stop - 1`` (absolute ``base + start ..``). The first chunk has
+    ``base = start = 0``; every later one starts at local step 1, so its first kernel call
+    closes the previous chunk's last step (which reads no desired row) and opens its own.
+    ``base`` is a multiple of ``control_steps``, so control instants and noise rows fall on
+    the same local indices as absolute ones. Together the chunks cover steps ``0 .. steps - 1``.
+    """
+    size = max(control_steps, size // control_steps * control_steps)
+    base = 0
+    while True:
+        start = 0 if base == 0 else 1
+        stop = min(size + 1, steps - base)
+        if stop <= start:
+            return
+        yield base, start, stop
+        base += size
 
 
 def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
@@ -207,18 +229,22 @@ class CompiledGradient:
             layout.view(ws, O_FCPL)[:] = 0.0
             ws[H_PLANT_EPS] = 0.0
 
-    def run_rk4(self, x0, table, states, torques, phases, progress=None, bridge=None) -> int:
+    def run_rk4(self, x0, desired, states, torques, phases, progress=None, bridge=None, chunk=4096) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
 
         Args:
             x0: Initial state [q, dq, phi_hat].
-            table: Desired motion, shape (2 n - 1, 3 nv): grid point k at row 2k, the midpoint
-                of step k at row 2k + 1, each row [q_d, dq_d, ddq_d].
+            desired: ``desired(base, stop)``: the desired motion from grid point ``base`` to
+                ``stop`` (inclusive), shape (2 (stop - base) + 1, 3 nv): grid point base + i
+                at row 2i, the midpoint of step base + i at row 2i + 1, each row
+                [q_d, dq_d, ddq_d] (:meth:`~adaptrack.engines.base.Problem.desired_table`).
+                Asked for one chunk at a time (:func:`chunk_plan`).
             states, torques: Logs, shapes (n, 2 nv + p) and (n, nv); row 0 of ``states`` is set.
             phases: ``[(first step, plant model, plant data), ...]``, sorted, from step 0.
             progress: ``progress(k, total)`` now and then.
             bridge: The loaded native bridge (:func:`adaptrack.native.bridge`): the same
                 kernels in one compiled loop per chunk; ``None``: the Python loop below.
+            chunk: Steps per chunk of desired motion.
 
         Returns:
             ``-1`` when every step stayed finite, else the step k whose update was not finite.
@@ -228,7 +254,7 @@ class CompiledGradient:
         ws = self.ws
         self.x[:] = x0
         if bridge is not None:
-            return self._run_native(bridge, "rk4", table, states, torques, phases, progress)
+            return self._run_native(bridge, "rk4", desired, states, torques, phases, progress, chunk=chunk)
         q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
         model, data, j = self.model, self.data, self.joint
         aba = pin.aba
@@ -238,7 +264,9 @@ class CompiledGradient:
         phase, next_switch = 0, switches[0]
         _, plant_model, plant_data = phases[0]
         ddq = effort  # not read when opening step 0
-        # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches.
+        table = None
+        # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches; the
+        # kernels index the chunk's views locally (kl), phases and progress go by the step k.
         if j is None:  # two calls per stage: polarized regressors, or the fixed model's RNEAs
             if self.plan == PLAN_KNOWN:
                 post, call = kernels_["rk4_post_known"], pin.rnea
@@ -247,66 +275,75 @@ class CompiledGradient:
                 if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
                     reg_1d = call
                     call = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-            for k in range(n - 1):
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                if not step(ws, table, ddq, states, torques, k):
-                    return k - 1
-                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 0)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 1)
-                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 2)
-                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 3)
-                post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
+            for base, start, stop in chunk_plan(n - 1, chunk):
+                table = desired(base, base + stop)
+                st, tq = states[base:], torques[base:]
+                for kl in range(start, stop):
+                    k = base + kl
+                    if k == next_switch:
+                        phase += 1
+                        _, plant_model, plant_data = phases[phase]
+                        next_switch = switches[phase]
+                    if not step(ws, table, ddq, st, tq, kl):
+                        return k - 1
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 0)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 1)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 1)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 2)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 2)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 3)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 3)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    if progress is not None and k % report_every == 0:
+                        progress(k, n - 1)
         else:
             post = kernels_["rk4_post_body"]
             rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
             if self._shape is not None:
                 jac_1d = jac
                 jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
-            for k in range(n - 1):
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                if not step(ws, table, ddq, states, torques, k):
-                    return k - 1
-                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 0)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 1)
-                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 2)
-                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, table, ddq, k, 3)
-                t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
-        if not step(ws, table, ddq, states, torques, n - 1):
+            for base, start, stop in chunk_plan(n - 1, chunk):
+                table = desired(base, base + stop)
+                st, tq = states[base:], torques[base:]
+                for kl in range(start, stop):
+                    k = base + kl
+                    if k == next_switch:
+                        phase += 1
+                        _, plant_model, plant_data = phases[phase]
+                        next_switch = switches[phase]
+                    if not step(ws, table, ddq, st, tq, kl):
+                        return k - 1
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 0)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 1)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 1)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 2)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 2)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 3)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 3)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    if progress is not None and k % report_every == 0:
+                        progress(k, n - 1)
+        if not step(ws, table, ddq, states, torques, n - 1):  # closes the last step (reads no desired row)
             return n - 2
         return -1
 
-    def run_sampled(self, x0, table, states, torques, commands, phases, control_steps, noise, progress=None,
-                    bridge=None) -> int:
+    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
+                    bridge=None, chunk=4096) -> int:
         """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
 
         Args:
-            x0, table, states, torques, phases, progress: As for :meth:`run_rk4`.
+            x0, desired, states, torques, phases, progress, chunk: As for :meth:`run_rk4` (the
+                midpoint rows of the desired motion are not read).
             commands: Log of the commanded torque, shape (n, nv).
             control_steps: Steps dt per control period.
             noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
@@ -324,8 +361,8 @@ class CompiledGradient:
         ws = self.ws
         self.x[:] = x0
         if bridge is not None:
-            return self._run_native(bridge, "sampled", table, states, torques, phases, progress,
-                                    (commands, noise_q, noise_dq, noise_tau), control_steps)
+            return self._run_native(bridge, "sampled", desired, states, torques, phases, progress,
+                                    (commands, noise_q, noise_dq, noise_tau), control_steps, chunk)
         q, dq, effort = self.stage_q, self.stage_dq, self.effort
         mq = self.layout.view(ws, O_MQ)
         v1, v2, a = self.v1, self.v2, self.ddq_r
@@ -356,33 +393,45 @@ class CompiledGradient:
         phase, next_switch = 0, switches[0]
         _, plant_model, plant_data = phases[0]
         ddq = effort
-        for k in range(n - 1):
-            if k == next_switch:
-                phase += 1
-                _, plant_model, plant_data = phases[phase]
-                next_switch = switches[phase]
-            sample = k % control_steps == 0
-            if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, sample):
-                return k - 1
-            if sample:
-                control(k // control_steps)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ws, ddq, 1)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ws, ddq, 2)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ws, ddq, 3)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            if progress is not None and k % report_every == 0:
-                progress(k, n - 1)
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+            table = desired(base, base + stop)
+            st, tq, cm = states[base:], torques[base:], commands[base:]
+            nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
+            for kl in range(start, stop):
+                k = base + kl
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                sample = k % control_steps == 0
+                if not step(ws, table, ddq, st, tq, cm, nq, ndq, kl, sample):
+                    return k - 1
+                if sample:
+                    control(k // control_steps)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
         if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
             return n - 2
         return -1
 
     # -- the same loops with no Python inside (adaptrack.native) --------------------------------------
 
-    def _run_native(self, bridge, kind, table, states, torques, phases, progress, sampled=(), control_steps=1) -> int:
-        """``run_rk4`` / ``run_sampled`` as one compiled loop per chunk (:mod:`adaptrack._native_kernels`)."""
+    def _run_native(self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1,
+                    chunk=4096) -> int:
+        """``run_rk4`` / ``run_sampled`` as one compiled loop per chunk (:mod:`adaptrack._native_kernels`).
+
+        Each chunk of :func:`chunk_plan` is one call of the loop on views from row ``base``
+        (states, torques, commands, noise rows from ``base // control_steps``, the phase
+        switches shifted by ``-base``), over its local steps ``start .. stop - 1``.
+        """
         nv, ws = self.nv, self.ws
         robot = np.array(bridge.address(self.model, self.data), dtype=np.uintp)
         plants = np.array([bridge.address(m, d) for _, m, d in phases], dtype=np.uintp).reshape(-1, 2)
@@ -398,20 +447,25 @@ class CompiledGradient:
                        np.zeros((6, nv)), ddq)
         plan = "known" if self.plan == PLAN_KNOWN else "regressor" if self.joint is None else "body"
         loop = bridge.kernels[f"{kind}_{plan}"]
-        if kind == "rk4":
-            head, tail = (ws, table, states, torques, robot, plants, switches, *scratch), ()
-        else:
-            commands, *noise = sampled
-            head, tail = (ws, table, states, torques, commands, *noise, robot, plants, switches, *scratch), (control_steps,)
         n = states.shape[0]
-        chunk = max(1, (n - 1) // 50) if progress is not None else n - 1
-        for start in range(0, n - 1, chunk):
-            stop = min(start + chunk, n - 1)
-            bad = loop(*head, *tail, start, stop)
+        if progress is not None:  # about 50 reports over the run
+            chunk = min(chunk, max(control_steps, (n - 1) // 50))
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+            table = desired(base, base + stop)
+            shifted = switches - base
+            if kind == "rk4":
+                args = (ws, table, states[base:], torques[base:], robot, plants, shifted, *scratch)
+            else:
+                commands, noise_q, noise_dq, noise_tau = sampled
+                i0 = base // control_steps
+                args = (ws, table, states[base:], torques[base:], commands[base:], noise_q[i0:], noise_dq[i0:],
+                        noise_tau[i0:], robot, plants, shifted, *scratch, control_steps)
+            bad = loop(*args, start, stop)
             if bad >= 0:
-                return bad
+                return base + bad
             if progress is not None:
-                progress(stop - 1, n - 1)
+                progress(base + stop - 1, n - 1)
         k = self._k
         if kind == "rk4":
             finite = k["rk4_step"](ws, table, ddq, states, torques, n - 1)

@@ -233,16 +233,13 @@ class Simulation:
         return nq, ndq, ntau
 
     def problem(self) -> Problem:
-        """The run as the engines see it (desired motion sampled on the grid, noise drawn)."""
+        """The run as the engines see it (noise drawn; the desired motion sampled by chunks on demand)."""
         n, dt = self.n_samples, self.dt
-        grid = np.arange(n) * dt
-        q_d, dq_d, ddq_d = self.trajectory.sample(grid)
         sampled = self.mode == "sampled"
-        midpoints = (np.empty((0, self.robot.nv)),) * 3 if sampled else self.trajectory.sample(grid[:-1] + 0.5 * dt)
         noise = self._noise((n - 1) // self.control_steps + 1 if sampled else n) if not self._ideal else (None,) * 3
         return Problem(
-            self.controller, self.plant, self.trajectory, tuple(self.robot.joint_names), dt, n, self.q0, self.dq0, q_d, dq_d, ddq_d,
-            midpoints, mode=self.mode, control_steps=self.control_steps, control_rate=self.control_rate,
+            self.controller, self.plant, self.trajectory, tuple(self.robot.joint_names), dt, n, self.q0, self.dq0,
+            mode=self.mode, control_steps=self.control_steps, control_rate=self.control_rate,
             adaptation_integrator=self.adaptation_integrator,
             torque_limits=self.torque_limits if self.saturation else None, noise=noise, ideal=self._ideal,
             bound=None if self._ideal else DIVERGENCE_BOUND, mujoco_plant=self.mujoco_plant,

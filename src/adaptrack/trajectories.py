@@ -240,10 +240,21 @@ class Fourier(Trajectory):
         wl = 2.0 * np.pi * self.base_frequency * np.arange(1, a.shape[1] + 1)  # (L,)
         arg = t[:, None] * wl[None, :]  # (N, L)
         sin, cos = np.sin(arg), np.cos(arg)
-        q = np.asarray(self.offsets, float)[None, :] + (sin / wl) @ a.T - (cos / wl) @ b.T
-        dq = cos @ a.T + sin @ b.T
-        ddq = (-sin * wl) @ a.T + (cos * wl) @ b.T
-        return q, dq, ddq
+        # Sums over the harmonics written out, term by term: a matrix product (BLAS) rounds a
+        # row differently depending on how many rows it is given, and the engines sample the
+        # run a chunk at a time; this way every instant gets the same bits however it is sampled.
+        n = t.shape[0]
+        q_sin, q_cos, dq_cos, dq_sin, ddq_sin, ddq_cos = (np.zeros((n, a.shape[0])) for _ in range(6))
+        for l in range(a.shape[1]):
+            s_l, c_l = sin[:, l : l + 1], cos[:, l : l + 1]
+            q_sin += (s_l / wl[l]) * a[:, l]
+            q_cos += (c_l / wl[l]) * b[:, l]
+            dq_cos += c_l * a[:, l]
+            dq_sin += s_l * b[:, l]
+            ddq_sin += (-s_l * wl[l]) * a[:, l]
+            ddq_cos += (c_l * wl[l]) * b[:, l]
+        q = np.asarray(self.offsets, float)[None, :] + q_sin - q_cos
+        return q, dq_cos + dq_sin, ddq_sin + ddq_cos
 
     def extremes(self, points: int = 2000) -> dict[str, np.ndarray]:
         """Min/max of position and max |velocity| per joint over one period (dense sampling)."""

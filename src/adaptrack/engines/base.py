@@ -6,6 +6,11 @@ says whether it can run it (:meth:`Engine.plan`: a :class:`Plan`, or the reason 
 runs it (:meth:`Engine.run`), returning the logged arrays as a :class:`LoopOutcome`. It never
 builds the :class:`~adaptrack.results.Result`: that is the run layer's
 (:class:`~adaptrack.simulation.Simulation`), the same for every engine.
+
+The desired motion is not held for the whole run: engines ask for it a chunk of steps at a
+time (:meth:`Problem.desired`, :meth:`Problem.desired_midpoints`, :meth:`Problem.desired_table`,
+at most :data:`CHUNK_STEPS` steps each), so a run's memory is its logged states and torques
+plus a bounded window, whatever its duration.
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Divergence", "Engine", "LoopOutcome", "Plan", "Problem"]
+__all__ = ["CHUNK_STEPS", "Divergence", "Engine", "LoopOutcome", "Plan", "Problem"]
+
+#: Steps per chunk of desired motion the engines request (bounds the memory of a run's window).
+CHUNK_STEPS = 4096
 
 
 @dataclass
@@ -32,9 +40,6 @@ class Problem:
         dt: Integration step [s].
         n_samples: Logged samples (steps + 1).
         q0, dq0: Initial state, shape (nv,).
-        q_d, dq_d, ddq_d: Desired motion at every grid point, shape (n_samples, nv).
-        midpoints: Desired motion at every step's midpoint ``(q_d, dq_d, ddq_d)``, each shape
-            (n_samples - 1, nv).
         mode: ``"continuous"`` or ``"sampled"``.
         control_steps: Steps ``dt`` per control period (1 in the continuous mode).
         control_rate: f_c [Hz] of the sampled mode (``None`` in the continuous mode).
@@ -57,10 +62,6 @@ class Problem:
     n_samples: int
     q0: np.ndarray
     dq0: np.ndarray
-    q_d: np.ndarray
-    dq_d: np.ndarray
-    ddq_d: np.ndarray
-    midpoints: tuple[np.ndarray, np.ndarray, np.ndarray]
     mode: str = "continuous"
     control_steps: int = 1
     control_rate: float | None = None
@@ -80,6 +81,51 @@ class Problem:
     def sampled(self) -> bool:
         """Whether the controller runs at sample instants (zero-order hold)."""
         return self.mode == "sampled"
+
+    def desired(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired motion ``(q_d, dq_d, ddq_d)`` at the grid points ``k0 .. k1 - 1``, each shape (k1 - k0, nv).
+
+        The instants are ``k dt`` (the same doubles whatever the chunk), and the trajectories
+        sample row by row, so any chunking gives the bits of one whole-run sample.
+        """
+        return self.trajectory.sample(np.arange(k0, k1) * self.dt)
+
+    def desired_midpoints(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired motion at the midpoints ``k dt + dt/2`` of the steps ``k0 .. k1 - 1``, each shape (k1 - k0, nv)."""
+        return self.trajectory.sample(np.arange(k0, k1) * self.dt + 0.5 * self.dt)
+
+    def desired_table(self, base: int, stop: int, midpoints: bool = True) -> np.ndarray:
+        """The compiled loops' desired rows from grid point ``base`` to ``stop`` (inclusive).
+
+        Row ``2 i`` is grid point ``base + i`` and row ``2 i + 1`` the midpoint of step
+        ``base + i`` (zeros when ``midpoints`` is false), each row ``[q_d, dq_d, ddq_d]``;
+        shape (2 (stop - base) + 1, 3 nv).
+        """
+        table = np.zeros((2 * (stop - base) + 1, 3 * self.nv))
+        table[0::2] = np.hstack(self.desired(base, stop + 1))
+        if midpoints and stop > base:
+            table[1::2] = np.hstack(self.desired_midpoints(base, stop))
+        return table
+
+    @property
+    def q_d(self) -> np.ndarray:
+        """Desired positions at every grid point, shape (n_samples, nv) (memory in the duration: engines use :meth:`desired`)."""
+        return self.desired(0, self.n_samples)[0]
+
+    @property
+    def dq_d(self) -> np.ndarray:
+        """Desired velocities at every grid point, shape (n_samples, nv) (as :attr:`q_d`)."""
+        return self.desired(0, self.n_samples)[1]
+
+    @property
+    def ddq_d(self) -> np.ndarray:
+        """Desired accelerations at every grid point, shape (n_samples, nv) (as :attr:`q_d`)."""
+        return self.desired(0, self.n_samples)[2]
+
+    @property
+    def midpoints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired motion at every step's midpoint, each shape (n_samples - 1, nv) (as :attr:`q_d`)."""
+        return self.desired_midpoints(0, self.n_samples - 1)
 
     def initial_state(self) -> np.ndarray:
         r""":math:`x_0 = [q_0, \dot q_0, \xi_0]` (plant, then controller states)."""

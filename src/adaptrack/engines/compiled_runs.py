@@ -5,6 +5,21 @@ Both engines hold the same kernels (:mod:`adaptrack._kernels`) and workspace
 Pinocchio's bindings, ``native`` from one compiled loop through the C++ bridge. Which
 declarations they accept is :func:`compiled_refusal`'s answer; what they return is the
 reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays to rounding.
+
+**Chunks (the drivers' contract).** The desired motion is never built for the whole run: the
+drivers (:meth:`CompiledGradient.run_rk4 <adaptrack.compiled.CompiledGradient.run_rk4>`,
+``run_sampled``, and the native loop) take ``desired(base, stop)``, the table of
+:meth:`Problem.desired_table <adaptrack.engines.base.Problem.desired_table>` from grid point
+``base`` to ``stop``, and ask for it one chunk at a time (:func:`adaptrack.compiled.chunk_plan`,
+:data:`~adaptrack.engines.base.CHUNK_STEPS` steps). Per chunk the kernels get *views* from
+row ``base`` — ``states[base:]``, ``torques[base:]``, ``commands[base:]``, the noise rows from
+``base // control_steps``, the phase switches minus ``base`` — and run the local steps
+``start .. stop - 1`` (``start`` is 1 after the first chunk: that call closes the previous
+chunk's last step, which reads no desired row, and opens its own; ``base`` is a multiple of
+the control period, so control instants and noise indices are the same locally). The state
+carries across chunks in the workspace (plant and controller states alike), so the results
+are those of one call to the last bit. A new loop (e.g. a C++ one) keeps this contract:
+a table for steps ``base .. stop`` and the state at ``base`` where the last chunk left it.
 """
 
 from __future__ import annotations
@@ -18,7 +33,7 @@ import numpy as np
 
 from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
 from ..errors import InvalidParameter
-from .base import Divergence, LoopOutcome, Problem
+from .base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
 __all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "guarded", "plan_name",
            "run_compiled_continuous", "run_compiled_sampled"]
@@ -98,14 +113,9 @@ def plan_name(problem: Problem) -> str:
     return {PLAN_KNOWN: "known", PLAN_BODY: "body", PLAN_COLUMNS: "columns", PLAN_BASIS: "basis"}[plan]
 
 
-def _desired_table(problem: Problem, midpoints: bool) -> np.ndarray:
-    """Desired motion rows: grid point k at row 2k, the midpoint of step k at row 2k + 1."""
-    n, nv = problem.n_samples, problem.nv
-    table = np.zeros((2 * n - 1, 3 * nv))
-    table[0::2] = np.hstack([problem.q_d, problem.dq_d, problem.ddq_d])
-    if midpoints:
-        table[1::2] = np.hstack(problem.midpoints)
-    return table
+def _desired(problem: Problem, midpoints: bool):
+    """``desired(base, stop)`` for the drivers: the problem's table from grid point ``base`` to ``stop``."""
+    return lambda base, stop: problem.desired_table(base, stop, midpoints)
 
 
 def _phases(problem: Problem):
@@ -123,12 +133,13 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     states = np.empty((n, x0.size))
     torques = np.empty((n, nv))
     states[0] = x0
-    bad = workspace.run_rk4(x0, _desired_table(problem, True), states, torques, _phases(problem), progress, bridge)
+    bad = workspace.run_rk4(x0, _desired(problem, True), states, torques, _phases(problem), progress, bridge,
+                            CHUNK_STEPS)
     if bad >= 0:
         return LoopOutcome(states, torques, None, Divergence(bad, states[bad + 1].copy(), torques[bad].copy()))
     x = states[-1]
-    tau_last, _ = controller.evaluate(x[:nv], x[nv : 2 * nv], problem.q_d[-1], problem.dq_d[-1], problem.ddq_d[-1],
-                                      x[2 * nv :])
+    q_d, dq_d, ddq_d = problem.desired(n - 1, n)
+    tau_last, _ = controller.evaluate(x[:nv], x[nv : 2 * nv], q_d[0], dq_d[0], ddq_d[0], x[2 * nv :])
     torques[-1] = tau_last
     if not np.isfinite(tau_last).all():
         return LoopOutcome(states, torques, None, Divergence(n - 1, x.copy(), tau_last.copy()))
@@ -149,8 +160,8 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
     x0 = problem.initial_state()
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
     states[0] = x0
-    bad = workspace.run_sampled(x0, _desired_table(problem, False), states, torques, commands, _phases(problem), m,
-                                noise, progress, bridge)
+    bad = workspace.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m,
+                                noise, progress, bridge, CHUNK_STEPS)
     if bad >= 0:
         return LoopOutcome(states, torques, commands,
                            Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
@@ -160,8 +171,8 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
         i = last // m
         mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
         mdq = x[nv : 2 * nv] + (noise[1][i] if noise[1] is not None else 0.0)
-        tau_cmd, _ = controller.evaluate(mq, mdq, problem.q_d[last], problem.dq_d[last], problem.ddq_d[last],
-                                         x[2 * nv :])
+        q_d, dq_d, ddq_d = problem.desired(last, last + 1)
+        tau_cmd, _ = controller.evaluate(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :])
         tau_app = tau_cmd * noise[2][i] if noise[2] is not None else tau_cmd.copy()
         if limits is not None:
             np.clip(tau_app, -limits, limits, out=tau_app)

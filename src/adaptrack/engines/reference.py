@@ -15,6 +15,10 @@ the joint friction). The accelerated engines are checked against these loops.
   reads the (noisy) measurement, computes the torque (held by a zero-order hold over the period
   :math:`T_c`) and integrates its own states over :math:`T_c` with the measurement frozen
   (explicit Euler, or RK4), taking effect at the next sample; the plant runs RK4 substeps of ``dt``.
+
+Both loops read the desired motion a chunk of :data:`~adaptrack.engines.base.CHUNK_STEPS`
+steps at a time (:meth:`Problem.desired <adaptrack.engines.base.Problem.desired>`), so they
+hold only the logged states and torques in memory for the whole run.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..controllers.step import StepController
-from .base import Divergence, Engine, LoopOutcome, Plan, Problem
+from .base import CHUNK_STEPS, Divergence, Engine, LoopOutcome, Plan, Problem
 
 __all__ = ["ReferenceEngine", "apply_torque", "continuous_loop", "measure", "sampled_loop"]
 
@@ -71,8 +75,6 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     nv, n, dt = problem.nv, problem.n_samples, problem.dt
     half = 0.5 * dt
     controller, plant = problem.controller, problem.plant
-    q_d, dq_d, ddq_d = problem.q_d, problem.dq_d, problem.ddq_d
-    mq_d, mdq_d, mddq_d = problem.midpoints
     noise_q, noise_dq, noise_tau = problem.noise
     limits, bound = problem.torque_limits, problem.bound
     ok = _checker(bound)
@@ -86,6 +88,7 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     forward = plant.dynamics[0].forward_dynamics
     problem.controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
     evaluate_into = controller.evaluate_into
+    chunk_start, chunk_end = 0, 0  # the desired motion of steps chunk_start .. chunk_end - 1
     tau_cmd, tau_app = np.empty(nv), np.empty(nv)
     meas_q, meas_dq = np.empty(nv), np.empty(nv)
     xs = np.empty_like(x)
@@ -116,14 +119,19 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
             phase += 1
             forward = plant.dynamics[phase].forward_dynamics
             problem.controller.enter_phase(phase)
-        rhs(x, q_d[k], dq_d[k], ddq_d[k], k, k1)
+        if k == chunk_end:  # grid points k .. chunk_end and the midpoints of the chunk's steps
+            chunk_start, chunk_end = k, min(k + CHUNK_STEPS, n - 1)
+            q_d, dq_d, ddq_d = problem.desired(chunk_start, chunk_end + 1)
+            mq_d, mdq_d, mddq_d = problem.desired_midpoints(chunk_start, chunk_end)
+        i = k - chunk_start
+        rhs(x, q_d[i], dq_d[i], ddq_d[i], k, k1)
         torques[k], commands[k] = tau_app, tau_cmd
         np.add(x, np.multiply(k1, half, out=xs), out=xs)
-        rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k2)
+        rhs(xs, mq_d[i], mdq_d[i], mddq_d[i], k, k2)
         np.add(x, np.multiply(k2, half, out=xs), out=xs)
-        rhs(xs, mq_d[k], mdq_d[k], mddq_d[k], k, k3)
+        rhs(xs, mq_d[i], mdq_d[i], mddq_d[i], k, k3)
         np.add(x, np.multiply(k3, dt, out=xs), out=xs)
-        rhs(xs, q_d[k + 1], dq_d[k + 1], ddq_d[k + 1], k, k4)
+        rhs(xs, q_d[i + 1], dq_d[i + 1], ddq_d[i + 1], k, k4)
         # x + (dt/6) (k1 + 2 k2 + 2 k3 + k4), in this order, in place (the same bits).
         np.add(k1, np.multiply(k2, 2.0, out=acc), out=acc)
         acc += np.multiply(k3, 2.0, out=k3)
@@ -138,7 +146,8 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     last = n - 1
     mq, mdq = measure(x[:nv], x[nv : 2 * nv], None if noise_q is None else noise_q[last],
                       None if noise_dq is None else noise_dq[last], meas_q, meas_dq)
-    evaluate_into(mq, mdq, q_d[last], dq_d[last], ddq_d[last], x[2 * nv :], tau_cmd, np.empty(x.size - 2 * nv))
+    q_d, dq_d, ddq_d = problem.desired(last, n)
+    evaluate_into(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :], tau_cmd, np.empty(x.size - 2 * nv))
     if not plain:
         apply_torque(tau_cmd, None if noise_tau is None else noise_tau[last], limits, tau_app)
     torques[last], commands[last] = tau_app, tau_cmd
@@ -154,7 +163,6 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
     nv, n, dt, m = problem.nv, problem.n_samples, problem.dt, problem.control_steps
     half = 0.5 * dt
     plant = problem.plant
-    q_d, dq_d, ddq_d = problem.q_d, problem.dq_d, problem.ddq_d
     noise_q, noise_dq, noise_tau = problem.noise
     limits, bound = problem.torque_limits, problem.bound
     ok = _checker(bound)
@@ -181,11 +189,18 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
         out[:nv] = state[nv:]
         forward(state[:nv], state[nv:], tau_app, out=out[nv:])
 
+    window = [0, 0, None]  # grid points window[0] .. window[1] - 1 of the desired motion, and their rows
+
     def control(k, i):
         """The sample at step k: torque from the measurement; the controller's next states in ``digital``."""
         mq, mdq = measure(p_state[:nv], p_state[nv:], None if noise_q is None else noise_q[i],
                           None if noise_dq is None else noise_dq[i], meas_q, meas_dq)
-        tau_cmd[...] = digital.update(mq, mdq, q_d[k], dq_d[k], ddq_d[k])
+        if not window[0] <= k < window[1]:
+            window[0], window[1] = k, min(k + CHUNK_STEPS, n)
+            window[2] = problem.desired(window[0], window[1])
+        q_d, dq_d, ddq_d = window[2]
+        j = k - window[0]
+        tau_cmd[...] = digital.update(mq, mdq, q_d[j], dq_d[j], ddq_d[j])
         apply_torque(tau_cmd, None if noise_tau is None else noise_tau[i], limits, tau_app)
 
     report_every = max(1, n // 200)

@@ -31,8 +31,8 @@ class ScalarModel:
         """The ideal continuous RK4 loop of the 1-DOF closed form."""
         rows, known_terms, plants, lam, kd = self.rows, self.known_terms, self.plants, self.lam, self.kd
         n, dt = problem.n_samples, problem.dt
-        q_d, dq_d, ddq_d = problem.q_d, problem.dq_d, problem.ddq_d
-        mq_d, mdq_d, mddq_d = problem.midpoints
+        q_d, dq_d, ddq_d = problem.desired(0, n)  # one joint: 48 bytes per sample for the closed form
+        mq_d, mdq_d, mddq_d = problem.desired_midpoints(0, n - 1)
         desired = np.zeros((6, n))
         desired[:3] = np.vstack([q_d[:, 0], dq_d[:, 0], ddq_d[:, 0]])
         desired[3:, : n - 1] = np.vstack([mq_d[:, 0], mdq_d[:, 0], mddq_d[:, 0]])
