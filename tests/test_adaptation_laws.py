@@ -550,11 +550,13 @@ def test_gradient_general_path_equals_fast_path(two_link_setup):
     )
     assert not fast.declaration.modifications and general.declaration.modifications == ("saturation_aware",)
     r1 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="reference").run()
-    r2 = Simulation(robot, general, TWO_LINK_TRAJ, dt=1e-3, duration=0.5).run()
+    r2 = Simulation(robot, general, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="reference").run()
     assert np.array_equal(r1.theta_hat, r2.theta_hat) and np.array_equal(r1.V, r2.V)
-    r3 = Simulation(robot, fast, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="numba").run()
-    assert np.abs(r3.theta_hat - r1.theta_hat).max() <= 1e-12 * np.abs(r1.theta_hat).max()
-    assert np.abs(r3.V - r1.V).max() <= 1e-12 * r1.V.max()
+    # The compiled plain loop (fast) and the compiled general loop (saturation aware) to rounding.
+    for controller in (fast, general):
+        r3 = Simulation(robot, controller, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="numba").run()
+        assert np.abs(r3.theta_hat - r1.theta_hat).max() <= 1e-12 * np.abs(r1.theta_hat).max()
+        assert np.abs(r3.V - r1.V).max() <= 1e-12 * r1.V.max()
 
 
 def test_law_context_defaults():

@@ -184,6 +184,8 @@ class CompiledGradient:
         dyn = controller.dynamics
         nv, p = dyn.nv, param.size
         gamma = controller.declaration.law.gain
+        if gamma is None:  # a law without a constant gain (the general loop's, compiled_laws): unused here
+            gamma = np.eye(p)
         gamma_full = np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0
         bodies = BodyRegressor.for_parameterization(dyn.model, param)
         if bodies is not None and len(bodies.joints) != 1:

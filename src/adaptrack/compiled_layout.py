@@ -63,3 +63,52 @@ class Layout:
         start = self.offsets[slot]
         out = ws[start : start + self.sizes[slot]]
         return out if shape is None else out.reshape(shape)
+
+
+# -- the law workspace of the general continuous loop (:mod:`adaptrack.compiled_laws`) -------------
+# A second float64 array beside the workspace above: the law's and the modifications' constants
+# and the scratch of the modified laws (header slots ``L_*``, field offsets ``Q_*``).
+(
+    L_LAW, L_GAMMA_FULL, L_SIGMA, L_DEADZONE, L_BOUNDS, L_SAT_AWARE, L_NB, L_NVISC, L_VGAMMA,
+    L_VLOG,
+) = range(10)
+(
+    Q_YP, Q_TK, Q_SL, Q_G, Q_T1, Q_T2, Q_GAMMA, Q_CENTER, Q_LOWER, Q_UPPER, Q_SATLIM, Q_TCMD0,
+    Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF,
+) = range(10, 30)
+LAW_HEADER = 30
+
+LAW_GRADIENT, LAW_PHYSICAL = 0, 1
+
+
+class LawLayout:
+    """Sizes and offsets of a law workspace (also written into its header for the kernels).
+
+    Args:
+        nv: Joints.
+        p: Adapted parameters.
+        n_full: Columns of the full regressor.
+        n_bodies: Adapted bodies of the physically consistent law (0 for the gradient law).
+        n_viscous: Its adapted parameters outside the bodies (viscous, Coulomb, armature).
+    """
+
+    def __init__(self, nv: int, p: int, n_full: int, n_bodies: int, n_viscous: int):
+        sizes = {
+            Q_YP: nv * p, Q_TK: nv, Q_SL: nv, Q_G: p, Q_T1: p, Q_T2: p, Q_GAMMA: p * p,
+            Q_CENTER: p, Q_LOWER: p, Q_UPPER: p, Q_SATLIM: nv, Q_TCMD0: nv, Q_TAPP0: nv,
+            Q_BIDX: 10 * n_bodies, Q_BGAM: n_bodies, Q_VIDX: n_viscous, Q_EB: 160, Q_PINV: 160,
+            Q_M: 48, Q_YF: nv * n_full,
+        }
+        self.offsets: dict[int, int] = {}
+        position = LAW_HEADER
+        for slot in range(Q_YP, LAW_HEADER):
+            self.offsets[slot] = position
+            position += sizes[slot]
+        self.sizes = sizes
+        self.size = position
+
+    def view(self, lw: np.ndarray, slot: int, shape=None) -> np.ndarray:
+        """A view of one field of ``lw``."""
+        start = self.offsets[slot]
+        out = lw[start : start + self.sizes[slot]]
+        return out if shape is None else out.reshape(shape)

@@ -44,6 +44,7 @@ __all__ = [
     "logdet_divergence",
     "logdet_gradient",
     "logdet_hessian",
+    "logdet_hessian_solve",
     "min_eigenvalue",
     "pseudo_inertia",
 ]
@@ -160,3 +161,27 @@ def logdet_hessian(theta10) -> np.ndarray:
     K = np.linalg.inv(pseudo_inertia(theta10))
     KE = np.einsum("...ij,ajk->...aik", K, PSEUDO_INERTIA_BASIS)
     return np.einsum("...aij,...bji->...ab", KE, KE)
+
+
+#: The dual map of :math:`\theta \mapsto J(\theta)`: ten numbers :math:`v_a = \operatorname{tr}(E_aS)`
+#: back to the symmetric :math:`S` (16 entries), shape (16, 10). The pseudo-inverse of
+#: ``_BASIS_FLAT`` is exact here too: the rows of ``_BASIS_FLAT`` span the symmetric matrices.
+DUAL_INVERSE_FLAT = _INVERSE_FLAT
+
+
+def logdet_hessian_solve(theta10, vector) -> np.ndarray:
+    r""":math:`(\nabla^2\psi(\theta))^{-1} v` in closed form, shape (..., 10), no factorization.
+
+    :math:`\nabla^2\psi\,x = v` reads :math:`\operatorname{tr}(E_a\,J^{-1}XJ^{-1}) = v_a` with
+    :math:`X = J(x)`; so :math:`J^{-1}XJ^{-1} = S` with :math:`\operatorname{tr}(E_aS) = v_a`,
+    and :math:`X = J\,S\,J`: the inverse metric of the log-det barrier is
+    :math:`S \mapsto JSJ` (Lee, Kwon & Park 2018). Two 4×4 products instead of a 10×10 solve,
+    and no loss to the Hessian's conditioning (which is that of :math:`J` squared).
+
+    Args:
+        theta10: Ten inertial parameters per body, shape (..., 10), physical (:math:`J \succ 0`).
+        vector: :math:`v`, shape (..., 10).
+    """
+    J = pseudo_inertia(theta10)
+    S = (np.asarray(vector, dtype=float) @ DUAL_INVERSE_FLAT.T).reshape(J.shape)
+    return from_pseudo_inertia(J @ S @ J)

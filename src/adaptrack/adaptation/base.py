@@ -73,6 +73,9 @@ class LawDeclaration:
         needs_context: Whether the law reads more than ``Y P`` and ``s`` (a :class:`LawContext`).
         gain: The constant adaptation gain :math:`\Gamma`, shape (p, p), for a gradient-form law;
             ``None`` otherwise.
+        constants: The law's other constants by name, as plain data (e.g. the physically
+            consistent law's ``body_index``, per-body ``gamma``, ``viscous_index``,
+            ``viscous_gamma``, ``viscous_rule``); empty when the gain says it all.
     """
 
     name: str
@@ -81,6 +84,7 @@ class LawDeclaration:
     internal_states: int = 0
     needs_context: bool = False
     gain: np.ndarray | None = None
+    constants: dict = field(default_factory=dict)
 
 
 class AdaptationLaw(ABC):

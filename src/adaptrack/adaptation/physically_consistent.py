@@ -42,7 +42,7 @@ import numpy as np
 from .. import physical
 from ..errors import InvalidParameter
 from ..parameters import INERTIAL_NAMES
-from .base import AdaptationLaw, LawContext
+from .base import AdaptationLaw, LawContext, LawDeclaration
 
 __all__ = ["PhysicallyConsistent", "body_groups"]
 
@@ -157,14 +157,23 @@ class PhysicallyConsistent(AdaptationLaw):
     def _natural(self, phi_hat, vector):
         """γ H⁻¹ v per body and the viscous metric, i.e. the law's gain applied to ``vector``."""
         out = np.empty_like(vector)
-        H = physical.logdet_hessian(phi_hat[self.body_index])  # (nb, 10, 10)
-        rhs = vector[self.body_index][..., None]
-        out[self.body_index] = self.gamma[:, None] * np.linalg.solve(H, rhs)[..., 0]
+        # H^-1 v in closed form (physical.logdet_hessian_solve): J S J, no 10 x 10 solve.
+        natural = physical.logdet_hessian_solve(phi_hat[self.body_index], vector[self.body_index])
+        out[self.body_index] = self.gamma[:, None] * natural
         if self.viscous_index.size:
             v = self.viscous_index
             scale = self.viscous_gamma * (phi_hat[v] ** 2 if self.viscous_rule == "log" else 1.0)
             out[v] = scale * vector[v]
         return out
+
+    @property
+    def declaration(self) -> LawDeclaration:
+        """The natural-gradient law with its constants (copies): bodies, γ per body, viscous rule."""
+        constants = {"body_index": self.body_index.copy(), "gamma": self.gamma.copy(),
+                     "viscous_index": self.viscous_index.copy(), "viscous_gamma": self.viscous_gamma,
+                     "viscous_rule": self.viscous_rule}
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None,
+                              constants)
 
     def rate(self, regressor, s, phi_hat):
         return -self._natural(phi_hat, regressor.T @ s)

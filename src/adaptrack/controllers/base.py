@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,12 +49,17 @@ class ControllerDeclaration:
         law: The update law's declaration (adaptive controllers), else ``None``.
         modifications: What changes the law's input or output (``"robust"``,
             ``"saturation_aware"``), sorted; empty for the plain law.
+        settings: The modifications' constants by name, as plain data: ``sigma`` [1/s],
+            ``deadzone`` [rad/s], ``center`` (φ₀, shape (p,)), ``lower`` / ``upper`` (shape (p,)
+            or ``None``), ``physical_floor`` (or ``None``) for ``"robust"``; ``torque_limits``
+            [N m] (shape (nv,)) for ``"saturation_aware"``. Empty for the plain law.
     """
 
     form: str
     n_states: int = 0
     law: LawDeclaration | None = None
     modifications: tuple[str, ...] = ()
+    settings: dict = field(default_factory=dict)
 
 
 class Controller(ABC):

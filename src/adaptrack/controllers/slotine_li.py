@@ -132,7 +132,18 @@ class SlotineLi(Controller):
         """Slotine–Li with its law's declaration and the active modifications."""
         modifications = tuple(sorted(name for name, on in (("robust", self.robust is not None),
                                                            ("saturation_aware", self.saturation_aware)) if on))
-        return ControllerDeclaration(self.form, self.n_states, self.law.declaration, modifications)
+        settings: dict = {}
+        if self.robust is not None:
+            robust = self.robust
+            settings.update(
+                sigma=float(robust.sigma), deadzone=float(robust.deadzone), center=robust.center.copy(),
+                lower=None if robust.lower is None else robust.lower.copy(),
+                upper=None if robust.upper is None else robust.upper.copy(),
+                physical_floor=robust.physical_floor,
+            )
+        if self.saturation_aware:
+            settings["torque_limits"] = self.torque_limits.copy()
+        return ControllerDeclaration(self.form, self.n_states, self.law.declaration, modifications, settings)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -20,6 +20,9 @@ the control period, so control instants and noise indices are the same locally).
 carries across chunks in the workspace (plant and controller states alike), so the results
 are those of one call to the last bit. A new loop (e.g. a C++ one) keeps this contract:
 a table for steps ``base .. stop`` and the state at ``base`` where the last chunk left it.
+The ``numba`` engine also runs what :func:`general_refusal` accepts (modified laws, the
+continuous realistic plant) on the general loop of :mod:`adaptrack.compiled_laws`
+(:func:`run_compiled_general`).
 """
 
 from __future__ import annotations
@@ -32,11 +35,12 @@ from pathlib import Path
 import numpy as np
 
 from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
+from ..compiled_laws import general_loop_for, law_refusal
 from ..errors import InvalidParameter
 from .base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
-__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "guarded", "plan_name",
-           "run_compiled_continuous", "run_compiled_sampled"]
+__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
+           "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_sampled"]
 
 _BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
 
@@ -97,6 +101,27 @@ def compiled_refusal(problem: Problem) -> str | None:
             return "the compiled sampled loop integrates the estimates with Euler only"
     elif not problem.ideal:
         return "noise or saturation in the continuous mode (the compiled loop is the ideal one)"
+    if problem.plant.uniform_friction() is None:
+        return "the plant's joint friction changes between payload phases"
+    return None
+
+
+def general_refusal(problem: Problem) -> str | None:
+    """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.compiled_laws`) cannot run ``problem``.
+
+    That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the physically
+    consistent law, the robust modifications but the physical-floor projection, saturation
+    awareness, and sensor / torque noise and saturation in the continuous mode.
+    """
+    if problem.mujoco_plant is not None:
+        return "the plant is MuJoCo's (engine 'mujoco')"
+    reason = law_refusal(problem.controller)
+    if reason is not None:
+        return reason
+    if problem.sampled:
+        if problem.adaptation_integrator != "euler":
+            return "the compiled sampled loop integrates the estimates with Euler only"
+        return "the compiled sampled loop runs the plain gradient law (no modification)"
     if problem.plant.uniform_friction() is None:
         return "the plant's joint friction changes between payload phases"
     return None
@@ -184,3 +209,38 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
     if progress is not None:
         progress(n - 1, n - 1)
     return LoopOutcome(states, torques, commands)
+
+
+def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
+    """The general continuous loop (:class:`~adaptrack.compiled_laws.GeneralLoop`): modified laws, realistic plant."""
+    nv, n = problem.nv, problem.n_samples
+    controller = problem.controller
+    workspace = workspace_for(controller)
+    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    loop = general_loop_for(controller, workspace)
+    loop.bind_realistic(problem.torque_limits, problem.bound)
+    x0 = problem.initial_state()
+    states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
+    states[0] = x0
+    bad = loop.run_rk4(x0, _desired(problem, True), states, torques, commands, _phases(problem), problem.noise,
+                       progress, CHUNK_STEPS)
+    logged = None if problem.ideal else commands
+    if bad >= 0:
+        return LoopOutcome(states, torques, logged,
+                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
+    last, x = n - 1, states[-1]
+    noise_q, noise_dq, noise_tau = problem.noise
+    mq = x[:nv] + noise_q[last] if noise_q is not None else x[:nv]
+    mdq = x[nv : 2 * nv] + noise_dq[last] if noise_dq is not None else x[nv : 2 * nv]
+    q_d, dq_d, ddq_d = problem.desired(last, last + 1)
+    tau_cmd, _ = controller.evaluate(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :])
+    tau_app = tau_cmd * noise_tau[last] if noise_tau is not None else tau_cmd.copy()
+    if problem.torque_limits is not None:
+        np.clip(tau_app, -problem.torque_limits, problem.torque_limits, out=tau_app)
+    torques[last], commands[last] = tau_app, tau_cmd
+    bound = np.inf if problem.bound is None else problem.bound
+    if not np.all(np.isfinite(tau_cmd) & (np.abs(tau_cmd) <= bound)):
+        return LoopOutcome(states, torques, logged, Divergence(last, x.copy(), tau_cmd.copy(), problem.bound))
+    if progress is not None:
+        progress(n - 1, n - 1)
+    return LoopOutcome(states, torques, logged)

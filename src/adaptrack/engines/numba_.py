@@ -12,9 +12,11 @@ from .base import Engine, LoopOutcome, Plan, Problem
 from .compiled_runs import (
     compiled_refusal,
     compiled_unavailable,
+    general_refusal,
     guarded,
     plan_name,
     run_compiled_continuous,
+    run_compiled_general,
     run_compiled_sampled,
 )
 from .scalar import scalar_model
@@ -32,9 +34,12 @@ class NumbaEngine(Engine):
         return compiled_unavailable()
 
     def plan(self, problem: Problem) -> Plan | str:
-        reason = compiled_refusal(problem)
-        if reason is not None:
-            return reason
+        if compiled_refusal(problem) is not None:
+            reason = general_refusal(problem)
+            if reason is not None:
+                return reason
+            return Plan(self.name, plan_name(problem), rank=30,
+                        note="Numba kernels between Pinocchio's Python calls (general loop: modified law, realistic plant)")
         if problem.nv == 1 and scalar_model(problem) is not None:
             return Plan(self.name, "scalar", rank=10, note="1-DOF closed form, no Pinocchio call per step")
         return Plan(self.name, plan_name(problem), rank=30, note="Numba kernels between Pinocchio's Python calls")
@@ -42,6 +47,8 @@ class NumbaEngine(Engine):
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         if plan.name == "scalar":
             return guarded(scalar_model(problem).run, problem, progress)
+        if compiled_refusal(problem) is not None:
+            return guarded(run_compiled_general, problem, progress)
         if problem.sampled:
             return guarded(run_compiled_sampled, problem, None, progress)
         return guarded(run_compiled_continuous, problem, None, progress)
