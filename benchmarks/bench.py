@@ -159,67 +159,30 @@ def _floor(model, data, samples, stages: int = 4, workspace=None, controller_sta
     return (time.perf_counter() - started) / len(rows)
 
 
-_NATIVE_FLOORS: dict = {}
-
-
 def _native_floor(model, samples, workspace, controller_stages: int, stages: int = 4) -> float:
     """The floor's calls made from compiled code through the native bridge: Pinocchio's C++ alone.
 
-    The same calls on the same states as :func:`_floor`, from a Numba loop (no Python, no
-    bindings): what the native loop cannot go below; its step minus this is its kernels and loop.
+    The same calls on the same states as :func:`_floor`, from the bridge's C++ floor loop
+    (``adaptrack_floor_loop``: no Python, no bindings): what the native loop cannot go below;
+    its step minus this is its kernels and loop.
     """
-    import numba
-
     from adaptrack import native
-    from adaptrack import _native_kernels as nk
 
-    if not _NATIVE_FLOORS:
-        @numba.njit
-        def regressor_plan(m, d, q, v, a, y, out, cstages, stages):
-            nq, nv = q.shape[1], v.shape[1]
-            for k in range(q.shape[0]):
-                qk, vk, ak = q.ctypes.data + 8 * nq * k, v.ctypes.data + 8 * nv * k, a.ctypes.data + 8 * nv * k
-                for _ in range(cstages):
-                    nk.regressor(m, d, qk, vk, ak, y.ctypes.data)
-                    nk.regressor(m, d, qk, ak, ak, y.ctypes.data)
-                for _ in range(stages):
-                    nk.aba(m, d, qk, vk, ak, out.ctypes.data)
-
-        @numba.njit
-        def body_plan(m, d, bm, bd, j, q, v, a, t, body, jac, out, cstages, stages):
-            nq, nv = q.shape[1], v.shape[1]
-            for k in range(q.shape[0]):
-                qk, vk, ak = q.ctypes.data + 8 * nq * k, v.ctypes.data + 8 * nv * k, a.ctypes.data + 8 * nv * k
-                for _ in range(cstages):
-                    nk.rnea(bm, bd, qk, vk, ak, t.ctypes.data)
-                    nk.body_regressor(bm, bd, j, body.ctypes.data)
-                    nk.rnea(bm, bd, qk, ak, ak, t.ctypes.data)
-                    nk.body_regressor(bm, bd, j, body.ctypes.data)
-                    nk.joint_jacobian(bm, bd, qk, j, jac.ctypes.data)
-                for _ in range(stages):
-                    nk.aba(m, d, qk, vk, ak, out.ctypes.data)
-
-        _NATIVE_FLOORS.update(regressor=regressor_plan, body=body_plan)
     bridge = native.bridge()
-    q, v, a = (np.ascontiguousarray(x) for x in samples)
+    q, v, a = (np.ascontiguousarray(x, dtype=float) for x in samples)
     data = model.createData()
-    m, d = bridge.address(model, data)
+    plant = bridge.models([(model, data)])
     compiled = workspace
-    nv = model.nv
     if compiled.joint is None:
-        y = np.zeros((nv, 10 * (model.njoints - 1)))
-        args = (m, d, q, v, a, y, np.zeros(nv), controller_stages, stages)
-        run = _NATIVE_FLOORS["regressor"]
+        robot, joint = bridge.models([(model, model.createData())]), -1
     else:
-        bm, bd = bridge.address(compiled.model, compiled.data)
-        args = (m, d, bm, bd, int(compiled.joint), q, v, a, np.zeros(nv), np.zeros((6, 10)), np.zeros((6, nv)),
-                np.zeros(nv), controller_stages, stages)
-        run = _NATIVE_FLOORS["body"]
-    run(*args)  # compile, warm
+        robot, joint = bridge.models([(compiled.model, compiled.data)]), int(compiled.joint)
+    args = (robot, plant, compiled.plan, joint, q, v, a, controller_stages, stages)
+    bridge.floor(*args)  # warm
     times = []
     for _ in range(3):
         started = time.perf_counter()
-        run(*args)
+        bridge.floor(*args)
         times.append((time.perf_counter() - started) / q.shape[0])
     return median(times)
 
@@ -433,19 +396,15 @@ def _bare_loops(prepared) -> float:
 def bench_process(reps: int) -> dict:
     """Whole ``adaptrack`` processes against the loops they run, and the lesson against the seed's program.
 
-    Per repetition, in turn: a one-step Panda run (the process's time to its first simulated
-    step, an upper bound: start, imports, load, prepare, kernels, one step, its tiny outputs,
-    exit), ``run panda_payload --no-plots``, the same with plots, the two bare loops of that
+    First the processes' time to their first simulated step (:func:`bench_first_step`); then per
+    repetition, in turn: ``run panda_payload --no-plots``, the same with plots, the two bare loops of that
     run in this (warm) process, ``run lesson`` (with its plots) and the seed's program
     (``lesson_numpy.py --plots``: simulate, CSV, its two PNGs). The report page (a later,
     separate output) is switched off throughout. Medians over ``reps``.
     """
+    first = bench_first_step(reps)
     adaptrack = [sys.executable, "-m", "adaptrack"]
     cases = {
-        "first_step_panda": adaptrack + ["run", "panda_payload", "--set", "simulation.duration=0.001", "--set", "compare=[]",
-                                         "--no-plots", "--no-report", "--quiet", "--out", "first"],
-        "first_step_lesson": adaptrack + ["run", "lesson", "--set", "simulation.duration=0.001", "--no-plots",
-                                          "--no-report", "--quiet", "--out", "first_lesson"],
         "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
         "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
         "lesson": adaptrack + ["run", "lesson", "--no-report", "--quiet", "--out", "l"],
@@ -471,21 +430,88 @@ def bench_process(reps: int) -> dict:
             sizes.update({f"{label}/{p.name}": p.stat().st_size for p in sorted((cwd / label).iterdir())})
     m = {name: median(values) for name, values in walls.items()}
     return {
+        **first,
         "median_s": m,
         "all_s": walls,
-        "first_step_s": m["first_step_panda"],
-        "first_step_lesson_s": m["first_step_lesson"],
         "panda_no_plots_over_loops": m["panda_no_plots"] / m["panda_bare_loops"],
         "panda_plots_over_loops": m["panda_plots"] / m["panda_bare_loops"],
         "lesson_over_seed": m["lesson"] / m["lesson_seed"],
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
-            "first_step": "whole process of a 1-step run (upper bound of the time to the first simulated step)",
             "panda_bare_loops": "Simulation.run of slotine_li + computed_torque, diagnostics off, warm process",
             "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
             "report": "report.html switched off (--no-report) in every adaptrack process",
         },
+    }
+
+
+FIRST_STEP_CASES = {  # a 1-step run of each: Panda (body plan) and the lesson (1-DOF closed form)
+    "panda": ["run", "panda_payload", "--set", "simulation.duration=0.001", "--set", "compare=[]", "--no-plots",
+              "--no-report", "--quiet", "--out", "first"],
+    "lesson": ["run", "lesson", "--set", "simulation.duration=0.001", "--no-plots", "--no-report", "--quiet", "--out",
+               "first_lesson"],
+}
+
+
+def _first_step(argv: list[str], cwd: Path, native_mode: str) -> tuple[float, float]:
+    """One fresh process: (its time to the first simulated step, its whole wall time) [s].
+
+    The first is exact: ``time.time()`` just before the process is started against the
+    timestamp the process writes once its first engine run (here: its one step) is done
+    (``ADAPTRACK_FIRST_STEP_FILE``, :func:`adaptrack.engines.registry.mark_first_loop`).
+    """
+    mark = cwd / "first_step.mark"
+    mark.unlink(missing_ok=True)
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT / "src"), "ADAPTRACK_NATIVE": native_mode,
+           "ADAPTRACK_FIRST_STEP_FILE": str(mark)}
+    started_epoch, started = time.time(), time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "adaptrack", *argv], cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed ({done.returncode}): {done.stderr[-2000:]}")
+    return float(mark.read_text().split()[0]) - started_epoch, wall
+
+
+def bench_first_step(reps: int) -> dict:
+    """A process's time to its first simulated step (issue 16: <= 0.5 s), native and numba engines.
+
+    ``adaptrack run`` of one 1 ms step, Panda and the lesson, in fresh processes, each on the
+    native engine (the bridge built) and with ``ADAPTRACK_NATIVE=off`` (the numba engine: what
+    a user without the build has), alternated within each repetition; medians over ``reps``.
+    Before timing, the package's bytecode is compiled (as ``pip install`` does; this machine's
+    environment may set PYTHONDONTWRITEBYTECODE) and every case runs once (file caches,
+    Numba's on-disk cache).
+    """
+    import compileall
+
+    compileall.compile_dir(str(ROOT / "src" / "adaptrack"), quiet=1)
+    modes = {"native": "auto", "numba": "off"}
+    first: dict[str, list[float]] = {f"{e}_{c}": [] for e in modes for c in FIRST_STEP_CASES}
+    whole: dict[str, list[float]] = {name: [] for name in first}
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = Path(tmp)
+        for engine, mode in modes.items():  # warm-up
+            for argv in FIRST_STEP_CASES.values():
+                _first_step(argv, cwd, mode)
+        for _ in range(reps):
+            for engine, mode in modes.items():
+                for case, argv in FIRST_STEP_CASES.items():
+                    to_step, wall = _first_step(argv, cwd, mode)
+                    first[f"{engine}_{case}"].append(to_step)
+                    whole[f"{engine}_{case}"].append(wall)
+    m = {name: median(values) for name, values in first.items()}
+    return {
+        "first_step_s": m["native_panda"],
+        "first_step_lesson_s": m["native_lesson"],
+        "first_step_numba_s": m["numba_panda"],
+        "first_step_numba_lesson_s": m["numba_lesson"],
+        "first_step_median_s": m,
+        "first_step_all_s": first,
+        "first_step_process_median_s": {name: median(values) for name, values in whole.items()},
+        "first_step_what": ("process start (time.time() before it is spawned) to the end of its first simulated step "
+                            "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
+                            "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"),
     }
 
 
@@ -589,6 +615,8 @@ def main() -> int:
     parser.add_argument("--markdown", type=Path, metavar="RESULTS_JSON",
                         help="print the README's table rows from a results file, run nothing")
     parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")
+    parser.add_argument("--first-step-only", action="store_true",
+                        help="section f: only the time to the first step (with --update: into the stored section f)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
     if args.markdown:
@@ -619,7 +647,11 @@ def main() -> int:
         results["update"] = bench_update(5000 if args.quick else 20000, with_numpy=args.with_numpy)
     if "d" in args.only:
         results["rtf"] = bench_rtf(1 if args.quick else 3, with_numpy=args.with_numpy)
-    if "f" in args.only:
+    if "f" in args.only and args.first_step_only:
+        results["process"] = bench_first_step(3 if args.quick else 5)
+        if args.update and args.out.is_file():  # the rest of section f as it was measured
+            results["process"] = {**json.loads(args.out.read_text()).get("process", {}), **results["process"]}
+    elif "f" in args.only:
         results["process"] = bench_process(3 if args.quick else 5)
     if "g" in args.only:
         results["scenarios"] = bench_scenarios(2 if args.quick else 3)
@@ -666,8 +698,12 @@ def markdown(r: dict) -> str:
         line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy, f"≥ {t['panda_rtf_min']:g}×")
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
-        line("whole process to its first simulated step, Panda (lesson)", f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
-             "", "", f"≤ {pt['first_step_max_s']:g} s")
+        numba = (f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
+                 if "first_step_numba_s" in x else "")
+        what = ("process start to its first simulated step" if "first_step_what" in x  # exact (ADAPTRACK_FIRST_STEP_FILE)
+                else "whole process to its first simulated step")  # (an upper bound: results before the timestamp)
+        line(f"{what}, Panda (lesson)", f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
+             numba, "", f"≤ {pt['first_step_max_s']:g} s")
         line("`run panda_payload --no-plots` / its two bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
              f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
         line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "

@@ -44,7 +44,7 @@ MODULES = {
     "reference": ["engines/reference.py", "engines/base.py", "engines/plant.py", "engines/registry.py"],
     "numba": ["engines/numba_.py", "engines/compiled_runs.py", "engines/scalar.py", "compiled.py",
               "compiled_layout.py", "_kernels.py"],
-    "native": ["engines/native_.py", "native.py", "_native_kernels.py", "_native.cpp"],
+    "native": ["engines/native_.py", "native.py", "native_bridge.py", "_native.cpp"],
 }
 
 

@@ -1,9 +1,11 @@
-"""The native loop (adaptrack.native): the C bridge and the Numba loops calling it.
+"""The native engine (adaptrack.native): the C++ bridge and its loops.
 
-The native loop runs the same kernels in the same order as the Python loop of
-:class:`~adaptrack.compiled.CompiledGradient`, and its Pinocchio calls are the library's own
-instantiations, so the two must agree to the last bit: every comparison here is exact
-(``np.array_equal``), and the reference path's agreement is tests/test_compiled.py's.
+The bridge's C++ loops (``_native.cpp``) do the arithmetic of the numba engine's kernels
+(:mod:`adaptrack._kernels`) operation for operation in the same order, compiled without
+contraction or fast-math, and its Pinocchio calls are the library's own instantiations, so the
+two engines must agree to the last bit: every native-against-numba comparison here is exact
+(``np.array_equal``). Each plan is also compared with the reference engine (NumPy, another
+order of operations) at 1e-12, and a native run is checked not to import Numba at all.
 """
 
 from __future__ import annotations
@@ -374,3 +376,88 @@ def test_fixed_model_native_equals_python_loop(bridge):
     a, b = _both(sim)
     assert list(np.unique(a.phase)) == [0, 1, 2]
     _identical(a, b, ("q", "dq", "tau"))
+
+
+# -- the C++ loops: the 1-DOF closed form, the reference engine, no Numba in the process -----------
+
+
+def test_lesson_closed_form_native_equals_numba(bridge):
+    sim = _scenario_sim("lesson.yaml", "simulation.duration=3.0")
+    assert sim.plan.engine == "native" and sim.plan.name == "scalar"  # auto: the C++ closed form
+    a, b = _both(sim)
+    assert sim.last_plan.name == "scalar"
+    _identical(a, b)
+
+
+def test_chunked_native_run_equals_numba(bridge):
+    # With a progress callback the C++ loop runs in ~50 calls, the last ABA result carried across.
+    sim = _scenario_sim("panda_payload_swap.yaml", "simulation.duration=1.0", "payloads.0.attach=0.3",
+                        "payloads.0.detach=0.6", "payloads.1.attach=0.6")
+    sim.engine = "native"
+    a = sim.run(progress=lambda done, total: None)
+    sim.engine = "numba"
+    b = sim.run()
+    sim.engine = "auto"
+    assert list(np.unique(a.phase)) == [0, 1, 2]
+    _identical(a, b)
+
+
+def _plan_cases():
+    from adaptrack.controllers import FixedModel
+
+    def fixed():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prep = prepare(load_scenario(SCENARIOS / "panda_payload.yaml", ["simulation.duration=0.5"]))
+        return next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
+
+    return {
+        "columns": lambda: _scenario_sim("two_link.yaml", "simulation.duration=1.0"),
+        "body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5"),
+        "basis": lambda: _two_link("lumped")(True),
+        "known": fixed,
+        "scalar": lambda: _scenario_sim("lesson.yaml", "simulation.duration=2.0"),
+        "sampled columns": lambda: _sampled("simulation.duration=1.0", "plant.sensor_noise.q=1e-4",
+                                            "plant.torque_noise=0.05"),
+        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5", "simulation.mode=sampled",
+                                              "simulation.control_rate=500", "plant.torque_noise=0.02"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_plan_cases()))
+def test_every_native_plan_against_the_reference_engine(bridge, case):
+    sim = _plan_cases()[case]()
+    sim.engine = "native"
+    a = sim.run()
+    assert sim.last_plan.name == case.split()[-1]
+    sim.engine = "reference"
+    b = sim.run()
+    for field in ("q", "dq", "theta_hat", "tau", "tau_command"):
+        x, y = getattr(a, field, None), getattr(b, field, None)
+        if x is None or y is None:
+            continue
+        assert np.isfinite(x).all() and np.isfinite(y).all(), field
+        assert float(np.max(np.abs(x - y))) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))), field
+
+
+@pytest.mark.parametrize("scenario", ["panda_payload", "lesson", "two_link_sampled"])
+def test_a_native_run_imports_neither_numba_nor_scipy(bridge, scenario, tmp_path):
+    code = (
+        "import sys, runpy\n"
+        f"sys.argv = ['adaptrack', 'run', {scenario!r}, '--set', 'simulation.duration=0.05', '--set', 'compare=[]', "
+        f"'--no-plots', '--no-report', '--quiet', '--out', {str(tmp_path / 'out')!r}]\n"
+        "try:\n    runpy.run_module('adaptrack', run_name='__main__')\nexcept SystemExit as exc:\n    code = exc.code\n"
+        "else:\n    code = 0\n"
+        "import json\n"
+        "loaded = sorted(m for m in ('numba', 'llvmlite', 'scipy') if m in sys.modules)\n"
+        "from adaptrack.runner import prepare\nfrom adaptrack.scenario import load_scenario\n"
+        f"sim = prepare(load_scenario({str(SCENARIOS / (scenario + '.yaml'))!r}, ['compare=[]'])).simulations[0]\n"
+        "print(json.dumps({'code': code, 'engine': sim.plan.engine, 'loaded': loaded}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    import json
+
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["code"] == 0 and report["engine"] == "native"
+    assert report["loaded"] == [], report

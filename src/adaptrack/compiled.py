@@ -33,11 +33,13 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
   its fixed model, in the continuous loop.
 
 Given the native bridge (:mod:`adaptrack.native`), :meth:`CompiledGradient.run_rk4` and
-:meth:`CompiledGradient.run_sampled` run the same kernels in the same order from one compiled
-loop that calls Pinocchio's C++ directly (:mod:`adaptrack._native_kernels`): no Python per step,
-results identical to the last bit. Which loop runs is the engines' choice
-(:mod:`adaptrack.engines`: ``numba`` the Python loop, ``native`` the bridge); a controller
-never knows.
+:meth:`CompiledGradient.run_sampled` run the same workspace through the bridge's C++ loops
+instead (``_native.cpp``: the kernels of :mod:`adaptrack._kernels` written out in C++ operation
+for operation, calling Pinocchio's C++ directly): no Python per step and no Numba in the
+process, results identical to the last bit. The workspace and its layout are shared by both;
+the Numba kernels are imported only when a Python loop runs. Which loop runs is the engines'
+choice (:mod:`adaptrack.engines`: ``numba`` the Python loop, ``native`` the bridge); a
+controller never knows.
 """
 
 from __future__ import annotations
@@ -157,7 +159,6 @@ class CompiledGradient:
             self._init_known(controller)
         else:
             self._init_adaptive(controller)
-        self._k = kernels()
         layout, ws, nv = self.layout, self.ws, self.nv
         view = lambda slot: layout.view(ws, slot)  # noqa: E731
         self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
@@ -165,6 +166,11 @@ class CompiledGradient:
         self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
         self.x = view(O_X)
         self._shape = (1,) if nv == 1 else None
+
+    @property
+    def _k(self) -> dict:
+        """The Numba kernels (imported on first use: the native loops need none of them)."""
+        return kernels()
 
     def _init_known(self, controller) -> None:
         """Computed torque: no adapted parameter; the fixed model's damping as the known term."""
@@ -251,12 +257,12 @@ class CompiledGradient:
         Returns:
             ``-1`` when every step stayed finite, else the step k whose update was not finite.
         """
-        kernels_ = self._k
-        pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
-        ws = self.ws
         self.x[:] = x0
         if bridge is not None:
             return self._run_native(bridge, "rk4", desired, states, torques, phases, progress, chunk=chunk)
+        kernels_ = self._k
+        pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
+        ws = self.ws
         q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
         model, data, j = self.model, self.data, self.joint
         aba = pin.aba
@@ -356,15 +362,15 @@ class CompiledGradient:
         """
         if self.plan == PLAN_KNOWN:
             raise ValueError("the compiled sampled loop is for the adaptive controller (see Simulation)")
-        kernels_ = self._k
-        step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
         empty = np.zeros((0, self.nv))
-        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
-        ws = self.ws
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         self.x[:] = x0
         if bridge is not None:
             return self._run_native(bridge, "sampled", desired, states, torques, phases, progress,
                                     (commands, noise_q, noise_dq, noise_tau), control_steps, chunk)
+        kernels_ = self._k
+        step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
+        ws = self.ws
         q, dq, effort = self.stage_q, self.stage_dq, self.effort
         mq = self.layout.view(ws, O_MQ)
         v1, v2, a = self.v1, self.v2, self.ddq_r
@@ -428,54 +434,42 @@ class CompiledGradient:
 
     def _run_native(self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1,
                     chunk=4096) -> int:
-        """``run_rk4`` / ``run_sampled`` as one compiled loop per chunk (:mod:`adaptrack._native_kernels`).
+        """``run_rk4`` / ``run_sampled`` as the bridge's C++ loops, one call per chunk (``_native.cpp``).
 
         Each chunk of :func:`chunk_plan` is one call of the loop on views from row ``base``
         (states, torques, commands, noise rows from ``base // control_steps``, the phase
-        switches shifted by ``-base``), over its local steps ``start .. stop - 1``.
+        switches shifted by ``-base``), over its local steps ``start .. stop - 1``; the last
+        ABA result (``ddq``) and the workspace carry from one call to the next.
         """
-        nv, ws = self.nv, self.ws
-        robot = np.array(bridge.address(self.model, self.data), dtype=np.uintp)
-        plants = np.array([bridge.address(m, d) for _, m, d in phases], dtype=np.uintp).reshape(-1, 2)
+        robot = bridge.models([(self.model, self.data)])
+        plants = bridge.models([(m, d) for _, m, d in phases])
         switches = np.array([first for first, _, _ in phases], dtype=np.int64)
-        ddq = np.zeros(nv)
-        if self.plan == PLAN_KNOWN:
-            scratch = (np.zeros(nv), np.zeros(nv), ddq)
-        elif self.joint is None:
-            ncols = 10 * (self.model.njoints - 1)
-            scratch = (np.zeros((nv, ncols)), np.zeros((nv, ncols)), ddq)
+        joint = -1 if self.joint is None else int(self.joint)
+        ddq = np.zeros(self.nv)
+        if kind == "rk4":
+            def loop(table, base, start, stop):
+                return bridge.rk4(self.ws, table, states[base:], torques[base:], robot, plants, switches - base,
+                                  joint, ddq, start, stop)
         else:
-            scratch = (int(self.joint), np.zeros(nv), np.zeros((6, 10)), np.zeros(nv), np.zeros((6, 10)),
-                       np.zeros((6, nv)), ddq)
-        plan = "known" if self.plan == PLAN_KNOWN else "regressor" if self.joint is None else "body"
-        loop = bridge.kernels[f"{kind}_{plan}"]
+            commands, noise_q, noise_dq, noise_tau = sampled
+
+            def loop(table, base, start, stop):
+                i0 = base // control_steps
+                noise = (noise_q[i0:], noise_dq[i0:], noise_tau[i0:])
+                return bridge.sampled(self.ws, table, states[base:], torques[base:], commands[base:], noise, robot,
+                                      plants, switches - base, joint, control_steps, ddq, start, stop)
         n = states.shape[0]
         if progress is not None:  # about 50 reports over the run
             chunk = min(chunk, max(control_steps, (n - 1) // 50))
         table = None
         for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
             table = desired(base, base + stop)
-            shifted = switches - base
-            if kind == "rk4":
-                args = (ws, table, states[base:], torques[base:], robot, plants, shifted, *scratch)
-            else:
-                commands, noise_q, noise_dq, noise_tau = sampled
-                i0 = base // control_steps
-                args = (ws, table, states[base:], torques[base:], commands[base:], noise_q[i0:], noise_dq[i0:],
-                        noise_tau[i0:], robot, plants, shifted, *scratch, control_steps)
-            bad = loop(*args, start, stop)
+            bad = loop(table, base, start, stop)
             if bad >= 0:
                 return base + bad
             if progress is not None:
                 progress(base + stop - 1, n - 1)
-        k = self._k
-        if kind == "rk4":
-            finite = k["rk4_step"](ws, table, ddq, states, torques, n - 1)
-        else:
-            commands, noise_q, noise_dq, _ = sampled
-            finite = k["sampled_step"](ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1,
-                                       (n - 1) % control_steps == 0)
-        return -1 if finite else n - 2
+        return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
 
     def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""

@@ -26,6 +26,8 @@ and ``adaptrack native`` says why.
 - ``build``: build it now if needed (blocking) and use it; an error if it cannot be built;
 - ``off``: never use it.
 
+The loaded library is :class:`adaptrack.native_bridge.Bridge` (ctypes: no Numba, no LLVM).
+
 ``adaptrack native`` prints the status (built, verified, a build running since when and in
 which process, the last failure); ``adaptrack native --build`` builds it, or says that it
 loaded the one already built.
@@ -33,7 +35,6 @@ loaded the one already built.
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
 import os
@@ -46,7 +47,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import AdaptrackError
+from .native_bridge import Bridge, NativeUnavailable
 
 try:  # POSIX file locks guard the shared cache
     import fcntl
@@ -64,11 +65,8 @@ DEFINES = (
     "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
     "BOOST_FUSION_INVOKE_MAX_ARITY=12",
 )
-FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-w")
-
-
-class NativeUnavailable(AdaptrackError):
-    """The native bridge cannot be built or loaded here (the message says why)."""
+# -ffp-contract=off and no fast-math: the loops do the numba kernels' arithmetic to the last bit.
+FLAGS = ("-O2", "-ffp-contract=off", "-std=c++17", "-shared", "-fPIC", "-w")
 
 
 @dataclass(frozen=True)
@@ -282,37 +280,6 @@ def _compile(chain: Toolchain, target: Path) -> None:
     record = digest_path(target)
     record.write_text(f"{_sha256(Path(tmp))}  {target.name}\n")
     os.replace(tmp, target)
-
-
-class Bridge:
-    """The loaded bridge: ctypes for object addresses, LLVM's symbol table for the Numba loops."""
-
-    def __init__(self, path: Path):
-        import llvmlite.binding as llvm
-
-        self.path = path
-        self._lib = ctypes.PyDLL(str(path))  # PyDLL: the address calls need the GIL held
-        for name in ("adaptrack_model_address", "adaptrack_data_address"):
-            fn = getattr(self._lib, name)
-            fn.restype, fn.argtypes = ctypes.c_void_p, [ctypes.py_object]
-        self._lib.adaptrack_model_sizes.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int64)]
-        llvm.load_library_permanently(str(path))
-        from . import _native_kernels
-
-        self.kernels = _native_kernels.KERNELS
-
-    def address(self, model, data) -> tuple[int, int]:
-        """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
-        m = self._lib.adaptrack_model_address(model)
-        d = self._lib.adaptrack_data_address(data)
-        if not m or not d:
-            raise NativeUnavailable("not a pinocchio.Model / pinocchio.Data of the Pinocchio this bridge was built for")
-        sizes = (ctypes.c_int64 * 3)()
-        self._lib.adaptrack_model_sizes(m, sizes)
-        if tuple(sizes) != (model.nq, model.nv, model.njoints):
-            raise NativeUnavailable(f"the bridge reads the model as (nq, nv, njoints) = {tuple(sizes)}, "
-                                    f"Python as {(model.nq, model.nv, model.njoints)}: built for another Pinocchio")
-        return m, d
 
 
 _bridge: Bridge | None = None

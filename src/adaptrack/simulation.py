@@ -54,6 +54,7 @@ import numpy as np
 
 from .controllers import Controller, SlotineLi
 from .engines import Plan, Plant, Problem, ScheduledPayload, choose
+from .engines.registry import mark_first_loop
 from .engines import engine as engine_named
 from .engines.compiled_runs import CompiledEngineFailed
 from .engines.mujoco_ import mujoco_plant_for
@@ -278,6 +279,7 @@ class Simulation:
                 print(f"adaptrack: warning: compiled engines not used: {exc}", file=sys.stderr)
                 engine, plan = choose(problem, self.engine)
                 outcome = engine.run(problem, plan, progress)
+        mark_first_loop()  # (ADAPTRACK_FIRST_STEP_FILE: the benchmark's time to the first step)
         self.last_plan = plan
         self.step_timing = outcome.info.get("step_timing")
         self._commands = outcome.commands

@@ -1,46 +1,48 @@
-"""The ``native`` engine: the compiled kernels in one Numba loop calling Pinocchio's C++ directly.
+"""The ``native`` engine: the whole step loop in C++, calling Pinocchio's C++ directly.
 
-The loops of :mod:`adaptrack._native_kernels`, through the C++ bridge of :mod:`adaptrack.native`
-(built on request: ``adaptrack native --build``). No Python per step; the same kernels in the
-same order as the ``numba`` engine, results identical to the last bit.
+The loops of the bridge (``_native.cpp``, built on request: ``adaptrack native --build``; loaded
+by :mod:`adaptrack.native`) on the workspace of :class:`~adaptrack.compiled.CompiledGradient`:
+the continuous RK4 loop, the sampled loop (ZOH, noise, saturation), every Pinocchio plan
+(``known``, ``body``, ``columns``, ``basis``), and the 1-DOF closed form of
+:mod:`adaptrack.engines.scalar`. No Python per step and no Numba in the process; the
+arithmetic of the ``numba`` engine's kernels in the same order, results identical to the last
+bit (``tests/test_native.py``).
 """
 
 from __future__ import annotations
 
 from .base import Engine, LoopOutcome, Plan, Problem
-from .compiled_runs import (
-    compiled_refusal,
-    compiled_unavailable,
-    guarded,
-    plan_name,
-    run_compiled_continuous,
-    run_compiled_sampled,
-)
+from .compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from .scalar import scalar_model
 
 __all__ = ["NativeEngine"]
 
 
 class NativeEngine(Engine):
-    """The native loop (needs the built bridge)."""
+    """The C++ loops of the bridge (needs the built bridge; not Numba)."""
 
     name = "native"
-    description = "one Numba loop calling Pinocchio's C++ through the bridge (adaptrack native --build)"
+    description = "the step loop in C++, calling Pinocchio's C++ (the bridge: adaptrack native --build)"
 
     def unavailable(self) -> str | None:
         from .. import native
 
-        return compiled_unavailable() or native.unavailable()
+        return native.unavailable()
 
     def plan(self, problem: Problem) -> Plan | str:
         reason = compiled_refusal(problem)
         if reason is not None:
             return reason
-        return Plan(self.name, plan_name(problem), rank=20, note="one compiled loop, Pinocchio's C++ called directly")
+        if problem.nv == 1 and scalar_model(problem) is not None:
+            return Plan(self.name, "scalar", rank=9, note="1-DOF closed form in C++, no Pinocchio call per step")
+        return Plan(self.name, plan_name(problem), rank=20, note="one C++ loop, Pinocchio's C++ called directly")
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         from .. import native
 
         bridge = native.bridge(wait=False)
+        if plan.name == "scalar":
+            return scalar_model(problem).run(problem, progress, bridge)
         if problem.sampled:
-            return guarded(run_compiled_sampled, problem, bridge, progress)
-        return guarded(run_compiled_continuous, problem, bridge, progress)
+            return run_compiled_sampled(problem, bridge, progress)
+        return run_compiled_continuous(problem, bridge, progress)

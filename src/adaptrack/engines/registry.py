@@ -7,6 +7,8 @@ lowest rank; the reference engine applies to everything, so ``auto`` always find
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 
 from ..errors import InvalidParameter
@@ -16,7 +18,8 @@ from .native_ import NativeEngine
 from .numba_ import NumbaEngine
 from .reference import ReferenceEngine
 
-__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "register", "unregister"]
+__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "mark_first_loop", "register",
+           "unregister"]
 
 _ENGINES: dict[str, Engine] = {}
 
@@ -91,14 +94,39 @@ def choose(problem: Problem, name: str = "auto") -> tuple[Engine, Plan]:
                 return item, plan
             reason = plan
         raise InvalidParameter(f"engine {name!r} cannot run this simulation: {reason}")
-    best: tuple[Engine, Plan] | None = None
-    for item in _ENGINES.values():
-        if item.unavailable() is not None:
-            continue
+    # Plans first (cheap, no engine loaded), then availability in order of rank, so that an
+    # engine that loses anyway is never loaded (a native run does not import Numba).
+    offers = []
+    for order, item in enumerate(_ENGINES.values()):
         plan = item.plan(problem)
-        if isinstance(plan, Plan) and (best is None or plan.rank < best[1].rank):
+        if isinstance(plan, Plan):
+            offers.append((plan.rank, order, item, plan))
+    best: tuple[Engine, Plan] | None = None
+    for _, _, item, plan in sorted(offers, key=lambda offer: offer[:2]):
+        if item.unavailable() is None:
             best = (item, plan)
+            break
     if best is None:  # only when the one engine that applies (e.g. mujoco) is not usable here
         reasons = "; ".join(f"{i.name}: {i.unavailable() or i.plan(problem)}" for i in _ENGINES.values())
         raise InvalidParameter(f"no engine can run this simulation ({reasons})")
     return best
+
+
+_MARKED: list[bool] = []
+
+
+def mark_first_loop() -> None:
+    """After the process's first engine run: its wall-clock time into ``$ADAPTRACK_FIRST_STEP_FILE``, if set.
+
+    One line, ``time.time()`` in seconds since the epoch, appended once per process. For a run
+    of one step (``simulation.duration`` = ``dt``) that is the moment its first simulated step
+    was done, so that a caller who noted ``time.time()`` just before starting the process
+    (``benchmarks/bench.py``, section f) has the process's exact time to its first step,
+    without the outputs written after it and the interpreter's exit.
+    """
+    path = os.environ.get("ADAPTRACK_FIRST_STEP_FILE")
+    if not path or _MARKED:
+        return
+    _MARKED.append(True)
+    with open(path, "a") as handle:
+        handle.write(f"{time.time():.6f}\n")

@@ -1,0 +1,142 @@
+"""The loaded native bridge: ``_native.cpp``'s C functions through ctypes (no Numba, no LLVM).
+
+:mod:`adaptrack.native` builds, verifies and loads the library; :class:`Bridge` is what it
+loads: the C++ addresses behind ``pinocchio.Model`` / ``pinocchio.Data`` objects, and the
+C++ loops of the ``native`` engine (:mod:`adaptrack.engines.native_`) on the workspace of
+:class:`~adaptrack.compiled.CompiledGradient`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from .compiled_layout import H_BOUND, HEADER, O_LIM, O_X, PLAN_KNOWN
+from .errors import AdaptrackError
+
+__all__ = ["Bridge", "NativeUnavailable"]
+
+
+class NativeUnavailable(AdaptrackError):
+    """The native bridge cannot be built or loaded here (the message says why)."""
+
+
+class Bridge:
+    """The loaded bridge (ctypes): object addresses, the Pinocchio calls, and the C++ loops.
+
+    The loops run without the GIL (a ``ctypes.CDLL`` handle); the address calls, which read
+    Python objects, hold it (a ``ctypes.PyDLL`` handle on the same library). Each loop takes
+    the workspace of :class:`~adaptrack.compiled.CompiledGradient` and the run's arrays
+    (C-contiguous float64) by address; see ``_native.cpp`` for what each does.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self._lib = ctypes.PyDLL(str(path))  # PyDLL: the address calls need the GIL held
+        loops = ctypes.CDLL(str(path))  # CDLL: the loops release it
+        for name in ("adaptrack_model_address", "adaptrack_data_address"):
+            fn = getattr(self._lib, name)
+            fn.restype, fn.argtypes = ctypes.c_void_p, [ctypes.py_object]
+        self._lib.adaptrack_model_sizes.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int64)]
+        layout = (ctypes.c_int64 * 5)()
+        self._lib.adaptrack_layout(layout)
+        if tuple(layout) != (HEADER, O_X, O_LIM, H_BOUND, PLAN_KNOWN):
+            raise NativeUnavailable(f"{path} reads another workspace layout ({tuple(layout)}); rebuild it with "
+                                    "`adaptrack native --build`")
+        p, i = ctypes.c_void_p, ctypes.c_int64
+        signatures = {
+            "rk4_loop": [p, p, i, p, i, i, p, p, p, p, i, i, p, i, i],
+            "sampled_loop": [p, p, i, p, i, i, p, p, p, p, p, p, p, p, i, i, i, p, i, i],
+            "scalar_loop": [p, p, i, p, p, p, i, p, p, i, p, p, i, i],
+        }
+        for name, argtypes in signatures.items():
+            fn = getattr(loops, f"adaptrack_{name}")
+            fn.restype, fn.argtypes = i, argtypes
+            setattr(self, f"_{name}", fn)
+        self._floor_loop = loops.adaptrack_floor_loop
+        self._floor_loop.restype, self._floor_loop.argtypes = None, [p, p, i, i, p, p, p, i, i, i]
+
+    def address(self, model, data) -> tuple[int, int]:
+        """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
+        m = self._lib.adaptrack_model_address(model)
+        d = self._lib.adaptrack_data_address(data)
+        if not m or not d:
+            raise NativeUnavailable("not a pinocchio.Model / pinocchio.Data of the Pinocchio this bridge was built for")
+        sizes = (ctypes.c_int64 * 3)()
+        self._lib.adaptrack_model_sizes(m, sizes)
+        if tuple(sizes) != (model.nq, model.nv, model.njoints):
+            raise NativeUnavailable(f"the bridge reads the model as (nq, nv, njoints) = {tuple(sizes)}, "
+                                    f"Python as {(model.nq, model.nv, model.njoints)}: built for another Pinocchio")
+        return m, d
+
+    def models(self, pairs) -> np.ndarray:
+        """``[(model, data), ...]`` as the (len, 2) array of their C++ addresses the loops take."""
+        return np.array([self.address(m, d) for m, d in pairs], dtype=np.uintp).reshape(-1, 2)
+
+    def rk4(self, ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the continuous RK4 loop (``adaptrack_rk4_loop``).
+
+        Args:
+            ws: The workspace (its header says the plan and sizes).
+            table: Desired motion rows, shape (2 n - 1, 3 nv) (see :meth:`CompiledGradient.run_rk4`).
+            states, torques: The logs, shapes (n, 2 nv + p), (n, nv).
+            robot: The controller's (model, data) addresses, shape (1, 2) (:meth:`models`).
+            plants: The plant's per payload phase, shape (phases, 2).
+            switches: First step of each phase, int64, shape (phases,).
+            joint: The adapted body's joint (body plan), else -1.
+            ddq: The last ABA result, shape (nv,), kept across calls.
+            start, stop: Steps; ``stop = n`` closes the last step.
+
+        Returns:
+            ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite.
+        """
+        return self._rk4_loop(ws.ctypes.data, table.ctypes.data, table.shape[1], states.ctypes.data,
+                              states.shape[0], states.shape[1], torques.ctypes.data, robot.ctypes.data,
+                              plants.ctypes.data, switches.ctypes.data, switches.size, joint, ddq.ctypes.data,
+                              start, stop)
+
+    def sampled(self, ws, table, states, torques, commands, noise, robot, plants, switches, joint, control_steps,
+                ddq, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the sampled loop (``adaptrack_sampled_loop``).
+
+        Args:
+            commands: Log of the commanded torque, shape (n, nv).
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            control_steps: Steps per control period.
+            ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop: As
+                for :meth:`rk4`.
+
+        Returns:
+            ``-1``, or ``k - 1`` for the first step ``k`` whose closing left the bound.
+        """
+        noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else a.ctypes.data for a in noise)
+        return self._sampled_loop(ws.ctypes.data, table.ctypes.data, table.shape[1], states.ctypes.data,
+                                  states.shape[0], states.shape[1], torques.ctypes.data, commands.ctypes.data,
+                                  noise_q, noise_dq, noise_tau, robot.ctypes.data, plants.ctypes.data,
+                                  switches.ctypes.data, switches.size, joint, control_steps, ddq.ctypes.data,
+                                  start, stop)
+
+    def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the 1-DOF closed form (:mod:`adaptrack.engines.scalar`).
+
+        The arguments are those of ``adaptrack._kernels.scalar_rk4`` (float64, int64 ``switches``).
+        Returns the first non-finite step, or ``-1``.
+        """
+        return self._scalar_loop(x.ctypes.data, rows.ctypes.data, rows.shape[1], known.ctypes.data,
+                                 plants.ctypes.data, switches.ctypes.data, switches.size, gains.ctypes.data,
+                                 desired.ctypes.data, desired.shape[1], states.ctypes.data, taus.ctypes.data,
+                                 start, stop)
+
+    def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
+        """The Pinocchio calls of ``q.shape[0]`` steps alone (benchmarks/bench.py's floor).
+
+        Args:
+            robot, plant: (model, data) addresses, shape (1, 2) each (:meth:`models`).
+            plan: The workspace's ``PLAN_*``; ``joint`` its body (or -1).
+            q, v, a: Rows of arguments, shapes (count, nq), (count, nv), (count, nv).
+            controller_stages, stages: The plan's calls and ABA's per step.
+        """
+        self._floor_loop(robot.ctypes.data, plant.ctypes.data, plan, joint, q.ctypes.data, v.ctypes.data,
+                         a.ctypes.data, q.shape[0], controller_stages, stages)
