@@ -375,12 +375,12 @@ def build_running(folder: Path) -> dict | None:
 
 #: The one-line hint after a run that the native loop would have served, when it is not built
 #: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
-#: development machine (84 s user+system CPU, 3.07 GB peak RSS of the compiler; 8 min wall while
-#: the machine was shared); gain: the Panda step of the numba engine over the native one
+#: development machine (the C++ loops' build: 54.5 s user+system CPU, 3.08 GB peak RSS of the
+#: compiler, 56 s wall at load average ~1.5; the former bridge's: 84 s, 3.07 GB); gain: the Panda step of the numba engine over the native one
 #: (1.53x in benchmarks/results.json, 1.65x in results_engines_step.json). docs/architecture.md.
 HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
         "the Panda step then runs {gain} faster")
-HINT_COST = "measured: 84 s of CPU, 3.1 GB of memory"
+HINT_COST = "measured: 55 s of CPU, 3.1 GB of memory"
 HINT_GAIN = "about 1.6x"
 
 
