@@ -62,11 +62,17 @@ def test_simulation_class_is_at_most_250_lines():
     assert cls.end_lineno - cls.lineno + 1 <= 250
 
 
+#: Standard-library names that start with one underscore yet are documented public API.
+STDLIB_PUBLIC = {"os._exit"}  # the way a forked child ends without the parent's atexit handlers
+
+
 def private_reads(source: str) -> list[str]:
     """``x._name`` with ``x`` not ``self``/``cls``, and ``from m import _name`` (not a module)."""
     found = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            if ast.unparse(node) in STDLIB_PUBLIC:
+                continue
             if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
                 found.append(f"line {node.lineno}: {ast.unparse(node)}")
         elif isinstance(node, ast.ImportFrom) and node.module not in (None, "__future__"):
@@ -84,6 +90,7 @@ def test_the_privacy_rule_finds_what_it_should():
     assert private_reads("from .scenario import _plain\n") == ["line 1: from scenario import _plain"]
     assert private_reads("class A:\n    def f(self):\n        return self._x, cls._y\n") == []
     assert private_reads("from . import _kernels\nfrom ._kernels import KERNELS\n") == []
+    assert private_reads("import os\nos._exit(0)\nos._environ\n") == ["line 3: os._environ"]
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))

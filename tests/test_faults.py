@@ -293,3 +293,59 @@ def test_the_viewer_dies_with_its_run(tmp_path, how):
         time.sleep(0.05)
     assert not _alive(servers[0]), "the meshcat server outlived its run"
     assert not _listening(port), f"something still listens on {port}"
+
+
+# ----------------------------------------------------------------------------------------------
+# the plot workers
+# ----------------------------------------------------------------------------------------------
+
+
+def _descendants(pid: int) -> list[int]:
+    found, frontier = [], [pid]
+    while frontier:
+        children = [c for p in frontier for c in _children(p)]
+        found += children
+        frontier = children
+    return found
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "SIGHUP", "SIGKILL"])
+def test_a_signal_while_the_figures_are_drawn_leaves_no_process_behind(earlier_run, tmp_path, how):
+    """The figures are drawn by forked workers while the run writes its tables: a signal then ends
+    the run (its folder unchanged) and every worker with it."""
+    from adaptrack.plot_workers import usable_cores
+
+    if usable_cores() < 2:
+        pytest.skip("one core: the figures are drawn in the run's own process")
+    source, original = earlier_run
+    parent = tmp_path / "runs"
+    parent.mkdir()
+    out = parent / "out"
+    shutil.copytree(source, out)
+    # Panda's seven figures take seconds to draw: the tables are written meanwhile.
+    proc = _start("run", "panda_payload", "--out", out, "--quiet", "--no-report", "--set", "simulation.duration=3",
+                  cwd=tmp_path)
+    workers: list[int] = []
+
+    def drawing() -> bool:
+        staging = _staging(parent)
+        if staging is None or not (staging / "trajectory.csv").exists():
+            return False
+        workers[:] = _descendants(proc.pid)
+        return len(workers) >= 2 and not (staging / "tracking.png").exists()
+
+    reached = _wait_for(drawing, proc)
+    assert reached, proc.communicate()[1]
+    proc.send_signal(getattr(signal, how))
+    stdout, stderr = proc.communicate(timeout=120)
+    assert "Traceback" not in stderr, stderr
+    signum = getattr(signal, how)
+    assert proc.returncode in ((-9,) if how == "SIGKILL" else (128 + signum, 0)), (proc.returncode, stderr)
+    deadline = time.monotonic() + 3  # killed by the run on its way out, or by the kernel when it died
+    while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.05)
+    assert not [pid for pid in workers if _alive(pid)], "a plot worker outlived its run"
+    if how != "SIGKILL":
+        assert _leftovers(parent) == []
+        if proc.returncode != 0:
+            assert _digests(out) == original and f"interrupted ({how})" in stderr

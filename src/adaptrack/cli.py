@@ -333,6 +333,7 @@ def _progress_factory(quiet: bool):
 
 
 def _run(args) -> int:
+    from .plot_workers import PlotWorkers
     from .runner import open_run_folder, write_outputs
 
     prepared = _load(args)  # every check happens before anything runs or is written
@@ -340,14 +341,18 @@ def _run(args) -> int:
         print(f"warning: {message}", file=sys.stderr)
     folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
     progress, close = _progress_factory(args.quiet)
-    try:
-        outcome = prepared.execute(progress)
-    except BaseException:
-        folder.abort()
-        raise
-    finally:
-        close()
-    written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report), folder=folder)
+    figures = 0 if args.no_plots else len(prepared.file.scenario.outputs.plots)
+    # forked now, so that they import matplotlib while the run is simulated; ended with the run
+    with PlotWorkers.for_figures(figures) if figures > 1 else PlotWorkers(0) as workers:
+        try:
+            outcome = prepared.execute(progress)
+        except BaseException:
+            folder.abort()
+            raise
+        finally:
+            close()
+        written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report),
+                                folder=folder, workers=workers)
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")

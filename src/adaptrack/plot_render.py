@@ -136,8 +136,13 @@ def _wrap_label(label: str, width: int = 24) -> str:
     return f"{head}\n[{unit}"
 
 
+#: zlib level of the PNGs: 3 compresses ~40 % faster than PIL's default 6, files ~5 % larger.
+PNG_COMPRESS_LEVEL = 3
+
+
 def png_bytes(fig, dpi: int = 100) -> bytes:
     """PNG of a matplotlib figure (no timestamp metadata, so equal figures give equal bytes)."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
+    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None},
+                pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return buffer.getvalue()

@@ -18,6 +18,7 @@ from .results import Result, atomic_write_bytes, atomic_write_text
 from .run_folder import RunFolder
 
 if TYPE_CHECKING:
+    from .plot_workers import PlotWorkers
     from .runner import PreparedRun, RunOutcome
 
 __all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "open_run_folder", "phase_table", "summary", "write_outputs"]
@@ -304,7 +305,8 @@ def open_run_folder(prep: PreparedRun, *, plots: bool = True, report: bool | Non
 
 
 def write_outputs(
-    outcome: RunOutcome, *, plots: bool = True, report: bool | None = None, folder: RunFolder | None = None
+    outcome: RunOutcome, *, plots: bool = True, report: bool | None = None, folder: RunFolder | None = None,
+    workers: PlotWorkers | None = None,
 ) -> list[Path]:
     """Write CSVs, plots, ``report.html`` and summary.json as one transaction (:mod:`adaptrack.run_folder`).
 
@@ -317,6 +319,8 @@ def write_outputs(
         plots: Write the PNG plots of ``outputs.plots``.
         report: Write ``report.html`` when ``outputs.report`` is on (default: as ``plots``).
         folder: A folder opened before the run (:func:`open_run_folder`); default: open it now.
+        workers: :class:`~adaptrack.plot_workers.PlotWorkers` that draw the figures while the
+            tables are written; default: the figures are drawn here, one after another.
 
     Returns:
         The paths of the written files, in the run's folder.
@@ -329,6 +333,13 @@ def write_outputs(
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
     with folder:
+        specs = []
+        if plots and outputs.plots:
+            from .plots import outcome_specs
+
+            specs = outcome_specs(outcome, outputs.plots)
+            if workers is not None:
+                workers.submit(specs)  # drawn while the tables below are written
         for name, result in outcome.results.items():
             header, data = result.columns()
             _table_file(folder.path(csv_name(outcome, name)), header, data, outputs, {**meta, "controller": name})
@@ -338,10 +349,14 @@ def write_outputs(
             atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
         if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
             atomic_write_text(folder.path("lesson_results.csv"), lesson_csv(outcome.main, outputs.every))
-        if plots and prep.file.scenario.outputs.plots:
-            from .plots import render_plots
+        if specs:
+            if workers is not None:
+                pngs = workers.collect()
+            else:
+                from .plot_render import png_bytes, render_matplotlib
 
-            for filename, png in render_plots(outcome, prep.file.scenario.outputs.plots).items():
+                pngs = {spec.filename: png_bytes(render_matplotlib(spec)) for spec in specs}
+            for filename, png in pngs.items():
                 atomic_write_bytes(folder.path(filename), png)
         content = summary(outcome)
         if (plots if report is None else report) and prep.file.scenario.outputs.report:

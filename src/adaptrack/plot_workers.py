@@ -1,0 +1,263 @@
+"""Figures rendered in forked worker processes, concurrently with the rest of a run.
+
+A run's PNG figures are independent of each other and cost ~0.1-0.7 s each in matplotlib, while
+the run's own process is busy with its CSVs and summary. :class:`PlotWorkers` forks a few
+processes (one per core, at most one per figure) when the run starts, so each imports and warms
+up matplotlib while the run is simulated; :meth:`PlotWorkers.submit` hands them the backend-free
+:class:`~adaptrack.figure_spec.FigureSpec` objects, and :meth:`PlotWorkers.collect` returns the
+PNG bytes, the same bytes :func:`~adaptrack.plot_render.png_bytes` gives in the run's process.
+
+The workers never outlive the run: they die with it (``PR_SET_PDEATHSIG``, so even SIGKILL of
+the run ends them), a signal to the run ends them before it exits (:meth:`PlotWorkers.close`
+from the run's ``finally``), Ctrl-C reaches them as the default SIGINT (they end silently), and
+a figure whose worker died is drawn by the run's own process instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import threading
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .figure_spec import FigureSpec
+
+__all__ = ["PlotWorkers", "usable_cores"]
+
+_PR_SET_PDEATHSIG = 1
+#: Workers at most, whatever the machine (matplotlib's memory per worker is ~100 MB).
+MAX_WORKERS = 4
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _cost(spec: FigureSpec) -> int:
+    """A figure's relative drawing cost (panels and legend entries dominate), to hand out the dearest first."""
+    return sum(4 + len(panel.traces) for panel in spec.panels)
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw a small figure (fonts, a log axis, a legend) once."""
+    from .figure_spec import FigureSpec, PanelSpec, TraceSpec
+    from .plot_render import png_bytes, render_matplotlib
+
+    import numpy as np
+
+    x = np.array([0.0, 1.0, 2.0])
+    spec = FigureSpec("warm_up", "warm-up", [PanelSpec("a [rad]", [TraceSpec("a", x, np.array([1e-3, 1.0, 1e2]), "#000")],
+                                                       log=True)], caption="warm-up")
+    png_bytes(render_matplotlib(spec))
+
+
+def _die_with(parent: int) -> bool:
+    """Ask the kernel to SIGKILL this process when ``parent`` dies; ``False`` if it already has."""
+    try:
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    return os.getppid() == parent
+
+
+def _serve(conn) -> None:
+    """Render every spec received until ``None`` (or the run ends)."""
+    from .plot_render import png_bytes, render_matplotlib
+
+    while True:
+        job = conn.recv()
+        if job is None:
+            return
+        key, spec = job
+        conn.send_bytes(png_bytes(render_matplotlib(spec)))
+
+
+def _first_worker(conns: list, parent: int) -> None:
+    """The first worker: warm matplotlib up once, fork the others from itself, serve ``conns[0]``.
+
+    The others inherit the imported and warmed-up matplotlib, so the run pays its import once,
+    while it simulates.
+    """
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_DFL)  # the run's handlers raise exceptions meant for the run
+    if not _die_with(parent):  # the run died before prctl took effect
+        return
+    devnull = os.open(os.devnull, os.O_RDWR)
+    os.dup2(devnull, 0)
+    os.dup2(devnull, 1)  # the run's standard output is the run's alone
+    _warm_up()
+    me = os.getpid()
+    for conn in conns[1:]:
+        if os.fork() == 0:  # another worker, child of this one: dies with it, so with the run
+            for other in conns:
+                if other is not conn:
+                    other.close()
+            if _die_with(me):
+                _serve(conn)
+            return
+        conn.close()
+    _serve(conns[0])
+
+
+def _child(conns: list, parent: int) -> None:
+    code = 0
+    try:
+        _first_worker(conns, parent)
+    except BaseException:  # noqa: BLE001 - a worker never shows a traceback; its figure is redrawn by the run
+        code = 1
+    finally:
+        os._exit(code)  # no atexit handlers, no flush of the run's stdio buffers
+
+
+class PlotWorkers:
+    """Forked processes that draw figures to PNG bytes.
+
+    Use as a context manager around the run (so an exception or a signal ends the workers)::
+
+        with PlotWorkers(n) as workers:
+            outcome = prepared.execute()
+            workers.submit(specs)
+            ...  # CSVs, summary
+            pngs = workers.collect()
+
+    Args:
+        count: Number of workers (0: none; every figure is then drawn by :meth:`collect` in this
+            process).
+    """
+
+    def __init__(self, count: int):
+        from multiprocessing.connection import Pipe
+
+        self._conns: list = []  # one duplex pipe per worker
+        self._pending: list[tuple[str, FigureSpec]] = []
+        self._done: dict[str, bytes] = {}
+        self._specs: dict[str, FigureSpec] = {}
+        self._feeder: threading.Thread | None = None
+        self._pid: int | None = None
+        if count <= 0:
+            return
+        pipes = [Pipe(duplex=True) for _ in range(count)]
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the first worker (it forks the others)
+            for ours, _ in pipes:
+                ours.close()
+            _child([theirs for _, theirs in pipes], parent)
+        self._pid = pid
+        for ours, theirs in pipes:
+            theirs.close()
+            self._conns.append(ours)
+
+    @classmethod
+    def for_figures(cls, n_figures: int) -> PlotWorkers:
+        """As many workers as cores and figures allow (none on a single core: nothing would overlap)."""
+        cores = usable_cores()
+        return cls(min(cores, n_figures, MAX_WORKERS) if cores > 1 else 0)
+
+    @property
+    def count(self) -> int:
+        """Number of workers started."""
+        return len(self._conns)
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the first worker (the others are its children), ``None`` without workers."""
+        return self._pid
+
+    def submit(self, specs) -> None:
+        """Hand the figures to the workers (returns at once; a thread feeds them one at a time)."""
+        for spec in specs:
+            self._specs[spec.filename] = spec
+        self._pending = sorted(((spec.filename, spec) for spec in specs), key=lambda item: -_cost(item[1]))
+        if self._conns and self._pending:
+            self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)
+            self._feeder.start()
+
+    def _feed(self) -> None:
+        """Send each idle worker the next figure, receive its PNG; a worker that fails is dropped."""
+        try:
+            self._feed_until_done()
+        except (OSError, ValueError, EOFError):  # the pipes were closed under it: the run is ending
+            pass
+
+    def _feed_until_done(self) -> None:
+        from multiprocessing.connection import wait
+
+        busy: dict[object, str] = {}
+        idle = list(self._conns)
+        while self._pending or busy:
+            while idle and self._pending:
+                conn = idle.pop()
+                key, spec = self._pending.pop(0)
+                try:
+                    conn.send((key, spec))
+                except (OSError, ValueError):  # the worker is gone: its figure goes back
+                    self._pending.insert(0, (key, spec))
+                    continue
+                busy[conn] = key
+            if not busy:
+                return
+            for conn in wait(list(busy)):
+                key = busy.pop(conn)
+                try:
+                    self._done[key] = conn.recv_bytes()
+                except (EOFError, OSError):  # died (or was ended): the run draws this one itself
+                    continue
+                idle.append(conn)
+
+    def collect(self) -> dict[str, bytes]:
+        """PNG bytes of every submitted figure, by file name, in the order submitted.
+
+        Waits for the workers; a figure that no worker delivered is drawn here (so an error in it
+        surfaces in the run, with its traceback).
+        """
+        if self._feeder is not None:
+            self._feeder.join()
+        missing = [key for key in self._specs if key not in self._done]
+        if missing:
+            from .plot_render import png_bytes, render_matplotlib
+
+            for key in missing:
+                self._done[key] = png_bytes(render_matplotlib(self._specs[key]))
+        return {key: self._done[key] for key in self._specs}
+
+    def close(self, *, kill: bool = False) -> None:
+        """End the workers and reap them: ask idle ones to stop, or (``kill``) SIGKILL them at once.
+
+        Workers still drawing (figures submitted and not collected) are killed either way.
+        """
+        kill = kill or (self._feeder is not None and self._feeder.is_alive())
+        if self._pid is not None:
+            if kill:  # the other workers die with the first one (PR_SET_PDEATHSIG)
+                try:
+                    os.kill(self._pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            else:
+                for conn in self._conns:
+                    try:
+                        conn.send(None)
+                    except (OSError, ValueError):
+                        pass
+            try:
+                os.waitpid(self._pid, 0)
+            except ChildProcessError:
+                pass
+            self._pid = None
+        if self._feeder is not None:  # its workers are gone: it ends on their closed pipes
+            self._feeder.join(timeout=10.0)
+        for conn in self._conns:
+            conn.close()
+        self._conns = []
+
+    def __enter__(self) -> PlotWorkers:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(kill=exc_type is not None)
