@@ -8,7 +8,6 @@ allowed values when the section does not fit the robot.
 
 from __future__ import annotations
 
-import difflib
 import math
 from pathlib import Path
 
@@ -439,6 +438,8 @@ def _gamma(file: ScenarioFile, param: Parameterization):
             non_group = [k for k in unknown if k not in groups]
             if non_group:
                 key = non_group[0]
+                import difflib  # (only for the message)
+
                 close = difflib.get_close_matches(key, [*groups, "default", *param.names], n=1)
                 hint = f"; did you mean '{close[0]}'?" if close else ""
                 raise file.error(

@@ -115,21 +115,26 @@ def cache_dir() -> Path:
     return Path(base) / "adaptrack"
 
 
-_TOOLCHAINS: dict[str | None, Toolchain | NativeUnavailable] = {}
+_TOOLCHAINS: dict[tuple[str | None, bool], Toolchain | NativeUnavailable] = {}
 
 
-def toolchain() -> Toolchain:
+def toolchain(check: bool = True) -> Toolchain:
     """Locate the compiler and the installed Pinocchio's headers, Eigen, Boost.Python and libraries.
 
-    Looked up once per process and ``$CXX`` (the compiler check starts a process).
+    Looked up once per process, ``$CXX`` and ``check``.
+
+    Args:
+        check: Also run the compiler (``--version``: a process) to see that it works; needed
+            to build, not to find and load a library already built (the cache key holds the
+            compiler's name, not its answer).
 
     Raises:
         NativeUnavailable: Naming what is missing.
     """
-    key = os.environ.get("CXX")
+    key = (os.environ.get("CXX"), check)
     if key not in _TOOLCHAINS:
         try:
-            _TOOLCHAINS[key] = _locate_toolchain()
+            _TOOLCHAINS[key] = _locate_toolchain(check)
         except NativeUnavailable as exc:
             _TOOLCHAINS[key] = exc
     found = _TOOLCHAINS[key]
@@ -138,7 +143,7 @@ def toolchain() -> Toolchain:
     return found
 
 
-def _locate_toolchain() -> Toolchain:
+def _locate_toolchain(check: bool = True) -> Toolchain:
     import pinocchio
 
     if fcntl is None:
@@ -147,7 +152,8 @@ def _locate_toolchain() -> Toolchain:
         (c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
     if compiler is None:
         raise NativeUnavailable("no C++ compiler (c++, g++ or clang++; or set CXX)")
-    _check_compiler(compiler)
+    if check:
+        _check_compiler(compiler)
     # pinocchio/__init__.py lives in <prefix>/lib/pythonX.Y/site-packages/pinocchio (pip's
     # cmeel wheels, conda, robotpkg alike); the headers in <prefix>/include.
     prefix = Path(pinocchio.__file__).resolve().parents[4]
@@ -318,7 +324,7 @@ def bridge(wait: bool | None = None) -> Bridge | None:
         return None
     path = None
     try:
-        chain = toolchain()
+        chain = toolchain(check=wait)  # (loading a built library needs no working compiler)
         path = library_path(chain)
         if wait:
             build(chain)

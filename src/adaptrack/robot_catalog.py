@@ -81,8 +81,11 @@ def example_robot_data_dir() -> Path:
     except importlib.metadata.PackageNotFoundError as exc:
         raise ModelError("example-robot-data is not installed (pip install example-robot-data)")\
             from exc
-    for entry in dist.files or ():
-        parts = Path(str(entry)).parts
+    # The RECORD's lines as text (``dist.files`` makes a path object of each of its thousands of
+    # mesh entries: ~20 ms of a run's start); the first URDF under example-robot-data/ will do.
+    for line in (dist.read_text("RECORD") or "").splitlines():
+        entry = line.rsplit(",", 2)[0]
+        parts = Path(entry).parts
         if "example-robot-data" in parts and parts[-1].endswith(".urdf"):
             located = Path(str(dist.locate_file(entry))).resolve()
             index = len(located.parts) - 1 - located.parts[::-1].index("example-robot-data")
