@@ -662,7 +662,9 @@ def main() -> int:
         earlier = json.loads(args.out.read_text())
         for key in [k for k in results if k not in ("machine", "adaptrack", "targets", "native")]:
             earlier[key] = results[key]
-            earlier.setdefault("machine_of", {})[key] = results["machine"]
+            # (--first-step-only: the rest of section f keeps the machine it was measured on)
+            noted = "process_first_step" if key == "process" and args.first_step_only else key
+            earlier.setdefault("machine_of", {})[noted] = results["machine"]
         results = earlier
     args.out.write_text(json.dumps(results, indent=2) + "\n")  # before the report: a crash there loses nothing
     report(results)
