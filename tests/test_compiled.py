@@ -151,7 +151,7 @@ def test_divergence_on_the_compiled_path_is_reported_like_the_reference():
     assert np.all(np.isfinite(a.result.q)) and np.all(np.isfinite(a.result.tau))
 
 
-def test_other_laws_stay_on_the_reference_path():
+def test_other_laws_stay_off_the_plain_loops():
     from adaptrack.adaptation import Composite
     from adaptrack.compiled import refusal
     from adaptrack.errors import InvalidParameter
@@ -163,11 +163,10 @@ def test_other_laws_stay_on_the_reference_path():
     gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
+    # Not the plain loops' (refusal); the numba engine's general loop holds it (tests/test_compiled_laws.py).
     assert composite.declaration.law.form == "composite" and refusal(composite) is not None
     sim = Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01)
-    assert sim.plan.engine == "reference"
-    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'composite'"):
-        Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
+    assert sim.plan.engine == "numba" and "general loop" in sim.plan.note
 
     class Custom(SlotineLi):  # a subclass redefining the update must not be bypassed
         def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
@@ -182,6 +181,9 @@ def test_other_laws_stay_on_the_reference_path():
 
     teaching = SlotineLi(robot.model, param, TeachingGradient(0.5, param.size), gains, phi0)
     assert teaching.declaration.law.form == "custom" and refusal(teaching) is not None
+    assert Simulation(robot, teaching, TWO_LINK_TRAJ, dt=1e-3, duration=0.01).plan.engine == "reference"
+    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'gradient' .custom."):
+        Simulation(robot, teaching, TWO_LINK_TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
 
 
 def _sampled(*overrides):

@@ -177,11 +177,15 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
 
     robot, param, theta, gains = _setup()
     phi0 = param.from_full(theta)
-    composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    sim = Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)
+    class TeachingGradient(Gradient):  # a law redefining its rate is not the gradient law any more
+        def rate(self, regressor, s, phi_hat):
+            return super().rate(regressor, s, phi_hat)
+
+    teaching = SlotineLi(robot.model, param, TeachingGradient(0.5, param.size), gains, phi0, robust=Robust(sigma=0.3))
+    sim = Simulation(robot, teaching, TRAJ, dt=1e-3, duration=0.01)
     assert sim.plan.engine == "reference"
-    with pytest.raises(InvalidParameter, match="law 'composite' .*not in the compiled kernels"):
-        Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
+    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'gradient' .custom."):
+        Simulation(robot, teaching, TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
     body_index = PhysicallyConsistent(param).body_index
     floor = _sim(_gradient(), robust=Robust(physical_floor=1e-6, body_index=body_index), scale=1.0)
     assert floor.plan.engine == "reference"
@@ -190,8 +194,9 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     assert sampled.plan.engine == "reference"
     assert "plain gradient law" in engine("numba").plan(sampled.problem())
     # The native loop holds the plain loops only: it refuses the modified laws, auto takes numba.
+    composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param))):
+                _sim(lambda param: PhysicallyConsistent(param)), Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
         assert isinstance(engine("native").plan(sim.problem()), str)
         assert sim.plan.engine == "numba"
 
@@ -234,3 +239,48 @@ def test_the_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(name, over
         assert whole.divergence is None and parts.divergence is None
         for field in ("states", "torques", "commands"):
             assert np.array_equal(getattr(whole, field), getattr(parts, field)), (chunk, field)
+
+
+# -- the composite law (momentum regressors, filters, P(t) Riccati equation) ---------------------
+
+
+def _composite(weight=(80.0, 120.0), **options):
+    from adaptrack.adaptation import Composite
+
+    robot = load_robot("two_link_planar")
+    return lambda param: Composite(robot.model, param, 0.5, filter_bandwidth=10.0, weight=list(weight), **options)
+
+
+@pytest.mark.parametrize("name, overrides, plan", [
+    ("two_link_composite.yaml", ["simulation.duration=0.5"], "columns"),
+    # payload-only on Panda: the body plan, a selection with a known part, seven bodies' momentum columns
+    ("panda_payload.yaml", ["simulation.duration=0.15", "controller.adaptation.law=composite",
+                            "controller.adaptation.composite.filter_bandwidth=20.0",
+                            "controller.adaptation.composite.weight=10.0"], "body"),
+    # the lesson's link: one joint (1-D bindings), and not the scalar closed form (that is the gradient law's)
+    ("lesson.yaml", ["simulation.duration=0.5", "controller.adaptation.law=composite",
+                     "controller.adaptation.composite.filter_bandwidth=5.0"], "basis"),
+])
+def test_composite_law_compiled_equals_reference(name, overrides, plan):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", *overrides])).simulations[0]
+    assert sim.controller.declaration.law.form == "composite"
+    sim.engine = "numba"
+    assert sim.plan.name == plan
+    compiled, reference = _both(sim)
+    assert compiled.V is not None and np.all(np.diff(reference.V) <= 1e-9 * reference.V[0])
+
+
+def test_composite_law_with_every_option_compiled_equals_reference():
+    # forgetting with its gain bound, a general basis, sensor noise, saturation awareness, σ-modification
+    # (started 1.2 rad off so that the shoulder saturates: a lighter prediction weight keeps it stable)
+    law = _composite(weight=(10.0, 10.0), forgetting=0.5, gain_bound=40.0)
+    sim = _sim(law, robust=Robust(sigma=0.2, deadzone=0.01), saturation_aware=True, saturation=True,
+               sensor_noise=(1e-4, 1e-3), torque_noise=0.02, seed=9, q0=np.array([0.6, 0.8]), duration=0.4)
+    compiled, _ = _both(sim)
+    assert np.any(np.abs(compiled.tau_command[:, 0]) > 60.0)  # saturated: the filter is fed the clipped torque
+    basis = _sim(_composite(forgetting=0.5, gain_bound=40.0), kind="lumped", duration=0.4)
+    basis.engine = "numba"
+    assert basis.plan.name == "basis"
+    _both(basis)

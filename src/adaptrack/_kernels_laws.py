@@ -20,12 +20,13 @@ import math
 import numba
 
 from ._kernels import plant_effort, reference
+from ._kernels_composite import composite_gain_times, composite_rate
 from .compiled_layout import (
     H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_NIN, H_NV, H_P, H_PLAN, H_SATURATION, L_BOUNDS,
-    L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG,
-    LAW_GRADIENT, O_BKN, O_DDQR, O_DQ, O_K, O_KD, O_KNOWN, O_LIM, O_MDQ, O_MQ, O_S, O_SEL,
+    L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG,
+    LAW_COMPOSITE, LAW_GRADIENT, O_BKN, O_DDQR, O_DQ, O_K, O_KD, O_KNOWN, O_LIM, O_MDQ, O_MQ, O_S, O_SEL,
     O_TAPP, O_TAU, O_X, O_XS, PLAN_COLUMNS, Q_BGAM, Q_BIDX, Q_CENTER, Q_EB, Q_G, Q_GAMMA, Q_LOWER,
-    Q_M, Q_PINV, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
+    Q_M, Q_PINV, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_TLAW, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
 )
 
 njit = numba.njit(cache=True, nogil=True)
@@ -33,10 +34,15 @@ njit = numba.njit(cache=True, nogil=True)
 
 @njit
 def gain_times(ws, lw, phi, vector, out):
-    r"""The law's current gain applied to ``vector``: :math:`\Gamma v`, or the natural gradient's
-    :math:`\gamma_b H_b^{-1} v_b = \gamma_b\,E^{-1}(J_b S J_b)` per body (``tr(E_a S) = v_a``) and
-    :math:`\gamma_v \hat b^2 v` (rule ``log``) or :math:`\gamma_v v` on the viscous entries."""
+    r"""The law's current gain applied to ``vector``: :math:`\Gamma v`; the composite law's
+    :math:`P(t)v` (``phi`` is then the whole controller state, P after the filters); or the
+    natural gradient's :math:`\gamma_b H_b^{-1} v_b = \gamma_b\,E^{-1}(J_b S J_b)` per body
+    (``tr(E_a S) = v_a``) and :math:`\gamma_v \hat b^2 v` (rule ``log``) or :math:`\gamma_v v`
+    on the viscous entries."""
     p = int(ws[H_P])
+    if int(lw[L_LAW]) == LAW_COMPOSITE:
+        composite_gain_times(ws, lw, phi, vector, out)
+        return
     if int(lw[L_LAW]) == LAW_GRADIENT:
         gam = int(lw[Q_GAMMA])
         if int(lw[L_GAMMA_FULL]) == 0:
@@ -93,7 +99,9 @@ def gain_times(ws, lw, phi, vector, out):
 def law_terms(ws, lw, phi, tau, rate):
     r""":math:`\tau = YP\hat\phi + Y\theta_k - K_D s` and the modified law's rate (order of
     :meth:`SlotineLi._general_rate`): dead-zoned s, zeroed on saturated joints; the law's rate
-    :math:`-G(YP)^Ts`; σ-modification :math:`-\sigma G(\hat\phi - \phi_0)`; parameter bounds."""
+    :math:`-G(YP)^Ts` (the composite law's, :mod:`adaptrack._kernels_composite`, with its
+    internal states' rates); σ-modification :math:`-\sigma G(\hat\phi - \phi_0)`; parameter
+    bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first)."""
     n, p = int(ws[H_NV]), int(ws[H_P])
     yp, tk, s, kd = int(lw[Q_YP]), int(lw[Q_TK]), int(ws[O_S]), int(ws[O_KD])
     for i in range(n):
@@ -121,15 +129,25 @@ def law_terms(ws, lw, phi, tau, rate):
         for i in range(n):
             if abs(tau[i]) >= lw[lim + i]:
                 lw[sl + i] = 0.0
-    g = lw[int(lw[Q_G]) : int(lw[Q_G]) + p]
-    for a in range(p):
-        acc = 0.0
+    if int(lw[L_LAW]) == LAW_COMPOSITE:  # fed the torque the plant receives as far as the controller knows
+        tlaw = int(lw[Q_TLAW])
         for i in range(n):
-            acc += lw[yp + i * p + a] * lw[sl + i]
-        g[a] = acc
-    gain_times(ws, lw, phi, g, rate)
-    for a in range(p):
-        rate[a] = -rate[a]
+            value = tau[i]
+            if int(lw[L_SAT_AWARE]):
+                limit = lw[int(lw[Q_SATLIM]) + i]
+                value = limit if value > limit else -limit if value < -limit else value
+            lw[tlaw + i] = value
+        composite_rate(ws, lw, phi, rate)
+    else:
+        g = lw[int(lw[Q_G]) : int(lw[Q_G]) + p]
+        for a in range(p):
+            acc = 0.0
+            for i in range(n):
+                acc += lw[yp + i * p + a] * lw[sl + i]
+            g[a] = acc
+        gain_times(ws, lw, phi, g, rate)
+        for a in range(p):
+            rate[a] = -rate[a]
     sigma = lw[L_SIGMA]
     if sigma > 0.0:
         t1, t2, center = int(lw[Q_T1]), int(lw[Q_T2]), int(lw[Q_CENTER])
@@ -200,7 +218,7 @@ def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
     """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the
     measurement (state + the step's noise) into ``O_MQ`` / ``O_MDQ``, then the errors."""
     n, p = int(ws[H_NV]), int(ws[H_P])
-    m = 2 * n + p
+    m = 2 * n + p + int(lw[L_NI])
     x, xs = int(ws[O_X]), int(ws[O_XS])
     if stage == 0:
         for i in range(m):
@@ -226,7 +244,7 @@ def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
 def _general_close(ws, lw, noise_tau, k, stage):
     """The dq slope, the applied torque sat(tau (1 + sigma xi)) and ABA's input at the true dq."""
     n, p = int(ws[H_NV]), int(ws[H_P])
-    m = 2 * n + p
+    m = 2 * n + p + int(lw[L_NI])
     xs, kc, tcmd, tapp, lim = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU]), int(ws[O_TAPP]), int(ws[O_LIM])
     for i in range(n):
         ws[kc + i] = ws[xs + n + i]
@@ -252,7 +270,7 @@ def _general_close(ws, lw, noise_tau, k, stage):
 @njit
 def general_post_regressor(ws, lw, y1, y2, noise_tau, k, stage):
     n, p = int(ws[H_NV]), int(ws[H_P])
-    m = 2 * n + p
+    m = 2 * n + p + int(lw[L_NI])
     xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
     adapted_regressor(ws, lw, y1, y2)
     law_terms(ws, lw, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
@@ -262,7 +280,7 @@ def general_post_regressor(ws, lw, y1, y2, noise_tau, k, stage):
 @njit
 def general_post_body(ws, lw, t1, a1, t2, a2, jac, noise_tau, k, stage):
     n, p = int(ws[H_NV]), int(ws[H_P])
-    m = 2 * n + p
+    m = 2 * n + p + int(lw[L_NI])
     xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
     adapted_body(ws, lw, t1, a1, t2, a2, jac)
     law_terms(ws, lw, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
@@ -274,7 +292,7 @@ def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_d
     """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded
     torques) and open step k; False when x_k or that command is not finite or beyond the bound."""
     n, p = int(ws[H_NV]), int(ws[H_P])
-    m = 2 * n + p
+    m = 2 * n + p + int(lw[L_NI])
     x, k1 = int(ws[O_X]), int(ws[O_K])
     bound = ws[H_BOUND]
     ok = True

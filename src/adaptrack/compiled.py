@@ -202,7 +202,8 @@ class CompiledGradient:
             plan, selection = PLAN_COLUMNS, p
         else:
             plan, selection = PLAN_BASIS, space.size * p
-        layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p)
+        layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p,
+                        controller.declaration.law.internal_states)
         ws = _workspace(layout, controller.gains, {
             H_NV: nv, H_P: p, H_F: space.size, H_NIN: space.n_inertial, H_PLAN: plan,
             H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,

@@ -12,6 +12,12 @@ torque. This loop adds, with the same workspace and Pinocchio plans (``columns``
 * the **physically consistent** law (:class:`~adaptrack.adaptation.PhysicallyConsistent`):
   :math:`\dot{\hat\theta}_b = -\gamma_b H_b^{-1}(Y^Ts)_b` with :math:`H_b^{-1}` in closed form
   (:func:`~adaptrack.physical.logdet_hessian_solve`: :math:`S \mapsto JSJ`, two 4×4 products);
+* the **composite** law (:class:`~adaptrack.adaptation.Composite`): per stage one
+  ``computeJointJacobiansTimeVariation`` at the measurement, each body's local Jacobian and its
+  time variation, and the standard regressor at (q, 0, 0), turned into the generalized-momentum
+  regressors by :mod:`adaptrack._kernels_composite`, which also holds the filters, the
+  prediction error and the Riccati equation of P(t) (the law's internal states ride in the
+  RK4 state after the estimates);
 * the **robust modifications** (:class:`~adaptrack.adaptation.Robust`) except the physical-floor
   projection: dead-zone, σ-modification, per-parameter bounds; and **saturation awareness**
   (the law's s zeroed on joints whose command is at its limit).
@@ -31,15 +37,16 @@ import pinocchio as pin
 from . import physical
 from .compiled import chunk_plan
 from .compiled_layout import (
-    H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NVISC, L_SAT_AWARE,
-    L_SIGMA, L_VGAMMA, L_VLOG, LAW_GRADIENT, LAW_PHYSICAL, O_KNOWN, O_LIM, O_MQ, PLAN_KNOWN, Q_BGAM, Q_BIDX,
-    Q_CENTER, Q_EB, Q_GAMMA, Q_LOWER, Q_PINV, Q_SATLIM, Q_UPPER, Q_VIDX, LawLayout,
+    H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_FORGET, L_GAMMA_FULL, L_KBOUND, L_LAW, L_LF, L_NB,
+    L_CSEL, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG, LAW_COMPOSITE, LAW_GRADIENT, LAW_PHYSICAL,
+    O_KNOWN, O_LIM, O_MDQ, O_MQ, PLAN_KNOWN, Q_BAUG, Q_BGAM, Q_BIDX, Q_CENTER, Q_CSEL, Q_EB, Q_GAMMA, 
+    Q_LOWER, Q_PINV, Q_R, Q_SATLIM, Q_UPPER, Q_VIDX, LawLayout,
 )
 
 __all__ = ["GeneralLoop", "general_loop_for", "law_refusal"]
 
 #: Laws the general loop holds (declared ``form``).
-LAW_FORMS = {"gradient": LAW_GRADIENT, "physically_consistent": LAW_PHYSICAL}
+LAW_FORMS = {"gradient": LAW_GRADIENT, "physically_consistent": LAW_PHYSICAL, "composite": LAW_COMPOSITE}
 
 
 def law_refusal(controller) -> str | None:
@@ -49,11 +56,8 @@ def law_refusal(controller) -> str | None:
         return f"controller '{declared.form}' has no compiled plan with these options"
     law = declared.law
     if law.form not in LAW_FORMS:
-        reason = {
-            "composite": "(its filtered momentum regressor and P(t) Riccati equation are not in the compiled kernels)",
-        }.get(law.form, "has no compiled plan")
-        return f"law '{law.name}' ({law.form}) {reason}"
-    if law.internal_states:
+        return f"law '{law.name}' ({law.form}) has no compiled plan"
+    if law.internal_states and law.form != "composite":
         return f"law '{law.name}' carries internal states (not in the compiled kernels)"
     if declared.settings.get("physical_floor") is not None:
         return "the physical-floor projection (eigen-decomposition and active set per step) is not in the compiled kernels"
@@ -80,6 +84,7 @@ class GeneralLoop:
     """
 
     def __init__(self, controller, workspace):
+        from ._kernels_composite import momentum_body, momentum_gravity
         from ._kernels_laws import KERNELS
 
         if workspace.plan == PLAN_KNOWN:
@@ -90,16 +95,31 @@ class GeneralLoop:
         constants = law.constants
         n_bodies = len(constants.get("body_index", ()))
         n_viscous = len(constants.get("viscous_index", ()))
-        layout = LawLayout(nv, p, workspace.layout.sizes[O_KNOWN], n_bodies, n_viscous)
+        layout = LawLayout(nv, p, workspace.layout.sizes[O_KNOWN], n_bodies, n_viscous,
+                           10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0)
         lw = np.zeros(layout.size)
         for slot, offset in layout.offsets.items():
             lw[slot] = offset
         lw[L_LAW] = LAW_FORMS[law.form]
+        self.momentum_model = None
+        if law.form == "composite":  # the momentum regressors' kinematics: the controller's model, own data
+            self.momentum_model = controller.dynamics.model
+            self.momentum_data = self.momentum_model.createData()
         if law.form == "gradient":
             gamma = np.asarray(law.gain, dtype=float)
             lw[L_GAMMA_FULL] = float(np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0)
             layout.view(lw, Q_GAMMA)[:] = gamma.reshape(-1)
-        else:
+        elif law.form == "composite":
+            lw[L_NI] = law.internal_states
+            lw[L_LF], lw[L_FORGET] = constants["filter_bandwidth"], constants["forgetting"]
+            lw[L_KBOUND] = constants["gain_bound"] if constants["gain_bound"] is not None else np.inf
+            layout.view(lw, Q_R)[:] = constants["weight"]
+            param = controller.parameterization  # [P_phi | theta_k]: the known part as one more column
+            layout.view(lw, Q_BAUG)[:] = np.hstack([param.basis, param.known[:, None]]).reshape(-1)
+            if param.columns is not None:
+                lw[L_CSEL] = 1.0
+                layout.view(lw, Q_CSEL)[:] = param.columns
+        elif law.form == "physically_consistent":
             lw[L_NB], lw[L_NVISC] = n_bodies, n_viscous
             lw[L_VGAMMA] = constants["viscous_gamma"]
             lw[L_VLOG] = float(constants["viscous_rule"] == "log")
@@ -120,6 +140,7 @@ class GeneralLoop:
             layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
         self.lw, self.layout, self.workspace = lw, layout, workspace
         self._k = KERNELS
+        self._momentum_body, self._momentum_gravity = momentum_body, momentum_gravity
 
     def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
         """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
@@ -161,6 +182,8 @@ class GeneralLoop:
         phase, next_switch = 0, switches[0]
         _, plant_model, plant_data = phases[0]
         ddq = effort  # not read when opening step 0
+        mdq = w.layout.view(ws, O_MDQ)
+        momentum = self._momentum_stage(mq, mdq)
         if j is None:
             post, reg = kernels_["general_post_regressor"], pin.computeJointTorqueRegressor
             if nv == 1:  # the binding returns the 1 x k matrix as 1-D
@@ -168,7 +191,10 @@ class GeneralLoop:
                 reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
 
             def stage(nt, k, i):
-                post(ws, lw, reg(model, data, mq, v1, a), reg(model, data, mq, v2, a), nt, k, i)
+                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
+                if momentum is not None:
+                    momentum()
+                post(ws, lw, y1, y2, nt, k, i)
         else:
             post = kernels_["general_post_body"]
             rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
@@ -179,7 +205,10 @@ class GeneralLoop:
             def stage(nt, k, i):
                 t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
                 t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
-                post(ws, lw, t1, a1, t2, a2, jac(model, data, mq, j), nt, k, i)
+                jm = jac(model, data, mq, j)
+                if momentum is not None:
+                    momentum()
+                post(ws, lw, t1, a1, t2, a2, jm, nt, k, i)
 
         table = None
         for base, start, stop in chunk_plan(n - 1, chunk):  # the drivers' chunk contract (engines.compiled_runs)
@@ -210,3 +239,32 @@ class GeneralLoop:
             return n - 2
         return -1
 
+    def _momentum_stage(self, mq, mdq):
+        """The composite law's Pinocchio calls of one stage (``None`` for the other laws).
+
+        ``computeJointJacobiansTimeVariation`` at the measurement, then per body its local
+        Jacobian and its time variation into :func:`momentum_body`; the standard regressor at
+        (q, 0, 0) for the gravity rows.
+        """
+        if self.momentum_model is None:
+            return None
+        model, data, ws, lw = self.momentum_model, self.momentum_data, self.workspace.ws, self.lw
+        body_kernel, gravity_kernel = self._momentum_body, self._momentum_gravity
+        jjtv, get_j, get_dj = pin.computeJointJacobiansTimeVariation, pin.getJointJacobian, pin.getJointJacobianTimeVariation
+        reg = pin.computeJointTorqueRegressor
+        local = pin.ReferenceFrame.LOCAL
+        if model.nv == 1:  # the bindings return 6 x 1 and 1 x k matrices as 1-D arrays
+            get_j_1d, get_dj_1d, reg_1d = get_j, get_dj, reg
+            get_j = lambda *args: get_j_1d(*args).reshape(6, 1)  # noqa: E731
+            get_dj = lambda *args: get_dj_1d(*args).reshape(6, 1)  # noqa: E731
+            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+        joints = range(1, model.njoints)
+        zero = np.zeros(model.nv)
+
+        def momentum():
+            jjtv(model, data, mq, mdq)
+            for joint in joints:
+                body_kernel(ws, lw, joint - 1, get_j(model, data, joint, local), get_dj(model, data, joint, local))
+            gravity_kernel(ws, lw, reg(model, data, mq, zero, zero))
+
+        return momentum

@@ -38,10 +38,13 @@ class Layout:
         n_inertial: Inertial columns (10 per body).
         selection: Size of the parameterization's map (p column indices, or the f x p basis).
         gamma: Size of the gain (p for a diagonal one, p*p for a full one).
+        n_internal: The law's internal states, after the estimates in the state (only the
+            general loop of :mod:`adaptrack.compiled_laws` runs laws that have them).
     """
 
-    def __init__(self, nv: int, p: int, n_full: int, n_inertial: int, selection: int, gamma: int):
-        n_state = 2 * nv + p
+    def __init__(self, nv: int, p: int, n_full: int, n_inertial: int, selection: int, gamma: int,
+                 n_internal: int = 0):
+        n_state = 2 * nv + p + n_internal
         sizes = {
             O_X: n_state, O_XS: n_state, O_K: 4 * n_state, O_E: nv, O_DE: nv, O_DQ: nv, O_S: nv,
             O_DQR: nv, O_DDQR: nv, O_V1: nv, O_V2: nv, O_TAU: nv, O_TAU0: nv, O_EFF: nv,
@@ -70,15 +73,16 @@ class Layout:
 # and the scratch of the modified laws (header slots ``L_*``, field offsets ``Q_*``).
 (
     L_LAW, L_GAMMA_FULL, L_SIGMA, L_DEADZONE, L_BOUNDS, L_SAT_AWARE, L_NB, L_NVISC, L_VGAMMA,
-    L_VLOG,
-) = range(10)
+    L_VLOG, L_NI, L_LF, L_FORGET, L_KBOUND, L_CSEL,
+) = range(15)
 (
     Q_YP, Q_TK, Q_SL, Q_G, Q_T1, Q_T2, Q_GAMMA, Q_CENTER, Q_LOWER, Q_UPPER, Q_SATLIM, Q_TCMD0,
-    Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF,
-) = range(10, 30)
-LAW_HEADER = 30
+    Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF, Q_BAUG, Q_YPM, Q_YBM, Q_YPA, Q_YBA,
+    Q_W, Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW,
+) = range(15, 47)
+LAW_HEADER = 47
 
-LAW_GRADIENT, LAW_PHYSICAL = 0, 1
+LAW_GRADIENT, LAW_PHYSICAL, LAW_COMPOSITE = 0, 1, 2
 
 
 class LawLayout:
@@ -90,14 +94,21 @@ class LawLayout:
         n_full: Columns of the full regressor.
         n_bodies: Adapted bodies of the physically consistent law (0 for the gradient law).
         n_viscous: Its adapted parameters outside the bodies (viscous, Coulomb, armature).
+        n_inertial: Inertial columns of the momentum regressors of the composite law (10 per
+            body; 0 for the other laws).
     """
 
-    def __init__(self, nv: int, p: int, n_full: int, n_bodies: int, n_viscous: int):
+    def __init__(self, nv: int, p: int, n_full: int, n_bodies: int, n_viscous: int, n_inertial: int = 0):
+        composite = n_inertial > 0
+        aug = nv * (p + 1) if composite else 0  # the composite law's augmented regressors (known part as one column)
         sizes = {
             Q_YP: nv * p, Q_TK: nv, Q_SL: nv, Q_G: p, Q_T1: p, Q_T2: p, Q_GAMMA: p * p,
             Q_CENTER: p, Q_LOWER: p, Q_UPPER: p, Q_SATLIM: nv, Q_TCMD0: nv, Q_TAPP0: nv,
             Q_BIDX: 10 * n_bodies, Q_BGAM: n_bodies, Q_VIDX: n_viscous, Q_EB: 160, Q_PINV: 160,
-            Q_M: 48, Q_YF: nv * n_full,
+            Q_M: 48, Q_YF: nv * n_full, Q_BAUG: n_full * (p + 1) if composite else 0,
+            Q_YPM: nv * n_inertial, Q_YBM: nv * n_inertial, Q_YPA: aug, Q_YBA: aug, Q_W: aug,
+            Q_EPS: nv, Q_R: nv, Q_PSYM: p * p if composite else 0, Q_PW: p * nv if composite else 0,
+            Q_CSEL: p if composite else 0, Q_TLAW: nv,
         }
         self.offsets: dict[int, int] = {}
         position = LAW_HEADER

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..errors import InvalidParameter
 from ..gains import as_spd
-from .base import AdaptationLaw, LawContext
+from .base import AdaptationLaw, LawContext, LawDeclaration
 from .momentum import MomentumRegressors
 
 __all__ = ["Composite"]
@@ -129,6 +129,14 @@ class Composite(AdaptationLaw):
             slice(2 * m + nv, 2 * m + nv + p * p),
         )
         self.n_internal = 2 * m + nv + p * p
+
+    @property
+    def declaration(self) -> LawDeclaration:
+        """The composite law with its constants (copies): λ_f, R, λ₀, k₀."""
+        constants = {"filter_bandwidth": self.filter_bandwidth, "weight": self.weight.copy(),
+                     "forgetting": self.forgetting, "gain_bound": self.gain_bound}
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None,
+                              constants)
 
     # -- state layout -------------------------------------------------------------------------
 

@@ -142,13 +142,15 @@ class MomentumRegressors:
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)  # also forward kinematics (q, v)
         local = pin.ReferenceFrame.LOCAL
         J, dJ, v, ag = self._J, self._dJ, self._v, self._ag
+        nv = self.nv
         for b in range(self.n_bodies):
             joint = b + 1
-            J[b] = pin.getJointJacobian(model, data, joint, local)
-            dJ[b] = pin.getJointJacobianTimeVariation(model, data, joint, local)
+            # (.reshape: for one joint the bindings return the 6 x 1 matrices as 1-D arrays)
+            J[b] = pin.getJointJacobian(model, data, joint, local).reshape(6, nv)
+            dJ[b] = pin.getJointJacobianTimeVariation(model, data, joint, local).reshape(6, nv)
             v[b] = data.v[joint].vector
             ag[b, :3] = data.oMi[joint].rotation.T @ self._gravity[:3]
-        n, nv = self.n_bodies, self.nv
+        n = self.n_bodies
         A = self._A  # [J; dv/dq; J] paired with [v; v; a_g], one vectorized pass
         A[:n] = J
         np.matmul(_motion_cross(v), J, out=A[n : 2 * n])
