@@ -334,16 +334,19 @@ def _progress_factory(quiet: bool):
 
 def _run(args) -> int:
     from .plot_workers import PlotWorkers
-    from .runner import open_run_folder, write_outputs
 
-    prepared = _load(args)  # every check happens before anything runs or is written
-    for message in prepared.warnings + _run_option_warnings(args, prepared):
-        print(f"warning: {message}", file=sys.stderr)
-    folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
-    progress, close = _progress_factory(args.quiet)
-    figures = 0 if args.no_plots else len(prepared.file.scenario.outputs.plots)
-    # forked now, so that they import matplotlib while the run is simulated; ended with the run
-    with PlotWorkers.for_figures(figures) if figures > 1 else PlotWorkers(0) as workers:
+    # Forked first, so that they import matplotlib while this process loads and runs the
+    # scenario; ended with the run, whatever ends it.
+    with PlotWorkers(0) if args.no_plots else PlotWorkers.for_figures(PlotWorkers.MAX_WORKERS) as workers:
+        from .runner import open_run_folder, write_outputs
+
+        prepared = _load(args)  # every check happens before anything runs or is written
+        if not prepared.file.scenario.outputs.plots:
+            workers.close()  # nothing to draw
+        for message in prepared.warnings + _run_option_warnings(args, prepared):
+            print(f"warning: {message}", file=sys.stderr)
+        folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
+        progress, close = _progress_factory(args.quiet)
         try:
             outcome = prepared.execute(progress)
         except BaseException:
@@ -352,7 +355,7 @@ def _run(args) -> int:
         finally:
             close()
         written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report),
-                                folder=folder, workers=workers)
+                                folder=folder, workers=workers if workers.count else None)
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")

@@ -2,10 +2,11 @@
 
 A run's PNG figures are independent of each other and cost ~0.1-0.7 s each in matplotlib, while
 the run's own process is busy with its CSVs and summary. :class:`PlotWorkers` forks a few
-processes (one per core, at most one per figure) when the run starts, so each imports and warms
-up matplotlib while the run is simulated; :meth:`PlotWorkers.submit` hands them the backend-free
-:class:`~adaptrack.figure_spec.FigureSpec` objects, and :meth:`PlotWorkers.collect` returns the
-PNG bytes, the same bytes :func:`~adaptrack.plot_render.png_bytes` gives in the run's process.
+processes (one per core) when the run starts: the first imports matplotlib while the run loads
+and simulates its scenario, then forks the others from itself. :meth:`PlotWorkers.submit`
+hands them the backend-free :class:`~adaptrack.figure_spec.FigureSpec` objects and
+:meth:`PlotWorkers.collect` returns the PNG bytes, the same bytes
+:func:`~adaptrack.plot_render.png_bytes` gives in the run's process.
 
 The workers never outlive the run: they die with it (``PR_SET_PDEATHSIG``, so even SIGKILL of
 the run ends them), a signal to the run ends them before it exits (:meth:`PlotWorkers.close`
@@ -27,8 +28,6 @@ if TYPE_CHECKING:
 __all__ = ["PlotWorkers", "usable_cores"]
 
 _PR_SET_PDEATHSIG = 1
-#: Workers at most, whatever the machine (matplotlib's memory per worker is ~100 MB).
-MAX_WORKERS = 4
 
 
 def usable_cores() -> int:
@@ -44,17 +43,13 @@ def _cost(spec: FigureSpec) -> int:
     return sum(4 + len(panel.traces) for panel in spec.panels)
 
 
-def _warm_up() -> None:
-    """Import matplotlib and draw a small figure (fonts, a log axis, a legend) once."""
-    from .figure_spec import FigureSpec, PanelSpec, TraceSpec
-    from .plot_render import png_bytes, render_matplotlib
+def _import_matplotlib() -> None:
+    """Import what drawing needs (matplotlib's import is most of a first figure's cost; a warm-up
+    drawing was measured to save nothing on the figures after it)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
-    import numpy as np
-
-    x = np.array([0.0, 1.0, 2.0])
-    spec = FigureSpec("warm_up", "warm-up", [PanelSpec("a [rad]", [TraceSpec("a", x, np.array([1e-3, 1.0, 1e2]), "#000")],
-                                                       log=True)], caption="warm-up")
-    png_bytes(render_matplotlib(spec))
+    from . import plot_render  # noqa: F401
 
 
 def _die_with(parent: int) -> bool:
@@ -79,10 +74,10 @@ def _serve(conn) -> None:
 
 
 def _first_worker(conns: list, parent: int) -> None:
-    """The first worker: warm matplotlib up once, fork the others from itself, serve ``conns[0]``.
+    """The first worker: import matplotlib once, fork the others from itself, serve ``conns[0]``.
 
-    The others inherit the imported and warmed-up matplotlib, so the run pays its import once,
-    while it simulates.
+    The others inherit the imported matplotlib, so the run pays its import once, while it loads
+    and simulates its scenario.
     """
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, signal.SIG_DFL)  # the run's handlers raise exceptions meant for the run
@@ -91,7 +86,7 @@ def _first_worker(conns: list, parent: int) -> None:
     devnull = os.open(os.devnull, os.O_RDWR)
     os.dup2(devnull, 0)
     os.dup2(devnull, 1)  # the run's standard output is the run's alone
-    _warm_up()
+    _import_matplotlib()
     me = os.getpid()
     for conn in conns[1:]:
         if os.fork() == 0:  # another worker, child of this one: dies with it, so with the run
@@ -131,6 +126,9 @@ class PlotWorkers:
             process).
     """
 
+    #: Workers at most, whatever the machine (matplotlib's memory per worker is ~100 MB).
+    MAX_WORKERS = 4
+
     def __init__(self, count: int):
         from multiprocessing.connection import Pipe
 
@@ -158,7 +156,7 @@ class PlotWorkers:
     def for_figures(cls, n_figures: int) -> PlotWorkers:
         """As many workers as cores and figures allow (none on a single core: nothing would overlap)."""
         cores = usable_cores()
-        return cls(min(cores, n_figures, MAX_WORKERS) if cores > 1 else 0)
+        return cls(min(cores, n_figures, cls.MAX_WORKERS) if cores > 1 else 0)
 
     @property
     def count(self) -> int:
