@@ -174,7 +174,8 @@ def _native_floor(model, samples, workspace, controller_stages: int, stages: int
     plant = bridge.models([(model, data)])
     compiled = workspace
     if compiled.joint is None:
-        robot, joint = bridge.models([(model, model.createData())]), -1
+        robot_data = model.createData()  # (held here: the bridge keeps only its address)
+        robot, joint = bridge.models([(model, robot_data)]), -1
     else:
         robot, joint = bridge.models([(compiled.model, compiled.data)]), int(compiled.joint)
     args = (robot, plant, compiled.plan, joint, q, v, a, controller_stages, stages)
@@ -287,10 +288,11 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
         if native:
-            out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
+            if compiled is not None:  # (the closed form has no Pinocchio call to floor)
+                out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
             out[robot]["loop_step_us"] = median(loop_steps) * 1e6
             out[robot]["loop_ratio"] = median([a / b for a, b in zip(loop_steps, floors)])
-            if not sampled:  # where the Python loop's time goes (why the native loop exists)
+            if not sampled and compiled is not None:  # where the Python loop's time goes (why the native loop exists)
                 sim.engine = "numba"
                 sim.run()  # (leaves the workspace at a visited state)
                 sim.engine = "auto"

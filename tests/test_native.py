@@ -461,3 +461,15 @@ def test_a_native_run_imports_neither_numba_nor_scipy(bridge, scenario, tmp_path
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report["code"] == 0 and report["engine"] == "native"
     assert report["loaded"] == [], report
+
+
+def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatch):
+    from adaptrack import compiled_layout, native_bridge
+
+    assert native_bridge._layout()[-5:] == (compiled_layout.HEADER, 0, 1, 2, 3)  # noqa: SLF001 (test)
+    native_bridge.Bridge(bridge.path)  # the built one reads this layout
+    swapped = list(native_bridge._layout())  # noqa: SLF001 (test)
+    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = swapped[compiled_layout.H_PERIOD], swapped[compiled_layout.H_DT]
+    monkeypatch.setattr(native_bridge, "_layout", lambda: tuple(swapped))
+    with pytest.raises(native.NativeUnavailable, match="another workspace layout"):
+        native_bridge.Bridge(bridge.path)

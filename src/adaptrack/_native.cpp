@@ -549,14 +549,19 @@ void adaptrack_model_sizes(const void *model, i64 *out) {
   out[2] = m.njoints;
 }
 
-// The workspace layout this build reads: [HEADER, O_X, O_LIM, H_BOUND, PLAN_KNOWN] (checked
-// against adaptrack.compiled_layout at load).
-void adaptrack_layout(i64 *out) {
-  out[0] = HEADER;
-  out[1] = O_X;
-  out[2] = O_LIM;
-  out[3] = H_BOUND;
-  out[4] = PLAN_KNOWN;
+// The workspace layout this build reads, checked against adaptrack.compiled_layout at load:
+// the 13 header slots H_NV .. H_BOUND, the 32 field slots O_X .. O_LIM, HEADER, and the plan
+// codes PLAN_BODY .. PLAN_KNOWN (50 values, in that order). Returns how many it wrote.
+i64 adaptrack_layout(i64 *out) {
+  const int slots[] = {
+      H_NV, H_P, H_F, H_NIN, H_PLAN, H_GAMMA_FULL, H_COUL_EPS, H_ARMATURE, H_PLANT_EPS, H_DT, H_PERIOD,
+      H_SATURATION, H_BOUND, O_X, O_XS, O_K, O_E, O_DE, O_DQ, O_S, O_DQR, O_DDQR, O_V1, O_V2, O_TAU, O_TAU0,
+      O_EFF, O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS, O_MQ, O_MDQ,
+      O_TAPP, O_PEND, O_RATE, O_LIM, HEADER, PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS, PLAN_KNOWN,
+  };
+  const i64 count = sizeof(slots) / sizeof(slots[0]);
+  for (i64 i = 0; i < count; ++i) out[i] = slots[i];
+  return count;
 }
 
 // ddq = ABA(q, v, tau).

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compiled_layout import H_BOUND, HEADER, O_LIM, O_X, PLAN_KNOWN
+from . import compiled_layout
 from .errors import AdaptrackError
 
 __all__ = ["Bridge", "NativeUnavailable"]
@@ -21,6 +21,15 @@ __all__ = ["Bridge", "NativeUnavailable"]
 
 class NativeUnavailable(AdaptrackError):
     """The native bridge cannot be built or loaded here (the message says why)."""
+
+
+def _layout() -> tuple[int, ...]:
+    """The workspace layout as ``adaptrack_layout`` reports it: header slots, field slots, HEADER, plans."""
+    names = ("H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
+             "H_BOUND O_X O_XS O_K O_E O_DE O_DQ O_S O_DQR O_DDQR O_V1 O_V2 O_TAU O_TAU0 O_EFF O_LAM O_KD O_GAM "
+             "O_KNOWN O_SEL O_BPL O_FCPL O_TH O_G O_JS O_BKN O_AS O_MQ O_MDQ O_TAPP O_PEND O_RATE O_LIM HEADER "
+             "PLAN_BODY PLAN_COLUMNS PLAN_BASIS PLAN_KNOWN").split()
+    return tuple(int(getattr(compiled_layout, name)) for name in names)
 
 
 class Bridge:
@@ -40,11 +49,13 @@ class Bridge:
             fn = getattr(self._lib, name)
             fn.restype, fn.argtypes = ctypes.c_void_p, [ctypes.py_object]
         self._lib.adaptrack_model_sizes.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int64)]
-        layout = (ctypes.c_int64 * 5)()
-        self._lib.adaptrack_layout(layout)
-        if tuple(layout) != (HEADER, O_X, O_LIM, H_BOUND, PLAN_KNOWN):
-            raise NativeUnavailable(f"{path} reads another workspace layout ({tuple(layout)}); rebuild it with "
-                                    "`adaptrack native --build`")
+        expected = _layout()
+        layout = (ctypes.c_int64 * 64)()
+        self._lib.adaptrack_layout.restype = ctypes.c_int64
+        count = self._lib.adaptrack_layout(layout)
+        if tuple(layout[:count]) != expected:
+            raise NativeUnavailable(f"{path} reads another workspace layout than adaptrack.compiled_layout's; "
+                                    "rebuild it with `adaptrack native --build`")
         p, i = ctypes.c_void_p, ctypes.c_int64
         signatures = {
             "rk4_loop": [p, p, i, p, i, i, p, p, p, p, i, i, p, i, i],
@@ -72,7 +83,10 @@ class Bridge:
         return m, d
 
     def models(self, pairs) -> np.ndarray:
-        """``[(model, data), ...]`` as the (len, 2) array of their C++ addresses the loops take."""
+        """``[(model, data), ...]`` as the (len, 2) array of their C++ addresses the loops take.
+
+        Only the addresses: the caller keeps the Python objects alive while a loop uses them.
+        """
         return np.array([self.address(m, d) for m, d in pairs], dtype=np.uintp).reshape(-1, 2)
 
     def rk4(self, ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop) -> int:
