@@ -473,3 +473,15 @@ def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatc
     monkeypatch.setattr(native_bridge, "_layout", lambda: tuple(swapped))
     with pytest.raises(native.NativeUnavailable, match="another workspace layout"):
         native_bridge.Bridge(bridge.path)
+
+
+def test_the_loops_refuse_arrays_they_would_misread(bridge):
+    from adaptrack.native_bridge import _ptr
+
+    a = np.zeros((4, 6))
+    assert _ptr(a) == a.ctypes.data
+    for bad in (a[:, ::2], a.astype(np.float32), np.asfortranarray(a)):
+        with pytest.raises(ValueError, match="C-contiguous"):
+            _ptr(bad)
+    with pytest.raises(ValueError, match="int64"):
+        _ptr(np.zeros(3), "i")

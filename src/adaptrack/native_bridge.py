@@ -23,6 +23,21 @@ class NativeUnavailable(AdaptrackError):
     """The native bridge cannot be built or loaded here (the message says why)."""
 
 
+_DTYPES = {"f": np.dtype(np.float64), "i": np.dtype(np.int64), "u": np.dtype(np.uintp)}
+
+
+def _ptr(array: np.ndarray, kind: str = "f") -> int:
+    """The address of ``array``'s data, refused unless C-contiguous of the dtype the C side reads.
+
+    The loops write through these addresses with no bounds or type check of their own, so a
+    strided view or a float32 array must never reach them.
+    """
+    if array.dtype != _DTYPES[kind] or not array.flags.c_contiguous:
+        raise ValueError(f"the native loops take C-contiguous {_DTYPES[kind]} arrays, got {array.dtype} "
+                         f"{'contiguous' if array.flags.c_contiguous else 'strided'} of shape {array.shape}")
+    return array.ctypes.data
+
+
 def _layout() -> tuple[int, ...]:
     """The workspace layout as ``adaptrack_layout`` reports it: header slots, field slots, HEADER, plans."""
     names = ("H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
@@ -106,9 +121,9 @@ class Bridge:
         Returns:
             ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite.
         """
-        return self._rk4_loop(ws.ctypes.data, table.ctypes.data, table.shape[1], states.ctypes.data,
-                              states.shape[0], states.shape[1], torques.ctypes.data, robot.ctypes.data,
-                              plants.ctypes.data, switches.ctypes.data, switches.size, joint, ddq.ctypes.data,
+        return self._rk4_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
+                              states.shape[0], states.shape[1], _ptr(torques), _ptr(robot, "u"),
+                              _ptr(plants, "u"), _ptr(switches, "i"), switches.size, joint, _ptr(ddq),
                               start, stop)
 
     def sampled(self, ws, table, states, torques, commands, noise, robot, plants, switches, joint, control_steps,
@@ -125,11 +140,11 @@ class Bridge:
         Returns:
             ``-1``, or ``k - 1`` for the first step ``k`` whose closing left the bound.
         """
-        noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else a.ctypes.data for a in noise)
-        return self._sampled_loop(ws.ctypes.data, table.ctypes.data, table.shape[1], states.ctypes.data,
-                                  states.shape[0], states.shape[1], torques.ctypes.data, commands.ctypes.data,
-                                  noise_q, noise_dq, noise_tau, robot.ctypes.data, plants.ctypes.data,
-                                  switches.ctypes.data, switches.size, joint, control_steps, ddq.ctypes.data,
+        noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else _ptr(a) for a in noise)
+        return self._sampled_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
+                                  states.shape[0], states.shape[1], _ptr(torques), _ptr(commands),
+                                  noise_q, noise_dq, noise_tau, _ptr(robot, "u"), _ptr(plants, "u"),
+                                  _ptr(switches, "i"), switches.size, joint, control_steps, _ptr(ddq),
                                   start, stop)
 
     def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
@@ -138,9 +153,9 @@ class Bridge:
         The arguments are those of ``adaptrack._kernels.scalar_rk4`` (float64, int64 ``switches``).
         Returns the first non-finite step, or ``-1``.
         """
-        return self._scalar_loop(x.ctypes.data, rows.ctypes.data, rows.shape[1], known.ctypes.data,
-                                 plants.ctypes.data, switches.ctypes.data, switches.size, gains.ctypes.data,
-                                 desired.ctypes.data, desired.shape[1], states.ctypes.data, taus.ctypes.data,
+        return self._scalar_loop(_ptr(x), _ptr(rows), rows.shape[1], _ptr(known),
+                                 _ptr(plants), _ptr(switches, "i"), switches.size, _ptr(gains),
+                                 _ptr(desired), desired.shape[1], _ptr(states), _ptr(taus),
                                  start, stop)
 
     def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
@@ -152,5 +167,5 @@ class Bridge:
             q, v, a: Rows of arguments, shapes (count, nq), (count, nv), (count, nv).
             controller_stages, stages: The plan's calls and ABA's per step.
         """
-        self._floor_loop(robot.ctypes.data, plant.ctypes.data, plan, joint, q.ctypes.data, v.ctypes.data,
-                         a.ctypes.data, q.shape[0], controller_stages, stages)
+        self._floor_loop(_ptr(robot, "u"), _ptr(plant, "u"), plan, joint, _ptr(q), _ptr(v),
+                         _ptr(a), q.shape[0], controller_stages, stages)
