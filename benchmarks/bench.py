@@ -524,7 +524,8 @@ RTF_TARGETS = {"two_link_planar": 10.0, "panda": 5.0}  # issue 16: every law and
 
 def bench_scenarios(reps: int) -> dict:
     """Real-time factor of each bundled scenario's controller under test (its law, plant options and
-    mode): the bare ``Simulation.run`` of its whole duration (diagnostics off), after a warm-up run."""
+    mode): the bare ``Simulation.run`` of its whole duration (diagnostics off) on the engine
+    ``engine="auto"`` takes (recorded with its plan), median of ``reps`` after a warm-up run."""
     out = {}
     for path in sorted(SCENARIOS.glob("*.yaml")):
         file = load_scenario(path, ["compare=[]"])
@@ -545,7 +546,8 @@ def bench_scenarios(reps: int) -> dict:
             "robot": robot, "controller": sc.controller.type,
             "law": sc.controller.adaptation.law if sc.controller.type == "slotine_li" else None,
             "mode": sc.simulation.mode, "engine": getattr(sc.plant, "engine", "pinocchio"),
-            "simulated_s": duration, "wall_s": wall, "rtf": duration / wall,
+            "loop_engine": sim.last_plan.engine, "plan": sim.last_plan.name,  # what engine="auto" ran
+            "simulated_s": duration, "wall_s": wall, "walls_s": walls, "rtf": duration / wall,
             "target_rtf": RTF_TARGETS.get(robot),
         }
     return out
@@ -656,7 +658,7 @@ def main() -> int:
     elif "f" in args.only:
         results["process"] = bench_process(3 if args.quick else 5)
     if "g" in args.only:
-        results["scenarios"] = bench_scenarios(2 if args.quick else 3)
+        results["scenarios"] = bench_scenarios(2 if args.quick else 5)
     if "e" in args.only and not args.skip_sweep:
         results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
@@ -722,7 +724,8 @@ def markdown(r: dict) -> str:
     for name, x in r.get("scenarios", {}).items():
         target = f"≥ {x['target_rtf']:g}×" if x.get("target_rtf") else ""
         law = f"{x['law']}, " if x.get("law") else ""
-        line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor", f"{x['rtf']:.1f}×", "", "", target)
+        ran = f" on {x['loop_engine']}" if x.get("loop_engine") else ""
+        line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor{ran}", f"{x['rtf']:.1f}×", "", "", target)
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
@@ -794,7 +797,8 @@ def report(r: dict) -> None:
         rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
     for name, x in r.get("scenarios", {}).items():
         target = x.get("target_rtf")
-        row(f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']})", f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
+        row(f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']}; {x.get('loop_engine', '?')})",
+            f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
             f">= {target}x" if target else "", target is None or x["rtf"] >= target)
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")

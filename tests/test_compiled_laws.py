@@ -190,9 +190,10 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     floor = _sim(_gradient(), robust=Robust(physical_floor=1e-6, body_index=body_index), scale=1.0)
     assert floor.plan.engine == "reference"
     assert "physical-floor projection" in engine("numba").plan(floor.problem())
-    sampled = _sim(_gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=1000.0)
+    sampled = _sim(_gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=1000.0,
+                   adaptation_integrator="rk4")
     assert sampled.plan.engine == "reference"
-    assert "plain gradient law" in engine("numba").plan(sampled.problem())
+    assert "with Euler only" in engine("numba").plan(sampled.problem())
     # The native loop holds the plain loops only: it refuses the modified laws, auto takes numba.
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
@@ -284,3 +285,58 @@ def test_composite_law_with_every_option_compiled_equals_reference():
     basis.engine = "numba"
     assert basis.plan.name == "basis"
     _both(basis)
+
+
+# -- the sampled mode (the law at the samples, Euler over the period, zero-order hold) ------------
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("two_link_robust.yaml", ["simulation.duration=1.003", "simulation.control_rate=250"]),  # ends between samples
+    ("panda_physically_consistent.yaml", ["simulation.duration=0.3", "simulation.control_rate=500"]),
+    ("two_link_composite.yaml", ["simulation.duration=0.5", "simulation.control_rate=1000"]),
+])
+def test_sampled_general_loop_compiled_equals_reference(name, overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])).simulations[0]
+    assert sim.mode == "sampled"
+    _both(sim)
+
+
+def test_sampled_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(monkeypatch):
+    import adaptrack.engines.base as base
+    import adaptrack.engines.compiled_runs as compiled_runs
+    from adaptrack.engines import choose
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = prepare(load_scenario(SCENARIOS / "two_link_robust.yaml", [
+            "compare=[]", "simulation.mode=sampled", "simulation.control_rate=250", "simulation.duration=0.1",
+            "plant.torque_noise=0.05"])).simulations[0]
+
+    def outcome(chunk):
+        for module in (base, compiled_runs):
+            monkeypatch.setattr(module, "CHUNK_STEPS", chunk)
+        problem = sim.problem()
+        chosen, plan = choose(problem, "numba")
+        return chosen.run(problem, plan)
+
+    whole = outcome(10**9)
+    for chunk in (7, 1):
+        parts = outcome(chunk)
+        for field in ("states", "torques", "commands"):
+            assert np.array_equal(getattr(whole, field), getattr(parts, field)), (chunk, field)
+
+
+def test_sampled_divergence_on_the_general_loop_is_reported_like_the_reference():
+    reports = []
+    for name in ("numba", "reference"):
+        sim = _sim(_gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=50.0, duration=10.0,
+                   sensor_noise=(1e-4, 1e-3), seed=1)
+        sim.engine = name
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run()
+        reports.append(info.value)
+    a, b = reports
+    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+    assert len(a.result.time) == len(b.result.time)

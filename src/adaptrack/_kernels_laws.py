@@ -19,14 +19,14 @@ import math
 
 import numba
 
-from ._kernels import plant_effort, reference
+from ._kernels import plant_effort, plant_pre, reference
 from ._kernels_composite import composite_gain_times, composite_rate
 from .compiled_layout import (
-    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_NIN, H_NV, H_P, H_PLAN, H_SATURATION, L_BOUNDS,
+    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_NIN, H_NV, H_P, H_PERIOD, H_PLAN, H_SATURATION, L_BOUNDS,
     L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG,
     LAW_COMPOSITE, LAW_GRADIENT, O_BKN, O_DDQR, O_DQ, O_K, O_KD, O_KNOWN, O_LIM, O_MDQ, O_MQ, O_S, O_SEL,
     O_TAPP, O_TAU, O_X, O_XS, PLAN_COLUMNS, Q_BGAM, Q_BIDX, Q_CENTER, Q_EB, Q_G, Q_GAMMA, Q_LOWER,
-    Q_M, Q_PINV, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_TLAW, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
+    Q_M, Q_PEND, Q_PINV, Q_RATE, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_TLAW, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
 )
 
 njit = numba.njit(cache=True, nogil=True)
@@ -320,7 +320,109 @@ def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_d
     return ok
 
 
+# -- sampled (digital) control: the law at the sample instants, Euler over the period, ZOH torque ------
+
+
+@njit
+def general_sampled_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
+    """Close step k-1 (plant RK4; at a sample boundary the controller's pending states, estimates
+    and law states alike; logs; bound check), then open step k: at a control instant the
+    measurement and the errors, else plant stage 0 (:func:`adaptrack._kernels.sampled_step`'s order).
+
+    Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).
+    """
+    n, p = int(ws[H_NV]), int(ws[H_P])
+    m = 2 * n + p + int(lw[L_NI])
+    stride = 2 * n + p  # the RK4 slopes' stride of plant_pre
+    x, k1 = int(ws[O_X]), int(ws[O_K])
+    bound = ws[H_BOUND]
+    ok = True
+    if k > 0:
+        k2, k3, k4 = k1 + stride, k1 + 2 * stride, k1 + 3 * stride
+        for i in range(n):
+            ws[k4 + n + i] = ddq[i]
+        sixth = ws[H_DT] / 6.0
+        for i in range(2 * n):
+            acc = ws[k1 + i] + ws[k2 + i] * 2.0
+            acc += ws[k3 + i] * 2.0
+            acc += ws[k4 + i]
+            acc *= sixth
+            ws[x + i] = ws[x + i] + acc
+        if control:  # k is a sample instant: the states computed at the last one take effect
+            pend = int(lw[Q_PEND])
+            for a in range(m - 2 * n):
+                ws[x + 2 * n + a] = lw[pend + a]
+        for i in range(m):
+            states[k, i] = ws[x + i]
+            ok = ok and abs(ws[x + i]) <= bound
+        tapp, tcmd = int(ws[O_TAPP]), int(ws[O_TAU])
+        for i in range(n):
+            torques[k - 1, i] = ws[tapp + i]
+            commands[k - 1, i] = ws[tcmd + i]
+            ok = ok and abs(ws[tcmd + i]) <= bound
+    if not ok or k >= states.shape[0] - 1:
+        return ok
+    if control:
+        i = k // int(round(ws[H_PERIOD] / ws[H_DT]))
+        mq, mdq = int(ws[O_MQ]), int(ws[O_MDQ])
+        for j in range(n):
+            ws[mq + j] = ws[x + j] + (noise_q[i, j] if noise_q.shape[0] else 0.0)
+            ws[mdq + j] = ws[x + n + j] + (noise_dq[i, j] if noise_dq.shape[0] else 0.0)
+        reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[2 * k, :n], table[2 * k, n : 2 * n],
+                  table[2 * k, 2 * n : 3 * n])
+    else:
+        plant_pre(ws, ddq, 0)
+    return ok
+
+
+@njit
+def _general_sampled_close(ws, lw, noise_tau, i):
+    """After the law: the pending Euler update x + T rate, the applied torque, plant stage 0."""
+    n, p = int(ws[H_NV]), int(ws[H_P])
+    x, pend, rate = int(ws[O_X]), int(lw[Q_PEND]), int(lw[Q_RATE])
+    period = ws[H_PERIOD]
+    for a in range(p + int(lw[L_NI])):
+        lw[pend + a] = ws[x + 2 * n + a] + period * lw[rate + a]
+    tcmd, tapp, lim = int(ws[O_TAU]), int(ws[O_TAPP]), int(ws[O_LIM])
+    saturate = int(ws[H_SATURATION])
+    for j in range(n):
+        value = ws[tcmd + j]
+        if noise_tau.shape[0]:
+            value = value * noise_tau[i, j]
+        if saturate:
+            if value > ws[lim + j]:
+                value = ws[lim + j]
+            elif value < -ws[lim + j]:
+                value = -ws[lim + j]
+        ws[tapp + j] = value
+    plant_pre(ws, ws[tapp : tapp + n], 0)  # (ddq is not read at stage 0)
+
+
+@njit
+def general_sampled_regressor(ws, lw, y1, y2, noise_tau, i):
+    n, p = int(ws[H_NV]), int(ws[H_P])
+    m = 2 * n + p + int(lw[L_NI])
+    x, tau, rate = int(ws[O_X]), int(ws[O_TAU]), int(lw[Q_RATE])
+    adapted_regressor(ws, lw, y1, y2)
+    law_terms(ws, lw, ws[x + 2 * n : x + m], ws[tau : tau + n], lw[rate : rate + m - 2 * n])
+    _general_sampled_close(ws, lw, noise_tau, i)
+
+
+@njit
+def general_sampled_body(ws, lw, t1, a1, t2, a2, jac, noise_tau, i):
+    n, p = int(ws[H_NV]), int(ws[H_P])
+    m = 2 * n + p + int(lw[L_NI])
+    x, tau, rate = int(ws[O_X]), int(ws[O_TAU]), int(lw[Q_RATE])
+    adapted_body(ws, lw, t1, a1, t2, a2, jac)
+    law_terms(ws, lw, ws[x + 2 * n : x + m], ws[tau : tau + n], lw[rate : rate + m - 2 * n])
+    _general_sampled_close(ws, lw, noise_tau, i)
+
+
 KERNELS = {
+    "general_sampled_step": general_sampled_step,
+    "general_sampled_regressor": general_sampled_regressor,
+    "general_sampled_body": general_sampled_body,
+    "plant_pre": plant_pre,
     "general_pre": general_pre,
     "general_post_regressor": general_post_regressor,
     "general_post_body": general_post_body,

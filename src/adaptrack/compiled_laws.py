@@ -22,6 +22,10 @@ torque. This loop adds, with the same workspace and Pinocchio plans (``columns``
   projection: dead-zone, σ-modification, per-parameter bounds; and **saturation awareness**
   (the law's s zeroed on joints whose command is at its limit).
 
+All of it in the continuous mode (:meth:`GeneralLoop.run_rk4`) and in the sampled one
+(:meth:`GeneralLoop.run_sampled`: the law at the samples, the controller's states advanced by
+Euler over the period and taking effect at the next sample, the torque held).
+
 What it reads is the controller's declaration (the law's ``gain`` / ``constants``, the
 modifications' ``settings``), never the law's code. The arithmetic is the reference's in plain
 loops; results agree with the reference engine to rounding (``tests/test_compiled_laws.py``).
@@ -96,7 +100,8 @@ class GeneralLoop:
         n_bodies = len(constants.get("body_index", ()))
         n_viscous = len(constants.get("viscous_index", ()))
         layout = LawLayout(nv, p, workspace.layout.sizes[O_KNOWN], n_bodies, n_viscous,
-                           10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0)
+                           10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
+                           law.internal_states)
         lw = np.zeros(layout.size)
         for slot, offset in layout.offsets.items():
             lw[slot] = offset
@@ -236,6 +241,95 @@ class GeneralLoop:
                 if progress is not None and k % report_every == 0:
                     progress(k, n - 1)
         if not step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1):
+            return n - 2
+        return -1
+
+    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
+                    chunk=4096) -> int:
+        """The sampled loop: the law every ``control_steps`` steps (ZOH torque, Euler over the period), plant RK4.
+
+        The arithmetic of the reference's sampled loop (:func:`~adaptrack.engines.reference.sampled_loop`
+        with :class:`~adaptrack.controllers.step.StepController`, Euler), in the order of
+        :meth:`~adaptrack.compiled.CompiledGradient.run_sampled`.
+
+        Args:
+            x0, desired, states, torques, commands, phases, control_steps, progress, chunk: As for
+                :meth:`~adaptrack.compiled.CompiledGradient.run_sampled`.
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+
+        Returns:
+            ``-1`` when the run stayed within the bound, else the step k whose update left it.
+        """
+        w = self.workspace
+        kernels_ = self._k
+        step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
+        ws, lw, nv = w.ws, self.lw, w.nv
+        empty = np.zeros((0, nv))
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
+        w.x[:] = x0
+        q, dq, effort = w.stage_q, w.stage_dq, w.effort
+        mq, mdq = w.layout.view(ws, O_MQ), w.layout.view(ws, O_MDQ)
+        v1, v2, a = w.v1, w.v2, w.ddq_r
+        model, data, j = w.model, w.data, w.joint
+        aba = pin.aba
+        momentum = self._momentum_stage(mq, mdq)
+        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
+        if nv == 1:  # the bindings return 1 x k and 6 x 1 matrices as 1-D arrays
+            reg_1d, jac_1d = reg, jac
+            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+        if j is None:
+            close = kernels_["general_sampled_regressor"]
+
+            def control(i):
+                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
+                if momentum is not None:
+                    momentum()
+                close(ws, lw, y1, y2, noise_tau, i)
+        else:
+            close, rnea, jbr = kernels_["general_sampled_body"], pin.rnea, pin.jointBodyRegressor
+
+            def control(i):
+                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
+                t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
+                jm = jac(model, data, mq, j)
+                if momentum is not None:
+                    momentum()
+                close(ws, lw, t1, a1, t2, a2, jm, noise_tau, i)
+
+        n = states.shape[0]
+        report_every = max(1, n // 200)
+        switches = [first for first, _, _ in phases[1:]] + [n]
+        phase, next_switch = 0, switches[0]
+        _, plant_model, plant_data = phases[0]
+        ddq = effort
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+            table = desired(base, base + stop)
+            st, tq, cm = states[base:], torques[base:], commands[base:]
+            nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
+            for kl in range(start, stop):
+                k = base + kl
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                sample = k % control_steps == 0
+                if not step(ws, lw, table, ddq, st, tq, cm, nq, ndq, kl, sample):
+                    return k - 1
+                if sample:
+                    control(k // control_steps)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                plant_pre(ws, ddq, 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+        if not step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1,
+                    (n - 1) % control_steps == 0):
             return n - 2
         return -1
 

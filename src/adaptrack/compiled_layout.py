@@ -78,9 +78,9 @@ class Layout:
 (
     Q_YP, Q_TK, Q_SL, Q_G, Q_T1, Q_T2, Q_GAMMA, Q_CENTER, Q_LOWER, Q_UPPER, Q_SATLIM, Q_TCMD0,
     Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF, Q_BAUG, Q_YPM, Q_YBM, Q_YPA, Q_YBA,
-    Q_W, Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW,
-) = range(15, 47)
-LAW_HEADER = 47
+    Q_W, Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW, Q_PEND, Q_RATE,
+) = range(15, 49)
+LAW_HEADER = 49
 
 LAW_GRADIENT, LAW_PHYSICAL, LAW_COMPOSITE = 0, 1, 2
 
@@ -96,9 +96,12 @@ class LawLayout:
         n_viscous: Its adapted parameters outside the bodies (viscous, Coulomb, armature).
         n_inertial: Inertial columns of the momentum regressors of the composite law (10 per
             body; 0 for the other laws).
+        n_internal: The law's internal states (the sampled loop's pending states and rate
+            hold the estimates and those).
     """
 
-    def __init__(self, nv: int, p: int, n_full: int, n_bodies: int, n_viscous: int, n_inertial: int = 0):
+    def __init__(self, nv: int, p: int, n_full: int, n_bodies: int, n_viscous: int, n_inertial: int = 0,
+                 n_internal: int = 0):
         composite = n_inertial > 0
         aug = nv * (p + 1) if composite else 0  # the composite law's augmented regressors (known part as one column)
         sizes = {
@@ -108,7 +111,7 @@ class LawLayout:
             Q_M: 48, Q_YF: nv * n_full, Q_BAUG: n_full * (p + 1) if composite else 0,
             Q_YPM: nv * n_inertial, Q_YBM: nv * n_inertial, Q_YPA: aug, Q_YBA: aug, Q_W: aug,
             Q_EPS: nv, Q_R: nv, Q_PSYM: p * p if composite else 0, Q_PW: p * nv if composite else 0,
-            Q_CSEL: p if composite else 0, Q_TLAW: nv,
+            Q_CSEL: p if composite else 0, Q_TLAW: nv, Q_PEND: p + n_internal, Q_RATE: p + n_internal,
         }
         self.offsets: dict[int, int] = {}
         position = LAW_HEADER

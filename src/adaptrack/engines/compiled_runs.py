@@ -40,7 +40,8 @@ from ..errors import InvalidParameter
 from .base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
 __all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
-           "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_sampled"]
+           "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
+           "run_compiled_sampled"]
 
 _BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
 
@@ -109,19 +110,18 @@ def compiled_refusal(problem: Problem) -> str | None:
 def general_refusal(problem: Problem) -> str | None:
     """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.compiled_laws`) cannot run ``problem``.
 
-    That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the physically
-    consistent law, the robust modifications but the physical-floor projection, saturation
-    awareness, and sensor / torque noise and saturation in the continuous mode.
+    That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
+    physically consistent laws, the robust modifications but the physical-floor projection,
+    saturation awareness, sensor / torque noise and saturation in the continuous mode, and all
+    of these in the sampled mode with Euler adaptation.
     """
     if problem.mujoco_plant is not None:
         return "the plant is MuJoCo's (engine 'mujoco')"
     reason = law_refusal(problem.controller)
     if reason is not None:
         return reason
-    if problem.sampled:
-        if problem.adaptation_integrator != "euler":
-            return "the compiled sampled loop integrates the estimates with Euler only"
-        return "the compiled sampled loop runs the plain gradient law (no modification)"
+    if problem.sampled and problem.adaptation_integrator != "euler":
+        return "the compiled sampled loop integrates the controller's states with Euler only"
     if problem.plant.uniform_friction() is None:
         return "the plant's joint friction changes between payload phases"
     return None
@@ -244,3 +244,41 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
     if progress is not None:
         progress(n - 1, n - 1)
     return LoopOutcome(states, torques, logged)
+
+
+def run_compiled_general_sampled(problem: Problem, progress=None) -> LoopOutcome:
+    """The general loop in the sampled mode (:meth:`~adaptrack.compiled_laws.GeneralLoop.run_sampled`)."""
+    nv, n, m = problem.nv, problem.n_samples, problem.control_steps
+    controller = problem.controller
+    workspace = workspace_for(controller)
+    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    limits = problem.torque_limits
+    workspace.bind_sampled(m * problem.dt, limits, problem.bound)
+    loop = general_loop_for(controller, workspace)
+    noise = problem.noise
+    x0 = problem.initial_state()
+    states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
+    states[0] = x0
+    bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m, noise,
+                           progress, CHUNK_STEPS)
+    if bad >= 0:
+        return LoopOutcome(states, torques, commands,
+                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
+    last, x = n - 1, states[-1]
+    if last % m == 0:  # the last sample is a control instant: the torque there
+        i = last // m
+        mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
+        mdq = x[nv : 2 * nv] + (noise[1][i] if noise[1] is not None else 0.0)
+        q_d, dq_d, ddq_d = problem.desired(last, last + 1)
+        tau_cmd, _ = controller.evaluate(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :])
+        tau_app = tau_cmd * noise[2][i] if noise[2] is not None else tau_cmd.copy()
+        if limits is not None:
+            np.clip(tau_app, -limits, limits, out=tau_app)
+        torques[last], commands[last] = tau_app, tau_cmd
+        if not np.all(np.abs(tau_cmd) <= problem.bound):
+            return LoopOutcome(states, torques, commands, Divergence(last, x.copy(), tau_cmd.copy(), problem.bound))
+    else:  # between samples: the held torque
+        torques[last], commands[last] = torques[last - 1], commands[last - 1]
+    if progress is not None:
+        progress(n - 1, n - 1)
+    return LoopOutcome(states, torques, commands)

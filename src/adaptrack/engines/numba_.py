@@ -17,6 +17,7 @@ from .compiled_runs import (
     plan_name,
     run_compiled_continuous,
     run_compiled_general,
+    run_compiled_general_sampled,
     run_compiled_sampled,
 )
 from .scalar import scalar_model
@@ -48,7 +49,7 @@ class NumbaEngine(Engine):
         if plan.name == "scalar":
             return guarded(scalar_model(problem).run, problem, progress)
         if compiled_refusal(problem) is not None:
-            return guarded(run_compiled_general, problem, progress)
+            return guarded(run_compiled_general_sampled if problem.sampled else run_compiled_general, problem, progress)
         if problem.sampled:
             return guarded(run_compiled_sampled, problem, None, progress)
         return guarded(run_compiled_continuous, problem, None, progress)
