@@ -101,7 +101,14 @@ class Bridge:
         """``[(model, data), ...]`` as the (len, 2) array of their C++ addresses the loops take.
 
         Only the addresses: the caller keeps the Python objects alive while a loop uses them.
+
+        Raises:
+            NativeUnavailable: A model whose configuration is not its velocity's size (the
+                loops keep q and q̇ as nv entries each; the toolkit's arms all have nq = nv).
         """
+        for m, _ in pairs:
+            if m.nq != m.nv:
+                raise NativeUnavailable(f"the native loops need nq = nv, this model has nq = {m.nq}, nv = {m.nv}")
         return np.array([self.address(m, d) for m, d in pairs], dtype=np.uintp).reshape(-1, 2)
 
     def rk4(self, ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop) -> int:
