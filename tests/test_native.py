@@ -485,3 +485,19 @@ def test_the_loops_refuse_arrays_they_would_misread(bridge):
             _ptr(bad)
     with pytest.raises(ValueError, match="int64"):
         _ptr(np.zeros(3), "i")
+
+
+def test_divergence_in_a_later_chunk_is_reported_at_the_same_step(bridge):
+    # With a progress callback the loops run in ~50 chunks: the step of a late divergence is
+    # the chunk's base plus the loop's local step, as one call would report it.
+    reports = []
+    for engine_name in ("native", "numba"):
+        sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
+        sim.engine = engine_name
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run(progress=lambda done, total: None)
+        reports.append(info.value)
+    a, b = reports
+    assert a.time > 0.5  # not in the first of the ~50 chunks
+    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+    _identical(a.result, b.result, ("q", "dq", "theta_hat", "tau"))
