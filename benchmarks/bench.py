@@ -522,6 +522,53 @@ def bench_first_step(reps: int) -> dict:
 RTF_TARGETS = {"two_link_planar": 10.0, "panda": 5.0}  # issue 16: every law and plant option
 
 
+def _timed_rtf(prepared, reps: int) -> dict:
+    """Median wall of the bare ``Simulation.run`` (diagnostics off) after a warm-up run, and what ran."""
+    sim = prepared.simulations[0]
+    sim.diagnostics = False
+    walls = []
+    for rep in range(reps + 1):  # the first run loads the kernels: not counted
+        started = time.perf_counter()
+        sim.run()
+        if rep:
+            walls.append(time.perf_counter() - started)
+    wall = median(walls)
+    return {"loop_engine": sim.last_plan.engine, "plan": sim.last_plan.name, "mode": sim.mode,
+            "simulated_s": sim.duration, "wall_s": wall, "walls_s": walls, "rtf": sim.duration / wall}
+
+
+#: Each law and plant option of issue 16's target on the two arms, as overrides of one base scenario
+#: (5 s simulated): label -> overrides. The base is the plain gradient law, continuous, ideal plant.
+OPTION_VARIANTS = {
+    "gradient": [],
+    "composite": ["controller.adaptation.law=composite", "controller.adaptation.composite.filter_bandwidth=10.0",
+                  "controller.adaptation.composite.weight=10.0"],
+    "physically_consistent": ["controller.adaptation.law=physically_consistent", "controller.adaptation.gamma=1.0"],
+    "robust sigma + deadzone": ["controller.adaptation.robust.sigma=0.3", "controller.adaptation.robust.deadzone=0.01"],
+    "realistic plant (noise, saturation), continuous": [
+        "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05", "plant.saturation=true"],
+    "sampled 1 kHz (realistic plant)": [
+        "simulation.mode=sampled", "simulation.control_rate=1000", "plant.sensor_noise.q=1e-4",
+        "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05", "plant.saturation=true"],
+    "sampled 1 kHz, composite": [
+        "simulation.mode=sampled", "simulation.control_rate=1000", "controller.adaptation.law=composite",
+        "controller.adaptation.composite.filter_bandwidth=10.0", "controller.adaptation.composite.weight=10.0"],
+}
+OPTION_BASES = {"two_link_planar": "two_link.yaml", "panda": "panda_payload.yaml"}
+
+
+def bench_options(reps: int) -> dict:
+    """Real-time factor of each law and plant option on the two-link arm and on Panda (``OPTION_VARIANTS``)."""
+    out = {}
+    for robot, base in OPTION_BASES.items():
+        for label, overrides in OPTION_VARIANTS.items():
+            prepared = prepare(load_scenario(SCENARIOS / base, ["compare=[]", "simulation.duration=5.0", *overrides]))
+            x = _timed_rtf(prepared, reps)
+            x.update(robot=robot, option=label, base=base, overrides=overrides, target_rtf=RTF_TARGETS[robot])
+            out[f"{robot}: {label}"] = x
+    return out
+
+
 def bench_scenarios(reps: int) -> dict:
     """Real-time factor of each bundled scenario's controller under test (its law, plant options and
     mode): the bare ``Simulation.run`` of its whole duration (diagnostics off) on the engine
@@ -659,6 +706,7 @@ def main() -> int:
         results["process"] = bench_process(3 if args.quick else 5)
     if "g" in args.only:
         results["scenarios"] = bench_scenarios(2 if args.quick else 5)
+        results["options"] = bench_options(2 if args.quick else 5)
     if "e" in args.only and not args.skip_sweep:
         results["sweep"] = bench_sweep(2 if args.quick else 4)  # even: both orders equally often
     results["machine"]["load_avg_end"] = os.getloadavg()
@@ -726,6 +774,9 @@ def markdown(r: dict) -> str:
         law = f"{x['law']}, " if x.get("law") else ""
         ran = f" on {x['loop_engine']}" if x.get("loop_engine") else ""
         line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor{ran}", f"{x['rtf']:.1f}×", "", "", target)
+    for name, x in r.get("options", {}).items():
+        line(f"{x['option']}, {x['robot']} ({x['base']}, 5 s), real-time factor on {x['loop_engine']}",
+             f"{x['rtf']:.1f}×", "", "", f"≥ {x['target_rtf']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
@@ -800,6 +851,9 @@ def report(r: dict) -> None:
         row(f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']}; {x.get('loop_engine', '?')})",
             f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
             f">= {target}x" if target else "", target is None or x["rtf"] >= target)
+    for name, x in r.get("options", {}).items():
+        row(f"g. option {name} ({x['loop_engine']})", f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
+            f">= {x['target_rtf']}x", x["rtf"] >= x["target_rtf"])
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:

@@ -1,19 +1,18 @@
 r"""The Numba kernels of the composite law (:class:`~adaptrack.adaptation.Composite`) in the general loop.
 
 Per RK4 stage, after Pinocchio's ``computeJointJacobiansTimeVariation`` at the measurement,
-:func:`momentum_body` turns each body's local Jacobian :math:`J_b` and its time variation
-:math:`\dot J_b` (velocity :math:`v_b = J_b\dot q`) into its columns of the
-generalized-momentum regressors (:mod:`adaptrack.adaptation.momentum`):
+:func:`momentum_regressors` turns the joint Jacobians and their time variation (world axes)
+and the bodies' placements into the generalized-momentum regressors
+(:mod:`adaptrack.adaptation.momentum`):
 :math:`Y_p\theta = M\dot q`, :math:`Y_b\theta = g - C^T\dot q` (+ the viscous column), each row
 a pairing :math:`a^TI(\theta)v` of a motion with a momentum,
 
 .. math:: a^T I v = m\,a_\nu\!\cdot\nu + h\cdot(a_\nu\times\omega + \nu\times a_\omega)
           + a_\omega^T I\,\omega ,
 
-with :math:`a = J_{b,k}` (momentum) and :math:`\dot J_{b,k} + v_b\times J_{b,k}` paired with
-:math:`v_b` (:math:`C^T\dot q`); :math:`Y_g` is Pinocchio's standard regressor at
-:math:`(q, 0, 0)` (:func:`momentum_gravity`), the same rows as the pairing of :math:`J_{b,k}`
-with the gravity motion. :func:`composite_rate` is then the law (filters, prediction error,
+with :math:`a = J_{b,k}` (momentum), :math:`\dot J_{b,k} + v_b\times J_{b,k}` paired with
+:math:`v_b` (:math:`C^T\dot q`) and :math:`J_{b,k}` paired with the gravity motion
+:math:`[R_b^T(-g);\,0]`, all in body axes. :func:`composite_rate` is then the law (filters, prediction error,
 :math:`\dot{\hat\phi} = -P(Y^Ts + W^TR\varepsilon)`, the Riccati equation of :math:`P` with
 bounded-gain forgetting) on the law workspace ``lw`` (:class:`~adaptrack.compiled_layout.LawLayout`);
 plain loops, no ``np.linalg``.
@@ -26,7 +25,8 @@ import math
 import numba
 
 from .compiled_layout import (
-    H_F, H_NIN, H_NV, H_P, L_CSEL, L_FORGET, L_KBOUND, L_LF, O_DQ, Q_BAUG, Q_CSEL, Q_EPS, Q_G, Q_M, Q_PSYM,
+    H_F, H_NIN, H_NV, H_P, L_CSEL, L_FORGET, L_KBOUND, L_LF, O_DQ, Q_BAUG, Q_CSEL, Q_EPS, Q_G, Q_GRAV, Q_M,
+    Q_PSYM, Q_SUP,
     Q_PW, Q_R, Q_SL, Q_TLAW, Q_W, Q_YBA, Q_YBM, Q_YP, Q_YPA, Q_YPM,
 )
 
@@ -49,41 +49,65 @@ def _pairing(a, v, out, offset):
 
 
 @njit
-def momentum_body(ws, lw, body, jac, djac):
-    r"""Body ``body``'s ten columns of :math:`Y_p` and of :math:`Y_{C^T}` (its velocity :math:`v_b = J_b\dot q`)."""
-    n, nin, dqm = int(ws[H_NV]), int(ws[H_NIN]), int(ws[O_DQ])
-    ypm, yct, scratch = int(lw[Q_YPM]), int(lw[Q_YBM]), int(lw[Q_M])
-    a_ct = lw[scratch : scratch + 6]
-    v = lw[scratch + 6 : scratch + 12]
-    for r in range(6):
-        acc = 0.0
-        for k in range(n):
-            acc += jac[r, k] * ws[dqm + k]
-        v[r] = acc
-    column = 10 * body
-    for k in range(n):
-        a = jac[:, k]
-        _pairing(a, v, lw, ypm + k * nin + column)
-        # d v_b / d q_k = dJ_k + v_b x J_k (motion cross product, [linear; angular])
-        a_ct[0] = (v[4] * a[2] - v[5] * a[1]) + (v[1] * a[5] - v[2] * a[4])
-        a_ct[1] = (v[5] * a[0] - v[3] * a[2]) + (v[2] * a[3] - v[0] * a[5])
-        a_ct[2] = (v[3] * a[1] - v[4] * a[0]) + (v[0] * a[4] - v[1] * a[3])
-        a_ct[3] = v[4] * a[5] - v[5] * a[4]
-        a_ct[4] = v[5] * a[3] - v[3] * a[5]
-        a_ct[5] = v[3] * a[4] - v[4] * a[3]
-        for i in range(6):
-            a_ct[i] += djac[i, k]
-        _pairing(a_ct, v, lw, yct + k * nin + column)
+def _act_inv(h, motion, out, offset):
+    """The motion ``motion`` (world axes, at the world origin) in the frame of placement ``h`` (4 x 4)."""
+    # linear: R^T (nu - p x w); angular: R^T w
+    d0 = motion[0] - (h[1, 3] * motion[5] - h[2, 3] * motion[4])
+    d1 = motion[1] - (h[2, 3] * motion[3] - h[0, 3] * motion[5])
+    d2 = motion[2] - (h[0, 3] * motion[4] - h[1, 3] * motion[3])
+    for i in range(3):
+        out[offset + i] = h[0, i] * d0 + h[1, i] * d1 + h[2, i] * d2
+        out[offset + 3 + i] = h[0, i] * motion[3] + h[1, i] * motion[4] + h[2, i] * motion[5]
 
 
 @njit
-def momentum_gravity(ws, lw, y_g):
-    r""":math:`Y_b = Y_g - Y_{C^T}` over the inertial columns, :math:`Y_g` the standard regressor at (q, 0, 0)."""
-    n, nin = int(ws[H_NV]), int(ws[H_NIN])
-    yb = int(lw[Q_YBM])
-    for k in range(n):
-        for c in range(nin):
-            lw[yb + k * nin + c] = y_g[k, c] - lw[yb + k * nin + c]
+def momentum_regressors(ws, lw, jac, djac, placements):
+    r"""Every body's columns of :math:`Y_p` and :math:`Y_b = Y_g - Y_{C^T}` (momentum regressors).
+
+    ``jac``, ``djac``: Pinocchio's ``data.J``, ``data.dJ`` (world axes) after
+    ``computeJointJacobiansTimeVariation``; ``placements``: each body's ``oMi`` as a 4 x 4
+    matrix. In body axes :math:`J_{b,k} = X_b^{-1}J^0_k` and
+    :math:`\dot J_{b,k} + v_b	imes J_{b,k} = X_b^{-1}\dot J^0_k` (:math:`\dot X_b^{-1} = -v_b	imes X_b^{-1}`),
+    on the joints that support the body (``Q_SUP``), zero on the others.
+    """
+    n, nin, dqm = int(ws[H_NV]), int(ws[H_NIN]), int(ws[O_DQ])
+    ypm, ybm, grav, sup, scratch = int(lw[Q_YPM]), int(lw[Q_YBM]), int(lw[Q_GRAV]), int(lw[Q_SUP]), int(lw[Q_M])
+    a = lw[scratch : scratch + 6]
+    a_ct = lw[scratch + 6 : scratch + 12]
+    v = lw[scratch + 12 : scratch + 18]
+    a_g = lw[scratch + 18 : scratch + 24]
+    row = lw[scratch + 24 : scratch + 34]
+    world = lw[scratch + 34 : scratch + 40]
+    for body in range(len(placements)):
+        h = placements[body]
+        for r in range(6):  # the body's velocity: X^-1 (sum of its supporting joints' J^0_k dq_k)
+            acc = 0.0
+            for k in range(n):
+                if lw[sup + body * n + k] != 0.0:
+                    acc += jac[r, k] * ws[dqm + k]
+            world[r] = acc
+        _act_inv(h, world, v, 0)
+        for i in range(3):  # gravity motion in body axes: R^T (-g)
+            acc = 0.0
+            for j in range(3):
+                acc += h[j, i] * lw[grav + j]
+            a_g[i] = acc
+            a_g[3 + i] = 0.0
+        column = 10 * body
+        for k in range(n):
+            base = k * nin + column
+            if lw[sup + body * n + k] == 0.0:
+                for c in range(10):
+                    lw[ypm + base + c] = 0.0
+                    lw[ybm + base + c] = 0.0
+                continue
+            _act_inv(h, jac[:, k], a, 0)
+            _act_inv(h, djac[:, k], a_ct, 0)
+            _pairing(a, v, lw, ypm + base)
+            _pairing(a, a_g, lw, ybm + base)
+            _pairing(a_ct, v, row, 0)
+            for c in range(10):
+                lw[ybm + base + c] -= row[c]
 
 
 @njit

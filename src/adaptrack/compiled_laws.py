@@ -13,9 +13,9 @@ torque. This loop adds, with the same workspace and Pinocchio plans (``columns``
   :math:`\dot{\hat\theta}_b = -\gamma_b H_b^{-1}(Y^Ts)_b` with :math:`H_b^{-1}` in closed form
   (:func:`~adaptrack.physical.logdet_hessian_solve`: :math:`S \mapsto JSJ`, two 4×4 products);
 * the **composite** law (:class:`~adaptrack.adaptation.Composite`): per stage one
-  ``computeJointJacobiansTimeVariation`` at the measurement, each body's local Jacobian and its
-  time variation, and the standard regressor at (q, 0, 0), turned into the generalized-momentum
-  regressors by :mod:`adaptrack._kernels_composite`, which also holds the filters, the
+  ``computeJointJacobiansTimeVariation`` at the measurement, whose joint Jacobians, their time
+  variation and the bodies' placements :mod:`adaptrack._kernels_composite` turns into the
+  generalized-momentum regressors; it also holds the filters, the
   prediction error and the Riccati equation of P(t) (the law's internal states ride in the
   RK4 state after the estimates);
 * the **robust modifications** (:class:`~adaptrack.adaptation.Robust`) except the physical-floor
@@ -43,8 +43,8 @@ from .compiled import chunk_plan
 from .compiled_layout import (
     H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_FORGET, L_GAMMA_FULL, L_KBOUND, L_LAW, L_LF, L_NB,
     L_CSEL, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG, LAW_COMPOSITE, LAW_GRADIENT, LAW_PHYSICAL,
-    O_KNOWN, O_LIM, O_MDQ, O_MQ, PLAN_KNOWN, Q_BAUG, Q_BGAM, Q_BIDX, Q_CENTER, Q_CSEL, Q_EB, Q_GAMMA, 
-    Q_LOWER, Q_PINV, Q_R, Q_SATLIM, Q_UPPER, Q_VIDX, LawLayout,
+    O_KNOWN, O_LIM, O_MDQ, O_MQ, PLAN_KNOWN, Q_BAUG, Q_BGAM, Q_BIDX, Q_CENTER, Q_CSEL, Q_EB, Q_GAMMA, Q_GRAV, 
+    Q_LOWER, Q_PINV, Q_R, Q_SATLIM, Q_SUP, Q_UPPER, Q_VIDX, LawLayout,
 )
 
 __all__ = ["GeneralLoop", "general_loop_for", "law_refusal"]
@@ -88,7 +88,7 @@ class GeneralLoop:
     """
 
     def __init__(self, controller, workspace):
-        from ._kernels_composite import momentum_body, momentum_gravity
+        from ._kernels_composite import momentum_regressors
         from ._kernels_laws import KERNELS
 
         if workspace.plan == PLAN_KNOWN:
@@ -119,6 +119,14 @@ class GeneralLoop:
             lw[L_LF], lw[L_FORGET] = constants["filter_bandwidth"], constants["forgetting"]
             lw[L_KBOUND] = constants["gain_bound"] if constants["gain_bound"] is not None else np.inf
             layout.view(lw, Q_R)[:] = constants["weight"]
+            layout.view(lw, Q_GRAV)[:] = constants["gravity"]
+            model = controller.dynamics.model  # which joints (velocity columns) support each body
+            support = np.zeros((model.njoints - 1, nv))
+            for joint in range(1, model.njoints):
+                for ancestor in model.supports[joint]:
+                    if ancestor > 0:
+                        support[joint - 1, model.joints[ancestor].idx_v] = 1.0
+            layout.view(lw, Q_SUP)[:] = support.reshape(-1)
             param = controller.parameterization  # [P_phi | theta_k]: the known part as one more column
             layout.view(lw, Q_BAUG)[:] = np.hstack([param.basis, param.known[:, None]]).reshape(-1)
             if param.columns is not None:
@@ -145,7 +153,7 @@ class GeneralLoop:
             layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
         self.lw, self.layout, self.workspace = lw, layout, workspace
         self._k = KERNELS
-        self._momentum_body, self._momentum_gravity = momentum_body, momentum_gravity
+        self._momentum_regressors = momentum_regressors
 
     def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
         """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
@@ -336,29 +344,21 @@ class GeneralLoop:
     def _momentum_stage(self, mq, mdq):
         """The composite law's Pinocchio calls of one stage (``None`` for the other laws).
 
-        ``computeJointJacobiansTimeVariation`` at the measurement, then per body its local
-        Jacobian and its time variation into :func:`momentum_body`; the standard regressor at
-        (q, 0, 0) for the gravity rows.
+        ``computeJointJacobiansTimeVariation`` at the measurement, then the joint Jacobians and
+        their time variation (world axes) and every body's placement into
+        :func:`~adaptrack._kernels_composite.momentum_regressors`.
         """
         if self.momentum_model is None:
             return None
         model, data, ws, lw = self.momentum_model, self.momentum_data, self.workspace.ws, self.lw
-        body_kernel, gravity_kernel = self._momentum_body, self._momentum_gravity
-        jjtv, get_j, get_dj = pin.computeJointJacobiansTimeVariation, pin.getJointJacobian, pin.getJointJacobianTimeVariation
-        reg = pin.computeJointTorqueRegressor
-        local = pin.ReferenceFrame.LOCAL
-        if model.nv == 1:  # the bindings return 6 x 1 and 1 x k matrices as 1-D arrays
-            get_j_1d, get_dj_1d, reg_1d = get_j, get_dj, reg
-            get_j = lambda *args: get_j_1d(*args).reshape(6, 1)  # noqa: E731
-            get_dj = lambda *args: get_dj_1d(*args).reshape(6, 1)  # noqa: E731
-            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+        kernel, jjtv = self._momentum_regressors, pin.computeJointJacobiansTimeVariation
         joints = range(1, model.njoints)
-        zero = np.zeros(model.nv)
+        placements = data.oMi
+        shape = (6, model.nv)  # (for one joint the bindings return the 6 x 1 matrices as 1-D arrays)
 
         def momentum():
             jjtv(model, data, mq, mdq)
-            for joint in joints:
-                body_kernel(ws, lw, joint - 1, get_j(model, data, joint, local), get_dj(model, data, joint, local))
-            gravity_kernel(ws, lw, reg(model, data, mq, zero, zero))
+            kernel(ws, lw, data.J.reshape(shape), data.dJ.reshape(shape),
+                   tuple([placements[joint].homogeneous for joint in joints]))
 
         return momentum

@@ -78,9 +78,9 @@ class Layout:
 (
     Q_YP, Q_TK, Q_SL, Q_G, Q_T1, Q_T2, Q_GAMMA, Q_CENTER, Q_LOWER, Q_UPPER, Q_SATLIM, Q_TCMD0,
     Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF, Q_BAUG, Q_YPM, Q_YBM, Q_YPA, Q_YBA,
-    Q_W, Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW, Q_PEND, Q_RATE,
-) = range(15, 49)
-LAW_HEADER = 49
+    Q_W, Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW, Q_PEND, Q_RATE, Q_SUP, Q_GRAV,
+) = range(15, 51)
+LAW_HEADER = 51
 
 LAW_GRADIENT, LAW_PHYSICAL, LAW_COMPOSITE = 0, 1, 2
 
@@ -112,6 +112,7 @@ class LawLayout:
             Q_YPM: nv * n_inertial, Q_YBM: nv * n_inertial, Q_YPA: aug, Q_YBA: aug, Q_W: aug,
             Q_EPS: nv, Q_R: nv, Q_PSYM: p * p if composite else 0, Q_PW: p * nv if composite else 0,
             Q_CSEL: p if composite else 0, Q_TLAW: nv, Q_PEND: p + n_internal, Q_RATE: p + n_internal,
+            Q_SUP: nv * n_inertial // 10, Q_GRAV: 3,
         }
         self.offsets: dict[int, int] = {}
         position = LAW_HEADER

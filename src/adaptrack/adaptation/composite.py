@@ -132,9 +132,10 @@ class Composite(AdaptationLaw):
 
     @property
     def declaration(self) -> LawDeclaration:
-        """The composite law with its constants (copies): λ_f, R, λ₀, k₀."""
+        """The composite law with its constants (copies): λ_f, R, λ₀, k₀, and −g of its momentum regressors [m/s²]."""
         constants = {"filter_bandwidth": self.filter_bandwidth, "weight": self.weight.copy(),
-                     "forgetting": self.forgetting, "gain_bound": self.gain_bound}
+                     "forgetting": self.forgetting, "gain_bound": self.gain_bound,
+                     "gravity": self.momentum.gravity_motion[:3].copy()}
         return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None,
                               constants)
 

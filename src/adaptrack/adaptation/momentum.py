@@ -125,6 +125,8 @@ class MomentumRegressors:
                 "momentum regressors need 1-DOF joints only (revolute or prismatic)"
             )
         self._gravity = np.concatenate([-np.asarray(model.gravity.linear), np.zeros(3)])
+        #: The gravity "acceleration" of RNEA in world axes, [-g; 0], shape (6,).
+        self.gravity_motion = self._gravity
         n, nv = self.n_bodies, self.nv
         self._J = np.zeros((n, 6, nv))
         self._dJ = np.zeros((n, 6, nv))
