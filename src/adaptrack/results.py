@@ -1,7 +1,10 @@
 r"""Simulation results: arrays, metrics and export.
 
 A :class:`Result` holds the logged signals of one run (one row per time sample) and computes
-its metrics; :meth:`Result.to_csv` writes them atomically.
+its metrics; :meth:`Result.to_csv` writes them atomically. What a run logs is held once (the
+state and torque arrays of the loop, no copies); what follows from it (desired motion, errors,
+the truth per sample) is computed on access (:mod:`adaptrack.run_signals`), and the metrics and
+files read it a block of rows at a time.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 from .table_format import csv_bytes
 
-__all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_by", "atomic_write_bytes", "atomic_write_text"]
 
 
 def _current_umask() -> int:
@@ -36,6 +39,22 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_by(path: str | os.PathLike, write) -> None:
+    """``write(tmp)`` to a temporary file in the same folder (a writer that streams), then rename to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -183,6 +202,20 @@ def _rmse(e: np.ndarray) -> tuple[float, np.ndarray]:
     return float(np.sqrt(np.mean(e**2))), np.sqrt(np.mean(e**2, axis=0))
 
 
+def _rows(values, start: int, stop: int) -> np.ndarray:
+    """Rows ``start:stop`` of a logged array or a derived :class:`~adaptrack.run_signals.Signal`, as an array."""
+    return np.asarray(values[start:stop], dtype=float)
+
+
+def _rmse_rows(values, start: int, stop: int) -> tuple[float, np.ndarray]:
+    """:func:`_rmse` of rows ``start:stop``: the rows computed once, squared in place (the same sums)."""
+    block = np.array(values[start:stop], dtype=float)  # a fresh C-ordered array, as ``e[mask]`` was
+    if block.shape[0] == 0:
+        return float("nan"), np.full(block.shape[1], np.nan)
+    squares = np.square(block, out=block)
+    return float(np.sqrt(np.mean(squares))), np.sqrt(np.mean(squares, axis=0))
+
+
 @dataclass
 class Result:
     """Logged signals of one closed-loop run; row k is time ``time[k]``.
@@ -193,10 +226,17 @@ class Result:
         joint_names: Joint names, shape (nv,).
         parameter_names: Adapted parameter names, shape (p,) (empty for fixed controllers).
         time: Sample times [s], shape (N,).
-        q, dq: Joint positions [rad] and velocities [rad/s], shape (N, nv).
+        q, dq: Joint positions [rad] and velocities [rad/s], shape (N, nv) (views of the loop's
+            logged state).
         q_d, dq_d: Desired positions and velocities, shape (N, nv).
         e: Position error :math:`q - q_d`, shape (N, nv).
         s: Filtered error :math:`\\dot e + \\Lambda e`, shape (N, nv).
+
+            ``q_d``, ``dq_d``, ``e``, ``s`` and ``theta_true`` of a simulated run are
+            :class:`~adaptrack.run_signals.Signal` objects: array-likes computed from the logged
+            state on access (``result.e[k]``, ``result.e[a:b]`` compute those rows;
+            ``np.asarray(result.e)`` or any arithmetic the whole array, not kept), so a long
+            run holds only its log.
         tau: Joint torques applied to the plant [N m], shape (N, nv) (after saturation and
             torque noise; equal to the commanded torque in the ideal case).
         theta_hat: Adapted estimates, shape (N, p), or ``None``.
@@ -240,30 +280,32 @@ class Result:
     V_note: str | None = None
     integration: dict | None = None
 
+    def _between(self, t0: float, t1: float) -> tuple[int, int]:
+        """Rows of the samples with ``t0 <= t < t1`` (the times increase: one contiguous range)."""
+        return int(np.searchsorted(self.time, t0, "left")), int(np.searchsorted(self.time, t1, "left"))
+
     def metrics(self, window: float = 5.0) -> Metrics:
         """Tracking metrics; the final window covers samples with ``t >= t_end - window``."""
-        rmse, per_joint = _rmse(self.e)
-        if self.time.size:
-            last = self.time >= self.time[-1] - window - 1e-9
-        else:
-            last = np.zeros(0, dtype=bool)
-        rmse_last, per_joint_last = _rmse(self.e[last])
-        max_abs = float(np.max(np.abs(self.e))) if self.e.size else float("nan")
+        n = self.time.size
+        rmse, per_joint = _rmse_rows(self.e, 0, n)
+        first = int(np.searchsorted(self.time, self.time[-1] - window - 1e-9, "left")) if n else 0
+        rmse_last, per_joint_last = _rmse_rows(self.e, first, n)
+        max_abs = float("nan")
+        if n and len(self.joint_names):
+            max_abs = max(float(np.max(np.abs(_rows(self.e, a, a + 16384)))) for a in range(0, n, 16384))
         return Metrics(rmse, per_joint, rmse_last, per_joint_last, max_abs, window)
 
     def rmse_between(self, t0: float, t1: float) -> float:
         """RMSE [rad] of the samples with ``t0 <= t < t1``."""
-        mask = (self.time >= t0) & (self.time < t1)
-        return _rmse(self.e[mask])[0]
+        return _rmse_rows(self.e, *self._between(t0, t1))[0]
 
     def torque_rms_between(self, t0: float, t1: float) -> float:
         """RMS of the applied torque [N m] over every joint, samples with ``t0 <= t < t1`` (control effort)."""
-        mask = (self.time >= t0) & (self.time < t1)
-        return _rmse(self.tau[mask])[0]
+        return _rmse_rows(self.tau, *self._between(t0, t1))[0]
 
     def effort(self) -> dict:
         """Control effort: RMS of the applied torque [N m], over all joints and per joint."""
-        total, per_joint = _rmse(self.tau)
+        total, per_joint = _rmse_rows(self.tau, 0, self.time.size)
         return {"torque_rms": total, "torque_rms_per_joint": dict(zip(self.joint_names, map(float, per_joint)))}
 
     def recovery_times(self, *, factor: float = 2.0, window: float = 1.0, floor: float = 1e-6) -> list[dict]:
@@ -281,7 +323,8 @@ class Result:
         """
         if not self.time.size:
             return []
-        norm = np.linalg.norm(self.e, axis=1)
+        n = self.time.size  # |e| per sample, a block of rows at a time (a norm per row: the same bits)
+        norm = np.concatenate([np.linalg.norm(_rows(self.e, a, a + 16384), axis=1) for a in range(0, n, 16384)])
         end = float(self.time[-1])
         events = [t for t in self.event_times if t <= end]
         out = []
@@ -338,8 +381,33 @@ class Result:
                              which=which or ALL_PLOTS, max_points=max_points or MAX_POINTS)
         return {spec.key: render_matplotlib(spec) for spec in specs}
 
+    def table(self):
+        """Header and rows of the CSV layout (see :meth:`to_csv`), the rows computed as they are read.
+
+        Returns:
+            ``(header, rows)``: ``rows`` is a :class:`~adaptrack.run_signals.Table` (``len``,
+            ``rows[a:b]``, ``rows[index]`` give arrays of those rows; ``np.asarray(rows)`` the
+            whole table), what the CSV and Parquet writers read a chunk at a time.
+        """
+        from .run_signals import Table
+
+        header = ["time"]
+        columns = [lambda r: self.time[r][:, None]]
+        for j, joint in enumerate(self.joint_names):
+            header += [f"q_{joint}", f"dq_{joint}", f"q_d_{joint}", f"e_{joint}", f"s_{joint}", f"tau_{joint}"]
+        columns.append(lambda r: _joint_columns(self, r))
+        if self.theta_hat is not None:
+            header += [f"{name}_hat" for name in self.parameter_names]
+            columns.append(lambda r: self.theta_hat[r])
+        if self.tau_command is not None:
+            header += [f"tau_cmd_{joint}" for joint in self.joint_names]
+            columns.append(lambda r: self.tau_command[r])
+        header.append("V")
+        columns.append(lambda r: (self.V[r] if self.V is not None else np.full(_count(r), np.nan))[:, None])
+        return header, Table(columns, self.time.size, len(header))
+
     def columns(self) -> tuple[list[str], np.ndarray]:
-        """Header and data of the CSV layout (see :meth:`to_csv`)."""
+        """Header and data of the CSV layout (see :meth:`to_csv`), the whole table as one array."""
         header = ["time"]
         blocks = [self.time[:, None]]
         for j, joint in enumerate(self.joint_names):
@@ -367,5 +435,22 @@ class Result:
         digits that read back as the same double (:func:`adaptrack.table_format.csv_bytes`), so
         the file holds the logged values bit for bit and equal runs give byte-identical files.
         """
-        header, data = self.columns()
-        atomic_write_bytes(path, csv_bytes(header, data))
+        from .table_format import write_table_file
+
+        header, rows = self.table()
+        atomic_write_by(path, lambda target: write_table_file(target, header, rows, "csv"))
+
+
+def _count(rows) -> int:
+    return rows.stop - rows.start if isinstance(rows, slice) else len(rows)
+
+
+def _joint_columns(result: Result, rows) -> np.ndarray:
+    """Per joint ``q, dq, q_d, e, s, tau`` at ``rows``, interleaved joint by joint, shape (rows, 6 nv)."""
+    blocks = [np.asarray(result.q[rows]), np.asarray(result.dq[rows]), np.asarray(result.q_d[rows]),
+              np.asarray(result.e[rows]), np.asarray(result.s[rows]), np.asarray(result.tau[rows])]
+    nv = len(result.joint_names)
+    out = np.empty((_count(rows), 6 * nv))
+    for i, block in enumerate(blocks):
+        out[:, i::6] = block
+    return out

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from .plot_workers import PlotWorkers
     from .runner import PreparedRun, RunOutcome
 
-__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "open_run_folder", "phase_table", "summary", "write_outputs"]
+__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table", "summary", "write_outputs"]
 
 
 def _versions() -> dict[str, str]:
@@ -250,12 +250,27 @@ def _clean(value):
     return value
 
 
-def lesson_csv(result: Result, every: int = 1) -> str:
-    """The lesson's own layout: ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat`` (one row in ``every``)."""
+def lesson_table(result: Result):
+    """The lesson's own layout ``time,q,q_d,error,s,torque,J_hat,b_hat,h_hat`` as ``(header, rows)``.
+
+    ``rows`` is a :class:`~adaptrack.run_signals.Table`: computed a block of rows at a time as
+    it is written.
+    """
+    from .run_signals import Table
+
     names = [n.split(".")[-1] for n in result.parameter_names]
     header = ["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]]
-    data = np.column_stack([result.time, result.q[:, 0], result.q_d[:, 0], result.e[:, 0], result.s[:, 0], result.tau[:, 0], result.theta_hat])
-    return csv_bytes(header, data[decimation(len(data), every)]).decode("utf-8")
+    columns = [lambda r: result.time[r][:, None]]
+    columns += [lambda r, signal=signal: np.asarray(getattr(result, signal)[r])[:, :1]
+                for signal in ("q", "q_d", "e", "s", "tau")]
+    columns.append(lambda r: result.theta_hat[r])
+    return header, Table(columns, len(result.time), len(header))
+
+
+def lesson_csv(result: Result, every: int = 1) -> str:
+    """The lesson's own layout (:func:`lesson_table`) as CSV text, one row in ``every``."""
+    header, rows = lesson_table(result)
+    return csv_bytes(header, rows[decimation(len(rows), every)]).decode("utf-8")
 
 
 #: Characters per CSV value (17 significant digits, sign, point, exponent, comma), for the estimate.
@@ -340,15 +355,18 @@ def write_outputs(
             specs = outcome_specs(outcome, outputs.plots)
             if workers is not None:
                 workers.submit(specs)  # drawn while the tables below are written
-        for name, result in outcome.results.items():
-            header, data = result.columns()
-            _table_file(folder.path(csv_name(outcome, name)), header, data, outputs, {**meta, "controller": name})
+        for name, result in outcome.results.items():  # rows computed as they are written
+            header, rows = result.table()
+            _table_file(folder.path(csv_name(outcome, name)), header, rows, outputs, {**meta, "controller": name})
         if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
             header, data = outcome.main.diagnostics.columns()
             path = folder.path(f"diagnostics{TABLE_FORMATS[outputs.format]}")
             atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
         if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
-            atomic_write_text(folder.path("lesson_results.csv"), lesson_csv(outcome.main, outputs.every))
+            header, rows = lesson_table(outcome.main)
+            every = decimation(len(rows), outputs.every)
+            write_table_file(folder.path("lesson_results.csv"), header, rows, "csv",
+                             rows=None if outputs.every == 1 else every)
         if specs:
             if workers is not None:
                 pngs = workers.collect()

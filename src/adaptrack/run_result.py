@@ -16,6 +16,7 @@ import pinocchio as pin
 from .controllers import SlotineLi
 from .errors import SimulationDiverged
 from .results import Result
+from .run_signals import BLOCK_ROWS, Derivation, Signal
 
 __all__ = ["lyapunov_along_run", "lyapunov_note", "raise_diverged", "result_of_run"]
 
@@ -47,28 +48,43 @@ def raise_diverged(sim, k, x, tau, states, torques, q_d, dq_d, started, bound=No
     raise SimulationDiverged(time, quantity, label, partial, bound=bound)
 
 def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed) -> Result:
-    """The :class:`~adaptrack.results.Result` of the first ``count`` logged samples of ``sim``."""
+    """The :class:`~adaptrack.results.Result` of the first ``count`` logged samples of ``sim``.
+
+    The result holds the log itself (views of ``states`` and ``torques``, no copies), the
+    sample times, phases and V; the desired motion, the errors and the truth per sample are
+    :class:`~adaptrack.run_signals.Signal` objects computed from it on access. ``q_d`` and
+    ``dq_d`` are not used (the signals sample the trajectory themselves, the same bits); they
+    stay in the signature for callers that pass them.
+    """
+    del q_d, dq_d
     nv = sim.robot.nv
     controller = sim.controller
     states = states[:count]
     q = states[:, :nv]
     dq = states[:, nv : 2 * nv]
-    e = q - q_d[:count]
-    s = controller.filtered_error(e, dq - dq_d[:count])
     time = np.arange(count) * sim.dt
-    steps = np.arange(count)
-    phase = np.searchsorted(sim.plant.phase_steps, steps, side="right") - 1
-    theta_hat = truth = lyap = None
+    phase = np.searchsorted(sim.plant.phase_steps, np.arange(count), side="right") - 1
+    theta_hat = truth = lyap = truth_by_phase = None
     names: tuple[str, ...] = ()
-    if isinstance(controller, SlotineLi):
+    adaptive = isinstance(controller, SlotineLi)
+    if adaptive:
         p = controller.parameterization.size
-        theta_hat = states[:, 2 * nv : 2 * nv + p].copy()
+        theta_hat = states[:, 2 * nv : 2 * nv + p]
         names = controller.parameter_names
         truth_by_phase = np.array([controller.parameterization.from_full(t) for t in sim.plant.theta])
-        truth = truth_by_phase[phase]
+    derivation = Derivation(sim.dt, q, dq, sim.trajectory, controller.gains.Lambda, phase, truth_by_phase)
+    signal = lambda name, width: Signal(derivation, name, count, width)  # noqa: E731
+    e, s = signal("e", nv), signal("s", nv)
+    if adaptive:
+        truth = signal("theta_true", p)
         note = lyapunov_note(sim, controller)
         if note is None:
-            lyap = lyapunov_along_run(sim, q, s, theta_hat - truth, phase, controller, states[:, 2 * nv + p :], theta_hat)
+            lyap = np.empty(count)
+            for a in range(0, count, BLOCK_ROWS):  # by blocks: every term is a function of its row
+                rows = slice(a, min(a + BLOCK_ROWS, count))
+                phi_hat = theta_hat[rows]
+                lyap[rows] = lyapunov_along_run(sim, q[rows], s[rows], phi_hat - truth[rows], phase[rows],
+                                                controller, states[rows, 2 * nv + p :], phi_hat)
     else:
         note = f"not an adaptive controller ({controller.name})"
     return Result(
@@ -77,13 +93,13 @@ def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed)
         joint_names=tuple(sim.robot.joint_names),
         parameter_names=names,
         time=time,
-        q=q.copy(),
-        dq=dq.copy(),
-        q_d=q_d[:count].copy(),
-        dq_d=dq_d[:count].copy(),
+        q=q,
+        dq=dq,
+        q_d=signal("q_d", nv),
+        dq_d=signal("dq_d", nv),
         e=e,
         s=s,
-        tau=torques[:count].copy(),
+        tau=torques[:count],
         theta_hat=theta_hat,
         theta_true=truth,
         V=lyap,

@@ -293,7 +293,7 @@ class Simulation:
     def finish(self, result: Result) -> Result:
         """``result`` with the commanded torque (realistic plants) and the diagnostics attached."""
         if self._commands is not None:
-            result.tau_command = self._commands[: len(result.time)].copy()
+            result.tau_command = self._commands[: len(result.time)]  # the log itself, not a copy
         if self.diagnostics:
             result.diagnostics = self.compute_diagnostics(result)
         return result
