@@ -119,3 +119,111 @@ def test_fourier_sampling_does_not_depend_on_how_many_instants_are_sampled_at_on
     one = trajectory.evaluate(t[321])
     for whole, piece in zip((q, dq, ddq), one):
         assert np.array_equal(whole[321], piece)
+
+
+# -- what a run's outputs cost: the log, plus blocks ------------------------------------------------
+
+
+def _output_stage_peaks(duration, tmp_path, monkeypatch):
+    """Peaks of Python-traced memory [bytes] while a Panda run of ``duration`` s writes its outputs.
+
+    Two windows: the whole of ``write_outputs`` (files, summary, manifest), and the summary and
+    the trajectory table alone (without the manifest's constant read buffer, which would hide
+    a short run's per-sample costs).
+    """
+    import tracemalloc
+
+    import adaptrack.run_signals as run_signals
+    import adaptrack.table_format as table_format
+    from adaptrack.run_outputs import summary, write_outputs
+
+    monkeypatch.setattr(table_format, "CHUNK_ROWS", 500)  # blocks much shorter than the run
+    monkeypatch.setattr(run_signals, "BLOCK_ROWS", 500)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "panda_payload.yaml",
+                                     ["compare=[]", f"simulation.duration={duration}", "outputs.diagnostics=false"]),
+                       tmp_path / f"run{duration:g}")
+    outcome = prep.execute()
+    write_outputs(outcome, plots=False)  # once first: imports and caches are not the run's
+    peaks = []
+    for stage in ("write_outputs", "summary_and_table"):
+        tracemalloc.start()
+        try:
+            base = tracemalloc.get_traced_memory()[0]
+            if stage == "write_outputs":
+                write_outputs(outcome, plots=False)
+            else:
+                summary(outcome)
+                header, rows = outcome.main.table()
+                table_format.write_table_file(tmp_path / "table.csv", header, rows, "csv")
+            peaks.append(tracemalloc.get_traced_memory()[1] - base)
+        finally:
+            tracemalloc.stop()
+    return peaks, len(outcome.main.time)
+
+
+def test_writing_a_runs_outputs_holds_no_full_length_derived_array(tmp_path, monkeypatch):
+    """The CSV, summary and lesson outputs read the derived signals by blocks.
+
+    Growth of the output stage's peak with the number of samples (two durations, so the fixed
+    costs cancel), bound 48 bytes per sample. Panda's error is 56 bytes per sample (7 joints);
+    the RMSEs of summary.json materialize it once, alone (NumPy's mean over the whole array,
+    kept for its bits), which stays under the blocks' own constant peak here (measured growth
+    ~17 bytes per sample). Two derived arrays at full length at once (measured: 101), or the
+    whole CSV table (480 bytes per sample; measured: 725 through ``columns()``), break it.
+    """
+    short, n_short = _output_stage_peaks(5.0, tmp_path, monkeypatch)
+    long, n_long = _output_stage_peaks(15.0, tmp_path, monkeypatch)
+    for stage, a, b in zip(("write_outputs", "summary and table"), short, long):
+        growth = (b - a) / (n_long - n_short)
+        assert growth <= 48.0, f"{stage}: the peak grows by {growth:.0f} bytes per sample"
+
+
+def test_result_signals_are_the_derived_arrays_of_the_log():
+    """The signals computed on access equal the formulas on the logged state, by rows and whole."""
+    sim = _sim("panda_payload_swap.yaml", "simulation.duration=0.5", "payloads.0.attach=0.2", "payloads.1.attach=0.35")
+    result = sim.run()
+    n = len(result.time)
+    q_d, dq_d, _ = sim.trajectory.sample(np.arange(n) * sim.dt)
+    lam = sim.controller.gains.Lambda
+    e = result.q - q_d
+    np.testing.assert_array_equal(np.asarray(result.q_d), q_d)
+    np.testing.assert_array_equal(np.asarray(result.dq_d), dq_d)
+    np.testing.assert_array_equal(np.asarray(result.e), e)
+    np.testing.assert_allclose(np.asarray(result.s), (result.dq - dq_d) + e @ lam.T, rtol=0, atol=1e-15)
+    truth = np.array([sim.controller.parameterization.from_full(t) for t in sim.plant.theta])
+    np.testing.assert_array_equal(np.asarray(result.theta_true), truth[result.phase])
+    assert not np.array_equal(result.theta_true[0], result.theta_true[-1])  # two payload phases apart
+    # Indexing: rows, slices, masks, columns, negative indices; arithmetic on the whole.
+    np.testing.assert_array_equal(result.e[17], e[17])
+    np.testing.assert_array_equal(result.e[-1], e[-1])
+    np.testing.assert_array_equal(result.e[3:40:7], e[3:40:7])
+    np.testing.assert_array_equal(result.e[:, 2], e[:, 2])
+    np.testing.assert_array_equal(result.e[result.time > 0.4], e[result.time > 0.4])
+    np.testing.assert_array_equal(result.e[[5, 1, -2]], e[[5, 1, -2]])
+    assert result.e.shape == e.shape and len(result.e) == n
+    np.testing.assert_array_equal(result.e ** 2, e ** 2)
+    assert result.e.max() == e.max()
+    np.testing.assert_array_equal(result.columns()[1], np.asarray(result.table()[1]))
+    with pytest.raises(IndexError):
+        result.e[n]
+
+
+def test_check_defers_the_fourier_optimisation_and_says_so(capsys):
+    from adaptrack.cli import main
+
+    overrides = ["trajectory.optimize.iterations=100000", "trajectory.optimize.time_budget=3600"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "lesson_excitation.yaml", overrides), optimize=False)
+    info = prep.trajectory.optimization
+    assert info["deferred"] and info["evaluations"] == 1
+    args = ["check", str(SCENARIOS / "lesson_excitation.yaml")]
+    for item in overrides:
+        args += ["--set", item]
+    assert main(args) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
+                             "at most 100000 evaluations, time budget 3600 s)")
+    assert out[1].endswith("ok (lesson_link, 1 DOF; controllers: slotine_li)")

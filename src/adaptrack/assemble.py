@@ -71,12 +71,17 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
         raise file.error(where, str(exc)) from None
 
 
-def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None) -> Trajectory:
-    """``trajectory``: sines, quintic waypoints, Fourier (explicit or optimised) or a setpoint."""
+def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, *, optimize: bool = True) -> Trajectory:
+    """``trajectory``: sines, quintic waypoints, Fourier (explicit or optimised) or a setpoint.
+
+    ``optimize=False`` (``adaptrack check``): a Fourier ``optimize`` trajectory is not optimised;
+    its feasible starting guess (one objective evaluation: the base parameters and the limits
+    checked) stands in, and its ``optimization`` info says ``"deferred"``.
+    """
     spec = file.scenario.trajectory
     try:
         if spec.type == "fourier":
-            return _fourier(file, robot)
+            return _fourier(file, robot, optimize)
         if spec.type == "sines":
             if len(spec.sines) != nv:
                 raise file.error("trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}")
@@ -112,8 +117,8 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None) 
         raise file.error(f"trajectory.{'times' if spec.type == 'quintic' else spec.type}", str(exc)) from None
 
 
-def _fourier(file: ScenarioFile, robot: Robot | None) -> Fourier:
-    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones."""
+def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> Fourier:
+    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones (or, deferred, the start)."""
     spec = file.scenario.trajectory
     nv = robot.nv
     model = robot.model
@@ -125,9 +130,11 @@ def _fourier(file: ScenarioFile, robot: Robot | None) -> Fourier:
         )
         trajectory, info = optimize_fourier(
             robot, harmonics=opt.harmonics, base_frequency=spec.base_frequency,
-            seed=file.scenario.seed if opt.seed is None else opt.seed, iterations=opt.iterations,
+            seed=file.scenario.seed if opt.seed is None else opt.seed, iterations=opt.iterations if optimize else 1,
             time_budget=opt.time_budget, margin=opt.margin, max_velocity=opt.max_velocity, space=space,
         )
+        if not optimize:
+            info = {**info, "deferred": True}
         if spec.offsets is not None:
             raise file.error("trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them")
         object.__setattr__(trajectory, "optimization", info)

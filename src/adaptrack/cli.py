@@ -151,13 +151,23 @@ def _signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
-def _load(args):
+def _load(args, optimize: bool = True):
     from .bundled import resolve_scenario
     from .runner import prepare
     from .scenario import load_scenario
 
     file = load_scenario(resolve_scenario(args.scenario), args.overrides)
-    return prepare(file, getattr(args, "out", None))
+    return prepare(file, getattr(args, "out", None), optimize=optimize)
+
+
+def _deferred_note(prepared) -> str | None:
+    """The line ``check`` prints when it did not run a Fourier optimisation (``None`` otherwise)."""
+    info = getattr(prepared.trajectory, "optimization", None)
+    if not info or not info.get("deferred"):
+        return None
+    opt = prepared.file.scenario.trajectory.optimize
+    return (f"note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
+            f"at most {opt.iterations} evaluations, time budget {opt.time_budget:g} s); checked with its starting guess")
 
 
 def _native(args) -> int:
@@ -241,9 +251,12 @@ def _check(args) -> int:
     path = resolve_scenario(args.scenario, "sweep" if bare_sweep else "scenario")
     if _is_sweep_file(path):
         return _check_sweep(args, path)
-    prepared = _load(args)
+    prepared = _load(args, optimize=False)
     for message in prepared.warnings + _run_option_warnings(args, prepared):
         print(f"warning: {message}", file=sys.stderr)
+    note = _deferred_note(prepared)
+    if note:
+        print(note)
     # writable, not a file, room enough: what run checks first
     open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report)).abort()
     names = ", ".join(c.name for c in prepared.controllers)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import run_signals
 from .table_format import csv_bytes
 
 __all__ = ["Diagnostics", "Metrics", "Result", "atomic_write_by", "atomic_write_bytes", "atomic_write_text"]
@@ -209,7 +210,8 @@ def _rows(values, start: int, stop: int) -> np.ndarray:
 
 def _rmse_rows(values, start: int, stop: int) -> tuple[float, np.ndarray]:
     """:func:`_rmse` of rows ``start:stop``: the rows computed once, squared in place (the same sums)."""
-    block = np.array(values[start:stop], dtype=float)  # a fresh C-ordered array, as ``e[mask]`` was
+    block = values[start:stop]  # a fresh C-ordered array, as ``e[mask]`` was (a derived signal's rows are new)
+    block = np.array(block, dtype=float) if isinstance(values, np.ndarray) else np.ascontiguousarray(block, dtype=float)
     if block.shape[0] == 0:
         return float("nan"), np.full(block.shape[1], np.nan)
     squares = np.square(block, out=block)
@@ -292,7 +294,7 @@ class Result:
         rmse_last, per_joint_last = _rmse_rows(self.e, first, n)
         max_abs = float("nan")
         if n and len(self.joint_names):
-            max_abs = max(float(np.max(np.abs(_rows(self.e, a, a + 16384)))) for a in range(0, n, 16384))
+            max_abs = max(float(np.max(np.abs(_rows(self.e, a, a + run_signals.BLOCK_ROWS)))) for a in range(0, n, run_signals.BLOCK_ROWS))
         return Metrics(rmse, per_joint, rmse_last, per_joint_last, max_abs, window)
 
     def rmse_between(self, t0: float, t1: float) -> float:
@@ -324,7 +326,7 @@ class Result:
         if not self.time.size:
             return []
         n = self.time.size  # |e| per sample, a block of rows at a time (a norm per row: the same bits)
-        norm = np.concatenate([np.linalg.norm(_rows(self.e, a, a + 16384), axis=1) for a in range(0, n, 16384)])
+        norm = np.concatenate([np.linalg.norm(_rows(self.e, a, a + run_signals.BLOCK_ROWS), axis=1) for a in range(0, n, run_signals.BLOCK_ROWS)])
         end = float(self.time[-1])
         events = [t for t in self.event_times if t <= end]
         out = []

@@ -120,9 +120,20 @@ class Signal(NDArrayOperatorsMixin):
         return self.shape[0]
 
     def rows(self, start: int, stop: int) -> np.ndarray:
-        """Rows ``start:stop`` (clipped to the run), shape (rows, width)."""
+        """Rows ``start:stop`` (clipped to the run), shape (rows, width).
+
+        Computed :data:`BLOCK_ROWS` rows at a time into the result, so that asking for many rows
+        costs their own memory and no more (every row is a function of its own sample alone).
+        """
         start, stop, _ = slice(start, stop).indices(self.shape[0])
-        return self._derivation.block(self.name, slice(start, max(start, stop)))
+        stop = max(start, stop)
+        if stop - start <= BLOCK_ROWS:
+            return self._derivation.block(self.name, slice(start, stop))
+        out = np.empty((stop - start, self.shape[1]))
+        for a in range(start, stop, BLOCK_ROWS):
+            b = min(a + BLOCK_ROWS, stop)
+            out[a - start : b - start] = self._derivation.block(self.name, slice(a, b))
+        return out
 
     def blocks(self, size: int = BLOCK_ROWS):
         """``(start, rows)`` for consecutive blocks of at most ``size`` rows, in order."""

@@ -163,8 +163,12 @@ class RunOutcome:
 # ----------------------------------------------------------------------------------------------
 
 
-def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRun:
+def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: bool = True) -> PreparedRun:
     """Resolve a scenario against its robot and check everything that needs the robot.
+
+    ``optimize=False`` (what ``adaptrack check`` does) defers a Fourier ``optimize`` trajectory's
+    optimisation to the run: its starting guess stands in (see
+    :func:`~adaptrack.assemble.resolve_trajectory`).
 
     Raises:
         ScenarioError: Naming the file, the field and the allowed values.
@@ -195,7 +199,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None) -> PreparedRu
     check_sample_count(file, nv)
 
     payloads = tuple(resolve_payload(file, robot, i) for i in range(len(sc.payloads)))
-    trajectory = resolve_trajectory(file, nv, robot)
+    trajectory = resolve_trajectory(file, nv, robot, optimize=optimize)
     q0 = _vector(file, "robot.initial_q", spec.initial_q, nv)
     dq0 = _vector(file, "robot.initial_dq", spec.initial_dq, nv)
     if q0 is None:

@@ -439,7 +439,7 @@ def check_sweep(file: SweepFile) -> tuple[int, Any]:
     runs = expand(file.sweep)
     for run in runs:
         try:
-            prepared = prepare(load_scenario(file.base, run.overrides))
+            prepared = prepare(load_scenario(file.base, run.overrides), optimize=False)  # check: no Fourier optimisation
         except AdaptrackError as exc:
             values = ", ".join(f"{k}={v!r}" for k, v in run.values.items())
             raise ScenarioError(f"{file.path}: variant {run.index} ({values}): {exc}") from None
