@@ -139,7 +139,10 @@ def main(argv: list[str] | None = None) -> int:
         if "adaptrack.run_folder" in sys.modules:  # a signal may have come before a folder's try
             sys.modules["adaptrack.run_folder"].abort_open_folders()
         for signum, handler in previous_handlers.items():
-            signal.signal(signum, handler)
+            # As the program (argv None): the run has ended, its folder committed or left as it
+            # was; a signal from now on has nothing to interrupt and must not turn the exit into
+            # a death by signal during interpreter shutdown. Called in-process: as before.
+            signal.signal(signum, signal.SIG_IGN if argv is None else handler)
 
 
 def _signal_name(signum: int) -> str:
