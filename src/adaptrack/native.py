@@ -383,13 +383,13 @@ def build_running(folder: Path) -> dict | None:
 #: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
 #: development machine (the C++ loops' build: 54.5 s user+system CPU, 3.08 GB peak RSS of the
 #: compiler, 56 s wall at load average ~1.5; the former bridge's: 84 s, 3.07 GB); gain: the Panda
-#: step of the numba engine over the native one (65.7 / 35.6 us = 1.85x, bench.py section b,
+#: step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
 #: benchmarks/results_native_step.json) and the first step of a process (0.98 / 0.47 s = 2.1x,
 #: section f, benchmarks/results.json). docs/architecture.md.
 HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
         "then {gain}")
 HINT_COST = "measured: 55 s of CPU, 3.1 GB of memory"
-HINT_GAIN = "the Panda step runs about 1.8x faster and a run reaches its first step about 2x sooner"
+HINT_GAIN = "the Panda step runs about 1.7x faster and a run reaches its first step about 2x sooner"
 
 
 def hint() -> str | None:
