@@ -130,8 +130,6 @@ class PlotWorkers:
     MAX_WORKERS = 4
 
     def __init__(self, count: int):
-        from multiprocessing.connection import Pipe
-
         self._conns: list = []  # one duplex pipe per worker
         self._pending: list[tuple[str, FigureSpec]] = []
         self._done: dict[str, bytes] = {}
@@ -140,6 +138,8 @@ class PlotWorkers:
         self._pid: int | None = None
         if count <= 0:
             return
+        from multiprocessing.connection import Pipe  # (not imported for a run without workers: --no-plots)
+
         pipes = [Pipe(duplex=True) for _ in range(count)]
         parent = os.getpid()
         pid = os.fork()
