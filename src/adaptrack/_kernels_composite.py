@@ -164,32 +164,39 @@ def composite_rate(ws, lw, state, rate):
         for a in range(p):
             acc += lw[w + i * q1 + a] * state[a]
         lw[eps + i] = (acc + lw[w + i * q1 + p]) - state[tauf + i]
-    for a in range(p):
-        for b in range(p):
-            lw[psym + a * p + b] = 0.5 * (state[gain + a * p + b] + state[gain + b * p + a])
+    gain_state = state[gain : gain + p * p]
+    sym = lw[psym : psym + p * p]
+    for a in range(p):  # the symmetrized P (upper triangle, mirrored)
+        for b in range(a, p):
+            value = 0.5 * (gain_state[a * p + b] + gain_state[b * p + a])
+            sym[a * p + b] = value
+            sym[b * p + a] = value
+    gvec = lw[g : g + p]
     for a in range(p):  # g = (Y P)^T s + W^T (R eps)
         acc_s = 0.0
         acc_e = 0.0
         for i in range(n):
             acc_s += lw[yp + i * p + a] * lw[sl + i]
             acc_e += lw[w + i * q1 + a] * (lw[weight + i] * lw[eps + i])
-        lw[g + a] = acc_s + acc_e
-    for a in range(p):
+        gvec[a] = acc_s + acc_e
+    wmat = lw[w : w + n * q1]
+    pwm = lw[pw : pw + p * n]
+    for a in range(p):  # rate = -P g and P W^T, one pass over each row of P
+        row = a * p
         acc = 0.0
         for b in range(p):
-            acc += lw[psym + a * p + b] * lw[g + b]
+            acc += sym[row + b] * gvec[b]
         rate[a] = -acc
+        for i in range(n):
+            acc = 0.0
+            for b in range(p):
+                acc += sym[row + b] * wmat[i * q1 + b]
+            pwm[a * n + i] = acc
     for i in range(n):  # the filters
         for a in range(q1):
             rate[ypf + i * q1 + a] = lf * (lw[ypa + i * q1 + a] - state[ypf + i * q1 + a])
             rate[ybf + i * q1 + a] = lf * (lw[yba + i * q1 + a] - state[ybf + i * q1 + a])
         rate[tauf + i] = lf * (lw[tlaw + i] - state[tauf + i])
-    for a in range(p):  # P W^T, then dP = -(P W^T) R (P W^T)^T (+ forgetting)
-        for i in range(n):
-            acc = 0.0
-            for b in range(p):
-                acc += lw[psym + a * p + b] * lw[w + i * q1 + b]
-            lw[pw + a * n + i] = acc
     forgetting = lw[L_FORGET]
     lam = 0.0
     if forgetting > 0.0:
@@ -197,13 +204,14 @@ def composite_rate(ws, lw, state, rate):
         for a in range(p * p):
             norm += lw[psym + a] * lw[psym + a]
         lam = forgetting * max(0.0, 1.0 - math.sqrt(norm) / lw[L_KBOUND])
+    weights = lw[weight : weight + n]
     for a in range(p):  # symmetric: the upper triangle, mirrored
         for b in range(a, p):
             acc = 0.0
             for i in range(n):
-                acc += (lw[pw + a * n + i] * lw[weight + i]) * lw[pw + b * n + i]
+                acc += (pwm[a * n + i] * weights[i]) * pwm[b * n + i]
             value = -acc
             if forgetting > 0.0:
-                value += lam * lw[psym + a * p + b]
+                value += lam * sym[a * p + b]
             rate[gain + a * p + b] = value
             rate[gain + b * p + a] = value

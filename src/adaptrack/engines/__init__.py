@@ -6,8 +6,9 @@ the runs (:class:`~adaptrack.simulation.Simulation` builds a :class:`Problem`, p
 with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 
 * ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller;
-* ``numba``: Numba kernels between Pinocchio's Python calls, and the 1-DOF closed form;
-* ``native``: one Numba loop calling Pinocchio's C++ through the bridge (built on request).
+* ``numba``: Numba kernels between Pinocchio's Python calls, and the 1-DOF closed form; a
+  general loop for the composite, physically consistent and robust laws and the realistic plant;
+* ``native``: the step loop in C++ calling Pinocchio's C++ through the bridge (built on request).
 """
 
 from .base import Divergence, Engine, LoopOutcome, Plan, Problem

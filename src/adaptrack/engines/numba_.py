@@ -3,7 +3,9 @@
 Per RK4 stage: Pinocchio's Python bindings (two regressors, or two RNEAs and the body
 regressors, then ABA) and two dispatches into Numba kernels that do everything between them.
 For one joint it has a cheaper plan still, the closed form of :mod:`adaptrack.engines.scalar`.
-Accepts the declarations :func:`~adaptrack.engines.compiled_runs.compiled_refusal` accepts.
+Accepts the declarations :func:`~adaptrack.engines.compiled_runs.compiled_refusal` accepts on
+the plain loops, and those :func:`~adaptrack.engines.compiled_runs.general_refusal` accepts on
+the general loop of :mod:`adaptrack.compiled_laws` (the modified laws, the realistic plant).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ class NumbaEngine(Engine):
     """Numba kernels between Pinocchio's Python calls (and the 1-DOF closed form)."""
 
     name = "numba"
-    description = "Numba kernels between Pinocchio's Python calls; the 1-DOF closed form"
+    description = ("Numba kernels between Pinocchio's Python calls; the 1-DOF closed form; a general loop for "
+                   "the composite, physically consistent and robust laws and the realistic plant")
 
     def unavailable(self) -> str | None:
         return compiled_unavailable()
