@@ -395,20 +395,29 @@ def _bare_loops(prepared) -> float:
     return total
 
 
-def bench_process(reps: int) -> dict:
+#: What the seed's program does, asked of ``adaptrack run lesson``: the lesson's CSV
+#: (``lesson_results.csv``, written by the scenario) and its two figures, joint position against
+#: the desired one and the estimates; the extra outputs switched off (issue 16 allows it).
+LESSON_SEED_JOB = ["--no-report", "--set", "outputs.plots=[tracking,estimates]", "--set", "outputs.diagnostics=false"]
+
+
+def bench_process(reps: int, first_step: bool = True) -> dict:
     """Whole ``adaptrack`` processes against the loops they run, and the lesson against the seed's program.
 
-    First the processes' time to their first simulated step (:func:`bench_first_step`); then per
-    repetition, in turn: ``run panda_payload --no-plots``, the same with plots, the two bare loops of that
-    run in this (warm) process, ``run lesson`` (with its plots) and the seed's program
-    (``lesson_numpy.py --plots``: simulate, CSV, its two PNGs). The report page (a later,
-    separate output) is switched off throughout. Medians over ``reps``.
+    First the processes' time to their first simulated step (:func:`bench_first_step`; not with
+    ``first_step=False``); then per repetition, in turn: ``run panda_payload --no-plots``, the
+    same with plots, the two bare loops of that run in this (warm) process, ``run lesson`` doing
+    the seed's job (its CSV and its two figures, :data:`LESSON_SEED_JOB`), ``run lesson`` with
+    every output of the scenario, and the seed's program (``lesson_numpy.py --plots``: simulate,
+    CSV, its two PNGs). The report page (a later, separate output) is switched off throughout.
+    Medians over ``reps``.
     """
-    first = bench_first_step(reps)
+    first = bench_first_step(reps) if first_step else {}
     adaptrack = [sys.executable, "-m", "adaptrack"]
     cases = {
         "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
         "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
+        "lesson_seed_job": adaptrack + ["run", "lesson", *LESSON_SEED_JOB, "--quiet", "--out", "ls"],
         "lesson": adaptrack + ["run", "lesson", "--no-report", "--quiet", "--out", "l"],
         "lesson_seed": [sys.executable, str(HERE / "lesson_numpy.py"), ".", "--plots"],
     }
@@ -437,12 +446,17 @@ def bench_process(reps: int) -> dict:
         "all_s": walls,
         "panda_no_plots_over_loops": m["panda_no_plots"] / m["panda_bare_loops"],
         "panda_plots_over_loops": m["panda_plots"] / m["panda_bare_loops"],
-        "lesson_over_seed": m["lesson"] / m["lesson_seed"],
+        "lesson_over_seed": m["lesson_seed_job"] / m["lesson_seed"],
+        "lesson_all_outputs_over_seed": m["lesson"] / m["lesson_seed"],
+        "plot_workers": _plot_workers(),
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
             "panda_bare_loops": "Simulation.run of slotine_li + computed_torque, diagnostics off, warm process",
             "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
+            "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
+                               "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
+            "lesson": "adaptrack run lesson --no-report: every output of the scenario (seven figures, diagnostics)",
             "report": "report.html switched off (--no-report) in every adaptrack process",
         },
     }
@@ -515,6 +529,14 @@ def bench_first_step(reps: int) -> dict:
                             "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
                             "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"),
     }
+
+
+def _plot_workers() -> int:
+    """How many processes ``adaptrack run`` draws its figures with on this machine."""
+    from adaptrack.plot_workers import PlotWorkers, usable_cores
+
+    cores = usable_cores()
+    return min(cores, PlotWorkers.MAX_WORKERS) if cores > 1 else 0
 
 
 # -- g. every bundled scenario's controller ------------------------------------------------------
@@ -668,6 +690,8 @@ def main() -> int:
     parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")
     parser.add_argument("--first-step-only", action="store_true",
                         help="section f: only the time to the first step (with --update: into the stored section f)")
+    parser.add_argument("--no-first-step", action="store_true",
+                        help="section f without the time to the first step (with --update: kept as stored)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
     if args.markdown:
@@ -703,7 +727,10 @@ def main() -> int:
         if args.update and args.out.is_file():  # the rest of section f as it was measured
             results["process"] = {**json.loads(args.out.read_text()).get("process", {}), **results["process"]}
     elif "f" in args.only:
-        results["process"] = bench_process(3 if args.quick else 5)
+        results["process"] = bench_process(3 if args.quick else 5, first_step=not args.no_first_step)
+        if args.no_first_step and args.update and args.out.is_file():  # the first step as it was measured
+            stored = json.loads(args.out.read_text()).get("process", {})
+            results["process"] = {**{k: v for k, v in stored.items() if k.startswith("first_step")}, **results["process"]}
     if "g" in args.only:
         results["scenarios"] = bench_scenarios(2 if args.quick else 5)
         results["options"] = bench_options(2 if args.quick else 5)
@@ -716,6 +743,8 @@ def main() -> int:
             earlier[key] = results[key]
             # (--first-step-only: the rest of section f keeps the machine it was measured on)
             noted = "process_first_step" if key == "process" and args.first_step_only else key
+            if key == "process" and args.no_first_step and "process" in earlier.get("machine_of", {}):
+                earlier["machine_of"].setdefault("process_first_step", earlier["machine_of"]["process"])
             earlier.setdefault("machine_of", {})[noted] = results["machine"]
         results = earlier
     args.out.write_text(json.dumps(results, indent=2) + "\n")  # before the report: a crash there loses nothing
@@ -767,8 +796,15 @@ def markdown(r: dict) -> str:
                    for label, prefix in (("CSV", "trajectory"), ("Parquet", "parquet/"), ("CSV, every 10", "csv_every_10/"))}
         line("Panda 20 s run, trajectory files (both controllers)", ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in per_run.items()),
              "", "", "")
-        line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
-             f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
+        if "lesson_seed_job" in m:
+            line("`run lesson` doing the seed's job (its CSV, its two figures) / the seed's Python program",
+                 f"{m['lesson_seed_job']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}×", "", "",
+                 f"≤ {pt['lesson_over_seed_max']:g}×")
+            line("`run lesson` with every output (seven figures, diagnostics) / the seed's Python program",
+                 f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_all_outputs_over_seed']:.2f}×", "", "", "")
+        else:
+            line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
+                 f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
     for name, x in r.get("scenarios", {}).items():
         target = f"≥ {x['target_rtf']:g}×" if x.get("target_rtf") else ""
         law = f"{x['law']}, " if x.get("law") else ""
@@ -834,16 +870,18 @@ def report(r: dict) -> None:
             rows.append(("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", ""))
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
-        row("f. process to first simulated step, Panda", f"{x['first_step_s']:.2f} s (lesson {x['first_step_lesson_s']:.2f} s)",
-            f"<= {pt['first_step_max_s']} s", x["first_step_s"] <= pt["first_step_max_s"])
+        if "first_step_s" in x:  # (absent from a --no-first-step run without --update)
+            row("f. process to first simulated step, Panda", f"{x['first_step_s']:.2f} s (lesson {x['first_step_lesson_s']:.2f} s)",
+                f"<= {pt['first_step_max_s']} s", x["first_step_s"] <= pt["first_step_max_s"])
         row("f. run panda_payload --no-plots / bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
             f"{x['panda_no_plots_over_loops']:.2f}x", f"<= {pt['panda_no_plots_over_loops_max']}x",
             x["panda_no_plots_over_loops"] <= pt["panda_no_plots_over_loops_max"])
         row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
             f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
             x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
-        row("f. run lesson / seed's Python program", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}x",
-            f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])
+        lesson = m.get("lesson_seed_job", m["lesson"])
+        row("f. run lesson (the seed's job) / seed's Python program", f"{lesson:.2f} s / {m['lesson_seed']:.2f} s = "
+            f"{x['lesson_over_seed']:.2f}x", f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])
         sizes = ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in x["panda_output_bytes"].items())
         rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
     for name, x in r.get("scenarios", {}).items():

@@ -109,3 +109,46 @@ def test_one_core_gets_no_workers(monkeypatch):
     finally:
         workers.close()
     assert usable_cores() >= 1
+
+
+def _same_spec(a, b) -> bool:
+    import numpy as np
+
+    if (a.key, a.title, a.caption, a.xlabel, a.events) != (b.key, b.title, b.caption, b.xlabel, b.events):
+        return False
+    if len(a.panels) != len(b.panels):
+        return False
+    for pa, pb in zip(a.panels, b.panels):
+        if (pa.ylabel, pa.log, pa.note, len(pa.traces)) != (pb.ylabel, pb.log, pb.note, len(pb.traces)):
+            return False
+        for ta, tb in zip(pa.traces, pb.traces):
+            if (ta.label, ta.color, ta.dash, ta.width, ta.group, ta.role, ta.legend) != \
+                    (tb.label, tb.color, tb.dash, tb.width, tb.group, tb.role, tb.legend):
+                return False
+            if not (np.array_equal(ta.x, tb.x) and np.array_equal(ta.y, tb.y, equal_nan=True)):
+                return False
+    return True
+
+
+def test_figures_of_the_controller_under_test_alone_are_those_of_the_whole_run():
+    """What the run draws early (while its baselines run) is what it would draw at the end."""
+    from adaptrack.plots import MAIN_ONLY_PLOTS, prepared_specs
+
+    prepared = prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=5"]))
+    early = {}
+
+    def on_result(name, result):
+        if name == prepared.controllers[0].name:
+            early.update({s.key: s for s in prepared_specs(prepared, {name: result}, MAIN_ONLY_PLOTS)})
+
+    outcome = prepared.execute(on_result=on_result)
+    assert len(outcome.results) == 2 and sorted(early) == sorted(MAIN_ONLY_PLOTS)
+    late = {s.key: s for s in outcome_specs(outcome, MAIN_ONLY_PLOTS)}
+    assert all(_same_spec(early[key], late[key]) for key in MAIN_ONLY_PLOTS)
+    assert not _same_spec(early["estimates"], late["identification"])  # the comparison can fail
+    with PlotWorkers(2) as workers:  # submitted in two goes, as the run does
+        workers.submit(list(early.values()))
+        rest = [s for s in outcome_specs(outcome) if s.filename not in workers.submitted]
+        workers.submit(rest)
+        got = workers.collect()
+    assert got == {s.filename: png_bytes(render_matplotlib(s)) for s in [*early.values(), *rest]}

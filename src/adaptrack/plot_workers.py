@@ -135,6 +135,9 @@ class PlotWorkers:
         self._done: dict[str, bytes] = {}
         self._specs: dict[str, FigureSpec] = {}
         self._feeder: threading.Thread | None = None
+        self._feeding = False  # a feeder thread is running (it stops when nothing is left)
+        self._lock = threading.Lock()
+        self._idle: list = []  # workers waiting for a figure
         self._pid: int | None = None
         if count <= 0:
             return
@@ -151,6 +154,7 @@ class PlotWorkers:
         for ours, theirs in pipes:
             theirs.close()
             self._conns.append(ours)
+        self._idle = list(self._conns)
 
     @classmethod
     def for_figures(cls, n_figures: int) -> PlotWorkers:
@@ -164,50 +168,76 @@ class PlotWorkers:
         return len(self._conns)
 
     @property
+    def submitted(self) -> set[str]:
+        """File names of the figures submitted so far."""
+        return set(self._specs)
+
+    @property
     def pid(self) -> int | None:
         """Process id of the first worker (the others are its children), ``None`` without workers."""
         return self._pid
 
     def submit(self, specs) -> None:
-        """Hand the figures to the workers (returns at once; a thread feeds them one at a time)."""
-        for spec in specs:
-            self._specs[spec.filename] = spec
-        self._pending = sorted(((spec.filename, spec) for spec in specs), key=lambda item: -_cost(item[1]))
-        if self._conns and self._pending:
-            self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)
-            self._feeder.start()
+        """Hand figures to the workers; returns at once (a thread feeds them one at a time).
+
+        May be called more than once (figures whose data are complete early go first); the
+        dearest figure of those waiting goes to the next idle worker.
+        """
+        with self._lock:
+            for spec in specs:
+                self._specs[spec.filename] = spec
+                self._pending.append((spec.filename, spec))
+            self._pending.sort(key=lambda item: -_cost(item[1]))
+            if self._idle and self._pending and not self._feeding:
+                self._feeding = True
+                self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)
+                self._feeder.start()
 
     def _feed(self) -> None:
         """Send each idle worker the next figure, receive its PNG; a worker that fails is dropped."""
         try:
             self._feed_until_done()
         except (OSError, ValueError, EOFError):  # the pipes were closed under it: the run is ending
-            pass
+            with self._lock:
+                self._feeding = False
+
+    def _next(self):
+        """The next (worker, figure) to send, or ``None``; ends the feeding when nothing is left."""
+        with self._lock:
+            if self._idle and self._pending:
+                return self._idle.pop(), self._pending.pop(0)
+            return None
 
     def _feed_until_done(self) -> None:
         from multiprocessing.connection import wait
 
         busy: dict[object, str] = {}
-        idle = list(self._conns)
-        while self._pending or busy:
-            while idle and self._pending:
-                conn = idle.pop()
-                key, spec = self._pending.pop(0)
+        while True:
+            job = self._next()
+            while job is not None:
+                conn, (key, spec) = job
                 try:
                     conn.send((key, spec))
+                    busy[conn] = key
                 except (OSError, ValueError):  # the worker is gone: its figure goes back
-                    self._pending.insert(0, (key, spec))
-                    continue
-                busy[conn] = key
+                    with self._lock:
+                        self._pending.insert(0, (key, spec))
+                job = self._next()
             if not busy:
-                return
+                with self._lock:
+                    if not (self._idle and self._pending):  # (a submit may have come meanwhile)
+                        self._feeding = False
+                        return
+                continue
             for conn in wait(list(busy)):
                 key = busy.pop(conn)
                 try:
-                    self._done[key] = conn.recv_bytes()
+                    png = conn.recv_bytes()
                 except (EOFError, OSError):  # died (or was ended): the run draws this one itself
                     continue
-                idle.append(conn)
+                with self._lock:
+                    self._done[key] = png
+                    self._idle.append(conn)
 
     def collect(self) -> dict[str, bytes]:
         """PNG bytes of every submitted figure, by file name, in the order submitted.
@@ -215,8 +245,12 @@ class PlotWorkers:
         Waits for the workers; a figure that no worker delivered is drawn here (so an error in it
         surfaces in the run, with its traceback).
         """
-        if self._feeder is not None:
-            self._feeder.join()
+        while True:
+            with self._lock:
+                feeder = self._feeder if self._feeding else None
+            if feeder is None:
+                break
+            feeder.join()
         missing = [key for key in self._specs if key not in self._done]
         if missing:
             from .plot_render import png_bytes, render_matplotlib
@@ -230,7 +264,7 @@ class PlotWorkers:
 
         Workers still drawing (figures submitted and not collected) are killed either way.
         """
-        kill = kill or (self._feeder is not None and self._feeder.is_alive())
+        kill = kill or self._feeding
         if self._pid is not None:
             if kill:  # the other workers die with the first one (PR_SET_PDEATHSIG)
                 try:
@@ -252,7 +286,7 @@ class PlotWorkers:
             self._feeder.join(timeout=10.0)
         for conn in self._conns:
             conn.close()
-        self._conns = []
+        self._conns, self._idle = [], []
 
     def __enter__(self) -> PlotWorkers:
         return self

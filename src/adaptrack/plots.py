@@ -465,12 +465,24 @@ def _identification(main, name, events, max_points) -> FigureSpec:
                       caption="K: base parameters of the robot; Pi: projector on the row space of this run's regressor")
 
 
+#: Figures drawn from the controller under test alone (its estimates, its diagnostics).
+MAIN_ONLY_PLOTS = ("estimates", "identification")
+
+
 def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:
     """:func:`figure_specs` of a :class:`~adaptrack.runner.RunOutcome`."""
-    prep = outcome.prepared
+    return prepared_specs(outcome.prepared, outcome.results, which, max_points)
+
+
+def prepared_specs(prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:
+    """:func:`figure_specs` of the results of a :class:`~adaptrack.runner.PreparedRun`.
+
+    Given only the controller under test's result, the figures of :data:`MAIN_ONLY_PLOTS` are
+    the same as given every controller's (so they can be drawn while the others still run).
+    """
     controller = prep.controllers[0]
     law = getattr(controller, "law", None)
-    return figure_specs(outcome.results, robot=prep.robot, payloads=prep.payloads,
+    return figure_specs(results, robot=prep.robot, payloads=prep.payloads,
                         parameterization=getattr(controller, "parameterization", None),
                         name=prep.file.name, which=which, max_points=max_points,
                         gamma=getattr(law, "gamma", None))

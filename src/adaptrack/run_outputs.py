@@ -353,8 +353,8 @@ def write_outputs(
             from .plots import outcome_specs
 
             specs = outcome_specs(outcome, outputs.plots)
-            if workers is not None:
-                workers.submit(specs)  # drawn while the tables below are written
+            if workers is not None:  # drawn while the tables below are written (some may be under way)
+                workers.submit([spec for spec in specs if spec.filename not in workers.submitted])
         for name, result in outcome.results.items():  # rows computed as they are written
             header, rows = result.table()
             _table_file(folder.path(csv_name(outcome, name)), header, rows, outputs, {**meta, "controller": name})
@@ -369,7 +369,8 @@ def write_outputs(
                              rows=None if outputs.every == 1 else every)
         if specs:
             if workers is not None:
-                pngs = workers.collect()
+                drawn = workers.collect()
+                pngs = {spec.filename: drawn[spec.filename] for spec in specs}  # in the figures' order
             else:
                 from .plot_render import png_bytes, render_matplotlib
 

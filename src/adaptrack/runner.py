@@ -82,8 +82,16 @@ class PreparedRun:
     refine: list = field(default_factory=list)
     out_source: str = "output folder"
 
-    def execute(self, progress: Callable[[str, int, int], None] | None = None) -> RunOutcome:
-        """Run every simulation; a diverged run is kept (partial) and the others still run."""
+    def execute(self, progress: Callable[[str, int, int], None] | None = None,
+                on_result: Callable[[str, Result], None] | None = None) -> RunOutcome:
+        """Run every simulation; a diverged run is kept (partial) and the others still run.
+
+        Args:
+            progress: ``progress(controller, done, total)`` during each simulation.
+            on_result: ``on_result(controller, result)`` as soon as each controller's result is
+                final (in order: the controller under test first), e.g. to start drawing the
+                figures that need only it.
+        """
         results: dict[str, Result] = {}
         diverged: dict[str, SimulationDiverged] = {}
         started = _time.perf_counter()
@@ -96,6 +104,8 @@ class PreparedRun:
                 results[name] = exc.result
                 diverged[name] = exc
             results[name].integration = self._accuracy(index, results[name])
+            if on_result is not None:
+                on_result(name, results[name])
         return RunOutcome(self, results, diverged, _time.perf_counter() - started)
 
     def _accuracy(self, index: int, result: Result) -> dict:
