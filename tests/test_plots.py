@@ -232,6 +232,29 @@ def test_decimation_by_chunks_keeps_every_bucket_extreme_and_reads_no_full_lengt
     assert len(xd) <= max_points + 3
 
 
+def test_every_column_decimated_at_once_is_each_column_decimated_alone(rng):
+    from adaptrack.figure_spec import decimate_columns
+
+    n = 50_001
+    x = np.linspace(0.0, 5.0, n)
+    table = np.cumsum(rng.standard_normal((n, 4)), axis=0)
+    table[rng.integers(0, n, 25), rng.integers(0, 4, 25)] = np.nan
+    table[4321, 2] = 1e4
+    calls = []
+
+    def rows(a, b):
+        calls.append((a, b))
+        return table[a:b]
+
+    together = decimate_columns(x, rows, 1000, chunk=7000)
+    assert calls[0][0] == 0 and calls[-1][1] == n  # the table read once, in order, chunk by chunk
+    assert all(b == c for (_, b), (c, _) in zip(calls[:-1], calls[1:])) and len(calls) > 1
+    for j in range(4):
+        alone = decimate(x, table[:, j], 1000)
+        assert np.array_equal(together[j][0], alone[0]) and np.array_equal(together[j][1], alone[1], equal_nan=True)
+    assert np.nanmax(together[2][1]) == 1e4
+
+
 def test_log_axis_powers_are_drawn_without_mathtext():
     from adaptrack.plot_render import unicode_power
 

@@ -7,11 +7,12 @@ draws them with matplotlib and :mod:`adaptrack.report` with Plotly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "decimate", "signal_rows"]
+__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors", "decimate", "decimate_columns", "payload_events", "signal_rows"]
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
@@ -128,39 +129,67 @@ def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,
         ``(x, y)`` with at most ``max_points`` samples (more only by the kept NaNs), in order;
         every one is a sample of the series.
     """
+    rows = y if callable(y) else (lambda a, b, _y=np.asarray(y, float): _y[a:b])
+    return decimate_columns(x, lambda a, b: np.asarray(rows(a, b), float)[:, None], max_points, chunk=chunk)[0]
+
+
+def decimate_columns(x: np.ndarray, rows, max_points: int = MAX_POINTS, *,
+                     chunk: int = DECIMATION_CHUNK) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`decimate` of every column of a table read once, chunk by chunk.
+
+    Args:
+        x: Abscissa, shape (n,), non-decreasing.
+        rows: ``rows(start, stop)`` returning rows ``start:stop`` of the table, shape
+            (stop - start, m).
+        max_points: As for :func:`decimate`.
+        chunk: As for :func:`decimate`.
+
+    Returns:
+        One ``(x, y)`` per column, each what :func:`decimate` gives for that column alone.
+    """
     x = np.asarray(x, float)
     n = len(x)
-    rows = y if callable(y) else (lambda a, b, _y=np.asarray(y, float): _y[a:b])
     if n <= max_points:
-        return x, np.asarray(rows(0, n), float)
+        whole = np.asarray(rows(0, n), float).reshape(n, -1)
+        return [(x, whole[:, j]) for j in range(whole.shape[1])]
     buckets = max(1, max_points // 2)
     size = -(-n // buckets)  # ceil: every bucket but the last is full
     step = size * max(1, -(-chunk // size))
-    kept_index, kept_value = [], []
-    gaps_left = max_points // 10
+    kept_index: list[list[np.ndarray]] = []
+    kept_value: list[list[np.ndarray]] = []
+    gaps_left: np.ndarray | None = None
     for start in range(0, n, step):
         stop = min(n, start + step)
-        values = np.asarray(rows(start, stop), float)
+        values = np.asarray(rows(start, stop), float).reshape(stop - start, -1)
+        width = values.shape[1]
+        if gaps_left is None:
+            gaps_left = np.full(width, max_points // 10)
+            kept_index, kept_value = [[] for _ in range(width)], [[] for _ in range(width)]
         finite = np.isfinite(values)
         count = -(-(stop - start) // size)
-        pad = count * size - (stop - start)
-        lo = np.concatenate([np.where(finite, values, np.inf), np.full(pad, np.inf)]).reshape(count, size)
-        hi = np.concatenate([np.where(finite, values, -np.inf), np.full(pad, -np.inf)]).reshape(count, size)
-        offsets = np.arange(count) * size
-        local = [offsets + np.argmin(lo, axis=1), offsets + np.argmax(hi, axis=1)]
-        if gaps_left > 0:
-            gaps = np.flatnonzero(~finite)[:gaps_left]
-            gaps_left -= gaps.size
-            local.append(gaps)
-        if start == 0:
-            local.append(np.zeros(1, int))
-        if stop == n:
-            local.append(np.full(1, stop - start - 1))
-        local_index = np.unique(np.clip(np.concatenate(local), 0, stop - start - 1))
-        kept_index.append(start + local_index)
-        kept_value.append(values[local_index])
-    index = np.concatenate(kept_index)
-    return x[index], np.concatenate(kept_value)
+        pad = np.zeros((count * size - (stop - start), width))
+        lo = np.concatenate([np.where(finite, values, np.inf), pad + np.inf]).reshape(count, size, width)
+        hi = np.concatenate([np.where(finite, values, -np.inf), pad - np.inf]).reshape(count, size, width)
+        offsets = (np.arange(count) * size)[:, None]
+        lows, highs = offsets + np.argmin(lo, axis=1), offsets + np.argmax(hi, axis=1)
+        for j in range(width):
+            local = [lows[:, j], highs[:, j]]
+            if gaps_left[j] > 0:
+                gaps = np.flatnonzero(~finite[:, j])[: gaps_left[j]]
+                gaps_left[j] -= gaps.size
+                local.append(gaps)
+            if start == 0:
+                local.append(np.zeros(1, int))
+            if stop == n:
+                local.append(np.full(1, stop - start - 1))
+            local_index = np.unique(np.clip(np.concatenate(local), 0, stop - start - 1))
+            kept_index[j].append(start + local_index)
+            kept_value[j].append(values[local_index, j])
+    out = []
+    for index, value in zip(kept_index, kept_value):
+        index = np.concatenate(index)
+        out.append((x[index], np.concatenate(value)))
+    return out
 
 
 def signal_rows(result, signal: str, column: int | None = None, transform=None):
@@ -190,3 +219,30 @@ def signal_rows(result, signal: str, column: int | None = None, transform=None):
         return transform(block) if transform is not None else block
 
     return rows
+
+
+_CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+
+
+def controller_colors(names) -> dict[str, str]:
+    """A fixed colour per controller, in order."""
+    return {n: _CONTROLLER_COLORS[i % len(_CONTROLLER_COLORS)] for i, n in enumerate(names)}
+
+
+def payload_events(payloads, t_end: float) -> list[Event]:
+    """Labelled events of a payload schedule; simultaneous events share one line.
+
+    Args:
+        payloads: :class:`~adaptrack.simulation.ScheduledPayload` items.
+        t_end: Duration of the run [s]; later events are left out.
+    """
+    at: dict[float, list[str]] = {}
+    for item in payloads:
+        name = item.payload.name
+        if item.t_on <= t_end + 1e-12:
+            at.setdefault(round(float(item.t_on), 9), []).append(f"{name} attached")
+        if math.isfinite(item.t_off) and item.t_off <= t_end + 1e-12:
+            at.setdefault(round(float(item.t_off), 9), []).append(f"{name} detached")
+    order = {"detached": 0, "attached": 1}
+    return [Event(t, ", ".join(sorted(labels, key=lambda s: order[s.rsplit(" ", 1)[1]])))
+            for t, labels in sorted(at.items())]

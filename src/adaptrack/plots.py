@@ -37,7 +37,18 @@ import math
 
 import numpy as np
 
-from .figure_spec import MAX_POINTS, Event, FigureSpec, PanelSpec, TraceSpec, decimate, signal_rows
+from .figure_spec import (
+    MAX_POINTS,
+    Event,
+    FigureSpec,
+    PanelSpec,
+    TraceSpec,
+    controller_colors,
+    decimate,
+    decimate_columns,
+    payload_events,
+    signal_rows,
+)
 from .plot_render import LOG_DECADES, log_axis, png_bytes, render_matplotlib
 
 __all__ = [
@@ -58,7 +69,6 @@ _MOVED = (MAX_POINTS, LOG_DECADES, decimate, log_axis, png_bytes)
 ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification")
 
 _LINES_PER_PANEL = 7
-_CONTROLLER_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _G = 9.81
 
@@ -81,30 +91,6 @@ def _joint_unit(model, j: int, derivative: int = 0) -> str:
         return "N" if prismatic else "N m"
     base = "m" if prismatic else "rad"
     return base if derivative == 0 else f"{base}/s"
-
-
-def controller_colors(names) -> dict[str, str]:
-    """A fixed colour per controller, in order."""
-    return {n: _CONTROLLER_COLORS[i % len(_CONTROLLER_COLORS)] for i, n in enumerate(names)}
-
-
-def payload_events(payloads, t_end: float) -> list[Event]:
-    """Labelled events of a payload schedule; simultaneous events share one line.
-
-    Args:
-        payloads: :class:`~adaptrack.simulation.ScheduledPayload` items.
-        t_end: Duration of the run [s]; later events are left out.
-    """
-    at: dict[float, list[str]] = {}
-    for item in payloads:
-        name = item.payload.name
-        if item.t_on <= t_end + 1e-12:
-            at.setdefault(round(float(item.t_on), 9), []).append(f"{name} attached")
-        if math.isfinite(item.t_off) and item.t_off <= t_end + 1e-12:
-            at.setdefault(round(float(item.t_off), 9), []).append(f"{name} detached")
-    order = {"detached": 0, "attached": 1}
-    return [Event(t, ", ".join(sorted(labels, key=lambda s: order[s.rsplit(" ", 1)[1]])))
-            for t, labels in sorted(at.items())]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -271,21 +257,31 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
     joints = main.joint_names
     out: list[FigureSpec] = []
     dec = lambda x, y: decimate(x, y, max_points)  # noqa: E731
+    decimated: dict = {}
+
+    def joint_series(result, signal, j):
+        """Column ``j`` of a signal, decimated; every column of it read once for all panels."""
+        key = (id(result), signal)
+        if key not in decimated:
+            decimated[key] = decimate_columns(result.time, signal_rows(result, signal), max_points)
+        return decimated[key][j]
 
     def controller_traces(signal, j=None, transform=None):
         traces = []
         for label, result in results.items():
-            rows = signal_rows(result, signal, j, transform)
-            if rows is None:
+            if getattr(result, signal) is None:
                 continue
-            x, yd = dec(result.time, rows)
+            if j is not None and transform is None:
+                x, yd = joint_series(result, signal, j)
+            else:
+                x, yd = dec(result.time, signal_rows(result, signal, j, transform))
             traces.append(TraceSpec(label, x, yd, colors[label], group=label))
         return traces
 
     if "tracking" in which:
         panels = []
         for j, joint in enumerate(joints):
-            x, y = dec(main.time, signal_rows(main, "q_d", j))
+            x, y = joint_series(main, "q_d", j)
             desired = TraceSpec("desired q_d", x, y, "#b0b0b0", width=4.0, role="desired")
             panels.append(PanelSpec(f"{joint} [{_joint_unit(model, j)}]", [desired, *controller_traces("q", j)]))
         out.append(FigureSpec("tracking", f"{name}: joint positions q against the desired q_d", panels, events,
