@@ -68,7 +68,9 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
     running = np.zeros((p, p))
     ring = np.zeros((w, p, p))  # cumulative sums of the last w instants
     triangular = np.zeros((0, space.size))
-    block = 4096  # instants per block (41 s at 10 ms): up to that, the same arrays as one whole pass
+    # Up to 4096 instants (41 s at 10 ms) one block: the arrays of one whole pass, bit for bit
+    # (the stacked regressor is ~4 KB per instant for Panda); a longer run goes by 512.
+    block = m if m <= 4096 else 512
     for b0 in range(0, m, block):
         at = idx[b0 : b0 + block]
         q_d, dq_d, ddq_d = sim.trajectory.sample(result.time[at])
@@ -93,7 +95,7 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         lam_min[b0 : b0 + at.size] = low
         with np.errstate(divide="ignore", invalid="ignore"):
             cond[b0 : b0 + at.size] = np.where(low > 1e-12 * np.maximum(eig[:, -1], 1e-300), eig[:, -1] / low, np.inf)
-        if m <= block:  # one block: the whole stack, as row_space_projector takes it
+        if block == m:  # one block: the whole stack, as row_space_projector takes it
             triangular = rows.reshape(-1, space.size)
         else:  # W = QR block by block: [R; rows] has the same row space and singular values
             triangular = np.linalg.qr(np.vstack([triangular, rows.reshape(-1, space.size)]), mode="r")

@@ -21,7 +21,7 @@ from .run_signals import BLOCK_ROWS, Derivation, Signal
 __all__ = ["lyapunov_along_run", "lyapunov_note", "raise_diverged", "result_of_run"]
 
 
-def raise_diverged(sim, k, x, tau, states, torques, q_d, dq_d, started, bound=None):
+def raise_diverged(sim, k, x, tau, states, torques, started, bound=None):
     """Raise :class:`SimulationDiverged` for step ``k`` with the partial result (samples up to the last finite one)."""
     nv = sim.robot.nv
     names = list(sim.robot.joint_names)
@@ -43,20 +43,18 @@ def raise_diverged(sim, k, x, tau, states, torques, q_d, dq_d, started, bound=No
             names = list(sim.controller.parameter_names) or [str(i) for i in range(index + 1)]
     # Keep the samples whose state and torque are finite (sample k itself when only x_{k+1} is bad).
     count = max(1, k if quantity == "tau" else k + 1)
-    partial = sim.finish(result_of_run(sim, states, torques, q_d, dq_d, count, started, completed=False))
+    partial = sim.finish(result_of_run(sim, states, torques, count, started, completed=False))
     label = names[index] if index < len(names) else str(index)
     raise SimulationDiverged(time, quantity, label, partial, bound=bound)
 
-def result_of_run(sim, states, torques, q_d, dq_d, count, started, *, completed) -> Result:
+def result_of_run(sim, states, torques, count, started, *, completed) -> Result:
     """The :class:`~adaptrack.results.Result` of the first ``count`` logged samples of ``sim``.
 
     The result holds the log itself (views of ``states`` and ``torques``, no copies), the
     sample times, phases and V; the desired motion, the errors and the truth per sample are
-    :class:`~adaptrack.run_signals.Signal` objects computed from it on access. ``q_d`` and
-    ``dq_d`` are not used (the signals sample the trajectory themselves, the same bits); they
-    stay in the signature for callers that pass them.
+    :class:`~adaptrack.run_signals.Signal` objects computed from it on access (they sample the
+    trajectory at the sample times themselves: the bits the loop used).
     """
-    del q_d, dq_d
     nv = sim.robot.nv
     controller = sim.controller
     states = states[:count]

@@ -284,11 +284,11 @@ class Simulation:
         self.step_timing = outcome.info.get("step_timing")
         self._commands = outcome.commands
         n = self.n_samples
-        states, torques, q_d, dq_d = outcome.states, outcome.torques, problem.q_d, problem.dq_d
+        states, torques = outcome.states, outcome.torques
         if outcome.divergence is not None:
             d = outcome.divergence
-            raise_diverged(self, d.k, d.x, d.tau, states, torques, q_d, dq_d, started, bound=d.bound)
-        return self.finish(result_of_run(self, states, torques, q_d, dq_d, n, started, completed=True))
+            raise_diverged(self, d.k, d.x, d.tau, states, torques, started, bound=d.bound)
+        return self.finish(result_of_run(self, states, torques, n, started, completed=True))
 
     def finish(self, result: Result) -> Result:
         """``result`` with the commanded torque (realistic plants) and the diagnostics attached."""
