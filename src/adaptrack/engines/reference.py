@@ -79,9 +79,10 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     limits, bound = problem.torque_limits, problem.bound
     ok = _checker(bound)
     x = problem.initial_state()
+    plain = noise_q is None and noise_dq is None and noise_tau is None and limits is None
     states = np.empty((n, x.size))
     torques = np.empty((n, nv))
-    commands = np.empty((n, nv))
+    commands = torques if plain else np.empty((n, nv))  # plain: the plant gets the commanded torque
     states[0] = x
     phase_steps = plant.phase_steps[1:] + [n + 1]
     phase = 0
@@ -96,7 +97,6 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
     acc = np.empty_like(x)
     sixth = dt / 6.0
 
-    plain = noise_q is None and noise_dq is None and noise_tau is None and limits is None
     if plain:  # the lesson's loop: the controller reads the state itself, the plant gets its torque
         tau_app = tau_cmd
 
