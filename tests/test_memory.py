@@ -224,6 +224,6 @@ def test_check_defers_the_fourier_optimisation_and_says_so(capsys):
         args += ["--set", item]
     assert main(args) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
+    assert out[0].endswith("ok (lesson_link, 1 DOF; controllers: slotine_li)")
+    assert out[1].startswith("note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
                              "at most 100000 evaluations, time budget 3600 s)")
-    assert out[1].endswith("ok (lesson_link, 1 DOF; controllers: slotine_li)")

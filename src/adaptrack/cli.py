@@ -257,13 +257,13 @@ def _check(args) -> int:
     prepared = _load(args, optimize=False)
     for message in prepared.warnings + _run_option_warnings(args, prepared):
         print(f"warning: {message}", file=sys.stderr)
-    note = _deferred_note(prepared)
-    if note:
-        print(note)
     # writable, not a file, room enough: what run checks first
     open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report)).abort()
     names = ", ".join(c.name for c in prepared.controllers)
     print(f"{prepared.file.path}: ok ({prepared.robot.name}, {prepared.robot.nv} DOF; controllers: {names})")
+    note = _deferred_note(prepared)
+    if note:
+        print(note)
     return EXIT_OK
 
 

@@ -197,19 +197,17 @@ class Diagnostics:
         atomic_write_bytes(path, csv_bytes(header, np.where(np.isfinite(data), data, np.nan)))
 
 
-def _rmse(e: np.ndarray) -> tuple[float, np.ndarray]:
-    if e.shape[0] == 0:
-        return float("nan"), np.full(e.shape[1], np.nan)
-    return float(np.sqrt(np.mean(e**2))), np.sqrt(np.mean(e**2, axis=0))
-
-
 def _rows(values, start: int, stop: int) -> np.ndarray:
     """Rows ``start:stop`` of a logged array or a derived :class:`~adaptrack.run_signals.Signal`, as an array."""
     return np.asarray(values[start:stop], dtype=float)
 
 
 def _rmse_rows(values, start: int, stop: int) -> tuple[float, np.ndarray]:
-    """:func:`_rmse` of rows ``start:stop``: the rows computed once, squared in place (the same sums)."""
+    """RMS over every element and per column of rows ``start:stop`` (NaN when empty).
+
+    The rows are computed once and squared in place: the same sums as ``np.mean(x**2)`` of a
+    fresh array of those rows.
+    """
     block = values[start:stop]  # a fresh C-ordered array, as ``e[mask]`` was (a derived signal's rows are new)
     block = np.array(block, dtype=float) if isinstance(values, np.ndarray) else np.ascontiguousarray(block, dtype=float)
     if block.shape[0] == 0:
@@ -410,22 +408,8 @@ class Result:
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Header and data of the CSV layout (see :meth:`to_csv`), the whole table as one array."""
-        header = ["time"]
-        blocks = [self.time[:, None]]
-        for j, joint in enumerate(self.joint_names):
-            header += [f"q_{joint}", f"dq_{joint}", f"q_d_{joint}", f"e_{joint}", f"s_{joint}", f"tau_{joint}"]
-            blocks.append(
-                np.column_stack([self.q[:, j], self.dq[:, j], self.q_d[:, j], self.e[:, j], self.s[:, j], self.tau[:, j]])
-            )
-        if self.theta_hat is not None:
-            header += [f"{name}_hat" for name in self.parameter_names]
-            blocks.append(self.theta_hat)
-        if self.tau_command is not None:
-            header += [f"tau_cmd_{joint}" for joint in self.joint_names]
-            blocks.append(self.tau_command)
-        header.append("V")
-        blocks.append((self.V if self.V is not None else np.full(self.time.shape, np.nan))[:, None])
-        return header, np.hstack(blocks)
+        header, rows = self.table()
+        return header, np.asarray(rows)
 
     def to_csv(self, path: str | os.PathLike) -> None:
         """Write the trajectory CSV atomically.
