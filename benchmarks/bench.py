@@ -412,6 +412,11 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
     CSV, its two PNGs). The report page (a later, separate output) is switched off throughout.
     Medians over ``reps``.
     """
+    import compileall
+
+    # The package's bytecode, as `pip install` compiles it (this machine may set
+    # PYTHONDONTWRITEBYTECODE): otherwise every process would compile the changed modules anew.
+    compileall.compile_dir(str(ROOT / "src" / "adaptrack"), quiet=1)
     first = bench_first_step(reps) if first_step else {}
     adaptrack = [sys.executable, "-m", "adaptrack"]
     cases = {
