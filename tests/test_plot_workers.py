@@ -11,7 +11,7 @@ import pytest
 
 from adaptrack.plot_render import png_bytes, render_matplotlib
 from adaptrack.plot_workers import PlotWorkers, usable_cores
-from adaptrack.plots import outcome_specs
+from adaptrack.plots import ALL_PLOTS, outcome_specs
 from adaptrack.runner import prepare
 from adaptrack.scenario import load_scenario
 
@@ -130,25 +130,40 @@ def _same_spec(a, b) -> bool:
     return True
 
 
-def test_figures_of_the_controller_under_test_alone_are_those_of_the_whole_run():
-    """What the run draws early (while its baselines run) is what it would draw at the end."""
-    from adaptrack.plots import MAIN_ONLY_PLOTS, prepared_specs
+def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
+    """What the run hands its workers while it still simulates (the controller under test's own
+    figures after its run, the others after the last controller's) is what it would draw at the
+    end; the run's files are those of a run drawn in its own process."""
+    from adaptrack.plots import MAIN_ONLY_PLOTS
+    from adaptrack.runner import write_outputs
 
-    prepared = prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=5"]))
-    early = {}
+    class Recording(PlotWorkers):
+        def __init__(self, count):
+            super().__init__(count)
+            self.batches = []
 
-    def on_result(name, result):
-        if name == prepared.controllers[0].name:
-            early.update({s.key: s for s in prepared_specs(prepared, {name: result}, MAIN_ONLY_PLOTS)})
+        def submit(self, specs):
+            self.batches.append(list(specs))
+            super().submit(specs)
 
-    outcome = prepared.execute(on_result=on_result)
-    assert len(outcome.results) == 2 and sorted(early) == sorted(MAIN_ONLY_PLOTS)
-    late = {s.key: s for s in outcome_specs(outcome, MAIN_ONLY_PLOTS)}
-    assert all(_same_spec(early[key], late[key]) for key in MAIN_ONLY_PLOTS)
-    assert not _same_spec(early["estimates"], late["identification"])  # the comparison can fail
-    with PlotWorkers(2) as workers:  # submitted in two goes, as the run does
-        workers.submit(list(early.values()))
-        rest = [s for s in outcome_specs(outcome) if s.filename not in workers.submitted]
-        workers.submit(rest)
-        got = workers.collect()
-    assert got == {s.filename: png_bytes(render_matplotlib(s)) for s in [*early.values(), *rest]}
+    def run(out):
+        return prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=3"]), tmp_path / out)
+
+    prepared = run("early")
+    with Recording(2) as workers:
+        outcome = prepared.execute(on_result=workers.on_result(prepared))
+        assert len(outcome.results) == 2
+        first, rest = ({s.key for s in batch} for batch in workers.batches)
+        assert first == set(MAIN_ONLY_PLOTS) and rest == set(ALL_PLOTS) - set(MAIN_ONLY_PLOTS)
+        late = {s.key: s for s in outcome_specs(outcome)}
+        early = [s for batch in workers.batches for s in batch]
+        assert all(_same_spec(s, late[s.key]) for s in early)
+        assert not _same_spec(late["estimates"], late["identification"])  # the comparison can fail
+        written = write_outputs(outcome, report=False, workers=workers)
+        assert len(workers.batches) == 3 and workers.batches[2] == []  # nothing left to draw at the end
+    serial = run("serial").execute()
+    written_serial = write_outputs(serial, report=False)
+    pngs = [p for p in written if p.suffix == ".png"]
+    assert [p.name for p in pngs] == [p.name for p in written_serial if p.suffix == ".png"] == [f"{k}.png" for k in ALL_PLOTS]
+    for mine, theirs in zip(pngs, (p for p in written_serial if p.suffix == ".png")):
+        assert mine.read_bytes() == theirs.read_bytes(), mine.name

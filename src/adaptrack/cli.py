@@ -364,7 +364,7 @@ def _run(args) -> int:
         folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
         progress, close = _progress_factory(args.quiet)
         try:
-            outcome = prepared.execute(progress, _early_figures(prepared, workers))
+            outcome = prepared.execute(progress, workers.on_result(prepared))
         except BaseException:
             folder.abort()
             raise
@@ -385,23 +385,6 @@ def _run(args) -> int:
 
         visualize(outcome, args)
     return EXIT_OK
-
-
-def _early_figures(prepared, workers):
-    """``on_result`` for :meth:`PreparedRun.execute`: the figures of the controller under test
-    alone go to the workers as soon as its result is final, while the baselines still run."""
-    if not workers.count or len(prepared.simulations) < 2:
-        return None
-    from .plots import MAIN_ONLY_PLOTS, prepared_specs
-
-    wanted = [key for key in prepared.file.scenario.outputs.plots if key in MAIN_ONLY_PLOTS]
-    under_test = prepared.controllers[0].name
-
-    def on_result(name, result) -> None:
-        if name == under_test and wanted:
-            workers.submit(prepared_specs(prepared, {name: result}, wanted))
-
-    return on_result
 
 
 def _sweep(args) -> int:

@@ -193,6 +193,31 @@ class PlotWorkers:
                 self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)
                 self._feeder.start()
 
+    def on_result(self, prepared):
+        """``on_result`` for :meth:`PreparedRun.execute <adaptrack.runner.PreparedRun.execute>`:
+        each figure goes to the workers as soon as the results it shows are final.
+
+        Those of the controller under test alone (estimates, identification) while the
+        baselines still run, the others once the last controller's simulation ends (while its
+        integration-accuracy estimate is computed). ``None`` without workers.
+        """
+        if not self.count:
+            return None
+        from .plots import MAIN_ONLY_PLOTS, prepared_specs
+
+        wanted = list(prepared.file.scenario.outputs.plots)
+        first, last = prepared.controllers[0].name, prepared.controllers[-1].name
+        finished = {}
+
+        def on_result(name, result) -> None:
+            finished[name] = result
+            if name == last:
+                self.submit(prepared_specs(prepared, finished, [k for k in wanted if f"{k}.png" not in self.submitted]))
+            elif name == first:
+                self.submit(prepared_specs(prepared, finished, [k for k in wanted if k in MAIN_ONLY_PLOTS]))
+
+        return on_result
+
     def _feed(self) -> None:
         """Send each idle worker the next figure, receive its PNG; a worker that fails is dropped."""
         try:

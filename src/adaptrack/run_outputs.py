@@ -348,13 +348,15 @@ def write_outputs(
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
     with folder:
-        specs = []
+        specs, order = [], []
         if plots and outputs.plots:
-            from .plots import outcome_specs
+            from .plots import ALL_PLOTS, outcome_specs
 
-            specs = outcome_specs(outcome, outputs.plots)
-            if workers is not None:  # drawn while the tables below are written (some may be under way)
-                workers.submit([spec for spec in specs if spec.filename not in workers.submitted])
+            submitted = workers.submitted if workers is not None else set()  # already being drawn
+            specs = outcome_specs(outcome, [key for key in outputs.plots if f"{key}.png" not in submitted])
+            order = [f"{key}.png" for key in ALL_PLOTS]
+            if workers is not None:  # drawn while the tables below are written
+                workers.submit(specs)
         for name, result in outcome.results.items():  # rows computed as they are written
             header, rows = result.table()
             _table_file(folder.path(csv_name(outcome, name)), header, rows, outputs, {**meta, "controller": name})
@@ -367,10 +369,10 @@ def write_outputs(
             every = decimation(len(rows), outputs.every)
             write_table_file(folder.path("lesson_results.csv"), header, rows, "csv",
                              rows=None if outputs.every == 1 else every)
-        if specs:
+        if order:
             if workers is not None:
                 drawn = workers.collect()
-                pngs = {spec.filename: drawn[spec.filename] for spec in specs}  # in the figures' order
+                pngs = {name: drawn[name] for name in order if name in drawn}  # in the figures' order
             else:
                 from .plot_render import png_bytes, render_matplotlib
 

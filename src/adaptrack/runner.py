@@ -88,9 +88,10 @@ class PreparedRun:
 
         Args:
             progress: ``progress(controller, done, total)`` during each simulation.
-            on_result: ``on_result(controller, result)`` as soon as each controller's result is
-                final (in order: the controller under test first), e.g. to start drawing the
-                figures that need only it.
+            on_result: ``on_result(controller, result)`` as soon as each controller's
+                simulation has ended (in order: the controller under test first): its logged
+                signals and diagnostics are final, its integration-accuracy estimate is added
+                after the call. E.g. to start drawing the figures that need only those results.
         """
         results: dict[str, Result] = {}
         diverged: dict[str, SimulationDiverged] = {}
@@ -103,9 +104,9 @@ class PreparedRun:
             except SimulationDiverged as exc:
                 results[name] = exc.result
                 diverged[name] = exc
-            results[name].integration = self._accuracy(index, results[name])
             if on_result is not None:
                 on_result(name, results[name])
+            results[name].integration = self._accuracy(index, results[name])
         return RunOutcome(self, results, diverged, _time.perf_counter() - started)
 
     def _accuracy(self, index: int, result: Result) -> dict:
