@@ -354,11 +354,15 @@ class GeneralLoop:
         kernel, jjtv = self._momentum_regressors, pin.computeJointJacobiansTimeVariation
         joints = range(1, model.njoints)
         placements = data.oMi
-        shape = (6, model.nv)  # (for one joint the bindings return the 6 x 1 matrices as 1-D arrays)
+        if model.nv == 1:  # the bindings return the 6 x 1 matrices as 1-D arrays
 
-        def momentum():
-            jjtv(model, data, mq, mdq)
-            kernel(ws, lw, data.J.reshape(shape), data.dJ.reshape(shape),
-                   tuple([placements[joint].homogeneous for joint in joints]))
+            def momentum():
+                jjtv(model, data, mq, mdq)
+                kernel(ws, lw, data.J.reshape(6, 1), data.dJ.reshape(6, 1), (placements[1].homogeneous,))
+        else:
+
+            def momentum():
+                jjtv(model, data, mq, mdq)
+                kernel(ws, lw, data.J, data.dJ, tuple([placements[joint].homogeneous for joint in joints]))
 
         return momentum
