@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from .compiled_layout import (
     H_F, H_NIN, H_NV, H_P, L_CSEL, L_FORGET, L_KBOUND, L_LF, O_DQ, Q_BAUG, Q_CSEL, Q_EPS, Q_G, Q_GRAV, Q_M,
@@ -181,17 +182,20 @@ def composite_rate(ws, lw, state, rate):
         gvec[a] = acc_s + acc_e
     wmat = lw[w : w + n * q1]
     pwm = lw[pw : pw + p * n]
+    sums = np.empty(n)  # P W^T's row sums, accumulated beside P g's (independent chains, same order)
     for a in range(p):  # rate = -P g and P W^T, one pass over each row of P
         row = a * p
         acc = 0.0
+        for i in range(n):
+            sums[i] = 0.0
         for b in range(p):
-            acc += sym[row + b] * gvec[b]
+            pab = sym[row + b]
+            acc += pab * gvec[b]
+            for i in range(n):
+                sums[i] += pab * wmat[i * q1 + b]
         rate[a] = -acc
         for i in range(n):
-            acc = 0.0
-            for b in range(p):
-                acc += sym[row + b] * wmat[i * q1 + b]
-            pwm[a * n + i] = acc
+            pwm[a * n + i] = sums[i]
     for i in range(n):  # the filters
         for a in range(q1):
             rate[ypf + i * q1 + a] = lf * (lw[ypa + i * q1 + a] - state[ypf + i * q1 + a])
