@@ -384,7 +384,7 @@ def build_running(folder: Path) -> dict | None:
 #: development machine (the C++ loops' build: 54.5 s user+system CPU, 3.08 GB peak RSS of the
 #: compiler, 56 s wall at load average ~1.5; the former bridge's: 84 s, 3.07 GB); gain: the Panda
 #: step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
-#: benchmarks/results_native_step.json) and the first step of a process (0.98 / 0.47 s = 2.1x,
+#: benchmarks/results_native_step.json) and the first step of a process (0.99 / 0.47 s = 2.1x,
 #: section f, benchmarks/results.json). docs/architecture.md.
 HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
         "then {gain}")
