@@ -167,3 +167,14 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
     assert [p.name for p in pngs] == [p.name for p in written_serial if p.suffix == ".png"] == [f"{k}.png" for k in ALL_PLOTS]
     for mine, theirs in zip(pngs, (p for p in written_serial if p.suffix == ".png")):
         assert mine.read_bytes() == theirs.read_bytes(), mine.name
+
+
+def test_no_process_to_be_had_means_no_workers(monkeypatch, specs):
+    def refuse():
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(os, "fork", refuse)
+    with PlotWorkers(2) as workers:
+        assert workers.count == 0 and workers.pid is None
+        workers.submit(specs[:1])
+        assert workers.collect() == {specs[0].filename: png_bytes(render_matplotlib(specs[0]))}

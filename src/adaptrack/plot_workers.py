@@ -143,9 +143,12 @@ class PlotWorkers:
             return
         from multiprocessing.connection import Pipe  # (not imported for a run without workers: --no-plots)
 
-        pipes = [Pipe(duplex=True) for _ in range(count)]
         parent = os.getpid()
-        pid = os.fork()
+        try:
+            pipes = [Pipe(duplex=True) for _ in range(count)]
+            pid = os.fork()
+        except OSError:  # no process (or pipe) to be had: the run draws its figures itself
+            return
         if pid == 0:  # the first worker (it forks the others)
             for ours, _ in pipes:
                 ours.close()
