@@ -23,7 +23,11 @@ diagonal or full :math:`\Gamma`), no robust modification, no saturation awarenes
 parameterization (column selection or general basis; Coulomb / armature columns), in three
 loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
-(:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). Two Pinocchio plans:
+(:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
+also serve the ``numba`` engine's general loop of :mod:`adaptrack.compiled_laws` (the
+composite and physically consistent laws, the robust modifications, saturation awareness, the
+continuous realistic plant; the law's internal states ride after the estimates,
+``Layout(..., n_internal)``). Two Pinocchio plans:
 
 * ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
