@@ -432,12 +432,13 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         cwd = Path(tmp)
         for argv in cases.values():  # warm-up: file caches, Numba's on-disk cache, the bridge
             _process_wall(argv, cwd)
-        prepared = _prepared("panda_payload.yaml", ["compare=[computed_torque]"])
-        _bare_loops(prepared)
+        # The loops of the very run the processes do: the scenario's own controller and baseline.
+        own_pair = lambda: prepare(load_scenario(SCENARIOS / "panda_payload.yaml", []))  # noqa: E731
+        _bare_loops(own_pair())
         for _ in range(reps):
             for name, argv in cases.items():
                 walls[name].append(_process_wall(argv, cwd))
-            walls["panda_bare_loops"].append(_bare_loops(_prepared("panda_payload.yaml", ["compare=[computed_torque]"])))
+            walls["panda_bare_loops"].append(_bare_loops(own_pair()))
         for path in sorted((cwd / "p").iterdir()):
             sizes[path.name] = path.stat().st_size
         variants = {"parquet": ["--set", "outputs.format=parquet"], "csv_every_10": ["--set", "outputs.every=10"]}
@@ -457,7 +458,7 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
-            "panda_bare_loops": "Simulation.run of slotine_li + computed_torque, diagnostics off, warm process",
+            "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model baseline), diagnostics off, warm process",
             "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
             "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
                                "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
