@@ -23,7 +23,7 @@ def test_estimate_matches_the_error_against_a_16x_finer_step(dt):
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
     result = prep.simulations[0].run()
-    estimate = integration_accuracy(prep.refine[0], result)
+    estimate = integration_accuracy(prep.refine[0], result, method="half")
     reference = prep.refine[0](dt / 16, 8.0).run()
     assert np.isfinite(reference.q).all()
     last = result.time >= 3.0 - 1e-9
@@ -33,6 +33,40 @@ def test_estimate_matches_the_error_against_a_16x_finer_step(dt):
     assert estimate["q_error"] == pytest.approx(true_q, rel=0.1)
     assert estimate["dq_error"] == pytest.approx(true_dq, rel=0.1)
     assert estimate["warning"] is None  # adaptive tracking error >> integration error here
+
+
+@pytest.mark.parametrize(("dt", "used"), [(0.001, "doubled"), (0.004, "doubled"), (0.008, "halved")])
+def test_the_doubled_step_is_used_where_it_applies_and_stays_near_the_true_error(dt, used):
+    # The cheap estimate (a run at 2 dt) against the error measured with a 16x finer step: biased
+    # by the terms it neglects, within a factor 2 here; at 8 ms the doubled step diverges and
+    # the halved step decides.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+    result = prep.simulations[0].run()
+    estimate = integration_accuracy(prep.refine[0], result)
+    assert used in estimate["method"], estimate["method"]
+    assert estimate["reference_dt"] == pytest.approx(2 * dt if used == "doubled" else dt / 2)
+    reference = prep.refine[0](dt / 16, 8.0).run()
+    last = result.time >= 3.0 - 1e-9
+    true_q = float(np.sqrt(np.mean((result.q - reference.q[::16])[last] ** 2)))
+    assert 0.9 * true_q < estimate["q_error"] < 2.0 * true_q
+    assert estimate["warning"] is None
+
+
+def test_a_doubled_step_estimate_near_the_warning_level_is_decided_by_the_halved_step(tmp_path):
+    # Computed torque on the exact model at 8 ms warns (test below); at 4 ms its doubled-step
+    # estimate is above half the warning level, so the halved step is run and decides.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", ["simulation.dt=0.004", "simulation.duration=8",
+                                                                  "controller.type=computed_torque", "compare=[]"]))
+    result = prep.simulations[0].run()
+    doubled = integration_accuracy(prep.refine[0], result, method="double")
+    assert "doubled" in doubled["method"] and max(doubled["q_ratio"], doubled["dq_ratio"]) > 0.05
+    chosen = integration_accuracy(prep.refine[0], result)
+    assert "halved" in chosen["method"]
+    assert chosen == integration_accuracy(prep.refine[0], result, method="half")
 
 
 def test_warns_when_the_tracking_error_is_integration_error(tmp_path):
