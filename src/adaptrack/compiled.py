@@ -49,6 +49,7 @@ controller never knows.
 from __future__ import annotations
 
 import weakref
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -137,6 +138,54 @@ def chunk_plan(steps: int, size: int, control_steps: int = 1):
             return
         yield base, start, stop
         base += size
+
+
+def sampled_python_loop(step, control, plant_pre, plant_args, desired, states, torques, commands, noise_q, noise_dq,
+                        phases, control_steps, progress, chunk) -> int:
+    """The sampled loop driven from Python (``numba`` engine), shared by both workspaces' ``run_sampled``.
+
+    ``step(table, ddq, states, torques, commands, noise_q, noise_dq, k, sample)`` (closes step
+    k - 1, logs, opens step k; ``False`` out of bound), ``control(i)`` (control sample i) and
+    ``plant_pre(ddq, stage)`` are the kernels bound to their workspace(s); ``plant_args`` is
+    ``(q, dq, effort)``, what ABA reads; the rest as for :meth:`CompiledGradient.run_sampled`
+    (noise with 0 rows: none). Returns ``-1``, or the step k whose update left the bound.
+    """
+    q, dq, effort = plant_args
+    aba = pin.aba
+    n = states.shape[0]
+    report_every = max(1, n // 200)
+    switches = [first for first, _, _ in phases[1:]] + [n]
+    phase, next_switch = 0, switches[0]
+    _, plant_model, plant_data = phases[0]
+    ddq = effort
+    table = None
+    for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+        table = desired(base, base + stop)
+        st, tq, cm = states[base:], torques[base:], commands[base:]
+        nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
+        for kl in range(start, stop):
+            k = base + kl
+            if k == next_switch:
+                phase += 1
+                _, plant_model, plant_data = phases[phase]
+                next_switch = switches[phase]
+            sample = k % control_steps == 0
+            if not step(table, ddq, st, tq, cm, nq, ndq, kl, sample):
+                return k - 1
+            if sample:
+                control(k // control_steps)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 1)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 2)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 3)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            if progress is not None and k % report_every == 0:
+                progress(k, n - 1)
+    if not step(table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
+        return n - 2
+    return -1
 
 
 def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
@@ -376,11 +425,9 @@ class CompiledGradient:
         kernels_ = self._k
         step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
         ws = self.ws
-        q, dq, effort = self.stage_q, self.stage_dq, self.effort
         mq = self.layout.view(ws, O_MQ)
         v1, v2, a = self.v1, self.v2, self.ddq_r
         model, data, j = self.model, self.data, self.joint
-        aba = pin.aba
         reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
         if self._shape is not None:
             reg_1d, jac_1d = reg, jac
@@ -395,45 +442,12 @@ class CompiledGradient:
             close, rnea, jbr = kernels_["sampled_body"], pin.rnea, pin.jointBodyRegressor
 
             def control(i):
-                t1 = rnea(model, data, mq, v1, a)
-                a1 = jbr(model, data, j)
+                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
                 t2 = rnea(model, data, mq, v2, a)
                 close(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, mq, j), noise_tau, i)
-
-        n = states.shape[0]
-        report_every = max(1, n // 200)
-        switches = [first for first, _, _ in phases[1:]] + [n]
-        phase, next_switch = 0, switches[0]
-        _, plant_model, plant_data = phases[0]
-        ddq = effort
-        table = None
-        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
-            table = desired(base, base + stop)
-            st, tq, cm = states[base:], torques[base:], commands[base:]
-            nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
-            for kl in range(start, stop):
-                k = base + kl
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                sample = k % control_steps == 0
-                if not step(ws, table, ddq, st, tq, cm, nq, ndq, kl, sample):
-                    return k - 1
-                if sample:
-                    control(k // control_steps)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
-        if not step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
-            return n - 2
-        return -1
+        plant = (self.stage_q, self.stage_dq, self.effort)
+        return sampled_python_loop(partial(step, ws), control, partial(plant_pre, ws), plant, desired, states,
+                                   torques, commands, noise_q, noise_dq, phases, control_steps, progress, chunk)
 
     # -- the same loops with no Python inside (adaptrack.native) --------------------------------------
 

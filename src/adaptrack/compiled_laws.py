@@ -34,12 +34,13 @@ loops; results agree with the reference engine to rounding (``tests/test_compile
 from __future__ import annotations
 
 import weakref
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
 
 from . import physical
-from .compiled import chunk_plan
+from .compiled import chunk_plan, sampled_python_loop
 from .compiled_layout import (
     H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_FORGET, L_GAMMA_FULL, L_KBOUND, L_LAW, L_LF, L_NB,
     L_CSEL, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG, LAW_COMPOSITE, LAW_GRADIENT, LAW_PHYSICAL,
@@ -279,7 +280,6 @@ class GeneralLoop:
         mq, mdq = w.layout.view(ws, O_MQ), w.layout.view(ws, O_MDQ)
         v1, v2, a = w.v1, w.v2, w.ddq_r
         model, data, j = w.model, w.data, w.joint
-        aba = pin.aba
         momentum = self._momentum_stage(mq, mdq)
         reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
         if nv == 1:  # the bindings return 1 x k and 6 x 1 matrices as 1-D arrays
@@ -305,41 +305,9 @@ class GeneralLoop:
                     momentum()
                 close(ws, lw, t1, a1, t2, a2, jm, noise_tau, i)
 
-        n = states.shape[0]
-        report_every = max(1, n // 200)
-        switches = [first for first, _, _ in phases[1:]] + [n]
-        phase, next_switch = 0, switches[0]
-        _, plant_model, plant_data = phases[0]
-        ddq = effort
-        table = None
-        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
-            table = desired(base, base + stop)
-            st, tq, cm = states[base:], torques[base:], commands[base:]
-            nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
-            for kl in range(start, stop):
-                k = base + kl
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                sample = k % control_steps == 0
-                if not step(ws, lw, table, ddq, st, tq, cm, nq, ndq, kl, sample):
-                    return k - 1
-                if sample:
-                    control(k // control_steps)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                plant_pre(ws, ddq, 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
-        if not step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1,
-                    (n - 1) % control_steps == 0):
-            return n - 2
-        return -1
+        return sampled_python_loop(partial(step, ws, lw), control, partial(plant_pre, ws), (q, dq, effort), desired,
+                                   states, torques, commands, noise_q, noise_dq, phases, control_steps, progress,
+                                   chunk)
 
     def _momentum_stage(self, mq, mdq):
         """The composite law's Pinocchio calls of one stage (``None`` for the other laws).

@@ -187,28 +187,7 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
     states[0] = x0
     bad = workspace.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m,
                                 noise, progress, bridge, CHUNK_STEPS)
-    if bad >= 0:
-        return LoopOutcome(states, torques, commands,
-                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
-    last = n - 1
-    x = states[-1]
-    if last % m == 0:  # the last sample is a control instant: the torque there
-        i = last // m
-        mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
-        mdq = x[nv : 2 * nv] + (noise[1][i] if noise[1] is not None else 0.0)
-        q_d, dq_d, ddq_d = problem.desired(last, last + 1)
-        tau_cmd, _ = controller.evaluate(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :])
-        tau_app = tau_cmd * noise[2][i] if noise[2] is not None else tau_cmd.copy()
-        if limits is not None:
-            np.clip(tau_app, -limits, limits, out=tau_app)
-        torques[last], commands[last] = tau_app, tau_cmd
-        if not np.all(np.abs(tau_cmd) <= problem.bound):
-            return LoopOutcome(states, torques, commands, Divergence(last, x.copy(), tau_cmd.copy(), problem.bound))
-    else:  # between samples: the held torque
-        torques[last], commands[last] = torques[last - 1], commands[last - 1]
-    if progress is not None:
-        progress(n - 1, n - 1)
-    return LoopOutcome(states, torques, commands)
+    return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
 def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
@@ -261,10 +240,22 @@ def run_compiled_general_sampled(problem: Problem, progress=None) -> LoopOutcome
     states[0] = x0
     bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m, noise,
                            progress, CHUNK_STEPS)
+    return _sampled_outcome(problem, bad, states, torques, commands, progress)
+
+
+def _sampled_outcome(problem: Problem, bad: int, states, torques, commands, progress) -> LoopOutcome:
+    """A compiled sampled loop's outcome: its divergence at step ``bad`` (``>= 0``), or the last sample's torque.
+
+    The last sample is a control instant (its torque computed here, from the measurement and
+    the held estimates) or lies between two (the held torque).
+    """
+    nv, n, m = problem.nv, problem.n_samples, problem.control_steps
+    noise, limits, controller = problem.noise, problem.torque_limits, problem.controller
     if bad >= 0:
         return LoopOutcome(states, torques, commands,
                            Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
-    last, x = n - 1, states[-1]
+    last = n - 1
+    x = states[-1]
     if last % m == 0:  # the last sample is a control instant: the torque there
         i = last // m
         mq = x[:nv] + (noise[0][i] if noise[0] is not None else 0.0)
