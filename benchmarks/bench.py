@@ -422,6 +422,10 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
     cases = {
         "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
         "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
+        # The same without running the controllers side by side (the processes above use the
+        # default threads: the usable cores, at most one per controller).
+        "panda_no_plots_one_thread": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet",
+                                                  "--threads", "1", "--out", "p1"],
         "lesson_seed_job": adaptrack + ["run", "lesson", *LESSON_SEED_JOB, "--quiet", "--out", "ls"],
         "lesson": adaptrack + ["run", "lesson", "--no-report", "--quiet", "--out", "l"],
         "lesson_seed": [sys.executable, str(HERE / "lesson_numpy.py"), ".", "--plots"],
@@ -452,12 +456,16 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "all_s": walls,
         "panda_no_plots_over_loops": m["panda_no_plots"] / m["panda_bare_loops"],
         "panda_plots_over_loops": m["panda_plots"] / m["panda_bare_loops"],
+        "panda_no_plots_one_thread_over_loops": m["panda_no_plots_one_thread"] / m["panda_bare_loops"],
+        "threads": _default_threads(),
         "lesson_over_seed": m["lesson_seed_job"] / m["lesson_seed"],
         "lesson_all_outputs_over_seed": m["lesson"] / m["lesson_seed"],
         "plot_workers": _plot_workers(),
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
+            "panda_no_plots_one_thread": "run panda_payload --no-plots --threads 1: the controllers one after another, "
+                                         "each accuracy estimate after them",
             "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model baseline), diagnostics off, warm process",
             "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
             "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
@@ -535,6 +543,13 @@ def bench_first_step(reps: int) -> dict:
                             "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
                             "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"),
     }
+
+
+def _default_threads() -> int:
+    """Threads ``adaptrack run panda_payload`` runs its two simulations on here (adaptrack.run_jobs)."""
+    from adaptrack.run_jobs import default_threads
+
+    return default_threads(2)
 
 
 def _plot_workers() -> int:
@@ -797,6 +812,10 @@ def markdown(r: dict) -> str:
              f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
         line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
              f"{x['panda_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_plots_over_loops_max']:g}×")
+        if "panda_no_plots_one_thread" in m:
+            line("`run panda_payload --no-plots --threads 1` (one after another) / its two bare loops",
+                 f"{m['panda_no_plots_one_thread']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+                 f"{x['panda_no_plots_one_thread_over_loops']:.1f}×", "", "", "")
         size = x["panda_output_bytes"]
         per_run = {label: sum(v for k, v in size.items() if k.startswith(prefix) and "trajectory" in k)
                    for label, prefix in (("CSV", "trajectory"), ("Parquet", "parquet/"), ("CSV, every 10", "csv_every_10/"))}
@@ -885,6 +904,9 @@ def report(r: dict) -> None:
         row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
             f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
             x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
+        if "panda_no_plots_one_thread" in m:
+            rows.append(("   the same --no-plots, --threads 1", f"{m['panda_no_plots_one_thread']:.2f} s = "
+                         f"{x['panda_no_plots_one_thread_over_loops']:.2f}x", "", ""))
         lesson = m.get("lesson_seed_job", m["lesson"])
         row("f. run lesson (the seed's job) / seed's Python program", f"{lesson:.2f} s / {m['lesson_seed']:.2f} s = "
             f"{x['lesson_over_seed']:.2f}x", f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])

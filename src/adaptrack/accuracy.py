@@ -42,7 +42,7 @@ ACCURACY_FLOOR = 1e-9
 
 
 def integration_accuracy(make_simulation, result, *, window: float = 20.0, compare: float = 5.0,
-                         method: str = "auto") -> dict:
+                         method: str = "auto", progress=None) -> dict:
     r"""Step-doubling estimate of the integration error of ``result`` over ``[0, window]``.
 
     Args:
@@ -55,6 +55,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
         method: ``"auto"`` (the doubled step, the halved one when that would warn or does not
             apply: module notes), ``"half"`` or ``"double"`` (that one only; ``"double"`` falls
             back to ``"half"`` where it does not apply).
+        progress: ``progress(done, total)`` passed to the second run (e.g. to stop it by raising).
 
     Returns:
         ``{"window", "compared_over", "dt", "reference_dt", "method", "q_error", "dq_error",
@@ -73,7 +74,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
     if method != "half" and steps >= 4:
         pairs = steps // 2
         try:
-            doubled = make_simulation(2 * dt, pairs * 2 * dt).run()
+            doubled = make_simulation(2 * dt, pairs * 2 * dt).run(progress)
         except (SimulationDiverged, InvalidParameter):
             doubled = None
         if doubled is not None and doubled.time.size == pairs + 1:
@@ -85,7 +86,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
             if method == "double" or _worst(estimate) <= ACCURACY_FRACTION / 2:
                 return estimate
     try:
-        fine = make_simulation(dt / 2, steps * dt).run()
+        fine = make_simulation(dt / 2, steps * dt).run(progress)
     except SimulationDiverged:
         return {"absent": f"the half-step run diverged within {steps * dt:g} s"}
     rows = slice(0, steps + 1)
@@ -141,3 +142,4 @@ def _estimate(result, dt, steps, rows, q_diff, dq_diff, reference_dt, method, co
         "dq_error_max": float(np.max(np.abs(dq_diff))), "tracking_error": tracking, "velocity_error": velocity,
         "q_ratio": q_ratio, "dq_ratio": dq_ratio, "warning": warning,
     }
+

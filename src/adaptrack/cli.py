@@ -364,7 +364,8 @@ def _run(args) -> int:
         folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
         progress, close = _progress_factory(args.quiet)
         try:
-            outcome = prepared.execute(progress, workers.on_result(prepared))
+            outcome = prepared.execute(progress, workers.on_result(prepared), settle=False,  # estimates: while writing
+                                       threads=args.threads)
         except BaseException:
             folder.abort()
             raise

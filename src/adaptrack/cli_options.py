@@ -33,6 +33,16 @@ def _finite_positive(text: str) -> float:
     return value
 
 
+def _thread_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``run``; ``check`` takes them too and validates them the same way."""
     parser.add_argument("--out", type=_path_argument, default=None, help="output folder (overrides outputs.folder)")
@@ -41,6 +51,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    parser.add_argument("--threads", type=_thread_count, default=None, metavar="N",
+                        help="run the controllers' simulations side by side on N threads (default: the usable "
+                             "cores, at most one per controller; 1: one after another)")
     viz = parser.add_argument_group("viewer")
     viz.add_argument("--viz", action="store_true", help="play the run in meshcat (browser tab)")
     viz.add_argument("--viz-host", default="127.0.0.1",

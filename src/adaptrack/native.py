@@ -43,6 +43,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -290,6 +291,8 @@ def _compile(chain: Toolchain, target: Path) -> None:
 
 _bridge: Bridge | None = None
 _failure: str | None = None
+#: Loading is done once, by one thread (a run's simulations may start side by side).
+_LOAD_LOCK = threading.Lock()
 
 
 def _load(path: Path) -> Bridge:
@@ -313,6 +316,13 @@ def bridge(wait: bool | None = None) -> Bridge | None:
     Raises:
         NativeUnavailable: with ``wait`` (or mode ``build``) when it cannot be built or loaded.
     """
+    if _bridge is not None:
+        return _bridge
+    with _LOAD_LOCK:
+        return _bridge_locked(wait)
+
+
+def _bridge_locked(wait: bool | None) -> Bridge | None:
     global _bridge, _failure
     if _bridge is not None:
         return _bridge

@@ -22,20 +22,14 @@ import signal
 import threading
 from typing import TYPE_CHECKING
 
+from .run_jobs import usable_cores
+
 if TYPE_CHECKING:
     from .figure_spec import FigureSpec
 
 __all__ = ["PlotWorkers", "usable_cores"]
 
 _PR_SET_PDEATHSIG = 1
-
-
-def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def _cost(spec: FigureSpec) -> int:

@@ -74,7 +74,8 @@ def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
 
 
 def summary(outcome: RunOutcome) -> dict:
-    """The ``summary.json`` content."""
+    """The ``summary.json`` content (after the run's integration-accuracy estimates: :meth:`~adaptrack.runner.RunOutcome.settle`)."""
+    outcome.settle()
     prep = outcome.prepared
     sc = prep.file.scenario
     robot = prep.robot
@@ -347,6 +348,18 @@ def write_outputs(
     outputs = prep.file.scenario.outputs
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
+    try:
+        _write_into(outcome, folder, plots, report, workers, meta)
+    except BaseException:
+        outcome.abandon()  # estimates still being computed: stopped, nothing outlives the run
+        raise
+    return [prep.out_dir / name for name in folder.names]
+
+
+def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: bool | None, workers, meta: dict) -> None:
+    """:func:`write_outputs`' transaction: the tables (while the estimates finish), figures, summary last."""
+    prep = outcome.prepared
+    outputs = prep.file.scenario.outputs
     with folder:
         specs, order = [], []
         if plots and outputs.plots:
@@ -379,7 +392,7 @@ def write_outputs(
                 pngs = {spec.filename: png_bytes(render_matplotlib(spec)) for spec in specs}
             for filename, png in pngs.items():
                 atomic_write_bytes(folder.path(filename), png)
-        content = summary(outcome)
+        content = summary(outcome)  # waits for the integration-accuracy estimates
         if (plots if report is None else report) and prep.file.scenario.outputs.report:
             from .report import write_run_report
 
@@ -387,6 +400,5 @@ def write_outputs(
         content["manifest"] = folder.manifest()
         atomic_write_text(folder.path("summary.json"), json.dumps(content, indent=2) + "\n")
         folder.commit()
-    return [prep.out_dir / name for name in folder.names]
 
 

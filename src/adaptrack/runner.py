@@ -13,10 +13,12 @@ import time as _time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from .assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from .assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
 from .controllers import Controller
 from .errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged, StiffnessError
@@ -83,40 +85,63 @@ class PreparedRun:
     out_source: str = "output folder"
 
     def execute(self, progress: Callable[[str, int, int], None] | None = None,
-                on_result: Callable[[str, Result], None] | None = None) -> RunOutcome:
+                on_result: Callable[[str, Result], None] | None = None, *, settle: bool = True,
+                threads: int | None = None) -> RunOutcome:
         """Run every simulation; a diverged run is kept (partial) and the others still run.
 
+        The simulations, and each controller's integration-accuracy estimate
+        (:mod:`adaptrack.accuracy`) once its run has ended, run side by side on ``threads``
+        threads (:mod:`adaptrack.run_jobs`); the results do not depend on it.
+
         Args:
-            progress: ``progress(controller, done, total)`` during each simulation.
-            on_result: ``on_result(controller, result)`` as soon as each controller's
-                simulation has ended (in order: the controller under test first): its logged
-                signals and diagnostics are final, its integration-accuracy estimate is added
-                after the call. E.g. to start drawing the figures that need only those results.
+            progress: ``progress(controller, done, total)`` during each simulation (from the
+                thread that runs it).
+            on_result: ``on_result(controller, result)`` on the calling thread as soon as each
+                controller's simulation has ended, in order (the controller under test first):
+                its logged signals and diagnostics are final, its integration-accuracy estimate
+                comes later (:meth:`RunOutcome.settle`). E.g. to start drawing the figures that
+                need only those results.
+            settle: Wait for the estimates before returning (default). ``False``: return with
+                the last estimates still being computed; :meth:`RunOutcome.settle` (called by
+                :func:`summary` and :func:`write_outputs`) waits for them, so that e.g. the
+                tables are written meanwhile.
+            threads: Threads (default: the usable cores, at most the number of simulations;
+                1: everything in turn on the calling thread).
         """
+        from .run_jobs import RunJobs, default_threads
+
+        jobs = RunJobs(default_threads(len(self.simulations)) if threads is None else threads)
         results: dict[str, Result] = {}
         diverged: dict[str, SimulationDiverged] = {}
+        pending = {}
         started = _time.perf_counter()
-        for index, sim in enumerate(self.simulations):
-            name = sim.controller.name
-            callback = (lambda done, total, _n=name: progress(_n, done, total)) if progress else None
-            try:
-                results[name] = sim.run(callback)
-            except SimulationDiverged as exc:
-                results[name] = exc.result
-                diverged[name] = exc
-            if on_result is not None:
-                on_result(name, results[name])
-            results[name].integration = self._accuracy(index, results[name])
-        return RunOutcome(self, results, diverged, _time.perf_counter() - started)
+        try:
+            runs = [jobs.submit(partial(_simulate, sim, progress)) for sim in self.simulations]
+            for index, (sim, run) in enumerate(zip(self.simulations, runs)):
+                name = sim.controller.name
+                results[name], failure = run.result()
+                if failure is not None:
+                    diverged[name] = failure
+                if on_result is not None:
+                    on_result(name, results[name])
+                pending[name] = jobs.submit(partial(self._accuracy, index, results[name]))
+            wall = _time.perf_counter() - started
+        except BaseException:
+            jobs.close(cancel=True)
+            raise
+        outcome = RunOutcome(self, results, diverged, wall, pending, jobs)
+        if settle:
+            outcome.settle()
+        return outcome
 
-    def _accuracy(self, index: int, result: Result) -> dict:
+    def _accuracy(self, index: int, result: Result, check=None) -> dict:
         """The step-doubling estimate of :mod:`adaptrack.accuracy` for simulation ``index`` (or why not)."""
         from .accuracy import integration_accuracy
 
         refine = self.refine[index] if index < len(self.refine) else None
         if isinstance(refine, str) or refine is None:
             return {"absent": refine or "not prepared from a scenario"}
-        return integration_accuracy(refine, result)
+        return integration_accuracy(refine, result, progress=check)
 
 
 @dataclass
@@ -127,6 +152,27 @@ class RunOutcome:
     results: dict[str, Result]
     diverged: dict[str, SimulationDiverged]
     wall_time: float
+
+    _pending: dict = field(default_factory=dict, repr=False)
+    _jobs: object = field(default=None, repr=False)
+
+    def settle(self) -> RunOutcome:
+        """Wait for the integration-accuracy estimates still being computed; attach them (``result.integration``).
+
+        Raises what an estimate raised. Returns the outcome.
+        """
+        try:
+            for name, future in self._pending.items():
+                self.results[name].integration = future.result()
+        finally:
+            self.abandon()  # done (nothing left to stop), or an error: the rest stopped
+        return self
+
+    def abandon(self) -> None:
+        """Stop the estimates still being computed (the run is aborted); they stay absent."""
+        if self._jobs is not None:
+            self._jobs.close(cancel=True)
+        self._pending, self._jobs = {}, None
 
     @property
     def main(self) -> Result:
@@ -167,6 +213,18 @@ class RunOutcome:
         from .report import write_run_report
 
         return write_run_report(self, path, summary(self), **options)
+
+
+def _simulate(sim: Simulation, progress, check) -> tuple[Result, SimulationDiverged | None]:
+    """One simulation as a job of :class:`~adaptrack.run_jobs.RunJobs`: ``(result, divergence or None)``."""
+    from .run_jobs import progress_with_check
+
+    name = sim.controller.name
+    callback = (lambda done, total: progress(name, done, total)) if progress else None
+    try:
+        return sim.run(progress_with_check(check, callback)), None
+    except SimulationDiverged as exc:
+        return exc.result, exc
 
 
 # ----------------------------------------------------------------------------------------------
@@ -219,7 +277,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     gains = resolve_gains(file, nv, dynamics.mass_matrix(q0))
     messages: list[str] = []
 
-    plant_models = _plant_models(file, robot, payloads)
+    plant_models = phase_models(file, robot, payloads)
     spec_gains = sc.controller.gains
     main_pd = None
     if spec_gains.K_p is not None:
@@ -242,7 +300,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
         controllers.append(resolve_controller(file, robot, payloads, gains, kind, model, f"compare.{i}.model",
                                               plant_models, q0, pd, name=label))
 
-    realism = _realism(file, robot)
+    realism = realism_options(file, robot)
     simulations = []
     for controller in controllers:
         try:
@@ -261,7 +319,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
                 )
             )
         except AdaptrackError as exc:
-            raise err(_realism_field(str(exc)), str(exc)) from None
+            raise err(realism_field(str(exc)), str(exc)) from None
     messages += _step_checks(file, simulations, trajectory, q0, dq0)
     refine = [_refiner(file, robot, sim.controller, trajectory, payloads, q0, dq0, realism) for sim in simulations]
     messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
@@ -346,101 +404,6 @@ def check_sample_count(file: ScenarioFile, nv: int) -> None:
         f"would need at least {gib:.3g} GiB ({runs} run(s), {nv} joints); use a larger dt or a shorter duration, "
         f"or raise simulation.max_samples explicitly",
     )
-
-
-def _plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:
-    """The plant's true model of each payload phase (what ``model: true`` believes)."""
-    realism = _realism(file, robot)
-    try:
-        plant = Plant(robot, payloads, file.scenario.simulation.dt, coulomb=realism["coulomb"],
-                      coulomb_epsilon=realism["coulomb_epsilon"], armature=realism["armature"])
-    except AdaptrackError as exc:
-        raise file.error(_realism_field(str(exc)), str(exc)) from None
-    return tuple(dyn.model for dyn in plant.dynamics)
-
-
-def _realism(file: ScenarioFile, robot: Robot) -> dict:
-    """Simulation keywords of the ``plant``, ``simulation`` (mode) and ``outputs.diagnostics`` sections."""
-    sc = file.scenario
-    plant, sim = sc.plant, sc.simulation
-    nv = robot.nv
-    for key in ("coulomb", "armature", "damping", "frictionloss"):
-        value = getattr(plant, key)
-        if value is not None and not isinstance(value, str):
-            if len(value) != nv:
-                raise file.error(f"plant.{key}", f"expected {nv} values (one per joint), got {len(value)}")
-            if any(v < 0 for v in value):
-                raise file.error(f"plant.{key}", f"values must be >= 0, got {value}")
-    if plant.saturation:
-        limits = np.asarray(robot.model.effortLimit, float)
-        if not np.all((limits > 0) & np.isfinite(limits)):
-            raise file.error("plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
-    noise = plant.sensor_noise
-    options = {
-        "mode": sim.mode,
-        "control_rate": sim.control_rate,
-        "adaptation_integrator": sim.adaptation_integrator,
-        "saturation": plant.saturation,
-        "sensor_noise": None if noise is None else (noise.q, noise.dq),
-        "torque_noise": plant.torque_noise,
-        "seed": sc.seed,
-        "coulomb": plant.coulomb if plant.coulomb is None or isinstance(plant.coulomb, str) else np.asarray(plant.coulomb, float),
-        "coulomb_epsilon": plant.coulomb_smoothing,
-        "armature": None if plant.armature is None else np.asarray(plant.armature, float),
-        "diagnostics": sc.outputs.diagnostics,
-        "diagnostics_window": sc.outputs.diagnostics_window,
-    }
-    if plant.engine == "mujoco":
-        options.update(_mujoco_options(file, robot, options))
-    return options
-
-
-def _mujoco_options(file: ScenarioFile, robot: Robot, options: dict) -> dict:
-    """The MuJoCo plant's settings (``plant.engine: mujoco``), the controller sampled.
-
-    The controller runs at ``simulation.control_rate``, or at 1/``simulation.dt`` when the
-    scenario is continuous (``dt`` is then the control period and the logging step); MuJoCo steps
-    at ``plant.timestep`` (default ``dt``). ``plant.coulomb`` becomes MuJoCo's ``frictionloss``
-    (its exact dry friction; the Pinocchio plant's tanh smoothing does not apply).
-    """
-    from .mujoco_plant import MujocoSettings
-
-    plant, sim = file.scenario.plant, file.scenario.simulation
-    frictionloss = plant.frictionloss
-    if plant.coulomb is not None:
-        frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
-    timestep = float(plant.timestep) if plant.timestep is not None else float(sim.dt)
-    ratio = sim.dt / timestep
-    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-        raise file.error("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
-                         f"(choose dt / k, e.g. {sim.dt / 2:g})")
-    settings = MujocoSettings(
-        integrator=plant.integrator or "implicitfast",
-        timestep=timestep,
-        armature=None if plant.armature is None else tuple(plant.armature),
-        damping=None if plant.damping is None else tuple(plant.damping),
-        frictionloss=None if frictionloss is None else tuple(float(v) for v in frictionloss),
-        ctrlrange=True if plant.ctrlrange is None else plant.ctrlrange,
-        contacts=bool(plant.contacts),
-    )
-    if plant.saturation and not settings.ctrlrange:
-        raise file.error("plant.ctrlrange", "plant.saturation needs the motors' ctrlrange (true)")
-    return {
-        "mode": "sampled",
-        "control_rate": sim.control_rate if sim.mode == "sampled" else 1.0 / float(sim.dt),
-        "saturation": False,  # MuJoCo's ctrlrange clips
-        "coulomb": None,
-        "mujoco": settings,
-    }
-
-
-def _realism_field(message: str) -> str:
-    for key, field_name in (("control period", "simulation.control_rate"), ("control_rate", "simulation.control_rate"),
-                            ("coulomb", "plant.coulomb"), ("armature", "plant.armature"),
-                            ("saturation", "plant.saturation"), ("diagnostics", "outputs.diagnostics_window")):
-        if key in message:
-            return field_name
-    return "simulation"
 
 
 def _sampling_warnings(file: ScenarioFile, mass_matrix: np.ndarray, gains: Gains) -> list[str]:

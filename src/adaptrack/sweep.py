@@ -189,7 +189,8 @@ def run_one(base: str, overrides: list[str]) -> dict:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            outcome = prepare(load_scenario(base, overrides)).execute()
+            # one thread: the sweep's own workers are its parallelism (a variant per worker)
+            outcome = prepare(load_scenario(base, overrides)).execute(threads=1)
         for name, result in outcome.results.items():
             metrics = result.metrics()
             row[f"{name}.rmse"] = metrics.rmse

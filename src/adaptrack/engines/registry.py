@@ -8,6 +8,7 @@ lowest rank; the reference engine applies to everything, so ``auto`` always find
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass
 
@@ -113,6 +114,7 @@ def choose(problem: Problem, name: str = "auto") -> tuple[Engine, Plan]:
 
 
 _MARKED: list[bool] = []
+_MARK_LOCK = threading.Lock()
 
 
 def mark_first_loop() -> None:
@@ -127,6 +129,9 @@ def mark_first_loop() -> None:
     path = os.environ.get("ADAPTRACK_FIRST_STEP_FILE")
     if not path or _MARKED:
         return
-    _MARKED.append(True)
-    with open(path, "a") as handle:
-        handle.write(f"{time.time():.6f}\n")
+    with _MARK_LOCK:  # (simulations may end side by side: one line, from the first)
+        if _MARKED:
+            return
+        _MARKED.append(True)
+        with open(path, "a") as handle:
+            handle.write(f"{time.time():.6f}\n")
