@@ -170,3 +170,19 @@ def test_a_signal_while_two_controllers_simulate_ends_the_run_at_once(tmp_path):
     assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr, stderr
     assert ended < 5.0, ended  # the two loops (400 s each) are stopped, not waited for
     assert [p.name for p in tmp_path.iterdir()] == [], "no output folder, no staging folder"
+
+
+def test_loops_that_hold_the_gil_run_one_at_a_time():
+    """two_link's baselines run on the reference engine (Python per step): never side by side."""
+    prepared = _prepared("two_link")
+    engines = {sim.controller.name: sim.plan.engine for sim in prepared.simulations}
+    held = [name for name, engine in engines.items() if engine in ("reference", "numba")]
+    assert len(held) >= 2, engines
+    spans: dict[str, list[float]] = {}
+
+    def progress(name, done, total):
+        spans.setdefault(name, []).append(time.perf_counter())
+
+    prepared.execute(progress, threads=3)
+    a, b = (spans[name] for name in held[:2])
+    assert max(a) < min(b) or max(b) < min(a), "two GIL-holding loops overlapped"

@@ -42,7 +42,7 @@ ACCURACY_FLOOR = 1e-9
 
 
 def integration_accuracy(make_simulation, result, *, window: float = 20.0, compare: float = 5.0,
-                         method: str = "auto", progress=None) -> dict:
+                         method: str = "auto", progress=None, exclusive=None) -> dict:
     r"""Step-doubling estimate of the integration error of ``result`` over ``[0, window]``.
 
     Args:
@@ -56,6 +56,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
             apply: module notes), ``"half"`` or ``"double"`` (that one only; ``"double"`` falls
             back to ``"half"`` where it does not apply).
         progress: ``progress(done, total)`` passed to the second run (e.g. to stop it by raising).
+        exclusive: Passed to the second run's :meth:`~adaptrack.simulation.Simulation.run`.
 
     Returns:
         ``{"window", "compared_over", "dt", "reference_dt", "method", "q_error", "dq_error",
@@ -74,7 +75,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
     if method != "half" and steps >= 4:
         pairs = steps // 2
         try:
-            doubled = make_simulation(2 * dt, pairs * 2 * dt).run(progress)
+            doubled = make_simulation(2 * dt, pairs * 2 * dt).run(progress, exclusive=exclusive)
         except (SimulationDiverged, InvalidParameter):
             doubled = None
         if doubled is not None and doubled.time.size == pairs + 1:
@@ -86,7 +87,7 @@ def integration_accuracy(make_simulation, result, *, window: float = 20.0, compa
             if method == "double" or _worst(estimate) <= ACCURACY_FRACTION / 2:
                 return estimate
     try:
-        fine = make_simulation(dt / 2, steps * dt).run(progress)
+        fine = make_simulation(dt / 2, steps * dt).run(progress, exclusive=exclusive)
     except SimulationDiverged:
         return {"absent": f"the half-step run diverged within {steps * dt:g} s"}
     rows = slice(0, steps + 1)

@@ -116,7 +116,7 @@ class PreparedRun:
         pending = {}
         started = _time.perf_counter()
         try:
-            runs = [jobs.submit(partial(_simulate, sim, progress)) for sim in self.simulations]
+            runs = [jobs.submit(partial(_simulate, sim, progress, exclusive=jobs.exclusive)) for sim in self.simulations]
             for index, (sim, run) in enumerate(zip(self.simulations, runs)):
                 name = sim.controller.name
                 results[name], failure = run.result()
@@ -124,7 +124,7 @@ class PreparedRun:
                     diverged[name] = failure
                 if on_result is not None:
                     on_result(name, results[name])
-                pending[name] = jobs.submit(partial(self._accuracy, index, results[name]))
+                pending[name] = jobs.submit(partial(self._accuracy, index, results[name], exclusive=jobs.exclusive))
             wall = _time.perf_counter() - started
         except BaseException:
             jobs.close(cancel=True)
@@ -134,14 +134,14 @@ class PreparedRun:
             outcome.settle()
         return outcome
 
-    def _accuracy(self, index: int, result: Result, check=None) -> dict:
+    def _accuracy(self, index: int, result: Result, check=None, *, exclusive=None) -> dict:
         """The step-doubling estimate of :mod:`adaptrack.accuracy` for simulation ``index`` (or why not)."""
         from .accuracy import integration_accuracy
 
         refine = self.refine[index] if index < len(self.refine) else None
         if isinstance(refine, str) or refine is None:
             return {"absent": refine or "not prepared from a scenario"}
-        return integration_accuracy(refine, result, progress=check)
+        return integration_accuracy(refine, result, progress=check, exclusive=exclusive)
 
 
 @dataclass
@@ -215,14 +215,14 @@ class RunOutcome:
         return write_run_report(self, path, summary(self), **options)
 
 
-def _simulate(sim: Simulation, progress, check) -> tuple[Result, SimulationDiverged | None]:
+def _simulate(sim: Simulation, progress, check, *, exclusive=None) -> tuple[Result, SimulationDiverged | None]:
     """One simulation as a job of :class:`~adaptrack.run_jobs.RunJobs`: ``(result, divergence or None)``."""
     from .run_jobs import progress_with_check
 
     name = sim.controller.name
     callback = (lambda done, total: progress(name, done, total)) if progress else None
     try:
-        return sim.run(progress_with_check(check, callback)), None
+        return sim.run(progress_with_check(check, callback), exclusive=exclusive), None
     except SimulationDiverged as exc:
         return exc.result, exc
 

@@ -49,6 +49,7 @@ import math
 import sys
 import time as _time
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 
 import numpy as np
 
@@ -251,11 +252,14 @@ class Simulation:
         """The engine's plan for this run under :attr:`engine` (which engine, which loop, why)."""
         return choose(self.problem(), self.engine)[1]
 
-    def run(self, progress: Callable[[int, int], None] | None = None) -> Result:
+    def run(self, progress: Callable[[int, int], None] | None = None, *, exclusive=None) -> Result:
         """Integrate the closed loop on :attr:`engine` (``"auto"``: the best usable one).
 
         Args:
             progress: Called as ``progress(done_steps, total_steps)`` now and then.
+            exclusive: A lock held while the loop runs on an engine that holds the GIL
+                (``releases_gil`` false), so that such loops started side by side
+                (:mod:`adaptrack.run_jobs`) run one at a time.
 
         Returns:
             The :class:`~adaptrack.results.Result`.
@@ -268,9 +272,10 @@ class Simulation:
         started = _time.perf_counter()
         problem = self.problem()
         engine, plan = choose(problem, self.engine)
+        hold = exclusive if exclusive is not None and not engine.releases_gil else nullcontext()
         # A diverging run overflows before the check catches it: report the divergence (time,
         # quantity, joint), not numpy's overflow warnings.
-        with np.errstate(over="ignore", invalid="ignore"):
+        with hold, np.errstate(over="ignore", invalid="ignore"):
             try:
                 outcome = engine.run(problem, plan, progress)
             except CompiledEngineFailed as exc:  # e.g. a corrupt Numba cache: say so once, go on

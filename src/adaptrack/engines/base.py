@@ -191,10 +191,15 @@ class Engine(ABC):
     Attributes:
         name: The name ``Simulation(..., engine=name)`` takes.
         description: One line for ``adaptrack engines``.
+        releases_gil: Whether the loop runs without holding Python's GIL (one foreign call per
+            chunk of steps), so that it can run beside other threads' work; a loop that calls
+            Python per step holds it (and Pinocchio's bindings release and retake it on each
+            call: two such loops on two threads are slower than one after the other).
     """
 
     name: str = ""
     description: str = ""
+    releases_gil: bool = False
 
     def unavailable(self) -> str | None:
         """Why this engine cannot run on this machine, or ``None`` when it can (cheap, cached)."""

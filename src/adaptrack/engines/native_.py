@@ -23,6 +23,7 @@ class NativeEngine(Engine):
 
     name = "native"
     description = "the step loop in C++, calling Pinocchio's C++ (the bridge: adaptrack native --build)"
+    releases_gil = True  # (ctypes releases it for each call of the C++ loop)
 
     def unavailable(self) -> str | None:
         from .. import native
