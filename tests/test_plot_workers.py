@@ -178,3 +178,60 @@ def test_no_process_to_be_had_means_no_workers(monkeypatch, specs):
         assert workers.count == 0 and workers.pid is None
         workers.submit(specs[:1])
         assert workers.collect() == {specs[0].filename: png_bytes(render_matplotlib(specs[0]))}
+
+
+class _Slow:
+    """A job that takes a while in a worker (the report's scene does, ~2 s on Panda)."""
+
+    filename = "slow.job"
+    cost = 1 << 30
+
+    def render(self) -> bytes:
+        started = time.time()
+        time.sleep(2.0)
+        return f"{started} {time.time()}".encode()
+
+
+class _Quick:
+    filename = "quick.job"
+    cost = 1
+
+    def render(self) -> bytes:
+        return f"{time.time()}".encode()
+
+
+def test_a_job_submitted_while_another_is_drawn_goes_to_the_idle_worker():
+    """The feeder waits on busy workers; a later submit must wake it (else it waited for the slow job)."""
+    with PlotWorkers(2) as workers:
+        if workers.count < 2:
+            pytest.skip("two workers could not be started")
+        workers.submit([_Slow()])
+        time.sleep(0.3)  # the slow job is out; the feeder waits on it
+        workers.submit([_Quick()])
+        done = workers.collect()
+    slow_start, slow_end = map(float, done["slow.job"].split())
+    quick = float(done["quick.job"])
+    assert quick < slow_end - 1.0, (quick - slow_start, slow_end - slow_start)
+
+
+def test_the_report_scene_drawn_by_a_worker_is_the_one_drawn_here():
+    """The report's 3-D animation (report.SceneJob) built in a worker equals the one built here:
+    the same meta and the same meshcat commands, byte for byte but for meshcat's object uuids."""
+    import base64
+    import gzip
+    import json
+    import re
+
+    from adaptrack.report import SceneJob
+
+    prepared = prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=3"]))
+    with PlotWorkers(2) as workers:
+        outcome = prepared.execute(on_result=workers.on_result(prepared, scene=True))
+        assert SceneJob.filename in workers.submitted
+        theirs = json.loads(workers.collect()[SceneJob.filename])
+    mine = json.loads(SceneJob(prepared, outcome.main).render())
+    assert theirs["meta"] == mine["meta"]
+    uuid = re.compile(rb"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+    commands = [[uuid.sub(b"uuid", base64.b64decode(c)) for c in json.loads(gzip.decompress(base64.b64decode(x["blob"])))]
+                for x in (theirs, mine)]
+    assert len(commands[0]) > 10 and commands[0] == commands[1]

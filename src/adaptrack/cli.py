@@ -363,8 +363,9 @@ def _run(args) -> int:
             print(f"warning: {message}", file=sys.stderr)
         folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))
         progress, close = _progress_factory(args.quiet)
+        report = not (args.no_plots or args.no_report) and prepared.file.scenario.outputs.report
         try:
-            outcome = prepared.execute(progress, workers.on_result(prepared), settle=False,  # estimates: while writing
+            outcome = prepared.execute(progress, workers.on_result(prepared, scene=report), settle=False,  # estimates: while writing
                                        threads=args.threads)
         except BaseException:
             folder.abort()

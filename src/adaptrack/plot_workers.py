@@ -33,8 +33,19 @@ _PR_SET_PDEATHSIG = 1
 
 
 def _cost(spec: FigureSpec) -> int:
-    """A figure's relative drawing cost (panels and legend entries dominate), to hand out the dearest first."""
-    return sum(4 + len(panel.traces) for panel in spec.panels)
+    """A job's relative cost (a figure's: its panels and legend entries), to hand out the dearest first."""
+    cost = getattr(spec, "cost", None)  # (another job, e.g. the report's scene: report.SceneJob)
+    return int(cost) if cost is not None else sum(4 + len(panel.traces) for panel in spec.panels)
+
+
+def render_job(spec) -> bytes:
+    """What a worker returns for a job: a figure's PNG, or another job's ``render()`` bytes."""
+    render = getattr(spec, "render", None)
+    if render is not None:
+        return render()
+    from .plot_render import png_bytes, render_matplotlib
+
+    return png_bytes(render_matplotlib(spec))
 
 
 def _import_matplotlib() -> None:
@@ -57,14 +68,12 @@ def _die_with(parent: int) -> bool:
 
 def _serve(conn) -> None:
     """Render every spec received until ``None`` (or the run ends)."""
-    from .plot_render import png_bytes, render_matplotlib
-
     while True:
         job = conn.recv()
         if job is None:
             return
         key, spec = job
-        conn.send_bytes(png_bytes(render_matplotlib(spec)))
+        conn.send_bytes(render_job(spec))
 
 
 def _first_worker(conns: list, parent: int) -> None:
@@ -133,6 +142,7 @@ class PlotWorkers:
         self._lock = threading.Lock()
         self._idle: list = []  # workers waiting for a figure
         self._pid: int | None = None
+        self._wake: tuple[int, int] | None = None  # a pipe: a submit wakes the feeder waiting on busy workers
         if count <= 0:
             return
         from multiprocessing.connection import Pipe  # (not imported for a run without workers: --no-plots)
@@ -152,6 +162,10 @@ class PlotWorkers:
             theirs.close()
             self._conns.append(ours)
         self._idle = list(self._conns)
+        try:
+            self._wake = os.pipe()
+        except OSError:
+            self._wake = None
 
     @classmethod
     def for_figures(cls, n_figures: int) -> PlotWorkers:
@@ -185,18 +199,22 @@ class PlotWorkers:
                 self._specs[spec.filename] = spec
                 self._pending.append((spec.filename, spec))
             self._pending.sort(key=lambda item: -_cost(item[1]))
+            if self._idle and self._pending and self._feeding and self._wake is not None:
+                os.write(self._wake[1], b"!")  # the feeder waits on busy workers: an idle one has work now
             if self._idle and self._pending and not self._feeding:
                 self._feeding = True
                 self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)
                 self._feeder.start()
 
-    def on_result(self, prepared):
+    def on_result(self, prepared, *, scene: bool = False):
         """``on_result`` for :meth:`PreparedRun.execute <adaptrack.runner.PreparedRun.execute>`:
         each figure goes to the workers as soon as the results it shows are final.
 
-        Those of the controller under test alone (estimates, identification) while the
-        baselines still run, the others once the last controller's simulation ends (while its
-        integration-accuracy estimate is computed). ``None`` without workers.
+        Those of the controller under test alone (estimates, identification) as soon as its
+        run has ended, the others once the last controller's has (while the
+        integration-accuracy estimates are computed); with ``scene``, the report's 3-D
+        animation (:class:`~adaptrack.report.SceneJob`, under its ``filename``) first of all.
+        ``None`` without workers.
         """
         if not self.count:
             return None
@@ -208,6 +226,10 @@ class PlotWorkers:
 
         def on_result(name, result) -> None:
             finished[name] = result
+            if name == first and scene and result.time.size >= 2:
+                from .report import SceneJob
+
+                self.submit([SceneJob(prepared, result)])
             if name == last:
                 self.submit(prepared_specs(prepared, finished, [k for k in wanted if f"{k}.png" not in self.submitted]))
             elif name == first:
@@ -251,7 +273,11 @@ class PlotWorkers:
                         self._feeding = False
                         return
                 continue
-            for conn in wait(list(busy)):
+            wake = [] if self._wake is None else [self._wake[0]]
+            for conn in wait(list(busy) + wake):
+                if conn in wake:  # a submit: hand it out (the loop's top), then wait again
+                    os.read(conn, 4096)
+                    continue
                 key = busy.pop(conn)
                 try:
                     png = conn.recv_bytes()
@@ -274,11 +300,8 @@ class PlotWorkers:
                 break
             feeder.join()
         missing = [key for key in self._specs if key not in self._done]
-        if missing:
-            from .plot_render import png_bytes, render_matplotlib
-
-            for key in missing:
-                self._done[key] = png_bytes(render_matplotlib(self._specs[key]))
+        for key in missing:
+            self._done[key] = render_job(self._specs[key])
         return {key: self._done[key] for key in self._specs}
 
     def close(self, *, kill: bool = False) -> None:
@@ -309,6 +332,10 @@ class PlotWorkers:
         for conn in self._conns:
             conn.close()
         self._conns, self._idle = [], []
+        if self._wake is not None:
+            for fd in self._wake:
+                os.close(fd)
+            self._wake = None
 
     def __enter__(self) -> PlotWorkers:
         return self

@@ -32,7 +32,7 @@ from .plots import FigureSpec, controller_colors, log_axis, outcome_specs
 from .report_tables import estimates_table, metrics_tables, scenario_table
 from .results import atomic_write_text
 
-__all__ = ["LOADER", "REPORT_POINTS", "blob", "figure_json", "metrics_tables", "packed", "packed_asset", "page",
+__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed", "packed_asset", "page",
            "run_report_html", "write_run_report"]
 
 #: Points per plotted series in a report (the PNGs use :data:`adaptrack.plots.MAX_POINTS`).
@@ -305,8 +305,50 @@ def blob(element_id: str, payload: str) -> str:
     return f'<script type="application/octet-stream" id="{element_id}">{payload}</script>'
 
 
+class SceneJob:
+    """The report's 3-D animation (the controller under test, the desired motion as a ghost,
+    the payloads while attached) as a job for a figure worker (:mod:`adaptrack.plot_workers`):
+    picklable, and the dearest part of a report (the robot's meshes, meshcat's import, the
+    recorded key frames), so that it is built while the run draws and writes everything else.
+
+    :meth:`render` returns the page's scene as JSON bytes: ``{"blob": packed commands,
+    "meta": ...}``, what :func:`run_report_html` takes as ``scene``.
+    """
+
+    #: Its key among a worker's results (never a file name: only PNGs are written from them).
+    filename = "report.scene"
+    #: Handed to a worker before any figure (it takes longer than the dearest one).
+    cost = 1 << 30
+
+    def __init__(self, prep, main, fps: float = 10.0):
+        """``prep``: the :class:`~adaptrack.runner.PreparedRun`; ``main``: its controller under test's result."""
+        self.robot = prep.robot
+        self.schedule = [(item.payload, item.t_on, item.t_off) for item in prep.payloads]
+        # The end-effector paths need no more than 100 samples per second; the animation is
+        # resampled at fps anyway (linear interpolation of q between samples).
+        stride = max(1, int(round(0.01 / max(float(np.median(np.diff(main.time))), 1e-9))))
+        index = np.unique(np.append(np.arange(0, main.time.size, stride), main.time.size - 1))
+        self.times, self.q, self.q_d = main.time[index], main.q[index], np.asarray(main.q_d[index])
+        self.fps = float(fps)
+
+    def render(self) -> bytes:
+        from .viz.offline import build_offline_scene
+
+        window, _, meta = build_offline_scene(self.robot, self.times, self.q, self.q_d, self.schedule, fps=self.fps,
+                                              autoplay=False)
+        # meshes and key frames are floats: a harder gzip level gains little and costs seconds
+        blob_text = packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]), level=1)
+        return json.dumps({"blob": blob_text, "meta": meta}).encode("utf-8")
+
+
+def report_figures(outcome, points: int = REPORT_POINTS) -> list[dict]:
+    """The page's charts (Plotly JSON of every figure that applies), for :func:`run_report_html`'s ``figures``."""
+    return [figure_json(s) for s in outcome_specs(outcome, max_points=points)]
+
+
 def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
-                    animation: bool = True, fps: float = 10.0) -> str:
+                    animation: bool = True, fps: float = 10.0, scene: bytes | None = None,
+                    figures: list[dict] | None = None) -> str:
     """The report page of one run, as a string (see :func:`write_run_report`).
 
     Args:
@@ -315,27 +357,22 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
         points: Points per plotted series at most.
         animation: Include the meshcat animation (controller under test, ghost: desired).
         fps: Key frames per second of the recorded animation (the viewer interpolates).
+        scene: The animation already built (:meth:`SceneJob.render` of this outcome, e.g. by a
+            figure worker); default: built here.
+        figures: The charts already computed (:func:`report_figures` with ``points``);
+            default: computed here.
     """
     prep = outcome.prepared
-    specs = outcome_specs(outcome, max_points=points)
     main = outcome.main
     duration = float(main.time[-1]) if main.time.size else 0.0
     data: dict[str, Any] = {"name": prep.file.name, "duration": duration,
-                            "figures": [figure_json(s) for s in specs], "controllers": list(outcome.results)}
+                            "figures": report_figures(outcome, points) if figures is None else figures,
+                            "controllers": list(outcome.results)}
     scene_note, scene_blob = "", ""
     if animation and main.time.size >= 2:
-        from .viz.offline import build_offline_scene
-
-        schedule = [(item.payload, item.t_on, item.t_off) for item in prep.payloads]
-        # The end-effector paths need no more than 100 samples per second; the animation is
-        # resampled at fps anyway (linear interpolation of q between samples).
-        stride = max(1, int(round(0.01 / max(float(np.median(np.diff(main.time))), 1e-9))))
-        index = np.unique(np.append(np.arange(0, main.time.size, stride), main.time.size - 1))
-        window, _, meta = build_offline_scene(prep.robot, main.time[index], main.q[index], main.q_d[index], schedule,
-                                              fps=fps, autoplay=False)
-        # meshes and key frames are floats: a harder gzip level gains little and costs seconds
-        scene_blob = packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]), level=1)
-        data["scene"] = {"meta": meta, "fps": fps}
+        built = json.loads(scene if scene is not None else SceneJob(prep, main, fps).render())
+        scene_blob = built["blob"]
+        data["scene"] = {"meta": built["meta"], "fps": fps}
         scene_note = (f"arm: {html.escape(main.controller)} (controller under test); translucent ghost: the desired"
                       " motion; payloads shown while attached")
     colors = controller_colors(outcome.results)

@@ -163,6 +163,12 @@ class Robot:
         if not self.end_effector:
             self.end_effector = self.body_names[-1]
 
+    def __getstate__(self) -> dict:
+        """Pickled without its loaded geometry (hundreds of MB of meshes): reloaded on first use."""
+        state = self.__dict__.copy()
+        state["_geometry"] = None
+        return state
+
     @property
     def visual_model(self) -> pin.GeometryModel:
         """Visual geometry, ``package://`` meshes resolved (loaded on first use)."""

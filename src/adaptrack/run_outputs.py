@@ -382,9 +382,16 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
             every = decimation(len(rows), outputs.every)
             write_table_file(folder.path("lesson_results.csv"), header, rows, "csv",
                              rows=None if outputs.every == 1 else every)
+        report_on = (plots if report is None else report) and prep.file.scenario.outputs.report
+        charts = None
+        if report_on and workers is not None and workers.submitted:  # while the workers draw
+            from .report import packed_asset, report_figures
+
+            charts = report_figures(outcome)
+            packed_asset("plotly"), packed_asset("meshcat")  # (kept for the page)
+        drawn = workers.collect() if workers is not None and workers.submitted else {}
         if order:
             if workers is not None:
-                drawn = workers.collect()
                 pngs = {name: drawn[name] for name in order if name in drawn}  # in the figures' order
             else:
                 from .plot_render import png_bytes, render_matplotlib
@@ -393,10 +400,12 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
             for filename, png in pngs.items():
                 atomic_write_bytes(folder.path(filename), png)
         content = summary(outcome)  # waits for the integration-accuracy estimates
-        if (plots if report is None else report) and prep.file.scenario.outputs.report:
-            from .report import write_run_report
+        if report_on:
+            from .report import SceneJob, write_run_report
 
-            write_run_report(outcome, folder.path("report.html"), content)
+            # the 3-D animation built by a worker meanwhile, when it was submitted (cli: on_result)
+            write_run_report(outcome, folder.path("report.html"), content, scene=drawn.get(SceneJob.filename),
+                             figures=charts)
         content["manifest"] = folder.manifest()
         atomic_write_text(folder.path("summary.json"), json.dumps(content, indent=2) + "\n")
         folder.commit()

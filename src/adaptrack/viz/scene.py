@@ -229,9 +229,9 @@ class RobotScene:
             transparent=True,
             depthWrite=False,
         )
-        for k, gobj in enumerate(self.visual_model.geometryObjects):
+        self._meshes = [geometry_mesh(gobj) for gobj in self.visual_model.geometryObjects]  # (also framing's)
+        for k, (gobj, mesh) in enumerate(zip(self.visual_model.geometryObjects, self._meshes)):
             name = f"{k}_{_safe(gobj.name)}"
-            mesh = geometry_mesh(gobj)
             rgba = np.asarray(gobj.meshColor, dtype=float)
             if mesh is not None:
                 geometry = mg.TriangularMeshGeometry(mesh.vertices, mesh.faces, mesh.colors)
@@ -319,7 +319,7 @@ class RobotScene:
         if q_samples is None:
             q_samples = [pin.neutral(self.model)]
         pts = []
-        meshes = [geometry_mesh(g) for g in self.visual_model.geometryObjects]
+        meshes = self._meshes
         for q in np.atleast_2d(np.asarray(q_samples, dtype=float)):
             for mesh, gobj, m in zip(meshes, self.visual_model.geometryObjects,
                                      self.placements(q)):
