@@ -406,10 +406,10 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
 
     First the processes' time to their first simulated step (:func:`bench_first_step`; not with
     ``first_step=False``); then per repetition, in turn: ``run panda_payload --no-plots``, the
-    same with plots, the two bare loops of that run in this (warm) process, ``run lesson`` doing
+    same with plots, with every output (report.html too), with ``--threads 1``, the two bare loops of that run in this (warm) process, ``run lesson`` doing
     the seed's job (its CSV and its two figures, :data:`LESSON_SEED_JOB`), ``run lesson`` with
     every output of the scenario, and the seed's program (``lesson_numpy.py --plots``: simulate,
-    CSV, its two PNGs). The report page (a later, separate output) is switched off throughout.
+    CSV, its two PNGs). The report page is switched off in all but ``panda_all_outputs``.
     Medians over ``reps``.
     """
     import compileall
@@ -422,6 +422,8 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
     cases = {
         "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
         "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
+        # The quick start's own command: every output, report.html included.
+        "panda_all_outputs": adaptrack + ["run", "panda_payload", "--quiet", "--out", "pa"],
         # The same without running the controllers side by side (the processes above use the
         # default threads: the usable cores, at most one per controller).
         "panda_no_plots_one_thread": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet",
@@ -464,6 +466,7 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
+            "panda_all_outputs": "run panda_payload: every output (CSVs, seven figures, report.html), the quick start's command",
             "panda_no_plots_one_thread": "run panda_payload --no-plots --threads 1: the controllers one after another, "
                                          "each accuracy estimate after them",
             "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model baseline), diagnostics off, warm process",
@@ -471,7 +474,7 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
             "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
                                "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
             "lesson": "adaptrack run lesson --no-report: every output of the scenario (seven figures, diagnostics)",
-            "report": "report.html switched off (--no-report) in every adaptrack process",
+            "report": "report.html switched off (--no-report) in every adaptrack process but panda_all_outputs",
         },
     }
 
@@ -812,6 +815,10 @@ def markdown(r: dict) -> str:
              f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
         line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
              f"{x['panda_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_plots_over_loops_max']:g}×")
+        if "panda_all_outputs" in m:
+            line("`run panda_payload` with every output (report.html too: the quick start) / its two bare loops",
+                 f"{m['panda_all_outputs']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+                 f"{m['panda_all_outputs'] / m['panda_bare_loops']:.1f}×", "", "", "")
         if "panda_no_plots_one_thread" in m:
             line("`run panda_payload --no-plots --threads 1` (one after another) / its two bare loops",
                  f"{m['panda_no_plots_one_thread']:.2f} s / {m['panda_bare_loops']:.2f} s = "
@@ -904,6 +911,8 @@ def report(r: dict) -> None:
         row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
             f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
             x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
+        if "panda_all_outputs" in m:
+            rows.append(("   the same with every output (report.html)", f"{m['panda_all_outputs']:.2f} s", "", ""))
         if "panda_no_plots_one_thread" in m:
             rows.append(("   the same --no-plots, --threads 1", f"{m['panda_no_plots_one_thread']:.2f} s = "
                          f"{x['panda_no_plots_one_thread_over_loops']:.2f}x", "", ""))

@@ -32,6 +32,7 @@ SCENARIOS = ROOT / "scenarios"
 CASES = {  # two or three controllers each, on the native / numba and the reference engines
     "panda_payload": ["simulation.duration=2.0"],
     "two_link": ["simulation.duration=3.0"],
+    "ur5_realistic": ["simulation.duration=2.0"],  # seeded sensor and torque noise, saturation, sampled
     "lesson_sampled": ["simulation.duration=3.0", "compare=[fixed_model, computed_torque]",
                        "simulation.mode=sampled", "simulation.control_rate=500"],
 }
