@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from .assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
+from .assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from .controllers import Controller
 from .errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged, StiffnessError
 from .gains import Gains, StiffnessWarning, check_step
