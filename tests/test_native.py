@@ -111,6 +111,24 @@ def test_each_call_equals_the_binding_to_the_last_bit(bridge, name, rng, random_
         assert np.array_equal(j6, pin.computeJointJacobian(model, reference, q, joint).reshape(6, nv))
 
 
+@pytest.mark.parametrize("name", [*BUNDLED, "panda", "ur5", "xarm7"])
+def test_frame_positions_equal_the_bindings_to_the_last_bit(bridge, name, rng, random_configuration):
+    """The Cartesian figure's forward kinematics in C++ (one call for all rows) against Pinocchio's Python calls."""
+    robot = load_robot(name)
+    model = robot.model
+    frame = model.getFrameId(robot.end_effector)
+    q = np.array(list(random_configuration(model, rng, 50)))
+    got = bridge.frame_positions(model, model.createData(), q[:, ::1], frame)
+    reference = model.createData()
+    for k in range(len(q)):
+        pin.forwardKinematics(model, reference, q[k])
+        assert np.array_equal(got[k], pin.updateFramePlacement(model, reference, frame).translation), k
+    strided = np.asfortranarray(q)  # converted, not misread
+    assert np.array_equal(bridge.frame_positions(model, model.createData(), strided, frame), got)
+    with pytest.raises(native.NativeUnavailable, match="out of range"):
+        bridge.frame_positions(model, model.createData(), q, model.nframes)
+
+
 def test_addresses_are_checked(bridge, get_robot):
     model = get_robot("two_link_planar").model
     with pytest.raises(native.NativeUnavailable, match="not a pinocchio.Model"):

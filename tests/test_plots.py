@@ -154,31 +154,69 @@ def test_lesson_estimates_have_the_lessons_units(lesson):
     assert "cartesian" in specs
 
 
+def _ee_error_mm(robot, q, q_d) -> np.ndarray:
+    """p(q) - p(q_d) [mm] at every row, by forward kinematics (an independent loop)."""
+    model, data = robot.model, robot.model.createData()
+    frame = model.getFrameId(robot.end_effector)
+    out = np.empty((len(q), 3))
+    for k in range(len(q)):
+        pin.framesForwardKinematics(model, data, q[k])
+        p = data.oMf[frame].translation.copy()
+        pin.framesForwardKinematics(model, data, q_d[k])
+        out[k] = 1e3 * (p - data.oMf[frame].translation)
+    return out
+
+
 def test_cartesian_error_matches_the_jacobian_to_first_order(swap):
-    """p(q) - p(q_d) against J(q_d) e, an independent first-order computation."""
+    """p(q) - p(q_d) against J(q_d) e, an independent first-order computation, at each panel's own samples."""
     outcome, specs = swap
     robot = outcome.prepared.robot
     model, data = robot.model, robot.model.createData()
     frame = model.getFrameId(robot.end_effector)
     main = outcome.main
     panels = specs["cartesian"].panels
-    trace = next(t for t in panels[0].traces if t.label == main.controller)
     checked = 0
-    for k in np.linspace(0, len(trace.x) - 1, 12).astype(int):
-        i = int(np.argmin(np.abs(main.time - trace.x[k])))
-        q_d, e = main.q_d[i], main.e[i]
-        J = pin.computeFrameJacobian(model, data, q_d, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
-        first_order = 1e3 * J @ e
-        got = np.array([next(t for t in p.traces if t.label == main.controller).y[k] for p in panels[:3]])
-        bound = 1e3 * 5.0 * np.linalg.norm(e) ** 2 + 1e-9  # second-order remainder [mm]
-        assert np.linalg.norm(got - first_order) <= bound, (k, got, first_order)
-        norm = next(t for t in panels[3].traces if t.label == main.controller).y[k]
-        if np.isnan(norm):  # a log axis leaves zero out (t = 0: e = 0)
-            assert np.linalg.norm(got) == 0.0
-        else:
-            assert norm == pytest.approx(np.linalg.norm(got), rel=1e-12)
-        checked += 1
-    assert checked == 12
+    for axis, panel in enumerate(panels):
+        trace = next(t for t in panel.traces if t.label == main.controller)
+        for k in np.linspace(0, len(trace.x) - 1, 12).astype(int):
+            i = int(np.searchsorted(main.time, trace.x[k]))
+            assert main.time[i] == trace.x[k]  # every point is a sample of the run
+            q_d, e = main.q_d[i], main.e[i]
+            exact = _ee_error_mm(robot, main.q[i : i + 1], np.asarray([q_d]))[0]
+            if axis == 3:  # |p - p_d| (a log axis leaves zero out: t = 0, e = 0)
+                assert (np.isnan(trace.y[k]) and not exact.any()) or trace.y[k] == pytest.approx(np.linalg.norm(exact), rel=1e-12)
+                continue
+            J = pin.computeFrameJacobian(model, data, q_d, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+            bound = 1e3 * 5.0 * np.linalg.norm(e) ** 2 + 1e-9  # second-order remainder [mm]
+            assert abs(trace.y[k] - 1e3 * (J @ e)[axis]) <= bound, (axis, k)
+            assert trace.y[k] == pytest.approx(exact[axis], rel=1e-12, abs=1e-12)
+            checked += 1
+    assert checked == 36
+
+
+def test_cartesian_error_is_the_same_without_the_native_bridge(swap, monkeypatch):
+    """Its forward kinematics in Python (no native build) give the same figure data, bit for bit."""
+    import adaptrack.native
+
+    outcome, specs = swap
+    monkeypatch.setattr(adaptrack.native, "bridge", lambda *a, **k: None)
+    python = outcome_specs(outcome, ["cartesian"])[0]
+    for mine, theirs in zip(specs["cartesian"].panels, python.panels):
+        for a, b in zip(mine.traces, theirs.traces):
+            assert np.array_equal(a.x, b.x) and np.array_equal(a.y, b.y, equal_nan=True)
+
+
+def test_cartesian_error_keeps_the_extremes_of_every_sample(swap):
+    """Min/max decimation: each axis' largest and smallest error over all samples is drawn (a stride skipped them)."""
+    outcome, specs = swap
+    panels = specs["cartesian"].panels
+    for label, result in outcome.results.items():
+        full = _ee_error_mm(outcome.prepared.robot, result.q, np.asarray(result.q_d[:]))
+        for axis in range(3):
+            trace = next(t for t in panels[axis].traces if t.label == label)
+            assert len(trace.x) < len(result.time) / 2  # decimated
+            assert trace.y.max() == pytest.approx(full[:, axis].max(), rel=1e-12)
+            assert trace.y.min() == pytest.approx(full[:, axis].min(), rel=1e-12)
 
 
 def test_decimation_keeps_every_extreme_and_the_ends(rng):

@@ -18,6 +18,8 @@
 //   operation, in the same order, compiled with -ffp-contract=off and no fast-math, so that
 //   the runs equal the numba engine's to the last bit (tests/test_native.py);
 // * adaptrack_floor_loop: the Pinocchio calls of a step alone, for benchmarks/bench.py's floor.
+// * adaptrack_frame_positions: one frame's world position at each row of q (forward kinematics),
+//   for the Cartesian figure (adaptrack.plots), the same calls as Python's, without Python per row.
 
 #include <Python.h>
 
@@ -27,6 +29,8 @@
 #include <vector>
 
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
@@ -753,6 +757,21 @@ void adaptrack_floor_loop(const void *const *robot, const void *const *plant, i6
     const double *qk = q + k * nq, *vk = v + k * nv, *ak = a + k * nv;
     for (i64 c = 0; c < controller_stages; ++c) run.calls(qk, vk, ak, ak);
     for (i64 s = 0; s < stages; ++s) call_aba(pm, pd, qk, vk, ak, out.data());
+  }
+}
+
+// The world position of frame `frame` at each of `count` rows of `q` (count, nq): row k of
+// `out` (count, 3) is updateFramePlacement(model, data, frame).translation() after
+// forwardKinematics(model, data, q_k), as pinocchio's Python calls compute it.
+void adaptrack_frame_positions(const void *model, void *data, const double *q, i64 count, i64 frame, double *out) {
+  const Model &m = *static_cast<const Model *>(model);
+  Data &d = *static_cast<Data *>(data);
+  Arguments &args = arguments(m);
+  for (i64 k = 0; k < count; ++k) {
+    args.q = Eigen::Map<const Vector>(q + k * m.nq, m.nq);
+    pinocchio::forwardKinematics(m, d, args.q);
+    const auto &p = pinocchio::updateFramePlacement(m, d, static_cast<pinocchio::FrameIndex>(frame)).translation();
+    for (int i = 0; i < 3; ++i) out[3 * k + i] = p[i];
   }
 }
 

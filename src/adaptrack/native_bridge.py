@@ -83,6 +83,8 @@ class Bridge:
             setattr(self, f"_{name}", fn)
         self._floor_loop = loops.adaptrack_floor_loop
         self._floor_loop.restype, self._floor_loop.argtypes = None, [p, p, i, i, p, p, p, i, i, i]
+        self._frame_positions = loops.adaptrack_frame_positions
+        self._frame_positions.restype, self._frame_positions.argtypes = None, [p, p, p, i, i, p]
 
     def address(self, model, data) -> tuple[int, int]:
         """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
@@ -176,3 +178,19 @@ class Bridge:
         """
         self._floor_loop(_ptr(robot, "u"), _ptr(plant, "u"), plan, joint, _ptr(q), _ptr(v),
                          _ptr(a), q.shape[0], controller_stages, stages)
+
+    def frame_positions(self, model, data, q: np.ndarray, frame: int) -> np.ndarray:
+        """World position of frame ``frame`` at each row of ``q`` (forward kinematics), shape (rows, 3).
+
+        Args:
+            model, data: A ``pinocchio.Model`` with nq = nv and its ``pinocchio.Data`` (used as scratch).
+            q: Configurations, shape (rows, nq); converted to C-contiguous float64.
+            frame: The frame's index in ``model``.
+        """
+        (m, d), = self.models([(model, data)])
+        if not 0 <= frame < model.nframes:
+            raise NativeUnavailable(f"frame index {frame} out of range (the model has {model.nframes} frames)")
+        q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, model.nq)
+        out = np.empty((q.shape[0], 3))
+        self._frame_positions(int(m), int(d), _ptr(q), q.shape[0], int(frame), _ptr(out))
+        return out

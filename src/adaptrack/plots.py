@@ -350,25 +350,42 @@ def _cartesian(results, robot, colors, name, events, max_points) -> FigureSpec |
     data = model.createData()
     frame = model.getFrameId(robot.end_effector)
 
+    from .native import bridge
+
+    native = bridge()  # the native bridge when built: ~20x faster than a Python loop over the samples
+    fk, place = pin.forwardKinematics, pin.updateFramePlacement
+
     def positions(q):
+        if native is not None:
+            return native.frame_positions(model, data, q, frame)
         out = np.empty((len(q), 3))
         for k, qk in enumerate(q):
-            pin.framesForwardKinematics(model, data, qk)
-            out[k] = data.oMf[frame].translation
+            fk(model, data, qk)
+            out[k] = place(model, data, frame).translation
         return out
+
+    desired: dict[tuple[int, int], np.ndarray] = {}  # p(q_d) by block: every controller tracks the same q_d
+
+    def error_rows(result):  # rows a:b of [x, y, z, |p - p_d|] [mm], by blocks (never the whole run)
+        def rows(a, b):
+            if (a, b) not in desired:
+                desired[a, b] = positions(np.asarray(result.q_d[a:b]))
+            error_mm = 1e3 * (positions(result.q[a:b]) - desired[a, b])
+            return np.column_stack([error_mm, np.linalg.norm(error_mm, axis=1)])
+        return rows
 
     axes = ["x", "y", "z"]
     panels = [PanelSpec(f"{a} error [mm]") for a in axes] + [PanelSpec("|p - p_d| [mm]", log=True)]
     for label, result in results.items():
-        n = len(result.time)
-        index = np.unique(np.linspace(0, n - 1, min(n, max_points)).astype(int)) if n else np.zeros(0, int)
-        if not index.size:
+        if not len(result.time):
             continue
-        error_mm = 1e3 * (positions(result.q[index]) - positions(result.q_d[index]))
-        t = result.time[index]
+        # min/max per bucket, as the other figures: a short excursion is drawn, not skipped
+        series = decimate_columns(result.time, error_rows(result), max_points)
         for a in range(3):
-            panels[a].traces.append(TraceSpec(label, t, error_mm[:, a], colors[label], group=label))
-        panels[3].traces.append(TraceSpec(label, t, _positive(np.linalg.norm(error_mm, axis=1)), colors[label], group=label))
+            t, y = series[a]
+            panels[a].traces.append(TraceSpec(label, t, y, colors[label], group=label))
+        t, y = series[3]
+        panels[3].traces.append(TraceSpec(label, t, _positive(y), colors[label], group=label))
     return FigureSpec("cartesian", f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
                       panels, events, caption="world frame, millimetres; forward kinematics of the nominal model")
 
