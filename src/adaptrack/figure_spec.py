@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors", "decimate", "decimate_columns", "payload_events", "signal_rows"]
+__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors", "decimate", "decimate_columns", "payload_events", "positive", "signal_rows"]
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
@@ -107,6 +107,12 @@ class FigureSpec:
 # ----------------------------------------------------------------------------------------------
 # helpers
 # ----------------------------------------------------------------------------------------------
+
+
+def positive(y: np.ndarray) -> np.ndarray:
+    """For a log axis: non-positive values become gaps (NaN)."""
+    y = np.asarray(y, float)
+    return np.where(y > 0, y, np.nan)
 
 
 def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,

@@ -47,8 +47,10 @@ from .figure_spec import (
     decimate,
     decimate_columns,
     payload_events,
+    positive,
     signal_rows,
 )
+from .plot_cartesian import cartesian_figure
 from .plot_render import LOG_DECADES, log_axis, png_bytes, render_matplotlib
 
 __all__ = [
@@ -71,12 +73,6 @@ ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates"
 _LINES_PER_PANEL = 7
 _PARAM_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 _G = 9.81
-
-
-def _positive(y: np.ndarray) -> np.ndarray:
-    """For a log axis: non-positive values become gaps."""
-    y = np.asarray(y, float)
-    return np.where(y > 0, y, np.nan)
 
 
 def _joint_unit(model, j: int, derivative: int = 0) -> str:
@@ -290,13 +286,13 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         panels = [PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
                   for j, joint in enumerate(joints)]
         unit = _joint_unit(model, 0) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        panels.append(PanelSpec(f"||e|| [{unit}]", controller_traces("e", transform=lambda e: _positive(np.linalg.norm(e, axis=1))), log=True))
+        panels.append(PanelSpec(f"||e|| [{unit}]", controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))), log=True))
         out.append(FigureSpec("error", f"{name}: tracking error e = q - q_d", panels, events,
                               caption="per joint, then its Euclidean norm on a log scale"))
     if "lyapunov" in which:
         unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: _positive(np.linalg.norm(s, axis=1))), log=True)
-        v_panel = PanelSpec("V [J]", controller_traces("V", transform=_positive), log=True)
+        s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: positive(np.linalg.norm(s, axis=1))), log=True)
+        v_panel = PanelSpec("V [J]", controller_traces("V", transform=positive), log=True)
         fixed = [label for label, r in results.items() if r.V is None and r.theta_hat is None]
         outside = [label for label, r in results.items() if r.V is None and r.theta_hat is not None]
         reasons = []
@@ -328,7 +324,7 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         out.append(FigureSpec("torque", f"{name}: applied joint torques against the URDF effort limits", panels, events,
                               caption="dashed: +-effort limit of the joint (peak: largest |tau| of any controller, % of the limit)"))
     if "cartesian" in which:
-        spec = _cartesian(results, robot, colors, name, events, max_points)
+        spec = cartesian_figure(results, robot, colors, name, events, max_points)
         if spec is not None:
             out.append(spec)
     if "estimates" in which and main.theta_hat is not None and main.theta_hat.size:
@@ -336,58 +332,6 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
     if "identification" in which and main.diagnostics is not None:
         out.append(_identification(main, name, events, max_points))
     return out
-
-
-def _cartesian(results, robot, colors, name, events, max_points) -> FigureSpec | None:
-    """End-effector position error [mm], from forward kinematics of q and q_d."""
-    if robot is None:
-        return None
-    import pinocchio as pin
-
-    model = robot.model
-    if model.nq != model.nv:
-        return None  # joints with nq != nv (continuous, free) would need their own embedding
-    data = model.createData()
-    frame = model.getFrameId(robot.end_effector)
-
-    from .native import bridge
-
-    native = bridge()  # the native bridge when built: ~20x faster than a Python loop over the samples
-    fk, place = pin.forwardKinematics, pin.updateFramePlacement
-
-    def positions(q):
-        if native is not None:
-            return native.frame_positions(model, data, q, frame)
-        out = np.empty((len(q), 3))
-        for k, qk in enumerate(q):
-            fk(model, data, qk)
-            out[k] = place(model, data, frame).translation
-        return out
-
-    desired: dict[tuple[int, int], np.ndarray] = {}  # p(q_d) by block: every controller tracks the same q_d
-
-    def error_rows(result):  # rows a:b of [x, y, z, |p - p_d|] [mm], by blocks (never the whole run)
-        def rows(a, b):
-            if (a, b) not in desired:
-                desired[a, b] = positions(np.asarray(result.q_d[a:b]))
-            error_mm = 1e3 * (positions(result.q[a:b]) - desired[a, b])
-            return np.column_stack([error_mm, np.linalg.norm(error_mm, axis=1)])
-        return rows
-
-    axes = ["x", "y", "z"]
-    panels = [PanelSpec(f"{a} error [mm]") for a in axes] + [PanelSpec("|p - p_d| [mm]", log=True)]
-    for label, result in results.items():
-        if not len(result.time):
-            continue
-        # min/max per bucket, as the other figures: a short excursion is drawn, not skipped
-        series = decimate_columns(result.time, error_rows(result), max_points)
-        for a in range(3):
-            t, y = series[a]
-            panels[a].traces.append(TraceSpec(label, t, y, colors[label], group=label))
-        t, y = series[3]
-        panels[3].traces.append(TraceSpec(label, t, _positive(y), colors[label], group=label))
-    return FigureSpec("cartesian", f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
-                      panels, events, caption="world frame, millimetres; forward kinematics of the nominal model")
 
 
 def _seconds(t: float) -> str:
@@ -466,10 +410,10 @@ def _identification(main, name, events, max_points) -> FigureSpec:
         (f"identifiable subspace (base, rank {d.base_rank})", d.identifiable_error, "#1f77b4"),
         (f"excited by this run (rank {d.excited_rank})", d.excited_error, "#ff7f0e"),
     ):
-        x, yd = decimate(d.time, _positive(y), max_points)
+        x, yd = decimate(d.time, positive(y), max_points)
         err.traces.append(TraceSpec(label, x, yd, color, width=1.3, role="estimate"))
     exc = PanelSpec("lambda_min(int (YP)^T(YP) dt) [SI]", log=True)
-    x, y = decimate(d.time, _positive(d.excitation_min_eig), max_points)
+    x, y = decimate(d.time, positive(d.excitation_min_eig), max_points)
     exc.traces.append(TraceSpec(f"lambda_min, {d.window:g} s window", x, y, "#2ca02c",
                                 width=1.3, role="estimate"))
     if d.time.size and d.time[-1] > d.window:
