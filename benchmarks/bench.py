@@ -622,25 +622,14 @@ def bench_scenarios(reps: int) -> dict:
     out = {}
     for path in sorted(SCENARIOS.glob("*.yaml")):
         file = load_scenario(path, ["compare=[]"])
-        duration = float(file.scenario.simulation.duration)
         prepared = prepare(file)
-        sim = prepared.simulations[0]
-        sim.diagnostics = False
-        walls = []
-        for rep in range(reps + 1):  # the first run loads the kernels: not counted
-            started = time.perf_counter()
-            sim.run()
-            if rep:
-                walls.append(time.perf_counter() - started)
-        wall = median(walls)
         robot = prepared.robot.name
         sc = file.scenario
-        out[path.stem] = {
+        out[path.stem] = {  # loop_engine, plan: what engine="auto" ran
             "robot": robot, "controller": sc.controller.type,
             "law": sc.controller.adaptation.law if sc.controller.type == "slotine_li" else None,
+            **_timed_rtf(prepared, reps),
             "mode": sc.simulation.mode, "engine": getattr(sc.plant, "engine", "pinocchio"),
-            "loop_engine": sim.last_plan.engine, "plan": sim.last_plan.name,  # what engine="auto" ran
-            "simulated_s": duration, "wall_s": wall, "walls_s": walls, "rtf": duration / wall,
             "target_rtf": RTF_TARGETS.get(robot),
         }
     return out

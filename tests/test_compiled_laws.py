@@ -216,8 +216,12 @@ def test_logdet_hessian_solve_is_the_inverse_metric():
     assert np.allclose(physical.logdet_hessian_solve(stack, np.stack([v, v]))[1], 4.0 * x)
 
 
-@pytest.mark.parametrize("name, overrides", [("two_link_robust.yaml", ["simulation.duration=0.1"]),
-                                             ("panda_physically_consistent.yaml", ["simulation.duration=0.05"])])
+@pytest.mark.parametrize("name, overrides", [
+    ("two_link_robust.yaml", ["simulation.duration=0.1"]),
+    ("panda_physically_consistent.yaml", ["simulation.duration=0.05"]),
+    ("two_link_robust.yaml", ["simulation.mode=sampled", "simulation.control_rate=250", "simulation.duration=0.1",
+                              "plant.torque_noise=0.05"]),  # the sampled general loop
+])
 def test_the_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(name, overrides, monkeypatch):
     import adaptrack.engines.base as base
     import adaptrack.engines.compiled_runs as compiled_runs
@@ -301,31 +305,6 @@ def test_sampled_general_loop_compiled_equals_reference(name, overrides):
         sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])).simulations[0]
     assert sim.mode == "sampled"
     _both(sim)
-
-
-def test_sampled_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(monkeypatch):
-    import adaptrack.engines.base as base
-    import adaptrack.engines.compiled_runs as compiled_runs
-    from adaptrack.engines import choose
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sim = prepare(load_scenario(SCENARIOS / "two_link_robust.yaml", [
-            "compare=[]", "simulation.mode=sampled", "simulation.control_rate=250", "simulation.duration=0.1",
-            "plant.torque_noise=0.05"])).simulations[0]
-
-    def outcome(chunk):
-        for module in (base, compiled_runs):
-            monkeypatch.setattr(module, "CHUNK_STEPS", chunk)
-        problem = sim.problem()
-        chosen, plan = choose(problem, "numba")
-        return chosen.run(problem, plan)
-
-    whole = outcome(10**9)
-    for chunk in (7, 1):
-        parts = outcome(chunk)
-        for field in ("states", "torques", "commands"):
-            assert np.array_equal(getattr(whole, field), getattr(parts, field)), (chunk, field)
 
 
 def test_sampled_divergence_on_the_general_loop_is_reported_like_the_reference():

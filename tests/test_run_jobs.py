@@ -94,8 +94,11 @@ def test_settle_false_leaves_the_estimates_to_the_summary():
 
 
 def test_default_threads_are_the_cores_at_most_one_per_simulation():
+    from adaptrack.run_jobs import usable_cores
+
     assert default_threads(1) == 1
     assert 1 <= default_threads(8) <= 8
+    assert default_threads(8) == min(8, usable_cores())
     assert default_threads(0) == 1
 
 

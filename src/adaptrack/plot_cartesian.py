@@ -44,9 +44,11 @@ def cartesian_figure(results, robot, colors, name, events, max_points) -> Figure
             out[k] = place(model, data, frame).translation
         return out
 
-    desired: dict[tuple[int, int], np.ndarray] = {}  # p(q_d) by block: every controller tracks the same q_d
+    # p(q_d) by block, kept for the next controller (every one tracks the same q_d): 24 bytes per
+    # sample while this figure is computed
+    desired: dict[tuple[int, int], np.ndarray] = {}
 
-    def error_rows(result):  # rows a:b of [x, y, z, |p - p_d|] [mm], by blocks (never the whole run)
+    def error_rows(result):  # rows a:b of [x, y, z, |p - p_d|] [mm], by blocks (no full-length error array)
         def rows(a, b):
             if (a, b) not in desired:
                 desired[a, b] = positions(np.asarray(result.q_d[a:b]))

@@ -164,6 +164,7 @@ class PlotWorkers:
         self._idle = list(self._conns)
         try:
             self._wake = os.pipe()
+            os.set_blocking(self._wake[1], False)  # a full pipe already wakes the feeder: never wait on it
         except OSError:
             self._wake = None
 
@@ -200,7 +201,10 @@ class PlotWorkers:
                 self._pending.append((spec.filename, spec))
             self._pending.sort(key=lambda item: -_cost(item[1]))
             if self._idle and self._pending and self._feeding and self._wake is not None:
-                os.write(self._wake[1], b"!")  # the feeder waits on busy workers: an idle one has work now
+                try:  # the feeder waits on busy workers: an idle one has work now
+                    os.write(self._wake[1], b"!")
+                except BlockingIOError:
+                    pass
             if self._idle and self._pending and not self._feeding:
                 self._feeding = True
                 self._feeder = threading.Thread(target=self._feed, name="adaptrack-plot-feeder", daemon=True)

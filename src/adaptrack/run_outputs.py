@@ -388,7 +388,8 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
             from .report import packed_asset, report_figures
 
             charts = report_figures(outcome)
-            packed_asset("plotly"), packed_asset("meshcat")  # (kept for the page)
+            for asset in ("plotly", "meshcat"):  # packed once per process, kept for the page
+                packed_asset(asset)
         drawn = workers.collect() if workers is not None and workers.submitted else {}
         if order:
             if workers is not None:

@@ -173,20 +173,24 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     return LoopOutcome(states, torques)
 
 
-def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome:
-    """The sampled loop (ZOH, Euler adaptation) on the workspace; the reference sampled loop's arithmetic."""
-    nv, n, m = problem.nv, problem.n_samples, problem.control_steps
-    controller = problem.controller
-    workspace = workspace_for(controller)
+def _sampled_start(problem: Problem):
+    """A sampled run's workspace, bound (plant friction, control period, torque limits, bound), its
+    initial state and its three logs (states from x0, torques, commands)."""
+    nv, n = problem.nv, problem.n_samples
+    workspace = workspace_for(problem.controller)
     workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
-    limits = problem.torque_limits
-    workspace.bind_sampled(m * problem.dt, limits, problem.bound)
-    noise = problem.noise
+    workspace.bind_sampled(problem.control_steps * problem.dt, problem.torque_limits, problem.bound)
     x0 = problem.initial_state()
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
     states[0] = x0
-    bad = workspace.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m,
-                                noise, progress, bridge, CHUNK_STEPS)
+    return workspace, x0, states, torques, commands
+
+
+def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome:
+    """The sampled loop (ZOH, Euler adaptation) on the workspace; the reference sampled loop's arithmetic."""
+    workspace, x0, states, torques, commands = _sampled_start(problem)
+    bad = workspace.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),
+                                problem.control_steps, problem.noise, progress, bridge, CHUNK_STEPS)
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
@@ -227,19 +231,10 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
 
 def run_compiled_general_sampled(problem: Problem, progress=None) -> LoopOutcome:
     """The general loop in the sampled mode (:meth:`~adaptrack.compiled_laws.GeneralLoop.run_sampled`)."""
-    nv, n, m = problem.nv, problem.n_samples, problem.control_steps
-    controller = problem.controller
-    workspace = workspace_for(controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
-    limits = problem.torque_limits
-    workspace.bind_sampled(m * problem.dt, limits, problem.bound)
-    loop = general_loop_for(controller, workspace)
-    noise = problem.noise
-    x0 = problem.initial_state()
-    states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
-    states[0] = x0
-    bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem), m, noise,
-                           progress, CHUNK_STEPS)
+    workspace, x0, states, torques, commands = _sampled_start(problem)
+    loop = general_loop_for(problem.controller, workspace)
+    bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),
+                           problem.control_steps, problem.noise, progress, CHUNK_STEPS)
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
