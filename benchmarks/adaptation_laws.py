@@ -12,7 +12,7 @@ by ``--set``-style overrides, so each row can be reproduced with ``adaptrack run
 
 * **t(1 %)**: first time after which the identifiable parameter error
   ``‖V_rᵀ(φ̂ − φ)‖ / ‖V_rᵀφ‖`` stays below 1 % (V_r: row space of the regressor stacked along the
-  desired motion, :mod:`adaptrack.adaptation.metrics`); ``—`` if never within the run;
+  desired motion, :mod:`adaptrack.control.laws.metrics`); ``—`` if never within the run;
 * **id. error end**: that error at the end of the run;
 * **RMSE**: tracking RMSE over the run [rad];
 * **min λ(J)**: the smallest eigenvalue of the adapted bodies' pseudo-inertias over the whole run
@@ -36,12 +36,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from adaptrack import physical  # noqa: E402
-from adaptrack.adaptation import body_groups  # noqa: E402
-from adaptrack.adaptation.metrics import identifiable_basis, identifiable_error, settling_time  # noqa: E402
+from adaptrack.model import physical  # noqa: E402
+from adaptrack.control.laws import body_groups  # noqa: E402
+from adaptrack.control.laws.metrics import identifiable_basis, identifiable_error, settling_time  # noqa: E402
 from adaptrack.errors import InvalidParameter, SimulationDiverged  # noqa: E402
-from adaptrack.runner import prepare  # noqa: E402
-from adaptrack.scenario import load_scenario  # noqa: E402
+from adaptrack.scenario.runner import prepare  # noqa: E402
+from adaptrack.scenario.files import load_scenario  # noqa: E402
 
 SC = ROOT / "scenarios"
 
@@ -209,7 +209,7 @@ def main(argv=None) -> int:
         "least-squares gain `dP/dt = λP − PWᵀRWP`, `P(0) = Γ` (filtered momentum-form torque model, no "
         "acceleration); **physically consistent** `dθ̂_b/dt = −γ (∇²ψ(θ̂_b))⁻¹ (Yᵀs)_b`, ψ = −log det J "
         "(pseudo-inertia), viscous by the positive-keeping rule. See `docs/scenarios.md` "
-        "(`controller.adaptation`) and the module docs of `adaptrack.adaptation`.",
+        "(`controller.adaptation`) and the module docs of `adaptrack.control.laws`.",
         "",
         "Columns: **t(1 %)** first time after which the identifiable parameter error (projection on the row "
         "space of the regressor stacked along the desired motion) stays below 1 % (— : not within the run); "

@@ -11,8 +11,8 @@ b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link
    the step needs, called from Python on the run's states in an unrolled loop with nothing
    else (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
    evaluation + 4 aba). Plans: 2 computeJointTorqueRegressor, or for one adapted body
-   2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.compiled). Timed: the
-   default engine (``auto``: the native engine, adaptrack.native, built first if needed) and,
+   2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.engines.compiled). Timed: the
+   default engine (``auto``: the native engine, adaptrack.engines.native, built first if needed) and,
    interleaved, the numba engine (the Python loop of the same compiled kernels), profiled call
    by call;
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
@@ -54,9 +54,9 @@ sys.path.insert(0, str(HERE))
 
 import lesson_numpy  # noqa: E402
 
-from adaptrack.compiled import kernels, workspace_for  # noqa: E402
-from adaptrack.runner import prepare, write_outputs  # noqa: E402
-from adaptrack.scenario import load_scenario  # noqa: E402
+from adaptrack.engines.compiled import kernels, workspace_for  # noqa: E402
+from adaptrack.scenario.runner import prepare, write_outputs  # noqa: E402
+from adaptrack.scenario.files import load_scenario  # noqa: E402
 
 TARGETS = {
     "lesson_ratio_max": 1.0,
@@ -166,7 +166,7 @@ def _native_floor(model, samples, workspace, controller_stages: int, stages: int
     (``adaptrack_floor_loop``: no Python, no bindings): what the native loop cannot go below;
     its step minus this is its kernels and loop.
     """
-    from adaptrack import native
+    from adaptrack.engines import native
 
     bridge = native.bridge()
     q, v, a = (np.ascontiguousarray(x, dtype=float) for x in samples)
@@ -342,7 +342,7 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
 
 def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
     """Panda + payload, the whole Simulation.run: default path, Python loop, (NumPy path)."""
-    from adaptrack import native
+    from adaptrack.engines import native
 
     paths = ["default"] + (["loop"] if native.bridge() is not None else []) + (["numpy"] if with_numpy else [])
     walls: dict[str, list[float]] = {path: [] for path in paths}
@@ -549,15 +549,15 @@ def bench_first_step(reps: int) -> dict:
 
 
 def _default_threads() -> int:
-    """Threads ``adaptrack run panda_payload`` runs its two simulations on here (adaptrack.run_jobs)."""
-    from adaptrack.run_jobs import default_threads
+    """Threads ``adaptrack run panda_payload`` runs its two simulations on here (adaptrack.sim.jobs)."""
+    from adaptrack.sim.jobs import default_threads
 
     return default_threads(2)
 
 
 def _plot_workers() -> int:
     """How many processes ``adaptrack run`` draws its figures with on this machine."""
-    from adaptrack.plot_workers import PlotWorkers, usable_cores
+    from adaptrack.outputs.workers import PlotWorkers, usable_cores
 
     cores = usable_cores()
     return min(cores, PlotWorkers.MAX_WORKERS) if cores > 1 else 0
@@ -647,7 +647,7 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | Non
     try:
         from distributed import Client
 
-        from adaptrack.sweep import Sweep, local_cluster, run_sweep
+        from adaptrack.sweeps.sweep import Sweep, local_cluster, run_sweep
     except ImportError as exc:
         return {"skipped": f"dask[distributed] not installed ({exc})"}
     masses = [float(m) for m in np.round(np.linspace(0.5, 4.0, runs), 4)]
@@ -712,7 +712,7 @@ def main() -> int:
         return 0
     reps = 3 if args.quick else 7
     import adaptrack
-    from adaptrack import native
+    from adaptrack.engines import native
 
     if args.no_native:
         os.environ["ADAPTRACK_NATIVE"] = "off"

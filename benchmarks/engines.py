@@ -33,7 +33,7 @@ SRC = ROOT / "src" / "adaptrack"
 
 FIRST_STEP = (
     "import time, sys; t0 = float(sys.argv[1]); "
-    "from adaptrack.runner import prepare; from adaptrack.scenario import load_scenario; "
+    "from adaptrack.scenario.runner import prepare; from adaptrack.scenario.files import load_scenario; "
     "p = prepare(load_scenario(sys.argv[2], ['compare=[]', 'simulation.duration=0.001', "
     "'outputs.diagnostics=false'])); s = p.simulations[0]; s.engine = sys.argv[3]; s.lyapunov = False; "
     "s.run(); print(time.time() - t0)"
@@ -77,7 +77,7 @@ def main() -> int:
     parser.add_argument("--reps", type=int, default=5)
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT / "src"))
-    from adaptrack import native
+    from adaptrack.engines import native
 
     bridge = native.bridge()
     engines = ["reference", "numba"] + (["native"] if bridge is not None else [])

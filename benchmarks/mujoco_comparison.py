@@ -24,9 +24,9 @@ from pathlib import Path
 
 from ruamel.yaml import YAML
 
-from adaptrack.run_outputs import phase_table
-from adaptrack.runner import prepare
-from adaptrack.scenario import load_scenario
+from adaptrack.outputs.run_outputs import phase_table
+from adaptrack.scenario.runner import prepare
+from adaptrack.scenario.files import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 PLANTS = {

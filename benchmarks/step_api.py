@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.controllers import SlotineLi
-from adaptrack.runner import prepare
-from adaptrack.scenario import load_scenario
+from adaptrack.control import SlotineLi
+from adaptrack.scenario.runner import prepare
+from adaptrack.scenario.files import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

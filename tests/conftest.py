@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.robots import load_robot
+from adaptrack.model.robots import load_robot
 
 
 @functools.lru_cache(maxsize=None)

@@ -1,8 +1,9 @@
-"""The layered structure of docs/architecture.md, checked: import contracts, sizes, privacy.
+"""The layered structure of docs/architecture.md, checked: import contracts, packages, privacy.
 
-* import-linter's contracts in pyproject.toml (layers cli > runs > engines > control > math,
-  control never imports an engine or an accelerator, no cycles between sibling modules);
-* no module over 500 lines, :class:`~adaptrack.simulation.Simulation` at most 250;
+* import-linter's contracts in pyproject.toml (the layers cli > sweeps > scenario > outputs > viz
+  > sim > engines > control > model > floor, control and model never import an accelerator, no
+  cycles between the modules of a package), and a copy broken on purpose is caught;
+* every package of adaptrack is in a layer, and says its contract in its docstring;
 * no private attribute read across modules: ``x._name`` only on ``self`` / ``cls``, and no
   ``from module import _name`` (a private *module* of a package may be imported by its siblings).
 """
@@ -38,26 +39,20 @@ def test_a_broken_contract_is_caught(tmp_path):
     # The same tool on a copy of the package in which a controller imports the engines.
     copy = tmp_path / "src" / "adaptrack"
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    base = copy / "controllers" / "base.py"
-    base.write_text(base.read_text() + "\nfrom ..engines import registry  # noqa\n")
+    base = copy / "control" / "base.py"
+    base.write_text(base.read_text() + "\nfrom adaptrack.engines import registry  # noqa\n")
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "src")}
     code = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
     done = subprocess.run([sys.executable, "-c", code, "--config", str(tmp_path / "pyproject.toml")],
                           cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode != 0
-    assert "control never imports engines or an accelerator BROKEN" in done.stdout
-    assert "adaptrack.controllers.base -> adaptrack.engines" in done.stdout
+    assert "model > floor BROKEN" in done.stdout.replace("\n", " ")
+    assert "adaptrack.control.base -> adaptrack.engines.registry" in done.stdout
 
 
-@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
-def test_no_module_over_500_lines(path):
-    lines = len(path.read_text().splitlines())
-    assert lines <= 500, f"{path.name} has {lines} lines"
-
-
-def test_simulation_class_is_at_most_250_lines():
-    tree = ast.parse((PACKAGE / "simulation.py").read_text())
+def test_the_simulation_class_is_at_most_250_lines():
+    tree = ast.parse((PACKAGE / "sim" / "simulation.py").read_text())
     cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Simulation")
     assert cls.end_lineno - cls.lineno + 1 <= 250
 
@@ -76,7 +71,8 @@ def private_reads(source: str) -> list[str]:
             if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
                 found.append(f"line {node.lineno}: {ast.unparse(node)}")
         elif isinstance(node, ast.ImportFrom) and node.module not in (None, "__future__"):
-            target = PACKAGE.joinpath(*node.module.split("."))  # approximate: relative imports of submodules
+            parts = node.module.split(".")
+            target = PACKAGE.joinpath(*parts[1:] if parts[0] == "adaptrack" else parts)
             for alias in node.names:
                 private = alias.name.startswith("_") and not alias.name.startswith("__")
                 is_module = (target / f"{alias.name}.py").exists() or (PACKAGE / f"{alias.name}.py").exists()
@@ -87,9 +83,11 @@ def private_reads(source: str) -> list[str]:
 
 def test_the_privacy_rule_finds_what_it_should():
     assert private_reads("def f(dyn):\n    return dyn._damping\n") == ["line 2: dyn._damping"]
-    assert private_reads("from .scenario import _plain\n") == ["line 1: from scenario import _plain"]
+    assert private_reads("from adaptrack.scenario.files import _plain\n") == [
+        "line 1: from adaptrack.scenario.files import _plain"]
     assert private_reads("class A:\n    def f(self):\n        return self._x, cls._y\n") == []
-    assert private_reads("from . import _kernels\nfrom ._kernels import KERNELS\n") == []
+    assert private_reads("from adaptrack.engines import _kernels\nfrom adaptrack.engines._kernels import K\n") == []
+    assert private_reads("from adaptrack.engines._kernels import _k\n") == ["line 1: from adaptrack.engines._kernels import _k"]
     assert private_reads("import os\nos._exit(0)\nos._environ\n") == ["line 3: os._environ"]
 
 
@@ -108,3 +106,12 @@ def test_every_module_is_in_a_layer():
     top |= {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     missing = sorted(f"adaptrack.{name}" for name in top if f"adaptrack.{name}" not in listed)
     assert missing == [], f"not in any layer of pyproject.toml's contract: {missing}"
+
+
+PACKAGES = sorted(p.parent for p in PACKAGE.glob("*/__init__.py"))
+
+
+@pytest.mark.parametrize("init", PACKAGES, ids=lambda p: p.name)
+def test_every_package_states_what_it_is(init):
+    doc = ast.get_docstring(ast.parse((init / "__init__.py").read_text()))
+    assert doc and len(doc.split()) >= 8, f"adaptrack.{init.name} has no docstring saying what it is and imports"

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.mujoco_plant import MujocoPlant, MujocoSettings
-from adaptrack.runner import prepare
-from adaptrack.scenario import load_scenario
+from adaptrack.engines.mujoco_plant import MujocoPlant, MujocoSettings
+from adaptrack.scenario.runner import prepare
+from adaptrack.scenario.files import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 

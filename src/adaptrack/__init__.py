@@ -5,10 +5,10 @@ The main names, re-exported for convenience::
     from adaptrack import load_robot, ParameterSpace, Parameterization, SlotineLi, Gradient
     from adaptrack import Gains, sines, Simulation, Payload, ScheduledPayload
 
-Scenario files and the command line live in :mod:`adaptrack.scenario`, :mod:`adaptrack.runner`
-and :mod:`adaptrack.cli`; the meshcat viewer in :mod:`adaptrack.viz` (imported on demand).
+Scenario files and the command line live in :mod:`adaptrack.scenario.files`, :mod:`adaptrack.scenario.runner`
+and :mod:`adaptrack.cli.main`; the meshcat viewer in :mod:`adaptrack.viz` (imported on demand).
 
-The names are imported on first use (PEP 562), so ``import adaptrack.cli`` or
+The names are imported on first use (PEP 562), so ``import adaptrack.cli.main`` or
 ``import adaptrack.errors`` does not pay for Pinocchio, Numba and pydantic until a command
 needs them.
 """
@@ -20,15 +20,15 @@ from typing import TYPE_CHECKING
 
 #: Public name -> the submodule that defines it.
 _EXPORTS = {
-    "AdaptationLaw": "adaptation",
-    "Gradient": "adaptation",
-    "ComputedTorque": "controllers",
-    "Controller": "controllers",
-    "FixedModel": "controllers",
-    "PD": "controllers",
-    "PDGravity": "controllers",
-    "SlotineLi": "controllers",
-    "StepController": "controllers",
+    "AdaptationLaw": "control.laws",
+    "Gradient": "control.laws",
+    "ComputedTorque": "control",
+    "Controller": "control",
+    "FixedModel": "control",
+    "PD": "control",
+    "PDGravity": "control",
+    "SlotineLi": "control",
+    "StepController": "control",
     "AdaptrackError": "errors",
     "InvalidInertia": "errors",
     "InvalidParameter": "errors",
@@ -38,38 +38,38 @@ _EXPORTS = {
     "SimulationDiverged": "errors",
     "StiffnessError": "errors",
     "UnsupportedJoint": "errors",
-    "Gains": "gains",
-    "StiffnessWarning": "gains",
-    "check_step": "gains",
-    "INERTIAL_NAMES": "parameters",
-    "ParameterSpace": "parameters",
-    "Parameterization": "parameters",
-    "Dynamics": "regressor",
-    "Metrics": "results",
-    "Result": "results",
-    "Payload": "robots",
-    "Robot": "robots",
-    "RobotInfo": "robots",
-    "available_robots": "robots",
-    "load_robot": "robots",
-    "MujocoPlant": "mujoco_plant",
-    "MujocoSettings": "mujoco_plant",
-    "Plant": "simulation",
-    "ScheduledPayload": "simulation",
-    "Simulation": "simulation",
-    "simulate": "simulation",
-    "Quintic": "trajectories",
-    "Setpoint": "trajectories",
-    "SineSum": "trajectories",
-    "Trajectory": "trajectories",
-    "sines": "trajectories",
+    "Gains": "control.gains",
+    "StiffnessWarning": "control.gains",
+    "check_step": "control.gains",
+    "INERTIAL_NAMES": "model.parameters",
+    "ParameterSpace": "model.parameters",
+    "Parameterization": "model.parameters",
+    "Dynamics": "model.regressor",
+    "Metrics": "sim.results",
+    "Result": "sim.results",
+    "Payload": "model.robots",
+    "Robot": "model.robots",
+    "RobotInfo": "model.robots",
+    "available_robots": "model.robots",
+    "load_robot": "model.robots",
+    "MujocoPlant": "engines.mujoco_plant",
+    "MujocoSettings": "engines.mujoco_plant",
+    "Plant": "sim.simulation",
+    "ScheduledPayload": "sim.simulation",
+    "Simulation": "sim.simulation",
+    "simulate": "sim.simulation",
+    "Quintic": "control.trajectories",
+    "Setpoint": "control.trajectories",
+    "SineSum": "control.trajectories",
+    "Trajectory": "control.trajectories",
+    "sines": "control.trajectories",
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
-    from .adaptation import AdaptationLaw, Gradient
-    from .controllers import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi, StepController
-    from .mujoco_plant import MujocoPlant, MujocoSettings
-    from .errors import (
+    from adaptrack.control.laws import AdaptationLaw, Gradient
+    from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi, StepController
+    from adaptrack.engines.mujoco_plant import MujocoPlant, MujocoSettings
+    from adaptrack.errors import (
         AdaptrackError,
         InvalidInertia,
         InvalidParameter,
@@ -80,13 +80,13 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
         StiffnessError,
         UnsupportedJoint,
     )
-    from .gains import Gains, StiffnessWarning, check_step
-    from .parameters import INERTIAL_NAMES, Parameterization, ParameterSpace
-    from .regressor import Dynamics
-    from .results import Metrics, Result
-    from .robots import Payload, Robot, RobotInfo, available_robots, load_robot
-    from .simulation import Plant, ScheduledPayload, Simulation, simulate
-    from .trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
+    from adaptrack.control.gains import Gains, StiffnessWarning, check_step
+    from adaptrack.model.parameters import INERTIAL_NAMES, Parameterization, ParameterSpace
+    from adaptrack.model.regressor import Dynamics
+    from adaptrack.sim.results import Metrics, Result
+    from adaptrack.model.robots import Payload, Robot, RobotInfo, available_robots, load_robot
+    from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation, simulate
+    from adaptrack.control.trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
 
 __all__ = [
     "INERTIAL_NAMES",

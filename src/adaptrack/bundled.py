@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from .errors import AdaptrackError, ModelError, ScenarioError
+from adaptrack.errors import AdaptrackError, ModelError, ScenarioError
 
 #: URDFs bundled with the package, by name (file ``robots/<name>.urdf``), with a description.
 BUNDLED_ROBOTS = {

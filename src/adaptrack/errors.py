@@ -106,7 +106,7 @@ class SimulationDiverged(AdaptrackError):
         time: Simulated time in [s] of the first non-finite value.
         quantity: Which state went non-finite ("q", "dq", "theta_hat", "tau").
         index_name: Joint (or parameter) name of the first non-finite entry.
-        result: The partial :class:`adaptrack.simulation.Result` up to the last finite sample.
+        result: The partial :class:`adaptrack.sim.simulation.Result` up to the last finite sample.
     """
 
     def __init__(self, time: float, quantity: str, index_name: str, result=None, *, bound: float | None = None):

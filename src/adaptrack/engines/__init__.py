@@ -1,8 +1,8 @@
 """Engines: the closed loop, written once per engine, chosen by name or ``"auto"``.
 
-Layering (``docs/architecture.md``): engines sit above the control layer (controllers and
-laws declare what they are, :attr:`~adaptrack.controllers.Controller.declaration`) and below
-the runs (:class:`~adaptrack.simulation.Simulation` builds a :class:`Problem`, picks an engine
+Layering (``docs/architecture.md``): engines import control, model and the floor; they sit above the control layer (controllers and
+laws declare what they are, :attr:`~adaptrack.control.Controller.declaration`) and below
+the runs (:class:`~adaptrack.sim.simulation.Simulation` builds a :class:`Problem`, picks an engine
 with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 
 * ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller;
@@ -11,10 +11,10 @@ with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 * ``native``: the step loop in C++ calling Pinocchio's C++ through the bridge (built on request).
 """
 
-from .base import Divergence, Engine, LoopOutcome, Plan, Problem
-from .plant import Plant, ScheduledPayload
-from .reference import apply_torque, measure
-from .registry import EngineStatus, available_engines, choose, engine, engine_names, register
+from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem
+from adaptrack.engines.plant import Plant, ScheduledPayload
+from adaptrack.engines.reference import apply_torque, measure
+from adaptrack.engines.registry import EngineStatus, available_engines, choose, engine, engine_names, register
 
 __all__ = [
     "Divergence",

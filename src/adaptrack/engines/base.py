@@ -4,8 +4,8 @@ An engine is a module under :mod:`adaptrack.engines` holding one :class:`Engine`
 :class:`Problem` (a declared controller, a plant, the desired motion on the grid, the mode), it
 says whether it can run it (:meth:`Engine.plan`: a :class:`Plan`, or the reason it cannot) and
 runs it (:meth:`Engine.run`), returning the logged arrays as a :class:`LoopOutcome`. It never
-builds the :class:`~adaptrack.results.Result`: that is the run layer's
-(:class:`~adaptrack.simulation.Simulation`), the same for every engine.
+builds the :class:`~adaptrack.sim.results.Result`: that is the run layer's
+(:class:`~adaptrack.sim.simulation.Simulation`), the same for every engine.
 
 The desired motion is not held for the whole run: engines ask for it a chunk of steps at a
 time (:meth:`Problem.desired`, :meth:`Problem.desired_midpoints`, :meth:`Problem.desired_table`,
@@ -32,10 +32,10 @@ class Problem:
     r"""One closed-loop run as the engines see it (built by the simulation, read-only for them).
 
     Attributes:
-        controller: The controller (its :attr:`~adaptrack.controllers.Controller.declaration`
+        controller: The controller (its :attr:`~adaptrack.control.Controller.declaration`
             says what it is).
         plant: The true arm, :class:`~adaptrack.engines.plant.Plant` (Pinocchio RK4).
-        trajectory: The desired motion (:class:`~adaptrack.trajectories.Trajectory`).
+        trajectory: The desired motion (:class:`~adaptrack.control.trajectories.Trajectory`).
         joint_names: Joint names, for messages.
         dt: Integration step [s].
         n_samples: Logged samples (steps + 1).
@@ -50,7 +50,7 @@ class Problem:
         ideal: No saturation, no noise, continuous: the lesson's loop.
         bound: ``|state|`` beyond which the noisy / sampled loops report divergence
             (``None``: only non-finite values count).
-        mujoco_plant: The MuJoCo plant (:class:`~adaptrack.mujoco_plant.MujocoPlant`) when the
+        mujoco_plant: The MuJoCo plant (:class:`~adaptrack.engines.mujoco_plant.MujocoPlant`) when the
             run is on it (then only the ``mujoco`` engine applies), else ``None``.
     """
 

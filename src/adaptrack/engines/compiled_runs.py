@@ -1,16 +1,16 @@
 """The runs shared by the ``numba`` and ``native`` engines: a problem through a compiled workspace.
 
-Both engines hold the same kernels (:mod:`adaptrack._kernels`) and workspace
-(:class:`~adaptrack.compiled.CompiledGradient`); ``numba`` drives them from a Python loop of
+Both engines hold the same kernels (:mod:`adaptrack.engines._kernels`) and workspace
+(:class:`~adaptrack.engines.compiled.CompiledGradient`); ``numba`` drives them from a Python loop of
 Pinocchio's bindings, ``native`` from one compiled loop through the C++ bridge. Which
 declarations they accept is :func:`compiled_refusal`'s answer; what they return is the
 reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays to rounding.
 
 **Chunks (the drivers' contract).** The desired motion is never built for the whole run: the
-drivers (:meth:`CompiledGradient.run_rk4 <adaptrack.compiled.CompiledGradient.run_rk4>`,
+drivers (:meth:`CompiledGradient.run_rk4 <adaptrack.engines.compiled.CompiledGradient.run_rk4>`,
 ``run_sampled``, and the native loop) take ``desired(base, stop)``, the table of
 :meth:`Problem.desired_table <adaptrack.engines.base.Problem.desired_table>` from grid point
-``base`` to ``stop``, and ask for it one chunk at a time (:func:`adaptrack.compiled.chunk_plan`,
+``base`` to ``stop``, and ask for it one chunk at a time (:func:`adaptrack.engines.compiled.chunk_plan`,
 :data:`~adaptrack.engines.base.CHUNK_STEPS` steps). Per chunk the kernels get *views* from
 row ``base`` — ``states[base:]``, ``torques[base:]``, ``commands[base:]``, the noise rows from
 ``base // control_steps``, the phase switches minus ``base`` — and run the local steps
@@ -21,7 +21,7 @@ carries across chunks in the workspace (plant and controller states alike), so t
 are those of one call to the last bit. A new loop (e.g. a C++ one) keeps this contract:
 a table for steps ``base .. stop`` and the state at ``base`` where the last chunk left it.
 The ``numba`` engine also runs what :func:`general_refusal` accepts (modified laws, the
-continuous realistic plant) on the general loop of :mod:`adaptrack.compiled_laws`
+continuous realistic plant) on the general loop of :mod:`adaptrack.engines.compiled_laws`
 (:func:`run_compiled_general`).
 """
 
@@ -34,10 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
-from ..compiled_laws import general_loop_for, law_refusal
-from ..errors import InvalidParameter
-from .base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
+from adaptrack.engines.compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
+from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
+from adaptrack.errors import InvalidParameter
+from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
 __all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
            "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
@@ -82,7 +82,7 @@ def guarded(run, *args):
     except Exception as exc:
         if not _from_numba_cache(exc):
             raise
-        folder = Path(__file__).resolve().parents[1] / "__pycache__"
+        folder = Path(__file__).resolve().parent / "__pycache__"  # the kernels sit beside this module
         _BROKEN.append(f"Numba's cache of the compiled kernels did not load ({type(exc).__name__}: {exc}); "
                        f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR")
         raise CompiledEngineFailed(_BROKEN[-1]) from None
@@ -108,7 +108,7 @@ def compiled_refusal(problem: Problem) -> str | None:
 
 
 def general_refusal(problem: Problem) -> str | None:
-    """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.compiled_laws`) cannot run ``problem``.
+    """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
 
     That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
     physically consistent laws, the robust modifications but the physical-floor projection,
@@ -128,7 +128,7 @@ def general_refusal(problem: Problem) -> str | None:
 
 
 def plan_name(problem: Problem) -> str:
-    """The workspace's Pinocchio plan (:mod:`adaptrack.compiled`).
+    """The workspace's Pinocchio plan (:mod:`adaptrack.engines.compiled`).
 
     ``"known"``: computed torque (two RNEAs of the fixed model); ``"body"``: one adapted body
     (RNEA, body regressors, Jacobian); ``"columns"`` / ``"basis"``: two joint-torque regressors,
@@ -195,7 +195,7 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
 
 
 def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
-    """The general continuous loop (:class:`~adaptrack.compiled_laws.GeneralLoop`): modified laws, realistic plant."""
+    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`): modified laws, realistic plant."""
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
@@ -230,7 +230,7 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
 
 
 def run_compiled_general_sampled(problem: Problem, progress=None) -> LoopOutcome:
-    """The general loop in the sampled mode (:meth:`~adaptrack.compiled_laws.GeneralLoop.run_sampled`)."""
+    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`)."""
     workspace, x0, states, torques, commands = _sampled_start(problem)
     loop = general_loop_for(problem.controller, workspace)
     bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),

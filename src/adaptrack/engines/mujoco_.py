@@ -1,6 +1,6 @@
 """The ``mujoco`` engine: the plant integrated by MuJoCo, the controller through its step API.
 
-The MuJoCo plant (:mod:`adaptrack.mujoco_plant`, built from the same URDF) is another plant,
+The MuJoCo plant (:mod:`adaptrack.engines.mujoco_plant`, built from the same URDF) is another plant,
 not another way of integrating the Pinocchio one, so this engine applies exactly to the
 problems that carry one (``Simulation(..., mujoco=settings)``, ``plant.engine: mujoco``), and
 the other engines refuse those. The loop is :func:`mujoco_loop`: a robot
@@ -16,8 +16,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..errors import InvalidParameter
-from .base import Divergence, Engine, LoopOutcome, Plan, Problem
+from adaptrack.errors import InvalidParameter
+from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem
 
 __all__ = ["MujocoEngine", "mujoco_loop", "mujoco_plant_for", "step_timing"]
 
@@ -29,7 +29,7 @@ def mujoco_plant_for(sim, settings, coulomb):
         InvalidParameter: The MuJoCo plant needs the sampled mode, no smoothed Coulomb term, a
             timestep dividing ``dt``, a ctrlrange to saturate at.
     """
-    from ..mujoco_plant import MujocoPlant
+    from adaptrack.engines.mujoco_plant import MujocoPlant
 
     if sim.mode != "sampled":
         raise InvalidParameter("the MuJoCo plant runs the controller sampled: mode must be 'sampled'")
@@ -50,7 +50,7 @@ def mujoco_loop(problem, plant, trajectory, control_rate: float, progress=None):
     r"""The closed loop on MuJoCo, written as a robot driver would write it.
 
     Every ``problem.control_steps`` logged steps of ``problem.dt``: read the (noisy) state,
-    ``tau = ctrl.step(t, q, dq)`` (:class:`~adaptrack.controllers.step.StepController`), apply the
+    ``tau = ctrl.step(t, q, dq)`` (:class:`~adaptrack.control.step.StepController`), apply the
     (noisy) torque to the motors, let MuJoCo run ``dt / timestep`` steps per logged step with the
     command held. The logged estimates are held between samples, as the sampled simulation logs
     them.
@@ -127,7 +127,7 @@ def mujoco_loop(problem, plant, trajectory, control_rate: float, progress=None):
 
 
 def step_timing(ctrl) -> dict:
-    """Timing of a :class:`~adaptrack.controllers.step.StepController`'s calls [us] (for summaries)."""
+    """Timing of a :class:`~adaptrack.control.step.StepController`'s calls [us] (for summaries)."""
     return {"calls": ctrl.call_count, "first_us": 1e6 * ctrl.first_call_time, "mean_us": 1e6 * ctrl.mean_call_time,
             "worst_us": 1e6 * ctrl.worst_call_time}
 

@@ -1,7 +1,7 @@
 """The ``native`` engine: the whole step loop in C++, calling Pinocchio's C++ directly.
 
 The loops of the bridge (``_native.cpp``, built on request: ``adaptrack native --build``; loaded
-by :mod:`adaptrack.native`) on the workspace of :class:`~adaptrack.compiled.CompiledGradient`:
+by :mod:`adaptrack.engines.native`) on the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient`:
 the continuous RK4 loop, the sampled loop (ZOH, noise, saturation), every Pinocchio plan
 (``known``, ``body``, ``columns``, ``basis``), and the 1-DOF closed form of
 :mod:`adaptrack.engines.scalar`. No Python per step and no Numba in the process; the
@@ -11,9 +11,9 @@ bit (``tests/test_native.py``).
 
 from __future__ import annotations
 
-from .base import Engine, LoopOutcome, Plan, Problem
-from .compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
-from .scalar import scalar_model
+from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
+from adaptrack.engines.compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from adaptrack.engines.scalar import scalar_model
 
 __all__ = ["NativeEngine"]
 
@@ -26,7 +26,7 @@ class NativeEngine(Engine):
     releases_gil = True  # (ctypes releases it for each call of the C++ loop)
 
     def unavailable(self) -> str | None:
-        from .. import native
+        from adaptrack.engines import native
 
         return native.unavailable()
 
@@ -41,7 +41,7 @@ class NativeEngine(Engine):
         return Plan(self.name, plan_name(problem), rank=20, note="one C++ loop, Pinocchio's C++ called directly")
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
-        from .. import native
+        from adaptrack.engines import native
 
         bridge = native.bridge(wait=False)
         if plan.name == "scalar":

@@ -1,17 +1,17 @@
-"""The ``numba`` engine: the compiled kernels of :mod:`adaptrack.compiled` in a Python loop.
+"""The ``numba`` engine: the compiled kernels of :mod:`adaptrack.engines.compiled` in a Python loop.
 
 Per RK4 stage: Pinocchio's Python bindings (two regressors, or two RNEAs and the body
 regressors, then ABA) and two dispatches into Numba kernels that do everything between them.
 For one joint it has a cheaper plan still, the closed form of :mod:`adaptrack.engines.scalar`.
 Accepts the declarations :func:`~adaptrack.engines.compiled_runs.compiled_refusal` accepts on
 the plain loops, and those :func:`~adaptrack.engines.compiled_runs.general_refusal` accepts on
-the general loop of :mod:`adaptrack.compiled_laws` (the modified laws, the realistic plant).
+the general loop of :mod:`adaptrack.engines.compiled_laws` (the modified laws, the realistic plant).
 """
 
 from __future__ import annotations
 
-from .base import Engine, LoopOutcome, Plan, Problem
-from .compiled_runs import (
+from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
+from adaptrack.engines.compiled_runs import (
     compiled_refusal,
     compiled_unavailable,
     general_refusal,
@@ -22,7 +22,7 @@ from .compiled_runs import (
     run_compiled_general_sampled,
     run_compiled_sampled,
 )
-from .scalar import scalar_model
+from adaptrack.engines.scalar import scalar_model
 
 __all__ = ["NumbaEngine"]
 

@@ -2,7 +2,7 @@
 
 Payload events (attach at ``t_on``, detach at ``t_off``) take effect at the first step boundary
 at or after the event time, so that RK4 never integrates across a jump of the plant. Each
-payload phase has its own true model (:class:`~adaptrack.regressor.Dynamics`, with the joint
+payload phase has its own true model (:class:`~adaptrack.model.regressor.Dynamics`, with the joint
 friction that Pinocchio's ABA does not apply) and its own true parameter vector.
 """
 
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidParameter
-from ..parameters import DEFAULT_COULOMB_EPSILON, ParameterSpace
-from ..regressor import Dynamics
-from ..robots import Payload, Robot
+from adaptrack.errors import InvalidParameter
+from adaptrack.model.parameters import DEFAULT_COULOMB_EPSILON, ParameterSpace
+from adaptrack.model.regressor import Dynamics
+from adaptrack.model.robots import Payload, Robot
 
 __all__ = ["Plant", "ScheduledPayload"]
 

@@ -1,8 +1,8 @@
 r"""The reference engine: the closed loop in NumPy, once for continuous and once for sampled control.
 
 Every declared controller runs here with no engine code of its own: the loop calls the
-controller's :meth:`~adaptrack.controllers.Controller.evaluate_into` (its equations on NumPy)
-and the plant's :meth:`~adaptrack.regressor.Dynamics.forward_dynamics` (Pinocchio's ABA plus
+controller's :meth:`~adaptrack.control.Controller.evaluate_into` (its equations on NumPy)
+and the plant's :meth:`~adaptrack.model.regressor.Dynamics.forward_dynamics` (Pinocchio's ABA plus
 the joint friction). The accelerated engines are checked against these loops.
 
 * **Continuous** (:func:`continuous_loop`): RK4 on :math:`x = [q, \dot q, \xi]`, the controller's
@@ -11,7 +11,7 @@ the joint friction). The accelerated engines are checked against these loops.
   :math:`x \mathrel{+}= \tfrac{dt}{6}(k_1 + 2k_2 + 2k_3 + k_4)` in this order. Sensor and torque
   noise are drawn once per step and held over its four stages; saturation clips the applied torque.
 * **Sampled** (:func:`sampled_loop`): at each sample instant the digital controller
-  (:class:`~adaptrack.controllers.step.StepController`, the same update a robot loop calls)
+  (:class:`~adaptrack.control.step.StepController`, the same update a robot loop calls)
   reads the (noisy) measurement, computes the torque (held by a zero-order hold over the period
   :math:`T_c`) and integrates its own states over :math:`T_c` with the measurement frozen
   (explicit Euler, or RK4), taking effect at the next sample; the plant runs RK4 substeps of ``dt``.
@@ -27,8 +27,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..controllers.step import StepController
-from .base import CHUNK_STEPS, Divergence, Engine, LoopOutcome, Plan, Problem
+from adaptrack.control.step import StepController
+from adaptrack.engines.base import CHUNK_STEPS, Divergence, Engine, LoopOutcome, Plan, Problem
 
 __all__ = ["ReferenceEngine", "apply_torque", "continuous_loop", "measure", "sampled_loop"]
 
@@ -159,7 +159,7 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
 
 
 def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None = None) -> LoopOutcome:
-    """The sampled closed loop: a :class:`~adaptrack.controllers.step.StepController` every ``control_steps`` steps."""
+    """The sampled closed loop: a :class:`~adaptrack.control.step.StepController` every ``control_steps`` steps."""
     nv, n, dt, m = problem.nv, problem.n_samples, problem.dt, problem.control_steps
     half = 0.5 * dt
     plant = problem.plant

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from ..compiled import kernels
-from .base import Divergence, LoopOutcome, Problem
+from adaptrack.engines.compiled import kernels
+from adaptrack.engines.base import Divergence, LoopOutcome, Problem
 
 __all__ = ["ScalarModel", "scalar_model"]
 
@@ -34,7 +34,7 @@ class ScalarModel:
         Args:
             problem: The run.
             progress: ``progress(done, total)`` now and then.
-            bridge: The loaded native bridge (:func:`adaptrack.native.bridge`): its C++ loop
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): its C++ loop
                 (the same arithmetic, no Numba); ``None``: the Numba kernel.
         """
         rows, known_terms, plants, lam, kd = self.rows, self.known_terms, self.plants, self.lam, self.kd

@@ -1,4 +1,4 @@
-"""meshcat visualization of adaptive-control runs.
+"""meshcat visualization of adaptive-control runs (imports sim's results, model and the floor).
 
 Public API::
 
@@ -23,10 +23,10 @@ import math
 import signal
 import time
 
-from .offline import export_html, notebook_viewer, scene_html, write_html
-from .playback import play, record_animation
-from .scene import PayloadEntry, RobotScene, VizError, payload_box_size
-from .server import ViewerServer, wait_for_user
+from adaptrack.viz.offline import export_html, notebook_viewer, scene_html, write_html
+from adaptrack.viz.playback import play, record_animation
+from adaptrack.viz.scene import PayloadEntry, RobotScene, VizError, payload_box_size
+from adaptrack.viz.server import ViewerServer, wait_for_user
 
 __all__ = [
     "PayloadEntry",
@@ -71,7 +71,7 @@ def show_run(
     shut the server down.
 
     Args:
-        robot: A :class:`adaptrack.robots.Robot`.
+        robot: A :class:`adaptrack.model.robots.Robot`.
         times: Sample times (N,), seconds.
         q: Actual joint positions (N, nv).
         q_d: Desired joint positions (N, nv), or ``None``.
@@ -90,8 +90,8 @@ def show_run(
     Returns:
         Why the wait ended: ``"enter"``, ``"interrupt"``, ``"timeout"`` or ``"no-input"``.
     """
-    from .offline import frame_samples
-    from .playback import check_trajectory
+    from adaptrack.viz.offline import frame_samples
+    from adaptrack.viz.playback import check_trajectory
 
     times, q, q_d = check_trajectory(times, q, q_d, robot.model.nv)
     if html is not None:

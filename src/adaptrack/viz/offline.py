@@ -15,8 +15,8 @@ import json
 import math
 from pathlib import Path
 
-from .playback import check_trajectory, record_animation
-from .scene import RobotScene
+from adaptrack.viz.playback import check_trajectory, record_animation
+from adaptrack.viz.scene import RobotScene
 
 __all__ = ["RecordingWindow", "notebook_viewer", "scene_html", "write_html", "export_html",
            "offline_visualizer"]
@@ -204,7 +204,7 @@ def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: flo
 
     Args:
         path: Output file.
-        robot: A :class:`adaptrack.robots.Robot`.
+        robot: A :class:`adaptrack.model.robots.Robot`.
         times: Sample times (N,), seconds.
         q: Actual joint positions (N, nv), rad or m.
         q_d: Desired joint positions (N, nv), or ``None`` (no separate ghost motion).
@@ -219,7 +219,7 @@ def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: flo
     """
     text = scene_html(robot, times, q, q_d, payload_schedule, fps=fps, ghost=ghost,
                       title=title, autoplay=autoplay)
-    from ..results import atomic_write_text
+    from adaptrack.io.atomic import atomic_write_text
 
     path = Path(path)
     atomic_write_text(path, text)

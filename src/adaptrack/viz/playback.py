@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .scene import RobotScene, VizError
+from adaptrack.viz.scene import RobotScene, VizError
 
 __all__ = ["check_trajectory", "play", "record_animation", "resample"]
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..errors import AdaptrackError
-from .meshes import coal_module, geometry_mesh
+from adaptrack.errors import AdaptrackError
+from adaptrack.viz.meshes import coal_module, geometry_mesh
 
 __all__ = ["PayloadEntry", "RobotScene", "payload_box_size", "rgb_int"]
 
@@ -174,7 +174,7 @@ class RobotScene:
 
     Args:
         vis: A ``meshcat.Visualizer`` (live server) or a recorder from :mod:`adaptrack.viz`.
-        robot: A :class:`adaptrack.robots.Robot`.
+        robot: A :class:`adaptrack.model.robots.Robot`.
         ghost: Draw the translucent ghost of the desired motion.
         payload_schedule: ``(payload, t_on, t_off)`` tuples (seconds; ``t_off`` may be
             ``math.inf``); a payload is drawn at ``payload.frame`` while attached.

@@ -18,7 +18,7 @@ import tempfile
 import time
 import webbrowser
 
-from .scene import VizError
+from adaptrack.viz.scene import VizError
 
 __all__ = ["ViewerServer", "wait_for_user"]
 

@@ -1,0 +1,202 @@
+r"""The controller one sample at a time: the API a robot loop (or a foreign simulator) calls.
+
+.. code-block:: python
+
+    ctrl = controller.stepper(trajectory, control_rate=1000.0)
+    for each sample:  tau = ctrl.step(t, q, dq)
+
+At each call the controller reads the measured state and the desired motion at ``t``, returns
+the torque to hold for one sample period :math:`T_c = 1/f_c` (zero-order hold), and advances
+its own states (the estimates :math:`\hat\phi` and a law's internal states) over :math:`T_c`
+with the measurements frozen — by explicit Euler (what a real controller does, default) or
+RK4. This is the digital controller of the sampled simulation (``mode="sampled"``) exactly:
+:class:`SampledController` is the one implementation of the per-sample update, and the
+sampled simulation calls it too, so a plain Python loop of :meth:`StepController.step` gives
+its results bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from adaptrack.errors import InvalidParameter
+
+if TYPE_CHECKING:
+    from adaptrack.control.base import Controller
+
+__all__ = ["SampledController", "StepController"]
+
+
+class SampledController:
+    r"""The per-sample update of a digital controller (one implementation for every loop).
+
+    At a sample the controller computes :math:`\tau` from its current states, then integrates
+    the states over the period :math:`T_c` with the measurement and desired motion frozen —
+    explicit Euler or RK4 — into :attr:`pending`; the caller makes them current at the next
+    sample (the sampled simulation logs the held states until then).
+
+    Args:
+        controller: The controller.
+        period: :math:`T_c` [s].
+        integrator: ``"euler"`` or ``"rk4"``.
+
+    Attributes:
+        tau_command: The last commanded torque [N m], shape (nv,) (reused by the next call).
+        pending: The states at the next sample, shape (n_states,).
+    """
+
+    def __init__(self, controller: Controller, period: float, integrator: str = "euler"):
+        if integrator not in ("euler", "rk4"):
+            raise InvalidParameter(f"adaptation_integrator must be 'euler' or 'rk4', got {integrator!r}")
+        self.controller = controller
+        self.period = float(period)
+        self.integrator = integrator
+        nv = controller.gains.Lambda.shape[0]
+        size = controller.n_states
+        self.tau_command = np.empty(nv)
+        self.pending = np.empty(size)
+        self._rate, self._r2, self._r3, self._r4, self._stage = (np.empty(size) for _ in range(5))
+        self._tau_scratch = np.empty(nv)
+
+    def update(self, q, dq, q_d, dq_d, ddq_d, state, integrate: bool = True) -> np.ndarray:
+        """Torque [N m] for the measured ``q``, ``dq`` (shape (nv,)); the next states into :attr:`pending`.
+
+        Args:
+            q, dq: Measured joint positions [rad] and velocities [rad/s].
+            q_d, dq_d, ddq_d: Desired motion at the sample.
+            state: The controller's states now, shape (n_states,) (not modified).
+            integrate: Also integrate the states over the period (``False`` at the last sample).
+
+        Returns:
+            The commanded torque (:attr:`tau_command`, reused by the next call).
+        """
+        evaluate_into, period = self.controller.evaluate_into, self.period
+        rate, tau = self._rate, self.tau_command
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, state, tau, rate)
+        if not integrate or state.size == 0:
+            return tau
+        if self.integrator == "euler":
+            np.add(state, period * rate, out=self.pending)
+            return tau
+        stage, scratch, r2, r3, r4 = self._stage, self._tau_scratch, self._r2, self._r3, self._r4
+        np.add(state, 0.5 * period * rate, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r2)
+        np.add(state, 0.5 * period * r2, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r3)
+        np.add(state, period * r3, out=stage)
+        evaluate_into(q, dq, q_d, dq_d, ddq_d, stage, scratch, r4)
+        self.pending[...] = state + (period / 6.0) * (rate + 2.0 * r2 + 2.0 * r3 + r4)
+        return tau
+
+
+class StepController:
+    r"""A controller sampled at ``control_rate`` with its states advanced by itself.
+
+    Args:
+        controller: Any :class:`~adaptrack.control.Controller` (adaptive or fixed).
+        trajectory: Desired motion :math:`q_d(t)` (a :class:`~adaptrack.control.trajectories.Trajectory`).
+        control_rate: :math:`f_c` [Hz]; the state update covers :math:`T_c = 1/f_c`.
+        adaptation_integrator: ``"euler"`` (default) or ``"rk4"`` over :math:`T_c`.
+        timing: Record the time of every call (:attr:`first_call_time`, :attr:`worst_call_time`,
+            :attr:`mean_call_time`, :attr:`call_count`); two clock reads per call.
+
+    Attributes:
+        state: The controller's internal state, shape (n_states,) (estimates first).
+        first_call_time: Time of the first :meth:`step` call [s] (it may load compiled kernels).
+        worst_call_time: The longest :meth:`step` call after the first [s].
+    """
+
+    def __init__(self, controller: Controller, trajectory, control_rate: float, *,
+                 adaptation_integrator: str = "euler", timing: bool = True):
+        if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
+            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r}")
+        nv = controller.gains.Lambda.shape[0]
+        if trajectory.nv != nv:
+            raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
+        self.controller = controller
+        self.trajectory = trajectory
+        self.control_rate = float(control_rate)
+        self._digital = SampledController(controller, 1.0 / self.control_rate, adaptation_integrator)
+        self.adaptation_integrator = adaptation_integrator
+        self.timing = bool(timing)
+        self.nv = nv
+        self.state = np.empty(controller.n_states)
+        self.reset()
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts."""
+        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
+        if initial.shape != self.state.shape:
+            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
+        self.state[...] = initial
+        self.first_call_time = 0.0
+        self.worst_call_time = 0.0
+        self.total_call_time = 0.0
+        self.call_count = 0
+
+    @property
+    def period(self) -> float:
+        """:math:`T_c` [s] of the state update (a loop on a grid sets it to its own ``m dt``)."""
+        return self._digital.period
+
+    @period.setter
+    def period(self, value: float) -> None:
+        self._digital.period = float(value)
+
+    @property
+    def estimates(self) -> np.ndarray:
+        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy; empty for fixed controllers)."""
+        return self.state[: len(self.controller.parameter_names)].copy()
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`estimates`."""
+        return self.controller.parameter_names
+
+    @property
+    def mean_call_time(self) -> float:
+        """Mean time of the :meth:`step` calls after the first [s] (0 before the second)."""
+        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
+
+    def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """One control sample: the torque to hold until the next one.
+
+        Args:
+            t: Time [s] of the sample (the desired motion is evaluated there).
+            q: Measured joint positions [rad], shape (nv,).
+            dq: Measured joint velocities [rad/s], shape (nv,).
+
+        Returns:
+            The commanded torque [N m], shape (nv,) (a new array). The controller's states have
+            been advanced by :attr:`period`: the new estimates act from the next call on.
+        """
+        started = _time.perf_counter() if self.timing else 0.0
+        q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
+        tau = self.update(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_d, dq_d, ddq_d).copy()
+        if self.timing:
+            elapsed = _time.perf_counter() - started
+            self.call_count += 1
+            if self.call_count == 1:  # may load or compile kernels: reported on its own
+                self.first_call_time = elapsed
+                return tau
+            self.total_call_time += elapsed
+            if elapsed > self.worst_call_time:
+                self.worst_call_time = elapsed
+        return tau
+
+    def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
+        """:meth:`step` with the desired motion given (no trajectory evaluation, no timing).
+
+        :meth:`SampledController.update`, then the pending states made current.
+
+        Returns:
+            The torque [N m], shape (nv,): the controller's own buffer, overwritten next call.
+        """
+        tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
+        if self.state.size:
+            self.state[...] = self._digital.pending
+        return tau

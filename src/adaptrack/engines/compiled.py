@@ -1,0 +1,500 @@
+r"""Compiled glue of the gradient-law Slotine–Li loop (Numba), around Pinocchio's kernels.
+
+The hot path of an adaptive run is, per RK4 stage: the tracking errors and the polarized
+velocities, two Pinocchio regressor (or RNEA) passes, the torque
+:math:`\tau = Y\hat\theta - K_D s`, the rate :math:`\dot{\hat\phi} = -\Gamma (YP)^T s`, the
+plant's effort and ABA, and the RK4 bookkeeping. Written with NumPy that is some 25 small array
+operations per stage at ~0.4 µs each, more than the Pinocchio work itself on a 7-DOF arm. Here
+everything between two Pinocchio calls is one compiled function, so a stage costs its Pinocchio
+calls plus two short dispatches.
+
+The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` in the loops of
+:mod:`adaptrack.engines.reference`): the same formulas, the same polarization
+(see :mod:`adaptrack.model.regressor`), the textbook RK4 combination in the same order; results agree
+to rounding (tests compare the two at 1e-12). Matrix–vector products are plain loops, so the
+results do not depend on the BLAS build either.
+
+Everything the kernels touch lives in one float64 array, the *workspace*, whose first slots
+hold its sizes, flags and offsets (:class:`Layout`): a compiled call costs ~0.13 µs per array
+argument, so each kernel takes the workspace plus the arrays that Pinocchio has just returned.
+
+Applies to :class:`~adaptrack.control.SlotineLi` with the plain gradient law (scalar,
+diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
+parameterization (column selection or general basis; Coulomb / armature columns), in three
+loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
+loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
+(:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
+also serve the ``numba`` engine's general loop of :mod:`adaptrack.engines.compiled_laws` (the
+composite and physically consistent laws, the robust modifications, saturation awareness, the
+continuous realistic plant; the law's internal states ride after the estimates,
+``Layout(..., n_internal)``). Two Pinocchio plans:
+
+* ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
+  ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
+  (see :class:`~adaptrack.model.regressor.BodyRegressor`);
+* ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else);
+* ``known``: :class:`~adaptrack.control.FixedModel` (nothing adapted): 2 ``rnea`` on
+  its fixed model, in the continuous loop.
+
+Given the native bridge (:mod:`adaptrack.engines.native`), :meth:`CompiledGradient.run_rk4` and
+:meth:`CompiledGradient.run_sampled` run the same workspace through the bridge's C++ loops
+instead (``_native.cpp``: the kernels of :mod:`adaptrack.engines._kernels` written out in C++ operation
+for operation, calling Pinocchio's C++ directly): no Python per step and no Numba in the
+process, results identical to the last bit. The workspace and its layout are shared by both;
+the Numba kernels are imported only when a Python loop runs. Which loop runs is the engines'
+choice (:mod:`adaptrack.engines`: ``numba`` the Python loop, ``native`` the bridge); a
+controller never knows.
+"""
+
+from __future__ import annotations
+
+import weakref
+from functools import partial
+
+import numpy as np
+import pinocchio as pin
+
+from adaptrack.engines.compiled_layout import (  # noqa: F401 (the layout, re-exported)
+    HEADER, H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
+    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_AS, O_BKN, O_BPL, O_DDQR, O_DE, O_DQ, O_DQR,
+    O_E, O_EFF, O_FCPL, O_G, O_GAM, O_JS, O_K, O_KD, O_KNOWN, O_LAM, O_LIM, O_MDQ, O_MQ, O_PEND,
+    O_RATE, O_S, O_SEL, O_TAPP, O_TAU, O_TAU0, O_TH, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
+    PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, INV_SQRT2, Layout,
+)
+
+__all__ = ["CompiledGradient", "Layout", "chunk_plan", "kernels", "refusal", "workspace_for"]
+
+
+# -- kernels ----------------------------------------------------------------------------------------
+# Numba is imported, and the kernels compiled or loaded from its on-disk cache (``cache=True``:
+# next to this file, in __pycache__), on the first call of ``kernels()``; runs that never reach
+# this path (the other laws, the fixed controllers) do not pay for it.
+
+_KERNELS = None
+
+
+def kernels() -> dict:
+    """The compiled kernels by name (compiled, or loaded from Numba's on-disk cache, on first call)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from adaptrack.engines._kernels import KERNELS
+
+        _KERNELS = KERNELS
+    return _KERNELS
+
+
+def refusal(controller) -> str | None:
+    """Why ``controller`` cannot run on the compiled loops (``None``: it can), from its declaration.
+
+    The loops hold the Slotine–Li controller with the plain gradient law (no robust
+    modification, no saturation awareness, no law states), and the fixed-model controller
+    (Slotine–Li frozen) on one model without Coulomb friction.
+    """
+    declared = controller.declaration
+    if declared.form == "fixed_model":
+        if controller.dynamics.coulomb is not None:
+            return "a fixed model with a Coulomb friction term (not in the compiled kernels)"
+        if controller.phase_scheduled:
+            return "a model per payload phase (model: true) has no compiled plan"
+        return None
+    if declared.form != "slotine_li":
+        return f"controller '{declared.form}' has no compiled plan"
+    law = declared.law
+    if law.form != "gradient":
+        return f"law '{law.name}' ({law.form}) has no compiled plan"
+    if declared.modifications:
+        return f"{', '.join(declared.modifications)} not in the compiled kernels"
+    return None
+
+
+_WORKSPACES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def workspace_for(controller) -> CompiledGradient:
+    """The compiled workspace of ``controller`` (built on first use, then kept with the controller)."""
+    workspace = _WORKSPACES.get(controller)
+    if workspace is None:
+        workspace = _WORKSPACES[controller] = CompiledGradient(controller)
+    return workspace
+
+
+def chunk_plan(steps: int, size: int, control_steps: int = 1):
+    """The drivers' chunks: ``(base, start, stop)``, each a window of views from row ``base``.
+
+    The loops take views ``states[base:]``, ``torques[base:]`` (and ``commands``, noise rows
+    from ``base // control_steps``) and a desired table from grid point ``base``, and run the
+    *local* steps ``start .. stop - 1`` (absolute ``base + start ..``). The first chunk has
+    ``base = start = 0``; every later one starts at local step 1, so its first kernel call
+    closes the previous chunk's last step (which reads no desired row) and opens its own.
+    ``base`` is a multiple of ``control_steps``, so control instants and noise rows fall on
+    the same local indices as absolute ones. Together the chunks cover steps ``0 .. steps - 1``.
+    """
+    size = max(control_steps, size // control_steps * control_steps)
+    base = 0
+    while True:
+        start = 0 if base == 0 else 1
+        stop = min(size + 1, steps - base)
+        if stop <= start:
+            return
+        yield base, start, stop
+        base += size
+
+
+def sampled_python_loop(step, control, plant_pre, plant_args, desired, states, torques, commands, noise_q, noise_dq,
+                        phases, control_steps, progress, chunk) -> int:
+    """The sampled loop driven from Python (``numba`` engine), shared by both workspaces' ``run_sampled``.
+
+    ``step(table, ddq, states, torques, commands, noise_q, noise_dq, k, sample)`` (closes step
+    k - 1, logs, opens step k; ``False`` out of bound), ``control(i)`` (control sample i) and
+    ``plant_pre(ddq, stage)`` are the kernels bound to their workspace(s); ``plant_args`` is
+    ``(q, dq, effort)``, what ABA reads; the rest as for :meth:`CompiledGradient.run_sampled`
+    (noise with 0 rows: none). Returns ``-1``, or the step k whose update left the bound.
+    """
+    q, dq, effort = plant_args
+    aba = pin.aba
+    n = states.shape[0]
+    report_every = max(1, n // 200)
+    switches = [first for first, _, _ in phases[1:]] + [n]
+    phase, next_switch = 0, switches[0]
+    _, plant_model, plant_data = phases[0]
+    ddq = effort
+    table = None
+    for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+        table = desired(base, base + stop)
+        st, tq, cm = states[base:], torques[base:], commands[base:]
+        nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
+        for kl in range(start, stop):
+            k = base + kl
+            if k == next_switch:
+                phase += 1
+                _, plant_model, plant_data = phases[phase]
+                next_switch = switches[phase]
+            sample = k % control_steps == 0
+            if not step(table, ddq, st, tq, cm, nq, ndq, kl, sample):
+                return k - 1
+            if sample:
+                control(k // control_steps)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 1)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 2)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            plant_pre(ddq, 3)
+            ddq = aba(plant_model, plant_data, q, dq, effort)
+            if progress is not None and k % report_every == 0:
+                progress(k, n - 1)
+    if not step(table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
+        return n - 2
+    return -1
+
+
+def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
+    """A zeroed workspace with its header (the given slots; the others 0), offsets and gains."""
+    ws = np.zeros(layout.size)
+    for slot, value in header.items():
+        ws[slot] = value
+    for slot, offset in layout.offsets.items():
+        ws[slot] = offset
+    layout.view(ws, O_LAM)[:] = gains.Lambda.reshape(-1)
+    layout.view(ws, O_KD)[:] = gains.K_D.reshape(-1)
+    return ws
+
+
+class CompiledGradient:
+    """The compiled evaluation of one :class:`~adaptrack.control.SlotineLi` (gradient law).
+
+    Owns the workspace and the Pinocchio call plan; :meth:`bind_plant` and the RK4 entries
+    (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``numba`` and ``native`` engines.
+    """
+
+    def __init__(self, controller):
+        if controller.declaration.form == "fixed_model":
+            self._init_known(controller)
+        else:
+            self._init_adaptive(controller)
+        layout, ws, nv = self.layout, self.ws, self.nv
+        view = lambda slot: layout.view(ws, slot)  # noqa: E731
+        self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
+        xs = view(O_XS)
+        self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
+        self.x = view(O_X)
+        self._shape = (1,) if nv == 1 else None
+
+    @property
+    def _k(self) -> dict:
+        """The Numba kernels (imported on first use: the native loops need none of them)."""
+        return kernels()
+
+    def _init_known(self, controller) -> None:
+        """Computed torque: no adapted parameter; the fixed model's damping as the known term."""
+        dyn = controller.dynamics
+        nv = dyn.nv
+        layout = Layout(nv, 0, 0, 0, 0, 0)
+        ws = _workspace(layout, controller.gains, {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN})
+        layout.view(ws, O_BKN)[:] = dyn.damping
+        self.layout, self.ws, self.plan, self.nv, self.p = layout, ws, PLAN_KNOWN, nv, 0
+        self.model, self.data, self.joint = dyn.model, dyn.data, None
+
+    def _init_adaptive(self, controller) -> None:
+        from adaptrack.model.regressor import BodyRegressor
+
+        param = controller.parameterization
+        space = param.space
+        dyn = controller.dynamics
+        nv, p = dyn.nv, param.size
+        gamma = controller.declaration.law.gain
+        if gamma is None:  # a law without a constant gain (the general loop's, compiled_laws): unused here
+            gamma = np.eye(p)
+        gamma_full = np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0
+        bodies = BodyRegressor.for_parameterization(dyn.model, param)
+        if bodies is not None and len(bodies.joints) != 1:
+            bodies = None
+        if bodies is not None:
+            plan, selection = PLAN_BODY, 0
+        elif param.columns is not None:
+            plan, selection = PLAN_COLUMNS, p
+        else:
+            plan, selection = PLAN_BASIS, space.size * p
+        layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p,
+                        controller.declaration.law.internal_states)
+        ws = _workspace(layout, controller.gains, {
+            H_NV: nv, H_P: p, H_F: space.size, H_NIN: space.n_inertial, H_PLAN: plan,
+            H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
+            H_ARMATURE: int(space.armature),
+        })
+        layout.view(ws, O_GAM)[:] = gamma.reshape(-1) if gamma_full else -np.diag(gamma)
+        layout.view(ws, O_KNOWN)[:] = param.known
+        if plan == PLAN_COLUMNS:
+            layout.view(ws, O_SEL)[:] = param.columns
+        elif plan == PLAN_BASIS:
+            layout.view(ws, O_SEL)[:] = param.basis.reshape(-1)
+        if plan == PLAN_BODY:
+            layout.view(ws, O_BKN)[:] = bodies.viscous
+        self.layout, self.ws, self.plan = layout, ws, plan
+        self.nv, self.p = nv, p
+        if plan == PLAN_BODY:
+            self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
+        else:
+            self.model, self.data, self.joint = dyn.model, dyn.data, None
+
+    # -- the simulation's continuous RK4 loop --------------------------------------------------------
+
+    def bind_plant(self, dt: float, damping: np.ndarray, coulomb: np.ndarray | None, epsilon: float) -> None:
+        """Set the step and the plant's joint friction (the same in every payload phase)."""
+        ws, layout = self.ws, self.layout
+        ws[H_DT] = dt
+        layout.view(ws, O_BPL)[:] = damping
+        if coulomb is not None and np.any(coulomb != 0.0):
+            layout.view(ws, O_FCPL)[:] = coulomb
+            ws[H_PLANT_EPS] = epsilon
+        else:
+            layout.view(ws, O_FCPL)[:] = 0.0
+            ws[H_PLANT_EPS] = 0.0
+
+    def run_rk4(self, x0, desired, states, torques, phases, progress=None, bridge=None, chunk=4096) -> int:
+        """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
+
+        Args:
+            x0: Initial state [q, dq, phi_hat].
+            desired: ``desired(base, stop)``: the desired motion from grid point ``base`` to
+                ``stop`` (inclusive), shape (2 (stop - base) + 1, 3 nv): grid point base + i
+                at row 2i, the midpoint of step base + i at row 2i + 1, each row
+                [q_d, dq_d, ddq_d] (:meth:`~adaptrack.engines.base.Problem.desired_table`).
+                Asked for one chunk at a time (:func:`chunk_plan`).
+            states, torques: Logs, shapes (n, 2 nv + p) and (n, nv); row 0 of ``states`` is set.
+            phases: ``[(first step, plant model, plant data), ...]``, sorted, from step 0.
+            progress: ``progress(k, total)`` now and then.
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): the same
+                kernels in one compiled loop per chunk; ``None``: the Python loop below.
+            chunk: Steps per chunk of desired motion.
+
+        Returns:
+            ``-1`` when every step stayed finite, else the step k whose update was not finite.
+        """
+        self.x[:] = x0
+        if bridge is not None:
+            return self._run_native(bridge, "rk4", desired, states, torques, phases, progress, chunk=chunk)
+        kernels_ = self._k
+        pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
+        ws = self.ws
+        q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
+        model, data, j = self.model, self.data, self.joint
+        aba = pin.aba
+        n = states.shape[0]
+        report_every = max(1, n // 200)
+        switches = [first for first, _, _ in phases[1:]] + [n]
+        phase, next_switch = 0, switches[0]
+        _, plant_model, plant_data = phases[0]
+        ddq = effort  # not read when opening step 0
+        table = None
+        # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches; the
+        # kernels index the chunk's views locally (kl), phases and progress go by the step k.
+        if j is None:  # two calls per stage: polarized regressors, or the fixed model's RNEAs
+            if self.plan == PLAN_KNOWN:
+                post, call = kernels_["rk4_post_known"], pin.rnea
+            else:
+                post, call = kernels_["rk4_post_regressor"], pin.computeJointTorqueRegressor
+                if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
+                    reg_1d = call
+                    call = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            for base, start, stop in chunk_plan(n - 1, chunk):
+                table = desired(base, base + stop)
+                st, tq = states[base:], torques[base:]
+                for kl in range(start, stop):
+                    k = base + kl
+                    if k == next_switch:
+                        phase += 1
+                        _, plant_model, plant_data = phases[phase]
+                        next_switch = switches[phase]
+                    if not step(ws, table, ddq, st, tq, kl):
+                        return k - 1
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 0)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 1)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 1)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 2)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 2)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 3)
+                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 3)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    if progress is not None and k % report_every == 0:
+                        progress(k, n - 1)
+        else:
+            post = kernels_["rk4_post_body"]
+            rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
+            if self._shape is not None:
+                jac_1d = jac
+                jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+            for base, start, stop in chunk_plan(n - 1, chunk):
+                table = desired(base, base + stop)
+                st, tq = states[base:], torques[base:]
+                for kl in range(start, stop):
+                    k = base + kl
+                    if k == next_switch:
+                        phase += 1
+                        _, plant_model, plant_data = phases[phase]
+                        next_switch = switches[phase]
+                    if not step(ws, table, ddq, st, tq, kl):
+                        return k - 1
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 0)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 1)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 1)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 2)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 2)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    pre(ws, table, ddq, kl, 3)
+                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
+                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 3)
+                    ddq = aba(plant_model, plant_data, q, dq, effort)
+                    if progress is not None and k % report_every == 0:
+                        progress(k, n - 1)
+        if not step(ws, table, ddq, states, torques, n - 1):  # closes the last step (reads no desired row)
+            return n - 2
+        return -1
+
+    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
+                    bridge=None, chunk=4096) -> int:
+        """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
+
+        Args:
+            x0, desired, states, torques, phases, progress, chunk: As for :meth:`run_rk4` (the
+                midpoint rows of the desired motion are not read).
+            commands: Log of the commanded torque, shape (n, nv).
+            control_steps: Steps dt per control period.
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            bridge: As for :meth:`run_rk4`.
+
+        Returns:
+            ``-1`` when the run stayed within the bound, else the step k whose update left it.
+        """
+        if self.plan == PLAN_KNOWN:
+            raise ValueError("the compiled sampled loop is for the adaptive controller (see Simulation)")
+        empty = np.zeros((0, self.nv))
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
+        self.x[:] = x0
+        if bridge is not None:
+            return self._run_native(bridge, "sampled", desired, states, torques, phases, progress,
+                                    (commands, noise_q, noise_dq, noise_tau), control_steps, chunk)
+        kernels_ = self._k
+        step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
+        ws = self.ws
+        mq = self.layout.view(ws, O_MQ)
+        v1, v2, a = self.v1, self.v2, self.ddq_r
+        model, data, j = self.model, self.data, self.joint
+        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
+        if self._shape is not None:
+            reg_1d, jac_1d = reg, jac
+            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+        if j is None:
+            close = kernels_["sampled_regressor"]
+
+            def control(i):
+                close(ws, reg(model, data, mq, v1, a), reg(model, data, mq, v2, a), noise_tau, i)
+        else:
+            close, rnea, jbr = kernels_["sampled_body"], pin.rnea, pin.jointBodyRegressor
+
+            def control(i):
+                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
+                t2 = rnea(model, data, mq, v2, a)
+                close(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, mq, j), noise_tau, i)
+        plant = (self.stage_q, self.stage_dq, self.effort)
+        return sampled_python_loop(partial(step, ws), control, partial(plant_pre, ws), plant, desired, states,
+                                   torques, commands, noise_q, noise_dq, phases, control_steps, progress, chunk)
+
+    # -- the same loops with no Python inside (adaptrack.engines.native) --------------------------------------
+
+    def _run_native(self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1,
+                    chunk=4096) -> int:
+        """``run_rk4`` / ``run_sampled`` as the bridge's C++ loops, one call per chunk (``_native.cpp``).
+
+        Each chunk of :func:`chunk_plan` is one call of the loop on views from row ``base``
+        (states, torques, commands, noise rows from ``base // control_steps``, the phase
+        switches shifted by ``-base``), over its local steps ``start .. stop - 1``; the last
+        ABA result (``ddq``) and the workspace carry from one call to the next.
+        """
+        robot = bridge.models([(self.model, self.data)])
+        plants = bridge.models([(m, d) for _, m, d in phases])
+        switches = np.array([first for first, _, _ in phases], dtype=np.int64)
+        joint = -1 if self.joint is None else int(self.joint)
+        ddq = np.zeros(self.nv)
+        if kind == "rk4":
+            def loop(table, base, start, stop):
+                return bridge.rk4(self.ws, table, states[base:], torques[base:], robot, plants, switches - base,
+                                  joint, ddq, start, stop)
+        else:
+            commands, noise_q, noise_dq, noise_tau = sampled
+
+            def loop(table, base, start, stop):
+                i0 = base // control_steps
+                noise = (noise_q[i0:], noise_dq[i0:], noise_tau[i0:])
+                return bridge.sampled(self.ws, table, states[base:], torques[base:], commands[base:], noise, robot,
+                                      plants, switches - base, joint, control_steps, ddq, start, stop)
+        n = states.shape[0]
+        if progress is not None:  # about 50 reports over the run
+            chunk = min(chunk, max(control_steps, (n - 1) // 50))
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+            table = desired(base, base + stop)
+            bad = loop(table, base, start, stop)
+            if bad >= 0:
+                return base + bad
+            if progress is not None:
+                progress(base + stop - 1, n - 1)
+        return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
+
+    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
+        """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""
+        ws = self.ws
+        ws[H_PERIOD] = period
+        ws[H_SATURATION] = float(limits is not None)
+        if limits is not None:
+            self.layout.view(ws, O_LIM)[:] = limits
+        ws[H_BOUND] = bound

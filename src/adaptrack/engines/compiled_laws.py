@@ -1,0 +1,336 @@
+r"""The general continuous loop of the ``numba`` engine: modified laws and the realistic plant.
+
+The plain compiled loop (:class:`~adaptrack.engines.compiled.CompiledGradient.run_rk4`) is the lesson's:
+the gradient law, the controller reading the true state, the plant receiving the commanded
+torque. This loop adds, with the same workspace and Pinocchio plans (``columns``, ``basis``,
+``body``) and the kernels of :mod:`adaptrack.engines._kernels_laws`:
+
+* the continuous **realistic plant**: sensor noise on :math:`q`, :math:`\dot q` (the
+  controller's regressor evaluated at the measurement) and torque noise and saturation
+  (:math:`\operatorname{sat}(\tau(1 + \sigma\xi))` into ABA), the noise drawn per step and held
+  over its four stages as in :func:`~adaptrack.engines.reference.continuous_loop`;
+* the **physically consistent** law (:class:`~adaptrack.control.laws.PhysicallyConsistent`):
+  :math:`\dot{\hat\theta}_b = -\gamma_b H_b^{-1}(Y^Ts)_b` with :math:`H_b^{-1}` in closed form
+  (:func:`~adaptrack.model.physical.logdet_hessian_solve`: :math:`S \mapsto JSJ`, two 4×4 products);
+* the **composite** law (:class:`~adaptrack.control.laws.Composite`): per stage one
+  ``computeJointJacobiansTimeVariation`` at the measurement, whose joint Jacobians, their time
+  variation and the bodies' placements :mod:`adaptrack.engines._kernels_composite` turns into the
+  generalized-momentum regressors; it also holds the filters, the
+  prediction error and the Riccati equation of P(t) (the law's internal states ride in the
+  RK4 state after the estimates);
+* the **robust modifications** (:class:`~adaptrack.control.laws.Robust`) except the physical-floor
+  projection: dead-zone, σ-modification, per-parameter bounds; and **saturation awareness**
+  (the law's s zeroed on joints whose command is at its limit).
+
+All of it in the continuous mode (:meth:`GeneralLoop.run_rk4`) and in the sampled one
+(:meth:`GeneralLoop.run_sampled`: the law at the samples, the controller's states advanced by
+Euler over the period and taking effect at the next sample, the torque held).
+
+What it reads is the controller's declaration (the law's ``gain`` / ``constants``, the
+modifications' ``settings``), never the law's code. The arithmetic is the reference's in plain
+loops; results agree with the reference engine to rounding (``tests/test_compiled_laws.py``).
+"""
+
+from __future__ import annotations
+
+import weakref
+from functools import partial
+
+import numpy as np
+import pinocchio as pin
+
+from adaptrack.model import physical
+from adaptrack.engines.compiled import chunk_plan, sampled_python_loop
+from adaptrack.engines.compiled_layout import (
+    H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_FORGET, L_GAMMA_FULL, L_KBOUND, L_LAW, L_LF, L_NB,
+    L_CSEL, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG, LAW_COMPOSITE, LAW_GRADIENT, LAW_PHYSICAL,
+    O_KNOWN, O_LIM, O_MDQ, O_MQ, PLAN_KNOWN, Q_BAUG, Q_BGAM, Q_BIDX, Q_CENTER, Q_CSEL, Q_EB, Q_GAMMA, Q_GRAV, 
+    Q_LOWER, Q_PINV, Q_R, Q_SATLIM, Q_SUP, Q_UPPER, Q_VIDX, LawLayout,
+)
+
+__all__ = ["GeneralLoop", "general_loop_for", "law_refusal"]
+
+#: Laws the general loop holds (declared ``form``).
+LAW_FORMS = {"gradient": LAW_GRADIENT, "physically_consistent": LAW_PHYSICAL, "composite": LAW_COMPOSITE}
+
+
+def law_refusal(controller) -> str | None:
+    """Why the general continuous loop cannot run ``controller`` (``None``: it can), from its declaration."""
+    declared = controller.declaration
+    if declared.form != "slotine_li":
+        return f"controller '{declared.form}' has no compiled plan with these options"
+    law = declared.law
+    if law.form not in LAW_FORMS:
+        return f"law '{law.name}' ({law.form}) has no compiled plan"
+    if law.internal_states and law.form != "composite":
+        return f"law '{law.name}' carries internal states (not in the compiled kernels)"
+    if declared.settings.get("physical_floor") is not None:
+        return "the physical-floor projection (eigen-decomposition and active set per step) is not in the compiled kernels"
+    return None
+
+
+_LOOPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def general_loop_for(controller, workspace) -> GeneralLoop:
+    """The general loop of ``controller`` on its compiled ``workspace`` (built once, kept with the controller)."""
+    loop = _LOOPS.get(controller)
+    if loop is None:
+        loop = _LOOPS[controller] = GeneralLoop(controller, workspace)
+    return loop
+
+
+class GeneralLoop:
+    """The law workspace of one controller and the general continuous RK4 loop on it.
+
+    Args:
+        controller: A :class:`~adaptrack.control.SlotineLi` that :func:`law_refusal` accepts.
+        workspace: Its :class:`~adaptrack.engines.compiled.CompiledGradient` (plan, gains, RK4 fields).
+    """
+
+    def __init__(self, controller, workspace):
+        from adaptrack.engines._kernels_composite import momentum_regressors
+        from adaptrack.engines._kernels_laws import KERNELS
+
+        if workspace.plan == PLAN_KNOWN:
+            raise ValueError("the general loop is the adaptive controller's")
+        declared = controller.declaration
+        law, settings = declared.law, declared.settings
+        nv, p = workspace.nv, workspace.p
+        constants = law.constants
+        n_bodies = len(constants.get("body_index", ()))
+        n_viscous = len(constants.get("viscous_index", ()))
+        layout = LawLayout(nv, p, workspace.layout.sizes[O_KNOWN], n_bodies, n_viscous,
+                           10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
+                           law.internal_states)
+        lw = np.zeros(layout.size)
+        for slot, offset in layout.offsets.items():
+            lw[slot] = offset
+        lw[L_LAW] = LAW_FORMS[law.form]
+        self.momentum_model = None
+        if law.form == "composite":  # the momentum regressors' kinematics: the controller's model, own data
+            self.momentum_model = controller.dynamics.model
+            self.momentum_data = self.momentum_model.createData()
+        if law.form == "gradient":
+            gamma = np.asarray(law.gain, dtype=float)
+            lw[L_GAMMA_FULL] = float(np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0)
+            layout.view(lw, Q_GAMMA)[:] = gamma.reshape(-1)
+        elif law.form == "composite":
+            lw[L_NI] = law.internal_states
+            lw[L_LF], lw[L_FORGET] = constants["filter_bandwidth"], constants["forgetting"]
+            lw[L_KBOUND] = constants["gain_bound"] if constants["gain_bound"] is not None else np.inf
+            layout.view(lw, Q_R)[:] = constants["weight"]
+            layout.view(lw, Q_GRAV)[:] = constants["gravity"]
+            model = controller.dynamics.model  # which joints (velocity columns) support each body
+            support = np.zeros((model.njoints - 1, nv))
+            for joint in range(1, model.njoints):
+                for ancestor in model.supports[joint]:
+                    if ancestor > 0:
+                        support[joint - 1, model.joints[ancestor].idx_v] = 1.0
+            layout.view(lw, Q_SUP)[:] = support.reshape(-1)
+            param = controller.parameterization  # [P_phi | theta_k]: the known part as one more column
+            layout.view(lw, Q_BAUG)[:] = np.hstack([param.basis, param.known[:, None]]).reshape(-1)
+            if param.columns is not None:
+                lw[L_CSEL] = 1.0
+                layout.view(lw, Q_CSEL)[:] = param.columns
+        elif law.form == "physically_consistent":
+            lw[L_NB], lw[L_NVISC] = n_bodies, n_viscous
+            lw[L_VGAMMA] = constants["viscous_gamma"]
+            lw[L_VLOG] = float(constants["viscous_rule"] == "log")
+            layout.view(lw, Q_BIDX)[:] = np.asarray(constants["body_index"]).reshape(-1)
+            layout.view(lw, Q_BGAM)[:] = constants["gamma"]
+            layout.view(lw, Q_VIDX)[:] = constants["viscous_index"]
+            layout.view(lw, Q_EB)[:] = physical.PSEUDO_INERTIA_BASIS.reshape(-1)
+            layout.view(lw, Q_PINV)[:] = physical.DUAL_INVERSE_FLAT.reshape(-1)
+        if "robust" in declared.modifications:
+            lw[L_SIGMA], lw[L_DEADZONE] = settings["sigma"], settings["deadzone"]
+            layout.view(lw, Q_CENTER)[:] = settings["center"]
+            if settings["lower"] is not None:
+                lw[L_BOUNDS] = 1.0
+                layout.view(lw, Q_LOWER)[:] = settings["lower"]
+                layout.view(lw, Q_UPPER)[:] = settings["upper"]
+        if "saturation_aware" in declared.modifications:
+            lw[L_SAT_AWARE] = 1.0
+            layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
+        self.lw, self.layout, self.workspace = lw, layout, workspace
+        self._k = KERNELS
+        self._momentum_regressors = momentum_regressors
+
+    def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
+        """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
+        ws, wl = self.workspace.ws, self.workspace.layout
+        ws[H_SATURATION] = float(limits is not None)
+        if limits is not None:
+            wl.view(ws, O_LIM)[:] = limits
+        ws[H_BOUND] = np.inf if bound is None else bound
+
+    def run_rk4(self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096) -> int:
+        """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``, ``commands``.
+
+        Args:
+            x0, desired, phases, progress, chunk: As for
+                :meth:`~adaptrack.engines.compiled.CompiledGradient.run_rk4` (the desired motion asked
+                for chunk by chunk, :func:`~adaptrack.engines.compiled.chunk_plan`).
+            states, torques, commands: Logs, shapes (n, 2 nv + p), (n, nv) (applied), (n, nv)
+                (commanded); row 0 of ``states`` is set.
+            noise: ``(q [rad], dq [rad/s], torque factor)`` per step, each (n, nv) or ``None``.
+
+        Returns:
+            ``-1`` when every step stayed finite (and within the bound), else the step k whose
+            update (or commanded torque) left it.
+        """
+        w = self.workspace
+        kernels_ = self._k
+        pre, step = kernels_["general_pre"], kernels_["general_step"]
+        ws, lw, nv = w.ws, self.lw, w.nv
+        empty = np.zeros((0, nv))
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
+        w.x[:] = x0
+        q, dq, v1, v2, a, effort = w.stage_q, w.stage_dq, w.v1, w.v2, w.ddq_r, w.effort
+        mq = w.layout.view(ws, O_MQ)  # the controller's Pinocchio calls take the measurement
+        model, data, j = w.model, w.data, w.joint
+        aba = pin.aba
+        n = states.shape[0]
+        report_every = max(1, n // 200)
+        switches = [first for first, _, _ in phases[1:]] + [n]
+        phase, next_switch = 0, switches[0]
+        _, plant_model, plant_data = phases[0]
+        ddq = effort  # not read when opening step 0
+        mdq = w.layout.view(ws, O_MDQ)
+        momentum = self._momentum_stage(mq, mdq)
+        if j is None:
+            post, reg = kernels_["general_post_regressor"], pin.computeJointTorqueRegressor
+            if nv == 1:  # the binding returns the 1 x k matrix as 1-D
+                reg_1d = reg
+                reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+
+            def stage(nt, k, i):
+                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
+                if momentum is not None:
+                    momentum()
+                post(ws, lw, y1, y2, nt, k, i)
+        else:
+            post = kernels_["general_post_body"]
+            rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
+            if nv == 1:
+                jac_1d = jac
+                jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+
+            def stage(nt, k, i):
+                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
+                t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
+                jm = jac(model, data, mq, j)
+                if momentum is not None:
+                    momentum()
+                post(ws, lw, t1, a1, t2, a2, jm, nt, k, i)
+
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk):  # the drivers' chunk contract (engines.compiled_runs)
+            table = desired(base, base + stop)
+            st, tq, cm, nq, ndq, nt = (a[base:] for a in (states, torques, commands, noise_q, noise_dq, noise_tau))
+            for kl in range(start, stop):
+                k = base + kl
+                if k == next_switch:
+                    phase += 1
+                    _, plant_model, plant_data = phases[phase]
+                    next_switch = switches[phase]
+                if not step(ws, lw, table, ddq, st, tq, cm, nq, ndq, kl):
+                    return k - 1
+                stage(nt, kl, 0)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, lw, table, ddq, nq, ndq, kl, 1)
+                stage(nt, kl, 1)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, lw, table, ddq, nq, ndq, kl, 2)
+                stage(nt, kl, 2)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                pre(ws, lw, table, ddq, nq, ndq, kl, 3)
+                stage(nt, kl, 3)
+                ddq = aba(plant_model, plant_data, q, dq, effort)
+                if progress is not None and k % report_every == 0:
+                    progress(k, n - 1)
+        if not step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1):
+            return n - 2
+        return -1
+
+    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
+                    chunk=4096) -> int:
+        """The sampled loop: the law every ``control_steps`` steps (ZOH torque, Euler over the period), plant RK4.
+
+        The arithmetic of the reference's sampled loop (:func:`~adaptrack.engines.reference.sampled_loop`
+        with :class:`~adaptrack.control.step.StepController`, Euler), in the order of
+        :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
+
+        Args:
+            x0, desired, states, torques, commands, phases, control_steps, progress, chunk: As for
+                :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+
+        Returns:
+            ``-1`` when the run stayed within the bound, else the step k whose update left it.
+        """
+        w = self.workspace
+        kernels_ = self._k
+        step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
+        ws, lw, nv = w.ws, self.lw, w.nv
+        empty = np.zeros((0, nv))
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
+        w.x[:] = x0
+        q, dq, effort = w.stage_q, w.stage_dq, w.effort
+        mq, mdq = w.layout.view(ws, O_MQ), w.layout.view(ws, O_MDQ)
+        v1, v2, a = w.v1, w.v2, w.ddq_r
+        model, data, j = w.model, w.data, w.joint
+        momentum = self._momentum_stage(mq, mdq)
+        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
+        if nv == 1:  # the bindings return 1 x k and 6 x 1 matrices as 1-D arrays
+            reg_1d, jac_1d = reg, jac
+            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
+            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
+        if j is None:
+            close = kernels_["general_sampled_regressor"]
+
+            def control(i):
+                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
+                if momentum is not None:
+                    momentum()
+                close(ws, lw, y1, y2, noise_tau, i)
+        else:
+            close, rnea, jbr = kernels_["general_sampled_body"], pin.rnea, pin.jointBodyRegressor
+
+            def control(i):
+                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
+                t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
+                jm = jac(model, data, mq, j)
+                if momentum is not None:
+                    momentum()
+                close(ws, lw, t1, a1, t2, a2, jm, noise_tau, i)
+
+        return sampled_python_loop(partial(step, ws, lw), control, partial(plant_pre, ws), (q, dq, effort), desired,
+                                   states, torques, commands, noise_q, noise_dq, phases, control_steps, progress,
+                                   chunk)
+
+    def _momentum_stage(self, mq, mdq):
+        """The composite law's Pinocchio calls of one stage (``None`` for the other laws).
+
+        ``computeJointJacobiansTimeVariation`` at the measurement, then the joint Jacobians and
+        their time variation (world axes) and every body's placement into
+        :func:`~adaptrack.engines._kernels_composite.momentum_regressors`.
+        """
+        if self.momentum_model is None:
+            return None
+        model, data, ws, lw = self.momentum_model, self.momentum_data, self.workspace.ws, self.lw
+        kernel, jjtv = self._momentum_regressors, pin.computeJointJacobiansTimeVariation
+        joints = range(1, model.njoints)
+        placements = data.oMi
+        if model.nv == 1:  # the bindings return the 6 x 1 matrices as 1-D arrays
+
+            def momentum():
+                jjtv(model, data, mq, mdq)
+                kernel(ws, lw, data.J.reshape(6, 1), data.dJ.reshape(6, 1), (placements[1].homogeneous,))
+        else:
+
+            def momentum():
+                jjtv(model, data, mq, mdq)
+                kernel(ws, lw, data.J, data.dJ, tuple([placements[joint].homogeneous for joint in joints]))
+
+        return momentum

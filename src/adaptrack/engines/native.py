@@ -1,0 +1,450 @@
+r"""The native loop: Pinocchio's C++ algorithms called from the compiled (Numba) loop itself.
+
+:mod:`adaptrack.engines.compiled` runs one RK4 step as a Python loop of Pinocchio calls and compiled
+kernels; what remains is the Python in between (the call into each binding, the NumPy array
+each binding returns, the dispatch into each kernel). This module removes it: a small C++
+bridge (``_native.cpp``, shipped with the package) exposes the step's Pinocchio calls (ABA,
+RNEA, the joint-torque and body regressors, the joint Jacobian) as C functions, and the loops
+of :mod:`adaptrack._native_kernels` call them straight from Numba, once per simulation chunk.
+
+The bridge is compiled on request (``adaptrack native --build``, or ``ADAPTRACK_NATIVE=build``)
+with the machine's C++ compiler against the installed Pinocchio's own headers and libraries,
+once per installation, cached under ``$ADAPTRACK_CACHE`` (default ``~/.cache/adaptrack``), keyed
+by the source's bytes, the Pinocchio and Python versions and the flags. Nothing is built
+unasked: until it exists the ``numba`` engine runs (:mod:`adaptrack.engines`), with results
+equal to the last bit (``tests/test_native.py``).
+
+The cache is verified before anything is loaded from it: the library's sha256, recorded at
+build time beside it, must match, and neither the library nor its folder may be writable by
+others than their owner (whoever can write there would run code in every process that loads
+it). Any failure to verify or load falls back to the ``numba`` engine with one warning line,
+and ``adaptrack native`` says why.
+
+``ADAPTRACK_NATIVE`` selects the behaviour:
+
+- ``auto`` (default): use the bridge when it is built and verifies; never build it unasked;
+- ``build``: build it now if needed (blocking) and use it; an error if it cannot be built;
+- ``off``: never use it.
+
+The loaded library is :class:`adaptrack.engines.native_bridge.Bridge` (ctypes: no Numba, no LLVM).
+
+``adaptrack native`` prints the status (built, verified, a build running since when and in
+which process, the last failure); ``adaptrack native --build`` builds it, or says that it
+loaded the one already built.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from adaptrack.engines.native_bridge import Bridge, NativeUnavailable
+
+try:  # POSIX file locks guard the shared cache
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
+
+SOURCE = Path(__file__).with_name("_native.cpp")
+MODES = ("auto", "build", "off")
+# Pinocchio's interface definitions (its CMake config's INTERFACE_COMPILE_DEFINITIONS).
+DEFINES = (
+    "NDEBUG",
+    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
+    "BOOST_MPL_LIMIT_LIST_SIZE=30",
+    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+)
+# -ffp-contract=off and no fast-math: the loops do the numba kernels' arithmetic to the last bit.
+FLAGS = ("-O2", "-ffp-contract=off", "-std=c++17", "-shared", "-fPIC", "-w")
+
+
+@dataclass(frozen=True)
+class Toolchain:
+    """Where the installed Pinocchio keeps its headers and libraries, and the compiler."""
+
+    compiler: str
+    includes: tuple[str, ...]
+    libdir: str
+    libraries: tuple[str, ...]
+    pinocchio: str
+
+    def command(self, output: Path) -> list[str]:
+        """The compiler command line building the bridge into ``output``."""
+        # (macOS: Python's own symbols resolve when the interpreter loads the bridge)
+        platform = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
+        return [
+            self.compiler, *FLAGS, *platform, *(f"-D{d}" for d in DEFINES), *(f"-I{i}" for i in self.includes),
+            str(SOURCE), "-o", str(output), f"-L{self.libdir}", *(f"-l{lib}" for lib in self.libraries),
+            f"-Wl,-rpath,{self.libdir}",
+        ]
+
+    def key(self) -> str:
+        """Cache key: source, versions, command line."""
+        digest = hashlib.sha256(SOURCE.read_bytes())
+        # The command line without the source's own path: every checkout of the same source
+        # (worktrees, a wheel, a clone) shares one build.
+        digest.update(" ".join(self.command(Path("out"))).replace(str(SOURCE), SOURCE.name).encode())
+        digest.update(f"{self.pinocchio} {sys.version_info[:2]} {sys.platform}".encode())
+        return digest.hexdigest()[:16]
+
+
+def mode() -> str:
+    """``ADAPTRACK_NATIVE`` (``auto`` when unset); an error naming the allowed values."""
+    value = os.environ.get("ADAPTRACK_NATIVE", "auto").strip().lower() or "auto"
+    if value not in MODES:
+        raise NativeUnavailable(f"ADAPTRACK_NATIVE={value!r}: allowed values are {', '.join(MODES)}")
+    return value
+
+
+def cache_dir() -> Path:
+    """``$ADAPTRACK_CACHE``, else ``$XDG_CACHE_HOME/adaptrack``, else ``~/.cache/adaptrack``."""
+    if os.environ.get("ADAPTRACK_CACHE"):
+        return Path(os.environ["ADAPTRACK_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "adaptrack"
+
+
+_TOOLCHAINS: dict[tuple[str | None, bool], Toolchain | NativeUnavailable] = {}
+
+
+def toolchain(check: bool = True) -> Toolchain:
+    """Locate the compiler and the installed Pinocchio's headers, Eigen, Boost.Python and libraries.
+
+    Looked up once per process, ``$CXX`` and ``check``.
+
+    Args:
+        check: Also run the compiler (``--version``: a process) to see that it works; needed
+            to build, not to find and load a library already built (the cache key holds the
+            compiler's name, not its answer).
+
+    Raises:
+        NativeUnavailable: Naming what is missing.
+    """
+    key = (os.environ.get("CXX"), check)
+    if key not in _TOOLCHAINS:
+        try:
+            _TOOLCHAINS[key] = _locate_toolchain(check)
+        except NativeUnavailable as exc:
+            _TOOLCHAINS[key] = exc
+    found = _TOOLCHAINS[key]
+    if isinstance(found, NativeUnavailable):
+        raise NativeUnavailable(str(found))
+    return found
+
+
+def _locate_toolchain(check: bool = True) -> Toolchain:
+    import pinocchio
+
+    if fcntl is None:
+        raise NativeUnavailable(f"the native loop is not supported on {sys.platform} (it needs POSIX file locks)")
+    compiler = os.environ.get("CXX") or next(
+        (c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
+    if compiler is None:
+        raise NativeUnavailable("no C++ compiler (c++, g++ or clang++; or set CXX)")
+    if check:
+        _check_compiler(compiler)
+    # pinocchio/__init__.py lives in <prefix>/lib/pythonX.Y/site-packages/pinocchio (pip's
+    # cmeel wheels, conda, robotpkg alike); the headers in <prefix>/include.
+    prefix = Path(pinocchio.__file__).resolve().parents[4]
+    include = prefix / "include"
+    includes = [str(include)]
+    if not (include / "pinocchio" / "algorithm" / "aba.hpp").is_file():
+        raise NativeUnavailable(f"Pinocchio's headers are not under {include}")
+    if (include / "eigen3" / "Eigen" / "Core").is_file():
+        includes.append(str(include / "eigen3"))
+    elif not (include / "Eigen" / "Core").is_file():
+        raise NativeUnavailable(f"Eigen's headers are not under {include} (pip install cmeel-eigen)")
+    includes.append(sysconfig.get_paths()["include"])
+    libdir = prefix / "lib"
+    python = f"boost_python{sys.version_info[0]}{sys.version_info[1]}"
+    for lib in ("pinocchio_default", python):
+        if not any(libdir.glob(f"lib{lib}.so*")) and not any(libdir.glob(f"lib{lib}*.dylib")):
+            raise NativeUnavailable(f"lib{lib} is not in {libdir}")
+    return Toolchain(compiler, tuple(includes), str(libdir), ("pinocchio_default", python), pinocchio.__version__)
+
+
+def _check_compiler(compiler: str) -> None:
+    """A compiler that cannot even say its version cannot build: refuse before starting a build."""
+    try:
+        done = subprocess.run([compiler, "--version"], capture_output=True, timeout=30)
+    except OSError as exc:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} did not start: {exc.strerror}") from None
+    except subprocess.TimeoutExpired:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} did not answer `--version` within 30 s") from None
+    if done.returncode != 0:
+        raise NativeUnavailable(f"the C++ compiler {compiler!r} does not work (`{compiler} --version` exited "
+                                f"{done.returncode})")
+
+
+def library_path(chain: Toolchain | None = None) -> Path:
+    """Where the bridge for this installation is (or will be) cached."""
+    chain = chain or toolchain()
+    return cache_dir() / f"native-{chain.key()}" / "adaptrack_native.so"
+
+
+def digest_path(library: Path) -> Path:
+    """The file holding the library's sha256, written at build time."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def verify(library: Path) -> None:
+    """Check the cached library before loading it: ownership, permissions, recorded sha256.
+
+    Raises:
+        NativeUnavailable: Naming the file and what is wrong with it.
+    """
+    for item in (library.parent, library):
+        info = item.stat()
+        if hasattr(os, "getuid") and info.st_uid != os.getuid():
+            raise NativeUnavailable(f"{item} belongs to another user (uid {info.st_uid}); not loaded")
+        if info.st_mode & 0o022:
+            raise NativeUnavailable(f"{item} is writable by group or others (mode {info.st_mode & 0o777:o}); not "
+                                    "loaded (chmod go-w it, or rebuild)")
+    record = digest_path(library)
+    if not record.is_file():
+        raise NativeUnavailable(f"{library} has no recorded sha256 ({record.name}); rebuild it with "
+                                "`adaptrack native --build`")
+    expected = record.read_text().split()[0] if record.read_text().split() else ""
+    actual = _sha256(library)
+    if actual != expected:
+        raise NativeUnavailable(f"{library} does not match its recorded sha256 (truncated or replaced); rebuild it "
+                                "with `adaptrack native --build`")
+
+
+def _running_marker(folder: Path) -> Path:
+    return folder / "build.running"
+
+
+def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
+    """Compile the bridge into the cache unless a verified one is there (atomic; one build at a time).
+
+    Returns:
+        ``(library, built)``: ``built`` is False when a verified library was already there.
+
+    Raises:
+        NativeUnavailable: The compiler did not start or the source did not compile (the
+            compiler's output is in ``build.log``, the reason in ``build.failed``).
+    """
+    chain = chain or toolchain()
+    target = library_path(chain)
+    folder = target.parent
+    folder.mkdir(parents=True, exist_ok=True, mode=0o755)
+    with open(folder / "build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # a second builder waits here, then finds the result
+        if target.is_file():
+            try:
+                verify(target)
+                return target, False
+            except NativeUnavailable:
+                pass  # not trusted: built again below
+        marker = _running_marker(folder)
+        marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
+        try:
+            _compile(chain, target)
+        except NativeUnavailable as exc:
+            (folder / "build.failed").write_text(str(exc))
+            raise
+        finally:
+            marker.unlink(missing_ok=True)
+    (folder / "build.failed").unlink(missing_ok=True)
+    return target, True
+
+
+def _compile(chain: Toolchain, target: Path) -> None:
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    os.close(fd)
+    try:
+        done = subprocess.run(chain.command(Path(tmp)), capture_output=True, text=True)
+    except OSError as exc:
+        os.unlink(tmp)
+        raise NativeUnavailable(f"the C++ compiler {chain.compiler!r} did not start: {exc.strerror}") from None
+    if done.returncode != 0:
+        os.unlink(tmp)
+        log = target.parent / "build.log"
+        log.write_text(" ".join(chain.command(Path(tmp))) + "\n\n" + done.stderr)
+        raise NativeUnavailable(f"the native bridge did not compile (the compiler's output: {log})")
+    os.chmod(tmp, 0o755)
+    record = digest_path(target)
+    record.write_text(f"{_sha256(Path(tmp))}  {target.name}\n")
+    os.replace(tmp, target)
+
+
+_bridge: Bridge | None = None
+_failure: str | None = None
+#: Loading is done once, by one thread (a run's simulations may start side by side).
+_LOAD_LOCK = threading.Lock()
+
+
+def _load(path: Path) -> Bridge:
+    """Verify and load ``path``; any failure is a :class:`NativeUnavailable` saying why."""
+    verify(path)
+    try:
+        return Bridge(path)
+    except (OSError, AttributeError, RuntimeError, ImportError) as exc:
+        raise NativeUnavailable(f"{path} did not load as the native bridge ({type(exc).__name__}: {exc})") from None
+
+
+def bridge(wait: bool | None = None) -> Bridge | None:
+    """The loaded bridge, or ``None`` when it is off, not built, or does not verify/load.
+
+    A library that is there but does not verify or load is reported once, as one warning
+    line on stderr; :func:`status` keeps the reason.
+
+    Args:
+        wait: Build now if needed (as ``ADAPTRACK_NATIVE=build``); ``None`` follows the mode.
+
+    Raises:
+        NativeUnavailable: with ``wait`` (or mode ``build``) when it cannot be built or loaded.
+    """
+    if _bridge is not None:
+        return _bridge
+    with _LOAD_LOCK:
+        return _bridge_locked(wait)
+
+
+def _bridge_locked(wait: bool | None) -> Bridge | None:
+    global _bridge, _failure
+    if _bridge is not None:
+        return _bridge
+    current = mode()
+    if current == "off" and not wait:
+        return None
+    wait = current == "build" if wait is None else wait
+    if _failure is not None and not wait:
+        return None
+    path = None
+    try:
+        chain = toolchain(check=wait)  # (loading a built library needs no working compiler)
+        path = library_path(chain)
+        if wait:
+            build(chain)
+        elif not path.is_file():
+            return None  # not built: nothing to say (``hint`` says it after a run)
+        _bridge = _load(path)
+    except (NativeUnavailable, OSError) as exc:
+        _failure = str(exc)
+        if wait:
+            raise NativeUnavailable(str(exc)) from None
+        if path is not None and path.is_file():  # there, but not trusted or not loadable
+            print(f"adaptrack: warning: native loop not used: {exc}", file=sys.stderr)
+        return None
+    return _bridge
+
+
+def unavailable() -> str | None:
+    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded).
+
+    Raises:
+        NativeUnavailable: In mode ``build``, when the bridge cannot be built or loaded.
+    """
+    current = mode()
+    if current == "off":
+        return "ADAPTRACK_NATIVE=off"
+    try:
+        if bridge() is not None:
+            return None
+    except NativeUnavailable as exc:
+        if current == "build":
+            raise
+        return str(exc)
+    if _failure is not None:
+        return _failure
+    return "not built (`adaptrack native --build` compiles it once)"
+
+
+def build_running(folder: Path) -> dict | None:
+    """``{"pid", "started"}`` of a build running in ``folder`` (lock held, process alive), or ``None``."""
+    marker = _running_marker(folder)
+    try:
+        info = json.loads(marker.read_text())
+        os.kill(int(info["pid"]), 0)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    try:
+        with open(folder / "build.lock") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(lock, fcntl.LOCK_UN)
+        return None  # nobody holds the lock: a stale marker
+    except OSError:
+        return info
+
+
+#: The one-line hint after a run that the native loop would have served, when it is not built
+#: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
+#: development machine (the C++ loops' build: 54.5 s user+system CPU, 3.08 GB peak RSS of the
+#: compiler, 56 s wall at load average ~1.5; the former bridge's: 84 s, 3.07 GB); gain: the Panda
+#: step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
+#: benchmarks/results_native_step.json) and the first step of a process (0.99 / 0.47 s = 2.1x,
+#: section f, benchmarks/results.json). docs/architecture.md.
+HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
+        "then {gain}")
+HINT_COST = "measured: 55 s of CPU, 3.1 GB of memory"
+HINT_GAIN = "the Panda step runs about 1.7x faster and a run reaches its first step about 2x sooner"
+
+
+def hint() -> str | None:
+    """The hint line, or ``None`` when it does not apply (built, off, failed, running, cannot start)."""
+    try:
+        if mode() != "auto":
+            return None
+        chain = toolchain()
+    except NativeUnavailable:
+        return None
+    path = library_path(chain)
+    if path.is_file() or _failure is not None or (path.parent / "build.failed").exists():
+        return None
+    if path.parent.is_dir() and build_running(path.parent) is not None:
+        return None
+    return HINT.format(cost=HINT_COST, gain=HINT_GAIN)
+
+
+def status() -> dict:
+    """What ``adaptrack native`` prints: mode, toolchain, cache path, built, verified, running, last failure."""
+    out: dict = {"mode": os.environ.get("ADAPTRACK_NATIVE", "auto")}
+    try:
+        chain = toolchain()
+    except NativeUnavailable as exc:
+        out["available"] = False
+        out["reason"] = str(exc)
+        return out
+    path = library_path(chain)
+    out.update(available=True, compiler=chain.compiler, pinocchio=chain.pinocchio, library=str(path),
+               built=path.is_file())
+    if path.is_file():
+        try:
+            verify(path)
+            out["verified"] = True
+        except NativeUnavailable as exc:
+            out["verified"] = False
+            out["not_loaded"] = str(exc)
+    if path.parent.is_dir():
+        running = build_running(path.parent)
+        if running is not None:
+            started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(running["started"])))
+            out["build_running"] = f"since {started} (pid {running['pid']})"
+    failed = path.parent / "build.failed"
+    if failed.exists():
+        out["last_failure"] = failed.read_text().strip()
+    if _failure is not None and "not_loaded" not in out:
+        out["not_loaded"] = _failure
+    return out

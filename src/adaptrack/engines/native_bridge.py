@@ -1,0 +1,196 @@
+"""The loaded native bridge: ``_native.cpp``'s C functions through ctypes (no Numba, no LLVM).
+
+:mod:`adaptrack.engines.native` builds, verifies and loads the library; :class:`Bridge` is what it
+loads: the C++ addresses behind ``pinocchio.Model`` / ``pinocchio.Data`` objects, and the
+C++ loops of the ``native`` engine (:mod:`adaptrack.engines.native_`) on the workspace of
+:class:`~adaptrack.engines.compiled.CompiledGradient`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from adaptrack.engines import compiled_layout
+from adaptrack.errors import AdaptrackError
+
+__all__ = ["Bridge", "NativeUnavailable"]
+
+
+class NativeUnavailable(AdaptrackError):
+    """The native bridge cannot be built or loaded here (the message says why)."""
+
+
+_DTYPES = {"f": np.dtype(np.float64), "i": np.dtype(np.int64), "u": np.dtype(np.uintp)}
+
+
+def _ptr(array: np.ndarray, kind: str = "f") -> int:
+    """The address of ``array``'s data, refused unless C-contiguous of the dtype the C side reads.
+
+    The loops write through these addresses with no bounds or type check of their own, so a
+    strided view or a float32 array must never reach them.
+    """
+    if array.dtype != _DTYPES[kind] or not array.flags.c_contiguous:
+        raise ValueError(f"the native loops take C-contiguous {_DTYPES[kind]} arrays, got {array.dtype} "
+                         f"{'contiguous' if array.flags.c_contiguous else 'strided'} of shape {array.shape}")
+    return array.ctypes.data
+
+
+def _layout() -> tuple[int, ...]:
+    """The workspace layout as ``adaptrack_layout`` reports it: header slots, field slots, HEADER, plans."""
+    names = ("H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
+             "H_BOUND O_X O_XS O_K O_E O_DE O_DQ O_S O_DQR O_DDQR O_V1 O_V2 O_TAU O_TAU0 O_EFF O_LAM O_KD O_GAM "
+             "O_KNOWN O_SEL O_BPL O_FCPL O_TH O_G O_JS O_BKN O_AS O_MQ O_MDQ O_TAPP O_PEND O_RATE O_LIM HEADER "
+             "PLAN_BODY PLAN_COLUMNS PLAN_BASIS PLAN_KNOWN").split()
+    return tuple(int(getattr(compiled_layout, name)) for name in names)
+
+
+class Bridge:
+    """The loaded bridge (ctypes): object addresses, the Pinocchio calls, and the C++ loops.
+
+    The loops run without the GIL (a ``ctypes.CDLL`` handle); the address calls, which read
+    Python objects, hold it (a ``ctypes.PyDLL`` handle on the same library). Each loop takes
+    the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient` and the run's arrays
+    (C-contiguous float64) by address; see ``_native.cpp`` for what each does.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self._lib = ctypes.PyDLL(str(path))  # PyDLL: the address calls need the GIL held
+        loops = ctypes.CDLL(str(path))  # CDLL: the loops release it
+        for name in ("adaptrack_model_address", "adaptrack_data_address"):
+            fn = getattr(self._lib, name)
+            fn.restype, fn.argtypes = ctypes.c_void_p, [ctypes.py_object]
+        self._lib.adaptrack_model_sizes.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int64)]
+        expected = _layout()
+        layout = (ctypes.c_int64 * 64)()
+        self._lib.adaptrack_layout.restype = ctypes.c_int64
+        count = self._lib.adaptrack_layout(layout)
+        if tuple(layout[:count]) != expected:
+            raise NativeUnavailable(f"{path} reads another workspace layout than adaptrack.engines.compiled_layout's; "
+                                    "rebuild it with `adaptrack native --build`")
+        p, i = ctypes.c_void_p, ctypes.c_int64
+        signatures = {
+            "rk4_loop": [p, p, i, p, i, i, p, p, p, p, i, i, p, i, i],
+            "sampled_loop": [p, p, i, p, i, i, p, p, p, p, p, p, p, p, i, i, i, p, i, i],
+            "scalar_loop": [p, p, i, p, p, p, i, p, p, i, p, p, i, i],
+        }
+        for name, argtypes in signatures.items():
+            fn = getattr(loops, f"adaptrack_{name}")
+            fn.restype, fn.argtypes = i, argtypes
+            setattr(self, f"_{name}", fn)
+        self._floor_loop = loops.adaptrack_floor_loop
+        self._floor_loop.restype, self._floor_loop.argtypes = None, [p, p, i, i, p, p, p, i, i, i]
+        self._frame_positions = loops.adaptrack_frame_positions
+        self._frame_positions.restype, self._frame_positions.argtypes = None, [p, p, p, i, i, p]
+
+    def address(self, model, data) -> tuple[int, int]:
+        """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
+        m = self._lib.adaptrack_model_address(model)
+        d = self._lib.adaptrack_data_address(data)
+        if not m or not d:
+            raise NativeUnavailable("not a pinocchio.Model / pinocchio.Data of the Pinocchio this bridge was built for")
+        sizes = (ctypes.c_int64 * 3)()
+        self._lib.adaptrack_model_sizes(m, sizes)
+        if tuple(sizes) != (model.nq, model.nv, model.njoints):
+            raise NativeUnavailable(f"the bridge reads the model as (nq, nv, njoints) = {tuple(sizes)}, "
+                                    f"Python as {(model.nq, model.nv, model.njoints)}: built for another Pinocchio")
+        return m, d
+
+    def models(self, pairs) -> np.ndarray:
+        """``[(model, data), ...]`` as the (len, 2) array of their C++ addresses the loops take.
+
+        Only the addresses: the caller keeps the Python objects alive while a loop uses them.
+
+        Raises:
+            NativeUnavailable: A model whose configuration is not its velocity's size (the
+                loops keep q and q̇ as nv entries each; the toolkit's arms all have nq = nv).
+        """
+        for m, _ in pairs:
+            if m.nq != m.nv:
+                raise NativeUnavailable(f"the native loops need nq = nv, this model has nq = {m.nq}, nv = {m.nv}")
+        return np.array([self.address(m, d) for m, d in pairs], dtype=np.uintp).reshape(-1, 2)
+
+    def rk4(self, ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the continuous RK4 loop (``adaptrack_rk4_loop``).
+
+        Args:
+            ws: The workspace (its header says the plan and sizes).
+            table: Desired motion rows, shape (2 n - 1, 3 nv) (see :meth:`CompiledGradient.run_rk4`).
+            states, torques: The logs, shapes (n, 2 nv + p), (n, nv).
+            robot: The controller's (model, data) addresses, shape (1, 2) (:meth:`models`).
+            plants: The plant's per payload phase, shape (phases, 2).
+            switches: First step of each phase, int64, shape (phases,).
+            joint: The adapted body's joint (body plan), else -1.
+            ddq: The last ABA result, shape (nv,), kept across calls.
+            start, stop: Steps; ``stop = n`` closes the last step.
+
+        Returns:
+            ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite.
+        """
+        return self._rk4_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
+                              states.shape[0], states.shape[1], _ptr(torques), _ptr(robot, "u"),
+                              _ptr(plants, "u"), _ptr(switches, "i"), switches.size, joint, _ptr(ddq),
+                              start, stop)
+
+    def sampled(self, ws, table, states, torques, commands, noise, robot, plants, switches, joint, control_steps,
+                ddq, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the sampled loop (``adaptrack_sampled_loop``).
+
+        Args:
+            commands: Log of the commanded torque, shape (n, nv).
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            control_steps: Steps per control period.
+            ws, table, states, torques, robot, plants, switches, joint, ddq, start, stop: As
+                for :meth:`rk4`.
+
+        Returns:
+            ``-1``, or ``k - 1`` for the first step ``k`` whose closing left the bound.
+        """
+        noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else _ptr(a) for a in noise)
+        return self._sampled_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
+                                  states.shape[0], states.shape[1], _ptr(torques), _ptr(commands),
+                                  noise_q, noise_dq, noise_tau, _ptr(robot, "u"), _ptr(plants, "u"),
+                                  _ptr(switches, "i"), switches.size, joint, control_steps, _ptr(ddq),
+                                  start, stop)
+
+    def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the 1-DOF closed form (:mod:`adaptrack.engines.scalar`).
+
+        The arguments are those of ``adaptrack.engines._kernels.scalar_rk4`` (float64, int64 ``switches``).
+        Returns the first non-finite step, or ``-1``.
+        """
+        return self._scalar_loop(_ptr(x), _ptr(rows), rows.shape[1], _ptr(known),
+                                 _ptr(plants), _ptr(switches, "i"), switches.size, _ptr(gains),
+                                 _ptr(desired), desired.shape[1], _ptr(states), _ptr(taus),
+                                 start, stop)
+
+    def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
+        """The Pinocchio calls of ``q.shape[0]`` steps alone (benchmarks/bench.py's floor).
+
+        Args:
+            robot, plant: (model, data) addresses, shape (1, 2) each (:meth:`models`).
+            plan: The workspace's ``PLAN_*``; ``joint`` its body (or -1).
+            q, v, a: Rows of arguments, shapes (count, nq), (count, nv), (count, nv).
+            controller_stages, stages: The plan's calls and ABA's per step.
+        """
+        self._floor_loop(_ptr(robot, "u"), _ptr(plant, "u"), plan, joint, _ptr(q), _ptr(v),
+                         _ptr(a), q.shape[0], controller_stages, stages)
+
+    def frame_positions(self, model, data, q: np.ndarray, frame: int) -> np.ndarray:
+        """World position of frame ``frame`` at each row of ``q`` (forward kinematics), shape (rows, 3).
+
+        Args:
+            model, data: A ``pinocchio.Model`` with nq = nv and its ``pinocchio.Data`` (used as scratch).
+            q: Configurations, shape (rows, nq); converted to C-contiguous float64.
+            frame: The frame's index in ``model``.
+        """
+        (m, d), = self.models([(model, data)])
+        if not 0 <= frame < model.nframes:
+            raise NativeUnavailable(f"frame index {frame} out of range (the model has {model.nframes} frames)")
+        q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, model.nq)
+        out = np.empty((q.shape[0], 3))
+        self._frame_positions(int(m), int(d), _ptr(q), q.shape[0], int(frame), _ptr(out))
+        return out

@@ -1,0 +1,162 @@
+r"""Which model a controller believes: the nominal URDF, the true plant, or a deliberately wrong one.
+
+A comparison between an adaptive controller and a baseline means something only when it says
+which model each one carries. The choices (scenario ``model:`` entry of every controller):
+
+* ``nominal`` (default): the robot's URDF as loaded (no payload);
+* ``true``: the plant itself, payloads included, one model per payload phase (the oracle);
+* ``scaled: f``: every inertial parameter of every body times :math:`f` (mass, first moment
+  and inertia; the centres of mass stay), joint friction unchanged;
+* ``perturbed: {relative: r, seed: k}``: each body's ten parameters times
+  :math:`(1 + r\xi)`, :math:`\xi \sim N(0, 1)` seeded by ``k``, then projected back onto the
+  physical bodies (pseudo-inertia eigenvalues floored at 1e-6 of its largest one);
+* ``urdf: PATH``: another URDF of the same arm (same joints, in the same order).
+
+Every model carries the scenario's gravity.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from adaptrack.errors import InvalidParameter, ModelError
+from adaptrack.model.physical import from_pseudo_inertia, pseudo_inertia
+
+__all__ = ["ModelChoice", "ModelKind", "perturbed_model", "scaled_model"]
+
+
+class ModelKind(enum.Enum):
+    """The kinds of controller model."""
+
+    NOMINAL = "nominal"
+    TRUE = "true"
+    SCALED = "scaled"
+    PERTURBED = "perturbed"
+    URDF = "urdf"
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """A controller's model, as declared.
+
+    Attributes:
+        kind: Which model.
+        factor: ``scaled``: the factor :math:`f` (> 0).
+        relative: ``perturbed``: the relative standard deviation :math:`r` (>= 0).
+        seed: ``perturbed``: the seed of :math:`\\xi`.
+        urdf: ``urdf``: the path of the other URDF (absolute once resolved).
+    """
+
+    kind: ModelKind = ModelKind.NOMINAL
+    factor: float = 1.0
+    relative: float = 0.0
+    seed: int = 0
+    urdf: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind is ModelKind.SCALED and not (math.isfinite(self.factor) and self.factor > 0):
+            raise InvalidParameter(f"scaled: the factor must be > 0, got {self.factor}")
+        if self.kind is ModelKind.PERTURBED and not (math.isfinite(self.relative) and self.relative >= 0):
+            raise InvalidParameter(f"perturbed: relative must be >= 0, got {self.relative}")
+        if self.kind is ModelKind.URDF and self.urdf is None:
+            raise InvalidParameter("urdf: a path is needed")
+
+    def as_dict(self) -> dict | str:
+        """The choice as written in a scenario (for summary.json)."""
+        if self.kind is ModelKind.SCALED:
+            return {"scaled": self.factor}
+        if self.kind is ModelKind.PERTURBED:
+            return {"perturbed": {"relative": self.relative, "seed": self.seed}}
+        if self.kind is ModelKind.URDF:
+            return {"urdf": str(self.urdf)}
+        return self.kind.value
+
+    def build(self, robot, plant_models: Sequence[pin.Model] = ()) -> tuple[pin.Model, ...]:
+        """The controller's model(s): one, or one per plant phase for ``true``.
+
+        Args:
+            robot: The nominal :class:`~adaptrack.model.robots.Robot` (its model carries the gravity).
+            plant_models: The plant's true model of each payload phase (``true`` only).
+
+        Raises:
+            InvalidParameter: ``true`` without plant models.
+            ModelError: ``urdf`` naming a file that is missing or describes another arm.
+        """
+        model = robot.model
+        if self.kind is ModelKind.NOMINAL:
+            return (model,)
+        if self.kind is ModelKind.TRUE:
+            if not plant_models:
+                raise InvalidParameter("model 'true' needs the plant's models")
+            return tuple(m.copy() for m in plant_models)
+        if self.kind is ModelKind.SCALED:
+            return (scaled_model(model, self.factor),)
+        if self.kind is ModelKind.PERTURBED:
+            return (perturbed_model(model, self.relative, self.seed),)
+        return (_urdf_model(robot, self.urdf),)
+
+
+def _with_body_parameters(model: pin.Model, thetas: np.ndarray) -> pin.Model:
+    out = model.copy()
+    for j, theta in enumerate(thetas, start=1):
+        out.inertias[j] = pin.Inertia.FromDynamicParameters(np.asarray(theta, dtype=float))
+    return out
+
+
+def _body_parameters(model: pin.Model) -> np.ndarray:
+    return np.array([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])
+
+
+def scaled_model(model: pin.Model, factor: float) -> pin.Model:
+    """A copy of ``model`` with every body's ten inertial parameters times ``factor``."""
+    return _with_body_parameters(model, factor * _body_parameters(model))
+
+
+def perturbed_model(model: pin.Model, relative: float, seed: int, *, floor: float = 1e-6) -> pin.Model:
+    r"""A copy with each parameter times :math:`(1 + r\xi)`, projected back to physical bodies.
+
+    The projection clips the pseudo-inertia's eigenvalues at ``floor`` times its largest one
+    (the nearest positive-definite matrix in the Frobenius norm, up to the floor).
+
+    Args:
+        model: The nominal model.
+        relative: :math:`r`, relative standard deviation.
+        seed: Seed of :math:`\xi \sim N(0, 1)`.
+        floor: Relative eigenvalue floor of the projection.
+    """
+    thetas = _body_parameters(model)
+    xi = np.random.default_rng(seed).standard_normal(thetas.shape)
+    perturbed = thetas * (1.0 + relative * xi)
+    projected = np.empty_like(perturbed)
+    for b, theta in enumerate(perturbed):
+        values, vectors = np.linalg.eigh(pseudo_inertia(theta))
+        values = np.maximum(values, floor * max(values[-1], 1e-12))
+        projected[b] = from_pseudo_inertia((vectors * values) @ vectors.T)
+    return _with_body_parameters(model, projected)
+
+
+def _urdf_model(robot, path: Path) -> pin.Model:
+    from adaptrack.model.robots import load_robot
+
+    other = load_robot(path, list(robot.locked_joints), lock_positions=_lock_positions(robot))
+    if other.joint_names != robot.joint_names:
+        raise ModelError(
+            f"{path}: joints {list(other.joint_names)} differ from the robot's {list(robot.joint_names)}"
+        )
+    model = other.model
+    model.gravity = robot.model.gravity
+    return model
+
+
+def _lock_positions(robot) -> dict[str, float] | None:
+    if not robot.locked_joints or robot.lock_reference is None:
+        return None
+    full = pin.buildModelFromUrdf(str(robot.urdf_path))
+    return {j: float(robot.lock_reference[full.joints[full.getJointId(j)].idx_q]) for j in robot.locked_joints}

@@ -1,0 +1,280 @@
+"""The scenario schema's ``controller`` and ``compare`` sections: gains, models, parameterization, laws."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BeforeValidator, Field, field_validator, model_validator
+
+from adaptrack.scenario.types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
+
+__all__ = [
+    "AdaptationSpec",
+    "BaselineSpec",
+    "BaselineType",
+    "CompositeSpec",
+    "ControllerSpec",
+    "ControllerType",
+    "GainsSpec",
+    "GammaGroups",
+    "InitialEstimates",
+    "ModelField",
+    "ModelSpec",
+    "PDGainsSpec",
+    "ParameterizationSpec",
+    "PerturbedSpec",
+    "PhysicalLawSpec",
+    "ProjectionSpec",
+    "RelativeGain",
+    "RobustSpec",
+]
+
+
+class RelativeGain(Strict):
+    """``K_D`` relative to the nominal inertia: ``K_D = bandwidth * M(q0)`` [rad/s]."""
+
+    bandwidth: Annotated[Real, Field(gt=0)]
+    diagonal: Flag = False
+
+
+class GainsSpec(Strict):
+    """Tracking gains: ``Lambda`` [1/s] and ``K_D`` [N m s/rad] (scalar, diagonal or matrix).
+
+    ``K_p``, ``K_v``: the PD gains of ``computed_torque`` ([1/s^2], [1/s]), ``pd`` and
+    ``pd_gravity`` ([N m/rad], [N m s/rad]) when it is the controller under test; default
+    derived from ``Lambda`` and ``K_D`` (docs/baselines.md).
+    """
+
+    Lambda: GainValue
+    K_D: GainValue | RelativeGain = Field(union_mode="left_to_right")
+    K_p: GainValue | None = None
+    K_v: GainValue | None = None
+
+    _check_finite = field_validator("Lambda", "K_p", "K_v")(finite)
+
+    @model_validator(mode="after")
+    def _both_pd(self) -> GainsSpec:
+        if (self.K_p is None) != (self.K_v is None):
+            raise ValueError("give both 'K_p' and 'K_v', or neither")
+        return self
+
+
+class PDGainsSpec(Strict):
+    """``compare[i].gains``: the PD gains of a ``computed_torque``, ``pd`` or ``pd_gravity`` baseline."""
+
+    K_p: GainValue
+    K_v: GainValue
+
+    _check_finite = field_validator("K_p", "K_v")(finite)
+
+
+class PerturbedSpec(Strict):
+    """``model.perturbed``: each body's parameters times (1 + relative * N(0, 1)), made physical."""
+
+    relative: Annotated[Real, Field(ge=0, le=10)]
+    seed: Annotated[Integer, Field(ge=0, le=2**63 - 1)] = 0
+
+    _check_finite = field_validator("relative", mode="before")(finite)
+
+
+class ModelSpec(Strict):
+    """``model`` given as a mapping: exactly one of ``scaled``, ``perturbed``, ``urdf``."""
+
+    scaled: Annotated[Real, Field(gt=0, le=100, description="every inertial parameter times this")] | None = None
+    perturbed: PerturbedSpec | None = None
+    urdf: Text | None = Field(None, description="another URDF of the same arm, relative to the scenario")
+
+    _check_finite = field_validator("scaled", mode="before")(finite)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ModelSpec:
+        given = [k for k in ("scaled", "perturbed", "urdf") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of scaled, perturbed, urdf (or the word nominal or true)")
+        return self
+
+
+def _model_word(value: Any) -> Any:
+    if value is True:  # YAML reads a bare `true` as a boolean: the true plant (the oracle)
+        return "true"
+    if value is False:
+        raise ValueError("got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}")
+    return value
+
+
+#: The controller's model: ``nominal``, ``true``, or a :class:`ModelSpec` mapping.
+ModelField = Annotated[Union[Literal["nominal", "true"], ModelSpec], BeforeValidator(_model_word)]
+
+#: Controller types (``fixed_model`` is Slotine–Li frozen; ``computed_torque`` inverse dynamics).
+ControllerType = Literal["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]
+BaselineType = Literal["fixed_model", "computed_torque", "pd_gravity", "pd"]
+
+
+class BaselineSpec(Strict):
+    """One ``compare`` entry written as a mapping."""
+
+    type: BaselineType
+    name: PlainName | None = Field(None, description="label (default: the type); names the CSV")
+    model: ModelField = "nominal"
+    gains: PDGainsSpec | None = None
+
+    @model_validator(mode="after")
+    def _gains_for_type(self) -> BaselineSpec:
+        if self.gains is not None and self.type == "fixed_model":
+            raise ValueError("'gains' (K_p, K_v) do not apply to 'fixed_model' (it uses controller.gains Lambda, K_D)")
+        return self
+
+
+class ParameterizationSpec(Strict):
+    """Which parameters are adapted."""
+
+    kind: Literal["full", "payload_only", "subset", "lumped", "base"] = "full"
+    friction: Flag = Field(True, description="full/base: also adapt the per-joint (friction) columns")
+    coulomb: Flag = Field(False, description="add a Coulomb column <joint>.coulomb per joint")
+    armature: Flag = Field(False, description="add an armature column <joint>.armature per joint")
+    coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps [rad/s] of tanh(q'/eps)")] = 0.02
+    body: Text | None = Field(None, description="payload_only: the link (default: first payload's)")
+    parameters: list[str] | None = Field(None, description="subset: the adapted names")
+    combinations: dict[str, dict[str, Real]] | None = Field(
+        None, description="lumped: name -> {full parameter: coefficient}"
+    )
+
+    @model_validator(mode="after")
+    def _fields_for_kind(self) -> ParameterizationSpec:
+        if self.kind == "subset" and not self.parameters:
+            raise ValueError("kind 'subset' needs 'parameters'")
+        if self.kind == "lumped" and not self.combinations:
+            raise ValueError("kind 'lumped' needs 'combinations'")
+        if self.kind != "subset" and self.parameters is not None:
+            raise ValueError(f"'parameters' only applies to kind 'subset', not '{self.kind}'")
+        if self.kind != "lumped" and self.combinations is not None:
+            raise ValueError(f"'combinations' only applies to kind 'lumped', not '{self.kind}'")
+        if self.kind != "payload_only" and self.body is not None:
+            raise ValueError(f"'body' only applies to kind 'payload_only', not '{self.kind}'")
+        return self
+
+
+class GammaGroups(Strict):
+    """Γ per group of parameters (diagonal)."""
+
+    mass: Annotated[Real, Field(gt=0)] | None = None
+    first_moment: Annotated[Real, Field(gt=0)] | None = None
+    inertia: Annotated[Real, Field(gt=0)] | None = None
+    viscous: Annotated[Real, Field(gt=0)] | None = None
+    default: Annotated[Real, Field(gt=0)] | None = None
+
+
+class CompositeSpec(Strict):
+    """``adaptation.composite``: options of the composite law (Slotine & Li 1989)."""
+
+    filter_bandwidth: Annotated[Real, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
+    weight: Annotated[Real, Field(gt=0)] | list[Annotated[Real, Field(gt=0)]] = Field(
+        1.0, description="R: prediction-error weight, scalar or one per joint"
+    )
+    forgetting: Annotated[Real, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
+    gain_bound: Annotated[Real, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
+
+    _check_finite = field_validator("filter_bandwidth", "weight", "forgetting", "gain_bound", mode="before")(finite)
+
+    @model_validator(mode="after")
+    def _bound_with_forgetting(self) -> CompositeSpec:
+        if self.forgetting > 0 and self.gain_bound is None:
+            raise ValueError("'forgetting' > 0 needs 'gain_bound' (k0, the bound on ||P||_F)")
+        return self
+
+
+class PhysicalLawSpec(Strict):
+    """``adaptation.physically_consistent``: options of the log-det natural-gradient law."""
+
+    viscous_gamma: Annotated[Real, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
+    viscous_rule: Literal["log", "gradient"] = "log"
+
+    _check_finite = field_validator("viscous_gamma", mode="before")(finite)
+
+
+class ProjectionSpec(Strict):
+    """``adaptation.robust.projection``: per-parameter bounds and/or the physical set."""
+
+    bounds: dict[str, Annotated[list[Real], Field(min_length=2, max_length=2)]] = Field(
+        default_factory=dict, description="adapted name -> [lower, upper] (null-free; use -.inf/.inf)"
+    )
+    physical_floor: Annotated[Real, Field(ge=0)] | None = Field(
+        None, description="keep lambda_min(pseudo-inertia) >= this for every adapted body"
+    )
+    physical_layer: Annotated[Real, Field(gt=0)] | None = Field(
+        None, description="boundary layer above the floor where the projection phases in (default: the floor)"
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> ProjectionSpec:
+        if not self.bounds and self.physical_floor is None:
+            raise ValueError("give 'bounds' and/or 'physical_floor'")
+        if self.physical_layer is not None and self.physical_floor is None:
+            raise ValueError("'physical_layer' needs 'physical_floor'")
+        for name, (lo, hi) in self.bounds.items():
+            if not lo < hi:
+                raise ValueError(f"bounds of '{name}': lower ({lo}) must be below upper ({hi})")
+        return self
+
+
+class RobustSpec(Strict):
+    """``adaptation.robust``: modifications usable with every law."""
+
+    projection: ProjectionSpec | None = None
+    sigma: Annotated[Real, Field(ge=0, description="sigma-modification leak [1/s]")] = 0.0
+    deadzone: Annotated[Real, Field(ge=0, description="dead-zone radius on ||s|| [rad/s]")] = 0.0
+
+    _check_finite = field_validator("sigma", "deadzone", mode="before")(finite)
+
+
+class AdaptationSpec(Strict):
+    """The update law, its gain Γ and options."""
+
+    law: Literal["gradient", "composite", "physically_consistent"] = "gradient"
+    gamma: Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]] = Field(
+        1.0,
+        description="scalar, list per parameter, matrix, groups, or by parameter name",
+        union_mode="left_to_right",
+    )
+    composite: CompositeSpec | None = None
+    physically_consistent: PhysicalLawSpec | None = None
+    robust: RobustSpec | None = None
+
+    _check_finite = field_validator("gamma", mode="before")(finite)
+
+    @model_validator(mode="after")
+    def _options_for_law(self) -> AdaptationSpec:
+        for key in ("composite", "physically_consistent"):
+            if getattr(self, key) is not None and self.law != key:
+                raise ValueError(f"'{key}' options only apply to law '{key}', not '{self.law}'")
+        return self
+
+
+class InitialEstimates(Strict):
+    """``initial_estimates``: the nominal model by default, scaled, or explicit values."""
+
+    source: Literal["nominal"] = "nominal"
+    scale: Annotated[Real, Field(gt=0)] = 1.0
+    values: dict[str, Real] = Field(default_factory=dict)
+
+    _check_finite = field_validator("scale", "values", mode="before")(finite)
+
+
+class ControllerSpec(Strict):
+    """The controller under test."""
+
+    type: ControllerType = "slotine_li"
+    gains: GainsSpec
+    model: ModelField = Field("nominal", description="the model the controller believes (initial estimates of slotine_li)")
+    parameterization: ParameterizationSpec = ParameterizationSpec()
+    adaptation: AdaptationSpec = AdaptationSpec()
+    initial_estimates: InitialEstimates = InitialEstimates()
+    saturation_aware: Flag = Field(
+        False, description="slotine_li: freeze adaptation on joints at their URDF effort limit"
+    )
+
+    @model_validator(mode="after")
+    def _options_for_type(self) -> ControllerSpec:
+        if self.saturation_aware and self.type != "slotine_li":
+            raise ValueError(f"'saturation_aware' only applies to type 'slotine_li', not '{self.type}'")
+        return self

@@ -1,0 +1,308 @@
+"""report.html of a run and of a sweep, opened in a real headless Chromium with the network blocked."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from adaptrack.outputs.plots import ALL_PLOTS, controller_colors
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / "scenarios"
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+VIEW = {"width": 1500, "height": 1000}
+ARTIFACTS = Path(__file__).resolve().parent / "artifacts" / "screenshots"
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium; skipped when absent, except under CI where it must exist."""
+    reason = None
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        reason = "playwright is not installed"
+    if reason is None and not os.path.exists(CHROMIUM):
+        reason = f"{CHROMIUM} is missing"
+    if reason is not None:
+        if os.environ.get("CI"):
+            pytest.fail(f"browser tests are required under CI: {reason}")
+        pytest.skip(reason)
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        yield b
+        b.close()
+
+
+class Page:
+    """A page that blocks every non-file request and logs errors and attempted requests."""
+
+    def __init__(self, browser, path: Path):
+        self.page = browser.new_page(viewport=VIEW)
+        self.errors: list[str] = []
+        self.blocked: list[str] = []
+        self.page.on("pageerror", lambda e: self.errors.append(f"pageerror: {e}"))
+        self.page.on("console", lambda m: self.errors.append(f"console: {m.text}") if m.type == "error" else None)
+        self.page.route("**/*", self._route)
+        self.page.goto(path.as_uri())
+        self.page.wait_for_function("window.report && (window.report.ready || window.report.error)", timeout=180_000)
+        assert self.js("() => window.report.error || null") is None
+
+    def _route(self, route):
+        url = route.request.url
+        if url.startswith("file:"):
+            route.continue_()
+        else:
+            self.blocked.append(url)
+            route.abort()
+
+    def js(self, expr, arg=None):
+        return self.page.evaluate(expr, arg)
+
+    def pixels(self, selector: str, path: str | None = None) -> np.ndarray:
+        from PIL import Image
+
+        png = self.page.locator(selector).screenshot(path=path)
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def _color_pixels(image: np.ndarray, hex_color: str, tol: int = 40) -> int:
+    rgb = np.array([int(hex_color[i:i + 2], 16) for i in (1, 3, 5)])
+    return int((np.abs(image - rgb).sum(axis=2) < tol).sum())
+
+
+def _ink(image: np.ndarray) -> float:
+    """Share of pixels that are not (near) white."""
+    return float(((255 - image).sum(axis=2) > 60).mean())
+
+
+@pytest.fixture(scope="module")
+def swap_run(tmp_path_factory):
+    """panda_payload_swap through the command line, as a user runs it: report.html by default."""
+    out = tmp_path_factory.mktemp("swap")
+    done = subprocess.run([sys.executable, "-m", "adaptrack", "run", str(SCENARIOS / "panda_payload_swap.yaml"),
+                           "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    assert (out / "report.html").is_file()
+    return out
+
+
+@pytest.fixture(scope="module")
+def swap_page(browser, swap_run):
+    pg = Page(browser, swap_run / "report.html")
+    yield pg
+    pg.page.close()
+
+
+def test_run_report_is_offline_and_loads_without_errors(swap_run, swap_page):
+    pg = swap_page
+    assert pg.blocked == [] and pg.errors == []
+    size = (swap_run / "report.html").stat().st_size
+    assert size < 12_000_000, size  # small enough to attach (about 7.8 MB: meshes, Plotly, data)
+    text = (swap_run / "report.html").read_text()
+    assert "https://" not in text.split("<script", 1)[0]  # no stylesheet or font from a CDN
+    # the metrics tables are there: per controller, per payload phase
+    body = pg.js("() => document.body.innerText")
+    controllers = pg.js("() => window.report.data.controllers")
+    assert controllers[0] == "slotine_li" and len(controllers) == 2  # under test, then the scenario's baseline
+    for needle in ("Per controller", "Per payload phase", *controllers, "panda_link7.m"):
+        assert needle in body, needle
+
+
+def test_every_plot_is_drawn(swap_page):
+    pg = swap_page
+    keys = pg.js("() => window.report.plots.map(d => d.id)")
+    assert keys == [f"plot-{k}" for k in ALL_PLOTS]
+    colors = controller_colors(pg.js("() => window.report.data.controllers"))
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    for key in ALL_PLOTS:
+        image = pg.pixels(f"#plot-{key}", str(ARTIFACTS / f"report_plot_{key}.png"))
+        assert _ink(image) > 0.01, key
+        if key not in ("estimates", "identification"):  # these draw the controller under test only
+            for name, color in colors.items():
+                assert _color_pixels(image, color) > 200, (key, name)
+        # Plotly drew one curve element per trace with data (legend keys have none)
+        n_traces, n_paths = pg.js(f"""() => {{ const gd = document.getElementById('plot-{key}');
+            return [gd.data.filter(t => t.x.length > 0).length,
+                    gd.querySelectorAll('.scatterlayer .trace').length]; }}""")
+        assert n_paths == n_traces > 0, key
+
+
+def test_the_scene_is_drawn(swap_page):
+    pg = swap_page
+    image = pg.pixels("#viewer", str(ARTIFACTS / "report_viewer.png"))
+    meshes = pg.js("""() => { let n = 0; viewer.scene_tree.find(['meshcat','adaptrack','robot']).object.traverse(
+                          c => { if (c.isMesh) n++; }); return n; }""")
+    assert meshes >= 8  # the Panda's visual meshes
+    # hide the robot and the ghost: many pixels change
+    pg.js("() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
+          " = false; viewer.set_dirty(); }")
+    pg.page.wait_for_timeout(300)
+    hidden = pg.pixels("#viewer")
+    pg.js("() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
+          " = true; viewer.set_dirty(); }")
+    changed = int((np.abs(image - hidden).sum(axis=2) > 30).sum())
+    assert changed > 0.02 * image.shape[0] * image.shape[1], changed
+
+
+def _trajectory(out: Path):
+    header = (out / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    q_cols = [i for i, h in enumerate(header) if h.startswith("q_") and not h.startswith("q_d_")]
+    return data[:, 0], data[:, q_cols]
+
+
+def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, get_robot):
+    """Drag the slider: the arm's link poses are Pinocchio's placements of the logged q(t)."""
+    pg = swap_page
+    robot = get_robot("panda")
+    gmodel = robot.visual_model
+    gdata = gmodel.createData()
+    data = robot.model.createData()
+    time, q = _trajectory(swap_run)
+    meta = pg.js("() => window.report.data.scene.meta")
+    nodes = meta["robot_nodes"]
+    fps = pg.js("() => window.report.data.scene.fps")
+    poses = {}
+    duration = pg.js("() => window.report.data.duration")
+    for t in (int(f * duration * fps) / fps for f in (0.1, 0.45, 0.9)):  # key frames of the animation
+        pg.page.locator("#time").fill(f"{t}")
+        assert pg.js("() => window.report.time") == pytest.approx(t, abs=1e-9)
+        cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")
+        assert cursors == pytest.approx([t] * len(ALL_PLOTS), abs=1e-9)
+        root = np.array(pg.js("() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
+                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4, 4).T
+        q_t = np.array([np.interp(t, time, q[:, j]) for j in range(q.shape[1])])
+        pin.forwardKinematics(robot.model, data, q_t)
+        pin.updateGeometryPlacements(robot.model, data, gmodel, gdata)
+        worst = 0.0
+        for path in nodes:
+            k = int(path.rsplit("/", 1)[1].split("_", 1)[0])
+            world = np.array(pg.js("(p) => { const o = viewer.scene_tree.find(p.split('/').filter(s => s)).object;"
+                                   " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }", path))
+            world = world.reshape(4, 4).T
+            expected = gdata.oMg[k].homogeneous
+            worst = max(worst, float(np.abs(np.linalg.solve(root, world) - expected).max()))
+        assert worst < 2e-4, (t, worst)
+        poses[t] = world
+    first, *rest = poses.values()
+    assert all(np.abs(first - other).max() > 0.01 for other in rest)  # and it did move
+
+
+def test_toggling_a_controller_hides_its_traces(swap_page):
+    pg = swap_page
+    controllers = pg.js("() => window.report.data.controllers")
+    baseline = controllers[1]
+    red = controller_colors(controllers)[baseline]
+    before = _color_pixels(pg.pixels("#plot-tracking"), red)
+    assert before > 500
+    pg.page.locator(f'input.controller[value="{baseline}"]').uncheck()
+    hidden = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta === name)
+                                                         .every(t => t.visible === false))""", baseline)
+    assert all(hidden)
+    after = _color_pixels(pg.pixels("#plot-tracking"), red)
+    assert after < 0.05 * before, (before, after)
+    others = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta !== name)
+                                                         .every(t => t.visible !== false))""", baseline)
+    assert all(others)
+    pg.page.locator(f'input.controller[value="{baseline}"]').check()
+    assert _color_pixels(pg.pixels("#plot-tracking"), red) > 0.9 * before
+    assert pg.errors == []
+
+
+# ----------------------------------------------------------------------------------------------
+
+SWEEP = f"""
+name: two_link_gamma_report
+base: {SCENARIOS / "two_link.yaml"}
+set:
+  simulation.duration: 1.0
+  compare: [computed_torque]
+grid:
+  controller.adaptation.gamma: [0.5, 2.0, 1.0e12, 1.0]   # 1e12: diverges within a few steps
+"""
+
+
+@pytest.fixture(scope="module")
+def sweep_page(browser, tmp_path_factory):
+    pytest.importorskip("distributed")
+    from adaptrack.sweeps.sweep import load_sweep, run_sweep
+
+    folder = tmp_path_factory.mktemp("sweep")
+    path = folder / "sweep.yaml"
+    path.write_text(SWEEP)
+    file = load_sweep(path)
+    table = run_sweep(file.sweep, folder / "out", base_dir=folder, workers=1, progress=False, name=file.name)
+    pg = Page(browser, folder / "out" / "report.html")
+    yield pg, table
+    pg.page.close()
+
+
+def test_sweep_report(sweep_page):
+    pg, table = sweep_page
+    assert pg.blocked == [] and pg.errors == []
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    pg.page.screenshot(path=str(ARTIFACTS / "sweep_report.png"), full_page=True)
+    keys = pg.js("() => window.report.plots.map(d => d.id)")
+    assert keys == [f"plot-{m}-vs-controller.adaptation.gamma" for m in ("rmse", "rmse_last5", "max_abs_error")]
+    colors = controller_colors(["slotine_li", "computed_torque"])
+    for key in keys:
+        image = pg.pixels(f'[id="{key}"]')
+        assert _ink(image) > 0.01, key
+        for name, color in colors.items():
+            assert _color_pixels(image, color) > 30, (key, name)
+    # the axis spans the completed runs (0.5 to 2), the diverging gain is named beside it
+    layout = pg.js("(id) => { const gd = document.getElementById(id);"
+                   " return {range: gd.layout.xaxis.range, notes: gd.layout.annotations.map(a => a.text)}; }", keys[0])
+    assert layout["range"][0] < 0.5 and 2.0 < layout["range"][1] < 3.0
+    assert layout["notes"] == ["failed runs outside the axis at 1e+12"]
+    # the diverged run is listed with its message
+    failed = pg.js("() => Array.from(document.querySelectorAll('table.bad tbody tr')).map(r => r.innerText)")
+    assert len(failed) == 1 and "diverged" in failed[0] and "1e+12" in failed[0]
+    message = next(r["message"] for r in table if r["status"] != "ok")
+    assert message in failed[0]  # as written, quotes and all (escaped once, shown as text)
+    # sortable by any column: sort by slotine_li.rmse, then reverse
+    header = pg.js("() => Array.from(document.querySelectorAll('#runs th')).map(th => th.innerText)")
+    col = header.index("slotine_li.rmse [rad]")
+    pg.page.locator("#runs th").nth(col).click()
+    values = pg.js(f"() => Array.from(document.querySelectorAll('#runs tbody tr')).map(r => r.cells[{col}].dataset.v)")
+    numbers = [float(v) for v in values if v not in ("", "nan")]
+    assert numbers == sorted(numbers) and len(numbers) >= 3
+    pg.page.locator("#runs th").nth(col).click()
+    values = pg.js(f"() => Array.from(document.querySelectorAll('#runs tbody tr')).map(r => r.cells[{col}].dataset.v)")
+    numbers = [float(v) for v in values if v not in ("", "nan")]
+    assert numbers == sorted(numbers, reverse=True)
+    assert pg.errors == []
+
+
+def test_metrics_tables_show_every_summary_entry_with_units():
+    """summary.json's per-controller entries, nested or not, become tables; units in the headers."""
+    from adaptrack.outputs.report import metrics_tables
+
+    summary = {"controllers": {
+        "slotine_li": {"rmse": 0.01, "completed": True, "csv": "trajectory.csv",
+                       "phases": [{"t_start": 0.0, "t_end": 4.0, "rmse": 0.02}],
+                       "effort": {"torque_rms": 3.0, "torque_rms_per_joint": {"j1": 1.0, "j2": 2.0}},
+                       "gains": {"Lambda": [[8.0, 0.0], [0.0, 8.0]], "K_D": [[2.0, 0.5], [0.5, 3.0]]},
+                       "rmse_per_joint": {"j1": 0.1, "j2": 0.2}},
+        "pd_gravity": {"rmse": float("nan"), "completed": False,
+                       "diverged": {"message": "simulation diverged at t = 0.1 s: q of 'j1' is not finite"}},
+    }}
+    text = metrics_tables(summary)
+    for needle in ("<th>rmse [rad]</th>", "<th>t_start [s]</th>", "<th>torque_rms [N m]</th>",
+                   "<th>j2 [N m]</th>", "<th>j1 [rad]</th>", "<th>Lambda [1/s]</th>", "diag(8, 8)",
+                   "2&times;2 matrix", "Per payload phase",
+                   "simulation diverged at t = 0.1 s: q of &#x27;j1&#x27; is not finite"):
+        assert needle in text, needle
+    assert "trajectory.csv" not in text  # file names are the folder's business
