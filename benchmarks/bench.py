@@ -647,7 +647,8 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | Non
     try:
         from distributed import Client
 
-        from adaptrack.sweeps.sweep import Sweep, local_cluster, run_sweep
+        from adaptrack.sweeps.schema import Sweep
+        from adaptrack.sweeps.sweep import local_cluster, run_sweep
     except ImportError as exc:
         return {"skipped": f"dask[distributed] not installed ({exc})"}
     masses = [float(m) for m in np.round(np.linspace(0.5, 4.0, runs), 4)]

@@ -8,15 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.plots import (
-    ALL_PLOTS,
-    Event,
-    adaptation_time_constants,
-    decimate,
-    outcome_specs,
-    payload_events,
-    render_matplotlib,
-)
+from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
+from adaptrack.outputs.figure_spec import Event, decimate, payload_events
+from adaptrack.outputs.render import render_matplotlib
 from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
 
@@ -366,7 +360,8 @@ def test_result_plot_alone_says_what_it_lacks(lesson):
 
 
 def test_log_axes_ignore_exact_zeros_and_fall_back_to_linear_within_a_decade():
-    from adaptrack.outputs.plots import LOG_DECADES, PanelSpec, TraceSpec, log_axis
+    from adaptrack.outputs.render import LOG_DECADES, log_axis
+    from adaptrack.outputs.figure_spec import PanelSpec, TraceSpec
 
     t = np.arange(4.0)
     wide = PanelSpec("||s|| [rad/s]", [TraceSpec("a", t, np.array([0.0, 1e-15, 1e-3, 1.0]), "#000")], log=True)

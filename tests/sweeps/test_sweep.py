@@ -12,7 +12,8 @@ pytest.importorskip("distributed")
 from adaptrack.cli.main import main  # noqa: E402
 from adaptrack.scenario.runner import prepare  # noqa: E402
 from adaptrack.scenario.files import load_scenario  # noqa: E402
-from adaptrack.sweeps.sweep import expand, load_sweep, read_table, run_sweep  # noqa: E402
+from adaptrack.sweeps.sweep import expand, load_sweep, run_sweep
+from adaptrack.sweeps.table import read_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TWO_LINK = ROOT / "scenarios" / "two_link.yaml"

@@ -54,12 +54,10 @@ from functools import partial
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.engines.compiled_layout import (  # noqa: F401 (the layout, re-exported)
-    HEADER, H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
-    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_AS, O_BKN, O_BPL, O_DDQR, O_DE, O_DQ, O_DQR,
-    O_E, O_EFF, O_FCPL, O_G, O_GAM, O_JS, O_K, O_KD, O_KNOWN, O_LAM, O_LIM, O_MDQ, O_MQ, O_PEND,
-    O_RATE, O_S, O_SEL, O_TAPP, O_TAU, O_TAU0, O_TH, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
-    PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, INV_SQRT2, Layout,
+from adaptrack.engines.compiled_layout import (
+    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
+    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_BKN, O_BPL, O_DDQR, O_EFF, O_FCPL, O_GAM, O_KD, O_KNOWN, O_LAM, O_LIM, O_MQ, O_SEL, O_TAU, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
+    PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, Layout,
 )
 
 __all__ = ["CompiledGradient", "Layout", "chunk_plan", "kernels", "refusal", "workspace_for"]

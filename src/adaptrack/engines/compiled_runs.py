@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.engines.compiled import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, kernels, refusal, workspace_for
+from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
+from adaptrack.engines.compiled import kernels, refusal, workspace_for
 from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
 from adaptrack.errors import InvalidParameter
 from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem

@@ -51,7 +51,7 @@ from adaptrack.outputs.figure_spec import (
     signal_rows,
 )
 from adaptrack.outputs.plot_cartesian import cartesian_figure
-from adaptrack.outputs.render import LOG_DECADES, log_axis, png_bytes, render_matplotlib
+from adaptrack.outputs.render import png_bytes, render_matplotlib
 
 __all__ = [
     "ALL_PLOTS",
@@ -64,9 +64,6 @@ __all__ = [
     "render_matplotlib",
     "render_plots",
 ]
-
-# Re-exported from the modules they moved to (figure_spec, plot_render).
-_MOVED = (MAX_POINTS, LOG_DECADES, decimate, log_axis, png_bytes)
 
 #: Figure stems in drawing order (``outputs.plots`` accepts these names).
 ALL_PLOTS = ("tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification")

@@ -28,14 +28,16 @@ from typing import Any
 
 import numpy as np
 
-from adaptrack.outputs.plots import FigureSpec, controller_colors, log_axis, outcome_specs
+from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
+from adaptrack.outputs.render import log_axis
+from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.report_tables import estimates_table, metrics_tables, scenario_table
 from adaptrack.io.atomic import atomic_write_text
 
 __all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed", "packed_asset", "page",
            "run_report_html", "write_run_report"]
 
-#: Points per plotted series in a report (the PNGs use :data:`adaptrack.outputs.plots.MAX_POINTS`).
+#: Points per plotted series in a report (the PNGs use :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 REPORT_POINTS = 1000
 _PANEL_PX = 190
 _CURSOR = "#e6007e"

@@ -21,8 +21,9 @@ from adaptrack.model.parameters import ParameterSpace, Parameterization
 from adaptrack.model.model_choice import ModelChoice, ModelKind
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
-from adaptrack.scenario.files import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain, ScenarioFile
-from adaptrack.scenario.schema import ModelSpec
+from adaptrack.scenario.controller_schema import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain
+from adaptrack.scenario.files import ScenarioFile
+from adaptrack.scenario.controller_schema import ModelSpec
 from adaptrack.sim.simulation import ScheduledPayload
 from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 

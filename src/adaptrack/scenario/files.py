@@ -27,36 +27,8 @@ from ruamel.yaml.error import YAMLError
 
 from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.errors import ScenarioError
-from adaptrack.scenario.schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.scenario.files's)
-    AdaptationSpec,
-    BaselineSpec,
-    CompositeSpec,
-    ControllerSpec,
-    FourierOptimizeSpec,
-    GainValue,
-    GainsSpec,
-    GammaGroups,
-    InitialEstimates,
-    Matrix,
-    ModelSpec,
-    Number,
-    OutputsSpec,
-    ParameterizationSpec,
-    PayloadSpec,
-    PhysicalLawSpec,
-    PlantSpec,
-    ProjectionSpec,
-    Real,
-    RelativeGain,
-    RobotSpec,
-    RobustSpec,
+from adaptrack.scenario.schema import (
     Scenario,
-    SensorNoiseSpec,
-    ShapeSpec,
-    SimulationSpec,
-    SineTerm,
-    TrajectorySpec,
-    Vector,
 )
 
 __all__ = [

@@ -36,7 +36,7 @@ from adaptrack.outputs.run_outputs import (
     write_outputs,
 )
 from adaptrack.scenario.files import ScenarioFile
-from adaptrack.scenario.schema import BaselineSpec
+from adaptrack.scenario.controller_schema import BaselineSpec
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
 from adaptrack.control.trajectories import Trajectory
 
@@ -189,12 +189,14 @@ class RunOutcome:
 
         Args:
             which: Figure stems (default: all of :data:`adaptrack.outputs.plots.ALL_PLOTS` that apply).
-            max_points: Points per series at most (default :data:`adaptrack.outputs.plots.MAX_POINTS`).
+            max_points: Points per series at most (default :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 
         Returns:
             ``{stem: matplotlib.figure.Figure}``, in drawing order (the same figures as the PNGs).
         """
-        from adaptrack.outputs.plots import ALL_PLOTS, MAX_POINTS, outcome_specs, render_matplotlib
+        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
+        from adaptrack.outputs.figure_spec import MAX_POINTS
+        from adaptrack.outputs.render import render_matplotlib
 
         specs = outcome_specs(self, which or ALL_PLOTS, max_points or MAX_POINTS)
         return {spec.key: render_matplotlib(spec) for spec in specs}

@@ -12,7 +12,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
-from adaptrack.scenario.controller_schema import (  # noqa: F401 (re-exported)
+from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
     BaselineSpec,
     BaselineType,

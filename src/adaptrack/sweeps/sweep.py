@@ -52,17 +52,12 @@ from ruamel.yaml.error import YAMLError
 from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.errors import AdaptrackError, ScenarioError
 from adaptrack.io.atomic import atomic_write_text
-from adaptrack.sweeps.schema import (  # noqa: F401 (re-exported: the schema's names are adaptrack.sweeps.sweep's)
-    METRICS,
-    Distribution,
+from adaptrack.sweeps.schema import (
     Linspace,
-    MonteCarlo,
-    PlotSpec,
     RunSpec,
     Sweep,
-    SweepOutputs,
 )
-from adaptrack.sweeps.table import (  # noqa: F401 (read_table, write_table: re-exported)
+from adaptrack.sweeps.table import (
     TableLog,
     columns_for,
     finished_rows,
@@ -70,7 +65,6 @@ from adaptrack.sweeps.table import (  # noqa: F401 (read_table, write_table: re-
     read_table,
     row_cells,
     write_rows,
-    write_table,
 )
 
 __all__ = ["RunSpec", "Sweep", "SweepFile", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
