@@ -519,12 +519,12 @@ def test_docs_mention_every_field_and_allowed_value():
 
     from pydantic import BaseModel
 
-    from adaptrack.scenario.files import files as schema
+    from adaptrack.scenario import controller_schema as control, schema
 
     text = DOCS.read_text()
-    models = [schema.Scenario, schema.RobotSpec, schema.PayloadSpec, schema.ShapeSpec, schema.ControllerSpec,
-              schema.GainsSpec, schema.RelativeGain, schema.ParameterizationSpec, schema.AdaptationSpec,
-              schema.GammaGroups, schema.InitialEstimates, schema.TrajectorySpec, schema.SineTerm,
+    models = [schema.Scenario, schema.RobotSpec, schema.PayloadSpec, schema.ShapeSpec, control.ControllerSpec,
+              control.GainsSpec, control.RelativeGain, control.ParameterizationSpec, control.AdaptationSpec,
+              control.GammaGroups, control.InitialEstimates, schema.TrajectorySpec, schema.SineTerm,
               schema.SimulationSpec, schema.OutputsSpec]
     missing = []
 

@@ -200,6 +200,7 @@ def _controller_record(prep: PreparedRun, name: str) -> dict:
         "type": kinds.get(type(controller), type(controller).__name__),
         "model": choice.as_dict() if choice is not None else "nominal",
         "gains": gains,
+        **({"law": controller.law.name} if getattr(controller, "law", None) is not None else {}),
     }
 
 

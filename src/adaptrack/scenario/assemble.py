@@ -21,7 +21,8 @@ from adaptrack.model.parameters import ParameterSpace, Parameterization
 from adaptrack.model.model_choice import ModelChoice, ModelKind
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
-from adaptrack.scenario.controller_schema import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain
+from adaptrack.control.laws.registry import LawOptionError, LawRequest, law_entry
+from adaptrack.scenario.controller_schema import GammaGroups, RelativeGain
 from adaptrack.scenario.files import ScenarioFile
 from adaptrack.scenario.controller_schema import ModelSpec
 from adaptrack.sim.simulation import ScheduledPayload
@@ -290,37 +291,20 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
 
 
 def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
-    """The update law of ``controller.adaptation`` (gradient, composite, physically consistent)."""
+    """The update law of ``controller.adaptation``, built by its registry entry (:mod:`adaptrack.control.laws.registry`)."""
     spec = file.scenario.controller.adaptation
-    where = "controller.adaptation"
-    if spec.law == "gradient":
-        return Gradient(_gamma(file, param), param.size)
-    if spec.law == "composite":
-        options = spec.composite or CompositeSpec()
-        gamma = _gamma(file, param)
-        weight = options.weight
-        if isinstance(weight, list) and len(weight) != robot.nv:
-            raise file.error(f"{where}.composite.weight", f"expected one value per joint ({robot.nv}), got {len(weight)}")
-        try:
-            return Composite(robot.model, param, gamma, filter_bandwidth=options.filter_bandwidth, weight=weight,
-                             forgetting=options.forgetting, gain_bound=options.gain_bound)
-        except InvalidParameter as exc:
-            field_name = f"{where}.composite.gain_bound" if "gain_bound" in str(exc) else f"{where}.composite"
-            raise file.error(field_name, str(exc)) from None
-    options = spec.physically_consistent or PhysicalLawSpec()
-    gamma = spec.gamma
-    if not isinstance(gamma, (int, float)) and not (isinstance(gamma, dict) and not isinstance(gamma, GammaGroups)):
-        raise file.error(
-            f"{where}.gamma",
-            "law 'physically_consistent' takes one gamma (scalar) for every body, or a mapping body -> gamma "
-            "(the log-det metric scales each body's ten parameters itself); the viscous gain is "
-            "physically_consistent.viscous_gamma",
-        )
+    entry = law_entry(spec.law)
+    options = None
+    if entry.options is not None:
+        options = getattr(spec, entry.name, None) or entry.options()
+    request = LawRequest(robot.model, param, spec.gamma, lambda: _gamma(file, param), options)
     try:
-        return PhysicallyConsistent(param, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule)
+        return entry.build(request)
+    except LawOptionError as exc:
+        where = exc.field_name if exc.absolute else f"controller.adaptation.{exc.field_name}"
+        raise file.error(where, str(exc)) from None
     except InvalidParameter as exc:
-        field_name = f"{where}.gamma" if str(exc).startswith("gamma") else "controller.parameterization"
-        raise file.error(field_name, f"law 'physically_consistent': {exc}") from None
+        raise file.error("controller.adaptation", f"law '{entry.name}': {exc}") from None
 
 
 def _robust(file: ScenarioFile, param: Parameterization, law) -> Robust | None:

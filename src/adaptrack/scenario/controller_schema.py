@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BeforeValidator, Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
-from adaptrack.scenario.types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
+from adaptrack.control.laws.registry import law_entries
+
+from adaptrack.schema_types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
 
 __all__ = [
     "AdaptationSpec",
     "BaselineSpec",
     "BaselineType",
-    "CompositeSpec",
     "ControllerSpec",
     "ControllerType",
     "GainsSpec",
@@ -23,7 +24,6 @@ __all__ = [
     "PDGainsSpec",
     "ParameterizationSpec",
     "PerturbedSpec",
-    "PhysicalLawSpec",
     "ProjectionSpec",
     "RelativeGain",
     "RobustSpec",
@@ -164,34 +164,6 @@ class GammaGroups(Strict):
     default: Annotated[Real, Field(gt=0)] | None = None
 
 
-class CompositeSpec(Strict):
-    """``adaptation.composite``: options of the composite law (Slotine & Li 1989)."""
-
-    filter_bandwidth: Annotated[Real, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
-    weight: Annotated[Real, Field(gt=0)] | list[Annotated[Real, Field(gt=0)]] = Field(
-        1.0, description="R: prediction-error weight, scalar or one per joint"
-    )
-    forgetting: Annotated[Real, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
-    gain_bound: Annotated[Real, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
-
-    _check_finite = field_validator("filter_bandwidth", "weight", "forgetting", "gain_bound", mode="before")(finite)
-
-    @model_validator(mode="after")
-    def _bound_with_forgetting(self) -> CompositeSpec:
-        if self.forgetting > 0 and self.gain_bound is None:
-            raise ValueError("'forgetting' > 0 needs 'gain_bound' (k0, the bound on ||P||_F)")
-        return self
-
-
-class PhysicalLawSpec(Strict):
-    """``adaptation.physically_consistent``: options of the log-det natural-gradient law."""
-
-    viscous_gamma: Annotated[Real, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
-    viscous_rule: Literal["log", "gradient"] = "log"
-
-    _check_finite = field_validator("viscous_gamma", mode="before")(finite)
-
-
 class ProjectionSpec(Strict):
     """``adaptation.robust.projection``: per-parameter bounds and/or the physical set."""
 
@@ -227,27 +199,40 @@ class RobustSpec(Strict):
     _check_finite = field_validator("sigma", "deadzone", mode="before")(finite)
 
 
-class AdaptationSpec(Strict):
-    """The update law, its gain Γ and options."""
+class _AdaptationChecks(Strict):
+    """The checks of ``controller.adaptation`` shared by every law (its fields come from the registry)."""
 
-    law: Literal["gradient", "composite", "physically_consistent"] = "gradient"
-    gamma: Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]] = Field(
-        1.0,
-        description="scalar, list per parameter, matrix, groups, or by parameter name",
-        union_mode="left_to_right",
-    )
-    composite: CompositeSpec | None = None
-    physically_consistent: PhysicalLawSpec | None = None
-    robust: RobustSpec | None = None
-
-    _check_finite = field_validator("gamma", mode="before")(finite)
+    _check_finite = field_validator("gamma", mode="before", check_fields=False)(finite)
 
     @model_validator(mode="after")
-    def _options_for_law(self) -> AdaptationSpec:
-        for key in ("composite", "physically_consistent"):
-            if getattr(self, key) is not None and self.law != key:
+    def _options_for_law(self):
+        for key, entry in law_entries().items():
+            if entry.options is not None and getattr(self, key, None) is not None and self.law != key:
                 raise ValueError(f"'{key}' options only apply to law '{key}', not '{self.law}'")
         return self
+
+
+def _adaptation_spec() -> type[Strict]:
+    """``controller.adaptation``: ``law`` one of the registered laws, ``gamma``, one options field per law."""
+    entries = law_entries()
+    names = tuple(entries)
+    fields: dict[str, Any] = {
+        "law": (Literal[names], names[0]),  # type: ignore[valid-type]
+        "gamma": (Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]],
+                  Field(1.0, description="scalar, list per parameter, matrix, groups, or by parameter name",
+                        union_mode="left_to_right")),
+    }
+    for name, entry in entries.items():
+        if entry.options is not None:
+            fields[name] = (Optional[entry.options], Field(None, description=f"options of law '{name}'"))
+    fields["robust"] = (Optional[RobustSpec], None)
+    return create_model("AdaptationSpec", __base__=_AdaptationChecks, __module__=__name__,
+                        __doc__="The update law (one of adaptrack.control.laws.registry's), its gain Γ and options.",
+                        **fields)
+
+
+#: ``controller.adaptation``, built from the law registry (:mod:`adaptrack.control.laws.registry`).
+AdaptationSpec = _adaptation_spec()
 
 
 class InitialEstimates(Strict):

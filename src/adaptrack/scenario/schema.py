@@ -16,7 +16,6 @@ from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
     BaselineSpec,
     BaselineType,
-    CompositeSpec,
     ControllerSpec,
     ControllerType,
     GainsSpec,
@@ -27,12 +26,11 @@ from adaptrack.scenario.controller_schema import (
     PDGainsSpec,
     ParameterizationSpec,
     PerturbedSpec,
-    PhysicalLawSpec,
     ProjectionSpec,
     RelativeGain,
     RobustSpec,
 )
-from adaptrack.scenario.types import (  # noqa: F401
+from adaptrack.schema_types import (  # noqa: F401
     Flag,
     GainValue,
     Integer,
@@ -54,7 +52,6 @@ __all__ = [
     "AdaptationSpec",
     "BaselineSpec",
     "BaselineType",
-    "CompositeSpec",
     "ControllerSpec",
     "ControllerType",
     "FourierOptimizeSpec",
@@ -71,7 +68,6 @@ __all__ = [
     "ParameterizationSpec",
     "PayloadSpec",
     "PerturbedSpec",
-    "PhysicalLawSpec",
     "PlantSpec",
     "ProjectionSpec",
     "Real",

@@ -43,14 +43,19 @@ clipped value when the controller is saturation aware (:class:`~adaptrack.contro
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
+from pydantic import Field, field_validator, model_validator
 
 from adaptrack.errors import InvalidParameter
 from adaptrack.control.gains import as_spd
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
 from adaptrack.control.laws.momentum import MomentumRegressors
+from adaptrack.control.laws.registry import LawEntry, LawOptionError, LawRequest, register_law
+from adaptrack.schema_types import Real, Strict, finite
 
-__all__ = ["Composite"]
+__all__ = ["Composite", "CompositeSpec"]
 
 
 class Composite(AdaptationLaw):
@@ -228,3 +233,39 @@ class Composite(AdaptationLaw):
                 "ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]
             )
         return out
+
+
+class CompositeSpec(Strict):
+    """``adaptation.composite``: options of the composite law (Slotine & Li 1989)."""
+
+    filter_bandwidth: Annotated[Real, Field(gt=0, description="lambda_f [rad/s] of the torque filter")] = 10.0
+    weight: Annotated[Real, Field(gt=0)] | list[Annotated[Real, Field(gt=0)]] = Field(
+        1.0, description="R: prediction-error weight, scalar or one per joint"
+    )
+    forgetting: Annotated[Real, Field(ge=0, description="lambda_0 [1/s]; 0: pure least squares")] = 0.0
+    gain_bound: Annotated[Real, Field(gt=0, description="k0: bound on ||P||_F (needed with forgetting)")] | None = None
+
+    _check_finite = field_validator("filter_bandwidth", "weight", "forgetting", "gain_bound", mode="before")(finite)
+
+    @model_validator(mode="after")
+    def _bound_with_forgetting(self) -> CompositeSpec:
+        if self.forgetting > 0 and self.gain_bound is None:
+            raise ValueError("'forgetting' > 0 needs 'gain_bound' (k0, the bound on ||P||_F)")
+        return self
+
+
+def _build(request: LawRequest) -> Composite:
+    options = request.options
+    gamma = request.resolved_gamma()
+    nv = request.model.nv
+    if isinstance(options.weight, list) and len(options.weight) != nv:
+        raise LawOptionError("composite.weight", f"expected one value per joint ({nv}), got {len(options.weight)}")
+    try:
+        return Composite(request.model, request.parameterization, gamma, filter_bandwidth=options.filter_bandwidth,
+                         weight=options.weight, forgetting=options.forgetting, gain_bound=options.gain_bound)
+    except InvalidParameter as exc:
+        raise LawOptionError("composite.gain_bound" if "gain_bound" in str(exc) else "composite", str(exc)) from None
+
+
+register_law(LawEntry("composite", _build, options=CompositeSpec, order=1,
+                      summary="Slotine & Li (1989): tracking plus filtered-torque prediction error, least-squares gain"))

@@ -6,6 +6,7 @@ import numpy as np
 
 from adaptrack.control.gains import as_spd
 from adaptrack.control.laws.base import AdaptationLaw, LawDeclaration
+from adaptrack.control.laws.registry import LawEntry, LawRequest, register_law
 
 __all__ = ["Gradient"]
 
@@ -58,3 +59,10 @@ class Gradient(AdaptationLaw):
         r""":math:`\tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi` per sample."""
         phi_error = np.atleast_2d(phi_error)
         return 0.5 * np.einsum("ni,ij,nj->n", phi_error, self._gamma_inv, phi_error)
+
+
+def _build(request: LawRequest) -> Gradient:
+    return Gradient(request.resolved_gamma(), request.parameterization.size)
+
+
+register_law(LawEntry("gradient", _build, summary="Slotine & Li (1987): dphi/dt = -Gamma Y^T s", order=0))

@@ -36,15 +36,19 @@ viscous coefficients.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
 from adaptrack.model import physical
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.parameters import INERTIAL_NAMES
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
+from adaptrack.control.laws.registry import LawEntry, LawOptionError, LawRequest, register_law
+from adaptrack.schema_types import Real, Strict, finite
 
-__all__ = ["PhysicallyConsistent", "body_groups"]
+__all__ = ["PhysicalLawSpec", "PhysicallyConsistent", "body_groups"]
 
 
 def body_groups(parameterization):
@@ -204,3 +208,35 @@ class PhysicallyConsistent(AdaptationLaw):
             else:
                 V += 0.5 * np.sum((bh - b) ** 2, axis=1) / self.viscous_gamma
         return V
+
+
+class PhysicalLawSpec(Strict):
+    """``adaptation.physically_consistent``: options of the log-det natural-gradient law."""
+
+    viscous_gamma: Annotated[Real, Field(gt=0, description="gain of the viscous coefficients")] = 0.1
+    viscous_rule: Literal["log", "gradient"] = "log"
+
+    _check_finite = field_validator("viscous_gamma", mode="before")(finite)
+
+
+def _build(request: LawRequest) -> PhysicallyConsistent:
+    options = request.options
+    gamma = request.gamma
+    if not isinstance(gamma, (int, float, Mapping)):
+        raise LawOptionError(
+            "gamma",
+            "law 'physically_consistent' takes one gamma (scalar) for every body, or a mapping body -> gamma "
+            "(the log-det metric scales each body's ten parameters itself); the viscous gain is "
+            "physically_consistent.viscous_gamma",
+        )
+    try:
+        return PhysicallyConsistent(request.parameterization, gamma, viscous_gamma=options.viscous_gamma,
+                                    viscous_rule=options.viscous_rule)
+    except InvalidParameter as exc:
+        if str(exc).startswith("gamma"):
+            raise LawOptionError("gamma", f"law 'physically_consistent': {exc}") from None
+        raise LawOptionError("controller.parameterization", f"law 'physically_consistent': {exc}", absolute=True) from None
+
+
+register_law(LawEntry("physically_consistent", _build, options=PhysicalLawSpec, order=2,
+                      summary="natural gradient in each body's log-det geometry: estimates stay realizable"))

@@ -1,4 +1,8 @@
-"""The schemas' shared types: numbers that are never booleans, finite checks, the strict base model."""
+"""The building blocks of every option schema: numbers that are never booleans, finite checks, the strict base model.
+
+In the floor (beside errors and io), so that an extension (a law, a plant, a figure) can declare its
+scenario options next to its code; the scenario and sweep schemas are built from them.
+"""
 
 from __future__ import annotations
 

@@ -1,0 +1,163 @@
+"""Extension points, each shown by a worked example that counts the files it needs.
+
+Each example copies the package into a temporary folder, adds the extension there and nothing
+else, and runs the real command line on that copy (``PYTHONPATH`` first). The file count of the
+addition is checked against docs/architecture.md's targets: a new adaptation law selectable
+from YAML is one module (plus its test and its docs: three files).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "adaptrack"
+
+
+def _copy_package(tmp_path: Path) -> Path:
+    copy = tmp_path / "src" / "adaptrack"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    return copy
+
+
+def _added_or_changed(copy: Path) -> list[str]:
+    """Files of the copy that differ from the package or are new (relative paths)."""
+    changed = []
+    for path in sorted(copy.rglob("*")):
+        if not path.is_file() or "__pycache__" in path.parts:
+            continue
+        rel = path.relative_to(copy)
+        original = PACKAGE / rel
+        if not original.exists() or original.read_bytes() != path.read_bytes():
+            changed.append(str(rel))
+    return changed
+
+
+def _run(copy: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(copy.parent), "ADAPTRACK_ROBOTS": str(ROOT / "robots")}
+    return subprocess.run([sys.executable, "-m", "adaptrack", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+LEAKY_LAW = '''
+"""A leaky gradient law (sigma-modification): dphi/dt = -Gamma Y^T s - sigma phi."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field
+
+from adaptrack.control.gains import as_spd
+from adaptrack.control.laws.base import AdaptationLaw
+from adaptrack.control.laws.registry import LawEntry, LawRequest, register_law
+from adaptrack.schema_types import Real, Strict
+
+
+class LeakyGradientSpec(Strict):
+    """``adaptation.leaky_gradient``: the leak sigma [1/s]."""
+
+    sigma: Annotated[Real, Field(gt=0)] = 0.5
+
+
+class LeakyGradient(AdaptationLaw):
+    name = "leaky_gradient"
+
+    def __init__(self, gamma, size, sigma):
+        self.gamma = as_spd("Gamma", gamma, size)
+        self.sigma = float(sigma)
+
+    def rate(self, regressor, s, phi_hat):
+        return -(self.gamma @ (regressor.T @ s)) - self.sigma * phi_hat
+
+    def lyapunov(self, phi_error, internal=None, phi_hat=None):
+        phi_error = np.atleast_2d(phi_error)
+        return 0.5 * np.einsum("ni,ij,nj->n", phi_error, np.linalg.inv(self.gamma), phi_error)
+
+
+def _build(request: LawRequest) -> LeakyGradient:
+    return LeakyGradient(request.resolved_gamma(), request.parameterization.size, request.options.sigma)
+
+
+register_law(LawEntry("leaky_gradient", _build, options=LeakyGradientSpec, summary="gradient with a leak"))
+'''
+
+SCENARIO = """
+name: leaky
+robot: {name: two_link_planar}
+controller:
+  type: slotine_li
+  gains: {Lambda: [6.0, 6.0], K_D: [12.0, 4.0]}
+  parameterization: {kind: full}
+  initial_estimates: {scale: 0.5}
+  adaptation:
+    law: leaky_gradient
+    gamma: 0.5
+    leaky_gradient: {sigma: SIGMA}
+trajectory:
+  type: sines
+  offsets: [-0.6, 0.8]
+  sines:
+    - [{amplitude: 0.7, omega: 1.1}]
+    - [{amplitude: 0.8, omega: 1.7, phase: 1.0}]
+simulation: {dt: 1e-3, duration: 0.5}
+outputs: {plots: [], report: false}
+compare: []
+"""
+
+
+@pytest.mark.slow
+def test_a_new_law_is_one_module(tmp_path):
+    copy = _copy_package(tmp_path)
+    (copy / "control" / "laws" / "leaky_gradient.py").write_text(textwrap.dedent(LEAKY_LAW))
+    assert _added_or_changed(copy) == ["control/laws/leaky_gradient.py"]
+
+    (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("SIGMA", "0.5"))
+    done = _run(copy, "run", "leaky.yaml", "--out", "out", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert "leaky_gradient" in json.dumps(summary)
+    # The leak pulls the estimates toward zero: with a huge leak they stay near zero.
+    (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("SIGMA", "500.0"))
+    done = _run(copy, "run", "leaky.yaml", "--out", "out_big", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    small = json.loads((tmp_path / "out" / "summary.json").read_text())
+    big = json.loads((tmp_path / "out_big" / "summary.json").read_text())
+
+    def final(summary):
+        return np.array([entry["final"] for entry in summary["parameters"].values()], float)
+
+    assert np.linalg.norm(final(big)) < 0.5 * np.linalg.norm(final(small))
+
+    # Its options are validated and located like every built-in law's, and the law is listed.
+    (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("SIGMA", "-1.0"))
+    bad = _run(copy, "check", "leaky.yaml", cwd=tmp_path)
+    assert bad.returncode == 2 and "controller.adaptation.leaky_gradient.sigma" in bad.stderr, bad.stderr
+    (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("law: leaky_gradient", "law: leaky").replace(
+        "    leaky_gradient: {sigma: SIGMA}\n", ""))
+    bad = _run(copy, "check", "leaky.yaml", cwd=tmp_path)
+    assert bad.returncode == 2 and "'leaky_gradient'" in bad.stderr and "'gradient'" in bad.stderr, bad.stderr
+
+
+def test_every_built_in_law_is_registered_by_its_module():
+    from adaptrack.control.laws.registry import law_entries
+    from adaptrack.scenario.controller_schema import AdaptationSpec
+
+    entries = law_entries()
+    assert list(entries)[:3] == ["gradient", "composite", "physically_consistent"]
+    for name, entry in entries.items():
+        assert entry.build.__module__ == f"adaptrack.control.laws.{name}"
+        if entry.options is not None:
+            assert name in AdaptationSpec.model_fields
+    law = AdaptationSpec.model_fields["law"].annotation
+    assert set(law.__args__) == set(entries)
