@@ -161,3 +161,165 @@ def test_every_built_in_law_is_registered_by_its_module():
             assert name in AdaptationSpec.model_fields
     law = AdaptationSpec.model_fields["law"].annotation
     assert set(law.__args__) == set(entries)
+
+
+EULER_PLANT = '''
+"""A plant integrated by semi-implicit Euler on Pinocchio's ABA: a worked example of a new plant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, ClassVar
+
+import numpy as np
+import pinocchio as pin
+from pydantic import Field
+
+from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
+from adaptrack.engines.plants import PlantEntry, PlantOptionError, PlantRequest, register_plant
+from adaptrack.engines.registry import register
+from adaptrack.engines.stepped import run_stepped
+from adaptrack.errors import InvalidParameter
+from adaptrack.schema_types import Integer, Strict
+
+
+@dataclass(frozen=True)
+class EulerSettings:
+    engine: ClassVar[str] = "semi_implicit"
+    label: ClassVar[str] = "the semi-implicit Euler plant's"
+    substeps: int = 4
+
+    def bind(self, sim):
+        if sim.mode != "sampled":
+            raise InvalidParameter("the semi-implicit plant runs the controller sampled")
+        return self, EulerPlant(sim, self)
+
+    def summary(self, sim):
+        return {"plant": self.engine, "substeps": self.substeps, "log_step": sim.dt, "control": "sampled"}
+
+
+class EulerPlant:
+    engine, label = EulerSettings.engine, EulerSettings.label
+
+    def __init__(self, sim, settings):
+        self.models = [dyn.model for dyn in sim.plant.dynamics]
+        self.datas = [model.createData() for model in self.models]
+        self.timestep = sim.dt / settings.substeps
+        self.phase, self.tau = 0, np.zeros(sim.robot.nv)
+
+    def reset(self, q, dq):
+        self.q, self.dq, self.phase = np.array(q, float), np.array(dq, float), 0
+
+    def set_phase(self, index):
+        self.phase = index
+
+    def set_torque(self, tau):
+        self.tau = np.array(tau, float)
+
+    def applied_torque(self, tau):
+        return tau
+
+    def step(self, count=1):
+        model, data = self.models[self.phase], self.datas[self.phase]
+        for _ in range(count):
+            ddq = pin.aba(model, data, self.q, self.dq, self.tau - model.damping * self.dq)
+            self.dq = self.dq + self.timestep * ddq
+            self.q = self.q + self.timestep * self.dq
+
+
+class EulerEngine(Engine):
+    name, order = "semi_implicit", 90
+    description = "the semi-implicit Euler plant (plant.engine: semi_implicit), the controller sampled"
+
+    def plan(self, problem: Problem) -> Plan | str:
+        if problem.external_plant is None or problem.external_plant.engine != self.name:
+            return "the plant is not the semi-implicit Euler plant"
+        return Plan(self.name, "step_api", rank=0)
+
+    def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
+        return run_stepped(problem, progress)
+
+
+register(EulerEngine())
+
+
+class EulerOptions(Strict):
+    substeps: Annotated[Integer, Field(ge=1, le=1000, description="semi_implicit: plant steps per logged step")] | None = None
+
+
+def _keywords(request: PlantRequest) -> dict:
+    substeps = request.options.substeps or 4
+    if request.simulation.mode != "sampled":
+        raise PlantOptionError("simulation.mode", "the semi-implicit plant needs mode: sampled")
+    return {"plant": EulerSettings(substeps), "saturation": False}
+
+
+register_plant(PlantEntry("semi_implicit", _keywords, options=EulerOptions, summary="semi-implicit Euler on ABA"))
+'''
+
+PLANT_SCENARIO = """
+name: euler
+robot: {name: two_link_planar}
+controller:
+  type: slotine_li
+  gains: {Lambda: [6.0, 6.0], K_D: [12.0, 4.0]}
+  parameterization: {kind: full}
+  initial_estimates: {scale: 0.5}
+  adaptation: {law: gradient, gamma: 0.5}
+trajectory:
+  type: sines
+  offsets: [-0.6, 0.8]
+  sines:
+    - [{amplitude: 0.7, omega: 1.1}]
+    - [{amplitude: 0.8, omega: 1.7, phase: 1.0}]
+simulation: {dt: 1e-3, duration: 1.0, mode: sampled, control_rate: 1000}
+plant: {engine: semi_implicit, substeps: SUBSTEPS}
+outputs: {plots: [], report: false}
+compare: []
+"""
+
+
+@pytest.mark.slow
+def test_a_new_plant_with_its_own_field_is_one_module(tmp_path):
+    copy = _copy_package(tmp_path)
+    (copy / "engines" / "semi_implicit_.py").write_text(textwrap.dedent(EULER_PLANT))
+    assert _added_or_changed(copy) == ["engines/semi_implicit_.py"]
+
+    (tmp_path / "euler.yaml").write_text(PLANT_SCENARIO.replace("SUBSTEPS", "8"))
+    done = _run(copy, "run", "euler.yaml", "--out", "out", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["engine"] == {"plant": "semi_implicit", "substeps": 8, "log_step": 0.001, "control": "sampled"}
+    # The same run on the built-in Pinocchio plant (RK4) tracks to the same error within the
+    # integrators' difference: semi-implicit Euler at dt/8 is first order.
+    (tmp_path / "rk4.yaml").write_text(PLANT_SCENARIO.replace("plant: {engine: semi_implicit, substeps: SUBSTEPS}\n", ""))
+    done = _run(copy, "run", "rk4.yaml", "--out", "rk4", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    rk4 = json.loads((tmp_path / "rk4" / "summary.json").read_text())
+
+    def rmse(summary):
+        return summary["controllers"]["slotine_li"]["rmse"]
+
+    assert rmse(summary) == pytest.approx(rmse(rk4), rel=0.05)
+
+    # Its field is validated and located; the other plants' fields are refused for it.
+    (tmp_path / "euler.yaml").write_text(PLANT_SCENARIO.replace("SUBSTEPS", "0"))
+    bad = _run(copy, "check", "euler.yaml", cwd=tmp_path)
+    assert bad.returncode == 2 and "plant.substeps" in bad.stderr, bad.stderr
+    (tmp_path / "euler.yaml").write_text(PLANT_SCENARIO.replace("SUBSTEPS", "8").replace("substeps: 8", "substeps: 8, timestep: 1e-4"))
+    bad = _run(copy, "check", "euler.yaml", cwd=tmp_path)
+    assert bad.returncode == 2 and "'timestep' applies to engine 'mujoco' only" in bad.stderr, bad.stderr
+    listed = _run(copy, "engines", cwd=tmp_path)
+    assert "semi_implicit" in listed.stdout
+
+
+def test_every_built_in_plant_and_engine_is_registered_by_its_module():
+    from adaptrack.engines import engine_names
+    from adaptrack.engines.plants import plant_entries
+    from adaptrack.scenario.schema import PlantSpec
+
+    assert list(plant_entries()) == ["pinocchio", "mujoco"]
+    assert engine_names() == ("reference", "numba", "native", "mujoco")
+    engine = PlantSpec.model_fields["engine"].annotation
+    assert set(engine.__args__) == {"pinocchio", "mujoco"}
+    assert plant_entries()["mujoco"].build.__module__ == "adaptrack.engines.mujoco_"

@@ -50,8 +50,10 @@ class Problem:
         ideal: No saturation, no noise, continuous: the lesson's loop.
         bound: ``|state|`` beyond which the noisy / sampled loops report divergence
             (``None``: only non-finite values count).
-        mujoco_plant: The MuJoCo plant (:class:`~adaptrack.engines.mujoco_plant.MujocoPlant`) when the
-            run is on it (then only the ``mujoco`` engine applies), else ``None``.
+        external_plant: The plant an engine other than the Pinocchio RK4 steps (e.g. the MuJoCo
+            plant, :class:`~adaptrack.engines.mujoco_plant.MujocoPlant`), with its plant model's
+            ``engine`` and ``label`` (:mod:`adaptrack.engines.plants`); then only that engine
+            applies. ``None``: the Pinocchio plant.
     """
 
     controller: object
@@ -70,7 +72,7 @@ class Problem:
     noise: tuple = (None, None, None)
     ideal: bool = True
     bound: float | None = None
-    mujoco_plant: object | None = None
+    external_plant: object | None = None
 
     @property
     def nv(self) -> int:
@@ -195,11 +197,13 @@ class Engine(ABC):
             chunk of steps), so that it can run beside other threads' work; a loop that calls
             Python per step holds it (and Pinocchio's bindings release and retake it on each
             call: two such loops on two threads are slower than one after the other).
+        order: Where it is listed (``adaptrack engines``) and its place among plans of equal rank.
     """
 
     name: str = ""
     description: str = ""
     releases_gil: bool = False
+    order: int = 100
 
     def unavailable(self) -> str | None:
         """Why this engine cannot run on this machine, or ``None`` when it can (cheap, cached)."""

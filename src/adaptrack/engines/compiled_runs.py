@@ -91,8 +91,8 @@ def guarded(run, *args):
 
 def compiled_refusal(problem: Problem) -> str | None:
     """Why the compiled loops cannot run ``problem`` (``None``: they can)."""
-    if problem.mujoco_plant is not None:
-        return "the plant is MuJoCo's (engine 'mujoco')"
+    if problem.external_plant is not None:
+        return f"the plant is {problem.external_plant.label} (engine '{problem.external_plant.engine}')"
     reason = refusal(problem.controller)
     if reason is not None:
         return reason
@@ -116,8 +116,8 @@ def general_refusal(problem: Problem) -> str | None:
     saturation awareness, sensor / torque noise and saturation in the continuous mode, and all
     of these in the sampled mode with Euler adaptation.
     """
-    if problem.mujoco_plant is not None:
-        return "the plant is MuJoCo's (engine 'mujoco')"
+    if problem.external_plant is not None:
+        return f"the plant is {problem.external_plant.label} (engine '{problem.external_plant.engine}')"
     reason = law_refusal(problem.controller)
     if reason is not None:
         return reason

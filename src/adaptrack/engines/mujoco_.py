@@ -2,140 +2,34 @@
 
 The MuJoCo plant (:mod:`adaptrack.engines.mujoco_plant`, built from the same URDF) is another plant,
 not another way of integrating the Pinocchio one, so this engine applies exactly to the
-problems that carry one (``Simulation(..., mujoco=settings)``, ``plant.engine: mujoco``), and
-the other engines refuse those. The loop is :func:`mujoco_loop`: a robot
+problems that carry one (``Simulation(..., plant=MujocoSettings(...))``, ``plant.engine: mujoco``), and
+the other engines refuse those. The loop is :func:`~adaptrack.engines.stepped.stepped_loop`: a robot
 driver's loop of :meth:`StepController.step` at the control rate.
 """
 
 from __future__ import annotations
 
+from typing import Annotated, Literal
+
 import importlib.util
-import math
-from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
+from pydantic import Field, field_validator
 
-from adaptrack.errors import InvalidParameter
-from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem
+from adaptrack.engines.plants import PlantEntry, PlantOptionError, PlantRequest, register_plant
+from adaptrack.engines.registry import register
+from adaptrack.engines.stepped import run_stepped
+from adaptrack.schema_types import Flag, Real, Strict, Vector, finite
+from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 
-__all__ = ["MujocoEngine", "mujoco_loop", "mujoco_plant_for", "step_timing"]
-
-
-def mujoco_plant_for(sim, settings, coulomb):
-    """Check ``settings`` against ``sim`` and build its MuJoCo plant: ``(settings, plant)``.
-
-    Raises:
-        InvalidParameter: The MuJoCo plant needs the sampled mode, no smoothed Coulomb term, a
-            timestep dividing ``dt``, a ctrlrange to saturate at.
-    """
-    from adaptrack.engines.mujoco_plant import MujocoPlant
-
-    if sim.mode != "sampled":
-        raise InvalidParameter("the MuJoCo plant runs the controller sampled: mode must be 'sampled'")
-    if coulomb is not None:
-        raise InvalidParameter("coulomb is the Pinocchio plant's smoothed friction; MuJoCo's is frictionloss")
-    ratio = sim.dt / settings.timestep
-    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-        raise InvalidParameter(f"timestep {settings.timestep:g} s must divide the logging step dt = {sim.dt:g} s")
-    if sim.saturation and not settings.ctrlrange:
-        raise InvalidParameter("saturation: the MuJoCo plant clips at its ctrlrange, which is off")
-    events = [step * sim.dt for step in sim.plant.phase_steps]
-    if settings.armature is None and sim.plant.armature is not None:
-        settings = replace(settings, armature=tuple(sim.plant.armature))
-    return settings, MujocoPlant(sim.robot, sim.plant.payloads, settings, event_times=events)
-
-
-def mujoco_loop(problem, plant, trajectory, control_rate: float, progress=None):
-    r"""The closed loop on MuJoCo, written as a robot driver would write it.
-
-    Every ``problem.control_steps`` logged steps of ``problem.dt``: read the (noisy) state,
-    ``tau = ctrl.step(t, q, dq)`` (:class:`~adaptrack.control.step.StepController`), apply the
-    (noisy) torque to the motors, let MuJoCo run ``dt / timestep`` steps per logged step with the
-    command held. The logged estimates are held between samples, as the sampled simulation logs
-    them.
-
-    Args:
-        problem: The run (attributes as :class:`adaptrack.engines.base.Problem`: ``controller``,
-            ``dt``, ``n_samples``, ``q0``, ``dq0``, ``control_steps``, ``adaptation_integrator``,
-            ``noise``, ``bound``) plus ``phase_steps`` (logged step of each payload phase start).
-        plant: The MuJoCo plant; its phases are those of ``phase_steps``.
-        trajectory: Desired motion, evaluated by the step API at each sample time.
-        control_rate: f_c [Hz].
-        progress: ``progress(done, total)`` now and then.
-
-    Returns:
-        ``(states, torques, commands, bad)``: logged ``[q, dq, estimates]`` (n, 2 nv + n_states),
-        applied and commanded torques (n, nv), and the step at which the state left the bound
-        (-1: none).
-    """
-    controller = problem.controller
-    nv, n, dt, m = len(problem.q0), problem.n_samples, problem.dt, problem.control_steps
-    substeps = int(round(dt / plant.settings.timestep))
-    noise_q, noise_dq, noise_tau = problem.noise
-    bound = problem.bound if problem.bound is not None else math.inf
-    ctrl = controller.stepper(trajectory, control_rate, adaptation_integrator=problem.adaptation_integrator)
-    problem.step_controller = ctrl  # the caller reads its timing
-    plant.reset(problem.q0, problem.dq0)
-    size = controller.n_states
-    states = np.empty((n, 2 * nv + size))
-    torques = np.empty((n, nv))
-    commands = np.empty((n, nv))
-    x = states[0]
-    x[:nv], x[nv : 2 * nv], x[2 * nv :] = problem.q0, problem.dq0, ctrl.state
-    held = ctrl.state.copy()
-    phase_steps = list(problem.phase_steps[1:]) + [n + 1]
-    phase = 0
-    controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
-    tau_cmd = np.zeros(nv)
-    tau_app = np.zeros(nv)
-    report_every = max(1, n // 200)
-    for k in range(n):
-        while k >= phase_steps[phase]:
-            phase += 1
-            plant.set_phase(phase)
-            controller.enter_phase(phase)
-        if k % m == 0:
-            i = k // m
-            q, dq = plant.q, plant.dq
-            if noise_q is not None:
-                q = q + noise_q[i]
-            if noise_dq is not None:
-                dq = dq + noise_dq[i]
-            tau_cmd = ctrl.step(k * dt, q, dq)
-            tau_app = tau_cmd * noise_tau[i] if noise_tau is not None else tau_cmd
-            plant.set_torque(tau_app)
-            tau_app = plant.applied_torque(tau_app)
-            if not np.all(np.abs(tau_cmd) <= bound):
-                torques[k], commands[k] = tau_app, tau_cmd
-                return states, torques, commands, k
-        torques[k], commands[k] = tau_app, tau_cmd
-        if k == n - 1:
-            break
-        plant.step(substeps)
-        if (k + 1) % m == 0:
-            held = ctrl.state.copy()
-        row = states[k + 1]
-        row[:nv], row[nv : 2 * nv], row[2 * nv :] = plant.q, plant.dq, held
-        if not np.all(np.abs(row) <= bound):
-            return states, torques, commands, k
-        if progress is not None and k % report_every == 0:
-            progress(k, n - 1)
-    if progress is not None:
-        progress(n - 1, n - 1)
-    return states, torques, commands, -1
-
-
-def step_timing(ctrl) -> dict:
-    """Timing of a :class:`~adaptrack.control.step.StepController`'s calls [us] (for summaries)."""
-    return {"calls": ctrl.call_count, "first_us": 1e6 * ctrl.first_call_time, "mean_us": 1e6 * ctrl.mean_call_time,
-            "worst_us": 1e6 * ctrl.worst_call_time}
+__all__ = ["MujocoEngine", "MujocoOptions"]
 
 
 class MujocoEngine(Engine):
     """MuJoCo's integrator on the MuJoCo plant; the controller sampled through its step API."""
 
     name = "mujoco"
+    order = 30
     description = "the MuJoCo plant (plant.engine: mujoco), the controller through its step API"
 
     def unavailable(self) -> str | None:
@@ -144,22 +38,80 @@ class MujocoEngine(Engine):
         return None
 
     def plan(self, problem: Problem) -> Plan | str:
-        if problem.mujoco_plant is None:
-            return "the plant is Pinocchio's (the MuJoCo plant is chosen by plant.engine: mujoco)"
+        if problem.external_plant is None or problem.external_plant.engine != self.name:
+            return "the plant is not MuJoCo's (the MuJoCo plant is chosen by plant.engine: mujoco)"
         return Plan(self.name, "step_api", rank=0, note="MuJoCo steps the plant; StepController.step each sample")
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
-        run = SimpleNamespace(
-            controller=problem.controller, dt=problem.dt, n_samples=problem.n_samples, q0=problem.q0,
-            dq0=problem.dq0, control_steps=problem.control_steps,
-            adaptation_integrator=problem.adaptation_integrator, noise=problem.noise, bound=problem.bound,
-            phase_steps=problem.plant.phase_steps,
-        )
-        rate = problem.control_rate
-        states, torques, commands, bad = mujoco_loop(run, problem.mujoco_plant, problem.trajectory, rate, progress)
-        info = {"step_timing": step_timing(run.step_controller)}
-        if bad >= 0:
-            n = problem.n_samples
-            divergence = Divergence(bad, states[min(bad + 1, n - 1)].copy(), commands[bad].copy(), problem.bound)
-            return LoopOutcome(states, torques, commands, divergence, info)
-        return LoopOutcome(states, torques, commands, None, info)
+        return run_stepped(problem, progress)
+
+
+register(MujocoEngine())
+
+
+class MujocoOptions(Strict):
+    """The MuJoCo plant's own fields of a scenario's ``plant`` section (``plant.engine: mujoco``)."""
+
+    integrator: Literal["implicitfast", "rk4", "euler"] | None = Field(
+        None, description="mujoco: MuJoCo's integrator (default implicitfast)"
+    )
+    timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
+    damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
+    frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
+    ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
+    contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
+
+    _check_finite = field_validator("timestep", "damping", "frictionloss", mode="before")(finite)
+
+
+def _plant_keywords(request: PlantRequest) -> dict:
+    """The MuJoCo plant's settings (``plant.engine: mujoco``), the controller sampled.
+
+    The controller runs at ``simulation.control_rate``, or at 1/``simulation.dt`` when the
+    scenario is continuous (``dt`` is then the control period and the logging step); MuJoCo steps
+    at ``plant.timestep`` (default ``dt``). ``plant.coulomb`` becomes MuJoCo's ``frictionloss``
+    (its exact dry friction; the Pinocchio plant's tanh smoothing does not apply).
+    """
+    from adaptrack.engines.mujoco_plant import MujocoSettings
+
+    plant, options, sim, robot = request.plant, request.options, request.simulation, request.robot
+    nv = robot.nv
+    for key in ("damping", "frictionloss"):
+        value = getattr(options, key)
+        if value is not None:
+            if len(value) != nv:
+                raise PlantOptionError(f"plant.{key}", f"expected {nv} values (one per joint), got {len(value)}")
+            if any(v < 0 for v in value):
+                raise PlantOptionError(f"plant.{key}", f"values must be >= 0, got {value}")
+    if plant.coulomb is not None and options.frictionloss is not None:
+        raise PlantOptionError("plant.frictionloss", "give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
+    frictionloss = options.frictionloss
+    if plant.coulomb is not None:
+        frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
+    timestep = float(options.timestep) if options.timestep is not None else float(sim.dt)
+    ratio = sim.dt / timestep
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        raise PlantOptionError("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
+                               f"(choose dt / k, e.g. {sim.dt / 2:g})")
+    settings = MujocoSettings(
+        integrator=options.integrator or "implicitfast",
+        timestep=timestep,
+        armature=None if plant.armature is None else tuple(plant.armature),
+        damping=None if options.damping is None else tuple(options.damping),
+        frictionloss=None if frictionloss is None else tuple(float(v) for v in frictionloss),
+        ctrlrange=True if options.ctrlrange is None else options.ctrlrange,
+        contacts=bool(options.contacts),
+    )
+    if plant.saturation and not settings.ctrlrange:
+        raise PlantOptionError("plant.ctrlrange", "plant.saturation needs the motors' ctrlrange (true)")
+    return {
+        "mode": "sampled",
+        "control_rate": sim.control_rate if sim.mode == "sampled" else 1.0 / float(sim.dt),
+        "saturation": False,  # MuJoCo's ctrlrange clips
+        "coulomb": None,
+        "plant": settings,
+    }
+
+
+register_plant(PlantEntry("mujoco", _plant_keywords, options=MujocoOptions, order=10,
+                          summary="MuJoCo's own compile of the URDF and its integrator; the controller sampled"))

@@ -46,14 +46,15 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
 from adaptrack.errors import InvalidParameter, ModelError
 from adaptrack.model.robots import Robot
 
-__all__ = ["INTEGRATORS", "MujocoPlant", "MujocoSettings", "mujoco_urdf"]
+__all__ = ["INTEGRATORS", "MujocoPlant", "MujocoSettings", "mujoco_plant_for", "mujoco_urdf"]
 
 #: MuJoCo integrators a scenario may name, by their MuJoCo names.
 INTEGRATORS = ("implicitfast", "rk4", "euler")
@@ -73,6 +74,10 @@ class MujocoSettings:
         contacts: Keep MuJoCo's contact solver on (there is no geometry to collide unless a
             caller adds some; off by default).
     """
+
+    #: The engine that steps this plant, and how messages name it (:mod:`adaptrack.engines.plants`).
+    engine: ClassVar[str] = "mujoco"
+    label: ClassVar[str] = "MuJoCo's"
 
     integrator: str = "implicitfast"
     timestep: float = 1e-3
@@ -95,6 +100,22 @@ class MujocoSettings:
             if not (np.all(np.isfinite(array)) and np.all(array >= 0)):
                 raise InvalidParameter(f"{label}: values must be finite and >= 0, got {list(array)}")
             object.__setattr__(self, label, tuple(float(v) for v in array))
+
+    def bind(self, sim) -> tuple[MujocoSettings, MujocoPlant]:
+        """These settings checked against ``sim`` (a :class:`~adaptrack.sim.simulation.Simulation`), and the plant."""
+        return mujoco_plant_for(sim, self, sim.plant.coulomb)
+
+    def summary(self, sim) -> dict:
+        """The ``engine`` block of ``summary.json`` for a run on this plant."""
+        import importlib.metadata
+
+        try:
+            version = importlib.metadata.version("mujoco")
+        except importlib.metadata.PackageNotFoundError:
+            version = "not installed"
+        return {"plant": "mujoco", "mujoco": version, **self.as_dict(), "control": "sampled",
+                "control_rate": sim.control_rate, "log_step": sim.dt,
+                "payloads": "one model per payload phase, payload bodies welded to their frames"}
 
     def as_dict(self) -> dict:
         """The settings as plain JSON values (for ``summary.json``)."""
@@ -249,6 +270,9 @@ class MujocoPlant:
         torque_limits: The motors' ``ctrlrange`` bound [N m] per joint (``inf``: unlimited).
     """
 
+    engine: ClassVar[str] = "mujoco"
+    label: ClassVar[str] = "MuJoCo's"
+
     def __init__(self, robot: Robot, payloads=(), settings: MujocoSettings | None = None,
                  event_times: Sequence[float] | None = None):
         import mujoco
@@ -363,6 +387,11 @@ class MujocoPlant:
 
     # -- running -----------------------------------------------------------------------------
 
+    @property
+    def timestep(self) -> float:
+        """MuJoCo's step [s]."""
+        return self.settings.timestep
+
     def reset(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Start at positions ``q`` [rad] and velocities ``dq`` [rad/s] (shape (nv,)), phase 0, t = 0."""
         self.phase = 0
@@ -424,3 +453,25 @@ class MujocoPlant:
         scratch.ctrl[self.actuator_index] = tau
         self._mj.mj_forward(model, scratch)
         return scratch.qacc[self.dof_index].copy()
+
+
+def mujoco_plant_for(sim, settings, coulomb):
+    """Check ``settings`` against ``sim`` and build its MuJoCo plant: ``(settings, plant)``.
+
+    Raises:
+        InvalidParameter: The MuJoCo plant needs the sampled mode, no smoothed Coulomb term, a
+            timestep dividing ``dt``, a ctrlrange to saturate at.
+    """
+    if sim.mode != "sampled":
+        raise InvalidParameter("the MuJoCo plant runs the controller sampled: mode must be 'sampled'")
+    if coulomb is not None:
+        raise InvalidParameter("coulomb is the Pinocchio plant's smoothed friction; MuJoCo's is frictionloss")
+    ratio = sim.dt / settings.timestep
+    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+        raise InvalidParameter(f"timestep {settings.timestep:g} s must divide the logging step dt = {sim.dt:g} s")
+    if sim.saturation and not settings.ctrlrange:
+        raise InvalidParameter("saturation: the MuJoCo plant clips at its ctrlrange, which is off")
+    events = [step * sim.dt for step in sim.plant.phase_steps]
+    if settings.armature is None and sim.plant.armature is not None:
+        settings = replace(settings, armature=tuple(sim.plant.armature))
+    return settings, MujocoPlant(sim.robot, sim.plant.payloads, settings, event_times=events)

@@ -11,6 +11,7 @@ bit (``tests/test_native.py``).
 
 from __future__ import annotations
 
+from adaptrack.engines.registry import register
 from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
 from adaptrack.engines.scalar import scalar_model
@@ -22,6 +23,7 @@ class NativeEngine(Engine):
     """The C++ loops of the bridge (needs the built bridge; not Numba)."""
 
     name = "native"
+    order = 20
     description = "the step loop in C++, calling Pinocchio's C++ (the bridge: adaptrack native --build)"
     releases_gil = True  # (ctypes releases it for each call of the C++ loop)
 
@@ -49,3 +51,6 @@ class NativeEngine(Engine):
         if problem.sampled:
             return run_compiled_sampled(problem, bridge, progress)
         return run_compiled_continuous(problem, bridge, progress)
+
+
+register(NativeEngine())

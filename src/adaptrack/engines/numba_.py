@@ -10,6 +10,7 @@ the general loop of :mod:`adaptrack.engines.compiled_laws` (the modified laws, t
 
 from __future__ import annotations
 
+from adaptrack.engines.registry import register
 from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.compiled_runs import (
     compiled_refusal,
@@ -31,6 +32,7 @@ class NumbaEngine(Engine):
     """Numba kernels between Pinocchio's Python calls (and the 1-DOF closed form)."""
 
     name = "numba"
+    order = 10
     description = ("Numba kernels between Pinocchio's Python calls; the 1-DOF closed form; a general loop for "
                    "the composite, physically consistent and robust laws and the realistic plant")
 
@@ -56,3 +58,6 @@ class NumbaEngine(Engine):
         if problem.sampled:
             return guarded(run_compiled_sampled, problem, None, progress)
         return guarded(run_compiled_continuous, problem, None, progress)
+
+
+register(NumbaEngine())

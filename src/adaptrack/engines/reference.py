@@ -248,11 +248,13 @@ class ReferenceEngine(Engine):
     """The NumPy loops above: every declared controller, every plant option, both modes."""
 
     name = "reference"
+    order = 0
     description = "NumPy loop (continuous RK4, or sampled with ZOH): every controller, the reference"
 
     def plan(self, problem: Problem) -> Plan | str:
-        if problem.mujoco_plant is not None:
-            return "the plant is MuJoCo's (engine 'mujoco')"
+        if problem.external_plant is not None:
+            plant = problem.external_plant
+            return f"the plant is {plant.label} (engine '{plant.engine}')"
         return Plan(self.name, "sampled" if problem.sampled else "continuous", rank=100,
                     note="the controller's own NumPy equations, stage by stage")
 

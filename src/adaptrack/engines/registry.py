@@ -1,43 +1,74 @@
 """The engines known to adaptrack, which of them are usable here, and the choice for a problem.
 
-One module per engine (:mod:`~adaptrack.engines.reference`, :mod:`~adaptrack.engines.numba_`,
-:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`); :func:`register` adds one. ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
+One module per engine: the reference engine (:mod:`~adaptrack.engines.reference`, built in) and
+every module of this package named ``<name>_.py`` (:mod:`~adaptrack.engines.numba_`,
+:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`), which registers its
+engine with :func:`register` when it is imported; the registry imports them on first use, so a
+new engine is one new module. Engines are listed by their ``order``. ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
 lowest rank; the reference engine applies to everything, so ``auto`` always finds one.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import pkgutil
 import threading
 import time
 from dataclasses import dataclass
 
 from adaptrack.errors import InvalidParameter
 from adaptrack.engines.base import Engine, Plan, Problem
-from adaptrack.engines.mujoco_ import MujocoEngine
-from adaptrack.engines.native_ import NativeEngine
-from adaptrack.engines.numba_ import NumbaEngine
 from adaptrack.engines.reference import ReferenceEngine
 
 __all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "mark_first_loop", "register",
            "unregister"]
 
-_ENGINES: dict[str, Engine] = {}
+_REGISTERED: dict[str, Engine] = {}
+_DISCOVERED = False
+
+
+class _Engines:
+    """The registered engines by name, in ``order``, the engine modules imported on first use."""
+
+    def _all(self) -> dict[str, Engine]:
+        global _DISCOVERED
+        if not _DISCOVERED:
+            _DISCOVERED = True
+            package = importlib.import_module("adaptrack.engines")
+            for info in pkgutil.iter_modules(package.__path__):
+                if info.name.endswith("_") and not info.name.startswith("_"):
+                    importlib.import_module(f"adaptrack.engines.{info.name}")
+        return dict(sorted(_REGISTERED.items(), key=lambda item: getattr(item[1], "order", 100)))
+
+    def __getitem__(self, name: str) -> Engine:
+        return self._all()[name]
+
+    def __iter__(self):
+        return iter(self._all())
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._all()
+
+    def values(self):
+        return self._all().values()
+
+
+_ENGINES = _Engines()
 
 
 def register(item: Engine) -> Engine:
     """Add ``item`` to the registry under ``item.name`` (replacing one of that name)."""
-    _ENGINES[item.name] = item
+    _REGISTERED[item.name] = item
     return item
 
 
 def unregister(name: str) -> None:
     """Remove the engine ``name`` (a built-in one too); unknown names are ignored."""
-    _ENGINES.pop(name, None)
+    _REGISTERED.pop(name, None)
 
 
-for _item in (ReferenceEngine(), NumbaEngine(), NativeEngine(), MujocoEngine()):
-    register(_item)
+register(ReferenceEngine())
 
 
 @dataclass(frozen=True)

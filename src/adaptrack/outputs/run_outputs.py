@@ -169,17 +169,11 @@ def _step_times(prep: PreparedRun, outcome: RunOutcome) -> dict:
 def _engine_summary(prep: PreparedRun) -> dict:
     """Who simulated the arm, with the settings in force (defaults resolved)."""
     sim = prep.simulations[0]
-    settings = getattr(sim, "mujoco", None)
-    if settings is None:
+    model = getattr(sim, "plant_model", None)
+    if model is None:
         return {"plant": "pinocchio", "integrator": "rk4", "step": sim.dt,
                 "control": sim.mode if sim.mode == "sampled" else "continuous"}
-    try:
-        version = importlib.metadata.version("mujoco")
-    except importlib.metadata.PackageNotFoundError:
-        version = "not installed"
-    return {"plant": "mujoco", "mujoco": version, **settings.as_dict(), "control": "sampled",
-            "control_rate": sim.control_rate, "log_step": sim.dt,
-            "payloads": "one model per payload phase, payload bodies welded to their frames"}
+    return model.summary(sim)
 
 
 def _controller_record(prep: PreparedRun, name: str) -> dict:

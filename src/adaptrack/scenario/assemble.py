@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.control.laws import Composite, Gradient, PhysicallyConsistent, Robust, body_groups
+from adaptrack.control.laws import Robust, body_groups
 from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGains, PDGravity, SlotineLi, default_gains
 from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.control.gains import Gains

@@ -1,7 +1,8 @@
 """The plant of a scenario: its payload phases' true models and the simulation's realism options.
 
 Part of :func:`adaptrack.scenario.runner.prepare`'s second validation pass: the ``plant`` section (joint
-friction, armature, saturation, noise, the MuJoCo plant's settings) and the simulation's mode,
+friction, armature, saturation, noise, and the options of the plant that simulates the arm, built by
+its entry of :mod:`adaptrack.engines.plants`) and the simulation's mode,
 checked against the robot, as the keywords of :class:`~adaptrack.sim.simulation.Simulation`.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adaptrack.engines.plants import PlantOptionError, PlantRequest, plant_entry
 from adaptrack.errors import AdaptrackError
 from adaptrack.model.robots import Robot
 from adaptrack.scenario.files import ScenarioFile
@@ -33,7 +35,7 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
     sc = file.scenario
     plant, sim = sc.plant, sc.simulation
     nv = robot.nv
-    for key in ("coulomb", "armature", "damping", "frictionloss"):
+    for key in ("coulomb", "armature"):
         value = getattr(plant, key)
         if value is not None and not isinstance(value, str):
             if len(value) != nv:
@@ -59,48 +61,15 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
         "diagnostics": sc.outputs.diagnostics,
         "diagnostics_window": sc.outputs.diagnostics_window,
     }
-    if plant.engine == "mujoco":
-        options.update(_mujoco_options(file, robot, options))
+    entry = plant_entry(plant.engine)
+    own = None
+    if entry.options is not None:
+        own = entry.options(**{key: getattr(plant, key) for key in entry.options.model_fields})
+    try:
+        options.update(entry.build(PlantRequest(robot, plant, own, sim, dict(options))))
+    except PlantOptionError as exc:
+        raise file.error(exc.field_name, str(exc)) from None
     return options
-
-
-def _mujoco_options(file: ScenarioFile, robot: Robot, options: dict) -> dict:
-    """The MuJoCo plant's settings (``plant.engine: mujoco``), the controller sampled.
-
-    The controller runs at ``simulation.control_rate``, or at 1/``simulation.dt`` when the
-    scenario is continuous (``dt`` is then the control period and the logging step); MuJoCo steps
-    at ``plant.timestep`` (default ``dt``). ``plant.coulomb`` becomes MuJoCo's ``frictionloss``
-    (its exact dry friction; the Pinocchio plant's tanh smoothing does not apply).
-    """
-    from adaptrack.engines.mujoco_plant import MujocoSettings
-
-    plant, sim = file.scenario.plant, file.scenario.simulation
-    frictionloss = plant.frictionloss
-    if plant.coulomb is not None:
-        frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
-    timestep = float(plant.timestep) if plant.timestep is not None else float(sim.dt)
-    ratio = sim.dt / timestep
-    if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-        raise file.error("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
-                         f"(choose dt / k, e.g. {sim.dt / 2:g})")
-    settings = MujocoSettings(
-        integrator=plant.integrator or "implicitfast",
-        timestep=timestep,
-        armature=None if plant.armature is None else tuple(plant.armature),
-        damping=None if plant.damping is None else tuple(plant.damping),
-        frictionloss=None if frictionloss is None else tuple(float(v) for v in frictionloss),
-        ctrlrange=True if plant.ctrlrange is None else plant.ctrlrange,
-        contacts=bool(plant.contacts),
-    )
-    if plant.saturation and not settings.ctrlrange:
-        raise file.error("plant.ctrlrange", "plant.saturation needs the motors' ctrlrange (true)")
-    return {
-        "mode": "sampled",
-        "control_rate": sim.control_rate if sim.mode == "sampled" else 1.0 / float(sim.dt),
-        "saturation": False,  # MuJoCo's ctrlrange clips
-        "coulomb": None,
-        "mujoco": settings,
-    }
 
 
 def realism_field(message: str) -> str:

@@ -21,8 +21,8 @@ import numpy as np
 from adaptrack.scenario.assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
 from adaptrack.scenario.assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from adaptrack.control import Controller
-from adaptrack.errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged, StiffnessError
-from adaptrack.control.gains import Gains, StiffnessWarning, check_step
+from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, StiffnessError
+from adaptrack.control.gains import Gains, StiffnessWarning
 from adaptrack.model.regressor import Dynamics
 from adaptrack.sim.results import Result
 from adaptrack.model.robots import Robot, load_robot
@@ -37,7 +37,7 @@ from adaptrack.outputs.run_outputs import (
 )
 from adaptrack.scenario.files import ScenarioFile
 from adaptrack.scenario.controller_schema import BaselineSpec
-from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
+from adaptrack.sim.simulation import ScheduledPayload, Simulation
 from adaptrack.control.trajectories import Trajectory
 
 __all__ = [
@@ -341,8 +341,9 @@ def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq
     """``refine(dt, duration)`` -> the same simulation with another step (or the reason it does not apply)."""
     if not file.scenario.outputs.diagnostics:
         return "outputs.diagnostics is false"
-    if realism.get("mujoco") is not None:
-        return "the MuJoCo plant integrates with its own scheme (plant.engine: mujoco)"
+    if realism.get("plant") is not None:
+        model = realism["plant"]
+        return f"the plant is {model.label}, which integrates with its own scheme (plant.engine: {model.engine})"
     options = {**realism, "diagnostics": False}
 
     def refine(dt: float, duration: float) -> Simulation:

@@ -8,9 +8,11 @@ numbers and messages live in :mod:`adaptrack.scenario.files`; the field-by-field
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BeforeValidator, Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
+
+from adaptrack.engines.plants import plant_entries
 
 from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
@@ -248,42 +250,56 @@ class SensorNoiseSpec(Strict):
     dq: Annotated[Real, Field(ge=0, description="[rad/s]")] = 0.0
 
 
-class PlantSpec(Strict):
-    """``plant``: what the true arm has beyond the URDF and payloads."""
+class _PlantChecks(Strict):
+    """The checks of the ``plant`` section shared by every plant (its own fields come from the registry)."""
 
-    saturation: Flag = Field(False, description="clip the torque at the URDF effort limits")
-    sensor_noise: SensorNoiseSpec | None = None
-    torque_noise: Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
-    coulomb: Vector | Literal["urdf"] | None = Field(
-        None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none"
-    )
-    coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
-    armature: Vector | None = Field(None, description="[kg m^2] per joint; default the URDF's (zero)")
-    engine: Literal["pinocchio", "mujoco"] = Field(
-        "pinocchio", description="who simulates the arm: Pinocchio's ABA with RK4, or MuJoCo"
-    )
-    integrator: Literal["implicitfast", "rk4", "euler"] | None = Field(
-        None, description="mujoco: MuJoCo's integrator (default implicitfast)"
-    )
-    timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
-    damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
-    frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
-    ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
-    contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
-
-    _check_finite = field_validator(
-        "coulomb", "armature", "torque_noise", "coulomb_smoothing", "timestep", "damping", "frictionloss", mode="before"
-    )(finite)
+    _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before",
+                                    check_fields=False)(finite)
 
     @model_validator(mode="after")
-    def _mujoco_fields(self) -> PlantSpec:
-        if self.engine != "mujoco":
-            for name in ("integrator", "timestep", "damping", "frictionloss", "ctrlrange", "contacts"):
-                if getattr(self, name) is not None:
-                    raise ValueError(f"'{name}' applies to engine 'mujoco' only (engine is '{self.engine}')")
-        elif self.coulomb is not None and self.frictionloss is not None:
-            raise ValueError("give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
+    def _fields_of_the_plant(self):
+        for name, entry in plant_entries().items():
+            if entry.options is None or name == self.engine:
+                continue
+            for key in entry.options.model_fields:
+                if key in self.model_fields_set and key not in _own_fields(self.engine):
+                    raise ValueError(f"'{key}' applies to engine '{name}' only (engine is '{self.engine}')")
         return self
+
+
+def _own_fields(engine: str) -> tuple[str, ...]:
+    options = plant_entries()[engine].options
+    return tuple(options.model_fields) if options is not None else ()
+
+
+def _plant_spec() -> type[Strict]:
+    """``plant``: the shared fields, ``engine`` one of the registered plants, then each plant's own fields."""
+    entries = plant_entries()
+    names = tuple(entries)
+    fields: dict[str, Any] = {
+        "saturation": (Flag, Field(False, description="clip the torque at the URDF effort limits")),
+        "sensor_noise": (Optional[SensorNoiseSpec], None),
+        "torque_noise": (Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")], 0.0),
+        "coulomb": (Union[Vector, Literal["urdf"], None], Field(
+            None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none")),
+        "coulomb_smoothing": (Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")], 0.02),
+        "armature": (Optional[Vector], Field(None, description="[kg m^2] per joint; default the URDF's (zero)")),
+        "engine": (Literal[names], Field(names[0], description="who simulates the arm: "  # type: ignore[valid-type]
+                                         + "; ".join(f"{n}: {e.summary}" for n, e in entries.items()))),
+    }
+    for entry in entries.values():
+        if entry.options is not None:
+            for key, info in entry.options.model_fields.items():
+                if key in fields:
+                    raise TypeError(f"plant '{entry.name}' redefines the plant field '{key}'")
+                fields[key] = (info.annotation, info)
+    return create_model("PlantSpec", __base__=_PlantChecks, __module__=__name__,
+                        __doc__="``plant``: what the true arm has beyond the URDF and payloads, and who simulates it.",
+                        **fields)
+
+
+#: ``plant``, built from the plant registry (:mod:`adaptrack.engines.plants`).
+PlantSpec = _plant_spec()
 
 
 class OutputsSpec(Strict):

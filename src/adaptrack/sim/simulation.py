@@ -58,7 +58,6 @@ from adaptrack.engines import Plan, Plant, Problem, ScheduledPayload, choose
 from adaptrack.engines.registry import mark_first_loop
 from adaptrack.engines import engine as engine_named
 from adaptrack.engines.compiled_runs import CompiledEngineFailed
-from adaptrack.engines.mujoco_ import mujoco_plant_for
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.parameters import DEFAULT_COULOMB_EPSILON
 from adaptrack.sim.results import Diagnostics, Result
@@ -100,9 +99,11 @@ class Simulation:
         coulomb, coulomb_epsilon, armature: Plant terms, see :class:`Plant`.
         diagnostics: Compute the post-hoc diagnostics (:class:`~adaptrack.sim.results.Diagnostics`).
         diagnostics_window: Sliding window [s] of the excitation diagnostic.
-        mujoco: :class:`~adaptrack.engines.mujoco_plant.MujocoSettings` to run the plant in MuJoCo
-            instead (the sampled mode only: the controller through its step API; ``dt`` is the
-            logging step, a whole number of MuJoCo timesteps), or ``None``.
+        plant: The plant that integrates the arm: ``None`` for Pinocchio's (ABA, RK4 by the
+            engines), or a plant model (:mod:`adaptrack.engines.plants`), e.g.
+            :class:`~adaptrack.engines.mujoco_plant.MujocoSettings` to run it in MuJoCo (the
+            sampled mode only: the controller through its step API; ``dt`` is the logging step, a
+            whole number of MuJoCo timesteps); then only that plant's engine runs it.
         engine: ``"auto"`` or an engine's name (:func:`adaptrack.engines.engine_names`);
             settable later (:attr:`engine`).
     """
@@ -132,7 +133,7 @@ class Simulation:
         armature: np.ndarray | None = None,
         diagnostics: bool = False,
         diagnostics_window: float = 2.0,
-        mujoco=None,
+        plant=None,
         engine: str = "auto",
     ):
         if not (math.isfinite(dt) and dt > 0):
@@ -168,9 +169,9 @@ class Simulation:
             engine_named(engine)  # an unknown name fails here, listing the known ones
         self.engine = engine
         self.last_plan: Plan | None = None  # the plan of the last run()
-        self.mujoco, self.mujoco_plant, self.step_timing = mujoco, None, None
-        if mujoco is not None:
-            self.mujoco, self.mujoco_plant = mujoco_plant_for(self, mujoco, coulomb)
+        self.plant_model, self.external_plant, self.step_timing = plant, None, None
+        if plant is not None:
+            self.plant_model, self.external_plant = plant.bind(self)
         if check_stiffness:  # the closed loop actually simulated: plant per phase, this controller
             from adaptrack.sim.step_check import check_closed_loop_step
 
@@ -244,7 +245,7 @@ class Simulation:
             mode=self.mode, control_steps=self.control_steps, control_rate=self.control_rate,
             adaptation_integrator=self.adaptation_integrator,
             torque_limits=self.torque_limits if self.saturation else None, noise=noise, ideal=self._ideal,
-            bound=None if self._ideal else DIVERGENCE_BOUND, mujoco_plant=self.mujoco_plant,
+            bound=None if self._ideal else DIVERGENCE_BOUND, external_plant=self.external_plant,
         )
 
     @property
