@@ -36,12 +36,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from adaptrack.model import physical  # noqa: E402
 from adaptrack.control.laws import body_groups  # noqa: E402
 from adaptrack.control.laws.metrics import identifiable_basis, identifiable_error, settling_time  # noqa: E402
 from adaptrack.errors import InvalidParameter, SimulationDiverged  # noqa: E402
-from adaptrack.scenario.runner import prepare  # noqa: E402
+from adaptrack.model import physical  # noqa: E402
 from adaptrack.scenario.files import load_scenario  # noqa: E402
+from adaptrack.scenario.runner import prepare  # noqa: E402
 
 SC = ROOT / "scenarios"
 

@@ -25,8 +25,8 @@ from pathlib import Path
 from ruamel.yaml import YAML
 
 from adaptrack.outputs.run_outputs import phase_table
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 REPO = Path(__file__).resolve().parents[1]
 PLANTS = {

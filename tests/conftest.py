@@ -14,7 +14,7 @@ import pytest
 from adaptrack.model.robots import load_robot
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cached_robot(name: str):
     return load_robot(name)
 

@@ -66,8 +66,10 @@ _EXPORTS = {
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
-    from adaptrack.control.laws import AdaptationLaw, Gradient
     from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGravity, SlotineLi, StepController
+    from adaptrack.control.gains import Gains, StiffnessWarning, check_step
+    from adaptrack.control.laws import AdaptationLaw, Gradient
+    from adaptrack.control.trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
     from adaptrack.engines.mujoco_plant import MujocoPlant, MujocoSettings
     from adaptrack.errors import (
         AdaptrackError,
@@ -80,13 +82,11 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
         StiffnessError,
         UnsupportedJoint,
     )
-    from adaptrack.control.gains import Gains, StiffnessWarning, check_step
     from adaptrack.model.parameters import INERTIAL_NAMES, Parameterization, ParameterSpace
     from adaptrack.model.regressor import Dynamics
-    from adaptrack.sim.results import Metrics, Result
     from adaptrack.model.robots import Payload, Robot, RobotInfo, available_robots, load_robot
+    from adaptrack.sim.results import Metrics, Result
     from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation, simulate
-    from adaptrack.control.trajectories import Quintic, Setpoint, SineSum, Trajectory, sines
 
 __all__ = [
     "INERTIAL_NAMES",

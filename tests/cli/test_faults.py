@@ -167,8 +167,8 @@ def test_a_full_file_system_is_refused_before_the_simulation(tmp_path, small_tmp
 def test_disk_full_while_writing_leaves_the_earlier_run(tmp_path, small_tmpfs):
     """The file system fills up between the checks and the writing (another process wrote)."""
     from adaptrack.errors import OutputError
-    from adaptrack.scenario.runner import open_run_folder, prepare, write_outputs
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import open_run_folder, prepare, write_outputs
 
     mount = small_tmpfs(40)
     out = mount / "out"

@@ -23,18 +23,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.model import physical
+from adaptrack.control import SlotineLi
+from adaptrack.control.gains import Gains
 from adaptrack.control.laws import Composite, Gradient, LawContext, PhysicallyConsistent, Robust
 from adaptrack.control.laws.metrics import identifiable_basis, identifiable_error, settling_time
 from adaptrack.control.laws.momentum import MomentumRegressors, pairing_rows
-from adaptrack.control import SlotineLi
+from adaptrack.control.trajectories import sines
 from adaptrack.errors import InvalidParameter, ScenarioError
-from adaptrack.control.gains import Gains
+from adaptrack.model import physical
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
-from adaptrack.control.trajectories import sines
 
 
 def _rigid_body(rng) -> np.ndarray:
@@ -588,8 +588,8 @@ BUNDLED = ["two_link_composite", "panda_physically_consistent", "two_link_robust
 def test_bundled_law_scenarios_prepare(name):
     from pathlib import Path
 
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     path = Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.yaml"
     prep = prepare(load_scenario(path))
@@ -612,8 +612,8 @@ def test_bundled_law_scenarios_prepare(name):
 
 
 def _scenario_error(tmp_path, text: str) -> str:
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     path = tmp_path / "s.yaml"
     path.write_text(text)
@@ -704,8 +704,8 @@ def test_law_options_validation(tmp_path, adaptation, field, message):
 
 
 def test_saturation_aware_in_scenario(tmp_path):
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     path = tmp_path / "s.yaml"
     path.write_text(

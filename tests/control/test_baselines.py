@@ -8,24 +8,22 @@ tracking error against what exact inverse dynamics guarantees.
 from __future__ import annotations
 
 import json
-import math
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGravity
-from adaptrack.errors import ScenarioError
+from adaptrack.control import ComputedTorque, Controller, FixedModel, PDGravity
 from adaptrack.control.gains import Gains
+from adaptrack.control.trajectories import Setpoint, sines
+from adaptrack.errors import ScenarioError
 from adaptrack.model.model_choice import ModelChoice, ModelKind, perturbed_model, scaled_model
 from adaptrack.model.physical import min_eigenvalue
 from adaptrack.model.robots import Payload
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
-from adaptrack.control.trajectories import Setpoint, sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

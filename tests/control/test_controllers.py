@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import PD, ComputedTorque, FixedModel, PDGains, PDGravity, SlotineLi
-from adaptrack.errors import InvalidParameter
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Gradient
+from adaptrack.errors import InvalidParameter
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 
 
 def _terms(model, q, dq, dq_r, ddq_r):
@@ -191,7 +191,7 @@ def test_subclass_overriding_only_the_plain_methods_is_not_bypassed():
     """A teaching variant that redefines ``rate`` (or ``evaluate``) is what the simulation runs."""
     import numpy as np
 
-    from adaptrack import Gains, Gradient, ParameterSpace, Parameterization, SlotineLi, load_robot, sines
+    from adaptrack import Gains, Gradient, Parameterization, ParameterSpace, SlotineLi, load_robot, sines
     from adaptrack.sim.simulation import Simulation
 
     class WrongSign(Gradient):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adaptrack.control.trajectories import Fourier, optimize_fourier, sines
 from adaptrack.errors import InvalidParameter, ScenarioError
 from adaptrack.model.identifiability import base_parameters
 from adaptrack.model.regressor import Dynamics
-from adaptrack.control.trajectories import Fourier, optimize_fourier, sines
 
 
 def test_fourier_formula_and_derivatives():
@@ -63,8 +63,8 @@ def test_optimised_trajectory_is_well_conditioned_and_within_limits(name, get_ro
 
 
 def test_scenario_validation_of_fourier(tmp_path):
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     text = (
         "robot: {name: lesson_link}\n"
@@ -86,8 +86,8 @@ def test_lesson_excitation_converges_to_the_truth(tmp_path):
     """The lesson's plant and gains with an optimised excitation: [J, b, h] within 1 % of [2.5, 0.8, 5]."""
     import json
 
-    from adaptrack.scenario.runner import prepare, write_outputs
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare, write_outputs
 
     prepared = prepare(load_scenario("scenarios/lesson_excitation.yaml"), tmp_path / "out")
     outcome = prepared.execute()

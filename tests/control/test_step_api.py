@@ -15,8 +15,8 @@ import pytest
 
 from adaptrack.control.step import StepController
 from adaptrack.errors import InvalidParameter
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -19,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "slotine_li_two_link.yaml"
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.control.trajectories import Quintic, Setpoint, SineSum, sines
+from adaptrack.errors import InvalidParameter
 
 
 def _central_difference(trajectory, times, h=1e-5):

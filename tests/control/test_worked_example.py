@@ -16,16 +16,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import AdaptationLaw, Gradient
 from adaptrack.control import SlotineLi
+from adaptrack.control.gains import Gains
+from adaptrack.control.laws import AdaptationLaw, Gradient
+from adaptrack.control.trajectories import sines
 from adaptrack.engines import choose
 from adaptrack.errors import InvalidParameter
-from adaptrack.control.gains import Gains
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import load_robot
 from adaptrack.sim.simulation import Simulation
-from adaptrack.control.trajectories import sines
 
 TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
 

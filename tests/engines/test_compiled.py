@@ -14,16 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import SlotineLi
-from adaptrack.errors import SimulationDiverged
 from adaptrack.control.gains import Gains
+from adaptrack.control.laws import Gradient
+from adaptrack.control.trajectories import sines
+from adaptrack.errors import SimulationDiverged
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.robots import Payload
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
-from adaptrack.control.trajectories import sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])

@@ -15,18 +15,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.model import physical
-from adaptrack.control.laws import Gradient, PhysicallyConsistent, Robust
 from adaptrack.control import SlotineLi
+from adaptrack.control.gains import Gains
+from adaptrack.control.laws import Gradient, PhysicallyConsistent, Robust
+from adaptrack.control.trajectories import sines
 from adaptrack.engines.registry import engine
 from adaptrack.errors import InvalidParameter, SimulationDiverged
-from adaptrack.control.gains import Gains
+from adaptrack.model import physical
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.robots import load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import Simulation
-from adaptrack.control.trajectories import sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])

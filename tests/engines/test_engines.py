@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import PDGravity, SlotineLi
+from adaptrack.control.gains import Gains
+from adaptrack.control.laws import Gradient
+from adaptrack.control.trajectories import sines
 from adaptrack.engines import Engine, Plan, available_engines, choose, engine_names, register
 from adaptrack.engines.reference import continuous_loop
 from adaptrack.errors import InvalidParameter
-from adaptrack.control.gains import Gains
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.robots import load_robot
 from adaptrack.sim.simulation import Simulation
-from adaptrack.control.trajectories import sines
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0)], [(0.8, 1.7, 1.0)]])

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.errors import InvalidParameter, ModelError
 from adaptrack.engines.mujoco_plant import MujocoPlant, MujocoSettings, mujoco_urdf
+from adaptrack.errors import InvalidParameter, ModelError
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import ScheduledPayload
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"

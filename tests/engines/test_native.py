@@ -25,8 +25,8 @@ from test_compiled import _sampled, _two_link
 from adaptrack.engines import native
 from adaptrack.errors import SimulationDiverged
 from adaptrack.model.robots import BUNDLED, load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -182,12 +182,12 @@ def test_parameterizations_native_equals_python_loop(bridge, variant):
 
 def test_one_dof_regressor_plan(bridge, get_robot):
     # A full Gamma keeps the lesson link off the scalar closed form: a 1 x k regressor.
-    from adaptrack.control.laws import Gradient
     from adaptrack.control import SlotineLi
     from adaptrack.control.gains import Gains
+    from adaptrack.control.laws import Gradient
+    from adaptrack.control.trajectories import sines
     from adaptrack.model.parameters import Parameterization, ParameterSpace
     from adaptrack.sim.simulation import Simulation
-    from adaptrack.control.trajectories import sines
 
     robot = get_robot("lesson_link")
     space = ParameterSpace.for_robot(robot)

@@ -1,15 +1,15 @@
 """Correctness of the fast paths (not their timings): payload-only kernels, 1-DOF scalar loop, caches."""
 
-from pathlib import Path
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from adaptrack.model.identifiability import base_parameters, cached_base_parameters, row_space_projector
 from adaptrack.model.regressor import BodyRegressor
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

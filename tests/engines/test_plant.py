@@ -7,14 +7,14 @@ import warnings
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import PDGravity, SlotineLi
-from adaptrack.errors import InvalidParameter, SimulationDiverged
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Gradient
+from adaptrack.control.trajectories import sines
+from adaptrack.errors import InvalidParameter, SimulationDiverged
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.sim.simulation import Simulation
-from adaptrack.control.trajectories import sines
 
 TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
 
@@ -171,8 +171,8 @@ def test_diagnostics_from_logged_arrays(get_robot):
 
 
 def test_lesson_diagnostics_show_poor_excitation():
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     outcome = prepare(load_scenario("scenarios/lesson.yaml", ["simulation.duration=10"])).execute()
     diag = outcome.main.diagnostics

@@ -10,8 +10,8 @@ import pytest
 
 from adaptrack.errors import ScenarioError
 from adaptrack.model.regressor import Dynamics
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -13,7 +13,7 @@ from adaptrack.model.identifiability import (
     row_space_projector,
     stacked_regressor,
 )
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 
 EXPECTED_RANK = {"lesson_link": 4, "two_link_planar": 8, "ur5": 42, "panda": 50}

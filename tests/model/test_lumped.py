@@ -7,7 +7,7 @@ import pytest
 
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.identifiability import base_parameters
-from adaptrack.model.parameters import ParameterSpace, Parameterization, lumped_unexplained
+from adaptrack.model.parameters import Parameterization, ParameterSpace, lumped_unexplained
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,8 @@ import pytest
 from adaptrack.cli.main import main
 from adaptrack.errors import NameNotFound
 from adaptrack.model.robots import available_robots, example_robot_data_dir, finite_joint_limits, load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ARMS = available_robots()
 LOADABLE = [info.name for info in ARMS if info.status == "ok"]

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.errors import InvalidInertia, InvalidParameter, NameNotFound, UnsupportedJoint
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, bundled_robots_dir, check_rigid_body, load_robot
 from adaptrack.sim.simulation import Plant, ScheduledPayload

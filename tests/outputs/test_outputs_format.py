@@ -13,9 +13,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from adaptrack.cli.main import main
-from adaptrack.scenario.runner import prepare, write_outputs
-from adaptrack.scenario.files import load_scenario
 from adaptrack.io.tables import decimation, parquet_bytes
+from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, write_outputs
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
 from adaptrack.outputs.render import png_bytes, render_matplotlib
 from adaptrack.outputs.workers import PlotWorkers, usable_cores
-from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 

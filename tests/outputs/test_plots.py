@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
 from adaptrack.outputs.figure_spec import Event, decimate, payload_events
+from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
 from adaptrack.outputs.render import render_matplotlib
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -360,8 +360,8 @@ def test_result_plot_alone_says_what_it_lacks(lesson):
 
 
 def test_log_axes_ignore_exact_zeros_and_fall_back_to_linear_within_a_decade():
-    from adaptrack.outputs.render import LOG_DECADES, log_axis
     from adaptrack.outputs.figure_spec import PanelSpec, TraceSpec
+    from adaptrack.outputs.render import LOG_DECADES, log_axis
 
     t = np.arange(4.0)
     wide = PanelSpec("||s|| [rad/s]", [TraceSpec("a", t, np.array([0.0, 1e-15, 1e-3, 1.0]), "#000")], log=True)

@@ -12,8 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.plots import ALL_PLOTS
 from adaptrack.outputs.figure_spec import controller_colors
+from adaptrack.outputs.plots import ALL_PLOTS
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"

@@ -64,8 +64,8 @@ def test_shape_mismatch_is_refused():
 
 
 def test_a_run_csv_holds_the_logged_arrays_bit_for_bit(tmp_path, get_robot):
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     scenario = Path(__file__).resolve().parents[2] / "scenarios" / "lesson.yaml"
     outcome = prepare(load_scenario(scenario, ["simulation.duration=2.0"])).execute()

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.sim.accuracy import integration_accuracy
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
+from adaptrack.sim.accuracy import integration_accuracy
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

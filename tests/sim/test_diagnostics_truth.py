@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import SlotineLi
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
-from adaptrack.sim.simulation import Simulation
+from adaptrack.control.laws import Gradient
 from adaptrack.control.trajectories import sines
+from adaptrack.model.parameters import Parameterization, ParameterSpace
+from adaptrack.sim.simulation import Simulation
 
 LUMPED = {"J": {"link.I_yy": 1}, "b": {"joint.viscous": 1}, "h": {"link.mc_z": -9.81}}
 THETA_TRUE = np.array([2.5, 0.8, 5.0])

@@ -16,11 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.engines import native
-from adaptrack.engines import choose
-from adaptrack.scenario.runner import prepare
-from adaptrack.scenario.files import load_scenario
 from adaptrack.control.trajectories import Fourier
+from adaptrack.engines import choose, native
+from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -133,8 +132,8 @@ def _output_stage_peaks(duration, tmp_path, monkeypatch):
     """
     import tracemalloc
 
-    import adaptrack.sim.signals as run_signals
     import adaptrack.io.tables as table_format
+    import adaptrack.sim.signals as run_signals
     from adaptrack.outputs.run_outputs import summary, write_outputs
 
     monkeypatch.setattr(table_format, "CHUNK_ROWS", 500)  # blocks much shorter than the run

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.sim.jobs import Cancelled, RunJobs, default_threads
-from adaptrack.scenario.runner import _simulate, prepare, summary, write_outputs
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import _simulate, prepare, summary, write_outputs
+from adaptrack.sim.jobs import Cancelled, RunJobs, default_threads
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"

@@ -7,15 +7,15 @@ import warnings
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import Controller, FixedModel, PDGravity, SlotineLi
-from adaptrack.errors import SimulationDiverged, StiffnessError
 from adaptrack.control.gains import Gains, StiffnessWarning, check_step
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Gradient
+from adaptrack.control.trajectories import Setpoint, sines
+from adaptrack.errors import SimulationDiverged, StiffnessError
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
-from adaptrack.control.trajectories import Setpoint, sines
 
 
 class ZeroTorque(Controller):

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from adaptrack.control import PD, PDGains
-from adaptrack.errors import ScenarioError, SimulationDiverged, StiffnessError
 from adaptrack.control.gains import Gains, StiffnessWarning, check_step
+from adaptrack.control.trajectories import Setpoint
+from adaptrack.errors import ScenarioError, SimulationDiverged, StiffnessError
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
 from adaptrack.sim.step_check import _ratio, check_closed_loop_step, closed_loop_modes, rk4_amplification
-from adaptrack.control.trajectories import Setpoint
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

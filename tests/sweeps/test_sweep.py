@@ -10,8 +10,8 @@ import pytest
 pytest.importorskip("distributed")
 
 from adaptrack.cli.main import main  # noqa: E402
-from adaptrack.scenario.runner import prepare  # noqa: E402
 from adaptrack.scenario.files import load_scenario  # noqa: E402
+from adaptrack.scenario.runner import prepare  # noqa: E402
 from adaptrack.sweeps.sweep import expand, load_sweep, run_sweep
 from adaptrack.sweeps.table import read_table  # noqa: E402
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from adaptrack.sweeps import sweep as sweep_module
 from adaptrack.cli.main import main
+from adaptrack.sweeps import sweep as sweep_module
 from adaptrack.sweeps.sweep import check_sweep, expand, load_sweep
 
 REPO = Path(__file__).resolve().parents[2]

@@ -106,9 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         _parser().print_help()
         return EXIT_BAD_INPUT
-    from adaptrack.errors import AdaptrackError
-
     import signal
+
+    from adaptrack.errors import AdaptrackError
 
     previous_handlers = {}
     try:
@@ -156,8 +156,8 @@ def _signal_name(signum: int) -> str:
 
 def _load(args, optimize: bool = True):
     from adaptrack.bundled import resolve_scenario
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     file = load_scenario(resolve_scenario(args.scenario), args.overrides)
     return prepare(file, getattr(args, "out", None), optimize=optimize)

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adaptrack.control.laws.base import LawDeclaration
 from adaptrack.control.gains import Gains
+from adaptrack.control.laws.base import LawDeclaration
 
 __all__ = ["Controller", "ControllerDeclaration", "TrackingErrors"]
 

@@ -21,9 +21,9 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.errors import InvalidParameter
-from adaptrack.control.gains import Gains
 from adaptrack.control.base import Controller
+from adaptrack.control.gains import Gains
+from adaptrack.errors import InvalidParameter
 
 __all__ = ["ComputedTorque", "PDGains", "default_gains"]
 

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.control.gains import Gains
 from adaptrack.control.base import Controller
+from adaptrack.control.gains import Gains
 
 __all__ = ["FixedModel"]
 

@@ -16,9 +16,9 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.control.gains import Gains
 from adaptrack.control.base import Controller
 from adaptrack.control.computed_torque import PDGains
+from adaptrack.control.gains import Gains
 
 __all__ = ["PD", "PDGravity", "default_pd_gains"]
 

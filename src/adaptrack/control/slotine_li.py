@@ -32,12 +32,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from adaptrack.control.base import Controller, ControllerDeclaration
+from adaptrack.control.gains import Gains
 from adaptrack.control.laws import AdaptationLaw, LawContext, Robust
 from adaptrack.errors import InvalidParameter
-from adaptrack.control.gains import Gains
 from adaptrack.model.parameters import Parameterization
 from adaptrack.model.regressor import BodyRegressor, Dynamics
-from adaptrack.control.base import Controller, ControllerDeclaration
 
 __all__ = ["SlotineLi"]
 

@@ -7,8 +7,8 @@ an array of times at once (shape (N, nv) each).
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 import time as _time
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 

@@ -26,9 +26,33 @@ import numba
 import numpy as np
 
 from adaptrack.engines.compiled_layout import (
-    H_F, H_NIN, H_NV, H_P, L_CSEL, L_FORGET, L_KBOUND, L_LF, O_DQ, Q_BAUG, Q_CSEL, Q_EPS, Q_G, Q_GRAV, Q_M,
-    Q_PSYM, Q_SUP,
-    Q_PW, Q_R, Q_SL, Q_TLAW, Q_W, Q_YBA, Q_YBM, Q_YP, Q_YPA, Q_YPM,
+    H_F,
+    H_NIN,
+    H_NV,
+    H_P,
+    L_CSEL,
+    L_FORGET,
+    L_KBOUND,
+    L_LF,
+    O_DQ,
+    Q_BAUG,
+    Q_CSEL,
+    Q_EPS,
+    Q_G,
+    Q_GRAV,
+    Q_M,
+    Q_PSYM,
+    Q_PW,
+    Q_R,
+    Q_SL,
+    Q_SUP,
+    Q_TLAW,
+    Q_W,
+    Q_YBA,
+    Q_YBM,
+    Q_YP,
+    Q_YPA,
+    Q_YPM,
 )
 
 njit = numba.njit(cache=True, nogil=True)

@@ -22,11 +22,69 @@ import numba
 from adaptrack.engines._kernels import plant_effort, plant_pre, reference
 from adaptrack.engines._kernels_composite import composite_gain_times, composite_rate
 from adaptrack.engines.compiled_layout import (
-    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_NIN, H_NV, H_P, H_PERIOD, H_PLAN, H_SATURATION, L_BOUNDS,
-    L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG,
-    LAW_COMPOSITE, LAW_GRADIENT, O_BKN, O_DDQR, O_DQ, O_K, O_KD, O_KNOWN, O_LIM, O_MDQ, O_MQ, O_S, O_SEL,
-    O_TAPP, O_TAU, O_X, O_XS, PLAN_COLUMNS, Q_BGAM, Q_BIDX, Q_CENTER, Q_EB, Q_G, Q_GAMMA, Q_LOWER,
-    Q_M, Q_PEND, Q_PINV, Q_RATE, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_TLAW, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
+    H_ARMATURE,
+    H_BOUND,
+    H_COUL_EPS,
+    H_DT,
+    H_F,
+    H_NIN,
+    H_NV,
+    H_P,
+    H_PERIOD,
+    H_PLAN,
+    H_SATURATION,
+    L_BOUNDS,
+    L_DEADZONE,
+    L_GAMMA_FULL,
+    L_LAW,
+    L_NB,
+    L_NI,
+    L_NVISC,
+    L_SAT_AWARE,
+    L_SIGMA,
+    L_VGAMMA,
+    L_VLOG,
+    LAW_COMPOSITE,
+    LAW_GRADIENT,
+    O_BKN,
+    O_DDQR,
+    O_DQ,
+    O_K,
+    O_KD,
+    O_KNOWN,
+    O_LIM,
+    O_MDQ,
+    O_MQ,
+    O_S,
+    O_SEL,
+    O_TAPP,
+    O_TAU,
+    O_X,
+    O_XS,
+    PLAN_COLUMNS,
+    Q_BGAM,
+    Q_BIDX,
+    Q_CENTER,
+    Q_EB,
+    Q_G,
+    Q_GAMMA,
+    Q_LOWER,
+    Q_M,
+    Q_PEND,
+    Q_PINV,
+    Q_RATE,
+    Q_SATLIM,
+    Q_SL,
+    Q_T1,
+    Q_T2,
+    Q_TAPP0,
+    Q_TCMD0,
+    Q_TK,
+    Q_TLAW,
+    Q_UPPER,
+    Q_VIDX,
+    Q_YF,
+    Q_YP,
 )
 
 njit = numba.njit(cache=True, nogil=True)
@@ -38,7 +96,8 @@ def gain_times(ws, lw, phi, vector, out):
     :math:`P(t)v` (``phi`` is then the whole controller state, P after the filters); or the
     natural gradient's :math:`\gamma_b H_b^{-1} v_b = \gamma_b\,E^{-1}(J_b S J_b)` per body
     (``tr(E_a S) = v_a``) and :math:`\gamma_v \hat b^2 v` (rule ``log``) or :math:`\gamma_v v`
-    on the viscous entries."""
+    on the viscous entries.
+    """
     p = int(ws[H_P])
     if int(lw[L_LAW]) == LAW_COMPOSITE:
         composite_gain_times(ws, lw, phi, vector, out)
@@ -101,7 +160,8 @@ def law_terms(ws, lw, phi, tau, rate):
     :meth:`SlotineLi._general_rate`): dead-zoned s, zeroed on saturated joints; the law's rate
     :math:`-G(YP)^Ts` (the composite law's, :mod:`adaptrack.engines._kernels_composite`, with its
     internal states' rates); σ-modification :math:`-\sigma G(\hat\phi - \phi_0)`; parameter
-    bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first)."""
+    bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first).
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     yp, tk, s, kd = int(lw[Q_YP]), int(lw[Q_TK]), int(ws[O_S]), int(ws[O_KD])
     for i in range(n):
@@ -216,7 +276,8 @@ def adapted_body(ws, lw, t1, a1, t2, a2, jac):
 @njit
 def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
     """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the
-    measurement (state + the step's noise) into ``O_MQ`` / ``O_MDQ``, then the errors."""
+    measurement (state + the step's noise) into ``O_MQ`` / ``O_MDQ``, then the errors.
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
     x, xs = int(ws[O_X]), int(ws[O_XS])
@@ -290,7 +351,8 @@ def general_post_body(ws, lw, t1, a1, t2, a2, jac, noise_tau, k, stage):
 @njit
 def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k):
     """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded
-    torques) and open step k; False when x_k or that command is not finite or beyond the bound."""
+    torques) and open step k; False when x_k or that command is not finite or beyond the bound.
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
     x, k1 = int(ws[O_X]), int(ws[O_K])

@@ -39,14 +39,51 @@ from functools import partial
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.model import physical
 from adaptrack.engines.compiled import chunk_plan, sampled_python_loop
 from adaptrack.engines.compiled_layout import (
-    H_BOUND, H_SATURATION, L_BOUNDS, L_DEADZONE, L_FORGET, L_GAMMA_FULL, L_KBOUND, L_LAW, L_LF, L_NB,
-    L_CSEL, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG, LAW_COMPOSITE, LAW_GRADIENT, LAW_PHYSICAL,
-    O_KNOWN, O_LIM, O_MDQ, O_MQ, PLAN_KNOWN, Q_BAUG, Q_BGAM, Q_BIDX, Q_CENTER, Q_CSEL, Q_EB, Q_GAMMA, Q_GRAV, 
-    Q_LOWER, Q_PINV, Q_R, Q_SATLIM, Q_SUP, Q_UPPER, Q_VIDX, LawLayout,
+    H_BOUND,
+    H_SATURATION,
+    L_BOUNDS,
+    L_CSEL,
+    L_DEADZONE,
+    L_FORGET,
+    L_GAMMA_FULL,
+    L_KBOUND,
+    L_LAW,
+    L_LF,
+    L_NB,
+    L_NI,
+    L_NVISC,
+    L_SAT_AWARE,
+    L_SIGMA,
+    L_VGAMMA,
+    L_VLOG,
+    LAW_COMPOSITE,
+    LAW_GRADIENT,
+    LAW_PHYSICAL,
+    O_KNOWN,
+    O_LIM,
+    O_MDQ,
+    O_MQ,
+    PLAN_KNOWN,
+    Q_BAUG,
+    Q_BGAM,
+    Q_BIDX,
+    Q_CENTER,
+    Q_CSEL,
+    Q_EB,
+    Q_GAMMA,
+    Q_GRAV,
+    Q_LOWER,
+    Q_PINV,
+    Q_R,
+    Q_SATLIM,
+    Q_SUP,
+    Q_UPPER,
+    Q_VIDX,
+    LawLayout,
 )
+from adaptrack.model import physical
 
 __all__ = ["GeneralLoop", "general_loop_for", "law_refusal"]
 

@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
+from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 from adaptrack.engines.compiled import kernels, refusal, workspace_for
 from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
+from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
 from adaptrack.errors import InvalidParameter
-from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
 __all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
            "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
@@ -176,7 +176,8 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
 
 def _sampled_start(problem: Problem):
     """A sampled run's workspace, bound (plant friction, control period, torque limits, bound), its
-    initial state and its three logs (states from x0, torques, commands)."""
+    initial state and its three logs (states from x0, torques, commands).
+    """
     nv, n = problem.nv, problem.n_samples
     workspace = workspace_for(problem.controller)
     workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())

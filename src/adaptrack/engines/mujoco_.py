@@ -16,8 +16,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem
+from adaptrack.errors import InvalidParameter
 
 __all__ = ["MujocoEngine", "mujoco_loop", "mujoco_plant_for", "step_timing"]
 

@@ -12,12 +12,12 @@ import threading
 import time
 from dataclasses import dataclass
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.engines.base import Engine, Plan, Problem
 from adaptrack.engines.mujoco_ import MujocoEngine
 from adaptrack.engines.native_ import NativeEngine
 from adaptrack.engines.numba_ import NumbaEngine
 from adaptrack.engines.reference import ReferenceEngine
+from adaptrack.errors import InvalidParameter
 
 __all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "mark_first_loop", "register",
            "unregister"]

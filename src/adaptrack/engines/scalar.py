@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from adaptrack.engines.compiled import kernels
 from adaptrack.engines.base import Divergence, LoopOutcome, Problem
+from adaptrack.engines.compiled import kernels
 
 __all__ = ["ScalarModel", "scalar_model"]
 

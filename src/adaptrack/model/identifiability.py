@@ -275,7 +275,8 @@ def _model_key(model) -> bytes:
 def cached_base_parameters(robot, space: ParameterSpace | None = None, *, seed: int = 0) -> BaseParameters:
     """:func:`base_parameters` memoized per (model, space, seed): a deterministic function of
     them, so post-hoc diagnostics of repeated runs do not redo the SVD/QR. Treat the result as
-    read-only (it is shared)."""
+    read-only (it is shared).
+    """
     space = ParameterSpace.for_robot(robot) if space is None else space
     key = (_model_key(robot.model), space.names, space.coulomb, space.coulomb_epsilon, space.armature, int(seed))
     base = _BASE_CACHE.get(key)

@@ -66,7 +66,8 @@ class Dynamics:
         armature: bool = False,
         friction_epsilon: float | None = None,
     ):
-        r"""
+        r"""Dynamics terms of ``model``, with the optional Coulomb and armature columns.
+
         Args:
             model: The Pinocchio model.
             coulomb_epsilon: Add the Coulomb columns :math:`\tanh(\dot q/\varepsilon)` with

@@ -27,9 +27,15 @@ import numpy as np
 import pinocchio as pin
 
 from adaptrack.bundled import BUNDLED_END_EFFECTOR, BUNDLED_ROBOTS, bundled_dir
-from adaptrack.model.robot_catalog import ERD_ARMS, example_robot_data_dir
 from adaptrack.errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
-from adaptrack.model.rigid_body import Payload, check_model_inertias, check_rigid_body, check_urdf_links, urdf_mimic_joints
+from adaptrack.model.rigid_body import (
+    Payload,
+    check_model_inertias,
+    check_rigid_body,
+    check_urdf_links,
+    urdf_mimic_joints,
+)
+from adaptrack.model.robot_catalog import ERD_ARMS, example_robot_data_dir
 
 __all__ = [
     "Payload",

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
-from adaptrack.outputs.render import log_axis
-from adaptrack.outputs.plots import outcome_specs
-from adaptrack.outputs.report_tables import estimates_table, metrics_tables, scenario_table
 from adaptrack.io.atomic import atomic_write_text
+from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
+from adaptrack.outputs.plots import outcome_specs
+from adaptrack.outputs.render import log_axis
+from adaptrack.outputs.report_tables import estimates_table, metrics_tables, scenario_table
 
 __all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed", "packed_asset", "page",
            "run_report_html", "write_run_report"]
@@ -63,7 +63,7 @@ def packed(data: bytes | str, level: int = 6) -> str:
     return base64.b64encode(gzip.compress(raw, compresslevel=level, mtime=0)).decode("ascii")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def packed_asset(which: str) -> str:
     """Plotly's or meshcat's JavaScript, packed once per process (a sweep writes many pages)."""
     return packed(_plotly_js() if which == "plotly" else _meshcat_js())

@@ -12,11 +12,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.io.tables import TABLE_FORMATS, csv_bytes, decimation, encode_table, write_table_file
 from adaptrack.model.parameters import Parameterization
-from adaptrack.sim.results import Result
-from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.outputs.run_folder import RunFolder
+from adaptrack.sim.results import Result
 
 if TYPE_CHECKING:
     from adaptrack.outputs.workers import PlotWorkers

@@ -50,7 +50,8 @@ def render_job(spec) -> bytes:
 
 def _import_matplotlib() -> None:
     """Import what drawing needs (matplotlib's import is most of a first figure's cost; a warm-up
-    drawing was measured to save nothing on the figures after it)."""
+    drawing was measured to save nothing on the figures after it).
+    """
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
 

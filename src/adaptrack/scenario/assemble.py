@@ -13,19 +13,18 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.control.laws import Composite, Gradient, PhysicallyConsistent, Robust, body_groups
 from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGains, PDGravity, SlotineLi, default_gains
-from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Composite, Gradient, PhysicallyConsistent, Robust, body_groups
+from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
+from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.model.model_choice import ModelChoice, ModelKind
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
-from adaptrack.scenario.controller_schema import CompositeSpec, GammaGroups, PhysicalLawSpec, RelativeGain
+from adaptrack.scenario.controller_schema import CompositeSpec, GammaGroups, ModelSpec, PhysicalLawSpec, RelativeGain
 from adaptrack.scenario.files import ScenarioFile
-from adaptrack.scenario.controller_schema import ModelSpec
 from adaptrack.sim.simulation import ScheduledPayload
-from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 
 __all__ = ["pd_gains_of", "resolve_controller", "resolve_gains", "resolve_payload", "resolve_trajectory"]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
@@ -103,7 +103,7 @@ def _model_word(value: Any) -> Any:
 
 
 #: The controller's model: ``nominal``, ``true``, or a :class:`ModelSpec` mapping.
-ModelField = Annotated[Union[Literal["nominal", "true"], ModelSpec], BeforeValidator(_model_word)]
+ModelField = Annotated[Literal["nominal", "true"] | ModelSpec, BeforeValidator(_model_word)]
 
 #: Controller types (``fixed_model`` is Slotine–Li frozen; ``computed_torque`` inverse dynamics).
 ControllerType = Literal["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]

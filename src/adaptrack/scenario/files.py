@@ -25,8 +25,8 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml.error import YAMLError
 
-from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.errors import ScenarioError
+from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.scenario.schema import (
     Scenario,
 )

@@ -18,13 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.scenario.assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
-from adaptrack.scenario.assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from adaptrack.control import Controller
-from adaptrack.errors import AdaptrackError, InvalidParameter, NameNotFound, SimulationDiverged, StiffnessError
-from adaptrack.control.gains import Gains, StiffnessWarning, check_step
+from adaptrack.control.gains import Gains, StiffnessWarning
+from adaptrack.control.trajectories import Trajectory
+from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, StiffnessError
 from adaptrack.model.regressor import Dynamics
-from adaptrack.sim.results import Result
 from adaptrack.model.robots import Robot, load_robot
 from adaptrack.outputs.run_outputs import (
     csv_name,
@@ -35,10 +33,18 @@ from adaptrack.outputs.run_outputs import (
     summary,
     write_outputs,
 )
-from adaptrack.scenario.files import ScenarioFile
+from adaptrack.scenario.assemble import (
+    pd_gains_of,
+    resolve_controller,
+    resolve_gains,
+    resolve_payload,
+    resolve_trajectory,
+)
+from adaptrack.scenario.assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from adaptrack.scenario.controller_schema import BaselineSpec
-from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
-from adaptrack.control.trajectories import Trajectory
+from adaptrack.scenario.files import ScenarioFile
+from adaptrack.sim.results import Result
+from adaptrack.sim.simulation import ScheduledPayload, Simulation
 
 __all__ = [
     "PreparedRun",
@@ -194,8 +200,8 @@ class RunOutcome:
         Returns:
             ``{stem: matplotlib.figure.Figure}``, in drawing order (the same figures as the PNGs).
         """
-        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
         from adaptrack.outputs.figure_spec import MAX_POINTS
+        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
         from adaptrack.outputs.render import render_matplotlib
 
         specs = outcome_specs(self, which or ALL_PLOTS, max_points or MAX_POINTS)

@@ -8,7 +8,7 @@ numbers and messages live in :mod:`adaptrack.scenario.files`; the field-by-field
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
@@ -24,8 +24,8 @@ from adaptrack.scenario.controller_schema import (
     InitialEstimates,
     ModelField,
     ModelSpec,
-    PDGainsSpec,
     ParameterizationSpec,
+    PDGainsSpec,
     PerturbedSpec,
     PhysicalLawSpec,
     ProjectionSpec,
@@ -325,4 +325,4 @@ class Scenario(Strict):
     simulation: SimulationSpec
     plant: PlantSpec = PlantSpec()
     outputs: OutputsSpec = OutputsSpec()
-    compare: list[Annotated[Union[BaselineType, BaselineSpec], Field(union_mode="left_to_right")]] = []
+    compare: list[Annotated[BaselineType | BaselineSpec, Field(union_mode="left_to_right")]] = []

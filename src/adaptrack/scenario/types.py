@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
-from pydantic import Strict as PydanticStrict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict as PydanticStrict
 
 __all__ = [
     "Flag",

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from adaptrack.sim import signals as run_signals
 from adaptrack.io.atomic import atomic_write_by, atomic_write_bytes
 from adaptrack.io.tables import csv_bytes
+from adaptrack.sim import signals as run_signals
 
 __all__ = ["Diagnostics", "Metrics", "Result"]
 

@@ -54,17 +54,16 @@ from contextlib import nullcontext
 import numpy as np
 
 from adaptrack.control import Controller, SlotineLi
-from adaptrack.engines import Plan, Plant, Problem, ScheduledPayload, choose
-from adaptrack.engines.registry import mark_first_loop
-from adaptrack.engines import engine as engine_named
+from adaptrack.control.trajectories import Trajectory
+from adaptrack.engines import Plan, Plant, Problem, ScheduledPayload, choose, engine as engine_named
 from adaptrack.engines.compiled_runs import CompiledEngineFailed
 from adaptrack.engines.mujoco_ import mujoco_plant_for
+from adaptrack.engines.registry import mark_first_loop
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.parameters import DEFAULT_COULOMB_EPSILON
+from adaptrack.model.robots import Robot
 from adaptrack.sim.results import Diagnostics, Result
 from adaptrack.sim.run_result import raise_diverged, result_of_run
-from adaptrack.model.robots import Robot
-from adaptrack.control.trajectories import Trajectory
 
 __all__ = ["DIVERGENCE_BOUND", "Plant", "ScheduledPayload", "Simulation", "simulate"]
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptrack.errors import StiffnessError
 from adaptrack.control.gains import RK4_ACCURACY_LIMIT, StiffnessWarning
+from adaptrack.errors import StiffnessError
 
 __all__ = ["StepReport", "check_closed_loop_step", "closed_loop_modes", "rk4_amplification"]
 

@@ -12,10 +12,10 @@ import math
 from pathlib import Path
 from typing import Any
 
+from adaptrack.io.atomic import atomic_write_text
 from adaptrack.outputs.figure_spec import controller_colors
 from adaptrack.outputs.report import LOADER, blob, packed, packed_asset, page
 from adaptrack.outputs.report_tables import UNITS, column_label, format_value, html_table, is_number
-from adaptrack.io.atomic import atomic_write_text
 
 __all__ = ["sweep_report_html", "write_sweep_report"]
 

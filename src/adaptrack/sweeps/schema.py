@@ -41,7 +41,8 @@ class Linspace(_Strict):
 
 class Distribution(_Strict):
     """One of ``uniform: [low, high]``, ``normal: [mean, std]``, ``integers: [low, high]``
-    (inclusive) or ``choice: [values...]``."""
+    (inclusive) or ``choice: [values...]``.
+    """
 
     uniform: tuple[float, float] | None = None
     normal: tuple[float, Annotated[float, Field(ge=0)]] | None = None

@@ -49,9 +49,9 @@ import numpy as np
 from pydantic import ValidationError
 from ruamel.yaml.error import YAMLError
 
-from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.errors import AdaptrackError, ScenarioError
 from adaptrack.io.atomic import atomic_write_text
+from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.sweeps.schema import (
     Linspace,
     RunSpec,
@@ -175,8 +175,8 @@ def run_one(base: str, overrides: list[str]) -> dict:
     import warnings
 
     from adaptrack.errors import SimulationDiverged
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     started = _time.perf_counter()
     row: dict[str, Any] = {"status": "ok", "message": "", "complete": False}
@@ -408,8 +408,8 @@ def _check_first(base: str, run: RunSpec) -> list[str]:
     Returns:
         The names of its controllers (the columns of the results table).
     """
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     return [c.name for c in prepare(load_scenario(base, run.overrides)).controllers]
 
@@ -427,8 +427,8 @@ def check_sweep(file: SweepFile) -> tuple[int, Any]:
         ScenarioError: The first variant that does not validate, named by index and values,
             with the scenario's own one-line message.
     """
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     first = None
     runs = expand(file.sweep)

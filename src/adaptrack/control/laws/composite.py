@@ -45,10 +45,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.control.gains import as_spd
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
 from adaptrack.control.laws.momentum import MomentumRegressors
+from adaptrack.errors import InvalidParameter
 
 __all__ = ["Composite"]
 

@@ -39,10 +39,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from adaptrack.model import physical
-from adaptrack.errors import InvalidParameter
-from adaptrack.model.parameters import INERTIAL_NAMES
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
+from adaptrack.errors import InvalidParameter
+from adaptrack.model import physical
+from adaptrack.model.parameters import INERTIAL_NAMES
 
 __all__ = ["PhysicallyConsistent", "body_groups"]
 

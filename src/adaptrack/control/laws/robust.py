@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adaptrack.model import physical
 from adaptrack.errors import InvalidParameter
+from adaptrack.model import physical
 
 __all__ = ["Robust"]
 
