@@ -139,7 +139,9 @@ def _floor(model, data, samples, stages: int = 4, workspace=None, controller_sta
     """
     q, v, a = samples
     controller_stages = stages if controller_stages is None else controller_stages
-    rows = [(np.ascontiguousarray(q[k]), np.ascontiguousarray(v[k]), np.ascontiguousarray(a[k])) for k in range(q.shape[0])]
+    rows = [
+        (np.ascontiguousarray(q[k]), np.ascontiguousarray(v[k]), np.ascontiguousarray(a[k])) for k in range(q.shape[0])
+    ]
     compiled = workspace
     joint = getattr(compiled, "joint", None)
     if joint is not None:
@@ -468,11 +470,11 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "what": {
             "panda_all_outputs": "run panda_payload: every output (CSVs, seven figures, report.html), the quick start's command",
             "panda_no_plots_one_thread": "run panda_payload --no-plots --threads 1: the controllers one after another, "
-                                         "each accuracy estimate after them",
+            "each accuracy estimate after them",
             "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model baseline), diagnostics off, warm process",
             "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
             "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
-                               "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
+            "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
             "lesson": "adaptrack run lesson --no-report: every output of the scenario (seven figures, diagnostics)",
             "report": "report.html switched off (--no-report) in every adaptrack process but panda_all_outputs",
         },
@@ -695,7 +697,9 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--only", default="abcdefg", help="subset of the sections, e.g. 'bc'")
-    parser.add_argument("--update", action="store_true", help="keep the other sections of --out, replace only those run")
+    parser.add_argument(
+        "--update", action="store_true", help="keep the other sections of --out, replace only those run"
+    )
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     parser.add_argument("--with-numpy", action="store_true",
                         help="also time the reference engine (the NumPy loop) in b and d")
@@ -744,7 +748,10 @@ def main() -> int:
         results["process"] = bench_process(3 if args.quick else 5, first_step=not args.no_first_step)
         if args.no_first_step and args.update and args.out.is_file():  # the first step as it was measured
             stored = json.loads(args.out.read_text()).get("process", {})
-            results["process"] = {**{k: v for k, v in stored.items() if k.startswith("first_step")}, **results["process"]}
+            results["process"] = {
+                **{k: v for k, v in stored.items() if k.startswith("first_step")},
+                **results["process"],
+            }
     if "g" in args.only:
         results["scenarios"] = bench_scenarios(2 if args.quick else 5)
         results["options"] = bench_options(2 if args.quick else 5)
@@ -776,13 +783,23 @@ def markdown(r: dict) -> str:
 
     if "lesson" in r:
         x = r["lesson"]
-        line("lesson end to end / plain NumPy lesson", f"{x['adaptrack_s']:.2f} s / {x['numpy_s']:.2f} s = {x['ratio']:.2f}×",
-             "", "", f"≤ {t['lesson_ratio_max']:g}×")
+        line(
+            "lesson end to end / plain NumPy lesson",
+            f"{x['adaptrack_s']:.2f} s / {x['numpy_s']:.2f} s = {x['ratio']:.2f}×",
+            "",
+            "",
+            f"≤ {t['lesson_ratio_max']:g}×",
+        )
     for robot, x in r.get("step", {}).items():
         loop = f"{x['loop_step_us']:.1f} µs, {x['loop_ratio']:.2f}×" if "loop_step_us" in x else ""
         numpy = f"{x['numpy_step_us']:.0f} µs, {x['numpy_ratio']:.1f}×" if "numpy_step_us" in x else ""
-        line(f"step / floor, {robot}", f"{x['step_us']:.1f} µs / {x['floor_us']:.1f} µs: {x['ratio']:.2f}×", loop, numpy,
-             f"≤ {t['step_over_floor_max']:g}×")
+        line(
+            f"step / floor, {robot}",
+            f"{x['step_us']:.1f} µs / {x['floor_us']:.1f} µs: {x['ratio']:.2f}×",
+            loop,
+            numpy,
+            f"≤ {t['step_over_floor_max']:g}×",
+        )
     if "update" in r:
         x = r["update"]
         numpy = f"{x['numpy_median_us']:.1f} µs (p99 {x['numpy_p99_us']:.0f})" if "numpy_median_us" in x else ""
@@ -797,14 +814,27 @@ def markdown(r: dict) -> str:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
         numba = (f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
                  if "first_step_numba_s" in x else "")
-        what = ("process start to its first simulated step" if "first_step_what" in x  # exact (ADAPTRACK_FIRST_STEP_FILE)
-                else "whole process to its first simulated step")  # (an upper bound: results before the timestamp)
+        what = (
+            "process start to its first simulated step"
+            if "first_step_what" in x  # exact (ADAPTRACK_FIRST_STEP_FILE)
+            else "whole process to its first simulated step"
+        )  # (an upper bound: results before the timestamp)
         line(f"{what}, Panda (lesson)", f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
              numba, "", f"≤ {pt['first_step_max_s']:g} s")
-        line("`run panda_payload --no-plots` / its two bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-             f"{x['panda_no_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_no_plots_over_loops_max']:g}×")
-        line("`run panda_payload` (plots) / its two bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-             f"{x['panda_plots_over_loops']:.1f}×", "", "", f"≤ {pt['panda_plots_over_loops_max']:g}×")
+        line(
+            "`run panda_payload --no-plots` / its two bare loops",
+            f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = {x['panda_no_plots_over_loops']:.1f}×",
+            "",
+            "",
+            f"≤ {pt['panda_no_plots_over_loops_max']:g}×",
+        )
+        line(
+            "`run panda_payload` (plots) / its two bare loops",
+            f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = {x['panda_plots_over_loops']:.1f}×",
+            "",
+            "",
+            f"≤ {pt['panda_plots_over_loops_max']:g}×",
+        )
         if "panda_all_outputs" in m:
             line("`run panda_payload` with every output (report.html too: the quick start) / its two bare loops",
                  f"{m['panda_all_outputs']:.2f} s / {m['panda_bare_loops']:.2f} s = "
@@ -814,19 +844,36 @@ def markdown(r: dict) -> str:
                  f"{m['panda_no_plots_one_thread']:.2f} s / {m['panda_bare_loops']:.2f} s = "
                  f"{x['panda_no_plots_one_thread_over_loops']:.1f}×", "", "", "")
         size = x["panda_output_bytes"]
-        per_run = {label: sum(v for k, v in size.items() if k.startswith(prefix) and "trajectory" in k)
-                   for label, prefix in (("CSV", "trajectory"), ("Parquet", "parquet/"), ("CSV, every 10", "csv_every_10/"))}
-        line("Panda 20 s run, trajectory files (both controllers)", ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in per_run.items()),
-             "", "", "")
+        per_run = {
+            label: sum(v for k, v in size.items() if k.startswith(prefix) and "trajectory" in k)
+            for label, prefix in (("CSV", "trajectory"), ("Parquet", "parquet/"), ("CSV, every 10", "csv_every_10/"))
+        }
+        line(
+            "Panda 20 s run, trajectory files (both controllers)",
+            ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in per_run.items()),
+            "",
+            "",
+            "",
+        )
         if "lesson_seed_job" in m:
             line("`run lesson` doing the seed's job (its CSV, its two figures) / the seed's Python program",
                  f"{m['lesson_seed_job']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}×", "", "",
                  f"≤ {pt['lesson_over_seed_max']:g}×")
-            line("`run lesson` with every output (seven figures, diagnostics) / the seed's Python program",
-                 f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_all_outputs_over_seed']:.2f}×", "", "", "")
+            line(
+                "`run lesson` with every output (seven figures, diagnostics) / the seed's Python program",
+                f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_all_outputs_over_seed']:.2f}×",
+                "",
+                "",
+                "",
+            )
         else:
-            line("`run lesson` (plots) / the seed's Python program (CSV + plots)", f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = "
-                 f"{x['lesson_over_seed']:.2f}×", "", "", f"≤ {pt['lesson_over_seed_max']:g}×")
+            line(
+                "`run lesson` (plots) / the seed's Python program (CSV + plots)",
+                f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}×",
+                "",
+                "",
+                f"≤ {pt['lesson_over_seed_max']:g}×",
+            )
     for name, x in r.get("scenarios", {}).items():
         target = f"≥ {x['target_rtf']:g}×" if x.get("target_rtf") else ""
         law = f"{x['law']}, " if x.get("law") else ""
@@ -837,8 +884,13 @@ def markdown(r: dict) -> str:
              f"{x['rtf']:.1f}×", "", "", f"≥ {x['target_rtf']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
-        line("16-run sweep, 1 / 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
-             "", "", f"≥ {t['sweep_speedup_min']:g}×")
+        line(
+            "16-run sweep, 1 / 2 workers",
+            f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}×",
+            "",
+            "",
+            f"≥ {t['sweep_speedup_min']:g}×",
+        )
     return "\n".join(lines)
 
 
@@ -851,16 +903,26 @@ def report(r: dict) -> None:
 
     if "lesson" in r:
         x = r["lesson"]
-        row("a. lesson end to end / plain NumPy", f"{x['adaptrack_s']:.3f} s / {x['numpy_s']:.3f} s = {x['ratio']:.2f}x",
-            f"<= {t['lesson_ratio_max']}x", x["ratio"] <= t["lesson_ratio_max"])
+        row(
+            "a. lesson end to end / plain NumPy",
+            f"{x['adaptrack_s']:.3f} s / {x['numpy_s']:.3f} s = {x['ratio']:.2f}x",
+            f"<= {t['lesson_ratio_max']}x",
+            x["ratio"] <= t["lesson_ratio_max"],
+        )
+
     def numpy(x, text):  # the NumPy reference path, when measured (--with-numpy)
         return f"  [NumPy path: {text.format(**x)}]" if any(k.startswith("numpy") for k in x) else ""
 
     for robot, x in r.get("step", {}).items():
         loop = f"  [Python loop: {x['loop_step_us']:.1f} us: {x['loop_ratio']:.2f}x]" if "loop_step_us" in x else ""
-        row(f"b. step {robot} ({x['nv']} DOF)", f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
-            + loop + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
-            f"<= {t['step_over_floor_max']}x", x["ratio"] <= t["step_over_floor_max"])
+        row(
+            f"b. step {robot} ({x['nv']} DOF)",
+            f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
+            + loop
+            + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
+            f"<= {t['step_over_floor_max']}x",
+            x["ratio"] <= t["step_over_floor_max"],
+        )
     for robot, x in r.get("step", {}).items():
         if "native_floor_us" in x:
             rows.append((f"   native step, {robot}", f"Pinocchio C++ calls {x['native_floor_us']:.1f} us + kernels and "
@@ -878,26 +940,44 @@ def report(r: dict) -> None:
             f"<= {t['update_median_us_max']} us", x["median_us"] <= t["update_median_us_max"])
     if "rtf" in r:
         x = r["rtf"]
-        row("d. Panda + payload, 20 s at 1 kHz", f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
-            + (f"  [Python loop: RTF {x['loop_rtf']:.1f}x]" if "loop_rtf" in x else "") + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
-            f">= {t['panda_rtf_min']}x", x["rtf"] >= t["panda_rtf_min"])
+        row(
+            "d. Panda + payload, 20 s at 1 kHz",
+            f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
+            + (f"  [Python loop: RTF {x['loop_rtf']:.1f}x]" if "loop_rtf" in x else "")
+            + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
+            f">= {t['panda_rtf_min']}x",
+            x["rtf"] >= t["panda_rtf_min"],
+        )
     if "sweep" in r:
         x = r["sweep"]
         if "skipped" in x:
             rows.append(("e. sweep 16 runs, 1 vs 2 workers", "skipped: " + x["skipped"], "", ""))
         else:
-            row("e. sweep 16 runs, 1 vs 2 workers", f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
-                f">= {t['sweep_speedup_min']}x", x["speedup"] >= t["sweep_speedup_min"])
+            row(
+                "e. sweep 16 runs, 1 vs 2 workers",
+                f"{x['one_worker_s']:.1f} s / {x['two_workers_s']:.1f} s = {x['speedup']:.2f}x",
+                f">= {t['sweep_speedup_min']}x",
+                x["speedup"] >= t["sweep_speedup_min"],
+            )
             up = {int(k): v for k, v in x["cluster_startup_s"].items()}  # JSON made the keys strings
-            rows.append(("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", ""))
+            rows.append(
+                ("   cluster start-up (not timed above)", f"1 worker {up[1]:.1f} s, 2 workers {up[2]:.1f} s", "", "")
+            )
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
         if "first_step_s" in x:  # (absent from a --no-first-step run without --update)
-            row("f. process to first simulated step, Panda", f"{x['first_step_s']:.2f} s (lesson {x['first_step_lesson_s']:.2f} s)",
-                f"<= {pt['first_step_max_s']} s", x["first_step_s"] <= pt["first_step_max_s"])
-        row("f. run panda_payload --no-plots / bare loops", f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-            f"{x['panda_no_plots_over_loops']:.2f}x", f"<= {pt['panda_no_plots_over_loops_max']}x",
-            x["panda_no_plots_over_loops"] <= pt["panda_no_plots_over_loops_max"])
+            row(
+                "f. process to first simulated step, Panda",
+                f"{x['first_step_s']:.2f} s (lesson {x['first_step_lesson_s']:.2f} s)",
+                f"<= {pt['first_step_max_s']} s",
+                x["first_step_s"] <= pt["first_step_max_s"],
+            )
+        row(
+            "f. run panda_payload --no-plots / bare loops",
+            f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = {x['panda_no_plots_over_loops']:.2f}x",
+            f"<= {pt['panda_no_plots_over_loops_max']}x",
+            x["panda_no_plots_over_loops"] <= pt["panda_no_plots_over_loops_max"],
+        )
         row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
             f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
             x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
@@ -907,8 +987,12 @@ def report(r: dict) -> None:
             rows.append(("   the same --no-plots, --threads 1", f"{m['panda_no_plots_one_thread']:.2f} s = "
                          f"{x['panda_no_plots_one_thread_over_loops']:.2f}x", "", ""))
         lesson = m.get("lesson_seed_job", m["lesson"])
-        row("f. run lesson (the seed's job) / seed's Python program", f"{lesson:.2f} s / {m['lesson_seed']:.2f} s = "
-            f"{x['lesson_over_seed']:.2f}x", f"<= {pt['lesson_over_seed_max']}x", x["lesson_over_seed"] <= pt["lesson_over_seed_max"])
+        row(
+            "f. run lesson (the seed's job) / seed's Python program",
+            f"{lesson:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}x",
+            f"<= {pt['lesson_over_seed_max']}x",
+            x["lesson_over_seed"] <= pt["lesson_over_seed_max"],
+        )
         sizes = ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in x["panda_output_bytes"].items())
         rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
     for name, x in r.get("scenarios", {}).items():
@@ -917,8 +1001,12 @@ def report(r: dict) -> None:
             f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
             f">= {target}x" if target else "", target is None or x["rtf"] >= target)
     for name, x in r.get("options", {}).items():
-        row(f"g. option {name} ({x['loop_engine']})", f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
-            f">= {x['target_rtf']}x", x["rtf"] >= x["target_rtf"])
+        row(
+            f"g. option {name} ({x['loop_engine']})",
+            f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
+            f">= {x['target_rtf']}x",
+            x["rtf"] >= x["target_rtf"],
+        )
     widths = [max(len(str(c[i])) for c in rows) for i in range(4)]
     print(f"adaptrack benchmarks ({r['adaptrack']}); load average {r['machine']['load_avg']}")
     for c in rows:

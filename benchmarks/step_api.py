@@ -79,7 +79,9 @@ def markdown(report: dict) -> str:
     """The docs table of a report (docs/mujoco.md is checked against it)."""
     lines = ["| controller (Panda, 7 DOF) | median [us] | p99 [us] | worst [us] | calls |", "|---|---|---|---|---|"]
     for name, row in report["rows"].items():
-        lines.append(f"| {name} | {row['median_us']:.1f} | {row['p99_us']:.1f} | {row['worst_us']:.0f} | {row['calls']} |")
+        lines.append(
+            f"| {name} | {row['median_us']:.1f} | {row['p99_us']:.1f} | {row['worst_us']:.0f} | {row['calls']} |"
+        )
     return "\n".join(lines)
 
 
