@@ -40,7 +40,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", type=Path, help="a scenario file, or a bundled name (`adaptrack scenarios`)")
     add_run_options(run)
 
-    check = sub.add_parser("check", help="validate a scenario (and the run's options), or a sweep file and each of its variants, without running")
+    check = sub.add_parser(
+        "check",
+        help="validate a scenario (and the run's options), or a sweep file and each of its variants, without running",
+    )
     check.add_argument("scenario", type=Path)
     add_run_options(check)
 
@@ -56,7 +59,9 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="run a parameter sweep of a scenario on Dask (see adaptrack.sweeps.sweep)")
     sweep.add_argument("sweep", type=Path)
-    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler (default: local cluster)")
+    sweep.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler (default: local cluster)"
+    )
     sweep.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
     sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
@@ -169,8 +174,10 @@ def _deferred_note(prepared) -> str | None:
     if not info or not info.get("deferred"):
         return None
     opt = prepared.file.scenario.trajectory.optimize
-    return (f"note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
-            f"at most {opt.iterations} evaluations, time budget {opt.time_budget:g} s); checked with its starting guess")
+    return (
+        f"note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
+        f"at most {opt.iterations} evaluations, time budget {opt.time_budget:g} s); checked with its starting guess"
+    )
 
 
 def _native(args) -> int:
@@ -365,8 +372,12 @@ def _run(args) -> int:
         progress, close = _progress_factory(args.quiet)
         report = not (args.no_plots or args.no_report) and prepared.file.scenario.outputs.report
         try:
-            outcome = prepared.execute(progress, workers.on_result(prepared, scene=report), settle=False,  # estimates: while writing
-                                       threads=args.threads)
+            outcome = prepared.execute(
+                progress,
+                workers.on_result(prepared, scene=report),
+                settle=False,  # estimates: while writing
+                threads=args.threads,
+            )
         except BaseException:
             folder.abort()
             raise
@@ -409,17 +420,23 @@ def _print_summary(outcome) -> None:
     main = outcome.main
     stopped = outcome.diverged.get(outcome.prepared.controllers[0].name)
     if stopped is not None:  # the same instant as the error line: where the state stopped being finite
-        simulated = f"diverged at t = {stopped.time:g} s (finite samples kept to {main.time[-1] if main.time.size else 0:g} s)"
+        simulated = (
+            f"diverged at t = {stopped.time:g} s (finite samples kept to {main.time[-1] if main.time.size else 0:g} s)"
+        )
     else:
         simulated = f"{main.time[-1] if main.time.size else 0:g} s simulated"
-    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s")
+    print(
+        f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s"
+    )
     print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
     if main.theta_hat is not None and 0 < main.theta_hat.shape[1] <= 6:
         names = ", ".join(n.split(".")[-1] if n.count(".") == 0 else n for n in main.parameter_names)
         values = ", ".join(f"{v:.6f}" for v in main.theta_hat[-1])
         print(f"Final estimates [{names}]: [{values}]")
     print()
-    print(f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} {'tau RMS [N m]':>14}  status")
+    print(
+        f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} {'tau RMS [N m]':>14}  status"
+    )
     for name, result in outcome.results.items():
         m = result.metrics()
         status = "ok" if result.completed else "DIVERGED"
@@ -434,7 +451,9 @@ def _print_summary(outcome) -> None:
                         f"last 2 s {row['rmse_last2']:.6f} rad, tau RMS {row['torque_rms']:.4g} N m")
                 event = recovery.get(round(row["t_start"], 9))
                 if event is not None:
-                    line += (f", recovered in {event['recovery_time']:.3f} s" if event["recovered"] else ", not recovered")
+                    line += (
+                        f", recovered in {event['recovery_time']:.3f} s" if event["recovered"] else ", not recovered"
+                    )
                 print(line)
     for note in _estimate_notes(main):
         print(f"note: {note}")
@@ -446,7 +465,9 @@ def _print_summary(outcome) -> None:
         index = _shown_parameters(main)
         print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")
         for i in index:
-            print(f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}")
+            print(
+                f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}"
+            )
         if len(index) < main.theta_hat.shape[1]:
             print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")
 
@@ -462,8 +483,10 @@ def _estimate_notes(result) -> list[str]:
                 notes.append(f"the final estimates of {body} are not a realizable rigid body "
                              f"(pseudo-inertia eigenvalue {value:.3g} < 0)")
     if diag is not None and result.theta_hat is not None and diag.excited_rank < result.theta_hat.shape[1]:
-        notes.append(f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
-                     "the final estimates are not identified by this run (they need not approach the truth)")
+        notes.append(
+            f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
+            "the final estimates are not identified by this run (they need not approach the truth)"
+        )
     if result.theta_hat is not None and result.V is None and result.V_note:
         notes.append(f"V not computed: {result.V_note}")
     return notes

@@ -60,7 +60,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                      help="meshcat server address (default 127.0.0.1; any other address is reachable from the network)")
     viz.add_argument("--no-browser", action="store_true", help="do not open a browser tab")
     viz.add_argument("--speed", type=_finite_positive, default=1.0, help="playback speed factor (default 1)")
-    viz.add_argument("--viz-timeout", type=_finite_positive, default=None, help="close the viewer after this many seconds")
+    viz.add_argument(
+        "--viz-timeout", type=_finite_positive, default=None, help="close the viewer after this many seconds"
+    )
     viz.add_argument("--html", type=_path_argument, default=None, help="write a self-contained offline HTML animation")
 
 
