@@ -25,7 +25,9 @@ __all__ = ["PD", "PDGravity", "default_pd_gains"]
 
 def default_pd_gains(gains: Gains) -> PDGains:
     r""":math:`K_p = K_D\Lambda` [N m/rad], :math:`K_v = K_D` [N m s/rad]: Slotine–Li's :math:`-K_D s`."""
-    return PDGains(gains.K_D @ gains.Lambda, gains.K_D.copy(), "derived: K_p = K_D Lambda, K_v = K_D (Slotine-Li's -K_D s)")
+    return PDGains(
+        gains.K_D @ gains.Lambda, gains.K_D.copy(), "derived: K_p = K_D Lambda, K_v = K_D (Slotine-Li's -K_D s)"
+    )
 
 
 class PD(Controller):

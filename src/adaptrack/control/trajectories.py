@@ -58,7 +58,10 @@ class SineSum(Trajectory):
         for j in range(nv):
             if not len(self.amplitudes[j]) == len(self.omegas[j]) == len(self.phases[j]):
                 raise InvalidParameter(f"sines: joint {j} has mismatched amplitude/omega/phase lists")
-        values = [*self.offsets, *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [[]])]
+        values = [
+            *self.offsets,
+            *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [[]]),
+        ]
         if not np.all(np.isfinite(values)):
             raise InvalidParameter("sines: every amplitude, frequency, phase and offset must be finite")
         object.__setattr__(self, "nv", nv)
@@ -384,7 +387,9 @@ def optimize_fourier(
     while state["stopped"] == "converged" and state["evals"] < iterations:
         x0 = np.concatenate([rng.normal(scale=0.3, size=nv), rng.normal(scale=1.0, size=2 * nv * L)])
         try:
-            scipy.optimize.minimize(tracked, x0, method="L-BFGS-B", options={"maxfun": iterations, "maxiter": iterations})
+            scipy.optimize.minimize(
+                tracked, x0, method="L-BFGS-B", options={"maxfun": iterations, "maxiter": iterations}
+            )
         except StopIteration:
             break
         if state["evals"] >= iterations:
