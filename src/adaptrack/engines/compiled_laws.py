@@ -102,7 +102,9 @@ def law_refusal(controller) -> str | None:
     if law.internal_states and law.form != "composite":
         return f"law '{law.name}' carries internal states (not in the compiled kernels)"
     if declared.settings.get("physical_floor") is not None:
-        return "the physical-floor projection (eigen-decomposition and active set per step) is not in the compiled kernels"
+        return (
+            "the physical-floor projection (eigen-decomposition and active set per step) is not in the compiled kernels"
+        )
     return None
 
 

@@ -42,8 +42,12 @@ class NumbaEngine(Engine):
             reason = general_refusal(problem)
             if reason is not None:
                 return reason
-            return Plan(self.name, plan_name(problem), rank=30,
-                        note="Numba kernels between Pinocchio's Python calls (general loop: modified law, realistic plant)")
+            return Plan(
+                self.name,
+                plan_name(problem),
+                rank=30,
+                note="Numba kernels between Pinocchio's Python calls (general loop: modified law, realistic plant)",
+            )
         if problem.nv == 1 and scalar_model(problem) is not None:
             return Plan(self.name, "scalar", rank=10, note="1-DOF closed form, no Pinocchio call per step")
         return Plan(self.name, plan_name(problem), rank=30, note="Numba kernels between Pinocchio's Python calls")
