@@ -212,7 +212,11 @@ def base_parameters(
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
     R = np.linalg.qr(Wn, mode="r")  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without importing scipy
-    diag = np.abs(np.diag(R)) if R.shape[0] >= R.shape[1] else np.abs(np.concatenate([np.diag(R), np.zeros(R.shape[1] - R.shape[0])]))
+    diag = (
+        np.abs(np.diag(R))
+        if R.shape[0] >= R.shape[1]
+        else np.abs(np.concatenate([np.diag(R), np.zeros(R.shape[1] - R.shape[0])]))
+    )
     independent_local = np.flatnonzero(alive & (diag > tolerance))
     rank = int(independent_local.size)
     sv = np.linalg.svd(Wn, compute_uv=False)
@@ -269,7 +273,9 @@ def _model_key(model) -> bytes:
         parts += [placement.homogeneous.ravel(), inertia.toDynamicParameters()]
     parts += [np.asarray(getattr(model, name), float) for name in
               ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "damping", "armature", "friction")]
-    return "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
+    return (
+        "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
+    )
 
 
 def cached_base_parameters(robot, space: ParameterSpace | None = None, *, seed: int = 0) -> BaseParameters:
