@@ -289,7 +289,9 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
                               caption="per joint, then its Euclidean norm on a log scale"))
     if "lyapunov" in which:
         unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: positive(np.linalg.norm(s, axis=1))), log=True)
+        s_panel = PanelSpec(
+            f"||s|| [{unit}]", controller_traces("s", transform=lambda s: positive(np.linalg.norm(s, axis=1))), log=True
+        )
         v_panel = PanelSpec("V [J]", controller_traces("V", transform=positive), log=True)
         fixed = [label for label, r in results.items() if r.V is None and r.theta_hat is None]
         outside = [label for label, r in results.items() if r.V is None and r.theta_hat is not None]
@@ -297,9 +299,11 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         if fixed:
             reasons.append("V not defined for " + ", ".join(fixed) + ": not adaptive (no parameter error term)")
         if outside:
-            reasons += [f"V not computed for {label}: "
-                        + (getattr(results[label], "V_note", None) or "the plant's parameters lie outside its parameterization")
-                        for label in outside]
+            reasons += [
+                f"V not computed for {label}: "
+                + (getattr(results[label], "V_note", None) or "the plant's parameters lie outside its parameterization")
+                for label in outside
+            ]
         v_panel.note = "; ".join(reasons)
         out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
                               events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
@@ -387,16 +391,23 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
             panels.append(panel)
     caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
     if constants is not None:
-        caption.append(f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
-                       f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates the run does not excite, or only"
-                       f" in combination with others (a quarter or more of them unexcited), or in a mode slower than 1/3 of"
-                       + (f" the longest payload phase ({longest_phase:.3g} s)" if len(bounds) > 2 else
-                          f" the run ({longest_phase:.3g} s)"))
+        caption.append(
+            f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
+            f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates the run does not excite, or only"
+            f" in combination with others (a quarter or more of them unexcited), or in a mode slower than 1/3 of"
+            + (
+                f" the longest payload phase ({longest_phase:.3g} s)"
+                if len(bounds) > 2
+                else f" the run ({longest_phase:.3g} s)"
+            )
+        )
     if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
         body = next(iter(bodies))
         fixed = [f for f in _fixed_links(robot, body) if f != body]
         if fixed:
-            caption.append(f"true: {body} with the links fixed to it ({', '.join(fixed)}) and the payload while attached")
+            caption.append(
+                f"true: {body} with the links fixed to it ({', '.join(fixed)}) and the payload while attached"
+            )
     title = f"{name}: estimates of {next(iter(bodies))}" if short else f"{name}: parameter estimates"
     return FigureSpec("estimates", title, panels, events, caption="; ".join(caption))
 

@@ -397,10 +397,12 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
             f'<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
             ' checkboxes above show or hide a controller on every chart; a legend click hides one trace.</p>'
             f'<div id="layout"><div id="plots"></div>{viewer}</div></main>')
-    scripts = (blob("plotly-js", packed_asset("plotly"))
-               + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
-               + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
-               + f"<script>{LOADER}{_RUN_JS}</script>")
+    scripts = (
+        blob("plotly-js", packed_asset("plotly"))
+        + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
+        + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
+        + f"<script>{LOADER}{_RUN_JS}</script>"
+    )
     return page(f"adaptrack report - {prep.file.name}", header, body, scripts)
 
 

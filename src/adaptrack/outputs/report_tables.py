@@ -34,7 +34,9 @@ def format_value(value: Any) -> str:
         if np.count_nonzero(matrix - np.diag(np.diag(matrix))) == 0:
             return "diag(" + ", ".join(f"{v:.4g}" for v in np.diag(matrix)) + ")"
         rows = "<br>".join(" ".join(f"{v:.4g}" for v in row) for row in matrix)
-        return f"<details><summary>{matrix.shape[0]}&times;{matrix.shape[1]} matrix</summary><code>{rows}</code></details>"
+        return (
+            f"<details><summary>{matrix.shape[0]}&times;{matrix.shape[1]} matrix</summary><code>{rows}</code></details>"
+        )
     if isinstance(value, dict):
         return "<br>".join(f"{html.escape(str(k))}: {format_value(v)}" for k, v in value.items())
     if isinstance(value, list):
@@ -135,9 +137,14 @@ def metrics_tables(summary: dict) -> str:
         for entry in controllers.values():
             for row in entry.get(key) or []:
                 cols.extend(c for c in row if c not in cols)
-        rows = [[name, *[row.get(c) for c in cols]] for name, entry in controllers.items() for row in entry.get(key) or []]
+        rows = [
+            [name, *[row.get(c) for c in cols]] for name, entry in controllers.items() for row in entry.get(key) or []
+        ]
         title = "Per payload phase" if key == "phases" else key
-        parts += [f"<h3>{html.escape(title)}</h3>", html_table(["controller", *[_label(c) for c in cols]], rows, cls="metrics")]
+        parts += [
+            f"<h3>{html.escape(title)}</h3>",
+            html_table(["controller", *[_label(c) for c in cols]], rows, cls="metrics"),
+        ]
     for key, cols in flat.items():
         rows = [[name, *[_flatten(entry.get(key) or {}).get(c) for c in cols]] for name, entry in controllers.items()]
         # nested entries (torque_rms_per_joint.panda_joint1) are headed by their last part
@@ -148,7 +155,9 @@ def metrics_tables(summary: dict) -> str:
     for key in other:
         rows = [[name, entry.get(key)] for name, entry in controllers.items()]
         parts += [f"<h3>{html.escape(key)}</h3>", html_table(["controller", key], rows, cls="metrics")]
-    diverged = [[name, entry["diverged"].get("message", "")] for name, entry in controllers.items() if entry.get("diverged")]
+    diverged = [
+        [name, entry["diverged"].get("message", "")] for name, entry in controllers.items() if entry.get("diverged")
+    ]
     if diverged:
         parts += ['<h3 class="bad">Diverged</h3>', html_table(["controller", "message"], diverged, cls="metrics bad")]
     return "\n".join(parts)
@@ -191,8 +200,9 @@ def estimates_table(summary: dict) -> str:
     if not params:
         return ""
     rows = [[name, v.get("initial"), v.get("final"), v.get("true")] for name, v in params.items()]
-    return "<h3>Estimates (controller under test)</h3>" + html_table(["parameter", "initial", "final", "true (last phase)"],
-                                                                  rows, cls="metrics")
+    return "<h3>Estimates (controller under test)</h3>" + html_table(
+        ["parameter", "initial", "final", "true (last phase)"], rows, cls="metrics"
+    )
 
 
 def is_number(value: Any) -> bool:

@@ -98,7 +98,12 @@ def summary(outcome: RunOutcome) -> dict:
         }
         if name in outcome.diverged:
             exc = outcome.diverged[name]
-            entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
+            entry["diverged"] = {
+                "time": exc.time,
+                "quantity": exc.quantity,
+                "name": exc.index_name,
+                "message": str(exc),
+            }
         controllers[name] = entry
     parameters = {}
     # The truth once per payload phase (one entry per phase, in time order, repeats kept).
@@ -219,8 +224,10 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
         names = param.space.names
         out["base_parameters"] = {
             "rank": param.size,
-            "base": [{"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
-                     for k, n in enumerate(param.names)],
+            "base": [
+                {"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
+                for k, n in enumerate(param.names)
+            ],
             "unidentifiable": _unidentifiable(param),
         }
     if main.diagnostics is not None:
@@ -377,7 +384,9 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
         if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
             header, data = outcome.main.diagnostics.columns()
             path = folder.path(f"diagnostics{TABLE_FORMATS[outputs.format]}")
-            atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
+            atomic_write_bytes(
+                path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta)
+            )
         if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
             header, rows = lesson_table(outcome.main)
             every = decimation(len(rows), outputs.every)
