@@ -64,7 +64,10 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
         raise file.error(f"{where}.inertia" if spec.inertia is not None else f"{where}.shape", str(exc)) from None
     t_off = math.inf if spec.detach is None else spec.detach
     if spec.attach >= file.scenario.simulation.duration:
-        raise file.error(f"{where}.attach", f"{spec.attach} s is not before the end of the run ({file.scenario.simulation.duration} s)")
+        raise file.error(
+            f"{where}.attach",
+            f"{spec.attach} s is not before the end of the run ({file.scenario.simulation.duration} s)",
+        )
     try:
         return ScheduledPayload(payload, spec.attach, t_off)
     except AdaptrackError as exc:
@@ -84,7 +87,9 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
             return _fourier(file, robot, optimize)
         if spec.type == "sines":
             if len(spec.sines) != nv:
-                raise file.error("trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}")
+                raise file.error(
+                    "trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}"
+                )
             offsets = spec.offsets if spec.offsets is not None else [0.0] * nv
             if len(offsets) != nv:
                 raise file.error("trajectory.offsets", f"expected {nv} values, got {len(offsets)}")
@@ -108,7 +113,9 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
                 if len(row) != nv:
                     raise file.error(f"trajectory.waypoints.{i}", f"expected {nv} values, got {len(row)}")
             if len(rows) != len(spec.times):
-                raise file.error("trajectory.waypoints", f"expected {len(spec.times)} rows (one per time), got {len(rows)}")
+                raise file.error(
+                    "trajectory.waypoints", f"expected {len(spec.times)} rows (one per time), got {len(rows)}"
+                )
             return Quintic(tuple(spec.times), tuple(tuple(r) for r in rows))
         if len(spec.position) != nv:
             raise file.error("trajectory.position", f"expected {nv} values, got {len(spec.position)}")
@@ -136,21 +143,30 @@ def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> 
         if not optimize:
             info = {**info, "deferred": True}
         if spec.offsets is not None:
-            raise file.error("trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them")
+            raise file.error(
+                "trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them"
+            )
         object.__setattr__(trajectory, "optimization", info)
         return trajectory
     for key in ("offsets", "a", "b"):
         value = getattr(spec, key)
         rows = len(value)
         if rows != nv:
-            raise file.error(f"trajectory.{key}", f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}")
+            raise file.error(
+                f"trajectory.{key}",
+                f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}",
+            )
     try:
-        trajectory = Fourier(spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b)))
+        trajectory = Fourier(
+            spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b))
+        )
         lower, upper, _ = (np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit), None)
         velocity = np.asarray(model.velocityLimit, float)
         finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6)
         velocity = np.where(np.isfinite(velocity) & (velocity > 0) & (velocity < 1e6), velocity, np.inf)
-        trajectory.check_limits(np.where(finite, lower, -np.inf), np.where(finite, upper, np.inf), velocity, robot.joint_names)
+        trajectory.check_limits(
+            np.where(finite, lower, -np.inf), np.where(finite, upper, np.inf), velocity, robot.joint_names
+        )
     except InvalidParameter as exc:
         raise file.error("trajectory", str(exc)) from None
     return trajectory
@@ -277,7 +293,9 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
     robust = _robust(file, param, law)
     limits = np.asarray(robot.model.effortLimit, dtype=float).copy()
     if spec.saturation_aware and not np.all((limits > 0) & np.isfinite(limits)):
-        raise file.error("controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+        raise file.error(
+            "controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
+        )
     try:
         return SlotineLi(believed, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
                          saturation_aware=spec.saturation_aware, robust=robust, name=label)
@@ -299,7 +317,9 @@ def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
         gamma = _gamma(file, param)
         weight = options.weight
         if isinstance(weight, list) and len(weight) != robot.nv:
-            raise file.error(f"{where}.composite.weight", f"expected one value per joint ({robot.nv}), got {len(weight)}")
+            raise file.error(
+                f"{where}.composite.weight", f"expected one value per joint ({robot.nv}), got {len(weight)}"
+            )
         try:
             return Composite(robot.model, param, gamma, filter_bandwidth=options.filter_bandwidth, weight=weight,
                              forgetting=options.forgetting, gain_bound=options.gain_bound)
@@ -316,7 +336,9 @@ def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
             "physically_consistent.viscous_gamma",
         )
     try:
-        return PhysicallyConsistent(param, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule)
+        return PhysicallyConsistent(
+            param, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule
+        )
     except InvalidParameter as exc:
         field_name = f"{where}.gamma" if str(exc).startswith("gamma") else "controller.parameterization"
         raise file.error(field_name, f"law 'physically_consistent': {exc}") from None
@@ -335,7 +357,9 @@ def _robust(file: ScenarioFile, param: Parameterization, law) -> Robust | None:
             lower, upper = np.full(param.size, -np.inf), np.full(param.size, np.inf)
             for name, (lo, hi) in proj.bounds.items():
                 if name not in param.names:
-                    raise file.error(f"{where}.projection.bounds.{name}", str(NameNotFound("adapted parameter", name, param.names)))
+                    raise file.error(
+                        f"{where}.projection.bounds.{name}", str(NameNotFound("adapted parameter", name, param.names))
+                    )
                 lower[param.names.index(name)], upper[param.names.index(name)] = lo, hi
         if proj.physical_floor is not None:
             try:
@@ -379,7 +403,9 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
                 from adaptrack.model.identifiability import cached_base_parameters
                 from adaptrack.model.parameters import lumped_unexplained
 
-                unexplained = lumped_unexplained(lumped, cached_base_parameters(robot, space, seed=file.scenario.seed).null_basis)
+                unexplained = lumped_unexplained(
+                    lumped, cached_base_parameters(robot, space, seed=file.scenario.seed).null_basis
+                )
                 if unexplained:
                     raise file.error(
                         f"{where}.combinations",

@@ -43,7 +43,9 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
     if plant.saturation:
         limits = np.asarray(robot.model.effortLimit, float)
         if not np.all((limits > 0) & np.isfinite(limits)):
-            raise file.error("plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+            raise file.error(
+                "plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
+            )
     noise = plant.sensor_noise
     options = {
         "mode": sim.mode,
@@ -53,7 +55,9 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
         "sensor_noise": None if noise is None else (noise.q, noise.dq),
         "torque_noise": plant.torque_noise,
         "seed": sc.seed,
-        "coulomb": plant.coulomb if plant.coulomb is None or isinstance(plant.coulomb, str) else np.asarray(plant.coulomb, float),
+        "coulomb": plant.coulomb
+        if plant.coulomb is None or isinstance(plant.coulomb, str)
+        else np.asarray(plant.coulomb, float),
         "coulomb_epsilon": plant.coulomb_smoothing,
         "armature": None if plant.armature is None else np.asarray(plant.armature, float),
         "diagnostics": sc.outputs.diagnostics,

@@ -118,7 +118,9 @@ def check_events(yaml: YAML, text: str, where: str) -> None:
             stack[-1][1] += 1
         elif isinstance(event, AliasEvent):
             if event.anchor in open_anchors:
-                raise ScenarioError(f"{where}{_line(event)}: alias *{event.anchor} refers to its own anchor (a recursive document)")
+                raise ScenarioError(
+                    f"{where}{_line(event)}: alias *{event.anchor} refers to its own anchor (a recursive document)"
+                )
             size = sizes.get(event.anchor, 1)  # an unknown anchor: the composer reports it
             stack[-1][1] += size
         else:

@@ -98,7 +98,9 @@ def _model_word(value: Any) -> Any:
     if value is True:  # YAML reads a bare `true` as a boolean: the true plant (the oracle)
         return "true"
     if value is False:
-        raise ValueError("got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}")
+        raise ValueError(
+            "got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}"
+        )
     return value
 
 
@@ -265,7 +267,9 @@ class ControllerSpec(Strict):
 
     type: ControllerType = "slotine_li"
     gains: GainsSpec
-    model: ModelField = Field("nominal", description="the model the controller believes (initial estimates of slotine_li)")
+    model: ModelField = Field(
+        "nominal", description="the model the controller believes (initial estimates of slotine_li)"
+    )
     parameterization: ParameterizationSpec = ParameterizationSpec()
     adaptation: AdaptationSpec = AdaptationSpec()
     initial_estimates: InitialEstimates = InitialEstimates()

@@ -122,7 +122,9 @@ class PreparedRun:
         pending = {}
         started = _time.perf_counter()
         try:
-            runs = [jobs.submit(partial(_simulate, sim, progress, exclusive=jobs.exclusive)) for sim in self.simulations]
+            runs = [
+                jobs.submit(partial(_simulate, sim, progress, exclusive=jobs.exclusive)) for sim in self.simulations
+            ]
             for index, (sim, run) in enumerate(zip(self.simulations, runs)):
                 name = sim.controller.name
                 results[name], failure = run.result()
@@ -290,7 +292,10 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     main_pd = None
     if spec_gains.K_p is not None:
         if sc.controller.type not in ("computed_torque", "pd", "pd_gravity"):
-            raise err("controller.gains.K_p", f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'")
+            raise err(
+                "controller.gains.K_p",
+                f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'",
+            )
         main_pd = pd_gains_of(file, "controller.gains", spec_gains.K_p, spec_gains.K_v, nv)
     main = resolve_controller(file, robot, payloads, gains, sc.controller.type, sc.controller.model, "controller.model",
                               plant_models, q0, main_pd)
@@ -374,7 +379,9 @@ def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[s
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StiffnessWarning)
             try:
-                check_closed_loop_step(dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name)
+                check_closed_loop_step(
+                    dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name
+                )
             except StiffnessError as exc:
                 raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
         messages += [f"{file.path}: {where}: {w.message}" for w in caught]

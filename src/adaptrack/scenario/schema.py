@@ -269,7 +269,9 @@ class PlantSpec(Strict):
     integrator: Literal["implicitfast", "rk4", "euler"] | None = Field(
         None, description="mujoco: MuJoCo's integrator (default implicitfast)"
     )
-    timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
+    timestep: (
+        Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None
+    ) = None
     damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
     frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
     ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
