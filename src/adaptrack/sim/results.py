@@ -115,7 +115,9 @@ class Diagnostics:
                 "base_rank": self.base_rank,
                 "initial": f(self.identifiable_error[0]),
                 "final": f(self.identifiable_error[-1]),
-                "ratio": f(self.identifiable_error[-1] / self.identifiable_error[0]) if self.identifiable_error[0] > 0 else None,
+                "ratio": f(self.identifiable_error[-1] / self.identifiable_error[0])
+                if self.identifiable_error[0] > 0
+                else None,
             },
             "excited_error": {
                 "rank": self.excited_rank,
@@ -245,7 +247,10 @@ class Result:
         rmse_last, per_joint_last = _rmse_rows(self.e, first, n)
         max_abs = float("nan")
         if n and len(self.joint_names):
-            max_abs = max(float(np.max(np.abs(_rows(self.e, a, a + run_signals.BLOCK_ROWS)))) for a in range(0, n, run_signals.BLOCK_ROWS))
+            max_abs = max(
+                float(np.max(np.abs(_rows(self.e, a, a + run_signals.BLOCK_ROWS))))
+                for a in range(0, n, run_signals.BLOCK_ROWS)
+            )
         return Metrics(rmse, per_joint, rmse_last, per_joint_last, max_abs, window)
 
     def rmse_between(self, t0: float, t1: float) -> float:
@@ -277,7 +282,12 @@ class Result:
         if not self.time.size:
             return []
         n = self.time.size  # |e| per sample, a block of rows at a time (a norm per row: the same bits)
-        norm = np.concatenate([np.linalg.norm(_rows(self.e, a, a + run_signals.BLOCK_ROWS), axis=1) for a in range(0, n, run_signals.BLOCK_ROWS)])
+        norm = np.concatenate(
+            [
+                np.linalg.norm(_rows(self.e, a, a + run_signals.BLOCK_ROWS), axis=1)
+                for a in range(0, n, run_signals.BLOCK_ROWS)
+            ]
+        )
         end = float(self.time[-1])
         events = [t for t in self.event_times if t <= end]
         out = []

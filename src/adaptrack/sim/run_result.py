@@ -133,7 +133,9 @@ def lyapunov_note(sim, controller: SlotineLi) -> str | None:
             unexplained = param.unrepresented(theta, null)
             if unexplained:
                 when = sim.plant.phase_steps[index] * sim.dt
-                shown = ", ".join(unexplained[:5]) + (f" (+{len(unexplained) - 5} more)" if len(unexplained) > 5 else "")
+                shown = ", ".join(unexplained[:5]) + (
+                    f" (+{len(unexplained) - 5} more)" if len(unexplained) > 5 else ""
+                )
                 note = (f"the controller's parameterization cannot represent the plant of payload phase {index} "
                         f"(from t = {when:g} s): {shown} differ from their held values in ways the torque shows")
                 break
