@@ -139,7 +139,9 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
     numeric = [k for k in varied if table and all(is_number(r.get(k)) for r in table)]
     figures = []
     for x_name in numeric:
-        failed = [(float(r[x_name]), str(r.get("message") or r.get("status"))) for r in table if r.get("status") != "ok"]
+        failed = [
+            (float(r[x_name]), str(r.get("message") or r.get("status"))) for r in table if r.get("status") != "ok"
+        ]
         for metric in METRICS:
             if metric == "completed":
                 continue
@@ -175,13 +177,24 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
     toggles = " ".join(
         f'<label style="color:{colors[c]}"><input type="checkbox" class="controller" value="{html.escape(c)}" checked>'
         f" {html.escape(c)}</label>" for c in controllers)
-    failed_html = (html_table(["run", *varied, "status", "diverged controllers", "message"], bad_rows, cls="metrics bad", raw=False)
-                   if bad else "<p>Every run completed.</p>")
-    no_plot = "" if figures else f'<p class="note">No numeric varied field ({html.escape(", ".join(varied))}) to plot against.</p>'
-    body = (f'<div id="controls"><span>controllers: {toggles}</span><span id="status" class="bad"></span></div><main>'
-            f"<h2>Failed or diverged runs</h2>{failed_html}"
-            f'<h2>Metrics against the varied fields</h2>{no_plot}<div id="plots"></div>'
-            f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>')
+    failed_html = (
+        html_table(
+            ["run", *varied, "status", "diverged controllers", "message"], bad_rows, cls="metrics bad", raw=False
+        )
+        if bad
+        else "<p>Every run completed.</p>"
+    )
+    no_plot = (
+        ""
+        if figures
+        else f'<p class="note">No numeric varied field ({html.escape(", ".join(varied))}) to plot against.</p>'
+    )
+    body = (
+        f'<div id="controls"><span>controllers: {toggles}</span><span id="status" class="bad"></span></div><main>'
+        f"<h2>Failed or diverged runs</h2>{failed_html}"
+        f'<h2>Metrics against the varied fields</h2>{no_plot}<div id="plots"></div>'
+        f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>'
+    )
     data = {"name": name, "figures": figures}
     scripts = (blob("plotly-js", packed_asset("plotly")) + blob("report-data", packed(json.dumps(data)))
                + f"<script>{LOADER}{_SWEEP_JS}</script>")

@@ -121,7 +121,9 @@ def load_sweep(path: str | Path) -> SweepFile:
     try:
         sweep = Sweep.model_validate(raw)
     except ValidationError as exc:
-        error = max(exc.errors(), key=lambda e: (e["type"] in ("extra_forbidden", "missing", "value_error"), len(e["loc"])))
+        error = max(
+            exc.errors(), key=lambda e: (e["type"] in ("extra_forbidden", "missing", "value_error"), len(e["loc"]))
+        )
         tags = ("list[", "dict[", "tuple[", "function-")
         loc = [str(p) for p in error["loc"] if not str(p).startswith(tags)]
         loc = [p for p in loc if p not in ("Linspace", "float", "int", "str", "bool")]
@@ -215,7 +217,9 @@ def local_cluster(workers: int | None = None):
     try:
         from distributed import LocalCluster
     except ImportError:
-        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+        raise AdaptrackError(
+            "adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])"
+        ) from None
     n = workers or os.cpu_count() or 1
     return LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
@@ -253,7 +257,9 @@ def _client(scheduler: str | None, workers: int | None):
     try:
         from distributed import Client
     except ImportError:
-        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+        raise AdaptrackError(
+            "adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])"
+        ) from None
     if scheduler:
         check_scheduler_address(scheduler)
         try:
@@ -365,7 +371,9 @@ def run_sweep(
             client.close()
         if cluster is not None:
             cluster.close()
-    resumed = {int(r["run"]): {**r, "run": int(r["run"])} for r in read_table(out / "results.csv") if int(r["run"]) in kept}
+    resumed = {
+        int(r["run"]): {**r, "run": int(r["run"])} for r in read_table(out / "results.csv") if int(r["run"]) in kept
+    }
     table = [rows[i] if i in rows else resumed[i] for i in sorted({*rows, *resumed})]
     cells = {**kept, **{i: row_cells(columns, row) for i, row in rows.items()}}
     write_rows(out / "results.csv", columns, [cells[i] for i in sorted(cells)])
@@ -398,7 +406,9 @@ def _resumable(out: Path, fingerprint: str, columns: list[str]) -> dict[int, lis
         )
     rows = finished_rows(table_path, columns)
     if rows is None:
-        raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; use another --out or remove it")
+        raise AdaptrackError(
+            f"--resume: {table_path} has other columns than this sweep; use another --out or remove it"
+        )
     return {i: cells for i, cells in rows.items() if cells[columns.index("status")] != "failed"}
 
 
@@ -434,7 +444,9 @@ def check_sweep(file: SweepFile) -> tuple[int, Any]:
     runs = expand(file.sweep)
     for run in runs:
         try:
-            prepared = prepare(load_scenario(file.base, run.overrides), optimize=False)  # check: no Fourier optimisation
+            prepared = prepare(
+                load_scenario(file.base, run.overrides), optimize=False
+            )  # check: no Fourier optimisation
         except AdaptrackError as exc:
             values = ", ".join(f"{k}={v!r}" for k, v in run.values.items())
             raise ScenarioError(f"{file.path}: variant {run.index} ({values}): {exc}") from None
@@ -465,7 +477,9 @@ def main(args) -> int:
     print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
     for row in table:
         if row["status"] != "ok":
-            print(f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}")
+            print(
+                f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}"
+            )
     print(f"wrote {out / 'results.csv'}")
     not_ok = sum(n for s, n in status.items() if s != "ok")
     if args.strict and not_ok:

@@ -37,7 +37,9 @@ def table_columns(table: list[dict], varied: list[str]) -> list[str]:
     controllers: list[str] = []
     for row in table:
         for key in row:
-            name = key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
+            name = (
+                key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
+            )
             if name and name not in controllers:
                 controllers.append(name)
     return columns_for(controllers, varied)
