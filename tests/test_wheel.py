@@ -117,7 +117,9 @@ def test_init_copies_the_lesson_and_its_urdf_and_the_copy_runs_the_same(built, t
     assert result.returncode == 0, result.stderr
     assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file()) == [
         "lesson.yaml", "robots/lesson_link.urdf"]
-    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (REPO / "robots" / "lesson_link.urdf").read_bytes()
+    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (
+        REPO / "robots" / "lesson_link.urdf"
+    ).read_bytes()
     run = _adaptrack(built, "run", "lesson.yaml", "--no-plots", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "Tracking RMSE: 0.034508 rad" in run.stdout

@@ -263,7 +263,10 @@ def test_copied_scenario_with_relative_urdf_runs_from_another_cwd(tmp_path: Path
     # `check` from there too
     proc = cli("check", "../project/scenarios/arm.yaml", cwd=elsewhere)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == f"{scenario.resolve()}: ok (two_link_planar, 2 DOF; controllers: slotine_li, computed_torque)"
+    assert (
+        proc.stdout.strip()
+        == f"{scenario.resolve()}: ok (two_link_planar, 2 DOF; controllers: slotine_li, computed_torque)"
+    )
 
 
 def test_copied_bundled_scenario_with_new_mass(tmp_path: Path):

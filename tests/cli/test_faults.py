@@ -279,7 +279,9 @@ def test_the_viewer_dies_with_its_run(tmp_path, how):
         if match:
             port = int(match.group(1))
     assert port is not None, proc.stderr.read() if proc.poll() is not None else "no viewer URL"
-    servers = [pid for pid in _children(proc.pid) if b"adaptrack.viz._bridge" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    servers = [
+        pid for pid in _children(proc.pid) if b"adaptrack.viz._bridge" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    ]
     assert len(servers) == 1 and _listening(port)
     if how != "normal-exit":
         proc.send_signal(getattr(signal, how))

@@ -93,7 +93,9 @@ def test_computed_torque_on_the_true_model_tracks_exactly(arm):
     assert result.completed and np.isfinite(result.e).all()
     assert np.max(np.abs(result.e)) <= 1e-6, np.max(np.abs(result.e))
     # The nominal model does not: the payload phases show.
-    nominal = _run(robot, ComputedTorque(robot.model, gains, q0=trajectory.evaluate(0.0)[0]), trajectory, payloads=schedule)
+    nominal = _run(
+        robot, ComputedTorque(robot.model, gains, q0=trajectory.evaluate(0.0)[0]), trajectory, payloads=schedule
+    )
     assert np.max(np.abs(nominal.e)) > 1e-3
 
 
@@ -139,13 +141,19 @@ def test_scaled_and_perturbed_models_are_physical(get_robot):
     robot = get_robot("panda")
     scaled = scaled_model(robot.model, 0.5)
     for j in range(1, robot.model.njoints):
-        assert np.allclose(scaled.inertias[j].toDynamicParameters(), 0.5 * robot.model.inertias[j].toDynamicParameters(),
-                           rtol=1e-12, atol=1e-15)
+        assert np.allclose(
+            scaled.inertias[j].toDynamicParameters(),
+            0.5 * robot.model.inertias[j].toDynamicParameters(),
+            rtol=1e-12,
+            atol=1e-15,
+        )
     perturbed = perturbed_model(robot.model, 0.8, seed=3)  # large enough to leave the physical set before projection
     thetas = np.array([perturbed.inertias[j].toDynamicParameters() for j in range(1, robot.model.njoints)])
     assert np.all(min_eigenvalue(thetas) > 0)
     again = perturbed_model(robot.model, 0.8, seed=3)
-    assert all(np.array_equal(again.inertias[j].toDynamicParameters(), thetas[j - 1]) for j in range(1, robot.model.njoints))
+    assert all(
+        np.array_equal(again.inertias[j].toDynamicParameters(), thetas[j - 1]) for j in range(1, robot.model.njoints)
+    )
     other = perturbed_model(robot.model, 0.8, seed=4)
     assert not np.array_equal(other.inertias[1].toDynamicParameters(), thetas[0])
     assert perturbed.gravity == robot.model.gravity

@@ -90,7 +90,9 @@ def test_computed_torque_default_gains_have_slotine_li_poles(setup):
     mass = ct.dynamics.mass_matrix(q0)
     system = np.block([[np.zeros((2, 2)), np.eye(2)], [-ct.pd_gains.K_p, -ct.pd_gains.K_v]])
     poles = np.sort(np.linalg.eigvals(system).real)
-    expected = np.sort(np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real)
+    expected = np.sort(
+        np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real
+    )
     assert np.allclose(poles, expected, rtol=1e-9)
     assert "derived" in ct.pd_gains.source
 

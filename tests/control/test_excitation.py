@@ -57,7 +57,9 @@ def test_optimised_trajectory_is_well_conditioned_and_within_limits(name, get_ro
     assert info["evaluations"] <= 200 and info["stopped"] in ("iterations", "converged")
     reference = sines([0.0] * robot.nv, [[(0.6, 0.5 + 0.1 * j, 0.0), (0.2, 1.2, 0.3 * j)] for j in range(robot.nv)])
     cond_opt, cond_ref = _cond(robot, traj, traj.period), _cond(robot, reference, 4 * np.pi / 0.5)
-    print(f"\n{name}: cond(W_b) optimised {cond_opt:.3g} (reported {info['cond']:.3g}), lesson-like sines {cond_ref:.3g}")
+    print(
+        f"\n{name}: cond(W_b) optimised {cond_opt:.3g} (reported {info['cond']:.3g}), lesson-like sines {cond_ref:.3g}"
+    )
     assert cond_opt == pytest.approx(info["cond"], rel=1e-6)
     assert cond_opt < 0.2 * cond_ref
 

@@ -61,7 +61,11 @@ def _two_link(param_kind="full", gamma=None, space_kwargs=None, **sim_kwargs):
         names = space.names
         param = Parameterization.lumped(
             space,
-            {"m_sum": {names[0]: 1.0, names[10]: 1.0}, "first": {names[1]: 1.0, names[11]: 2.0}, "b0": {names[20]: 1.0}},
+            {
+                "m_sum": {names[0]: 1.0, names[10]: 1.0},
+                "first": {names[1]: 1.0, names[11]: 2.0},
+                "b0": {names[20]: 1.0},
+            },
             theta,
         )
     else:
@@ -111,7 +115,9 @@ def test_general_basis_full_gamma_and_joint_columns():
 def test_plant_coulomb_friction_and_payload_schedule():
     payload = Payload.box("forearm", mass=0.8, size=(0.1, 0.1, 0.1), com=(0.2, 0.0, 0.0), name="box")
     schedule = [ScheduledPayload(payload, t_on=0.4, t_off=1.1)]
-    a, _ = _compare_runs(_two_link("full", coulomb=[0.4, 0.1], payloads=schedule), fields=("q", "dq", "theta_hat", "tau"))
+    a, _ = _compare_runs(
+        _two_link("full", coulomb=[0.4, 0.1], payloads=schedule), fields=("q", "dq", "theta_hat", "tau")
+    )
     assert list(np.unique(a.phase)) == [0, 1, 2]
 
 

@@ -302,7 +302,9 @@ def test_composite_law_with_every_option_compiled_equals_reference():
 def test_sampled_general_loop_compiled_equals_reference(name, overrides):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])).simulations[0]
+        sim = prepare(
+            load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])
+        ).simulations[0]
     assert sim.mode == "sampled"
     _both(sim)
 

@@ -266,7 +266,9 @@ def _adaptrack(*args, env=None, timeout=120):
 
 
 def test_bad_mode_is_one_line_exit_2(tmp_path):
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--out", str(tmp_path / "out"), env={"ADAPTRACK_NATIVE": "fast"})
+    done = _adaptrack(
+        "run", "scenarios/two_link.yaml", "--out", str(tmp_path / "out"), env={"ADAPTRACK_NATIVE": "fast"}
+    )
     assert done.returncode == 2
     assert done.stderr.strip() == "adaptrack: error: ADAPTRACK_NATIVE='fast': allowed values are auto, build, off"
     assert not (tmp_path / "out").exists()
@@ -374,10 +376,12 @@ def test_off_mode_and_status(bridge):
     assert done.returncode == 0 and "mode: off" in done.stdout
     done = _adaptrack("native")
     assert done.returncode == 0 and "built: True" in done.stdout and str(bridge.path) in done.stdout
-    code = ("from adaptrack import native; from adaptrack.scenario.runner import prepare; "
-            "from adaptrack.scenario.files import load_scenario; "
-            "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
-            "s.run(); print(native.bridge() is None, s.last_plan.engine)")
+    code = (
+        "from adaptrack import native; from adaptrack.scenario.runner import prepare; "
+        "from adaptrack.scenario.files import load_scenario; "
+        "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
+        "s.run(); print(native.bridge() is None, s.last_plan.engine)"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
     assert done.returncode == 0 and done.stdout.split() == ["True", "numba"], done.stderr
@@ -487,7 +491,10 @@ def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatc
     assert native_bridge._layout()[-5:] == (compiled_layout.HEADER, 0, 1, 2, 3)  # noqa: SLF001 (test)
     native_bridge.Bridge(bridge.path)  # the built one reads this layout
     swapped = list(native_bridge._layout())  # noqa: SLF001 (test)
-    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = swapped[compiled_layout.H_PERIOD], swapped[compiled_layout.H_DT]
+    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = (
+        swapped[compiled_layout.H_PERIOD],
+        swapped[compiled_layout.H_DT],
+    )
     monkeypatch.setattr(native_bridge, "_layout", lambda: tuple(swapped))
     with pytest.raises(native.NativeUnavailable, match="another workspace layout"):
         native_bridge.Bridge(bridge.path)

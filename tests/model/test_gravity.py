@@ -44,7 +44,9 @@ def test_gravity_reaches_plant_controllers_and_regressor(gravity):
     main = prep.controllers[0]
     space = main.parameterization.space
     theta = space.theta_of(prep.robot.model)
-    regressor = Dynamics.for_space(main.dynamics.model, space).slotine_li_regressor(q, np.zeros(2), np.zeros(2), np.zeros(2))
+    regressor = Dynamics.for_space(main.dynamics.model, space).slotine_li_regressor(
+        q, np.zeros(2), np.zeros(2), np.zeros(2)
+    )
     assert np.allclose(regressor @ theta, expected, rtol=0, atol=1e-7)
     assert summary(prep.execute())["simulation"]["gravity"] == gravity
 

@@ -33,7 +33,11 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b)) and a[~np.isnan(a)].tobytes() == b[~np.isnan(b)].tobytes()
+    return (
+        a.shape == b.shape
+        and np.array_equal(np.isnan(a), np.isnan(b))
+        and a[~np.isnan(a)].tobytes() == b[~np.isnan(b)].tobytes()
+    )
 
 
 def test_decimation_keeps_every_kth_row_and_the_last():
@@ -89,7 +93,9 @@ def test_every_writes_the_kept_rows_exactly_and_leaves_the_metrics_alone(tmp_pat
     b = json.loads((tmp_path / "every" / "summary.json").read_text())
     assert a["controllers"]["slotine_li"]["rmse"] == b["controllers"]["slotine_li"]["rmse"] == full.main.metrics().rmse
     assert b["outputs"] == {"format": "csv", "every": 7, "rows_written": len(rows)}
-    assert (tmp_path / "every" / "trajectory.csv").stat().st_size < (tmp_path / "full" / "trajectory.csv").stat().st_size / 6
+    assert (tmp_path / "every" / "trajectory.csv").stat().st_size < (
+        tmp_path / "full" / "trajectory.csv"
+    ).stat().st_size / 6
 
 
 @pytest.mark.parametrize("override, message", [

@@ -147,7 +147,9 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
             super().submit(specs)
 
     def run(out):
-        return prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=3"]), tmp_path / out)
+        return prepare(
+            load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=3"]), tmp_path / out
+        )
 
     prepared = run("early")
     with Recording(2) as workers:
@@ -164,7 +166,11 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
     serial = run("serial").execute()
     written_serial = write_outputs(serial, report=False)
     pngs = [p for p in written if p.suffix == ".png"]
-    assert [p.name for p in pngs] == [p.name for p in written_serial if p.suffix == ".png"] == [f"{k}.png" for k in ALL_PLOTS]
+    assert (
+        [p.name for p in pngs]
+        == [p.name for p in written_serial if p.suffix == ".png"]
+        == [f"{k}.png" for k in ALL_PLOTS]
+    )
     for mine, theirs in zip(pngs, (p for p in written_serial if p.suffix == ".png")):
         assert mine.read_bytes() == theirs.read_bytes(), mine.name
 
@@ -232,6 +238,8 @@ def test_the_report_scene_drawn_by_a_worker_is_the_one_drawn_here():
     mine = json.loads(SceneJob(prepared, outcome.main).render())
     assert theirs["meta"] == mine["meta"]
     uuid = re.compile(rb"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
-    commands = [[uuid.sub(b"uuid", base64.b64decode(c)) for c in json.loads(gzip.decompress(base64.b64decode(x["blob"])))]
-                for x in (theirs, mine)]
+    commands = [
+        [uuid.sub(b"uuid", base64.b64decode(c)) for c in json.loads(gzip.decompress(base64.b64decode(x["blob"])))]
+        for x in (theirs, mine)
+    ]
     assert len(commands[0]) > 10 and commands[0] == commands[1]

@@ -84,8 +84,11 @@ def test_payload_events_are_labelled_lines_on_every_panel(swap, key):
         (4.0, "box_1kg attached"), (14.0, "box_1kg detached, cylinder_3kg attached")]
     fig = render_matplotlib(spec)
     for ax in fig.axes:
-        vertical = {ln.get_xdata()[0] for ln in ax.get_lines()
-                    if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1] and ln.get_linestyle() == ":"}
+        vertical = {
+            ln.get_xdata()[0]
+            for ln in ax.get_lines()
+            if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1] and ln.get_linestyle() == ":"
+        }
         assert vertical == {4.0, 14.0}, (key, ax.get_ylabel())
     top = [t.get_text() for t in fig.axes[0].texts]
     assert "box_1kg attached" in top and "box_1kg detached, cylinder_3kg attached" in top
@@ -178,7 +181,9 @@ def test_cartesian_error_matches_the_jacobian_to_first_order(swap):
             q_d, e = main.q_d[i], main.e[i]
             exact = _ee_error_mm(robot, main.q[i : i + 1], np.asarray([q_d]))[0]
             if axis == 3:  # |p - p_d| (a log axis leaves zero out: t = 0, e = 0)
-                assert (np.isnan(trace.y[k]) and not exact.any()) or trace.y[k] == pytest.approx(np.linalg.norm(exact), rel=1e-12)
+                assert (np.isnan(trace.y[k]) and not exact.any()) or trace.y[k] == pytest.approx(
+                    np.linalg.norm(exact), rel=1e-12
+                )
                 continue
             J = pin.computeFrameJacobian(model, data, q_d, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
             bound = 1e3 * 5.0 * np.linalg.norm(e) ** 2 + 1e-9  # second-order remainder [mm]

@@ -239,7 +239,10 @@ def _snapshot(folder: Path) -> dict[str, tuple]:
     out = {}
     for path in sorted(folder.rglob("*")):
         info = path.lstat()
-        out[str(path.relative_to(folder))] = (info.st_mode, info.st_size if path.is_file() and not path.is_symlink() else 0)
+        out[str(path.relative_to(folder))] = (
+            info.st_mode,
+            info.st_size if path.is_file() and not path.is_symlink() else 0,
+        )
     return out
 
 

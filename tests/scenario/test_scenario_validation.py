@@ -468,7 +468,12 @@ SET_CASES = [
     ("set-unknown-key", "controller.gains.Kd=3", "controller.gains.Kd", ["did you mean 'K_D'?"]),
     ("set-unknown-section", "simulaton.dt=1e-4", "simulaton", ["did you mean 'simulation'?"]),
     ("set-into-a-number", "simulation.dt.x=3", None, ["--set simulation.dt.x", "not a mapping"]),
-    ("set-index-of-missing-list", "payloads.0.mass=3", None, ["--set payloads.0.mass", "'payloads' is not in the scenario"]),
+    (
+        "set-index-of-missing-list",
+        "payloads.0.mass=3",
+        None,
+        ["--set payloads.0.mass", "'payloads' is not in the scenario"],
+    ),
     ("set-index-out-of-range", "trajectory.sines.5=[]", None, ["not a valid list index", "1 entries"]),
     ("set-bad-value", "simulation.dt=[1", None, ["--set simulation.dt", "not valid YAML"]),
     ("set-bad-type", "simulation.duration=long", "simulation.duration", ["must be a number, got a string", "'long'"]),

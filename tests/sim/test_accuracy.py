@@ -21,7 +21,9 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def test_estimate_matches_the_error_against_a_16x_finer_step(dt):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+        prep = prepare(
+            load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"])
+        )
     result = prep.simulations[0].run()
     estimate = integration_accuracy(prep.refine[0], result, method="half")
     reference = prep.refine[0](dt / 16, 8.0).run()
@@ -42,7 +44,9 @@ def test_the_doubled_step_is_used_where_it_applies_and_stays_near_the_true_error
     # the halved step decides.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+        prep = prepare(
+            load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"])
+        )
     result = prep.simulations[0].run()
     estimate = integration_accuracy(prep.refine[0], result)
     assert used in estimate["method"], estimate["method"]

@@ -43,7 +43,9 @@ def book_on_half_model():
     # The adaptive controller of the textbook example believing a 50 % model: the held part (link
     # inertias about x, y, link 1's mass and first moment...) is wrong, but the horizontal arm's torque
     # never shows it, so the controller can still represent the plant and V is its Lyapunov function.
-    return prepare(load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["controller.model={scaled: 0.5}", "compare=[]"])).execute()
+    return prepare(
+        load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["controller.model={scaled: 0.5}", "compare=[]"])
+    ).execute()
 
 
 def test_V_is_computed_when_only_unseen_parameters_differ(book_on_half_model):
@@ -150,7 +152,9 @@ def test_every_controller_gets_phases_effort_and_recovery(swap):
 def test_terminal_notes_non_physical_and_unidentified_estimates(tmp_path):
     # The two-link ideal case: tracking converges, the gradient law drives both links' pseudo-inertias
     # negative, and the trajectory excites fewer directions than are adapted.
-    proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--set", "compare=[]")
+    proc = _cli(
+        "run", SCENARIOS / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--set", "compare=[]"
+    )
     assert proc.returncode == 0, proc.stderr
     record = json.loads((tmp_path / "summary.json").read_text())
     notes = [line for line in proc.stdout.splitlines() if line.startswith("note: ")]

@@ -59,7 +59,9 @@ def _threads_alive() -> list[str]:
 def test_the_number_of_threads_changes_no_bit(case, tmp_path):
     seen = {1: set(), 3: set()}
     one = _prepared(case, tmp_path / "one").execute(lambda *a: seen[1].add(threading.current_thread().name), threads=1)
-    many = _prepared(case, tmp_path / "many").execute(lambda *a: seen[3].add(threading.current_thread().name), threads=3)
+    many = _prepared(case, tmp_path / "many").execute(
+        lambda *a: seen[3].add(threading.current_thread().name), threads=3
+    )
     assert seen[1] == {"MainThread"}
     assert len(seen[3]) >= 2 and all(n.startswith("adaptrack-run") for n in seen[3]), seen[3]  # really side by side
     assert list(one.results) == list(many.results) and len(one.results) >= 2
@@ -163,7 +165,9 @@ def test_a_signal_while_two_controllers_simulate_ends_the_run_at_once(tmp_path):
         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True)
     deadline = time.monotonic() + 120
     while not any(".out.staging-" in p.name for p in tmp_path.iterdir()):  # the simulations are starting
-        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else ""
+        assert proc.poll() is None and time.monotonic() < deadline, (
+            proc.stderr.read() if proc.poll() is not None else ""
+        )
         time.sleep(0.01)
     time.sleep(1.0)
     started = time.monotonic()

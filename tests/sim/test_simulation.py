@@ -163,7 +163,9 @@ def test_panda_adaptive_beats_the_nominal_fixed_model(panda_runs):
     assert adaptive * 5.0 <= nominal
     # The adapted mass moved towards the truth.
     result = runs["slotine_li"]
-    assert abs(result.theta_hat[-1, 0] - result.theta_true[-1, 0]) < 0.5 * abs(result.theta_hat[0, 0] - result.theta_true[0, 0])
+    assert abs(result.theta_hat[-1, 0] - result.theta_true[-1, 0]) < 0.5 * abs(
+        result.theta_hat[0, 0] - result.theta_true[0, 0]
+    )
 
 
 # -- divergence -----------------------------------------------------------------------------------
@@ -186,7 +188,9 @@ def test_nan_raises_simulation_diverged_with_partial_result(get_robot):
     label = "joint" if err.quantity in {"q", "dq", "tau"} else err.index_name
     assert err.index_name in {"joint", "J", "b", "h"} and label == err.index_name
     assert 0.0 < err.time < 20.0
-    assert f"simulation diverged at t = {err.time:.6g} s: {err.quantity} of '{err.index_name}' is not finite" == str(err)
+    assert f"simulation diverged at t = {err.time:.6g} s: {err.quantity} of '{err.index_name}' is not finite" == str(
+        err
+    )
     partial = err.result
     assert partial is not None and partial.completed is False
     n = len(partial.time)
