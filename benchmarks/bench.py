@@ -202,7 +202,8 @@ def profile_step(sim, step_us: float) -> dict:
 
     compiled = workspace_for(sim.controller)
     k, ws, nv = kernels(), compiled.ws, compiled.nv
-    q, dq, v1, v2, a, effort = compiled.stage_q, compiled.stage_dq, compiled.v1, compiled.v2, compiled.ddq_r, compiled.effort
+    q, dq, v1, v2, a, effort = (compiled.stage_q, compiled.stage_dq, compiled.v1, compiled.v2, compiled.ddq_r,
+                                compiled.effort)
     model, data, j = compiled.model, compiled.data, compiled.joint
     plant = sim.plant.dynamics[0]
     n = 8
@@ -287,7 +288,8 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         path = ("native engine, " if native else f"{sim.plan.engine} engine, ") + path
         if scalar:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
-        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6, "ratio": ratio,
+        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6,
+                      "ratio": ratio,
                       "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
         if native:
             if compiled is not None:  # (the closed form has no Pinocchio call to floor)
@@ -408,7 +410,8 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
 
     First the processes' time to their first simulated step (:func:`bench_first_step`; not with
     ``first_step=False``); then per repetition, in turn: ``run panda_payload --no-plots``, the
-    same with plots, with every output (report.html too), with ``--threads 1``, the two bare loops of that run in this (warm) process, ``run lesson`` doing
+    same with plots, with every output (report.html too), with ``--threads 1``, the two bare loops
+    of that run in this (warm) process, ``run lesson`` doing
     the seed's job (its CSV and its two figures, :data:`LESSON_SEED_JOB`), ``run lesson`` with
     every output of the scenario, and the seed's program (``lesson_numpy.py --plots``: simulate,
     CSV, its two PNGs). The report page is switched off in all but ``panda_all_outputs``.
@@ -468,11 +471,14 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "panda_output_bytes": sizes,
         "targets": PROCESS_TARGETS,
         "what": {
-            "panda_all_outputs": "run panda_payload: every output (CSVs, seven figures, report.html), the quick start's command",
+            "panda_all_outputs": "run panda_payload: every output (CSVs, seven figures, report.html), "
+            "the quick start's command",
             "panda_no_plots_one_thread": "run panda_payload --no-plots --threads 1: the controllers one after another, "
             "each accuracy estimate after them",
-            "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model baseline), diagnostics off, warm process",
-            "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi (benchmarks/lesson_numpy.py --plots)",
+            "panda_bare_loops": "Simulation.run of the scenario's two controllers (slotine_li + its fixed_model "
+            "baseline), diagnostics off, warm process",
+            "lesson_seed": "the seed's Python program: simulate, CSV, two PNGs at 180 dpi "
+            "(benchmarks/lesson_numpy.py --plots)",
             "lesson_seed_job": "adaptrack run lesson " + " ".join(LESSON_SEED_JOB) + ": lesson_results.csv (the seed's "
             "layout), tracking.png and estimates.png (and trajectory.csv, summary.json)",
             "lesson": "adaptrack run lesson --no-report: every output of the scenario (seven figures, diagnostics)",
@@ -526,7 +532,7 @@ def bench_first_step(reps: int) -> dict:
     whole: dict[str, list[float]] = {name: [] for name in first}
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
-        for engine, mode in modes.items():  # warm-up
+        for mode in modes.values():  # warm-up
             for argv in FIRST_STEP_CASES.values():
                 _first_step(argv, cwd, mode)
         for _ in range(reps):
@@ -809,7 +815,8 @@ def markdown(r: dict) -> str:
         x = r["rtf"]
         loop = f"{x['loop_rtf']:.1f}×" if "loop_rtf" in x else ""
         numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
-        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy, f"≥ {t['panda_rtf_min']:g}×")
+        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy,
+             f"≥ {t['panda_rtf_min']:g}×")
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
         numba = (f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
@@ -879,7 +886,7 @@ def markdown(r: dict) -> str:
         law = f"{x['law']}, " if x.get("law") else ""
         ran = f" on {x['loop_engine']}" if x.get("loop_engine") else ""
         line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor{ran}", f"{x['rtf']:.1f}×", "", "", target)
-    for name, x in r.get("options", {}).items():
+    for x in r.get("options", {}).values():
         line(f"{x['option']}, {x['robot']} ({x['base']}, 5 s), real-time factor on {x['loop_engine']}",
              f"{x['rtf']:.1f}×", "", "", f"≥ {x['target_rtf']:g}×")
     if "sweep" in r and "skipped" not in r["sweep"]:
