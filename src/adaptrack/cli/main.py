@@ -1,7 +1,8 @@
 """The ``adaptrack`` command line.
 
 Subcommands: ``run``, ``check``, ``show``, ``robots``, ``scenarios``, ``init``, ``sweep``,
-``native``, ``engines``. A ``SCENARIO`` argument is a file or the name of a bundled scenario (``lesson``). Exit codes: 0 ok, 2 bad input (one line
+``native``, ``engines``. A ``SCENARIO`` argument is a file or the name of a bundled scenario
+(``lesson``). Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
 1 internal error.
@@ -426,7 +427,8 @@ def _print_summary(outcome) -> None:
     else:
         simulated = f"{main.time[-1] if main.time.size else 0:g} s simulated"
     print(
-        f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s"
+        f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, "
+        f"{simulated} in {outcome.wall_time:.2f} s"
     )
     print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
     if main.theta_hat is not None and 0 < main.theta_hat.shape[1] <= 6:
@@ -435,7 +437,8 @@ def _print_summary(outcome) -> None:
         print(f"Final estimates [{names}]: [{values}]")
     print()
     print(
-        f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} {'tau RMS [N m]':>14}  status"
+        f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} "
+        f"{'tau RMS [N m]':>14}  status"
     )
     for name, result in outcome.results.items():
         m = result.metrics()
@@ -466,7 +469,8 @@ def _print_summary(outcome) -> None:
         print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")
         for i in index:
             print(
-                f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}"
+                f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} "
+                f"{main.theta_hat[-1, i]:>12.6g}"
             )
         if len(index) < main.theta_hat.shape[1]:
             print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")

@@ -112,5 +112,5 @@ def check_run_options(args, prepared) -> list[str]:
         if not html.parent.is_dir():
             raise AdaptrackError(f"--html {html}: folder {html.parent} does not exist")
     if args.viz or args.html is not None:
-        prepared.robot.visual_model  # loads the meshes now: a missing one fails before the run
+        prepared.robot.visual_model  # noqa: B018 - loads the meshes now: a missing one fails before the run
     return messages
