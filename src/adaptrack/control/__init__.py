@@ -1,4 +1,6 @@
-"""Control: controllers sharing one interface (Slotine–Li, its fixed-model variant, computed torque, PD (+ gravity)),
+"""Control: the controllers, their adaptation laws, gains, desired trajectories and the step API.
+
+Controllers share one interface (Slotine–Li, its fixed-model variant, computed torque, PD (+ gravity));
 their adaptation laws (:mod:`adaptrack.control.laws`), gains, desired trajectories and the step API.
 
 Imports only model and the floor, and no accelerator: the code reads like the equations.

@@ -69,11 +69,11 @@ def default_gains(mass_matrix: np.ndarray, gains: Gains) -> PDGains:
 
 
 class ComputedTorque(Controller):
-    """Inverse-dynamics (computed-torque) control on a fixed model.
+    r"""Inverse-dynamics (computed-torque) control on a fixed model.
 
     Args:
         model: The model the controller believes, or one per plant payload phase (the oracle).
-        gains: The scenario's :math:`\\Lambda`, :math:`K_D` (used for :math:`s` in reports and,
+        gains: The scenario's :math:`\Lambda`, :math:`K_D` (used for :math:`s` in reports and,
             when ``pd_gains`` is ``None``, for the default :math:`K_p, K_v`).
         pd_gains: :math:`K_p` [1/s^2], :math:`K_v` [1/s]; default :func:`default_gains` at ``q0``.
         q0: Configuration of the default gains (default: the model's neutral one).

@@ -23,13 +23,13 @@ __all__ = ["FixedModel"]
 
 
 class FixedModel(Controller):
-    """Slotine–Li's control law on a fixed model (no adaptation).
+    r"""Slotine–Li's control law on a fixed model (no adaptation).
 
     Args:
         model: The model the controller believes (viscous friction from ``model.damping``), or
             one model per plant payload phase (``model: true``, the oracle), switched by
             :meth:`~adaptrack.control.Controller.enter_phase`.
-        gains: :math:`\\Lambda`, :math:`K_D`.
+        gains: :math:`\Lambda`, :math:`K_D`.
         name: Label for reports.
 
     The compiled engines run it (plan ``known``: two polarized RNEAs of the fixed model per

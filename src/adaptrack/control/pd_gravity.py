@@ -31,11 +31,11 @@ def default_pd_gains(gains: Gains) -> PDGains:
 
 
 class PD(Controller):
-    """PD on the joint errors, no model.
+    r"""PD on the joint errors, no model.
 
     Args:
         model: The robot's model (only its size is used).
-        gains: The scenario's :math:`\\Lambda`, :math:`K_D` (defaults of ``pd_gains``).
+        gains: The scenario's :math:`\Lambda`, :math:`K_D` (defaults of ``pd_gains``).
         pd_gains: :math:`K_p` [N m/rad], :math:`K_v` [N m s/rad]; default :func:`default_pd_gains`.
         name: Label for reports.
     """
@@ -69,7 +69,7 @@ class PD(Controller):
 
 
 class PDGravity(PD):
-    """PD plus the fixed model's gravity torque :math:`\\hat g(q)` (arguments as :class:`PD`)."""
+    r"""PD plus the fixed model's gravity torque :math:`\hat g(q)` (arguments as :class:`PD`)."""
 
     form = "pd_gravity"
     _gravity = True

@@ -43,14 +43,14 @@ __all__ = ["SlotineLi"]
 
 
 class SlotineLi(Controller):
-    """Adaptive tracking controller with a linear-in-parameters model.
+    r"""Adaptive tracking controller with a linear-in-parameters model.
 
     Args:
         model: The controller's nominal Pinocchio model (structure of the regressor).
         parameterization: Which parameters are adapted and the known rest.
         law: Update law, e.g. :class:`~adaptrack.control.laws.Gradient`.
-        gains: :math:`\\Lambda`, :math:`K_D`.
-        initial_estimates: :math:`\\hat\\phi(0)`, shape (p,).
+        gains: :math:`\Lambda`, :math:`K_D`.
+        initial_estimates: :math:`\hat\phi(0)`, shape (p,).
         name: Label for reports.
         torque_limits: Joint torque limits [N m], shape (nv,) (e.g. ``model.effortLimit``), used
             when ``saturation_aware``.

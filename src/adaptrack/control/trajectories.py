@@ -248,7 +248,7 @@ class Fourier(Trajectory):
         # run a chunk at a time; this way every instant gets the same bits however it is sampled.
         n = t.shape[0]
         q_sin, q_cos, dq_cos, dq_sin, ddq_sin, ddq_cos = (np.zeros((n, a.shape[0])) for _ in range(6))
-        for l in range(a.shape[1]):
+        for l in range(a.shape[1]):  # noqa: E741 - l: the harmonic, as in the series
             s_l, c_l = sin[:, l : l + 1], cos[:, l : l + 1]
             q_sin += (s_l / wl[l]) * a[:, l]
             q_cos += (c_l / wl[l]) * b[:, l]
