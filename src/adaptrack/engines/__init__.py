@@ -1,6 +1,7 @@
 """Engines: the closed loop, written once per engine, chosen by name or ``"auto"``.
 
-Layering (``docs/architecture.md``): engines import control, model and the floor; they sit above the control layer (controllers and
+Layering (``docs/architecture.md``): engines import control, model and the floor; they sit
+above the control layer (controllers and
 laws declare what they are, :attr:`~adaptrack.control.Controller.declaration`) and below
 the runs (:class:`~adaptrack.sim.simulation.Simulation` builds a :class:`Problem`, picks an engine
 with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).

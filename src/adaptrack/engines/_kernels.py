@@ -343,8 +343,9 @@ def plant_pre(ws, ddq, stage):
 
 @njit
 def sampled_step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
-    """Close step k-1 (plant RK4; the pending estimates at a sample boundary; logs; bound check),
-    then open step k: measure and form the errors at a control instant, else plant stage 0.
+    """Close step k-1 (plant RK4; the pending estimates at a sample boundary; logs; bound check), then open step k.
+
+    Open step k: measure and form the errors at a control instant, else plant stage 0.
 
     Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).
     """
@@ -450,7 +451,8 @@ def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, s
     for k in range(start, stop):
         while phase + 1 < switches.size and k >= switches[phase + 1]:
             phase += 1
-        inv_m, damping, gc, gs, g0 = plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3], plants[phase, 4]
+        inv_m, damping, gc, gs, g0 = (plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3],
+                                      plants[phase, 4])
         for stage in range(4):
             if stage == 0:
                 for i in range(2 + p):

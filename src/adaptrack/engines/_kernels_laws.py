@@ -92,8 +92,10 @@ njit = numba.njit(cache=True, nogil=True)
 
 @njit
 def gain_times(ws, lw, phi, vector, out):
-    r"""The law's current gain applied to ``vector``: :math:`\Gamma v`; the composite law's
-    :math:`P(t)v` (``phi`` is then the whole controller state, P after the filters); or the
+    r"""The law's current gain applied to ``vector``.
+
+    :math:`\Gamma v`; the composite law's :math:`P(t)v` (``phi`` is then the whole controller state,
+    P after the filters); or the
     natural gradient's :math:`\gamma_b H_b^{-1} v_b = \gamma_b\,E^{-1}(J_b S J_b)` per body
     (``tr(E_a S) = v_a``) and :math:`\gamma_v \hat b^2 v` (rule ``log``) or :math:`\gamma_v v`
     on the viscous entries.
@@ -156,8 +158,9 @@ def gain_times(ws, lw, phi, vector, out):
 
 @njit
 def law_terms(ws, lw, phi, tau, rate):
-    r""":math:`\tau = YP\hat\phi + Y\theta_k - K_D s` and the modified law's rate (order of
-    :meth:`SlotineLi._general_rate`): dead-zoned s, zeroed on saturated joints; the law's rate
+    r""":math:`\tau = YP\hat\phi + Y\theta_k - K_D s` and the modified law's rate.
+
+    In the order of :meth:`SlotineLi._general_rate`: dead-zoned s, zeroed on saturated joints; the law's rate
     :math:`-G(YP)^Ts` (the composite law's, :mod:`adaptrack.engines._kernels_composite`, with its
     internal states' rates); σ-modification :math:`-\sigma G(\hat\phi - \phi_0)`; parameter
     bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first).
@@ -225,7 +228,7 @@ def law_terms(ws, lw, phi, tau, rate):
 
 @njit
 def adapted_regressor(ws, lw, y1, y2):
-    """:math:`YP` and :math:`Y\\theta_k` from the two polarized regressors (full Y row by row)."""
+    r""":math:`YP` and :math:`Y\theta_k` from the two polarized regressors (full Y row by row)."""
     n, p, f, nin = int(ws[H_NV]), int(ws[H_P]), int(ws[H_F]), int(ws[H_NIN])
     yf, yp, tk = int(lw[Q_YF]), int(lw[Q_YP]), int(lw[Q_TK])
     dqm, ddqr, known, sel = int(ws[O_DQ]), int(ws[O_DDQR]), int(ws[O_KNOWN]), int(ws[O_SEL])
@@ -261,7 +264,7 @@ def adapted_regressor(ws, lw, y1, y2):
 
 @njit
 def adapted_body(ws, lw, t1, a1, t2, a2, jac):
-    """The same for one adapted body: :math:`YP = J^T(2A_1 - A_2)`, known part :math:`2t_1 - t_2 + B_k\\dot q`."""
+    r"""The same for one adapted body: :math:`YP = J^T(2A_1 - A_2)`, known part :math:`2t_1 - t_2 + B_k\dot q`."""
     n, p = int(ws[H_NV]), int(ws[H_P])
     yp, tk, dqm, bkn = int(lw[Q_YP]), int(lw[Q_TK]), int(ws[O_DQ]), int(ws[O_BKN])
     for i in range(n):
@@ -275,8 +278,9 @@ def adapted_body(ws, lw, t1, a1, t2, a2, jac):
 
 @njit
 def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
-    """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the
-    measurement (state + the step's noise) into ``O_MQ`` / ``O_MDQ``, then the errors.
+    """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the measurement, the errors.
+
+    The measurement (state + the step's noise) goes into ``O_MQ`` / ``O_MDQ``.
     """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
@@ -350,8 +354,9 @@ def general_post_body(ws, lw, t1, a1, t2, a2, jac, noise_tau, k, stage):
 
 @njit
 def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k):
-    """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded
-    torques) and open step k; False when x_k or that command is not finite or beyond the bound.
+    """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded torques), open step k.
+
+    False when x_k or that command is not finite or beyond the bound.
     """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
@@ -387,8 +392,10 @@ def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_d
 
 @njit
 def general_sampled_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
-    """Close step k-1 (plant RK4; at a sample boundary the controller's pending states, estimates
-    and law states alike; logs; bound check), then open step k: at a control instant the
+    """Close step k-1 (plant RK4; the pending controller states at a sample boundary; logs; bound check), open k.
+
+    At a sample boundary the controller's pending states, estimates and law states alike are taken; step k opens:
+    at a control instant the
     measurement and the errors, else plant stage 0 (:func:`adaptrack.engines._kernels.sampled_step`'s order).
 
     Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).

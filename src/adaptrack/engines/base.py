@@ -109,7 +109,10 @@ class Problem:
 
     @property
     def q_d(self) -> np.ndarray:
-        """Desired positions at every grid point, shape (n_samples, nv) (memory in the duration: engines use :meth:`desired`)."""
+        """Desired positions at every grid point, shape (n_samples, nv).
+
+        Memory in the duration: engines use :meth:`desired`.
+        """
         return self.desired(0, self.n_samples)[0]
 
     @property

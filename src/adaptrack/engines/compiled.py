@@ -21,7 +21,8 @@ argument, so each kernel takes the workspace plus the arrays that Pinocchio has 
 Applies to :class:`~adaptrack.control.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
 parameterization (column selection or general basis; Coulomb / armature columns), in three
-loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
+loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal
+continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
 (:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
 also serve the ``numba`` engine's general loop of :mod:`adaptrack.engines.compiled_laws` (the

@@ -109,7 +109,7 @@ def compiled_refusal(problem: Problem) -> str | None:
 
 
 def general_refusal(problem: Problem) -> str | None:
-    """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
+    """Why the ``numba`` engine's general loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
 
     That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
     physically consistent laws, the robust modifications but the physical-floor projection,
@@ -175,8 +175,9 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
 
 
 def _sampled_start(problem: Problem):
-    """A sampled run's workspace, bound (plant friction, control period, torque limits, bound), its
-    initial state and its three logs (states from x0, torques, commands).
+    """A sampled run's workspace, bound, its initial state and its three logs (states from x0, torques, commands).
+
+    Bound: plant friction, control period, torque limits, bound.
     """
     nv, n = problem.nv, problem.n_samples
     workspace = workspace_for(problem.controller)
@@ -197,7 +198,10 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
 
 
 def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
-    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`): modified laws, realistic plant."""
+    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`).
+
+    Modified laws, realistic plant.
+    """
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)

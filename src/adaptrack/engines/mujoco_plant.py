@@ -325,7 +325,8 @@ class MujocoPlant:
             body.explicitinertial = True
             body.mass = float(payload.mass)
             body.ipos = list(payload.com)
-            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
+                                inertia[1, 2]]
         for k, name in enumerate(self.robot.joint_names):
             joint = spec.joint(name)
             if self._armature is not None:

@@ -1,7 +1,8 @@
 """The engines known to adaptrack, which of them are usable here, and the choice for a problem.
 
 One module per engine (:mod:`~adaptrack.engines.reference`, :mod:`~adaptrack.engines.numba_`,
-:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`); :func:`register` adds one. ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
+:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`); :func:`register` adds one.
+``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
 lowest rank; the reference engine applies to everything, so ``auto`` always finds one.
 """
 

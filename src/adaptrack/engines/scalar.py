@@ -108,7 +108,7 @@ def scalar_model(problem: Problem) -> ScalarModel | None:
     for pdyn in problem.plant.dynamics:
         if pdyn.coulomb is not None:
             return None
-        one = lambda q, dq, tau: float(pdyn.forward_dynamics(np.array([q]), np.array([dq]), np.array([tau]))[0])  # noqa: E731
+        one = lambda q, dq, tau: float(pdyn.forward_dynamics(np.array([q]), np.array([dq]), np.array([tau]))[0])  # noqa: E731, B023
         mass = float(pdyn.mass_matrix(np.zeros(1))[0, 0])
         g = [float(pdyn.gravity(np.array([v]))[0]) for v in (0.0, 0.5 * math.pi, math.pi)]
         gc, g0 = 0.5 * (g[0] - g[2]), 0.5 * (g[0] + g[2])
