@@ -150,8 +150,10 @@ def random_states(
     acceleration: float = 5.0,
     default_velocity: float = DEFAULT_VELOCITY,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` random states: q uniform within the position limits (±π where infinite), q̇
-    uniform within the velocity limits (±``default_velocity`` where infinite), q̈ normal.
+    """``count`` random states (q, q̇, q̈).
+
+    q uniform within the position limits (±π where infinite), q̇ uniform within the velocity
+    limits (±``default_velocity`` where infinite), q̈ normal.
 
     Returns:
         q, dq, ddq, each shape (count, nv).
@@ -279,9 +281,10 @@ def _model_key(model) -> bytes:
 
 
 def cached_base_parameters(robot, space: ParameterSpace | None = None, *, seed: int = 0) -> BaseParameters:
-    """:func:`base_parameters` memoized per (model, space, seed): a deterministic function of
-    them, so post-hoc diagnostics of repeated runs do not redo the SVD/QR. Treat the result as
-    read-only (it is shared).
+    """:func:`base_parameters` memoized per (model, space, seed).
+
+    A deterministic function of them, so post-hoc diagnostics of repeated runs do not redo the
+    SVD/QR. Treat the result as read-only (it is shared).
     """
     space = ParameterSpace.for_robot(robot) if space is None else space
     key = (_model_key(robot.model), space.names, space.coulomb, space.coulomb_epsilon, space.armature, int(seed))

@@ -44,13 +44,13 @@ class ModelKind(enum.Enum):
 
 @dataclass(frozen=True)
 class ModelChoice:
-    """A controller's model, as declared.
+    r"""A controller's model, as declared.
 
     Attributes:
         kind: Which model.
         factor: ``scaled``: the factor :math:`f` (> 0).
         relative: ``perturbed``: the relative standard deviation :math:`r` (>= 0).
-        seed: ``perturbed``: the seed of :math:`\\xi`.
+        seed: ``perturbed``: the seed of :math:`\xi`.
         urdf: ``urdf``: the path of the other URDF (absolute once resolved).
     """
 

@@ -74,7 +74,8 @@ def _number(urdf_path: Path, link: str, element: str, attribute: str, text: str)
         value = math.nan
     if not math.isfinite(value):
         raise ModelError(
-            f"{urdf_path}: link '{link}': <{element} {attribute}=\"{text}\">: expected a finite number (SI units, no suffix)"
+            f"{urdf_path}: link '{link}': <{element} {attribute}=\"{text}\">: "
+            "expected a finite number (SI units, no suffix)"
         )
     return value
 
