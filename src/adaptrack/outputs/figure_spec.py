@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors", "decimate", "decimate_columns", "payload_events", "positive", "signal_rows"]
+__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors",
+           "decimate", "decimate_columns", "payload_events", "positive", "signal_rows"]
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
@@ -135,7 +136,7 @@ def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,
         ``(x, y)`` with at most ``max_points`` samples (more only by the kept NaNs), in order;
         every one is a sample of the series.
     """
-    rows = y if callable(y) else (lambda a, b, _y=np.asarray(y, float): _y[a:b])
+    rows = y if callable(y) else (lambda a, b, _y=np.asarray(y, float): _y[a:b])  # noqa: B008
     return decimate_columns(x, lambda a, b: np.asarray(rows(a, b), float)[:, None], max_points, chunk=chunk)[0]
 
 

@@ -284,7 +284,9 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         panels = [PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
                   for j, joint in enumerate(joints)]
         unit = _joint_unit(model, 0) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        panels.append(PanelSpec(f"||e|| [{unit}]", controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))), log=True))
+        panels.append(PanelSpec(f"||e|| [{unit}]",
+                                controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))),
+                                log=True))
         out.append(FigureSpec("error", f"{name}: tracking error e = q - q_d", panels, events,
                               caption="per joint, then its Euclidean norm on a log scale"))
     if "lyapunov" in which:
@@ -305,8 +307,10 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
                 for label in outside
             ]
         v_panel.note = "; ".join(reasons)
-        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
-                              events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
+        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V",
+                              [s_panel, v_panel],
+                              events,
+                              caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
     if "torque" in which:
         panels = []
         limits = np.asarray(model.effortLimit, float) if model is not None else None
@@ -317,14 +321,16 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
                 peak = max(float(np.nanmax(np.abs(r.tau[:, j]))) if r.tau.size else 0.0 for r in results.values())
                 for sign in (1.0, -1.0):
                     panel.traces.append(TraceSpec(
-                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)" if sign > 0 else "",
+                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)"
+                        if sign > 0 else "",
                         np.array([0.0, t_end]), np.array([sign * limit, sign * limit]), "#000000", dash=True,
                         width=1.0, role="limit"))
             else:
                 panel.note = "no effort limit in the URDF" if robot is not None else "effort limits need the robot"
             panels.append(panel)
         out.append(FigureSpec("torque", f"{name}: applied joint torques against the URDF effort limits", panels, events,
-                              caption="dashed: +-effort limit of the joint (peak: largest |tau| of any controller, % of the limit)"))
+                              caption="dashed: +-effort limit of the joint "
+                              "(peak: largest |tau| of any controller, % of the limit)"))
     if "cartesian" in which:
         spec = cartesian_figure(results, robot, colors, name, events, max_points)
         if spec is not None:
@@ -401,7 +407,8 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
                 else f" the run ({longest_phase:.3g} s)"
             )
         )
-    if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
+    if (short and robot is not None and parameterization is not None
+            and parameterization.kind in ("payload_only", "subset", "full")):
         body = next(iter(bodies))
         fixed = [f for f in _fixed_links(robot, body) if f != body]
         if fixed:

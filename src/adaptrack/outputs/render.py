@@ -80,7 +80,8 @@ def render_matplotlib(spec: FigureSpec):
     for ax, panel in zip(axes, spec.panels):
         for tr in panel.traces:
             ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
-                    label=tr.label if tr.label and tr.legend else "_nolegend_", alpha=0.9 if tr.role != "desired" else 1.0)
+                    label=tr.label if tr.label and tr.legend else "_nolegend_",
+                    alpha=0.9 if tr.role != "desired" else 1.0)
         y_range = log_axis(panel)
         if y_range is not None:
             ax.set_yscale("log")

@@ -34,8 +34,8 @@ from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.render import log_axis
 from adaptrack.outputs.report_tables import estimates_table, metrics_tables, scenario_table
 
-__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed", "packed_asset", "page",
-           "run_report_html", "write_run_report"]
+__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed",
+           "packed_asset", "page", "run_report_html", "write_run_report"]
 
 #: Points per plotted series in a report (the PNGs use :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 REPORT_POINTS = 1000
@@ -103,7 +103,8 @@ def figure_json(spec: FigureSpec) -> dict:
     span = (1.0 - gap * (n - 1)) / n
     data: list[dict] = []
     layout: dict[str, Any] = {
-        "title": {"text": html.escape(spec.title) + (f'<br><span style="font-size:11px;color:#555">{html.escape(spec.caption)}'
+        "title": {"text": html.escape(spec.title) + ('<br><span style="font-size:11px;color:#555">'
+                                                      f"{html.escape(spec.caption)}"
                                                       "</span>" if spec.caption else ""),
                   "x": 0.01, "xanchor": "left", "y": 0.995, "yanchor": "top", "font": {"size": 14}},
         "height": height_px,
@@ -299,17 +300,20 @@ _RUN_JS = """
 
 
 def page(title: str, header: str, body: str, scripts: str) -> str:
+    """A whole HTML page: ``title`` (escaped here), then ``header``, ``body`` and ``scripts`` as given (HTML)."""
     return (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n<title>{html.escape(title)}</title>\n'
             f"<style>{_STYLE}</style>\n</head>\n<body>\n<header>{header}</header>\n{body}\n{scripts}\n</body>\n</html>\n")
 
 
 def blob(element_id: str, payload: str) -> str:
+    """``payload`` (text, e.g. base64) in an inert ``<script type="application/octet-stream">`` of id ``element_id``."""
     return f'<script type="application/octet-stream" id="{element_id}">{payload}</script>'
 
 
 class SceneJob:
-    """The report's 3-D animation (the controller under test, the desired motion as a ghost,
-    the payloads while attached) as a job for a figure worker (:mod:`adaptrack.outputs.workers`):
+    """The report's 3-D animation as a job for a figure worker (:mod:`adaptrack.outputs.workers`).
+
+    The controller under test, the desired motion as a ghost, the payloads while attached:
     picklable, and the dearest part of a report (the robot's meshes, meshcat's import, the
     recorded key frames), so that it is built while the run draws and writes everything else.
 
@@ -323,7 +327,10 @@ class SceneJob:
     cost = 1 << 30
 
     def __init__(self, prep, main, fps: float = 10.0):
-        """``prep``: the :class:`~adaptrack.scenario.runner.PreparedRun`; ``main``: its controller under test's result."""
+        """The scene of one run.
+
+        ``prep``: the :class:`~adaptrack.scenario.runner.PreparedRun`; ``main``: its controller under test's result.
+        """
         self.robot = prep.robot
         self.schedule = [(item.payload, item.t_on, item.t_off) for item in prep.payloads]
         # The end-effector paths need no more than 100 samples per second; the animation is

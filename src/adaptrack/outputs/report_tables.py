@@ -21,6 +21,7 @@ __all__ = ["UNITS", "column_label", "estimates_table", "format_value", "html_tab
 
 
 def format_value(value: Any) -> str:
+    """One table cell's HTML: numbers to 6 significant digits, matrices folded, missing values as a dash."""
     if value is None:
         return "&ndash;"
     if isinstance(value, bool):
@@ -67,6 +68,7 @@ def _flatten(value: dict, prefix: str = "") -> dict:
 
 def html_table(columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id: str = "",
            raw: bool = False) -> str:
+    """An HTML table of ``columns`` and ``rows`` (cells through :func:`format_value` unless ``raw``)."""
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = "".join("<tr>" + "".join(f"<td>{v if raw else format_value(v)}</td>" for v in row) + "</tr>" for row in rows)
     ident = f' id="{table_id}"' if table_id else ""
@@ -164,6 +166,7 @@ def metrics_tables(summary: dict) -> str:
 
 
 def scenario_table(outcome, summary: dict) -> str:
+    """The report's "Scenario" section: robot, controller, law, trajectory, simulation and payloads of the run."""
     prep = outcome.prepared
     sc = prep.file.scenario
     controller = prep.controllers[0]
@@ -175,17 +178,20 @@ def scenario_table(outcome, summary: dict) -> str:
         ["description", html.escape(sc.description or "")],
         ["robot", f"{html.escape(str(robot.get('name')))}, {robot.get('dof')} DOF, joints "
                   f"{html.escape(', '.join(robot.get('joints', [])))}"
-                  + (f"; locked: {html.escape(', '.join(robot['locked_joints']))}" if robot.get("locked_joints") else "")],
+                  + (f"; locked: {html.escape(', '.join(robot['locked_joints']))}"
+                     if robot.get("locked_joints") else "")],
         ["controller under test", html.escape(controller.name)
          + (f"; parameterization {html.escape(param.kind)} ({param.size} estimates)" if param is not None else "")
          + (f"; law {html.escape(type(law).__name__)}" if law is not None else "")],
         ["baselines", html.escape(", ".join(c.name for c in prep.controllers[1:]) or "none")],
         ["simulation", f"dt = {sc.simulation.dt:g} s, duration = {sc.simulation.duration:g} s, "
                        f"integrator {html.escape(str(sc.simulation.integrator))}"
-                       + (f", sampled at {sc.simulation.control_rate:g} Hz" if sc.simulation.mode == "sampled" else "")],
+                       + (f", sampled at {sc.simulation.control_rate:g} Hz"
+                          if sc.simulation.mode == "sampled" else "")],
         ["payloads", "<br>".join(
             f"{html.escape(p['name'])}: {p['mass']:g} kg at {html.escape(p['frame'])}, attached {p['t_on']:g} s"
-            + (f", detached {p['t_off']:g} s" if p.get("t_off") is not None else "") for p in summary.get("payloads", []))
+            + (f", detached {p['t_off']:g} s" if p.get("t_off") is not None else "")
+            for p in summary.get("payloads", []))
          or "none"],
         ["seed", str(summary.get("seed"))],
         ["complete", "yes" if summary.get("complete") else '<b class="bad">no (a controller diverged)</b>'],
@@ -196,6 +202,7 @@ def scenario_table(outcome, summary: dict) -> str:
 
 
 def estimates_table(summary: dict) -> str:
+    """The controller under test's estimates (initial, final, true) as an HTML table; empty without estimates."""
     params = summary.get("parameters") or {}
     if not params:
         return ""
@@ -206,4 +213,5 @@ def estimates_table(summary: dict) -> str:
 
 
 def is_number(value: Any) -> bool:
+    """Whether ``value`` is a finite int or float (not a bool)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

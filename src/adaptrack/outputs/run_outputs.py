@@ -22,7 +22,8 @@ if TYPE_CHECKING:
     from adaptrack.outputs.workers import PlotWorkers
     from adaptrack.scenario.runner import PreparedRun, RunOutcome
 
-__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table", "summary", "write_outputs"]
+__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table",
+           "summary", "write_outputs"]
 
 
 def _versions() -> dict[str, str]:
@@ -75,7 +76,10 @@ def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
 
 
 def summary(outcome: RunOutcome) -> dict:
-    """The ``summary.json`` content (after the run's integration-accuracy estimates: :meth:`~adaptrack.scenario.runner.RunOutcome.settle`)."""
+    """The ``summary.json`` content.
+
+    After the run's integration-accuracy estimates: :meth:`~adaptrack.scenario.runner.RunOutcome.settle`.
+    """
     outcome.settle()
     prep = outcome.prepared
     sc = prep.file.scenario
@@ -122,7 +126,8 @@ def summary(outcome: RunOutcome) -> dict:
         p = item.payload
         payloads.append(
             {"name": p.name, "frame": p.frame, "mass": p.mass, "com": list(p.com),
-             "inertia": [list(r) for r in p.inertia], "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
+             "inertia": [list(r) for r in p.inertia],
+             "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
              "t_on": item.t_on, "t_off": None if math.isinf(item.t_off) else item.t_off}
         )
     return {
@@ -139,7 +144,8 @@ def summary(outcome: RunOutcome) -> dict:
             "locked_joints": list(robot.locked_joints), "dof": robot.nv, "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator,
+        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration,
+                       "integrator": sc.simulation.integrator,
                        "gravity": list(sc.simulation.gravity),
                        **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
                            "adaptation_integrator": sc.simulation.adaptation_integrator}
@@ -353,7 +359,6 @@ def write_outputs(
         OutputError: The outputs could not be written (nothing changed).
     """
     prep = outcome.prepared
-    outputs = prep.file.scenario.outputs
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
     try:

@@ -49,8 +49,10 @@ def render_job(spec) -> bytes:
 
 
 def _import_matplotlib() -> None:
-    """Import what drawing needs (matplotlib's import is most of a first figure's cost; a warm-up
-    drawing was measured to save nothing on the figures after it).
+    """Import what drawing needs.
+
+    Matplotlib's import is most of a first figure's cost; a warm-up drawing was measured to save
+    nothing on the figures after it.
     """
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
@@ -212,8 +214,9 @@ class PlotWorkers:
                 self._feeder.start()
 
     def on_result(self, prepared, *, scene: bool = False):
-        """``on_result`` for :meth:`PreparedRun.execute <adaptrack.scenario.runner.PreparedRun.execute>`:
-        each figure goes to the workers as soon as the results it shows are final.
+        """``on_result`` for :meth:`PreparedRun.execute <adaptrack.scenario.runner.PreparedRun.execute>`.
+
+        Each figure goes to the workers as soon as the results it shows are final.
 
         Those of the controller under test alone (estimates, identification) as soon as its
         run has ended, the others once the last controller's has (while the
