@@ -125,7 +125,10 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
 
 
 def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> Fourier:
-    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones (or, deferred, the start)."""
+    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones.
+
+    Or, deferred, the start.
+    """
     spec = file.scenario.trajectory
     nv = robot.nv
     model = robot.model
@@ -409,7 +412,8 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
                 if unexplained:
                     raise file.error(
                         f"{where}.combinations",
-                        f"the combinations do not determine the torque: {_format_names(unexplained)} enter the dynamics "
+                        "the combinations do not determine the torque: "
+                        f"{_format_names(unexplained)} enter the dynamics "
                         "in ways the combinations leave unexplained (add a combination, or change the coefficients)",
                     )
             return lumped

@@ -99,7 +99,8 @@ def _model_word(value: Any) -> Any:
         return "true"
     if value is False:
         raise ValueError(
-            "got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}"
+            "got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, "
+            "{urdf: PATH}"
         )
     return value
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Union
+from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict as PydanticStrict
 
@@ -53,7 +53,7 @@ PlainName = Annotated[str, BeforeValidator(_name_without_path)]
 Number = Real
 Vector = list[Real]
 Matrix = list[list[Real]]
-GainValue = Union[Real, Vector, Matrix]
+GainValue = Real | Vector | Matrix
 
 
 class Strict(BaseModel):
