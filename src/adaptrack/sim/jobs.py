@@ -123,7 +123,10 @@ class RunJobs:
 
 
 def progress_with_check(check: Callable[[int, int], None] | None, progress: Callable[[int, int], None] | None):
-    """``progress(done, total)`` that first calls ``check`` (which may raise :class:`Cancelled`); either may be ``None``."""
+    """``progress(done, total)`` that first calls ``check`` (which may raise :class:`Cancelled`).
+
+    Either may be ``None``.
+    """
     if check is None:
         return progress
     if progress is None:

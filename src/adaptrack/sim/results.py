@@ -1,7 +1,8 @@
 r"""Simulation results: arrays, metrics and export.
 
 A :class:`Result` holds the logged signals of one run (one row per time sample) and computes
-its metrics; :meth:`Result.to_csv` writes them atomically (:mod:`adaptrack.io.atomic`). What a run logs is held once (the
+its metrics; :meth:`Result.to_csv` writes them atomically (:mod:`adaptrack.io.atomic`). What a
+run logs is held once (the
 state and torque arrays of the loop, no copies); what follows from it (desired motion, errors,
 the truth per sample) is computed on access (:mod:`adaptrack.sim.signals`), and the metrics and
 files read it a block of rows at a time.
@@ -173,7 +174,7 @@ def _rmse_rows(values, start: int, stop: int) -> tuple[float, np.ndarray]:
 
 @dataclass
 class Result:
-    """Logged signals of one closed-loop run; row k is time ``time[k]``.
+    r"""Logged signals of one closed-loop run; row k is time ``time[k]``.
 
     Attributes:
         controller: Controller label.
@@ -185,7 +186,7 @@ class Result:
             logged state).
         q_d, dq_d: Desired positions and velocities, shape (N, nv).
         e: Position error :math:`q - q_d`, shape (N, nv).
-        s: Filtered error :math:`\\dot e + \\Lambda e`, shape (N, nv).
+        s: Filtered error :math:`\dot e + \Lambda e`, shape (N, nv).
 
             ``q_d``, ``dq_d``, ``e``, ``s`` and ``theta_true`` of a simulated run are
             :class:`~adaptrack.sim.signals.Signal` objects: array-likes computed from the logged
@@ -197,7 +198,7 @@ class Result:
         theta_hat: Adapted estimates, shape (N, p), or ``None``.
         theta_true: True values of the adapted parameters (per sample: payloads change them),
             shape (N, p), or ``None``.
-        V: Lyapunov function :math:`\\tfrac12 s^TMs + \\tfrac12\\tilde\\phi^T\\Gamma^{-1}\\tilde\\phi`,
+        V: Lyapunov function :math:`\tfrac12 s^TMs + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi`,
             shape (N,), when the truth lies in the controller's parameterization; else ``None``.
         phase: Index of the payload phase of each sample, shape (N,).
         event_times: Times at which the plant's payloads changed [s].
@@ -327,7 +328,7 @@ class Result:
 
         header = ["time"]
         columns = [lambda r: self.time[r][:, None]]
-        for j, joint in enumerate(self.joint_names):
+        for joint in self.joint_names:
             header += [f"q_{joint}", f"dq_{joint}", f"q_d_{joint}", f"e_{joint}", f"s_{joint}", f"tau_{joint}"]
         columns.append(lambda r: _joint_columns(self, r))
         if self.theta_hat is not None:

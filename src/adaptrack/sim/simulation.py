@@ -303,7 +303,10 @@ class Simulation:
         return result
 
     def compute_diagnostics(self, result: Result, stride: float = 0.01) -> Diagnostics | None:
-        """Post-hoc diagnostics of ``result`` every ``stride`` [s] (:func:`adaptrack.sim.diagnostics.compute_diagnostics`)."""
+        """Post-hoc diagnostics of ``result`` every ``stride`` [s].
+
+        See :func:`adaptrack.sim.diagnostics.compute_diagnostics`.
+        """
         from adaptrack.sim.diagnostics import compute_diagnostics
 
         return compute_diagnostics(self, result, stride)

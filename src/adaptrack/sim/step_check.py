@@ -65,16 +65,16 @@ def closed_loop_modes(controller, plant_dynamics, q, dq, q_d, dq_d, ddq_d) -> np
 
 @dataclass(frozen=True)
 class StepReport:
-    """The step check of one controller on one plant.
+    r"""The step check of one controller on one plant.
 
     Attributes:
         dt: The step [s].
-        mode: The fastest closed-loop mode :math:`\\lambda` [1/s] (complex).
+        mode: The fastest closed-loop mode :math:`\lambda` [1/s] (complex).
         phase: Payload phase where it occurs.
-        ratio: :math:`dt\\,|\\lambda|`.
-        growth: :math:`\\max |R(\\lambda dt)|` over the damped modes (> 1: RK4 unstable).
+        ratio: :math:`dt\,|\lambda|`.
+        growth: :math:`\max |R(\lambda dt)|` over the damped modes (> 1: RK4 unstable).
         stable_dt: Largest step [s] at which RK4 is stable for every damped mode.
-        accurate_dt: Step [s] with :math:`dt|\\lambda| = 0.5` for the fastest mode.
+        accurate_dt: Step [s] with :math:`dt|\lambda| = 0.5` for the fastest mode.
     """
 
     dt: float
@@ -96,7 +96,8 @@ class StepReport:
         lam = self.mode
         mode = f"{lam.real:.4g}{lam.imag:+.4g}i 1/s" if abs(lam.imag) > 1e-9 * abs(lam) else f"{lam.real:.4g} 1/s"
         where = f" (payload phase {self.phase})" if self.phase else ""
-        head = f"{prefix}fastest closed-loop mode lambda = {mode}{where}, dt * |lambda| = {_ratio(self.ratio, RK4_ACCURACY_LIMIT)}"
+        head = (f"{prefix}fastest closed-loop mode lambda = {mode}{where}, "
+                f"dt * |lambda| = {_ratio(self.ratio, RK4_ACCURACY_LIMIT)}")
         if not self.stable:
             return (f"{head}: RK4 is unstable at dt = {self.dt:g} s (growth {self.growth:.3g} per step); "
                     f"use dt <= {self.accurate_dt:.3g} s for accuracy (stability needs dt < {self.stable_dt:.3g} s), "
@@ -133,7 +134,7 @@ def _stable_dt(modes: np.ndarray, dt: float) -> float:
 
 
 def check_closed_loop_step(dt: float, controller, plant, trajectory, q0, dq0, *, context: str = "") -> StepReport:
-    """Check ``dt`` against every payload phase's closed loop at the initial state; warn or refuse.
+    r"""Check ``dt`` against every payload phase's closed loop at the initial state; warn or refuse.
 
     Args:
         dt: Integration step [s].
@@ -150,7 +151,7 @@ def check_closed_loop_step(dt: float, controller, plant, trajectory, q0, dq0, *,
         StiffnessError: RK4 unstable for a damped mode of some phase.
 
     Warns:
-        StiffnessWarning: :math:`dt|\\lambda| > 0.5` for the fastest mode.
+        StiffnessWarning: :math:`dt|\lambda| > 0.5` for the fastest mode.
     """
     q_d, dq_d, ddq_d = trajectory.evaluate(0.0)
     q0, dq0 = np.asarray(q0, float), np.asarray(dq0, float)
