@@ -110,8 +110,10 @@ def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[s
     layout = {"title": {"text": html.escape(title), "x": 0.01, "xanchor": "left", "font": {"size": 14}},
               "height": 360, "margin": {"l": 80, "r": 230, "t": 50, "b": 50}, "plot_bgcolor": "white",
               "xaxis": xaxis,
-              "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444", "mirror": True},
-              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"}, "hovermode": "closest",
+              "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444",
+                        "mirror": True},
+              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"},
+              "hovermode": "closest",
               "annotations": [{"text": html.escape(note), "xref": "paper", "yref": "paper", "x": 1.01, "y": 0.0,
                                "xanchor": "left", "yanchor": "bottom", "showarrow": False,
                                "font": {"size": 10, "color": "#b00020"}}] if note else []}

@@ -7,7 +7,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["MAX_SWEEP_RUNS", "METRICS", "Distribution", "Linspace", "MonteCarlo", "PlotSpec", "RunSpec", "Sweep", "SweepOutputs"]
+__all__ = ["MAX_SWEEP_RUNS", "METRICS", "Distribution", "Linspace", "MonteCarlo", "PlotSpec", "RunSpec", "Sweep",
+           "SweepOutputs"]
 
 METRICS = ("rmse", "rmse_last5", "max_abs_error", "completed")
 #: Most runs a sweep may have (grid points times Monte-Carlo draws).
@@ -40,8 +41,9 @@ class Linspace(_Strict):
 
 
 class Distribution(_Strict):
-    """One of ``uniform: [low, high]``, ``normal: [mean, std]``, ``integers: [low, high]``
-    (inclusive) or ``choice: [values...]``.
+    """One of ``uniform: [low, high]``, ``normal: [mean, std]``, ``integers: [low, high]``, ``choice: [...]``.
+
+    ``integers`` includes both ends.
     """
 
     uniform: tuple[float, float] | None = None

@@ -459,7 +459,10 @@ EXIT_NOT_OK = 3
 
 
 def main(args) -> int:
-    """``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots] [--resume] [--strict]``."""
+    """The ``adaptrack sweep`` command.
+
+    ``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots] [--resume] [--strict]``.
+    """
     file = load_sweep(args.sweep)
     if args.workers is not None and args.workers < 1:
         raise AdaptrackError("--workers must be >= 1")
@@ -478,7 +481,8 @@ def main(args) -> int:
     for row in table:
         if row["status"] != "ok":
             print(
-                f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}"
+                f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): "
+                f"{row['status']}: {row['message']}"
             )
     print(f"wrote {out / 'results.csv'}")
     not_ok = sum(n for s, n in status.items() if s != "ok")
