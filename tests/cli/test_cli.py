@@ -439,7 +439,8 @@ def test_show_prints_every_default(capsys):
     assert shown["controller"]["adaptation"]["law"] == "gradient"
     assert shown["controller"]["initial_estimates"]["source"] == "nominal"
     assert shown["controller"]["initial_estimates"]["scale"] == 1.0
-    assert shown["outputs"]["plots"] == ["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]
+    assert shown["outputs"]["plots"] == ["tracking", "error", "lyapunov", "torque", "cartesian", "estimates",
+                                         "identification"]
     assert shown["outputs"]["report"] is True
     assert shown["outputs"]["folder"] is None
     assert shown["payloads"] == [] and shown["compare"] == [] and shown["seed"] == 0

@@ -49,7 +49,10 @@ class HandWrittenComputedTorque(Controller):
 
 
 class OldComputedTorque(Controller):
-    """The 0.2 ``ComputedTorque`` (frozen Slotine-Li), its operations copied: what fixed_model must equal bit for bit."""
+    """The 0.2 ``ComputedTorque`` (frozen Slotine-Li), its operations copied.
+
+    What fixed_model must equal bit for bit.
+    """
 
     name = "old"
 
@@ -171,7 +174,8 @@ def _two_link(tmp_path, compare, controller_extra: str = "", duration: float = 1
 
 
 def test_summary_records_each_controllers_model_and_gains(tmp_path):
-    path = _two_link(tmp_path, ["computed_torque", {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
+    path = _two_link(tmp_path,
+                     ["computed_torque", {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
                                 {"type": "pd", "gains": {"K_p": [50.0, 30.0], "K_v": [8.0, 5.0]}},
                                 {"type": "fixed_model", "model": True}],
                      controller_extra="  model: {perturbed: {relative: 0.1, seed: 2}}\n")

@@ -18,7 +18,7 @@ def test_fourier_formula_and_derivatives():
     q, dq, ddq = traj.sample(t)
     wf = 2 * np.pi * 0.2
     j, expected = 0, 0.1
-    for l, (a, b) in enumerate(zip(traj.a[j], traj.b[j]), start=1):
+    for l, (a, b) in enumerate(zip(traj.a[j], traj.b[j]), start=1):  # noqa: E741 - l: the harmonic
         expected = expected + a / (wf * l) * np.sin(wf * l * t) - b / (wf * l) * np.cos(wf * l * t)
     assert np.allclose(q[:, 0], expected, atol=1e-14)
     h = t[1] - t[0]

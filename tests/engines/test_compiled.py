@@ -204,7 +204,8 @@ def _sampled(*overrides):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],  # ends between two samples
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
+         "plant.torque_noise=0.05"],
     ],
 )
 def test_sampled_loop_compiled_equals_reference(overrides):
@@ -245,8 +246,10 @@ def test_sampled_divergence_compiled_equals_reference():
 
 @pytest.mark.parametrize("name, overrides", [("panda_payload.yaml", ["simulation.duration=2.0"]),
                                              ("two_link.yaml", ["simulation.duration=2.0", "compare=[fixed_model]"]),
-                                             ("panda_payload_swap.yaml", ["simulation.duration=3.0", "payloads.0.attach=1.0",
-                                                                          "payloads.0.detach=2.0", "payloads.1.attach=2.0"])])
+                                             ("panda_payload_swap.yaml",
+                                              ["simulation.duration=3.0", "payloads.0.attach=1.0",
+                                                                          "payloads.0.detach=2.0",
+                                                                          "payloads.1.attach=2.0"])])
 def test_fixed_model_compiled_equals_reference(name, overrides):
     # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
     from adaptrack.control import FixedModel

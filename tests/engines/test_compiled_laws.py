@@ -197,7 +197,8 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     # The native loop holds the plain loops only: it refuses the modified laws, auto takes numba.
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param)), Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
+                _sim(lambda param: PhysicallyConsistent(param)),
+                Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
         assert isinstance(engine("native").plan(sim.problem()), str)
         assert sim.plan.engine == "numba"
 

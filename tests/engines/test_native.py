@@ -205,7 +205,8 @@ def test_one_dof_regressor_plan(bridge, get_robot):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
+         "plant.torque_noise=0.05"],
     ],
 )
 def test_sampled_native_equals_python_loop(bridge, overrides):
@@ -379,7 +380,8 @@ def test_off_mode_and_status(bridge):
     code = (
         "from adaptrack import native; from adaptrack.scenario.runner import prepare; "
         "from adaptrack.scenario.files import load_scenario; "
-        "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
+        "s = prepare(load_scenario('scenarios/two_link.yaml', "
+        "['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
         "s.run(); print(native.bridge() is None, s.last_plan.engine)"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
@@ -441,7 +443,8 @@ def _plan_cases():
         "scalar": lambda: _scenario_sim("lesson.yaml", "simulation.duration=2.0"),
         "sampled columns": lambda: _sampled("simulation.duration=1.0", "plant.sensor_noise.q=1e-4",
                                             "plant.torque_noise=0.05"),
-        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5", "simulation.mode=sampled",
+        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5",
+                                              "simulation.mode=sampled",
                                               "simulation.control_rate=500", "plant.torque_noise=0.02"),
     }
 

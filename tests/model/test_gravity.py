@@ -30,7 +30,8 @@ def _gravity_by_potential(model, q, gamma, h=1e-6):
 
 @pytest.mark.parametrize("gravity", [[0.0, 0.0, 0.0], [0.0, 0.0, -1.62], [3.0, -2.0, -9.81]])
 def test_gravity_reaches_plant_controllers_and_regressor(gravity):
-    prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.gravity={gravity}", "simulation.duration=0.1",
+    prep = prepare(load_scenario(SCENARIOS / "two_link.yaml",
+                                 [f"simulation.gravity={gravity}", "simulation.duration=0.1",
                                                                "compare=[fixed_model, computed_torque, pd_gravity]"]))
     gamma = np.array(gravity)
     q = np.array([0.4, -1.1])
@@ -53,7 +54,8 @@ def test_gravity_reaches_plant_controllers_and_regressor(gravity):
 
 def test_zero_gravity_lets_plain_pd_regulate_exactly():
     # A vertical-plane arm: plain PD holds a set point with an offset under gravity, none without it.
-    base = ["trajectory.type=setpoint", "trajectory.position=[0.3, 0.5]", "trajectory.sines=null", "trajectory.offsets=null",
+    base = ["trajectory.type=setpoint", "trajectory.position=[0.3, 0.5]", "trajectory.sines=null",
+            "trajectory.offsets=null",
             "robot.initial_q=[0.3, 0.5]", "simulation.duration=3.0", "controller.type=pd", "compare=[]"]
     offsets = {}
     for g in ("[0, 0, 0]", "[0, 0, -9.81]"):

@@ -183,7 +183,8 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
         cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")
         assert cursors == pytest.approx([t] * len(ALL_PLOTS), abs=1e-9)
         root = np.array(pg.js("() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
-                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4, 4).T
+                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4,
+                                                                                                                   4).T
         q_t = np.array([np.interp(t, time, q[:, j]) for j in range(q.shape[1])])
         pin.forwardKinematics(robot.model, data, q_t)
         pin.updateGeometryPlacements(robot.model, data, gmodel, gdata)

@@ -77,7 +77,8 @@ def test_warns_when_the_tracking_error_is_integration_error(tmp_path):
     # Computed torque on the exact model: after the start-up transient the tracking error is the
     # integration error itself, so the estimate is about 100 % of it and the run says so.
     proc = subprocess.run([sys.executable, "-m", "adaptrack", "run", SCENARIOS / "two_link.yaml", "--out", tmp_path,
-                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set", "simulation.duration=8",
+                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set",
+                           "simulation.duration=8",
                            "--set", "controller.type=computed_torque", "--set", "compare=[]"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -111,7 +111,8 @@ def swap(tmp_path_factory):
     out = tmp_path_factory.mktemp("swap")
     proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--no-report",
                 "--set", "simulation.duration=4.0",
-                "--set", "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
+                "--set",
+                "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
                 "--set", "compare=[fixed_model, computed_torque]")
     assert proc.returncode == 0, proc.stderr
     return proc, out, json.loads((out / "summary.json").read_text())
