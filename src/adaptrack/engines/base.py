@@ -18,8 +18,15 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from adaptrack.control import Controller
+    from adaptrack.control.trajectories import Trajectory
+    from adaptrack.engines.mujoco_plant import MujocoPlant
+    from adaptrack.engines.plant import Plant
 
 __all__ = ["CHUNK_STEPS", "Divergence", "Engine", "LoopOutcome", "Plan", "Problem"]
 
@@ -54,9 +61,9 @@ class Problem:
             run is on it (then only the ``mujoco`` engine applies), else ``None``.
     """
 
-    controller: object
-    plant: object
-    trajectory: object
+    controller: Controller
+    plant: Plant
+    trajectory: Trajectory
     joint_names: tuple[str, ...]
     dt: float
     n_samples: int
@@ -70,7 +77,7 @@ class Problem:
     noise: tuple = (None, None, None)
     ideal: bool = True
     bound: float | None = None
-    mujoco_plant: object | None = None
+    mujoco_plant: MujocoPlant | None = None
 
     @property
     def nv(self) -> int:

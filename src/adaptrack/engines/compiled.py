@@ -238,6 +238,8 @@ class CompiledGradient:
     (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``numba`` and ``native`` engines.
     """
 
+    joint: int | None  # the body plan's one joint, else None
+
     def __init__(self, controller):
         if controller.declaration.form == "fixed_model":
             self._init_known(controller)
@@ -299,11 +301,11 @@ class CompiledGradient:
             layout.view(ws, O_SEL)[:] = param.columns
         elif plan == PLAN_BASIS:
             layout.view(ws, O_SEL)[:] = param.basis.reshape(-1)
-        if plan == PLAN_BODY:
+        if bodies is not None:  # plan == PLAN_BODY
             layout.view(ws, O_BKN)[:] = bodies.viscous
         self.layout, self.ws, self.plan = layout, ws, plan
         self.nv, self.p = nv, p
-        if plan == PLAN_BODY:
+        if bodies is not None:  # plan == PLAN_BODY
             self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
         else:
             self.model, self.data, self.joint = dyn.model, dyn.data, None
@@ -521,7 +523,7 @@ class CompiledGradient:
                 progress(base + stop - 1, n - 1)
         return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
 
-    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
+    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float | None) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""
         ws = self.ws
         ws[H_PERIOD] = period

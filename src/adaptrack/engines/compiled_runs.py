@@ -154,7 +154,9 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     x0 = problem.initial_state()
     states = np.empty((n, x0.size))
     torques = np.empty((n, nv))
@@ -181,7 +183,9 @@ def _sampled_start(problem: Problem):
     """
     nv, n = problem.nv, problem.n_samples
     workspace = workspace_for(problem.controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     workspace.bind_sampled(problem.control_steps * problem.dt, problem.torque_limits, problem.bound)
     x0 = problem.initial_state()
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
@@ -205,7 +209,9 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     loop = general_loop_for(controller, workspace)
     loop.bind_realistic(problem.torque_limits, problem.bound)
     x0 = problem.initial_state()

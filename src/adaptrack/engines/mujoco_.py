@@ -156,6 +156,7 @@ class MujocoEngine(Engine):
             phase_steps=problem.plant.phase_steps,
         )
         rate = problem.control_rate
+        assert rate is not None  # the MuJoCo plant runs sampled (mujoco_plant_for)
         states, torques, commands, bad = mujoco_loop(run, problem.mujoco_plant, problem.trajectory, rate, progress)
         info = {"step_timing": step_timing(run.step_controller)}
         if bad >= 0:

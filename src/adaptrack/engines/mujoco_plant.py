@@ -47,6 +47,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -201,6 +202,7 @@ def mujoco_urdf(robot: Robot) -> str:
         import pinocchio as pin
 
         full = pin.buildModelFromUrdf(str(robot.urdf_path))
+        assert reference is not None  # set with the locked joints (Robot.lock)
         full_names = {name: float(reference[full.joints[full.getJointId(name)].idx_q]) for name in robot.locked_joints}
     for joint in root.iter("joint"):
         name = joint.get("name")
@@ -223,11 +225,12 @@ def mujoco_urdf(robot: Robot) -> str:
 
 def _child_links(urdf_text: str) -> dict[str, str]:
     root = ET.fromstring(urdf_text)
-    out = {}
+    out: dict[str, str] = {}
     for joint in root.iter("joint"):
         child = joint.find("child")
-        if child is not None and joint.get("name"):
-            out[joint.get("name")] = child.get("link")
+        name = joint.get("name")
+        if child is not None and name:
+            out[name] = cast(str, child.get("link"))  # <child link=...> is required (the URDF parsed)
     return out
 
 

@@ -53,7 +53,7 @@ from adaptrack.engines.native_bridge import Bridge, NativeUnavailable
 try:  # POSIX file locks guard the shared cache
     import fcntl
 except ImportError:  # pragma: no cover - Windows
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]  # a missing optional module
 
 SOURCE = Path(__file__).with_name("_native.cpp")
 MODES = ("auto", "build", "off")

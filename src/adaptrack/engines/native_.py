@@ -45,7 +45,9 @@ class NativeEngine(Engine):
 
         bridge = native.bridge(wait=False)
         if plan.name == "scalar":
-            return scalar_model(problem).run(problem, progress, bridge)
+            scalar = scalar_model(problem)
+            assert scalar is not None  # the plan says it applies
+            return scalar.run(problem, progress, bridge)
         if problem.sampled:
             return run_compiled_sampled(problem, bridge, progress)
         return run_compiled_continuous(problem, bridge, progress)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +56,10 @@ class Bridge:
     the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient` and the run's arrays
     (C-contiguous float64) by address; see ``_native.cpp`` for what each does.
     """
+
+    _rk4_loop: Any  # the loops' ctypes functions, set from ``signatures`` in __init__
+    _sampled_loop: Any
+    _scalar_loop: Any
 
     def __init__(self, path: Path):
         self.path = path

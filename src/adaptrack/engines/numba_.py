@@ -54,7 +54,9 @@ class NumbaEngine(Engine):
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         if plan.name == "scalar":
-            return guarded(scalar_model(problem).run, problem, progress)
+            scalar = scalar_model(problem)
+            assert scalar is not None  # the plan says it applies
+            return guarded(scalar.run, problem, progress)
         if compiled_refusal(problem) is not None:
             return guarded(run_compiled_general_sampled if problem.sampled else run_compiled_general, problem, progress)
         if problem.sampled:

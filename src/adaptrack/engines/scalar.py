@@ -12,11 +12,15 @@ bridge's ``adaptrack_scalar_loop`` (C++, the same operations in the same order).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from adaptrack.engines.base import Divergence, LoopOutcome, Problem
 from adaptrack.engines.compiled import kernels
+
+if TYPE_CHECKING:
+    from adaptrack.control import SlotineLi
 
 __all__ = ["ScalarModel", "scalar_model"]
 
@@ -82,10 +86,11 @@ def scalar_model(problem: Problem) -> ScalarModel | None:
 
     The caller has checked that the compiled loops accept the controller (gradient law, plain).
     """
-    controller = problem.controller
+    controller = cast("SlotineLi", problem.controller)  # when the form is slotine_li (checked next)
     declared = controller.declaration
     if problem.nv != 1 or problem.sampled or not problem.ideal or declared.form != "slotine_li":
         return None
+    assert declared.law is not None  # an adaptive form declares its law
     gain = declared.law.gain
     if gain is None or np.count_nonzero(gain - np.diag(np.diag(gain))) != 0:
         return None
