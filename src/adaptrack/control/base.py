@@ -9,11 +9,15 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adaptrack.control.gains import Gains
 from adaptrack.control.laws.base import LawDeclaration
+
+if TYPE_CHECKING:
+    from adaptrack.model.model_choice import ModelChoice
 
 __all__ = ["Controller", "ControllerDeclaration", "TrackingErrors"]
 
@@ -81,6 +85,8 @@ class Controller(ABC):
     #: The equations this class implements (see :class:`ControllerDeclaration`); a subclass that
     #: redefines the update without saying what it is becomes ``"custom"``.
     form: str = "custom"
+    #: The model it believes, when a scenario built it (set there; no class default: read with getattr).
+    model_choice: ModelChoice
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

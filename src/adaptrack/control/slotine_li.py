@@ -29,6 +29,8 @@ saturates.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import pinocchio as pin
 
@@ -96,7 +98,7 @@ class SlotineLi(Controller):
         # Same memory layout as Parameterization.adapted_regressor's result (a column selection
         # is Fortran-ordered, a basis product C-ordered): BLAS sums in a layout-dependent order,
         # and the hot path must reproduce it bit for bit.
-        order = "F" if parameterization.columns is not None else "C"
+        order: Literal["F", "C"] = "F" if parameterization.columns is not None else "C"
         self._adapted = np.empty((nv, size), order=order)
         self._known_tau = np.empty(nv)
         # General path (laws with context or internal states, robust, saturation awareness).
@@ -135,6 +137,7 @@ class SlotineLi(Controller):
         settings: dict = {}
         if self.robust is not None:
             robust = self.robust
+            assert robust.center is not None  # set to the initial estimates at construction
             settings.update(
                 sigma=float(robust.sigma), deadzone=float(robust.deadzone), center=robust.center.copy(),
                 lower=None if robust.lower is None else robust.lower.copy(),
@@ -142,6 +145,7 @@ class SlotineLi(Controller):
                 physical_floor=robust.physical_floor,
             )
         if self.saturation_aware:
+            assert self.torque_limits is not None  # required with saturation_aware (__init__)
             settings["torque_limits"] = self.torque_limits.copy()
         return ControllerDeclaration(self.form, self.n_states, self.law.declaration, modifications, settings)
 

@@ -11,6 +11,7 @@ import time as _time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +61,7 @@ class SineSum(Trajectory):
                 raise InvalidParameter(f"sines: joint {j} has mismatched amplitude/omega/phase lists")
         values = [
             *self.offsets,
-            *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [[]]),
+            *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [np.zeros(0)]),
         ]
         if not np.all(np.isfinite(values)):
             raise InvalidParameter("sines: every amplitude, frequency, phase and offset must be finite")
@@ -368,7 +369,7 @@ def optimize_fourier(
 
     rng = np.random.default_rng(seed)
     started = _time.perf_counter()
-    state = {"evals": 0, "best": np.inf, "x": None, "stopped": "converged"}
+    state: dict[str, Any] = {"evals": 0, "best": np.inf, "x": None, "stopped": "converged"}
 
     def tracked(x):
         if state["evals"] >= iterations:

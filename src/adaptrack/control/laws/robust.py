@@ -31,6 +31,7 @@ Applied by :class:`~adaptrack.control.SlotineLi` around the law's rate, in this 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -102,6 +103,7 @@ class Robust:
     def check_initial(self, phi0: np.ndarray, names) -> None:
         """Initial estimates must satisfy the projection constraints."""
         if self.lower is not None:
+            assert self.upper is not None  # given together (__post_init__)
             bad = np.flatnonzero((phi0 < self.lower) | (phi0 > self.upper))
             if bad.size:
                 i = int(bad[0])
@@ -137,9 +139,12 @@ class Robust:
             out = ((phi >= self.upper) & (rate > 0)) | ((phi <= self.lower) & (rate < 0))
             rate[out] = 0.0
         if self.physical_floor is not None:  # last: physical consistency has the last word
+            assert self.body_index is not None  # required with the floor (__post_init__)
             J = physical.pseudo_inertia(phi[self.body_index])
             values, vectors = np.linalg.eigh(J)
-            normals, targets, weights = [], [], []
+            normals: list[np.ndarray] = []
+            targets: Any = []  # floats, then their array
+            weights: Any = []
             layer = (
                 self.physical_layer
                 if self.physical_layer is not None
