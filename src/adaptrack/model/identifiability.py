@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -213,7 +214,7 @@ def base_parameters(
     alive = norms > 1e-12 * scale
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
-    R = np.linalg.qr(Wn, mode="r")  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without importing scipy
+    R = cast(np.ndarray, np.linalg.qr(Wn, mode="r"))  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without scipy
     diag = (
         np.abs(np.diag(R))
         if R.shape[0] >= R.shape[1]
@@ -322,7 +323,7 @@ def row_space_projector(regressors: np.ndarray | Sequence[np.ndarray], rtol: flo
     if W.shape[0] > 2 * W.shape[1]:
         # A long stack: the triangular factor of W = QR has W's singular values and right
         # singular vectors; its SVD is (p, p) instead of (rows, p).
-        W = np.linalg.qr(W, mode="r")
+        W = cast(np.ndarray, np.linalg.qr(W, mode="r"))  # mode "r": R alone (NumPy's stubs say a QRResult)
     _, s, vt = np.linalg.svd(W, full_matrices=False)
     keep = s > rtol * (s[0] if s.size and s[0] > 0 else 1.0)
     V = vt[keep].T

@@ -94,9 +94,9 @@ def urdf_mimic_joints(urdf_path: Path) -> dict[str, str]:
     except ET.ParseError as exc:
         raise ModelError(f"{urdf_path}: not valid XML ({exc})") from exc
     return {
-        joint.get("name", "?"): joint.find("mimic").get("joint", "?")
+        joint.get("name", "?"): mimic.get("joint", "?")
         for joint in root.iter("joint")
-        if joint.find("mimic") is not None
+        if (mimic := joint.find("mimic")) is not None
     }
 
 
@@ -160,8 +160,8 @@ class Payload:
 
     frame: str
     mass: float
-    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    inertia: tuple[tuple[float, float, float], ...] = ((0.0,) * 3,) * 3
+    com: tuple[float, ...] = (0.0, 0.0, 0.0)  # 3 entries (checked)
+    inertia: tuple[tuple[float, float, float], ...] | np.ndarray = ((0.0,) * 3,) * 3  # stored as tuples
     shape: tuple[str, tuple[float, ...]] | None = None
     name: str = "payload"
 

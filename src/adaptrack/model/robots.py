@@ -191,6 +191,7 @@ class Robot:
             try:
                 full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
                 if self.locked_joints:
+                    assert self.lock_reference is not None  # set with the locked joints
                     ids = [full.getJointId(j) for j in self.locked_joints]
                     _, (visual, collision) = lock_joints(full, ids, self.lock_reference, [visual, collision])
             except (RuntimeError, ValueError) as exc:
