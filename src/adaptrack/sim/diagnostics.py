@@ -7,6 +7,8 @@ within the identifiable and the excited subspaces, and the pseudo-inertia of eve
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from adaptrack.control import SlotineLi
@@ -98,7 +100,7 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         if block == m:  # one block: the whole stack, as row_space_projector takes it
             triangular = rows.reshape(-1, space.size)
         else:  # W = QR block by block: [R; rows] has the same row space and singular values
-            triangular = np.linalg.qr(np.vstack([triangular, rows.reshape(-1, space.size)]), mode="r")
+            triangular = cast(np.ndarray, np.linalg.qr(np.vstack([triangular, rows.reshape(-1, space.size)]), mode="r"))
         # Parameter error in the full space, per diagnostic instant.
         theta_hat_full = result.theta_hat[at] @ param.basis.T + param.known
         error_full = theta_hat_full - truth[result.phase[at]]
@@ -112,6 +114,8 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         at = idx[b0 : b0 + block]
         error_full = result.theta_hat[at] @ param.basis.T + param.known - truth[result.phase[at]]
         excited[b0 : b0 + at.size] = np.linalg.norm(error_full @ projector, axis=1)
+    bodies: tuple[str, ...]
+    physical_note: str | None
     bodies, physical_note = (), "base parameters: a base vector is a representative of its class, not a physical body"
     if param.kind != "base":
         bodies = tuple(space.body_names[b] for b in adapted_bodies)

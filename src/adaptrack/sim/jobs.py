@@ -56,6 +56,7 @@ class _Deferred:
 
     def __init__(self, jobs: RunJobs, job: Callable):
         self._jobs, self._job = jobs, job
+        self._error: Exception | None
         self.done, self._value, self._error = False, None, None
 
     def run(self) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -300,7 +301,7 @@ class Result:
             after = np.flatnonzero((self.time >= t_event) & (self.time < stop))
             threshold = factor * level
             above = np.flatnonzero(norm[after] > threshold)
-            entry = {"t_event": t_event, "level_before": level, "threshold": threshold}
+            entry: dict[str, Any] = {"t_event": t_event, "level_before": level, "threshold": threshold}
             if above.size == 0:
                 entry.update(recovered=True, recovery_time=0.0)
             elif above[-1] + 1 < after.size:

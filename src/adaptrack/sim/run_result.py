@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time as _time
 import weakref
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -71,9 +72,10 @@ def result_of_run(sim, states, torques, count, started, *, completed) -> Result:
         names = controller.parameter_names
         truth_by_phase = np.array([controller.parameterization.from_full(t) for t in sim.plant.theta])
     derivation = Derivation(sim.dt, q, dq, sim.trajectory, controller.gains.Lambda, phase, truth_by_phase)
-    signal = lambda name, width: Signal(derivation, name, count, width)  # noqa: E731
+    signal = lambda name, width: cast(np.ndarray, Signal(derivation, name, count, width))  # noqa: E731 - array-like
     e, s = signal("e", nv), signal("s", nv)
     if adaptive:
+        assert theta_hat is not None  # set above for an adaptive controller
         truth = signal("theta_true", p)
         note = lyapunov_note(sim, controller)
         if note is None:

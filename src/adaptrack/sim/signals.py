@@ -161,7 +161,7 @@ class Signal(NDArrayOperatorsMixin):
                     raise IndexError(f"boolean index of shape {index.shape} for a signal of {n} samples")
                 index = np.flatnonzero(index)
             block = self._take(index)
-        return block[(slice(None), *rest)] if rest else block
+        return block[tuple((slice(None), *rest))] if rest else block
 
     def _take(self, index: np.ndarray) -> np.ndarray:
         index = np.asarray(index, dtype=np.int64)
