@@ -50,7 +50,9 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
             elif shape.sphere is not None:
                 payload = Payload.sphere(spec.frame, spec.mass, shape.sphere, spec.com, spec.name)
             else:
-                payload = Payload.cylinder(spec.frame, spec.mass, *shape.cylinder, spec.com, spec.name)
+                assert shape.cylinder is not None  # exactly one primitive (ShapeSpec)
+                payload = Payload.cylinder(spec.frame, spec.mass, shape.cylinder[0], shape.cylinder[1], spec.com,
+                                           spec.name)
         else:
             try:
                 inertia = np.asarray(spec.inertia, dtype=float)
@@ -86,6 +88,7 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
         if spec.type == "fourier":
             return _fourier(file, robot, optimize)
         if spec.type == "sines":
+            assert spec.sines is not None  # the schema requires it for this type
             if len(spec.sines) != nv:
                 raise file.error(
                     "trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}"
@@ -100,6 +103,7 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
                 tuple(tuple(t.phase for t in row) for row in spec.sines),
             )
         if spec.type == "quintic":
+            assert spec.times is not None and spec.waypoints is not None  # the schema requires it for this type
             times = list(spec.times)
             for i in range(1, len(times)):
                 if not times[i] > times[i - 1]:
@@ -117,6 +121,7 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
                     "trajectory.waypoints", f"expected {len(spec.times)} rows (one per time), got {len(rows)}"
                 )
             return Quintic(tuple(spec.times), tuple(tuple(r) for r in rows))
+        assert spec.position is not None  # the schema requires it for this type (setpoint)
         if len(spec.position) != nv:
             raise file.error("trajectory.position", f"expected {nv} values, got {len(spec.position)}")
         return Setpoint(tuple(spec.position))
@@ -130,6 +135,8 @@ def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> 
     Or, deferred, the start.
     """
     spec = file.scenario.trajectory
+    assert robot is not None  # a Fourier trajectory is checked against the robot's limits
+    assert spec.base_frequency is not None  # the schema requires it for this type
     nv = robot.nv
     model = robot.model
     if spec.optimize is not None:
@@ -159,6 +166,7 @@ def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> 
                 f"trajectory.{key}",
                 f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}",
             )
+    assert spec.offsets is not None and spec.a is not None and spec.b is not None  # explicit: required
     try:
         trajectory = Fourier(
             spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b))
@@ -216,6 +224,7 @@ def _model_choice(file: ScenarioFile, spec) -> ModelChoice:
         return ModelChoice(ModelKind.SCALED, factor=spec.scaled)
     if spec.perturbed is not None:
         return ModelChoice(ModelKind.PERTURBED, relative=spec.perturbed.relative, seed=spec.perturbed.seed)
+    assert spec.urdf is not None  # the last of the model's kinds (ModelSpec: exactly one)
     path = Path(spec.urdf).expanduser()
     return ModelChoice(ModelKind.URDF, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
 
@@ -240,7 +249,7 @@ def pd_gains_of(file: ScenarioFile, where: str, K_p, K_v, nv: int) -> PDGains:
             matrices.append(as_spd(key, _array(key, value), nv))
         except InvalidParameter as exc:
             raise file.error(f"{where}.{key}", _unprefixed(exc, key)) from None
-    return PDGains(*matrices, source="given")
+    return PDGains(matrices[0], matrices[1], source="given")
 
 
 def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str, model_spec="nominal",
@@ -329,7 +338,7 @@ def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
         except InvalidParameter as exc:
             field_name = f"{where}.composite.gain_bound" if "gain_bound" in str(exc) else f"{where}.composite"
             raise file.error(field_name, str(exc)) from None
-    options = spec.physically_consistent or PhysicalLawSpec()
+    physical_options = spec.physically_consistent or PhysicalLawSpec()
     gamma = spec.gamma
     if not isinstance(gamma, (int, float)) and not (isinstance(gamma, dict) and not isinstance(gamma, GammaGroups)):
         raise file.error(
@@ -340,7 +349,7 @@ def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
         )
     try:
         return PhysicallyConsistent(
-            param, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule
+            param, gamma, viscous_gamma=physical_options.viscous_gamma, viscous_rule=physical_options.viscous_rule
         )
     except InvalidParameter as exc:
         field_name = f"{where}.gamma" if str(exc).startswith("gamma") else "controller.parameterization"

@@ -79,7 +79,7 @@ def _mujoco_options(file: ScenarioFile, robot: Robot, options: dict) -> dict:
     from adaptrack.engines.mujoco_plant import MujocoSettings
 
     plant, sim = file.scenario.plant, file.scenario.simulation
-    frictionloss = plant.frictionloss
+    frictionloss: np.ndarray | list[float] | None = plant.frictionloss
     if plant.coulomb is not None:
         frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
     timestep = float(plant.timestep) if plant.timestep is not None else float(sim.dt)

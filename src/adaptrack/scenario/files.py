@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 from ruamel.yaml.error import YAMLError
 
 from adaptrack.errors import ScenarioError
@@ -106,7 +107,7 @@ def plain_data(node: Any, prefix: str, lines: dict) -> Any:
         for i, value in enumerate(node):
             path = f"{prefix}.{i}"
             try:
-                lines[path] = node.lc.item(i)[0] + 1
+                lines[path] = node.lc.item(i)[0] + 1  # type: ignore[attr-defined]  # ruamel's CommentedSeq
             except (AttributeError, KeyError, TypeError, IndexError):
                 pass
             out_list.append(plain_data(value, path, lines))
@@ -245,7 +246,7 @@ _CONSTRAINTS = (
 )
 
 
-def _pick(errors: list[dict]) -> dict:
+def _pick(errors: list[ErrorDetails]) -> ErrorDetails:
     """The error to report: the most specific one, the deepest among those.
 
     A misspelt key produces two errors at the same depth, "unknown key" and "required field is
@@ -254,7 +255,7 @@ def _pick(errors: list[dict]) -> dict:
     was accepted by another branch of a union, e.g. Γ by parameter name rather than by group).
     """
 
-    def rank(error: dict) -> tuple[int, int, int]:
+    def rank(error: ErrorDetails) -> tuple[int, int, int]:
         loc = [str(p) for p in error["loc"] if not _is_union_tag(p)]
         kind = error["type"]
         if kind == "extra_forbidden":

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -45,6 +46,9 @@ from adaptrack.scenario.controller_schema import BaselineSpec
 from adaptrack.scenario.files import ScenarioFile
 from adaptrack.sim.results import Result
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
+
+if TYPE_CHECKING:
+    from adaptrack.sim.jobs import RunJobs
 
 __all__ = [
     "PreparedRun",
@@ -162,7 +166,7 @@ class RunOutcome:
     wall_time: float
 
     _pending: dict = field(default_factory=dict, repr=False)
-    _jobs: object = field(default=None, repr=False)
+    _jobs: RunJobs | None = field(default=None, repr=False)
 
     def settle(self) -> RunOutcome:
         """Wait for the integration-accuracy estimates still being computed; attach them (``result.integration``).
@@ -257,7 +261,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     spec = sc.robot
     try:
         robot = load_robot(
-            spec.name if spec.name is not None else spec.urdf,
+            spec.name if spec.name is not None else cast(str, spec.urdf),  # the schema requires one
             spec.locked_joints,
             lock_positions=spec.lock_positions or None,
             base_dir=file.base_dir,
@@ -430,6 +434,7 @@ def _sampling_warnings(file: ScenarioFile, mass_matrix: np.ndarray, gains: Gains
         float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(mass_matrix, gains.K_D))))),
         float(np.max(np.linalg.eigvalsh(gains.Lambda))),
     )
+    assert sim.control_rate is not None  # required in the sampled mode (SimulationSpec)
     ratio = rate / sim.control_rate
     if ratio <= 0.5:
         return []
