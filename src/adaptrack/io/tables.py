@@ -20,7 +20,8 @@ bit for bit. :func:`decimation` picks the rows that ``outputs.every`` keeps.
 from __future__ import annotations
 
 import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -78,7 +79,7 @@ def csv_bytes(header: Sequence[str], data: np.ndarray) -> bytes:
     return head + buffer.getvalue()
 
 
-def write_table_file(path, header: Sequence[str], data: np.ndarray, fmt: str, metadata: dict[str, str] | None = None,
+def write_table_file(path, header: Sequence[str], data: np.ndarray, fmt: str, metadata: Mapping[str, Any] | None = None,
                      rows: np.ndarray | None = None) -> None:
     """Write a table to ``path`` as :func:`encode_table` would, a chunk of rows at a time.
 
@@ -113,7 +114,7 @@ def write_table_file(path, header: Sequence[str], data: np.ndarray, fmt: str, me
             pa_csv.write_csv(_arrow_table(header, chunk, names=names), handle, options)
 
 
-def parquet_bytes(header: Sequence[str], data: np.ndarray, metadata: dict[str, str] | None = None) -> bytes:
+def parquet_bytes(header: Sequence[str], data: np.ndarray, metadata: Mapping[str, Any] | None = None) -> bytes:
     """Encode a float table as Parquet: ``double`` columns named as in the CSV, NaN as null, zstd.
 
     Args:
@@ -135,7 +136,7 @@ def parquet_bytes(header: Sequence[str], data: np.ndarray, metadata: dict[str, s
     return buffer.getvalue()
 
 
-def encode_table(header: Sequence[str], data: np.ndarray, fmt: str, metadata: dict[str, str] | None = None) -> bytes:
+def encode_table(header: Sequence[str], data: np.ndarray, fmt: str, metadata: Mapping[str, Any] | None = None) -> bytes:
     """``csv_bytes`` or ``parquet_bytes`` by ``fmt`` (a key of :data:`TABLE_FORMATS`)."""
     if fmt == "csv":
         return csv_bytes(header, data)
