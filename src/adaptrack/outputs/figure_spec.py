@@ -194,8 +194,7 @@ def decimate_columns(x: np.ndarray, rows, max_points: int = MAX_POINTS, *,
             kept_value[j].append(values[local_index, j])
     out = []
     for index, value in zip(kept_index, kept_value):
-        index = np.concatenate(index)
-        out.append((x[index], np.concatenate(value)))
+        out.append((x[np.concatenate(index)], np.concatenate(value)))
     return out
 
 

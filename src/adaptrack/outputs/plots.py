@@ -155,7 +155,7 @@ def _fixed_links(robot, body: str) -> list[str]:
 
 
 def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray | None, duration: float,
-                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray] | None:
+                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     r"""Time constants of the adaptation, per mode and per estimate.
 
     With the closed loop settled, :math:`s \approx K_D^{-1} YP\tilde\phi`, and the gradient law

@@ -73,6 +73,7 @@ def _asset(package: str, *parts: str) -> str:
     import importlib
 
     module = importlib.import_module(package)
+    assert module.__file__ is not None  # a regular package, not a namespace
     return Path(module.__file__).parent.joinpath(*parts).read_text(encoding="utf-8")
 
 

@@ -135,7 +135,7 @@ def metrics_tables(summary: dict) -> str:
              html_table(["controller", *[_label(k) for k in scalars]],
                     [[name, *[entry.get(k) for k in scalars]] for name, entry in controllers.items()], cls="metrics")]
     for key in lists:
-        cols: list[str] = []
+        cols = []
         for entry in controllers.values():
             for row in entry.get(key) or []:
                 cols.extend(c for c in row if c not in cols)

@@ -264,10 +264,12 @@ class RunFolder:
         """Where to write the output file ``name`` (in the staging folder); registers it."""
         if name not in self.names:
             self.names.append(name)
+        assert self.staging is not None  # created by __init__
         return self.staging / name
 
     def manifest(self) -> dict[str, dict]:
         """Size and sha256 of every registered file written so far."""
+        assert self.staging is not None  # created by __init__
         return file_manifest(self.staging, [n for n in self.names if (self.staging / n).exists()])
 
     def commit(self) -> None:
@@ -292,6 +294,7 @@ class RunFolder:
 
     def _swap(self) -> None:
         target, staging = self.target, self.staging
+        assert staging is not None  # created by __init__
         try:
             if not target.exists():
                 os.rename(staging, target)

@@ -8,7 +8,7 @@ import math
 import platform
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from adaptrack.outputs.run_folder import RunFolder
 from adaptrack.sim.results import Result
 
 if TYPE_CHECKING:
+    from adaptrack.control.trajectories import Fourier
     from adaptrack.outputs.workers import PlotWorkers
     from adaptrack.scenario.runner import PreparedRun, RunOutcome
 
@@ -109,10 +110,11 @@ def summary(outcome: RunOutcome) -> dict:
                 "message": str(exc),
             }
         controllers[name] = entry
-    parameters = {}
+    parameters: dict[str, dict[str, Any]] = {}
     # The truth once per payload phase (one entry per phase, in time order, repeats kept).
-    first_of_phase = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
+    first_of_phase: np.ndarray | list[int] = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
     if main.theta_hat is not None and main.theta_hat.shape[0]:
+        assert main.theta_true is not None  # logged with the estimates
         for i, name in enumerate(main.parameter_names):
             parameters[name] = {
                 "true": float(main.theta_true[-1, i]),
@@ -219,7 +221,7 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
     out: dict = {}
     info = getattr(prep.trajectory, "optimization", None)
     if info is not None:
-        traj = prep.trajectory
+        traj = cast("Fourier", prep.trajectory)  # the optimised trajectory
         out["trajectory_optimization"] = {
             **info, "base_frequency": traj.base_frequency, "offsets": list(traj.offsets),
             "a": [list(r) for r in traj.a], "b": [list(r) for r in traj.b],
@@ -278,7 +280,9 @@ def lesson_table(result: Result):
     columns = [lambda r: result.time[r][:, None]]
     columns += [lambda r, signal=signal: np.asarray(getattr(result, signal)[r])[:, :1]
                 for signal in ("q", "q_d", "e", "s", "tau")]
-    columns.append(lambda r: result.theta_hat[r])
+    theta_hat = result.theta_hat
+    assert theta_hat is not None  # the lesson's controller adapts
+    columns.append(lambda r: theta_hat[r])
     return header, Table(columns, len(result.time), len(header))
 
 

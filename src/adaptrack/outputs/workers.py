@@ -20,11 +20,13 @@ import ctypes
 import os
 import signal
 import threading
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from adaptrack.sim.jobs import usable_cores
 
 if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
+
     from adaptrack.outputs.figure_spec import FigureSpec
 
 __all__ = ["PlotWorkers", "usable_cores"]
@@ -263,7 +265,7 @@ class PlotWorkers:
     def _feed_until_done(self) -> None:
         from multiprocessing.connection import wait
 
-        busy: dict[object, str] = {}
+        busy: dict[Connection, str] = {}
         while True:
             job = self._next()
             while job is not None:
@@ -286,6 +288,7 @@ class PlotWorkers:
                 if conn in wake:  # a submit: hand it out (the loop's top), then wait again
                     os.read(conn, 4096)
                     continue
+                conn = cast("Connection", conn)  # a worker's end (the wake fd was skipped)
                 key = busy.pop(conn)
                 try:
                     png = conn.recv_bytes()
