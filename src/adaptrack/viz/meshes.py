@@ -218,12 +218,13 @@ class _Collada:
             positions = self.source_array(vin.get("source", ""))
             voff = int(vin.get("offset", "0"))
             if kind == "triangles":
-                p = _ints(_child(prim, "p").text if _child(prim, "p") is not None else "")
+                p = _ints(_child(prim, "p").text if _child(prim, "p") is not None else "")  # type: ignore[union-attr]
                 tris = p.reshape(-1, stride)[:, voff].reshape(-1, 3)
             else:
                 if kind == "polylist":
-                    counts = _ints(_child(prim, "vcount").text)
-                    polys_idx = p_split(_ints(_child(prim, "p").text).reshape(-1, stride)[:, voff],
+                    # A missing element raises here: the caller falls back to the plain mesh.
+                    counts = _ints(_child(prim, "vcount").text)  # type: ignore[union-attr]
+                    polys_idx = p_split(_ints(_child(prim, "p").text).reshape(-1, stride)[:, voff],  # type: ignore[union-attr]
                                         counts)
                 else:
                     polys_idx = [
@@ -354,12 +355,12 @@ def _bvh_arrays(geom) -> tuple[np.ndarray, np.ndarray] | None:
         return verts, faces.reshape(-1, 3)
     if isinstance(geom, coal.ConvexBase):
         verts = np.asarray(geom.points(), dtype=np.float32)
-        faces = []
+        fan: list[tuple[int, int, int]] = []
         for k in range(geom.num_polygons):
             p = geom.polygons(k)
             poly = [p[j] for j in range(p.size())]
-            faces.extend((poly[0], poly[j], poly[j + 1]) for j in range(1, len(poly) - 1))
-        return verts, np.array(faces, dtype=np.uint32).reshape(-1, 3)
+            fan.extend((poly[0], poly[j], poly[j + 1]) for j in range(1, len(poly) - 1))
+        return verts, np.array(fan, dtype=np.uint32).reshape(-1, 3)
     return None
 
 

@@ -17,12 +17,16 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from adaptrack.errors import AdaptrackError
 from adaptrack.viz.meshes import coal_module, geometry_mesh
+
+if TYPE_CHECKING:
+    from adaptrack.model.rigid_body import Payload
 
 __all__ = ["PayloadEntry", "RobotScene", "payload_box_size", "rgb_int"]
 
@@ -38,7 +42,7 @@ class VizError(AdaptrackError):
     """A visualization input is inconsistent (shapes, schedule)."""
 
 
-def rgb_int(rgb: Sequence[float]) -> int:
+def rgb_int(rgb: Sequence[float] | np.ndarray) -> int:
     """RGB in [0, 1] to the 0xRRGGBB integer three.js materials use."""
     r, g, b = (int(round(255 * min(max(float(c), 0.0), 1.0))) for c in rgb[:3])
     return (r << 16) | (g << 8) | b
@@ -52,7 +56,7 @@ def _safe(name: str) -> str:
 class PayloadEntry:
     """One payload attachment: the payload is drawn while ``t_on <= t < t_off`` (seconds)."""
 
-    payload: object
+    payload: Payload
     t_on: float
     t_off: float
 
@@ -310,7 +314,7 @@ class RobotScene:
             out[i] = self.data.oMf[self._ee_frame].translation
         return out
 
-    def frame_camera(self, q_samples: np.ndarray | None = None) -> None:
+    def frame_camera(self, q_samples: np.ndarray | Sequence[np.ndarray] | None = None) -> None:
         """Centre the stage on the arm's bounding box and place the camera to frame it.
 
         Args:
@@ -318,7 +322,7 @@ class RobotScene:
         """
         if q_samples is None:
             q_samples = [pin.neutral(self.model)]
-        pts = []
+        pts: Any = []  # corners, then stacked
         meshes = self._meshes
         for q in np.atleast_2d(np.asarray(q_samples, dtype=float)):
             for mesh, gobj, m in zip(meshes, self.visual_model.geometryObjects,

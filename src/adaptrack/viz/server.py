@@ -87,6 +87,7 @@ class ViewerServer:
         found: dict[str, str] = {}
         deadline = time.monotonic() + self.startup_timeout
         buf = b""
+        assert self.proc is not None and self.proc.stdout is not None  # started, stdout piped
         out = self.proc.stdout
         while len(found) < 2:
             remaining = deadline - time.monotonic()
@@ -131,6 +132,7 @@ class ViewerServer:
     def open_browser(self) -> bool:
         """Open the viewer page in the default browser. Returns whether one was launched."""
         try:
+            assert self.url is not None  # started (else: no browser, as before)
             return bool(webbrowser.open(self.url, new=2))
         except Exception:  # noqa: BLE001 - no browser is not an error
             return False
@@ -210,6 +212,7 @@ def wait_for_user(timeout: float | None = None, *, prompt: str | None = None,
             if not interactive:
                 if deadline is None:
                     return "no-input"
+                assert remaining is not None  # a deadline
                 time.sleep(min(remaining, 0.2))
                 continue
             ready, _, _ = select.select([fd], [], [], 0.2 if remaining is None
