@@ -74,7 +74,7 @@ _SWEEP_JS = """
 
 def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[str, list[tuple[float, float]]],
                   failed: list[tuple[float, str]], colors: dict[str, str], connect: bool) -> dict:
-    data = []
+    data: list[dict[str, Any]] = []
     for controller, points in series.items():
         points = sorted(points)
         data.append({"type": "scatter", "mode": "lines+markers" if connect else "markers",

@@ -69,6 +69,7 @@ class Distribution(_Strict):
             return float(rng.normal(*self.normal))
         if self.integers is not None:
             return int(rng.integers(self.integers[0], self.integers[1], endpoint=True))
+        assert self.choice is not None  # exactly one distribution (validated)
         return self.choice[int(rng.integers(len(self.choice)))]
 
 

@@ -161,11 +161,12 @@ def expand(sweep: Sweep) -> list[RunSpec]:
     mc = sweep.monte_carlo
     rng = np.random.default_rng(mc.seed) if mc else None
     fixed = [_override(k, v) for k, v in sweep.set.items()]
-    runs = []
+    runs: list[RunSpec] = []
     for point in points:
         for _ in range(mc.runs if mc else 1):
             values = dict(zip(grid_keys, point))
             if mc:
+                assert rng is not None  # seeded with the Monte Carlo section
                 values.update({key: dist.draw(rng) for key, dist in mc.vary.items()})
             overrides = fixed + [_override(k, v) for k, v in values.items()]
             runs.append(RunSpec(index=len(runs), values=values, overrides=overrides))
@@ -312,8 +313,8 @@ def run_sweep(
         AdaptrackError: ``resume`` on a folder whose sweep.json or results.csv belongs to a
             different sweep.
     """
-    base = Path(sweep.base).expanduser()
-    base = str(base if base.is_absolute() else (Path(base_dir) / base).resolve())
+    base_path = Path(sweep.base).expanduser()
+    base = str(base_path if base_path.is_absolute() else (Path(base_dir) / base_path).resolve())
     runs = expand(sweep)
     controllers = _check_first(base, runs[0])
     columns = columns_for(controllers, sweep.varied)
@@ -340,6 +341,8 @@ def run_sweep(
         log = TableLog(out / "results.csv", columns, [kept[i] for i in sorted(kept)])
         if todo:
             from distributed import as_completed
+
+            assert client is not None  # connected above when there is work
 
             futures = client.map(run_one, [base] * len(todo), [r.overrides for r in todo], pure=False)
             index = {f.key: r.index for f, r in zip(futures, todo)}

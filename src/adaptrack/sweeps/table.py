@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +81,7 @@ class TableLog:
         kept: Raw rows (lists of cell texts) to keep, in order.
     """
 
-    def __init__(self, path: Path, columns: list[str], kept: list[list[str]] = ()):
+    def __init__(self, path: Path, columns: list[str], kept: Sequence[list[str]] = ()):
         self.path = Path(path)
         self.columns = list(columns)
         buffer = io.StringIO(newline="")
@@ -89,10 +90,11 @@ class TableLog:
         for cells in kept:
             writer.writerow(cells)
         atomic_write_text(self.path, buffer.getvalue())
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def append(self, row: dict) -> None:
         """Add one finished run (one ``write`` call, then ``fsync``)."""
+        assert self._fd is not None, "append after close"
         data = _line(self.columns, row).encode("utf-8")
         written = os.write(self._fd, data)
         if written != len(data):  # a short write (disk full): never leave half a line behind
