@@ -25,7 +25,7 @@ __all__ = ["RecordingWindow", "notebook_viewer", "scene_html", "write_html", "ex
 class RecordingWindow:
     """A meshcat window that records commands instead of sending them to a server."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         from meshcat.servers.tree import SceneTree
 
         self.tree = SceneTree()
