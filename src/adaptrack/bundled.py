@@ -205,7 +205,7 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
 def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:
     """The scenario's bytes (robot line rewritten for a bundled robot) and its URDF's."""
     data = _read_yaml(path)
-    robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
+    robot = section if isinstance(section := data.get("robot"), dict) else {}
     robot_name = robot.get("name")
     if robot_name not in BUNDLED_ROBOTS:
         return [(dest, path.read_bytes())]

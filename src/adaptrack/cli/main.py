@@ -232,7 +232,7 @@ def _engines(args) -> int:
     rows = available_engines()
     width = max(len(r.name) for r in rows)
     for r in rows:
-        print(f"{r.name:<{width}}  {'usable' if r.usable else 'not usable: ' + r.reason}  ({r.description})")
+        print(f"{r.name:<{width}}  {'usable' if r.usable else f'not usable: {r.reason}'}  ({r.description})")
     return EXIT_OK
 
 

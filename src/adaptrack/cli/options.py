@@ -99,7 +99,7 @@ def check_run_options(args, prepared) -> list[str]:
             infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
         except (socket.gaierror, UnicodeError, ValueError) as exc:
             raise AdaptrackError(f"--viz-host {host!r}: not an address or resolvable host name ({exc})") from None
-        addresses = {info[4][0] for info in infos}
+        addresses = {str(info[4][0]) for info in infos}  # the host of an IPv4 / IPv6 address
         if not all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses):
             messages.append(
                 f"--viz-host {host}: the viewer is reachable from other machines (not a loopback address); "
