@@ -244,7 +244,7 @@ register(EulerEngine())
 
 
 class EulerOptions(Strict):
-    substeps: Annotated[Integer, Field(ge=1, le=1000, description="semi_implicit: plant steps per logged step")] | None = None
+    substeps: Annotated[Integer, Field(ge=1, le=1000, description="semi_implicit: steps per logged step")] | None = None
 
 
 def _keywords(request: PlantRequest) -> dict:
@@ -292,7 +292,8 @@ def test_a_new_plant_with_its_own_field_is_one_module(tmp_path):
     assert summary["engine"] == {"plant": "semi_implicit", "substeps": 8, "log_step": 0.001, "control": "sampled"}
     # The same run on the built-in Pinocchio plant (RK4) tracks to the same error within the
     # integrators' difference: semi-implicit Euler at dt/8 is first order.
-    (tmp_path / "rk4.yaml").write_text(PLANT_SCENARIO.replace("plant: {engine: semi_implicit, substeps: SUBSTEPS}\n", ""))
+    rk4_scenario = PLANT_SCENARIO.replace("plant: {engine: semi_implicit, substeps: SUBSTEPS}\n", "")
+    (tmp_path / "rk4.yaml").write_text(rk4_scenario)
     done = _run(copy, "run", "rk4.yaml", "--out", "rk4", "--quiet", cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     rk4 = json.loads((tmp_path / "rk4" / "summary.json").read_text())
@@ -306,7 +307,8 @@ def test_a_new_plant_with_its_own_field_is_one_module(tmp_path):
     (tmp_path / "euler.yaml").write_text(PLANT_SCENARIO.replace("SUBSTEPS", "0"))
     bad = _run(copy, "check", "euler.yaml", cwd=tmp_path)
     assert bad.returncode == 2 and "plant.substeps" in bad.stderr, bad.stderr
-    (tmp_path / "euler.yaml").write_text(PLANT_SCENARIO.replace("SUBSTEPS", "8").replace("substeps: 8", "substeps: 8, timestep: 1e-4"))
+    mixed = PLANT_SCENARIO.replace("SUBSTEPS", "8").replace("substeps: 8", "substeps: 8, timestep: 1e-4")
+    (tmp_path / "euler.yaml").write_text(mixed)
     bad = _run(copy, "check", "euler.yaml", cwd=tmp_path)
     assert bad.returncode == 2 and "'timestep' applies to engine 'mujoco' only" in bad.stderr, bad.stderr
     listed = _run(copy, "engines", cwd=tmp_path)

@@ -7,10 +7,9 @@ scenario options next to its code; the scenario and sweep schemas are built from
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Union
+from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
-from pydantic import Strict as PydanticStrict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict as PydanticStrict
 
 __all__ = [
     "Flag",
@@ -58,7 +57,7 @@ PlainName = Annotated[str, BeforeValidator(_name_without_path)]
 Number = Real
 Vector = list[Real]
 Matrix = list[list[Real]]
-GainValue = Union[Real, Vector, Matrix]
+GainValue = Real | Vector | Matrix
 
 
 class Strict(BaseModel):

@@ -167,8 +167,8 @@ def test_a_full_file_system_is_refused_before_the_simulation(tmp_path, small_tmp
 def test_disk_full_while_writing_leaves_the_earlier_run(tmp_path, small_tmpfs):
     """The file system fills up between the checks and the writing (another process wrote)."""
     from adaptrack.errors import OutputError
-    from adaptrack.scenario.runner import open_run_folder, prepare, write_outputs
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import open_run_folder, prepare, write_outputs
 
     mount = small_tmpfs(40)
     out = mount / "out"
@@ -279,7 +279,9 @@ def test_the_viewer_dies_with_its_run(tmp_path, how):
         if match:
             port = int(match.group(1))
     assert port is not None, proc.stderr.read() if proc.poll() is not None else "no viewer URL"
-    servers = [pid for pid in _children(proc.pid) if b"adaptrack.viz._bridge" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    servers = [
+        pid for pid in _children(proc.pid) if b"adaptrack.viz._bridge" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    ]
     assert len(servers) == 1 and _listening(port)
     if how != "normal-exit":
         proc.send_signal(getattr(signal, how))

@@ -8,24 +8,22 @@ tracking error against what exact inverse dynamics guarantees.
 from __future__ import annotations
 
 import json
-import math
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGravity
-from adaptrack.errors import ScenarioError
+from adaptrack.control import ComputedTorque, Controller, FixedModel, PDGravity
 from adaptrack.control.gains import Gains
+from adaptrack.control.trajectories import Setpoint, sines
+from adaptrack.errors import ScenarioError
 from adaptrack.model.model_choice import ModelChoice, ModelKind, perturbed_model, scaled_model
 from adaptrack.model.physical import min_eigenvalue
 from adaptrack.model.robots import Payload
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
-from adaptrack.control.trajectories import Setpoint, sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -51,7 +49,10 @@ class HandWrittenComputedTorque(Controller):
 
 
 class OldComputedTorque(Controller):
-    """The 0.2 ``ComputedTorque`` (frozen Slotine-Li), its operations copied: what fixed_model must equal bit for bit."""
+    """The 0.2 ``ComputedTorque`` (frozen Slotine-Li), its operations copied.
+
+    What fixed_model must equal bit for bit.
+    """
 
     name = "old"
 
@@ -95,7 +96,9 @@ def test_computed_torque_on_the_true_model_tracks_exactly(arm):
     assert result.completed and np.isfinite(result.e).all()
     assert np.max(np.abs(result.e)) <= 1e-6, np.max(np.abs(result.e))
     # The nominal model does not: the payload phases show.
-    nominal = _run(robot, ComputedTorque(robot.model, gains, q0=trajectory.evaluate(0.0)[0]), trajectory, payloads=schedule)
+    nominal = _run(
+        robot, ComputedTorque(robot.model, gains, q0=trajectory.evaluate(0.0)[0]), trajectory, payloads=schedule
+    )
     assert np.max(np.abs(nominal.e)) > 1e-3
 
 
@@ -141,13 +144,19 @@ def test_scaled_and_perturbed_models_are_physical(get_robot):
     robot = get_robot("panda")
     scaled = scaled_model(robot.model, 0.5)
     for j in range(1, robot.model.njoints):
-        assert np.allclose(scaled.inertias[j].toDynamicParameters(), 0.5 * robot.model.inertias[j].toDynamicParameters(),
-                           rtol=1e-12, atol=1e-15)
+        assert np.allclose(
+            scaled.inertias[j].toDynamicParameters(),
+            0.5 * robot.model.inertias[j].toDynamicParameters(),
+            rtol=1e-12,
+            atol=1e-15,
+        )
     perturbed = perturbed_model(robot.model, 0.8, seed=3)  # large enough to leave the physical set before projection
     thetas = np.array([perturbed.inertias[j].toDynamicParameters() for j in range(1, robot.model.njoints)])
     assert np.all(min_eigenvalue(thetas) > 0)
     again = perturbed_model(robot.model, 0.8, seed=3)
-    assert all(np.array_equal(again.inertias[j].toDynamicParameters(), thetas[j - 1]) for j in range(1, robot.model.njoints))
+    assert all(
+        np.array_equal(again.inertias[j].toDynamicParameters(), thetas[j - 1]) for j in range(1, robot.model.njoints)
+    )
     other = perturbed_model(robot.model, 0.8, seed=4)
     assert not np.array_equal(other.inertias[1].toDynamicParameters(), thetas[0])
     assert perturbed.gravity == robot.model.gravity
@@ -165,7 +174,8 @@ def _two_link(tmp_path, compare, controller_extra: str = "", duration: float = 1
 
 
 def test_summary_records_each_controllers_model_and_gains(tmp_path):
-    path = _two_link(tmp_path, ["computed_torque", {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
+    path = _two_link(tmp_path,
+                     ["computed_torque", {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
                                 {"type": "pd", "gains": {"K_p": [50.0, 30.0], "K_v": [8.0, 5.0]}},
                                 {"type": "fixed_model", "model": True}],
                      controller_extra="  model: {perturbed: {relative: 0.1, seed: 2}}\n")

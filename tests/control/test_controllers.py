@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import PD, ComputedTorque, FixedModel, PDGains, PDGravity, SlotineLi
-from adaptrack.errors import InvalidParameter
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Gradient
+from adaptrack.errors import InvalidParameter
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 
 
 def _terms(model, q, dq, dq_r, ddq_r):
@@ -90,7 +90,9 @@ def test_computed_torque_default_gains_have_slotine_li_poles(setup):
     mass = ct.dynamics.mass_matrix(q0)
     system = np.block([[np.zeros((2, 2)), np.eye(2)], [-ct.pd_gains.K_p, -ct.pd_gains.K_v]])
     poles = np.sort(np.linalg.eigvals(system).real)
-    expected = np.sort(np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real)
+    expected = np.sort(
+        np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real
+    )
     assert np.allclose(poles, expected, rtol=1e-9)
     assert "derived" in ct.pd_gains.source
 
@@ -191,7 +193,7 @@ def test_subclass_overriding_only_the_plain_methods_is_not_bypassed():
     """A teaching variant that redefines ``rate`` (or ``evaluate``) is what the simulation runs."""
     import numpy as np
 
-    from adaptrack import Gains, Gradient, ParameterSpace, Parameterization, SlotineLi, load_robot, sines
+    from adaptrack import Gains, Gradient, Parameterization, ParameterSpace, SlotineLi, load_robot, sines
     from adaptrack.sim.simulation import Simulation
 
     class WrongSign(Gradient):

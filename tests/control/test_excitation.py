@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adaptrack.control.trajectories import Fourier, optimize_fourier, sines
 from adaptrack.errors import InvalidParameter, ScenarioError
 from adaptrack.model.identifiability import base_parameters
 from adaptrack.model.regressor import Dynamics
-from adaptrack.control.trajectories import Fourier, optimize_fourier, sines
 
 
 def test_fourier_formula_and_derivatives():
@@ -18,7 +18,7 @@ def test_fourier_formula_and_derivatives():
     q, dq, ddq = traj.sample(t)
     wf = 2 * np.pi * 0.2
     j, expected = 0, 0.1
-    for l, (a, b) in enumerate(zip(traj.a[j], traj.b[j]), start=1):
+    for l, (a, b) in enumerate(zip(traj.a[j], traj.b[j]), start=1):  # noqa: E741 - l: the harmonic
         expected = expected + a / (wf * l) * np.sin(wf * l * t) - b / (wf * l) * np.cos(wf * l * t)
     assert np.allclose(q[:, 0], expected, atol=1e-14)
     h = t[1] - t[0]
@@ -57,14 +57,16 @@ def test_optimised_trajectory_is_well_conditioned_and_within_limits(name, get_ro
     assert info["evaluations"] <= 200 and info["stopped"] in ("iterations", "converged")
     reference = sines([0.0] * robot.nv, [[(0.6, 0.5 + 0.1 * j, 0.0), (0.2, 1.2, 0.3 * j)] for j in range(robot.nv)])
     cond_opt, cond_ref = _cond(robot, traj, traj.period), _cond(robot, reference, 4 * np.pi / 0.5)
-    print(f"\n{name}: cond(W_b) optimised {cond_opt:.3g} (reported {info['cond']:.3g}), lesson-like sines {cond_ref:.3g}")
+    print(
+        f"\n{name}: cond(W_b) optimised {cond_opt:.3g} (reported {info['cond']:.3g}), lesson-like sines {cond_ref:.3g}"
+    )
     assert cond_opt == pytest.approx(info["cond"], rel=1e-6)
     assert cond_opt < 0.2 * cond_ref
 
 
 def test_scenario_validation_of_fourier(tmp_path):
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     text = (
         "robot: {name: lesson_link}\n"
@@ -86,8 +88,8 @@ def test_lesson_excitation_converges_to_the_truth(tmp_path):
     """The lesson's plant and gains with an optimised excitation: [J, b, h] within 1 % of [2.5, 0.8, 5]."""
     import json
 
-    from adaptrack.scenario.runner import prepare, write_outputs
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare, write_outputs
 
     prepared = prepare(load_scenario("scenarios/lesson_excitation.yaml"), tmp_path / "out")
     outcome = prepared.execute()

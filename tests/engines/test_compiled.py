@@ -14,16 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.control.laws import Gradient
 from adaptrack.control import SlotineLi
-from adaptrack.errors import SimulationDiverged
 from adaptrack.control.gains import Gains
+from adaptrack.control.laws import Gradient
+from adaptrack.control.trajectories import sines
+from adaptrack.errors import SimulationDiverged
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.robots import Payload
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
-from adaptrack.control.trajectories import sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
@@ -61,7 +61,11 @@ def _two_link(param_kind="full", gamma=None, space_kwargs=None, **sim_kwargs):
         names = space.names
         param = Parameterization.lumped(
             space,
-            {"m_sum": {names[0]: 1.0, names[10]: 1.0}, "first": {names[1]: 1.0, names[11]: 2.0}, "b0": {names[20]: 1.0}},
+            {
+                "m_sum": {names[0]: 1.0, names[10]: 1.0},
+                "first": {names[1]: 1.0, names[11]: 2.0},
+                "b0": {names[20]: 1.0},
+            },
             theta,
         )
     else:
@@ -111,7 +115,9 @@ def test_general_basis_full_gamma_and_joint_columns():
 def test_plant_coulomb_friction_and_payload_schedule():
     payload = Payload.box("forearm", mass=0.8, size=(0.1, 0.1, 0.1), com=(0.2, 0.0, 0.0), name="box")
     schedule = [ScheduledPayload(payload, t_on=0.4, t_off=1.1)]
-    a, _ = _compare_runs(_two_link("full", coulomb=[0.4, 0.1], payloads=schedule), fields=("q", "dq", "theta_hat", "tau"))
+    a, _ = _compare_runs(
+        _two_link("full", coulomb=[0.4, 0.1], payloads=schedule), fields=("q", "dq", "theta_hat", "tau")
+    )
     assert list(np.unique(a.phase)) == [0, 1, 2]
 
 
@@ -198,7 +204,8 @@ def _sampled(*overrides):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],  # ends between two samples
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
+         "plant.torque_noise=0.05"],
     ],
 )
 def test_sampled_loop_compiled_equals_reference(overrides):
@@ -239,8 +246,10 @@ def test_sampled_divergence_compiled_equals_reference():
 
 @pytest.mark.parametrize("name, overrides", [("panda_payload.yaml", ["simulation.duration=2.0"]),
                                              ("two_link.yaml", ["simulation.duration=2.0", "compare=[fixed_model]"]),
-                                             ("panda_payload_swap.yaml", ["simulation.duration=3.0", "payloads.0.attach=1.0",
-                                                                          "payloads.0.detach=2.0", "payloads.1.attach=2.0"])])
+                                             ("panda_payload_swap.yaml",
+                                              ["simulation.duration=3.0", "payloads.0.attach=1.0",
+                                                                          "payloads.0.detach=2.0",
+                                                                          "payloads.1.attach=2.0"])])
 def test_fixed_model_compiled_equals_reference(name, overrides):
     # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
     from adaptrack.control import FixedModel

@@ -15,18 +15,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.model import physical
-from adaptrack.control.laws import Gradient, PhysicallyConsistent, Robust
 from adaptrack.control import SlotineLi
+from adaptrack.control.gains import Gains
+from adaptrack.control.laws import Gradient, PhysicallyConsistent, Robust
+from adaptrack.control.trajectories import sines
 from adaptrack.engines.registry import engine
 from adaptrack.errors import InvalidParameter, SimulationDiverged
-from adaptrack.control.gains import Gains
+from adaptrack.model import physical
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.robots import load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 from adaptrack.sim.simulation import Simulation
-from adaptrack.control.trajectories import sines
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
@@ -197,7 +197,8 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     # The native loop holds the plain loops only: it refuses the modified laws, auto takes numba.
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param)), Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
+                _sim(lambda param: PhysicallyConsistent(param)),
+                Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
         assert isinstance(engine("native").plan(sim.problem()), str)
         assert sim.plan.engine == "numba"
 
@@ -302,7 +303,9 @@ def test_composite_law_with_every_option_compiled_equals_reference():
 def test_sampled_general_loop_compiled_equals_reference(name, overrides):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])).simulations[0]
+        sim = prepare(
+            load_scenario(SCENARIOS / name, ["compare=[]", "simulation.mode=sampled", *overrides])
+        ).simulations[0]
     assert sim.mode == "sampled"
     _both(sim)
 

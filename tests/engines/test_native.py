@@ -25,8 +25,8 @@ from test_compiled import _sampled, _two_link
 from adaptrack.engines import native
 from adaptrack.errors import SimulationDiverged
 from adaptrack.model.robots import BUNDLED, load_robot
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -182,12 +182,12 @@ def test_parameterizations_native_equals_python_loop(bridge, variant):
 
 def test_one_dof_regressor_plan(bridge, get_robot):
     # A full Gamma keeps the lesson link off the scalar closed form: a 1 x k regressor.
-    from adaptrack.control.laws import Gradient
     from adaptrack.control import SlotineLi
     from adaptrack.control.gains import Gains
+    from adaptrack.control.laws import Gradient
+    from adaptrack.control.trajectories import sines
     from adaptrack.model.parameters import Parameterization, ParameterSpace
     from adaptrack.sim.simulation import Simulation
-    from adaptrack.control.trajectories import sines
 
     robot = get_robot("lesson_link")
     space = ParameterSpace.for_robot(robot)
@@ -205,7 +205,8 @@ def test_one_dof_regressor_plan(bridge, get_robot):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05"],
+        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
+         "plant.torque_noise=0.05"],
     ],
 )
 def test_sampled_native_equals_python_loop(bridge, overrides):
@@ -266,7 +267,9 @@ def _adaptrack(*args, env=None, timeout=120):
 
 
 def test_bad_mode_is_one_line_exit_2(tmp_path):
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--out", str(tmp_path / "out"), env={"ADAPTRACK_NATIVE": "fast"})
+    done = _adaptrack(
+        "run", "scenarios/two_link.yaml", "--out", str(tmp_path / "out"), env={"ADAPTRACK_NATIVE": "fast"}
+    )
     assert done.returncode == 2
     assert done.stderr.strip() == "adaptrack: error: ADAPTRACK_NATIVE='fast': allowed values are auto, build, off"
     assert not (tmp_path / "out").exists()
@@ -374,10 +377,13 @@ def test_off_mode_and_status(bridge):
     assert done.returncode == 0 and "mode: off" in done.stdout
     done = _adaptrack("native")
     assert done.returncode == 0 and "built: True" in done.stdout and str(bridge.path) in done.stdout
-    code = ("from adaptrack import native; from adaptrack.scenario.runner import prepare; "
-            "from adaptrack.scenario.files import load_scenario; "
-            "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
-            "s.run(); print(native.bridge() is None, s.last_plan.engine)")
+    code = (
+        "from adaptrack import native; from adaptrack.scenario.runner import prepare; "
+        "from adaptrack.scenario.files import load_scenario; "
+        "s = prepare(load_scenario('scenarios/two_link.yaml', "
+        "['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
+        "s.run(); print(native.bridge() is None, s.last_plan.engine)"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                           env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
     assert done.returncode == 0 and done.stdout.split() == ["True", "numba"], done.stderr
@@ -437,7 +443,8 @@ def _plan_cases():
         "scalar": lambda: _scenario_sim("lesson.yaml", "simulation.duration=2.0"),
         "sampled columns": lambda: _sampled("simulation.duration=1.0", "plant.sensor_noise.q=1e-4",
                                             "plant.torque_noise=0.05"),
-        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5", "simulation.mode=sampled",
+        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5",
+                                              "simulation.mode=sampled",
                                               "simulation.control_rate=500", "plant.torque_noise=0.02"),
     }
 
@@ -487,7 +494,10 @@ def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatc
     assert native_bridge._layout()[-5:] == (compiled_layout.HEADER, 0, 1, 2, 3)  # noqa: SLF001 (test)
     native_bridge.Bridge(bridge.path)  # the built one reads this layout
     swapped = list(native_bridge._layout())  # noqa: SLF001 (test)
-    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = swapped[compiled_layout.H_PERIOD], swapped[compiled_layout.H_DT]
+    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = (
+        swapped[compiled_layout.H_PERIOD],
+        swapped[compiled_layout.H_DT],
+    )
     monkeypatch.setattr(native_bridge, "_layout", lambda: tuple(swapped))
     with pytest.raises(native.NativeUnavailable, match="another workspace layout"):
         native_bridge.Bridge(bridge.path)

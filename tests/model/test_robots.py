@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.errors import InvalidInertia, InvalidParameter, NameNotFound, UnsupportedJoint
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, bundled_robots_dir, check_rigid_body, load_robot
 from adaptrack.sim.simulation import Plant, ScheduledPayload
@@ -166,7 +166,8 @@ def test_rejects_unknown_frame_for_payload_listing_frames(get_robot):
 
 
 def test_rejects_unknown_robot_name():
-    with pytest.raises(NameNotFound, match=r"unknown robot 'pandaa'; valid: lesson_link, two_link_planar, slotine_li_two_link, panda"):
+    with pytest.raises(NameNotFound, match=r"unknown robot 'pandaa'; valid: lesson_link, two_link_planar, "
+                                           r"slotine_li_two_link, panda"):
         load_robot("pandaa")
 
 

@@ -12,8 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.plots import ALL_PLOTS
 from adaptrack.outputs.figure_spec import controller_colors
+from adaptrack.outputs.plots import ALL_PLOTS
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -183,7 +183,8 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
         cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")
         assert cursors == pytest.approx([t] * len(ALL_PLOTS), abs=1e-9)
         root = np.array(pg.js("() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
-                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4, 4).T
+                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4,
+                                                                                                                   4).T
         q_t = np.array([np.interp(t, time, q[:, j]) for j in range(q.shape[1])])
         pin.forwardKinematics(robot.model, data, q_t)
         pin.updateGeometryPlacements(robot.model, data, gmodel, gdata)

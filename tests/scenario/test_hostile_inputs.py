@@ -93,7 +93,8 @@ CHECK = ["check", "scenario.yaml"]
 
 CASES = [
     # --- YAML resource bombs and unreadable files --------------------------------------------
-    Case("alias-bomb-description", RUN, ["aliases are expanded", "limit"], scenario=BASE + "description: x\n" + _bomb()),
+    Case("alias-bomb-description", RUN, ["aliases are expanded", "limit"],
+         scenario=BASE + "description: x\n" + _bomb()),
     Case("alias-bomb-check", CHECK, ["aliases are expanded"], scenario=BASE + _bomb(8, 12)),
     Case("alias-bomb-in-list", RUN, ["aliases are expanded"],
          scenario=_bomb() + "\n" + BASE.replace("Lambda: [6.0, 6.0]", "Lambda: *a8")),
@@ -119,7 +120,8 @@ CASES = [
     Case("set-recursive-alias", RUN + ["--set", "simulation.dt=&a [*a]"], ["--set simulation.dt", "own anchor"]),
     Case("set-alias-bomb", RUN + ["--set", "description=" + _bomb().replace("\n", ", ").join("{}")],
          ["--set description", "aliases are expanded"]),
-    Case("set-deep-nesting", RUN + ["--set", "description=" + "[" * 200 + "]" * 200], ["--set description", "nesting deeper"]),
+    Case("set-deep-nesting", RUN + ["--set", "description=" + "[" * 200 + "]" * 200],
+         ["--set description", "nesting deeper"]),
     Case("set-without-equals", RUN + ["--set", "simulation.dt"], ["expected key=value"]),
     Case("set-empty-key", RUN + ["--set", "=5"], ["empty key"]),
     Case("set-bad-yaml", RUN + ["--set", "simulation.dt=[1e-3"], ["not valid YAML"]),
@@ -132,8 +134,10 @@ CASES = [
          scenario=_sub("dt: 1e-3\n  duration: 0.05", "dt: 1e-6\n  duration: 3600")),
     Case("samples-over-explicit-cap", RUN, ["simulation.max_samples", "over the cap of 10"],
          scenario=_sub("duration: 0.05", "duration: 0.05\n  max_samples: 10")),
-    Case("max-samples-zero", RUN, ["simulation.max_samples"], scenario=_sub("duration: 0.05", "duration: 0.05\n  max_samples: 0")),
-    Case("duration-below-dt", RUN, ["simulation", "at least one step"], scenario=_sub("duration: 0.05", "duration: 0.0005")),
+    Case("max-samples-zero", RUN, ["simulation.max_samples"],
+         scenario=_sub("duration: 0.05", "duration: 0.05\n  max_samples: 0")),
+    Case("duration-below-dt", RUN, ["simulation", "at least one step"],
+         scenario=_sub("duration: 0.05", "duration: 0.0005")),
     Case("seed-negative", RUN, ["seed", "greater than or equal to 0"], scenario=BASE + "seed: -5\n"),
     Case("seed-huge", CHECK, ["seed", "less than or equal"], scenario=BASE + "seed: 18446744073709551616\n"),
     Case("seed-float", RUN, ["seed", "integer"], scenario=BASE + "seed: 1.5\n"),
@@ -162,19 +166,23 @@ CASES = [
     Case("name-empty", RUN, ["name", "not empty"], scenario=_sub("name: hostile", "name: ''")),
     Case("end-effector-empty", RUN, ["robot.end_effector", "at least 1 character"],
          scenario=_sub("urdf: arm.urdf", "urdf: arm.urdf\n  end_effector: ''")),
-    Case("outputs-folder-empty", RUN, ["outputs.folder", "at least 1 character"], scenario=BASE + "outputs: {folder: ''}\n"),
+    Case("outputs-folder-empty", RUN, ["outputs.folder", "at least 1 character"],
+         scenario=BASE + "outputs: {folder: ''}\n"),
     Case("saturation-aware-on-pd-gravity", RUN, ["saturation_aware", "only applies to type 'slotine_li'"],
          scenario=_sub("type: slotine_li", "type: pd_gravity\n  saturation_aware: true")),
     # --- URDF content and payload frames ---------------------------------------------------------
     Case("urdf-inertia-with-unit", RUN, ["robot.urdf", "ixx", "0.01kg", "finite number"],
          urdf=_urdf('ixx="0.00256"', 'ixx="0.01kg"')),
-    Case("urdf-mass-word", RUN, ["robot.urdf", "mass", "heavy"], urdf=_urdf('<mass value="3.2"/>', '<mass value="heavy"/>')),
-    Case("urdf-mass-nan", CHECK, ["robot.urdf", "finite number"], urdf=_urdf('<mass value="3.2"/>', '<mass value="nan"/>')),
+    Case("urdf-mass-word", RUN, ["robot.urdf", "mass", "heavy"],
+         urdf=_urdf('<mass value="3.2"/>', '<mass value="heavy"/>')),
+    Case("urdf-mass-nan", CHECK, ["robot.urdf", "finite number"],
+         urdf=_urdf('<mass value="3.2"/>', '<mass value="nan"/>')),
     Case("urdf-mimic-joint", RUN, ["robot.urdf", "mimic"],
          urdf=_urdf('<dynamics damping="0.08" friction="0.0"/>',
                     '<dynamics damping="0.08" friction="0.0"/>\n    <mimic joint="shoulder" multiplier="1"/>')),
     Case("urdf-not-xml", RUN, ["robot.urdf", "not valid XML"], urdf="<robot name='x'><link name='a'>"),
-    Case("urdf-negative-mass", RUN, ["robot.urdf", "non-physical"], urdf=_urdf('<mass value="3.2"/>', '<mass value="-3.2"/>')),
+    Case("urdf-negative-mass", RUN, ["robot.urdf", "non-physical"],
+         urdf=_urdf('<mass value="3.2"/>', '<mass value="-3.2"/>')),
     Case("urdf-missing", RUN, ["robot.urdf", "not found"], urdf=None, setup=lambda d: (d / "arm.urdf").unlink()),
     Case("payload-on-universe", RUN, ["payloads.0.frame", "fixed to the world"],
          scenario=BASE + "payloads:\n  - {frame: universe, mass: 1.0, shape: {sphere: 0.05}}\n"),
@@ -188,10 +196,12 @@ CASES = [
     Case("out-is-a-file", RUN + ["--out", "taken"], ["is a file"], setup=lambda d: (d / "taken").write_text("x")),
     Case("outputs-folder-is-a-file", RUN, ["is a file"], scenario=BASE + "outputs: {folder: taken}\n",
          setup=lambda d: (d / "taken").write_text("x")),
-    Case("out-under-a-file", RUN + ["--out", "taken/run"], ["taken", "is a file"], setup=lambda d: (d / "taken").write_text("x")),
+    Case("out-under-a-file", RUN + ["--out", "taken/run"], ["taken", "is a file"],
+         setup=lambda d: (d / "taken").write_text("x")),
     Case("out-empty", RUN + ["--out", ""], ["--out", "must not be empty"]),
     Case("out-not-a-run-folder", RUN + ["--out", "."], ["not an earlier run", "scenario.yaml"]),
-    Case("check-out-is-a-file", CHECK + ["--out", "taken"], ["is a file"], setup=lambda d: (d / "taken").write_text("x")),
+    Case("check-out-is-a-file", CHECK + ["--out", "taken"], ["is a file"],
+         setup=lambda d: (d / "taken").write_text("x")),
     Case("html-is-a-folder", RUN + ["--html", "page"], ["--html", "is a folder"], setup=lambda d: (d / "page").mkdir()),
     Case("html-folder-missing", RUN + ["--html", "nowhere/page.html"], ["--html", "does not exist"]),
     Case("html-missing-mesh", RUN + ["--html", "page.html"], ["missing_upper_arm.stl", "could not be found"],
@@ -239,7 +249,10 @@ def _snapshot(folder: Path) -> dict[str, tuple]:
     out = {}
     for path in sorted(folder.rglob("*")):
         info = path.lstat()
-        out[str(path.relative_to(folder))] = (info.st_mode, info.st_size if path.is_file() and not path.is_symlink() else 0)
+        out[str(path.relative_to(folder))] = (
+            info.st_mode,
+            info.st_size if path.is_file() and not path.is_symlink() else 0,
+        )
     return out
 
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.sim.accuracy import integration_accuracy
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
+from adaptrack.sim.accuracy import integration_accuracy
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -21,7 +21,9 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def test_estimate_matches_the_error_against_a_16x_finer_step(dt):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+        prep = prepare(
+            load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"])
+        )
     result = prep.simulations[0].run()
     estimate = integration_accuracy(prep.refine[0], result, method="half")
     reference = prep.refine[0](dt / 16, 8.0).run()
@@ -42,7 +44,9 @@ def test_the_doubled_step_is_used_where_it_applies_and_stays_near_the_true_error
     # the halved step decides.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"]))
+        prep = prepare(
+            load_scenario(SCENARIOS / "two_link.yaml", [f"simulation.dt={dt}", "simulation.duration=8", "compare=[]"])
+        )
     result = prep.simulations[0].run()
     estimate = integration_accuracy(prep.refine[0], result)
     assert used in estimate["method"], estimate["method"]
@@ -73,7 +77,8 @@ def test_warns_when_the_tracking_error_is_integration_error(tmp_path):
     # Computed torque on the exact model: after the start-up transient the tracking error is the
     # integration error itself, so the estimate is about 100 % of it and the run says so.
     proc = subprocess.run([sys.executable, "-m", "adaptrack", "run", SCENARIOS / "two_link.yaml", "--out", tmp_path,
-                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set", "simulation.duration=8",
+                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set",
+                           "simulation.duration=8",
                            "--set", "controller.type=computed_torque", "--set", "compare=[]"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptrack.scenario.runner import prepare, summary
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare, summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -43,7 +43,9 @@ def book_on_half_model():
     # The adaptive controller of the textbook example believing a 50 % model: the held part (link
     # inertias about x, y, link 1's mass and first moment...) is wrong, but the horizontal arm's torque
     # never shows it, so the controller can still represent the plant and V is its Lyapunov function.
-    return prepare(load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["controller.model={scaled: 0.5}", "compare=[]"])).execute()
+    return prepare(
+        load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["controller.model={scaled: 0.5}", "compare=[]"])
+    ).execute()
 
 
 def test_V_is_computed_when_only_unseen_parameters_differ(book_on_half_model):
@@ -109,7 +111,8 @@ def swap(tmp_path_factory):
     out = tmp_path_factory.mktemp("swap")
     proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--no-report",
                 "--set", "simulation.duration=4.0",
-                "--set", "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
+                "--set",
+                "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
                 "--set", "compare=[fixed_model, computed_torque]")
     assert proc.returncode == 0, proc.stderr
     return proc, out, json.loads((out / "summary.json").read_text())
@@ -150,7 +153,9 @@ def test_every_controller_gets_phases_effort_and_recovery(swap):
 def test_terminal_notes_non_physical_and_unidentified_estimates(tmp_path):
     # The two-link ideal case: tracking converges, the gradient law drives both links' pseudo-inertias
     # negative, and the trajectory excites fewer directions than are adapted.
-    proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--set", "compare=[]")
+    proc = _cli(
+        "run", SCENARIOS / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--set", "compare=[]"
+    )
     assert proc.returncode == 0, proc.stderr
     record = json.loads((tmp_path / "summary.json").read_text())
     notes = [line for line in proc.stdout.splitlines() if line.startswith("note: ")]

@@ -60,7 +60,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                      help="meshcat server address (default 127.0.0.1; any other address is reachable from the network)")
     viz.add_argument("--no-browser", action="store_true", help="do not open a browser tab")
     viz.add_argument("--speed", type=_finite_positive, default=1.0, help="playback speed factor (default 1)")
-    viz.add_argument("--viz-timeout", type=_finite_positive, default=None, help="close the viewer after this many seconds")
+    viz.add_argument(
+        "--viz-timeout", type=_finite_positive, default=None, help="close the viewer after this many seconds"
+    )
     viz.add_argument("--html", type=_path_argument, default=None, help="write a self-contained offline HTML animation")
 
 
@@ -97,7 +99,7 @@ def check_run_options(args, prepared) -> list[str]:
             infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
         except (socket.gaierror, UnicodeError, ValueError) as exc:
             raise AdaptrackError(f"--viz-host {host!r}: not an address or resolvable host name ({exc})") from None
-        addresses = {info[4][0] for info in infos}
+        addresses = {str(info[4][0]) for info in infos}  # the host of an IPv4 / IPv6 address
         if not all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses):
             messages.append(
                 f"--viz-host {host}: the viewer is reachable from other machines (not a loopback address); "
@@ -110,5 +112,5 @@ def check_run_options(args, prepared) -> list[str]:
         if not html.parent.is_dir():
             raise AdaptrackError(f"--html {html}: folder {html.parent} does not exist")
     if args.viz or args.html is not None:
-        prepared.robot.visual_model  # loads the meshes now: a missing one fails before the run
+        prepared.robot.visual_model  # noqa: B018 - loads the meshes now: a missing one fails before the run
     return messages

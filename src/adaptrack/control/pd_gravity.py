@@ -16,24 +16,26 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from adaptrack.control.gains import Gains
 from adaptrack.control.base import Controller
 from adaptrack.control.computed_torque import PDGains
+from adaptrack.control.gains import Gains
 
 __all__ = ["PD", "PDGravity", "default_pd_gains"]
 
 
 def default_pd_gains(gains: Gains) -> PDGains:
     r""":math:`K_p = K_D\Lambda` [N m/rad], :math:`K_v = K_D` [N m s/rad]: Slotine–Li's :math:`-K_D s`."""
-    return PDGains(gains.K_D @ gains.Lambda, gains.K_D.copy(), "derived: K_p = K_D Lambda, K_v = K_D (Slotine-Li's -K_D s)")
+    return PDGains(
+        gains.K_D @ gains.Lambda, gains.K_D.copy(), "derived: K_p = K_D Lambda, K_v = K_D (Slotine-Li's -K_D s)"
+    )
 
 
 class PD(Controller):
-    """PD on the joint errors, no model.
+    r"""PD on the joint errors, no model.
 
     Args:
         model: The robot's model (only its size is used).
-        gains: The scenario's :math:`\\Lambda`, :math:`K_D` (defaults of ``pd_gains``).
+        gains: The scenario's :math:`\Lambda`, :math:`K_D` (defaults of ``pd_gains``).
         pd_gains: :math:`K_p` [N m/rad], :math:`K_v` [N m s/rad]; default :func:`default_pd_gains`.
         name: Label for reports.
     """
@@ -67,7 +69,7 @@ class PD(Controller):
 
 
 class PDGravity(PD):
-    """PD plus the fixed model's gravity torque :math:`\\hat g(q)` (arguments as :class:`PD`)."""
+    r"""PD plus the fixed model's gravity torque :math:`\hat g(q)` (arguments as :class:`PD`)."""
 
     form = "pd_gravity"
     _gravity = True

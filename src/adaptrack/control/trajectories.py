@@ -7,10 +7,11 @@ an array of times at once (shape (N, nv) each).
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 import time as _time
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,10 @@ class SineSum(Trajectory):
         for j in range(nv):
             if not len(self.amplitudes[j]) == len(self.omegas[j]) == len(self.phases[j]):
                 raise InvalidParameter(f"sines: joint {j} has mismatched amplitude/omega/phase lists")
-        values = [*self.offsets, *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [[]])]
+        values = [
+            *self.offsets,
+            *np.concatenate([np.ravel(r) for r in (*self.amplitudes, *self.omegas, *self.phases)] or [np.zeros(0)]),
+        ]
         if not np.all(np.isfinite(values)):
             raise InvalidParameter("sines: every amplitude, frequency, phase and offset must be finite")
         object.__setattr__(self, "nv", nv)
@@ -245,7 +249,7 @@ class Fourier(Trajectory):
         # run a chunk at a time; this way every instant gets the same bits however it is sampled.
         n = t.shape[0]
         q_sin, q_cos, dq_cos, dq_sin, ddq_sin, ddq_cos = (np.zeros((n, a.shape[0])) for _ in range(6))
-        for l in range(a.shape[1]):
+        for l in range(a.shape[1]):  # noqa: E741 - l: the harmonic, as in the series
             s_l, c_l = sin[:, l : l + 1], cos[:, l : l + 1]
             q_sin += (s_l / wl[l]) * a[:, l]
             q_cos += (c_l / wl[l]) * b[:, l]
@@ -365,7 +369,7 @@ def optimize_fourier(
 
     rng = np.random.default_rng(seed)
     started = _time.perf_counter()
-    state = {"evals": 0, "best": np.inf, "x": None, "stopped": "converged"}
+    state: dict[str, Any] = {"evals": 0, "best": np.inf, "x": None, "stopped": "converged"}
 
     def tracked(x):
         if state["evals"] >= iterations:
@@ -384,7 +388,9 @@ def optimize_fourier(
     while state["stopped"] == "converged" and state["evals"] < iterations:
         x0 = np.concatenate([rng.normal(scale=0.3, size=nv), rng.normal(scale=1.0, size=2 * nv * L)])
         try:
-            scipy.optimize.minimize(tracked, x0, method="L-BFGS-B", options={"maxfun": iterations, "maxiter": iterations})
+            scipy.optimize.minimize(
+                tracked, x0, method="L-BFGS-B", options={"maxfun": iterations, "maxiter": iterations}
+            )
         except StopIteration:
             break
         if state["evals"] >= iterations:

@@ -14,10 +14,53 @@ import numba
 import numpy as np
 
 from adaptrack.engines.compiled_layout import (  # the workspace layout
-    INV_SQRT2, H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
-    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_AS, O_BKN, O_BPL, O_DDQR, O_DE, O_DQ, O_DQR,
-    O_E, O_EFF, O_FCPL, O_G, O_GAM, O_JS, O_K, O_KD, O_KNOWN, O_LAM, O_LIM, O_MDQ, O_MQ, O_PEND,
-    O_RATE, O_S, O_SEL, O_TAPP, O_TAU, O_TAU0, O_TH, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
+    H_ARMATURE,
+    H_BOUND,
+    H_COUL_EPS,
+    H_DT,
+    H_F,
+    H_GAMMA_FULL,
+    H_NIN,
+    H_NV,
+    H_P,
+    H_PERIOD,
+    H_PLAN,
+    H_PLANT_EPS,
+    H_SATURATION,
+    INV_SQRT2,
+    O_AS,
+    O_BKN,
+    O_BPL,
+    O_DDQR,
+    O_DE,
+    O_DQ,
+    O_DQR,
+    O_E,
+    O_EFF,
+    O_FCPL,
+    O_G,
+    O_GAM,
+    O_JS,
+    O_K,
+    O_KD,
+    O_KNOWN,
+    O_LAM,
+    O_LIM,
+    O_MDQ,
+    O_MQ,
+    O_PEND,
+    O_RATE,
+    O_S,
+    O_SEL,
+    O_TAPP,
+    O_TAU,
+    O_TAU0,
+    O_TH,
+    O_V1,
+    O_V2,
+    O_X,
+    O_XS,
+    PLAN_BASIS,
     PLAN_COLUMNS,
 )
 
@@ -300,8 +343,9 @@ def plant_pre(ws, ddq, stage):
 
 @njit
 def sampled_step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
-    """Close step k-1 (plant RK4; the pending estimates at a sample boundary; logs; bound check),
-    then open step k: measure and form the errors at a control instant, else plant stage 0.
+    """Close step k-1 (plant RK4; the pending estimates at a sample boundary; logs; bound check), then open step k.
+
+    Open step k: measure and form the errors at a control instant, else plant stage 0.
 
     Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).
     """
@@ -407,7 +451,8 @@ def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, s
     for k in range(start, stop):
         while phase + 1 < switches.size and k >= switches[phase + 1]:
             phase += 1
-        inv_m, damping, gc, gs, g0 = plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3], plants[phase, 4]
+        inv_m, damping, gc, gs, g0 = (plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3],
+                                      plants[phase, 4])
         for stage in range(4):
             if stage == 0:
                 for i in range(2 + p):

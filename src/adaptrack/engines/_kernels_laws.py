@@ -22,11 +22,69 @@ import numba
 from adaptrack.engines._kernels import plant_effort, plant_pre, reference
 from adaptrack.engines._kernels_composite import composite_gain_times, composite_rate
 from adaptrack.engines.compiled_layout import (
-    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_NIN, H_NV, H_P, H_PERIOD, H_PLAN, H_SATURATION, L_BOUNDS,
-    L_DEADZONE, L_GAMMA_FULL, L_LAW, L_NB, L_NI, L_NVISC, L_SAT_AWARE, L_SIGMA, L_VGAMMA, L_VLOG,
-    LAW_COMPOSITE, LAW_GRADIENT, O_BKN, O_DDQR, O_DQ, O_K, O_KD, O_KNOWN, O_LIM, O_MDQ, O_MQ, O_S, O_SEL,
-    O_TAPP, O_TAU, O_X, O_XS, PLAN_COLUMNS, Q_BGAM, Q_BIDX, Q_CENTER, Q_EB, Q_G, Q_GAMMA, Q_LOWER,
-    Q_M, Q_PEND, Q_PINV, Q_RATE, Q_SATLIM, Q_SL, Q_T1, Q_T2, Q_TAPP0, Q_TCMD0, Q_TK, Q_TLAW, Q_UPPER, Q_VIDX, Q_YF, Q_YP,
+    H_ARMATURE,
+    H_BOUND,
+    H_COUL_EPS,
+    H_DT,
+    H_F,
+    H_NIN,
+    H_NV,
+    H_P,
+    H_PERIOD,
+    H_PLAN,
+    H_SATURATION,
+    L_BOUNDS,
+    L_DEADZONE,
+    L_GAMMA_FULL,
+    L_LAW,
+    L_NB,
+    L_NI,
+    L_NVISC,
+    L_SAT_AWARE,
+    L_SIGMA,
+    L_VGAMMA,
+    L_VLOG,
+    LAW_COMPOSITE,
+    LAW_GRADIENT,
+    O_BKN,
+    O_DDQR,
+    O_DQ,
+    O_K,
+    O_KD,
+    O_KNOWN,
+    O_LIM,
+    O_MDQ,
+    O_MQ,
+    O_S,
+    O_SEL,
+    O_TAPP,
+    O_TAU,
+    O_X,
+    O_XS,
+    PLAN_COLUMNS,
+    Q_BGAM,
+    Q_BIDX,
+    Q_CENTER,
+    Q_EB,
+    Q_G,
+    Q_GAMMA,
+    Q_LOWER,
+    Q_M,
+    Q_PEND,
+    Q_PINV,
+    Q_RATE,
+    Q_SATLIM,
+    Q_SL,
+    Q_T1,
+    Q_T2,
+    Q_TAPP0,
+    Q_TCMD0,
+    Q_TK,
+    Q_TLAW,
+    Q_UPPER,
+    Q_VIDX,
+    Q_YF,
+    Q_YP,
 )
 
 njit = numba.njit(cache=True, nogil=True)
@@ -34,11 +92,14 @@ njit = numba.njit(cache=True, nogil=True)
 
 @njit
 def gain_times(ws, lw, phi, vector, out):
-    r"""The law's current gain applied to ``vector``: :math:`\Gamma v`; the composite law's
-    :math:`P(t)v` (``phi`` is then the whole controller state, P after the filters); or the
+    r"""The law's current gain applied to ``vector``.
+
+    :math:`\Gamma v`; the composite law's :math:`P(t)v` (``phi`` is then the whole controller state,
+    P after the filters); or the
     natural gradient's :math:`\gamma_b H_b^{-1} v_b = \gamma_b\,E^{-1}(J_b S J_b)` per body
     (``tr(E_a S) = v_a``) and :math:`\gamma_v \hat b^2 v` (rule ``log``) or :math:`\gamma_v v`
-    on the viscous entries."""
+    on the viscous entries.
+    """
     p = int(ws[H_P])
     if int(lw[L_LAW]) == LAW_COMPOSITE:
         composite_gain_times(ws, lw, phi, vector, out)
@@ -97,11 +158,13 @@ def gain_times(ws, lw, phi, vector, out):
 
 @njit
 def law_terms(ws, lw, phi, tau, rate):
-    r""":math:`\tau = YP\hat\phi + Y\theta_k - K_D s` and the modified law's rate (order of
-    :meth:`SlotineLi._general_rate`): dead-zoned s, zeroed on saturated joints; the law's rate
+    r""":math:`\tau = YP\hat\phi + Y\theta_k - K_D s` and the modified law's rate.
+
+    In the order of :meth:`SlotineLi._general_rate`: dead-zoned s, zeroed on saturated joints; the law's rate
     :math:`-G(YP)^Ts` (the composite law's, :mod:`adaptrack.engines._kernels_composite`, with its
     internal states' rates); σ-modification :math:`-\sigma G(\hat\phi - \phi_0)`; parameter
-    bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first)."""
+    bounds. ``phi`` and ``rate``: the controller's state and its rate (estimates first).
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     yp, tk, s, kd = int(lw[Q_YP]), int(lw[Q_TK]), int(ws[O_S]), int(ws[O_KD])
     for i in range(n):
@@ -165,7 +228,7 @@ def law_terms(ws, lw, phi, tau, rate):
 
 @njit
 def adapted_regressor(ws, lw, y1, y2):
-    """:math:`YP` and :math:`Y\\theta_k` from the two polarized regressors (full Y row by row)."""
+    r""":math:`YP` and :math:`Y\theta_k` from the two polarized regressors (full Y row by row)."""
     n, p, f, nin = int(ws[H_NV]), int(ws[H_P]), int(ws[H_F]), int(ws[H_NIN])
     yf, yp, tk = int(lw[Q_YF]), int(lw[Q_YP]), int(lw[Q_TK])
     dqm, ddqr, known, sel = int(ws[O_DQ]), int(ws[O_DDQR]), int(ws[O_KNOWN]), int(ws[O_SEL])
@@ -201,7 +264,7 @@ def adapted_regressor(ws, lw, y1, y2):
 
 @njit
 def adapted_body(ws, lw, t1, a1, t2, a2, jac):
-    """The same for one adapted body: :math:`YP = J^T(2A_1 - A_2)`, known part :math:`2t_1 - t_2 + B_k\\dot q`."""
+    r"""The same for one adapted body: :math:`YP = J^T(2A_1 - A_2)`, known part :math:`2t_1 - t_2 + B_k\dot q`."""
     n, p = int(ws[H_NV]), int(ws[H_P])
     yp, tk, dqm, bkn = int(lw[Q_YP]), int(lw[Q_TK]), int(ws[O_DQ]), int(ws[O_BKN])
     for i in range(n):
@@ -215,8 +278,10 @@ def adapted_body(ws, lw, t1, a1, t2, a2, jac):
 
 @njit
 def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
-    """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the
-    measurement (state + the step's noise) into ``O_MQ`` / ``O_MDQ``, then the errors."""
+    """Stage state x + c dt k_{stage-1} (storing the previous stage's ABA result), the measurement, the errors.
+
+    The measurement (state + the step's noise) goes into ``O_MQ`` / ``O_MDQ``.
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
     x, xs = int(ws[O_X]), int(ws[O_XS])
@@ -289,8 +354,10 @@ def general_post_body(ws, lw, t1, a1, t2, a2, jac, noise_tau, k, stage):
 
 @njit
 def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k):
-    """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded
-    torques) and open step k; False when x_k or that command is not finite or beyond the bound."""
+    """Close step k-1 (RK4 combination, logs of x_k and of step k-1's applied and commanded torques), open step k.
+
+    False when x_k or that command is not finite or beyond the bound.
+    """
     n, p = int(ws[H_NV]), int(ws[H_P])
     m = 2 * n + p + int(lw[L_NI])
     x, k1 = int(ws[O_X]), int(ws[O_K])
@@ -325,8 +392,10 @@ def general_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_d
 
 @njit
 def general_sampled_step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
-    """Close step k-1 (plant RK4; at a sample boundary the controller's pending states, estimates
-    and law states alike; logs; bound check), then open step k: at a control instant the
+    """Close step k-1 (plant RK4; the pending controller states at a sample boundary; logs; bound check), open k.
+
+    At a sample boundary the controller's pending states, estimates and law states alike are taken; step k opens:
+    at a control instant the
     measurement and the errors, else plant stage 0 (:func:`adaptrack.engines._kernels.sampled_step`'s order).
 
     Returns False when x_k or the commanded torque of step k-1 is beyond the bound (or NaN).

@@ -18,13 +18,26 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from adaptrack.control import Controller
+    from adaptrack.control.trajectories import Trajectory
+    from adaptrack.engines.plant import Plant
 
 __all__ = ["CHUNK_STEPS", "Divergence", "Engine", "LoopOutcome", "Plan", "Problem"]
 
 #: Steps per chunk of desired motion the engines request (bounds the memory of a run's window).
 CHUNK_STEPS = 4096
+
+
+class ExternalPlant(Protocol):
+    """What the engines read of a plant other than Pinocchio's (:mod:`adaptrack.engines.plants`)."""
+
+    engine: str  #: the engine that steps it
+    label: str  #: how messages name it ("MuJoCo's")
 
 
 @dataclass
@@ -56,9 +69,9 @@ class Problem:
             applies. ``None``: the Pinocchio plant.
     """
 
-    controller: object
-    plant: object
-    trajectory: object
+    controller: Controller
+    plant: Plant
+    trajectory: Trajectory
     joint_names: tuple[str, ...]
     dt: float
     n_samples: int
@@ -72,7 +85,7 @@ class Problem:
     noise: tuple = (None, None, None)
     ideal: bool = True
     bound: float | None = None
-    external_plant: object | None = None
+    external_plant: ExternalPlant | None = None
 
     @property
     def nv(self) -> int:
@@ -111,7 +124,10 @@ class Problem:
 
     @property
     def q_d(self) -> np.ndarray:
-        """Desired positions at every grid point, shape (n_samples, nv) (memory in the duration: engines use :meth:`desired`)."""
+        """Desired positions at every grid point, shape (n_samples, nv).
+
+        Memory in the duration: engines use :meth:`desired`.
+        """
         return self.desired(0, self.n_samples)[0]
 
     @property

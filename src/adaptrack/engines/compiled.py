@@ -21,7 +21,8 @@ argument, so each kernel takes the workspace plus the arrays that Pinocchio has 
 Applies to :class:`~adaptrack.control.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
 parameterization (column selection or general basis; Coulomb / armature columns), in three
-loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
+loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal
+continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
 (:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
 also serve the ``numba`` engine's general loop of :mod:`adaptrack.engines.compiled_laws` (the
@@ -55,9 +56,41 @@ import numpy as np
 import pinocchio as pin
 
 from adaptrack.engines.compiled_layout import (
-    H_ARMATURE, H_BOUND, H_COUL_EPS, H_DT, H_F, H_GAMMA_FULL, H_NIN, H_NV, H_P,
-    H_PERIOD, H_PLAN, H_PLANT_EPS, H_SATURATION, O_BKN, O_BPL, O_DDQR, O_EFF, O_FCPL, O_GAM, O_KD, O_KNOWN, O_LAM, O_LIM, O_MQ, O_SEL, O_TAU, O_V1, O_V2, O_X, O_XS, PLAN_BASIS,
-    PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN, Layout,
+    H_ARMATURE,
+    H_BOUND,
+    H_COUL_EPS,
+    H_DT,
+    H_F,
+    H_GAMMA_FULL,
+    H_NIN,
+    H_NV,
+    H_P,
+    H_PERIOD,
+    H_PLAN,
+    H_PLANT_EPS,
+    H_SATURATION,
+    O_BKN,
+    O_BPL,
+    O_DDQR,
+    O_EFF,
+    O_FCPL,
+    O_GAM,
+    O_KD,
+    O_KNOWN,
+    O_LAM,
+    O_LIM,
+    O_MQ,
+    O_SEL,
+    O_TAU,
+    O_V1,
+    O_V2,
+    O_X,
+    O_XS,
+    PLAN_BASIS,
+    PLAN_BODY,
+    PLAN_COLUMNS,
+    PLAN_KNOWN,
+    Layout,
 )
 
 __all__ = ["CompiledGradient", "Layout", "chunk_plan", "kernels", "refusal", "workspace_for"]
@@ -205,6 +238,8 @@ class CompiledGradient:
     (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``numba`` and ``native`` engines.
     """
 
+    joint: int | None  # the body plan's one joint, else None
+
     def __init__(self, controller):
         if controller.declaration.form == "fixed_model":
             self._init_known(controller)
@@ -266,11 +301,11 @@ class CompiledGradient:
             layout.view(ws, O_SEL)[:] = param.columns
         elif plan == PLAN_BASIS:
             layout.view(ws, O_SEL)[:] = param.basis.reshape(-1)
-        if plan == PLAN_BODY:
+        if bodies is not None:  # plan == PLAN_BODY
             layout.view(ws, O_BKN)[:] = bodies.viscous
         self.layout, self.ws, self.plan = layout, ws, plan
         self.nv, self.p = nv, p
-        if plan == PLAN_BODY:
+        if bodies is not None:  # plan == PLAN_BODY
             self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
         else:
             self.model, self.data, self.joint = dyn.model, dyn.data, None
@@ -488,7 +523,7 @@ class CompiledGradient:
                 progress(base + stop - 1, n - 1)
         return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
 
-    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float) -> None:
+    def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float | None) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""
         ws = self.ws
         ws[H_PERIOD] = period

@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
+from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 from adaptrack.engines.compiled import kernels, refusal, workspace_for
 from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
+from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
 from adaptrack.errors import InvalidParameter
-from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 
 __all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
            "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
@@ -109,7 +109,7 @@ def compiled_refusal(problem: Problem) -> str | None:
 
 
 def general_refusal(problem: Problem) -> str | None:
-    """Why the ``numba`` engine's general continuous loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
+    """Why the ``numba`` engine's general loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
 
     That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
     physically consistent laws, the robust modifications but the physical-floor projection,
@@ -154,7 +154,9 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     x0 = problem.initial_state()
     states = np.empty((n, x0.size))
     torques = np.empty((n, nv))
@@ -175,11 +177,15 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
 
 
 def _sampled_start(problem: Problem):
-    """A sampled run's workspace, bound (plant friction, control period, torque limits, bound), its
-    initial state and its three logs (states from x0, torques, commands)."""
+    """A sampled run's workspace, bound, its initial state and its three logs (states from x0, torques, commands).
+
+    Bound: plant friction, control period, torque limits, bound.
+    """
     nv, n = problem.nv, problem.n_samples
     workspace = workspace_for(problem.controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     workspace.bind_sampled(problem.control_steps * problem.dt, problem.torque_limits, problem.bound)
     x0 = problem.initial_state()
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
@@ -196,11 +202,16 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
 
 
 def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
-    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`): modified laws, realistic plant."""
+    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`).
+
+    Modified laws, realistic plant.
+    """
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
-    workspace.bind_plant(problem.dt, *problem.plant.uniform_friction())
+    friction = problem.plant.uniform_friction()
+    assert friction is not None  # compiled_refusal: refused otherwise
+    workspace.bind_plant(problem.dt, *friction)
     loop = general_loop_for(controller, workspace)
     loop.bind_realistic(problem.torque_limits, problem.bound)
     x0 = problem.initial_state()

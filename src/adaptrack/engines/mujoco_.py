@@ -9,18 +9,17 @@ driver's loop of :meth:`StepController.step` at the control rate.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
-
 import importlib.util
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
 
+from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.plants import PlantEntry, PlantOptionError, PlantRequest, register_plant
 from adaptrack.engines.registry import register
 from adaptrack.engines.stepped import run_stepped
 from adaptrack.schema_types import Flag, Real, Strict, Vector, finite
-from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 
 __all__ = ["MujocoEngine", "MujocoOptions"]
 
@@ -55,7 +54,9 @@ class MujocoOptions(Strict):
     integrator: Literal["implicitfast", "rk4", "euler"] | None = Field(
         None, description="mujoco: MuJoCo's integrator (default implicitfast)"
     )
-    timestep: Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None = None
+    timestep: (
+        Annotated[Real, Field(gt=0, le=0.1, description="mujoco: MuJoCo's step [s] (default simulation.dt)")] | None
+    ) = None
     damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
     frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
     ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
@@ -84,7 +85,8 @@ def _plant_keywords(request: PlantRequest) -> dict:
             if any(v < 0 for v in value):
                 raise PlantOptionError(f"plant.{key}", f"values must be >= 0, got {value}")
     if plant.coulomb is not None and options.frictionloss is not None:
-        raise PlantOptionError("plant.frictionloss", "give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
+        raise PlantOptionError("plant.frictionloss",
+                               "give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
     frictionloss = options.frictionloss
     if plant.coulomb is not None:
         frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb

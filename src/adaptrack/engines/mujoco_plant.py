@@ -47,7 +47,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 
@@ -222,6 +222,7 @@ def mujoco_urdf(robot: Robot) -> str:
         import pinocchio as pin
 
         full = pin.buildModelFromUrdf(str(robot.urdf_path))
+        assert reference is not None  # set with the locked joints (Robot.lock)
         full_names = {name: float(reference[full.joints[full.getJointId(name)].idx_q]) for name in robot.locked_joints}
     for joint in root.iter("joint"):
         name = joint.get("name")
@@ -244,11 +245,12 @@ def mujoco_urdf(robot: Robot) -> str:
 
 def _child_links(urdf_text: str) -> dict[str, str]:
     root = ET.fromstring(urdf_text)
-    out = {}
+    out: dict[str, str] = {}
     for joint in root.iter("joint"):
         child = joint.find("child")
-        if child is not None and joint.get("name"):
-            out[joint.get("name")] = child.get("link")
+        name = joint.get("name")
+        if child is not None and name:
+            out[name] = cast(str, child.get("link"))  # <child link=...> is required (the URDF parsed)
     return out
 
 
@@ -349,7 +351,8 @@ class MujocoPlant:
             body.explicitinertial = True
             body.mass = float(payload.mass)
             body.ipos = list(payload.com)
-            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
+                                inertia[1, 2]]
         for k, name in enumerate(self.robot.joint_names):
             joint = spec.joint(name)
             if self._armature is not None:

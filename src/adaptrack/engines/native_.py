@@ -11,9 +11,9 @@ bit (``tests/test_native.py``).
 
 from __future__ import annotations
 
-from adaptrack.engines.registry import register
 from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from adaptrack.engines.registry import register
 from adaptrack.engines.scalar import scalar_model
 
 __all__ = ["NativeEngine"]
@@ -47,7 +47,9 @@ class NativeEngine(Engine):
 
         bridge = native.bridge(wait=False)
         if plan.name == "scalar":
-            return scalar_model(problem).run(problem, progress, bridge)
+            scalar = scalar_model(problem)
+            assert scalar is not None  # the plan says it applies
+            return scalar.run(problem, progress, bridge)
         if problem.sampled:
             return run_compiled_sampled(problem, bridge, progress)
         return run_compiled_continuous(problem, bridge, progress)

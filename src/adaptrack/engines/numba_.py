@@ -10,7 +10,6 @@ the general loop of :mod:`adaptrack.engines.compiled_laws` (the modified laws, t
 
 from __future__ import annotations
 
-from adaptrack.engines.registry import register
 from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.compiled_runs import (
     compiled_refusal,
@@ -23,6 +22,7 @@ from adaptrack.engines.compiled_runs import (
     run_compiled_general_sampled,
     run_compiled_sampled,
 )
+from adaptrack.engines.registry import register
 from adaptrack.engines.scalar import scalar_model
 
 __all__ = ["NumbaEngine"]
@@ -44,15 +44,21 @@ class NumbaEngine(Engine):
             reason = general_refusal(problem)
             if reason is not None:
                 return reason
-            return Plan(self.name, plan_name(problem), rank=30,
-                        note="Numba kernels between Pinocchio's Python calls (general loop: modified law, realistic plant)")
+            return Plan(
+                self.name,
+                plan_name(problem),
+                rank=30,
+                note="Numba kernels between Pinocchio's Python calls (general loop: modified law, realistic plant)",
+            )
         if problem.nv == 1 and scalar_model(problem) is not None:
             return Plan(self.name, "scalar", rank=10, note="1-DOF closed form, no Pinocchio call per step")
         return Plan(self.name, plan_name(problem), rank=30, note="Numba kernels between Pinocchio's Python calls")
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         if plan.name == "scalar":
-            return guarded(scalar_model(problem).run, problem, progress)
+            scalar = scalar_model(problem)
+            assert scalar is not None  # the plan says it applies
+            return guarded(scalar.run, problem, progress)
         if compiled_refusal(problem) is not None:
             return guarded(run_compiled_general_sampled if problem.sampled else run_compiled_general, problem, progress)
         if problem.sampled:

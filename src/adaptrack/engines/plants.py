@@ -30,6 +30,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from pydantic import BaseModel
+
 from adaptrack.errors import InvalidParameter
 
 __all__ = ["PlantEntry", "PlantOptionError", "PlantRequest", "plant_entries", "plant_entry", "plant_names",
@@ -79,7 +81,7 @@ class PlantEntry:
 
     name: str
     build: Callable[[PlantRequest], dict]
-    options: type | None = None
+    options: type[BaseModel] | None = None
     summary: str = ""
     order: int = field(default=100, compare=False)
 

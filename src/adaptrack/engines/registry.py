@@ -4,7 +4,8 @@ One module per engine: the reference engine (:mod:`~adaptrack.engines.reference`
 every module of this package named ``<name>_.py`` (:mod:`~adaptrack.engines.numba_`,
 :mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`), which registers its
 engine with :func:`register` when it is imported; the registry imports them on first use, so a
-new engine is one new module. Engines are listed by their ``order``. ``engine="auto"`` takes, among the usable engines whose plan applies, the plan of
+new engine is one new module. Engines are listed by their ``order``. ``engine="auto"`` takes,
+among the usable engines whose plan applies, the plan of
 lowest rank; the reference engine applies to everything, so ``auto`` always finds one.
 """
 
@@ -17,9 +18,9 @@ import threading
 import time
 from dataclasses import dataclass
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.engines.base import Engine, Plan, Problem
 from adaptrack.engines.reference import ReferenceEngine
+from adaptrack.errors import InvalidParameter
 
 __all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "mark_first_loop", "register",
            "unregister"]

@@ -55,7 +55,8 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
     Every ``problem.control_steps`` logged steps of ``problem.dt``: read the (noisy) state,
     ``tau = ctrl.step(t, q, dq)`` (:class:`~adaptrack.control.step.StepController`), apply the
     (noisy) torque to the motors, let the plant run ``dt / timestep`` steps per logged step with the
-    command held (MuJoCo's step, or any :class:`SteppedPlant`'s). The logged estimates are held between samples, as the sampled simulation logs
+    command held (MuJoCo's step, or any :class:`SteppedPlant`'s). The logged estimates are held
+    between samples, as the sampled simulation logs
     them.
 
     Args:
@@ -144,6 +145,8 @@ def run_stepped(problem: Problem, progress=None) -> LoopOutcome:
         phase_steps=problem.plant.phase_steps,
     )
     rate = problem.control_rate
+    if rate is None:  # a stepped plant always runs the controller sampled (its plant model's bind checks it)
+        raise ValueError("a stepped plant needs the sampled mode's control rate")
     states, torques, commands, bad = stepped_loop(run, problem.external_plant, problem.trajectory, rate, progress)
     info = {"step_timing": step_timing(run.step_controller)}
     if bad >= 0:

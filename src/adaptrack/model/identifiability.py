@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -150,8 +151,10 @@ def random_states(
     acceleration: float = 5.0,
     default_velocity: float = DEFAULT_VELOCITY,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` random states: q uniform within the position limits (±π where infinite), q̇
-    uniform within the velocity limits (±``default_velocity`` where infinite), q̈ normal.
+    """``count`` random states (q, q̇, q̈).
+
+    q uniform within the position limits (±π where infinite), q̇ uniform within the velocity
+    limits (±``default_velocity`` where infinite), q̈ normal.
 
     Returns:
         q, dq, ddq, each shape (count, nv).
@@ -211,8 +214,12 @@ def base_parameters(
     alive = norms > 1e-12 * scale
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
-    R = np.linalg.qr(Wn, mode="r")  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without importing scipy
-    diag = np.abs(np.diag(R)) if R.shape[0] >= R.shape[1] else np.abs(np.concatenate([np.diag(R), np.zeros(R.shape[1] - R.shape[0])]))
+    R = cast(np.ndarray, np.linalg.qr(Wn, mode="r"))  # LAPACK geqrf, as scipy.linalg.qr(mode="r"), without scipy
+    diag = (
+        np.abs(np.diag(R))
+        if R.shape[0] >= R.shape[1]
+        else np.abs(np.concatenate([np.diag(R), np.zeros(R.shape[1] - R.shape[0])]))
+    )
     independent_local = np.flatnonzero(alive & (diag > tolerance))
     rank = int(independent_local.size)
     sv = np.linalg.svd(Wn, compute_uv=False)
@@ -269,13 +276,17 @@ def _model_key(model) -> bytes:
         parts += [placement.homogeneous.ravel(), inertia.toDynamicParameters()]
     parts += [np.asarray(getattr(model, name), float) for name in
               ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "damping", "armature", "friction")]
-    return "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
+    return (
+        "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
+    )
 
 
 def cached_base_parameters(robot, space: ParameterSpace | None = None, *, seed: int = 0) -> BaseParameters:
-    """:func:`base_parameters` memoized per (model, space, seed): a deterministic function of
-    them, so post-hoc diagnostics of repeated runs do not redo the SVD/QR. Treat the result as
-    read-only (it is shared)."""
+    """:func:`base_parameters` memoized per (model, space, seed).
+
+    A deterministic function of them, so post-hoc diagnostics of repeated runs do not redo the
+    SVD/QR. Treat the result as read-only (it is shared).
+    """
     space = ParameterSpace.for_robot(robot) if space is None else space
     key = (_model_key(robot.model), space.names, space.coulomb, space.coulomb_epsilon, space.armature, int(seed))
     base = _BASE_CACHE.get(key)
@@ -312,7 +323,7 @@ def row_space_projector(regressors: np.ndarray | Sequence[np.ndarray], rtol: flo
     if W.shape[0] > 2 * W.shape[1]:
         # A long stack: the triangular factor of W = QR has W's singular values and right
         # singular vectors; its SVD is (p, p) instead of (rows, p).
-        W = np.linalg.qr(W, mode="r")
+        W = cast(np.ndarray, np.linalg.qr(W, mode="r"))  # mode "r": R alone (NumPy's stubs say a QRResult)
     _, s, vt = np.linalg.svd(W, full_matrices=False)
     keep = s > rtol * (s[0] if s.size and s[0] > 0 else 1.0)
     V = vt[keep].T

@@ -44,13 +44,13 @@ class ModelKind(enum.Enum):
 
 @dataclass(frozen=True)
 class ModelChoice:
-    """A controller's model, as declared.
+    r"""A controller's model, as declared.
 
     Attributes:
         kind: Which model.
         factor: ``scaled``: the factor :math:`f` (> 0).
         relative: ``perturbed``: the relative standard deviation :math:`r` (>= 0).
-        seed: ``perturbed``: the seed of :math:`\\xi`.
+        seed: ``perturbed``: the seed of :math:`\xi`.
         urdf: ``urdf``: the path of the other URDF (absolute once resolved).
     """
 
@@ -100,6 +100,7 @@ class ModelChoice:
             return (scaled_model(model, self.factor),)
         if self.kind is ModelKind.PERTURBED:
             return (perturbed_model(model, self.relative, self.seed),)
+        assert self.urdf is not None  # the urdf kind names its file
         return (_urdf_model(robot, self.urdf),)
 
 

@@ -66,7 +66,8 @@ class Dynamics:
         armature: bool = False,
         friction_epsilon: float | None = None,
     ):
-        r"""
+        r"""Dynamics terms of ``model``, with the optional Coulomb and armature columns.
+
         Args:
             model: The Pinocchio model.
             coulomb_epsilon: Add the Coulomb columns :math:`\tanh(\dot q/\varepsilon)` with
@@ -325,7 +326,8 @@ class BodyRegressor:
         bodies = []
         for i in range(0, columns.size, 10):
             start = int(columns[i])
-            if start % 10 or start >= space.n_inertial or not np.array_equal(columns[i : i + 10], np.arange(start, start + 10)):
+            if start % 10 or start >= space.n_inertial or not np.array_equal(columns[i : i + 10],
+                                                                             np.arange(start, start + 10)):
                 return None
             bodies.append(start // 10)
         if not np.all(param.known[columns] == 0.0):

@@ -27,9 +27,15 @@ import numpy as np
 import pinocchio as pin
 
 from adaptrack.bundled import BUNDLED_END_EFFECTOR, BUNDLED_ROBOTS, bundled_dir
-from adaptrack.model.robot_catalog import ERD_ARMS, example_robot_data_dir
 from adaptrack.errors import InvalidParameter, ModelError, NameNotFound, UnsupportedJoint
-from adaptrack.model.rigid_body import Payload, check_model_inertias, check_rigid_body, check_urdf_links, urdf_mimic_joints
+from adaptrack.model.rigid_body import (
+    Payload,
+    check_model_inertias,
+    check_rigid_body,
+    check_urdf_links,
+    urdf_mimic_joints,
+)
+from adaptrack.model.robot_catalog import ERD_ARMS, example_robot_data_dir
 
 __all__ = [
     "Payload",
@@ -185,6 +191,7 @@ class Robot:
             try:
                 full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
                 if self.locked_joints:
+                    assert self.lock_reference is not None  # set with the locked joints
                     ids = [full.getJointId(j) for j in self.locked_joints]
                     _, (visual, collision) = lock_joints(full, ids, self.lock_reference, [visual, collision])
             except (RuntimeError, ValueError) as exc:

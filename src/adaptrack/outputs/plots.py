@@ -155,7 +155,7 @@ def _fixed_links(robot, body: str) -> list[str]:
 
 
 def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray | None, duration: float,
-                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray] | None:
+                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     r"""Time constants of the adaptation, per mode and per estimate.
 
     With the closed loop settled, :math:`s \approx K_D^{-1} YP\tilde\phi`, and the gradient law
@@ -284,12 +284,16 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         panels = [PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
                   for j, joint in enumerate(joints)]
         unit = _joint_unit(model, 0) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        panels.append(PanelSpec(f"||e|| [{unit}]", controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))), log=True))
+        panels.append(PanelSpec(f"||e|| [{unit}]",
+                                controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))),
+                                log=True))
         out.append(FigureSpec("error", f"{name}: tracking error e = q - q_d", panels, events,
                               caption="per joint, then its Euclidean norm on a log scale"))
     if "lyapunov" in which:
         unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        s_panel = PanelSpec(f"||s|| [{unit}]", controller_traces("s", transform=lambda s: positive(np.linalg.norm(s, axis=1))), log=True)
+        s_panel = PanelSpec(
+            f"||s|| [{unit}]", controller_traces("s", transform=lambda s: positive(np.linalg.norm(s, axis=1))), log=True
+        )
         v_panel = PanelSpec("V [J]", controller_traces("V", transform=positive), log=True)
         fixed = [label for label, r in results.items() if r.V is None and r.theta_hat is None]
         outside = [label for label, r in results.items() if r.V is None and r.theta_hat is not None]
@@ -297,12 +301,16 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         if fixed:
             reasons.append("V not defined for " + ", ".join(fixed) + ": not adaptive (no parameter error term)")
         if outside:
-            reasons += [f"V not computed for {label}: "
-                        + (getattr(results[label], "V_note", None) or "the plant's parameters lie outside its parameterization")
-                        for label in outside]
+            reasons += [
+                f"V not computed for {label}: "
+                + (getattr(results[label], "V_note", None) or "the plant's parameters lie outside its parameterization")
+                for label in outside
+            ]
         v_panel.note = "; ".join(reasons)
-        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
-                              events, caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
+        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V",
+                              [s_panel, v_panel],
+                              events,
+                              caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
     if "torque" in which:
         panels = []
         limits = np.asarray(model.effortLimit, float) if model is not None else None
@@ -313,14 +321,16 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
                 peak = max(float(np.nanmax(np.abs(r.tau[:, j]))) if r.tau.size else 0.0 for r in results.values())
                 for sign in (1.0, -1.0):
                     panel.traces.append(TraceSpec(
-                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)" if sign > 0 else "",
+                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)"
+                        if sign > 0 else "",
                         np.array([0.0, t_end]), np.array([sign * limit, sign * limit]), "#000000", dash=True,
                         width=1.0, role="limit"))
             else:
                 panel.note = "no effort limit in the URDF" if robot is not None else "effort limits need the robot"
             panels.append(panel)
         out.append(FigureSpec("torque", f"{name}: applied joint torques against the URDF effort limits", panels, events,
-                              caption="dashed: +-effort limit of the joint (peak: largest |tau| of any controller, % of the limit)"))
+                              caption="dashed: +-effort limit of the joint "
+                              "(peak: largest |tau| of any controller, % of the limit)"))
     if "cartesian" in which:
         spec = cartesian_figure(results, robot, colors, name, events, max_points)
         if spec is not None:
@@ -387,16 +397,24 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
             panels.append(panel)
     caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
     if constants is not None:
-        caption.append(f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
-                       f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates the run does not excite, or only"
-                       f" in combination with others (a quarter or more of them unexcited), or in a mode slower than 1/3 of"
-                       + (f" the longest payload phase ({longest_phase:.3g} s)" if len(bounds) > 2 else
-                          f" the run ({longest_phase:.3g} s)"))
-    if short and robot is not None and parameterization is not None and parameterization.kind in ("payload_only", "subset", "full"):
+        caption.append(
+            f"adaptation time constants {_seconds(constants[1][0])} to {_seconds(constants[1][-1])}"
+            f" (Gamma and int (YP)^T K_D^-1 (YP) dt); marked: estimates the run does not excite, or only"
+            f" in combination with others (a quarter or more of them unexcited), or in a mode slower than 1/3 of"
+            + (
+                f" the longest payload phase ({longest_phase:.3g} s)"
+                if len(bounds) > 2
+                else f" the run ({longest_phase:.3g} s)"
+            )
+        )
+    if (short and robot is not None and parameterization is not None
+            and parameterization.kind in ("payload_only", "subset", "full")):
         body = next(iter(bodies))
         fixed = [f for f in _fixed_links(robot, body) if f != body]
         if fixed:
-            caption.append(f"true: {body} with the links fixed to it ({', '.join(fixed)}) and the payload while attached")
+            caption.append(
+                f"true: {body} with the links fixed to it ({', '.join(fixed)}) and the payload while attached"
+            )
     title = f"{name}: estimates of {next(iter(bodies))}" if short else f"{name}: parameter estimates"
     return FigureSpec("estimates", title, panels, events, caption="; ".join(caption))
 

@@ -8,21 +8,23 @@ import math
 import platform
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.io.tables import TABLE_FORMATS, csv_bytes, decimation, encode_table, write_table_file
 from adaptrack.model.parameters import Parameterization
-from adaptrack.sim.results import Result
-from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.outputs.run_folder import RunFolder
+from adaptrack.sim.results import Result
 
 if TYPE_CHECKING:
+    from adaptrack.control.trajectories import Fourier
     from adaptrack.outputs.workers import PlotWorkers
     from adaptrack.scenario.runner import PreparedRun, RunOutcome
 
-__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table", "summary", "write_outputs"]
+__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table",
+           "summary", "write_outputs"]
 
 
 def _versions() -> dict[str, str]:
@@ -75,7 +77,10 @@ def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
 
 
 def summary(outcome: RunOutcome) -> dict:
-    """The ``summary.json`` content (after the run's integration-accuracy estimates: :meth:`~adaptrack.scenario.runner.RunOutcome.settle`)."""
+    """The ``summary.json`` content.
+
+    After the run's integration-accuracy estimates: :meth:`~adaptrack.scenario.runner.RunOutcome.settle`.
+    """
     outcome.settle()
     prep = outcome.prepared
     sc = prep.file.scenario
@@ -98,12 +103,18 @@ def summary(outcome: RunOutcome) -> dict:
         }
         if name in outcome.diverged:
             exc = outcome.diverged[name]
-            entry["diverged"] = {"time": exc.time, "quantity": exc.quantity, "name": exc.index_name, "message": str(exc)}
+            entry["diverged"] = {
+                "time": exc.time,
+                "quantity": exc.quantity,
+                "name": exc.index_name,
+                "message": str(exc),
+            }
         controllers[name] = entry
-    parameters = {}
+    parameters: dict[str, dict[str, Any]] = {}
     # The truth once per payload phase (one entry per phase, in time order, repeats kept).
-    first_of_phase = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
+    first_of_phase: np.ndarray | list[int] = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
     if main.theta_hat is not None and main.theta_hat.shape[0]:
+        assert main.theta_true is not None  # logged with the estimates
         for i, name in enumerate(main.parameter_names):
             parameters[name] = {
                 "true": float(main.theta_true[-1, i]),
@@ -117,7 +128,8 @@ def summary(outcome: RunOutcome) -> dict:
         p = item.payload
         payloads.append(
             {"name": p.name, "frame": p.frame, "mass": p.mass, "com": list(p.com),
-             "inertia": [list(r) for r in p.inertia], "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
+             "inertia": [list(r) for r in p.inertia],
+             "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
              "t_on": item.t_on, "t_off": None if math.isinf(item.t_off) else item.t_off}
         )
     return {
@@ -134,7 +146,8 @@ def summary(outcome: RunOutcome) -> dict:
             "locked_joints": list(robot.locked_joints), "dof": robot.nv, "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration, "integrator": sc.simulation.integrator,
+        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration,
+                       "integrator": sc.simulation.integrator,
                        "gravity": list(sc.simulation.gravity),
                        **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
                            "adaptation_integrator": sc.simulation.adaptation_integrator}
@@ -194,7 +207,7 @@ def _controller_record(prep: PreparedRun, name: str) -> dict:
         "type": kinds.get(type(controller), type(controller).__name__),
         "model": choice.as_dict() if choice is not None else "nominal",
         "gains": gains,
-        **({"law": controller.law.name} if getattr(controller, "law", None) is not None else {}),
+        **({"law": law.name} if (law := getattr(controller, "law", None)) is not None else {}),
     }
 
 
@@ -203,7 +216,7 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
     out: dict = {}
     info = getattr(prep.trajectory, "optimization", None)
     if info is not None:
-        traj = prep.trajectory
+        traj = cast("Fourier", prep.trajectory)  # the optimised trajectory
         out["trajectory_optimization"] = {
             **info, "base_frequency": traj.base_frequency, "offsets": list(traj.offsets),
             "a": [list(r) for r in traj.a], "b": [list(r) for r in traj.b],
@@ -214,8 +227,10 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
         names = param.space.names
         out["base_parameters"] = {
             "rank": param.size,
-            "base": [{"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
-                     for k, n in enumerate(param.names)],
+            "base": [
+                {"name": n, "terms": {names[i]: float(param.reading[k, i]) for i in np.flatnonzero(param.reading[k])}}
+                for k, n in enumerate(param.names)
+            ],
             "unidentifiable": _unidentifiable(param),
         }
     if main.diagnostics is not None:
@@ -260,7 +275,9 @@ def lesson_table(result: Result):
     columns = [lambda r: result.time[r][:, None]]
     columns += [lambda r, signal=signal: np.asarray(getattr(result, signal)[r])[:, :1]
                 for signal in ("q", "q_d", "e", "s", "tau")]
-    columns.append(lambda r: result.theta_hat[r])
+    theta_hat = result.theta_hat
+    assert theta_hat is not None  # the lesson's controller adapts
+    columns.append(lambda r: theta_hat[r])
     return header, Table(columns, len(result.time), len(header))
 
 
@@ -341,7 +358,6 @@ def write_outputs(
         OutputError: The outputs could not be written (nothing changed).
     """
     prep = outcome.prepared
-    outputs = prep.file.scenario.outputs
     meta = {"scenario": prep.file.name, "units": "SI: s, rad, rad/s, N m (the column names say which)"}
     folder = open_run_folder(prep, plots=plots, report=report) if folder is None else folder
     try:
@@ -372,7 +388,9 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
         if outcome.main.diagnostics is not None:  # already sampled every 10 ms: not decimated further
             header, data = outcome.main.diagnostics.columns()
             path = folder.path(f"diagnostics{TABLE_FORMATS[outputs.format]}")
-            atomic_write_bytes(path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta))
+            atomic_write_bytes(
+                path, encode_table(header, np.where(np.isfinite(data), data, np.nan), outputs.format, meta)
+            )
         if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
             header, rows = lesson_table(outcome.main)
             every = decimation(len(rows), outputs.every)

@@ -20,11 +20,13 @@ import ctypes
 import os
 import signal
 import threading
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from adaptrack.sim.jobs import usable_cores
 
 if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
+
     from adaptrack.outputs.figure_spec import FigureSpec
 
 __all__ = ["PlotWorkers", "usable_cores"]
@@ -49,8 +51,11 @@ def render_job(spec) -> bytes:
 
 
 def _import_matplotlib() -> None:
-    """Import what drawing needs (matplotlib's import is most of a first figure's cost; a warm-up
-    drawing was measured to save nothing on the figures after it)."""
+    """Import what drawing needs.
+
+    Matplotlib's import is most of a first figure's cost; a warm-up drawing was measured to save
+    nothing on the figures after it.
+    """
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
 
@@ -211,8 +216,9 @@ class PlotWorkers:
                 self._feeder.start()
 
     def on_result(self, prepared, *, scene: bool = False):
-        """``on_result`` for :meth:`PreparedRun.execute <adaptrack.scenario.runner.PreparedRun.execute>`:
-        each figure goes to the workers as soon as the results it shows are final.
+        """``on_result`` for :meth:`PreparedRun.execute <adaptrack.scenario.runner.PreparedRun.execute>`.
+
+        Each figure goes to the workers as soon as the results it shows are final.
 
         Those of the controller under test alone (estimates, identification) as soon as its
         run has ended, the others once the last controller's has (while the
@@ -259,7 +265,7 @@ class PlotWorkers:
     def _feed_until_done(self) -> None:
         from multiprocessing.connection import wait
 
-        busy: dict[object, str] = {}
+        busy: dict[Connection, str] = {}
         while True:
             job = self._next()
             while job is not None:
@@ -282,6 +288,7 @@ class PlotWorkers:
                 if conn in wake:  # a submit: hand it out (the loop's top), then wait again
                     os.read(conn, 4096)
                     continue
+                conn = cast("Connection", conn)  # a worker's end (the wake fd was skipped)
                 key = busy.pop(conn)
                 try:
                     png = conn.recv_bytes()

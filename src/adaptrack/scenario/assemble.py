@@ -13,20 +13,19 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.control.laws import Robust, body_groups
 from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGains, PDGravity, SlotineLi, default_gains
-from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.control.gains import Gains
-from adaptrack.model.parameters import ParameterSpace, Parameterization
+from adaptrack.control.laws import Robust, body_groups
+from adaptrack.control.laws.registry import LawOptionError, LawRequest, law_entry
+from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
+from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.model.model_choice import ModelChoice, ModelKind
+from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
-from adaptrack.control.laws.registry import LawOptionError, LawRequest, law_entry
-from adaptrack.scenario.controller_schema import GammaGroups, RelativeGain
+from adaptrack.scenario.controller_schema import GammaGroups, ModelSpec, RelativeGain
 from adaptrack.scenario.files import ScenarioFile
-from adaptrack.scenario.controller_schema import ModelSpec
 from adaptrack.sim.simulation import ScheduledPayload
-from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 
 __all__ = ["pd_gains_of", "resolve_controller", "resolve_gains", "resolve_payload", "resolve_trajectory"]
 
@@ -52,7 +51,9 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
             elif shape.sphere is not None:
                 payload = Payload.sphere(spec.frame, spec.mass, shape.sphere, spec.com, spec.name)
             else:
-                payload = Payload.cylinder(spec.frame, spec.mass, *shape.cylinder, spec.com, spec.name)
+                assert shape.cylinder is not None  # exactly one primitive (ShapeSpec)
+                payload = Payload.cylinder(spec.frame, spec.mass, shape.cylinder[0], shape.cylinder[1], spec.com,
+                                           spec.name)
         else:
             try:
                 inertia = np.asarray(spec.inertia, dtype=float)
@@ -66,7 +67,10 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
         raise file.error(f"{where}.inertia" if spec.inertia is not None else f"{where}.shape", str(exc)) from None
     t_off = math.inf if spec.detach is None else spec.detach
     if spec.attach >= file.scenario.simulation.duration:
-        raise file.error(f"{where}.attach", f"{spec.attach} s is not before the end of the run ({file.scenario.simulation.duration} s)")
+        raise file.error(
+            f"{where}.attach",
+            f"{spec.attach} s is not before the end of the run ({file.scenario.simulation.duration} s)",
+        )
     try:
         return ScheduledPayload(payload, spec.attach, t_off)
     except AdaptrackError as exc:
@@ -85,8 +89,11 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
         if spec.type == "fourier":
             return _fourier(file, robot, optimize)
         if spec.type == "sines":
+            assert spec.sines is not None  # the schema requires it for this type
             if len(spec.sines) != nv:
-                raise file.error("trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}")
+                raise file.error(
+                    "trajectory.sines", f"expected one list of terms per joint ({nv}), got {len(spec.sines)}"
+                )
             offsets = spec.offsets if spec.offsets is not None else [0.0] * nv
             if len(offsets) != nv:
                 raise file.error("trajectory.offsets", f"expected {nv} values, got {len(offsets)}")
@@ -97,6 +104,7 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
                 tuple(tuple(t.phase for t in row) for row in spec.sines),
             )
         if spec.type == "quintic":
+            assert spec.times is not None and spec.waypoints is not None  # the schema requires it for this type
             times = list(spec.times)
             for i in range(1, len(times)):
                 if not times[i] > times[i - 1]:
@@ -110,8 +118,11 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
                 if len(row) != nv:
                     raise file.error(f"trajectory.waypoints.{i}", f"expected {nv} values, got {len(row)}")
             if len(rows) != len(spec.times):
-                raise file.error("trajectory.waypoints", f"expected {len(spec.times)} rows (one per time), got {len(rows)}")
+                raise file.error(
+                    "trajectory.waypoints", f"expected {len(spec.times)} rows (one per time), got {len(rows)}"
+                )
             return Quintic(tuple(spec.times), tuple(tuple(r) for r in rows))
+        assert spec.position is not None  # the schema requires it for this type (setpoint)
         if len(spec.position) != nv:
             raise file.error("trajectory.position", f"expected {nv} values, got {len(spec.position)}")
         return Setpoint(tuple(spec.position))
@@ -120,8 +131,13 @@ def resolve_trajectory(file: ScenarioFile, nv: int, robot: Robot | None = None, 
 
 
 def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> Fourier:
-    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones (or, deferred, the start)."""
+    """``trajectory.type: fourier``: explicit coefficients (limits checked) or optimised ones.
+
+    Or, deferred, the start.
+    """
     spec = file.scenario.trajectory
+    assert robot is not None  # a Fourier trajectory is checked against the robot's limits
+    assert spec.base_frequency is not None  # the schema requires it for this type
     nv = robot.nv
     model = robot.model
     if spec.optimize is not None:
@@ -138,21 +154,31 @@ def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> 
         if not optimize:
             info = {**info, "deferred": True}
         if spec.offsets is not None:
-            raise file.error("trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them")
+            raise file.error(
+                "trajectory.offsets", "offsets are optimised with 'optimize'; give explicit a, b to fix them"
+            )
         object.__setattr__(trajectory, "optimization", info)
         return trajectory
     for key in ("offsets", "a", "b"):
         value = getattr(spec, key)
         rows = len(value)
         if rows != nv:
-            raise file.error(f"trajectory.{key}", f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}")
+            raise file.error(
+                f"trajectory.{key}",
+                f"expected {nv} {'values' if key == 'offsets' else 'rows'} (one per joint), got {rows}",
+            )
+    assert spec.offsets is not None and spec.a is not None and spec.b is not None  # explicit: required
     try:
-        trajectory = Fourier(spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b)))
+        trajectory = Fourier(
+            spec.base_frequency, tuple(spec.offsets), tuple(map(tuple, spec.a)), tuple(map(tuple, spec.b))
+        )
         lower, upper, _ = (np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit), None)
         velocity = np.asarray(model.velocityLimit, float)
         finite = np.isfinite(lower) & np.isfinite(upper) & (np.abs(lower) < 1e6) & (np.abs(upper) < 1e6)
         velocity = np.where(np.isfinite(velocity) & (velocity > 0) & (velocity < 1e6), velocity, np.inf)
-        trajectory.check_limits(np.where(finite, lower, -np.inf), np.where(finite, upper, np.inf), velocity, robot.joint_names)
+        trajectory.check_limits(
+            np.where(finite, lower, -np.inf), np.where(finite, upper, np.inf), velocity, robot.joint_names
+        )
     except InvalidParameter as exc:
         raise file.error("trajectory", str(exc)) from None
     return trajectory
@@ -199,6 +225,7 @@ def _model_choice(file: ScenarioFile, spec) -> ModelChoice:
         return ModelChoice(ModelKind.SCALED, factor=spec.scaled)
     if spec.perturbed is not None:
         return ModelChoice(ModelKind.PERTURBED, relative=spec.perturbed.relative, seed=spec.perturbed.seed)
+    assert spec.urdf is not None  # the last of the model's kinds (ModelSpec: exactly one)
     path = Path(spec.urdf).expanduser()
     return ModelChoice(ModelKind.URDF, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
 
@@ -223,7 +250,7 @@ def pd_gains_of(file: ScenarioFile, where: str, K_p, K_v, nv: int) -> PDGains:
             matrices.append(as_spd(key, _array(key, value), nv))
         except InvalidParameter as exc:
             raise file.error(f"{where}.{key}", _unprefixed(exc, key)) from None
-    return PDGains(*matrices, source="given")
+    return PDGains(matrices[0], matrices[1], source="given")
 
 
 def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str, model_spec="nominal",
@@ -279,7 +306,9 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
     robust = _robust(file, param, law)
     limits = np.asarray(robot.model.effortLimit, dtype=float).copy()
     if spec.saturation_aware and not np.all((limits > 0) & np.isfinite(limits)):
-        raise file.error("controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+        raise file.error(
+            "controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
+        )
     try:
         return SlotineLi(believed, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
                          saturation_aware=spec.saturation_aware, robust=robust, name=label)
@@ -291,7 +320,7 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
 
 
 def _law(file: ScenarioFile, robot: Robot, param: Parameterization):
-    """The update law of ``controller.adaptation``, built by its registry entry (:mod:`adaptrack.control.laws.registry`)."""
+    """The update law of ``controller.adaptation``, built by its entry in :mod:`adaptrack.control.laws.registry`."""
     spec = file.scenario.controller.adaptation
     entry = law_entry(spec.law)
     options = None
@@ -320,7 +349,9 @@ def _robust(file: ScenarioFile, param: Parameterization, law) -> Robust | None:
             lower, upper = np.full(param.size, -np.inf), np.full(param.size, np.inf)
             for name, (lo, hi) in proj.bounds.items():
                 if name not in param.names:
-                    raise file.error(f"{where}.projection.bounds.{name}", str(NameNotFound("adapted parameter", name, param.names)))
+                    raise file.error(
+                        f"{where}.projection.bounds.{name}", str(NameNotFound("adapted parameter", name, param.names))
+                    )
                 lower[param.names.index(name)], upper[param.names.index(name)] = lo, hi
         if proj.physical_floor is not None:
             try:
@@ -364,11 +395,14 @@ def _parameterization(file, robot, space, nominal, payloads) -> Parameterization
                 from adaptrack.model.identifiability import cached_base_parameters
                 from adaptrack.model.parameters import lumped_unexplained
 
-                unexplained = lumped_unexplained(lumped, cached_base_parameters(robot, space, seed=file.scenario.seed).null_basis)
+                unexplained = lumped_unexplained(
+                    lumped, cached_base_parameters(robot, space, seed=file.scenario.seed).null_basis
+                )
                 if unexplained:
                     raise file.error(
                         f"{where}.combinations",
-                        f"the combinations do not determine the torque: {_format_names(unexplained)} enter the dynamics "
+                        "the combinations do not determine the torque: "
+                        f"{_format_names(unexplained)} enter the dynamics "
                         "in ways the combinations leave unexplained (add a combination, or change the coefficients)",
                     )
             return lumped

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Optional, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from adaptrack.control.laws.registry import law_entries
-
 from adaptrack.schema_types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
 
 __all__ = [
@@ -98,12 +97,15 @@ def _model_word(value: Any) -> Any:
     if value is True:  # YAML reads a bare `true` as a boolean: the true plant (the oracle)
         return "true"
     if value is False:
-        raise ValueError("got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}")
+        raise ValueError(
+            "got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, "
+            "{urdf: PATH}"
+        )
     return value
 
 
 #: The controller's model: ``nominal``, ``true``, or a :class:`ModelSpec` mapping.
-ModelField = Annotated[Union[Literal["nominal", "true"], ModelSpec], BeforeValidator(_model_word)]
+ModelField = Annotated[Literal["nominal", "true"] | ModelSpec, BeforeValidator(_model_word)]
 
 #: Controller types (``fixed_model`` is Slotine–Li frozen; ``computed_torque`` inverse dynamics).
 ControllerType = Literal["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]
@@ -199,40 +201,45 @@ class RobustSpec(Strict):
     _check_finite = field_validator("sigma", "deadzone", mode="before")(finite)
 
 
-class _AdaptationChecks(Strict):
-    """The checks of ``controller.adaptation`` shared by every law (its fields come from the registry)."""
+class AdaptationBase(Strict):
+    """``controller.adaptation``'s fields shared by every law; :data:`AdaptationSpec` adds the registry's."""
 
-    _check_finite = field_validator("gamma", mode="before", check_fields=False)(finite)
+    law: str = "gradient"
+    gamma: Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]] = Field(
+        1.0,
+        description="scalar, list per parameter, matrix, groups, or by parameter name",
+        union_mode="left_to_right",
+    )
+    robust: RobustSpec | None = None
+
+    _check_finite = field_validator("gamma", mode="before")(finite)
 
     @model_validator(mode="after")
-    def _options_for_law(self):
+    def _options_for_law(self) -> AdaptationBase:
         for key, entry in law_entries().items():
             if entry.options is not None and getattr(self, key, None) is not None and self.law != key:
                 raise ValueError(f"'{key}' options only apply to law '{key}', not '{self.law}'")
         return self
 
 
-def _adaptation_spec() -> type[Strict]:
-    """``controller.adaptation``: ``law`` one of the registered laws, ``gamma``, one options field per law."""
+def _adaptation_spec() -> type[AdaptationBase]:
+    """``controller.adaptation``: ``law`` one of the registered laws, then one options field per law."""
     entries = law_entries()
     names = tuple(entries)
-    fields: dict[str, Any] = {
-        "law": (Literal[names], names[0]),  # type: ignore[valid-type]
-        "gamma": (Real | Vector | Matrix | GammaGroups | dict[str, Annotated[Real, Field(gt=0)]],
-                  Field(1.0, description="scalar, list per parameter, matrix, groups, or by parameter name",
-                        union_mode="left_to_right")),
-    }
+    fields: dict[str, Any] = {"law": (Literal[names], names[0])}
     for name, entry in entries.items():
         if entry.options is not None:
-            fields[name] = (Optional[entry.options], Field(None, description=f"options of law '{name}'"))
-    fields["robust"] = (Optional[RobustSpec], None)
-    return create_model("AdaptationSpec", __base__=_AdaptationChecks, __module__=__name__,
+            fields[name] = (entry.options | None, Field(None, description=f"options of law '{name}'"))
+    return create_model("AdaptationSpec", __base__=AdaptationBase, __module__=__name__,
                         __doc__="The update law (one of adaptrack.control.laws.registry's), its gain Γ and options.",
                         **fields)
 
 
 #: ``controller.adaptation``, built from the law registry (:mod:`adaptrack.control.laws.registry`).
-AdaptationSpec = _adaptation_spec()
+if TYPE_CHECKING:  # type checkers see the shared fields; the registry's are checked at run time
+    AdaptationSpec = AdaptationBase
+else:
+    AdaptationSpec = _adaptation_spec()
 
 
 class InitialEstimates(Strict):
@@ -250,7 +257,9 @@ class ControllerSpec(Strict):
 
     type: ControllerType = "slotine_li"
     gains: GainsSpec
-    model: ModelField = Field("nominal", description="the model the controller believes (initial estimates of slotine_li)")
+    model: ModelField = Field(
+        "nominal", description="the model the controller believes (initial estimates of slotine_li)"
+    )
     parameterization: ParameterizationSpec = ParameterizationSpec()
     adaptation: AdaptationSpec = AdaptationSpec()
     initial_estimates: InitialEstimates = InitialEstimates()

@@ -15,16 +15,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from adaptrack.scenario.assemble import pd_gains_of, resolve_controller, resolve_gains, resolve_payload, resolve_trajectory
-from adaptrack.scenario.assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from adaptrack.control import Controller
-from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, StiffnessError
 from adaptrack.control.gains import Gains, StiffnessWarning
+from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, StiffnessError
 from adaptrack.model.regressor import Dynamics
-from adaptrack.sim.results import Result
 from adaptrack.model.robots import Robot, load_robot
 from adaptrack.outputs.run_outputs import (
     csv_name,
@@ -35,9 +33,21 @@ from adaptrack.outputs.run_outputs import (
     summary,
     write_outputs,
 )
-from adaptrack.scenario.files import ScenarioFile
+from adaptrack.scenario.assemble import (
+    pd_gains_of,
+    resolve_controller,
+    resolve_gains,
+    resolve_payload,
+    resolve_trajectory,
+)
+from adaptrack.scenario.assemble_plant import plant_models as phase_models, realism as realism_options, realism_field
 from adaptrack.scenario.controller_schema import BaselineSpec
+from adaptrack.scenario.files import ScenarioFile
+from adaptrack.sim.results import Result
 from adaptrack.sim.simulation import ScheduledPayload, Simulation
+
+if TYPE_CHECKING:
+    from adaptrack.sim.jobs import RunJobs
 from adaptrack.control.trajectories import Trajectory
 
 __all__ = [
@@ -116,7 +126,9 @@ class PreparedRun:
         pending = {}
         started = _time.perf_counter()
         try:
-            runs = [jobs.submit(partial(_simulate, sim, progress, exclusive=jobs.exclusive)) for sim in self.simulations]
+            runs = [
+                jobs.submit(partial(_simulate, sim, progress, exclusive=jobs.exclusive)) for sim in self.simulations
+            ]
             for index, (sim, run) in enumerate(zip(self.simulations, runs)):
                 name = sim.controller.name
                 results[name], failure = run.result()
@@ -154,7 +166,7 @@ class RunOutcome:
     wall_time: float
 
     _pending: dict = field(default_factory=dict, repr=False)
-    _jobs: object = field(default=None, repr=False)
+    _jobs: RunJobs | None = field(default=None, repr=False)
 
     def settle(self) -> RunOutcome:
         """Wait for the integration-accuracy estimates still being computed; attach them (``result.integration``).
@@ -194,8 +206,8 @@ class RunOutcome:
         Returns:
             ``{stem: matplotlib.figure.Figure}``, in drawing order (the same figures as the PNGs).
         """
-        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
         from adaptrack.outputs.figure_spec import MAX_POINTS
+        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
         from adaptrack.outputs.render import render_matplotlib
 
         specs = outcome_specs(self, which or ALL_PLOTS, max_points or MAX_POINTS)
@@ -249,7 +261,7 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     spec = sc.robot
     try:
         robot = load_robot(
-            spec.name if spec.name is not None else spec.urdf,
+            spec.name if spec.name is not None else cast(str, spec.urdf),  # the schema requires one
             spec.locked_joints,
             lock_positions=spec.lock_positions or None,
             base_dir=file.base_dir,
@@ -284,7 +296,10 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     main_pd = None
     if spec_gains.K_p is not None:
         if sc.controller.type not in ("computed_torque", "pd", "pd_gravity"):
-            raise err("controller.gains.K_p", f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'")
+            raise err(
+                "controller.gains.K_p",
+                f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'",
+            )
         main_pd = pd_gains_of(file, "controller.gains", spec_gains.K_p, spec_gains.K_v, nv)
     main = resolve_controller(file, robot, payloads, gains, sc.controller.type, sc.controller.model, "controller.model",
                               plant_models, q0, main_pd)
@@ -369,7 +384,9 @@ def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[s
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StiffnessWarning)
             try:
-                check_closed_loop_step(dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name)
+                check_closed_loop_step(
+                    dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name
+                )
             except StiffnessError as exc:
                 raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
         messages += [f"{file.path}: {where}: {w.message}" for w in caught]
@@ -418,6 +435,7 @@ def _sampling_warnings(file: ScenarioFile, mass_matrix: np.ndarray, gains: Gains
         float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(mass_matrix, gains.K_D))))),
         float(np.max(np.linalg.eigvalsh(gains.Lambda))),
     )
+    assert sim.control_rate is not None  # required in the sampled mode (SimulationSpec)
     ratio = rate / sim.control_rate
     if ratio <= 0.5:
         return []

@@ -8,12 +8,11 @@ numbers and messages live in :mod:`adaptrack.scenario.files`; the field-by-field
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal, Optional, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from adaptrack.engines.plants import plant_entries
-
 from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
     BaselineSpec,
@@ -25,8 +24,8 @@ from adaptrack.scenario.controller_schema import (
     InitialEstimates,
     ModelField,
     ModelSpec,
-    PDGainsSpec,
     ParameterizationSpec,
+    PDGainsSpec,
     PerturbedSpec,
     ProjectionSpec,
     RelativeGain,
@@ -250,19 +249,29 @@ class SensorNoiseSpec(Strict):
     dq: Annotated[Real, Field(ge=0, description="[rad/s]")] = 0.0
 
 
-class _PlantChecks(Strict):
-    """The checks of the ``plant`` section shared by every plant (its own fields come from the registry)."""
+class PlantBase(Strict):
+    """``plant``'s fields shared by every plant; :data:`PlantSpec` adds ``engine``'s choices and each plant's own."""
 
-    _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before",
-                                    check_fields=False)(finite)
+    saturation: Flag = Field(False, description="clip the torque at the URDF effort limits")
+    sensor_noise: SensorNoiseSpec | None = None
+    torque_noise: Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")] = 0.0
+    coulomb: Vector | Literal["urdf"] | None = Field(
+        None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none"
+    )
+    coulomb_smoothing: Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")] = 0.02
+    armature: Vector | None = Field(None, description="[kg m^2] per joint; default the URDF's (zero)")
+    engine: str = "pinocchio"
+
+    _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before")(finite)
 
     @model_validator(mode="after")
-    def _fields_of_the_plant(self):
+    def _fields_of_the_plant(self) -> PlantBase:
+        own = _own_fields(self.engine)
         for name, entry in plant_entries().items():
             if entry.options is None or name == self.engine:
                 continue
             for key in entry.options.model_fields:
-                if key in self.model_fields_set and key not in _own_fields(self.engine):
+                if key in self.model_fields_set and key not in own:
                     raise ValueError(f"'{key}' applies to engine '{name}' only (engine is '{self.engine}')")
         return self
 
@@ -272,34 +281,30 @@ def _own_fields(engine: str) -> tuple[str, ...]:
     return tuple(options.model_fields) if options is not None else ()
 
 
-def _plant_spec() -> type[Strict]:
-    """``plant``: the shared fields, ``engine`` one of the registered plants, then each plant's own fields."""
+def _plant_spec() -> type[PlantBase]:
+    """``plant``: ``engine`` one of the registered plants, then each plant's own fields."""
     entries = plant_entries()
     names = tuple(entries)
+    summary = "; ".join(f"{n}: {e.summary}" for n, e in entries.items())
     fields: dict[str, Any] = {
-        "saturation": (Flag, Field(False, description="clip the torque at the URDF effort limits")),
-        "sensor_noise": (Optional[SensorNoiseSpec], None),
-        "torque_noise": (Annotated[Real, Field(ge=0, le=1, description="relative std of the applied torque")], 0.0),
-        "coulomb": (Union[Vector, Literal["urdf"], None], Field(
-            None, description="[N m] per joint, or 'urdf' for the URDF's <dynamics friction>; default none")),
-        "coulomb_smoothing": (Annotated[Real, Field(gt=0, description="eps_p [rad/s] of tanh(q'/eps_p)")], 0.02),
-        "armature": (Optional[Vector], Field(None, description="[kg m^2] per joint; default the URDF's (zero)")),
-        "engine": (Literal[names], Field(names[0], description="who simulates the arm: "  # type: ignore[valid-type]
-                                         + "; ".join(f"{n}: {e.summary}" for n, e in entries.items()))),
+        "engine": (Literal[names], Field(names[0], description=f"who simulates the arm: {summary}")),
     }
     for entry in entries.values():
         if entry.options is not None:
             for key, info in entry.options.model_fields.items():
-                if key in fields:
+                if key in fields or key in PlantBase.model_fields:
                     raise TypeError(f"plant '{entry.name}' redefines the plant field '{key}'")
                 fields[key] = (info.annotation, info)
-    return create_model("PlantSpec", __base__=_PlantChecks, __module__=__name__,
+    return create_model("PlantSpec", __base__=PlantBase, __module__=__name__,
                         __doc__="``plant``: what the true arm has beyond the URDF and payloads, and who simulates it.",
                         **fields)
 
 
 #: ``plant``, built from the plant registry (:mod:`adaptrack.engines.plants`).
-PlantSpec = _plant_spec()
+if TYPE_CHECKING:  # type checkers see the shared fields; the registry's are checked at run time
+    PlantSpec = PlantBase
+else:
+    PlantSpec = _plant_spec()
 
 
 class OutputsSpec(Strict):
@@ -337,4 +342,4 @@ class Scenario(Strict):
     simulation: SimulationSpec
     plant: PlantSpec = PlantSpec()
     outputs: OutputsSpec = OutputsSpec()
-    compare: list[Annotated[Union[BaselineType, BaselineSpec], Field(union_mode="left_to_right")]] = []
+    compare: list[Annotated[BaselineType | BaselineSpec, Field(union_mode="left_to_right")]] = []

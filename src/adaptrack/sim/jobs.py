@@ -56,6 +56,7 @@ class _Deferred:
 
     def __init__(self, jobs: RunJobs, job: Callable):
         self._jobs, self._job = jobs, job
+        self._error: Exception | None
         self.done, self._value, self._error = False, None, None
 
     def run(self) -> None:
@@ -123,7 +124,10 @@ class RunJobs:
 
 
 def progress_with_check(check: Callable[[int, int], None] | None, progress: Callable[[int, int], None] | None):
-    """``progress(done, total)`` that first calls ``check`` (which may raise :class:`Cancelled`); either may be ``None``."""
+    """``progress(done, total)`` that first calls ``check`` (which may raise :class:`Cancelled`).
+
+    Either may be ``None``.
+    """
     if check is None:
         return progress
     if progress is None:

@@ -1,7 +1,8 @@
 r"""Simulation results: arrays, metrics and export.
 
 A :class:`Result` holds the logged signals of one run (one row per time sample) and computes
-its metrics; :meth:`Result.to_csv` writes them atomically (:mod:`adaptrack.io.atomic`). What a run logs is held once (the
+its metrics; :meth:`Result.to_csv` writes them atomically (:mod:`adaptrack.io.atomic`). What a
+run logs is held once (the
 state and torque arrays of the loop, no copies); what follows from it (desired motion, errors,
 the truth per sample) is computed on access (:mod:`adaptrack.sim.signals`), and the metrics and
 files read it a block of rows at a time.
@@ -11,12 +12,13 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from adaptrack.sim import signals as run_signals
 from adaptrack.io.atomic import atomic_write_by, atomic_write_bytes
 from adaptrack.io.tables import csv_bytes
+from adaptrack.sim import signals as run_signals
 
 __all__ = ["Diagnostics", "Metrics", "Result"]
 
@@ -115,7 +117,9 @@ class Diagnostics:
                 "base_rank": self.base_rank,
                 "initial": f(self.identifiable_error[0]),
                 "final": f(self.identifiable_error[-1]),
-                "ratio": f(self.identifiable_error[-1] / self.identifiable_error[0]) if self.identifiable_error[0] > 0 else None,
+                "ratio": f(self.identifiable_error[-1] / self.identifiable_error[0])
+                if self.identifiable_error[0] > 0
+                else None,
             },
             "excited_error": {
                 "rank": self.excited_rank,
@@ -171,7 +175,7 @@ def _rmse_rows(values, start: int, stop: int) -> tuple[float, np.ndarray]:
 
 @dataclass
 class Result:
-    """Logged signals of one closed-loop run; row k is time ``time[k]``.
+    r"""Logged signals of one closed-loop run; row k is time ``time[k]``.
 
     Attributes:
         controller: Controller label.
@@ -183,7 +187,7 @@ class Result:
             logged state).
         q_d, dq_d: Desired positions and velocities, shape (N, nv).
         e: Position error :math:`q - q_d`, shape (N, nv).
-        s: Filtered error :math:`\\dot e + \\Lambda e`, shape (N, nv).
+        s: Filtered error :math:`\dot e + \Lambda e`, shape (N, nv).
 
             ``q_d``, ``dq_d``, ``e``, ``s`` and ``theta_true`` of a simulated run are
             :class:`~adaptrack.sim.signals.Signal` objects: array-likes computed from the logged
@@ -195,7 +199,7 @@ class Result:
         theta_hat: Adapted estimates, shape (N, p), or ``None``.
         theta_true: True values of the adapted parameters (per sample: payloads change them),
             shape (N, p), or ``None``.
-        V: Lyapunov function :math:`\\tfrac12 s^TMs + \\tfrac12\\tilde\\phi^T\\Gamma^{-1}\\tilde\\phi`,
+        V: Lyapunov function :math:`\tfrac12 s^TMs + \tfrac12\tilde\phi^T\Gamma^{-1}\tilde\phi`,
             shape (N,), when the truth lies in the controller's parameterization; else ``None``.
         phase: Index of the payload phase of each sample, shape (N,).
         event_times: Times at which the plant's payloads changed [s].
@@ -245,7 +249,10 @@ class Result:
         rmse_last, per_joint_last = _rmse_rows(self.e, first, n)
         max_abs = float("nan")
         if n and len(self.joint_names):
-            max_abs = max(float(np.max(np.abs(_rows(self.e, a, a + run_signals.BLOCK_ROWS)))) for a in range(0, n, run_signals.BLOCK_ROWS))
+            max_abs = max(
+                float(np.max(np.abs(_rows(self.e, a, a + run_signals.BLOCK_ROWS))))
+                for a in range(0, n, run_signals.BLOCK_ROWS)
+            )
         return Metrics(rmse, per_joint, rmse_last, per_joint_last, max_abs, window)
 
     def rmse_between(self, t0: float, t1: float) -> float:
@@ -277,7 +284,12 @@ class Result:
         if not self.time.size:
             return []
         n = self.time.size  # |e| per sample, a block of rows at a time (a norm per row: the same bits)
-        norm = np.concatenate([np.linalg.norm(_rows(self.e, a, a + run_signals.BLOCK_ROWS), axis=1) for a in range(0, n, run_signals.BLOCK_ROWS)])
+        norm = np.concatenate(
+            [
+                np.linalg.norm(_rows(self.e, a, a + run_signals.BLOCK_ROWS), axis=1)
+                for a in range(0, n, run_signals.BLOCK_ROWS)
+            ]
+        )
         end = float(self.time[-1])
         events = [t for t in self.event_times if t <= end]
         out = []
@@ -289,7 +301,7 @@ class Result:
             after = np.flatnonzero((self.time >= t_event) & (self.time < stop))
             threshold = factor * level
             above = np.flatnonzero(norm[after] > threshold)
-            entry = {"t_event": t_event, "level_before": level, "threshold": threshold}
+            entry: dict[str, Any] = {"t_event": t_event, "level_before": level, "threshold": threshold}
             if above.size == 0:
                 entry.update(recovered=True, recovery_time=0.0)
             elif above[-1] + 1 < after.size:
@@ -317,7 +329,7 @@ class Result:
 
         header = ["time"]
         columns = [lambda r: self.time[r][:, None]]
-        for j, joint in enumerate(self.joint_names):
+        for joint in self.joint_names:
             header += [f"q_{joint}", f"dq_{joint}", f"q_d_{joint}", f"e_{joint}", f"s_{joint}", f"tau_{joint}"]
         columns.append(lambda r: _joint_columns(self, r))
         if self.theta_hat is not None:

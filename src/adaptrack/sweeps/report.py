@@ -12,10 +12,10 @@ import math
 from pathlib import Path
 from typing import Any
 
+from adaptrack.io.atomic import atomic_write_text
 from adaptrack.outputs.figure_spec import controller_colors
 from adaptrack.outputs.report import LOADER, blob, packed, packed_asset, page
 from adaptrack.outputs.report_tables import UNITS, column_label, format_value, html_table, is_number
-from adaptrack.io.atomic import atomic_write_text
 
 __all__ = ["sweep_report_html", "write_sweep_report"]
 
@@ -74,7 +74,7 @@ _SWEEP_JS = """
 
 def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[str, list[tuple[float, float]]],
                   failed: list[tuple[float, str]], colors: dict[str, str], connect: bool) -> dict:
-    data = []
+    data: list[dict[str, Any]] = []
     for controller, points in series.items():
         points = sorted(points)
         data.append({"type": "scatter", "mode": "lines+markers" if connect else "markers",
@@ -110,8 +110,10 @@ def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[s
     layout = {"title": {"text": html.escape(title), "x": 0.01, "xanchor": "left", "font": {"size": 14}},
               "height": 360, "margin": {"l": 80, "r": 230, "t": 50, "b": 50}, "plot_bgcolor": "white",
               "xaxis": xaxis,
-              "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444", "mirror": True},
-              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"}, "hovermode": "closest",
+              "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444",
+                        "mirror": True},
+              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"},
+              "hovermode": "closest",
               "annotations": [{"text": html.escape(note), "xref": "paper", "yref": "paper", "x": 1.01, "y": 0.0,
                                "xanchor": "left", "yanchor": "bottom", "showarrow": False,
                                "font": {"size": 10, "color": "#b00020"}}] if note else []}
@@ -139,7 +141,9 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
     numeric = [k for k in varied if table and all(is_number(r.get(k)) for r in table)]
     figures = []
     for x_name in numeric:
-        failed = [(float(r[x_name]), str(r.get("message") or r.get("status"))) for r in table if r.get("status") != "ok"]
+        failed = [
+            (float(r[x_name]), str(r.get("message") or r.get("status"))) for r in table if r.get("status") != "ok"
+        ]
         for metric in METRICS:
             if metric == "completed":
                 continue
@@ -175,13 +179,24 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
     toggles = " ".join(
         f'<label style="color:{colors[c]}"><input type="checkbox" class="controller" value="{html.escape(c)}" checked>'
         f" {html.escape(c)}</label>" for c in controllers)
-    failed_html = (html_table(["run", *varied, "status", "diverged controllers", "message"], bad_rows, cls="metrics bad", raw=False)
-                   if bad else "<p>Every run completed.</p>")
-    no_plot = "" if figures else f'<p class="note">No numeric varied field ({html.escape(", ".join(varied))}) to plot against.</p>'
-    body = (f'<div id="controls"><span>controllers: {toggles}</span><span id="status" class="bad"></span></div><main>'
-            f"<h2>Failed or diverged runs</h2>{failed_html}"
-            f'<h2>Metrics against the varied fields</h2>{no_plot}<div id="plots"></div>'
-            f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>')
+    failed_html = (
+        html_table(
+            ["run", *varied, "status", "diverged controllers", "message"], bad_rows, cls="metrics bad", raw=False
+        )
+        if bad
+        else "<p>Every run completed.</p>"
+    )
+    no_plot = (
+        ""
+        if figures
+        else f'<p class="note">No numeric varied field ({html.escape(", ".join(varied))}) to plot against.</p>'
+    )
+    body = (
+        f'<div id="controls"><span>controllers: {toggles}</span><span id="status" class="bad"></span></div><main>'
+        f"<h2>Failed or diverged runs</h2>{failed_html}"
+        f'<h2>Metrics against the varied fields</h2>{no_plot}<div id="plots"></div>'
+        f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>'
+    )
     data = {"name": name, "figures": figures}
     scripts = (blob("plotly-js", packed_asset("plotly")) + blob("report-data", packed(json.dumps(data)))
                + f"<script>{LOADER}{_SWEEP_JS}</script>")

@@ -49,9 +49,9 @@ import numpy as np
 from pydantic import ValidationError
 from ruamel.yaml.error import YAMLError
 
-from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.errors import AdaptrackError, ScenarioError
 from adaptrack.io.atomic import atomic_write_text
+from adaptrack.scenario.bounded_yaml import load_text, read_file
 from adaptrack.sweeps.schema import (
     Linspace,
     RunSpec,
@@ -121,7 +121,9 @@ def load_sweep(path: str | Path) -> SweepFile:
     try:
         sweep = Sweep.model_validate(raw)
     except ValidationError as exc:
-        error = max(exc.errors(), key=lambda e: (e["type"] in ("extra_forbidden", "missing", "value_error"), len(e["loc"])))
+        error = max(
+            exc.errors(), key=lambda e: (e["type"] in ("extra_forbidden", "missing", "value_error"), len(e["loc"]))
+        )
         tags = ("list[", "dict[", "tuple[", "function-")
         loc = [str(p) for p in error["loc"] if not str(p).startswith(tags)]
         loc = [p for p in loc if p not in ("Linspace", "float", "int", "str", "bool")]
@@ -159,11 +161,12 @@ def expand(sweep: Sweep) -> list[RunSpec]:
     mc = sweep.monte_carlo
     rng = np.random.default_rng(mc.seed) if mc else None
     fixed = [_override(k, v) for k, v in sweep.set.items()]
-    runs = []
+    runs: list[RunSpec] = []
     for point in points:
         for _ in range(mc.runs if mc else 1):
             values = dict(zip(grid_keys, point))
             if mc:
+                assert rng is not None  # seeded with the Monte Carlo section
                 values.update({key: dist.draw(rng) for key, dist in mc.vary.items()})
             overrides = fixed + [_override(k, v) for k, v in values.items()]
             runs.append(RunSpec(index=len(runs), values=values, overrides=overrides))
@@ -175,8 +178,8 @@ def run_one(base: str, overrides: list[str]) -> dict:
     import warnings
 
     from adaptrack.errors import SimulationDiverged
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     started = _time.perf_counter()
     row: dict[str, Any] = {"status": "ok", "message": "", "complete": False}
@@ -215,7 +218,9 @@ def local_cluster(workers: int | None = None):
     try:
         from distributed import LocalCluster
     except ImportError:
-        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+        raise AdaptrackError(
+            "adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])"
+        ) from None
     n = workers or os.cpu_count() or 1
     return LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
@@ -253,7 +258,9 @@ def _client(scheduler: str | None, workers: int | None):
     try:
         from distributed import Client
     except ImportError:
-        raise AdaptrackError("adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])") from None
+        raise AdaptrackError(
+            "adaptrack sweep needs Dask: pip install 'dask[distributed]' (or adaptrack[sweep])"
+        ) from None
     if scheduler:
         check_scheduler_address(scheduler)
         try:
@@ -306,8 +313,8 @@ def run_sweep(
         AdaptrackError: ``resume`` on a folder whose sweep.json or results.csv belongs to a
             different sweep.
     """
-    base = Path(sweep.base).expanduser()
-    base = str(base if base.is_absolute() else (Path(base_dir) / base).resolve())
+    base_path = Path(sweep.base).expanduser()
+    base = str(base_path if base_path.is_absolute() else (Path(base_dir) / base_path).resolve())
     runs = expand(sweep)
     controllers = _check_first(base, runs[0])
     columns = columns_for(controllers, sweep.varied)
@@ -334,6 +341,8 @@ def run_sweep(
         log = TableLog(out / "results.csv", columns, [kept[i] for i in sorted(kept)])
         if todo:
             from distributed import as_completed
+
+            assert client is not None  # connected above when there is work
 
             futures = client.map(run_one, [base] * len(todo), [r.overrides for r in todo], pure=False)
             index = {f.key: r.index for f, r in zip(futures, todo)}
@@ -365,7 +374,9 @@ def run_sweep(
             client.close()
         if cluster is not None:
             cluster.close()
-    resumed = {int(r["run"]): {**r, "run": int(r["run"])} for r in read_table(out / "results.csv") if int(r["run"]) in kept}
+    resumed = {
+        int(r["run"]): {**r, "run": int(r["run"])} for r in read_table(out / "results.csv") if int(r["run"]) in kept
+    }
     table = [rows[i] if i in rows else resumed[i] for i in sorted({*rows, *resumed})]
     cells = {**kept, **{i: row_cells(columns, row) for i, row in rows.items()}}
     write_rows(out / "results.csv", columns, [cells[i] for i in sorted(cells)])
@@ -398,7 +409,9 @@ def _resumable(out: Path, fingerprint: str, columns: list[str]) -> dict[int, lis
         )
     rows = finished_rows(table_path, columns)
     if rows is None:
-        raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; use another --out or remove it")
+        raise AdaptrackError(
+            f"--resume: {table_path} has other columns than this sweep; use another --out or remove it"
+        )
     return {i: cells for i, cells in rows.items() if cells[columns.index("status")] != "failed"}
 
 
@@ -408,8 +421,8 @@ def _check_first(base: str, run: RunSpec) -> list[str]:
     Returns:
         The names of its controllers (the columns of the results table).
     """
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     return [c.name for c in prepare(load_scenario(base, run.overrides)).controllers]
 
@@ -427,14 +440,16 @@ def check_sweep(file: SweepFile) -> tuple[int, Any]:
         ScenarioError: The first variant that does not validate, named by index and values,
             with the scenario's own one-line message.
     """
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     first = None
     runs = expand(file.sweep)
     for run in runs:
         try:
-            prepared = prepare(load_scenario(file.base, run.overrides), optimize=False)  # check: no Fourier optimisation
+            prepared = prepare(
+                load_scenario(file.base, run.overrides), optimize=False
+            )  # check: no Fourier optimisation
         except AdaptrackError as exc:
             values = ", ".join(f"{k}={v!r}" for k, v in run.values.items())
             raise ScenarioError(f"{file.path}: variant {run.index} ({values}): {exc}") from None
@@ -447,7 +462,10 @@ EXIT_NOT_OK = 3
 
 
 def main(args) -> int:
-    """``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots] [--resume] [--strict]``."""
+    """The ``adaptrack sweep`` command.
+
+    ``adaptrack sweep SWEEP.yaml [--scheduler ADDRESS] [--workers N] [--out DIR] [--no-plots] [--resume] [--strict]``.
+    """
     file = load_sweep(args.sweep)
     if args.workers is not None and args.workers < 1:
         raise AdaptrackError("--workers must be >= 1")
@@ -465,7 +483,10 @@ def main(args) -> int:
     print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
     for row in table:
         if row["status"] != "ok":
-            print(f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): {row['status']}: {row['message']}")
+            print(
+                f"  run {int(row['run'])} ({', '.join(f'{k}={row[k]}' for k in file.sweep.varied)}): "
+                f"{row['status']}: {row['message']}"
+            )
     print(f"wrote {out / 'results.csv'}")
     not_ok = sum(n for s, n in status.items() if s != "ok")
     if args.strict and not_ok:

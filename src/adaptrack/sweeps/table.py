@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,9 @@ def table_columns(table: list[dict], varied: list[str]) -> list[str]:
     controllers: list[str] = []
     for row in table:
         for key in row:
-            name = key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
+            name = (
+                key.rsplit(".", 1)[0] if key.endswith(tuple(f".{m}" for m in METRICS)) and key not in varied else None
+            )
             if name and name not in controllers:
                 controllers.append(name)
     return columns_for(controllers, varied)
@@ -78,7 +81,7 @@ class TableLog:
         kept: Raw rows (lists of cell texts) to keep, in order.
     """
 
-    def __init__(self, path: Path, columns: list[str], kept: list[list[str]] = ()):
+    def __init__(self, path: Path, columns: list[str], kept: Sequence[list[str]] = ()):
         self.path = Path(path)
         self.columns = list(columns)
         buffer = io.StringIO(newline="")
@@ -87,10 +90,11 @@ class TableLog:
         for cells in kept:
             writer.writerow(cells)
         atomic_write_text(self.path, buffer.getvalue())
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def append(self, row: dict) -> None:
         """Add one finished run (one ``write`` call, then ``fsync``)."""
+        assert self._fd is not None, "append after close"
         data = _line(self.columns, row).encode("utf-8")
         written = os.write(self._fd, data)
         if written != len(data):  # a short write (disk full): never leave half a line behind

@@ -48,11 +48,11 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from adaptrack.errors import InvalidParameter
 from adaptrack.control.gains import as_spd
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
 from adaptrack.control.laws.momentum import MomentumRegressors
 from adaptrack.control.laws.registry import LawEntry, LawOptionError, LawRequest, register_law
+from adaptrack.errors import InvalidParameter
 from adaptrack.schema_types import Real, Strict, finite
 
 __all__ = ["Composite", "CompositeSpec"]
@@ -268,4 +268,5 @@ def _build(request: LawRequest) -> Composite:
 
 
 register_law(LawEntry("composite", _build, options=CompositeSpec, order=1,
-                      summary="Slotine & Li (1989): tracking plus filtered-torque prediction error, least-squares gain"))
+                      summary="Slotine & Li (1989): tracking plus filtered-torque prediction error, "
+                              "least-squares gain"))

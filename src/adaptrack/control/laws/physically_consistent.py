@@ -41,11 +41,11 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from adaptrack.model import physical
-from adaptrack.errors import InvalidParameter
-from adaptrack.model.parameters import INERTIAL_NAMES
 from adaptrack.control.laws.base import AdaptationLaw, LawContext, LawDeclaration
 from adaptrack.control.laws.registry import LawEntry, LawOptionError, LawRequest, register_law
+from adaptrack.errors import InvalidParameter
+from adaptrack.model import physical
+from adaptrack.model.parameters import INERTIAL_NAMES
 from adaptrack.schema_types import Real, Strict, finite
 
 __all__ = ["PhysicalLawSpec", "PhysicallyConsistent", "body_groups"]
@@ -235,7 +235,8 @@ def _build(request: LawRequest) -> PhysicallyConsistent:
     except InvalidParameter as exc:
         if str(exc).startswith("gamma"):
             raise LawOptionError("gamma", f"law 'physically_consistent': {exc}") from None
-        raise LawOptionError("controller.parameterization", f"law 'physically_consistent': {exc}", absolute=True) from None
+        message = f"law 'physically_consistent': {exc}"
+        raise LawOptionError("controller.parameterization", message, absolute=True) from None
 
 
 register_law(LawEntry("physically_consistent", _build, options=PhysicalLawSpec, order=2,

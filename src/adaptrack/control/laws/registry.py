@@ -21,6 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from pydantic import BaseModel
+
 from adaptrack.errors import InvalidParameter
 
 __all__ = ["LawEntry", "LawOptionError", "LawRequest", "law_entries", "law_entry", "law_names", "register_law"]
@@ -70,7 +72,7 @@ class LawEntry:
 
     name: str
     build: Callable[[LawRequest], Any]
-    options: type | None = None
+    options: type[BaseModel] | None = None
     summary: str = ""
     order: int = field(default=100, compare=False)
 
