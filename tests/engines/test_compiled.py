@@ -169,10 +169,14 @@ def test_other_laws_stay_off_the_plain_loops():
     gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    # Not the plain loops' (refusal); the numba engine's general loop holds it (tests/test_compiled_laws.py).
+    # Not the plain loops' (refusal); the general loop holds it (tests/test_compiled_laws.py, test_native_laws.py):
+    # the native one once built, else the numba one.
+    from adaptrack.engines import native
+
     assert composite.declaration.law.form == "composite" and refusal(composite) is not None
     sim = Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01)
-    assert sim.plan.engine == "numba" and "general loop" in sim.plan.note
+    assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
+    assert "general loop" in sim.plan.note
 
     class Custom(SlotineLi):  # a subclass redefining the update must not be bypassed
         def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):

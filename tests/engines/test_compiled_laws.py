@@ -194,13 +194,14 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
                    adaptation_integrator="rk4")
     assert sampled.plan.engine == "reference"
     assert "with Euler only" in engine("numba").plan(sampled.problem())
-    # The native loop holds the plain loops only: it refuses the modified laws, auto takes numba.
+    # The native engine holds the general loop too (adaptrack/general_loop.hpp): auto takes it once built.
+    from adaptrack.engines import native
+
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param)),
-                Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
-        assert isinstance(engine("native").plan(sim.problem()), str)
-        assert sim.plan.engine == "numba"
+                _sim(lambda param: PhysicallyConsistent(param)), Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
+        assert "general loop" in engine("native").plan(sim.problem()).note
+        assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
 
 
 def test_logdet_hessian_solve_is_the_inverse_metric():

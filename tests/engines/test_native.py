@@ -378,7 +378,7 @@ def test_off_mode_and_status(bridge):
     done = _adaptrack("native")
     assert done.returncode == 0 and "built: True" in done.stdout and str(bridge.path) in done.stdout
     code = (
-        "from adaptrack import native; from adaptrack.scenario.runner import prepare; "
+        "from adaptrack.engines import native; from adaptrack.scenario.runner import prepare; "
         "from adaptrack.scenario.files import load_scenario; "
         "s = prepare(load_scenario('scenarios/two_link.yaml', "
         "['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "

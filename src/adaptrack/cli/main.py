@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="keep the finished runs of an interrupted sweep in the output folder, run the others")
     sweep.add_argument("--strict", action="store_true", help="exit 3 when any run diverged, was invalid or failed")
     native = sub.add_parser("native", help="status of the native loop (adaptrack.engines.native); --build compiles it")
-    native.add_argument("--build", action="store_true", help="compile it now if it is not built (about a minute)")
+    native.add_argument("--build", action="store_true", help="compile it now if it is not built (about 10 s of CPU)")
     sub.add_parser("engines", help="the simulation engines and whether each is usable here")
     return parser
 

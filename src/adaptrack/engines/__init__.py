@@ -9,7 +9,8 @@ with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 * ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller;
 * ``numba``: Numba kernels between Pinocchio's Python calls, and the 1-DOF closed form; a
   general loop for the composite, physically consistent and robust laws and the realistic plant;
-* ``native``: the step loop in C++ calling Pinocchio's C++ through the bridge (built on request).
+* ``native``: the step loop in C++ calling Pinocchio's C++ through the bridge (built on request):
+  the plain loops and the general one, everything ``numba`` runs, to the bit.
 """
 
 from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem

@@ -6,109 +6,87 @@
 //
 // * the Pinocchio calls of one step (ABA, RNEA, the joint-torque and body regressors, the joint
 //   Jacobian) on a Model and Data given by address (adaptrack_model_address / _data_address),
-//   with plain double arrays; matrices written row-major (NumPy's C order). The algorithms are
-//   Pinocchio's own, called with Eigen::VectorXd arguments, so the explicit template
-//   instantiations of libpinocchio_default (the ones the Python bindings use) do the work: the
-//   results equal the Python calls' to the last bit (tests/test_native.py);
-// * the loops of the numba engine, written out once more in C++: the continuous RK4 loop
-//   (adaptrack_rk4_loop), the sampled ZOH loop (adaptrack_sampled_loop), the 1-DOF closed form
-//   (adaptrack_scalar_loop). They read and write the workspace of adaptrack.engines.compiled (one
-//   double array; header slots and field offsets of adaptrack.engines.compiled_layout, checked at load
-//   through adaptrack_layout) and do the arithmetic of adaptrack.engines._kernels operation for
-//   operation, in the same order, compiled with -ffp-contract=off and no fast-math, so that
-//   the runs equal the numba engine's to the last bit (tests/test_native.py);
+//   with plain double arrays; matrices written row-major (NumPy's C order). The file includes
+//   only Pinocchio's Model / Data headers: the algorithms are declared (adaptrack/
+//   pinocchio_calls.hpp) and linked from the explicit template instantiations of
+//   libpinocchio_default (the ones the Python bindings use), so the results equal the Python
+//   calls' to the last bit and the build costs seconds, not a minute (tests/test_native.py);
+// * the loops of the numba engine in C++: the continuous RK4 loop (adaptrack_rk4_loop), the
+//   sampled ZOH loop (adaptrack_sampled_loop), the 1-DOF closed form (adaptrack_scalar_loop).
+//   They read and write the workspace of adaptrack.engines.compiled (one double array; header slots and
+//   field offsets of adaptrack.engines.compiled_layout, checked at load through adaptrack_layout); the
+//   controller's part of a stage or sample is adaptrack/controller.hpp, the same source as the
+//   exported controller library's step (adaptrack.deploy), on a typed view of the workspace
+//   (Slots); the arithmetic is that of adaptrack.engines._kernels operation for operation, in the same
+//   order, compiled with -ffp-contract=off and no fast-math, so that the runs equal the numba
+//   engine's to the last bit (tests/test_native.py);
+// * the general loop of the numba engine in C++ (adaptrack_general_loop; adaptrack/laws.hpp and
+//   adaptrack/general_loop.hpp): the gradient, physically consistent and composite laws, the
+//   robust modifications, saturation awareness and the realistic plant, continuous and sampled,
+//   on the workspace and the law workspace of adaptrack.engines.compiled_laws (layout checked at load
+//   through adaptrack_law_layout); adaptrack.engines._kernels_laws / _kernels_composite operation for
+//   operation, equal to the numba engine's runs to the last bit (tests/test_native_laws.py);
 // * adaptrack_floor_loop: the Pinocchio calls of a step alone, for benchmarks/bench.py's floor.
 // * adaptrack_frame_positions: one frame's world position at each row of q (forward kinematics),
 //   for the Cartesian figure (adaptrack.outputs.plots), the same calls as Python's, without Python per row.
 
 #include <Python.h>
 
-#include <boost/python.hpp>
+#include <boost/python/object/find_instance.hpp>
+#include <boost/python/type_id.hpp>
 #include <cmath>
 #include <cstdint>
 #include <vector>
 
-#include <pinocchio/algorithm/aba.hpp>
-#include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/kinematics.hpp>
-#include <pinocchio/algorithm/jacobian.hpp>
-#include <pinocchio/algorithm/regressor.hpp>
-#include <pinocchio/algorithm/rnea.hpp>
-#include <pinocchio/multibody.hpp>
+// Only the Model / Data / joint headers and declarations of the algorithms: their compiled
+// instantiations come from libpinocchio_default (adaptrack/pinocchio_calls.hpp).
+#include "adaptrack/controller.hpp"
+#include "adaptrack/laws.hpp"  // the general loop's laws (its loop: adaptrack/general_loop.hpp, below)
 
 namespace {
 
-namespace bp = boost::python;
+using adaptrack::Slots;
 using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using Vector = Eigen::VectorXd;
-using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using i64 = std::int64_t;
+namespace pin = adaptrack::pin;
+using adaptrack::PLAN_BASIS;
+using adaptrack::PLAN_BODY;
+using adaptrack::PLAN_COLUMNS;
+using adaptrack::PLAN_KNOWN;
 
-// Per-thread argument vectors: copied in so that the calls hit the library's instantiations.
-struct Arguments {
-  Vector q, v, a;
-  pinocchio::Data::Matrix6x jacobian;
-};
-
-Arguments &arguments(const Model &model) {
-  thread_local Arguments args;
-  if (args.q.size() != model.nq) args.q.resize(model.nq);
-  if (args.v.size() != model.nv) {
-    args.v.resize(model.nv);
-    args.a.resize(model.nv);
-    args.jacobian.resize(6, model.nv);
-  }
+// Per-thread argument vectors of the single calls below (the loops own theirs).
+pin::Arguments &arguments(const Model &model) {
+  thread_local pin::Arguments args;
+  args.size(model);
   return args;
 }
 
-// The arguments (q, v, a) copied into the per-thread vectors.
-Arguments &load(const Model &m, const double *q, const double *v, const double *a) {
-  Arguments &args = arguments(m);
-  args.q = Eigen::Map<const Vector>(q, m.nq);
-  args.v = Eigen::Map<const Vector>(v, m.nv);
-  args.a = Eigen::Map<const Vector>(a, m.nv);
-  return args;
-}
-
+// The C++ object of type T held by a Boost.Python instance (nullptr if it holds none).
 template <typename T>
 void *address(PyObject *object) {
-  bp::object held{bp::handle<>(bp::borrowed(object))};
-  bp::extract<T &> extracted(held);
-  if (!extracted.check()) return nullptr;
-  return &extracted();
+  return boost::python::objects::find_instance_impl(object, boost::python::type_id<T>());
 }
 
 // -- the Pinocchio calls ------------------------------------------------------------------------
 
 void call_aba(const Model &m, Data &d, const double *q, const double *v, const double *tau, double *ddq) {
-  Arguments &args = load(m, q, v, tau);
-  Eigen::Map<Vector>(ddq, m.nv) = pinocchio::aba(m, d, args.q, args.v, args.a);
+  pin::aba(m, d, q, v, tau, ddq);
 }
 
 void call_rnea(const Model &m, Data &d, const double *q, const double *v, const double *a, double *tau) {
-  Arguments &args = load(m, q, v, a);
-  Eigen::Map<Vector>(tau, m.nv) = pinocchio::rnea(m, d, args.q, args.v, args.a);
+  pin::rnea(m, d, q, v, a, tau);
 }
 
 void call_regressor(const Model &m, Data &d, const double *q, const double *v, const double *a, double *out) {
-  Arguments &args = load(m, q, v, a);
-  const auto &y = pinocchio::computeJointTorqueRegressor(m, d, args.q, args.v, args.a);
-  Eigen::Map<RowMajor>(out, y.rows(), y.cols()) = y;
+  pin::regressor(m, d, arguments(m), q, v, a, out);
 }
 
-void call_body_regressor(const Model &m, Data &d, i64 joint, double *out) {
-  const auto &a = pinocchio::jointBodyRegressor(m, d, static_cast<pinocchio::JointIndex>(joint));
-  Eigen::Map<Eigen::Matrix<double, 6, 10, Eigen::RowMajor>> target(out);
-  target = a;
-}
+void call_body_regressor(const Model &m, Data &d, i64 joint, double *out) { pin::body_regressor(m, d, joint, out); }
 
 void call_joint_jacobian(const Model &m, Data &d, const double *q, i64 joint, double *out) {
-  Arguments &args = arguments(m);
-  args.q = Eigen::Map<const Vector>(q, m.nq);
-  args.jacobian.setZero();
-  pinocchio::computeJointJacobian(m, d, args.q, static_cast<pinocchio::JointIndex>(joint), args.jacobian);
-  Eigen::Map<RowMajor>(out, 6, m.nv) = args.jacobian;
+  pin::joint_jacobian(m, d, arguments(m), q, joint, out);
 }
 
 // -- the workspace layout (adaptrack.engines.compiled_layout; checked at load) ---------------------------
@@ -122,165 +100,24 @@ enum Field : int {
   O_LAM, O_KD, O_GAM, O_KNOWN, O_SEL, O_BPL, O_FCPL, O_TH, O_G, O_JS, O_BKN, O_AS,
   O_MQ, O_MDQ, O_TAPP, O_PEND, O_RATE, O_LIM, HEADER,
 };
-enum Plan : int { PLAN_BODY, PLAN_COLUMNS, PLAN_BASIS, PLAN_KNOWN };
-const double INV_SQRT2 = 1.0 / std::sqrt(2.0);
 
 // A header slot as the integer it holds (Python's int() of the float).
 inline i64 at(const double *ws, int slot) { return static_cast<i64>(ws[slot]); }
 
-// -- the kernels of adaptrack.engines._kernels, operation for operation ---------------------------------
-
-// Errors, s, dq_r, ddq_r and the polarized velocities v1, v2 (lesson, section 3).
-void reference(double *ws, const double *q, const double *dq, const double *q_d, const double *dq_d,
-               const double *ddq_d) {
-  const i64 n = at(ws, H_NV);
-  const i64 e = at(ws, O_E), de = at(ws, O_DE), dqm = at(ws, O_DQ);
-  for (i64 i = 0; i < n; ++i) {
-    ws[e + i] = q[i] - q_d[i];
-    ws[de + i] = dq[i] - dq_d[i];
-    ws[dqm + i] = dq[i];
-  }
-  const i64 lam = at(ws, O_LAM);
-  const i64 s = at(ws, O_S), dqr = at(ws, O_DQR), ddqr = at(ws, O_DDQR), v1 = at(ws, O_V1), v2 = at(ws, O_V2);
-  for (i64 i = 0; i < n; ++i) {
-    double lam_e = 0.0;
-    double lam_de = 0.0;
-    for (i64 j = 0; j < n; ++j) {
-      lam_e += ws[lam + i * n + j] * ws[e + j];
-      lam_de += ws[lam + i * n + j] * ws[de + j];
-    }
-    ws[s + i] = ws[de + i] + lam_e;
-    ws[dqr + i] = dq_d[i] - lam_e;
-    ws[ddqr + i] = ddq_d[i] - lam_de;
-    const double quarter = ws[dqr + i] * 0.25;
-    ws[v1 + i] = (dq[i] + quarter) * INV_SQRT2;
-    ws[v2 + i] = dq[i] - quarter;
-  }
-}
-
-// tau -= K_D s; rate = -Gamma P^T g with g = Y^T s in ws[O_G] (full-space layout).
-void rate_and_feedback(double *ws, double *tau, double *rate) {
-  const i64 n = at(ws, H_NV), p = at(ws, H_P);
-  const i64 s = at(ws, O_S), kd = at(ws, O_KD), g = at(ws, O_G), sel = at(ws, O_SEL), gam = at(ws, O_GAM);
-  for (i64 i = 0; i < n; ++i) {
-    double acc = 0.0;
-    for (i64 j = 0; j < n; ++j) acc += ws[kd + i * n + j] * ws[s + j];
-    tau[i] -= acc;
-  }
-  const i64 plan = at(ws, H_PLAN);
-  double *projected = ws + at(ws, O_TH);  // theta_hat scratch is free again
-  if (plan == PLAN_COLUMNS) {
-    for (i64 a = 0; a < p; ++a) projected[a] = ws[g + at(ws, static_cast<int>(sel + a))];
-  } else if (plan == PLAN_BASIS) {
-    const i64 f = at(ws, H_F);
-    for (i64 a = 0; a < p; ++a) {
-      double acc = 0.0;
-      for (i64 c = 0; c < f; ++c) acc += ws[sel + c * p + a] * ws[g + c];
-      projected[a] = acc;
-    }
-  } else {  // body plan: g already holds the p adapted entries
-    for (i64 a = 0; a < p; ++a) projected[a] = ws[g + a];
-  }
-  if (at(ws, H_GAMMA_FULL) == 0) {
-    for (i64 a = 0; a < p; ++a) rate[a] = ws[gam + a] * projected[a];  // (-gamma) * projected
-  } else {
-    for (i64 a = 0; a < p; ++a) {
-      double acc = 0.0;
-      for (i64 b = 0; b < p; ++b) acc += ws[gam + a * p + b] * projected[b];
-      rate[a] = -acc;
-    }
-  }
-}
-
-// tau = Y theta_hat - K_D s and the gradient rate, from the two polarized regressors
-// (y1, y2: nv x cols, row-major).
-void terms_regressor(double *ws, const double *y1, const double *y2, i64 cols, const double *phi, double *tau,
-                     double *rate) {
-  const i64 n = at(ws, H_NV), p = at(ws, H_P), f = at(ws, H_F), nin = at(ws, H_NIN);
-  const i64 th = at(ws, O_TH), g = at(ws, O_G), known = at(ws, O_KNOWN), sel = at(ws, O_SEL);
-  const i64 s = at(ws, O_S), dqm = at(ws, O_DQ), ddqr = at(ws, O_DDQR);
-  if (at(ws, H_PLAN) == PLAN_COLUMNS) {  // theta_hat = theta_k + P phi
-    for (i64 c = 0; c < f; ++c) ws[th + c] = ws[known + c];
-    for (i64 a = 0; a < p; ++a) ws[th + at(ws, static_cast<int>(sel + a))] += phi[a];
-  } else {
-    for (i64 c = 0; c < f; ++c) {
-      double acc = ws[known + c];
-      for (i64 a = 0; a < p; ++a) acc += ws[sel + c * p + a] * phi[a];
-      ws[th + c] = acc;
-    }
-  }
-  for (i64 c = 0; c < f; ++c) ws[g + c] = 0.0;
-  const double coul_eps = ws[H_COUL_EPS];
-  const i64 armature = at(ws, H_ARMATURE);
-  for (i64 i = 0; i < n; ++i) {
-    const double si = ws[s + i];
-    double acc = 0.0;
-    for (i64 c = 0; c < nin; ++c) {
-      const double y = 2.0 * y1[i * cols + c] - y2[i * cols + c];
-      acc += y * ws[th + c];
-      ws[g + c] += y * si;
-    }
-    // Per-joint blocks: viscous (measured dq), Coulomb tanh(dq/eps), armature (ddq_r).
-    i64 col = nin + i;
-    double y = ws[dqm + i];
-    acc += y * ws[th + col];
-    ws[g + col] = y * si;
-    if (coul_eps > 0.0) {
-      col += n;
-      y = std::tanh(ws[dqm + i] / coul_eps);
-      acc += y * ws[th + col];
-      ws[g + col] = y * si;
-    }
-    if (armature) {
-      col += n;
-      y = ws[ddqr + i];
-      acc += y * ws[th + col];
-      ws[g + col] = y * si;
-    }
-    tau[i] = acc;
-  }
-  rate_and_feedback(ws, tau, rate);
-}
-
-// The same for one adapted body: Y_p = J^T (2 A1 - A2), known part 2 t1 - t2 + B_k dq
-// (a1, a2: 6 x 10; jac: 6 x nv; row-major).
-void terms_body(double *ws, const double *t1, const double *a1, const double *t2, const double *a2,
-                const double *jac, const double *phi, double *tau, double *rate) {
-  const i64 n = at(ws, H_NV), p = at(ws, H_P);
-  const i64 s = at(ws, O_S), dqm = at(ws, O_DQ), g = at(ws, O_G), js = at(ws, O_JS), bkn = at(ws, O_BKN),
-            a_ = at(ws, O_AS);
-  for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 10; ++c) ws[a_ + r * 10 + c] = 2.0 * a1[r * 10 + c] - a2[r * 10 + c];
-  for (int r = 0; r < 6; ++r) {  // J s (for Y_p^T s = A^T (J s))
-    double acc = 0.0;
-    for (i64 i = 0; i < n; ++i) acc += jac[r * n + i] * ws[s + i];
-    ws[js + r] = acc;
-  }
-  for (i64 c = 0; c < p; ++c) {
-    double acc = 0.0;
-    for (int r = 0; r < 6; ++r) acc += ws[a_ + r * 10 + c] * ws[js + r];
-    ws[g + c] = acc;
-  }
-  double *wrench = ws + at(ws, O_TH);
-  for (int r = 0; r < 6; ++r) {
-    double acc = 0.0;
-    for (int c = 0; c < 10; ++c) acc += ws[a_ + r * 10 + c] * phi[c];
-    wrench[r] = acc;
-  }
-  for (i64 i = 0; i < n; ++i) {  // tau = J^T (A phi) + known
-    double acc = 0.0;
-    for (int r = 0; r < 6; ++r) acc += jac[r * n + i] * wrench[r];
-    tau[i] = acc + (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i];
-  }
-  rate_and_feedback(ws, tau, rate);
-}
-
-// Computed torque on the fixed model: tau = 2 t1 - t2 + B dq - K_D s (two polarized RNEAs).
-void terms_known(double *ws, const double *t1, const double *t2, double *tau) {
-  const i64 n = at(ws, H_NV);
-  const i64 dqm = at(ws, O_DQ), bkn = at(ws, O_BKN);
-  for (i64 i = 0; i < n; ++i) tau[i] = (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i];
-  rate_and_feedback(ws, tau, tau);  // (nothing adapted, p = 0: only the feedback)
+// The controller's numbers in the workspace, as the typed view the shared kernels take.
+Slots slots_of(double *ws) {
+  Slots w;
+  w.nv = at(ws, H_NV), w.p = at(ws, H_P), w.f = at(ws, H_F), w.nin = at(ws, H_NIN), w.plan = at(ws, H_PLAN);
+  w.gamma_full = at(ws, H_GAMMA_FULL) != 0;
+  w.coul_eps = ws[H_COUL_EPS];
+  w.armature = at(ws, H_ARMATURE) != 0;
+  w.law = adaptrack::LAW_GRADIENT;
+  w.lam = ws + at(ws, O_LAM), w.kd = ws + at(ws, O_KD), w.gam = ws + at(ws, O_GAM);
+  w.known = ws + at(ws, O_KNOWN), w.sel = ws + at(ws, O_SEL), w.bkn = ws + at(ws, O_BKN);
+  w.e = ws + at(ws, O_E), w.de = ws + at(ws, O_DE), w.dq = ws + at(ws, O_DQ), w.s = ws + at(ws, O_S);
+  w.dqr = ws + at(ws, O_DQR), w.ddqr = ws + at(ws, O_DDQR), w.v1 = ws + at(ws, O_V1), w.v2 = ws + at(ws, O_V2);
+  w.th = ws + at(ws, O_TH), w.g = ws + at(ws, O_G), w.js = ws + at(ws, O_JS), w.as = ws + at(ws, O_AS);
+  return w;
 }
 
 // ABA's torque input: tau - B dq - f_c tanh(dq / eps_p) (the plant's friction).
@@ -326,7 +163,7 @@ void rk4_pre(double *ws, const Table &table, const double *ddq, i64 k, int stage
     row = stage < 3 ? 2 * k + 1 : 2 * k + 2;
   }
   const double *r = table.row(row);
-  reference(ws, ws + xs, ws + xs + n, r, r + n, r + 2 * n);
+  adaptrack::reference(slots_of(ws), ws + xs, ws + xs + n, r, r + n, r + 2 * n);
 }
 
 void post(double *ws, int stage) {
@@ -438,8 +275,6 @@ bool sampled_step(double *ws, const Table &table, const double *ddq, const Logs 
       ws[mq + j] = ws[x + j] + (noise.q != nullptr ? noise.q[i * n + j] : 0.0);
       ws[mdq + j] = ws[x + n + j] + (noise.dq != nullptr ? noise.dq[i * n + j] : 0.0);
     }
-    const double *r = table.row(2 * k);
-    reference(ws, ws + mq, ws + mdq, r, r + n, r + 2 * n);
   } else {
     plant_pre(ws, ddq, 0);
   }
@@ -451,7 +286,7 @@ void sampled_close(double *ws, const Noise &noise, i64 i) {
   const i64 n = at(ws, H_NV), p = at(ws, H_P);
   const i64 x = at(ws, O_X), pend = at(ws, O_PEND), rate = at(ws, O_RATE);
   const double period = ws[H_PERIOD];
-  for (i64 a = 0; a < p; ++a) ws[pend + a] = ws[x + 2 * n + a] + period * ws[rate + a];
+  adaptrack::euler_update(p, ws + x + 2 * n, ws + rate, period, ws + pend);
   const i64 tcmd = at(ws, O_TAU), tapp = at(ws, O_TAPP), lim = at(ws, O_LIM);
   const i64 saturate = at(ws, H_SATURATION);
   for (i64 j = 0; j < n; ++j) {
@@ -470,32 +305,17 @@ void sampled_close(double *ws, const Noise &noise, i64 i) {
 
 // -- the Pinocchio plans of a controller stage ---------------------------------------------------
 
-// The models and the plan of one run, and the scratch its calls write into.
+// The controller's plan (adaptrack/controller.hpp) and the plant's models of one run.
 struct Run {
-  const Model *model;  // the controller's (the body plan: the model carrying the known inertias)
-  Data *data;
+  adaptrack::Plan plan;       // on the controller's model (the body plan: the model carrying the known inertias)
   const void *const *plants;  // (phases x 2) model, data per payload phase
   const i64 *switches;        // the first step of each phase (switches[0] = 0)
   i64 phases;
-  i64 plan;   // PLAN_* of the workspace (H_PLAN)
-  i64 joint;  // the adapted body's joint (body plan)
-  i64 cols;   // the regressor's columns, 10 (njoints - 1)
-  std::vector<double> y1, y2, t1, a1, t2, a2, jac;
 
   Run(const void *const *robot, const void *const *plants_, const i64 *switches_, i64 phases_, i64 plan_,
       i64 joint_)
-      : model(static_cast<const Model *>(robot[0])), data(static_cast<Data *>(const_cast<void *>(robot[1]))),
-        plants(plants_), switches(switches_), phases(phases_), plan(plan_), joint(joint_),
-        cols(10 * (model->njoints - 1)) {
-    const i64 nv = model->nv;
-    if (plan == PLAN_BODY) {
-      t1.resize(nv), t2.resize(nv), a1.resize(60), a2.resize(60), jac.resize(6 * nv);
-    } else if (plan == PLAN_KNOWN) {
-      t1.resize(nv), t2.resize(nv);
-    } else {
-      y1.resize(nv * cols), y2.resize(nv * cols);
-    }
-  }
+      : plan(static_cast<const Model *>(robot[0]), static_cast<Data *>(const_cast<void *>(robot[1])), plan_, joint_),
+        plants(plants_), switches(switches_), phases(phases_) {}
 
   i64 phase_at(i64 k, i64 phase) const {
     while (phase + 1 < phases && k >= switches[phase + 1]) ++phase;
@@ -504,36 +324,10 @@ struct Run {
 
   const Model &plant_model(i64 phase) const { return *static_cast<const Model *>(plants[2 * phase]); }
   Data &plant_data(i64 phase) const { return *static_cast<Data *>(const_cast<void *>(plants[2 * phase + 1])); }
-
-  // The controller's Pinocchio calls at (q, v1, v2, a), in the numba engine's order.
-  void calls(const double *q, const double *v1, const double *v2, const double *a) {
-    const Model &m = *model;
-    Data &d = *data;
-    if (plan == PLAN_BODY) {
-      call_rnea(m, d, q, v1, a, t1.data());
-      call_body_regressor(m, d, joint, a1.data());
-      call_rnea(m, d, q, v2, a, t2.data());
-      call_body_regressor(m, d, joint, a2.data());
-      call_joint_jacobian(m, d, q, joint, jac.data());
-    } else if (plan == PLAN_KNOWN) {
-      call_rnea(m, d, q, v1, a, t1.data());
-      call_rnea(m, d, q, v2, a, t2.data());
-    } else {
-      call_regressor(m, d, q, v1, a, y1.data());
-      call_regressor(m, d, q, v2, a, y2.data());
-    }
-  }
-
-  // The controller's terms of the last calls: tau and the rate.
-  void terms(double *ws, const double *phi, double *tau, double *rate) {
-    if (plan == PLAN_BODY)
-      terms_body(ws, t1.data(), a1.data(), t2.data(), a2.data(), jac.data(), phi, tau, rate);
-    else if (plan == PLAN_KNOWN)
-      terms_known(ws, t1.data(), t2.data(), tau);
-    else
-      terms_regressor(ws, y1.data(), y2.data(), cols, phi, tau, rate);
-  }
 };
+
+// The general loop (modified laws, realistic plant): adaptrack/general_loop.hpp, on the helpers above.
+#include "adaptrack/general_loop.hpp"
 
 }  // namespace
 
@@ -566,6 +360,44 @@ i64 adaptrack_layout(i64 *out) {
   const i64 count = sizeof(slots) / sizeof(slots[0]);
   for (i64 i = 0; i < count; ++i) out[i] = slots[i];
   return count;
+}
+
+// The law workspace layout this build reads, checked against adaptrack.engines.compiled_layout at load:
+// the 15 header slots L_LAW .. L_CSEL, the 36 field slots Q_YP .. Q_GRAV, LAW_HEADER, and the law
+// codes LAW_GRADIENT .. LAW_COMPOSITE (55 values, in that order). Returns how many it wrote.
+i64 adaptrack_law_layout(i64 *out) {
+  const int slots[] = {
+      L_LAW, L_GAMMA_FULL, L_SIGMA, L_DEADZONE, L_BOUNDS, L_SAT_AWARE, L_NB, L_NVISC, L_VGAMMA, L_VLOG, L_NI, L_LF,
+      L_FORGET, L_KBOUND, L_CSEL, Q_YP, Q_TK, Q_SL, Q_G, Q_T1, Q_T2, Q_GAMMA, Q_CENTER, Q_LOWER, Q_UPPER, Q_SATLIM,
+      Q_TCMD0, Q_TAPP0, Q_BIDX, Q_BGAM, Q_VIDX, Q_EB, Q_PINV, Q_M, Q_YF, Q_BAUG, Q_YPM, Q_YBM, Q_YPA, Q_YBA, Q_W,
+      Q_EPS, Q_R, Q_PSYM, Q_PW, Q_CSEL, Q_TLAW, Q_PEND, Q_RATE, Q_SUP, Q_GRAV, LAW_HEADER,
+      adaptrack::GLAW_GRADIENT, adaptrack::GLAW_PHYSICAL, adaptrack::GLAW_COMPOSITE,
+  };
+  const i64 count = sizeof(slots) / sizeof(slots[0]);
+  for (i64 i = 0; i < count; ++i) out[i] = slots[i];
+  return count;
+}
+
+// The general loop (adaptrack/general_loop.hpp), steps start .. stop - 1 as adaptrack_rk4_loop
+// (continuous, `control_steps` 0; noise rows per step) or adaptrack_sampled_loop (sampled,
+// `control_steps` > 0; noise rows per control sample), on the workspace `ws` and the law
+// workspace `lw` of adaptrack.engines.compiled_laws.GeneralLoop. `momentum`: the composite law's
+// [model, data] (its own Data), else null. Logs: states (rows x cols), the applied torques and
+// the commanded ones (rows x nv). Returns -1, or k - 1 for the first step k whose closing was not
+// finite or left the bound (as adaptrack.engines._kernels_laws.general_step / general_sampled_step).
+i64 adaptrack_general_loop(double *ws, double *lw, const double *table, i64 table_cols, double *states, i64 rows,
+                           i64 cols, double *torques, double *commands, const double *noise_q,
+                           const double *noise_dq, const double *noise_tau, const void *const *robot,
+                           const void *const *plants, const i64 *switches, i64 phases, i64 joint,
+                           const void *const *momentum, i64 control_steps, double *ddq, i64 start, i64 stop) {
+  Run run(robot, plants, switches, phases, at(ws, H_PLAN), joint);
+  Momentum kinematics(momentum);
+  const Table tab{table, table_cols};
+  const Logs logs{states, rows, cols, torques, commands};
+  const Noise noise{noise_q, noise_dq, noise_tau};
+  if (control_steps > 0)
+    return general_sampled(ws, lw, tab, logs, noise, run, kinematics, control_steps, ddq, start, stop);
+  return general_rk4(ws, lw, tab, logs, noise, run, kinematics, ddq, start, stop);
 }
 
 // ddq = ABA(q, v, tau).
@@ -605,6 +437,7 @@ i64 adaptrack_rk4_loop(double *ws, const double *table, i64 table_cols, double *
                        double *torques, const void *const *robot, const void *const *plants, const i64 *switches,
                        i64 phases, i64 joint, double *ddq, i64 start, i64 stop) {
   Run run(robot, plants, switches, phases, at(ws, H_PLAN), joint);
+  const Slots w = slots_of(ws);
   const Table tab{table, table_cols};
   const Logs logs{states, rows, cols, torques, nullptr};
   const i64 n = at(ws, H_NV), p = at(ws, H_P);
@@ -623,9 +456,9 @@ i64 adaptrack_rk4_loop(double *ws, const double *table, i64 table_cols, double *
     Data &pd = run.plant_data(phase);
     for (int stage = 0; stage < 4; ++stage) {
       if (stage > 0) rk4_pre(ws, tab, ddq, k, stage);
-      run.calls(q, v1, v2, a);
+      run.plan.calls(q, v1, v2, a);
       const i64 kc = at(ws, O_K) + stage * m;
-      run.terms(ws, xs + 2 * n, tau, ws + kc + 2 * n);
+      run.plan.terms(w, xs + 2 * n, tau, ws + kc + 2 * n);
       post(ws, stage);
       call_aba(pm, pd, q, dq, effort, ddq);
     }
@@ -643,14 +476,14 @@ i64 adaptrack_sampled_loop(double *ws, const double *table, i64 table_cols, doub
                            const i64 *switches, i64 phases, i64 joint, i64 control_steps, double *ddq, i64 start,
                            i64 stop) {
   Run run(robot, plants, switches, phases, at(ws, H_PLAN), joint);
+  const Slots w = slots_of(ws);
   const Table tab{table, table_cols};
   const Logs logs{states, rows, cols, torques, commands};
   const Noise noise{noise_q, noise_dq, noise_tau};
   const i64 n = at(ws, H_NV), p = at(ws, H_P);
   double *xs = ws + at(ws, O_XS);
   const double *q = xs, *dq = xs + n;
-  const double *mq = ws + at(ws, O_MQ);
-  const double *v1 = ws + at(ws, O_V1), *v2 = ws + at(ws, O_V2), *a = ws + at(ws, O_DDQR);
+  const double *mq = ws + at(ws, O_MQ), *mdq = ws + at(ws, O_MDQ);
   const double *effort = ws + at(ws, O_EFF);
   double *x = ws + at(ws, O_X);
   double *tau = ws + at(ws, O_TAU), *rate = ws + at(ws, O_RATE);
@@ -660,9 +493,9 @@ i64 adaptrack_sampled_loop(double *ws, const double *table, i64 table_cols, doub
     const bool sample = k % control_steps == 0;
     if (!sampled_step(ws, tab, ddq, logs, noise, k, sample)) return k - 1;
     if (k == rows - 1) break;
-    if (sample) {
-      run.calls(mq, v1, v2, a);
-      run.terms(ws, x + 2 * n, tau, rate);
+    if (sample) {  // the controller's sample (adaptrack/controller.hpp), then the applied torque
+      const double *r = tab.row(2 * k);
+      adaptrack::slotine_li_sample(w, run.plan, mq, mdq, r, r + n, r + 2 * n, x + 2 * n, tau, rate);
       sampled_close(ws, noise, k / control_steps);
     }
     const Model &pm = run.plant_model(phase);
@@ -755,7 +588,7 @@ void adaptrack_floor_loop(const void *const *robot, const void *const *plant, i6
   const i64 nq = pm.nq, nv = pm.nv;
   for (i64 k = 0; k < count; ++k) {
     const double *qk = q + k * nq, *vk = v + k * nv, *ak = a + k * nv;
-    for (i64 c = 0; c < controller_stages; ++c) run.calls(qk, vk, ak, ak);
+    for (i64 c = 0; c < controller_stages; ++c) run.plan.calls(qk, vk, ak, ak);
     for (i64 s = 0; s < stages; ++s) call_aba(pm, pd, qk, vk, ak, out.data());
   }
 }
@@ -766,13 +599,7 @@ void adaptrack_floor_loop(const void *const *robot, const void *const *plant, i6
 void adaptrack_frame_positions(const void *model, void *data, const double *q, i64 count, i64 frame, double *out) {
   const Model &m = *static_cast<const Model *>(model);
   Data &d = *static_cast<Data *>(data);
-  Arguments &args = arguments(m);
-  for (i64 k = 0; k < count; ++k) {
-    args.q = Eigen::Map<const Vector>(q + k * m.nq, m.nq);
-    pinocchio::forwardKinematics(m, d, args.q);
-    const auto &p = pinocchio::updateFramePlacement(m, d, static_cast<pinocchio::FrameIndex>(frame)).translation();
-    for (int i = 0; i < 3; ++i) out[3 * k + i] = p[i];
-  }
+  for (i64 k = 0; k < count; ++k) pin::frame_position(m, d, q + k * m.nq, frame, out + 3 * k);
 }
 
 }  // extern "C"

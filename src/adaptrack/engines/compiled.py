@@ -25,7 +25,7 @@ loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native
 continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
 (:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
-also serve the ``numba`` engine's general loop of :mod:`adaptrack.engines.compiled_laws` (the
+also serve the general loop of :mod:`adaptrack.engines.compiled_laws` on both engines (the
 composite and physically consistent laws, the robust modifications, saturation awareness, the
 continuous realistic plant; the law's internal states ride after the estimates,
 ``Layout(..., n_internal)``). Two Pinocchio plans:

@@ -1,4 +1,4 @@
-r"""The general continuous loop of the ``numba`` engine: modified laws and the realistic plant.
+r"""The general loop of the compiled engines: modified laws and the realistic plant.
 
 The plain compiled loop (:class:`~adaptrack.engines.compiled.CompiledGradient.run_rk4`) is the lesson's:
 the gradient law, the controller reading the true state, the plant receiving the commanded
@@ -29,6 +29,12 @@ Euler over the period and taking effect at the next sample, the torque held).
 What it reads is the controller's declaration (the law's ``gain`` / ``constants``, the
 modifications' ``settings``), never the law's code. The arithmetic is the reference's in plain
 loops; results agree with the reference engine to rounding (``tests/test_compiled_laws.py``).
+
+Given the native bridge (``bridge=``, :mod:`adaptrack.engines.native`), :meth:`GeneralLoop.run_rk4` and
+:meth:`GeneralLoop.run_sampled` run the same two workspaces through the bridge's C++ loop instead
+(``adaptrack/laws.hpp``, ``adaptrack/general_loop.hpp``: these kernels operation for operation,
+``computeJointJacobiansTimeVariation`` called in C++): no Python per step, no Numba imported,
+results identical to the last bit (``tests/test_native_laws.py``).
 """
 
 from __future__ import annotations
@@ -128,9 +134,6 @@ class GeneralLoop:
     """
 
     def __init__(self, controller, workspace):
-        from adaptrack.engines._kernels_composite import momentum_regressors
-        from adaptrack.engines._kernels_laws import KERNELS
-
         if workspace.plan == PLAN_KNOWN:
             raise ValueError("the general loop is the adaptive controller's")
         declared = controller.declaration
@@ -192,8 +195,13 @@ class GeneralLoop:
             lw[L_SAT_AWARE] = 1.0
             layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
         self.lw, self.layout, self.workspace = lw, layout, workspace
-        self._k = KERNELS
-        self._momentum_regressors = momentum_regressors
+
+    @property
+    def _k(self) -> dict:
+        """The Numba kernels (imported on first use: the native loop needs none of them)."""
+        from adaptrack.engines._kernels_laws import KERNELS
+
+        return KERNELS
 
     def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
         """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
@@ -203,13 +211,17 @@ class GeneralLoop:
             wl.view(ws, O_LIM)[:] = limits
         ws[H_BOUND] = np.inf if bound is None else bound
 
-    def run_rk4(self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096) -> int:
+    def run_rk4(self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096,
+                bridge=None) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``, ``commands``.
 
         Args:
             x0, desired, phases, progress, chunk: As for
                 :meth:`~adaptrack.engines.compiled.CompiledGradient.run_rk4` (the desired motion asked
                 for chunk by chunk, :func:`~adaptrack.engines.compiled.chunk_plan`).
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): the same loop
+                in C++ (adaptrack/general_loop.hpp), results identical to the last bit; ``None``:
+                the Python loop of the Numba kernels.
             states, torques, commands: Logs, shapes (n, 2 nv + p), (n, nv) (applied), (n, nv)
                 (commanded); row 0 of ``states`` is set.
             noise: ``(q [rad], dq [rad/s], torque factor)`` per step, each (n, nv) or ``None``.
@@ -219,12 +231,15 @@ class GeneralLoop:
             update (or commanded torque) left it.
         """
         w = self.workspace
-        kernels_ = self._k
-        pre, step = kernels_["general_pre"], kernels_["general_step"]
         ws, lw, nv = w.ws, self.lw, w.nv
         empty = np.zeros((0, nv))
-        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a) for a in noise)
+        noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
+        if bridge is not None:
+            return self._run_native(bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau),
+                                    0, progress, chunk)
+        kernels_ = self._k
+        pre, step = kernels_["general_pre"], kernels_["general_step"]
         q, dq, v1, v2, a, effort = w.stage_q, w.stage_dq, w.v1, w.v2, w.ddq_r, w.effort
         mq = w.layout.view(ws, O_MQ)  # the controller's Pinocchio calls take the measurement
         model, data, j = w.model, w.data, w.joint
@@ -293,7 +308,7 @@ class GeneralLoop:
         return -1
 
     def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
-                    chunk=4096) -> int:
+                    chunk=4096, bridge=None) -> int:
         """The sampled loop: the law every ``control_steps`` steps (ZOH torque, Euler over the period), plant RK4.
 
         The arithmetic of the reference's sampled loop (:func:`~adaptrack.engines.reference.sampled_loop`
@@ -304,17 +319,21 @@ class GeneralLoop:
             x0, desired, states, torques, commands, phases, control_steps, progress, chunk: As for
                 :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
             noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            bridge: As for :meth:`run_rk4`.
 
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
         """
         w = self.workspace
-        kernels_ = self._k
-        step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
         ws, lw, nv = w.ws, self.lw, w.nv
         empty = np.zeros((0, nv))
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
+        if bridge is not None:
+            return self._run_native(bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau),
+                                    control_steps, progress, chunk)
+        kernels_ = self._k
+        step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
         q, dq, effort = w.stage_q, w.stage_dq, w.effort
         mq, mdq = w.layout.view(ws, O_MQ), w.layout.view(ws, O_MDQ)
         v1, v2, a = w.v1, w.v2, w.ddq_r
@@ -348,6 +367,45 @@ class GeneralLoop:
                                    states, torques, commands, noise_q, noise_dq, phases, control_steps, progress,
                                    chunk)
 
+    def _run_native(self, bridge, desired, states, torques, commands, phases, noise, control_steps, progress,
+                    chunk) -> int:
+        """``run_rk4`` (``control_steps`` 0) / ``run_sampled`` as the bridge's C++ loop, one call per chunk.
+
+        Each chunk of :func:`~adaptrack.engines.compiled.chunk_plan` is one call on views from row
+        ``base`` (states, torques, commands, the noise rows from ``base`` per step or
+        ``base // control_steps`` per sample, the phase switches shifted by ``-base``) over its
+        local steps ``start .. stop - 1``; the last ABA result (``ddq``) and both workspaces carry
+        from one call to the next (:meth:`CompiledGradient._run_native
+        <adaptrack.engines.compiled.CompiledGradient._run_native>`'s contract).
+        """
+        w = self.workspace
+        robot = bridge.models([(w.model, w.data)])
+        plants = bridge.models([(m, d) for _, m, d in phases])
+        momentum = None if self.momentum_model is None else bridge.models([(self.momentum_model, self.momentum_data)])
+        switches = np.array([first for first, _, _ in phases], dtype=np.int64)
+        joint = -1 if w.joint is None else int(w.joint)
+        ddq = np.zeros(w.nv)
+        per = max(1, control_steps)
+
+        def loop(table, base, start, stop):
+            i0 = base // per
+            return bridge.general(w.ws, self.lw, table, states[base:], torques[base:], commands[base:],
+                                  tuple(a[i0:] for a in noise), robot, plants, switches - base, joint, momentum,
+                                  control_steps, ddq, start, stop)
+
+        n = states.shape[0]
+        if progress is not None:  # about 50 reports over the run
+            chunk = min(chunk, max(per, (n - 1) // 50))
+        table = None
+        for base, start, stop in chunk_plan(n - 1, chunk, per):
+            table = desired(base, base + stop)
+            bad = loop(table, base, start, stop)
+            if bad >= 0:
+                return base + bad
+            if progress is not None:
+                progress(base + stop - 1, n - 1)
+        return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
+
     def _momentum_stage(self, mq, mdq):
         """The composite law's Pinocchio calls of one stage (``None`` for the other laws).
 
@@ -358,7 +416,9 @@ class GeneralLoop:
         if self.momentum_model is None:
             return None
         model, data, ws, lw = self.momentum_model, self.momentum_data, self.workspace.ws, self.lw
-        kernel, jjtv = self._momentum_regressors, pin.computeJointJacobiansTimeVariation
+        from adaptrack.engines._kernels_composite import momentum_regressors as kernel
+
+        jjtv = pin.computeJointJacobiansTimeVariation
         joints = range(1, model.njoints)
         placements = data.oMi
         if model.nv == 1:  # the bindings return the 6 x 1 matrices as 1-D arrays

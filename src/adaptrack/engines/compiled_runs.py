@@ -20,9 +20,11 @@ the control period, so control instants and noise indices are the same locally).
 carries across chunks in the workspace (plant and controller states alike), so the results
 are those of one call to the last bit. A new loop (e.g. a C++ one) keeps this contract:
 a table for steps ``base .. stop`` and the state at ``base`` where the last chunk left it.
-The ``numba`` engine also runs what :func:`general_refusal` accepts (modified laws, the
-continuous realistic plant) on the general loop of :mod:`adaptrack.engines.compiled_laws`
-(:func:`run_compiled_general`).
+Both engines also run what :func:`general_refusal` accepts (modified laws, the continuous
+realistic plant) on the general loop of :mod:`adaptrack.engines.compiled_laws`
+(:func:`run_compiled_general`, :func:`run_compiled_general_sampled`): ``numba`` its Python loop
+of the kernels of :mod:`adaptrack.engines._kernels_laws`, ``native`` the same loop in C++
+(``adaptrack/general_loop.hpp``), under the same chunk contract.
 """
 
 from __future__ import annotations
@@ -109,7 +111,7 @@ def compiled_refusal(problem: Problem) -> str | None:
 
 
 def general_refusal(problem: Problem) -> str | None:
-    """Why the ``numba`` engine's general loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
+    """Why the general loop (:mod:`adaptrack.engines.compiled_laws`; ``numba`` and ``native``) cannot run ``problem``.
 
     That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
     physically consistent laws, the robust modifications but the physical-floor projection,
@@ -201,10 +203,10 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
-def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
-    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`).
+def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
+    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`): modified laws, realistic plant.
 
-    Modified laws, realistic plant.
+    ``bridge``: the native loop (adaptrack/general_loop.hpp), else the Python loop of the Numba kernels.
     """
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
@@ -218,7 +220,7 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
     states[0] = x0
     bad = loop.run_rk4(x0, _desired(problem, True), states, torques, commands, _phases(problem), problem.noise,
-                       progress, CHUNK_STEPS)
+                       progress, CHUNK_STEPS, bridge=bridge)
     logged = None if problem.ideal else commands
     if bad >= 0:
         return LoopOutcome(states, torques, logged,
@@ -241,12 +243,14 @@ def run_compiled_general(problem: Problem, progress=None) -> LoopOutcome:
     return LoopOutcome(states, torques, logged)
 
 
-def run_compiled_general_sampled(problem: Problem, progress=None) -> LoopOutcome:
-    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`)."""
+def run_compiled_general_sampled(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
+    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`; ``bridge`` as
+    for :func:`run_compiled_general`).
+    """
     workspace, x0, states, torques, commands = _sampled_start(problem)
     loop = general_loop_for(problem.controller, workspace)
     bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),
-                           problem.control_steps, problem.noise, progress, CHUNK_STEPS)
+                           problem.control_steps, problem.noise, progress, CHUNK_STEPS, bridge=bridge)
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 

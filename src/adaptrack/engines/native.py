@@ -56,6 +56,15 @@ except ImportError:  # pragma: no cover - Windows
     fcntl = None  # type: ignore[assignment]  # a missing optional module
 
 SOURCE = Path(__file__).with_name("_native.cpp")
+#: The headers it includes (adaptrack/controller.hpp, the controller's sample shared with the
+#: exported library; adaptrack/pinocchio_calls.hpp, the declarations of Pinocchio's compiled
+#: instantiations), under this include folder.
+INCLUDE = Path(__file__).resolve().parent.parent / "cpp"  # adaptrack/cpp, shared with adaptrack.deploy
+
+
+def sources() -> tuple[Path, ...]:
+    """The files the bridge is compiled from: ``_native.cpp`` and the headers under :data:`INCLUDE`."""
+    return (SOURCE, *sorted(INCLUDE.rglob("*.hpp")))
 MODES = ("auto", "build", "off")
 # Pinocchio's interface definitions (its CMake config's INTERFACE_COMPILE_DEFINITIONS).
 DEFINES = (
@@ -86,16 +95,19 @@ class Toolchain:
         platform = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
         return [
             self.compiler, *FLAGS, *platform, *(f"-D{d}" for d in DEFINES), *(f"-I{i}" for i in self.includes),
-            str(SOURCE), "-o", str(output), f"-L{self.libdir}", *(f"-l{lib}" for lib in self.libraries),
+            f"-I{INCLUDE}", str(SOURCE), "-o", str(output), f"-L{self.libdir}", *(f"-l{lib}" for lib in self.libraries),
             f"-Wl,-rpath,{self.libdir}",
         ]
 
     def key(self) -> str:
         """Cache key: source, versions, command line."""
-        digest = hashlib.sha256(SOURCE.read_bytes())
-        # The command line without the source's own path: every checkout of the same source
+        digest = hashlib.sha256()
+        for path in sources():
+            digest.update(path.relative_to(INCLUDE.parent).as_posix().encode() + b"\0" + path.read_bytes())
+        # The command line without the sources' own paths: every checkout of the same source
         # (worktrees, a wheel, a clone) shares one build.
-        digest.update(" ".join(self.command(Path("out"))).replace(str(SOURCE), SOURCE.name).encode())
+        line = " ".join(self.command(Path("out"))).replace(str(SOURCE), SOURCE.name).replace(str(INCLUDE), INCLUDE.name)
+        digest.update(line.encode())
         digest.update(f"{self.pinocchio} {sys.version_info[:2]} {sys.platform}".encode())
         return digest.hexdigest()[:16]
 
@@ -391,14 +403,15 @@ def build_running(folder: Path) -> dict | None:
 
 #: The one-line hint after a run that the native loop would have served, when it is not built
 #: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
-#: development machine (the C++ loops' build: 54.5 s user+system CPU, 3.08 GB peak RSS of the
-#: compiler, 56 s wall at load average ~1.5; the former bridge's: 84 s, 3.07 GB); gain: the Panda
-#: step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
+#: development machine (the bridge that declares Pinocchio's algorithms and links their compiled
+#: instantiations, adaptrack/pinocchio_calls.hpp: 8.5 s user+system CPU, 0.64 GB peak RSS, 25 s
+#: wall at load average ~6; the one that included the algorithm headers: 74 s, 3.0 GB); gain: the
+#: Panda step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
 #: benchmarks/results_native_step.json) and the first step of a process (0.99 / 0.47 s = 2.1x,
 #: section f, benchmarks/results.json). docs/architecture.md.
 HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
         "then {gain}")
-HINT_COST = "measured: 55 s of CPU, 3.1 GB of memory"
+HINT_COST = "measured: 9 s of CPU, 0.65 GB of memory"
 HINT_GAIN = "the Panda step runs about 1.7x faster and a run reaches its first step about 2x sooner"
 
 

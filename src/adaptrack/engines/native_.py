@@ -3,8 +3,10 @@
 The loops of the bridge (``_native.cpp``, built on request: ``adaptrack native --build``; loaded
 by :mod:`adaptrack.engines.native`) on the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient`:
 the continuous RK4 loop, the sampled loop (ZOH, noise, saturation), every Pinocchio plan
-(``known``, ``body``, ``columns``, ``basis``), and the 1-DOF closed form of
-:mod:`adaptrack.engines.scalar`. No Python per step and no Numba in the process; the
+(``known``, ``body``, ``columns``, ``basis``), the 1-DOF closed form of
+:mod:`adaptrack.engines.scalar`, and the general loop (``adaptrack/general_loop.hpp``: the
+composite and physically consistent laws, the robust modifications, saturation awareness, the
+continuous realistic plant; continuous and sampled). No Python per step and no Numba in the process; the
 arithmetic of the ``numba`` engine's kernels in the same order, results identical to the last
 bit (``tests/test_native.py``).
 """
@@ -12,7 +14,15 @@ bit (``tests/test_native.py``).
 from __future__ import annotations
 
 from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
-from adaptrack.engines.compiled_runs import compiled_refusal, plan_name, run_compiled_continuous, run_compiled_sampled
+from adaptrack.engines.compiled_runs import (
+    compiled_refusal,
+    general_refusal,
+    plan_name,
+    run_compiled_continuous,
+    run_compiled_general,
+    run_compiled_general_sampled,
+    run_compiled_sampled,
+)
 from adaptrack.engines.registry import register
 from adaptrack.engines.scalar import scalar_model
 
@@ -33,11 +43,16 @@ class NativeEngine(Engine):
         return native.unavailable()
 
     def plan(self, problem: Problem) -> Plan | str:
-        reason = compiled_refusal(problem)
-        if reason is not None:
-            return reason
+        general = compiled_refusal(problem) is not None
+        if general:  # the general loop (adaptrack/general_loop.hpp): modified laws, realistic plant
+            reason = general_refusal(problem)
+            if reason is not None:
+                return reason
         if any(dyn.model.nq != dyn.model.nv for dyn in problem.plant.dynamics):
             return "joints whose configuration is not their velocity's size (nq != nv)"
+        if general:
+            return Plan(self.name, plan_name(problem), rank=20,
+                        note="one C++ loop, Pinocchio's C++ called directly (general loop: modified law, realistic plant)")
         if problem.nv == 1 and scalar_model(problem) is not None:
             return Plan(self.name, "scalar", rank=9, note="1-DOF closed form in C++, no Pinocchio call per step")
         return Plan(self.name, plan_name(problem), rank=20, note="one C++ loop, Pinocchio's C++ called directly")
@@ -50,6 +65,9 @@ class NativeEngine(Engine):
             scalar = scalar_model(problem)
             assert scalar is not None  # the plan says it applies
             return scalar.run(problem, progress, bridge)
+        if compiled_refusal(problem) is not None:
+            run = run_compiled_general_sampled if problem.sampled else run_compiled_general
+            return run(problem, progress, bridge)
         if problem.sampled:
             return run_compiled_sampled(problem, bridge, progress)
         return run_compiled_continuous(problem, bridge, progress)

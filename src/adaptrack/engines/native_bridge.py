@@ -48,6 +48,16 @@ def _layout() -> tuple[int, ...]:
     return tuple(int(getattr(compiled_layout, name)) for name in names)
 
 
+def _law_layout() -> tuple[int, ...]:
+    """The law workspace layout as ``adaptrack_law_layout`` reports it: header slots, field slots, LAW_HEADER, laws."""
+    names = ("L_LAW L_GAMMA_FULL L_SIGMA L_DEADZONE L_BOUNDS L_SAT_AWARE L_NB L_NVISC L_VGAMMA L_VLOG L_NI L_LF "
+             "L_FORGET L_KBOUND L_CSEL Q_YP Q_TK Q_SL Q_G Q_T1 Q_T2 Q_GAMMA Q_CENTER Q_LOWER Q_UPPER Q_SATLIM "
+             "Q_TCMD0 Q_TAPP0 Q_BIDX Q_BGAM Q_VIDX Q_EB Q_PINV Q_M Q_YF Q_BAUG Q_YPM Q_YBM Q_YPA Q_YBA Q_W Q_EPS Q_R "
+             "Q_PSYM Q_PW Q_CSEL Q_TLAW Q_PEND Q_RATE Q_SUP Q_GRAV LAW_HEADER LAW_GRADIENT LAW_PHYSICAL "
+             "LAW_COMPOSITE").split()
+    return tuple(int(getattr(compiled_layout, name)) for name in names)
+
+
 class Bridge:
     """The loaded bridge (ctypes): object addresses, the Pinocchio calls, and the C++ loops.
 
@@ -76,8 +86,15 @@ class Bridge:
         if tuple(layout[:count]) != expected:
             raise NativeUnavailable(f"{path} reads another workspace layout than adaptrack.engines.compiled_layout's; "
                                     "rebuild it with `adaptrack native --build`")
+        law_layout = (ctypes.c_int64 * 64)()
+        self._lib.adaptrack_law_layout.restype = ctypes.c_int64
+        count = self._lib.adaptrack_law_layout(law_layout)
+        if tuple(law_layout[:count]) != _law_layout():
+            raise NativeUnavailable(f"{path} reads another law workspace layout than adaptrack.engines.compiled_layout's; "
+                                    "rebuild it with `adaptrack native --build`")
         p, i = ctypes.c_void_p, ctypes.c_int64
         signatures = {
+            "general_loop": [p, p, p, i, p, i, i, p, p, p, p, p, p, p, p, i, i, p, i, p, i, i],
             "rk4_loop": [p, p, i, p, i, i, p, p, p, p, i, i, p, i, i],
             "sampled_loop": [p, p, i, p, i, i, p, p, p, p, p, p, p, p, i, i, i, p, i, i],
             "scalar_loop": [p, p, i, p, p, p, i, p, p, i, p, p, i, i],
@@ -159,6 +176,29 @@ class Bridge:
                                   states.shape[0], states.shape[1], _ptr(torques), _ptr(commands),
                                   noise_q, noise_dq, noise_tau, _ptr(robot, "u"), _ptr(plants, "u"),
                                   _ptr(switches, "i"), switches.size, joint, control_steps, _ptr(ddq),
+                                  start, stop)
+
+    def general(self, ws, lw, table, states, torques, commands, noise, robot, plants, switches, joint, momentum,
+                control_steps, ddq, start, stop) -> int:
+        """Steps ``start .. stop - 1`` of the general loop (``adaptrack_general_loop``, adaptrack/general_loop.hpp).
+
+        Args:
+            ws, lw: The workspace and the law workspace of :class:`~adaptrack.engines.compiled_laws.GeneralLoop`.
+            commands: Log of the commanded torque, shape (n, nv) (``torques``: the applied one).
+            noise: ``(q, dq, tau factor)``, each (rows, nv) or ``None``: per step in the
+                continuous mode, per control sample in the sampled one.
+            momentum: The composite law's (model, data) addresses, shape (1, 2), or ``None``.
+            control_steps: Steps per control period (sampled mode), or 0 (continuous mode).
+            table, states, torques, robot, plants, switches, joint, ddq, start, stop: As for :meth:`rk4`.
+
+        Returns:
+            ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite or left the bound.
+        """
+        noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else _ptr(a) for a in noise)
+        return self._general_loop(_ptr(ws), _ptr(lw), _ptr(table), table.shape[1], _ptr(states), states.shape[0],
+                                  states.shape[1], _ptr(torques), _ptr(commands), noise_q, noise_dq, noise_tau,
+                                  _ptr(robot, "u"), _ptr(plants, "u"), _ptr(switches, "i"), switches.size, joint,
+                                  None if momentum is None else _ptr(momentum, "u"), control_steps, _ptr(ddq),
                                   start, stop)
 
     def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
