@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.figure_spec import Event, decimate, payload_events
 from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
+from adaptrack.outputs.figure_spec import Event, FigureSpec, decimate, payload_events
 from adaptrack.outputs.render import render_matplotlib
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
@@ -96,20 +96,48 @@ def test_payload_events_are_labelled_lines_on_every_panel(swap, key):
     assert fig.axes[0].get_xlim()[0] < 0
 
 
-def test_torque_panels_carry_the_urdf_effort_limits(swap):
+def test_torque_panels_are_scaled_to_the_data_with_the_limits_drawn_where_near(swap):
+    """Each joint's axis spans its torques (not the far effort limits, which made Panda's joints
+    5-7 flat lines); a limit is drawn when a torque comes within LIMIT_NEAR of it, else named."""
     outcome, specs = swap
     limits = outcome.prepared.robot.model.effortLimit
     fig = render_matplotlib(specs["torque"])
+    drawn_somewhere = missing_somewhere = False
     for j, ax in enumerate(fig.axes):
+        tau = np.concatenate([r.tau[:, j] for r in outcome.results.values()])
+        lo_data, hi_data = float(tau.min()), float(tau.max())
+        peak = max(abs(lo_data), abs(hi_data))
+        lo, hi = ax.get_ylim()
+        # the axis holds every torque and is no more than about twice the largest of them
+        assert lo <= lo_data and hi >= hi_data, (j, lo, hi, lo_data, hi_data)
+        assert max(abs(lo), abs(hi)) <= 2.2 * peak, (j, lo, hi, peak, limits[j])
+        from adaptrack.outputs.plot_torque import LIMIT_NEAR
+
         dashed = sorted(float(ln.get_ydata()[0]) for ln in ax.get_lines()
                         if ln.get_linestyle() == "--" and np.ptp(ln.get_ydata()) == 0)
-        assert dashed == pytest.approx([-limits[j], limits[j]], rel=0, abs=0)
-        peak = max(np.max(np.abs(r.tau[:, j])) for r in outcome.results.values())
+        expected = sorted([s * limits[j] for s, v in ((1.0, hi_data), (-1.0, lo_data)) if s * v >= LIMIT_NEAR * limits[j]])
+        assert dashed == pytest.approx(expected, rel=0, abs=0), j
         entry = [t for t in _legend_texts(ax) if t.startswith("effort limit")]
-        assert entry == [f"effort limit +-{limits[j]:g} N m (peak {100 * peak / limits[j]:.0f} %)"]
-        # the limits are inside the drawn range: a reader sees how much of them is used
-        lo, hi = ax.get_ylim()
-        assert lo < -limits[j] and hi > limits[j]
+        note = " ".join(t.get_text() for t in ax.texts)
+        if expected:
+            drawn_somewhere = True
+            assert entry == [f"effort limit +-{limits[j]:g} N m (peak {100 * peak / limits[j]:.0f} %)"]
+        else:
+            missing_somewhere = True
+            assert entry == [] and f"effort limit +-{limits[j]:g} N m not drawn" in note
+            assert f"{100 * peak / limits[j]:.0f} % of it" in note
+    assert missing_somewhere  # Panda's wrist joints use a small share of their limits
+
+
+def test_every_panel_labels_its_time_axis(swap):
+    """Middle panels have their own time tick labels (sharex hid them), in every figure."""
+    _, specs = swap
+    for key, spec in specs.items():
+        fig = render_matplotlib(spec)
+        fig.canvas.draw()
+        for ax in fig.axes:
+            labels = [t.get_text() for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
+            assert len(labels) >= 3, (key, ax.get_ylabel(), labels)
 
 
 def test_estimates_against_the_truth_with_groups_marks_and_what_the_truth_is(swap):
@@ -145,8 +173,9 @@ def test_lesson_estimates_have_the_lessons_units(lesson):
                                                              "h = -9.81 link.mc_z"]
     # in 4 s the lesson's estimates do not converge (its point about excitation): marked slow
     assert all("(slow: tau" in label for label in estimates), estimates
-    # no payload, no robot-side effort limit problem: the lesson link's limit is drawn
-    assert any(t.role == "limit" for t in specs["torque"].panels[0].traces)
+    # the lesson link's limit is far from its torques: named in the panel, not drawn
+    panel = specs["torque"].panels[0]
+    assert not any(t.role == "limit" for t in panel.traces) and "not drawn" in panel.note
     # one controller only: no Cartesian figure is missing (1-DOF arm, its tool frame exists)
     assert "cartesian" in specs
 
@@ -361,18 +390,105 @@ def test_result_plot_alone_says_what_it_lacks(lesson):
     assert any("effort limits need the robot" in t.get_text() for t in torque.texts)
     with_robot = plot_result(outcome.main, ["torque", "cartesian"], robot=outcome.prepared.robot)
     assert list(with_robot) == ["torque", "cartesian"]
-    assert any(t.startswith("effort limit") for t in _legend_texts(with_robot["torque"].axes[0]))
+    axes = with_robot["torque"].axes[0]  # the limit is known now: drawn, or named where it is far
+    assert (any(t.startswith("effort limit") for t in _legend_texts(axes))
+            or any("effort limit" in t.get_text() and "not drawn" in t.get_text() for t in axes.texts))
 
 
 def test_log_axes_ignore_exact_zeros_and_fall_back_to_linear_within_a_decade():
     from adaptrack.outputs.figure_spec import PanelSpec, TraceSpec
-    from adaptrack.outputs.render import LOG_DECADES, log_axis
+    from adaptrack.outputs.render import log_axis
 
     t = np.arange(4.0)
     wide = PanelSpec("||s|| [rad/s]", [TraceSpec("a", t, np.array([0.0, 1e-15, 1e-3, 1.0]), "#000")], log=True)
     lo, hi = log_axis(wide)
-    assert lo == pytest.approx(10.0 ** -LOG_DECADES / 1.6) and hi == pytest.approx(1.6)
+    assert lo == pytest.approx(1e-15 / 1.6) and hi == pytest.approx(1.6)  # the exact 0 is no floor
     narrow = PanelSpec("V [J]", [TraceSpec("a", t, np.array([175.0, 180.0, 200.0, 210.0]), "#000")], log=True)
     assert log_axis(narrow) is None
     assert log_axis(PanelSpec("x", [TraceSpec("a", t, np.full(4, np.nan), "#000")], log=True)) is None
     assert log_axis(PanelSpec("x", [TraceSpec("a", t, t + 1.0, "#000")], log=False)) is None
+
+
+def test_an_exact_models_tiny_error_stays_above_the_log_floor():
+    """The floor is the data's own minimum: computed torque on the true model (~1e-12 rad) is
+    drawn beside a controller eleven decades above it, in the PNG and in the report alike."""
+    from adaptrack.outputs.figure_spec import PanelSpec, TraceSpec
+    from adaptrack.outputs.render import log_axis
+
+    t = np.linspace(0.0, 1.0, 50)
+    oracle = 1e-12 * (1.0 + 0.5 * np.sin(7 * t))
+    other = 0.1 * (1.0 + t)
+    panel = PanelSpec("||e|| [rad]", [TraceSpec("oracle", t, oracle, "#000"), TraceSpec("pd", t, other, "#f00")], log=True)
+    lo, hi = log_axis(panel)
+    assert lo <= oracle.min() and hi >= other.max()
+    fig = render_matplotlib(FigureSpec("error", "e", [panel]))
+    low, high = fig.axes[0].get_ylim()
+    assert low <= oracle.min() and high >= other.max()
+
+
+def test_identification_ranks_are_those_of_the_adapted_parameterization(lesson, swap):
+    """'rank r of p' with r <= p adapted (the figure said rank 50 for 10 adapted), checked against
+    an independent computation: the base parameters of the full vector restricted to the basis,
+    and the stacked adapted regressor along the run."""
+    from adaptrack.model.identifiability import base_parameters
+    from adaptrack.model.regressor import Dynamics
+
+    for outcome, specs in (lesson, swap):
+        controller = outcome.prepared.controllers[0]
+        param = controller.parameterization
+        p = param.size
+        base = base_parameters(outcome.prepared.robot, param.space, seed=3)
+        identifiable = np.linalg.matrix_rank(base.K @ param.basis, tol=1e-9 * np.linalg.norm(base.K @ param.basis, 2))
+        main = outcome.main
+        dyn = Dynamics.for_space(outcome.prepared.robot.model, param.space)
+        lam = controller.gains.Lambda
+        q_d, dq_d, ddq_d = outcome.prepared.trajectory.sample(main.time[::50])
+        rows = []
+        for k, i in enumerate(range(0, main.time.size, 50)):
+            e, de = main.q[i] - q_d[k], main.dq[i] - dq_d[k]
+            full = dyn.slotine_li_regressor(main.q[i], main.dq[i], dq_d[k] - lam @ e, ddq_d[k] - lam @ de)
+            rows.append(param.adapted_regressor(full))
+        stack = np.vstack(rows)
+        stack = stack / np.linalg.norm(stack, axis=0)
+        sv = np.linalg.svd(stack, compute_uv=False)
+        excited = int(np.count_nonzero(sv > 1e-7 * sv[0]))
+        labels = [t.label for t in specs["identification"].panels[0].traces]
+        assert labels == [f"‖K θ̃‖ identifiable (rank {identifiable} of {p})",
+                          f"‖Π θ̃‖ excited by this run (rank {excited} of {p})"], labels
+        # the caption defines every symbol the legend uses
+        caption = specs["identification"].caption
+        assert all(symbol in caption for symbol in ("θ̃", "K:", "Π:")), caption
+
+
+def test_lyapunov_caption_names_the_adapted_state(swap):
+    """V's parameter term is in the law's state phi (payload-only: the body's ten parameters)."""
+    outcome, specs = swap
+    assert outcome.prepared.controllers[0].parameterization.kind != "full"
+    caption = specs["lyapunov"].caption
+    assert "φ̃^T Gamma^-1 φ̃" in caption and "θ" not in caption and "theta" not in caption, caption
+
+
+def test_the_figures_are_computed_once_per_run(swap):
+    """The PNGs and the report's charts share one computation: asking again returns the same
+    figures (objects), and the report's charts are those figures decimated further."""
+    from adaptrack.outputs.report import REPORT_POINTS, report_figures
+
+    outcome, _ = swap
+    specs = {s.key: s for s in outcome_specs(outcome)}  # as the run computes the PNGs' figures
+    again = {s.key: s for s in outcome_specs(outcome, reuse=True)}
+    assert all(again[k] is specs[k] for k in specs)
+    fresh = {s.key: s for s in outcome_specs(outcome)}  # without reuse: computed anew, equal
+    assert all(fresh[k] is not specs[k] and fresh[k].title == specs[k].title for k in specs)
+    charts = report_figures(outcome)
+    assert [c["key"] for c in charts] == list(specs)
+    import base64
+
+    for chart, spec in zip(charts, specs.values()):
+        for panel_chart, panel in zip(chart["panels"], spec.panels):
+            for tr_chart, tr in zip(panel_chart["traces"], panel.traces):
+                y = np.frombuffer(base64.b64decode(tr_chart["y"]), dtype="<f4")
+                assert y.size <= max(REPORT_POINTS + REPORT_POINTS // 10, tr.y.size)
+                finite = np.isfinite(tr.y)
+                if finite.any():  # min/max decimation keeps the extremes
+                    assert np.nanmax(y) == pytest.approx(np.nanmax(tr.y), rel=1e-6)
+                    assert np.nanmin(y) == pytest.approx(np.nanmin(tr.y), rel=1e-6)

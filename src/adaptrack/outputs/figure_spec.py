@@ -8,7 +8,7 @@ draws them with matplotlib and :mod:`adaptrack.outputs.report` with Plotly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -71,12 +71,16 @@ class PanelSpec:
         traces: Series, drawn in order.
         log: Logarithmic y axis.
         note: Text shown in the panel (what is absent and why, what was marked).
+        y_range: ``(low, high)`` of a linear y axis, in the data's unit, or ``None`` (the
+            renderer's own, from every trace): set where a trace that is not data (a limit
+            line) must not decide the scale.
     """
 
     ylabel: str
     traces: list[TraceSpec] = field(default_factory=list)
     log: bool = False
     note: str = ""
+    y_range: tuple[float, float] | None = None
 
 
 @dataclass
@@ -103,6 +107,21 @@ class FigureSpec:
     def filename(self) -> str:
         """PNG file name."""
         return f"{self.key}.png"
+
+    def decimated(self, max_points: int) -> FigureSpec:
+        """The same figure with every trace min/max-decimated to ``max_points`` points at most.
+
+        The report's charts are the PNG figures' series decimated further (a few thousand
+        points each, so this costs microseconds): the figures are computed once per run.
+        """
+        def thinner(tr: TraceSpec) -> TraceSpec:
+            if tr.x.size <= max_points:
+                return tr
+            x, y = decimate(tr.x, tr.y, max_points)
+            return replace(tr, x=x, y=y)
+
+        panels = [replace(panel, traces=[thinner(tr) for tr in panel.traces]) for panel in self.panels]
+        return replace(self, panels=panels)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -34,8 +34,12 @@ matplotlib is imported by the renderer only, so the rest of the toolkit does not
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
+
+from adaptrack.outputs.plot_identification import identification_figure
+from adaptrack.outputs.plot_torque import LIMIT_NEAR, torque_panel
 
 from adaptrack.outputs.figure_spec import (
     MAX_POINTS,
@@ -307,30 +311,22 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
                 for label in outside
             ]
         v_panel.note = "; ".join(reasons)
-        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V",
-                              [s_panel, v_panel],
-                              events,
-                              caption="V = 1/2 s^T M s + 1/2 (theta_hat - theta)^T Gamma^-1 (theta_hat - theta)"))
+        # the law's state is the adapted vector phi (theta itself only for the full parameterization)
+        full = parameterization is None or parameterization.kind == "full"
+        tilde = "θ̃ = θ̂ − θ" if full else "φ̃ = φ̂ − φ, the error of the adapted parameters φ"
+        symbol = tilde.split(" ", 1)[0]
+        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
+                              events, caption=f"V = 1/2 s^T M s + 1/2 {symbol}^T Gamma^-1 {symbol}, {tilde}"))
     if "torque" in which:
-        panels = []
         limits = np.asarray(model.effortLimit, float) if model is not None else None
-        for j, joint in enumerate(joints):
-            panel = PanelSpec(f"tau {joint} [{_joint_unit(model, j, 2)}]", controller_traces("tau", j))
-            limit = float(limits[j]) if limits is not None and j < limits.size else math.nan
-            if math.isfinite(limit) and 0 < limit < 1e9:
-                peak = max(float(np.nanmax(np.abs(r.tau[:, j]))) if r.tau.size else 0.0 for r in results.values())
-                for sign in (1.0, -1.0):
-                    panel.traces.append(TraceSpec(
-                        f"effort limit +-{limit:g} {_joint_unit(model, j, 2)} (peak {100 * peak / limit:.0f} %)"
-                        if sign > 0 else "",
-                        np.array([0.0, t_end]), np.array([sign * limit, sign * limit]), "#000000", dash=True,
-                        width=1.0, role="limit"))
-            else:
-                panel.note = "no effort limit in the URDF" if robot is not None else "effort limits need the robot"
-            panels.append(panel)
-        out.append(FigureSpec("torque", f"{name}: applied joint torques against the URDF effort limits", panels, events,
-                              caption="dashed: +-effort limit of the joint "
-                              "(peak: largest |tau| of any controller, % of the limit)"))
+        panels = [torque_panel(joint, _joint_unit(model, j, 2), controller_traces("tau", j),
+                                float(limits[j]) if limits is not None and j < limits.size else math.nan,
+                                t_end, robot is not None)
+                  for j, joint in enumerate(joints)]
+        out.append(FigureSpec("torque", f"{name}: applied joint torques", panels, events,
+                              caption="scaled to the torques; dashed: the URDF effort limit, drawn on a side where a"
+                                      f" torque reaches {100 * LIMIT_NEAR:.0f} % of it (peak: largest |tau| of any controller,"
+                                      " % of the limit)"))
     if "cartesian" in which:
         spec = cartesian_figure(results, robot, colors, name, events, max_points)
         if spec is not None:
@@ -338,7 +334,7 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
     if "estimates" in which and main.theta_hat is not None and main.theta_hat.size:
         out.append(_estimates(main, parameterization, robot, name, events, max_points, gamma))
     if "identification" in which and main.diagnostics is not None:
-        out.append(_identification(main, name, events, max_points))
+        out.append(identification_figure(main, name, events, max_points, parameterization, robot))
     return out
 
 
@@ -419,46 +415,77 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
     return FigureSpec("estimates", title, panels, events, caption="; ".join(caption))
 
 
-def _identification(main, name, events, max_points) -> FigureSpec:
-    d = main.diagnostics
-    err = PanelSpec("||theta_hat - theta|| [SI, mixed]", log=True)
-    for label, y, color in (
-        (f"identifiable subspace (base, rank {d.base_rank})", d.identifiable_error, "#1f77b4"),
-        (f"excited by this run (rank {d.excited_rank})", d.excited_error, "#ff7f0e"),
-    ):
-        x, yd = decimate(d.time, positive(y), max_points)
-        err.traces.append(TraceSpec(label, x, yd, color, width=1.3, role="estimate"))
-    exc = PanelSpec("lambda_min(int (YP)^T(YP) dt) [SI]", log=True)
-    x, y = decimate(d.time, positive(d.excitation_min_eig), max_points)
-    exc.traces.append(TraceSpec(f"lambda_min, {d.window:g} s window", x, y, "#2ca02c",
-                                width=1.3, role="estimate"))
-    if d.time.size and d.time[-1] > d.window:
-        exc.note = f"the first {d.window:g} s fill the window"
-    return FigureSpec("identification", f"{name}: parameter error and excitation", [err, exc], events,
-                      caption="K: base parameters of the robot; Pi: projector on the row space of this run's regressor")
-
-
 #: Figures drawn from the controller under test alone (its estimates, its diagnostics).
 MAIN_ONLY_PLOTS = ("estimates", "identification")
 
 
-def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:
-    """:func:`figure_specs` of a :class:`~adaptrack.scenario.runner.RunOutcome`."""
-    return prepared_specs(outcome.prepared, outcome.results, which, max_points)
+def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS, *, reuse: bool = False) -> list[FigureSpec]:
+    """:func:`figure_specs` of a :class:`~adaptrack.scenario.runner.RunOutcome` (``reuse``: as :func:`prepared_specs`)."""
+    return prepared_specs(outcome.prepared, outcome.results, which, max_points, reuse=reuse)
 
 
-def prepared_specs(prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS) -> list[FigureSpec]:
+#: Figures already computed, per controller under test's result (by id, with a weak reference
+#: that removes the entry when the result is gone): the PNGs and the report's charts are drawn
+#: from the same figures, computed once per run.
+_COMPUTED: dict[int, tuple[weakref.ref, dict]] = {}
+
+
+def _figure_cache(main) -> dict:
+    """The computed figures of the run whose controller under test's result is ``main``."""
+    entry = _COMPUTED.get(id(main))
+    if entry is not None and entry[0]() is main:
+        return entry[1]
+    key = id(main)
+    cache: dict = {}
+
+    def forget(_ref: weakref.ref) -> None:
+        _COMPUTED.pop(key, None)
+
+    _COMPUTED[key] = (weakref.ref(main, forget), cache)
+    return cache
+
+
+def prepared_specs(prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS, *,
+                   reuse: bool = False) -> list[FigureSpec]:
     """:func:`figure_specs` of the results of a :class:`~adaptrack.scenario.runner.PreparedRun`.
 
     Given only the controller under test's result, the figures of :data:`MAIN_ONLY_PLOTS` are
     the same as given every controller's (so they can be drawn while the others still run).
+    Every figure computed is kept while the results live; with ``reuse``, a figure asked for
+    again with the same results (the same objects) and ``max_points`` is the one computed
+    before (the report's charts after the PNGs: computed once per run), read-only.
     """
-    controller = prep.controllers[0]
-    law = getattr(controller, "law", None)
-    return figure_specs(results, robot=prep.robot, payloads=prep.payloads,
-                        parameterization=getattr(controller, "parameterization", None),
-                        name=prep.file.name, which=which, max_points=max_points,
-                        gamma=getattr(law, "gamma", None))
+    results = dict(results)
+    if not results:
+        return []
+    main = next(iter(results.values()))
+    try:
+        cache = _figure_cache(main)
+    except TypeError:  # not weak-referenceable: computed every time
+        cache = {}
+    everyone = tuple(results.values())
+    wanted = [key for key in ALL_PLOTS if key in which]
+
+    def shown(key: str) -> tuple:
+        return (main,) if key in MAIN_ONLY_PLOTS else everyone
+
+    def cached(key: str):
+        hit = cache.get((key, max_points))  # (weak references to the results shown, figure)
+        if hit is not None and len(hit[0]) == len(shown(key)) and all(a() is b for a, b in zip(hit[0], shown(key))):
+            return hit
+        return None
+
+    missing = [key for key in wanted if not reuse or cached(key) is None]
+    if missing:
+        controller = prep.controllers[0]
+        law = getattr(controller, "law", None)
+        computed = {spec.key: spec for spec in figure_specs(
+            results, robot=prep.robot, payloads=prep.payloads,
+            parameterization=getattr(controller, "parameterization", None),
+            name=prep.file.name, which=missing, max_points=max_points, gamma=getattr(law, "gamma", None))}
+        for key in missing:  # None: the figure does not apply to this run
+            cache[key, max_points] = (tuple(weakref.ref(r) for r in shown(key)), computed.get(key))
+    return [hit[1] for key in wanted for hit in [cached(key)] if hit is not None and hit[1] is not None]
 
 
 def render_plots(outcome, which=ALL_PLOTS) -> dict[str, bytes]:

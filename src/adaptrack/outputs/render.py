@@ -14,11 +14,12 @@ import numpy as np
 
 from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec
 
-__all__ = ["LOG_DECADES", "log_axis", "png_bytes", "render_matplotlib"]
+__all__ = ["log_axis", "png_bytes", "render_matplotlib"]
 
 
 _WIDTH = 10.5  # in
 _LEFT, _RIGHT = 1.05, 2.75  # in: y labels; the legends sit right of the axes
+_GAP_IN = 0.42  # in between panels: room for every panel's own time tick labels
 _CAPTION_CHARS = 175  # characters per caption line at 7.5 pt across the figure's width
 _SUPERSCRIPT = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
 _MATHTEXT_POWER = re.compile(r"^\$\\mathdefault\{(?:(?P<m>[0-9.]+)\\times)?(?P<b>10)\^\{(?P<e>-?[0-9]+)\}\}\$$")
@@ -66,11 +67,11 @@ def render_matplotlib(spec: FigureSpec):
     top_in = 0.75 + (0.18 if spec.caption else 0.0) + (0.2 if spec.events else 0.0)
     # a panel is tall enough for its legend (about 0.13 in per entry)
     heights = [max(1.75, 0.135 * sum(1 for tr in p.traces if tr.label and tr.legend) + 0.35) for p in spec.panels]
-    height = sum(heights) + 0.3 * (rows - 1) + top_in + 0.5
+    height = sum(heights) + _GAP_IN * (rows - 1) + top_in + 0.5
     fig = Figure(figsize=(_WIDTH, height))
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})[:, 0]
     fig.subplots_adjust(left=_LEFT / _WIDTH, right=1 - _RIGHT / _WIDTH, top=1 - top_in / height,
-                        bottom=0.5 / height, hspace=0.3 * rows / max(sum(heights), 1e-9))
+                        bottom=0.5 / height, hspace=_GAP_IN * rows / max(sum(heights), 1e-9))
     fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
     if spec.caption:
         # wrapped here, not by matplotlib's wrap=True (which measures the text once per word)
@@ -87,8 +88,12 @@ def render_matplotlib(spec: FigureSpec):
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(_unicode_log_formatter())
             ax.set_ylim(*y_range)
+        elif panel.y_range is not None:
+            ax.set_ylim(*panel.y_range)
         ax.set_ylabel(_wrap_label(panel.ylabel), fontsize=8)
-        ax.tick_params(labelsize=7.5)
+        # every panel labels its time ticks (sharex hides all but the bottom one's): a reader of
+        # a middle panel reads the time there, not six panels down
+        ax.tick_params(labelsize=7.5, labelbottom=True)
         ax.grid(True, alpha=0.3, lw=0.5)
         for ev in spec.events:
             ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
@@ -105,16 +110,13 @@ def render_matplotlib(spec: FigureSpec):
     return fig
 
 
-#: A log panel shows at most this many decades below its largest value (V, ||s|| start at 0).
-LOG_DECADES = 10
-
-
 def log_axis(panel: PanelSpec) -> tuple[float, float] | None:
     """The y range of a log panel, or ``None`` when a linear axis reads better.
 
-    The range runs from the smallest positive value (at most :data:`LOG_DECADES` below the
-    largest, so an exact zero at t = 0 does not stretch it) to the largest, with a margin; data
-    within one decade is drawn on a linear axis instead (a log axis would label no tick).
+    The range runs from the smallest positive value of the data to the largest, with a margin:
+    an exact zero (||s|| at t = 0 on the desired trajectory) is a gap, not a floor, and a tiny
+    value is the data's own (an exact model's 1e-12 error stays in view). Data within one
+    decade is drawn on a linear axis instead (a log axis would label no tick).
     """
     if not panel.log:
         return None
@@ -123,7 +125,7 @@ def log_axis(panel: PanelSpec) -> tuple[float, float] | None:
     if not values:
         return None
     hi = max(float(v.max()) for v in values)
-    lo = max(min(float(v.min()) for v in values), hi * 10.0 ** -LOG_DECADES)
+    lo = min(float(v.min()) for v in values)
     if hi < 10.0 * lo:
         return None
     return lo / 1.6, hi * 1.6

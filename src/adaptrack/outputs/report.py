@@ -22,25 +22,34 @@ import gzip
 import html
 import json
 import math
-import textwrap
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from adaptrack.io.atomic import atomic_write_text
-from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
-from adaptrack.outputs.plots import outcome_specs
-from adaptrack.outputs.render import log_axis
-from adaptrack.outputs.report_tables import estimates_table, metrics_tables, scenario_table
+from adaptrack.outputs.plot_identification import adapted_ranks
+from adaptrack.outputs.report_arms import arm_poses, rotation_quaternions, series_b64
+from adaptrack.outputs.report_script import RUN_JS
 
-__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "report_figures", "blob", "figure_json", "metrics_tables", "packed",
-           "packed_asset", "page", "run_report_html", "write_run_report"]
+from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
+from adaptrack.outputs.render import log_axis
+from adaptrack.outputs.plots import outcome_specs
+from adaptrack.outputs.report_tables import (
+    detail_sections,
+    estimate_notes,
+    estimates_table,
+    headline_table,
+    metrics_tables,
+    scenario_table,
+)
+from adaptrack.io.atomic import atomic_write_text
+
+__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "arm_poses", "blob", "chart_data", "metrics_tables", "packed",
+           "packed_asset", "page", "report_figures", "rotation_quaternions", "run_report_html", "series_b64",
+           "write_run_report"]
 
 #: Points per plotted series in a report (the PNGs use :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 REPORT_POINTS = 1000
-_PANEL_PX = 190
-_CURSOR = "#e6007e"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -86,80 +95,34 @@ def _meshcat_js() -> str:
 
 
 # ----------------------------------------------------------------------------------------------
-# figures -> Plotly JSON
+# figures -> chart data (the browser builds the Plotly figures)
 # ----------------------------------------------------------------------------------------------
 
 
-def figure_json(spec: FigureSpec) -> dict:
-    """A :class:`~adaptrack.outputs.plots.FigureSpec` as a Plotly figure (``{"data", "layout"}``).
+def chart_data(spec: FigureSpec) -> dict:
+    """A :class:`~adaptrack.outputs.figure_spec.FigureSpec` as the page's chart data (JSON-able).
 
-    Panels share one x axis (zooming one zooms all), each has its own legend beside it, payload
-    events are dotted vertical lines labelled at the top, and ``layout.shapes[0]`` is the time
-    cursor. Every trace carries ``meta`` = its controller (``""`` for others), which the page's
-    controller toggles use.
+    The data, labels (HTML-escaped), y ranges and notes of the figure; the page's script
+    (``buildFigure``) lays them out as a Plotly figure: stacked panels, each with its own time
+    axis and tick labels (all zoomed together), its legend beside it, payload events as dotted
+    lines labelled on top and ``layout.shapes[0]`` the time cursor. Every trace carries its
+    controller (``group``, ``""`` for others) for the controller toggles.
     """
-    n = len(spec.panels)
-    gap = 0.045 if n > 1 else 0.0
-    height_px = _PANEL_PX * n + 120
-    span = (1.0 - gap * (n - 1)) / n
-    data: list[dict] = []
-    layout: dict[str, Any] = {
-        "title": {"text": html.escape(spec.title) + ('<br><span style="font-size:11px;color:#555">'
-                                                      f"{html.escape(spec.caption)}"
-                                                      "</span>" if spec.caption else ""),
-                  "x": 0.01, "xanchor": "left", "y": 0.995, "yanchor": "top", "font": {"size": 14}},
-        "height": height_px,
-        "margin": {"l": 78, "r": 200, "t": (70 if spec.events else 50) + (18 if spec.caption else 0), "b": 45},
-        "hovermode": "x",
-        "showlegend": True,
-        "plot_bgcolor": "white",
-        "xaxis": {"anchor": f"y{n}" if n > 1 else "y", "title": {"text": spec.xlabel}, "showgrid": True,
-                  "gridcolor": "#eee", "zeroline": False, "linecolor": "#444", "mirror": True},
-        "shapes": [{"type": "line", "xref": "x", "yref": "paper", "x0": 0, "x1": 0, "y0": 0, "y1": 1,
-                    "line": {"color": _CURSOR, "width": 1.5}, "name": "time cursor"}],
-        "annotations": [],
-    }
-    for k, panel in enumerate(spec.panels, start=1):
-        top = 1.0 - (k - 1) * (span + gap)
-        axis = "y" if k == 1 else f"y{k}"
-        legend = "legend" if k == 1 else f"legend{k}"
-        y_range = log_axis(panel)
-        layout["yaxis" if k == 1 else f"yaxis{k}"] = {
-            "domain": [max(0.0, top - span), top],
-            "title": {"text": html.escape(panel.ylabel).replace(" [", "<br>[") if len(panel.ylabel) > 24
-                      else html.escape(panel.ylabel), "font": {"size": 11}},
-            "type": "log" if y_range else "linear", "showgrid": True, "gridcolor": "#eee",
-            "exponentformat": "power" if y_range else "B", "linecolor": "#444", "mirror": True,
-            "zeroline": False,
-        }
-        if y_range:
-            layout["yaxis" if k == 1 else f"yaxis{k}"]["range"] = [math.log10(y_range[0]), math.log10(y_range[1])]
-        layout[legend] = {"x": 1.01, "xanchor": "left", "y": top, "yanchor": "top", "font": {"size": 10},
-                          "bgcolor": "rgba(255,255,255,0.8)", "tracegroupgap": 0}
-        for tr in panel.traces:
-            data.append({
-                "type": "scattergl" if tr.x.size > 5000 else "scatter", "mode": "lines",
-                "x": _numbers(tr.x), "y": _numbers(tr.y), "xaxis": "x", "yaxis": axis,
-                "name": html.escape(tr.label) if tr.label else "", "showlegend": bool(tr.label and tr.legend),
-                "legend": legend,
-                "line": {"color": tr.color, "width": tr.width * (1.0 if tr.role != "desired" else 1.2),
-                         "dash": "dash" if tr.dash else "solid"},
-                "opacity": 0.6 if tr.role == "desired" else 1.0,
-                "meta": tr.group, "hovertemplate": "%{y:.5g}",
-            })
-        if panel.note:
-            layout["annotations"].append({
-                "text": "<br>".join(html.escape(line) for line in textwrap.wrap(panel.note, 44)), "xref": "paper",
-                "yref": f"{axis} domain", "x": 1.01, "y": 0.0, "xanchor": "left", "yanchor": "bottom", "align": "left",
-                "showarrow": False, "font": {"size": 10, "color": "#444"},
-            })
-    for ev in spec.events:
-        layout["shapes"].append({"type": "line", "xref": "x", "yref": "paper", "x0": ev.time, "x1": ev.time,
-                                 "y0": 0, "y1": 1, "line": {"color": "#555", "width": 1, "dash": "dot"}})
-        layout["annotations"].append({"text": html.escape(ev.label), "xref": "x", "yref": "paper", "x": ev.time,
-                                      "y": 1.0, "yanchor": "bottom", "xanchor": "left", "showarrow": False,
-                                      "font": {"size": 10, "color": "#333"}})
-    return {"key": spec.key, "data": data, "layout": layout}
+    panels = []
+    for panel in spec.panels:
+        y_log = log_axis(panel)
+        panels.append({
+            "ylabel": html.escape(panel.ylabel), "note": html.escape(panel.note),
+            "log": [math.log10(y_log[0]), math.log10(y_log[1])] if y_log else None,
+            "range": [float(panel.y_range[0]), float(panel.y_range[1])] if panel.y_range and not y_log else None,
+            "traces": [{"label": html.escape(tr.label), "color": tr.color, "dash": bool(tr.dash), "width": tr.width,
+                        "group": tr.group, "role": tr.role, "legend": bool(tr.label and tr.legend),
+                        "x": series_b64(tr.x), "y": series_b64(tr.y)} for tr in panel.traces],
+        })
+    t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
+    return {"key": spec.key, "title": html.escape(spec.title), "caption": html.escape(spec.caption),
+            "xlabel": html.escape(spec.xlabel), "t_max": t_max,
+            "events": [[ev.time, html.escape(ev.label)] for ev in spec.events], "panels": panels}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -185,6 +148,9 @@ table.summary td { text-align: left; } table.summary thead { display: none; }
 #layout { display: flex; gap: 14px; align-items: flex-start; }
 #plots { flex: 1 1 auto; min-width: 0; }
 #viewer-box { flex: 0 0 460px; position: sticky; top: 52px; }
+#arms { font-size: 13px; margin: 4px 0; } #arms label { margin-right: 10px; }
+.estimate-note { font-size: 13px; max-width: 70em; background: #fff8e6; border-left: 3px solid #e0a000; padding: 6px 10px; }
+details { margin: 4px 0; } details > summary { cursor: pointer; font-weight: 600; font-size: 14px; padding: 3px 0; }
 #viewer { width: 460px; height: 420px; border: 1px solid #ccc; position: relative; overflow: hidden; }
 .plot { margin-bottom: 14px; border: 1px solid #eee; }
 .note { color: #555; font-size: 12px; }
@@ -206,99 +172,6 @@ async function adaptrackScript(b64) {
   document.head.appendChild(s);
 }
 """
-
-_RUN_JS = """
-(async function () {
-  const R = window.report = {ready: false, time: 0, plots: []};
-  try {
-    await adaptrackScript(document.getElementById("plotly-js").textContent);
-    const data = JSON.parse(await adaptrackInflate(document.getElementById("report-data").textContent));
-    R.data = data;
-    const box = document.getElementById("plots");
-    for (const fig of data.figures) {
-      const div = document.createElement("div");
-      div.className = "plot"; div.id = "plot-" + fig.key;
-      box.appendChild(div);
-      await Plotly.newPlot(div, fig.data, fig.layout, {responsive: true, displaylogo: false});
-      div.on("plotly_click", (ev) => { if (ev.points && ev.points.length) setTime(ev.points[0].x); });
-      R.plots.push(div);
-    }
-    if (data.scene) {
-      await adaptrackScript(document.getElementById("meshcat-js").textContent);
-      const commands = JSON.parse(await adaptrackInflate(document.getElementById("scene-data").textContent));
-      const pane = document.getElementById("viewer");
-      const viewer = R.viewer = new MeshCat.Viewer(pane);
-      // meshcat sizes its canvas to the window's height unless told otherwise
-      viewer.set_3d_pane_size = (w, h) => MeshCat.Viewer.prototype.set_3d_pane_size.call(
-          viewer, w === undefined ? pane.offsetWidth : w, h === undefined ? pane.offsetHeight : h);
-      viewer.set_3d_pane_size();
-      for (const c of commands) {
-        const raw = atob(c);
-        const bytes = new Uint8Array(raw.length);
-        for (let j = 0; j < raw.length; j++) bytes[j] = raw.charCodeAt(j);
-        viewer.handle_command_bytearray(bytes);
-      }
-      viewer.animator.play(); viewer.animator.pause();
-      window.viewer = viewer;
-    }
-    const slider = document.getElementById("time");
-    slider.max = data.duration; slider.step = "any";
-    slider.addEventListener("input", () => setTime(parseFloat(slider.value)));
-    document.getElementById("play").addEventListener("click", togglePlay);
-    for (const box of document.querySelectorAll("input.controller")) {
-      box.addEventListener("change", () => showController(box.value, box.checked));
-    }
-    setTime(0);
-    R.ready = true;
-  } catch (err) {
-    R.error = String(err);
-    document.getElementById("status").textContent = "report failed to load: " + err;
-    throw err;
-  }
-
-  function setTime(t) {
-    const d = R.data.duration;
-    t = Math.min(Math.max(Number(t) || 0, 0), d);
-    R.time = t;
-    document.getElementById("time").value = t;
-    document.getElementById("time-label").textContent = t.toFixed(2) + " s";
-    for (const gd of R.plots) Plotly.relayout(gd, {"shapes[0].x0": t, "shapes[0].x1": t});
-    if (R.viewer) {
-      R.viewer.animator.seek(t);
-      R.viewer.scene.updateMatrixWorld(true);
-      R.viewer.set_dirty();
-    }
-  }
-  R.setTime = setTime;
-
-  let playing = null;
-  function togglePlay() {
-    const button = document.getElementById("play");
-    if (playing) { cancelAnimationFrame(playing.frame); playing = null; button.textContent = "play"; return; }
-    if (R.time >= R.data.duration) setTime(0);
-    playing = {wall: performance.now(), start: R.time};
-    button.textContent = "pause";
-    const step = (now) => {
-      if (!playing) return;
-      const t = playing.start + (now - playing.wall) / 1000;
-      setTime(t);
-      if (t >= R.data.duration) { playing = null; button.textContent = "play"; return; }
-      playing.frame = requestAnimationFrame(step);
-    };
-    playing.frame = requestAnimationFrame(step);
-  }
-
-  function showController(name, visible) {
-    for (const gd of R.plots) {
-      const idx = [];
-      gd.data.forEach((tr, i) => { if (tr.meta === name) idx.push(i); });
-      if (idx.length) Plotly.restyle(gd, {visible: visible}, idx);
-    }
-  }
-  R.showController = showController;
-})();
-"""
-
 
 def page(title: str, header: str, body: str, scripts: str) -> str:
     """A whole HTML page: ``title`` (escaped here), then ``header``, ``body`` and ``scripts`` as given (HTML)."""
@@ -344,16 +217,32 @@ class SceneJob:
     def render(self) -> bytes:
         from adaptrack.viz.offline import build_offline_scene
 
-        window, _, meta = build_offline_scene(self.robot, self.times, self.q, self.q_d, self.schedule, fps=self.fps,
-                                              autoplay=False)
+        window, scene, meta = build_offline_scene(self.robot, self.times, self.q, self.q_d, self.schedule, fps=self.fps,
+                                                  autoplay=False)
+        meta["arm"] = scene.arm_layout()
         # meshes and key frames are floats: a harder gzip level gains little and costs seconds
         blob_text = packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]), level=1)
         return json.dumps({"blob": blob_text, "meta": meta}).encode("utf-8")
 
 
 def report_figures(outcome, points: int = REPORT_POINTS) -> list[dict]:
-    """The page's charts (Plotly JSON of every figure that applies), for :func:`run_report_html`'s ``figures``."""
-    return [figure_json(s) for s in outcome_specs(outcome, max_points=points)]
+    """The page's charts (:func:`chart_data` of every figure that applies), for :func:`run_report_html`'s ``figures``.
+
+    The figures are the PNGs' own (:func:`adaptrack.outputs.plots.outcome_specs`, computed once per
+    run), decimated further to ``points`` per series: nothing is computed or drawn twice.
+    """
+    return [chart_data(spec.decimated(points)) for spec in outcome_specs(outcome, reuse=True)]
+
+
+def _adapted_ranks(outcome) -> tuple[int | None, int | None, int | None]:
+    """Adapted parameters of the controller under test, and how many combinations are identifiable / excited."""
+    main = outcome.main
+    if main.theta_hat is None or not main.theta_hat.size:
+        return None, None, None
+    parameterization = getattr(outcome.prepared.controllers[0], "parameterization", None)
+    information = getattr(main.diagnostics, "information_matrix", None)
+    identifiable, excited = adapted_ranks(parameterization, outcome.prepared.robot, information)
+    return int(main.theta_hat.shape[1]), identifiable, excited
 
 
 def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
@@ -361,11 +250,15 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
                     figures: list[dict] | None = None) -> str:
     """The report page of one run, as a string (see :func:`write_run_report`).
 
+    Read top-down: the headline (per controller: RMSE, last-N-s RMSE, max |e|, torque RMS,
+    status), notes on the estimates (what they mean, what to do), the charts beside the 3-D
+    view (each controller's arm, chosen by a selector), then every other table folded.
+
     Args:
         outcome: A :class:`~adaptrack.scenario.runner.RunOutcome`.
         summary: Its ``summary.json`` content (:func:`adaptrack.outputs.run_outputs.summary`).
         points: Points per plotted series at most.
-        animation: Include the meshcat animation (controller under test, ghost: desired).
+        animation: Include the meshcat animation (every controller's arm, ghost: desired).
         fps: Key frames per second of the recorded animation (the viewer interpolates).
         scene: The animation already built (:meth:`SceneJob.render` of this outcome, e.g. by a
             figure worker); default: built here.
@@ -374,17 +267,24 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
     """
     prep = outcome.prepared
     main = outcome.main
-    duration = float(main.time[-1]) if main.time.size else 0.0
-    data: dict[str, Any] = {"name": prep.file.name, "duration": duration,
+    # the longest run's end: the slider reaches every controller's samples (the one under test may have diverged)
+    duration = max((float(r.time[-1]) for r in outcome.results.values() if r.time.size), default=0.0)
+    data: dict[str, Any] = {"name": prep.file.name, "duration": duration, "main": main.controller,
                             "figures": report_figures(outcome, points) if figures is None else figures,
                             "controllers": list(outcome.results)}
-    scene_note, scene_blob = "", ""
+    scene_note, scene_blob, arms = "", "", ""
     if animation and main.time.size >= 2:
         built = json.loads(scene if scene is not None else SceneJob(prep, main, fps).render())
         scene_blob = built["blob"]
         data["scene"] = {"meta": built["meta"], "fps": fps}
-        scene_note = (f"arm: {html.escape(main.controller)} (controller under test); translucent ghost: the desired"
-                      " motion; payloads shown while attached")
+        if "arm" in built["meta"]:
+            data["arms"] = arm_poses(outcome, built["meta"]["arm"], fps)
+            arms = "arm: " + " ".join(
+                f'<label><input type="radio" name="arm" value="{html.escape(name)}"'
+                f'{" checked" if name == main.controller else ""}> {html.escape(name)}</label>'
+                for name in outcome.results if name in data["arms"]["poses"])
+        scene_note = ("translucent ghost: the desired motion; payloads shown while attached; the blue path: the"
+                      f" end effector of {html.escape(main.controller)}")
     colors = controller_colors(outcome.results)
     toggles = " ".join(
         f'<label style="color:{colors[name]}"><input type="checkbox" class="controller" value="{html.escape(name)}" '
@@ -393,24 +293,41 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
                 f'<input type="range" id="time" min="0" max="{duration:g}" value="0" step="any">'
                 f'<span id="time-label">0.00 s</span><span>controllers: {toggles}</span>'
                 f'<span id="status" class="bad"></span></div>')
+    sc = prep.file.scenario
     status = "complete" if outcome.complete else '<b class="bad">incomplete: a controller diverged</b>'
+    robot = summary.get("robot", {})
     header = (f"<h1>adaptrack report: {html.escape(prep.file.name)}</h1>"
-              f'<div class="note">{html.escape(prep.file.scenario.description or "")} &mdash; {status}</div>')
-    viewer = (f'<div id="viewer-box"><div id="viewer"></div><div class="note">{scene_note}<br>'
+              f'<div class="note">{html.escape(sc.description or "")} &mdash; {status}<br>'
+              f"{html.escape(str(robot.get('name', prep.robot.name)))}, {robot.get('dof', prep.robot.nv)} DOF;"
+              f" {html.escape(main.controller)} under test against"
+              f" {html.escape(', '.join(c.name for c in prep.controllers[1:]) or 'no baseline')};"
+              f" {sc.simulation.duration:g} s at dt = {sc.simulation.dt:g} s</div>")
+    viewer = (f'<div id="viewer-box"><div id="viewer"></div><div id="arms">{arms}</div>'
+              f'<div class="note"><span id="arm-note" class="bad"></span>{scene_note}<br>'
               "drag the slider, press play or click a chart to move the time cursor</div></div>"
               if "scene" in data else "")
+    adapted, identifiable, excited = _adapted_ranks(outcome)
+    notes = estimate_notes(summary, adapted, identifiable, excited)
+    sections, omitted = detail_sections(summary)
+    estimates = estimates_table(summary, heading=False)
+    sections = [("Scenario", scenario_table(outcome, summary)), *sections] + (
+        [("Estimates (controller under test)", estimates)] if estimates else [])
+    details = "".join(f"<details><summary>{html.escape(title)}</summary>{table}</details>" for title, table in sections)
+    if omitted:
+        details += '<p class="note">Not shown: ' + "; ".join(html.escape(o) for o in omitted) + ".</p>"
     body = (controls + "<main>"
-            f"<h2>Scenario</h2>{scenario_table(outcome, summary)}"
-            f"<h2>Metrics</h2>{metrics_tables(summary)}{estimates_table(summary)}"
-            f'<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
+            f"<h2>Results</h2>{headline_table(summary)}"
+            '<p class="note">RMSE: root mean square of the joint position error e = q &minus; q_d over every joint'
+            " and sample; torque RMS likewise over the applied torques.</p>"
+            + ("".join(f'<p class="estimate-note">{n}</p>' for n in notes))
+            + '<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
             ' checkboxes above show or hide a controller on every chart; a legend click hides one trace.</p>'
-            f'<div id="layout"><div id="plots"></div>{viewer}</div></main>')
-    scripts = (
-        blob("plotly-js", packed_asset("plotly"))
-        + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
-        + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
-        + f"<script>{LOADER}{_RUN_JS}</script>"
-    )
+            f'<div id="layout"><div id="plots"></div>{viewer}</div>'
+            f'<h2>Details</h2><div id="details">{details}</div></main>')
+    scripts = (blob("plotly-js", packed_asset("plotly"))
+               + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
+               + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
+               + f"<script>{LOADER}{RUN_JS}</script>")
     return page(f"adaptrack report - {prep.file.name}", header, body, scripts)
 
 

@@ -221,6 +221,7 @@ class RobotScene:
         self.schedule = _as_schedule(payload_schedule)
         self.has_ghost = bool(ghost)
         self.robot_nodes: list[str] = []
+        self.node_geometry: list[int] = []  # index in visual_model of each robot node
         self.ghost_nodes: list[str] = []
         self.payload_nodes: list[str] = []
         self.triangle_counts: list[int] = []
@@ -257,6 +258,7 @@ class RobotScene:
                 self.triangle_counts.append(0)
             self.root[f"robot/{name}"].set_object(geometry, material)
             self.robot_nodes.append(f"robot/{name}")
+            self.node_geometry.append(k)
             if self.has_ghost:
                 self.root[f"ghost/{name}"].set_object(plain, ghost_mat)
                 self.ghost_nodes.append(f"ghost/{name}")
@@ -386,6 +388,29 @@ class RobotScene:
             if f"{k}_{_safe(gobj.name)}" in names:
                 keep.append(all_m[k])
         return keep
+
+    def arm_layout(self) -> dict:
+        """Where the arm's nodes sit on the kinematic tree, to pose the arm at any configuration elsewhere.
+
+        The report poses each controller's arm from its own q with this and forward kinematics
+        of the kinematic model alone (no meshes): node transform (stage frame) =
+        ``data.oMi[joint] @ placement``.
+
+        Returns:
+            ``{"nodes": [[path, joint, placement], ...]}``: every robot node's, then every
+            payload node's, absolute meshcat path, the index of the Pinocchio joint it moves
+            with, and its placement in that joint's frame (4x4 row-major, 16 floats).
+        """
+        root = "/" + "/".join(self.root.path.entries)
+        nodes = []
+        for node, k in zip(self.robot_nodes, self.node_geometry):
+            g = self.visual_model.geometryObjects[k]
+            nodes.append([f"{root}/{node}", int(g.parentJoint), np.asarray(g.placement.homogeneous).ravel().tolist()])
+        for node, entry, offset in zip(self.payload_nodes, self.schedule, self._payload_offsets):
+            frame = self.model.frames[self._frame_id(entry.payload.frame)]
+            placement = np.asarray(frame.placement.homogeneous) @ offset
+            nodes.append([f"{root}/{node}", int(frame.parentJoint), placement.ravel().tolist()])
+        return {"nodes": nodes}
 
     def visibility(self, t: float) -> dict[str, bool]:
         """Payload node visibility at time ``t`` (s)."""
