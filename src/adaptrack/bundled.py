@@ -171,8 +171,11 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
         The files written.
 
     Raises:
-        ScenarioError: Unknown name (the bundled names are listed), or a file that exists
-            already at a destination (nothing is written then).
+        ScenarioError: Unknown name (the bundled names are listed), a file that exists already
+            at a destination (a dangling symbolic link included), a destination that is a file
+            or not writable, a folder of the plan that is a file or a symbolic link; nothing is
+            written then, and a failure while writing removes what was written (one
+            transaction, like a run's folder).
     """
     entry = next((e for e in bundled_scenarios() if e.name == name), None)
     if entry is None:
@@ -190,16 +193,124 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
         text = _rewrite_key_line(entry.path, ("base",), base, scenario_path.name)
         plan.append((folder / entry.path.name, text.encode("utf-8")))
     plan.extend(_scenario_copy(scenario_path, scenario_dest))
+    return _write_all_or_nothing(folder, plan)
+
+
+def _init_error(path: Path, message: str, hint: str = "") -> ScenarioError:
+    return ScenarioError(f"init: {path}: {message}; nothing was written{hint}")
+
+
+def _check_destination(folder: Path, plan: list[tuple[Path, bytes]]) -> list[Path]:
+    """Every check of ``init``'s destination before anything is written; returns the folders to create.
+
+    The destination and every folder of the plan must be a folder (or missing), reached without a
+    symbolic link out of the destination; every file of the plan a new path (not even a dangling
+    symbolic link: writing through it would create a file outside the destination).
+    """
+    from adaptrack.io.paths import path_kind, path_length_problem
+
+    missing: list[Path] = []
+    probe = folder
+    while not os.path.lexists(probe):
+        missing.append(probe)
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise _init_error(probe, f"is {path_kind(probe)}, not a folder")
+    root = folder.resolve()
     for dest, _ in plan:
-        if dest.exists():
-            raise ScenarioError(f"{dest}: exists already; nothing was written (choose another folder "
-                                "or remove it)")
-    written = []
-    for dest, content in plan:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        dest.write_bytes(content)
-        written.append(dest)
-    return written
+        problem = path_length_problem(dest)
+        if problem:
+            raise _init_error(dest, problem)
+        inner = dest.parent
+        while inner != folder and inner not in missing:
+            if os.path.lexists(inner):
+                if inner.is_symlink() or not inner.is_dir():
+                    raise _init_error(inner, f"is {path_kind(inner)}, not a folder of the destination "
+                                             "(init writes only inside the destination)")
+                break
+            missing.append(inner)
+            inner = inner.parent
+        if os.path.lexists(dest):
+            kind = path_kind(dest)
+            what = "exists already" if kind == "a regular file" else f"exists already ({kind})"
+            raise _init_error(dest, what, " (choose another folder or remove it)")
+        if os.path.lexists(dest.parent) and not dest.parent.resolve().is_relative_to(root):
+            raise _init_error(dest.parent, f"leads outside the destination {folder}")
+    return sorted(set(missing), key=lambda p: len(p.parts))
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _place(staged: Path, dest: Path) -> None:
+    """Put ``staged`` at ``dest`` without ever replacing a path there (a hard link, else an exclusive create)."""
+    import errno
+
+    try:
+        os.link(staged, dest)
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EMLINK, errno.EXDEV):
+            raise
+        fd = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # a file system without hard links
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(staged.read_bytes())
+
+
+def _write_all_or_nothing(folder: Path, plan: list[tuple[Path, bytes]]) -> list[Path]:
+    """Write ``plan`` as one transaction: every file, or (on any error or signal) nothing at all.
+
+    The files are written into a staging folder inside the destination (same file system) and
+    then hard-linked into place (a link never replaces an existing path, so a file that appears
+    meanwhile is not overwritten); on failure the links made, the staging folder and the folders
+    created are removed.
+
+    Raises:
+        ScenarioError: One line naming the path (exists, not a folder, read-only, no room ...).
+    """
+    import shutil
+    import tempfile
+
+    to_create = _check_destination(folder, plan)
+    created: list[Path] = []
+    linked: list[Path] = []
+    staging: Path | None = None
+    try:
+        for path in to_create:
+            path.mkdir()
+            created.append(path)
+        staging = Path(tempfile.mkdtemp(prefix=".adaptrack-init-", dir=folder))
+        for number, (dest, content) in enumerate(plan):
+            staged = staging / str(number)
+            staged.write_bytes(content)
+            os.chmod(staged, 0o666 & ~_umask())  # as an ordinary write would make it
+            _place(staged, dest)
+            linked.append(dest)
+        return [dest for dest, _ in plan]
+    except BaseException as exc:
+        for dest in linked:
+            dest.unlink(missing_ok=True)
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+            staging = None
+        for path in reversed(created):
+            try:
+                path.rmdir()
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            where = Path(exc.filename) if exc.filename else folder
+            if where.name.isdigit() and where.parent.name.startswith(".adaptrack-init-"):
+                where = folder
+            raise _init_error(where, f"cannot be written ({exc.strerror or exc})") from None
+        raise
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:

@@ -22,9 +22,22 @@ __all__ = [
     "Strict",
     "Text",
     "Vector",
+    "GAIN_LIMIT",
+    "LENGTH_LIMIT",
+    "RATE_LIMIT",
+    "bounded",
     "finite",
     "not_bool",
 ]
+
+
+#: Magnitude limits of finite numbers (:func:`bounded`): far beyond any arm, far below overflow.
+#: Positions [rad] or [m], offsets, amplitudes, lengths (centres of mass), waypoints, times [s].
+LENGTH_LIMIT = 1e4
+#: Rates: angular frequencies and velocities [rad/s], Lambda [1/s], inertias [kg m^2], masses [kg].
+RATE_LIMIT = 1e6
+#: Gains K_D [N m s/rad], K_p [N m/rad or 1/s^2], K_v.
+GAIN_LIMIT = 1e9
 
 
 def not_bool(value: Any) -> Any:
@@ -81,3 +94,29 @@ def finite(value: Any) -> Any:
     elif isinstance(value, BaseModel):
         finite(value.model_dump())
     return value
+
+
+def bounded(limit: float):
+    """A validator refusing numbers of magnitude above ``limit`` (nested lists and mappings too).
+
+    Finite numbers that large overflow the computation downstream (a square of 1e300 is inf,
+    and an eigenvalue solver then fails on the closed loop's Jacobian): they are refused here,
+    with their field, and the limit stated.
+    """
+
+    def check(value: Any) -> Any:
+        if isinstance(value, bool):
+            return value  # (booleans are refused by the number types themselves)
+        if isinstance(value, (int, float)) and math.isfinite(value) and abs(value) > limit:
+            raise ValueError(f"must be at most {limit:g} in magnitude, got {value:g}")
+        if isinstance(value, list):
+            for item in value:
+                check(item)
+        elif isinstance(value, dict):
+            for item in value.values():
+                check(item)
+        elif isinstance(value, BaseModel):
+            check(value.model_dump())
+        return value
+
+    return check

@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
 
     previous_handlers = {}
     try:
-        if args.command in ("run", "sweep"):
+        if args.command in ("run", "sweep", "native"):  # (native --build: its compiler stops with it)
             previous_handlers = _install_signal_handlers()
         if args.command in ("run", "sweep"):  # a bad ADAPTRACK_NATIVE fails before any work
             from adaptrack.engines.native import mode
@@ -212,12 +212,13 @@ def _is_sweep_file(path: Path) -> bool:
 
 
 def _check_sweep(args, path: Path) -> int:
-    from adaptrack.sweeps.sweep import check_sweep, load_sweep
+    from adaptrack.sweeps.sweep import check_outputs, check_sweep, load_sweep
 
     if args.overrides:
         raise _bad(f"{path}: --set does not apply to a sweep file (put fixed overrides in its 'set:')")
     file = load_sweep(path)
     count, first = check_sweep(file)
+    check_outputs(file.out_dir(args.out), plots=not args.no_plots)  # what `sweep` checks before its first run
     for message in first.warnings:
         print(f"warning: {message}", file=sys.stderr)
     names = ", ".join(c.name for c in first.controllers)

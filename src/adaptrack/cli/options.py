@@ -3,7 +3,8 @@
 Every check here runs before anything is simulated or written: an empty ``--out`` (``Path("")``
 is the current folder), a ``--speed`` or ``--viz-timeout`` that is not a finite positive number,
 a ``--viz-host`` that is not an address (with a warning when it is not a loopback one: meshcat
-has no authentication), an ``--html`` path that is a folder or lies in a missing one, and the
+has no authentication), an ``--html`` path that is a folder, lies in a missing one or names anything but a regular file or a
+new path (a device, a FIFO, a symbolic link), and the
 robot's meshes when a viewer or ``--html`` needs them.
 """
 
@@ -107,10 +108,16 @@ def check_run_options(args, prepared) -> list[str]:
             )
     if args.html is not None:
         html = Path(args.html).expanduser()
+        from adaptrack.io.paths import check_output_file, path_length_problem
+
+        problem = path_length_problem(html)
+        if problem:
+            raise AdaptrackError(f"--html {html}: {problem}")
         if html.is_dir():
             raise AdaptrackError(f"--html {html}: is a folder; give a file name (e.g. {html / 'run.html'})")
         if not html.parent.is_dir():
             raise AdaptrackError(f"--html {html}: folder {html.parent} does not exist")
+        check_output_file(html, "--html")  # a device, a FIFO, a symbolic link: never replaced
     if args.viz or args.html is not None:
         prepared.robot.visual_model  # noqa: B018 - loads the meshes now: a missing one fails before the run
     return messages

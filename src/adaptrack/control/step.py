@@ -18,6 +18,7 @@ its results bit for bit.
 from __future__ import annotations
 
 import math
+import numbers
 import time as _time
 from typing import TYPE_CHECKING
 
@@ -112,8 +113,9 @@ class StepController:
 
     def __init__(self, controller: Controller, trajectory, control_rate: float, *,
                  adaptation_integrator: str = "euler", timing: bool = True):
-        if not (isinstance(control_rate, (int, float)) and math.isfinite(control_rate) and control_rate > 0):
-            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r}")
+        if not (isinstance(control_rate, numbers.Real) and not isinstance(control_rate, (bool, np.bool_))
+                and math.isfinite(control_rate) and control_rate > 0):  # (a bool is not a rate)
+            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
         nv = controller.gains.Lambda.shape[0]
         if trajectory.nv != nv:
             raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
@@ -132,6 +134,8 @@ class StepController:
         initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
         if initial.shape != self.state.shape:
             raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
+        if not np.all(np.isfinite(initial)):
+            raise InvalidParameter(f"state: must be finite, got {_first_bad(initial)}")
         self.state[...] = initial
         self.first_call_time = 0.0
         self.worst_call_time = 0.0
@@ -165,6 +169,14 @@ class StepController:
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """One control sample: the torque to hold until the next one.
 
+        The input contract: ``t`` a finite real number, ``q`` and ``dq`` real arrays of shape
+        (nv,) with finite entries. Anything else (a NaN or infinite sample from a sensor, a
+        wrong length) raises :class:`~adaptrack.errors.InvalidParameter` naming the argument,
+        and the call changes nothing: the estimates, the internal states and the timing stay
+        as they were, so a bad sample never poisons later steps (hold the last torque, or
+        stop, as the robot requires). Likewise, when finite inputs give a torque or new states
+        that are not finite (an overflow), the call raises and the states are not advanced.
+
         Args:
             t: Time [s] of the sample (the desired motion is evaluated there).
             q: Measured joint positions [rad], shape (nv,).
@@ -173,10 +185,25 @@ class StepController:
         Returns:
             The commanded torque [N m], shape (nv,) (a new array). The controller's states have
             been advanced by :attr:`period`: the new estimates act from the next call on.
+
+        Raises:
+            InvalidParameter: An input outside the contract, or a non-finite result (nothing
+                is changed).
         """
         started = _time.perf_counter() if self.timing else 0.0
+        t, q, dq = self._checked(t, q, dq)
         q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
-        tau = self.update(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), q_d, dq_d, ddq_d).copy()
+        tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
+        if not _all_finite(tau):
+            raise InvalidParameter(f"step(t={t!r}): the torque is not finite ({_first_bad(tau)}) for finite inputs "
+                                   "(a state or gain too large); the estimates were not changed")
+        if self.state.size:
+            pending = self._digital.pending
+            if not _all_finite(pending):
+                raise InvalidParameter(f"step(t={t!r}): the new estimates are not finite ({_first_bad(pending)}); "
+                                       "they were not changed")
+            self.state[...] = pending
+        tau = tau.copy()
         if self.timing:
             elapsed = _time.perf_counter() - started
             self.call_count += 1
@@ -187,6 +214,31 @@ class StepController:
             if elapsed > self.worst_call_time:
                 self.worst_call_time = elapsed
         return tau
+
+    def _checked(self, t, q, dq) -> tuple[float, np.ndarray, np.ndarray]:
+        """The inputs of :meth:`step` as floats, or :class:`InvalidParameter` naming what breaks the contract."""
+        kind = type(t)
+        if not (kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))) \
+                or not math.isfinite(t):
+            raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
+        arrays = []
+        for name, value in (("q", q), ("dq", dq)):
+            if type(value) is np.ndarray and value.dtype == np.float64:  # the usual case: no conversion
+                array = value
+            else:
+                try:
+                    array = np.asarray(value, dtype=float)
+                except (TypeError, ValueError):
+                    raise InvalidParameter(f"step: {name} must be {self.nv} real numbers, got {value!r}; "
+                                           "nothing was changed") from None
+            if array.shape != (self.nv,):
+                raise InvalidParameter(f"step: {name}: expected shape ({self.nv},), got {array.shape}; "
+                                       "nothing was changed")
+            if not _all_finite(array):
+                raise InvalidParameter(f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
+                                       "(the estimates are as they were)")
+            arrays.append(array)
+        return float(t), arrays[0], arrays[1]
 
     def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """:meth:`step` with the desired motion given (no trajectory evaluation, no timing).
@@ -200,3 +252,16 @@ class StepController:
         if self.state.size:
             self.state[...] = self._digital.pending
         return tau
+
+
+def _all_finite(values: np.ndarray) -> bool:
+    """Whether every entry is finite: a finite sum proves it (one reduction), else each is checked."""
+    total = float(values.sum())
+    return total - total == 0.0 or bool(np.isfinite(values).all())
+
+
+def _first_bad(values: np.ndarray) -> str:
+    """``[i] = nan`` for the first entry of ``values`` that is not finite."""
+    flat = np.asarray(values, dtype=float).ravel()
+    bad = np.flatnonzero(~np.isfinite(flat))
+    return f"[{bad[0]}] = {flat[bad[0]]}" if bad.size else "all finite"

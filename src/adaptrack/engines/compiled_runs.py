@@ -42,7 +42,7 @@ from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
 from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "general_refusal", "guarded",
+__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "foreign_cache_entry", "general_refusal", "guarded",
            "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
            "run_compiled_sampled"]
 
@@ -74,21 +74,58 @@ def _from_numba_cache(exc: BaseException) -> bool:
     return any("numba" in frame.filename and "caching" in frame.filename for frame in frames)
 
 
+def foreign_cache_entry() -> str | None:
+    """A compiled kernel whose code, loaded from Numba's cache, is another function's; or ``None``.
+
+    Numba's on-disk cache (``.nbi`` index, ``.nbc`` data) does not record which function a data
+    file holds: a valid entry of another kernel copied over one (a stale or tampered cache)
+    loads as that other function. Each loaded overload's own qualified name is compared with
+    its dispatcher's Python function (every ``adaptrack.engines._kernels*`` module loaded so far).
+    """
+    for module_name, module in list(sys.modules.items()):
+        if not module_name.startswith(("adaptrack.engines._kernels", "adaptrack._native_kernels")) or module is None:
+            continue
+        for attribute, value in list(vars(module).items()):
+            py_func, overloads = getattr(value, "py_func", None), getattr(value, "overloads", None)
+            if py_func is None or not isinstance(overloads, dict):
+                continue
+            for result in list(overloads.values()):
+                loaded = getattr(getattr(result, "fndesc", None), "qualname", None)
+                if loaded is not None and loaded != py_func.__qualname__:
+                    return f"{module_name}.{attribute} holds the code of {loaded}"
+    return None
+
+
 def guarded(run, *args):
-    """``run(*args)``; a failure inside Numba's cache loading marks the kernels unusable for the process.
+    """``run(*args)``; a failure of Numba's cache marks the kernels unusable for the process.
+
+    A failure inside Numba's cache loading, or a kernel whose cached code is another function's
+    (:func:`foreign_cache_entry`, checked after any error and after the run: a foreign kernel
+    of the same signature would compute something else), raises so that the caller falls back
+    to the reference engine and reruns.
 
     Raises:
         CompiledEngineFailed: Naming the cache folder to delete (the caller falls back).
     """
     try:
-        return run(*args)
+        result = run(*args)
     except Exception as exc:
-        if not _from_numba_cache(exc):
+        foreign = foreign_cache_entry()
+        if not (_from_numba_cache(exc) or foreign):
             raise
-        folder = Path(__file__).resolve().parent / "__pycache__"  # the kernels sit beside this module
-        _BROKEN.append(f"Numba's cache of the compiled kernels did not load ({type(exc).__name__}: {exc}); "
-                       f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR")
+        _mark_broken(foreign or f"{type(exc).__name__}: {exc}")
         raise CompiledEngineFailed(_BROKEN[-1]) from None
+    foreign = foreign_cache_entry()
+    if foreign:
+        _mark_broken(foreign)
+        raise CompiledEngineFailed(_BROKEN[-1])
+    return result
+
+
+def _mark_broken(reason: str) -> None:
+    folder = Path(__file__).resolve().parents[1] / "__pycache__"
+    _BROKEN.append(f"Numba's cache of the compiled kernels did not load ({reason}); "
+                   f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR")
 
 
 def compiled_refusal(problem: Problem) -> str | None:

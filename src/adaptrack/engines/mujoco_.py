@@ -19,7 +19,7 @@ from adaptrack.engines.base import Engine, LoopOutcome, Plan, Problem
 from adaptrack.engines.plants import PlantEntry, PlantOptionError, PlantRequest, register_plant
 from adaptrack.engines.registry import register
 from adaptrack.engines.stepped import run_stepped
-from adaptrack.schema_types import Flag, Real, Strict, Vector, finite
+from adaptrack.schema_types import RATE_LIMIT, Flag, Real, Strict, Vector, bounded, finite
 
 __all__ = ["MujocoEngine", "MujocoOptions"]
 
@@ -63,6 +63,11 @@ class MujocoOptions(Strict):
     contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
 
     _check_finite = field_validator("timestep", "damping", "frictionloss", mode="before")(finite)
+    _check_bounded = field_validator("damping", "frictionloss")(bounded(RATE_LIMIT))
+
+
+#: At most this many MuJoCo steps per simulation step (``simulation.dt / plant.timestep``).
+MAX_MUJOCO_SUBSTEPS = 1_000_000
 
 
 def _plant_keywords(request: PlantRequest) -> dict:
@@ -92,6 +97,9 @@ def _plant_keywords(request: PlantRequest) -> dict:
         frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
     timestep = float(options.timestep) if options.timestep is not None else float(sim.dt)
     ratio = sim.dt / timestep
+    if not ratio <= MAX_MUJOCO_SUBSTEPS:  # (a denormal step: dt / timestep overflows)
+        raise PlantOptionError("plant.timestep", f"{timestep:g} s is more than {MAX_MUJOCO_SUBSTEPS:g} MuJoCo steps "
+                               f"per simulation.dt = {sim.dt:g} s (choose dt / k with k <= {MAX_MUJOCO_SUBSTEPS:g})")
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
         raise PlantOptionError("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
                                f"(choose dt / k, e.g. {sim.dt / 2:g})")

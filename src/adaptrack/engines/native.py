@@ -220,11 +220,20 @@ def _sha256(path: Path) -> str:
 
 
 def verify(library: Path) -> None:
-    """Check the cached library before loading it: ownership, permissions, recorded sha256.
+    """Check the cached library before loading it: ownership, permissions, a library, recorded sha256.
 
     Raises:
-        NativeUnavailable: Naming the file and what is wrong with it.
+        NativeUnavailable: Naming the file and what is wrong with it (a file that cannot be
+            read, too: every cache fault is one reason, never an ``OSError`` or a decoding error).
     """
+    try:
+        _verify(library)
+    except OSError as exc:
+        raise NativeUnavailable(f"{exc.filename or library}: cannot be checked ({exc.strerror or exc}); not "
+                                "loaded (rebuild it with `adaptrack native --build`)") from None
+
+
+def _verify(library: Path) -> None:
     for item in (library.parent, library):
         info = item.stat()
         if hasattr(os, "getuid") and info.st_uid != os.getuid():
@@ -236,11 +245,45 @@ def verify(library: Path) -> None:
     if not record.is_file():
         raise NativeUnavailable(f"{library} has no recorded sha256 ({record.name}); rebuild it with "
                                 "`adaptrack native --build`")
-    expected = record.read_text().split()[0] if record.read_text().split() else ""
+    expected = _recorded_digest(record)
+    _check_shared_library(library)
     actual = _sha256(library)
     if actual != expected:
         raise NativeUnavailable(f"{library} does not match its recorded sha256 (truncated or replaced); rebuild it "
                                 "with `adaptrack native --build`")
+
+
+def _recorded_digest(record: Path) -> str:
+    """The sha256 recorded in ``record`` (``<64 hex digits>  <name>``), read as bytes.
+
+    Raises:
+        NativeUnavailable: The record is not such a line (not text, cut short, tampered).
+    """
+    data = record.read_bytes()[:4096]
+    fields = data.split()
+    digest = fields[0] if fields else b""
+    if len(digest) != 64 or not all(c in b"0123456789abcdef" for c in digest):
+        raise NativeUnavailable(f"{record} does not hold a sha256 (64 hex digits): corrupt or cut short; rebuild "
+                                "with `adaptrack native --build`")
+    return digest.decode("ascii")
+
+
+#: The first bytes of a shared library: ELF (Linux), Mach-O 64-bit (macOS, either byte order).
+_LIBRARY_MAGIC = (b"\x7fELF", b"\xcf\xfa\xed\xfe", b"\xfe\xed\xfa\xcf")
+
+
+def _check_shared_library(library: Path) -> None:
+    """A file that cannot be a shared library (empty, not ELF / Mach-O) is refused before its digest.
+
+    Raises:
+        NativeUnavailable: Naming the file and its size.
+    """
+    size = library.stat().st_size
+    with open(library, "rb") as handle:
+        head = handle.read(4)
+    if size == 0 or head not in _LIBRARY_MAGIC:
+        what = "is empty" if size == 0 else f"is not a shared library ({size} bytes, starts {head!r})"
+        raise NativeUnavailable(f"{library} {what}; not loaded (rebuild it with `adaptrack native --build`)")
 
 
 def _running_marker(folder: Path) -> Path:
@@ -263,6 +306,7 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
     folder.mkdir(parents=True, exist_ok=True, mode=0o755)
     with open(folder / "build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # a second builder waits here, then finds the result
+        _remove_stale_leftovers(folder)  # (holding the lock: whatever a builder left, its build is over)
         if target.is_file():
             try:
                 verify(target)
@@ -283,22 +327,207 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
 
 
 def _compile(chain: Toolchain, target: Path) -> None:
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_PARTIAL_PREFIX, suffix=".so", dir=target.parent)
     os.close(fd)
     try:
-        done = subprocess.run(chain.command(Path(tmp)), capture_output=True, text=True)
-    except OSError as exc:
-        os.unlink(tmp)
-        raise NativeUnavailable(f"the C++ compiler {chain.compiler!r} did not start: {exc.strerror}") from None
-    if done.returncode != 0:
-        os.unlink(tmp)
-        log = target.parent / "build.log"
-        log.write_text(" ".join(chain.command(Path(tmp))) + "\n\n" + done.stderr)
-        raise NativeUnavailable(f"the native bridge did not compile (the compiler's output: {log})")
-    os.chmod(tmp, 0o755)
+        try:
+            returncode, stderr = run_compiler(chain.command(Path(tmp)), Path(tmp), _running_marker(target.parent))
+        except OSError as exc:
+            raise NativeUnavailable(f"the C++ compiler {chain.compiler!r} did not start: {exc.strerror}") from None
+        if returncode != 0:
+            log = target.parent / "build.log"
+            log.write_text(" ".join(chain.command(Path(tmp))) + "\n\n" + stderr)
+            raise NativeUnavailable(f"the native bridge did not compile (the compiler's output: {log})")
+        os.chmod(tmp, 0o755)
+        _commit_library(Path(tmp), target)
+    finally:
+        Path(tmp).unlink(missing_ok=True)  # (gone once committed; any failure or signal: removed)
+
+
+#: Name prefix of a library being built (``mkstemp``): anything so named in a cache folder whose
+#: lock nobody holds was left by a build that died.
+_PARTIAL_PREFIX = "partial-"
+
+
+def _commit_library(built: Path, target: Path) -> None:
+    """Record ``built``'s sha256 and move it to ``target``, each step atomic (temporary file, rename).
+
+    The record first: a signal between the two renames leaves a record that does not match the
+    library in place, which :func:`verify` refuses and the next build replaces.
+    """
     record = digest_path(target)
-    record.write_text(f"{_sha256(Path(tmp))}  {target.name}\n")
-    os.replace(tmp, target)
+    fd, staged = tempfile.mkstemp(prefix=_PARTIAL_PREFIX, suffix=".sha256", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(f"{_sha256(built)}  {target.name}\n")
+        os.chmod(staged, 0o644)
+        os.replace(staged, record)
+    finally:
+        Path(staged).unlink(missing_ok=True)
+    os.replace(built, target)
+
+
+def _remove_stale_leftovers(folder: Path) -> None:
+    """Remove what a build that died left in ``folder``: partial libraries and records, its marker.
+
+    Called with the folder's build lock held: no build is running there, so every partial file
+    (and the ``tmp*.so`` of builds before the ``partial-`` prefix) and the ``build.running``
+    marker are stale (a build killed by SIGKILL, or the machine stopping, cannot clean up).
+    """
+    for pattern in (f"{_PARTIAL_PREFIX}*", "tmp*.so"):
+        for path in folder.glob(pattern):
+            path.unlink(missing_ok=True)
+    _running_marker(folder).unlink(missing_ok=True)
+
+
+#: The compiler's supervisor (``python -I -S -c``; the standard library only): started by the
+#: build as its child, it asks the kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``,
+#: Linux; even when the parent is killed by SIGKILL), starts the compiler in a process group of
+#: its own and, on SIGTERM, SIGINT or SIGHUP (or its parent's death), kills that whole group
+#: (the driver ``c++`` and its ``cc1plus``, ``as``, ``ld``) with SIGKILL, reaps every one of them
+#: (it is their subreaper, ``PR_SET_CHILD_SUBREAPER``: no zombie is left), removes the
+#: partial library and, if the parent is gone, the parent's ``build.running`` marker.
+#: Arguments: parent pid, partial library, marker, compiler command.
+_SUPERVISOR = r"""
+import ctypes, json, os, signal, subprocess, sys
+parent, partial, marker, command = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4:]
+SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+try:
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    libc.prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER: the compiler's orphans are reaped here
+except (OSError, AttributeError):
+    pass
+child = None
+def clean(signum, frame):
+    signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+    if child is not None:
+        try:
+            os.killpg(child.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        while True:  # every process of the build, orphans included (not child.wait(): its lock
+            try:     # may be held by the wait this handler interrupted)
+                os.waitpid(-1, 0)
+            except ChildProcessError:
+                break
+    for path in (partial,):
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+    if os.getppid() != parent:
+        try:
+            with open(marker) as handle:
+                if int(json.load(handle)["pid"]) == parent:
+                    os.unlink(marker)
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    os._exit(128 + signum)
+signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+for signum in SIGNALS:
+    signal.signal(signum, clean)
+if os.getppid() != parent:  # the parent died before the kernel was asked
+    clean(signal.SIGTERM, None)
+def start():
+    os.setpgid(0, 0)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+try:
+    child = subprocess.Popen(command, preexec_fn=start)
+except OSError as exc:
+    print(f"cannot start {command[0]}: {exc.strerror}", file=sys.stderr)
+    os._exit(127)
+finally:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+sys.exit(child.wait())
+"""
+
+
+def run_compiler(command: list[str], partial: Path, marker: Path) -> tuple[int, str]:
+    """Run the compiler ``command`` as a child that dies with this process and leaves nothing half-made.
+
+    The compiler runs under :data:`_SUPERVISOR`, in a process group of its own: when this
+    process ends the build early (an exception, SIGINT / SIGTERM / SIGHUP through the command
+    line's handlers) it stops the supervisor, which kills the whole group and removes
+    ``partial``; when this process is killed outright (SIGKILL) the kernel tells the supervisor
+    (``PR_SET_PDEATHSIG``), which does the same and removes ``marker``. What a build can still
+    leave (the machine stopping) is removed by the next build (:func:`_remove_stale_leftovers`).
+
+    Args:
+        command: The compiler's command line, writing ``partial``.
+        partial: The library being written [path].
+        marker: This build's ``build.running`` marker.
+
+    Returns:
+        ``(exit status, the compiler's stderr)``.
+
+    Raises:
+        OSError: The supervisor (Python itself) did not start.
+    """
+    if not command or shutil.which(command[0]) is None:
+        raise FileNotFoundError(2, "not found", command[0] if command else "")
+    supervisor = subprocess.Popen(
+        [sys.executable, "-I", "-S", "-c", _SUPERVISOR, str(os.getpid()), str(partial), str(marker), *command],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace")
+    _SUPERVISORS.append(supervisor)
+    try:
+        _, stderr = supervisor.communicate()
+    except BaseException:  # a signal (KeyboardInterrupt, Terminated) or an error here: stop the build now
+        _stop_supervisor(supervisor)
+        raise
+    finally:
+        if supervisor in _SUPERVISORS:
+            _SUPERVISORS.remove(supervisor)
+    if getattr(supervisor, "stopped", None):
+        raise BuildStopped(supervisor.stopped)
+    return supervisor.returncode, stderr
+
+
+class BuildStopped(KeyboardInterrupt):
+    """A build stopped by :func:`stop_builds`: the run is ending on a signal, not a compiler failure.
+
+    Attributes:
+        signum: The signal that ended the run (the command line reports it, exit 128 + signum).
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(f"the native build was stopped (signal {signum})")
+        self.signum = signum
+
+
+#: The supervisors of the builds running in this process (:func:`stop_builds`).
+_SUPERVISORS: list[subprocess.Popen] = []
+
+
+def stop_builds(signum: int = 15) -> None:
+    """Stop every native build of this process now (called from the signal handler).
+
+    A build on another thread would otherwise run on for a minute while the run waits for that
+    thread. Each supervisor gets SIGTERM and kills its compiler's process group; the build's thread
+    then raises :class:`BuildStopped`, and removes the partial library and its marker.
+    """
+    import signal
+
+    for supervisor in list(_SUPERVISORS):
+        supervisor.stopped = signum
+        try:
+            supervisor.send_signal(signal.SIGTERM)
+        except OSError:
+            pass
+
+
+def _stop_supervisor(supervisor: subprocess.Popen) -> None:
+    """SIGTERM to the supervisor (it kills the compiler's group and cleans up), then wait for it."""
+    import signal
+
+    try:
+        supervisor.send_signal(signal.SIGTERM)
+        supervisor.wait(timeout=30)
+    except subprocess.TimeoutExpired:  # pragma: no cover - the supervisor does not answer
+        supervisor.kill()
+        supervisor.wait()
+    except OSError:
+        pass
 
 
 _bridge: Bridge | None = None

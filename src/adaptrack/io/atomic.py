@@ -10,6 +10,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from adaptrack.io.paths import check_output_file, short_name
+
 __all__ = ["atomic_write_by", "atomic_write_bytes", "atomic_write_text"]
 
 
@@ -23,10 +25,16 @@ _UMASK = _current_umask()
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    Raises:
+        OutputError: ``path`` exists and is not a regular file (a device, a FIFO, a symbolic
+            link: the rename would replace it), or its name is too long.
+    """
     path = Path(path)
+    check_output_file(path, "output file")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{short_name(path.name)}.", suffix=".tmp", dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual mode
         with os.fdopen(fd, "wb") as handle:
@@ -39,10 +47,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 
 def atomic_write_by(path: str | os.PathLike, write) -> None:
-    """``write(tmp)`` to a temporary file in the same folder (a writer that streams), then rename to ``path``."""
+    """``write(tmp)`` to a temporary file in the same folder (a writer that streams), then rename to ``path``.
+
+    Raises:
+        OutputError: As :func:`atomic_write_bytes`.
+    """
     path = Path(path)
+    check_output_file(path, "output file")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{short_name(path.name)}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)

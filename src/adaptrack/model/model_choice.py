@@ -151,9 +151,29 @@ def _urdf_model(robot, path: Path) -> pin.Model:
         raise ModelError(
             f"{path}: joints {list(other.joint_names)} differ from the robot's {list(robot.joint_names)}"
         )
+    kinds, own = _joint_kinds(other.model), _joint_kinds(robot.model)
+    for name, kind, expected in zip(robot.joint_names, kinds, own):
+        if kind != expected:
+            raise ModelError(f"{path}: joint '{name}' is {kind} here but {expected} in the robot's URDF "
+                             f"{robot.urdf_path}: the model must describe the same arm")
     model = other.model
     model.gravity = robot.model.gravity
     return model
+
+
+def _joint_kinds(model: pin.Model) -> list[str]:
+    """Each joint's kind and axis, e.g. ``revolute about (0, 1, 0)``, ``prismatic along (0, 0, 1)``."""
+    kinds = []
+    for joint_id in range(1, model.njoints):
+        short = model.joints[joint_id].shortname()  # JointModelRY, JointModelPZ, JointModelRevoluteUnaligned ...
+        motion = "prismatic" if short.startswith("JointModelP") else "revolute"
+        axis = model.joints[joint_id].extract().axis if "Unaligned" in short else None
+        if axis is None:
+            letter = short[-1]
+            axis = {"X": (1, 0, 0), "Y": (0, 1, 0), "Z": (0, 0, 1)}.get(letter)
+        word = "along" if motion == "prismatic" else "about"
+        kinds.append(f"{motion} {word} ({', '.join(f'{float(v):.6g}' for v in axis)})" if axis is not None else short)
+    return kinds
 
 
 def _lock_positions(robot) -> dict[str, float] | None:

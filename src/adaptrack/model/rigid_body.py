@@ -111,6 +111,7 @@ def check_urdf_links(urdf_path: Path) -> None:
         root = ET.parse(urdf_path).getroot()
     except ET.ParseError as exc:
         raise ModelError(f"{urdf_path}: not valid XML ({exc})") from exc
+    check_urdf_axes(urdf_path, root)
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -133,6 +134,33 @@ def check_urdf_links(urdf_path: Path) -> None:
         if mass == 0.0 and not np.any(inertia):
             continue  # a massless frame link (e.g. "world" or a tool frame)
         check_rigid_body(f"link {name}", mass, inertia)
+
+
+def check_urdf_axes(urdf_path: Path, root) -> None:
+    """Every moving joint's ``<axis xyz>``: three finite numbers, not the zero vector.
+
+    Pinocchio would normalize a zero axis into NaN (a joint that moves along nothing), and
+    the closed loop's Jacobian would then be NaN.
+
+    Raises:
+        ModelError: Naming the joint and its axis.
+    """
+    for joint in root.iter("joint"):
+        if joint.get("type") not in ("revolute", "continuous", "prismatic"):
+            continue
+        axis = joint.find("axis")
+        if axis is None:
+            continue  # URDF's default axis, (1, 0, 0)
+        name, text = joint.get("name", "?"), axis.get("xyz", "1 0 0")
+        try:
+            values = [float(v) for v in text.split()]
+        except ValueError:
+            values = []
+        where = f"{urdf_path}: joint '{name}': <axis xyz=\"{text}\">"
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise ModelError(f"{where}: expected three finite numbers")
+        if math.sqrt(sum(v * v for v in values)) < 1e-9:
+            raise ModelError(f"{where}: the axis is the zero vector; give a direction (e.g. \"0 0 1\")")
 
 
 def check_model_inertias(model: pin.Model, body_names: Sequence[str]) -> None:

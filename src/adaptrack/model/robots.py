@@ -17,8 +17,10 @@ Pinocchio accepts silently) with an :class:`~adaptrack.errors.InvalidInertia` na
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,6 +74,42 @@ BUNDLED = BUNDLED_ROBOTS
 def bundled_robots_dir() -> Path:
     """Folder of the bundled URDFs: ``$ADAPTRACK_ROBOTS``, else :func:`adaptrack.bundled.bundled_dir`."""
     return bundled_dir("robots")
+
+
+@contextlib.contextmanager
+def urdf_parser_output():
+    """Capture what the C++ URDF parser writes to file descriptor 2 while the block runs.
+
+    urdfdom prints its errors (``Error: Failed to build tree: ...`` and a source location) on
+    the process's stderr, before Pinocchio raises; adaptrack reports one line instead. Yields a
+    list that holds the captured text's lines once the block has run (the parser's messages of
+    a successful parse are dropped).
+    """
+    import tempfile
+
+    lines: list[str] = []
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read(1 << 16).decode("utf-8", "replace")
+            lines.extend(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _parser_reason(exc: BaseException, chatter: list[str]) -> str:
+    """Pinocchio's exception with the parser's own message (the first captured ``Error:`` line)."""
+    errors = [line.removeprefix("Error:").strip() for line in chatter if line.startswith("Error:")]
+    return f"{str(exc).rstrip('.')}: {errors[0]}" if errors else str(exc)
 
 
 def _check_joints(model: pin.Model) -> None:
@@ -189,13 +227,15 @@ class Robot:
         if self._geometry is None:
             dirs = list(self.package_dirs)
             try:
-                full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
+                with urdf_parser_output() as chatter:
+                    full, collision, visual = pin.buildModelsFromUrdf(str(self.urdf_path), package_dirs=dirs)
                 if self.locked_joints:
                     assert self.lock_reference is not None  # set with the locked joints
                     ids = [full.getJointId(j) for j in self.locked_joints]
                     _, (visual, collision) = lock_joints(full, ids, self.lock_reference, [visual, collision])
             except (RuntimeError, ValueError) as exc:
-                raise ModelError(f"{self.urdf_path}: Pinocchio could not load its geometry ({exc})") from exc
+                raise ModelError(f"{self.urdf_path}: Pinocchio could not load its geometry "
+                                 f"({_parser_reason(exc, chatter)})") from exc
             self._geometry = (visual, collision)
         return self._geometry
 
@@ -345,9 +385,10 @@ def load_robot(
     package_dirs = _package_dirs(urdf_path)
     check_urdf_links(urdf_path)
     try:
-        model = pin.buildModelFromUrdf(str(urdf_path))  # kinematics and inertias; meshes on demand
+        with urdf_parser_output() as chatter:
+            model = pin.buildModelFromUrdf(str(urdf_path))  # kinematics and inertias; meshes on demand
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"{urdf_path}: Pinocchio could not parse it ({exc})") from exc
+        raise ModelError(f"{urdf_path}: Pinocchio could not parse it ({_parser_reason(exc, chatter)})") from exc
     locked = tuple(default_locked if locked_joints is None else locked_joints)
     reference = None
     if locked:

@@ -26,10 +26,12 @@ import hashlib
 import os
 import shutil
 import signal
+import sys
 import tempfile
 from pathlib import Path
 
 from adaptrack.errors import OutputError
+from adaptrack.io.paths import mount_point_problem, path_kind, path_length_problem, short_name
 
 __all__ = [
     "RunFolder",
@@ -86,6 +88,9 @@ def _on_signal(signum, frame) -> None:
     :func:`raise_if_signalled` (called before a folder is committed) raises it later.
     """
     _RECEIVED.append(signum)
+    native = sys.modules.get("adaptrack.engines.native")
+    if native is not None:  # a build of the native bridge (on any thread) stops with the run, now
+        native.stop_builds(signum)
     filename = frame.f_code.co_filename if frame is not None else ""
     if any(f"{os.sep}{name}{os.sep}" in filename for name in _FOREIGN_CALLBACKS):
         return
@@ -180,7 +185,7 @@ class RunFolder:
             _OPEN.append(self)
             previous = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
             try:
-                self.staging = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.staging-", dir=parent))
+                self.staging = Path(tempfile.mkdtemp(prefix=f".{short_name(self.target.name)}.staging-", dir=parent))
             except OSError as exc:
                 raise self._error(f"cannot create a folder in {parent}", exc) from None
             finally:
@@ -202,11 +207,18 @@ class RunFolder:
 
     def _check_target(self) -> None:
         target = self.target
+        problem = path_length_problem(target)
+        if problem:
+            raise self._error(problem)
         if target.is_symlink() and not target.exists():
             raise self._error("is a dangling symbolic link")
         if target.exists():
             if not target.is_dir():
-                raise self._error("is a file, not a folder")
+                kind = path_kind(target)
+                raise self._error("is a file, not a folder" if kind == "a regular file" else f"is {kind}, not a folder")
+            problem = mount_point_problem(target)
+            if problem:
+                raise self._error(problem)
             try:
                 entries = [p.name for p in target.iterdir()]
             except OSError as exc:

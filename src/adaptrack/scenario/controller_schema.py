@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from adaptrack.control.laws.registry import law_entries
-from adaptrack.schema_types import Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector, finite
+from adaptrack.schema_types import (GAIN_LIMIT, RATE_LIMIT, Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector,
+                           bounded, finite)
 
 __all__ = [
     "AdaptationSpec",
@@ -33,6 +34,8 @@ class RelativeGain(Strict):
     """``K_D`` relative to the nominal inertia: ``K_D = bandwidth * M(q0)`` [rad/s]."""
 
     bandwidth: Annotated[Real, Field(gt=0)]
+
+    _check_bounded = field_validator("bandwidth")(bounded(RATE_LIMIT))
     diagonal: Flag = False
 
 
@@ -50,6 +53,8 @@ class GainsSpec(Strict):
     K_v: GainValue | None = None
 
     _check_finite = field_validator("Lambda", "K_p", "K_v")(finite)
+    _check_bounded = field_validator("Lambda")(bounded(RATE_LIMIT))
+    _check_bounded_gains = field_validator("K_D", "K_p", "K_v")(bounded(GAIN_LIMIT))
 
     @model_validator(mode="after")
     def _both_pd(self) -> GainsSpec:
@@ -65,6 +70,7 @@ class PDGainsSpec(Strict):
     K_v: GainValue
 
     _check_finite = field_validator("K_p", "K_v")(finite)
+    _check_bounded = field_validator("K_p", "K_v")(bounded(GAIN_LIMIT))
 
 
 class PerturbedSpec(Strict):
@@ -93,14 +99,15 @@ class ModelSpec(Strict):
         return self
 
 
+#: Every form a ``model:`` entry may take (the error of a value that is none of them lists them).
+MODEL_FORMS = "'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}"
+
+
 def _model_word(value: Any) -> Any:
     if value is True:  # YAML reads a bare `true` as a boolean: the true plant (the oracle)
         return "true"
     if value is False:
-        raise ValueError(
-            "got false; allowed values: 'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, "
-            "{urdf: PATH}"
-        )
+        raise ValueError(f"got false; allowed values: {MODEL_FORMS}")
     return value
 
 
@@ -127,6 +134,10 @@ class BaselineSpec(Strict):
         return self
 
 
+#: The magnitudes a lumped combination's coefficient may have (besides 0).
+LUMPED_COEFFICIENT_RANGE = (1e-6, 1e6)
+
+
 class ParameterizationSpec(Strict):
     """Which parameters are adapted."""
 
@@ -140,6 +151,21 @@ class ParameterizationSpec(Strict):
     combinations: dict[str, dict[str, Real]] | None = Field(
         None, description="lumped: name -> {full parameter: coefficient}"
     )
+
+    @field_validator("combinations")
+    @classmethod
+    def _combination_names_and_coefficients(cls, value):
+        """Names become CSV columns (``<name>_hat``): not empty; coefficients 0 or in [1e-6, 1e6]."""
+        for name, terms in (value or {}).items():
+            if not name.strip():
+                raise ValueError("a combination's name must not be empty (it names the <name>_hat column)")
+            for parameter, coefficient in terms.items():
+                finite(coefficient)
+                if coefficient != 0 and not LUMPED_COEFFICIENT_RANGE[0] <= abs(coefficient) <= LUMPED_COEFFICIENT_RANGE[1]:
+                    low, high = LUMPED_COEFFICIENT_RANGE
+                    raise ValueError(f"{name}.{parameter}: coefficient {coefficient:g} is outside "
+                                     f"{low:g} <= |c| <= {high:g} (or 0): its inverse overflows the estimates")
+        return value
 
     @model_validator(mode="after")
     def _fields_for_kind(self) -> ParameterizationSpec:

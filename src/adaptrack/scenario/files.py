@@ -217,9 +217,15 @@ def _first_error(path: Path, exc: ValidationError, lines: dict) -> ScenarioError
         message = f"unknown key{hint} (allowed: {', '.join(names)})" if names else "unknown key"
     elif kind == "missing":
         message = "required field is missing"
+    elif loc and loc[-1] == "model" and kind == "literal_error":  # the words only: say every form
+        from adaptrack.scenario.controller_schema import MODEL_FORMS
+
+        message = f"got {error.get('input')!r}; allowed values: {MODEL_FORMS}"
     elif kind == "literal_error":
         expected = error.get("ctx", {}).get("expected", "")
         message = f"got {error.get('input')!r}; allowed values: {expected}"
+    elif kind == "model_type":  # pydantic names the schema's class here: say what is expected instead
+        message = f"expected a mapping of {_mapping_keys(loc)} (got {error.get('input')!r})"
     else:
         message = error["msg"]
         if message.startswith("Value error, "):
@@ -227,6 +233,12 @@ def _first_error(path: Path, exc: ValidationError, lines: dict) -> ScenarioError
         if "input" in error and kind not in ("value_error",) and not isinstance(error["input"], dict):
             message += f" (got {error['input']!r})"
     return field_error(path, field, message, lines)
+
+
+def _mapping_keys(loc: list[str]) -> str:
+    """``{key: ..., ...}`` of the section at ``loc`` (its allowed keys), for a "not a mapping" error."""
+    names = _allowed_keys(loc + ["?"])
+    return "{" + ", ".join(f"{name}: ..." for name in names) + "}" if names else "keys"
 
 
 def _is_union_tag(part: Any) -> bool:

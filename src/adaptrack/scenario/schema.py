@@ -42,9 +42,11 @@ from adaptrack.schema_types import (  # noqa: F401
     Strict,
     Text,
     Vector,
+    bounded,
     finite,
     not_bool,
 )
+from adaptrack.schema_types import GAIN_LIMIT, LENGTH_LIMIT, RATE_LIMIT  # noqa: F401
 
 #: Default cap on the number of logged samples (3600 s at 1 ms fits; beyond it, say so).
 DEFAULT_MAX_SAMPLES = 4_000_000
@@ -97,7 +99,9 @@ class RobotSpec(Strict):
     initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
     end_effector: Text | None = Field(None, description="tool frame for paths (default: the arm's)")
 
-    _check_finite = field_validator("lock_positions")(finite)
+    _check_finite = field_validator("lock_positions", "initial_q", "initial_dq")(finite)
+    _check_bounded = field_validator("lock_positions", "initial_q")(bounded(LENGTH_LIMIT))
+    _check_bounded_rate = field_validator("initial_dq")(bounded(RATE_LIMIT))
 
     @model_validator(mode="after")
     def _one_source(self) -> RobotSpec:
@@ -144,6 +148,8 @@ class PayloadSpec(Strict):
         return self
 
     _check_finite = field_validator("com", "inertia", "mass", "attach")(finite)
+    _check_bounded = field_validator("com", "attach")(bounded(LENGTH_LIMIT))
+    _check_bounded_mass = field_validator("inertia", "mass")(bounded(RATE_LIMIT))
     _check_finite_before = field_validator("mass", "attach", "detach", mode="before")(finite)
 
 
@@ -153,6 +159,10 @@ class SineTerm(Strict):
     amplitude: Real
     omega: Annotated[Real, Field(ge=0)]
     phase: Real = 0.0
+
+    _check_finite = field_validator("amplitude", "omega", "phase")(finite)
+    _check_bounded = field_validator("amplitude")(bounded(LENGTH_LIMIT))
+    _check_bounded_rate = field_validator("omega", "phase")(bounded(RATE_LIMIT))
 
 
 class FourierOptimizeSpec(Strict):
@@ -203,6 +213,8 @@ class TrajectorySpec(Strict):
         return self
 
     _check_finite = field_validator("offsets", "times", "waypoints", "position", "a", "b")(finite)
+    _check_bounded = field_validator("offsets", "times", "waypoints", "position")(bounded(LENGTH_LIMIT))
+    _check_bounded_rate = field_validator("a", "b", "base_frequency")(bounded(RATE_LIMIT))
 
 
 class SimulationSpec(Strict):
@@ -248,6 +260,10 @@ class SensorNoiseSpec(Strict):
     q: Annotated[Real, Field(ge=0, description="[rad]")] = 0.0
     dq: Annotated[Real, Field(ge=0, description="[rad/s]")] = 0.0
 
+    _check_finite = field_validator("q", "dq", mode="before")(finite)
+    _check_bounded = field_validator("q")(bounded(LENGTH_LIMIT))
+    _check_bounded_rate = field_validator("dq")(bounded(RATE_LIMIT))
+
 
 class PlantBase(Strict):
     """``plant``'s fields shared by every plant; :data:`PlantSpec` adds ``engine``'s choices and each plant's own."""
@@ -263,6 +279,7 @@ class PlantBase(Strict):
     engine: str = "pinocchio"
 
     _check_finite = field_validator("coulomb", "armature", "torque_noise", "coulomb_smoothing", mode="before")(finite)
+    _check_bounded = field_validator("coulomb", "armature", "coulomb_smoothing")(bounded(RATE_LIMIT))
 
     @model_validator(mode="after")
     def _fields_of_the_plant(self) -> PlantBase:
@@ -322,8 +339,7 @@ class OutputsSpec(Strict):
     ]
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal["csv", "parquet"] = Field("csv", description="trajectory and diagnostics tables")
-    every: Annotated[int, BeforeValidator(not_bool),
-                     Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
+    every: Annotated[Integer, BeforeValidator(not_bool), Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
     lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0

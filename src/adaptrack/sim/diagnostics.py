@@ -63,6 +63,7 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
     # cumulative_j - cumulative_{j-w} as before (the running sum and a ring of the last w sums),
     # the run's row space the triangular factor of its stacked regressor, updated per block.
     m = idx.size
+    w = min(w, max(1, m))  # a window longer than the run: the whole run (the same numbers, no larger ring)
     lam_min, cond = np.empty(m), np.empty(m)
     identifiable = np.empty(m)
     phys = np.empty((m, len(adapted_bodies))) if adapted_bodies else None

@@ -67,7 +67,7 @@ from adaptrack.sweeps.table import (
     write_rows,
 )
 
-__all__ = ["RunSpec", "Sweep", "SweepFile", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
+__all__ = ["RunSpec", "Sweep", "SweepFile", "check_outputs", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
 class SweepFile:
     """A validated sweep file and its path."""
 
@@ -320,7 +320,8 @@ def run_sweep(
     columns = columns_for(controllers, sweep.varied)
     fingerprint = hashlib.sha256(json.dumps([base, [r.overrides for r in runs]]).encode()).hexdigest()
     out = Path(out_dir)
-    kept = _resumable(out, fingerprint, columns) if resume else {}
+    check_outputs(out, plots)
+    kept = _resumable(out, fingerprint, columns, runs) if resume else {}
     todo = [r for r in runs if r.index not in kept]
     if progress is None:
         progress = sys.stderr.isatty()
@@ -394,25 +395,68 @@ def run_sweep(
     return table
 
 
-def _resumable(out: Path, fingerprint: str, columns: list[str]) -> dict[int, list[str]]:
-    """Finished rows of an earlier run of this sweep in ``out`` (none if there is none)."""
+def _resumable(out: Path, fingerprint: str, columns: list[str], runs: list[RunSpec]) -> dict[int, list[str]]:
+    """Finished rows of an earlier run of this sweep in ``out`` (none if there is none).
+
+    A table is kept only when it is provably this sweep's own: ``sweep.json`` is there, is this
+    sweep's (its runs' fingerprint and count), and every row of ``results.csv`` is a run of this
+    sweep (its index below the run count, once, with the run's own varied values), in the
+    columns of this sweep. Anything else is refused with one line: resuming it would either
+    rerun what finished or keep what never ran here.
+
+    Raises:
+        AdaptrackError: Naming the file and what does not prove it.
+    """
     meta_path, table_path = out / "sweep.json", out / "results.csv"
-    if not meta_path.is_file() or not table_path.is_file():
-        return {}
+    fresh = "use another --out or remove the folder to start anew"
+    for path in (meta_path, table_path):
+        if os.path.lexists(path) and not (path.is_file() and not path.is_symlink()):
+            raise AdaptrackError(f"--resume: {path} is not a regular file; {fresh}")
+    if not table_path.exists():
+        return {}  # nothing finished: every run is run
+    if not meta_path.exists():
+        raise AdaptrackError(f"--resume: {table_path} has no sweep.json beside it, so nothing proves its rows are this "
+                             f"sweep's; {fresh}")
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise AdaptrackError(f"--resume: {meta_path} cannot be read ({exc}); remove the folder to start anew") from None
-    if meta.get("runs_sha256") != fingerprint:
+        raise AdaptrackError(f"--resume: {meta_path} cannot be read ({exc}); {fresh}") from None
+    if not isinstance(meta, dict):
+        raise AdaptrackError(f"--resume: {meta_path} is not a sweep's record (a JSON {type(meta).__name__}, not an "
+                             f"object); {fresh}")
+    if meta.get("runs_sha256") != fingerprint or meta.get("runs") != len(runs):
         raise AdaptrackError(
-            f"--resume: {out} holds a different sweep (other base scenario or runs); use another --out or remove it"
+            f"--resume: {out} holds a different sweep (other base scenario or runs); {fresh}"
         )
-    rows = finished_rows(table_path, columns)
+    try:
+        rows = finished_rows(table_path, columns)
+    except (OSError, ValueError) as exc:  # (UnicodeDecodeError is a ValueError)
+        raise AdaptrackError(f"--resume: {table_path} cannot be read as this sweep's table ({exc}); {fresh}") from None
     if rows is None:
-        raise AdaptrackError(
-            f"--resume: {table_path} has other columns than this sweep; use another --out or remove it"
-        )
+        raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; {fresh}")
+    for index, cells in rows.items():
+        if index >= len(runs):
+            raise AdaptrackError(f"--resume: {table_path} has a row for run {index}, but this sweep has {len(runs)} runs "
+                                 f"(0 to {len(runs) - 1}); {fresh}")
+        for key, value in runs[index].values.items():
+            if cells[columns.index(key)] != row_cells([key], {key: value})[0]:
+                raise AdaptrackError(f"--resume: {table_path}: run {index} has {key}={cells[columns.index(key)]}, but "
+                                     f"this sweep's run {index} has {key}={value!r}; {fresh}")
     return {i: cells for i, cells in rows.items() if cells[columns.index("status")] != "failed"}
+
+
+def check_outputs(out: Path, plots: bool) -> None:
+    """The sweep's files may be written: each a regular file or a new path, the folder a folder.
+
+    Raises:
+        OutputError: Before any run (a device, a FIFO, a folder or a symbolic link in a file's place).
+    """
+    from adaptrack.io.paths import check_output_file, path_kind
+
+    if os.path.lexists(out) and not out.is_dir():
+        raise AdaptrackError(f"sweep output folder {out}: is {path_kind(out)}, not a folder; nothing was run or written")
+    for name in ("sweep.json", "results.csv", *(("report.html",) if plots else ())):
+        check_output_file(out / name, "sweep output")
 
 
 def _check_first(base: str, run: RunSpec) -> list[str]:
@@ -476,9 +520,14 @@ def main(args) -> int:
     if not args.quiet:
         where = args.scheduler or f"local cluster, {args.workers or os.cpu_count()} worker processes"
         print(f"sweep {file.name}: {len(runs)} runs of {file.base.name} on {where}", file=sys.stderr)
-    table = run_sweep(file.sweep, out, base_dir=file.path.parent, scheduler=args.scheduler, workers=args.workers,
-                      progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name,
-                      resume=args.resume)
+    try:
+        table = run_sweep(file.sweep, out, base_dir=file.path.parent, scheduler=args.scheduler, workers=args.workers,
+                          progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name,
+                          resume=args.resume)
+    except OSError as exc:  # a full disk, a read-only folder: the table holds whole rows only (TableLog)
+        reason = exc.strerror or str(exc)
+        raise AdaptrackError(f"sweep {file.name}: cannot write to {out} ({reason}); results.csv holds whole rows of "
+                             "the runs that finished, `adaptrack sweep --resume` continues") from None
     status = {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})}
     print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
     for row in table:

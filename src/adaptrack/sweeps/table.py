@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
@@ -96,10 +97,15 @@ class TableLog:
         """Add one finished run (one ``write`` call, then ``fsync``)."""
         assert self._fd is not None, "append after close"
         data = _line(self.columns, row).encode("utf-8")
-        written = os.write(self._fd, data)
-        if written != len(data):  # a short write (disk full): never leave half a line behind
-            raise OSError(f"short write to {self.path} ({written} of {len(data)} bytes)")
-        os.fsync(self._fd)
+        size = os.fstat(self._fd).st_size
+        try:
+            written = os.write(self._fd, data)
+            if written != len(data):  # a short write (disk full): never leave half a line behind
+                raise OSError(errno.ENOSPC, f"short write to {self.path} ({written} of {len(data)} bytes)")
+            os.fsync(self._fd)
+        except OSError:
+            os.ftruncate(self._fd, size)  # the table as it was: whole lines only
+            raise
 
     def close(self) -> None:
         """Close the file. Idempotent."""
@@ -111,7 +117,14 @@ class TableLog:
 def finished_rows(path: Path, columns: list[str]) -> dict[int, list[str]] | None:
     """Raw rows of an earlier ``results.csv`` by run index, or ``None`` when it has other columns.
 
-    A last line without its newline (a write cut short) and rows of the wrong length are dropped.
+    A last line without its newline (a write cut short: :class:`TableLog` writes whole lines)
+    is dropped. Anything else that no :class:`TableLog` writes is refused rather than skipped:
+    the table could then not be proved to be the sweep's own.
+
+    Raises:
+        ValueError: Naming the line: a row of the wrong length, a run index that is not a
+            whole number, a run twice. (``UnicodeDecodeError``, a ``ValueError``, when the file
+            is not UTF-8 text.)
     """
     text = Path(path).read_text(encoding="utf-8")
     if text and not text.endswith("\n"):
@@ -120,9 +133,14 @@ def finished_rows(path: Path, columns: list[str]) -> dict[int, list[str]] | None
     if not rows or rows[0] != columns:
         return None
     out = {}
-    for cells in rows[1:]:
-        if len(cells) == len(columns) and cells[0].isdigit():
-            out[int(cells[0])] = cells
+    for line, cells in enumerate(rows[1:], start=2):
+        if len(cells) != len(columns):
+            raise ValueError(f"line {line} has {len(cells)} cells, the header {len(columns)}")
+        if not (cells[0].isascii() and cells[0].isdigit()):
+            raise ValueError(f"line {line}: run {cells[0]!r} is not a run index")
+        if int(cells[0]) in out:
+            raise ValueError(f"line {line}: run {int(cells[0])} is there twice")
+        out[int(cells[0])] = cells
     return out
 
 
