@@ -103,7 +103,7 @@ def test_every_module_is_in_a_layer():
 
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
     layers = next(c for c in config if c["type"] == "layers")["layers"]
-    listed = {name.strip() for layer in layers for name in layer.split(":")}
+    listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
     top = {p.stem for p in PACKAGE.glob("*.py") if p.stem != "__init__"}
     top |= {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     missing = sorted(f"adaptrack.{name}" for name in top if f"adaptrack.{name}" not in listed)

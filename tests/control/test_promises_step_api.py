@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from adaptrack.errors import InvalidParameter
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

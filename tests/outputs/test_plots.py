@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
 from adaptrack.outputs.figure_spec import Event, FigureSpec, decimate, payload_events
+from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
 from adaptrack.outputs.render import render_matplotlib
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare

@@ -460,8 +460,8 @@ def test_every_shape_of_a_field_is_a_table():
 def test_the_two_link_comparison_writes_its_report(tmp_path):
     """slotine_li_two_link (models: a name and a mapping) renders its page; it crashed before."""
     from adaptrack.outputs.run_outputs import summary as summary_of
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     outcome = prepare(load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["simulation.duration=1"])).execute().settle()
     path = outcome.report(tmp_path / "report.html", animation=False)
@@ -509,8 +509,8 @@ def test_a_diverged_controller_holds_its_last_pose_and_the_others_play_on():
     import json
 
     from adaptrack.outputs.report import SceneJob, arm_poses
-    from adaptrack.scenario.runner import prepare
     from adaptrack.scenario.files import load_scenario
+    from adaptrack.scenario.runner import prepare
 
     prepared = prepare(load_scenario(SCENARIOS / "two_link.yaml", [
         "simulation.duration=0.5", "controller.adaptation.gamma=1e12", "compare=[computed_torque]"]))

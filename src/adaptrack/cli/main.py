@@ -1,7 +1,7 @@
 """The ``adaptrack`` command line.
 
 Subcommands: ``run``, ``check``, ``show``, ``robots``, ``scenarios``, ``init``, ``sweep``,
-``native``, ``engines``. A ``SCENARIO`` argument is a file or the name of a bundled scenario
+``native``, ``engines``, ``export``. A ``SCENARIO`` argument is a file or the name of a bundled scenario
 (``lesson``). Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
@@ -73,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
     native = sub.add_parser("native", help="status of the native loop (adaptrack.engines.native); --build compiles it")
     native.add_argument("--build", action="store_true", help="compile it now if it is not built (about 10 s of CPU)")
     sub.add_parser("engines", help="the simulation engines and whether each is usable here")
+    export = sub.add_parser("export", help="the scenario's controllers as a C++ library package (docs/deploy.md)")
+    export.add_argument("scenario", type=Path, help="a scenario file, or a bundled name (`adaptrack scenarios`)")
+    export.add_argument("--out", type=Path, required=True, help="the package folder (new, or a former export)")
+    export.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    export.add_argument("--build", action="store_true", help="also compile the library (build/)")
     return parser
 
 
@@ -125,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
 
             mode()
         code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
-                "native": _native, "scenarios": _scenarios, "init": _init, "engines": _engines}[args.command](args)
+                "native": _native, "scenarios": _scenarios, "init": _init, "engines": _engines,
+                "export": _export}[args.command](args)
         return code
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
@@ -167,6 +173,14 @@ def _load(args, optimize: bool = True):
 
     file = load_scenario(resolve_scenario(args.scenario), args.overrides)
     return prepare(file, getattr(args, "out", None), optimize=optimize)
+
+
+def _export(args) -> int:
+    """``adaptrack export SCENARIO --out DIR [--build]``: the C++ package (adaptrack.deploy)."""
+    from adaptrack.deploy.export import export_command
+
+    print("\n".join(export_command(_load(args), args.out, args.build)))
+    return EXIT_OK
 
 
 def _deferred_note(prepared) -> str | None:

@@ -26,7 +26,6 @@ names the one to run (``NULL``: the controller under test).
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -37,7 +36,7 @@ import numpy as np
 from adaptrack.deploy.datafile import DataWriter
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["JOINT_TYPES", "export", "export_prepared"]
+__all__ = ["JOINT_TYPES", "export", "export_command", "export_prepared"]
 
 #: Joint types the library builds (Pinocchio's names), coded as in the data file's ``joint_types``.
 JOINT_TYPES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
@@ -48,6 +47,14 @@ FORMS = ("slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd")
 TEMPLATES = Path(__file__).with_name("templates")
 CPP_INCLUDE = Path(__file__).resolve().parents[1] / "cpp" / "adaptrack"
 MARKER = "manifest.json"
+
+
+class Refused(InvalidParameter):
+    """What the library does not run, with the scenario field that asks for it."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
 
 
 def _models_of(controller) -> list:
@@ -76,7 +83,10 @@ def _write_model(w: DataWriter, name: str, model) -> None:
     if model.nq != model.nv:
         raise InvalidParameter(f"export: model '{name}' has nq = {model.nq} != nv = {model.nv} (continuous or "
                                "free joints): not supported by the exported library")
-    types, axes, placements, inertias = [], [], [], []
+    types: list[int] = []
+    axes: list[float] = []
+    placements: list[float] = []
+    inertias: list[float] = []
     for i in range(1, model.njoints):
         joint = model.joints[i]
         kind = joint.shortname()
@@ -140,26 +150,23 @@ def _write_trajectory(w: DataWriter, trajectory) -> str:
     return "external"
 
 
-def _slotine_li(w: DataWriter, controller, models: _Models, model_names: list[str]) -> dict:
-    from adaptrack.model.regressor import BodyRegressor
-
+def _slotine_li(w: DataWriter, controller, models: _Models) -> dict:
     law = controller.law
     declared = controller.declaration
-    if declared.modifications:
-        raise InvalidParameter(f"export: controller '{controller.name}' has {', '.join(declared.modifications)}; "
-                               "the exported library runs the plain gradient and physically consistent laws")
+    if "robust" in declared.modifications:
+        raise Refused("controller.adaptation.robust", f"export: controller '{controller.name}' has robust modifications; the exported "
+                               "library runs the gradient and physically consistent laws (optionally saturation "
+                               "aware)")
     if declared.law.form not in LAWS:
-        raise InvalidParameter(f"export: law '{law.name}' of controller '{controller.name}' is not exported "
+        raise Refused("controller.adaptation.law", f"law '{law.name}' of controller '{controller.name}' is not exported "
                                f"(exported: {', '.join(LAWS)})")
     param = controller.parameterization
     space = param.space
     dyn = controller.dynamics
     p = param.size
-    bodies = None
-    if declared.law.form == "gradient":
-        bodies = BodyRegressor.for_parameterization(dyn.model, param)
-        if bodies is not None and len(bodies.joints) != 1:
-            bodies = None
+    bodies = getattr(controller, "_bodies", None)  # Python's own choice: the payload-only fast path
+    if bodies is not None and len(bodies.joints) != 1:
+        bodies = None  # (several bodies: the full regressor, equal to rounding)
     if bodies is not None:
         plan, model = "body", bodies.model
     elif param.columns is not None:
@@ -201,6 +208,9 @@ def _slotine_li(w: DataWriter, controller, models: _Models, model_names: list[st
         w.integers("viscous_log", int(constants["viscous_rule"] == "log"))
         w.numbers("pseudo_inertia_basis", physical.PSEUDO_INERTIA_BASIS.reshape(10, 16))
         w.numbers("pseudo_inertia_inverse", physical.DUAL_INVERSE_FLAT)
+    w.integers("saturation_aware", int(controller.saturation_aware))
+    if controller.saturation_aware:
+        w.numbers("torque_limits", controller.torque_limits)
     w.numbers("initial_estimates", controller.initial_state()[:p])
     return {"plan": plan, "law": declared.law.form, "estimates": list(param.names)}
 
@@ -216,8 +226,15 @@ def export_prepared(prepared, out: str | Path, *, overwrite: bool = True) -> Pat
     Raises:
         InvalidParameter: A controller, law, trajectory or model the library does not run; or
             ``out`` exists and is not an adaptrack export.
+
     """
-    out = Path(out)
+    try:
+        return _export_prepared(prepared, Path(out), overwrite)
+    except Refused as exc:
+        raise prepared.file.error(exc.field, f"adaptrack export: {exc}") from None
+
+
+def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / MARKER).is_file())):
         raise InvalidParameter(f"export: {out} exists and is not an adaptrack export (give an empty or new folder)")
     if out.exists() and not overwrite:
@@ -231,7 +248,7 @@ def export_prepared(prepared, out: str | Path, *, overwrite: bool = True) -> Pat
         rate, source = 1.0 / sim.dt, "1/dt of the continuous scenario"
         integrator = "euler"
     if integrator != "euler":
-        raise InvalidParameter("export: the library integrates the estimates by explicit Euler over a sample "
+        raise Refused("simulation.adaptation_integrator", "the exported library integrates the estimates by explicit Euler over a sample "
                                f"(adaptation_integrator: euler); the scenario asks for {integrator!r}")
     robot = prepared.robot
     w = DataWriter()
@@ -256,16 +273,15 @@ def export_prepared(prepared, out: str | Path, *, overwrite: bool = True) -> Pat
     for controller in prepared.controllers:
         form = controller.declaration.form
         if form not in FORMS:
-            raise InvalidParameter(f"export: controller '{controller.name}' ({form}) is not exported "
+            raise Refused("controller.type", f"controller '{controller.name}' ({form}) is not exported "
                                    f"(exported: {', '.join(FORMS)})")
         body.begin("controller", controller.name)
         body.word("form", form)
-        nv = controller.gains.Lambda.shape[0]
         body.numbers("lambda", controller.gains.Lambda)
         body.numbers("kd", controller.gains.K_D)
         info = {"name": controller.name, "form": form, "estimates": []}
         if form == "slotine_li":
-            info.update(_slotine_li(body, controller, models, []))
+            info.update(_slotine_li(body, controller, models))
         else:
             phase_models = _models_of(controller)
             body.integers("models", [models.index(m) for m in phase_models])
@@ -278,7 +294,6 @@ def export_prepared(prepared, out: str | Path, *, overwrite: bool = True) -> Pat
         body.word("model_choice", json.dumps(info["model"], separators=(",", ":")).replace(" ", "_"))
         body.end()
         described.append(info)
-        assert nv == robot.nv
     for i, model in enumerate(models.models):
         _write_model(w, f"m{i}", model)
     w.lines.extend(body.lines)
@@ -326,5 +341,16 @@ def export(scenario: str | Path, out: str | Path, overrides=()) -> Path:
     return export_prepared(prepared, out)
 
 
-def _finite(value: float) -> bool:
-    return math.isfinite(value)
+
+def export_command(prepared, out: str | Path, build: bool = False) -> list[str]:
+    """What ``adaptrack export`` does after loading the scenario: write (and build); the lines to print."""
+    from adaptrack.deploy.build import build as compile_package
+
+    folder = export_prepared(prepared, out)
+    lines = [f"wrote {folder} (controllers: {', '.join(c.name for c in prepared.controllers)})"]
+    if build:
+        lines.append(f"built {compile_package(folder)}")
+    else:
+        lines.append(f"build it: make -C {folder}  (or cmake -S {folder} -B {folder}/build && cmake --build "
+                     f"{folder}/build)")
+    return lines

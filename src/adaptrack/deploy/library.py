@@ -47,6 +47,7 @@ class DeployedController:
 
     Raises:
         InvalidParameter: No manifest, no built library, or ``adaptrack_create`` refused the data.
+
     """
 
     def __init__(self, folder: str | Path, name: str | None = None, library: str | Path | None = None):

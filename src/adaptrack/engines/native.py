@@ -65,6 +65,8 @@ INCLUDE = Path(__file__).resolve().parent.parent / "cpp"  # adaptrack/cpp, share
 def sources() -> tuple[Path, ...]:
     """The files the bridge is compiled from: ``_native.cpp`` and the headers under :data:`INCLUDE`."""
     return (SOURCE, *sorted(INCLUDE.rglob("*.hpp")))
+
+
 MODES = ("auto", "build", "off")
 # Pinocchio's interface definitions (its CMake config's INTERFACE_COMPILE_DEFINITIONS).
 DEFINES = (

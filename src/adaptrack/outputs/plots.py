@@ -38,9 +38,6 @@ import weakref
 
 import numpy as np
 
-from adaptrack.outputs.plot_identification import identification_figure
-from adaptrack.outputs.plot_torque import LIMIT_NEAR, torque_panel
-
 from adaptrack.outputs.figure_spec import (
     MAX_POINTS,
     Event,
@@ -55,6 +52,8 @@ from adaptrack.outputs.figure_spec import (
     signal_rows,
 )
 from adaptrack.outputs.plot_cartesian import cartesian_figure
+from adaptrack.outputs.plot_identification import identification_figure
+from adaptrack.outputs.plot_torque import LIMIT_NEAR, torque_panel
 from adaptrack.outputs.render import png_bytes, render_matplotlib
 
 __all__ = [

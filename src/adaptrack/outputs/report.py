@@ -27,13 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from adaptrack.io.atomic import atomic_write_text
+from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
 from adaptrack.outputs.plot_identification import adapted_ranks
+from adaptrack.outputs.plots import outcome_specs
+from adaptrack.outputs.render import log_axis
 from adaptrack.outputs.report_arms import arm_poses, rotation_quaternions, series_b64
 from adaptrack.outputs.report_script import RUN_JS
-
-from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
-from adaptrack.outputs.render import log_axis
-from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.report_tables import (
     detail_sections,
     estimate_notes,
@@ -42,7 +42,6 @@ from adaptrack.outputs.report_tables import (
     metrics_tables,
     scenario_table,
 )
-from adaptrack.io.atomic import atomic_write_text
 
 __all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "arm_poses", "blob", "chart_data", "metrics_tables", "packed",
            "packed_asset", "page", "report_figures", "rotation_quaternions", "run_report_html", "series_b64",

@@ -7,8 +7,21 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from adaptrack.control.laws.registry import law_entries
-from adaptrack.schema_types import (GAIN_LIMIT, RATE_LIMIT, Flag, GainValue, Integer, Matrix, PlainName, Real, Strict, Text, Vector,
-                           bounded, finite)
+from adaptrack.schema_types import (
+    GAIN_LIMIT,
+    RATE_LIMIT,
+    Flag,
+    GainValue,
+    Integer,
+    Matrix,
+    PlainName,
+    Real,
+    Strict,
+    Text,
+    Vector,
+    bounded,
+    finite,
+)
 
 __all__ = [
     "AdaptationSpec",

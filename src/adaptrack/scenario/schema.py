@@ -31,7 +31,10 @@ from adaptrack.scenario.controller_schema import (
     RelativeGain,
     RobustSpec,
 )
-from adaptrack.schema_types import (  # noqa: F401
+from adaptrack.schema_types import (  # noqa: F401  # noqa: F401
+    GAIN_LIMIT,
+    LENGTH_LIMIT,
+    RATE_LIMIT,
     Flag,
     GainValue,
     Integer,
@@ -46,7 +49,6 @@ from adaptrack.schema_types import (  # noqa: F401
     finite,
     not_bool,
 )
-from adaptrack.schema_types import GAIN_LIMIT, LENGTH_LIMIT, RATE_LIMIT  # noqa: F401
 
 #: Default cap on the number of logged samples (3600 s at 1 ms fits; beyond it, say so).
 DEFAULT_MAX_SAMPLES = 4_000_000

@@ -144,14 +144,9 @@ inline void physical_rate(const PhysicalLaw &law, const double *phi, const doubl
   }
 }
 
-// tau -= K_D s; rate = law(P^T g) with g = Y^T s in w.g (full-space layout).
-inline void rate_and_feedback(const Slots &w, const double *phi, double *tau, double *rate) {
-  const i64 n = w.nv, p = w.p;
-  for (i64 i = 0; i < n; ++i) {
-    double acc = 0.0;
-    for (i64 j = 0; j < n; ++j) acc += w.kd[i * n + j] * w.s[j];
-    tau[i] -= acc;
-  }
+// rate = law(P^T g) with g = Y^T s in w.g (full-space layout; the body plan: the p adapted entries).
+inline void law_rate(const Slots &w, const double *phi, double *rate) {
+  const i64 p = w.p;
   double *projected = w.th;  // theta_hat scratch is free again
   if (w.plan == PLAN_COLUMNS) {
     for (i64 a = 0; a < p; ++a) projected[a] = w.g[static_cast<i64>(w.sel[a])];
@@ -176,6 +171,17 @@ inline void rate_and_feedback(const Slots &w, const double *phi, double *tau, do
       rate[a] = -acc;
     }
   }
+}
+
+// tau -= K_D s; rate = law(P^T g) with g = Y^T s in w.g.
+inline void rate_and_feedback(const Slots &w, const double *phi, double *tau, double *rate) {
+  const i64 n = w.nv;
+  for (i64 i = 0; i < n; ++i) {
+    double acc = 0.0;
+    for (i64 j = 0; j < n; ++j) acc += w.kd[i * n + j] * w.s[j];
+    tau[i] -= acc;
+  }
+  law_rate(w, phi, rate);
 }
 
 // tau = Y theta_hat - K_D s and the rate, from the two polarized regressors (y1, y2: nv x cols,
@@ -329,6 +335,40 @@ inline void slotine_li_sample(const Slots &w, Plan &plan, const double *q, const
   reference(w, q, dq, q_d, dq_d, ddq_d);
   plan.calls(q, w.v1, w.v2, w.ddqr);
   plan.terms(w, phi, tau, rate);
+}
+
+// Saturation awareness (adaptrack.control.slotine_li, strategy "freeze"): the law sees
+// s_j = 0 on every joint whose command is at or beyond its limit, |tau_j| >= limit_j. After
+// slotine_li_sample on a regressor plan: if a joint saturates, the rate again from g = Y^T s_masked
+// (`s_masked`: nv scratch). Returns whether a joint saturated.
+inline bool saturation_aware_rate(const Slots &w, const Plan &plan, const double *limits, const double *tau,
+                                  double *s_masked, const double *phi, double *rate) {
+  const i64 n = w.nv, nin = w.nin, f = w.f, cols = plan.cols;
+  bool any = false;
+  for (i64 i = 0; i < n; ++i) {
+    const bool saturated = std::fabs(tau[i]) >= limits[i];
+    s_masked[i] = saturated ? 0.0 : w.s[i];
+    any = any || saturated;
+  }
+  if (!any || w.p == 0) return any;
+  for (i64 c = 0; c < f; ++c) w.g[c] = 0.0;
+  const double *y1 = plan.y1.data(), *y2 = plan.y2.data();
+  for (i64 i = 0; i < n; ++i) {
+    const double si = s_masked[i];
+    for (i64 c = 0; c < nin; ++c) w.g[c] += (2.0 * y1[i * cols + c] - y2[i * cols + c]) * si;
+    i64 col = nin + i;
+    w.g[col] = w.dq[i] * si;
+    if (w.coul_eps > 0.0) {
+      col += n;
+      w.g[col] = std::tanh(w.dq[i] / w.coul_eps) * si;
+    }
+    if (w.armature) {
+      col += n;
+      w.g[col] = w.ddqr[i] * si;
+    }
+  }
+  law_rate(w, phi, rate);
+  return any;
 }
 
 // The sampled mode's adaptation update: phi_hat at the next sample, by explicit Euler over T_c.

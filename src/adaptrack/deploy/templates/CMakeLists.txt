@@ -27,5 +27,8 @@ target_compile_definitions(adaptrack_controller PRIVATE NDEBUG PINOCCHIO_ENABLE_
 # -ffp-contract=off, no fast-math: the arithmetic of adaptrack's engines (docs/deploy.md).
 target_compile_options(adaptrack_controller PRIVATE -O2 -ffp-contract=off -w)
 target_link_libraries(adaptrack_controller PRIVATE ${PINOCCHIO_DEFAULT})
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux")  # a missing Pinocchio instantiation fails the build, by name
+  target_link_options(adaptrack_controller PRIVATE -Wl,--no-undefined)
+endif()
 install(TARGETS adaptrack_controller)
 install(FILES include/adaptrack_controller.h include/adaptrack_controller.hpp DESTINATION include)

@@ -12,7 +12,9 @@ CXXFLAGS += -ffp-contract=off -std=c++17 -fPIC -w
 DEFINES = -DNDEBUG -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION -DBOOST_MPL_LIMIT_LIST_SIZE=30 \
   -DBOOST_MPL_LIMIT_VECTOR_SIZE=30 -DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS -DBOOST_FUSION_INVOKE_MAX_ARITY=12
 INCLUDES = -Iinclude -I$(PINOCCHIO_PREFIX)/include -I$(PINOCCHIO_PREFIX)/include/eigen3
-LIBS = -L$(PINOCCHIO_PREFIX)/lib -lpinocchio_default -Wl,-rpath,$(PINOCCHIO_PREFIX)/lib
+# --no-undefined: a Pinocchio lacking an instantiation adaptrack/pinocchio_calls.hpp declares fails here, by name.
+NO_UNDEFINED_Linux = -Wl,--no-undefined
+LIBS = -L$(PINOCCHIO_PREFIX)/lib -lpinocchio_default -Wl,-rpath,$(PINOCCHIO_PREFIX)/lib $(NO_UNDEFINED_$(shell uname -s))
 
 build/libadaptrack_controller.so: src/adaptrack_controller.cpp include/adaptrack_controller.h include/adaptrack/controller.hpp include/adaptrack/pinocchio_calls.hpp
 	mkdir -p build

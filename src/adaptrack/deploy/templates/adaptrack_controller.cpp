@@ -294,6 +294,8 @@ struct adaptrack_controller {
   std::vector<double> lam, kd, gam, known, sel, bkn, e, de, dqm, s, dqr, ddqr, v1, v2, th, g, js, as;
   std::vector<double> body_gamma, basis, inverse;
   std::vector<double> phi0, phi, rate, next;
+  bool saturation_aware = false;
+  std::vector<double> torque_limits, s_masked;
   // baselines
   adaptrack::Baseline baseline;
   std::vector<double> kp, kv, acc, scratch;
@@ -339,6 +341,8 @@ struct adaptrack_controller {
       w.bkn = form == FORM_FIXED_MODEL ? models[phase].damping.data() : bkn.data();
       adaptrack::Plan &plan = plans[form == FORM_FIXED_MODEL ? phase : 0];
       adaptrack::slotine_li_sample(w, plan, q, dq, qd, dqd, ddqd, phi.data(), out, rate.data());
+      if (saturation_aware)
+        adaptrack::saturation_aware_rate(w, plan, torque_limits.data(), out, s_masked.data(), phi.data(), rate.data());
       adaptrack::euler_update(p, phi.data(), rate.data(), period, next.data());
     } else {
       adaptrack::Baseline b = baseline;
@@ -433,6 +437,12 @@ void build(adaptrack_controller &c, const DataFile &file, const Entries &e) {
     if (w.plan == adaptrack::PLAN_BASIS) c.sel = e.numbers("selection", w.f * c.p);
     c.bkn = e.numbers("known_viscous", nv);
     c.phi0 = e.numbers("initial_estimates", c.p);
+    c.saturation_aware = e.integer("saturation_aware") != 0;
+    if (c.saturation_aware) {
+      if (w.plan == adaptrack::PLAN_BODY) throw std::runtime_error(e.where + ": saturation awareness needs a regressor plan");
+      c.torque_limits = e.numbers("torque_limits", nv);
+      fill(c.s_masked, nv);
+    }
     if (w.law == adaptrack::LAW_PHYSICAL) {
       c.body_index = e.integers("body_index");
       c.body_gamma = e.numbers("body_gamma", static_cast<i64>(c.body_index.size()) / 10);
