@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from adaptrack.engines.mujoco_plant import MujocoPlant, MujocoSettings
-from adaptrack.scenario.runner import prepare
 from adaptrack.scenario.files import load_scenario
+from adaptrack.scenario.runner import prepare
 
 REPO = Path(__file__).resolve().parents[2]
 

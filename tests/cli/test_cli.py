@@ -541,6 +541,7 @@ def test_docs_mention_every_field_and_allowed_value():
     for model in models:
         assert issubclass(model, BaseModel)
         for name, info in model.model_fields.items():
+            name = info.alias or name  # as a scenario writes it (initial_estimates.from)
             if f"`{name}`" not in text and f"`{name}:" not in text and f"{name}:" not in text:
                 missing.append(f"{model.__name__}.{name}")
             for value in literals(info.annotation):

@@ -1,7 +1,7 @@
 """The ``adaptrack`` command line.
 
 Subcommands: ``run``, ``check``, ``show``, ``robots``, ``scenarios``, ``init``, ``sweep``,
-``native``, ``engines``, ``export``. A ``SCENARIO`` argument is a file or the name of a bundled scenario
+``native``, ``engines``, ``export``, ``identify``. A ``SCENARIO`` argument is a file or the name of a bundled scenario
 (``lesson``). Exit codes: 0 ok, 2 bad input (one line
 naming file, field and allowed values; never a traceback), 3 simulation diverged (time,
 quantity and joint named; what was computed so far is written and marked incomplete),
@@ -78,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", type=Path, required=True, help="the package folder (new, or a former export)")
     export.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     export.add_argument("--build", action="store_true", help="also compile the library (build/)")
+    from adaptrack.identify.command import add_identify_parser
+
+    add_identify_parser(sub)  # its arguments live next to the command (adaptrack.identify.command)
     return parser
 
 
@@ -123,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
 
     previous_handlers = {}
     try:
-        if args.command in ("run", "sweep", "native"):  # (native --build: its compiler stops with it)
+        if args.command in ("run", "sweep", "native", "identify"):  # (native --build: its compiler stops with it)
             previous_handlers = _install_signal_handlers()
         if args.command in ("run", "sweep"):  # a bad ADAPTRACK_NATIVE fails before any work
             from adaptrack.engines.native import mode
@@ -131,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             mode()
         code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
                 "native": _native, "scenarios": _scenarios, "init": _init, "engines": _engines,
-                "export": _export}[args.command](args)
+                "export": _export, "identify": _identify}[args.command](args)
         return code
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
@@ -155,6 +158,12 @@ def main(argv: list[str] | None = None) -> int:
             # was; a signal from now on has nothing to interrupt and must not turn the exit into
             # a death by signal during interpreter shutdown. Called in-process: as before.
             signal.signal(signum, signal.SIG_IGN if argv is None else handler)
+
+
+def _identify(args) -> int:
+    from adaptrack.identify.command import identify_command
+
+    return identify_command(args)
 
 
 def _signal_name(signum: int) -> str:

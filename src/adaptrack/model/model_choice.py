@@ -10,7 +10,10 @@ which model each one carries. The choices (scenario ``model:`` entry of every co
 * ``perturbed: {relative: r, seed: k}``: each body's ten parameters times
   :math:`(1 + r\xi)`, :math:`\xi \sim N(0, 1)` seeded by ``k``, then projected back onto the
   physical bodies (pseudo-inertia eigenvalues floored at 1e-6 of its largest one);
-* ``urdf: PATH``: another URDF of the same arm (same joints, in the same order).
+* ``urdf: PATH``: another URDF of the same arm (same joints, in the same order);
+* ``identified: identification.json``: the model identified by ``adaptrack identify``
+  (:func:`identified_model`: every body's identified inertia, the identified viscous and
+  Coulomb friction).
 
 Every model carries the scenario's gravity.
 """
@@ -18,6 +21,7 @@ Every model carries the scenario's gravity.
 from __future__ import annotations
 
 import enum
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,9 +31,10 @@ import numpy as np
 import pinocchio as pin
 
 from adaptrack.errors import InvalidParameter, ModelError
-from adaptrack.model.physical import from_pseudo_inertia, pseudo_inertia
+from adaptrack.model.physical import from_pseudo_inertia, min_eigenvalue, pseudo_inertia
 
-__all__ = ["ModelChoice", "ModelKind", "perturbed_model", "scaled_model"]
+__all__ = ["IDENTIFICATION_FORMAT", "ModelChoice", "ModelKind", "identified_model", "perturbed_model",
+           "read_identification", "scaled_model"]
 
 
 class ModelKind(enum.Enum):
@@ -40,6 +45,7 @@ class ModelKind(enum.Enum):
     SCALED = "scaled"
     PERTURBED = "perturbed"
     URDF = "urdf"
+    IDENTIFIED = "identified"
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,8 @@ class ModelChoice:
         factor: ``scaled``: the factor :math:`f` (> 0).
         relative: ``perturbed``: the relative standard deviation :math:`r` (>= 0).
         seed: ``perturbed``: the seed of :math:`\xi`.
-        urdf: ``urdf``: the path of the other URDF (absolute once resolved).
+        urdf: ``urdf``: the path of the other URDF (absolute once resolved); ``identified``: the
+            path of the identification.json.
     """
 
     kind: ModelKind = ModelKind.NOMINAL
@@ -65,8 +72,8 @@ class ModelChoice:
             raise InvalidParameter(f"scaled: the factor must be > 0, got {self.factor}")
         if self.kind is ModelKind.PERTURBED and not (math.isfinite(self.relative) and self.relative >= 0):
             raise InvalidParameter(f"perturbed: relative must be >= 0, got {self.relative}")
-        if self.kind is ModelKind.URDF and self.urdf is None:
-            raise InvalidParameter("urdf: a path is needed")
+        if self.kind in (ModelKind.URDF, ModelKind.IDENTIFIED) and self.urdf is None:
+            raise InvalidParameter(f"{self.kind.value}: a path is needed")
 
     def as_dict(self) -> dict | str:
         """The choice as written in a scenario (for summary.json)."""
@@ -74,8 +81,8 @@ class ModelChoice:
             return {"scaled": self.factor}
         if self.kind is ModelKind.PERTURBED:
             return {"perturbed": {"relative": self.relative, "seed": self.seed}}
-        if self.kind is ModelKind.URDF:
-            return {"urdf": str(self.urdf)}
+        if self.kind in (ModelKind.URDF, ModelKind.IDENTIFIED):
+            return {self.kind.value: str(self.urdf)}
         return self.kind.value
 
     def build(self, robot, plant_models: Sequence[pin.Model] = ()) -> tuple[pin.Model, ...]:
@@ -87,7 +94,7 @@ class ModelChoice:
 
         Raises:
             InvalidParameter: ``true`` without plant models.
-            ModelError: ``urdf`` naming a file that is missing or describes another arm.
+            ModelError: ``urdf`` (or ``identified``) naming a file that is missing or describes another arm.
         """
         model = robot.model
         if self.kind is ModelKind.NOMINAL:
@@ -100,6 +107,8 @@ class ModelChoice:
             return (scaled_model(model, self.factor),)
         if self.kind is ModelKind.PERTURBED:
             return (perturbed_model(model, self.relative, self.seed),)
+        if self.kind is ModelKind.IDENTIFIED:
+            return (identified_model(robot, self.urdf),)
         assert self.urdf is not None  # the urdf kind names its file
         return (_urdf_model(robot, self.urdf),)
 
@@ -181,3 +190,68 @@ def _lock_positions(robot) -> dict[str, float] | None:
         return None
     full = pin.buildModelFromUrdf(str(robot.urdf_path))
     return {j: float(robot.lock_reference[full.joints[full.getJointId(j)].idx_q]) for j in robot.locked_joints}
+
+
+#: The ``format`` of identification.json (written by :mod:`adaptrack.identify`).
+IDENTIFICATION_FORMAT = "adaptrack.model.identifiability/1"
+
+
+def read_identification(path: str | Path) -> dict:
+    """The parsed file, checked to be an identification.json.
+
+    Raises:
+        ModelError: Missing, not JSON, or not an identification.json.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelError(f"{path}: identification file not found (write one with `adaptrack identify`)") from None
+    except (OSError, ValueError) as exc:
+        raise ModelError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != IDENTIFICATION_FORMAT or "model" not in data:
+        raise ModelError(f"{path}: not an identification.json (expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
+    return data
+
+
+def identified_model(robot, path: str | Path) -> pin.Model:
+    """A copy of the robot's model carrying the identified inertias and friction.
+
+    Args:
+        robot: The scenario's :class:`~adaptrack.model.robots.Robot` (its joints must be the file's).
+        path: The identification.json.
+
+    Returns:
+        The model: inertias of every body from the file, ``damping`` = identified viscous
+        coefficients, ``friction`` = identified Coulomb coefficients (where identified); the
+        robot's gravity.
+
+    Raises:
+        ModelError: Another arm's file, or a least-squares-only estimate that is not physical.
+    """
+    data = read_identification(path)
+    model_section = data["model"]
+    joints = list(data.get("robot", {}).get("joints", []))
+    if joints != list(robot.joint_names):
+        raise ModelError(f"{path}: identified for joints {joints}, the scenario's robot has {list(robot.joint_names)}")
+    bodies = model_section.get("bodies", {})
+    model = robot.model.copy()
+    for j, name in enumerate(robot.body_names, start=1):
+        if name not in bodies:
+            raise ModelError(f"{path}: model.bodies has no entry '{name}'")
+        theta = np.asarray(bodies[name], dtype=float)
+        if theta.shape != (10,) or not np.all(np.isfinite(theta)):
+            raise ModelError(f"{path}: model.bodies.{name}: expected 10 finite numbers")
+        if min_eigenvalue(theta) <= 0.0:
+            raise ModelError(
+                f"{path}: body '{name}' of the {model_section.get('estimate', '?')} estimate is not physical "
+                f"(pseudo-inertia not positive definite); identify with --estimator consistent"
+            )
+        model.inertias[j] = pin.Inertia.FromDynamicParameters(theta)
+    friction = model_section.get("friction", {})
+    for key, target in (("viscous", "damping"), ("coulomb", "friction")):
+        values = friction.get(key)
+        if values is not None:
+            setattr(model, target, np.array([float(values[j]) for j in robot.joint_names]))
+    model.gravity = robot.model.gravity
+    return model

@@ -19,7 +19,7 @@ from adaptrack.control.laws import Robust, body_groups
 from adaptrack.control.laws.registry import LawOptionError, LawRequest, law_entry
 from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
-from adaptrack.model.model_choice import ModelChoice, ModelKind
+from adaptrack.model.model_choice import ModelChoice, ModelKind, identified_model
 from adaptrack.model.parameters import Parameterization, ParameterSpace
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
@@ -225,9 +225,9 @@ def _model_choice(file: ScenarioFile, spec) -> ModelChoice:
         return ModelChoice(ModelKind.SCALED, factor=spec.scaled)
     if spec.perturbed is not None:
         return ModelChoice(ModelKind.PERTURBED, relative=spec.perturbed.relative, seed=spec.perturbed.seed)
-    assert spec.urdf is not None  # the last of the model's kinds (ModelSpec: exactly one)
-    path = Path(spec.urdf).expanduser()
-    return ModelChoice(ModelKind.URDF, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
+    kind = ModelKind.IDENTIFIED if spec.identified is not None else ModelKind.URDF
+    path = Path(spec.identified if spec.identified is not None else spec.urdf).expanduser()
+    return ModelChoice(kind, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
 
 
 def _controller_models(file: ScenarioFile, robot: Robot, spec, where: str, plant_models) -> tuple[ModelChoice, tuple]:
@@ -237,7 +237,8 @@ def _controller_models(file: ScenarioFile, robot: Robot, spec, where: str, plant
     except NameNotFound as exc:
         raise file.error(f"{where}.urdf", str(exc)) from None
     except AdaptrackError as exc:
-        raise file.error(where if choice.kind is not ModelKind.URDF else f"{where}.urdf", str(exc)) from None
+        field = {ModelKind.URDF: f"{where}.urdf", ModelKind.IDENTIFIED: f"{where}.identified"}.get(choice.kind, where)
+        raise file.error(field, str(exc)) from None
 
 
 def pd_gains_of(file: ScenarioFile, where: str, K_p, K_v, nv: int) -> PDGains:
@@ -292,7 +293,10 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
     nominal = space.theta_of(believed)
     param = _parameterization(file, robot, space, nominal, payloads)
     law = _law(file, robot, param)
-    phi0 = param.from_full(nominal) * spec.initial_estimates.scale
+    start = nominal
+    if spec.initial_estimates.from_ is not None:  # the identified model's values (adaptrack identify)
+        start = space.theta_of(_estimates_model(file, robot, spec.initial_estimates.from_))
+    phi0 = param.from_full(start) * spec.initial_estimates.scale
     for name, value in spec.initial_estimates.values.items():
         if name not in param.names:
             raise file.error(
@@ -317,6 +321,15 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
         if robust is not None and "projection" in str(exc):
             where = "controller.adaptation.robust.projection"
         raise file.error(where, str(exc)) from None
+
+
+def _estimates_model(file: ScenarioFile, robot: Robot, text: str):
+    """The model of ``controller.initial_estimates.from`` (an identification.json)."""
+    path = Path(text).expanduser()
+    try:
+        return identified_model(robot, (path if path.is_absolute() else file.base_dir / path).resolve())
+    except AdaptrackError as exc:
+        raise file.error("controller.initial_estimates.from", str(exc)) from None
 
 
 def _law(file: ScenarioFile, robot: Robot, param: Parameterization):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
+from pydantic import BeforeValidator, Field, create_model, field_validator, model_serializer, model_validator
 
 from adaptrack.control.laws.registry import law_entries
 from adaptrack.schema_types import (
@@ -96,24 +96,27 @@ class PerturbedSpec(Strict):
 
 
 class ModelSpec(Strict):
-    """``model`` given as a mapping: exactly one of ``scaled``, ``perturbed``, ``urdf``."""
+    """``model`` given as a mapping: exactly one of ``scaled``, ``perturbed``, ``urdf``, ``identified``."""
 
     scaled: Annotated[Real, Field(gt=0, le=100, description="every inertial parameter times this")] | None = None
     perturbed: PerturbedSpec | None = None
     urdf: Text | None = Field(None, description="another URDF of the same arm, relative to the scenario")
+    identified: Text | None = Field(
+        None, description="an identification.json of `adaptrack identify`, relative to the scenario")
 
     _check_finite = field_validator("scaled", mode="before")(finite)
 
     @model_validator(mode="after")
     def _exactly_one(self) -> ModelSpec:
-        given = [k for k in ("scaled", "perturbed", "urdf") if getattr(self, k) is not None]
+        given = [k for k in ("scaled", "perturbed", "urdf", "identified") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("give exactly one of scaled, perturbed, urdf (or the word nominal or true)")
+            raise ValueError("give exactly one of scaled, perturbed, urdf, identified (or the word nominal or true)")
         return self
 
 
 #: Every form a ``model:`` entry may take (the error of a value that is none of them lists them).
-MODEL_FORMS = "'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}"
+MODEL_FORMS = ("'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}, "
+               "{identified: identification.json}")
 
 
 def _model_word(value: Any) -> Any:
@@ -282,11 +285,23 @@ else:
 
 
 class InitialEstimates(Strict):
-    """``initial_estimates``: the nominal model by default, scaled, or explicit values."""
+    """``initial_estimates``: the nominal model by default, scaled, or explicit values.
+
+    ``from``: an identification.json (``adaptrack identify``) whose identified model gives the
+    estimates instead of the controller's model (``scale`` and ``values`` still apply on top).
+    """
 
     source: Literal["nominal"] = "nominal"
     scale: Annotated[Real, Field(gt=0)] = 1.0
     values: dict[str, Real] = Field(default_factory=dict)
+    from_: Text | None = Field(None, alias="from", description="an identification.json, relative to the scenario")
+
+    @model_serializer(mode="wrap")
+    def _written_as_from(self, handler):
+        data = handler(self)  # `show` prints the key as a scenario writes it
+        if isinstance(data, dict) and "from_" in data:
+            data["from"] = data.pop("from_")
+        return data
 
     _check_finite = field_validator("scale", "values", mode="before")(finite)
 
