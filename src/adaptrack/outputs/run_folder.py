@@ -94,6 +94,8 @@ def _on_signal(signum, frame) -> None:
     filename = frame.f_code.co_filename if frame is not None else ""
     if any(f"{os.sep}{name}{os.sep}" in filename for name in _FOREIGN_CALLBACKS):
         return
+    if filename.endswith(f"{os.sep}weakref.py") or (frame is not None and frame.f_code.co_name == "__del__"):
+        return  # a weak-reference callback or a finalizer: Python would print the exception and drop it
     raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
 
 
