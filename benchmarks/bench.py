@@ -426,15 +426,16 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
     adaptrack = [sys.executable, "-m", "adaptrack"]
     cases = {
         "panda_no_plots": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--out", "p"],
-        "panda_plots": adaptrack + ["run", "panda_payload", "--no-report", "--quiet", "--out", "pp"],
-        # The quick start's own command: every output, report.html included.
-        "panda_all_outputs": adaptrack + ["run", "panda_payload", "--quiet", "--out", "pa"],
+        "panda_plots": adaptrack + ["run", "panda_payload", "--plots", "--no-report", "--quiet", "--out", "pp"],
+        # Every output, report.html and the seven PNGs included (the quick start's own command
+        # writes no PNG since issue 24: benchmarks/quickstart_vs_peer.py measures it).
+        "panda_all_outputs": adaptrack + ["run", "panda_payload", "--plots", "--quiet", "--out", "pa"],
         # The same without running the controllers side by side (the processes above use the
         # default threads: the usable cores, at most one per controller).
         "panda_no_plots_one_thread": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet",
                                                   "--threads", "1", "--out", "p1"],
         "lesson_seed_job": adaptrack + ["run", "lesson", *LESSON_SEED_JOB, "--quiet", "--out", "ls"],
-        "lesson": adaptrack + ["run", "lesson", "--no-report", "--quiet", "--out", "l"],
+        "lesson": adaptrack + ["run", "lesson", "--plots", "--no-report", "--quiet", "--out", "l"],
         "lesson_seed": [sys.executable, str(HERE / "lesson_numpy.py"), ".", "--plots"],
     }
     walls: dict[str, list[float]] = {name: [] for name in [*cases, "panda_bare_loops"]}

@@ -39,7 +39,7 @@ ROOT = HERE.parent
 
 VARIANTS = {
     "bare": (["--no-plots"], "compare=[]", "panda_payload, compare: [], --no-plots, dt = 1 ms"),
-    "plots": ([], "compare=[]", "panda_payload, compare: [], plots and report.html on, dt = 1 ms"),
+    "plots": (["--plots"], "compare=[]", "panda_payload, compare: [], plots and report.html on, dt = 1 ms"),
     "computed_torque": (["--no-plots"], "compare=[computed_torque]",
                         "panda_payload, compare: [computed_torque], --no-plots, dt = 1 ms"),
 }

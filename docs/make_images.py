@@ -61,7 +61,7 @@ def main() -> int:
         for name in SCENARIOS:
             run_dir = Path(tmp) / name
             subprocess.run([sys.executable, "-m", "adaptrack", "run", str(ROOT / "scenarios" / f"{name}.yaml"),
-                            "--out", str(run_dir), "--quiet"], check=True, stdout=subprocess.DEVNULL)
+                            "--out", str(run_dir), "--quiet", "--plots"], check=True, stdout=subprocess.DEVNULL)
             for png in sorted(run_dir.glob("*.png")):
                 _quantized(png, args.out / f"{name}_{png.name}")
             _screenshots(run_dir / "report.html", args.out, name, 15.0)

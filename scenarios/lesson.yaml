@@ -33,3 +33,4 @@ simulation:
   duration: 20.0
 outputs:
   lesson_csv: true
+  plots: [tracking, estimates]     # the lesson's own two figures (`run --plots`: all seven)

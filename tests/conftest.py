@@ -6,6 +6,7 @@ Kept small and generic on purpose; test modules build their own specific set-ups
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -61,3 +62,64 @@ def write_urdf(tmp_path: Path):
         return path
 
     return _write
+
+
+# -- the test-suite layout: what the default run leaves out, and the opt-in native library ---------
+
+#: Test files whose every test is marked ``slow``: left out of the default run (``addopts`` of
+#: pyproject.toml has ``-m "not slow"``), run by ``.ci/run`` (``python3 -m pytest -q -m slow``)
+#: and by ``python3 -m pytest -m "slow or not slow"``. Each is slow for the reason given (whole
+#: processes, browsers, long simulations); single slow tests elsewhere carry ``@pytest.mark.slow``.
+SLOW_FILES = {
+    "test_wheel.py": "builds the sdist and wheel and installs it in a new virtualenv",
+    "test_notebooks.py": "executes the five notebooks in Jupyter kernels",
+    "test_faults.py": "signals sent to whole runs at several points, tmpfs mounts",
+    "test_hostile_inputs.py": "one `adaptrack` process per refused input",
+    "test_report.py": "renders report pages in headless Chromium",
+    "test_viz.py": "meshcat servers and headless Chromium",
+    "test_viz_cli.py": "meshcat servers and headless Chromium",
+    "test_run_jobs.py": "whole runs on 1 and 3 threads, signals during 400 s loops",
+    "test_memory.py": "every engine in chunks of 1 and 7 steps, traced peaks",
+    "test_sweep.py": "local Dask clusters",
+    "test_sweep_resume.py": "local Dask clusters, interrupted sweeps",
+    "test_mujoco_scenarios.py": "every payload scenario on MuJoCo",
+    "test_scenarios_bundled.py": "every bundled scenario run whole",
+    "test_cache_faults.py": "whole processes on corrupt and fresh caches",
+    "test_plot_workers.py": "figure workers forked and killed",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test of :data:`SLOW_FILES` ``slow``."""
+    for item in items:
+        if item.path.name in SLOW_FILES:
+            item.add_marker(pytest.mark.slow)
+
+
+#: ``ADAPTRACK_TEST_NATIVE=build`` lets the tests compile the opt-in native library (about a
+#: minute of CPU and 3 GB of memory, into ``~/.cache/adaptrack`` or ``$ADAPTRACK_CACHE``);
+#: ``.ci/run`` sets it. Without it the native tests use a library already built (``adaptrack
+#: native --build``) and skip, saying why, when there is none.
+NATIVE_BUILD_VARIABLE = "ADAPTRACK_TEST_NATIVE"
+
+
+def native_bridge_or_skip():
+    """The loaded native bridge: built now only with ``ADAPTRACK_TEST_NATIVE=build``, else skip.
+
+    Raises:
+        adaptrack.engines.native.NativeUnavailable: With ``ADAPTRACK_TEST_NATIVE=build``, when it cannot
+            be built or loaded (CI must not skip these tests).
+    """
+    from adaptrack.engines import native
+
+    if os.environ.get(NATIVE_BUILD_VARIABLE) == "build":
+        return native.bridge(wait=True)
+    try:
+        bridge = native.bridge(wait=False)
+        reason = None if bridge is not None else native.unavailable()
+    except native.NativeUnavailable as exc:
+        bridge, reason = None, str(exc)
+    if bridge is None:
+        pytest.skip(f"native library not used ({reason}); it is opt-in: {NATIVE_BUILD_VARIABLE}=build lets the "
+                    "tests build it (.ci/run sets it), or `adaptrack native --build`")
+    return bridge

@@ -1,4 +1,4 @@
-"""docs/mujoco.md and the README's step-API example: the code runs, the tables are the committed results."""
+"""docs/mujoco.md and the step-API example of docs/engines.md: the code runs, the tables are the committed results."""
 
 from __future__ import annotations
 
@@ -22,12 +22,12 @@ def _benchmark(name: str):
         sys.path.pop(0)
 
 
-def test_readme_step_api_example_runs_and_adapts(monkeypatch):
-    readme = (ROOT / "README.md").read_text()
-    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if ".stepper(" in b)
+def test_engines_doc_step_api_example_runs_and_adapts(monkeypatch):
+    text = (ROOT / "docs" / "engines.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if ".stepper(" in b)
     monkeypatch.chdir(ROOT)
     namespace: dict = {}
-    exec(compile(block, "README.md", "exec"), namespace)
+    exec(compile(block, "docs/engines.md", "exec"), namespace)
     ctrl, arm = namespace["ctrl"], namespace["arm"]
     assert ctrl.call_count == 2000 and 0 < ctrl.worst_call_time < 1.0
     assert np.isfinite(arm.q).all()

@@ -1,8 +1,10 @@
 """The package as a user installs it: sdist and wheel built, the wheel installed in a fresh venv.
 
 ``python -m build`` makes the sdist and then the wheel *from the sdist* (so both must carry
-the bundled data); the wheel goes into a new virtualenv (``--system-site-packages`` for
-Pinocchio, NumPy, ... which the wheel does not vendor, ``--no-deps`` so nothing else changes).
+the bundled data); the wheel goes into a new, isolated virtualenv (no ``--system-site-packages``)
+with its dependencies, which pip resolves from the package index as for a user's
+``pip install adaptrack-*.whl`` (pip's own configuration applies: an index mirror or a local
+wheelhouse works the same). The venv's ``pip check`` must pass.
 The venv's ``adaptrack`` must be the wheel's (checked through ``adaptrack.__file__``, not
 assumed), and from an empty folder it lists the bundled scenarios, runs the lesson by name with
 the lesson's published figures, runs ``panda_payload``, and copies a scenario with ``init``.
@@ -43,11 +45,13 @@ def built(tmp_path_factory) -> dict:
     sdists = sorted(dist.glob("adaptrack-*.tar.gz"))
     assert len(wheels) == 1 and len(sdists) == 1, list(dist.iterdir())
     venv = work / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     python = venv / "bin" / "python"
-    install = subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall",
-                              str(wheels[0])], capture_output=True, text=True, timeout=600, env=env)
+    install = subprocess.run([str(python), "-m", "pip", "install", "-q", str(wheels[0])],
+                             capture_output=True, text=True, timeout=1800, env=env)
     assert install.returncode == 0, install.stderr[-3000:]
+    check = subprocess.run([str(python), "-m", "pip", "check"], capture_output=True, text=True, timeout=300, env=env)
+    assert check.returncode == 0, check.stdout + check.stderr
     return {"wheel": wheels[0], "sdist": sdists[0], "venv": venv, "python": python, "env": env}
 
 
@@ -72,14 +76,17 @@ def test_wheel_and_sdist_carry_license_robots_and_scenarios(built):
     assert {f"scenarios/{n}" for n in _data_files("scenarios")} <= members
 
 
-def test_the_venv_imports_the_wheel_not_the_source_tree(built, tmp_path):
-    probe = subprocess.run([str(built["python"]), "-c", "import adaptrack, adaptrack.bundled as b; "
-                            "print(adaptrack.__file__); print(b.bundled_dir('robots'))"],
+def test_the_venv_imports_the_wheel_and_its_dependencies_not_the_base_interpreters(built, tmp_path):
+    probe = subprocess.run([str(built["python"]), "-c", "import adaptrack, adaptrack.bundled as b, pinocchio, "
+                            "ruamel.yaml, numba; print(adaptrack.__file__); print(b.bundled_dir('robots')); "
+                            "print(pinocchio.__file__); print(ruamel.yaml.__file__); print(numba.__file__)"],
                            capture_output=True, text=True, cwd=tmp_path, env=built["env"], timeout=120)
     assert probe.returncode == 0, probe.stderr
-    module, robots = probe.stdout.split()
+    module, robots, *dependencies = probe.stdout.split()
     assert Path(module).is_relative_to(built["venv"]), module
     assert Path(robots).is_relative_to(built["venv"]) and Path(robots).parts[-2:] == ("_bundled", "robots")
+    for path in dependencies:  # installed into the venv with the wheel, not borrowed from outside it
+        assert Path(path).is_relative_to(built["venv"]), path
 
 
 def test_scenarios_lists_every_bundled_file_from_an_empty_folder(built, tmp_path):
@@ -116,14 +123,30 @@ def test_init_copies_the_lesson_and_its_urdf_and_the_copy_runs_the_same(built, t
     result = _adaptrack(built, "init", "lesson", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file()) == [
-        "lesson.yaml", "robots/lesson_link.urdf"]
-    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (
-        REPO / "robots" / "lesson_link.urdf"
-    ).read_bytes()
-    run = _adaptrack(built, "run", "lesson.yaml", "--no-plots", cwd=tmp_path)
+        "my_lesson.yaml", "robots/lesson_link.urdf"]
+    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (REPO / "robots" / "lesson_link.urdf").read_bytes()
+    run = _adaptrack(built, "run", "my_lesson.yaml", "--no-plots", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "Tracking RMSE: 0.034508 rad" in run.stdout
-    summary = json.loads((tmp_path / "out" / "lesson" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "out" / "my_lesson" / "summary.json").read_text())  # not out/lesson/
     assert Path(summary["robot"]["urdf"]) == (tmp_path / "robots" / "lesson_link.urdf").resolve()
     again = _adaptrack(built, "init", "lesson", cwd=tmp_path)
     assert again.returncode == 2 and again.stderr.count("\n") == 1 and "exists already" in again.stderr
+
+
+def _readme_wheel_commands() -> list[str]:
+    """The README's "Without the repository" console block, one command per line."""
+    readme = (REPO / "README.md").read_text()
+    block = readme.split("Without the repository", 1)[1].split("```console\n", 1)[1].split("```", 1)[0]
+    return [line[2:].split("#", 1)[0].strip() for line in block.splitlines() if line.startswith("$ ")]
+
+
+def test_the_readmes_wheel_commands_run_in_the_venv(built, tmp_path):
+    commands = _readme_wheel_commands()
+    install, *rest = commands
+    assert install == f"python3 -m pip install dist/{built['wheel'].name}"  # the wheel `python3 -m build` makes
+    assert rest and all(c.startswith("adaptrack ") for c in rest), rest
+    for command in rest:
+        done = _adaptrack(built, *command.split()[1:], cwd=tmp_path)
+        assert done.returncode == 0, (command, done.stderr)
+    assert (tmp_path / "out" / "lesson" / "summary.json").is_file() and (tmp_path / "my_lesson.yaml").is_file()

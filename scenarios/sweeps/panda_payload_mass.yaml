@@ -1,10 +1,10 @@
 # Panda with an unknown box payload of 16 masses from 0.5 to 4 kg: payload-only Slotine-Li
-# adaptation against computed torque on the nominal model (scenarios/panda_payload.yaml),
+# adaptation against the fixed model (Slotine-Li frozen) on the nominal model (scenarios/panda_payload.yaml),
 # 10 s per run. `adaptrack sweep panda_payload_mass` (or the file's path) writes
 # out/sweeps/panda_payload_mass/results.csv (one row per mass) and
 # rmse_last5_vs_payloads_0_mass.png in the current folder.
 name: panda_payload_mass
-description: Last-5-s tracking RMSE against payload mass, adaptive vs computed torque
+description: Last-5-s tracking RMSE against payload mass, adaptive vs the fixed model
 base: ../panda_payload.yaml
 set:
   simulation.duration: 10.0

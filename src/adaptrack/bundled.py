@@ -155,13 +155,14 @@ def resolve_scenario(argument: str | os.PathLike, kind: Literal["scenario", "swe
 def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
     """Copy a bundled scenario, and the bundled URDF it uses, into ``folder`` for editing.
 
-    The scenario becomes ``folder/<name>.yaml``. When it runs a bundled robot (``robot.name:
-    lesson_link``), the URDF is copied to ``folder/robots/`` and the copy's ``robot.name`` line
-    becomes ``robot.urdf: robots/<robot>.urdf`` (with the bundled robot's tool frame as
-    ``end_effector``), so edits to the URDF take effect; every other byte of the file is kept.
-    Arms of example-robot-data stay referenced by name (that package is installed with
-    adaptrack). A sweep is copied with its base scenario beside it (the copy's ``base:`` line
-    rewritten to match).
+    The scenario becomes ``folder/my_<name>.yaml`` and its ``name:`` line ``name: my_<name>``,
+    so the copy's run writes ``out/my_<name>/``, not the bundled run's ``out/<name>/``. When it
+    runs a bundled robot (``robot.name: lesson_link``), the URDF is copied to ``folder/robots/``
+    and the copy's ``robot.name`` line becomes ``robot.urdf: robots/<robot>.urdf`` (with the
+    bundled robot's tool frame as ``end_effector``), so edits to the URDF take effect; every
+    other byte of the file is kept. Arms of example-robot-data stay referenced by name (that
+    package is installed with adaptrack). A sweep is copied (``my_<sweep>.yaml``) with its base
+    scenario beside it (``my_<base>.yaml``, the copy's ``base:`` line rewritten to match).
 
     Args:
         name: A bundled scenario or sweep name (``adaptrack scenarios``).
@@ -183,15 +184,15 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
                             f"{', '.join(e.name for e in bundled_scenarios())})")
     folder = Path(folder)
     plan: list[tuple[Path, bytes]] = []  # everything is decided before anything is written
-    scenario_path, scenario_dest = entry.path, folder / entry.path.name
+    scenario_path, scenario_dest = entry.path, folder / f"{COPY_PREFIX}{entry.path.name}"
     if entry.kind == "sweep":  # the base goes beside the sweep, and the copy's `base:` says so
         base = _read_yaml(entry.path).get("base")
         if not isinstance(base, str):
             raise ScenarioError(f"{entry.path}: field 'base' must name the base scenario")
         scenario_path = (entry.path.parent / base).resolve()
-        scenario_dest = folder / scenario_path.name
-        text = _rewrite_key_line(entry.path, ("base",), base, scenario_path.name)
-        plan.append((folder / entry.path.name, text.encode("utf-8")))
+        scenario_dest = folder / f"{COPY_PREFIX}{scenario_path.name}"
+        text = _renamed(entry.path, _rewrite_key_line(entry.path, ("base",), base, scenario_dest.name))
+        plan.append((folder / f"{COPY_PREFIX}{entry.path.name}", text.encode("utf-8")))
     plan.extend(_scenario_copy(scenario_path, scenario_dest))
     return _write_all_or_nothing(folder, plan)
 
@@ -313,15 +314,35 @@ def _write_all_or_nothing(folder: Path, plan: list[tuple[Path, bytes]]) -> list[
             shutil.rmtree(staging, ignore_errors=True)
 
 
+#: What :func:`init_scenario` puts before a copy's file name and its ``name:``.
+COPY_PREFIX = "my_"
+
+
+def _renamed(path: Path, text: str) -> str:
+    """``text`` (the file at ``path``, maybe already edited) with its top-level ``name: N`` line as ``name: my_N``."""
+    data = _read_yaml(path)
+    name = data.get("name")
+    if not isinstance(name, str):
+        return text
+    lines = text.splitlines(keepends=True)
+    index = _key_line(path, text, ("name",))
+    pattern = re.compile(r"^name(\s*:\s*)([\"']?)" + re.escape(name) + r"\2")
+    replaced, count = pattern.subn(f"name: {COPY_PREFIX}{name}", lines[index], count=1)
+    if count != 1:
+        raise AdaptrackError(f"{path}: could not rewrite its name line for the copy")
+    lines[index] = replaced
+    return "".join(lines)
+
+
 def _scenario_copy(path: Path, dest: Path) -> list[tuple[Path, bytes]]:
-    """The scenario's bytes (robot line rewritten for a bundled robot) and its URDF's."""
+    """The scenario's bytes (named ``my_<name>``, robot line rewritten for a bundled robot) and its URDF's."""
     data = _read_yaml(path)
     robot = section if isinstance(section := data.get("robot"), dict) else {}
     robot_name = robot.get("name")
     if robot_name not in BUNDLED_ROBOTS:
-        return [(dest, path.read_bytes())]
+        return [(dest, _renamed(path, path.read_text(encoding="utf-8")).encode("utf-8"))]
     urdf = f"robots/{robot_name}.urdf"
-    text = _rewrite_key_line(path, ("robot", "name"), robot_name, urdf, new_key="urdf")
+    text = _renamed(path, _rewrite_key_line(path, ("robot", "name"), robot_name, urdf, new_key="urdf"))
     if "end_effector" not in robot:  # the bundled robot's tool frame, which a bare URDF lacks
         lines = text.splitlines(keepends=True)
         index = _key_line(path, text, ("robot", "urdf"))

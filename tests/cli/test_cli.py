@@ -314,7 +314,7 @@ def two_link_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def panda_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("panda") / "out"
-    code = main(["run", str(SCENARIOS / "panda_payload.yaml"), "--out", str(out), "--quiet",
+    code = main(["run", str(SCENARIOS / "panda_payload.yaml"), "--out", str(out), "--quiet", "--plots",
                  "--set", "simulation.duration=0.3"])
     assert code == 0
     return out, json.loads((out / "summary.json").read_text())
@@ -394,7 +394,7 @@ def test_summary_of_a_payload_run(panda_run):
     # the plant carries the payload: true mass of the link = nominal + 2 kg
     m = summary["parameters"]["panda_link7.m"]
     assert m["true"] == pytest.approx(m["initial"] + 2.0, abs=1e-9)
-    # plots were requested (no --no-plots): one PNG per figure, and the report page
+    # figures were requested (--plots): one PNG per figure, and the report page
     from adaptrack.outputs.plots import ALL_PLOTS
 
     assert {p.name for p in out.glob("*.png")} == {f"{k}.png" for k in ALL_PLOTS}
@@ -439,10 +439,10 @@ def test_show_prints_every_default(capsys):
     assert shown["controller"]["adaptation"]["law"] == "gradient"
     assert shown["controller"]["initial_estimates"]["source"] == "nominal"
     assert shown["controller"]["initial_estimates"]["scale"] == 1.0
-    assert shown["outputs"]["plots"] == ["tracking", "error", "lyapunov", "torque", "cartesian", "estimates",
-                                         "identification"]
+    assert shown["outputs"]["plots"] == ["tracking", "estimates"]  # the lesson's own two (default: none)
     assert shown["outputs"]["report"] is True
-    assert shown["outputs"]["folder"] is None
+    assert Path(shown["outputs"]["folder"]).resolve() == (Path.cwd() / "out" / "lesson").resolve()  # as it resolves
+    assert "null" not in out and "plant" in shown and "integrator" not in shown["plant"]  # no MuJoCo options
     assert shown["payloads"] == [] and shown["compare"] == [] and shown["seed"] == 0
     assert shown["robot"]["initial_q"] == [0.0]
     resolved = shown["resolved"]
@@ -459,8 +459,17 @@ def test_show_applies_overrides(capsys):
     shown = YAML(typ="safe").load(out)
     assert shown["payloads"][0]["mass"] == 3.5
     assert shown["simulation"]["dt"] == 0.0005
-    assert shown["payloads"][0]["attach"] == 0.0 and shown["payloads"][0]["detach"] is None
+    assert shown["payloads"][0]["attach"] == 0.0 and "detach" not in shown["payloads"][0]  # never detached
+    assert shown["controller"]["parameterization"]["body"] == "wrist_3_link" and "null" not in out
     assert len(shown["resolved"]["adapted_parameters"]) == 10
+
+
+def test_show_fills_the_mujoco_plants_defaults(capsys):
+    code, out, err = run_in_process(["show", SCENARIOS / "panda_payload.yaml", "--set", "plant.engine=mujoco"], capsys)
+    assert code == 0, err
+    plant = YAML(typ="safe").load(out)["plant"]
+    assert plant["integrator"] == "implicitfast" and plant["timestep"] == 0.001
+    assert plant["ctrlrange"] is True and plant["contacts"] is False and "null" not in out
 
 
 def test_robots_lists_the_arms_with_their_dof(capsys):

@@ -325,7 +325,7 @@ def test_a_signal_while_the_figures_are_drawn_leaves_no_process_behind(earlier_r
     out = parent / "out"
     shutil.copytree(source, out)
     # Panda's seven figures take seconds to draw: the tables are written meanwhile.
-    proc = _start("run", "panda_payload", "--out", out, "--quiet", "--no-report", "--set", "simulation.duration=3",
+    proc = _start("run", "panda_payload", "--out", out, "--quiet", "--plots", "--no-report", "--set", "simulation.duration=3",
                   cwd=tmp_path)
     workers: list[int] = []
 

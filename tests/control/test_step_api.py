@@ -92,7 +92,7 @@ def test_plain_loop_of_step_equals_the_sampled_simulation_bit_for_bit(scenario, 
     for sim in prepared.simulations:
         controller = sim.controller
         # The reference engine: its sampled loop calls StepController.update, as step() does
-        # (the compiled engines agree with it to rounding, tests/test_compiled.py).
+        # (the compiled engines agree with it to rounding, tests/engines/test_compiled.py).
         sim.engine = "reference"
         reference = sim.run()
         assert reference.completed

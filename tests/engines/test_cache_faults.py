@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import native_bridge_or_skip
 
 from adaptrack.engines import native
 
@@ -31,12 +32,7 @@ def _adaptrack(*args, env, timeout=600):
 
 @pytest.fixture(scope="module")
 def built():
-    try:
-        return native.bridge(wait=True).path
-    except native.NativeUnavailable as exc:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"no native bridge here: {exc}")
+    return native_bridge_or_skip().path
 
 
 def _cache_with(tmp_path, monkeypatch, library_bytes: bytes, digest_of: bytes) -> dict:

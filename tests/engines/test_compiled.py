@@ -169,7 +169,7 @@ def test_other_laws_stay_off_the_plain_loops():
     gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    # Not the plain loops' (refusal); the general loop holds it (tests/test_compiled_laws.py, test_native_laws.py):
+    # Not the plain loops' (refusal); the general loop holds it (tests/engines/test_compiled_laws.py, test_native_laws.py):
     # the native one once built, else the numba one.
     from adaptrack.engines import native
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import native_bridge_or_skip
 from test_compiled import _sampled, _two_link
 
 from adaptrack.engines import native
@@ -35,12 +36,7 @@ FIELDS = ("q", "dq", "theta_hat", "tau", "tau_command", "V")
 
 @pytest.fixture(scope="module")
 def bridge():
-    try:
-        return native.bridge(wait=True)
-    except native.NativeUnavailable as exc:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"no native bridge here: {exc}")
+    return native_bridge_or_skip()
 
 
 def _both(sim):
@@ -293,8 +289,9 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
     env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": _fake_compiler(tmp_path), "ADAPTRACK_NATIVE": "build"}
     done = _short_run(tmp_path, "a", env)
     assert done.returncode == 2, done.stderr
-    line = done.stderr.strip()
-    assert "\n" not in line and "the native bridge did not compile" in line and "build.log" in line
+    progress, line = done.stderr.strip().split("\n")  # the build's progress line, then the error
+    assert progress.startswith("adaptrack: compiling the native loop into ")
+    assert "the native bridge did not compile" in line and "build.log" in line
     assert not (tmp_path / "a").exists()
     # auto: nothing is built unasked; the run goes on on the numba engine and says nothing.
     done = _short_run(tmp_path, "b", {**env, "ADAPTRACK_NATIVE": "auto"})
@@ -305,7 +302,7 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
     assert status.returncode == 0 and "built: False" in status.stdout
     assert "last_failure: the native bridge did not compile" in status.stdout
     build = _adaptrack("native", "--build", env={**env, "ADAPTRACK_NATIVE": "auto"})
-    assert build.returncode == 2 and build.stderr.count("\n") == 1 and "did not compile" in build.stderr
+    assert build.returncode == 2 and build.stderr.count("\n") == 2 and "did not compile" in build.stderr
 
 
 def test_broken_compiler_is_refused_before_any_build(tmp_path):

@@ -56,7 +56,7 @@ def test_payload_fast_path_matches_standard_controller():
 def test_scalar_lesson_path_matches_general_loop():
     prep = _prepared("lesson.yaml", "simulation.duration=3.0")
     sim = prep.simulations[0]
-    sim.engine = "numba"  # (auto takes the native engine's C++ closed form once built: tests/test_native.py)
+    sim.engine = "numba"  # (auto takes the native engine's C++ closed form once built: tests/engines/test_native.py)
     fast = sim.run()
     assert sim.last_plan.engine == "numba" and sim.last_plan.name == "scalar"
     again = sim.run()

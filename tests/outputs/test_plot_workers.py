@@ -147,9 +147,8 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
             super().submit(specs)
 
     def run(out):
-        return prepare(
-            load_scenario(ROOT / "scenarios" / "panda_payload.yaml", ["simulation.duration=3"]), tmp_path / out
-        )
+        return prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml",
+                                     ["simulation.duration=3", f"outputs.plots=[{','.join(ALL_PLOTS)}]"]), tmp_path / out)
 
     prepared = run("early")
     with Recording(2) as workers:

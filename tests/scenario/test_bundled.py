@@ -77,13 +77,15 @@ def test_check_by_name(capsys):
 def test_init_copies_the_urdf_and_points_the_copy_at_it(tmp_path, capsys):
     code, out, _ = run(["init", "two_link", tmp_path / "mine"], capsys)
     assert code == 0
-    copy = tmp_path / "mine" / "two_link.yaml"
+    copy = tmp_path / "mine" / "my_two_link.yaml"
     assert out.splitlines() == [f"wrote {copy}", f"wrote {tmp_path / 'mine' / 'robots' / 'two_link_planar.urdf'}",
-                                f"edit it, then: adaptrack run {copy}"]
+                                f"edit it, then: adaptrack run {copy} (writes out/my_two_link/, not the bundled "
+                                "two_link's out folder)"]
     original = (REPO / "scenarios" / "two_link.yaml").read_text().splitlines()
     copied = copy.read_text().splitlines()
     changed = [line for line in copied if line not in original]
-    assert [line.strip() for line in changed] == ["urdf: robots/two_link_planar.urdf", "end_effector: tool"]
+    assert [line.strip() for line in changed] == ["name: my_two_link", "urdf: robots/two_link_planar.urdf",
+                                                  "end_effector: tool"]
     assert len(copied) == len(original) + 1  # every other line kept as it was
     file = load_scenario(copy)
     assert file.scenario.robot.urdf == "robots/two_link_planar.urdf" and file.scenario.robot.name is None
@@ -96,17 +98,20 @@ def test_init_copies_the_urdf_and_points_the_copy_at_it(tmp_path, capsys):
 
 def test_init_of_an_example_robot_data_scenario_copies_only_the_file(tmp_path):
     written = init_scenario("panda_payload", tmp_path)
-    assert written == [tmp_path / "panda_payload.yaml"]
-    assert written[0].read_bytes() == (REPO / "scenarios" / "panda_payload.yaml").read_bytes()
+    assert written == [tmp_path / "my_panda_payload.yaml"]
+    original = (REPO / "scenarios" / "panda_payload.yaml").read_text()
+    assert written[0].read_text() == original.replace("\nname: panda_payload\n", "\nname: my_panda_payload\n", 1)
+    assert load_scenario(written[0]).name == "my_panda_payload"  # its run writes out/my_panda_payload/
 
 
 def test_init_of_a_sweep_brings_its_base_and_the_copy_checks(tmp_path, capsys):
     written = init_scenario("panda_payload_mass", tmp_path)
-    assert written == [tmp_path / "panda_payload_mass.yaml", tmp_path / "panda_payload.yaml"]
-    assert "base: panda_payload.yaml\n" in written[0].read_text()
+    assert written == [tmp_path / "my_panda_payload_mass.yaml", tmp_path / "my_panda_payload.yaml"]
+    assert "base: my_panda_payload.yaml\n" in written[0].read_text()
+    assert "\nname: my_panda_payload_mass\n" in written[0].read_text()
     code, out, err = run(["check", written[0]], capsys)
     assert code == 0, err
-    assert f"{written[0]}: ok (16 variants of panda_payload.yaml, each valid;" in out
+    assert f"{written[0]}: ok (16 variants of my_panda_payload.yaml, each valid;" in out
 
 
 def test_init_never_overwrites_and_writes_nothing_then(tmp_path, capsys):
@@ -115,7 +120,7 @@ def test_init_never_overwrites_and_writes_nothing_then(tmp_path, capsys):
     code, out, err = run(["init", "lesson", tmp_path], capsys)
     assert code == 2 and err.count("\n") == 1
     assert f"{tmp_path / 'robots' / 'lesson_link.urdf'}: exists already; nothing was written" in err
-    assert not (tmp_path / "lesson.yaml").exists()
+    assert not (tmp_path / "my_lesson.yaml").exists()
     assert (tmp_path / "robots" / "lesson_link.urdf").read_text() == "mine"
 
 

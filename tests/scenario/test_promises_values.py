@@ -9,7 +9,7 @@ an integer belongs, an empty lumped name; the URDF parser's own messages on stde
 into adaptrack's one line; a ``model:`` that is none of its forms lists every form, and no
 schema class name leaks into a message.
 
-The harness is the hostile-input one (``tests/test_hostile_inputs.py``): ``main()`` in this
+The harness is the hostile-input one (``tests/scenario/test_hostile_inputs.py``): ``main()`` in this
 process, exit 2, exactly one stderr line starting ``adaptrack: error:`` holding the expected
 words, no traceback, the folder unchanged.
 """

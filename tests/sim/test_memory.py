@@ -9,15 +9,15 @@ switches and control instants among them) and compared exactly with the same run
 
 from __future__ import annotations
 
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import native_bridge_or_skip
 
 from adaptrack.control.trajectories import Fourier
-from adaptrack.engines import choose, native
+from adaptrack.engines import choose
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
 
@@ -34,12 +34,7 @@ def _sim(name, *overrides):
 
 def _engine_usable(name):
     if name == "native":
-        try:
-            native.bridge(wait=True)
-        except native.NativeUnavailable as exc:
-            if os.environ.get("CI"):
-                raise
-            pytest.skip(f"no native bridge here: {exc}")
+        native_bridge_or_skip()
 
 
 # Two payload switches inside 0.3 s (4 chunks of 7 steps apart), continuous (the body plan);

@@ -48,7 +48,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=Path)
     add_run_options(check)
 
-    show = sub.add_parser("show", help="print the scenario with every default filled in")
+    show = sub.add_parser("show", help="print the scenario with every default as it resolves (fields that do not apply left out)")
     show.add_argument("scenario", type=Path)
     show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
@@ -180,7 +180,12 @@ def _load(args, optimize: bool = True):
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
 
-    file = load_scenario(resolve_scenario(args.scenario), args.overrides)
+    path = resolve_scenario(args.scenario)
+    file = load_scenario(path, args.overrides)
+    if getattr(args, "plots", False) and not getattr(args, "no_plots", False) and not file.scenario.outputs.plots:
+        from adaptrack.outputs.plots import ALL_PLOTS
+
+        file = load_scenario(path, [*args.overrides, f"outputs.plots=[{','.join(ALL_PLOTS)}]"])  # --plots: all seven
     return prepare(file, getattr(args, "out", None), optimize=optimize)
 
 
@@ -303,7 +308,9 @@ def _show(args) -> int:
     from ruamel.yaml import YAML
 
     prepared = _load(args)
-    data = prepared.file.scenario.model_dump(mode="json")
+    from adaptrack.outputs.run_outputs import shown_defaults
+
+    data = shown_defaults(prepared.file.scenario.model_dump(mode="json"), prepared)
     data["name"] = prepared.file.name
     data["resolved"] = {
         "scenario": str(prepared.file.path),
@@ -354,8 +361,10 @@ def _init(args) -> int:
     written = init_scenario(args.name, args.folder)
     for path in written:
         print(f"wrote {path}")
-    command = "sweep" if args.name in {e.name for e in bundled_scenarios() if e.kind == "sweep"} else "run"
-    print(f"edit it, then: adaptrack {command} {written[0]}")
+    sweep = args.name in {e.name for e in bundled_scenarios() if e.kind == "sweep"}
+    out = f"out/sweeps/{written[0].stem}" if sweep else f"out/{written[0].stem}"
+    print(f"edit it, then: adaptrack {'sweep' if sweep else 'run'} {written[0]} (writes {out}/, "
+          f"not the bundled {args.name}'s out folder)")
     return EXIT_OK
 
 
@@ -389,8 +398,8 @@ def _run(args) -> int:
         from adaptrack.scenario.runner import open_run_folder, write_outputs
 
         prepared = _load(args)  # every check happens before anything runs or is written
-        if not prepared.file.scenario.outputs.plots:
-            workers.close()  # nothing to draw
+        if not prepared.file.scenario.outputs.plots and (args.no_report or not prepared.file.scenario.outputs.report):
+            workers.close()  # nothing to draw (the report's 3-D scene is built by a worker)
         for message in prepared.warnings + _run_option_warnings(args, prepared):
             print(f"warning: {message}", file=sys.stderr)
         folder = open_run_folder(prepared, plots=not args.no_plots, report=not (args.no_plots or args.no_report))

@@ -28,13 +28,13 @@ Euler over the period and taking effect at the next sample, the torque held).
 
 What it reads is the controller's declaration (the law's ``gain`` / ``constants``, the
 modifications' ``settings``), never the law's code. The arithmetic is the reference's in plain
-loops; results agree with the reference engine to rounding (``tests/test_compiled_laws.py``).
+loops; results agree with the reference engine to rounding (``tests/engines/test_compiled_laws.py``).
 
 Given the native bridge (``bridge=``, :mod:`adaptrack.engines.native`), :meth:`GeneralLoop.run_rk4` and
 :meth:`GeneralLoop.run_sampled` run the same two workspaces through the bridge's C++ loop instead
 (``adaptrack/laws.hpp``, ``adaptrack/general_loop.hpp``: these kernels operation for operation,
 ``computeJointJacobiansTimeVariation`` called in C++): no Python per step, no Numba imported,
-results identical to the last bit (``tests/test_native_laws.py``).
+results identical to the last bit (``tests/engines/test_native_laws.py``).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ How the model is built (:func:`mujoco_urdf`, :class:`MujocoPlant`):
 
 With zero frictionloss and no limit or contact constraints, MuJoCo's ``mj_forward`` gives
 :math:`\ddot q = M^{-1}(\tau - B\dot q - c(q,\dot q))` — the same physics as Pinocchio's ABA on
-the same URDF, to rounding (``tests/test_mujoco_plant.py`` checks it on logged runs).
+the same URDF, to rounding (``tests/engines/test_mujoco_plant.py`` checks it on logged runs).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ with the machine's C++ compiler against the installed Pinocchio's own headers an
 once per installation, cached under ``$ADAPTRACK_CACHE`` (default ``~/.cache/adaptrack``), keyed
 by the source's bytes, the Pinocchio and Python versions and the flags. Nothing is built
 unasked: until it exists the ``numba`` engine runs (:mod:`adaptrack.engines`), with results
-equal to the last bit (``tests/test_native.py``).
+equal to the last bit (``tests/engines/test_native.py``).
 
 The cache is verified before anything is loaded from it: the library's sha256, recorded at
 build time beside it, must match, and neither the library nor its folder may be writable by
@@ -317,6 +317,8 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
                 pass  # not trusted: built again below
         marker = _running_marker(folder)
         marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
+        print(f"adaptrack: compiling the native loop into {folder}, once for this installation "
+              f"({HINT_COST.removeprefix('measured: ')}: about a minute)", file=sys.stderr, flush=True)
         try:
             _compile(chain, target)
         except NativeUnavailable as exc:

@@ -8,7 +8,7 @@ the continuous RK4 loop, the sampled loop (ZOH, noise, saturation), every Pinocc
 composite and physically consistent laws, the robust modifications, saturation awareness, the
 continuous realistic plant; continuous and sampled). No Python per step and no Numba in the process; the
 arithmetic of the ``numba`` engine's kernels in the same order, results identical to the last
-bit (``tests/test_native.py``).
+bit (``tests/engines/test_native.py``).
 """
 
 from __future__ import annotations

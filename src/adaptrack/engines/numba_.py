@@ -22,6 +22,7 @@ from adaptrack.engines.compiled_runs import (
     run_compiled_general_sampled,
     run_compiled_sampled,
 )
+from adaptrack.engines.numba_cache import announce_compile
 from adaptrack.engines.registry import register
 from adaptrack.engines.scalar import scalar_model
 
@@ -58,8 +59,11 @@ class NumbaEngine(Engine):
         if plan.name == "scalar":
             scalar = scalar_model(problem)
             assert scalar is not None  # the plan says it applies
+            announce_compile("scalar")
             return guarded(scalar.run, problem, progress)
-        if compiled_refusal(problem) is not None:
+        general = compiled_refusal(problem) is not None
+        announce_compile("general" if general else "gradient")
+        if general:
             return guarded(run_compiled_general_sampled if problem.sampled else run_compiled_general, problem, progress)
         if problem.sampled:
             return guarded(run_compiled_sampled, problem, None, progress)

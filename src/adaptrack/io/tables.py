@@ -47,10 +47,23 @@ def _checked(header: Sequence[str], data: np.ndarray) -> tuple[list[str], np.nda
     return header, data
 
 
+def _float_column(pa, values: np.ndarray):
+    """One float64 Arrow column over ``values`` (shape (rows,)), NaN as null (an empty CSV cell).
+
+    Built from the buffers themselves: ``pa.array`` on a NumPy array asks pandas' shim whether
+    it is a pandas object, which imports pandas wherever it is installed (0.2-0.4 s a run).
+    """
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    missing = np.isnan(values)
+    count = int(np.count_nonzero(missing))
+    validity = pa.py_buffer(np.packbits(~missing, bitorder="little")) if count else None
+    return pa.Array.from_buffers(pa.float64(), values.size, [validity, pa.py_buffer(values)], null_count=count)
+
+
 def _arrow_table(header: list[str], data: np.ndarray, names: list[str] | None = None):
     import pyarrow as pa
 
-    columns = [pa.array(data[:, j], type=pa.float64(), from_pandas=True) for j in range(data.shape[1])]
+    columns = [_float_column(pa, data[:, j]) for j in range(data.shape[1])]
     return pa.Table.from_arrays(columns, names=names or header)
 
 

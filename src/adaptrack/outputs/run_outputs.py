@@ -426,3 +426,38 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
         folder.commit()
 
 
+#: The MuJoCo plant's options and what each is when the scenario leaves it out (the plant's
+#: :class:`~adaptrack.engines.mujoco_plant.MujocoSettings`; ``timestep`` is ``simulation.dt``).
+_MUJOCO_DEFAULTS = {"integrator": "implicitfast", "timestep": None, "damping": None, "frictionloss": None,
+                    "ctrlrange": True, "contacts": False}
+
+
+def shown_defaults(data: dict, prepared) -> dict:
+    """What ``adaptrack show`` prints of the scenario (``model_dump`` of it): each default as it resolves, no ``null``.
+
+    A field left unset whose default is computed (the output folder, MuJoCo's step, the adapted
+    body) shows the value it resolves to; a field that does not apply (the MuJoCo options on the
+    Pinocchio plant, a payload never detached, no noise) is left out.
+    """
+    data["outputs"]["folder"] = str(prepared.out_dir)
+    plant = data.get("plant") or {}
+    if plant.get("engine") == "mujoco":
+        for key, default in _MUJOCO_DEFAULTS.items():
+            if plant.get(key) is None:
+                plant[key] = data["simulation"]["dt"] if key == "timestep" else default
+    else:
+        for key in _MUJOCO_DEFAULTS:
+            plant.pop(key, None)
+    parameterization = (data.get("controller") or {}).get("parameterization") or {}
+    names = list(prepared.controllers[0].parameter_names)
+    if parameterization.get("kind") == "payload_only" and parameterization.get("body") is None and names:
+        parameterization["body"] = names[0].split(".", 1)[0]
+
+    def pruned(value):
+        if isinstance(value, dict):
+            return {k: pruned(v) for k, v in value.items() if v is not None}
+        if isinstance(value, list):
+            return [pruned(v) for v in value]
+        return value
+
+    return pruned(data)

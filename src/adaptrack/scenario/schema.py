@@ -330,15 +330,10 @@ class OutputsSpec(Strict):
     """What to write, and where (relative to the scenario file unless absolute)."""
 
     folder: Text | None = Field(None, description="default: out/<scenario name> in the cwd")
-    plots: list[Literal["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]] = [
-        "tracking",
-        "error",
-        "lyapunov",
-        "torque",
-        "cartesian",
-        "estimates",
-        "identification",
-    ]
+    plots: list[Literal["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]] = Field(
+        default_factory=list,
+        description="PNG figures to write (default none: report.html shows them all; `run --plots` writes all seven)",
+    )
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal["csv", "parquet"] = Field("csv", description="trajectory and diagnostics tables")
     every: Annotated[Integer, BeforeValidator(not_bool), Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1

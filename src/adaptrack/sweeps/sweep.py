@@ -18,8 +18,10 @@ A sweep file names a base scenario and what to vary, as dotted paths like the co
       folder: out/sweeps/panda_payload_mass
       plots: [{x: payloads.0.mass, y: rmse_last5}]
 
-Every run is ``load_scenario(base, overrides)`` -> ``prepare`` -> ``execute``, exactly what
-``adaptrack run`` does (without writing the per-run files), on a Dask worker. A run that
+Every run is ``load_scenario(base, overrides)`` -> ``prepare`` -> ``execute``, what
+``adaptrack run`` does (without writing the per-run files, and without the diagnostics and the
+integration-accuracy estimate, which the table does not use, unless the sweep's ``set`` turns
+``outputs.diagnostics`` on), on a Dask worker. A run that
 diverges, or whose variant does not validate, is recorded (``status``, ``message``) and the
 sweep goes on. The results table (``results.csv``: one row per run, the varied values and per
 controller ``rmse``, ``rmse_last5``, ``max_abs_error``, ``completed``) and the plots go to the
@@ -173,6 +175,11 @@ def expand(sweep: Sweep) -> list[RunSpec]:
     return runs
 
 
+#: What each run of a sweep leaves out unless the sweep sets it: the diagnostics and the
+#: integration-accuracy estimate, which results.csv and the sweep's report do not use.
+SWEEP_RUN_DEFAULT = "outputs.diagnostics=false"
+
+
 def run_one(base: str, overrides: list[str]) -> dict:
     """Run one variant (this is the Dask task); never raises: failures become the row's status."""
     import warnings
@@ -186,8 +193,10 @@ def run_one(base: str, overrides: list[str]) -> dict:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            # one thread: the sweep's own workers are its parallelism (a variant per worker)
-            outcome = prepare(load_scenario(base, overrides)).execute(threads=1)
+            # one thread: the sweep's own workers are its parallelism (a variant per worker);
+            # only what the table uses: no diagnostics, no accuracy estimate (36 % of a run's
+            # time), unless the sweep's own `set` asks for them (its overrides come after)
+            outcome = prepare(load_scenario(base, [SWEEP_RUN_DEFAULT, *overrides])).execute(threads=1)
         for name, result in outcome.results.items():
             metrics = result.metrics()
             row[f"{name}.rmse"] = metrics.rmse

@@ -28,7 +28,7 @@ origin):
 
 So all three regressors are *exact* (rounding only) from one forward pass of Pinocchio's
 kinematics (``computeJointJacobiansTimeVariation``). Checked against ``crba``,
-``computeGeneralizedGravity`` and ``computeCoriolisMatrix`` in ``tests/test_adaptation_laws.py``.
+``computeGeneralizedGravity`` and ``computeCoriolisMatrix`` in ``tests/control/test_adaptation_laws.py``.
 Needs 1-DOF joints (revolute / prismatic), which every arm of the toolkit has after locking.
 """
 
