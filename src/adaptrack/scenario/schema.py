@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
 from adaptrack.engines.plants import plant_entries
+from adaptrack.io.tables import TABLE_FORMATS
+from adaptrack.outputs.plots import ALL_PLOTS
 from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
     BaselineSpec,
@@ -330,12 +332,13 @@ class OutputsSpec(Strict):
     """What to write, and where (relative to the scenario file unless absolute)."""
 
     folder: Text | None = Field(None, description="default: out/<scenario name> in the cwd")
-    plots: list[Literal["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]] = Field(
+    plots: list[Literal[ALL_PLOTS]] = Field(  # type: ignore[valid-type]  # the figures of adaptrack.outputs.plots
         default_factory=list,
         description="PNG figures to write (default none: report.html shows them all; `run --plots` writes all seven)",
     )
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
-    format: Literal["csv", "parquet"] = Field("csv", description="trajectory and diagnostics tables")
+    format: Literal[tuple(TABLE_FORMATS)] = Field(  # type: ignore[valid-type]  # adaptrack.io.tables's encodings
+        "csv", description="trajectory and diagnostics tables")
     every: Annotated[Integer, BeforeValidator(not_bool), Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
     lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
