@@ -105,7 +105,9 @@ def test_a_signal_during_native_build_stops_the_compiler_and_leaves_nothing(comp
     started = time.monotonic()
     proc, family, stderr = _signalled_build(["native", "--build"], _env(cache), signum)
     assert proc.returncode == 128 + signum, stderr
-    assert stderr.strip() == f"adaptrack: interrupted ({signal.Signals(signum).name})", stderr
+    lines = stderr.strip().splitlines()
+    assert lines[-1] == f"adaptrack: interrupted ({signal.Signals(signum).name})", stderr
+    assert all(line.startswith("adaptrack: compiling the native loop") for line in lines[:-1]), stderr  # progress
     assert _running(family) == [], {pid: family[pid] for pid in _running(family)}
     assert _leftovers(cache) == []
     assert time.monotonic() - started < 120  # (the whole build takes about a minute of CPU)
