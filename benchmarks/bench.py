@@ -56,7 +56,8 @@ import lesson_numpy  # noqa: E402
 
 from adaptrack.engines.compiled import kernels, workspace_for  # noqa: E402
 from adaptrack.scenario.files import load_scenario  # noqa: E402
-from adaptrack.scenario.runner import prepare, write_outputs  # noqa: E402
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import write_outputs  # noqa: E402
 
 TARGETS = {
     "lesson_ratio_max": 1.0,

@@ -64,7 +64,8 @@ def split(out: Path) -> dict:
         clock = now
 
     from adaptrack.scenario.files import load_scenario
-    from adaptrack.scenario.runner import RunOutcome, prepare, write_outputs
+    from adaptrack.scenario.runner import RunOutcome, prepare
+    from adaptrack.outputs.run_outputs import write_outputs
 
     lap("imports")
     prepared = prepare(load_scenario(SCENARIO), out / "run")

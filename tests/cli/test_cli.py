@@ -360,7 +360,8 @@ def test_summary_robot_and_metrics(two_link_run):
     assert summary["payloads"] == []
     assert set(summary["controllers"]) == {"slotine_li", "computed_torque", "pd_gravity"}
     for name, entry in summary["controllers"].items():
-        for key in ("rmse", "rmse_last5", "max_abs_error"):
+        assert entry["last_window"] == 0.5  # a 1 s run: its last half, labelled so
+        for key in ("rmse", "rmse_last0.5", "max_abs_error"):
             assert isinstance(entry[key], float) and math.isfinite(entry[key]) and entry[key] >= 0, (name, key)
         assert entry["rmse"] <= entry["max_abs_error"]
         assert entry["completed"] is True
@@ -469,7 +470,7 @@ def test_show_fills_the_mujoco_plants_defaults(capsys):
     assert code == 0, err
     plant = YAML(typ="safe").load(out)["plant"]
     assert plant["integrator"] == "implicitfast" and plant["timestep"] == 0.001
-    assert plant["ctrlrange"] is True and plant["contacts"] is False and "null" not in out
+    assert plant["ctrlrange"] is False and plant["contacts"] is False and "null" not in out  # as plant.saturation
 
 
 def test_robots_lists_the_arms_with_their_dof(capsys):

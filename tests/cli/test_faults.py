@@ -168,7 +168,8 @@ def test_disk_full_while_writing_leaves_the_earlier_run(tmp_path, small_tmpfs):
     """The file system fills up between the checks and the writing (another process wrote)."""
     from adaptrack.errors import OutputError
     from adaptrack.scenario.files import load_scenario
-    from adaptrack.scenario.runner import open_run_folder, prepare, write_outputs
+    from adaptrack.outputs.run_outputs import open_run_folder, write_outputs
+    from adaptrack.scenario.runner import prepare
 
     mount = small_tmpfs(40)
     out = mount / "out"

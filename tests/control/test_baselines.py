@@ -22,7 +22,8 @@ from adaptrack.model.model_choice import ModelChoice, ModelKind, perturbed_model
 from adaptrack.model.physical import min_eigenvalue
 from adaptrack.model.robots import Payload
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import prepare, summary
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import summary
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -164,6 +165,31 @@ def test_scaled_and_perturbed_models_are_physical(get_robot):
         ModelChoice(ModelKind.SCALED, factor=0.0)
 
 
+@pytest.mark.parametrize("relative", [0.1, 0.3, 0.8])
+def test_perturbed_bodies_are_well_inside_the_physical_set(get_robot, relative):
+    # Every drawn body keeps J(theta) >= mu J(theta_nominal), mu = PERTURBED_MARGIN (a quarter of the
+    # nominal body in every direction of its own pseudo-inertia, hence of its mass). The 0.3 projection
+    # floored the eigenvalues at 1e-6 of the largest: at relative 0.1, 5 of Panda's 7 bodies sat at that
+    # floor, near-degenerate (one kept 0.3 % of its mass at 0.8).
+    from adaptrack.model.model_choice import PERTURBED_MARGIN
+    from adaptrack.model.physical import pseudo_inertia
+
+    robot = get_robot("panda")
+    perturbed = perturbed_model(robot.model, relative, seed=3)
+    masses = []
+    for j in range(1, robot.model.njoints):
+        nominal = pseudo_inertia(robot.model.inertias[j].toDynamicParameters())
+        drawn = pseudo_inertia(perturbed.inertias[j].toDynamicParameters())
+        L = np.linalg.cholesky(nominal)
+        W = np.linalg.solve(L, np.linalg.solve(L, drawn).T)  # the drawn body in the nominal's scale
+        assert np.linalg.eigvalsh(0.5 * (W + W.T))[0] >= PERTURBED_MARGIN - 1e-9, j
+        # J - mu J0 is positive semidefinite: mu J0 fits inside the drawn body.
+        assert np.linalg.eigvalsh(drawn - PERTURBED_MARGIN * nominal)[0] >= -1e-9 * np.abs(nominal).max(), j
+        masses.append(perturbed.inertias[j].mass / robot.model.inertias[j].mass)
+    assert min(masses) >= PERTURBED_MARGIN - 1e-12
+    assert PERTURBED_MARGIN == 0.25
+
+
 def _two_link(tmp_path, compare, controller_extra: str = "", duration: float = 1.0) -> Path:
     text = (SCENARIOS / "two_link.yaml").read_text().replace("duration: 20.0", f"duration: {duration}")
     text = text.replace("compare: [computed_torque, pd_gravity]", f"compare: {json.dumps(compare)}")
@@ -188,8 +214,10 @@ def test_summary_records_each_controllers_model_and_gains(tmp_path):
     assert record["pd"]["gains"]["source"] == "given" and record["pd"]["gains"]["K_p"] == [[50.0, 0.0], [0.0, 30.0]]
     assert record["fixed_model"]["model"] == "true"
     ct = prep.controllers[1]
-    assert "derived" in record["computed_torque"]["gains"]["source"]
+    assert "K_v = 2 Lambda, K_p = Lambda^2" in record["computed_torque"]["gains"]["source"]
     assert np.allclose(record["computed_torque"]["gains"]["K_v"], ct.pd_gains.K_v)
+    # Model-independent: the 50 % model gets the same gains as the nominal one.
+    assert record["ct_half"]["gains"] == record["computed_torque"]["gains"]
     assert record["slotine_li"]["gains"]["Lambda"] == [[6.0, 0.0], [0.0, 6.0]]
     # The adaptive controller's initial estimates come from its (perturbed) model, times the scenario's scale.
     main = prep.controllers[0]

@@ -81,20 +81,23 @@ def test_computed_torque_is_inverse_dynamics(setup):
     assert np.max(np.abs(tau - tau_fixed)) > 1e-3
 
 
-def test_computed_torque_default_gains_have_slotine_li_poles(setup):
-    # K_v = Lambda + M^-1 K_D, K_p = M^-1 K_D Lambda: the error polynomial factors into Slotine-Li's two
-    # first-order loops, so the poles are eig(Lambda) and eig(M^-1 K_D).
+def test_computed_torque_default_gains_are_model_independent_with_both_poles_at_lambda(setup):
+    # K_v = 2 Lambda, K_p = Lambda^2: e'' + K_v e' + K_p e = (d/dt + Lambda)^2 e, whatever model the
+    # controller carries and wherever it starts (the 0.3 default, K_p = M^-1(q0) K_D Lambda, came
+    # from the baseline's own, possibly wrong, model).
+    from adaptrack.model.model_choice import scaled_model
+
     robot, gains, _ = setup
-    q0 = np.array([0.3, -0.4])
-    ct = ComputedTorque(robot.model, gains, q0=q0)
-    mass = ct.dynamics.mass_matrix(q0)
+    ct = ComputedTorque(robot.model, gains, q0=np.array([0.3, -0.4]))
+    half = ComputedTorque(scaled_model(robot.model, 0.5), gains, q0=np.array([1.0, 0.2]))
+    assert np.array_equal(ct.pd_gains.K_p, half.pd_gains.K_p) and np.array_equal(ct.pd_gains.K_v, half.pd_gains.K_v)
+    assert np.allclose(ct.pd_gains.K_p, gains.Lambda @ gains.Lambda, rtol=0, atol=0)
+    assert np.allclose(ct.pd_gains.K_v, 2 * gains.Lambda, rtol=0, atol=0)
     system = np.block([[np.zeros((2, 2)), np.eye(2)], [-ct.pd_gains.K_p, -ct.pd_gains.K_v]])
     poles = np.sort(np.linalg.eigvals(system).real)
-    expected = np.sort(
-        np.concatenate([-np.linalg.eigvals(gains.Lambda), -np.linalg.eigvals(np.linalg.solve(mass, gains.K_D))]).real
-    )
-    assert np.allclose(poles, expected, rtol=1e-9)
-    assert "derived" in ct.pd_gains.source
+    expected = np.sort(np.repeat(-np.linalg.eigvalsh(gains.Lambda), 2))
+    assert np.allclose(poles, expected, rtol=1e-6)
+    assert "independent of the controller's model" in ct.pd_gains.source
 
 
 def test_pd_gravity_and_pd(setup):

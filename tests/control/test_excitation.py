@@ -89,7 +89,8 @@ def test_lesson_excitation_converges_to_the_truth(tmp_path):
     import json
 
     from adaptrack.scenario.files import load_scenario
-    from adaptrack.scenario.runner import prepare, write_outputs
+    from adaptrack.scenario.runner import prepare
+    from adaptrack.outputs.run_outputs import write_outputs
 
     prepared = prepare(load_scenario("scenarios/lesson_excitation.yaml"), tmp_path / "out")
     outcome = prepared.execute()

@@ -20,7 +20,8 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import prepare, summary
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import summary
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "slotine_li_two_link.yaml"
 
@@ -137,8 +138,34 @@ def test_adaptive_against_computed_torque_and_pd_on_the_half_model(outcome):
     rmse = {name: entry["rmse"] for name, entry in record.items()}
     print("RMSE [rad]:", rmse, "max |e| [deg]:", {n: math.degrees(e["max_abs_error"]) for n, e in record.items()})
     assert all(np.isfinite(v) for v in rmse.values())
-    # Adapting from zero beats computed torque with half the inertias, which beats PD on the same model.
-    assert rmse["slotine_li"] < rmse["computed_torque_50"] < rmse["pd_50"]
+    # Adapting from zero beats computed torque with half the inertias and PD on the same model, each with
+    # its default gains: computed torque's are model-independent with both error poles at Lambda = 20
+    # (K_v = 40, K_p = 400 1/s^2, docs/baselines.md), softer on this model than PD's K_p = K_D Lambda =
+    # 2000 N m/rad, so here PD tracks closer (0.3 derived computed torque's gains from the 50 % model).
+    assert rmse["slotine_li"] < min(rmse["computed_torque_50"], rmse["pd_50"]) / 5
+    assert record["computed_torque_50"]["gains"]["K_p"] == [[400.0, 0.0], [0.0, 400.0]]
+    assert record["computed_torque_50"]["gains"]["K_v"] == [[40.0, 0.0], [0.0, 40.0]]
     # Tracking converges while the estimates move off zero without reaching the book's a in 3 s.
     final = outcome.main.theta_hat[-1]
     assert np.all(final > 0) and np.linalg.norm(final - A_TRUE) > 0.1
+
+
+def test_the_docs_textbook_numbers_are_this_run(outcome):
+    # docs/baselines.md's table is the bundled scenario's result with the default baselines, to its
+    # printed digits (not typed from memory): re-run and compared.
+    text = (SCENARIO.parents[1] / "docs" / "baselines.md").read_text()
+    table = text.split("<!-- textbook-table:")[1]
+    rows = {}
+    for line in table.splitlines()[3:]:
+        if not line.startswith("| `"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0].strip("`")] = cells[3:]
+    record = summary(outcome)["controllers"]
+    assert set(rows) == set(record)
+    for name, cells in rows.items():
+        entry = record[name]
+        assert entry["last_window"] == 1.5
+        expected = [f"{entry['rmse']:.6f}", f"{entry['rmse_last1.5']:.6f}", f"{entry['max_abs_error']:.6f}",
+                    f"{entry['effort']['torque_rms']:.4g}", entry["status"]]
+        assert cells == expected, (name, cells, expected)

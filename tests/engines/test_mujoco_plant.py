@@ -77,7 +77,8 @@ def test_armature_damping_and_locked_joints_at_an_angle_match_pinocchio():
 
 def test_ctrlrange_clips_at_the_effort_limits_and_contacts_and_limits_are_off():
     robot = load_robot("panda")
-    plant = MujocoPlant(robot)
+    assert np.all(np.isinf(MujocoPlant(robot).torque_limits))  # off unless asked for (as the Pinocchio plant)
+    plant = MujocoPlant(robot, settings=MujocoSettings(ctrlrange=True))
     limits = np.asarray(robot.model.effortLimit, float)
     assert np.array_equal(plant.torque_limits, limits)
     q, dq = np.zeros(7), np.zeros(7)

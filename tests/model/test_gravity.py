@@ -11,7 +11,8 @@ import pytest
 from adaptrack.errors import ScenarioError
 from adaptrack.model.regressor import Dynamics
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import prepare, summary
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -15,7 +15,8 @@ import pytest
 from adaptrack.cli.main import main
 from adaptrack.io.tables import decimation, parquet_bytes
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import prepare, write_outputs
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import write_outputs
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -135,7 +135,7 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
     figures after its run, the others after the last controller's) is what it would draw at the
     end; the run's files are those of a run drawn in its own process."""
     from adaptrack.outputs.plots import MAIN_ONLY_PLOTS
-    from adaptrack.scenario.runner import write_outputs
+    from adaptrack.outputs.run_outputs import write_outputs
 
     class Recording(PlotWorkers):
         def __init__(self, count):

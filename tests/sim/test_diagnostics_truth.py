@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import prepare, summary
+from adaptrack.scenario.runner import prepare
+from adaptrack.outputs.run_outputs import summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -111,9 +112,8 @@ def swap(tmp_path_factory):
     out = tmp_path_factory.mktemp("swap")
     proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--no-report",
                 "--set", "simulation.duration=4.0",
-                "--set",
-                "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
-                "--set", "compare=[fixed_model, computed_torque]")
+                "--set", "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
+                "--set", "compare=[fixed_model, computed_torque, {type: computed_torque, name: ct_08, model: {scaled: 0.8}}]")
     assert proc.returncode == 0, proc.stderr
     return proc, out, json.loads((out / "summary.json").read_text())
 
@@ -131,21 +131,36 @@ def test_every_controller_gets_phases_effort_and_recovery(swap):
             mask = (t >= p["t_start"]) & (t < (p["t_end"] + 1e-9 if p["t_end"] == 4.0 else p["t_end"]))
             assert p["torque_rms"] == pytest.approx(math.sqrt(np.mean(tau[mask] ** 2)), rel=1e-9), name
         assert entry["effort"]["torque_rms"] == pytest.approx(math.sqrt(np.mean(tau**2)), rel=1e-9)
-        # Recovery, recomputed from the CSV: first instant after which |e| stays within 2x the level before.
+        # Recovery, recomputed from the CSV: the first instant after which |e| stays within the threshold common
+        # to every controller (a fraction of the desired motion's amplitude) to the end of the phase.
+        rule = record["metrics"]["recovery"]
+        q_d = data[:, [col[h] for h in header if h.startswith("q_d_")]]
+        amplitude = float(np.max((q_d.max(axis=0) - q_d.min(axis=0)) / 2))
+        assert rule["amplitude"] == pytest.approx(amplitude, rel=1e-3)
+        assert rule["threshold"] == pytest.approx(rule["fraction"] * rule["amplitude"], rel=1e-12) and rule["fraction"] == 0.05
         norm = np.linalg.norm(e, axis=1)
         for event, stop in zip(entry["recovery"], (3.0, 4.0 + 1e-9)):
             t0 = event["t_event"]
-            before = (t >= max(0.0 if t0 == 1.5 else 1.5, t0 - 1.0)) & (t < t0)
-            level = max(math.sqrt(np.mean(norm[before] ** 2)), 1e-6)
-            assert event["level_before"] == pytest.approx(level, rel=1e-9)
+            assert event["threshold"] == rule["threshold"], name  # the same for every controller
             after = np.flatnonzero((t >= t0) & (t < stop))
-            bad = after[norm[after] > 2 * level]
+            bad = after[norm[after] > rule["threshold"]]
             if event["recovered"]:
                 expected = 0.0 if bad.size == 0 else t[bad[-1] + 1] - t0
                 assert event["recovery_time"] == pytest.approx(expected, abs=1e-9), (name, t0)
             else:
                 assert bad.size and bad[-1] == after[-1]
         assert entry["type"] in ("slotine_li", "fixed_model", "computed_torque")
+    # The ranking a reader makes: the 0.3 threshold was each controller's own error before the event
+    # times 2, so a controller that tracked badly throughout "recovered" and the adaptive one, far
+    # closer, did not. Against the common threshold the one that ends the phase closer recovers
+    # no later than the other.
+    controllers = record["controllers"]
+    for k in range(2):
+        ranked = sorted(controllers, key=lambda n: controllers[n]["phases"][k + 1]["rmse_last2"])
+        times = [controllers[n]["recovery"][k]["recovery_time"] for n in ranked]
+        recovered = [t for t in times if t is not None]
+        assert recovered == times[: len(recovered)], (k, ranked, times)  # the recovered ones first
+        assert controllers["slotine_li"]["recovery"][k]["recovered"] and not controllers["ct_08"]["recovery"][k]["recovered"]
     for name in record["controllers"]:  # the terminal's phase table covers every controller
         assert sum(line.strip().startswith(name + " ") for line in proc.stdout.splitlines()) >= 3, proc.stdout
 

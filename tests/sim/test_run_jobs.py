@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from adaptrack.scenario.files import load_scenario
-from adaptrack.scenario.runner import _simulate, prepare, summary, write_outputs
+from adaptrack.scenario.runner import _simulate, prepare
+from adaptrack.outputs.run_outputs import summary, write_outputs
 from adaptrack.sim.jobs import Cancelled, RunJobs, default_threads
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -55,8 +55,8 @@ def test_undamped_plant_damping_is_seen_and_the_run_that_old_check_passed_is_ref
     with pytest.raises(ScenarioError) as info:
         prepare(load_scenario(SCENARIOS / "xarm7_payload.yaml", overrides))
     message = str(info.value)
-    assert "controller.gains.K_D: pd_gravity: fastest closed-loop mode lambda = -199" in message, message
-    assert "RK4 is unstable at dt = 0.0015 s" in message and "use dt <= 0.00025" in message, message
+    assert "controller.gains.K_D: pd_gravity: fastest closed-loop mode lambda = -20" in message, message
+    assert "RK4 is unstable at dt = 0.0015 s" in message and "use dt <= 0.0005 s" in message, message
     # The old check, and what happens when the run goes ahead anyway.
     ok = load_scenario(SCENARIOS / "xarm7_payload.yaml", [*overrides[1:], "simulation.dt=0.001"])
     prep = prepare(ok)
@@ -69,8 +69,13 @@ def test_undamped_plant_damping_is_seen_and_the_run_that_old_check_passed_is_ref
                       q0=sim.q0, check_stiffness=False)
     with pytest.raises(SimulationDiverged):
         fast.run()
-    # At dt = 1 ms it is stable but inaccurate: a warning that names the mode and the step that fixes it.
-    assert any("dt * |lambda| = 1.99 > 0.5" in w and "use dt <= 0.000251 s" in w for w in prep.warnings), prep.warnings
+    # At dt = 1 ms it is stable and stiff: the run's accuracy estimate judges it (no warning before the run);
+    # without one (outputs.diagnostics: false) a warning names the mode and the step that fixes it.
+    assert not prep.warnings, prep.warnings
+    blind = prepare(load_scenario(SCENARIOS / "xarm7_payload.yaml", [*overrides[1:], "simulation.dt=0.001",
+                                                                     "outputs.diagnostics=false"]))
+    assert any("dt * |lambda| = 2.0" in w and "no accuracy estimate follows" in w and "use dt <= 0.000246 s" in w
+               for w in blind.warnings), blind.warnings
 
 
 def test_payload_phase_with_the_fastest_mode_is_named(get_robot):

@@ -64,7 +64,7 @@ def test_results_equal_running_each_scenario_alone(swept):
     for run, row, written in zip(expand(file.sweep), table, on_disk):
         outcome = prepare(load_scenario(TWO_LINK, run.overrides)).execute()
         for name, result in outcome.results.items():
-            m = result.metrics()
+            m = result.metrics(5.0)  # the sweep column is the last 5 s, whatever the run's headline window
             for key, value in (("rmse", m.rmse), ("rmse_last5", m.rmse_last), ("max_abs_error", m.max_abs_error)):
                 got = row[f"{name}.{key}"]
                 assert got == value or (math.isnan(got) and math.isnan(value)), (run.index, name, key)

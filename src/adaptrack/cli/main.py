@@ -284,7 +284,7 @@ def _run_option_warnings(args, prepared) -> list[str]:
 
 def _check(args) -> int:
     from adaptrack.bundled import bundled_dir, resolve_scenario
-    from adaptrack.scenario.runner import open_run_folder
+    from adaptrack.outputs.run_outputs import open_run_folder
 
     bare = not args.scenario.exists() and args.scenario.name == str(args.scenario)
     bare_sweep = bare and (bundled_dir("scenarios") / "sweeps" / f"{args.scenario}.yaml").is_file()
@@ -395,7 +395,7 @@ def _run(args) -> int:
     # Forked first, so that they import matplotlib while this process loads and runs the
     # scenario; ended with the run, whatever ends it.
     with PlotWorkers(0) if args.no_plots else PlotWorkers.for_figures(PlotWorkers.MAX_WORKERS) as workers:
-        from adaptrack.scenario.runner import open_run_folder, write_outputs
+        from adaptrack.outputs.run_outputs import open_run_folder, write_outputs
 
         prepared = _load(args)  # every check happens before anything runs or is written
         if not prepared.file.scenario.outputs.plots and (args.no_report or not prepared.file.scenario.outputs.report):
@@ -449,39 +449,58 @@ def _bad(message: str):
 
 
 def _print_summary(outcome) -> None:
-    from adaptrack.scenario.runner import phase_table
+    from adaptrack.sim.results import RMSE_DEFINITION
+    from adaptrack.outputs.run_outputs import clipping_notes, estimate_notes, shown_parameters
+    from adaptrack.sim.accuracy import controller_status
+    from adaptrack.outputs.run_outputs import phase_table, recovery_threshold
 
     main = outcome.main
-    stopped = outcome.diverged.get(outcome.prepared.controllers[0].name)
+    main_name = outcome.prepared.controllers[0].name
+    stopped = outcome.diverged.get(main_name)
     if stopped is not None:  # the same instant as the error line: where the state stopped being finite
         simulated = (
             f"diverged at t = {stopped.time:g} s (finite samples kept to {main.time[-1] if main.time.size else 0:g} s)"
         )
     else:
         simulated = f"{main.time[-1] if main.time.size else 0:g} s simulated"
-    print(
-        f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, "
-        f"{simulated} in {outcome.wall_time:.2f} s"
-    )
-    print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
+    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s")
+    if stopped is None:
+        print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
+    else:  # an RMSE of a diverged run means nothing (it may read 1e26): none is printed
+        print("Tracking RMSE: none (the run diverged)")
     if main.theta_hat is not None and 0 < main.theta_hat.shape[1] <= 6:
         names = ", ".join(n.split(".")[-1] if n.count(".") == 0 else n for n in main.parameter_names)
         values = ", ".join(f"{v:.6f}" for v in main.theta_hat[-1])
         print(f"Final estimates [{names}]: [{values}]")
     print()
-    print(
-        f"{'controller':<18} {'RMSE [rad]':>12} {'last 5 s [rad]':>15} {'max |e| [rad]':>14} "
-        f"{'tau RMS [N m]':>14}  status"
-    )
+    window = main.metrics().window
+    last = f"last {window:g} s [rad]"
+    width = max(15, len(last))
+    print(f"{'controller':<18} {'RMSE [rad]':>12} {last:>{width}} {'max |e| [rad]':>14} {'tau RMS [N m]':>14}  status")
+    reasons = []
     for name, result in outcome.results.items():
         m = result.metrics()
-        status = "ok" if result.completed else "DIVERGED"
+        status, reason = controller_status(result, name in outcome.diverged)
         effort = result.effort()["torque_rms"]
-        print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>15.6f} {m.max_abs_error:>14.6f} {effort:>14.4g}  {status}")
+        if status == "diverged":
+            print(f"{name:<18} {'-':>12} {'-':>{width}} {'-':>14} {'-':>14}  DIVERGED")
+        else:
+            print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>{width}.6f} {m.max_abs_error:>14.6f} {effort:>14.4g}  "
+                  f"{'ok' if status == 'ok' else status.upper()}")
+        if reason and status != "diverged":
+            reasons.append(f"  {name}: {status}: {reason}")
+    short = f"; the run is short: last {window:g} s is its last half" if window < 5.0 else ""
+    print(f"  ({RMSE_DEFINITION.split(';')[0]}{short})")
+    for line in reasons:
+        print(line)
     if main.event_times:
-        print("\nPer payload phase (every controller; recovery: back within 2x the error before the event):")
+        recovery_rule = recovery_threshold(outcome.prepared)
+        print(f"\nPer payload phase (every controller; recovery: {recovery_rule['rule']}):")
         for name, result in outcome.results.items():
-            recovery = {round(r["t_event"], 9): r for r in result.recovery_times()}
+            if name in outcome.diverged:
+                print(f"  {name:<18} diverged: no per-phase metrics")
+                continue
+            recovery = {round(r["t_event"], 9): r for r in result.recovery_times(recovery_rule["threshold"])}
             for row in phase_table(outcome, result):
                 line = (f"  {name:<18} {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, "
                         f"last 2 s {row['rmse_last2']:.6f} rad, tau RMS {row['torque_rms']:.4g} N m")
@@ -491,52 +510,24 @@ def _print_summary(outcome) -> None:
                         f", recovered in {event['recovery_time']:.3f} s" if event["recovered"] else ", not recovered"
                     )
                 print(line)
-    for note in _estimate_notes(main):
+    for note in clipping_notes(outcome) + estimate_notes(main):
         print(f"note: {note}")
     for name, result in outcome.results.items():
         warning = (result.integration or {}).get("warning")
         if warning:
             print(f"warning: {name}: {warning}", file=sys.stderr)
     if main.theta_hat is not None and main.theta_hat.shape[0]:
-        index = _shown_parameters(main)
-        print(f"\n{'parameter':<28} {'true':>12} {'initial':>12} {'final':>12}")
+        index = shown_parameters(main)
+        phased = len(main.event_times) > 0
+        true_head = "true (last phase)" if phased else "true"
+        print(f"\n{'parameter':<28} {true_head:>{len(true_head) if phased else 12}} {'initial':>12} {'final':>12}")
         for i in index:
-            print(
-                f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>12.6g} {main.theta_hat[0, i]:>12.6g} "
-                f"{main.theta_hat[-1, i]:>12.6g}"
-            )
+            print(f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>{len(true_head) if phased else 12}.6g} "
+                  f"{main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}")
         if len(index) < main.theta_hat.shape[1]:
             print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")
-
-
-def _estimate_notes(result) -> list[str]:
-    """Notes on the final estimates: not a physical body, not identified by the run, V absent."""
-    notes = []
-    diag = result.diagnostics
-    if diag is not None and diag.pseudo_inertia_min_eig is not None and diag.pseudo_inertia_min_eig.shape[0]:
-        final = diag.pseudo_inertia_min_eig[-1]
-        for body, value in zip(diag.bodies, final):
-            if not value > 0:
-                notes.append(f"the final estimates of {body} are not a realizable rigid body "
-                             f"(pseudo-inertia eigenvalue {value:.3g} < 0)")
-    if diag is not None and result.theta_hat is not None and diag.excited_rank < result.theta_hat.shape[1]:
-        notes.append(
-            f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
-            "the final estimates are not identified by this run (they need not approach the truth)"
-        )
-    if result.theta_hat is not None and result.V is None and result.V_note:
-        notes.append(f"V not computed: {result.V_note}")
-    return notes
-
-
-def _shown_parameters(result) -> list[int]:
-    import numpy as np
-
-    p = result.theta_hat.shape[1]
-    if p <= 12:
-        return list(range(p))
-    gap = np.abs(result.theta_true[-1] - result.theta_hat[0])
-    return sorted(np.argsort(gap)[::-1][:10].tolist())
+        if phased:
+            print("  (the truth of every payload phase: summary.json parameters.<name>.true_by_phase)")
 
 
 if __name__ == "__main__":

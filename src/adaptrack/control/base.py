@@ -117,6 +117,13 @@ class Controller(ABC):
         """Initial internal state, shape (n_states,)."""
         return np.zeros(0)
 
+    def initial_state_at(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Initial internal state of a run starting at ``q`` [rad], ``dq`` [rad/s], shape (n_states,).
+
+        Default: :meth:`initial_state` (a start-dependent filter overrides it: the composite law).
+        """
+        return self.initial_state()
+
     def errors(self, q, dq, q_d, dq_d, ddq_d) -> TrackingErrors:
         """The lesson's filtered error and reference motion."""
         e = q - q_d

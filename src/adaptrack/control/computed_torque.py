@@ -7,11 +7,13 @@ r"""Computed torque: inverse dynamics of the controller's model plus PD on :math
 Nonlinear Control*, 9.1.) On an exact model the error obeys :math:`\ddot e + K_v\dot e + K_p e
 = 0`. One RNEA pass evaluates it: ``rnea(q, q̇, a)`` is :math:`M a + C(q,\dot q)\dot q + g`.
 
-Default gains (:func:`default_gains`) give the same linear error dynamics as Slotine–Li with the
-scenario's :math:`\Lambda` and :math:`K_D` at :math:`q_0`:
-:math:`K_v = \Lambda + \hat M(q_0)^{-1}K_D`, :math:`K_p = \hat M(q_0)^{-1}K_D\Lambda`, so that
-:math:`\ddot e + K_v\dot e + K_p e = (\tfrac{d}{dt} + \hat M^{-1}K_D)(\tfrac{d}{dt} + \Lambda)e`
-— the poles of both loops coincide.
+Default gains (:func:`default_gains`) are model-independent and put both poles of every joint's
+error at the rate of Slotine–Li's sliding surface: :math:`K_v = 2\Lambda`,
+:math:`K_p = \Lambda^2`, so that :math:`\ddot e + K_v\dot e + K_p e = (\tfrac{d}{dt} + \Lambda)^2 e`
+(critically damped; diagonal when :math:`\Lambda` is). Slotine–Li's own nominal error dynamics
+:math:`(\tfrac{d}{dt} + \hat M^{-1}K_D)(\tfrac{d}{dt} + \Lambda)e` have the same slow pole
+:math:`\Lambda` (the surface :math:`s = 0`); the textbook chooses computed torque's gains for the
+error dynamics alone, never from the (possibly wrong) model it carries (docs/baselines.md).
 """
 
 from __future__ import annotations
@@ -53,19 +55,23 @@ class PDGains:
         return {"K_p": self.K_p.tolist(), "K_v": self.K_v.tolist(), "source": self.source}
 
 
-def default_gains(mass_matrix: np.ndarray, gains: Gains) -> PDGains:
-    r"""Computed-torque gains with Slotine–Li's linear error dynamics at :math:`q_0`.
+def default_gains(gains: Gains) -> PDGains:
+    r"""Computed-torque gains with both error poles of each mode at :math:`\Lambda`, independent of any model.
 
     Args:
-        mass_matrix: The controller model's :math:`\hat M(q_0)`, shape (nv, nv).
-        gains: The scenario's :math:`\Lambda` [1/s] and :math:`K_D` [N m s/rad].
+        gains: The scenario's :math:`\Lambda` [1/s] (:math:`K_D` is not used).
 
     Returns:
-        :math:`K_v = \Lambda + \hat M^{-1}K_D`, :math:`K_p = \hat M^{-1}K_D\Lambda`.
+        :math:`K_v = 2\Lambda` [1/s], :math:`K_p = \Lambda^2` [1/s^2]: the error obeys
+        :math:`(\tfrac{d}{dt} + \Lambda)^2 e = 0` on an exact model.
     """
-    inverse_kd = np.linalg.solve(mass_matrix, gains.K_D)
-    return PDGains(inverse_kd @ gains.Lambda, gains.Lambda + inverse_kd,
-                   "derived: K_v = Lambda + M^-1(q0) K_D, K_p = M^-1(q0) K_D Lambda (Slotine-Li's poles)")
+    lam = np.asarray(gains.Lambda, dtype=float)
+    return PDGains(lam @ lam, 2.0 * lam, DEFAULT_GAINS_SOURCE)
+
+
+#: How the default gains were chosen, as summary.json records it.
+DEFAULT_GAINS_SOURCE = ("default: K_v = 2 Lambda, K_p = Lambda^2 (both error poles at Lambda, critically damped; "
+                        "independent of the controller's model)")
 
 
 class ComputedTorque(Controller):
@@ -75,8 +81,8 @@ class ComputedTorque(Controller):
         model: The model the controller believes, or one per plant payload phase (the oracle).
         gains: The scenario's :math:`\Lambda`, :math:`K_D` (used for :math:`s` in reports and,
             when ``pd_gains`` is ``None``, for the default :math:`K_p, K_v`).
-        pd_gains: :math:`K_p` [1/s^2], :math:`K_v` [1/s]; default :func:`default_gains` at ``q0``.
-        q0: Configuration of the default gains (default: the model's neutral one).
+        pd_gains: :math:`K_p` [1/s^2], :math:`K_v` [1/s]; default :func:`default_gains`.
+        q0: Unused (the default gains no longer depend on a configuration); kept for callers.
         name: Label for reports.
     """
 
@@ -96,8 +102,7 @@ class ComputedTorque(Controller):
         self._set_models(model)
         nv = self.dynamics.nv
         if pd_gains is None:
-            q0 = pin.neutral(self.dynamics.model) if q0 is None else np.asarray(q0, dtype=float)
-            pd_gains = default_gains(self.dynamics.mass_matrix(q0), gains)
+            pd_gains = default_gains(gains)
         if pd_gains.K_p.shape != (nv, nv):
             raise InvalidParameter(f"K_p, K_v: expected ({nv}, {nv}), got {pd_gains.K_p.shape}")
         self.pd_gains = pd_gains

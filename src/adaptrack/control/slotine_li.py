@@ -156,6 +156,10 @@ class SlotineLi(Controller):
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.initial_estimates, self.law.initial_internal()])
 
+    def initial_state_at(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The estimates and the law's states for a start at ``q``, ``dq`` (the law's filters consistent with it)."""
+        return np.concatenate([self.initial_estimates, self.law.initial_internal_at(q, dq)])
+
     def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
         tau = np.empty(self.dynamics.nv)
         rate = np.empty(self.n_states)

@@ -130,13 +130,18 @@ class StepController:
         self.reset()
 
     def reset(self, state: np.ndarray | None = None) -> None:
-        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts."""
+        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts.
+
+        Without ``state``, the law's start-dependent states (the composite law's filters) are set
+        at the first call from the measured state then (``controller.initial_state_at``).
+        """
         initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
         if initial.shape != self.state.shape:
             raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
         if not np.all(np.isfinite(initial)):
             raise InvalidParameter(f"state: must be finite, got {_first_bad(initial)}")
         self.state[...] = initial
+        self._start_pending = state is None
         self.first_call_time = 0.0
         self.worst_call_time = 0.0
         self.total_call_time = 0.0
@@ -192,6 +197,10 @@ class StepController:
         """
         started = _time.perf_counter() if self.timing else 0.0
         t, q, dq = self._checked(t, q, dq)
+        if self._start_pending:  # the first call: the start is known now (filters consistent with it)
+            self._start_pending = False
+            if self.state.size:
+                self.state[...] = self.controller.initial_state_at(q, dq)
         q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
         tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
         if not _all_finite(tau):
@@ -248,6 +257,10 @@ class StepController:
         Returns:
             The torque [N m], shape (nv,): the controller's own buffer, overwritten next call.
         """
+        if self._start_pending:  # the first call: the start is known now
+            self._start_pending = False
+            if self.state.size:
+                self.state[...] = self.controller.initial_state_at(q, dq)
         tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
         if self.state.size:
             self.state[...] = self._digital.pending

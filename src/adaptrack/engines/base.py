@@ -147,7 +147,7 @@ class Problem:
 
     def initial_state(self) -> np.ndarray:
         r""":math:`x_0 = [q_0, \dot q_0, \xi_0]` (plant, then controller states)."""
-        return np.concatenate([self.q0, self.dq0, self.controller.initial_state()])
+        return np.concatenate([self.q0, self.dq0, self.controller.initial_state_at(self.q0, self.dq0)])
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,8 @@ class MujocoOptions(Strict):
     ) = None
     damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
     frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
-    ctrlrange: Flag | None = Field(None, description="mujoco: clip the motors at the URDF effort limits (default true)")
+    ctrlrange: Flag | None = Field(
+        None, description="mujoco: clip the motors at the URDF effort limits (default: as plant.saturation, off)")
     contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
 
     _check_finite = field_validator("timestep", "damping", "frictionloss", mode="before")(finite)
@@ -81,6 +82,11 @@ def _plant_keywords(request: PlantRequest) -> dict:
     from adaptrack.engines.mujoco_plant import MujocoSettings
 
     plant, options, sim, robot = request.plant, request.options, request.simulation, request.robot
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        raise PlantOptionError("plant.engine", "'mujoco' needs the mujoco package, which is not installed: "
+                               "pip install 'adaptrack[mujoco]' (or use engine 'pinocchio')") from None
     nv = robot.nv
     for key in ("damping", "frictionloss"):
         value = getattr(options, key)
@@ -109,7 +115,7 @@ def _plant_keywords(request: PlantRequest) -> dict:
         armature=None if plant.armature is None else tuple(plant.armature),
         damping=None if options.damping is None else tuple(options.damping),
         frictionloss=None if frictionloss is None else tuple(float(v) for v in frictionloss),
-        ctrlrange=True if options.ctrlrange is None else options.ctrlrange,
+        ctrlrange=bool(plant.saturation) if options.ctrlrange is None else options.ctrlrange,
         contacts=bool(options.contacts),
     )
     if plant.saturation and not settings.ctrlrange:

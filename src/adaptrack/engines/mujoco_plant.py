@@ -26,9 +26,12 @@ How the model is built (:func:`mujoco_urdf`, :class:`MujocoPlant`):
   parser reads — the same viscous term as the Pinocchio plant), ``armature`` (default zero, as
   Pinocchio's) and ``frictionloss`` (MuJoCo's dry friction, a constraint; default zero) per
   joint.
-* **Actuators.** One ``motor`` per joint (gear 1, torque in N m); ``ctrlrange`` from the URDF
-  effort limits (``ctrlrange=True``, default) so MuJoCo clips the torque as real drives do; an
-  effort limit that is missing (0 or infinite) leaves that motor unlimited.
+* **Actuators.** One ``motor`` per joint (gear 1, torque in N m); with ``ctrlrange=True``, a
+  ``ctrlrange`` from the URDF effort limits so MuJoCo clips the torque as real drives do (an
+  effort limit that is missing, 0 or infinite, leaves that motor unlimited). Off by default, like
+  the Pinocchio plant's saturation: ``ctrlrange=None`` follows the run's ``saturation``
+  (``plant.saturation`` of a scenario), and a run that clips says how often (summary.json
+  ``clipping``, per joint).
 * **Off by default**: contacts (``mjDSBL_CONTACT``; the geometry is gone anyway) and the joint
   range limits (``mjDSBL_LIMIT``; the Pinocchio plant has neither). Gravity is MuJoCo's default,
   :math:`(0, 0, -9.81)` m/s², the same as Pinocchio's.
@@ -70,7 +73,8 @@ class MujocoSettings:
         armature: Joint armature [kg m^2] per joint, shape (nv,), or ``None`` (zero).
         damping: Joint viscous damping [N m s/rad] per joint, or ``None`` (the URDF's).
         frictionloss: MuJoCo's dry joint friction [N m] per joint, or ``None`` (zero).
-        ctrlrange: Clip each motor at the URDF effort limit.
+        ctrlrange: Clip each motor at the URDF effort limit (``None``, default: as the
+            simulation's ``saturation``, off unless asked for; a plant built alone: off).
         contacts: Keep MuJoCo's contact solver on (there is no geometry to collide unless a
             caller adds some; off by default).
     """
@@ -84,7 +88,7 @@ class MujocoSettings:
     armature: tuple[float, ...] | None = None
     damping: tuple[float, ...] | None = None
     frictionloss: tuple[float, ...] | None = None
-    ctrlrange: bool = True
+    ctrlrange: bool | None = None
     contacts: bool = False
 
     def __post_init__(self) -> None:
@@ -288,7 +292,7 @@ class MujocoPlant:
         self._frictionloss = _joint_values("frictionloss", settings.frictionloss, robot)
         limits = np.asarray(robot.model.effortLimit, dtype=float)
         usable = np.isfinite(limits) & (limits > 0) & (limits < 1e30)
-        self.torque_limits = np.where(usable & settings.ctrlrange, limits, np.inf)
+        self.torque_limits = np.where(usable & bool(settings.ctrlrange), limits, np.inf)
         self.urdf = mujoco_urdf(robot)
         self._child_link = _child_links(self.urdf)
         if event_times is None:
@@ -463,7 +467,8 @@ def mujoco_plant_for(sim, settings, coulomb):
 
     Raises:
         InvalidParameter: The MuJoCo plant needs the sampled mode, no smoothed Coulomb term, a
-            timestep dividing ``dt``, a ctrlrange to saturate at.
+            timestep dividing ``dt``, a ctrlrange to saturate at. ``ctrlrange=None`` becomes the
+            simulation's ``saturation``.
     """
     if sim.mode != "sampled":
         raise InvalidParameter("the MuJoCo plant runs the controller sampled: mode must be 'sampled'")
@@ -472,6 +477,8 @@ def mujoco_plant_for(sim, settings, coulomb):
     ratio = sim.dt / settings.timestep
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
         raise InvalidParameter(f"timestep {settings.timestep:g} s must divide the logging step dt = {sim.dt:g} s")
+    if settings.ctrlrange is None:  # like the Pinocchio plant: clipped only when saturation is asked for
+        settings = replace(settings, ctrlrange=bool(sim.saturation))
     if sim.saturation and not settings.ctrlrange:
         raise InvalidParameter("saturation: the MuJoCo plant clips at its ctrlrange, which is off")
     events = [step * sim.dt for step in sim.plant.phase_steps]

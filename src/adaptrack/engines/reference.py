@@ -178,6 +178,7 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
     digital = StepController(problem.controller, problem.trajectory, 1.0 / (m * dt),
                              adaptation_integrator=problem.adaptation_integrator, timing=False)
     digital.period = m * dt  # the plant's own grid: the same bits as the compiled loops' period
+    digital.reset(x[2 * nv :].copy())  # the run's initial states (the composite law's filters: consistent with the start)
     tau_cmd, tau_app = np.empty(nv), np.empty(nv)
     meas_q, meas_dq = np.empty(nv), np.empty(nv)
     p_state = x[: 2 * nv]  # plant state view

@@ -80,6 +80,7 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
     bound = problem.bound if problem.bound is not None else math.inf
     ctrl = controller.stepper(trajectory, control_rate, adaptation_integrator=problem.adaptation_integrator)
     problem.step_controller = ctrl  # the caller reads its timing
+    ctrl.reset(controller.initial_state_at(problem.q0, problem.dq0))  # filters consistent with the start
     plant.reset(problem.q0, problem.dq0)
     size = controller.n_states
     states = np.empty((n, 2 * nv + size))

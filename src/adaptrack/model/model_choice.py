@@ -8,8 +8,9 @@ which model each one carries. The choices (scenario ``model:`` entry of every co
 * ``scaled: f``: every inertial parameter of every body times :math:`f` (mass, first moment
   and inertia; the centres of mass stay), joint friction unchanged;
 * ``perturbed: {relative: r, seed: k}``: each body's ten parameters times
-  :math:`(1 + r\xi)`, :math:`\xi \sim N(0, 1)` seeded by ``k``, then projected back onto the
-  physical bodies (pseudo-inertia eigenvalues floored at 1e-6 of its largest one);
+  :math:`(1 + r\xi)`, :math:`\xi \sim N(0, 1)` seeded by ``k``, then projected well inside the
+  physical bodies: :math:`J(\theta) \succeq \mu J(\theta_{nominal})` with
+  :math:`\mu` = :data:`PERTURBED_MARGIN` (0.25) for each body's pseudo-inertia :math:`J`;
 * ``urdf: PATH``: another URDF of the same arm (same joints, in the same order);
 * ``identified: identification.json``: the model identified by ``adaptrack identify``
   (:func:`identified_model`: every body's identified inertia, the identified viscous and
@@ -33,7 +34,7 @@ import pinocchio as pin
 from adaptrack.errors import InvalidParameter, ModelError
 from adaptrack.model.physical import from_pseudo_inertia, min_eigenvalue, pseudo_inertia
 
-__all__ = ["IDENTIFICATION_FORMAT", "ModelChoice", "ModelKind", "identified_model", "perturbed_model",
+__all__ = ["IDENTIFICATION_FORMAT", "PERTURBED_MARGIN", "ModelChoice", "ModelKind", "identified_model", "perturbed_model",
            "read_identification", "scaled_model"]
 
 
@@ -129,26 +130,50 @@ def scaled_model(model: pin.Model, factor: float) -> pin.Model:
     return _with_body_parameters(model, factor * _body_parameters(model))
 
 
-def perturbed_model(model: pin.Model, relative: float, seed: int, *, floor: float = 1e-6) -> pin.Model:
-    r"""A copy with each parameter times :math:`(1 + r\xi)`, projected back to physical bodies.
+#: ``perturbed`` bodies satisfy :math:`J(\theta) \succeq \mu J(\theta_{nominal})` with this :math:`\mu`:
+#: every drawn body holds at least a quarter of the nominal body (its mass, and its mass along
+#: every direction: the pseudo-inertia's eigenvalues in the nominal body's own scale), so no
+#: drawn body is near-degenerate however large ``relative`` is.
+PERTURBED_MARGIN = 0.25
 
-    The projection clips the pseudo-inertia's eigenvalues at ``floor`` times its largest one
-    (the nearest positive-definite matrix in the Frobenius norm, up to the floor).
+
+def perturbed_model(model: pin.Model, relative: float, seed: int, *, margin: float = PERTURBED_MARGIN,
+                    floor: float = 1e-6) -> pin.Model:
+    r"""A copy with each parameter times :math:`(1 + r\xi)`, projected well inside the physical bodies.
+
+    Per body, with the nominal pseudo-inertia :math:`J_0 = LL^T` (Cholesky), the drawn
+    :math:`J` is expressed in the nominal's scale, :math:`W = L^{-1}JL^{-T}` (the nominal is
+    :math:`I` there), and :math:`W`'s eigenvalues are clipped at ``margin``: the result obeys
+    :math:`J \succeq \mu J_0` (the nearest such matrix in the Frobenius norm of that scale).
+    A body that is not one in the nominal (massless, or degenerate: :math:`J_0` not positive
+    definite) gets the eigenvalue floor ``floor`` times its largest eigenvalue instead.
 
     Args:
         model: The nominal model.
         relative: :math:`r`, relative standard deviation.
         seed: Seed of :math:`\xi \sim N(0, 1)`.
-        floor: Relative eigenvalue floor of the projection.
+        margin: :math:`\mu`, in (0, 1]: the fraction of the nominal body every drawn body keeps.
+        floor: Relative eigenvalue floor for bodies that are degenerate in the nominal.
     """
+    if not 0.0 < margin <= 1.0:
+        raise InvalidParameter(f"perturbed: margin must be in (0, 1], got {margin}")
     thetas = _body_parameters(model)
     xi = np.random.default_rng(seed).standard_normal(thetas.shape)
     perturbed = thetas * (1.0 + relative * xi)
     projected = np.empty_like(perturbed)
-    for b, theta in enumerate(perturbed):
-        values, vectors = np.linalg.eigh(pseudo_inertia(theta))
-        values = np.maximum(values, floor * max(values[-1], 1e-12))
-        projected[b] = from_pseudo_inertia((vectors * values) @ vectors.T)
+    for b, (nominal, theta) in enumerate(zip(thetas, perturbed)):
+        J0 = pseudo_inertia(nominal)
+        scale = np.linalg.eigvalsh(J0)
+        if scale[0] > 1e-9 * max(scale[-1], 1e-300):
+            L = np.linalg.cholesky(J0)
+            W = np.linalg.solve(L, np.linalg.solve(L, pseudo_inertia(theta)).T)  # L^-1 J L^-T (symmetric)
+            values, vectors = np.linalg.eigh(0.5 * (W + W.T))
+            values = np.maximum(values, margin)
+            projected[b] = from_pseudo_inertia(L @ ((vectors * values) @ vectors.T) @ L.T)
+        else:
+            values, vectors = np.linalg.eigh(pseudo_inertia(theta))
+            values = np.maximum(values, floor * max(values[-1], 1e-12))
+            projected[b] = from_pseudo_inertia((vectors * values) @ vectors.T)
     return _with_body_parameters(model, projected)
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -73,6 +74,24 @@ def _flatten(value: Any, prefix: str = "") -> dict:
     return out
 
 
+def _is_scalar(value: Any) -> bool:
+    """A value one table cell shows as it is (not a mapping, not a list)."""
+    return not isinstance(value, (dict, list, tuple))
+
+
+def _is_flat(value: dict) -> bool:
+    """A mapping whose flattened leaves are scalars, number lists or matrices (one row of a table)."""
+    return all(_is_scalar(v) or _matrix(v) is not None or (isinstance(v, list) and all(is_number(x) for x in v))
+               for v in _flatten(value).values())
+
+
+def _columns(value: Any) -> dict:
+    """One controller's cells of a flat table: a mapping flattened, a scalar under the key's own column ``""``."""
+    if value is None:
+        return {}
+    return _flatten(value) if isinstance(value, dict) else {"": value}
+
+
 def html_table(columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id: str = "",
            raw: bool = False) -> str:
     """An HTML table of ``columns`` and ``rows`` (cells through :func:`format_value` unless ``raw``)."""
@@ -95,14 +114,20 @@ def column_label(column: str) -> str:
     return f"{column} [{unit}]" if unit else column
 
 
+def _unit(part: str) -> str | None:
+    """The unit of one name part (``rmse_last1_5_per_joint`` and the like are errors in rad)."""
+    return UNITS.get(part) or ("rad" if re.fullmatch(r"rmse_last\d+(_\d+)?(_per_joint)?", part) else None)
+
+
 def _label(key: str, table: str = "") -> str:
     """A column name with its unit: ``torque_rms_per_joint.panda_joint1 [N m]``.
 
     The unit comes from the column's last name part, else an earlier one, else the table's
     name (``rmse_per_joint`` columns are joints, in rad).
     """
-    parts = (f"{table}.{key}" if table else key).split(".")
-    unit = UNITS.get(parts[-1]) or next((UNITS[p] for p in reversed(parts[:-1]) if p in UNITS), None)
+    # rmse_last1.5 (a short run's final window) holds a dot of its own: one name part, not two
+    parts = re.sub(r"(rmse_last\d+)\.(\d+)", r"\1_\2", f"{table}.{key}" if table else key).split(".")
+    unit = _unit(parts[-1]) or next((_unit(p) for p in reversed(parts[:-1]) if _unit(p)), None)
     return f"{key} [{unit}]" if unit else key
 
 

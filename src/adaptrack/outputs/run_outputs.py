@@ -15,8 +15,10 @@ import numpy as np
 from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.io.tables import TABLE_FORMATS, csv_bytes, decimation, encode_table, write_table_file
 from adaptrack.model.parameters import Parameterization
+from adaptrack.sim.accuracy import INACCURATE_FRACTION, controller_status
+from adaptrack.sim.diagnostics import clipping_record
+from adaptrack.sim.results import HEADLINE_WINDOW, RMSE_DEFINITION, Result
 from adaptrack.outputs.run_folder import RunFolder
-from adaptrack.sim.results import Result
 
 if TYPE_CHECKING:
     from adaptrack.control.trajectories import Fourier
@@ -24,7 +26,7 @@ if TYPE_CHECKING:
     from adaptrack.scenario.runner import PreparedRun, RunOutcome
 
 __all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table",
-           "summary", "write_outputs"]
+           "recovery_threshold", "summary", "write_outputs"]
 
 
 def _versions() -> dict[str, str]:
@@ -76,6 +78,33 @@ def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
     return rows
 
 
+def recovery_threshold(prep: PreparedRun) -> dict:
+    """The recovery threshold on |e| common to every controller of the run, with how it was set.
+
+    ``outputs.recovery_tolerance`` [rad] when given, else ``outputs.recovery_fraction`` times the
+    desired motion's amplitude (:func:`~adaptrack.sim.results.motion_amplitude`, sampled at 10 001
+    instants over the run).
+
+    Returns:
+        ``{"threshold": rad, "amplitude": rad, "fraction": f or None, "tolerance": rad or None,
+        "rule": text}``.
+    """
+    from adaptrack.sim.results import motion_amplitude
+
+    outputs = prep.file.scenario.outputs
+    duration = prep.file.scenario.simulation.duration
+    amplitude = motion_amplitude(prep.trajectory.sample(np.linspace(0.0, duration, 10_001))[0])
+    if outputs.recovery_tolerance is not None:
+        tolerance = float(outputs.recovery_tolerance)
+        return {"threshold": tolerance, "amplitude": amplitude, "fraction": None, "tolerance": tolerance,
+                "rule": f"|e| within {tolerance:g} rad (outputs.recovery_tolerance), every controller alike"}
+    fraction = float(outputs.recovery_fraction)
+    threshold = max(fraction * amplitude, 1e-9)
+    return {"threshold": threshold, "amplitude": amplitude, "fraction": fraction, "tolerance": None,
+            "rule": (f"|e| within {fraction:.3g} x the desired motion's amplitude {amplitude:.4g} rad "
+                     f"= {threshold:.3g} rad (outputs.recovery_fraction), every controller alike, to the end of the phase")}
+
+
 def summary(outcome: RunOutcome) -> dict:
     """The ``summary.json`` content.
 
@@ -87,16 +116,23 @@ def summary(outcome: RunOutcome) -> dict:
     robot = prep.robot
     main = outcome.main
     controllers = {}
+    recovery = recovery_threshold(prep)
     for name, result in outcome.results.items():
-        metrics = result.metrics()
+        metrics = _clean(result.metrics().as_dict(result.joint_names))
+        status, reason = controller_status(result, name in outcome.diverged)
+        if status == "diverged":  # no error metric of a diverged run: they are kept apart, marked partial
+            metrics = {"partial_until_divergence": metrics}
         entry = {
-            **_clean(metrics.as_dict(result.joint_names)),
+            "status": status,
+            **({"status_reason": reason} if reason else {}),
+            **metrics,
             "completed": result.completed,
             "file": csv_name(outcome, name),
             **({"csv": csv_name(outcome, name)} if sc.outputs.format == "csv" else {}),
             "phases": _clean(phase_table(outcome, result)),
             "effort": _clean(result.effort()),
-            "recovery": _clean(result.recovery_times()),
+            "clipping": clipping_record(prep.simulations[list(outcome.results).index(name)], result),
+            "recovery": _clean(result.recovery_times(recovery["threshold"])),
             **({"integration": _clean(result.integration)} if result.integration is not None else {}),
             "lyapunov": {"computed": True} if result.V is not None else {"computed": False, "reason": result.V_note},
             **_controller_record(prep, name),
@@ -111,18 +147,17 @@ def summary(outcome: RunOutcome) -> dict:
             }
         controllers[name] = entry
     parameters: dict[str, dict[str, Any]] = {}
-    # The truth once per payload phase (one entry per phase, in time order, repeats kept).
+    # The truth once per payload phase reached (in time order; phase_starts gives their times).
     first_of_phase: np.ndarray | list[int] = np.unique(main.phase, return_index=True)[1] if main.phase.size else []
     if main.theta_hat is not None and main.theta_hat.shape[0]:
         assert main.theta_true is not None  # logged with the estimates
         for i, name in enumerate(main.parameter_names):
             parameters[name] = {
                 "true": float(main.theta_true[-1, i]),
+                "true_by_phase": [float(main.theta_true[k, i]) for k in first_of_phase],
                 "initial": float(main.theta_hat[0, i]),
                 "final": float(main.theta_hat[-1, i]),
             }
-            if len(main.event_times):
-                parameters[name]["true_by_phase"] = [float(main.theta_true[k, i]) for k in first_of_phase]
     payloads = []
     for item in prep.payloads:
         p = item.payload
@@ -155,8 +190,18 @@ def summary(outcome: RunOutcome) -> dict:
         "plant": sc.plant.model_dump(mode="json"),
         "engine": _engine_summary(prep),
         "controller_under_test": prep.controllers[0].name,
+        "metrics": {
+            "rmse": RMSE_DEFINITION,
+            "last_window": main.metrics().window,
+            "last_window_rule": (f"the run's last {HEADLINE_WINDOW:g} s (rmse_last{HEADLINE_WINDOW:g}), or its last half "
+                                 f"when it is shorter than {2 * HEADLINE_WINDOW:g} s (labelled rmse_last<seconds>)"),
+            "recovery": recovery,
+            "status": (f"ok; inaccurate: the integration error estimate is at least {INACCURATE_FRACTION:.0%} of the "
+                       "tracking (or velocity) error reported; diverged: no error metric (partial_until_divergence)"),
+        },
         "controllers": controllers,
         "parameters": parameters,
+        **({"parameter_phase_starts": [float(main.time[k]) for k in first_of_phase]} if parameters else {}),
         **_identification_summary(prep, main),
         # Everything that differs between two runs of the same scenario and seed, in one block:
         # outside it, summary.json is byte-identical (like the CSVs).
@@ -429,7 +474,7 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
 #: The MuJoCo plant's options and what each is when the scenario leaves it out (the plant's
 #: :class:`~adaptrack.engines.mujoco_plant.MujocoSettings`; ``timestep`` is ``simulation.dt``).
 _MUJOCO_DEFAULTS = {"integrator": "implicitfast", "timestep": None, "damping": None, "frictionloss": None,
-                    "ctrlrange": True, "contacts": False}
+                    "ctrlrange": None, "contacts": False}
 
 
 def shown_defaults(data: dict, prepared) -> dict:
@@ -444,7 +489,8 @@ def shown_defaults(data: dict, prepared) -> dict:
     if plant.get("engine") == "mujoco":
         for key, default in _MUJOCO_DEFAULTS.items():
             if plant.get(key) is None:
-                plant[key] = data["simulation"]["dt"] if key == "timestep" else default
+                plant[key] = (data["simulation"]["dt"] if key == "timestep"
+                              else bool(plant.get("saturation")) if key == "ctrlrange" else default)
     else:
         for key in _MUJOCO_DEFAULTS:
             plant.pop(key, None)
@@ -461,3 +507,41 @@ def shown_defaults(data: dict, prepared) -> dict:
         return value
 
     return pruned(data)
+def clipping_notes(outcome: RunOutcome) -> list[str]:
+    """The terminal's notes on the controllers whose torque the plant clipped (samples per joint)."""
+    notes = []
+    for index, (name, result) in enumerate(outcome.results.items()):
+        clipping = clipping_record(outcome.prepared.simulations[index], result)
+        clipped = {j: c for j, c in clipping.get("samples_clipped", {}).items() if c}
+        if clipped:
+            joints = ", ".join(f"{j} {c}" for j, c in clipped.items())
+            notes.append(f"{name}: torque clipped at the effort limits ({clipping['by']}), samples per joint: {joints} "
+                         f"(of {clipping['samples']})")
+    return notes
+
+
+def estimate_notes(result) -> list[str]:
+    """Notes on the final estimates: not a physical body, not identified by the run, V absent."""
+    notes = []
+    diag = result.diagnostics
+    if diag is not None and diag.pseudo_inertia_min_eig is not None and diag.pseudo_inertia_min_eig.shape[0]:
+        final = diag.pseudo_inertia_min_eig[-1]
+        for body, value in zip(diag.bodies, final):
+            if not value > 0:
+                notes.append(f"the final estimates of {body} are not a realizable rigid body "
+                             f"(pseudo-inertia eigenvalue {value:.3g} < 0)")
+    if diag is not None and result.theta_hat is not None and diag.excited_rank < result.theta_hat.shape[1]:
+        notes.append(f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
+                     "the final estimates are not identified by this run (they need not approach the truth)")
+    if result.theta_hat is not None and result.V is None and result.V_note:
+        notes.append(f"V not computed: {result.V_note}")
+    return notes
+
+
+def shown_parameters(result) -> list[int]:
+    """Indices of the estimates the terminal shows: all up to 12, else the 10 farthest from the truth at the start."""
+    p = result.theta_hat.shape[1]
+    if p <= 12:
+        return list(range(p))
+    gap = np.abs(result.theta_true[-1] - result.theta_hat[0])
+    return sorted(np.argsort(gap)[::-1][:10].tolist())

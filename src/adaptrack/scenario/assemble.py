@@ -21,7 +21,6 @@ from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, 
 from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.model.model_choice import ModelChoice, ModelKind, identified_model
 from adaptrack.model.parameters import Parameterization, ParameterSpace
-from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Payload, Robot
 from adaptrack.scenario.controller_schema import GammaGroups, ModelSpec, RelativeGain
 from adaptrack.scenario.files import ScenarioFile
@@ -278,7 +277,7 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
     if kind == "fixed_model":
         return FixedModel(model, gains, name=label)
     if kind == "computed_torque":
-        pd = pd_gains or default_gains(Dynamics(models[0]).mass_matrix(q0), gains)
+        pd = pd_gains or default_gains(gains)
         return ComputedTorque(model, gains, pd, name=label)
     if kind == "pd_gravity":
         return PDGravity(model, gains, pd_gains, name=label)

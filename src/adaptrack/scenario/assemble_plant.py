@@ -8,6 +8,7 @@ checked against the robot, as the keywords of :class:`~adaptrack.sim.simulation.
 
 from __future__ import annotations
 
+
 import numpy as np
 
 from adaptrack.engines.plants import PlantOptionError, PlantRequest, plant_entry
@@ -86,3 +87,5 @@ def realism_field(message: str) -> str:
         if key in message:
             return field_name
     return "simulation"
+
+

@@ -25,13 +25,7 @@ from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, S
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Robot, load_robot
 from adaptrack.outputs.run_outputs import (
-    csv_name,
-    estimate_output_bytes,
-    lesson_csv,
-    open_run_folder,
-    phase_table,
     summary,
-    write_outputs,
 )
 from adaptrack.scenario.assemble import (
     pd_gains_of,
@@ -54,14 +48,7 @@ __all__ = [
     "PreparedRun",
     "RunOutcome",
     "check_sample_count",
-    "csv_name",
-    "estimate_output_bytes",
-    "lesson_csv",
-    "open_run_folder",
-    "phase_table",
     "prepare",
-    "summary",
-    "write_outputs",
 ]
 
 
@@ -153,7 +140,15 @@ class PreparedRun:
         refine = self.refine[index] if index < len(self.refine) else None
         if isinstance(refine, str) or refine is None:
             return {"absent": refine or "not prepared from a scenario"}
-        return integration_accuracy(refine, result, progress=check, exclusive=exclusive)
+        return integration_accuracy(refine, result, progress=check, exclusive=exclusive, floor=self.accuracy_floor())
+
+    def accuracy_floor(self) -> tuple[float, float]:
+        """The estimate's floors [rad, rad/s]: 1e-8 of the desired motion's amplitude in q and in q̇ (at least 1e-9)."""
+        from adaptrack.sim.accuracy import ACCURACY_FLOOR
+        from adaptrack.sim.results import motion_amplitude
+
+        q_d, dq_d, _ = self.trajectory.sample(np.linspace(0.0, self.file.scenario.simulation.duration, 10_001))
+        return (max(ACCURACY_FLOOR, 1e-8 * motion_amplitude(q_d)), max(ACCURACY_FLOOR, 1e-8 * motion_amplitude(dq_d)))
 
 
 @dataclass
@@ -285,8 +280,13 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     trajectory = resolve_trajectory(file, nv, robot, optimize=optimize)
     q0 = _vector(file, "robot.initial_q", spec.initial_q, nv)
     dq0 = _vector(file, "robot.initial_dq", spec.initial_dq, nv)
+    # The start on the desired trajectory unless the scenario sets it (each of q0, dq0 apart): no
+    # start-up transient in the metrics that the controllers did not cause.
+    start_q, start_dq, _ = trajectory.evaluate(0.0)
     if q0 is None:
-        q0 = trajectory.evaluate(0.0)[0]
+        q0 = np.array(start_q, dtype=float)
+    if dq0 is None:
+        dq0 = np.array(start_dq, dtype=float)
     dynamics = Dynamics(robot.model)
     gains = resolve_gains(file, nv, dynamics.mass_matrix(q0))
     messages: list[str] = []
@@ -337,8 +337,8 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
             )
         except AdaptrackError as exc:
             raise err(realism_field(str(exc)), str(exc)) from None
-    messages += _step_checks(file, simulations, trajectory, q0, dq0)
     refine = [_refiner(file, robot, sim.controller, trajectory, payloads, q0, dq0, realism) for sim in simulations]
+    messages += _step_checks(file, simulations, trajectory, q0, dq0, refine)
     messages += _sampling_warnings(file, dynamics.mass_matrix(q0), gains)
     if sc.outputs.lesson_csv and (nv != 1 or main.n_states == 0):
         raise err("outputs.lesson_csv", "the lesson layout needs a 1-DOF robot and an adaptive controller")
@@ -368,25 +368,27 @@ def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq
     return refine
 
 
-def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0) -> list[str]:
-    """The RK4 step against each controller's closed loop on the plant (every payload phase).
+def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0, refine) -> list[str]:
+    """The RK4 step against each controller's closed loop along the run (every payload phase).
 
-    Refuses (``controller.gains.K_D`` or ``compare.<i>``) when RK4 is unstable for a damped mode,
-    and returns the warnings of the too-coarse ones.
+    Refuses (``controller.gains.K_D`` or ``compare.<i>``) when RK4 is unstable for a damped mode
+    anywhere along the run, naming the step that works. Returns stiffness warnings only for the
+    controllers whose run gets no integration-accuracy estimate (``refine`` a reason string):
+    the others' accuracy is measured after the run (:mod:`adaptrack.sim.accuracy`).
     """
     from adaptrack.sim.step_check import check_closed_loop_step
 
-    dt = file.scenario.simulation.dt
+    sim_spec = file.scenario.simulation
+    dt = sim_spec.dt
     messages = []
     for i, sim in enumerate(simulations):
         where = "controller.gains" if i == 0 else f"compare.{i - 1}"
-        start_dq = np.zeros_like(q0) if dq0 is None else dq0
+        estimated = i < len(refine) and callable(refine[i])
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StiffnessWarning)
             try:
-                check_closed_loop_step(
-                    dt, sim.controller, sim.plant, trajectory, q0, start_dq, context=sim.controller.name
-                )
+                check_closed_loop_step(dt, sim.controller, sim.plant, trajectory, q0, dq0, duration=sim_spec.duration,
+                                       warn=not estimated, context=sim.controller.name)
             except StiffnessError as exc:
                 raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
         messages += [f"{file.path}: {where}: {w.message}" for w in caught]

@@ -100,7 +100,7 @@ class RobotSpec(Strict):
     locked_joints: list[str] | None = Field(None, description="joints to lock (default: the arm's)")
     lock_positions: dict[str, Real] = Field(default_factory=dict, description="[rad] or [m]")
     initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
-    initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default 0")
+    initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default q̇_d(0) (on the desired trajectory)")
     end_effector: Text | None = Field(None, description="tool frame for paths (default: the arm's)")
 
     _check_finite = field_validator("lock_positions", "initial_q", "initial_dq")(finite)
@@ -343,6 +343,11 @@ class OutputsSpec(Strict):
     lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0
+    recovery_fraction: Annotated[Real, Field(gt=0, le=1, description=(
+        "recovery after a payload event: |e| back within this fraction of the desired motion's amplitude "
+        "(the same threshold for every controller)"))] = 0.05
+    recovery_tolerance: Annotated[Real, Field(gt=0, description=(
+        "[rad] an absolute recovery threshold on |e| instead of recovery_fraction"))] | None = None
 
 
 class Scenario(Strict):

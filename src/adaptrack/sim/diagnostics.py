@@ -7,6 +7,8 @@ within the identifiable and the excited subspaces, and the pseudo-inertia of eve
 
 from __future__ import annotations
 
+import math
+
 from typing import cast
 
 import numpy as np
@@ -15,7 +17,7 @@ from adaptrack.control import SlotineLi
 from adaptrack.model.regressor import Dynamics
 from adaptrack.sim.results import Diagnostics, Result
 
-__all__ = ["compute_diagnostics"]
+__all__ = ["clipping_record", "compute_diagnostics"]
 
 
 def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostics | None:
@@ -138,3 +140,35 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         information_matrix=weighted,
         physical_note=physical_note,
     )
+
+
+def clipping_record(sim, result) -> dict:
+    """How often the plant clipped the torque at the effort limits, per joint (samples of the log).
+
+    The Pinocchio plant clips only with ``plant.saturation``; the MuJoCo plant at its motors'
+    ``ctrlrange`` (by default only with ``plant.saturation`` too). A sample of joint j counts when
+    the applied torque sits at the limit and differs from the command.
+
+    Returns:
+        ``{"clips": False}`` for a plant that never clips, else ``{"clips": True, "by": ...,
+        "limits": {joint: N m}, "samples_clipped": {joint: count}, "samples": N}``.
+    """
+    external = getattr(sim, "external_plant", None)
+    if external is not None:
+        limits = np.asarray(getattr(external, "torque_limits", np.full(len(result.joint_names), np.inf)), float)
+        by = "the MuJoCo motors' ctrlrange" if external.engine == "mujoco" else f"{external.label} motor limits"
+    elif getattr(sim, "saturation", False):
+        limits, by = np.asarray(sim.torque_limits, float), "plant.saturation"
+    else:
+        return {"clips": False}
+    if not np.any(np.isfinite(limits)):
+        return {"clips": False}
+    names = list(result.joint_names)
+    counts = np.zeros(len(names), dtype=np.int64)
+    if result.tau_command is not None and result.time.size:
+        tau, command = np.asarray(result.tau), np.asarray(result.tau_command)[: result.time.size]
+        at_limit = np.abs(tau) >= limits * (1 - 1e-12)
+        counts = np.count_nonzero(at_limit & (tau != command), axis=0)
+    return {"clips": True, "by": by,
+            "limits": {j: (float(v) if math.isfinite(v) else None) for j, v in zip(names, limits)},
+            "samples_clipped": {j: int(c) for j, c in zip(names, counts)}, "samples": int(result.time.size)}

@@ -20,12 +20,44 @@ from adaptrack.io.atomic import atomic_write_by, atomic_write_bytes
 from adaptrack.io.tables import csv_bytes
 from adaptrack.sim import signals as run_signals
 
-__all__ = ["Diagnostics", "Metrics", "Result"]
+__all__ = ["HEADLINE_WINDOW", "RMSE_DEFINITION", "Diagnostics", "Metrics", "Result", "headline_window",
+           "motion_amplitude"]
+
+#: The final window of the headline metric (``rmse_last5``) [s], for runs of at least twice its length.
+HEADLINE_WINDOW = 5.0
+#: How every RMSE of the toolkit averages (summary.json, the terminal, the report, docs).
+RMSE_DEFINITION = ("RMSE = sqrt(mean over the samples k and the joints j of e_j(t_k)^2) [rad], e = q - q_d; "
+                   "the samples of the span (every logged step), every joint weighted alike")
+
+
+def headline_window(duration: float) -> float:
+    """The final window [s] of the headline metric: :data:`HEADLINE_WINDOW`, or half the run when it is shorter than twice that.
+
+    A 3 s run's "last 5 s" would silently be the whole run; its window is the last 1.5 s,
+    and the metric is labelled so (``rmse_last1.5``); the half is rounded to 3 digits.
+    """
+    duration = float(duration)
+    if duration >= 2 * HEADLINE_WINDOW:
+        return HEADLINE_WINDOW
+    return float(f"{duration / 2:.3g}")  # a run of 3 s logged to 2.9995 s (dt = 3.5 ms): 1.5 s
+
+
+def motion_amplitude(q_d: np.ndarray) -> float:
+    """The desired motion's amplitude [rad]: the largest half peak-to-peak over the joints, ``q_d`` shape (N, nv)."""
+    q_d = np.asarray(q_d, dtype=float)
+    if q_d.size == 0:
+        return 0.0
+    return float(np.max((np.max(q_d, axis=0) - np.min(q_d, axis=0)) / 2))
+
+
 
 
 @dataclass(frozen=True)
 class Metrics:
     """Tracking metrics of a run.
+
+    Every RMSE is :data:`RMSE_DEFINITION`: the mean of :math:`e_j(t_k)^2` over the samples and
+    the joints alike, then the square root.
 
     Attributes:
         rmse: Root-mean-square position error over all samples and joints [rad].
@@ -43,16 +75,20 @@ class Metrics:
     max_abs_error: float
     window: float
 
+    @property
+    def last_key(self) -> str:
+        """``rmse_last5`` (or ``rmse_last1.5`` for a 1.5 s window: labelled by its length)."""
+        return f"rmse_last{self.window:g}"
+
     def as_dict(self, joint_names) -> dict:
-        """JSON-ready dictionary."""
+        """JSON-ready dictionary (the final window's length under ``last_window``)."""
         return {
             "rmse": self.rmse,
-            "rmse_last5" if self.window == 5.0 else f"rmse_last{self.window:g}": self.rmse_last,
+            self.last_key: self.rmse_last,
+            "last_window": self.window,
             "max_abs_error": self.max_abs_error,
             "rmse_per_joint": dict(zip(joint_names, map(float, self.rmse_per_joint))),
-            "rmse_last5_per_joint" if self.window == 5.0 else "rmse_last_per_joint": dict(
-                zip(joint_names, map(float, self.rmse_last_per_joint))
-            ),
+            f"{self.last_key}_per_joint": dict(zip(joint_names, map(float, self.rmse_last_per_joint))),
         }
 
 
@@ -241,9 +277,16 @@ class Result:
         """Rows of the samples with ``t0 <= t < t1`` (the times increase: one contiguous range)."""
         return int(np.searchsorted(self.time, t0, "left")), int(np.searchsorted(self.time, t1, "left"))
 
-    def metrics(self, window: float = 5.0) -> Metrics:
-        """Tracking metrics; the final window covers samples with ``t >= t_end - window``."""
+    def metrics(self, window: float | None = None) -> Metrics:
+        """Tracking metrics; the final window covers samples with ``t >= t_end - window``.
+
+        Args:
+            window: The final window [s] (default :func:`headline_window` of the run's length:
+                5 s, or half a run shorter than 10 s).
+        """
         n = self.time.size
+        if window is None:
+            window = headline_window(float(self.time[-1] - self.time[0]) if n else 0.0)
         rmse, per_joint = _rmse_rows(self.e, 0, n)
         first = int(np.searchsorted(self.time, self.time[-1] - window - 1e-9, "left")) if n else 0
         rmse_last, per_joint_last = _rmse_rows(self.e, first, n)
@@ -268,18 +311,22 @@ class Result:
         total, per_joint = _rmse_rows(self.tau, 0, self.time.size)
         return {"torque_rms": total, "torque_rms_per_joint": dict(zip(self.joint_names, map(float, per_joint)))}
 
-    def recovery_times(self, *, factor: float = 2.0, window: float = 1.0, floor: float = 1e-6) -> list[dict]:
-        r"""Recovery after each payload event: time until the error is back within ``factor`` x its level before.
+    def recovery_times(self, threshold: float) -> list[dict]:
+        r"""Recovery after each payload event: time until :math:`\|e\|` is back within ``threshold``, for good.
 
-        The level before an event is the RMS of :math:`\|e\|` over the ``window`` seconds before it
-        (within the previous phase), floored at ``floor`` [rad] so that an exact tracker's
-        rounding-level error does not make recovery unreachable. Recovered at the first instant
-        after the event from which :math:`\|e\|` stays below ``factor`` x that level until the
-        next event (or the end of the run).
+        ``threshold`` [rad] is the same for every controller of a scenario (a fraction of the
+        desired motion's amplitude, or an absolute tolerance: :func:`recovery_threshold`), so
+        the times rank the controllers. Recovered at the first instant after the event from
+        which :math:`\|e\|` (the Euclidean norm over the joints) stays within the threshold to
+        the end of the phase the event starts (the next event, or the end of the run); a
+        controller never outside it after the event has recovered in 0 s, one that never gets
+        back within it (or only at the phase's last sample) has not recovered.
 
         Returns:
-            One entry per event reached: ``t_event``, ``level_before`` [rad], ``threshold`` [rad],
-            ``recovery_time`` [s] after the event, or ``None`` with ``"recovered": False``.
+            One entry per event reached: ``t_event``, ``t_phase_end`` [s], ``threshold`` [rad],
+            ``level_before`` (RMS of :math:`\|e\|` over the second before the event) [rad],
+            ``peak`` (largest :math:`\|e\|` in the phase) [rad], ``recovered`` and
+            ``recovery_time`` [s] after the event (``None`` when not recovered).
         """
         if not self.time.size:
             return []
@@ -295,13 +342,13 @@ class Result:
         out = []
         for i, t_event in enumerate(events):
             start = events[i - 1] if i else 0.0
-            before = (self.time >= max(start, t_event - window)) & (self.time < t_event)
-            level = max(float(np.sqrt(np.mean(norm[before] ** 2))) if before.any() else 0.0, floor)
+            before = (self.time >= max(start, t_event - 1.0)) & (self.time < t_event)
+            level = float(np.sqrt(np.mean(norm[before] ** 2))) if before.any() else None
             stop = events[i + 1] if i + 1 < len(events) else end + 1e-9
             after = np.flatnonzero((self.time >= t_event) & (self.time < stop))
-            threshold = factor * level
             above = np.flatnonzero(norm[after] > threshold)
-            entry: dict[str, Any] = {"t_event": t_event, "level_before": level, "threshold": threshold}
+            entry: dict[str, Any] = {"t_event": t_event, "t_phase_end": min(stop, end), "threshold": float(threshold),
+                     "level_before": level, "peak": float(np.max(norm[after])) if after.size else None}
             if above.size == 0:
                 entry.update(recovered=True, recovery_time=0.0)
             elif above[-1] + 1 < after.size:

@@ -82,8 +82,9 @@ class Simulation:
         payloads: Scheduled payloads of the true plant.
         q0: Initial positions (default: the desired position at t = 0).
         dq0: Initial velocities (default: zero).
-        check_stiffness: Check dt against the fastest mode of this closed loop (plant of every
-            payload phase, this controller), warn / refuse: see
+        check_stiffness: Check dt against the fastest modes of this closed loop along the run
+            (the desired trajectory sampled, the plant of every payload phase, this controller
+            with its initial estimates and at the truth), warn / refuse: see
             :func:`~adaptrack.sim.step_check.check_closed_loop_step`.
         lyapunov: Compute V along the run when the truth lies in the controller's
             parameterization in the identifiable sense (else :attr:`Result.V_note` says why).
@@ -175,7 +176,7 @@ class Simulation:
             from adaptrack.sim.step_check import check_closed_loop_step
 
             self.step_report = check_closed_loop_step(self.dt, controller, self.plant, trajectory, self.q0, self.dq0,
-                                                      context=controller.name)
+                                                      duration=self.duration, context=controller.name)
 
     def _configure_realism(self, mode, control_rate, integrator, saturation, sensor_noise, torque_noise, seed):
         if mode not in ("continuous", "sampled"):

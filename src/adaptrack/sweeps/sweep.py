@@ -198,7 +198,7 @@ def run_one(base: str, overrides: list[str]) -> dict:
             # time), unless the sweep's own `set` asks for them (its overrides come after)
             outcome = prepare(load_scenario(base, [SWEEP_RUN_DEFAULT, *overrides])).execute(threads=1)
         for name, result in outcome.results.items():
-            metrics = result.metrics()
+            metrics = result.metrics(5.0)  # the column's name is the sweep schema's: always the last 5 s (or all)
             row[f"{name}.rmse"] = metrics.rmse
             row[f"{name}.rmse_last5"] = metrics.rmse_last
             row[f"{name}.max_abs_error"] = metrics.max_abs_error

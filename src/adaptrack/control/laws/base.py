@@ -164,6 +164,13 @@ class AdaptationLaw(ABC):
         """Initial internal states, shape (n_internal,)."""
         return np.zeros(self.n_internal)
 
+    def initial_internal_at(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Initial internal states for a run starting at ``q`` [rad], ``dq`` [rad/s], shape (n_internal,).
+
+        Default: :meth:`initial_internal` (laws whose filters depend on the start override it).
+        """
+        return self.initial_internal()
+
     def gain_times(self, ctx: LawContext, vector: np.ndarray) -> np.ndarray:
         r"""Apply the law's current adaptation gain to ``vector``.
 

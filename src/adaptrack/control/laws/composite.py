@@ -33,8 +33,8 @@ the gain stays bounded by :math:`k_0` (Slotine & Li's bounded-gain forgetting); 
 Internal states (appended after :math:`\hat\phi`, integrated by the simulation's RK4):
 :math:`[Y_{p,f}\bar P,\ Y_{b,f}\bar P,\ \tau_f,\ P]` with :math:`\bar P = [P_\phi\ |\ \theta_k]`
 (the known part's filtered torque rides along as one extra column), zero at t = 0 except
-:math:`P(0) = \Gamma`. Zero filter states are exact for a start at rest (:math:`\dot q(0) = 0`);
-otherwise the prediction error has a transient :math:`\propto e^{-\lambda_f t}`.
+:math:`P(0) = \Gamma` and, for a start in motion, :math:`Y_{p,f}(0) = Y_p(q_0, \dot q_0)\bar P`
+(:meth:`Composite.initial_internal_at`): then :math:`\tau_f = W\theta` holds exactly from t = 0.
 
 The filter's torque input is the torque the plant *receives*: the commanded torque, or its
 clipped value when the controller is saturation aware (:class:`~adaptrack.control.SlotineLi`
@@ -149,6 +149,21 @@ class Composite(AdaptationLaw):
     def initial_internal(self) -> np.ndarray:
         x = np.zeros(self.n_internal)
         x[self._slices[3]] = self.gamma.reshape(-1)
+        return x
+
+    def initial_internal_at(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        r"""The filters started consistent with a start at ``q``, ``dq``: :math:`Y_{p,f}(0) = Y_p(q_0, \dot q_0)\bar P`.
+
+        Then :math:`W(0) = 0 = \tau_f(0)`, so :math:`\tau_f = W\theta` holds from t = 0 (its error
+        obeys :math:`\dot\delta = -\lambda_f\delta`) and :math:`\varepsilon = WP_\phi\tilde\phi`
+        exactly: no prediction-error transient for a start in motion. At rest it is
+        :meth:`initial_internal` (zeros).
+        """
+        x = self.initial_internal()
+        dq = np.asarray(dq, dtype=float)
+        if np.any(dq != 0.0):
+            Yp_aug, _ = self._instant(np.asarray(q, dtype=float), dq)
+            x[self._slices[0]] = Yp_aug.reshape(-1)
         return x
 
     def gain_matrix(self, internal: np.ndarray) -> np.ndarray:
