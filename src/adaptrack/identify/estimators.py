@@ -28,6 +28,7 @@ with unit-norm columns, which does not depend on the parameters' units).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -71,7 +72,7 @@ class LeastSquares:
 
 def _solve(W: np.ndarray, y: np.ndarray):
     r = W.shape[1]
-    R_aug = np.linalg.qr(np.column_stack([W, y]), mode="r")
+    R_aug = cast(np.ndarray, np.linalg.qr(np.column_stack([W, y]), mode="r"))  # mode="r" returns R alone
     R, z = R_aug[:r, :r], R_aug[:r, r]
     residual = float(abs(R_aug[r, r])) if R_aug.shape[0] > r else 0.0
     phi = np.linalg.solve(R, z) if r else np.zeros(0)
@@ -81,7 +82,7 @@ def _solve(W: np.ndarray, y: np.ndarray):
 def triangular(W: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """``(R, z, rho)``: the QR factor of ``W``, :math:`Q^Ty` and the residual norm, from one QR of ``[W y]``."""
     r = W.shape[1]
-    R_aug = np.linalg.qr(np.column_stack([W, y]), mode="r")
+    R_aug = cast(np.ndarray, np.linalg.qr(np.column_stack([W, y]), mode="r"))  # mode="r" returns R alone
     residual = float(abs(R_aug[r, r])) if R_aug.shape[0] > r else 0.0
     return R_aug[:r, :r], R_aug[:r, r], residual
 

@@ -71,7 +71,7 @@ def identification_dict(result) -> dict:
     bodies = {}
     for i, label in enumerate(problem.body_labels):
         sl = problem.body_slices[i]
-        entry = {"least_squares": body_summary(result.x_ls[sl])}
+        entry: dict[str, object] = {"least_squares": body_summary(result.x_ls[sl])}
         if consistent is not None:
             entry["consistent"] = body_summary(consistent.x[sl])
         entry["frame"] = problem.payload_frame if problem.payload_frame else f"joint frame of {robot.joint_names[problem.unknown_bodies[i]]}"

@@ -19,6 +19,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -234,7 +235,8 @@ def read_log(
                 )
             if table[c] is None:
                 raise LogError(f"{path}: column '{c}' is not numeric")
-    data = {key: np.column_stack([table[c] for c in cols]) for key, cols in wanted.items()}
+    data = {key: np.column_stack([cast(np.ndarray, table[c]) for c in cols])  # each checked not None above
+            for key, cols in wanted.items()}
     time = data["time"][:, 0]
     rows = time.size
     used = np.column_stack([data[k] for k in data])

@@ -7,6 +7,7 @@ import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -24,6 +25,9 @@ from adaptrack.identify.log import ColumnMap, LogError, read_log
 from adaptrack.identify.problem import Base, Friction, Problem, structural_base
 from adaptrack.identify.processing import Processed, Processing, process
 from adaptrack.model.identifiability import random_states
+
+if TYPE_CHECKING:
+    from adaptrack.model.robots import Robot
 
 __all__ = ["ESTIMATORS", "Identification", "LogFit", "identify_logs"]
 
@@ -82,7 +86,7 @@ class Identification:
         relative_error: ‖τ−τ̂‖/‖τ‖ over the identification logs, per estimate.
     """
 
-    robot: object
+    robot: Robot
     problem: Problem
     base: Base
     processing: Processing
@@ -103,7 +107,8 @@ class Identification:
 
     def theta(self, which: str = "best") -> np.ndarray:
         """Every body's ten parameters (joint frames) of an estimate, shape (10 n,)."""
-        x = self.x if which == "best" else (self.x_ls if which == "least_squares" else self.consistent.x)
+        x = self.x if which == "best" else (
+            self.x_ls if which == "least_squares" else self.consistent.x)  # type: ignore[union-attr]  # None: raises
         return self.problem.full_theta(x)
 
     def write(self, out: str | os.PathLike, *, plots: bool = True, folder=None) -> Path:
@@ -177,7 +182,7 @@ def identify_logs(
     t = _time.perf_counter()
     for role, paths in (("identification", logs), ("validation", validate)):
         for path in paths:
-            log = read_log(path, robot.joint_names, columns, robot_name=robot.name)
+            log = read_log(Path(path), robot.joint_names, columns, robot_name=robot.name)
             processed_logs.append((role, process(log, processing)))
     timings["read_and_process"] = _time.perf_counter() - t
     blocks = []

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -113,7 +114,7 @@ class Base:
     def terms(self, k: int, names: Sequence[str]) -> dict[str, float]:
         """Parameter name -> coefficient in base parameter ``k``."""
         row = self.K[k]
-        return {names[i]: float(row[i]) for i in np.flatnonzero(row)}
+        return {names[int(i)]: float(row[i]) for i in np.flatnonzero(row)}
 
 
 class Problem:
@@ -286,7 +287,7 @@ def _qr_columns(W: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray
     alive = norms > 1e-12 * scale
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
-    R = np.linalg.qr(Wn, mode="r")
+    R = cast(np.ndarray, np.linalg.qr(Wn, mode="r"))  # mode="r" returns R alone
     diag = np.zeros(W.shape[1])
     m = min(R.shape)
     diag[:m] = np.abs(np.diag(R))[:m]

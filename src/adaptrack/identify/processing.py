@@ -68,7 +68,8 @@ class Processing:
 
     def as_dict(self, rate: float | None = None) -> dict:
         """The options as recorded (with the edge samples resolved at ``rate``)."""
-        out = {"cutoff_hz": self.cutoff, "order": int(self.order), "filter": "butterworth, zero-phase (sosfiltfilt)"
+        out: dict[str, object] = {
+               "cutoff_hz": self.cutoff, "order": int(self.order), "filter": "butterworth, zero-phase (sosfiltfilt)"
                if self.cutoff else "none", "decimate": int(self.decimate),
                "differentiation": "4th-order central differences (ddq from the filtered dq; dq from q if not logged)"}
         out["edge_samples"] = self.edge_samples(rate) if rate is not None else self.edge
