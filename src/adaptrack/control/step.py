@@ -28,6 +28,7 @@ from adaptrack.errors import InvalidParameter
 
 if TYPE_CHECKING:
     from adaptrack.control.base import Controller
+    from adaptrack.control.trajectories import Trajectory
 
 __all__ = ["SampledController", "StepController"]
 
@@ -110,6 +111,15 @@ class StepController:
         first_call_time: Time of the first :meth:`step` call [s] (it may load compiled kernels).
         worst_call_time: The longest :meth:`step` call after the first [s].
     """
+
+    controller: Controller
+    trajectory: Trajectory
+    control_rate: float
+    _digital: SampledController
+    adaptation_integrator: str
+    timing: bool
+    nv: int
+    state: np.ndarray
 
     def __init__(self, controller: Controller, trajectory, control_rate: float, *,
                  adaptation_integrator: str = "euler", timing: bool = True):
