@@ -480,8 +480,9 @@ def run_compiler(command: list[str], partial: Path, marker: Path) -> tuple[int, 
     finally:
         if supervisor in _SUPERVISORS:
             _SUPERVISORS.remove(supervisor)
-    if getattr(supervisor, "stopped", None):
-        raise BuildStopped(supervisor.stopped)
+    stopped = getattr(supervisor, "stopped", None)
+    if stopped:
+        raise BuildStopped(stopped)
     return supervisor.returncode, stderr
 
 
@@ -511,7 +512,7 @@ def stop_builds(signum: int = 15) -> None:
     import signal
 
     for supervisor in list(_SUPERVISORS):
-        supervisor.stopped = signum
+        supervisor.stopped = signum  # type: ignore[attr-defined]  # a mark on the Popen, read with getattr
         try:
             supervisor.send_signal(signal.SIGTERM)
         except OSError:

@@ -67,6 +67,7 @@ class Bridge:
     (C-contiguous float64) by address; see ``_native.cpp`` for what each does.
     """
 
+    _general_loop: Any
     _rk4_loop: Any  # the loops' ctypes functions, set from ``signatures`` in __init__
     _sampled_loop: Any
     _scalar_loop: Any
