@@ -107,9 +107,9 @@ class ModelChoice:
             return (scaled_model(model, self.factor),)
         if self.kind is ModelKind.PERTURBED:
             return (perturbed_model(model, self.relative, self.seed),)
+        assert self.urdf is not None  # the urdf and identified kinds name their file (checked at construction)
         if self.kind is ModelKind.IDENTIFIED:
             return (identified_model(robot, self.urdf),)
-        assert self.urdf is not None  # the urdf kind names its file
         return (_urdf_model(robot, self.urdf),)
 
 

@@ -226,7 +226,9 @@ def _model_choice(file: ScenarioFile, spec) -> ModelChoice:
     if spec.perturbed is not None:
         return ModelChoice(ModelKind.PERTURBED, relative=spec.perturbed.relative, seed=spec.perturbed.seed)
     kind = ModelKind.IDENTIFIED if spec.identified is not None else ModelKind.URDF
-    path = Path(spec.identified if spec.identified is not None else spec.urdf).expanduser()
+    source = spec.identified if spec.identified is not None else spec.urdf
+    assert source is not None  # ModelSpec holds exactly one of scaled, perturbed, urdf, identified
+    path = Path(source).expanduser()
     return ModelChoice(kind, urdf=(path if path.is_absolute() else file.base_dir / path).resolve())
 
 
