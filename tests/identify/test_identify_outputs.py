@@ -84,9 +84,9 @@ def test_payload_block_vendor_load_and_truth(payload_folder, logs):
     load = json.loads((payload_folder / "load.json").read_text())
     assert abs(load["mass_kg"] - truth.mass) < 1e-3 * truth.mass
     np.testing.assert_allclose(load["com_m"], truth.com, atol=1e-4)
-    I = np.array(load["franka_setLoad"]["load_inertia_column_major"]).reshape(3, 3).T
-    assert np.allclose(I, I.T) and np.all(np.linalg.eigvalsh(I) > 0)
-    assert load["ur_set_target_payload"]["inertia"][:3] == [I[0, 0], I[1, 1], I[2, 2]]
+    Ic = np.array(load["franka_setLoad"]["load_inertia_column_major"]).reshape(3, 3).T
+    assert np.allclose(Ic, Ic.T) and np.all(np.linalg.eigvalsh(Ic) > 0)
+    assert load["ur_set_target_payload"]["inertia"][:3] == [Ic[0, 0], Ic[1, 1], Ic[2, 2]]
     # the scenario block is a valid payloads entry
     block = (payload_folder / "scenario_block.yaml").read_text()
     from ruamel.yaml import YAML

@@ -98,9 +98,9 @@ def _write_model(w: DataWriter, name: str, model) -> None:
         placement = model.jointPlacements[i]
         placements.extend([*np.asarray(placement.rotation).reshape(-1), *np.asarray(placement.translation)])
         inertia = model.inertias[i]
-        I = np.asarray(inertia.inertia)  # about the centre of mass
-        inertias.extend([inertia.mass, *np.asarray(inertia.lever), I[0, 0], I[1, 0], I[1, 1], I[2, 0], I[2, 1],
-                         I[2, 2]])
+        Ic = np.asarray(inertia.inertia)  # about the centre of mass
+        inertias.extend([inertia.mass, *np.asarray(inertia.lever), Ic[0, 0], Ic[1, 0], Ic[1, 1], Ic[2, 0], Ic[2, 1],
+                         Ic[2, 2]])
     w.begin("model", name)
     w.integers("nv", model.nv)
     w.integers("parents", [model.parents[i] for i in range(1, model.njoints)])

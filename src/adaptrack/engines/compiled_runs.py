@@ -281,8 +281,9 @@ def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOu
 
 
 def run_compiled_general_sampled(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
-    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`; ``bridge`` as
-    for :func:`run_compiled_general`).
+    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`).
+
+    ``bridge`` as for :func:`run_compiled_general`.
     """
     workspace, x0, states, torques, commands = _sampled_start(problem)
     loop = general_loop_for(problem.controller, workspace)

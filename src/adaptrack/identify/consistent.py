@@ -62,11 +62,11 @@ class MissingSolver(AdaptrackError):
 
 @dataclass
 class ConsistentFit:
-    """A physically consistent estimate.
+    r"""A physically consistent estimate.
 
     Attributes:
         x: The unknowns, shape (p,).
-        relative_error: :math:`\\|\\tau - \\hat\\tau\\|/\\|\\tau\\|` on the identification logs (set by the pipeline;
+        relative_error: :math:`\|\tau - \hat\tau\|/\|\tau\|` on the identification logs (set by the pipeline;
             the solver's own is relative to the unknown part of the torque).
         min_eigenvalues: Smallest pseudo-inertia eigenvalue per unknown body, shape (b,).
         solver: ``"CLARABEL"``, ``"SCS"`` or ``"log-cholesky"``.
@@ -87,20 +87,20 @@ class ConsistentFit:
 def consistent_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray, residual_floor: float,
                    y_norm: float, *, prior: str | None = None, distance: str = "logdet", weight: float = 1e-3,
                    margin: float = 1e-6, mass_bounds: float | None = None, solver: str | None = None) -> ConsistentFit:
-    """The LMI-constrained fit (cvxpy).
+    r"""The LMI-constrained fit (cvxpy).
 
     Args:
         problem: The problem (its ``prior`` is the URDF's values).
         K: Base map, shape (r, p).
         R, z: Triangular factor and :math:`Q^Ty` of the base regressor, (r, r) and (r,).
-        residual_floor: :math:`\\rho`, the least-squares residual norm.
-        y_norm: :math:`\\|y\\|`.
+        residual_floor: :math:`\rho`, the least-squares residual norm.
+        y_norm: :math:`\|y\|`.
         prior: ``"urdf"`` or ``None``.
         distance: One of :data:`PRIOR_DISTANCES`.
-        weight: :math:`\\lambda`.
-        margin: :math:`\\epsilon` [kg, kg m^2] of :math:`J \\succeq \\epsilon 1`.
+        weight: :math:`\lambda`.
+        margin: :math:`\epsilon` [kg, kg m^2] of :math:`J \succeq \epsilon 1`.
         mass_bounds: Relative bound: each unknown body's mass within
-            :math:`(1 \\pm b)` times the URDF's (``None``: only :math:`m \\ge 0` via the LMI).
+            :math:`(1 \pm b)` times the URDF's (``None``: only :math:`m \ge 0` via the LMI).
         solver: ``"CLARABEL"`` (default, SCS on failure) or ``"SCS"``.
 
     Raises:
@@ -182,7 +182,7 @@ def consistent_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray
 
 
 def _relative_error(A, b, x, floor, y_norm) -> float:
-    """:math:`\\|y - Wx\\|/\\|y\\|` from the triangular form: :math:`\\sqrt{\\|Ax - b\\|^2 + \\rho^2}/\\|y\\|`."""
+    r""":math:`\|y - Wx\|/\|y\|` from the triangular form: :math:`\sqrt{\|Ax - b\|^2 + \rho^2}/\|y\|`."""
     return float(np.sqrt(np.sum((A @ x - b) ** 2) + floor**2) / max(y_norm, 1e-300))
 
 
@@ -200,7 +200,7 @@ def _cholesky_params(J: np.ndarray) -> np.ndarray:
 
 
 def _from_cholesky(alpha: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Ten parameters of :math:`J = LL^T + \\epsilon 1` (positive definite for every ``alpha``)."""
+    r"""Ten parameters of :math:`J = LL^T + \epsilon 1` (positive definite for every ``alpha``)."""
     rows, cols = _tril()
     L = np.zeros((4, 4))
     values = np.array(alpha, float)
@@ -212,13 +212,13 @@ def _from_cholesky(alpha: np.ndarray, margin: float = 0.0) -> np.ndarray:
 
 def payload_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray, residual_floor: float,
                 y_norm: float, x_ls: np.ndarray, *, margin: float = 1e-6) -> ConsistentFit:
-    """The payload as a rigid body by construction (log-Cholesky), fitted by nonlinear least squares.
+    r"""The payload as a rigid body by construction (log-Cholesky), fitted by nonlinear least squares.
 
     Args:
         problem: A payload-only problem.
         K, R, z, residual_floor, y_norm: As for :func:`consistent_fit`.
         x_ls: The least-squares estimate (full vector), the starting point once made physical.
-        margin: :math:`\\epsilon` [kg, kg m^2]: the pseudo-inertia is at least this times the identity.
+        margin: :math:`\epsilon` [kg, kg m^2]: the pseudo-inertia is at least this times the identity.
     """
     from scipy.optimize import least_squares as nonlinear_least_squares
 

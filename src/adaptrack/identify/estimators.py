@@ -37,7 +37,7 @@ __all__ = ["LeastSquares", "least_squares", "triangular", "unexcited"]
 
 @dataclass
 class LeastSquares:
-    """A least-squares fit on the base parameters.
+    r"""A least-squares fit on the base parameters.
 
     Attributes:
         phi: Estimates, shape (r,).
@@ -51,8 +51,8 @@ class LeastSquares:
         block: Samples per block of the covariance estimate (1: white residuals).
         R: Triangular factor of the (weighted) :math:`W_b`, shape (r, r).
         z: :math:`Q^T y` (weighted), shape (r,).
-        residual_norm: :math:`\\|y - W_b\\hat\\phi\\|` (weighted), the least-squares floor.
-        y_norm: :math:`\\|y\\|` (weighted).
+        residual_norm: :math:`\|y - W_b\hat\phi\|` (weighted), the least-squares floor.
+        y_norm: :math:`\|y\|` (weighted).
     """
 
     phi: np.ndarray

@@ -149,9 +149,9 @@ def _set_inertial(link: ET.Element, theta_link: np.ndarray) -> None:
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.12g}" for v in s["com"]), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{s['mass']:.12g}")
-    I = np.array(s["inertia_com"])
-    ET.SubElement(inertial, "inertia", ixx=f"{I[0, 0]:.12g}", ixy=f"{I[0, 1]:.12g}", ixz=f"{I[0, 2]:.12g}",
-                  iyy=f"{I[1, 1]:.12g}", iyz=f"{I[1, 2]:.12g}", izz=f"{I[2, 2]:.12g}")
+    Ic = np.array(s["inertia_com"])
+    ET.SubElement(inertial, "inertia", ixx=f"{Ic[0, 0]:.12g}", ixy=f"{Ic[0, 1]:.12g}", ixz=f"{Ic[0, 2]:.12g}",
+                  iyy=f"{Ic[1, 1]:.12g}", iyz=f"{Ic[1, 2]:.12g}", izz=f"{Ic[2, 2]:.12g}")
 
 
 def identified_urdf(result) -> bytes:
@@ -213,18 +213,18 @@ def scenario_block(result, data: dict) -> str:
 def vendor_load(data: dict) -> dict:
     """The payload as robot vendors take a tool load (mass, CoM, inertia about the CoM)."""
     p = data["payload"]
-    I = np.array(p["inertia_com"])
+    Ic = np.array(p["inertia_com"])
     return {
         "frame": p["frame"],
         "note": "CoM in the frame's coordinates [m], inertia about the CoM in the frame's axes [kg m^2]; give the "
                 "frame the controller calls the flange (Franka: F_x_Cload in the flange frame; UR: tool flange)",
         "mass_kg": p["mass"],
         "com_m": p["com"],
-        "inertia_kgm2": {"Ixx": I[0, 0], "Iyy": I[1, 1], "Izz": I[2, 2], "Ixy": I[0, 1], "Ixz": I[0, 2], "Iyz": I[1, 2]},
+        "inertia_kgm2": {"Ixx": Ic[0, 0], "Iyy": Ic[1, 1], "Izz": Ic[2, 2], "Ixy": Ic[0, 1], "Ixz": Ic[0, 2], "Iyz": Ic[1, 2]},
         "franka_setLoad": {"load_mass": p["mass"], "F_x_Cload": p["com"],
-                           "load_inertia_column_major": I.T.reshape(-1).tolist()},
+                           "load_inertia_column_major": Ic.T.reshape(-1).tolist()},
         "ur_set_target_payload": {"mass": p["mass"], "cog": p["com"],
-                                  "inertia": [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]},
+                                  "inertia": [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]},
         "physical": p["physical"],
     }
 

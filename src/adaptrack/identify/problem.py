@@ -52,12 +52,12 @@ STILL_RANGE = 1e-6
 
 @dataclass(frozen=True)
 class Friction:
-    """Which friction terms are identified, per joint.
+    r"""Which friction terms are identified, per joint.
 
     Attributes:
         terms: A subset of :data:`FRICTION_TERMS` (in that order).
-        smoothing: :math:`\\varepsilon` [rad/s] of the Coulomb column :math:`\\tanh(\\dot q/\\varepsilon)`;
-            ``0``: :math:`\\operatorname{sign}(\\dot q)`.
+        smoothing: :math:`\varepsilon` [rad/s] of the Coulomb column :math:`\tanh(\dot q/\varepsilon)`;
+            ``0``: :math:`\operatorname{sign}(\dot q)`.
     """
 
     terms: tuple[str, ...] = FRICTION_TERMS
