@@ -3,8 +3,8 @@
 Every check here runs before anything is simulated or written: an empty ``--out`` (``Path("")``
 is the current folder), a ``--speed`` or ``--viz-timeout`` that is not a finite positive number,
 a ``--viz-host`` that is not an address (with a warning when it is not a loopback one: meshcat
-has no authentication), an ``--html`` path that is a folder, lies in a missing one or names anything but a regular file or a
-new path (a device, a FIFO, a symbolic link), and the
+has no authentication), an ``--html`` path that is a folder, lies in a missing one or names anything but a
+regular file or a new path (a device, a FIFO, a symbolic link), and the
 robot's meshes when a viewer or ``--html`` needs them.
 """
 

@@ -154,11 +154,13 @@ def _slotine_li(w: DataWriter, controller, models: _Models) -> dict:
     law = controller.law
     declared = controller.declaration
     if "robust" in declared.modifications:
-        raise Refused("controller.adaptation.robust", f"export: controller '{controller.name}' has robust modifications; the exported "
+        raise Refused("controller.adaptation.robust", f"export: controller '{controller.name}' has robust "
+                               "modifications; the exported "
                                "library runs the gradient and physically consistent laws (optionally saturation "
                                "aware)")
     if declared.law.form not in LAWS:
-        raise Refused("controller.adaptation.law", f"law '{law.name}' of controller '{controller.name}' is not exported "
+        raise Refused("controller.adaptation.law", f"law '{law.name}' of controller '{controller.name}' is not "
+                               "exported "
                                f"(exported: {', '.join(LAWS)})")
     param = controller.parameterization
     space = param.space
@@ -248,7 +250,8 @@ def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
         rate, source = 1.0 / sim.dt, "1/dt of the continuous scenario"
         integrator = "euler"
     if integrator != "euler":
-        raise Refused("simulation.adaptation_integrator", "the exported library integrates the estimates by explicit Euler over a sample "
+        raise Refused("simulation.adaptation_integrator", "the exported library integrates the estimates by explicit "
+                               "Euler over a sample "
                                f"(adaptation_integrator: euler); the scenario asks for {integrator!r}")
     robot = prepared.robot
     w = DataWriter()

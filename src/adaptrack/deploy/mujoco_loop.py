@@ -32,7 +32,9 @@ def mujoco_library() -> tuple[Path, Path]:
 
 
 def write_plant(sim, folder: str | Path) -> Path:
-    """The MuJoCo plant of ``sim`` (a sampled :class:`~adaptrack.sim.simulation.Simulation` on ``plant.engine: mujoco``).
+    """The MuJoCo plant of ``sim`` (a sampled :class:`~adaptrack.sim.simulation.Simulation`).
+
+    ``sim`` runs on ``plant.engine: mujoco``.
 
     Returns:
         The folder (``plant.txt``, ``phase_<i>.mjb``).

@@ -42,8 +42,8 @@ from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
 from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "foreign_cache_entry", "general_refusal", "guarded",
-           "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
+__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "foreign_cache_entry", "general_refusal",
+           "guarded", "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
            "run_compiled_sampled"]
 
 _BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
@@ -241,9 +241,10 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
 
 
 def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
-    """The general continuous loop (:class:`~adaptrack.engines.compiled_laws.GeneralLoop`): modified laws, realistic plant.
+    """The general continuous loop: modified laws, realistic plant.
 
-    ``bridge``: the native loop (adaptrack/general_loop.hpp), else the Python loop of the Numba kernels.
+    :class:`~adaptrack.engines.compiled_laws.GeneralLoop`; ``bridge``: the native loop (adaptrack/general_loop.hpp),
+    else the Python loop of the Numba kernels.
     """
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller

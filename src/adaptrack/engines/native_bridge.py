@@ -91,7 +91,8 @@ class Bridge:
         self._lib.adaptrack_law_layout.restype = ctypes.c_int64
         count = self._lib.adaptrack_law_layout(law_layout)
         if tuple(law_layout[:count]) != _law_layout():
-            raise NativeUnavailable(f"{path} reads another law workspace layout than adaptrack.engines.compiled_layout's; "
+            raise NativeUnavailable(f"{path} reads another law workspace layout than "
+                                    "adaptrack.engines.compiled_layout's; "
                                     "rebuild it with `adaptrack native --build`")
         p, i = ctypes.c_void_p, ctypes.c_int64
         signatures = {

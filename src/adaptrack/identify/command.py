@@ -9,7 +9,8 @@ __all__ = ["add_identify_parser", "identify_command"]
 
 def add_identify_parser(sub) -> None:
     """``adaptrack identify``: its arguments (the command is :func:`identify_command`)."""
-    p = sub.add_parser("identify", help="identify an arm's dynamics from logs of (t, q, dq, tau) (docs/identification.md)")
+    p = sub.add_parser("identify",
+                       help="identify an arm's dynamics from logs of (t, q, dq, tau) (docs/identification.md)")
     p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="CSV or Parquet logs to identify from")
     p.add_argument("--robot", required=True, help="a robot name (`adaptrack robots`) or a URDF path")
     p.add_argument("--validate", nargs="+", type=Path, default=[], metavar="LOG", help="logs to validate on")
@@ -33,7 +34,8 @@ def add_identify_parser(sub) -> None:
     p.add_argument("--prior", default=None, choices=["urdf", "none"], help="consistent: regularize toward the URDF")
     p.add_argument("--prior-distance", default="logdet", choices=["logdet", "euclidean"],
                    help="consistent: distance to the prior (default logdet)")
-    p.add_argument("--prior-weight", type=float, default=1e-3, metavar="W", help="consistent: its weight (default 1e-3)")
+    p.add_argument("--prior-weight", type=float, default=1e-3, metavar="W",
+                   help="consistent: its weight (default 1e-3)")
     p.add_argument("--mass-bounds", type=float, default=None, metavar="R",
                    help="consistent: each body's mass within (1 +- R) times the URDF's")
     p.add_argument("--lmi-margin", type=float, default=1e-6, metavar="EPS",
@@ -67,7 +69,8 @@ def identify_command(args) -> int:
           f"(scaled {ls.condition_number_scaled:.4g})")
     for which, value in result.relative_error.items():
         count = result.pd_counts.get(which)
-        pd = f", M(q) positive definite at {count} of {result.pd_counts['samples']} configurations" if count is not None else ""
+        pd = (f", M(q) positive definite at {count} of {result.pd_counts['samples']} configurations"
+              if count is not None else "")
         print(f"  {which}: relative error {100 * value:.4g} %{pd}")
     for fit in result.fits:
         if fit.role == "validation":

@@ -74,7 +74,8 @@ def identification_dict(result) -> dict:
         entry: dict[str, object] = {"least_squares": body_summary(result.x_ls[sl])}
         if consistent is not None:
             entry["consistent"] = body_summary(consistent.x[sl])
-        entry["frame"] = problem.payload_frame if problem.payload_frame else f"joint frame of {robot.joint_names[problem.unknown_bodies[i]]}"
+        entry["frame"] = (problem.payload_frame if problem.payload_frame
+                          else f"joint frame of {robot.joint_names[problem.unknown_bodies[i]]}")
         bodies[label] = entry
     friction = {}
     for term in problem.friction.terms:
@@ -202,12 +203,14 @@ def scenario_block(result, data: dict) -> str:
         p = data["payload"]
         return (f"# identified by adaptrack identify ({p['estimate']} estimate); paste under a scenario's top level\n"
                 f"payloads:\n  - name: identified_payload\n    frame: {p['frame']}\n    mass: {p['mass']:.9g}\n"
-                f"    com: [{', '.join(f'{v:.9g}' for v in p['com'])}]\n    inertia: {_yaml_matrix(p['inertia_com'])}\n")
+                f"    com: [{', '.join(f'{v:.9g}' for v in p['com'])}]\n"
+                f"    inertia: {_yaml_matrix(p['inertia_com'])}\n")
     return ("# identified by adaptrack identify; a controller (or compare entry) that believes the identified model:\n"
             "#   model: {identified: path/to/identification.json}\n"
             "# the adaptive controller started from it:\n"
             "#   initial_estimates: {from: path/to/identification.json}\n"
-            "controller:\n  model: {identified: identification.json}\n  initial_estimates: {from: identification.json}\n")
+            "controller:\n  model: {identified: identification.json}\n"
+            "  initial_estimates: {from: identification.json}\n")
 
 
 def vendor_load(data: dict) -> dict:
@@ -220,7 +223,8 @@ def vendor_load(data: dict) -> dict:
                 "frame the controller calls the flange (Franka: F_x_Cload in the flange frame; UR: tool flange)",
         "mass_kg": p["mass"],
         "com_m": p["com"],
-        "inertia_kgm2": {"Ixx": Ic[0, 0], "Iyy": Ic[1, 1], "Izz": Ic[2, 2], "Ixy": Ic[0, 1], "Ixz": Ic[0, 2], "Iyz": Ic[1, 2]},
+        "inertia_kgm2": {"Ixx": Ic[0, 0], "Iyy": Ic[1, 1], "Izz": Ic[2, 2],
+                         "Ixy": Ic[0, 1], "Ixz": Ic[0, 2], "Iyz": Ic[1, 2]},
         "franka_setLoad": {"load_mass": p["mass"], "F_x_Cload": p["com"],
                            "load_inertia_column_major": Ic.T.reshape(-1).tolist()},
         "ur_set_target_payload": {"mass": p["mass"], "cog": p["com"],
@@ -230,7 +234,10 @@ def vendor_load(data: dict) -> dict:
 
 
 def open_folder(out: Path) -> RunFolder:
-    """The output folder, opened (checked writable) before any work; see :class:`~adaptrack.outputs.run_folder.RunFolder`."""
+    """The output folder, opened (checked writable) before any work.
+
+    See :class:`~adaptrack.outputs.run_folder.RunFolder`.
+    """
     return RunFolder(out, estimate=1 << 22, what="--out")
 
 

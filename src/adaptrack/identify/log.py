@@ -181,7 +181,8 @@ class _Columns:
             import pyarrow as pa
 
             column = self.table.column(name)
-            numeric = pa.types.is_floating(column.type) or pa.types.is_integer(column.type) or pa.types.is_null(column.type)
+            numeric = (pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
+                       or pa.types.is_null(column.type))
             self.cache[name] = column.to_numpy(zero_copy_only=False).astype(float) if numeric else None
         return self.cache[name]
 

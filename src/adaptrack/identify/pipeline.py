@@ -234,7 +234,8 @@ def identify_logs(
         fits.append(LogFit(proc, role, proc.tau, tau_ls, tau_c))
     ident_fits = [f for f in fits if f.role == "identification"]
     tau_sq = sum(float(np.sum(f.tau**2)) for f in ident_fits)
-    relative = {"least_squares": float(np.sqrt(sum(float(np.sum((f.tau - f.tau_ls) ** 2)) for f in ident_fits) / tau_sq))}
+    relative = {
+        "least_squares": float(np.sqrt(sum(float(np.sum((f.tau - f.tau_ls) ** 2)) for f in ident_fits) / tau_sq))}
     if fit is not None:
         relative["consistent"] = fit.relative_error = float(
             np.sqrt(sum(float(np.sum((f.tau - f.tau_consistent) ** 2)) for f in ident_fits) / tau_sq))

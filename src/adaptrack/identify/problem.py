@@ -293,7 +293,8 @@ def _qr_columns(W: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray
     diag[:m] = np.abs(np.diag(R))[:m]
     independent = np.flatnonzero(alive & (diag > tolerance))
     dependent = np.setdiff1d(np.arange(W.shape[1]), independent)
-    beta = np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0] if dependent.size else np.zeros((independent.size, 0))
+    beta = (np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0] if dependent.size
+            else np.zeros((independent.size, 0)))
     return independent, beta, alive
 
 

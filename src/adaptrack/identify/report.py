@@ -36,7 +36,8 @@ def write_figures(result, folder, stems: list[str]) -> list[tuple[str, str]]:
             ax.plot(t, fit.tau[::step, j], color="#222222", lw=1.0, label="measured (filtered)")
             ax.plot(t, fit.tau_ls[::step, j], color="#1f77b4", lw=0.9, ls="--", label="least squares")
             if fit.tau_consistent is not None:
-                ax.plot(t, fit.tau_consistent[::step, j], color="#d62728", lw=0.9, ls=":", label="physically consistent")
+                ax.plot(t, fit.tau_consistent[::step, j], color="#d62728", lw=0.9, ls=":",
+                        label="physically consistent")
             ax.set_ylabel(f"{joints[j]}\n[N m]", fontsize=8)
             ax.tick_params(labelsize=7)
         axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
@@ -71,9 +72,10 @@ def write_report(result, data: dict, folder, figures) -> None:
                                                                      ", ".join(map(str, v)) if isinstance(v, list) else
                                                                      str(v)] for k, v in data["options"].items()]))
     parts.append("<h2>Processing</h2>" + _table(["step", "value"], [[k, _g(v)] for k, v in data["processing"].items()]))
-    parts.append("<h2>Logs</h2>" + _table(["role", "file", "rows", "rate [Hz]", "duration [s]", "samples used", "notes"],
-                                          [[g["role"], g["file"], g["rows"], _g(g["rate_hz"]), _g(g["duration_s"]),
-                                            g["samples_used"], "; ".join(g["notes"]) or g["velocities"]] for g in data["logs"]]))
+    parts.append("<h2>Logs</h2>" + _table(
+        ["role", "file", "rows", "rate [Hz]", "duration [s]", "samples used", "notes"],
+        [[g["role"], g["file"], g["rows"], _g(g["rate_hz"]), _g(g["duration_s"]),
+          g["samples_used"], "; ".join(g["notes"]) or g["velocities"]] for g in data["logs"]]))
     rows = []
     for r in data["residuals"]:
         for which in ("least_squares", "consistent"):
@@ -104,7 +106,8 @@ def write_report(result, data: dict, folder, figures) -> None:
     parts.append("<h2>Fitted vs measured torque</h2>")
     for name, caption in figures:
         encoded = base64.b64encode(folder.staging.joinpath(name).read_bytes()).decode()
-        parts.append(f"<h3>{html.escape(caption)}</h3><img alt='{html.escape(name)}' src='data:image/png;base64,{encoded}'>")
+        parts.append(f"<h3>{html.escape(caption)}</h3>"
+                     f"<img alt='{html.escape(name)}' src='data:image/png;base64,{encoded}'>")
     parts.append("</main>")
     rel = data["relative_error"]
     header = (f"<h1>Identification: {html.escape(result.robot.name)}</h1><div class='note'>estimator "

@@ -210,7 +210,8 @@ def read_identification(path: str | Path) -> dict:
     except (OSError, ValueError) as exc:
         raise ModelError(f"{path}: not a readable JSON file ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != IDENTIFICATION_FORMAT or "model" not in data:
-        raise ModelError(f"{path}: not an identification.json (expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
+        raise ModelError(f"{path}: not an identification.json "
+                         f"(expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
     return data
 
 

@@ -45,7 +45,8 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
     if plant.saturation:
         limits = np.asarray(robot.model.effortLimit, float)
         if not np.all((limits > 0) & np.isfinite(limits)):
-            raise file.error("plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+            raise file.error("plant.saturation",
+                             f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
     window = sc.outputs.diagnostics_window
     if "diagnostics_window" in sc.outputs.model_fields_set and window > sim.duration:
         raise file.error("outputs.diagnostics_window", f"{window:g} s is longer than the run "

@@ -177,8 +177,8 @@ class ParameterizationSpec(Strict):
                 raise ValueError("a combination's name must not be empty (it names the <name>_hat column)")
             for parameter, coefficient in terms.items():
                 finite(coefficient)
-                if coefficient != 0 and not LUMPED_COEFFICIENT_RANGE[0] <= abs(coefficient) <= LUMPED_COEFFICIENT_RANGE[1]:
-                    low, high = LUMPED_COEFFICIENT_RANGE
+                low, high = LUMPED_COEFFICIENT_RANGE
+                if coefficient != 0 and not low <= abs(coefficient) <= high:
                     raise ValueError(f"{name}.{parameter}: coefficient {coefficient:g} is outside "
                                      f"{low:g} <= |c| <= {high:g} (or 0): its inverse overflows the estimates")
         return value

@@ -341,7 +341,8 @@ class OutputsSpec(Strict):
     ]
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal["csv", "parquet"] = Field("csv", description="trajectory and diagnostics tables")
-    every: Annotated[Integer, BeforeValidator(not_bool), Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
+    every: Annotated[Integer, BeforeValidator(not_bool),
+                     Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
     lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0

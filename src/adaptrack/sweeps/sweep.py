@@ -67,7 +67,8 @@ from adaptrack.sweeps.table import (
     write_rows,
 )
 
-__all__ = ["RunSpec", "Sweep", "SweepFile", "check_outputs", "check_sweep", "expand", "load_sweep", "run_one", "run_sweep"]
+__all__ = ["RunSpec", "Sweep", "SweepFile", "check_outputs", "check_sweep", "expand", "load_sweep", "run_one",
+           "run_sweep"]
 class SweepFile:
     """A validated sweep file and its path."""
 
@@ -436,7 +437,8 @@ def _resumable(out: Path, fingerprint: str, columns: list[str], runs: list[RunSp
         raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; {fresh}")
     for index, cells in rows.items():
         if index >= len(runs):
-            raise AdaptrackError(f"--resume: {table_path} has a row for run {index}, but this sweep has {len(runs)} runs "
+            raise AdaptrackError(f"--resume: {table_path} has a row for run {index}, "
+                                 f"but this sweep has {len(runs)} runs "
                                  f"(0 to {len(runs) - 1}); {fresh}")
         for key, value in runs[index].values.items():
             if cells[columns.index(key)] != row_cells([key], {key: value})[0]:
@@ -454,7 +456,8 @@ def check_outputs(out: Path, plots: bool) -> None:
     from adaptrack.io.paths import check_output_file, path_kind
 
     if os.path.lexists(out) and not out.is_dir():
-        raise AdaptrackError(f"sweep output folder {out}: is {path_kind(out)}, not a folder; nothing was run or written")
+        raise AdaptrackError(f"sweep output folder {out}: is {path_kind(out)}, not a folder; "
+                             "nothing was run or written")
     for name in ("sweep.json", "results.csv", *(("report.html",) if plots else ())):
         check_output_file(out / name, "sweep output")
 
