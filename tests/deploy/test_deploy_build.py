@@ -38,7 +38,8 @@ def test_export_command_writes_the_package(tmp_path):
     from adaptrack.engines.native import INCLUDE
 
     for name in ("controller.hpp", "pinocchio_calls.hpp"):
-        assert (tmp_path / "pkg" / "include" / "adaptrack" / name).read_bytes() == (INCLUDE / "adaptrack" / name).read_bytes()
+        assert ((tmp_path / "pkg" / "include" / "adaptrack" / name).read_bytes()
+                == (INCLUDE / "adaptrack" / name).read_bytes())
 
 
 @pytest.mark.parametrize("args, field", [

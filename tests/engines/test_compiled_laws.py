@@ -199,7 +199,8 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
 
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param)), Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
+                _sim(lambda param: PhysicallyConsistent(param)),
+                Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
         assert "general loop" in engine("native").plan(sim.problem()).note
         assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
 

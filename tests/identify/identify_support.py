@@ -45,7 +45,8 @@ def fourier(robot, seed: int, harmonics: int = 5, base_frequency: float = 0.1, f
     swing = np.maximum(ext["q_max"] - mid, mid - ext["q_min"])
     scale = np.minimum(fill * half / swing, fill * vmax / ext["dq_max"])
     a, b = a * scale[:, None], b * scale[:, None]
-    return {"type": "fourier", "base_frequency": base_frequency, "offsets": mid.tolist(), "a": a.tolist(), "b": b.tolist()}
+    return {"type": "fourier", "base_frequency": base_frequency, "offsets": mid.tolist(),
+            "a": a.tolist(), "b": b.tolist()}
 
 
 def scenario(robot_name: str, seed: int, *, noise: bool, duration: float = 21.0, coulomb: bool = True,

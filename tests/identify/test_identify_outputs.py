@@ -50,7 +50,8 @@ def test_folder_contents_and_manifest(arm_folder):
     assert summary["kind"] == "identification"
     assert set(summary["files"]) == set(names) - {"summary.json"}
     page = (arm_folder / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == 2 and "Base parameters" in page and "http" not in page.split("<body>")[1][:0] + ""
+    assert (page.count("data:image/png;base64,") == 2 and "Base parameters" in page
+            and "http" not in page.split("<body>")[1][:0] + "")
 
 
 def test_identification_json(arm_folder, logs):
@@ -116,7 +117,8 @@ def _loop_scenario(tmp_path, controller: dict, compare: list) -> dict:
 def test_scenario_uses_the_identified_model(payload_folder, tmp_path):
     json_path = payload_folder / "identification.json"
     gains = {"Lambda": 10.0, "K_D": 1.0, "K_p": 100.0, "K_v": 20.0}
-    data = _loop_scenario(tmp_path, {"type": "computed_torque", "gains": gains, "model": {"identified": str(json_path)}},
+    data = _loop_scenario(tmp_path,
+                          {"type": "computed_torque", "gains": gains, "model": {"identified": str(json_path)}},
                           [{"type": "computed_torque", "name": "nominal", "gains": {"K_p": 100.0, "K_v": 20.0}}])
     out = tmp_path / "run"
     assert main(["run", str(write_yaml(tmp_path / "ct.yaml", data)), "--out", str(out), "--no-plots", "--quiet"]) == 0

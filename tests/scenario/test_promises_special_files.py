@@ -42,7 +42,8 @@ def _file_link(name: str):
 
 
 CASES = [
-    Case("html-fifo-run", RUN + ["--html", "page.html"], ["--html", "is a FIFO", "regular file"], setup=_fifo("page.html")),
+    Case("html-fifo-run", RUN + ["--html", "page.html"], ["--html", "is a FIFO", "regular file"],
+         setup=_fifo("page.html")),
     Case("html-fifo-check", CHECK + ["--html", "page.html"], ["--html", "is a FIFO"], setup=_fifo("page.html")),
     Case("html-link-to-dev-null-run", RUN + ["--html", "page.html"], ["--html", "character device", "/dev/null"],
          setup=_null_link("page.html")),
@@ -52,7 +53,8 @@ CASES = [
          setup=_file_link("page.html")),
     Case("out-fifo-run", RUN + ["--out", "out"], ["--out", "is a FIFO, not a folder"], setup=_fifo("out")),
     Case("out-fifo-check", CHECK + ["--out", "out"], ["--out", "is a FIFO, not a folder"], setup=_fifo("out")),
-    Case("out-link-to-dev-null", RUN + ["--out", "out"], ["is a character device, not a folder"], setup=_null_link("out")),
+    Case("out-link-to-dev-null", RUN + ["--out", "out"], ["is a character device, not a folder"],
+         setup=_null_link("out")),
     Case("out-name-too-long", RUN + ["--out", "x" * 300], ["--out", "300 bytes", "255"]),
     Case("out-path-too-long", CHECK + ["--out", "/".join(["d" * 200] * 25)], ["--out", "the path is", "bytes"]),
     Case("html-name-too-long", CHECK + ["--html", "h" * 300 + ".html"], ["--html", "bytes"]),
