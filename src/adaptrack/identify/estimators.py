@@ -28,6 +28,7 @@ with unit-norm columns, which does not depend on the parameters' units).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -36,7 +37,7 @@ __all__ = ["LeastSquares", "least_squares", "triangular", "unexcited"]
 
 @dataclass
 class LeastSquares:
-    """A least-squares fit on the base parameters.
+    r"""A least-squares fit on the base parameters.
 
     Attributes:
         phi: Estimates, shape (r,).
@@ -50,8 +51,8 @@ class LeastSquares:
         block: Samples per block of the covariance estimate (1: white residuals).
         R: Triangular factor of the (weighted) :math:`W_b`, shape (r, r).
         z: :math:`Q^T y` (weighted), shape (r,).
-        residual_norm: :math:`\\|y - W_b\\hat\\phi\\|` (weighted), the least-squares floor.
-        y_norm: :math:`\\|y\\|` (weighted).
+        residual_norm: :math:`\|y - W_b\hat\phi\|` (weighted), the least-squares floor.
+        y_norm: :math:`\|y\|` (weighted).
     """
 
     phi: np.ndarray
@@ -71,7 +72,7 @@ class LeastSquares:
 
 def _solve(W: np.ndarray, y: np.ndarray):
     r = W.shape[1]
-    R_aug = np.linalg.qr(np.column_stack([W, y]), mode="r")
+    R_aug = cast(np.ndarray, np.linalg.qr(np.column_stack([W, y]), mode="r"))  # mode="r" returns R alone
     R, z = R_aug[:r, :r], R_aug[:r, r]
     residual = float(abs(R_aug[r, r])) if R_aug.shape[0] > r else 0.0
     phi = np.linalg.solve(R, z) if r else np.zeros(0)
@@ -81,7 +82,7 @@ def _solve(W: np.ndarray, y: np.ndarray):
 def triangular(W: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """``(R, z, rho)``: the QR factor of ``W``, :math:`Q^Ty` and the residual norm, from one QR of ``[W y]``."""
     r = W.shape[1]
-    R_aug = np.linalg.qr(np.column_stack([W, y]), mode="r")
+    R_aug = cast(np.ndarray, np.linalg.qr(np.column_stack([W, y]), mode="r"))  # mode="r" returns R alone
     residual = float(abs(R_aug[r, r])) if R_aug.shape[0] > r else 0.0
     return R_aug[:r, :r], R_aug[:r, r], residual
 

@@ -19,6 +19,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -180,7 +181,8 @@ class _Columns:
             import pyarrow as pa
 
             column = self.table.column(name)
-            numeric = pa.types.is_floating(column.type) or pa.types.is_integer(column.type) or pa.types.is_null(column.type)
+            numeric = (pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
+                       or pa.types.is_null(column.type))
             self.cache[name] = column.to_numpy(zero_copy_only=False).astype(float) if numeric else None
         return self.cache[name]
 
@@ -234,7 +236,8 @@ def read_log(
                 )
             if table[c] is None:
                 raise LogError(f"{path}: column '{c}' is not numeric")
-    data = {key: np.column_stack([table[c] for c in cols]) for key, cols in wanted.items()}
+    data = {key: np.column_stack([cast(np.ndarray, table[c]) for c in cols])  # each checked not None above
+            for key, cols in wanted.items()}
     time = data["time"][:, 0]
     rows = time.size
     used = np.column_stack([data[k] for k in data])

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -51,12 +52,12 @@ STILL_RANGE = 1e-6
 
 @dataclass(frozen=True)
 class Friction:
-    """Which friction terms are identified, per joint.
+    r"""Which friction terms are identified, per joint.
 
     Attributes:
         terms: A subset of :data:`FRICTION_TERMS` (in that order).
-        smoothing: :math:`\\varepsilon` [rad/s] of the Coulomb column :math:`\\tanh(\\dot q/\\varepsilon)`;
-            ``0``: :math:`\\operatorname{sign}(\\dot q)`.
+        smoothing: :math:`\varepsilon` [rad/s] of the Coulomb column :math:`\tanh(\dot q/\varepsilon)`;
+            ``0``: :math:`\operatorname{sign}(\dot q)`.
     """
 
     terms: tuple[str, ...] = FRICTION_TERMS
@@ -113,7 +114,7 @@ class Base:
     def terms(self, k: int, names: Sequence[str]) -> dict[str, float]:
         """Parameter name -> coefficient in base parameter ``k``."""
         row = self.K[k]
-        return {names[i]: float(row[i]) for i in np.flatnonzero(row)}
+        return {names[int(i)]: float(row[i]) for i in np.flatnonzero(row)}
 
 
 class Problem:
@@ -286,13 +287,14 @@ def _qr_columns(W: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray
     alive = norms > 1e-12 * scale
     Wn = np.zeros_like(W)
     Wn[:, alive] = W[:, alive] / norms[alive]
-    R = np.linalg.qr(Wn, mode="r")
+    R = cast(np.ndarray, np.linalg.qr(Wn, mode="r"))  # mode="r" returns R alone
     diag = np.zeros(W.shape[1])
     m = min(R.shape)
     diag[:m] = np.abs(np.diag(R))[:m]
     independent = np.flatnonzero(alive & (diag > tolerance))
     dependent = np.setdiff1d(np.arange(W.shape[1]), independent)
-    beta = np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0] if dependent.size else np.zeros((independent.size, 0))
+    beta = (np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0] if dependent.size
+            else np.zeros((independent.size, 0)))
     return independent, beta, alive
 
 

@@ -108,9 +108,9 @@ class ModelChoice:
             return (scaled_model(model, self.factor),)
         if self.kind is ModelKind.PERTURBED:
             return (perturbed_model(model, self.relative, self.seed),)
+        assert self.urdf is not None  # the urdf and identified kinds name their file (checked at construction)
         if self.kind is ModelKind.IDENTIFIED:
             return (identified_model(robot, self.urdf),)
-        assert self.urdf is not None  # the urdf kind names its file
         return (_urdf_model(robot, self.urdf),)
 
 
@@ -235,7 +235,8 @@ def read_identification(path: str | Path) -> dict:
     except (OSError, ValueError) as exc:
         raise ModelError(f"{path}: not a readable JSON file ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != IDENTIFICATION_FORMAT or "model" not in data:
-        raise ModelError(f"{path}: not an identification.json (expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
+        raise ModelError(f"{path}: not an identification.json "
+                         f"(expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
     return data
 
 
