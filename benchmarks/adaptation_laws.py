@@ -148,17 +148,13 @@ def run_one(scenario: Path, overrides: list[str]) -> dict:
     err = identifiable_error(result.theta_hat, result.theta_true, basis)
     try:
         index = body_groups(param)[1]
-        lam = np.atleast_2d(
-            physical.min_eigenvalue(result.theta_hat[:, index]).reshape(len(result.time), -1)
-        )
+        lam = np.atleast_2d(physical.min_eigenvalue(result.theta_hat[:, index]).reshape(len(result.time), -1))
         lam_min, lam_frac = float(lam.min()), float(np.mean(np.any(lam <= 0, axis=1)))
     except InvalidParameter:
         lam_min = lam_frac = float("nan")
     V = result.V
     ideal = not (sim.saturation or sim.sensor_noise is not None or sim.torque_noise > 0)
-    monotone = (
-        "n/a" if not ideal else None if V is None else bool(np.max(np.diff(V)) <= 1e-8 * V[0])
-    )
+    monotone = "n/a" if not ideal else None if V is None else bool(np.max(np.diff(V)) <= 1e-8 * V[0])
     return {
         "t1": settling_time(result.time, err, 0.01),
         "err_end": float(err[-1]),
@@ -178,12 +174,8 @@ def run_one(scenario: Path, overrides: list[str]) -> dict:
 
 def fmt_row(label: str, r: dict) -> str:
     t1 = "—" if not np.isfinite(r["t1"]) else f"{r['t1']:.2f} s"
-    lam = (
-        "n/a" if not np.isfinite(r["lam_min"]) else f"{r['lam_min']:.3g} ({r['lam_frac']:.0%} ≤ 0)"
-    )
-    mono = {None: "not logged", True: "yes", False: "no", "n/a": "n/a (noisy / saturated)"}[
-        r["monotone"]
-    ]
+    lam = "n/a" if not np.isfinite(r["lam_min"]) else f"{r['lam_min']:.3g} ({r['lam_frac']:.0%} ≤ 0)"
+    mono = {None: "not logged", True: "yes", False: "no", "n/a": "n/a (noisy / saturated)"}[r["monotone"]]
     status = r["diverged"] or "ok"
     return (
         f"| {label} | {t1} | {r['err_end']:.2%} | {r['rmse']:.5f} | {lam} | {r['norm_max']:.3f} "
@@ -221,9 +213,7 @@ def main(argv=None) -> int:
     ]
     for title, scenario, variants in COMPARISONS:
         title = title.format(duration=f"{noise_duration:g}")
-        extra = (
-            [f"simulation.duration={noise_duration}"] if scenario == "two_link_robust.yaml" else []
-        )
+        extra = [f"simulation.duration={noise_duration}"] if scenario == "two_link_robust.yaml" else []
         lines += [
             f"## {title}",
             "",
@@ -238,9 +228,7 @@ def main(argv=None) -> int:
             r = run_one(SC / scenario, overrides + extra)
             rank = (r["rank"], r["p"])
             lines.append(fmt_row(label, r))
-            notes.append(
-                f"* {label}: `{' '.join('--set ' + repr(o) for o in overrides + extra) or '(as bundled)'}`"
-            )
+            notes.append(f"* {label}: `{' '.join('--set ' + repr(o) for o in overrides + extra) or '(as bundled)'}`")
             print("   ", lines[-1], flush=True)
         lines += [
             "",

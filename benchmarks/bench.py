@@ -55,9 +55,9 @@ sys.path.insert(0, str(HERE))
 import lesson_numpy  # noqa: E402
 
 from adaptrack.engines.compiled import kernels, workspace_for  # noqa: E402
-from adaptrack.scenario.files import load_scenario  # noqa: E402
-from adaptrack.scenario.runner import prepare
 from adaptrack.outputs.run_outputs import write_outputs  # noqa: E402
+from adaptrack.scenario.files import load_scenario  # noqa: E402
+from adaptrack.scenario.runner import prepare  # noqa: E402
 
 TARGETS = {
     "lesson_ratio_max": 1.0,
@@ -147,8 +147,14 @@ def _floor(model, data, samples, stages: int = 4, workspace=None, controller_sta
     joint = getattr(compiled, "joint", None)
     if joint is not None:
         one = "rnea(bm, bd, qk, vk, ak); jbr(bm, bd, j); rnea(bm, bd, qk, ak, ak); jbr(bm, bd, j); jac(bm, bd, qk, j)"
-        names = {"rnea": pin.rnea, "jbr": pin.jointBodyRegressor, "jac": pin.computeJointJacobian,
-                 "bm": compiled.model, "bd": compiled.data, "j": joint}
+        names = {
+            "rnea": pin.rnea,
+            "jbr": pin.jointBodyRegressor,
+            "jac": pin.computeJointJacobian,
+            "bm": compiled.model,
+            "bd": compiled.data,
+            "j": joint,
+        }
     else:
         one = "reg(model, data, qk, vk, ak); reg(model, data, qk, ak, ak)"
         names = {"reg": pin.computeJointTorqueRegressor}
@@ -203,28 +209,55 @@ def profile_step(sim, step_us: float) -> dict:
 
     compiled = workspace_for(sim.controller)
     k, ws, nv = kernels(), compiled.ws, compiled.nv
-    q, dq, v1, v2, a, effort = (compiled.stage_q, compiled.stage_dq, compiled.v1, compiled.v2, compiled.ddq_r,
-                                compiled.effort)
+    q, dq, v1, v2, a, effort = (
+        compiled.stage_q,
+        compiled.stage_dq,
+        compiled.v1,
+        compiled.v2,
+        compiled.ddq_r,
+        compiled.effort,
+    )
     model, data, j = compiled.model, compiled.data, compiled.joint
     plant = sim.plant.dynamics[0]
     n = 8
     table = np.zeros((2 * n - 1, 3 * nv))
     states, torques = np.zeros((n, compiled.layout.n_state)), np.zeros((n, nv))
     ddq = pin.aba(plant.model, plant.data, q, dq, effort)
-    scope = {"pin": pin, "k": k, "ws": ws, "q": q, "dq": dq, "v1": v1, "v2": v2, "a": a, "effort": effort,
-             "m": model, "d": data, "j": j, "pm": plant.model, "pd": plant.data, "table": table, "ddq": ddq,
-             "states": states, "torques": torques}
+    scope = {
+        "pin": pin,
+        "k": k,
+        "ws": ws,
+        "q": q,
+        "dq": dq,
+        "v1": v1,
+        "v2": v2,
+        "a": a,
+        "effort": effort,
+        "m": model,
+        "d": data,
+        "j": j,
+        "pm": plant.model,
+        "pd": plant.data,
+        "table": table,
+        "ddq": ddq,
+        "states": states,
+        "torques": torques,
+    }
     if j is None:
         scope["y"] = pin.computeJointTorqueRegressor(model, data, q, v1, a)
-        calls = {"computeJointTorqueRegressor": ("pin.computeJointTorqueRegressor(m, d, q, v1, a)", 8, "pinocchio"),
-                 "rk4_post_regressor": ("k['rk4_post_regressor'](ws, y, y, 1)", 4, "compiled")}
+        calls = {
+            "computeJointTorqueRegressor": ("pin.computeJointTorqueRegressor(m, d, q, v1, a)", 8, "pinocchio"),
+            "rk4_post_regressor": ("k['rk4_post_regressor'](ws, y, y, 1)", 4, "compiled"),
+        }
     else:
         scope["t"], scope["A"] = pin.rnea(model, data, q, v1, a), pin.jointBodyRegressor(model, data, j)
         scope["J"] = pin.computeJointJacobian(model, data, q, j)
-        calls = {"rnea": ("pin.rnea(m, d, q, v1, a)", 8, "pinocchio"),
-                 "jointBodyRegressor": ("pin.jointBodyRegressor(m, d, j)", 8, "pinocchio"),
-                 "computeJointJacobian": ("pin.computeJointJacobian(m, d, q, j)", 4, "pinocchio"),
-                 "rk4_post_body": ("k['rk4_post_body'](ws, t, A, t, A, J, 1)", 4, "compiled")}
+        calls = {
+            "rnea": ("pin.rnea(m, d, q, v1, a)", 8, "pinocchio"),
+            "jointBodyRegressor": ("pin.jointBodyRegressor(m, d, j)", 8, "pinocchio"),
+            "computeJointJacobian": ("pin.computeJointJacobian(m, d, q, j)", 4, "pinocchio"),
+            "rk4_post_body": ("k['rk4_post_body'](ws, t, A, t, A, J, 1)", 4, "compiled"),
+        }
     calls["aba"] = ("pin.aba(pm, pd, q, dq, effort)", 4, "pinocchio")
     calls["rk4_pre"] = ("k['rk4_pre'](ws, table, ddq, 2, 1)", 3, "compiled")
     calls["rk4_step"] = ("k['rk4_step'](ws, table, ddq, states, torques, 2)", 1, "compiled")
@@ -289,9 +322,15 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         path = ("native engine, " if native else f"{sim.plan.engine} engine, ") + path
         if scalar:
             path = "1-DOF scalar path (no Pinocchio call per step; floor = standard kernels)"
-        out[robot] = {"path": path, "nv": prepared.robot.nv, "step_us": step * 1e6, "floor_us": floor * 1e6,
-                      "ratio": ratio,
-                      "scenario": name, "parameterization": prepared.file.scenario.controller.parameterization.kind}
+        out[robot] = {
+            "path": path,
+            "nv": prepared.robot.nv,
+            "step_us": step * 1e6,
+            "floor_us": floor * 1e6,
+            "ratio": ratio,
+            "scenario": name,
+            "parameterization": prepared.file.scenario.controller.parameterization.kind,
+        }
         if native:
             if compiled is not None:  # (the closed form has no Pinocchio call to floor)
                 out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
@@ -336,8 +375,14 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
                 evaluate(*args)
                 out[i] = clock() - started
     us = {path: t / 1e3 for path, t in timings.items()}
-    out = {"robot": "panda", "nv": nv, "calls": calls, "median_us": float(np.median(us[True])),
-           "p99_us": float(np.percentile(us[True], 99)), "parameterization": "payload_only"}
+    out = {
+        "robot": "panda",
+        "nv": nv,
+        "calls": calls,
+        "median_us": float(np.median(us[True])),
+        "p99_us": float(np.percentile(us[True], 99)),
+        "parameterization": "payload_only",
+    }
     out["what"] = "SlotineLi.evaluate: the controller's NumPy equations (engines accelerate loops, not controllers)"
     return out
 
@@ -433,8 +478,8 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
         "panda_all_outputs": adaptrack + ["run", "panda_payload", "--plots", "--quiet", "--out", "pa"],
         # The same without running the controllers side by side (the processes above use the
         # default threads: the usable cores, at most one per controller).
-        "panda_no_plots_one_thread": adaptrack + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet",
-                                                  "--threads", "1", "--out", "p1"],
+        "panda_no_plots_one_thread": adaptrack
+        + ["run", "panda_payload", "--no-plots", "--no-report", "--quiet", "--threads", "1", "--out", "p1"],
         "lesson_seed_job": adaptrack + ["run", "lesson", *LESSON_SEED_JOB, "--quiet", "--out", "ls"],
         "lesson": adaptrack + ["run", "lesson", "--plots", "--no-report", "--quiet", "--out", "l"],
         "lesson_seed": [sys.executable, str(HERE / "lesson_numpy.py"), ".", "--plots"],
@@ -490,10 +535,30 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
 
 
 FIRST_STEP_CASES = {  # a 1-step run of each: Panda (body plan) and the lesson (1-DOF closed form)
-    "panda": ["run", "panda_payload", "--set", "simulation.duration=0.001", "--set", "compare=[]", "--no-plots",
-              "--no-report", "--quiet", "--out", "first"],
-    "lesson": ["run", "lesson", "--set", "simulation.duration=0.001", "--no-plots", "--no-report", "--quiet", "--out",
-               "first_lesson"],
+    "panda": [
+        "run",
+        "panda_payload",
+        "--set",
+        "simulation.duration=0.001",
+        "--set",
+        "compare=[]",
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--out",
+        "first",
+    ],
+    "lesson": [
+        "run",
+        "lesson",
+        "--set",
+        "simulation.duration=0.001",
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--out",
+        "first_lesson",
+    ],
 }
 
 
@@ -506,8 +571,13 @@ def _first_step(argv: list[str], cwd: Path, native_mode: str) -> tuple[float, fl
     """
     mark = cwd / "first_step.mark"
     mark.unlink(missing_ok=True)
-    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT / "src"), "ADAPTRACK_NATIVE": native_mode,
-           "ADAPTRACK_FIRST_STEP_FILE": str(mark)}
+    env = {
+        **os.environ,
+        "MPLBACKEND": "Agg",
+        "PYTHONPATH": str(ROOT / "src"),
+        "ADAPTRACK_NATIVE": native_mode,
+        "ADAPTRACK_FIRST_STEP_FILE": str(mark),
+    }
     started_epoch, started = time.time(), time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "adaptrack", *argv], cwd=cwd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - started
@@ -552,9 +622,11 @@ def bench_first_step(reps: int) -> dict:
         "first_step_median_s": m,
         "first_step_all_s": first,
         "first_step_process_median_s": {name: median(values) for name, values in whole.items()},
-        "first_step_what": ("process start (time.time() before it is spawned) to the end of its first simulated step "
-                            "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
-                            "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"),
+        "first_step_what": (
+            "process start (time.time() before it is spawned) to the end of its first simulated step "
+            "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
+            "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"
+        ),
     }
 
 
@@ -589,26 +661,49 @@ def _timed_rtf(prepared, reps: int) -> dict:
         if rep:
             walls.append(time.perf_counter() - started)
     wall = median(walls)
-    return {"loop_engine": sim.last_plan.engine, "plan": sim.last_plan.name, "mode": sim.mode,
-            "simulated_s": sim.duration, "wall_s": wall, "walls_s": walls, "rtf": sim.duration / wall}
+    return {
+        "loop_engine": sim.last_plan.engine,
+        "plan": sim.last_plan.name,
+        "mode": sim.mode,
+        "simulated_s": sim.duration,
+        "wall_s": wall,
+        "walls_s": walls,
+        "rtf": sim.duration / wall,
+    }
 
 
 #: Each law and plant option of issue 16's target on the two arms, as overrides of one base scenario
 #: (5 s simulated): label -> overrides. The base is the plain gradient law, continuous, ideal plant.
 OPTION_VARIANTS = {
     "gradient": [],
-    "composite": ["controller.adaptation.law=composite", "controller.adaptation.composite.filter_bandwidth=10.0",
-                  "controller.adaptation.composite.weight=10.0"],
+    "composite": [
+        "controller.adaptation.law=composite",
+        "controller.adaptation.composite.filter_bandwidth=10.0",
+        "controller.adaptation.composite.weight=10.0",
+    ],
     "physically_consistent": ["controller.adaptation.law=physically_consistent", "controller.adaptation.gamma=1.0"],
     "robust sigma + deadzone": ["controller.adaptation.robust.sigma=0.3", "controller.adaptation.robust.deadzone=0.01"],
     "realistic plant (noise, saturation), continuous": [
-        "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05", "plant.saturation=true"],
+        "plant.sensor_noise.q=1e-4",
+        "plant.sensor_noise.dq=1e-3",
+        "plant.torque_noise=0.05",
+        "plant.saturation=true",
+    ],
     "sampled 1 kHz (realistic plant)": [
-        "simulation.mode=sampled", "simulation.control_rate=1000", "plant.sensor_noise.q=1e-4",
-        "plant.sensor_noise.dq=1e-3", "plant.torque_noise=0.05", "plant.saturation=true"],
+        "simulation.mode=sampled",
+        "simulation.control_rate=1000",
+        "plant.sensor_noise.q=1e-4",
+        "plant.sensor_noise.dq=1e-3",
+        "plant.torque_noise=0.05",
+        "plant.saturation=true",
+    ],
     "sampled 1 kHz, composite": [
-        "simulation.mode=sampled", "simulation.control_rate=1000", "controller.adaptation.law=composite",
-        "controller.adaptation.composite.filter_bandwidth=10.0", "controller.adaptation.composite.weight=10.0"],
+        "simulation.mode=sampled",
+        "simulation.control_rate=1000",
+        "controller.adaptation.law=composite",
+        "controller.adaptation.composite.filter_bandwidth=10.0",
+        "controller.adaptation.composite.weight=10.0",
+    ],
 }
 OPTION_BASES = {"two_link_planar": "two_link.yaml", "panda": "panda_payload.yaml"}
 
@@ -636,10 +731,12 @@ def bench_scenarios(reps: int) -> dict:
         robot = prepared.robot.name
         sc = file.scenario
         out[path.stem] = {  # loop_engine, plan: what engine="auto" ran
-            "robot": robot, "controller": sc.controller.type,
+            "robot": robot,
+            "controller": sc.controller.type,
             "law": sc.controller.adaptation.law if sc.controller.type == "slotine_li" else None,
             **_timed_rtf(prepared, reps),
-            "mode": sc.simulation.mode, "engine": getattr(sc.plant, "engine", "pinocchio"),
+            "mode": sc.simulation.mode,
+            "engine": getattr(sc.plant, "engine", "pinocchio"),
             "target_rtf": RTF_TARGETS.get(robot),
         }
     return out
@@ -662,15 +759,20 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | Non
     except ImportError as exc:
         return {"skipped": f"dask[distributed] not installed ({exc})"}
     masses = [float(m) for m in np.round(np.linspace(0.5, 4.0, runs), 4)]
-    sweep = Sweep.model_validate({
-        "base": str(SCENARIOS / "panda_payload.yaml"),
-        "set": {"simulation.duration": duration, "compare": []},
-        "grid": {"payloads.0.mass": masses},
-    })
-    warm = Sweep.model_validate({
-        "base": str(SCENARIOS / "panda_payload.yaml"), "set": {"simulation.duration": 0.05, "compare": []},
-        "grid": {"payloads.0.mass": [1.0, 2.0, 3.0, 4.0]},
-    })
+    sweep = Sweep.model_validate(
+        {
+            "base": str(SCENARIOS / "panda_payload.yaml"),
+            "set": {"simulation.duration": duration, "compare": []},
+            "grid": {"payloads.0.mass": masses},
+        }
+    )
+    warm = Sweep.model_validate(
+        {
+            "base": str(SCENARIOS / "panda_payload.yaml"),
+            "set": {"simulation.duration": 0.05, "compare": []},
+            "grid": {"payloads.0.mass": [1.0, 2.0, 3.0, 4.0]},
+        }
+    )
     times: dict[int, list[float]] = {1: [], 2: []}
     startup: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -684,20 +786,39 @@ def bench_sweep(reps: int, runs: int = 16, duration: float = 20.0) -> dict | Non
                     with Client(cluster) as client:
                         client.wait_for_workers(workers)
                     startup[workers].append(time.perf_counter() - started)
-                    run_sweep(warm, Path(tmp) / "warm", base_dir=SCENARIOS, scheduler=cluster.scheduler_address,
-                              progress=False, plots=False)
+                    run_sweep(
+                        warm,
+                        Path(tmp) / "warm",
+                        base_dir=SCENARIOS,
+                        scheduler=cluster.scheduler_address,
+                        progress=False,
+                        plots=False,
+                    )
                     started = time.perf_counter()
-                    table = run_sweep(sweep, Path(tmp) / f"w{workers}", base_dir=SCENARIOS,
-                                      scheduler=cluster.scheduler_address, progress=False, plots=False)
+                    table = run_sweep(
+                        sweep,
+                        Path(tmp) / f"w{workers}",
+                        base_dir=SCENARIOS,
+                        scheduler=cluster.scheduler_address,
+                        progress=False,
+                        plots=False,
+                    )
                     times[workers].append(time.perf_counter() - started)
                 finally:
                     cluster.close()
                 assert all(row["status"] == "ok" for row in table), table
     one, two = median(times[1]), median(times[2])
-    return {"runs": runs, "duration_s": duration, "one_worker_s": one, "two_workers_s": two, "speedup": one / two,
-            "all_s": times, "cluster_startup_s": {w: median(v) for w, v in startup.items()},
-            "includes": "scheduling, 16 runs (prepare + simulate + summary), results.csv; not cluster start-up",
-            "cores": os.cpu_count()}
+    return {
+        "runs": runs,
+        "duration_s": duration,
+        "one_worker_s": one,
+        "two_workers_s": two,
+        "speedup": one / two,
+        "all_s": times,
+        "cluster_startup_s": {w: median(v) for w, v in startup.items()},
+        "includes": "scheduling, 16 runs (prepare + simulate + summary), results.csv; not cluster start-up",
+        "cores": os.cpu_count(),
+    }
 
 
 def main() -> int:
@@ -709,15 +830,26 @@ def main() -> int:
         "--update", action="store_true", help="keep the other sections of --out, replace only those run"
     )
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
-    parser.add_argument("--with-numpy", action="store_true",
-                        help="also time the reference engine (the NumPy loop) in b and d")
-    parser.add_argument("--markdown", type=Path, metavar="RESULTS_JSON",
-                        help="print the README's table rows from a results file, run nothing")
+    parser.add_argument(
+        "--with-numpy", action="store_true", help="also time the reference engine (the NumPy loop) in b and d"
+    )
+    parser.add_argument(
+        "--markdown",
+        type=Path,
+        metavar="RESULTS_JSON",
+        help="print the README's table rows from a results file, run nothing",
+    )
     parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")
-    parser.add_argument("--first-step-only", action="store_true",
-                        help="section f: only the time to the first step (with --update: into the stored section f)")
-    parser.add_argument("--no-first-step", action="store_true",
-                        help="section f without the time to the first step (with --update: kept as stored)")
+    parser.add_argument(
+        "--first-step-only",
+        action="store_true",
+        help="section f: only the time to the first step (with --update: into the stored section f)",
+    )
+    parser.add_argument(
+        "--no-first-step",
+        action="store_true",
+        help="section f without the time to the first step (with --update: kept as stored)",
+    )
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
     if args.markdown:
@@ -734,8 +866,14 @@ def main() -> int:
         bridge = native.bridge(wait=True)  # built now if needed (about a minute, once), not timed
 
     results: dict = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cores": os.cpu_count(),
-                    "pinocchio": pin.__version__, "numpy": np.__version__, "load_avg": os.getloadavg()},
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "cores": os.cpu_count(),
+            "pinocchio": pin.__version__,
+            "numpy": np.__version__,
+            "load_avg": os.getloadavg(),
+        },
         "adaptrack": str(Path(adaptrack.__file__).parent),
         "targets": TARGETS,
         "native": str(bridge.path) if bridge is not None else None,
@@ -811,25 +949,43 @@ def markdown(r: dict) -> str:
     if "update" in r:
         x = r["update"]
         numpy = f"{x['numpy_median_us']:.1f} µs (p99 {x['numpy_p99_us']:.0f})" if "numpy_median_us" in x else ""
-        line("controller update, Panda, median", f"{x['median_us']:.1f} µs (p99 {x['p99_us']:.0f})", "", numpy,
-             f"≤ {t['update_median_us_max']:g} µs")
+        line(
+            "controller update, Panda, median",
+            f"{x['median_us']:.1f} µs (p99 {x['p99_us']:.0f})",
+            "",
+            numpy,
+            f"≤ {t['update_median_us_max']:g} µs",
+        )
     if "rtf" in r:
         x = r["rtf"]
         loop = f"{x['loop_rtf']:.1f}×" if "loop_rtf" in x else ""
         numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
-        line("Panda + payload, 20 s at 1 kHz, real-time factor", f"{x['rtf']:.1f}×", loop, numpy,
-             f"≥ {t['panda_rtf_min']:g}×")
+        line(
+            "Panda + payload, 20 s at 1 kHz, real-time factor",
+            f"{x['rtf']:.1f}×",
+            loop,
+            numpy,
+            f"≥ {t['panda_rtf_min']:g}×",
+        )
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
-        numba = (f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
-                 if "first_step_numba_s" in x else "")
+        numba = (
+            f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
+            if "first_step_numba_s" in x
+            else ""
+        )
         what = (
             "process start to its first simulated step"
             if "first_step_what" in x  # exact (ADAPTRACK_FIRST_STEP_FILE)
             else "whole process to its first simulated step"
         )  # (an upper bound: results before the timestamp)
-        line(f"{what}, Panda (lesson)", f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
-             numba, "", f"≤ {pt['first_step_max_s']:g} s")
+        line(
+            f"{what}, Panda (lesson)",
+            f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
+            numba,
+            "",
+            f"≤ {pt['first_step_max_s']:g} s",
+        )
         line(
             "`run panda_payload --no-plots` / its two bare loops",
             f"{m['panda_no_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = {x['panda_no_plots_over_loops']:.1f}×",
@@ -845,13 +1001,23 @@ def markdown(r: dict) -> str:
             f"≤ {pt['panda_plots_over_loops_max']:g}×",
         )
         if "panda_all_outputs" in m:
-            line("`run panda_payload` with every output (report.html too: the quick start) / its two bare loops",
-                 f"{m['panda_all_outputs']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-                 f"{m['panda_all_outputs'] / m['panda_bare_loops']:.1f}×", "", "", "")
+            line(
+                "`run panda_payload` with every output (report.html too: the quick start) / its two bare loops",
+                f"{m['panda_all_outputs']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+                f"{m['panda_all_outputs'] / m['panda_bare_loops']:.1f}×",
+                "",
+                "",
+                "",
+            )
         if "panda_no_plots_one_thread" in m:
-            line("`run panda_payload --no-plots --threads 1` (one after another) / its two bare loops",
-                 f"{m['panda_no_plots_one_thread']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-                 f"{x['panda_no_plots_one_thread_over_loops']:.1f}×", "", "", "")
+            line(
+                "`run panda_payload --no-plots --threads 1` (one after another) / its two bare loops",
+                f"{m['panda_no_plots_one_thread']:.2f} s / {m['panda_bare_loops']:.2f} s = "
+                f"{x['panda_no_plots_one_thread_over_loops']:.1f}×",
+                "",
+                "",
+                "",
+            )
         size = x["panda_output_bytes"]
         per_run = {
             label: sum(v for k, v in size.items() if k.startswith(prefix) and "trajectory" in k)
@@ -865,9 +1031,13 @@ def markdown(r: dict) -> str:
             "",
         )
         if "lesson_seed_job" in m:
-            line("`run lesson` doing the seed's job (its CSV, its two figures) / the seed's Python program",
-                 f"{m['lesson_seed_job']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}×", "", "",
-                 f"≤ {pt['lesson_over_seed_max']:g}×")
+            line(
+                "`run lesson` doing the seed's job (its CSV, its two figures) / the seed's Python program",
+                f"{m['lesson_seed_job']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_over_seed']:.2f}×",
+                "",
+                "",
+                f"≤ {pt['lesson_over_seed_max']:g}×",
+            )
             line(
                 "`run lesson` with every output (seven figures, diagnostics) / the seed's Python program",
                 f"{m['lesson']:.2f} s / {m['lesson_seed']:.2f} s = {x['lesson_all_outputs_over_seed']:.2f}×",
@@ -889,8 +1059,13 @@ def markdown(r: dict) -> str:
         ran = f" on {x['loop_engine']}" if x.get("loop_engine") else ""
         line(f"{name} ({x['robot']}, {law}{x['mode']}), real-time factor{ran}", f"{x['rtf']:.1f}×", "", "", target)
     for x in r.get("options", {}).values():
-        line(f"{x['option']}, {x['robot']} ({x['base']}, 5 s), real-time factor on {x['loop_engine']}",
-             f"{x['rtf']:.1f}×", "", "", f"≥ {x['target_rtf']:g}×")
+        line(
+            f"{x['option']}, {x['robot']} ({x['base']}, 5 s), real-time factor on {x['loop_engine']}",
+            f"{x['rtf']:.1f}×",
+            "",
+            "",
+            f"≥ {x['target_rtf']:g}×",
+        )
     if "sweep" in r and "skipped" not in r["sweep"]:
         x = r["sweep"]
         line(
@@ -934,19 +1109,36 @@ def report(r: dict) -> None:
         )
     for robot, x in r.get("step", {}).items():
         if "native_floor_us" in x:
-            rows.append((f"   native step, {robot}", f"Pinocchio C++ calls {x['native_floor_us']:.1f} us + kernels and "
-                         f"loop {x['step_us'] - x['native_floor_us']:.1f} us", "", ""))
+            rows.append(
+                (
+                    f"   native step, {robot}",
+                    f"Pinocchio C++ calls {x['native_floor_us']:.1f} us + kernels and "
+                    f"loop {x['step_us'] - x['native_floor_us']:.1f} us",
+                    "",
+                    "",
+                )
+            )
     for robot, x in r.get("step", {}).items():
         if "profile" in x:
             f = x["profile"]
-            rows.append((f"   profile of a Python-loop step, {robot}",
-                         f"Pinocchio {f['pinocchio_us']:.1f} us + compiled kernels {f['compiled_us']:.1f} us "
-                         f"+ Python loop and the rest {f['rest_us']:.1f} us", "", ""))
+            rows.append(
+                (
+                    f"   profile of a Python-loop step, {robot}",
+                    f"Pinocchio {f['pinocchio_us']:.1f} us + compiled kernels {f['compiled_us']:.1f} us "
+                    f"+ Python loop and the rest {f['rest_us']:.1f} us",
+                    "",
+                    "",
+                )
+            )
     if "update" in r:
         x = r["update"]
-        row("c. SlotineLi.evaluate, Panda", f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us"
+        row(
+            "c. SlotineLi.evaluate, Panda",
+            f"median {x['median_us']:.1f} us, p99 {x['p99_us']:.1f} us"
             + numpy(x, "median {numpy_median_us:.1f} us, p99 {numpy_p99_us:.1f} us"),
-            f"<= {t['update_median_us_max']} us", x["median_us"] <= t["update_median_us_max"])
+            f"<= {t['update_median_us_max']} us",
+            x["median_us"] <= t["update_median_us_max"],
+        )
     if "rtf" in r:
         x = r["rtf"]
         row(
@@ -987,14 +1179,23 @@ def report(r: dict) -> None:
             f"<= {pt['panda_no_plots_over_loops_max']}x",
             x["panda_no_plots_over_loops"] <= pt["panda_no_plots_over_loops_max"],
         )
-        row("f. run panda_payload (plots) / bare loops", f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = "
-            f"{x['panda_plots_over_loops']:.2f}x", f"<= {pt['panda_plots_over_loops_max']}x",
-            x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"])
+        row(
+            "f. run panda_payload (plots) / bare loops",
+            f"{m['panda_plots']:.2f} s / {m['panda_bare_loops']:.2f} s = {x['panda_plots_over_loops']:.2f}x",
+            f"<= {pt['panda_plots_over_loops_max']}x",
+            x["panda_plots_over_loops"] <= pt["panda_plots_over_loops_max"],
+        )
         if "panda_all_outputs" in m:
             rows.append(("   the same with every output (report.html)", f"{m['panda_all_outputs']:.2f} s", "", ""))
         if "panda_no_plots_one_thread" in m:
-            rows.append(("   the same --no-plots, --threads 1", f"{m['panda_no_plots_one_thread']:.2f} s = "
-                         f"{x['panda_no_plots_one_thread_over_loops']:.2f}x", "", ""))
+            rows.append(
+                (
+                    "   the same --no-plots, --threads 1",
+                    f"{m['panda_no_plots_one_thread']:.2f} s = {x['panda_no_plots_one_thread_over_loops']:.2f}x",
+                    "",
+                    "",
+                )
+            )
         lesson = m.get("lesson_seed_job", m["lesson"])
         row(
             "f. run lesson (the seed's job) / seed's Python program",
@@ -1006,9 +1207,12 @@ def report(r: dict) -> None:
         rows.append(("   panda_payload output (20 s, 1 kHz)", sizes, "", ""))
     for name, x in r.get("scenarios", {}).items():
         target = x.get("target_rtf")
-        row(f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']}; {x.get('loop_engine', '?')})",
+        row(
+            f"g. {name} ({x['robot']}, {x.get('law')}, {x['mode']}; {x.get('loop_engine', '?')})",
             f"RTF {x['rtf']:.1f}x ({x['simulated_s']:g} s in {x['wall_s']:.2f} s)",
-            f">= {target}x" if target else "", target is None or x["rtf"] >= target)
+            f">= {target}x" if target else "",
+            target is None or x["rtf"] >= target,
+        )
     for name, x in r.get("options", {}).items():
         row(
             f"g. option {name} ({x['loop_engine']})",

@@ -57,15 +57,21 @@ extern "C" long bench_step(adaptrack_controller *c, const double *states, long r
 def stats(ns: np.ndarray) -> dict:
     """Median, p99, p99.9, worst [us] of per-call times [ns]."""
     us = np.asarray(ns) * 1e-3
-    return {"calls": int(us.size), "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
-            "p999_us": float(np.percentile(us, 99.9)), "worst_us": float(us.max())}
+    return {
+        "calls": int(us.size),
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "p999_us": float(np.percentile(us, 99.9)),
+        "worst_us": float(us.max()),
+    }
 
 
 def timed(command: list[str], env=None) -> dict:
     """CPU [s] (user + system), peak RSS [MB] and wall [s] of ``command`` under /usr/bin/time."""
     with tempfile.NamedTemporaryFile("r", suffix=".txt") as out:
-        subprocess.run(["/usr/bin/time", "-f", "%U %S %M %e", "-o", out.name, *command], check=True,
-                       capture_output=True, env=env)
+        subprocess.run(
+            ["/usr/bin/time", "-f", "%U %S %M %e", "-o", out.name, *command], check=True, capture_output=True, env=env
+        )
         user, system, peak, wall = out.read().split()[-4:]
     return {"cpu_s": float(user) + float(system), "peak_mb": float(peak) / 1024.0, "wall_s": float(wall)}
 
@@ -97,8 +103,21 @@ def main() -> int:
     chain = toolchain()
     (work / "bench.cpp").write_text(BENCH)
     bench_lib = work / "libbench.so"
-    subprocess.run([chain.compiler, "-O2", "-shared", "-fPIC", f"-I{folder / 'include'}", str(work / "bench.cpp"),
-                    "-o", str(bench_lib), str(library), f"-Wl,-rpath,{library.parent}"], check=True)
+    subprocess.run(
+        [
+            chain.compiler,
+            "-O2",
+            "-shared",
+            "-fPIC",
+            f"-I{folder / 'include'}",
+            str(work / "bench.cpp"),
+            "-o",
+            str(bench_lib),
+            str(library),
+            f"-Wl,-rpath,{library.parent}",
+        ],
+        check=True,
+    )
 
     result = prep.simulations[0].run()
     states = np.ascontiguousarray(np.hstack([np.asarray(result.q), np.asarray(result.dq)]))
@@ -116,8 +135,9 @@ def main() -> int:
     while done < calls:
         n = min(block, calls - done)
         buffer = np.empty(n)
-        errors += bench.bench_step(deployed._handle, states.ctypes.data_as(dp), rows, n, 1e-3,
-                                   buffer.ctypes.data_as(dp))
+        errors += bench.bench_step(
+            deployed._handle, states.ctypes.data_as(dp), rows, n, 1e-3, buffer.ctypes.data_as(dp)
+        )
         cpp_ns.append(buffer)
         times = np.empty(n)
         for k in range(n):
@@ -137,23 +157,36 @@ def main() -> int:
         done += n
     load_avg = os.getloadavg()
     out = {
-        "robot": "panda", "scenario": "panda_payload", "controller": prep.controllers[0].name,
-        "cpp_step": stats(np.concatenate(cpp_ns)), "python_step": stats(np.concatenate(py_ns)),
-        "library_from_python_ctypes": stats(np.concatenate(ctypes_ns)), "cpp_errors": int(errors),
-        "export_build": build_cost, "native_build": native_cost, "targets": {"cpu_s": 60.0, "peak_mb": 1000.0},
-        "load_average": load_avg, "cpus": os.cpu_count(), "alternated_blocks": int(np.ceil(calls / block)),
+        "robot": "panda",
+        "scenario": "panda_payload",
+        "controller": prep.controllers[0].name,
+        "cpp_step": stats(np.concatenate(cpp_ns)),
+        "python_step": stats(np.concatenate(py_ns)),
+        "library_from_python_ctypes": stats(np.concatenate(ctypes_ns)),
+        "cpp_errors": int(errors),
+        "export_build": build_cost,
+        "native_build": native_cost,
+        "targets": {"cpu_s": 60.0, "peak_mb": 1000.0},
+        "load_average": load_avg,
+        "cpus": os.cpu_count(),
+        "alternated_blocks": int(np.ceil(calls / block)),
     }
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     print(f"Panda step, {calls} calls each, alternated in blocks of {block} (load average {load_avg[0]:.2f}):")
     print(f"{'':28} {'median':>9} {'p99':>9} {'p99.9':>9} {'worst':>10}  [us]")
-    for label, key in (("C++ adaptrack_step", "cpp_step"), ("Python StepController.step", "python_step"),
-                       ("library via ctypes", "library_from_python_ctypes")):
+    for label, key in (
+        ("C++ adaptrack_step", "cpp_step"),
+        ("Python StepController.step", "python_step"),
+        ("library via ctypes", "library_from_python_ctypes"),
+    ):
         s = out[key]
         print(f"{label:28} {s['median_us']:9.2f} {s['p99_us']:9.2f} {s['p999_us']:9.2f} {s['worst_us']:10.1f}")
     for label, key in (("export build", "export_build"), ("native bridge build", "native_build")):
         c = out[key]
-        print(f"{label}: {c['cpu_s']:.1f} s CPU, {c['peak_mb']:.0f} MB peak, {c['wall_s']:.1f} s wall "
-              f"(targets 60 s, 1000 MB)")
+        print(
+            f"{label}: {c['cpu_s']:.1f} s CPU, {c['peak_mb']:.0f} MB peak, {c['wall_s']:.1f} s wall "
+            f"(targets 60 s, 1000 MB)"
+        )
     print(f"wrote {args.out}")
     return 0
 

@@ -42,8 +42,14 @@ FIRST_STEP = (
 #: Each engine's own modules (the reference engine's are shared by all: they are the loop's contract).
 MODULES = {
     "reference": ["engines/reference.py", "engines/base.py", "engines/plant.py", "engines/registry.py"],
-    "numba": ["engines/numba_.py", "engines/compiled_runs.py", "engines/scalar.py", "compiled.py",
-              "compiled_layout.py", "_kernels.py"],
+    "numba": [
+        "engines/numba_.py",
+        "engines/compiled_runs.py",
+        "engines/scalar.py",
+        "compiled.py",
+        "compiled_layout.py",
+        "_kernels.py",
+    ],
     "native": ["engines/native_.py", "native.py", "native_bridge.py", "_native.cpp"],
 }
 
@@ -51,8 +57,14 @@ MODULES = {
 def first_step(engine: str, scenario: Path) -> float:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     started = time.time()
-    done = subprocess.run([sys.executable, "-c", FIRST_STEP, repr(started), str(scenario), engine],
-                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-c", FIRST_STEP, repr(started), str(scenario), engine],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=600,
+    )
     if done.returncode != 0:
         raise RuntimeError(done.stderr)
     return float(done.stdout.split()[-1])
@@ -103,8 +115,10 @@ def main() -> int:
     (HERE / "engines.json").write_text(json.dumps(out, indent=2) + "\n")
     for e in engines:
         print(f"first step, {e:<9}: {out['first_step_s'][e]:.2f} s")
-    print(f"install: numba+llvmlite {out['install_bytes']['numba+llvmlite'] / 2**20:.1f} MiB, "
-          f"bridge {(out['install_bytes']['bridge'] or 0) / 2**10:.0f} KiB")
+    print(
+        f"install: numba+llvmlite {out['install_bytes']['numba+llvmlite'] / 2**20:.1f} MiB, "
+        f"bridge {(out['install_bytes']['bridge'] or 0) / 2**10:.0f} KiB"
+    )
     print("lines: " + ", ".join(f"{e} {n}" for e, n in out["lines"].items()))
     return 0
 

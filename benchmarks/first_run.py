@@ -52,16 +52,24 @@ def fresh_copy(work: Path) -> tuple[list[str], dict]:
     shutil.copytree(ROOT / "src", work / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "_bundled"))
     for folder in ("robots", "scenarios"):  # the bundled data, found beside src/ as in a checkout
         shutil.copytree(ROOT / folder, work / folder)
-    env = {**os.environ, "PYTHONPATH": str(work / "src"), "ADAPTRACK_CACHE": str(work / "adaptrack-cache"),
-           "MPLBACKEND": "Agg"}
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(work / "src"),
+        "ADAPTRACK_CACHE": str(work / "adaptrack-cache"),
+        "MPLBACKEND": "Agg",
+    }
     env.pop("NUMBA_CACHE_DIR", None)
     return [sys.executable, "-m", "adaptrack"], env
 
 
 def fresh_venv(work: Path) -> tuple[list[str], dict]:
     """A new virtualenv with a copy of the checkout installed into it, as the quick start does."""
-    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
-                           capture_output=True, check=True).stdout.split(b"\0")
+    files = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    ).stdout.split(b"\0")
     for name in filter(None, files):
         target = work / "checkout" / name.decode()
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -79,17 +87,26 @@ def fresh_venv(work: Path) -> tuple[list[str], dict]:
 def markdown(report: dict) -> str:
     """The table of benchmarks/README.md from a results dict."""
     load = report["machine"]
-    lines = [f"`{report['command']}` ({report['mode']}; load average {load['load_average_start'][0]} at the start, "
-             f"{load['load_average_end'][0]} at the end):", "",
-             "| repetition | first run, wall / CPU [s] | later runs (median), wall / CPU [s] | first / later, wall | CPU |",
-             "|---|---|---|---|---|"]
+    lines = [
+        f"`{report['command']}` ({report['mode']}; load average {load['load_average_start'][0]} at the start, "
+        f"{load['load_average_end'][0]} at the end):",
+        "",
+        "| repetition | first run, wall / CPU [s] | later runs (median), wall / CPU [s] | first / later, wall | CPU |",
+        "|---|---|---|---|---|",
+    ]
     for k, row in enumerate(report["rows"], 1):
-        lines.append(f"| {k} | {row['first']['wall_s']:.2f} / {row['first']['cpu_s']:.2f} | "
-                     f"{row['later_median_wall_s']:.2f} / {row['later_median_cpu_s']:.2f} | "
-                     f"{row['ratio_wall']:.2f}× | {row['ratio_cpu']:.2f}× |")
+        lines.append(
+            f"| {k} | {row['first']['wall_s']:.2f} / {row['first']['cpu_s']:.2f} | "
+            f"{row['later_median_wall_s']:.2f} / {row['later_median_cpu_s']:.2f} | "
+            f"{row['ratio_wall']:.2f}× | {row['ratio_cpu']:.2f}× |"
+        )
     said = sorted({line for row in report["rows"] for line in row["first"]["progress_lines"]})
-    lines += ["", f"Medians: {report['ratio_wall_median']:.2f}× wall, {report['ratio_cpu_median']:.2f}× CPU. "
-              "What the first run said before it waited:", ""] + [f"    {line}" for line in said]
+    lines += [
+        "",
+        f"Medians: {report['ratio_wall_median']:.2f}× wall, {report['ratio_cpu_median']:.2f}× CPU. "
+        "What the first run said before it waited:",
+        "",
+    ] + [f"    {line}" for line in said]
     return "\n".join(lines)
 
 
@@ -114,21 +131,30 @@ def main(argv: list[str] | None = None) -> int:
             command = [*base, "run", args.scenario, "--quiet"]
             runs = [timed([*command, "--out", str(work / f"out{k}")], env, work) for k in range(1 + args.later)]
         first, later = runs[0], runs[1:]
-        row = {"first": first, "later": later,
-               "later_median_wall_s": statistics.median(r["wall_s"] for r in later),
-               "later_median_cpu_s": statistics.median(r["cpu_s"] for r in later)}
+        row = {
+            "first": first,
+            "later": later,
+            "later_median_wall_s": statistics.median(r["wall_s"] for r in later),
+            "later_median_cpu_s": statistics.median(r["cpu_s"] for r in later),
+        }
         row["ratio_wall"] = round(first["wall_s"] / row["later_median_wall_s"], 3)
         row["ratio_cpu"] = round(first["cpu_s"] / row["later_median_cpu_s"], 3)
         rows.append(row)
-        print(f"rep {rep + 1}: first {first['wall_s']:.2f} s wall / {first['cpu_s']:.2f} s CPU, later (median of "
-              f"{args.later}) {row['later_median_wall_s']:.2f} s / {row['later_median_cpu_s']:.2f} s: "
-              f"{row['ratio_wall']:.2f}x wall, {row['ratio_cpu']:.2f}x CPU; said: {first['progress_lines']}",
-              flush=True)
+        print(
+            f"rep {rep + 1}: first {first['wall_s']:.2f} s wall / {first['cpu_s']:.2f} s CPU, later (median of "
+            f"{args.later}) {row['later_median_wall_s']:.2f} s / {row['later_median_cpu_s']:.2f} s: "
+            f"{row['ratio_wall']:.2f}x wall, {row['ratio_cpu']:.2f}x CPU; said: {first['progress_lines']}",
+            flush=True,
+        )
     report = {
-        "command": f"adaptrack run {args.scenario}", "mode": "venv" if args.venv else "copy of src/, empty caches",
-        "machine": {"cores": os.cpu_count(), "python": platform.python_version(),
-                    "load_average_start": [round(x, 2) for x in load],
-                    "load_average_end": [round(x, 2) for x in os.getloadavg()]},
+        "command": f"adaptrack run {args.scenario}",
+        "mode": "venv" if args.venv else "copy of src/, empty caches",
+        "machine": {
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average_start": [round(x, 2) for x in load],
+            "load_average_end": [round(x, 2) for x in os.getloadavg()],
+        },
         "ratio_wall_median": statistics.median(r["ratio_wall"] for r in rows),
         "ratio_cpu_median": statistics.median(r["ratio_cpu"] for r in rows),
         "first_wall_median_s": statistics.median(r["first"]["wall_s"] for r in rows),
@@ -136,9 +162,11 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
     }
     args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"median: first {report['first_wall_median_s']:.2f} s, later {report['later_wall_median_s']:.2f} s, "
-          f"{report['ratio_wall_median']:.2f}x wall ({report['ratio_cpu_median']:.2f}x CPU); load average "
-          f"{report['machine']['load_average_start']} -> {report['machine']['load_average_end']}; wrote {args.out}")
+    print(
+        f"median: first {report['first_wall_median_s']:.2f} s, later {report['later_wall_median_s']:.2f} s, "
+        f"{report['ratio_wall_median']:.2f}x wall ({report['ratio_cpu_median']:.2f}x CPU); load average "
+        f"{report['machine']['load_average_start']} -> {report['machine']['load_average_end']}; wrote {args.out}"
+    )
     return 0
 
 

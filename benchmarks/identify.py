@@ -80,8 +80,12 @@ def timed(args: list[str], out: Path) -> tuple[float, float, dict]:
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "adaptrack", "identify", *args, "--out", str(out)],
-                          capture_output=True, text=True, env=env)
+    proc = subprocess.run(
+        [sys.executable, "-m", "adaptrack", "identify", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -112,25 +116,40 @@ def cutoff_study(cutoffs=(0.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0), seed: int = 1
         plant = robot.with_payloads([payload])
         for cutoff in cutoffs:
             processing = Processing(cutoff=cutoff)
-            p = identify(log, robot, payload_only=payload.frame, friction="viscous,coulomb",
-                         coulomb_smoothing=COULOMB_SMOOTHING, processing=processing, pd_samples=0)
+            p = identify(
+                log,
+                robot,
+                payload_only=payload.frame,
+                friction="viscous,coulomb",
+                coulomb_smoothing=COULOMB_SMOOTHING,
+                processing=processing,
+                pd_samples=0,
+            )
             s = body_summary(p.x_ls[:10])
-            arm = identify(log, robot, friction="viscous,coulomb", coulomb_smoothing=COULOMB_SMOOTHING,
-                           processing=processing, pd_samples=0)
+            arm = identify(
+                log,
+                robot,
+                friction="viscous,coulomb",
+                coulomb_smoothing=COULOMB_SMOOTHING,
+                processing=processing,
+                pd_samples=0,
+            )
             theta = np.zeros(arm.problem.size)
             theta[: 10 * robot.nv] = ParameterSpace.for_robot(robot).theta_of(plant)[: 10 * robot.nv]
             theta[arm.problem.friction_slice("viscous")] = robot.model.damping
             theta[arm.problem.friction_slice("coulomb")] = COULOMB["panda"]
             phi = arm.base.K @ theta
-            rows.append({
-                "cutoff_hz": cutoff,
-                "payload_mass_error_percent": 100 * (s["mass"] - payload.mass) / payload.mass,
-                "payload_com_error_mm": 1000 * float(np.linalg.norm(np.array(s["com"]) - np.array(payload.com))),
-                "payload_mass_relative_std_percent": float(p.ls.relative_std[0]),
-                "payload_relative_error_percent": 100 * p.relative_error["least_squares"],
-                "arm_base_error_percent": 100 * float(np.linalg.norm(arm.ls.phi - phi) / np.linalg.norm(phi)),
-                "arm_relative_error_percent": 100 * arm.relative_error["least_squares"],
-            })
+            rows.append(
+                {
+                    "cutoff_hz": cutoff,
+                    "payload_mass_error_percent": 100 * (s["mass"] - payload.mass) / payload.mass,
+                    "payload_com_error_mm": 1000 * float(np.linalg.norm(np.array(s["com"]) - np.array(payload.com))),
+                    "payload_mass_relative_std_percent": float(p.ls.relative_std[0]),
+                    "payload_relative_error_percent": 100 * p.relative_error["least_squares"],
+                    "arm_base_error_percent": 100 * float(np.linalg.norm(arm.ls.phi - phi) / np.linalg.norm(phi)),
+                    "arm_relative_error_percent": 100 * arm.relative_error["least_squares"],
+                }
+            )
             print(rows[-1])
     return rows
 
@@ -144,8 +163,12 @@ def main() -> None:
     study = cutoff_study() if options.cutoff_study else None
     with tempfile.TemporaryDirectory() as tmp:
         log = make_log(Path(tmp) / "panda_21s.csv")
-        cases = {"ols, no plots": ["--no-plots"], "ols": [], "consistent": ["--estimator", "consistent"],
-                 "consistent, --decimate 5": ["--estimator", "consistent", "--decimate", "5"]}
+        cases = {
+            "ols, no plots": ["--no-plots"],
+            "ols": [],
+            "consistent": ["--estimator", "consistent"],
+            "consistent, --decimate 5": ["--estimator", "consistent", "--decimate", "5"],
+        }
         results = {}
         for name, extra in cases.items():
             walls, cpus, stages = [], [], None
@@ -156,19 +179,35 @@ def main() -> None:
                 stages = data["timings_s"]
                 if "decimate" not in name:
                     samples = data["logs"][0]["samples_used"]
-            results[name] = {"wall_s": walls, "best_wall_s": min(walls), "cpu_s": cpus, "best_cpu_s": min(cpus),
-                             "stages_s_last": stages, "relative_error": data["relative_error"],
-                             "samples_used": data["logs"][0]["samples_used"]}
-            print(f"{name}: best wall {min(walls):.2f} s, best CPU {min(cpus):.2f} s of {options.repeat} (stages: "
-                  + ", ".join(f"{k} {v:.2f}" for k, v in stages.items()) + ")")
+            results[name] = {
+                "wall_s": walls,
+                "best_wall_s": min(walls),
+                "cpu_s": cpus,
+                "best_cpu_s": min(cpus),
+                "stages_s_last": stages,
+                "relative_error": data["relative_error"],
+                "samples_used": data["logs"][0]["samples_used"],
+            }
+            print(
+                f"{name}: best wall {min(walls):.2f} s, best CPU {min(cpus):.2f} s of {options.repeat} (stages: "
+                + ", ".join(f"{k} {v:.2f}" for k, v in stages.items())
+                + ")"
+            )
         floors = [regressor_floor(samples) for _ in range(options.repeat)]
         floor, floor_cpu = min(f[0] for f in floors), min(f[1] for f in floors)
         print(f"floor: {samples} regressor evaluations {floor:.2f} s wall, {floor_cpu:.2f} s CPU")
     load = os.getloadavg()
-    report = {"log": "panda, 21 s at 1 kHz (21000 rows), 2 % torque and 1e-4 rad position noise",
-              "samples_used": samples, "regressor_floor_s": floor, "regressor_floor_cpu_s": floor_cpu, "cases": results,
-              "load_average": list(load), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-              "machine": platform.machine()}
+    report = {
+        "log": "panda, 21 s at 1 kHz (21000 rows), 2 % torque and 1e-4 rad position noise",
+        "samples_used": samples,
+        "regressor_floor_s": floor,
+        "regressor_floor_cpu_s": floor_cpu,
+        "cases": results,
+        "load_average": list(load),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
     if study is None and options.out.exists():  # keep the study of an earlier run
         study = json.loads(options.out.read_text()).get("cutoff_study")
     if study is not None:

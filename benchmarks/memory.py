@@ -40,8 +40,11 @@ ROOT = HERE.parent
 VARIANTS = {
     "bare": (["--no-plots"], "compare=[]", "panda_payload, compare: [], --no-plots, dt = 1 ms"),
     "plots": (["--plots"], "compare=[]", "panda_payload, compare: [], plots and report.html on, dt = 1 ms"),
-    "computed_torque": (["--no-plots"], "compare=[computed_torque]",
-                        "panda_payload, compare: [computed_torque], --no-plots, dt = 1 ms"),
+    "computed_torque": (
+        ["--no-plots"],
+        "compare=[computed_torque]",
+        "panda_payload, compare: [computed_torque], --no-plots, dt = 1 ms",
+    ),
 }
 
 
@@ -50,9 +53,21 @@ def peak_rss(duration: float, out: Path, variant: str = "bare") -> tuple[float, 
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     flags, compare, _ = VARIANTS[variant]
-    args = [sys.executable, "-m", "adaptrack", "run", str(ROOT / "scenarios" / "panda_payload.yaml"),
-            "--out", str(out), *flags, "--quiet", "--set", compare,
-            "--set", f"simulation.duration={duration}"]
+    args = [
+        sys.executable,
+        "-m",
+        "adaptrack",
+        "run",
+        str(ROOT / "scenarios" / "panda_payload.yaml"),
+        "--out",
+        str(out),
+        *flags,
+        "--quiet",
+        "--set",
+        compare,
+        "--set",
+        f"simulation.duration={duration}",
+    ]
     started = time.perf_counter()
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)

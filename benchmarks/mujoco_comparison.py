@@ -59,31 +59,47 @@ def main(names: list[str]) -> None:
             outcome = prepare(load_scenario(path, overrides + COMMON)).execute()
             for controller, result in outcome.results.items():
                 for i, phase in enumerate(phase_table(outcome, result)):
-                    rows.append({"scenario": path.stem, "plant": plant, "controller": controller, "phase": i,
-                                 "t_start": phase["t_start"], "t_end": phase["t_end"], "rmse": phase["rmse"],
-                                 "rmse_last2": phase["rmse_last2"], "completed": result.completed})
+                    rows.append(
+                        {
+                            "scenario": path.stem,
+                            "plant": plant,
+                            "controller": controller,
+                            "phase": i,
+                            "t_start": phase["t_start"],
+                            "t_end": phase["t_end"],
+                            "rmse": phase["rmse"],
+                            "rmse_last2": phase["rmse_last2"],
+                            "completed": result.completed,
+                        }
+                    )
             print(f"{path.stem:22s} {plant:16s} {time.perf_counter() - started:6.1f} s", file=sys.stderr)
     out = REPO / "benchmarks" / "mujoco_comparison.json"
-    out.write_text(json.dumps({"rows": rows, "command": "PYTHONPATH=src python3 benchmarks/mujoco_comparison.py"},
-                              indent=1))
+    out.write_text(
+        json.dumps({"rows": rows, "command": "PYTHONPATH=src python3 benchmarks/mujoco_comparison.py"}, indent=1)
+    )
     print(table(rows))
 
 
 def table(rows: list[dict]) -> str:
     """RMSE over each phase's last 2 s [mrad], adaptive / computed torque / fixed model, one line per phase."""
     plants = list(PLANTS)
-    lines = ["| scenario | phase [s] | " + " | ".join(plants) + " |",
-             "|---|---|" + "---|" * len(plants)]
+    lines = ["| scenario | phase [s] | " + " | ".join(plants) + " |", "|---|---|" + "---|" * len(plants)]
     keys = sorted({(r["scenario"], r["phase"]) for r in rows})
     for scenario, phase in keys:
         cells = []
         span = None
         for plant in plants:
-            get = {r["controller"]: r for r in rows
-                   if r["scenario"] == scenario and r["phase"] == phase and r["plant"] == plant}
+            get = {
+                r["controller"]: r
+                for r in rows
+                if r["scenario"] == scenario and r["phase"] == phase and r["plant"] == plant
+            }
             span = span or get["slotine_li"]
-            cells.append(" / ".join(f"{1e3 * get[c]['rmse_last2']:.2f}"
-                                    for c in ("slotine_li", "computed_torque", "fixed_model")))
+            cells.append(
+                " / ".join(
+                    f"{1e3 * get[c]['rmse_last2']:.2f}" for c in ("slotine_li", "computed_torque", "fixed_model")
+                )
+            )
         lines.append(f"| {scenario} | {span['t_start']:g}–{span['t_end']:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -36,8 +36,15 @@ import pinocchio as pin
 
 URDF = Path(pin.__file__).parents[4] / "share/example-robot-data/robots/panda_description/urdf/panda.urdf"
 OFFSETS = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
-SINES = [(0.5, 0.9, 0.0), (0.4, 1.1, 0.5), (0.4, 0.7, 1.0), (0.4, 1.3, 1.5), (0.5, 1.0, 2.0), (0.4, 1.2, 2.5),
-         (0.5, 1.5, 3.0)]  # (amplitude [rad], omega [rad/s], phase [rad]) per joint
+SINES = [
+    (0.5, 0.9, 0.0),
+    (0.4, 1.1, 0.5),
+    (0.4, 0.7, 1.0),
+    (0.4, 1.3, 1.5),
+    (0.5, 1.0, 2.0),
+    (0.4, 1.2, 2.5),
+    (0.5, 1.5, 3.0),
+]  # (amplitude [rad], omega [rad/s], phase [rad]) per joint
 BOX_MASS, BOX_SIDE, BOX_Z = 2.0, 0.08, 0.04
 
 
@@ -46,10 +53,12 @@ def urdf_text() -> str:
     text = URDF.read_text()
     text = re.sub(r'(<joint name="panda_finger_joint[12]" type=")prismatic', r"\1fixed", text)
     inertia = BOX_MASS * 2 * BOX_SIDE**2 / 12
-    box = (f'<link name="box"><inertial><origin xyz="0 0 0"/><mass value="{BOX_MASS}"/>'
-           f'<inertia ixx="{inertia}" iyy="{inertia}" izz="{inertia}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
-           f'<joint name="box_joint" type="fixed"><parent link="panda_hand_tcp"/><child link="box"/>'
-           f'<origin xyz="0 0 {BOX_Z}" rpy="0 0 0"/></joint>')
+    box = (
+        f'<link name="box"><inertial><origin xyz="0 0 0"/><mass value="{BOX_MASS}"/>'
+        f'<inertia ixx="{inertia}" iyy="{inertia}" izz="{inertia}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        f'<joint name="box_joint" type="fixed"><parent link="panda_hand_tcp"/><child link="box"/>'
+        f'<origin xyz="0 0 {BOX_Z}" rpy="0 0 0"/></joint>'
+    )
     return text.replace("</robot>", box + "</robot>")
 
 
@@ -100,8 +109,9 @@ def run(model: pin.Model, adapt: bool, duration: float) -> dict:
         e, de = q - q_d, dq - dq_d
         s = de + lam * e
         dq_r, ddq_r = dq_d - lam * e, ddq_d - lam * de
-        y = (2.0 * pin.computeJointTorqueRegressor(model, data, q, (dq + dq_r / 4) / np.sqrt(2.0), ddq_r)
-             - pin.computeJointTorqueRegressor(model, data, q, dq - dq_r / 4, ddq_r))
+        y = 2.0 * pin.computeJointTorqueRegressor(
+            model, data, q, (dq + dq_r / 4) / np.sqrt(2.0), ddq_r
+        ) - pin.computeJointTorqueRegressor(model, data, q, dq - dq_r / 4, ddq_r)
         tau = y @ theta - kd @ s
         log_q[k], log_qd[k], log_tau[k], log_theta[k] = q, q_d, tau, theta[block]
         if k == steps:
@@ -122,12 +132,16 @@ def main(argv: list[str] | None = None) -> int:
     model = controller_model()
     logs = {"slotine_li": run(model, True, args.duration), "fixed_model": run(model, False, args.duration)}
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"peer: Panda + 2 kg box, {args.duration:g} s at 1 kHz on MuJoCo RK4 "
-          f"({time.perf_counter() - first_step:.2f} s for both loops)")
+    print(
+        f"peer: Panda + 2 kg box, {args.duration:g} s at 1 kHz on MuJoCo RK4 "
+        f"({time.perf_counter() - first_step:.2f} s for both loops)"
+    )
     for name, log in logs.items():
         error = log["q"] - log["q_d"]
-        print(f"{name:<12} RMSE {np.sqrt(np.mean(error ** 2)):.6f} rad, last 5 s "
-              f"{np.sqrt(np.mean(error[-5000:] ** 2)):.6f} rad, final mass estimate {log['theta'][-1, 0]:.4f} kg")
+        print(
+            f"{name:<12} RMSE {np.sqrt(np.mean(error**2)):.6f} rad, last 5 s "
+            f"{np.sqrt(np.mean(error[-5000:] ** 2)):.6f} rad, final mass estimate {log['theta'][-1, 0]:.4f} kg"
+        )
         np.savez(args.out / f"{name}.npz", **log)
     if args.plot:
         import matplotlib

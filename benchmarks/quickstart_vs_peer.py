@@ -63,9 +63,9 @@ def split(out: Path) -> dict:
         parts[name] = round(now - clock, 4)
         clock = now
 
+    from adaptrack.outputs.run_outputs import write_outputs
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import RunOutcome, prepare
-    from adaptrack.outputs.run_outputs import write_outputs
 
     lap("imports")
     prepared = prepare(load_scenario(SCENARIO), out / "run")
@@ -122,30 +122,53 @@ def run(reps: int, native: str) -> dict:
             done = _timed([python, __file__, "--split", str(work / f"split_{rep}")], env, work)
             splits.append(json.loads(done["stdout"].strip().splitlines()[-1]))
             print(f"rep {rep + 1}: " + ", ".join(f"{n} {t[-1]['wall_s']:.2f} s" for n, t in times.items()), flush=True)
-    medians = {name: {"wall_s": round(statistics.median(t["wall_s"] for t in runs), 3),
-                      "cpu_s": round(statistics.median(t["cpu_s"] for t in runs), 3)} for name, runs in times.items()}
+    medians = {
+        name: {
+            "wall_s": round(statistics.median(t["wall_s"] for t in runs), 3),
+            "cpu_s": round(statistics.median(t["cpu_s"] for t in runs), 3),
+        }
+        for name, runs in times.items()
+    }
     peer = medians["peer"]["wall_s"]
     for row in medians.values():
         row["vs_peer"] = round(row["wall_s"] / peer, 2)
     keys = [k for k in splits[0] if k != "engine"]
     parts = {k: round(statistics.median(s[k] for s in splits), 3) for k in keys}
-    return {"reps": reps, "native": native, "engine": splits[0]["engine"], "processes": medians, "parts": parts,
-            "machine": {"cores": os.cpu_count(), "python": platform.python_version(),
-                        "load_average_start": [round(x, 2) for x in load],
-                        "load_average_end": [round(x, 2) for x in os.getloadavg()]}}
+    return {
+        "reps": reps,
+        "native": native,
+        "engine": splits[0]["engine"],
+        "processes": medians,
+        "parts": parts,
+        "machine": {
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average_start": [round(x, 2) for x in load],
+            "load_average_end": [round(x, 2) for x in os.getloadavg()],
+        },
+    }
 
 
 def markdown(report: dict) -> str:
     """The tables of benchmarks/README.md from a results dict."""
-    lines = [f"Whole processes, medians of {report['reps']} alternated repetitions (engine `{report['engine']}`, "
-             f"load average {report['machine']['load_average_start'][0]} at the start, "
-             f"{report['machine']['load_average_end'][0]} at the end):", "",
-             "| process | wall [s] | CPU [s] | wall / peer's |", "|---|---|---|---|"]
+    lines = [
+        f"Whole processes, medians of {report['reps']} alternated repetitions (engine `{report['engine']}`, "
+        f"load average {report['machine']['load_average_start'][0]} at the start, "
+        f"{report['machine']['load_average_end'][0]} at the end):",
+        "",
+        "| process | wall [s] | CPU [s] | wall / peer's |",
+        "|---|---|---|---|",
+    ]
     for name, row in report["processes"].items():
         lines.append(f"| `{name}` | {row['wall_s']:.2f} | {row['cpu_s']:.2f} | {row['vs_peer']:.2f}× |")
     total = sum(report["parts"].values())
-    lines += ["", f"The quick start's work part by part, one after another on one thread (medians; {total:.2f} s in all):",
-              "", "| part | s | share |", "|---|---|---|"]
+    lines += [
+        "",
+        f"The quick start's work part by part, one after another on one thread (medians; {total:.2f} s in all):",
+        "",
+        "| part | s | share |",
+        "|---|---|---|",
+    ]
     for name, seconds in report["parts"].items():
         lines.append(f"| {name} | {seconds:.3f} | {100 * seconds / total:.0f} % |")
     return "\n".join(lines)
@@ -154,8 +177,12 @@ def markdown(report: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--reps", type=int, default=5)
-    parser.add_argument("--native", choices=["auto", "off"], default="off",
-                        help="off: the numba engine, what the quick start's install gives (default)")
+    parser.add_argument(
+        "--native",
+        choices=["auto", "off"],
+        default="off",
+        help="off: the numba engine, what the quick start's install gives (default)",
+    )
     parser.add_argument("--split", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--markdown", action="store_true", help="print the tables of the results file, run nothing")
     parser.add_argument("--out", type=Path, default=RESULTS)

@@ -64,13 +64,24 @@ def main(calls: int = 20000) -> dict:
                 "worst_us": float(seconds.max() * 1e6),
                 "calls": calls,
             }
-            print(f"{controller.name:16s} {label:9s} median {rows[f'{controller.name} ({label})']['median_us']:7.1f} us"
-                  f"  p99 {rows[f'{controller.name} ({label})']['p99_us']:7.1f} us"
-                  f"  worst {rows[f'{controller.name} ({label})']['worst_us']:9.1f} us")
-    report = {"robot": "panda", "scenario": "panda_payload", "rows": rows, "target_median_us": 30.0,
-              "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                          "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0]},
-              "command": "PYTHONPATH=src nice python3 benchmarks/step_api.py"}
+            print(
+                f"{controller.name:16s} {label:9s} median {rows[f'{controller.name} ({label})']['median_us']:7.1f} us"
+                f"  p99 {rows[f'{controller.name} ({label})']['p99_us']:7.1f} us"
+                f"  worst {rows[f'{controller.name} ({label})']['worst_us']:9.1f} us"
+            )
+    report = {
+        "robot": "panda",
+        "scenario": "panda_payload",
+        "rows": rows,
+        "target_median_us": 30.0,
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(),
+            "cores": os.cpu_count(),
+            "load_average_1min": os.getloadavg()[0],
+        },
+        "command": "PYTHONPATH=src nice python3 benchmarks/step_api.py",
+    }
     (REPO / "benchmarks" / "step_api.json").write_text(json.dumps(report, indent=1))
     return report
 

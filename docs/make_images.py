@@ -53,6 +53,7 @@ def _screenshots(report: Path, out: Path, stem: str, t: float) -> None:
 
 
 def main() -> int:
+    """Regenerate the images of docs/images (the exit code: 0 when all were written)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "images")
     args = parser.parse_args()
@@ -60,13 +61,28 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for name in SCENARIOS:
             run_dir = Path(tmp) / name
-            subprocess.run([sys.executable, "-m", "adaptrack", "run", str(ROOT / "scenarios" / f"{name}.yaml"),
-                            "--out", str(run_dir), "--quiet", "--plots"], check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "adaptrack",
+                    "run",
+                    str(ROOT / "scenarios" / f"{name}.yaml"),
+                    "--out",
+                    str(run_dir),
+                    "--quiet",
+                    "--plots",
+                ],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
             for png in sorted(run_dir.glob("*.png")):
                 _quantized(png, args.out / f"{name}_{png.name}")
             _screenshots(run_dir / "report.html", args.out, name, 15.0)
-            print(f"{name}: {len(list(run_dir.glob('*.png')))} figures, report "
-                  f"{(run_dir / 'report.html').stat().st_size / 1e6:.2f} MB")
+            print(
+                f"{name}: {len(list(run_dir.glob('*.png')))} figures, report "
+                f"{(run_dir / 'report.html').stat().st_size / 1e6:.2f} MB"
+            )
     return 0
 
 

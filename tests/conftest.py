@@ -120,6 +120,8 @@ def native_bridge_or_skip():
     except native.NativeUnavailable as exc:
         bridge, reason = None, str(exc)
     if bridge is None:
-        pytest.skip(f"native library not used ({reason}); it is opt-in: {NATIVE_BUILD_VARIABLE}=build lets the "
-                    "tests build it (.ci/run sets it), or `adaptrack native --build`")
+        pytest.skip(
+            f"native library not used ({reason}); it is opt-in: {NATIVE_BUILD_VARIABLE}=build lets the "
+            "tests build it (.ci/run sets it), or `adaptrack native --build`"
+        )
     return bridge

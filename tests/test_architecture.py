@@ -29,8 +29,14 @@ def test_import_contracts_are_kept():
     if command is None:
         pytest.fail("import-linter is not installed (it is in the 'test' extra)")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([command, "--config", str(ROOT / "pyproject.toml")], cwd=ROOT, capture_output=True,
-                          text=True, env=env, timeout=300)
+    done = subprocess.run(
+        [command, "--config", str(ROOT / "pyproject.toml")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert "0 broken" in done.stdout and "broken" not in done.stdout.split("0 broken")[0].split("Contracts")[-1]
 
@@ -44,8 +50,14 @@ def test_a_broken_contract_is_caught(tmp_path):
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "src")}
     code = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
-    done = subprocess.run([sys.executable, "-c", code, "--config", str(tmp_path / "pyproject.toml")],
-                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", code, "--config", str(tmp_path / "pyproject.toml")],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert done.returncode != 0
     assert "model > floor BROKEN" in done.stdout.replace("\n", " ")
     assert "adaptrack.control.base -> adaptrack.engines.registry" in done.stdout
@@ -84,7 +96,8 @@ def private_reads(source: str) -> list[str]:
 def test_the_privacy_rule_finds_what_it_should():
     assert private_reads("def f(dyn):\n    return dyn._damping\n") == ["line 2: dyn._damping"]
     assert private_reads("from adaptrack.scenario.files import _plain\n") == [
-        "line 1: from adaptrack.scenario.files import _plain"]
+        "line 1: from adaptrack.scenario.files import _plain"
+    ]
     assert private_reads("class A:\n    def f(self):\n        return self._x, cls._y\n") == []
     assert private_reads("from adaptrack.engines import _kernels\nfrom adaptrack.engines._kernels import K\n") == []
     assert private_reads("from adaptrack.engines._kernels import _k\n") == [

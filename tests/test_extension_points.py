@@ -44,8 +44,9 @@ def _added_or_changed(copy: Path) -> list[str]:
 
 def _run(copy: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(copy.parent), "ADAPTRACK_ROBOTS": str(ROOT / "robots")}
-    return subprocess.run([sys.executable, "-m", "adaptrack", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "adaptrack", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600
+    )
 
 
 LEAKY_LAW = '''
@@ -143,8 +144,9 @@ def test_a_new_law_is_one_module(tmp_path):
     (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("SIGMA", "-1.0"))
     bad = _run(copy, "check", "leaky.yaml", cwd=tmp_path)
     assert bad.returncode == 2 and "controller.adaptation.leaky_gradient.sigma" in bad.stderr, bad.stderr
-    (tmp_path / "leaky.yaml").write_text(SCENARIO.replace("law: leaky_gradient", "law: leaky").replace(
-        "    leaky_gradient: {sigma: SIGMA}\n", ""))
+    (tmp_path / "leaky.yaml").write_text(
+        SCENARIO.replace("law: leaky_gradient", "law: leaky").replace("    leaky_gradient: {sigma: SIGMA}\n", "")
+    )
     bad = _run(copy, "check", "leaky.yaml", cwd=tmp_path)
     assert bad.returncode == 2 and "'leaky_gradient'" in bad.stderr and "'gradient'" in bad.stderr, bad.stderr
 

@@ -40,13 +40,32 @@ def _env(**extra: str) -> dict:
     return {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg", **extra}
 
 
-@pytest.mark.parametrize("outputs", [["--no-plots", "--no-report"], [], ["--no-plots", "--set", "outputs.format=parquet"]],
-                         ids=["tables", "every-output", "parquet"])
+@pytest.mark.parametrize(
+    "outputs",
+    [["--no-plots", "--no-report"], [], ["--no-plots", "--set", "outputs.format=parquet"]],
+    ids=["tables", "every-output", "parquet"],
+)
 def test_a_run_never_looks_for_pandas_or_dask(tmp_path, outputs):
     record = tmp_path / "attempts.txt"
-    done = subprocess.run([sys.executable, "-c", PROBE, str(record), "run", "lesson", "--quiet",
-                           "--out", str(tmp_path / "out"), *outputs],
-                          capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            PROBE,
+            str(record),
+            "run",
+            "lesson",
+            "--quiet",
+            "--out",
+            str(tmp_path / "out"),
+            *outputs,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out" / "summary.json").is_file()
     assert not record.exists(), record.read_text()
@@ -54,42 +73,93 @@ def test_a_run_never_looks_for_pandas_or_dask(tmp_path, outputs):
 
 def test_the_first_compile_is_announced_once_and_later_runs_are_silent(tmp_path):
     env = _env(NUMBA_CACHE_DIR=str(tmp_path / "numba"), ADAPTRACK_NATIVE="off")
-    args = [sys.executable, "-m", "adaptrack", "run", "lesson", "--no-plots", "--no-report", "--quiet",
-            "--set", "simulation.duration=1.0"]
-    first = subprocess.run([*args, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path,
-                           env=env, timeout=600)
+    args = [
+        sys.executable,
+        "-m",
+        "adaptrack",
+        "run",
+        "lesson",
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--set",
+        "simulation.duration=1.0",
+    ]
+    first = subprocess.run(
+        [*args, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600
+    )
     assert first.returncode == 0, first.stderr
     lines = [line for line in first.stderr.splitlines() if "compiling" in line]
-    assert lines == ["adaptrack: compiling the 1-DOF closed form's kernels, once for this installation "
-                     "(about 1-2 s; later runs load them from Numba's cache)"], first.stderr
+    assert lines == [
+        "adaptrack: compiling the 1-DOF closed form's kernels, once for this installation "
+        "(about 1-2 s; later runs load them from Numba's cache)"
+    ], first.stderr
     assert list((tmp_path / "numba").rglob("*.nbi"))  # it was compiled, and cached
-    later = subprocess.run([*args, "--out", str(tmp_path / "b")], capture_output=True, text=True, cwd=tmp_path,
-                           env=env, timeout=600)
+    later = subprocess.run(
+        [*args, "--out", str(tmp_path / "b")], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600
+    )
     assert later.returncode == 0 and "compiling" not in later.stderr, later.stderr
 
 
 @pytest.mark.slow
 def test_the_gradient_kernels_first_compile_is_announced(tmp_path):
     env = _env(NUMBA_CACHE_DIR=str(tmp_path / "numba"), ADAPTRACK_NATIVE="off")
-    done = subprocess.run([sys.executable, "-m", "adaptrack", "run", "two_link", "--no-plots", "--no-report",
-                           "--quiet", "--set", "simulation.duration=0.2", "--set", "compare=[]",
-                           "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path, env=env,
-                          timeout=900)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "adaptrack",
+            "run",
+            "two_link",
+            "--no-plots",
+            "--no-report",
+            "--quiet",
+            "--set",
+            "simulation.duration=0.2",
+            "--set",
+            "compare=[]",
+            "--out",
+            str(tmp_path / "a"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=900,
+    )
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stderr.splitlines() if "compiling" in line]
-    assert lines == ["adaptrack: compiling the numba engine's kernels, once for this installation "
-                     "(about 5-10 s; later runs load them from Numba's cache)"], done.stderr
+    assert lines == [
+        "adaptrack: compiling the numba engine's kernels, once for this installation "
+        "(about 5-10 s; later runs load them from Numba's cache)"
+    ], done.stderr
 
 
 def test_png_figures_only_on_request(tmp_path):
-    base = [sys.executable, "-m", "adaptrack", "run", "two_link", "--quiet", "--no-report",
-            "--set", "simulation.duration=0.2"]
-    default = subprocess.run([*base, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path,
-                             env=_env(), timeout=600)
+    base = [
+        sys.executable,
+        "-m",
+        "adaptrack",
+        "run",
+        "two_link",
+        "--quiet",
+        "--no-report",
+        "--set",
+        "simulation.duration=0.2",
+    ]
+    default = subprocess.run(
+        [*base, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path, env=_env(), timeout=600
+    )
     assert default.returncode == 0, default.stderr
     assert (tmp_path / "a" / "summary.json").is_file() and not list((tmp_path / "a").glob("*.png"))
-    asked = subprocess.run([*base, "--plots", "--out", str(tmp_path / "b")], capture_output=True, text=True,
-                           cwd=tmp_path, env=_env(), timeout=600)
+    asked = subprocess.run(
+        [*base, "--plots", "--out", str(tmp_path / "b")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=_env(),
+        timeout=600,
+    )
     assert asked.returncode == 0, asked.stderr
     from adaptrack.outputs.plots import ALL_PLOTS
 

@@ -1,4 +1,4 @@
-"""The lint and type checks of pyproject.toml, run on the tree: ``ruff check`` and ``mypy``, both clean.
+"""The lint and type checks of pyproject.toml on the tree: ``ruff check``, ``ruff format --check``, ``mypy``.
 
 Each runs only when its tool is installed (both are in the ``test`` extra) and fails with the
 tool's own report. Each is also run on a file with a known fault, to show that the check as
@@ -29,8 +29,16 @@ def _run(command: list[str], timeout: float) -> subprocess.CompletedProcess:
 
 
 def test_ruff_check_is_clean():
-    done = _run([*_tool("ruff"), "check", "--no-cache", "src", "tests", "benchmarks"], timeout=300)
+    done = _run([*_tool("ruff"), "check", "--no-cache", "src", "tests", "benchmarks", "examples", "docs"], timeout=300)
     assert done.returncode == 0, done.stdout[-6000:] + done.stderr[-2000:]
+
+
+def test_ruff_format_is_clean():
+    done = _run(
+        [*_tool("ruff"), "format", "--check", "--no-cache", "src", "tests", "benchmarks", "examples", "docs"],
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
 
 
 def test_ruff_reports_a_fault(tmp_path):
@@ -51,7 +59,8 @@ def test_mypy_is_clean():
 def test_mypy_reports_a_fault(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("def half(x: int) -> int:\n    return x / 2\n\n\nlabel: str = half(3)\n")
-    done = _run([*_tool("mypy"), "--config-file", str(PYPROJECT), "--cache-dir", str(tmp_path / "cache"),
-                 str(bad)], timeout=300)
+    done = _run(
+        [*_tool("mypy"), "--config-file", str(PYPROJECT), "--cache-dir", str(tmp_path / "cache"), str(bad)], timeout=300
+    )
     assert done.returncode == 1, done.stdout + done.stderr
     assert "[return-value]" in done.stdout and "[assignment]" in done.stdout, done.stdout

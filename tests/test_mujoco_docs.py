@@ -36,8 +36,12 @@ def test_engines_doc_step_api_example_runs_and_adapts(monkeypatch):
 
 
 def test_realtime_example_reports_misses_and_jitter():
-    proc = subprocess.run([sys.executable, str(ROOT / "docs/examples/realtime_mujoco.py"), "--seconds", "0.3"],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "docs/examples/realtime_mujoco.py"), "--seconds", "0.3"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert "300 iterations at 1000 Hz" in out

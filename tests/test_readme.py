@@ -71,8 +71,14 @@ def _adaptrack(command: str, cwd: Path, timeout: float = 900) -> subprocess.Comp
     args = shlex.split(command)
     assert args[0] == "adaptrack", command
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, "-m", "adaptrack", *args[1:]], capture_output=True, text=True, cwd=cwd,
-                          env=env, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "adaptrack", *args[1:]],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=timeout,
+    )
 
 
 @pytest.fixture
@@ -101,8 +107,12 @@ def test_every_command_is_run_by_a_test_or_ci():
     commands = _commands()
     assert len(commands) >= 15, commands
     quick_start = _blocks("bash", _section("Quick start"))[0]
-    help_text = subprocess.run([sys.executable, "-m", "adaptrack", "--help"], capture_output=True, text=True,
-                               env={**os.environ, "PYTHONPATH": str(ROOT / "src")}).stdout
+    help_text = subprocess.run(
+        [sys.executable, "-m", "adaptrack", "--help"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
+    ).stdout
     for command in commands:
         if command in RUN_ELSEWHERE:
             file, evidence = RUN_ELSEWHERE[command]
@@ -142,16 +152,22 @@ def test_sample_output_is_the_lesson_run_today(folder):
     assert timing.sub("", shown[0]) == timing.sub("", printed[0])
     assert shown[1:-1] == printed[1:-1]  # every line of the table and the estimates, as printed today
     assert printed[-1].startswith("wrote ") and printed[-1].endswith(str(folder / "out" / "lesson"))
-    assert re.sub(r"\d+ files", "", shown[-1]).removesuffix("out/lesson") == \
-        re.sub(r"\d+ files", "", printed[-1]).removesuffix(str(folder / "out" / "lesson"))
+    assert re.sub(r"\d+ files", "", shown[-1]).removesuffix("out/lesson") == re.sub(
+        r"\d+ files", "", printed[-1]
+    ).removesuffix(str(folder / "out" / "lesson"))
 
 
 def test_first_scenario_walkthrough(folder):
     commands = _blocks("bash", _section("Your first scenario"))[0].strip().splitlines()
-    assert commands == ["adaptrack check my_arm.yaml", "adaptrack show my_arm.yaml", "adaptrack run my_arm.yaml --no-report"]
+    assert commands == [
+        "adaptrack check my_arm.yaml",
+        "adaptrack show my_arm.yaml",
+        "adaptrack run my_arm.yaml --no-report",
+    ]
     check, show, run = (_adaptrack(c, folder) for c in commands)
     assert check.returncode == 0 and check.stdout.strip() == (
-        f"{folder / 'my_arm.yaml'}: ok (two_link_planar, 2 DOF; controllers: slotine_li, fixed_model)")
+        f"{folder / 'my_arm.yaml'}: ok (two_link_planar, 2 DOF; controllers: slotine_li, fixed_model)"
+    )
     said = " ".join(_section("Your first scenario").split())
     assert "`my_arm.yaml: ok (two_link_planar, 2 DOF; controllers: slotine_li, fixed_model)`" in said
     assert show.returncode == 0 and "null" not in show.stdout and "body: forearm" in show.stdout
@@ -249,6 +265,11 @@ def test_first_hour_tables_are_the_committed_results():
     first = json.loads((ROOT / "benchmarks" / "first_run.json").read_text())
     assert quickstart_vs_peer.markdown(versus) in text
     assert first_run.markdown(first) in text
-    assert set(versus["processes"]) == {"peer", "peer --plot", "quickstart", "quickstart --no-plots",
-                                          "quickstart --plots"}
+    assert set(versus["processes"]) == {
+        "peer",
+        "peer --plot",
+        "quickstart",
+        "quickstart --no-plots",
+        "quickstart --plots",
+    }
     assert {"report.html", "loop (controller under test)", "tables, diagnostics, summary"} <= set(versus["parts"])

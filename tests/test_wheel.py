@@ -38,8 +38,13 @@ def built(tmp_path_factory) -> dict:
     work = tmp_path_factory.mktemp("wheel")
     dist = work / "dist"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    build = subprocess.run([sys.executable, "-m", "build", "--outdir", str(dist), str(REPO)],
-                           capture_output=True, text=True, timeout=900, env=env)
+    build = subprocess.run(
+        [sys.executable, "-m", "build", "--outdir", str(dist), str(REPO)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env=env,
+    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     wheels = sorted(dist.glob("adaptrack-*.whl"))
     sdists = sorted(dist.glob("adaptrack-*.tar.gz"))
@@ -47,8 +52,13 @@ def built(tmp_path_factory) -> dict:
     venv = work / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     python = venv / "bin" / "python"
-    install = subprocess.run([str(python), "-m", "pip", "install", "-q", str(wheels[0])],
-                             capture_output=True, text=True, timeout=1800, env=env)
+    install = subprocess.run(
+        [str(python), "-m", "pip", "install", "-q", str(wheels[0])],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        env=env,
+    )
     assert install.returncode == 0, install.stderr[-3000:]
     check = subprocess.run([str(python), "-m", "pip", "check"], capture_output=True, text=True, timeout=300, env=env)
     assert check.returncode == 0, check.stdout + check.stderr
@@ -57,8 +67,14 @@ def built(tmp_path_factory) -> dict:
 
 def _adaptrack(built: dict, *args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
     """The venv's ``adaptrack`` console script, from ``cwd``, without this tree on PYTHONPATH."""
-    return subprocess.run([str(built["venv"] / "bin" / "adaptrack"), *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, env={**built["env"], "MPLBACKEND": "Agg"})
+    return subprocess.run(
+        [str(built["venv"] / "bin" / "adaptrack"), *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        env={**built["env"], "MPLBACKEND": "Agg"},
+    )
 
 
 def test_wheel_and_sdist_carry_license_robots_and_scenarios(built):
@@ -66,8 +82,11 @@ def test_wheel_and_sdist_carry_license_robots_and_scenarios(built):
         names = set(wheel.namelist())
     assert any(n.endswith(".dist-info/LICENSE") or "/licenses/LICENSE" in n for n in names), sorted(names)
     for folder in ("robots", "scenarios"):
-        inside = {n.removeprefix(f"adaptrack/_bundled/{folder}/") for n in names
-                  if n.startswith(f"adaptrack/_bundled/{folder}/")}
+        inside = {
+            n.removeprefix(f"adaptrack/_bundled/{folder}/")
+            for n in names
+            if n.startswith(f"adaptrack/_bundled/{folder}/")
+        }
         assert inside == _data_files(folder), (folder, inside ^ _data_files(folder))
     with tarfile.open(built["sdist"]) as sdist:
         members = {m.name.split("/", 1)[1] for m in sdist.getmembers() if "/" in m.name}
@@ -77,10 +96,20 @@ def test_wheel_and_sdist_carry_license_robots_and_scenarios(built):
 
 
 def test_the_venv_imports_the_wheel_and_its_dependencies_not_the_base_interpreters(built, tmp_path):
-    probe = subprocess.run([str(built["python"]), "-c", "import adaptrack, adaptrack.bundled as b, pinocchio, "
-                            "ruamel.yaml, numba; print(adaptrack.__file__); print(b.bundled_dir('robots')); "
-                            "print(pinocchio.__file__); print(ruamel.yaml.__file__); print(numba.__file__)"],
-                           capture_output=True, text=True, cwd=tmp_path, env=built["env"], timeout=120)
+    probe = subprocess.run(
+        [
+            str(built["python"]),
+            "-c",
+            "import adaptrack, adaptrack.bundled as b, pinocchio, "
+            "ruamel.yaml, numba; print(adaptrack.__file__); print(b.bundled_dir('robots')); "
+            "print(pinocchio.__file__); print(ruamel.yaml.__file__); print(numba.__file__)",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=built["env"],
+        timeout=120,
+    )
     assert probe.returncode == 0, probe.stderr
     module, robots, *dependencies = probe.stdout.split()
     assert Path(module).is_relative_to(built["venv"]), module
@@ -123,8 +152,12 @@ def test_init_copies_the_lesson_and_its_urdf_and_the_copy_runs_the_same(built, t
     result = _adaptrack(built, "init", "lesson", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file()) == [
-        "my_lesson.yaml", "robots/lesson_link.urdf"]
-    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (REPO / "robots" / "lesson_link.urdf").read_bytes()
+        "my_lesson.yaml",
+        "robots/lesson_link.urdf",
+    ]
+    assert (tmp_path / "robots" / "lesson_link.urdf").read_bytes() == (
+        REPO / "robots" / "lesson_link.urdf"
+    ).read_bytes()
     run = _adaptrack(built, "run", "my_lesson.yaml", "--no-plots", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "Tracking RMSE: 0.034508 rad" in run.stdout

@@ -56,31 +56,65 @@ def main_example(out: Path, duration: float) -> dict:
     log = out / "excite" / "trajectory.csv"
     # 2. identify the tool (and the joints' friction) from the commanded torque
     ident = out / "identified"
-    _run(["identify", str(log), "--robot", "panda", "--payload-only", "panda_hand_tcp", "--estimator", "consistent",
-          "--columns", "tau=tau_cmd_{joint}", "--friction", "viscous,coulomb", "--coulomb-smoothing", "0.1",
-          "--out", str(ident)])
+    _run(
+        [
+            "identify",
+            str(log),
+            "--robot",
+            "panda",
+            "--payload-only",
+            "panda_hand_tcp",
+            "--estimator",
+            "consistent",
+            "--columns",
+            "tau=tau_cmd_{joint}",
+            "--friction",
+            "viscous,coulomb",
+            "--coulomb-smoothing",
+            "0.1",
+            "--out",
+            str(ident),
+        ]
+    )
     identification = json.loads((ident / "identification.json").read_text())
     payload = identification["payload"]
     truth = excite["payloads"][0]
-    figures = {"identified": {"mass_kg": payload["mass"], "com_m": payload["com"],
-                              "inertia_com_kgm2": payload["inertia_com"]},
-               "truth": {"mass_kg": truth["mass"], "com_m": list(truth["com"])},
-               "relative_error": identification["relative_error"]}
+    figures = {
+        "identified": {"mass_kg": payload["mass"], "com_m": payload["com"], "inertia_com_kgm2": payload["inertia_com"]},
+        "truth": {"mass_kg": truth["mass"], "com_m": list(truth["com"])},
+        "relative_error": identification["relative_error"],
+    }
     base = {key: excite[key] for key in ("robot", "payloads", "plant", "seed")}
-    base["trajectory"] = {"type": "sines", "offsets": [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8],
-                          "sines": [[{"amplitude": a, "omega": w, "phase": p}] for a, w, p in
-                                    [(0.5, 0.9, 0.0), (0.4, 1.1, 0.5), (0.4, 0.7, 1.0), (0.4, 1.3, 1.5),
-                                     (0.5, 1.0, 2.0), (0.4, 1.2, 2.5), (0.5, 1.5, 3.0)]]}
+    base["trajectory"] = {
+        "type": "sines",
+        "offsets": [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8],
+        "sines": [
+            [{"amplitude": a, "omega": w, "phase": p}]
+            for a, w, p in [
+                (0.5, 0.9, 0.0),
+                (0.4, 1.1, 0.5),
+                (0.4, 0.7, 1.0),
+                (0.4, 1.3, 1.5),
+                (0.5, 1.0, 2.0),
+                (0.4, 1.2, 2.5),
+                (0.5, 1.5, 3.0),
+            ]
+        ],
+    }
     base["simulation"] = {"dt": 1e-3, "duration": duration}
     base["outputs"] = {"plots": []}
     json_path = str((ident / "identification.json").resolve())
     # 3. computed torque on the nominal, identified and true models
     ct_gains = {"Lambda": 10.0, "K_D": 1.0, "K_p": 100.0, "K_v": 20.0}
-    ct = dict(base, name="panda_identify_computed_torque",
-              controller={"type": "computed_torque", "gains": ct_gains, "model": {"identified": json_path}},
-              compare=[{"type": "computed_torque", "name": "ct_nominal", "gains": {"K_p": 100.0, "K_v": 20.0}},
-                       {"type": "computed_torque", "name": "ct_true", "model": "true",
-                        "gains": {"K_p": 100.0, "K_v": 20.0}}])
+    ct = dict(
+        base,
+        name="panda_identify_computed_torque",
+        controller={"type": "computed_torque", "gains": ct_gains, "model": {"identified": json_path}},
+        compare=[
+            {"type": "computed_torque", "name": "ct_nominal", "gains": {"K_p": 100.0, "K_v": 20.0}},
+            {"type": "computed_torque", "name": "ct_true", "model": "true", "gains": {"K_p": 100.0, "K_v": 20.0}},
+        ],
+    )
     path = out / "computed_torque.yaml"
     with open(path, "w") as handle:
         yaml.dump(ct, handle)
@@ -93,12 +127,18 @@ def main_example(out: Path, duration: float) -> dict:
     }
     # 4. adaptive control started from each
     adaptive = {}
-    for label, extra in (("nominal", {}), ("identified", {"initial_estimates": {"from": json_path}}),
-                         ("true", {"model": "true"})):
-        controller = {"type": "slotine_li", "gains": {"Lambda": 8.0, "K_D": {"bandwidth": 20.0}},
-                      "parameterization": {"kind": "payload_only"},
-                      "adaptation": {"law": "gradient", "gamma": {"mass": 20.0, "first_moment": 2.0, "inertia": 0.05}},
-                      **extra}
+    for label, extra in (
+        ("nominal", {}),
+        ("identified", {"initial_estimates": {"from": json_path}}),
+        ("true", {"model": "true"}),
+    ):
+        controller = {
+            "type": "slotine_li",
+            "gains": {"Lambda": 8.0, "K_D": {"bandwidth": 20.0}},
+            "parameterization": {"kind": "payload_only"},
+            "adaptation": {"law": "gradient", "gamma": {"mass": 20.0, "first_moment": 2.0, "inertia": 0.05}},
+            **extra,
+        }
         scenario = dict(base, name=f"panda_identify_adaptive_{label}", controller=controller)
         path = out / f"adaptive_{label}.yaml"
         with open(path, "w") as handle:

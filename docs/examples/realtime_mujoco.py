@@ -82,17 +82,24 @@ def run(scenario: str = "panda_payload", seconds: float = 5.0, rate: float = 100
 
 
 def main() -> None:
+    """Run the 1 kHz loop on MuJoCo and print its deadline misses and jitter."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="panda_payload")
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--rate", type=float, default=1000.0)
     args = parser.parse_args()
     report = run(args.scenario, args.seconds, args.rate)
-    print(f"{report['scenario']}: {report['iterations']} iterations at {report['rate_hz']:g} Hz "
-          f"in {report['wall_time_s']:.3f} s wall-clock")
-    print(f"deadline misses: {report['deadline_misses']} ({100 * report['deadline_misses'] / report['iterations']:.2f} %)")
-    print(f"wake-up jitter: median {report['jitter_median_us']:.1f} us, p99 {report['jitter_p99_us']:.1f} us, "
-          f"max {report['jitter_max_us']:.1f} us")
+    print(
+        f"{report['scenario']}: {report['iterations']} iterations at {report['rate_hz']:g} Hz "
+        f"in {report['wall_time_s']:.3f} s wall-clock"
+    )
+    print(
+        f"deadline misses: {report['deadline_misses']} ({100 * report['deadline_misses'] / report['iterations']:.2f} %)"
+    )
+    print(
+        f"wake-up jitter: median {report['jitter_median_us']:.1f} us, p99 {report['jitter_p99_us']:.1f} us, "
+        f"max {report['jitter_max_us']:.1f} us"
+    )
     print(f"step(): mean {report['step_mean_us']:.1f} us, worst {report['step_worst_us']:.1f} us")
     print(f"tracking RMSE: {report['tracking_rmse_rad']:.6f} rad")
     print(f"machine: load average {report['load_average_1min']:.1f} (1 min) on {report['cores']} cores")

@@ -62,8 +62,7 @@ def bundled_dir(kind: Kind) -> Path:
     source = _SOURCE_TREE / kind
     if source.is_dir():
         return source
-    raise ModelError(f"the bundled {kind} folder is missing (looked in {installed} and {source}); "
-                     "reinstall adaptrack")
+    raise ModelError(f"the bundled {kind} folder is missing (looked in {installed} and {source}); reinstall adaptrack")
 
 
 @dataclass(frozen=True)
@@ -111,8 +110,7 @@ def bundled_scenarios() -> tuple[BundledScenario, ...]:
     entries = []
     for path in sorted(root.glob("*.yaml")):
         data = _read_yaml(path)
-        entries.append(BundledScenario(path.stem, "scenario", path, _robot_of(data),
-                                       str(data.get("description", ""))))
+        entries.append(BundledScenario(path.stem, "scenario", path, _robot_of(data), str(data.get("description", ""))))
     for path in sorted((root / "sweeps").glob("*.yaml")):
         data = _read_yaml(path)
         base = data.get("base")
@@ -148,8 +146,10 @@ def resolve_scenario(argument: str | os.PathLike, kind: Literal["scenario", "swe
     candidate = (root if kind == "scenario" else root / "sweeps") / f"{text}.yaml"
     if candidate.is_file():
         return candidate
-    raise ScenarioError(f"{text}: no such file, and no bundled {kind} of that name "
-                        f"(bundled: {', '.join(_names(kind))}; `adaptrack scenarios` lists them)")
+    raise ScenarioError(
+        f"{text}: no such file, and no bundled {kind} of that name "
+        f"(bundled: {', '.join(_names(kind))}; `adaptrack scenarios` lists them)"
+    )
 
 
 def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
@@ -180,8 +180,10 @@ def init_scenario(name: str, folder: str | os.PathLike = ".") -> list[Path]:
     """
     entry = next((e for e in bundled_scenarios() if e.name == name), None)
     if entry is None:
-        raise ScenarioError(f"{name}: no bundled scenario or sweep of that name (bundled: "
-                            f"{', '.join(e.name for e in bundled_scenarios())})")
+        raise ScenarioError(
+            f"{name}: no bundled scenario or sweep of that name (bundled: "
+            f"{', '.join(e.name for e in bundled_scenarios())})"
+        )
     folder = Path(folder)
     plan: list[tuple[Path, bytes]] = []  # everything is decided before anything is written
     scenario_path, scenario_dest = entry.path, folder / f"{COPY_PREFIX}{entry.path.name}"
@@ -228,8 +230,11 @@ def _check_destination(folder: Path, plan: list[tuple[Path, bytes]]) -> list[Pat
         while inner != folder and inner not in missing:
             if os.path.lexists(inner):
                 if inner.is_symlink() or not inner.is_dir():
-                    raise _init_error(inner, f"is {path_kind(inner)}, not a folder of the destination "
-                                             "(init writes only inside the destination)")
+                    raise _init_error(
+                        inner,
+                        f"is {path_kind(inner)}, not a folder of the destination "
+                        "(init writes only inside the destination)",
+                    )
                 break
             missing.append(inner)
             inner = inner.parent

@@ -50,9 +50,7 @@ def not_bool(value: Any) -> Any:
 
 
 def _name_without_path(value: Any) -> Any:
-    if isinstance(value, str) and (
-        not value.strip() or any(c in value for c in "/\\\0") or value in (".", "..")
-    ):
+    if isinstance(value, str) and (not value.strip() or any(c in value for c in "/\\\0") or value in (".", "..")):
         raise ValueError(f"must be a plain name (no path separators, not empty, not '.' or '..'), got {value!r}")
     return value
 

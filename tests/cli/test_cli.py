@@ -38,7 +38,10 @@ def cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess
     """``python -m adaptrack.cli.main ARGS`` as a real process."""
     return subprocess.run(
         [sys.executable, "-m", "adaptrack.cli.main", *map(str, args)],
-        capture_output=True, text=True, cwd=cwd, timeout=timeout,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
     )
 
 
@@ -79,9 +82,11 @@ def lesson_reference() -> dict[str, np.ndarray]:
     dt, t_final = 0.001, 20.0
 
     def desired(t):
-        return (0.6 * math.sin(0.5 * t) + 0.2 * math.sin(1.2 * t),
-                0.3 * math.cos(0.5 * t) + 0.24 * math.cos(1.2 * t),
-                -0.15 * math.sin(0.5 * t) - 0.288 * math.sin(1.2 * t))
+        return (
+            0.6 * math.sin(0.5 * t) + 0.2 * math.sin(1.2 * t),
+            0.3 * math.cos(0.5 * t) + 0.24 * math.cos(1.2 * t),
+            -0.15 * math.sin(0.5 * t) - 0.288 * math.sin(1.2 * t),
+        )
 
     def control(t, x):
         q, dq = x[0], x[1]
@@ -150,12 +155,32 @@ def test_lesson_csv_matches_the_lesson_equations(lesson_run):
 def test_lesson_trajectory_csv_agrees_with_lesson_csv(lesson_run):
     _, out = lesson_run
     header, data = read_csv(out / "trajectory.csv")
-    assert header == ["time", "q_joint", "dq_joint", "q_d_joint", "e_joint", "s_joint", "tau_joint",
-                      "J_hat", "b_hat", "h_hat", "V"]
+    assert header == [
+        "time",
+        "q_joint",
+        "dq_joint",
+        "q_d_joint",
+        "e_joint",
+        "s_joint",
+        "tau_joint",
+        "J_hat",
+        "b_hat",
+        "h_hat",
+        "V",
+    ]
     _, lesson = read_csv(out / "lesson_results.csv")
     col = {name: i for i, name in enumerate(header)}
-    for mine, theirs in (("time", 0), ("q_joint", 1), ("q_d_joint", 2), ("e_joint", 3), ("s_joint", 4),
-                         ("tau_joint", 5), ("J_hat", 6), ("b_hat", 7), ("h_hat", 8)):
+    for mine, theirs in (
+        ("time", 0),
+        ("q_joint", 1),
+        ("q_d_joint", 2),
+        ("e_joint", 3),
+        ("s_joint", 4),
+        ("tau_joint", 5),
+        ("J_hat", 6),
+        ("b_hat", 7),
+        ("h_hat", 8),
+    ):
         assert np.allclose(data[:, col[mine]], lesson[:, theirs], rtol=0, atol=1e-12), mine
 
 
@@ -167,8 +192,7 @@ def test_lesson_trajectory_csv_agrees_with_lesson_csv(lesson_run):
 def test_divergence_exits_3_and_keeps_partial_results(tmp_path: Path):
     """Γ = 10⁹ I on the lesson blows up within a few steps: θ̂ and then τ overflow to inf/NaN."""
     out = tmp_path / "out"
-    proc = cli("run", SCENARIOS / "lesson.yaml", "--out", out, "--no-plots",
-               "--set", "controller.adaptation.gamma=1e9")
+    proc = cli("run", SCENARIOS / "lesson.yaml", "--out", out, "--no-plots", "--set", "controller.adaptation.gamma=1e9")
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -207,8 +231,19 @@ def test_same_scenario_and_seed_give_byte_identical_csv(tmp_path: Path, capsys):
     outputs = []
     for i in range(2):
         out = tmp_path / f"run{i}"
-        code, _, err = run_in_process(["run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--quiet",
-                                       "--set", "simulation.duration=1.5"], capsys)
+        code, _, err = run_in_process(
+            [
+                "run",
+                SCENARIOS / "two_link.yaml",
+                "--out",
+                out,
+                "--no-plots",
+                "--quiet",
+                "--set",
+                "simulation.duration=1.5",
+            ],
+            capsys,
+        )
         assert code == 0, err
         outputs.append({name: (out / name).read_bytes() for name in files})
     for name in files:
@@ -230,8 +265,9 @@ def test_copied_scenario_with_relative_urdf_runs_from_another_cwd(tmp_path: Path
     data = yaml.load((SCENARIOS / "two_link.yaml").read_text())
     del data["robot"]["name"]
     data["robot"]["urdf"] = "../robots/two_link_planar.urdf"
-    data["payloads"] = [{"name": "can", "frame": "tool", "mass": 0.4, "com": [0.0, 0.0, 0.01],
-                         "shape": {"cylinder": [0.03, 0.1]}}]
+    data["payloads"] = [
+        {"name": "can", "frame": "tool", "mass": 0.4, "com": [0.0, 0.0, 0.01], "shape": {"cylinder": [0.03, 0.1]}}
+    ]
     data["simulation"]["duration"] = 0.5
     data["compare"] = ["computed_torque"]
     data["outputs"] = {"folder": "results/arm", "plots": []}
@@ -283,8 +319,19 @@ def test_copied_bundled_scenario_with_new_mass(tmp_path: Path):
     assert "# Panda picks up" in scenario.read_text(), "comments survive the edit"
     cwd = tmp_path / "somewhere"
     cwd.mkdir()
-    proc = cli("run", scenario, "--out", "res", "--no-plots", "--quiet",
-               "--set", "simulation.duration=0.2", "--set", "compare=[]", cwd=cwd)
+    proc = cli(
+        "run",
+        scenario,
+        "--out",
+        "res",
+        "--no-plots",
+        "--quiet",
+        "--set",
+        "simulation.duration=0.2",
+        "--set",
+        "compare=[]",
+        cwd=cwd,
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((cwd / "res" / "summary.json").read_text())
     assert summary["name"] == "panda_payload"
@@ -314,8 +361,18 @@ def two_link_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def panda_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("panda") / "out"
-    code = main(["run", str(SCENARIOS / "panda_payload.yaml"), "--out", str(out), "--quiet", "--plots",
-                 "--set", "simulation.duration=0.3"])
+    code = main(
+        [
+            "run",
+            str(SCENARIOS / "panda_payload.yaml"),
+            "--out",
+            str(out),
+            "--quiet",
+            "--plots",
+            "--set",
+            "simulation.duration=0.3",
+        ]
+    )
     assert code == 0
     return out, json.loads((out / "summary.json").read_text())
 
@@ -339,8 +396,10 @@ def test_summary_identifies_the_run(two_link_run):
 
 def test_summary_hash_changes_with_the_overrides(tmp_path: Path, capsys):
     out = tmp_path / "out"
-    code, _, err = run_in_process(["run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--quiet",
-                                   "--set", "simulation.duration=0.2"], capsys)
+    code, _, err = run_in_process(
+        ["run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--quiet", "--set", "simulation.duration=0.2"],
+        capsys,
+    )
     assert code == 0, err
     summary = json.loads((out / "summary.json").read_text())
     other = hashlib.sha256((SCENARIOS / "two_link.yaml").read_bytes() + b"simulation.duration=1.0").hexdigest()
@@ -454,8 +513,9 @@ def test_show_prints_every_default(capsys):
 
 
 def test_show_applies_overrides(capsys):
-    code, out, err = run_in_process(["show", SCENARIOS / "ur5_payload.yaml", "--set", "payloads.0.mass=3.5",
-                                     "--set", "simulation.dt=5e-4"], capsys)
+    code, out, err = run_in_process(
+        ["show", SCENARIOS / "ur5_payload.yaml", "--set", "payloads.0.mass=3.5", "--set", "simulation.dt=5e-4"], capsys
+    )
     assert code == 0, err
     shown = YAML(typ="safe").load(out)
     assert shown["payloads"][0]["mass"] == 3.5
@@ -489,8 +549,9 @@ def test_console_script(tmp_path: Path):
         pytest.skip("the adaptrack console script is not on PATH")
     proc = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout.startswith("adaptrack "), proc.stderr
-    proc = subprocess.run([exe, "check", str(SCENARIOS / "lesson.yaml")], capture_output=True, text=True,
-                          timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [exe, "check", str(SCENARIOS / "lesson.yaml")], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     assert "ok (lesson_link, 1 DOF; controllers: slotine_li)" in proc.stdout
 
@@ -498,8 +559,21 @@ def test_console_script(tmp_path: Path):
 def test_set_payload_mass_changes_the_summary(tmp_path: Path, capsys, panda_run):
     _, base = panda_run
     out = tmp_path / "out"
-    code, _, err = run_in_process(["run", SCENARIOS / "panda_payload.yaml", "--out", out, "--no-plots", "--quiet",
-                                   "--set", "simulation.duration=0.3", "--set", "payloads.0.mass=3.5"], capsys)
+    code, _, err = run_in_process(
+        [
+            "run",
+            SCENARIOS / "panda_payload.yaml",
+            "--out",
+            out,
+            "--no-plots",
+            "--quiet",
+            "--set",
+            "simulation.duration=0.3",
+            "--set",
+            "payloads.0.mass=3.5",
+        ],
+        capsys,
+    )
     assert code == 0, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["payloads"][0]["mass"] == 3.5
@@ -536,10 +610,23 @@ def test_docs_mention_every_field_and_allowed_value():
     from adaptrack.scenario import controller_schema as control, schema
 
     text = DOCS.read_text()
-    models = [schema.Scenario, schema.RobotSpec, schema.PayloadSpec, schema.ShapeSpec, control.ControllerSpec,
-              control.GainsSpec, control.RelativeGain, control.ParameterizationSpec, control.AdaptationSpec,
-              control.GammaGroups, control.InitialEstimates, schema.TrajectorySpec, schema.SineTerm,
-              schema.SimulationSpec, schema.OutputsSpec]
+    models = [
+        schema.Scenario,
+        schema.RobotSpec,
+        schema.PayloadSpec,
+        schema.ShapeSpec,
+        control.ControllerSpec,
+        control.GainsSpec,
+        control.RelativeGain,
+        control.ParameterizationSpec,
+        control.AdaptationSpec,
+        control.GammaGroups,
+        control.InitialEstimates,
+        schema.TrajectorySpec,
+        schema.SineTerm,
+        schema.SimulationSpec,
+        schema.OutputsSpec,
+    ]
     missing = []
 
     def literals(annotation):

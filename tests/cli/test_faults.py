@@ -44,14 +44,26 @@ def _env() -> dict:
 
 def _start(*args, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "adaptrack", *map(str, args)], cwd=cwd, env=_env(),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+        [sys.executable, "-m", "adaptrack", *map(str, args)],
+        cwd=cwd,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
     )
 
 
 def _run(*args, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "adaptrack", *map(str, args)], cwd=cwd, env=_env(),
-                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "adaptrack", *map(str, args)],
+        cwd=cwd,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def _digests(folder: Path) -> dict[str, str]:
@@ -131,8 +143,19 @@ def test_signal_during_a_rerun_leaves_the_earlier_run_or_the_whole_new_one(earli
     shutil.copytree(source, out)
     assert _digests(out) == original
     # The rerun writes fewer files (no plots, no lesson CSV) with other numbers: a mix would show.
-    proc = _start("run", LESSON, "--out", out, "--quiet", "--no-plots", "--set", "outputs.lesson_csv=false",
-                  "--set", "simulation.duration=12", cwd=tmp_path)
+    proc = _start(
+        "run",
+        LESSON,
+        "--out",
+        out,
+        "--quiet",
+        "--no-plots",
+        "--set",
+        "outputs.lesson_csv=false",
+        "--set",
+        "simulation.duration=12",
+        cwd=tmp_path,
+    )
     if point == "simulating":
         reached = _wait_for(lambda: POINTS["staging-created"](parent), proc)
         time.sleep(0.2)
@@ -167,8 +190,8 @@ def test_a_full_file_system_is_refused_before_the_simulation(tmp_path, small_tmp
 def test_disk_full_while_writing_leaves_the_earlier_run(tmp_path, small_tmpfs):
     """The file system fills up between the checks and the writing (another process wrote)."""
     from adaptrack.errors import OutputError
-    from adaptrack.scenario.files import load_scenario
     from adaptrack.outputs.run_outputs import open_run_folder, write_outputs
+    from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
 
     mount = small_tmpfs(40)
@@ -198,8 +221,9 @@ def test_disk_full_while_writing_leaves_the_earlier_run(tmp_path, small_tmpfs):
 
 def test_a_read_only_folder_is_refused_before_the_simulation(tmp_path, small_tmpfs):
     mount = small_tmpfs(40)
-    earlier = _run("run", LESSON, "--out", mount / "out", "--no-plots", "--quiet", "--set", "simulation.duration=2",
-                   cwd=tmp_path)
+    earlier = _run(
+        "run", LESSON, "--out", mount / "out", "--no-plots", "--quiet", "--set", "simulation.duration=2", cwd=tmp_path
+    )
     assert earlier.returncode == 0, earlier.stderr
     original = _digests(mount / "out")
     subprocess.run(["mount", "-o", "remount,ro", str(mount)], check=True)
@@ -221,8 +245,9 @@ def small_tmpfs(tmp_path):
     def make(mib: int) -> Path:
         point = tmp_path / f"tmpfs{len(mounts)}"
         point.mkdir()
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mib}m", "tmpfs", str(point)],
-                              capture_output=True, text=True)
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={mib}m", "tmpfs", str(point)], capture_output=True, text=True
+        )
         if done.returncode != 0:
             pytest.skip(f"cannot mount a tmpfs (needs root): {done.stderr.strip()}")
         mounts.append(point)
@@ -268,8 +293,21 @@ def _listening(port: int) -> bool:
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGHUP", "SIGKILL", "normal-exit"])
 def test_the_viewer_dies_with_its_run(tmp_path, how):
     timeout = "2" if how == "normal-exit" else "300"
-    proc = _start("run", LESSON, "--out", tmp_path / "out", "--no-plots", "--quiet", "--set", "simulation.duration=2",
-                  "--viz", "--no-browser", "--viz-timeout", timeout, cwd=tmp_path)
+    proc = _start(
+        "run",
+        LESSON,
+        "--out",
+        tmp_path / "out",
+        "--no-plots",
+        "--quiet",
+        "--set",
+        "simulation.duration=2",
+        "--viz",
+        "--no-browser",
+        "--viz-timeout",
+        timeout,
+        cwd=tmp_path,
+    )
     port = None
     deadline = time.monotonic() + 240
     while port is None and time.monotonic() < deadline:
@@ -326,8 +364,18 @@ def test_a_signal_while_the_figures_are_drawn_leaves_no_process_behind(earlier_r
     out = parent / "out"
     shutil.copytree(source, out)
     # Panda's seven figures take seconds to draw: the tables are written meanwhile.
-    proc = _start("run", "panda_payload", "--out", out, "--quiet", "--plots", "--no-report", "--set", "simulation.duration=3",
-                  cwd=tmp_path)
+    proc = _start(
+        "run",
+        "panda_payload",
+        "--out",
+        out,
+        "--quiet",
+        "--plots",
+        "--no-report",
+        "--set",
+        "simulation.duration=3",
+        cwd=tmp_path,
+    )
     workers: list[int] = []
 
     def drawing() -> bool:

@@ -85,10 +85,7 @@ def test_logdet_gradient_hessian_and_divergence(rng):
     assert np.allclose(physical.logdet_gradient(theta), grad, rtol=1e-6)
     hess = (
         np.array(
-            [
-                (physical.logdet_gradient(theta + e) - physical.logdet_gradient(theta - e)) / 2
-                for e in np.diag(eps)
-            ]
+            [(physical.logdet_gradient(theta + e) - physical.logdet_gradient(theta - e)) / 2 for e in np.diag(eps)]
         )
         / eps[:, None]
     )
@@ -109,9 +106,7 @@ def test_pairing_rows_match_pinocchio_inertia(rng):
     inertia = pin.Inertia.FromDynamicParameters(_rigid_body(rng))
     a, v = rng.normal(size=6), rng.normal(size=6)
     row = pairing_rows(a[None, :, None], v[None])[0, 0]
-    assert row @ inertia.toDynamicParameters() == pytest.approx(
-        a @ (inertia * pin.Motion(v)).vector, rel=1e-13
-    )
+    assert row @ inertia.toDynamicParameters() == pytest.approx(a @ (inertia * pin.Motion(v)).vector, rel=1e-13)
 
 
 @pytest.mark.parametrize("name", ["two_link_planar", "panda"])
@@ -131,9 +126,9 @@ def test_momentum_regressors_exact(get_robot, random_configuration, rng, name):
         for got, want in ((Yp @ theta, M @ dq), (Yct @ theta, C.T @ dq), (Yg @ theta, g)):
             worst = max(worst, np.max(np.abs(got - want)) / np.max(np.abs(want)))
         # Cᵀq̇ = Ṁq̇ − Cq̇ and Ṁ = C + Cᵀ: also the identity with the standard regressor.
-        c_dq = pin.computeJointTorqueRegressor(
-            model, data, q, dq, 0 * dq
-        ) - pin.computeJointTorqueRegressor(model, data, q, 0 * dq, 0 * dq)
+        c_dq = pin.computeJointTorqueRegressor(model, data, q, dq, 0 * dq) - pin.computeJointTorqueRegressor(
+            model, data, q, 0 * dq, 0 * dq
+        )
         assert np.allclose(c_dq @ theta, C @ dq, rtol=1e-10, atol=1e-12)
     print(f"\n{name}: momentum regressors, max relative error {worst:.2e}")
     assert worst < 1e-12
@@ -141,9 +136,7 @@ def test_momentum_regressors_exact(get_robot, random_configuration, rng, name):
 
 # -- composite vs gradient: time to 1 % identifiable error --------------------------------------
 
-TWO_LINK_TRAJ = sines(
-    [-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]]
-)
+TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1.7, 1.0), (0.3, 0.6, 0.0)]])
 
 
 def _group_gamma(names, mass=2.0, first=0.5, inertia=0.1, viscous=0.1):
@@ -198,9 +191,7 @@ def _t1(result, basis):
 
 def test_composite_three_times_sooner_two_link(two_link_runs):
     runs, basis, _ = two_link_runs
-    assert (
-        basis.shape[1] == 8
-    )  # 6 base inertial combinations of a planar 2R arm + 2 viscous... see below
+    assert basis.shape[1] == 8  # 6 base inertial combinations of a planar 2R arm + 2 viscous... see below
     t_grad, e_grad = _t1(runs["gradient"], basis)
     t_comp, e_comp = _t1(runs["composite"], basis)
     horizon = runs["gradient"].time[-1]
@@ -220,9 +211,7 @@ def test_composite_lyapunov_non_increasing(two_link_runs):
     runs, _, laws = two_link_runs
     V = runs["composite"].V
     assert V is not None and np.isfinite(V).all() and V[0] > 0.1
-    print(
-        f"\ncomposite V: {V[0]:.4f} -> {V[-1]:.4f}, max increase {np.max(np.diff(V)) / V[0]:.2e} V0"
-    )
+    print(f"\ncomposite V: {V[0]:.4f} -> {V[-1]:.4f}, max increase {np.max(np.diff(V)) / V[0]:.2e} V0")
     assert np.max(np.diff(V)) <= 1e-8 * V[0]
     assert V[-1] < 0.6 * V[0]
     # V's parameter term is ½ φ̃ᵀ P(t)⁻¹ φ̃ with P(t) from the logged internal state... checked at
@@ -241,10 +230,7 @@ def panda_setup():
     omegas = [0.6, 0.8, 1.0, 0.7, 1.3, 1.1, 1.5]
     traj = sines(
         q0,
-        [
-            [(a, w, 0.3 * j), (0.5 * a, 1.9 * w, 1.0 + j)]
-            for j, (a, w) in enumerate(zip(amplitudes, omegas))
-        ],
+        [[(a, w, 0.3 * j), (0.5 * a, 1.9 * w, 1.0 + j)] for j, (a, w) in enumerate(zip(amplitudes, omegas))],
     )
     space = ParameterSpace.for_robot(robot)
     theta = space.theta_of(robot.model)
@@ -254,9 +240,7 @@ def panda_setup():
 
 def test_composite_three_times_sooner_panda_payload(panda_setup):
     robot, q0, traj, param, theta = panda_setup
-    payload = Payload.box(
-        "panda_hand_tcp", 2.0, (0.08, 0.08, 0.08), com=(0.0, 0.0, 0.04), name="box"
-    )
+    payload = Payload.box("panda_hand_tcp", 2.0, (0.08, 0.08, 0.08), com=(0.0, 0.0, 0.04), name="box")
     gamma = np.array([20.0, 2.0, 2.0, 2.0, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2])
     gains = Gains.from_bandwidth(Dynamics(robot.model).mass_matrix(q0), 8.0, 10.0)
     basis = identifiable_basis(robot.model, param, traj, np.arange(0.0, 20.0, 0.05))
@@ -267,9 +251,7 @@ def test_composite_three_times_sooner_panda_payload(panda_setup):
         "composite": Composite(robot.model, param, gamma, filter_bandwidth=10.0, weight=100.0),
     }.items():
         ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta))
-        result = Simulation(
-            robot, ctrl, traj, dt=1e-3, duration=6.0, payloads=[ScheduledPayload(payload)]
-        ).run()
+        result = Simulation(robot, ctrl, traj, dt=1e-3, duration=6.0, payloads=[ScheduledPayload(payload)]).run()
         assert result.completed
         times[name], err = _t1(result, basis)
         times[name + "_final"] = err[-1]
@@ -311,9 +293,7 @@ def test_physically_consistent_lyapunov_non_increasing(two_link_setup):
     result = Simulation(robot, ctrl, TWO_LINK_TRAJ, dt=1e-3, duration=6.0).run()
     V = result.V
     assert result.completed and V is not None and np.isfinite(V).all() and V[0] > 0.1
-    print(
-        f"\nphysically consistent V: {V[0]:.4f} -> {V[-1]:.4f}, max increase {np.max(np.diff(V)) / V[0]:.2e} V0"
-    )
+    print(f"\nphysically consistent V: {V[0]:.4f} -> {V[-1]:.4f}, max increase {np.max(np.diff(V)) / V[0]:.2e} V0")
     assert np.max(np.diff(V)) <= 1e-8 * V[0]
     assert V[-1] < 0.9 * V[0]
     # V is ½ sᵀMs + Σ γ⁻¹ D(θ‖θ̂) + viscous Bregman terms, recomputed at one sample.
@@ -322,9 +302,7 @@ def test_physically_consistent_lyapunov_non_increasing(two_link_setup):
     dyn = Dynamics(robot.model)
     expected = 0.5 * result.s[k] @ dyn.mass_matrix(result.q[k]) @ result.s[k]
     for b in range(2):
-        expected += (
-            physical.logdet_divergence(th[10 * b : 10 * b + 10], est[10 * b : 10 * b + 10]) / 2.0
-        )
+        expected += physical.logdet_divergence(th[10 * b : 10 * b + 10], est[10 * b : 10 * b + 10]) / 2.0
     r = th[20:] / est[20:]
     expected += np.sum(r - np.log(r) - 1.0) / 0.1
     assert V[k] == pytest.approx(expected, rel=1e-10)
@@ -400,12 +378,8 @@ def test_sigma_modification_bounded_where_gradient_drifts(two_link_setup):
     phi0 = param.from_full(theta) * 0.5
     norms = {}
     for name, robust in {"gradient": None, "sigma": Robust(sigma=0.3)}.items():
-        ctrl = SlotineLi(
-            robot.model, param, Gradient(gamma, param.size), gains, phi0, robust=robust
-        )
-        result = Simulation(
-            robot, ctrl, traj, dt=2e-3, duration=200.0, sensor_noise=(2e-3, 0.1), seed=3
-        ).run()
+        ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), gains, phi0, robust=robust)
+        result = Simulation(robot, ctrl, traj, dt=2e-3, duration=200.0, sensor_noise=(2e-3, 0.1), seed=3).run()
         assert result.completed
         norms[name] = np.linalg.norm(result.theta_hat, axis=1)
         norms[name + "_rmse"] = result.metrics().rmse
@@ -461,22 +435,14 @@ def test_projection_bounds_and_physical_floor(two_link_setup):
 def test_deadzone_stops_adaptation_inside(two_link_setup):
     robot, param, theta, gains = two_link_setup
     law = Gradient(1.0, param.size)
-    ctrl = SlotineLi(
-        robot.model, param, law, gains, param.from_full(theta) * 0.5, robust=Robust(deadzone=1e3)
-    )
+    ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.5, robust=Robust(deadzone=1e3))
     q = np.array([0.1, 0.2])
     _, rate = ctrl.evaluate(q, np.zeros(2), q + 0.01, np.ones(2), np.zeros(2), ctrl.initial_state())
     assert not np.any(rate)
-    ctrl_small = SlotineLi(
-        robot.model, param, law, gains, param.from_full(theta) * 0.5, robust=Robust(deadzone=1e-9)
-    )
+    ctrl_small = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.5, robust=Robust(deadzone=1e-9))
     plain = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.5)
-    _, rate_small = ctrl_small.evaluate(
-        q, np.zeros(2), q + 0.01, np.ones(2), np.zeros(2), ctrl.initial_state()
-    )
-    _, rate_plain = plain.evaluate(
-        q, np.zeros(2), q + 0.01, np.ones(2), np.zeros(2), ctrl.initial_state()
-    )
+    _, rate_small = ctrl_small.evaluate(q, np.zeros(2), q + 0.01, np.ones(2), np.zeros(2), ctrl.initial_state())
+    _, rate_plain = plain.evaluate(q, np.zeros(2), q + 0.01, np.ones(2), np.zeros(2), ctrl.initial_state())
     assert np.allclose(rate_small, rate_plain, rtol=1e-6)
 
 
@@ -488,9 +454,7 @@ def test_saturation_aware_freezes_saturated_joints(two_link_setup):
     law = Gradient(1.0, param.size)
     limits = np.array([60.0, 25.0])
     phi0 = param.from_full(theta)
-    aware = SlotineLi(
-        robot.model, param, law, gains, phi0, torque_limits=limits, saturation_aware=True
-    )
+    aware = SlotineLi(robot.model, param, law, gains, phi0, torque_limits=limits, saturation_aware=True)
     plain = SlotineLi(robot.model, param, law, gains, phi0)
     assert plain._fast and not aware._fast
     q, q_d = np.array([0.1, 0.2]), np.array([0.1, 0.2 - 1.0])  # elbow far off: its torque saturates
@@ -500,9 +464,7 @@ def test_saturation_aware_freezes_saturated_joints(two_link_setup):
     assert abs(tau[1]) > limits[1] and abs(tau[0]) < limits[0]
     # The frozen rate is the plain one with s_elbow = 0.
     err = aware.errors(*args[:5])
-    regressor = param.adapted_regressor(
-        Dynamics(robot.model).slotine_li_regressor(q, np.zeros(2), err.dq_r, err.ddq_r)
-    )
+    regressor = param.adapted_regressor(Dynamics(robot.model).slotine_li_regressor(q, np.zeros(2), err.dq_r, err.ddq_r))
     s = err.s.copy()
     s[1] = 0.0
     assert np.allclose(rate_aware, -regressor.T @ s, atol=1e-12)
@@ -527,9 +489,7 @@ def test_composite_uses_applied_torque_when_saturation_aware(two_link_setup):
     q, q_d = np.array([0.1, 0.2]), np.array([0.1, 0.2 - 1.0])
     tau, rate = ctrl.evaluate(q, np.zeros(2), q_d, np.zeros(2), np.zeros(2), ctrl.initial_state())
     _, _, d_tauf, _ = law.split(rate[param.size :])
-    assert np.allclose(
-        d_tauf, 10.0 * np.clip(tau, -limits, limits)
-    )  # λ_f (sat(τ) − τ_f), τ_f(0) = 0
+    assert np.allclose(d_tauf, 10.0 * np.clip(tau, -limits, limits))  # λ_f (sat(τ) − τ_f), τ_f(0) = 0
 
 
 def test_gradient_general_path_equals_fast_path(two_link_setup):
@@ -604,11 +564,7 @@ def test_bundled_law_scenarios_prepare(name):
         assert ctrl.robust is not None and ctrl.robust.sigma == 0.3
         assert prep.simulations[0].sensor_noise is not None
     if name == "panda_physically_consistent":
-        assert (
-            ctrl.saturation_aware
-            and prep.simulations[0].saturation
-            and prep.simulations[0].torque_noise == 0.05
-        )
+        assert ctrl.saturation_aware and prep.simulations[0].saturation and prep.simulations[0].torque_noise == 0.05
 
 
 def _scenario_error(tmp_path, text: str) -> str:
@@ -709,9 +665,7 @@ def test_saturation_aware_in_scenario(tmp_path):
 
     path = tmp_path / "s.yaml"
     path.write_text(
-        BASE.format(adaptation="    law: gradient").replace(
-            "controller:\n", "controller:\n  saturation_aware: true\n"
-        )
+        BASE.format(adaptation="    law: gradient").replace("controller:\n", "controller:\n  saturation_aware: true\n")
     )
     ctrl = prepare(load_scenario(path)).controllers[0]
     assert ctrl.saturation_aware and np.allclose(ctrl.torque_limits, [60.0, 25.0])

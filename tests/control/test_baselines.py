@@ -21,9 +21,9 @@ from adaptrack.errors import ScenarioError
 from adaptrack.model.model_choice import ModelChoice, ModelKind, perturbed_model, scaled_model
 from adaptrack.model.physical import min_eigenvalue
 from adaptrack.model.robots import Payload
+from adaptrack.outputs.run_outputs import summary
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
-from adaptrack.outputs.run_outputs import summary
 from adaptrack.sim.simulation import Plant, ScheduledPayload, Simulation
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -200,11 +200,16 @@ def _two_link(tmp_path, compare, controller_extra: str = "", duration: float = 1
 
 
 def test_summary_records_each_controllers_model_and_gains(tmp_path):
-    path = _two_link(tmp_path,
-                     ["computed_torque", {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
-                                {"type": "pd", "gains": {"K_p": [50.0, 30.0], "K_v": [8.0, 5.0]}},
-                                {"type": "fixed_model", "model": True}],
-                     controller_extra="  model: {perturbed: {relative: 0.1, seed: 2}}\n")
+    path = _two_link(
+        tmp_path,
+        [
+            "computed_torque",
+            {"type": "computed_torque", "name": "ct_half", "model": {"scaled": 0.5}},
+            {"type": "pd", "gains": {"K_p": [50.0, 30.0], "K_v": [8.0, 5.0]}},
+            {"type": "fixed_model", "model": True},
+        ],
+        controller_extra="  model: {perturbed: {relative: 0.1, seed: 2}}\n",
+    )
     prep = prepare(load_scenario(path))
     outcome = prep.execute()
     record = summary(outcome)["controllers"]
@@ -228,16 +233,22 @@ def test_summary_records_each_controllers_model_and_gains(tmp_path):
     assert np.array_equal(outcome.results["fixed_model"].e, outcome.results["fixed_model"].e)
 
 
-@pytest.mark.parametrize("compare, field, words", [
-    ([{"type": "computed_torque", "model": {"scaled": 0}}], "compare.0.model.scaled", ["greater than 0"]),
-    ([{"type": "computed_torque", "model": "oracle"}], "compare.0.model", ["'nominal'", "'true'"]),
-    ([{"type": "computed_torque", "model": {"scaled": 0.5, "urdf": "x.urdf"}}], "compare.0.model",
-     ["exactly one of scaled, perturbed, urdf"]),
-    ([{"type": "computed_torque", "model": {"urdf": "missing.urdf"}}], "compare.0.model.urdf", ["not found"]),
-    ([{"type": "fixed_model", "gains": {"K_p": 1.0, "K_v": 1.0}}], "compare.0", ["do not apply to 'fixed_model'"]),
-    ([{"type": "pd", "gains": {"K_p": -1.0, "K_v": 1.0}}], "compare.0.gains.K_p", ["positive definite"]),
-    ([{"type": "pd"}, {"type": "pd"}], "compare.1", ["listed twice"]),
-])
+@pytest.mark.parametrize(
+    "compare, field, words",
+    [
+        ([{"type": "computed_torque", "model": {"scaled": 0}}], "compare.0.model.scaled", ["greater than 0"]),
+        ([{"type": "computed_torque", "model": "oracle"}], "compare.0.model", ["'nominal'", "'true'"]),
+        (
+            [{"type": "computed_torque", "model": {"scaled": 0.5, "urdf": "x.urdf"}}],
+            "compare.0.model",
+            ["exactly one of scaled, perturbed, urdf"],
+        ),
+        ([{"type": "computed_torque", "model": {"urdf": "missing.urdf"}}], "compare.0.model.urdf", ["not found"]),
+        ([{"type": "fixed_model", "gains": {"K_p": 1.0, "K_v": 1.0}}], "compare.0", ["do not apply to 'fixed_model'"]),
+        ([{"type": "pd", "gains": {"K_p": -1.0, "K_v": 1.0}}], "compare.0.gains.K_p", ["positive definite"]),
+        ([{"type": "pd"}, {"type": "pd"}], "compare.1", ["listed twice"]),
+    ],
+)
 def test_bad_model_and_baseline_entries(tmp_path, compare, field, words):
     path = _two_link(tmp_path, compare)
     with pytest.raises(ScenarioError) as info:

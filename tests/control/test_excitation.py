@@ -88,9 +88,9 @@ def test_lesson_excitation_converges_to_the_truth(tmp_path):
     """The lesson's plant and gains with an optimised excitation: [J, b, h] within 1 % of [2.5, 0.8, 5]."""
     import json
 
+    from adaptrack.outputs.run_outputs import write_outputs
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
-    from adaptrack.outputs.run_outputs import write_outputs
 
     prepared = prepare(load_scenario("scenarios/lesson_excitation.yaml"), tmp_path / "out")
     outcome = prepared.execute()

@@ -37,8 +37,7 @@ def _plain_loop(sim, ctrl: StepController):
     plant, dt, m, nv = sim.plant, sim.dt, sim.control_steps, sim.robot.nv
     n = sim.n_samples
     x = np.concatenate([sim.q0, sim.dq0])
-    qs, dqs, taus, estimates = (np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nv)),
-                                np.empty((n, ctrl.state.size)))
+    qs, dqs, taus, estimates = (np.empty((n, nv)), np.empty((n, nv)), np.empty((n, nv)), np.empty((n, ctrl.state.size)))
     qs[0], dqs[0], estimates[0] = x[:nv], x[nv:], ctrl.state
     held = ctrl.state.copy()
     phase_steps = plant.phase_steps[1:] + [n + 1]

@@ -19,21 +19,23 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from adaptrack.outputs.run_outputs import summary
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
-from adaptrack.outputs.run_outputs import summary
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "slotine_li_two_link.yaml"
 
 # The book's physical parameters.
 M1, L1, LC1, I1 = 1.0, 1.0, 0.5, 0.12
 ME, DELTA_E, IE, LCE = 2.0, math.radians(30.0), 0.25, 0.6
-A_TRUE = np.array([
-    I1 + M1 * LC1**2 + IE + ME * LCE**2 + ME * L1**2,
-    IE + ME * LCE**2,
-    ME * L1 * LCE * math.cos(DELTA_E),
-    ME * L1 * LCE * math.sin(DELTA_E),
-])
+A_TRUE = np.array(
+    [
+        I1 + M1 * LC1**2 + IE + ME * LCE**2 + ME * L1**2,
+        IE + ME * LCE**2,
+        ME * L1 * LCE * math.cos(DELTA_E),
+        ME * L1 * LCE * math.sin(DELTA_E),
+    ]
+)
 
 
 def book_H(q, a=A_TRUE):
@@ -49,9 +51,9 @@ def book_C(q, dq, a=A_TRUE):
 
 def book_Y(q, dq, dq_r, ddq_r):
     """The book's regressor: Y a = H(q) q''_r + C(q, q') q'_r, linear in a (columns: a1..a4)."""
-    return np.column_stack([
-        book_H(q, e) @ ddq_r + book_C(q, dq, e) @ dq_r for e in np.eye(4)
-    ])  # H and C are linear in a: column k is the torque of a = e_k
+    return np.column_stack(
+        [book_H(q, e) @ ddq_r + book_C(q, dq, e) @ dq_r for e in np.eye(4)]
+    )  # H and C are linear in a: column k is the torque of a = e_k
 
 
 @pytest.fixture(scope="module")
@@ -166,6 +168,11 @@ def test_the_docs_textbook_numbers_are_this_run(outcome):
     for name, cells in rows.items():
         entry = record[name]
         assert entry["last_window"] == 1.5
-        expected = [f"{entry['rmse']:.6f}", f"{entry['rmse_last1.5']:.6f}", f"{entry['max_abs_error']:.6f}",
-                    f"{entry['effort']['torque_rms']:.4g}", entry["status"]]
+        expected = [
+            f"{entry['rmse']:.6f}",
+            f"{entry['rmse_last1.5']:.6f}",
+            f"{entry['max_abs_error']:.6f}",
+            f"{entry['effort']['torque_rms']:.4g}",
+            entry["status"],
+        ]
         assert cells == expected, (name, cells, expected)

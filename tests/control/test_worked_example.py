@@ -83,7 +83,7 @@ def test_a_new_law_runs_on_the_reference_engine_only():
     robot, param, theta, gains, gamma = _setup()
     law = _least_squares_law()(gamma, beta=0.5)
     ctrl = SlotineLi(robot.model, param, law, gains, param.from_full(theta) * 0.7)
-    assert law.declaration.form == "custom" and ctrl.declaration.law.internal_states == param.size ** 2
+    assert law.declaration.form == "custom" and ctrl.declaration.law.internal_states == param.size**2
     sim = Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.05)
     assert sim.plan.engine == "reference"
     with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'least_squares_gain'"):

@@ -28,25 +28,37 @@ def test_export_command_writes_the_package(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "controllers: slotine_li, computed_torque, pd_gravity" in done.stdout
     files = {p.relative_to(tmp_path / "pkg").as_posix() for p in (tmp_path / "pkg").rglob("*") if p.is_file()}
-    assert files == {"CMakeLists.txt", "Makefile", "controller.dat", "manifest.json", "robot.urdf",
-                     "include/adaptrack_controller.h", "include/adaptrack_controller.hpp",
-                     "include/adaptrack/controller.hpp", "include/adaptrack/pinocchio_calls.hpp",
-                     "src/adaptrack_controller.cpp"}
+    assert files == {
+        "CMakeLists.txt",
+        "Makefile",
+        "controller.dat",
+        "manifest.json",
+        "robot.urdf",
+        "include/adaptrack_controller.h",
+        "include/adaptrack_controller.hpp",
+        "include/adaptrack/controller.hpp",
+        "include/adaptrack/pinocchio_calls.hpp",
+        "src/adaptrack_controller.cpp",
+    }
     manifest = json.loads((tmp_path / "pkg" / "manifest.json").read_text())
     assert [c["form"] for c in manifest["controllers"]] == ["slotine_li", "computed_torque", "pd_gravity"]
     # The shared header is the native engine's own source, not a copy that could drift.
     from adaptrack.engines.native import INCLUDE
 
     for name in ("controller.hpp", "pinocchio_calls.hpp"):
-        assert ((tmp_path / "pkg" / "include" / "adaptrack" / name).read_bytes()
-                == (INCLUDE / "adaptrack" / name).read_bytes())
+        assert (tmp_path / "pkg" / "include" / "adaptrack" / name).read_bytes() == (
+            INCLUDE / "adaptrack" / name
+        ).read_bytes()
 
 
-@pytest.mark.parametrize("args, field", [
-    (["two_link_composite"], "controller.adaptation.law"),
-    (["two_link_robust"], "controller.adaptation.robust"),
-    (["two_link_sampled", "--set", "simulation.adaptation_integrator=rk4"], "simulation.adaptation_integrator"),
-])
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["two_link_composite"], "controller.adaptation.law"),
+        (["two_link_robust"], "controller.adaptation.robust"),
+        (["two_link_sampled", "--set", "simulation.adaptation_integrator=rk4"], "simulation.adaptation_integrator"),
+    ],
+)
 def test_refusals_are_one_line_exit_2_naming_the_field(tmp_path, args, field):
     done = _adaptrack("export", *args, "--out", str(tmp_path / "pkg"))
     assert done.returncode == 2 and "Traceback" not in done.stderr
@@ -85,12 +97,17 @@ def test_a_clean_folder_builds_with_its_own_project(tmp_path, tool):
     prefix = _pinocchio_prefix()
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}  # no Python environment, no adaptrack
     if tool == "make":
-        done = subprocess.run(["make", "-C", str(clean), f"PINOCCHIO_PREFIX={prefix}"], capture_output=True,
-                              text=True, env=env)
+        done = subprocess.run(
+            ["make", "-C", str(clean), f"PINOCCHIO_PREFIX={prefix}"], capture_output=True, text=True, env=env
+        )
         library = clean / "build" / "libadaptrack_controller.so"
     else:
-        done = subprocess.run(["cmake", "-S", str(clean), "-B", str(clean / "build"), f"-DPINOCCHIO_PREFIX={prefix}"],
-                              capture_output=True, text=True, env=env)
+        done = subprocess.run(
+            ["cmake", "-S", str(clean), "-B", str(clean / "build"), f"-DPINOCCHIO_PREFIX={prefix}"],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
         assert done.returncode == 0, done.stdout + done.stderr
         done = subprocess.run(["cmake", "--build", str(clean / "build")], capture_output=True, text=True, env=env)
         library = clean / "build" / "libadaptrack_controller.so"

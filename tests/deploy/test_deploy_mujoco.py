@@ -18,8 +18,12 @@ from deploy_helpers import compiler_or_skip, export_to, prepared
 pytest.importorskip("mujoco")
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mujoco_1khz" / "mujoco_loop.cpp"
 MUJOCO = ("plant.engine=mujoco", "simulation.mode=sampled", "simulation.control_rate=1000")
-PHASES = ("payloads.0.attach=0.2", "payloads.0.detach=0.4", "payloads.1.attach=0.4",
-          "compare=[fixed_model, {type: computed_torque, name: ct_true, model: true}]")
+PHASES = (
+    "payloads.0.attach=0.2",
+    "payloads.0.detach=0.4",
+    "payloads.1.attach=0.4",
+    "compare=[fixed_model, {type: computed_torque, name: ct_true, model: true}]",
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +38,9 @@ def tools(tmp_path_factory):
     return {"library": library, "loop": build_loop(EXAMPLE, folder, root / "mujoco_loop", library=library)}
 
 
-@pytest.mark.parametrize("scenario, overrides", [("panda_payload", ()), ("panda_payload_swap", PHASES),
-                                                 ("two_link", ())])
+@pytest.mark.parametrize(
+    "scenario, overrides", [("panda_payload", ()), ("panda_payload_swap", PHASES), ("two_link", ())]
+)
 def test_c_loop_on_mujoco_reproduces_the_python_mujoco_run(tools, tmp_path, scenario, overrides):
     from adaptrack.deploy.mujoco_loop import write_plant
 
@@ -46,8 +51,12 @@ def test_c_loop_on_mujoco_reproduces_the_python_mujoco_run(tools, tmp_path, scen
     for sim in prep.simulations:
         name = sim.controller.name
         plant = write_plant(sim, tmp_path / f"plant_{name}")
-        done = subprocess.run([str(tools["loop"]), str(plant), str(folder), name, "--out", str(tmp_path / name)],
-                              capture_output=True, text=True, timeout=600)
+        done = subprocess.run(
+            [str(tools["loop"]), str(plant), str(folder), name, "--out", str(tmp_path / name)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert done.returncode == 0, done.stderr + done.stdout
         result = sim.run()
         nv = prep.robot.nv
@@ -68,8 +77,12 @@ def test_realtime_loop_reports_misses_and_jitter(tools, tmp_path):
     (folder / "build").mkdir()
     (folder / "build" / "libadaptrack_controller.so").symlink_to(tools["library"])
     plant = write_plant(prep.simulations[0], tmp_path / "plant")
-    done = subprocess.run([str(tools["loop"]), str(plant), str(folder), "--realtime", "--seconds", "0.5"],
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [str(tools["loop"]), str(plant), str(folder), "--realtime", "--seconds", "0.5"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert "samples 501 errors 0" in done.stdout
     assert "deadline misses" in done.stdout and "wake-up jitter [us]: median" in done.stdout

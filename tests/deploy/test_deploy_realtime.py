@@ -104,8 +104,9 @@ def package(tmp_path_factory):
     prep = prepared("panda_payload", "simulation.duration=1.0")
     folder = export_to(prep, root / "panda")
     library = build(folder)
-    allocating = build(folder, output=root / "allocating" / "libadaptrack_controller.so",
-                       extra=("-DADAPTRACK_TEST_ALLOCATE_IN_STEP",))
+    allocating = build(
+        folder, output=root / "allocating" / "libadaptrack_controller.so", extra=("-DADAPTRACK_TEST_ALLOCATE_IN_STEP",)
+    )
     states = states_file(prep, root / "states.bin", rows=1000)
     chain = toolchain()
     harness = root / "harness.cpp"
@@ -113,17 +114,48 @@ def package(tmp_path_factory):
     programs = {}
     for label, lib in (("clean", library), ("allocating", allocating)):
         exe = root / f"harness_{label}"
-        subprocess.run([chain.compiler, "-O2", "-std=c++17", f"-I{folder / 'include'}", str(harness), "-o", str(exe),
-                        str(lib), f"-Wl,-rpath,{lib.parent}", f"-Wl,-rpath,{chain.libdir}", "-ldl", "-lpthread"],
-                       check=True, capture_output=True)
+        subprocess.run(
+            [
+                chain.compiler,
+                "-O2",
+                "-std=c++17",
+                f"-I{folder / 'include'}",
+                str(harness),
+                "-o",
+                str(exe),
+                str(lib),
+                f"-Wl,-rpath,{lib.parent}",
+                f"-Wl,-rpath,{chain.libdir}",
+                "-ldl",
+                "-lpthread",
+            ],
+            check=True,
+            capture_output=True,
+        )
         programs[label] = exe
-    return {"folder": folder, "library": library, "states": states, "programs": programs, "prep": prep,
-            "result": prep.simulations[0].run()}
+    return {
+        "folder": folder,
+        "library": library,
+        "states": states,
+        "programs": programs,
+        "prep": prep,
+        "result": prep.simulations[0].run(),
+    }
 
 
 def _count(package, label, controller="slotine_li", calls=CALLS):
-    done = subprocess.run([str(package["programs"][label]), str(package["folder"] / "controller.dat"), controller,
-                           str(package["states"]), str(calls)], capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            str(package["programs"][label]),
+            str(package["folder"] / "controller.dat"),
+            controller,
+            str(package["states"]),
+            str(calls),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     words = done.stdout.split()
     return dict(zip(words[::2], map(int, words[1::2])))
@@ -144,9 +176,22 @@ def test_no_system_call_in_the_loop(package, tmp_path):
     if shutil.which("strace") is None:
         pytest.skip("strace is not installed")
     trace = tmp_path / "trace.txt"
-    done = subprocess.run(["strace", "-f", "-o", str(trace), str(package["programs"]["clean"]),
-                           str(package["folder"] / "controller.dat"), "slotine_li", str(package["states"]), "2000"],
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            "strace",
+            "-f",
+            "-o",
+            str(trace),
+            str(package["programs"]["clean"]),
+            str(package["folder"] / "controller.dat"),
+            "slotine_li",
+            str(package["states"]),
+            "2000",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if done.returncode != 0 and "ptrace" in done.stderr:
         pytest.skip(f"strace cannot trace here: {done.stderr.strip()[:120]}")
     lines = trace.read_text().splitlines()
@@ -183,10 +228,16 @@ def test_first_call_flag_then_none(package, ctrl):
     assert ctrl.status == STATUS["first_call"]
 
 
-@pytest.mark.parametrize("where, value, flag", [
-    ("t", np.nan, "nonfinite_input"), ("q", np.nan, "nonfinite_input"), ("dq", np.inf, "nonfinite_input"),
-    ("q", 10.0, "out_of_range"), ("dq", 1e3, "out_of_range"),
-])
+@pytest.mark.parametrize(
+    "where, value, flag",
+    [
+        ("t", np.nan, "nonfinite_input"),
+        ("q", np.nan, "nonfinite_input"),
+        ("dq", np.inf, "nonfinite_input"),
+        ("q", 10.0, "out_of_range"),
+        ("dq", 1e3, "out_of_range"),
+    ],
+)
 @pytest.mark.parametrize("safe_last", [False, True])
 def test_bad_input_gives_an_error_status_and_the_safe_torque(package, ctrl, where, value, flag, safe_last):
     from adaptrack.deploy import STATUS

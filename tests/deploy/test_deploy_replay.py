@@ -17,8 +17,12 @@ import pytest
 from deploy_helpers import compiler_or_skip, export_to, prepared, replay
 
 SHORT = "simulation.duration=0.6"
-PHASES = ("payloads.0.attach=0.2", "payloads.0.detach=0.4", "payloads.1.attach=0.4",
-          "compare=[fixed_model, {type: computed_torque, name: ct_true, model: true}]")
+PHASES = (
+    "payloads.0.attach=0.2",
+    "payloads.0.detach=0.4",
+    "payloads.1.attach=0.4",
+    "compare=[fixed_model, {type: computed_torque, name: ct_true, model: true}]",
+)
 SAMPLED = ("simulation.mode=sampled", "simulation.control_rate=500")
 
 CASES = {  # name: (scenario, overrides); every bundled arm, continuous and sampled
@@ -83,8 +87,9 @@ def test_an_external_trajectory_takes_the_desired_state_from_the_driver(library,
 
     from adaptrack.deploy import STATUS, DeployedController
 
-    prep = prepared("two_link", SHORT, "trajectory={type: quintic, times: [0.0, 1.0], "
-                    "waypoints: [[0.0, 0.0], [0.3, -0.2]]}")
+    prep = prepared(
+        "two_link", SHORT, "trajectory={type: quintic, times: [0.0, 1.0], waypoints: [[0.0, 0.0], [0.3, -0.2]]}"
+    )
     folder = export_to(prep, tmp_path / "pkg")
     assert "trajectory external" in (folder / "controller.dat").read_text()
     result = prep.simulations[0].run()

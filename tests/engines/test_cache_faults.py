@@ -26,8 +26,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _adaptrack(*args, env, timeout=600):
-    return subprocess.run([sys.executable, "-m", "adaptrack", *args], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, **env}, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "adaptrack", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, **env},
+        timeout=timeout,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +56,16 @@ def _cache_with(tmp_path, monkeypatch, library_bytes: bytes, digest_of: bytes) -
 
 
 def _run_falls_back(tmp_path, env, reason):
-    done = _adaptrack("run", "scenarios/two_link.yaml", "--set", "simulation.duration=0.2", "--no-plots",
-                      "--out", str(tmp_path / "out"), env=env)
+    done = _adaptrack(
+        "run",
+        "scenarios/two_link.yaml",
+        "--set",
+        "simulation.duration=0.2",
+        "--no-plots",
+        "--out",
+        str(tmp_path / "out"),
+        env=env,
+    )
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     warnings_ = [line for line in done.stderr.splitlines() if "warning" in line]
@@ -94,11 +108,14 @@ def test_library_without_a_recorded_digest_is_not_loaded(built, tmp_path, monkey
 def test_verified_library_loads(built, tmp_path, monkeypatch):
     whole = built.read_bytes()
     env = _cache_with(tmp_path, monkeypatch, whole, whole)
-    code = ("from adaptrack.scenario.runner import prepare; from adaptrack.scenario.files import load_scenario\n"
-            "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1']))"
-            ".simulations[0]\ns.run(); print(s.last_plan.engine)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, **env}, timeout=600)
+    code = (
+        "from adaptrack.scenario.runner import prepare; from adaptrack.scenario.files import load_scenario\n"
+        "s = prepare(load_scenario('scenarios/two_link.yaml', ['compare=[]', 'simulation.duration=0.1']))"
+        ".simulations[0]\ns.run(); print(s.last_plan.engine)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env={**os.environ, **env}, timeout=600
+    )
     assert done.returncode == 0 and done.stdout.split() == ["native"] and done.stderr == "", done.stderr
 
 
@@ -129,8 +146,16 @@ def test_unusable_numba_cache_folder_still_runs(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
     env = {"NUMBA_CACHE_DIR": str(blocker / "numba"), "ADAPTRACK_NATIVE": "off"}
-    done = _adaptrack("run", "scenarios/lesson.yaml", "--no-plots", "--set", "simulation.duration=1.0",
-                      "--out", str(tmp_path / "out"), env=env)
+    done = _adaptrack(
+        "run",
+        "scenarios/lesson.yaml",
+        "--no-plots",
+        "--set",
+        "simulation.duration=1.0",
+        "--out",
+        str(tmp_path / "out"),
+        env=env,
+    )
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["complete"] is True

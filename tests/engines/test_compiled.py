@@ -83,8 +83,14 @@ def _two_link(param_kind="full", gamma=None, space_kwargs=None, **sim_kwargs):
 
 @pytest.mark.parametrize(
     "name, plan",
-    [("panda_payload.yaml", "body"), ("ur5_payload.yaml", "body"), ("two_link.yaml", "columns"),
-     ("panda_full.yaml", "columns"), ("xarm7_payload.yaml", "body"), ("panda_base_parameters.yaml", "columns")],
+    [
+        ("panda_payload.yaml", "body"),
+        ("ur5_payload.yaml", "body"),
+        ("two_link.yaml", "columns"),
+        ("panda_full.yaml", "columns"),
+        ("xarm7_payload.yaml", "body"),
+        ("panda_base_parameters.yaml", "columns"),
+    ],
 )
 def test_bundled_scenarios_compiled_equals_reference(name, plan):
     with warnings.catch_warnings():
@@ -108,8 +114,10 @@ def test_general_basis_full_gamma_and_joint_columns():
     a = rng.normal(size=(22, 22))
     gamma = 0.05 * (a @ a.T) / 22 + 0.1 * np.eye(22)
     _compare_runs(_two_link("full", gamma=gamma))
-    _compare_runs(_two_link("full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2],
-                            armature=[0.01, 0.02]), fields=("q", "dq", "theta_hat", "tau"))
+    _compare_runs(
+        _two_link("full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2], armature=[0.01, 0.02]),
+        fields=("q", "dq", "theta_hat", "tau"),
+    )
 
 
 def test_plant_coulomb_friction_and_payload_schedule():
@@ -132,8 +140,13 @@ def test_one_dof_compiled_path_full_gamma(get_robot):
     traj = sines([0.0], [[(1.0, 1.0, 0.0)]])
 
     def make(jit):
-        ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), Gains.from_values(1, [5.0], [10.0]),
-                         param.from_full(theta) * 0.5)
+        ctrl = SlotineLi(
+            robot.model,
+            param,
+            Gradient(gamma, param.size),
+            Gains.from_values(1, [5.0], [10.0]),
+            param.from_full(theta) * 0.5,
+        )
         return Simulation(robot, ctrl, traj, dt=1e-3, duration=1.0, engine=ENGINE[jit])
 
     sim = make(True)
@@ -169,7 +182,8 @@ def test_other_laws_stay_off_the_plain_loops():
     gains = Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    # Not the plain loops' (refusal); the general loop holds it (tests/engines/test_compiled_laws.py, test_native_laws.py):
+    # Not the plain loops' (refusal); the general loop holds it
+    # (tests/engines/test_compiled_laws.py, test_native_laws.py):
     # the native one once built, else the numba one.
     from adaptrack.engines import native
 
@@ -208,8 +222,12 @@ def _sampled(*overrides):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],  # ends between two samples
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
-         "plant.torque_noise=0.05"],
+        [
+            "simulation.duration=1.0",
+            "plant.sensor_noise.q=1e-4",
+            "plant.sensor_noise.dq=1e-3",
+            "plant.torque_noise=0.05",
+        ],
     ],
 )
 def test_sampled_loop_compiled_equals_reference(overrides):
@@ -225,8 +243,17 @@ def test_sampled_loop_compiled_equals_reference(overrides):
 
 def test_sampled_saturated_noisy_plant_compiled_equals_reference():
     # Started 1.2 rad off the desired shoulder position: the first 0.2 s saturate (limits 60, 25 N m).
-    make = _two_link("full", mode="sampled", control_rate=500.0, saturation=True, torque_noise=0.03,
-                     sensor_noise=(1e-4, 1e-3), seed=7, q0=np.array([0.6, 0.8]), coulomb=[0.3, 0.1])
+    make = _two_link(
+        "full",
+        mode="sampled",
+        control_rate=500.0,
+        saturation=True,
+        torque_noise=0.03,
+        sensor_noise=(1e-4, 1e-3),
+        seed=7,
+        q0=np.array([0.6, 0.8]),
+        coulomb=[0.3, 0.1],
+    )
     compiled, reference = _compare_runs(make, fields=("q", "dq", "theta_hat", "tau", "tau_command"))
     limits = np.array([60.0, 25.0])
     clipped = np.abs(compiled.tau_command) > limits
@@ -248,12 +275,17 @@ def test_sampled_divergence_compiled_equals_reference():
     assert _close(a.result.q[:1000], b.result.q[:1000], rel=1e-9)
 
 
-@pytest.mark.parametrize("name, overrides", [("panda_payload.yaml", ["simulation.duration=2.0"]),
-                                             ("two_link.yaml", ["simulation.duration=2.0", "compare=[fixed_model]"]),
-                                             ("panda_payload_swap.yaml",
-                                              ["simulation.duration=3.0", "payloads.0.attach=1.0",
-                                                                          "payloads.0.detach=2.0",
-                                                                          "payloads.1.attach=2.0"])])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("panda_payload.yaml", ["simulation.duration=2.0"]),
+        ("two_link.yaml", ["simulation.duration=2.0", "compare=[fixed_model]"]),
+        (
+            "panda_payload_swap.yaml",
+            ["simulation.duration=3.0", "payloads.0.attach=1.0", "payloads.0.detach=2.0", "payloads.1.attach=2.0"],
+        ),
+    ],
+)
 def test_fixed_model_compiled_equals_reference(name, overrides):
     # The baseline on the compiled path (plan "known": two polarized RNEAs of the fixed model).
     from adaptrack.control import FixedModel
@@ -277,8 +309,9 @@ def test_fixed_model_sampled_stays_on_the_reference_loop():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link_sampled.yaml", ["simulation.duration=0.5",
-                                                                           "compare=[fixed_model]"]))
+        prep = prepare(
+            load_scenario(SCENARIOS / "two_link_sampled.yaml", ["simulation.duration=0.5", "compare=[fixed_model]"])
+        )
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     assert sim.plan.engine == "reference"  # auto: no compiled plan for a sampled baseline
     a = sim.run()

@@ -55,8 +55,10 @@ def _both(sim, fields=FIELDS):
     return compiled, reference
 
 
-@pytest.mark.parametrize("name, duration, plan", [("two_link_robust.yaml", 1.0, "columns"),
-                                                  ("panda_physically_consistent.yaml", 0.4, "body")])
+@pytest.mark.parametrize(
+    "name, duration, plan",
+    [("two_link_robust.yaml", 1.0, "columns"), ("panda_physically_consistent.yaml", 0.4, "body")],
+)
 def test_bundled_law_scenarios_compiled_equal_reference(name, duration, plan):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -80,16 +82,30 @@ def _setup(kind="full", space_kwargs=None):
     else:  # a general basis
         names = space.names
         param = Parameterization.lumped(
-            space, {"m_sum": {names[0]: 1.0, names[10]: 1.0}, "first": {names[1]: 1.0, names[11]: 2.0},
-                    "b0": {names[20]: 1.0}}, theta)
+            space,
+            {
+                "m_sum": {names[0]: 1.0, names[10]: 1.0},
+                "first": {names[1]: 1.0, names[11]: 2.0},
+                "b0": {names[20]: 1.0},
+            },
+            theta,
+        )
     return robot, param, theta, Gains.from_values(2, [6.0, 6.0], [12.0, 4.0])
 
 
 def _sim(law_of, robust=None, saturation_aware=False, kind="full", scale=0.7, space_kwargs=None, **kwargs):
     robot, param, theta, gains = _setup(kind, space_kwargs)
     limits = np.array([60.0, 25.0])
-    ctrl = SlotineLi(robot.model, param, law_of(param), gains, param.from_full(theta) * scale, robust=robust,
-                     torque_limits=limits if saturation_aware else None, saturation_aware=saturation_aware)
+    ctrl = SlotineLi(
+        robot.model,
+        param,
+        law_of(param),
+        gains,
+        param.from_full(theta) * scale,
+        robust=robust,
+        torque_limits=limits if saturation_aware else None,
+        saturation_aware=saturation_aware,
+    )
     kwargs.setdefault("duration", 0.5)
     return Simulation(robot, ctrl, TRAJ, dt=1e-3, **kwargs)
 
@@ -98,8 +114,19 @@ def _gradient(gamma=0.5):
     return lambda param: Gradient(gamma, param.size)
 
 
-@pytest.mark.parametrize("case", ["sensor_noise", "torque_noise_saturation", "deadzone", "sigma_full_gamma",
-                                  "bounds", "saturation_aware", "basis_noise", "coulomb_armature_noise"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "sensor_noise",
+        "torque_noise_saturation",
+        "deadzone",
+        "sigma_full_gamma",
+        "bounds",
+        "saturation_aware",
+        "basis_noise",
+        "coulomb_armature_noise",
+    ],
+)
 def test_each_option_compiled_equals_reference(case):
     robot, param, theta, _ = _setup()
     phi0 = param.from_full(theta) * 0.7
@@ -125,8 +152,13 @@ def test_each_option_compiled_equals_reference(case):
         sim.engine = "numba"
         assert sim.plan.name == "basis"
     else:
-        sim = _sim(_gradient(), space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2],
-                   armature=[0.01, 0.02], **noisy)
+        sim = _sim(
+            _gradient(),
+            space_kwargs={"coulomb": True, "armature": True},
+            coulomb=[0.3, 0.2],
+            armature=[0.01, 0.02],
+            **noisy,
+        )
     compiled, _ = _both(sim, fields=("q", "dq", "theta_hat", "tau", "tau_command"))
     if case in ("torque_noise_saturation", "saturation_aware"):
         assert np.any(np.abs(compiled.tau_command[:, 0]) > 60.0)
@@ -155,8 +187,19 @@ def test_physically_consistent_law_compiled_equals_reference(rule):
     sim.engine = "numba"
     assert sim.plan.name == "columns"
     _both(sim)
-    _both(_sim(law, robust=Robust(sigma=0.3), saturation_aware=True, saturation=True, torque_noise=0.03, seed=2,
-               sensor_noise=(1e-4, 1e-3), q0=np.array([0.6, 0.8]), duration=0.4))
+    _both(
+        _sim(
+            law,
+            robust=Robust(sigma=0.3),
+            saturation_aware=True,
+            saturation=True,
+            torque_noise=0.03,
+            seed=2,
+            sensor_noise=(1e-4, 1e-3),
+            q0=np.array([0.6, 0.8]),
+            duration=0.4,
+        )
+    )
 
 
 def test_divergence_with_noise_is_reported_like_the_reference():
@@ -177,6 +220,7 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
 
     robot, param, theta, gains = _setup()
     phi0 = param.from_full(theta)
+
     class TeachingGradient(Gradient):  # a law redefining its rate is not the gradient law any more
         def rate(self, regressor, s, phi_hat):
             return super().rate(regressor, s, phi_hat)
@@ -190,17 +234,21 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     floor = _sim(_gradient(), robust=Robust(physical_floor=1e-6, body_index=body_index), scale=1.0)
     assert floor.plan.engine == "reference"
     assert "physical-floor projection" in engine("numba").plan(floor.problem())
-    sampled = _sim(_gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=1000.0,
-                   adaptation_integrator="rk4")
+    sampled = _sim(
+        _gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=1000.0, adaptation_integrator="rk4"
+    )
     assert sampled.plan.engine == "reference"
     assert "with Euler only" in engine("numba").plan(sampled.problem())
     # The native engine holds the general loop too (adaptrack/general_loop.hpp): auto takes it once built.
     from adaptrack.engines import native
 
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
-    for sim in (_sim(_gradient(), robust=Robust(sigma=0.3)), _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
-                _sim(lambda param: PhysicallyConsistent(param)),
-                Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01)):
+    for sim in (
+        _sim(_gradient(), robust=Robust(sigma=0.3)),
+        _sim(_gradient(), sensor_noise=(1e-4, 1e-3)),
+        _sim(lambda param: PhysicallyConsistent(param)),
+        Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01),
+    ):
         assert "general loop" in engine("native").plan(sim.problem()).note
         assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
 
@@ -219,12 +267,22 @@ def test_logdet_hessian_solve_is_the_inverse_metric():
     assert np.allclose(physical.logdet_hessian_solve(stack, np.stack([v, v]))[1], 4.0 * x)
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("two_link_robust.yaml", ["simulation.duration=0.1"]),
-    ("panda_physically_consistent.yaml", ["simulation.duration=0.05"]),
-    ("two_link_robust.yaml", ["simulation.mode=sampled", "simulation.control_rate=250", "simulation.duration=0.1",
-                              "plant.torque_noise=0.05"]),  # the sampled general loop
-])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("two_link_robust.yaml", ["simulation.duration=0.1"]),
+        ("panda_physically_consistent.yaml", ["simulation.duration=0.05"]),
+        (
+            "two_link_robust.yaml",
+            [
+                "simulation.mode=sampled",
+                "simulation.control_rate=250",
+                "simulation.duration=0.1",
+                "plant.torque_noise=0.05",
+            ],
+        ),  # the sampled general loop
+    ],
+)
 def test_the_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(name, overrides, monkeypatch):
     import adaptrack.engines.base as base
     import adaptrack.engines.compiled_runs as compiled_runs
@@ -259,16 +317,33 @@ def _composite(weight=(80.0, 120.0), **options):
     return lambda param: Composite(robot.model, param, 0.5, filter_bandwidth=10.0, weight=list(weight), **options)
 
 
-@pytest.mark.parametrize("name, overrides, plan", [
-    ("two_link_composite.yaml", ["simulation.duration=0.5"], "columns"),
-    # payload-only on Panda: the body plan, a selection with a known part, seven bodies' momentum columns
-    ("panda_payload.yaml", ["simulation.duration=0.15", "controller.adaptation.law=composite",
-                            "controller.adaptation.composite.filter_bandwidth=20.0",
-                            "controller.adaptation.composite.weight=10.0"], "body"),
-    # the lesson's link: one joint (1-D bindings), and not the scalar closed form (that is the gradient law's)
-    ("lesson.yaml", ["simulation.duration=0.5", "controller.adaptation.law=composite",
-                     "controller.adaptation.composite.filter_bandwidth=5.0"], "basis"),
-])
+@pytest.mark.parametrize(
+    "name, overrides, plan",
+    [
+        ("two_link_composite.yaml", ["simulation.duration=0.5"], "columns"),
+        # payload-only on Panda: the body plan, a selection with a known part, seven bodies' momentum columns
+        (
+            "panda_payload.yaml",
+            [
+                "simulation.duration=0.15",
+                "controller.adaptation.law=composite",
+                "controller.adaptation.composite.filter_bandwidth=20.0",
+                "controller.adaptation.composite.weight=10.0",
+            ],
+            "body",
+        ),
+        # the lesson's link: one joint (1-D bindings), and not the scalar closed form (that is the gradient law's)
+        (
+            "lesson.yaml",
+            [
+                "simulation.duration=0.5",
+                "controller.adaptation.law=composite",
+                "controller.adaptation.composite.filter_bandwidth=5.0",
+            ],
+            "basis",
+        ),
+    ],
+)
 def test_composite_law_compiled_equals_reference(name, overrides, plan):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -284,8 +359,17 @@ def test_composite_law_with_every_option_compiled_equals_reference():
     # forgetting with its gain bound, a general basis, sensor noise, saturation awareness, σ-modification
     # (started 1.2 rad off so that the shoulder saturates: a lighter prediction weight keeps it stable)
     law = _composite(weight=(10.0, 10.0), forgetting=0.5, gain_bound=40.0)
-    sim = _sim(law, robust=Robust(sigma=0.2, deadzone=0.01), saturation_aware=True, saturation=True,
-               sensor_noise=(1e-4, 1e-3), torque_noise=0.02, seed=9, q0=np.array([0.6, 0.8]), duration=0.4)
+    sim = _sim(
+        law,
+        robust=Robust(sigma=0.2, deadzone=0.01),
+        saturation_aware=True,
+        saturation=True,
+        sensor_noise=(1e-4, 1e-3),
+        torque_noise=0.02,
+        seed=9,
+        q0=np.array([0.6, 0.8]),
+        duration=0.4,
+    )
     compiled, _ = _both(sim)
     assert np.any(np.abs(compiled.tau_command[:, 0]) > 60.0)  # saturated: the filter is fed the clipped torque
     basis = _sim(_composite(forgetting=0.5, gain_bound=40.0), kind="lumped", duration=0.4)
@@ -297,11 +381,14 @@ def test_composite_law_with_every_option_compiled_equals_reference():
 # -- the sampled mode (the law at the samples, Euler over the period, zero-order hold) ------------
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("two_link_robust.yaml", ["simulation.duration=1.003", "simulation.control_rate=250"]),  # ends between samples
-    ("panda_physically_consistent.yaml", ["simulation.duration=0.3", "simulation.control_rate=500"]),
-    ("two_link_composite.yaml", ["simulation.duration=0.5", "simulation.control_rate=1000"]),
-])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("two_link_robust.yaml", ["simulation.duration=1.003", "simulation.control_rate=250"]),  # ends between samples
+        ("panda_physically_consistent.yaml", ["simulation.duration=0.3", "simulation.control_rate=500"]),
+        ("two_link_composite.yaml", ["simulation.duration=0.5", "simulation.control_rate=1000"]),
+    ],
+)
 def test_sampled_general_loop_compiled_equals_reference(name, overrides):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -315,8 +402,15 @@ def test_sampled_general_loop_compiled_equals_reference(name, overrides):
 def test_sampled_divergence_on_the_general_loop_is_reported_like_the_reference():
     reports = []
     for name in ("numba", "reference"):
-        sim = _sim(_gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=50.0, duration=10.0,
-                   sensor_noise=(1e-4, 1e-3), seed=1)
+        sim = _sim(
+            _gradient(),
+            robust=Robust(sigma=0.3),
+            mode="sampled",
+            control_rate=50.0,
+            duration=10.0,
+            sensor_noise=(1e-4, 1e-3),
+            seed=1,
+        )
         sim.engine = name
         with pytest.raises(SimulationDiverged) as info:
             sim.run()

@@ -89,8 +89,14 @@ def test_an_engine_plugged_in_is_chosen_by_name_and_by_rank():
 
 
 def test_engines_command():
-    done = subprocess.run([sys.executable, "-m", "adaptrack", "engines"], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "adaptrack", "engines"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "ADAPTRACK_NATIVE": "off"},
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
     assert any(line.startswith("reference") and "usable" in line for line in lines)

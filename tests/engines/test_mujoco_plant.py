@@ -131,10 +131,14 @@ def test_bad_settings_are_rejected_with_the_allowed_values():
     ("overrides", "message"),
     [
         (["plant.integrator=rk4"], "plant: 'integrator' applies to engine 'mujoco' only (engine is 'pinocchio')"),
-        (["plant.engine=mujoco", "plant.timestep=0.0003"],
-         "plant.timestep: 0.0003 s must divide simulation.dt = 0.001 s (choose dt / k, e.g. 0.0005)"),
-        (["plant.engine=mujoco", "plant.integrator=rk45"],
-         "plant.integrator: got 'rk45'; allowed values: 'implicitfast', 'rk4' or 'euler'"),
+        (
+            ["plant.engine=mujoco", "plant.timestep=0.0003"],
+            "plant.timestep: 0.0003 s must divide simulation.dt = 0.001 s (choose dt / k, e.g. 0.0005)",
+        ),
+        (
+            ["plant.engine=mujoco", "plant.integrator=rk45"],
+            "plant.integrator: got 'rk45'; allowed values: 'implicitfast', 'rk4' or 'euler'",
+        ),
         (["plant.engine=ode"], "plant.engine: got 'ode'; allowed values: 'pinocchio' or 'mujoco'"),
         (["plant.engine=mujoco", "plant.frictionloss=[0.1, 0.2]"], "plant.frictionloss: expected 1 values"),
     ],

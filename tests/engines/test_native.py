@@ -138,8 +138,15 @@ def test_addresses_are_checked(bridge, get_robot):
 
 
 @pytest.mark.parametrize(
-    "name", ["two_link.yaml", "panda_payload.yaml", "ur5_payload.yaml", "panda_full.yaml", "xarm7_payload.yaml",
-             "panda_base_parameters.yaml"],
+    "name",
+    [
+        "two_link.yaml",
+        "panda_payload.yaml",
+        "ur5_payload.yaml",
+        "panda_full.yaml",
+        "xarm7_payload.yaml",
+        "panda_base_parameters.yaml",
+    ],
 )
 def test_bundled_scenarios_native_equals_python_loop(bridge, name):
     a, b = _both(_scenario_sim(name, "simulation.duration=1.0"))
@@ -149,8 +156,15 @@ def test_bundled_scenarios_native_equals_python_loop(bridge, name):
 def test_payload_phases_on_both_plans(bridge):
     # Body plan: Panda's payload swap (first switch at 4 s); regressor plan: a scheduled box
     # on the two-link arm with Coulomb friction in the plant.
-    a, b = _both(_scenario_sim("panda_payload_swap.yaml", "simulation.duration=3.0", "payloads.0.attach=1.0",
-                               "payloads.0.detach=2.0", "payloads.1.attach=2.0"))
+    a, b = _both(
+        _scenario_sim(
+            "panda_payload_swap.yaml",
+            "simulation.duration=3.0",
+            "payloads.0.attach=1.0",
+            "payloads.0.detach=2.0",
+            "payloads.1.attach=2.0",
+        )
+    )
     assert list(np.unique(a.phase)) == [0, 1, 2]
     _identical(a, b)
     from adaptrack.model.robots import Payload
@@ -171,8 +185,9 @@ def test_parameterizations_native_equals_python_loop(bridge, variant):
         g = np.random.default_rng(4).normal(size=(22, 22))
         make = _two_link("full", gamma=0.05 * (g @ g.T) / 22 + 0.1 * np.eye(22))
     else:
-        make = _two_link("full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2],
-                         armature=[0.01, 0.02])
+        make = _two_link(
+            "full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2], armature=[0.01, 0.02]
+        )
     _identical(*_both(make(True)))
 
 
@@ -189,8 +204,13 @@ def test_one_dof_regressor_plan(bridge, get_robot):
     space = ParameterSpace.for_robot(robot)
     param = Parameterization.full(space)
     gamma = np.eye(param.size) * 0.5 + 0.01
-    ctrl = SlotineLi(robot.model, param, Gradient(gamma, param.size), Gains.from_values(1, [5.0], [10.0]),
-                     param.from_full(space.theta_of(robot.model)) * 0.5)
+    ctrl = SlotineLi(
+        robot.model,
+        param,
+        Gradient(gamma, param.size),
+        Gains.from_values(1, [5.0], [10.0]),
+        param.from_full(space.theta_of(robot.model)) * 0.5,
+    )
     sim = Simulation(robot, ctrl, sines([0.0], [[(1.0, 1.0, 0.0)]]), dt=1e-3, duration=1.0)
     _identical(*_both(sim))
     assert sim.last_plan.name == "columns"
@@ -201,8 +221,12 @@ def test_one_dof_regressor_plan(bridge, get_robot):
     [
         ["simulation.duration=1.0"],
         ["simulation.duration=1.003", "simulation.control_rate=250"],
-        ["simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.sensor_noise.dq=1e-3",
-         "plant.torque_noise=0.05"],
+        [
+            "simulation.duration=1.0",
+            "plant.sensor_noise.q=1e-4",
+            "plant.sensor_noise.dq=1e-3",
+            "plant.torque_noise=0.05",
+        ],
     ],
 )
 def test_sampled_native_equals_python_loop(bridge, overrides):
@@ -210,11 +234,26 @@ def test_sampled_native_equals_python_loop(bridge, overrides):
 
 
 def test_sampled_saturated_and_body_plan(bridge):
-    make = _two_link("full", mode="sampled", control_rate=500.0, saturation=True, torque_noise=0.03,
-                     sensor_noise=(1e-4, 1e-3), seed=7, q0=np.array([0.6, 0.8]), coulomb=[0.3, 0.1])
+    make = _two_link(
+        "full",
+        mode="sampled",
+        control_rate=500.0,
+        saturation=True,
+        torque_noise=0.03,
+        sensor_noise=(1e-4, 1e-3),
+        seed=7,
+        q0=np.array([0.6, 0.8]),
+        coulomb=[0.3, 0.1],
+    )
     _identical(*_both(make(True)))
-    sim = _scenario_sim("panda_payload.yaml", "simulation.duration=1.0", "simulation.mode=sampled",
-                        "simulation.control_rate=500", "plant.sensor_noise.q=1e-5", "plant.torque_noise=0.02")
+    sim = _scenario_sim(
+        "panda_payload.yaml",
+        "simulation.duration=1.0",
+        "simulation.mode=sampled",
+        "simulation.control_rate=500",
+        "plant.sensor_noise.q=1e-5",
+        "plant.torque_noise=0.02",
+    )
     sim.engine = "native"
     assert sim.plan.name == "body"
     _identical(*_both(sim))
@@ -258,8 +297,14 @@ def test_native_is_used_by_default_once_built(bridge):
 
 
 def _adaptrack(*args, env=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "adaptrack", *args], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, **(env or {})}, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "adaptrack", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, **(env or {})},
+        timeout=timeout,
+    )
 
 
 def test_bad_mode_is_one_line_exit_2(tmp_path):
@@ -274,15 +319,18 @@ def test_bad_mode_is_one_line_exit_2(tmp_path):
 def _fake_compiler(folder: Path) -> str:
     """A "compiler" that answers --version and fails to compile anything."""
     script = folder / "fake-c++"
-    script.write_text('#!/bin/sh\nif [ "$1" = "--version" ]; then echo fake 1.0; exit 0; fi\n'
-                      'echo "fake-c++: error: cannot compile" >&2\nexit 1\n')
+    script.write_text(
+        '#!/bin/sh\nif [ "$1" = "--version" ]; then echo fake 1.0; exit 0; fi\n'
+        'echo "fake-c++: error: cannot compile" >&2\nexit 1\n'
+    )
     script.chmod(0o755)
     return str(script)
 
 
 def _short_run(tmp_path, name, env, scenario="scenarios/two_link.yaml"):
-    return _adaptrack("run", scenario, "--set", "simulation.duration=0.1", "--no-plots",
-                      "--out", str(tmp_path / name), env=env)
+    return _adaptrack(
+        "run", scenario, "--set", "simulation.duration=0.1", "--no-plots", "--out", str(tmp_path / name), env=env
+    )
 
 
 def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
@@ -314,8 +362,9 @@ def test_broken_compiler_is_refused_before_any_build(tmp_path):
     assert done.returncode == 0 and "hint" not in done.stderr and "native" not in done.stderr, done.stderr
     build = _adaptrack("native", "--build", env=env)
     assert build.returncode == 2
-    assert build.stderr.strip() == ("adaptrack: error: the C++ compiler 'false' does not work "
-                                    "(`false --version` exited 1)")
+    assert build.stderr.strip() == (
+        "adaptrack: error: the C++ compiler 'false' does not work (`false --version` exited 1)"
+    )
     assert not list((tmp_path / "cache").glob("native-*/build.running"))
 
 
@@ -335,13 +384,18 @@ def test_status_shows_a_running_build(tmp_path, monkeypatch):
     monkeypatch.setenv("ADAPTRACK_CACHE", str(tmp_path / "cache"))
     folder = native.library_path().parent
     holder = subprocess.Popen(
-        [sys.executable, "-c",
-         "import fcntl, json, os, sys, time; from pathlib import Path\n"
-         f"folder = Path({str(folder)!r}); folder.mkdir(parents=True)\n"
-         "lock = open(folder / 'build.lock', 'w'); fcntl.flock(lock, fcntl.LOCK_EX)\n"
-         "(folder / 'build.running').write_text(json.dumps({'pid': os.getpid(), 'started': time.time()}))\n"
-         "print('ready', flush=True); time.sleep(60)"],
-        stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, json, os, sys, time; from pathlib import Path\n"
+            f"folder = Path({str(folder)!r}); folder.mkdir(parents=True)\n"
+            "lock = open(folder / 'build.lock', 'w'); fcntl.flock(lock, fcntl.LOCK_EX)\n"
+            "(folder / 'build.running').write_text(json.dumps({'pid': os.getpid(), 'started': time.time()}))\n"
+            "print('ready', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "ready"
         status = _adaptrack("native", env={"ADAPTRACK_CACHE": str(tmp_path / "cache")})
@@ -381,8 +435,14 @@ def test_off_mode_and_status(bridge):
         "['compare=[]', 'simulation.duration=0.1'])).simulations[0]; "
         "s.run(); print(native.bridge() is None, s.last_plan.engine)"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
-                          env={**os.environ, "ADAPTRACK_NATIVE": "off"}, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "ADAPTRACK_NATIVE": "off"},
+        timeout=120,
+    )
     assert done.returncode == 0 and done.stdout.split() == ["True", "numba"], done.stderr
 
 
@@ -391,8 +451,12 @@ def test_fixed_model_native_equals_python_loop(bridge):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "panda_payload_swap.yaml", ["simulation.duration=3.0",
-                       "payloads.0.attach=1.0", "payloads.0.detach=2.0", "payloads.1.attach=2.0"]))
+        prep = prepare(
+            load_scenario(
+                SCENARIOS / "panda_payload_swap.yaml",
+                ["simulation.duration=3.0", "payloads.0.attach=1.0", "payloads.0.detach=2.0", "payloads.1.attach=2.0"],
+            )
+        )
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     a, b = _both(sim)
     assert list(np.unique(a.phase)) == [0, 1, 2]
@@ -412,8 +476,13 @@ def test_lesson_closed_form_native_equals_numba(bridge):
 
 def test_chunked_native_run_equals_numba(bridge):
     # With a progress callback the C++ loop runs in ~50 calls, the last ABA result carried across.
-    sim = _scenario_sim("panda_payload_swap.yaml", "simulation.duration=1.0", "payloads.0.attach=0.3",
-                        "payloads.0.detach=0.6", "payloads.1.attach=0.6")
+    sim = _scenario_sim(
+        "panda_payload_swap.yaml",
+        "simulation.duration=1.0",
+        "payloads.0.attach=0.3",
+        "payloads.0.detach=0.6",
+        "payloads.1.attach=0.6",
+    )
     sim.engine = "native"
     a = sim.run(progress=lambda done, total: None)
     sim.engine = "numba"
@@ -438,11 +507,16 @@ def _plan_cases():
         "basis": lambda: _two_link("lumped")(True),
         "known": fixed,
         "scalar": lambda: _scenario_sim("lesson.yaml", "simulation.duration=2.0"),
-        "sampled columns": lambda: _sampled("simulation.duration=1.0", "plant.sensor_noise.q=1e-4",
-                                            "plant.torque_noise=0.05"),
-        "sampled body": lambda: _scenario_sim("panda_payload.yaml", "simulation.duration=0.5",
-                                              "simulation.mode=sampled",
-                                              "simulation.control_rate=500", "plant.torque_noise=0.02"),
+        "sampled columns": lambda: _sampled(
+            "simulation.duration=1.0", "plant.sensor_noise.q=1e-4", "plant.torque_noise=0.05"
+        ),
+        "sampled body": lambda: _scenario_sim(
+            "panda_payload.yaml",
+            "simulation.duration=0.5",
+            "simulation.mode=sampled",
+            "simulation.control_rate=500",
+            "plant.torque_noise=0.02",
+        ),
     }
 
 

@@ -121,9 +121,7 @@ def _cases():
             duration=0.3,
             **hard,
         ),
-        "composite_basis": lambda: _sim(
-            _composite(forgetting=0.5, gain_bound=40.0), kind="lumped", duration=0.3
-        ),
+        "composite_basis": lambda: _sim(_composite(forgetting=0.5, gain_bound=40.0), kind="lumped", duration=0.3),
         "sampled_sigma_noise": lambda: _sim(
             _gradient(),
             robust=Robust(sigma=0.3),
@@ -177,9 +175,7 @@ def test_each_law_and_option_native_equals_numba(bridge, case):
     sim = _cases()[case]()
     a = _identical(sim)
     if "saturation" in case or "every_option" in case or "aware" in case or "sampled_sigma" in case:
-        assert np.any(
-            np.abs(a.tau_command[:, 0]) > 60.0
-        )  # the limit is reached: the option is exercised
+        assert np.any(np.abs(a.tau_command[:, 0]) > 60.0)  # the limit is reached: the option is exercised
 
 
 @pytest.mark.parametrize(
@@ -377,9 +373,7 @@ def test_a_native_general_run_imports_neither_numba_nor_scipy(bridge, scenario, 
         loaded = sorted(m for m in ("numba", "llvmlite", "scipy") if m in sys.modules)
         print("report", code, sim.plan.engine, "general loop" in sim.plan.note, loaded)
     """)
-    done = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
-    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "report 0 native True []", done.stdout
 

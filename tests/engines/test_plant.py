@@ -23,8 +23,13 @@ def _two_link_controller(robot, **space_options):
     space = ParameterSpace.for_robot(robot, **space_options)
     theta = space.theta_of(robot.model)
     gamma = np.where(np.arange(space.size) < space.n_inertial, 0.5, 0.1)
-    return SlotineLi(robot.model, Parameterization.full(space), Gradient(gamma, space.size),
-                     Gains.from_values(2, [6.0, 6.0], [12.0, 4.0]), theta * 0.5)
+    return SlotineLi(
+        robot.model,
+        Parameterization.full(space),
+        Gradient(gamma, space.size),
+        Gains.from_values(2, [6.0, 6.0], [12.0, 4.0]),
+        theta * 0.5,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +43,16 @@ def continuous_two_link():
 def test_sampled_1khz_matches_continuous(continuous_two_link):
     robot, cont = continuous_two_link
     for integrator in ("euler", "rk4"):
-        sampled = Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=8.0, mode="sampled",
-                             control_rate=1000.0, adaptation_integrator=integrator).run()
+        sampled = Simulation(
+            robot,
+            _two_link_controller(robot),
+            TRAJ,
+            dt=1e-3,
+            duration=8.0,
+            mode="sampled",
+            control_rate=1000.0,
+            adaptation_integrator=integrator,
+        ).run()
         a, b = cont.metrics().rmse, sampled.metrics().rmse
         print(f"\ncontinuous RMSE {a:.6g} rad, sampled 1 kHz ({integrator}) {b:.6g} rad: {100 * (b / a - 1):+.2f} %")
         assert sampled.completed and abs(b / a - 1.0) < 0.05
@@ -49,8 +62,9 @@ def test_sampled_1khz_matches_continuous(continuous_two_link):
 
 def test_sampled_zero_order_hold(get_robot):
     robot = get_robot("two_link_planar")
-    result = Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=0.2, mode="sampled",
-                        control_rate=100.0).run()
+    result = Simulation(
+        robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=0.2, mode="sampled", control_rate=100.0
+    ).run()
     # Torque and estimates change only at the 10 ms sample instants.
     changes = np.flatnonzero(np.any(np.diff(result.tau, axis=0) != 0, axis=1)) + 1
     assert set(changes.tolist()) <= set(range(0, 201, 10))
@@ -67,14 +81,27 @@ def test_low_control_rate_diverges_and_cli_exits_3(get_robot, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         with pytest.raises(SimulationDiverged) as info:
-            Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=8.0, mode="sampled",
-                       control_rate=50.0).run()
+            Simulation(
+                robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=8.0, mode="sampled", control_rate=50.0
+            ).run()
     assert info.value.result is not None and not info.value.result.completed
     assert "exceeds" in str(info.value) or "not finite" in str(info.value)
     from adaptrack.cli.main import main
 
-    code = main(["run", "scenarios/two_link_sampled.yaml", "--set", "simulation.control_rate=50",
-                 "--set", "simulation.duration=5", "--out", str(tmp_path / "out"), "--no-plots", "--quiet"])
+    code = main(
+        [
+            "run",
+            "scenarios/two_link_sampled.yaml",
+            "--set",
+            "simulation.control_rate=50",
+            "--set",
+            "simulation.duration=5",
+            "--out",
+            str(tmp_path / "out"),
+            "--no-plots",
+            "--quiet",
+        ]
+    )
     assert code == 3
     import json
 
@@ -86,8 +113,16 @@ def test_saturation_clips_the_applied_torque(get_robot):
     robot = get_robot("two_link_planar")
     gains = Gains.from_values(2, 20.0, [200.0, 80.0])
     step = sines([0.0, 0.0], [[(1.5, 2.0, 0.0)], [(1.5, 2.5, 0.0)]])
-    result = Simulation(robot, PDGravity(robot.model, gains), step, dt=1e-3, duration=1.0, saturation=True,
-                        q0=np.array([1.0, -1.0]), check_stiffness=False).run()
+    result = Simulation(
+        robot,
+        PDGravity(robot.model, gains),
+        step,
+        dt=1e-3,
+        duration=1.0,
+        saturation=True,
+        q0=np.array([1.0, -1.0]),
+        check_stiffness=False,
+    ).run()
     limits = robot.model.effortLimit
     assert np.all(np.abs(result.tau) <= limits + 1e-12)
     assert np.any(np.abs(result.tau_command) > limits)  # the command did exceed them
@@ -99,8 +134,16 @@ def test_noise_is_seeded_and_reproducible(get_robot, tmp_path):
     robot = get_robot("two_link_planar")
 
     def run(seed):
-        return Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=1.0, seed=seed,
-                          sensor_noise=(1e-3, 1e-2), torque_noise=0.05).run()
+        return Simulation(
+            robot,
+            _two_link_controller(robot),
+            TRAJ,
+            dt=1e-3,
+            duration=1.0,
+            seed=seed,
+            sensor_noise=(1e-3, 1e-2),
+            torque_noise=0.05,
+        ).run()
 
     a, b, c = run(3), run(3), run(4)
     a.to_csv(tmp_path / "a.csv")
@@ -119,8 +162,9 @@ def test_noise_is_seeded_and_reproducible(get_robot, tmp_path):
 def test_coulomb_and_armature_in_the_plant(get_robot):
     robot = get_robot("two_link_planar")
     coulomb, armature = np.array([2.0, 1.0]), np.array([0.3, 0.1])
-    sim = Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=2.0, coulomb=coulomb,
-                     armature=armature)
+    sim = Simulation(
+        robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=2.0, coulomb=coulomb, armature=armature
+    )
     plant = sim.plant.dynamics[0]
     assert np.array_equal(plant.model.friction, coulomb) and np.array_equal(plant.model.armature, armature)
     assert not np.any(robot.model.friction) and not np.any(robot.model.armature)  # nominal untouched
@@ -154,8 +198,9 @@ def test_modeled_coulomb_and_armature_adapt_exactly(get_robot):
 
 def test_diagnostics_from_logged_arrays(get_robot):
     robot = get_robot("two_link_planar")
-    result = Simulation(robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=6.0, diagnostics=True,
-                        diagnostics_window=2.0).run()
+    result = Simulation(
+        robot, _two_link_controller(robot), TRAJ, dt=1e-3, duration=6.0, diagnostics=True, diagnostics_window=2.0
+    ).run()
     diag = result.diagnostics
     assert diag is not None and diag.time[0] == 0.0 and len(diag.time) == 601
     assert diag.base_rank == 8 and diag.excited_rank == 8

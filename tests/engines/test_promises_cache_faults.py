@@ -83,8 +83,9 @@ def test_numba_cache_entry_of_another_kernel_falls_back(tmp_path):
     assert second.returncode == 0, second.stderr
     assert "Traceback" not in second.stderr
     lines = [line for line in second.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith(
-        "adaptrack: warning: compiled engines not used: Numba's cache"), lines
+    assert len(lines) == 1 and lines[0].startswith("adaptrack: warning: compiled engines not used: Numba's cache"), (
+        lines
+    )
     assert "holds the code of reference" in lines[0]
     a = json.loads((tmp_path / "a" / "summary.json").read_text())["controllers"]["slotine_li"]["rmse"]
     b = json.loads((tmp_path / "b" / "summary.json").read_text())["controllers"]["slotine_li"]["rmse"]

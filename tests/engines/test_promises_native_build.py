@@ -78,8 +78,15 @@ def _running(pids) -> list[int]:
 
 
 def _signalled_build(args: list[str], env: dict, signum: int) -> tuple[subprocess.Popen, dict[int, str], str]:
-    proc = subprocess.Popen([sys.executable, "-m", "adaptrack", *args], cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "adaptrack", *args],
+        cwd=ROOT,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 300
     family: dict[int, str] = {}
     while time.monotonic() < deadline and proc.poll() is None:
@@ -157,11 +164,19 @@ def test_the_next_build_removes_what_a_dead_build_left(compiler, tmp_path):
     (folder / "build.running").write_text(json.dumps({"pid": dead.pid, "started": time.time()}))
     (folder / "partial-abc123.so").write_bytes(b"\x7fELF half")
     (folder / "tmpq1w2e3.so").write_bytes(b"")  # (the name of a partial library before this fix)
-    status = subprocess.run([sys.executable, "-m", "adaptrack", "native"], cwd=ROOT, env=env, capture_output=True,
-                            text=True, timeout=120)
+    status = subprocess.run(
+        [sys.executable, "-m", "adaptrack", "native"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+    )
     assert "build_running" not in status.stdout  # a marker of a dead process is not a running build
-    done = subprocess.run([sys.executable, "-m", "adaptrack", "native", "--build"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "adaptrack", "native", "--build"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0 and done.stdout.startswith("already built"), done.stderr
-    assert sorted(p.name for p in folder.iterdir()) == sorted(["adaptrack_native.so", "adaptrack_native.so.sha256",
-                                                               "build.lock"])
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["adaptrack_native.so", "adaptrack_native.so.sha256", "build.lock"]
+    )

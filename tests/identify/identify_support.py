@@ -20,10 +20,20 @@ from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
 
 PAYLOADS = {
-    "panda": {"name": "tool", "frame": "panda_hand_tcp", "mass": 2.0, "com": [0.01, -0.02, 0.04],
-              "shape": {"box": [0.08, 0.06, 0.10]}},
-    "ur5": {"name": "tool", "frame": "tool0", "mass": 3.0, "com": [0.0, 0.02, 0.06],
-            "shape": {"cylinder": [0.04, 0.12]}},
+    "panda": {
+        "name": "tool",
+        "frame": "panda_hand_tcp",
+        "mass": 2.0,
+        "com": [0.01, -0.02, 0.04],
+        "shape": {"box": [0.08, 0.06, 0.10]},
+    },
+    "ur5": {
+        "name": "tool",
+        "frame": "tool0",
+        "mass": 3.0,
+        "com": [0.0, 0.02, 0.06],
+        "shape": {"cylinder": [0.04, 0.12]},
+    },
 }
 
 
@@ -45,12 +55,24 @@ def fourier(robot, seed: int, harmonics: int = 5, base_frequency: float = 0.1, f
     swing = np.maximum(ext["q_max"] - mid, mid - ext["q_min"])
     scale = np.minimum(fill * half / swing, fill * vmax / ext["dq_max"])
     a, b = a * scale[:, None], b * scale[:, None]
-    return {"type": "fourier", "base_frequency": base_frequency, "offsets": mid.tolist(),
-            "a": a.tolist(), "b": b.tolist()}
+    return {
+        "type": "fourier",
+        "base_frequency": base_frequency,
+        "offsets": mid.tolist(),
+        "a": a.tolist(),
+        "b": b.tolist(),
+    }
 
 
-def scenario(robot_name: str, seed: int, *, noise: bool, duration: float = 21.0, coulomb: bool = True,
-             payload: dict | None = None) -> dict:
+def scenario(
+    robot_name: str,
+    seed: int,
+    *,
+    noise: bool,
+    duration: float = 21.0,
+    coulomb: bool = True,
+    payload: dict | None = None,
+) -> dict:
     """An excitation run's scenario (computed torque on the nominal model, payload on the plant)."""
     robot = load_robot(robot_name)
     plant: dict = {}
@@ -96,15 +118,31 @@ def measured_log(tmp: Path, data: dict, name: str = "log") -> tuple[Path, dict]:
     path = tmp / f"{name}.csv"
     path.write_bytes(csv_bytes(header, np.column_stack([result.time, q, dq, tau])))
     plant_model = sim.plant.dynamics[0].model
-    truth = {"robot": prep.robot, "plant_model": plant_model, "payload": prep.payloads[0].payload,
-             "coulomb": np.asarray(data["plant"].get("coulomb", [0.0] * prep.robot.nv), float),
-             "damping": np.asarray(prep.robot.model.damping, float), "result": result}
+    truth = {
+        "robot": prep.robot,
+        "plant_model": plant_model,
+        "payload": prep.payloads[0].payload,
+        "coulomb": np.asarray(data["plant"].get("coulomb", [0.0] * prep.robot.nv), float),
+        "damping": np.asarray(prep.robot.model.damping, float),
+        "result": result,
+    }
     return path, truth
 
 
-def analytic_log(path: Path, robot_name: str = "panda", *, duration: float = 6.0, rate: float = 1000.0,
-                 seed: int = 0, payload: bool = True, still: tuple[int, ...] = (), base_frequency: float = 0.5,
-                 viscous: float = 0.3, coulomb: float = 0.5, smoothing: float = 0.02) -> tuple[Path, dict]:
+def analytic_log(
+    path: Path,
+    robot_name: str = "panda",
+    *,
+    duration: float = 6.0,
+    rate: float = 1000.0,
+    seed: int = 0,
+    payload: bool = True,
+    still: tuple[int, ...] = (),
+    base_frequency: float = 0.5,
+    viscous: float = 0.3,
+    coulomb: float = 0.5,
+    smoothing: float = 0.02,
+) -> tuple[Path, dict]:
     """A noise-free log computed by RNEA along a Fourier excitation (no simulation): fast, exact.
 
     ``still``: joints held at their offset (not excited). Returns the path and the truth (the
@@ -124,8 +162,11 @@ def analytic_log(path: Path, robot_name: str = "panda", *, duration: float = 6.0
     q, dq, ddq = traj.sample(t)
     p = PAYLOADS[robot_name]
     shape = p["shape"]
-    payload_obj = (Payload.box(p["frame"], p["mass"], shape["box"], com=p["com"]) if "box" in shape
-                   else Payload.cylinder(p["frame"], p["mass"], *shape["cylinder"], com=p["com"]))
+    payload_obj = (
+        Payload.box(p["frame"], p["mass"], shape["box"], com=p["com"])
+        if "box" in shape
+        else Payload.cylinder(p["frame"], p["mass"], *shape["cylinder"], com=p["com"])
+    )
     model = robot.with_payloads([payload_obj] if payload else [])
     data = model.createData()
     tau = np.array([pin.rnea(model, data, q[k], dq[k], ddq[k]) for k in range(t.size)])

@@ -75,15 +75,23 @@ def test_every_body_realizable_and_mass_matrix_positive_definite(short_noisy_log
 
 @pytest.mark.parametrize("distance", ["logdet", "euclidean"])
 def test_prior_toward_the_urdf(short_noisy_log, distance, get_robot):
-    result = identify(short_noisy_log, "panda", estimator="consistent", prior="urdf", prior_distance=distance,
-                      prior_weight=1e-3, pd_samples=1000)
+    result = identify(
+        short_noisy_log,
+        "panda",
+        estimator="consistent",
+        prior="urdf",
+        prior_distance=distance,
+        prior_weight=1e-3,
+        pd_samples=1000,
+    )
     assert result.pd_counts["consistent"] == 1000
     assert result.relative_error["consistent"] - result.relative_error["least_squares"] <= 0.005
     free = identify(short_noisy_log, "panda", estimator="consistent", pd_samples=0)
     urdf = result.problem.prior[: result.problem.n_inertial]
     # the regularized fit is nearer the URDF than the tie-broken one
-    assert (np.linalg.norm(result.consistent.x[: urdf.size] - urdf)
-            < np.linalg.norm(free.consistent.x[: urdf.size] - urdf))
+    assert np.linalg.norm(result.consistent.x[: urdf.size] - urdf) < np.linalg.norm(
+        free.consistent.x[: urdf.size] - urdf
+    )
 
 
 def test_mass_bounds_and_scs(short_noisy_log):
@@ -107,13 +115,24 @@ def test_payload_fit_is_a_rigid_body_by_construction(tmp_path):
 
 def test_without_cvxpy(short_noisy_log, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "cvxpy", None)  # `import cvxpy` raises ImportError
-    code = main(["identify", str(short_noisy_log), "--robot", "panda", "--estimator", "consistent",
-                 "--out", str(tmp_path / "out")])
+    code = main(
+        [
+            "identify",
+            str(short_noisy_log),
+            "--robot",
+            "panda",
+            "--estimator",
+            "consistent",
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "pip install 'adaptrack[identify]'" in err[0]
     assert not (tmp_path / "out").exists()
     # least squares, and the payload's rigid-body fit, need no conic solver
-    assert main(["identify", str(short_noisy_log), "--robot", "panda", "--out", str(tmp_path / "ls"),
-                 "--no-plots"]) == 0
+    assert (
+        main(["identify", str(short_noisy_log), "--robot", "panda", "--out", str(tmp_path / "ls"), "--no-plots"]) == 0
+    )
     result = identify(short_noisy_log, "panda", payload_only="panda_hand_tcp", estimator="consistent", pd_samples=0)
     assert result.consistent.min_eigenvalues[0] > 0

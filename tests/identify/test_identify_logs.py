@@ -46,7 +46,7 @@ def _cli_error(capsys, argv, tmp_path) -> str:
 def test_missing_column(good_log, tmp_path, capsys):
     header, data = _table(good_log[0])
     k = header.index("tau_panda_joint3")
-    log = _write(tmp_path / "missing.csv", header[:k] + header[k + 1:], np.delete(data, k, axis=1))
+    log = _write(tmp_path / "missing.csv", header[:k] + header[k + 1 :], np.delete(data, k, axis=1))
     line = _cli_error(capsys, [log, "--robot", "panda"], tmp_path)
     assert f"{log}: column 'tau_panda_joint3' missing" in line and "--columns" in line
 
@@ -57,7 +57,7 @@ def test_misnamed_columns_and_the_map_that_reads_them(good_log, tmp_path, capsys
     for name in header:
         for old, new in (("dq_panda_joint", "vel"), ("q_panda_joint", "pos"), ("tau_panda_joint", "effort")):
             if name.startswith(old):
-                name = new + name[len(old):]
+                name = new + name[len(old) :]
         renamed.append("t" if name == "time" else name)
     log = _write(tmp_path / "other.csv", renamed, data)
     line = _cli_error(capsys, [log, "--robot", "panda"], tmp_path)
@@ -130,11 +130,13 @@ def test_unexcited_directions_are_named(tmp_path, capsys):
 
 def test_filter_options_out_of_range(good_log, tmp_path, capsys):
     assert "below the Nyquist frequency 500 Hz" in _cli_error(
-        capsys, [good_log[0], "--robot", "panda", "--cutoff", "600"], tmp_path)
+        capsys, [good_log[0], "--robot", "panda", "--cutoff", "600"], tmp_path
+    )
     assert "aliasing" in _cli_error(capsys, [good_log[0], "--robot", "panda", "--decimate", "50"], tmp_path)
     assert "--order 0" in _cli_error(capsys, [good_log[0], "--robot", "panda", "--order", "0"], tmp_path)
     assert "unknown term 'stiction'" in _cli_error(
-        capsys, [good_log[0], "--robot", "panda", "--friction", "viscous,stiction"], tmp_path)
+        capsys, [good_log[0], "--robot", "panda", "--friction", "viscous,stiction"], tmp_path
+    )
 
 
 def test_unreadable_files(tmp_path, capsys):

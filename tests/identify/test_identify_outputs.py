@@ -27,8 +27,20 @@ def logs(tmp_path_factory):
 @pytest.fixture(scope="module")
 def arm_folder(logs, tmp_path_factory):
     out = tmp_path_factory.mktemp("arm") / "ident"
-    code = main(["identify", str(logs[0]), "--robot", "panda", "--validate", str(logs[1]),
-                 "--estimator", "consistent", "--out", str(out)])
+    code = main(
+        [
+            "identify",
+            str(logs[0]),
+            "--robot",
+            "panda",
+            "--validate",
+            str(logs[1]),
+            "--estimator",
+            "consistent",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     return out
 
@@ -36,22 +48,50 @@ def arm_folder(logs, tmp_path_factory):
 @pytest.fixture(scope="module")
 def payload_folder(logs, tmp_path_factory):
     out = tmp_path_factory.mktemp("payload") / "ident"
-    assert main(["identify", str(logs[0]), "--robot", "panda", "--payload-only", "panda_hand_tcp",
-                 "--estimator", "consistent", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                str(logs[0]),
+                "--robot",
+                "panda",
+                "--payload-only",
+                "panda_hand_tcp",
+                "--estimator",
+                "consistent",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
 def test_folder_contents_and_manifest(arm_folder):
     names = sorted(p.name for p in arm_folder.iterdir())
-    assert names == sorted(["identification.json", "identified.urdf", "scenario_block.yaml", "summary.json",
-                            "report.html", "fit_00_ident.csv", "fit_01_valid.csv", "fit_00_ident.png",
-                            "fit_01_valid.png"])
+    assert names == sorted(
+        [
+            "identification.json",
+            "identified.urdf",
+            "scenario_block.yaml",
+            "summary.json",
+            "report.html",
+            "fit_00_ident.csv",
+            "fit_01_valid.csv",
+            "fit_00_ident.png",
+            "fit_01_valid.png",
+        ]
+    )
     summary = json.loads((arm_folder / "summary.json").read_text())
     assert summary["kind"] == "identification"
     assert set(summary["files"]) == set(names) - {"summary.json"}
     page = (arm_folder / "report.html").read_text()
-    assert (page.count("data:image/png;base64,") == 2 and "Base parameters" in page
-            and "http" not in page.split("<body>")[1][:0] + "")
+    assert (
+        page.count("data:image/png;base64,") == 2
+        and "Base parameters" in page
+        and "http" not in page.split("<body>")[1][:0] + ""
+    )
 
 
 def test_identification_json(arm_folder, logs):
@@ -76,8 +116,9 @@ def test_urdf_round_trip(arm_folder, payload_folder):
         data = json.loads((folder / "identification.json").read_text())
         other = load_robot(folder / "identified.urdf", list(robot.locked_joints))
         for j, name in enumerate(robot.body_names, start=1):
-            np.testing.assert_allclose(other.model.inertias[j].toDynamicParameters(), data["model"]["bodies"][name],
-                                       rtol=1e-8, atol=1e-11)
+            np.testing.assert_allclose(
+                other.model.inertias[j].toDynamicParameters(), data["model"]["bodies"][name], rtol=1e-8, atol=1e-11
+            )
 
 
 def test_payload_block_vendor_load_and_truth(payload_folder, logs):
@@ -106,20 +147,29 @@ def test_rerun_replaces_and_bad_input_leaves_the_folder(arm_folder, logs, tmp_pa
 
 def _loop_scenario(tmp_path, controller: dict, compare: list) -> dict:
     return {
-        "name": "identified_loop", "robot": {"name": "panda"}, "payloads": [PAYLOADS["panda"]],
-        "controller": controller, "compare": compare,
-        "trajectory": {"type": "sines", "offsets": [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8],
-                       "sines": [[{"amplitude": 0.3, "omega": 1.0 + 0.1 * j}] for j in range(7)]},
-        "simulation": {"dt": 1e-3, "duration": 2.0}, "outputs": {"plots": []},
+        "name": "identified_loop",
+        "robot": {"name": "panda"},
+        "payloads": [PAYLOADS["panda"]],
+        "controller": controller,
+        "compare": compare,
+        "trajectory": {
+            "type": "sines",
+            "offsets": [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8],
+            "sines": [[{"amplitude": 0.3, "omega": 1.0 + 0.1 * j}] for j in range(7)],
+        },
+        "simulation": {"dt": 1e-3, "duration": 2.0},
+        "outputs": {"plots": []},
     }
 
 
 def test_scenario_uses_the_identified_model(payload_folder, tmp_path):
     json_path = payload_folder / "identification.json"
     gains = {"Lambda": 10.0, "K_D": 1.0, "K_p": 100.0, "K_v": 20.0}
-    data = _loop_scenario(tmp_path,
-                          {"type": "computed_torque", "gains": gains, "model": {"identified": str(json_path)}},
-                          [{"type": "computed_torque", "name": "nominal", "gains": {"K_p": 100.0, "K_v": 20.0}}])
+    data = _loop_scenario(
+        tmp_path,
+        {"type": "computed_torque", "gains": gains, "model": {"identified": str(json_path)}},
+        [{"type": "computed_torque", "name": "nominal", "gains": {"K_p": 100.0, "K_v": 20.0}}],
+    )
     out = tmp_path / "run"
     assert main(["run", str(write_yaml(tmp_path / "ct.yaml", data)), "--out", str(out), "--no-plots", "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -127,18 +177,24 @@ def test_scenario_uses_the_identified_model(payload_folder, tmp_path):
     assert "identified" in text
     errors = {}
     for name in ("computed_torque", "nominal"):
-        table = np.genfromtxt(out / ("trajectory.csv" if name == "computed_torque" else f"trajectory_{name}.csv"),
-                              delimiter=",", names=True)
+        table = np.genfromtxt(
+            out / ("trajectory.csv" if name == "computed_torque" else f"trajectory_{name}.csv"),
+            delimiter=",",
+            names=True,
+        )
         errors[name] = np.sqrt(np.mean([table[f"e_panda_joint{j}"] ** 2 for j in range(1, 8)]))
     assert errors["computed_torque"] < 0.2 * errors["nominal"], errors
 
 
 def test_initial_estimates_from_identification(payload_folder, tmp_path):
     json_path = payload_folder / "identification.json"
-    controller = {"type": "slotine_li", "gains": {"Lambda": 8.0, "K_D": {"bandwidth": 20.0}},
-                  "parameterization": {"kind": "payload_only"},
-                  "adaptation": {"gamma": {"mass": 20.0, "first_moment": 2.0, "inertia": 0.05}},
-                  "initial_estimates": {"from": str(json_path)}}
+    controller = {
+        "type": "slotine_li",
+        "gains": {"Lambda": 8.0, "K_D": {"bandwidth": 20.0}},
+        "parameterization": {"kind": "payload_only"},
+        "adaptation": {"gamma": {"mass": 20.0, "first_moment": 2.0, "inertia": 0.05}},
+        "initial_estimates": {"from": str(json_path)},
+    }
     file = load_scenario(write_yaml(tmp_path / "sl.yaml", _loop_scenario(tmp_path, controller, [])))
     prep = prepare(file, tmp_path / "sl_out")
     model = load_robot("panda").with_payloads([prep.payloads[0].payload])
@@ -150,11 +206,17 @@ def test_initial_estimates_from_identification(payload_folder, tmp_path):
 
 
 def test_model_identified_of_another_arm(payload_folder, tmp_path, capsys):
-    data = {"name": "ur5_identified", "robot": {"name": "ur5"},
-            "controller": {"type": "computed_torque", "gains": {"Lambda": 10.0, "K_D": 1.0, "K_p": 100.0, "K_v": 20.0},
-                           "model": {"identified": str(payload_folder / "identification.json")}},
-            "trajectory": {"type": "setpoint", "position": [0.0, -1.2, 1.4, -1.5, -1.57, 0.0]},
-            "simulation": {"dt": 1e-3, "duration": 0.1}}
+    data = {
+        "name": "ur5_identified",
+        "robot": {"name": "ur5"},
+        "controller": {
+            "type": "computed_torque",
+            "gains": {"Lambda": 10.0, "K_D": 1.0, "K_p": 100.0, "K_v": 20.0},
+            "model": {"identified": str(payload_folder / "identification.json")},
+        },
+        "trajectory": {"type": "setpoint", "position": [0.0, -1.2, 1.4, -1.5, -1.57, 0.0]},
+        "simulation": {"dt": 1e-3, "duration": 0.1},
+    }
     code = main(["check", str(write_yaml(tmp_path / "other.yaml", data))])
     err = capsys.readouterr().err
     assert code == 2 and "controller.model.identified" in err and "identified for joints" in err

@@ -60,8 +60,9 @@ def test_a_runs_trajectory_csv_identifies_its_own_plant(robot_name, tmp_path):
     path = write_yaml(tmp_path / "excite.yaml", data)
     assert main(["run", str(path), "--out", str(tmp_path / "run"), "--no-plots", "--quiet"]) == 0
     log = tmp_path / "run" / "trajectory.csv"
-    result = identify(log, robot_name, processing=Processing(cutoff=0), coulomb_smoothing=COULOMB_SMOOTHING,
-                      pd_samples=0)
+    result = identify(
+        log, robot_name, processing=Processing(cutoff=0), coulomb_smoothing=COULOMB_SMOOTHING, pd_samples=0
+    )
     robot = load_robot(robot_name)
     phi_true = result.base.K @ _theta_true(robot, result)
     error = result.ls.phi - phi_true
@@ -90,8 +91,15 @@ def test_payload_on_noisy_logs_20_seeds(robot_name, tmp_path):
     sigmas, worst = [], {"mass": 0.0, "com": 0.0, "mass_consistent": 0.0, "com_consistent": 0.0}
     for seed in range(20):
         log, _ = measured_log(tmp_path, scenario(robot_name, seed, noise=True), f"{robot_name}_{seed}")
-        result = identify(log, robot_name, payload_only=payload.frame, estimator="consistent",
-                          friction="viscous,coulomb", coulomb_smoothing=COULOMB_SMOOTHING, pd_samples=0)
+        result = identify(
+            log,
+            robot_name,
+            payload_only=payload.frame,
+            estimator="consistent",
+            friction="viscous,coulomb",
+            coulomb_smoothing=COULOMB_SMOOTHING,
+            pd_samples=0,
+        )
         assert result.base.rank == 10 + 2 * result.problem.nv  # all ten payload parameters identifiable
         ls = _check_payload(result, payload, result.x_ls, result.ls.std)
         fit = _check_payload(result, payload, result.consistent.x, None)
@@ -99,13 +107,18 @@ def test_payload_on_noisy_logs_20_seeds(robot_name, tmp_path):
         assert ls["com"] <= 5e-3 and fit["com"] <= 5e-3, (seed, ls, fit)
         assert result.consistent.min_eigenvalues[0] > 0
         sigmas.append(ls["inertia_sigmas"])
-        worst = {"mass": max(worst["mass"], ls["mass"]), "com": max(worst["com"], ls["com"]),
-                 "mass_consistent": max(worst["mass_consistent"], fit["mass"]),
-                 "com_consistent": max(worst["com_consistent"], fit["com"])}
+        worst = {
+            "mass": max(worst["mass"], ls["mass"]),
+            "com": max(worst["com"], ls["com"]),
+            "mass_consistent": max(worst["mass_consistent"], fit["mass"]),
+            "com_consistent": max(worst["com_consistent"], fit["com"]),
+        }
         log.unlink()
     sigmas = np.abs(np.array(sigmas))
-    print(f"{robot_name}: worst {worst}; inertia |error|/σ: max {sigmas.max():.2f}, "
-          f"within 1σ {np.mean(sigmas <= 1):.2f}, within 2σ {np.mean(sigmas <= 2):.2f}")
+    print(
+        f"{robot_name}: worst {worst}; inertia |error|/σ: max {sigmas.max():.2f}, "
+        f"within 1σ {np.mean(sigmas <= 1):.2f}, within 2σ {np.mean(sigmas <= 2):.2f}"
+    )
     # the reported σ is honest: errors of a normal law with that σ (95 % within 2σ, none beyond 4σ)
     assert np.all(sigmas <= 4.0)
     assert np.mean(sigmas <= 2.0) >= 0.9

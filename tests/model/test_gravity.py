@@ -10,9 +10,9 @@ import pytest
 
 from adaptrack.errors import ScenarioError
 from adaptrack.model.regressor import Dynamics
+from adaptrack.outputs.run_outputs import summary
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
-from adaptrack.outputs.run_outputs import summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -23,17 +23,25 @@ def _gravity_by_potential(model, q, gamma, h=1e-6):
 
     def potential(q):
         pin.forwardKinematics(model, data, q)
-        return -sum(model.inertias[j].mass * gamma @ data.oMi[j].act(model.inertias[j].lever)
-                    for j in range(1, model.njoints))
+        return -sum(
+            model.inertias[j].mass * gamma @ data.oMi[j].act(model.inertias[j].lever) for j in range(1, model.njoints)
+        )
 
     return np.array([(potential(q + h * e) - potential(q - h * e)) / (2 * h) for e in np.eye(model.nv)])
 
 
 @pytest.mark.parametrize("gravity", [[0.0, 0.0, 0.0], [0.0, 0.0, -1.62], [3.0, -2.0, -9.81]])
 def test_gravity_reaches_plant_controllers_and_regressor(gravity):
-    prep = prepare(load_scenario(SCENARIOS / "two_link.yaml",
-                                 [f"simulation.gravity={gravity}", "simulation.duration=0.1",
-                                                               "compare=[fixed_model, computed_torque, pd_gravity]"]))
+    prep = prepare(
+        load_scenario(
+            SCENARIOS / "two_link.yaml",
+            [
+                f"simulation.gravity={gravity}",
+                "simulation.duration=0.1",
+                "compare=[fixed_model, computed_torque, pd_gravity]",
+            ],
+        )
+    )
     gamma = np.array(gravity)
     q = np.array([0.4, -1.1])
     expected = _gravity_by_potential(prep.robot.model, q, gamma)
@@ -55,9 +63,16 @@ def test_gravity_reaches_plant_controllers_and_regressor(gravity):
 
 def test_zero_gravity_lets_plain_pd_regulate_exactly():
     # A vertical-plane arm: plain PD holds a set point with an offset under gravity, none without it.
-    base = ["trajectory.type=setpoint", "trajectory.position=[0.3, 0.5]", "trajectory.sines=null",
-            "trajectory.offsets=null",
-            "robot.initial_q=[0.3, 0.5]", "simulation.duration=3.0", "controller.type=pd", "compare=[]"]
+    base = [
+        "trajectory.type=setpoint",
+        "trajectory.position=[0.3, 0.5]",
+        "trajectory.sines=null",
+        "trajectory.offsets=null",
+        "robot.initial_q=[0.3, 0.5]",
+        "simulation.duration=3.0",
+        "controller.type=pd",
+        "compare=[]",
+    ]
     offsets = {}
     for g in ("[0, 0, 0]", "[0, 0, -9.81]"):
         prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", [*base, f"simulation.gravity={g}"]))

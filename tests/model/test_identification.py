@@ -79,8 +79,9 @@ def test_base_parameterization_is_exact_for_any_payload(get_robot):
     q, dq, ddq = random_states(robot.model, 5, rng)
     for k in range(5):
         full = dyn.slotine_li_regressor(q[k], dq[k], dq[k] * 0.5, ddq[k]).copy()
-        assert np.allclose(param.adapted_regressor(full) @ param.from_full(theta) + full @ param.known, full @ theta,
-                           atol=1e-9)
+        assert np.allclose(
+            param.adapted_regressor(full) @ param.from_full(theta) + full @ param.known, full @ theta, atol=1e-9
+        )
 
 
 def test_base_without_friction_holds_it(get_robot):

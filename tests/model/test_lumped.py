@@ -18,8 +18,11 @@ def planar(get_robot):
 def test_overlapping_combinations_read_back_exactly(planar, rng):
     space = ParameterSpace.for_robot(planar)
     theta = space.theta_of(planar.model)
-    combos = {"a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0, "forearm.m": 0.16},
-              "a2": {"forearm.I_yy": 1.0}, "a3": {"forearm.mc_x": 0.4}}
+    combos = {
+        "a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0, "forearm.m": 0.16},
+        "a2": {"forearm.I_yy": 1.0},
+        "a3": {"forearm.mc_x": 0.4},
+    }
     param = Parameterization.lumped(space, combos, theta)
     L = param.reading
     assert np.allclose(L @ param.basis, np.eye(3), rtol=0, atol=1e-14)
@@ -45,8 +48,11 @@ def test_disjoint_combinations_keep_the_old_basis(planar):
 
 def test_dependent_combinations_are_refused(planar):
     space = ParameterSpace.for_robot(planar)
-    combos = {"a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0}, "a2": {"forearm.I_yy": 1.0},
-              "a3": {"upper_arm.I_yy": 2.0}}
+    combos = {
+        "a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0},
+        "a2": {"forearm.I_yy": 1.0},
+        "a3": {"upper_arm.I_yy": 2.0},
+    }
     with pytest.raises(InvalidParameter, match=r"linearly dependent: .*a1.*a2.*a3 = 0"):
         Parameterization.lumped(space, combos, space.theta_of(planar.model))
 
@@ -62,11 +68,18 @@ def test_unexplained_parameters_are_named():
     offset = planar.model.jointPlacements[2].translation
     l1 = float(np.linalg.norm(offset))  # the shoulder-elbow distance, along the upper arm's x axis
     assert np.allclose(offset, [l1, 0.0, 0.0])
-    good = {"a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0, "forearm.m": l1**2},
-            "a2": {"forearm.I_yy": 1.0}, "a3": {"forearm.mc_x": l1}, "a4": {"forearm.mc_z": l1}}
+    good = {
+        "a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0, "forearm.m": l1**2},
+        "a2": {"forearm.I_yy": 1.0},
+        "a3": {"forearm.mc_x": l1},
+        "a4": {"forearm.mc_z": l1},
+    }
     assert lumped_unexplained(Parameterization.lumped(space, good, theta), base.null_basis) == ()
     # With the elbow's mass tied to its first moment instead, a1 cannot say how m2 l1^2 enters H11.
-    bad = {"a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0}, "a2": {"forearm.I_yy": 1.0},
-           "a3": {"forearm.mc_x": l1, "forearm.m": 1.0}}
+    bad = {
+        "a1": {"upper_arm.I_yy": 1.0, "forearm.I_yy": 1.0},
+        "a2": {"forearm.I_yy": 1.0},
+        "a3": {"forearm.mc_x": l1, "forearm.m": 1.0},
+    }
     names = lumped_unexplained(Parameterization.lumped(space, bad, theta), base.null_basis)
     assert "forearm.m" in names and "forearm.mc_x" in names

@@ -166,8 +166,11 @@ def test_rejects_unknown_frame_for_payload_listing_frames(get_robot):
 
 
 def test_rejects_unknown_robot_name():
-    with pytest.raises(NameNotFound, match=r"unknown robot 'pandaa'; valid: lesson_link, two_link_planar, "
-                                           r"slotine_li_two_link, panda"):
+    with pytest.raises(
+        NameNotFound,
+        match=r"unknown robot 'pandaa'; valid: lesson_link, two_link_planar, "
+        r"slotine_li_two_link, panda",
+    ):
         load_robot("pandaa")
 
 

@@ -14,9 +14,9 @@ import pytest
 
 from adaptrack.cli.main import main
 from adaptrack.io.tables import decimation, parquet_bytes
+from adaptrack.outputs.run_outputs import write_outputs
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
-from adaptrack.outputs.run_outputs import write_outputs
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -99,12 +99,15 @@ def test_every_writes_the_kept_rows_exactly_and_leaves_the_metrics_alone(tmp_pat
     ).stat().st_size / 6
 
 
-@pytest.mark.parametrize("override, message", [
-    ("outputs.every=0", "outputs.every: Input should be greater than or equal to 1"),
-    ("outputs.every=2.5", "outputs.every"),
-    ("outputs.every=true", "outputs.every: must be a number, got a boolean"),
-    ("outputs.format=hdf5", "outputs.format: got 'hdf5'; allowed values: 'csv' or 'parquet'"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("outputs.every=0", "outputs.every: Input should be greater than or equal to 1"),
+        ("outputs.every=2.5", "outputs.every"),
+        ("outputs.every=true", "outputs.every: must be a number, got a boolean"),
+        ("outputs.format=hdf5", "outputs.format: got 'hdf5'; allowed values: 'csv' or 'parquet'"),
+    ],
+)
 def test_bad_outputs_settings_are_one_line_and_write_nothing(override, message, tmp_path, capsys):
     code = main(["run", str(SCENARIOS / "lesson.yaml"), "--set", override, "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err

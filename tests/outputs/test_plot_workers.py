@@ -122,8 +122,15 @@ def _same_spec(a, b) -> bool:
         if (pa.ylabel, pa.log, pa.note, len(pa.traces)) != (pb.ylabel, pb.log, pb.note, len(pb.traces)):
             return False
         for ta, tb in zip(pa.traces, pb.traces):
-            if (ta.label, ta.color, ta.dash, ta.width, ta.group, ta.role, ta.legend) != \
-                    (tb.label, tb.color, tb.dash, tb.width, tb.group, tb.role, tb.legend):
+            if (ta.label, ta.color, ta.dash, ta.width, ta.group, ta.role, ta.legend) != (
+                tb.label,
+                tb.color,
+                tb.dash,
+                tb.width,
+                tb.group,
+                tb.role,
+                tb.legend,
+            ):
                 return False
             if not (np.array_equal(ta.x, tb.x) and np.array_equal(ta.y, tb.y, equal_nan=True)):
                 return False
@@ -147,8 +154,13 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
             super().submit(specs)
 
     def run(out):
-        return prepare(load_scenario(ROOT / "scenarios" / "panda_payload.yaml",
-                                     ["simulation.duration=3", f"outputs.plots=[{','.join(ALL_PLOTS)}]"]), tmp_path / out)
+        return prepare(
+            load_scenario(
+                ROOT / "scenarios" / "panda_payload.yaml",
+                ["simulation.duration=3", f"outputs.plots=[{','.join(ALL_PLOTS)}]"],
+            ),
+            tmp_path / out,
+        )
 
     prepared = run("early")
     with Recording(2) as workers:

@@ -70,10 +70,17 @@ def test_units_in_the_labels(swap):
     assert specs["lyapunov"].panels[0].ylabel == "||s|| [rad/s]"
     assert specs["lyapunov"].panels[1].ylabel == "V [J]"
     assert specs["torque"].panels[0].ylabel == "tau panda_joint1 [N m]"
-    assert [p.ylabel for p in specs["cartesian"].panels] == ["x error [mm]", "y error [mm]", "z error [mm]",
-                                                             "|p - p_d| [mm]"]
-    assert [p.ylabel for p in specs["estimates"].panels] == ["mass [kg]", "first moments m c [kg m]",
-                                                             "inertias [kg m^2]"]
+    assert [p.ylabel for p in specs["cartesian"].panels] == [
+        "x error [mm]",
+        "y error [mm]",
+        "z error [mm]",
+        "|p - p_d| [mm]",
+    ]
+    assert [p.ylabel for p in specs["estimates"].panels] == [
+        "mass [kg]",
+        "first moments m c [kg m]",
+        "inertias [kg m^2]",
+    ]
 
 
 @pytest.mark.parametrize("key", ALL_PLOTS)
@@ -81,7 +88,9 @@ def test_payload_events_are_labelled_lines_on_every_panel(swap, key):
     _, specs = swap
     spec = specs[key]
     assert [(e.time, e.label) for e in spec.events] == [
-        (4.0, "box_1kg attached"), (14.0, "box_1kg detached, cylinder_3kg attached")]
+        (4.0, "box_1kg attached"),
+        (14.0, "box_1kg detached, cylinder_3kg attached"),
+    ]
     fig = render_matplotlib(spec)
     for ax in fig.axes:
         vertical = {
@@ -102,7 +111,7 @@ def test_torque_panels_are_scaled_to_the_data_with_the_limits_drawn_where_near(s
     outcome, specs = swap
     limits = outcome.prepared.robot.model.effortLimit
     fig = render_matplotlib(specs["torque"])
-    drawn_somewhere = missing_somewhere = False
+    missing_somewhere = False
     for j, ax in enumerate(fig.axes):
         tau = np.concatenate([r.tau[:, j] for r in outcome.results.values()])
         lo_data, hi_data = float(tau.min()), float(tau.max())
@@ -113,14 +122,18 @@ def test_torque_panels_are_scaled_to_the_data_with_the_limits_drawn_where_near(s
         assert max(abs(lo), abs(hi)) <= 2.2 * peak, (j, lo, hi, peak, limits[j])
         from adaptrack.outputs.plot_torque import LIMIT_NEAR
 
-        dashed = sorted(float(ln.get_ydata()[0]) for ln in ax.get_lines()
-                        if ln.get_linestyle() == "--" and np.ptp(ln.get_ydata()) == 0)
-        expected = sorted([s * limits[j] for s, v in ((1.0, hi_data), (-1.0, lo_data)) if s * v >= LIMIT_NEAR * limits[j]])
+        dashed = sorted(
+            float(ln.get_ydata()[0])
+            for ln in ax.get_lines()
+            if ln.get_linestyle() == "--" and np.ptp(ln.get_ydata()) == 0
+        )
+        expected = sorted(
+            [s * limits[j] for s, v in ((1.0, hi_data), (-1.0, lo_data)) if s * v >= LIMIT_NEAR * limits[j]]
+        )
         assert dashed == pytest.approx(expected, rel=0, abs=0), j
         entry = [t for t in _legend_texts(ax) if t.startswith("effort limit")]
         note = " ".join(t.get_text() for t in ax.texts)
         if expected:
-            drawn_somewhere = True
             assert entry == [f"effort limit +-{limits[j]:g} N m (peak {100 * peak / limits[j]:.0f} %)"]
         else:
             missing_somewhere = True
@@ -166,11 +179,17 @@ def test_lesson_estimates_have_the_lessons_units(lesson):
     _, specs = lesson
     labels = [p.ylabel for p in specs["estimates"].panels]
     # a coefficient may carry a unit its number does not show: "x coeff", except g (a torque)
-    assert labels == ["lumped inertias [kg m^2 x coeff]", "lumped viscous friction [N m s/rad x coeff]",
-                      "gravity torque g m c [N m]"]
+    assert labels == [
+        "lumped inertias [kg m^2 x coeff]",
+        "lumped viscous friction [N m s/rad x coeff]",
+        "gravity torque g m c [N m]",
+    ]
     estimates = [t.label for p in specs["estimates"].panels for t in p.traces if t.role == "estimate"]
-    assert [label.split(" (")[0] for label in estimates] == ["J = 1 link.I_yy", "b = 1 joint.viscous",
-                                                             "h = -9.81 link.mc_z"]
+    assert [label.split(" (")[0] for label in estimates] == [
+        "J = 1 link.I_yy",
+        "b = 1 joint.viscous",
+        "h = -9.81 link.mc_z",
+    ]
     # in 4 s the lesson's estimates do not converge (its point about excitation): marked slow
     assert all("(slow: tau" in label for label in estimates), estimates
     # the lesson link's limit is far from its torques: named in the panel, not drawn
@@ -271,9 +290,9 @@ def test_decimation_by_chunks_keeps_every_bucket_extreme_and_reads_no_full_lengt
     e = np.cumsum(rng.standard_normal((n, 3)), axis=0) * 1e-3
     size = -(-n // (max_points // 2))
     boundary = size * -(-chunk // size)  # first row of the second chunk
-    e[boundary] = [50.0, 0.0, 0.0]       # a one-sample spike right on it
-    e[boundary - 1] = [0.0, 0.0, 0.0]    # and the series' minimum just before it
-    e[777] = np.nan                      # a gap
+    e[boundary] = [50.0, 0.0, 0.0]  # a one-sample spike right on it
+    e[boundary - 1] = [0.0, 0.0, 0.0]  # and the series' minimum just before it
+    e[777] = np.nan  # a gap
     requested = []
 
     def norm_rows(start, stop):
@@ -290,7 +309,7 @@ def test_decimation_by_chunks_keeps_every_bucket_extreme_and_reads_no_full_lengt
     assert np.array_equal(whole[index], yd, equal_nan=True)
     kept = set(index.tolist())
     for start in range(0, n, size):  # every bucket's extremes, found independently
-        block = whole[start:start + size]
+        block = whole[start : start + size]
         finite = np.flatnonzero(np.isfinite(block))
         lo = start + finite[np.argmin(block[finite])]
         hi = start + finite[np.argmax(block[finite])]
@@ -328,8 +347,9 @@ def test_log_axis_powers_are_drawn_without_mathtext():
     assert unicode_power(r"$\mathdefault{10^{0}}$") == "10\u2070"
     assert unicode_power(r"$\mathdefault{2\times10^{13}}$") == "2\u00d710\u00b9\u00b3"
     assert unicode_power("0.5") == "0.5"
-    spec = outcome_specs(prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=2"])).execute(),
-                         which=("error",))[0]
+    spec = outcome_specs(
+        prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=2"])).execute(), which=("error",)
+    )[0]
     fig = render_matplotlib(spec)
     fig.canvas.draw()
     log_ax = fig.axes[-1]
@@ -368,8 +388,10 @@ def test_payload_events_merge_simultaneous_changes():
     box = ScheduledPayload(Payload.box("tool", 1.0, (0.1, 0.1, 0.1), name="box"), 0.0, 5.0)
     can = ScheduledPayload(Payload.box("tool", 2.0, (0.1, 0.1, 0.1), name="can"), 5.0)
     late = ScheduledPayload(Payload.box("tool", 2.0, (0.1, 0.1, 0.1), name="late"), 30.0)
-    assert payload_events([box, can, late], 10.0) == [Event(0.0, "box attached"),
-                                                      Event(5.0, "box detached, can attached")]
+    assert payload_events([box, can, late], 10.0) == [
+        Event(0.0, "box attached"),
+        Event(5.0, "box detached, can attached"),
+    ]
 
 
 def test_outcome_plot_returns_the_same_figures(lesson):
@@ -391,8 +413,9 @@ def test_result_plot_alone_says_what_it_lacks(lesson):
     with_robot = plot_result(outcome.main, ["torque", "cartesian"], robot=outcome.prepared.robot)
     assert list(with_robot) == ["torque", "cartesian"]
     axes = with_robot["torque"].axes[0]  # the limit is known now: drawn, or named where it is far
-    assert (any(t.startswith("effort limit") for t in _legend_texts(axes))
-            or any("effort limit" in t.get_text() and "not drawn" in t.get_text() for t in axes.texts))
+    assert any(t.startswith("effort limit") for t in _legend_texts(axes)) or any(
+        "effort limit" in t.get_text() and "not drawn" in t.get_text() for t in axes.texts
+    )
 
 
 def test_log_axes_ignore_exact_zeros_and_fall_back_to_linear_within_a_decade():
@@ -418,7 +441,9 @@ def test_an_exact_models_tiny_error_stays_above_the_log_floor():
     t = np.linspace(0.0, 1.0, 50)
     oracle = 1e-12 * (1.0 + 0.5 * np.sin(7 * t))
     other = 0.1 * (1.0 + t)
-    panel = PanelSpec("||e|| [rad]", [TraceSpec("oracle", t, oracle, "#000"), TraceSpec("pd", t, other, "#f00")], log=True)
+    panel = PanelSpec(
+        "||e|| [rad]", [TraceSpec("oracle", t, oracle, "#000"), TraceSpec("pd", t, other, "#f00")], log=True
+    )
     lo, hi = log_axis(panel)
     assert lo <= oracle.min() and hi >= other.max()
     fig = render_matplotlib(FigureSpec("error", "e", [panel]))
@@ -453,8 +478,10 @@ def test_identification_ranks_are_those_of_the_adapted_parameterization(lesson, 
         sv = np.linalg.svd(stack, compute_uv=False)
         excited = int(np.count_nonzero(sv > 1e-7 * sv[0]))
         labels = [t.label for t in specs["identification"].panels[0].traces]
-        assert labels == [f"‖K θ̃‖ identifiable (rank {identifiable} of {p})",
-                          f"‖Π θ̃‖ excited by this run (rank {excited} of {p})"], labels
+        assert labels == [
+            f"‖K θ̃‖ identifiable (rank {identifiable} of {p})",
+            f"‖Π θ̃‖ excited by this run (rank {excited} of {p})",
+        ], labels
         # the caption defines every symbol the legend uses
         caption = specs["identification"].caption
         assert all(symbol in caption for symbol in ("θ̃", "K:", "Π:")), caption

@@ -18,8 +18,15 @@ from adaptrack.outputs.plots import ALL_PLOTS
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 VIEW = {"width": 1500, "height": 1000}
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts" / "screenshots"
 
@@ -79,7 +86,7 @@ class Page:
 
 
 def _color_pixels(image: np.ndarray, hex_color: str, tol: int = 40) -> int:
-    rgb = np.array([int(hex_color[i:i + 2], 16) for i in (1, 3, 5)])
+    rgb = np.array([int(hex_color[i : i + 2], 16) for i in (1, 3, 5)])
     return int((np.abs(image - rgb).sum(axis=2) < tol).sum())
 
 
@@ -92,8 +99,21 @@ def _ink(image: np.ndarray) -> float:
 def swap_run(tmp_path_factory):
     """panda_payload_swap through the command line, as a user runs it: report.html by default."""
     out = tmp_path_factory.mktemp("swap")
-    done = subprocess.run([sys.executable, "-m", "adaptrack", "run", str(SCENARIOS / "panda_payload_swap.yaml"),
-                           "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=900)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "adaptrack",
+            "run",
+            str(SCENARIOS / "panda_payload_swap.yaml"),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert done.returncode == 0, done.stderr
     assert (out / "report.html").is_file()
     return out
@@ -149,12 +169,16 @@ def test_the_scene_is_drawn(swap_page):
                           c => { if (c.isMesh) n++; }); return n; }""")
     assert meshes >= 8  # the Panda's visual meshes
     # hide the robot and the ghost: many pixels change
-    pg.js("() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
-          " = false; viewer.set_dirty(); }")
+    pg.js(
+        "() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
+        " = false; viewer.set_dirty(); }"
+    )
     pg.page.wait_for_timeout(300)
     hidden = pg.pixels("#viewer")
-    pg.js("() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
-          " = true; viewer.set_dirty(); }")
+    pg.js(
+        "() => { for (const p of ['robot', 'ghost']) viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible"
+        " = true; viewer.set_dirty(); }"
+    )
     changed = int((np.abs(image - hidden).sum(axis=2) > 30).sum())
     assert changed > 0.02 * image.shape[0] * image.shape[1], changed
 
@@ -184,17 +208,29 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
         assert pg.js("() => window.report.time") == pytest.approx(t, abs=1e-9)
         cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")
         assert cursors == pytest.approx([t] * len(ALL_PLOTS), abs=1e-9)
-        root = np.array(pg.js("() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
-                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4,
-                                                                                                                   4).T
+        root = (
+            np.array(
+                pg.js(
+                    "() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
+                    " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }"
+                )
+            )
+            .reshape(4, 4)
+            .T
+        )
         q_t = np.array([np.interp(t, time, q[:, j]) for j in range(q.shape[1])])
         pin.forwardKinematics(robot.model, data, q_t)
         pin.updateGeometryPlacements(robot.model, data, gmodel, gdata)
         worst = 0.0
         for path in nodes:
             k = int(path.rsplit("/", 1)[1].split("_", 1)[0])
-            world = np.array(pg.js("(p) => { const o = viewer.scene_tree.find(p.split('/').filter(s => s)).object;"
-                                   " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }", path))
+            world = np.array(
+                pg.js(
+                    "(p) => { const o = viewer.scene_tree.find(p.split('/').filter(s => s)).object;"
+                    " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }",
+                    path,
+                )
+            )
             world = world.reshape(4, 4).T
             expected = gdata.oMg[k].homogeneous
             worst = max(worst, float(np.abs(np.linalg.solve(root, world) - expected).max()))
@@ -212,13 +248,19 @@ def test_toggling_a_controller_hides_its_traces(swap_page):
     before = _color_pixels(pg.pixels("#plot-tracking"), red)
     assert before > 500
     pg.page.locator(f'input.controller[value="{baseline}"]').uncheck()
-    hidden = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta === name)
-                                                         .every(t => t.visible === false))""", baseline)
+    hidden = pg.js(
+        """(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta === name)
+                                                         .every(t => t.visible === false))""",
+        baseline,
+    )
     assert all(hidden)
     after = _color_pixels(pg.pixels("#plot-tracking"), red)
     assert after < 0.05 * before, (before, after)
-    others = pg.js("""(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta !== name)
-                                                         .every(t => t.visible !== false))""", baseline)
+    others = pg.js(
+        """(name) => window.report.plots.map(gd => gd.data.filter(t => t.meta !== name)
+                                                         .every(t => t.visible !== false))""",
+        baseline,
+    )
     assert all(others)
     pg.page.locator(f'input.controller[value="{baseline}"]').check()
     assert _color_pixels(pg.pixels("#plot-tracking"), red) > 0.9 * before
@@ -237,15 +279,20 @@ def test_the_page_reads_top_down_headline_plots_then_folded_details(swap_run, sw
     assert tops == sorted(tops) and tops[1] - tops[0] < 900, tops  # the plots within a screen of the top
     head = pg.js("() => Array.from(document.querySelectorAll('#headline th')).map(th => th.innerText)")
     assert head == ["controller", "RMSE [rad]", "RMSE, last 5 s [rad]", "max |e| [rad]", "torque RMS [N m]", "status"]
-    rows = pg.js("() => Array.from(document.querySelectorAll('#headline tbody tr')).map("
-                 "r => Array.from(r.cells).map(c => c.innerText))")
+    rows = pg.js(
+        "() => Array.from(document.querySelectorAll('#headline tbody tr')).map("
+        "r => Array.from(r.cells).map(c => c.innerText))"
+    )
     for row, (name, entry) in zip(rows, summary["controllers"].items(), strict=True):
         assert row[0] == name and row[-1] == "ok"
         assert [float(v) for v in row[1:5]] == pytest.approx(
-            [entry["rmse"], entry["rmse_last5"], entry["max_abs_error"], entry["effort"]["torque_rms"]], rel=1e-5)
+            [entry["rmse"], entry["rmse_last5"], entry["max_abs_error"], entry["effort"]["torque_rms"]], rel=1e-5
+        )
     # every table but the headline is inside a closed <details>
-    outside = pg.js("() => Array.from(document.querySelectorAll('main table')).filter("
-                    "t => t.id !== 'headline' && !t.closest('details')).length")
+    outside = pg.js(
+        "() => Array.from(document.querySelectorAll('main table')).filter("
+        "t => t.id !== 'headline' && !t.closest('details')).length"
+    )
     assert outside == 0
     assert pg.js("() => Array.from(document.querySelectorAll('details')).every(d => !d.open)")
     titles = pg.js("() => Array.from(document.querySelectorAll('details > summary')).map(s => s.innerText)")
@@ -284,7 +331,8 @@ def test_torque_charts_are_scaled_to_the_data(swap_run, swap_page):
         return Object.keys(L).filter(k => /^yaxis[0-9]*$/.test(k)).sort((a, b) =>
             (parseInt(a.slice(5)) || 1) - (parseInt(b.slice(5)) || 1)).map(k => {
             const id = 'y' + k.slice(5);
-            const ys = gd.data.filter(t => t.yaxis === id && t.meta).flatMap(t => Array.from(t.y).filter(v => v !== null));
+            const ys = gd.data.filter(t => t.yaxis === id && t.meta)
+                .flatMap(t => Array.from(t.y).filter(v => v !== null));
             return {range: L[k].range, lo: Math.min(...ys), hi: Math.max(...ys)}; }); }""")
     assert len(panels) == 7
     for j, panel in enumerate(panels):
@@ -316,14 +364,29 @@ def test_the_3d_view_shows_each_controllers_arm(swap_run, swap_page, get_robot):
         q_t = np.array([np.interp(t, table[:, 0], table[:, c]) for c in range(1, table.shape[1])])
         pin.forwardKinematics(robot.model, data, q_t)
         pin.updateGeometryPlacements(robot.model, data, gmodel, gdata)
-        root = np.array(pg.js("() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
-                              " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }")).reshape(4, 4).T
+        root = (
+            np.array(
+                pg.js(
+                    "() => { const o = viewer.scene_tree.find(['meshcat','adaptrack']).object;"
+                    " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }"
+                )
+            )
+            .reshape(4, 4)
+            .T
+        )
         worst = 0.0
         for path in nodes:
             k = int(path.rsplit("/", 1)[1].split("_", 1)[0])
-            world = np.array(pg.js("(p) => { const o = viewer.scene_tree.find(p.split('/').filter(s => s)).object;"
-                                   " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }", path))
-            worst = max(worst, float(np.abs(np.linalg.solve(root, world.reshape(4, 4).T) - gdata.oMg[k].homogeneous).max()))
+            world = np.array(
+                pg.js(
+                    "(p) => { const o = viewer.scene_tree.find(p.split('/').filter(s => s)).object;"
+                    " o.updateMatrixWorld(true); return Array.from(o.matrixWorld.elements); }",
+                    path,
+                )
+            )
+            worst = max(
+                worst, float(np.abs(np.linalg.solve(root, world.reshape(4, 4).T) - gdata.oMg[k].homogeneous).max())
+            )
         return worst
 
     files = {c: "trajectory.csv" if i == 0 else f"trajectory_{c}.csv" for i, c in enumerate(controllers)}
@@ -385,8 +448,11 @@ def test_sweep_report(sweep_page):
         for name, color in colors.items():
             assert _color_pixels(image, color) > 30, (key, name)
     # the axis spans the completed runs (0.5 to 2), the diverging gain is named beside it
-    layout = pg.js("(id) => { const gd = document.getElementById(id);"
-                   " return {range: gd.layout.xaxis.range, notes: gd.layout.annotations.map(a => a.text)}; }", keys[0])
+    layout = pg.js(
+        "(id) => { const gd = document.getElementById(id);"
+        " return {range: gd.layout.xaxis.range, notes: gd.layout.annotations.map(a => a.text)}; }",
+        keys[0],
+    )
     assert layout["range"][0] < 0.5 and 2.0 < layout["range"][1] < 3.0
     assert layout["notes"] == ["failed runs outside the axis at 1e+12"]
     # the diverged run is listed with its message
@@ -412,27 +478,57 @@ def test_metrics_tables_show_every_summary_entry_with_units():
     """summary.json's per-controller entries, nested or not, become tables; units in the headers."""
     from adaptrack.outputs.report import metrics_tables
 
-    summary = {"controllers": {
-        "slotine_li": {"rmse": 0.01, "completed": True, "csv": "trajectory.csv",
-                       "phases": [{"t_start": 0.0, "t_end": 4.0, "rmse": 0.02}],
-                       "effort": {"torque_rms": 3.0, "torque_rms_per_joint": {"j1": 1.0, "j2": 2.0}},
-                       "gains": {"Lambda": [[8.0, 0.0], [0.0, 8.0]], "K_D": [[2.0, 0.5], [0.5, 3.0]]},
-                       "rmse_per_joint": {"j1": 0.1, "j2": 0.2}, "recovery": [],
-                       "integration": {"dt": 0.001, "compared_over": [15.0, 20.0], "q_error": 1e-10,
-                                       "method": "step doubling", "warning": None},
-                       "lyapunov": {"computed": True}, "model": "nominal"},
-        "pd_gravity": {"rmse": float("nan"), "completed": False, "model": {"scaled": 0.5},
-                       "lyapunov": {"computed": False, "reason": "not an adaptive controller (pd_gravity)"},
-                       "diverged": {"message": "simulation diverged at t = 0.1 s: q of 'j1' is not finite"}},
-    }}
+    summary = {
+        "controllers": {
+            "slotine_li": {
+                "rmse": 0.01,
+                "completed": True,
+                "csv": "trajectory.csv",
+                "phases": [{"t_start": 0.0, "t_end": 4.0, "rmse": 0.02}],
+                "effort": {"torque_rms": 3.0, "torque_rms_per_joint": {"j1": 1.0, "j2": 2.0}},
+                "gains": {"Lambda": [[8.0, 0.0], [0.0, 8.0]], "K_D": [[2.0, 0.5], [0.5, 3.0]]},
+                "rmse_per_joint": {"j1": 0.1, "j2": 0.2},
+                "recovery": [],
+                "integration": {
+                    "dt": 0.001,
+                    "compared_over": [15.0, 20.0],
+                    "q_error": 1e-10,
+                    "method": "step doubling",
+                    "warning": None,
+                },
+                "lyapunov": {"computed": True},
+                "model": "nominal",
+            },
+            "pd_gravity": {
+                "rmse": float("nan"),
+                "completed": False,
+                "model": {"scaled": 0.5},
+                "lyapunov": {"computed": False, "reason": "not an adaptive controller (pd_gravity)"},
+                "diverged": {"message": "simulation diverged at t = 0.1 s: q of 'j1' is not finite"},
+            },
+        }
+    }
     text = metrics_tables(summary)
-    for needle in ("<th>rmse [rad]</th>", "<th>t_start [s]</th>", "<th>torque RMS, all joints [N m]</th>",
-                   "<th>j2 [N m]</th>", "RMSE per joint [rad]", "<th>j1</th>", "<th>Lambda [1/s]</th>", "diag(8, 8)",
-                   "2&times;2 matrix", "Per payload phase", "<th>compared over [s]</th>", "15 &ndash; 20",
-                   "<th>q error [rad]</th>", "How: step doubling", "<th>V computed</th>",
-                   "not an adaptive controller (pd_gravity)",
-                   "Recovery after payload events: no payload event after the start, so nothing to recover from",
-                   "simulation diverged at t = 0.1 s: q of &#x27;j1&#x27; is not finite"):
+    for needle in (
+        "<th>rmse [rad]</th>",
+        "<th>t_start [s]</th>",
+        "<th>torque RMS, all joints [N m]</th>",
+        "<th>j2 [N m]</th>",
+        "RMSE per joint [rad]",
+        "<th>j1</th>",
+        "<th>Lambda [1/s]</th>",
+        "diag(8, 8)",
+        "2&times;2 matrix",
+        "Per payload phase",
+        "<th>compared over [s]</th>",
+        "15 &ndash; 20",
+        "<th>q error [rad]</th>",
+        "How: step doubling",
+        "<th>V computed</th>",
+        "not an adaptive controller (pd_gravity)",
+        "Recovery after payload events: no payload event after the start, so nothing to recover from",
+        "simulation diverged at t = 0.1 s: q of &#x27;j1&#x27; is not finite",
+    ):
         assert needle in text, needle
     assert "trajectory.csv" not in text  # file names are the folder's business
     # no raw dumps: no "(then ...)" titles, no "key: value" text cells, no empty lists
@@ -452,8 +548,9 @@ def test_every_shape_of_a_field_is_a_table():
     shapes = ["nominal", {"scaled": 0.5}, [1.0, 2.0], 3.0, None, [{"t": 1.0}], {"perturbed": {"seed": 1}}]
     for first in shapes:
         for second in shapes:
-            sections, _ = detail_sections({"controllers": {"a": {"rmse": 0.1, "model": first},
-                                                           "b": {"rmse": 0.2, "model": second}}})
+            sections, _ = detail_sections(
+                {"controllers": {"a": {"rmse": 0.1, "model": first}, "b": {"rmse": 0.2, "model": second}}}
+            )
             assert sections and all(isinstance(t, str) and isinstance(h, str) for t, h in sections)
 
 
@@ -463,7 +560,9 @@ def test_the_two_link_comparison_writes_its_report(tmp_path):
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
 
-    outcome = prepare(load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["simulation.duration=1"])).execute().settle()
+    outcome = (
+        prepare(load_scenario(SCENARIOS / "slotine_li_two_link.yaml", ["simulation.duration=1"])).execute().settle()
+    )
     path = outcome.report(tmp_path / "report.html", animation=False)
     text = path.read_text()
     for name in outcome.results:
@@ -474,13 +573,22 @@ def test_the_two_link_comparison_writes_its_report(tmp_path):
 def test_notes_on_the_estimates_say_what_it_means_and_what_to_do():
     from adaptrack.outputs.report_tables import estimate_notes
 
-    summary = {"diagnostics": {"physical": {"panda_link7": {"min_eig_min": -0.2, "min_eig_final": -0.035,
-                                                            "always_physical": False}}}}
+    summary = {
+        "diagnostics": {
+            "physical": {"panda_link7": {"min_eig_min": -0.2, "min_eig_final": -0.035, "always_physical": False}}
+        }
+    }
     notes = estimate_notes(summary, adapted=10, identifiable=10, excited=10)
     assert len(notes) == 1
     note = notes[0]
-    for needle in ("not a realizable rigid body", "-0.035", "What it means", "What to do",
-                   "physically_consistent", "tracking numbers above stand"):
+    for needle in (
+        "not a realizable rigid body",
+        "-0.035",
+        "What it means",
+        "What to do",
+        "physically_consistent",
+        "tracking numbers above stand",
+    ):
         assert needle in note, needle
     excited = estimate_notes({}, adapted=10, identifiable=10, excited=7)
     assert len(excited) == 1 and "excites 7 of the 10" in excited[0] and "What to do" in excited[0]
@@ -512,14 +620,20 @@ def test_a_diverged_controller_holds_its_last_pose_and_the_others_play_on():
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
 
-    prepared = prepare(load_scenario(SCENARIOS / "two_link.yaml", [
-        "simulation.duration=0.5", "controller.adaptation.gamma=1e12", "compare=[computed_torque]"]))
+    prepared = prepare(
+        load_scenario(
+            SCENARIOS / "two_link.yaml",
+            ["simulation.duration=0.5", "controller.adaptation.gamma=1e12", "compare=[computed_torque]"],
+        )
+    )
     outcome = prepared.execute()
     assert outcome.diverged and outcome.main.time[-1] < 0.01
     meta = json.loads(SceneJob(prepared, outcome.main).render())["meta"]
     arms = arm_poses(outcome, meta["arm"], fps=10.0)
     times = np.frombuffer(base64.b64decode(arms["times"]), dtype="<f4")
-    assert times[-1] == pytest.approx(0.5) and arms["held"] == {"slotine_li": pytest.approx(float(outcome.main.time[-1]))}
+    assert times[-1] == pytest.approx(0.5) and arms["held"] == {
+        "slotine_li": pytest.approx(float(outcome.main.time[-1]))
+    }
     model, data = prepared.robot.model, prepared.robot.model.createData()
     nodes = meta["arm"]["nodes"]
     for name, result in outcome.results.items():

@@ -23,8 +23,24 @@ def test_random_doubles_of_every_magnitude_read_back_bit_for_bit_and_shortest(rn
     bits = rng.integers(0, 2**64, size=20000, dtype=np.uint64)
     values = bits.view(np.float64)
     values = values[np.isfinite(values)]
-    extremes = np.array([0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, 0.1, 1 / 3,
-                         1e22, 1e23, 9007199254740993.0, 123456789.0, 1e-5, 0.3])
+    extremes = np.array(
+        [
+            0.0,
+            -0.0,
+            5e-324,
+            -5e-324,
+            2.2250738585072014e-308,
+            1.7976931348623157e308,
+            0.1,
+            1 / 3,
+            1e22,
+            1e23,
+            9007199254740993.0,
+            123456789.0,
+            1e-5,
+            0.3,
+        ]
+    )
     data = np.concatenate([values, extremes])
     data = data[: data.size // 4 * 4].reshape(-1, 4)
     text = csv_bytes(["a", "b", "c", "d"], data).decode()

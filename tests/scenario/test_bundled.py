@@ -78,14 +78,19 @@ def test_init_copies_the_urdf_and_points_the_copy_at_it(tmp_path, capsys):
     code, out, _ = run(["init", "two_link", tmp_path / "mine"], capsys)
     assert code == 0
     copy = tmp_path / "mine" / "my_two_link.yaml"
-    assert out.splitlines() == [f"wrote {copy}", f"wrote {tmp_path / 'mine' / 'robots' / 'two_link_planar.urdf'}",
-                                f"edit it, then: adaptrack run {copy} (writes out/my_two_link/, not the bundled "
-                                "two_link's out folder)"]
+    assert out.splitlines() == [
+        f"wrote {copy}",
+        f"wrote {tmp_path / 'mine' / 'robots' / 'two_link_planar.urdf'}",
+        f"edit it, then: adaptrack run {copy} (writes out/my_two_link/, not the bundled two_link's out folder)",
+    ]
     original = (REPO / "scenarios" / "two_link.yaml").read_text().splitlines()
     copied = copy.read_text().splitlines()
     changed = [line for line in copied if line not in original]
-    assert [line.strip() for line in changed] == ["name: my_two_link", "urdf: robots/two_link_planar.urdf",
-                                                  "end_effector: tool"]
+    assert [line.strip() for line in changed] == [
+        "name: my_two_link",
+        "urdf: robots/two_link_planar.urdf",
+        "end_effector: tool",
+    ]
     assert len(copied) == len(original) + 1  # every other line kept as it was
     file = load_scenario(copy)
     assert file.scenario.robot.urdf == "robots/two_link_planar.urdf" and file.scenario.robot.name is None
@@ -134,13 +139,24 @@ def test_the_command_line_imports_nothing_heavy_before_it_needs_to_and_uses_one_
     import subprocess
     import sys
 
-    code = ("import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import adaptrack.cli.main as cli; "
-            "heavy = sorted(m for m in ('numpy', 'pinocchio', 'numba', 'pydantic') if m in sys.modules); "
-            "cli.main(['scenarios']); print(heavy, os.environ['OPENBLAS_NUM_THREADS'])")
+    code = (
+        "import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import adaptrack.cli.main as cli; "
+        "heavy = sorted(m for m in ('numpy', 'pinocchio', 'numba', 'pydantic') if m in sys.modules); "
+        "cli.main(['scenarios']); print(heavy, os.environ['OPENBLAS_NUM_THREADS'])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines()[-1] == "[] 1"
-    kept = subprocess.run([sys.executable, "-c", "import os, adaptrack.cli.main as c; c.main(['scenarios']); "
-                           "print(os.environ['OPENBLAS_NUM_THREADS'])"], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120, env={**__import__("os").environ, "OPENBLAS_NUM_THREADS": "2"})
+    kept = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import os, adaptrack.cli.main as c; c.main(['scenarios']); print(os.environ['OPENBLAS_NUM_THREADS'])",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        env={**__import__("os").environ, "OPENBLAS_NUM_THREADS": "2"},
+    )
     assert kept.stdout.splitlines()[-1] == "2"  # the user's choice stands

@@ -47,8 +47,19 @@ def _duration(path: Path) -> float | None:
 
 
 def _run(path: Path, out: Path, engine: str = "mujoco") -> subprocess.CompletedProcess:
-    args = [sys.executable, "-m", "adaptrack.cli.main", "run", str(path), "--out", str(out), "--no-plots", "--quiet",
-            "--set", f"plant.engine={engine}"]
+    args = [
+        sys.executable,
+        "-m",
+        "adaptrack.cli.main",
+        "run",
+        str(path),
+        "--out",
+        str(out),
+        "--no-plots",
+        "--quiet",
+        "--set",
+        f"plant.engine={engine}",
+    ]
     duration = _duration(path)
     if duration is not None:
         args += ["--set", f"simulation.duration={duration}"]
@@ -61,8 +72,9 @@ def _run(path: Path, out: Path, engine: str = "mujoco") -> subprocess.CompletedP
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("mujoco")
     order = sorted(SCENARIOS, key=lambda p: (p.stem not in FULL, -float(_data(p)["simulation"]["duration"])))
-    jobs = [(p, root / p.stem, "mujoco") for p in order] + [(REPO / "scenarios/lesson.yaml", root / "lesson_pin",
-                                                               "pinocchio")]
+    jobs = [(p, root / p.stem, "mujoco") for p in order] + [
+        (REPO / "scenarios/lesson.yaml", root / "lesson_pin", "pinocchio")
+    ]
     with ThreadPoolExecutor(max_workers=2) as pool:
         futures = {out.name: pool.submit(_run, p, out, engine) for p, out, engine in jobs}
         return {name: (future.result(), root / name) for name, future in futures.items()}

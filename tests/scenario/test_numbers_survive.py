@@ -39,8 +39,12 @@ def _cli(*args, cwd: Path | None = None, timeout: float = 1800, prelude: str = "
     """``python3 -m adaptrack ARGS`` as a user types it (``prelude``: Python run first, e.g. to hide a module)."""
     command = [sys.executable, "-m", "adaptrack", *map(str, args)]
     if prelude:
-        command = [sys.executable, "-c", f"{prelude}\nimport sys\nfrom adaptrack.cli.main import main\n"
-                   f"sys.argv[0] = 'adaptrack'\nsys.exit(main({[str(a) for a in args]!r}))"]
+        command = [
+            sys.executable,
+            "-c",
+            f"{prelude}\nimport sys\nfrom adaptrack.cli.main import main\n"
+            f"sys.argv[0] = 'adaptrack'\nsys.exit(main({[str(a) for a in args]!r}))",
+        ]
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout, cwd=cwd, env=ENV)
 
 
@@ -51,7 +55,7 @@ def _table(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def assert_complete(proc: subprocess.CompletedProcess, out: Path) -> dict:
-    """A run that ended normally with every default output: the folder holds exactly its manifest, report.html included."""
+    """A run that ended normally with every default output: the folder holds its manifest, report.html included."""
     assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -78,17 +82,47 @@ def test_report_tables_take_every_shape_a_field_can_have():
     # nominal` against `model: {scaled: 0.5}`), a list of rows against an empty list or None, a
     # mapping with matrices and number lists, a mapping holding rows (not flat), a bare number.
     matrix = [[1.0, 2.0], [3.0, 4.0]]
-    summary = {"controllers": {
-        "a": {"rmse": 0.1, "model": "nominal", "phases": [{"t_start": 0.0, "rmse": 0.1}], "gains": {"K_p": matrix},
-              "recovery": [], "odd": {"rows": [{"x": 1}]}, "vector": [1.0, 2.0], "note": None, "flag": True},
-        "b": {"rmse": None, "model": {"scaled": 0.5}, "phases": None, "gains": {"K_p": [[2.0, 0.0], [0.0, 2.0]]},
-              "recovery": [{"t_event": 1.0, "recovered": False}], "odd": 3.0, "vector": "n/a",
-              "diverged": {"message": "boom"}},
-        "c": {"model": {"perturbed": {"relative": 0.1, "seed": 2}}, "extra": {"nested": {"deep": 1.5}}},
-    }}
+    summary = {
+        "controllers": {
+            "a": {
+                "rmse": 0.1,
+                "model": "nominal",
+                "phases": [{"t_start": 0.0, "rmse": 0.1}],
+                "gains": {"K_p": matrix},
+                "recovery": [],
+                "odd": {"rows": [{"x": 1}]},
+                "vector": [1.0, 2.0],
+                "note": None,
+                "flag": True,
+            },
+            "b": {
+                "rmse": None,
+                "model": {"scaled": 0.5},
+                "phases": None,
+                "gains": {"K_p": [[2.0, 0.0], [0.0, 2.0]]},
+                "recovery": [{"t_event": 1.0, "recovered": False}],
+                "odd": 3.0,
+                "vector": "n/a",
+                "diverged": {"message": "boom"},
+            },
+            "c": {"model": {"perturbed": {"relative": 0.1, "seed": 2}}, "extra": {"nested": {"deep": 1.5}}},
+        }
+    }
     page = metrics_tables(summary)
-    for text in ("nominal", "scaled", "0.5", "perturbed", "relative", "deep", "boom", "diag(2, 2)", "2&times;2 matrix",
-                 "Per payload phase", "Recovery after payload events", "n/a"):
+    for text in (
+        "nominal",
+        "scaled",
+        "0.5",
+        "perturbed",
+        "relative",
+        "deep",
+        "boom",
+        "diag(2, 2)",
+        "2&times;2 matrix",
+        "Per payload phase",
+        "Recovery after payload events",
+        "n/a",
+    ):
         assert text in page, text
     # Every controller is a row of the model table, whatever shape its model has.
     model_table = page.split("<h3>Model of each controller")[1].split("</table>")[0]
@@ -110,6 +144,7 @@ def _sweep_copy(tmp_path: Path) -> Path:
 @pytest.mark.slow
 def test_every_bundled_scenario_runs_to_a_complete_folder_with_every_output(tmp_path):
     """Each bundled scenario in full, as `adaptrack run NAME` (two at a time, longest first)."""
+
     def run(path: Path):
         return path.stem, _cli("run", path.stem, "--out", tmp_path / path.stem, "--quiet")
 
@@ -136,7 +171,9 @@ def test_the_bundled_sweep_runs_to_a_complete_folder(tmp_path):
     lines = (out / "results.csv").read_text().splitlines()
     assert len(lines) == 3 and "slotine_li.rmse_last5" in lines[0], lines[:1]
     assert (out / "report.html").stat().st_size > 0
-    assert {"rmse_last5_vs_payloads_0_mass.png", "max_abs_error_vs_payloads_0_mass.png"} <= {p.name for p in out.iterdir()}
+    assert {"rmse_last5_vs_payloads_0_mass.png", "max_abs_error_vs_payloads_0_mass.png"} <= {
+        p.name for p in out.iterdir()
+    }
 
 
 #: The commands of README.md and docs/*.md that write a run folder (the scenario path relative to the repository).
@@ -147,14 +184,24 @@ DOC_COMMANDS = {
     "readme-html": ["run", "lesson", "--html", "{out}/lesson.html"],
     "scenarios-md-kd": ["run", "scenarios/lesson.yaml", "--set", "controller.gains.K_D=10"],
     "mujoco-md": ["run", "scenarios/panda_payload.yaml", "--set", "plant.engine=mujoco"],
-    "mujoco-md-timestep": ["run", "scenarios/panda_payload.yaml", "--set", "plant.engine=mujoco", "--set",
-                           "plant.timestep=0.0005"],
+    "mujoco-md-timestep": [
+        "run",
+        "scenarios/panda_payload.yaml",
+        "--set",
+        "plant.engine=mujoco",
+        "--set",
+        "plant.timestep=0.0005",
+    ],
     "mujoco-md-swap": ["run", "scenarios/panda_payload_swap.yaml", "--set", "plant.engine=mujoco"],
     # docs/baselines.md's compare: example on the two-link arm
-    "baselines-md-compare": ["run", "scenarios/two_link.yaml", "--set",
-                             "compare=[fixed_model, {type: computed_torque, name: ct_oracle, model: true}, "
-                             "{type: computed_torque, name: ct_half, model: {scaled: 0.5}}, "
-                             "{type: pd_gravity, gains: {K_p: [400, 200], K_v: [40, 20]}}]"],
+    "baselines-md-compare": [
+        "run",
+        "scenarios/two_link.yaml",
+        "--set",
+        "compare=[fixed_model, {type: computed_torque, name: ct_oracle, model: true}, "
+        "{type: computed_torque, name: ct_half, model: {scaled: 0.5}}, "
+        "{type: pd_gravity, gains: {K_p: [400, 200], K_v: [40, 20]}}]",
+    ],
 }
 
 
@@ -179,8 +226,14 @@ def test_readme_init_then_run_the_copy(tmp_path):
 
 @pytest.mark.slow
 def test_the_docs_realtime_example_runs():
-    proc = subprocess.run([sys.executable, str(REPO / "docs" / "examples" / "realtime_mujoco.py"), "--seconds", "0.5"],
-                          capture_output=True, text=True, timeout=600, env=ENV, cwd=REPO)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "docs" / "examples" / "realtime_mujoco.py"), "--seconds", "0.5"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=ENV,
+        cwd=REPO,
+    )
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
 
 
@@ -210,8 +263,17 @@ def test_5_ms_on_the_books_two_link_is_refused_with_the_step_that_works(tmp_path
 def test_2_ms_gets_no_warning_because_its_integration_error_is_negligible(tmp_path):
     # 2 ms warned (dt |lambda| > 0.5) although its integration error is ~1e-4 of the RMSE; the warning is
     # now the accuracy estimate's, tied to the tracking error.
-    proc = _cli("run", "slotine_li_two_link", "--set", "simulation.dt=0.002", "--out", tmp_path, "--quiet",
-                "--no-plots", "--no-report")
+    proc = _cli(
+        "run",
+        "slotine_li_two_link",
+        "--set",
+        "simulation.dt=0.002",
+        "--out",
+        tmp_path,
+        "--quiet",
+        "--no-plots",
+        "--no-report",
+    )
     assert proc.returncode == 0, proc.stderr
     assert "warning" not in proc.stderr, proc.stderr
     entry = json.loads((tmp_path / "summary.json").read_text())["controllers"]["slotine_li"]
@@ -234,9 +296,18 @@ def test_lambda_5000_at_1_ms_is_refused_again():
 
 
 def test_a_diverged_run_prints_no_rmse_and_says_diverged(tmp_path):
-    proc = _cli("run", REPO / "scenarios" / "lesson.yaml", "--out", tmp_path, "--no-plots", "--no-report",
-                "--set", "controller.adaptation.gamma=1e9",
-                "--set", "payloads=[{frame: link, mass: 1.0, inertia: [0.01, 0.01, 0.01], attach: 1.0}]")
+    proc = _cli(
+        "run",
+        REPO / "scenarios" / "lesson.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--no-report",
+        "--set",
+        "controller.adaptation.gamma=1e9",
+        "--set",
+        "payloads=[{frame: link, mass: 1.0, inertia: [0.01, 0.01, 0.01], attach: 1.0}]",
+    )
     assert proc.returncode == 3, proc.stderr
     assert "Tracking RMSE: none (the run diverged)" in proc.stdout, proc.stdout
     row = next(line for line in proc.stdout.splitlines() if line.startswith("slotine_li "))
@@ -249,9 +320,22 @@ def test_a_diverged_run_prints_no_rmse_and_says_diverged(tmp_path):
 def test_a_run_whose_error_is_integration_error_is_not_ok(tmp_path):
     # Computed torque on the exact model at 8 ms: its tracking error is all integration error (the
     # estimate is ~100 % of it). It said "ok"; it says "inaccurate", in summary.json and the terminal.
-    proc = _cli("run", REPO / "scenarios" / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report",
-                "--set", "simulation.dt=0.008", "--set", "simulation.duration=8", "--set", "controller.type=computed_torque",
-                "--set", "compare=[]")
+    proc = _cli(
+        "run",
+        REPO / "scenarios" / "two_link.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--no-report",
+        "--set",
+        "simulation.dt=0.008",
+        "--set",
+        "simulation.duration=8",
+        "--set",
+        "controller.type=computed_torque",
+        "--set",
+        "compare=[]",
+    )
     assert proc.returncode == 0, proc.stderr
     entry = json.loads((tmp_path / "summary.json").read_text())["controllers"]["computed_torque"]
     ratio = max(entry["integration"]["q_ratio"], entry["integration"]["dq_ratio"])
@@ -282,9 +366,21 @@ def test_the_final_window_of_a_short_run_is_shortened_and_labelled(tmp_path):
 
 
 def test_the_truth_of_every_payload_phase_is_in_the_summary(tmp_path):
-    proc = _cli("run", REPO / "scenarios" / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--quiet",
-                "--set", "simulation.duration=4.0", "--set", "compare=[]",
-                "--set", "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]")
+    proc = _cli(
+        "run",
+        REPO / "scenarios" / "two_link.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--set",
+        "simulation.duration=4.0",
+        "--set",
+        "compare=[]",
+        "--set",
+        "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["parameter_phase_starts"] == [0.0, 1.5, 3.0]
@@ -302,8 +398,21 @@ def test_the_truth_of_every_payload_phase_is_in_the_summary(tmp_path):
 def test_the_start_is_on_the_desired_trajectory_no_start_up_transient(tmp_path):
     # q0 = q_d(0) and dq0 = dq_d(0) unless the scenario sets them: computed torque on the exact model then
     # tracks to integration error from t = 0 (0.83 mrad RMSE of pure start-up transient with dq0 = 0).
-    proc = _cli("run", REPO / "scenarios" / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--quiet",
-                "--set", "simulation.duration=2.0", "--set", "controller.type=computed_torque", "--set", "compare=[]")
+    proc = _cli(
+        "run",
+        REPO / "scenarios" / "two_link.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--set",
+        "simulation.duration=2.0",
+        "--set",
+        "controller.type=computed_torque",
+        "--set",
+        "compare=[]",
+    )
     assert proc.returncode == 0, proc.stderr
     entry = json.loads((tmp_path / "summary.json").read_text())["controllers"]["computed_torque"]
     assert entry["rmse"] < 1e-8, entry["rmse"]
@@ -317,8 +426,19 @@ def test_the_start_is_on_the_desired_trajectory_no_start_up_transient(tmp_path):
 
 def test_the_accuracy_estimate_covers_the_window_of_the_headline_metric(tmp_path):
     # A 24 s run: the estimate was compared on [15, 20] s while rmse_last5 is read on [19, 24] s.
-    proc = _cli("run", REPO / "scenarios" / "two_link.yaml", "--out", tmp_path, "--no-plots", "--no-report", "--quiet",
-                "--set", "simulation.duration=24", "--set", "compare=[]")
+    proc = _cli(
+        "run",
+        REPO / "scenarios" / "two_link.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--no-report",
+        "--quiet",
+        "--set",
+        "simulation.duration=24",
+        "--set",
+        "compare=[]",
+    )
     assert proc.returncode == 0, proc.stderr
     entry = json.loads((tmp_path / "summary.json").read_text())["controllers"]["slotine_li"]
     assert entry["integration"]["window"] == [0.0, 24.0] and entry["integration"]["compared_over"] == [19.0, 24.0]
@@ -356,8 +476,15 @@ def test_mujoco_clipping_is_off_unless_asked_and_counted_when_on(tmp_path):
 
 
 def test_mujoco_engine_without_the_package_is_one_line_with_the_install_command(tmp_path):
-    proc = _cli("run", "panda_payload", "--set", "plant.engine=mujoco", "--out", tmp_path / "out",
-                prelude="import sys; sys.modules['mujoco'] = None")
+    proc = _cli(
+        "run",
+        "panda_payload",
+        "--set",
+        "plant.engine=mujoco",
+        "--out",
+        tmp_path / "out",
+        prelude="import sys; sys.modules['mujoco'] = None",
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr

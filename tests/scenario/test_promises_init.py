@@ -135,6 +135,10 @@ def test_init_writes_the_copy_when_all_is_well(tmp_path: Path, capsys):
     code, out, err = _init(capsys, "lesson", str(tmp_path / "copy"))
     assert code == 0, err
     assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == [
-        "copy", "copy/lesson.yaml", "copy/robots", "copy/robots/lesson_link.urdf"]
+        "copy",
+        "copy/lesson.yaml",
+        "copy/robots",
+        "copy/robots/lesson_link.urdf",
+    ]
     code, _, err = main(["check", str(tmp_path / "copy" / "lesson.yaml")]), None, None
     assert code == 0

@@ -38,23 +38,41 @@ def _file_link(name: str):
     def make(d):
         (d / "real.html").write_text("kept")
         os.symlink("real.html", d / name)
+
     return make
 
 
 CASES = [
-    Case("html-fifo-run", RUN + ["--html", "page.html"], ["--html", "is a FIFO", "regular file"],
-         setup=_fifo("page.html")),
+    Case(
+        "html-fifo-run",
+        RUN + ["--html", "page.html"],
+        ["--html", "is a FIFO", "regular file"],
+        setup=_fifo("page.html"),
+    ),
     Case("html-fifo-check", CHECK + ["--html", "page.html"], ["--html", "is a FIFO"], setup=_fifo("page.html")),
-    Case("html-link-to-dev-null-run", RUN + ["--html", "page.html"], ["--html", "character device", "/dev/null"],
-         setup=_null_link("page.html")),
-    Case("html-link-to-dev-null-check", CHECK + ["--html", "page.html"], ["--html", "character device"],
-         setup=_null_link("page.html")),
-    Case("html-link-to-a-file", RUN + ["--html", "page.html"], ["--html", "symbolic link", "real.html"],
-         setup=_file_link("page.html")),
+    Case(
+        "html-link-to-dev-null-run",
+        RUN + ["--html", "page.html"],
+        ["--html", "character device", "/dev/null"],
+        setup=_null_link("page.html"),
+    ),
+    Case(
+        "html-link-to-dev-null-check",
+        CHECK + ["--html", "page.html"],
+        ["--html", "character device"],
+        setup=_null_link("page.html"),
+    ),
+    Case(
+        "html-link-to-a-file",
+        RUN + ["--html", "page.html"],
+        ["--html", "symbolic link", "real.html"],
+        setup=_file_link("page.html"),
+    ),
     Case("out-fifo-run", RUN + ["--out", "out"], ["--out", "is a FIFO, not a folder"], setup=_fifo("out")),
     Case("out-fifo-check", CHECK + ["--out", "out"], ["--out", "is a FIFO, not a folder"], setup=_fifo("out")),
-    Case("out-link-to-dev-null", RUN + ["--out", "out"], ["is a character device, not a folder"],
-         setup=_null_link("out")),
+    Case(
+        "out-link-to-dev-null", RUN + ["--out", "out"], ["is a character device, not a folder"], setup=_null_link("out")
+    ),
     Case("out-name-too-long", RUN + ["--out", "x" * 300], ["--out", "300 bytes", "255"]),
     Case("out-path-too-long", CHECK + ["--out", "/".join(["d" * 200] * 25)], ["--out", "the path is", "bytes"]),
     Case("html-name-too-long", CHECK + ["--html", "h" * 300 + ".html"], ["--html", "bytes"]),

@@ -187,8 +187,10 @@ def test_swap_reports_and_recovers_per_phase(runs):
         peak = float(np.max(np.abs(e[in_phase])))
         first = math.sqrt(np.mean(e[(t >= t0) & (t < t0 + 1.0)] ** 2))
         last2 = p["rmse_last2"]
-        report.append(f"[{t0:g}, {t1:g}] s: rmse {p['rmse']:.6f}, first 1 s {first:.6f}, last 2 s {last2:.6f}, "
-                      f"peak |e| {peak:.6f}; fixed model last 2 s {ct['phases'][i]['rmse_last2']:.6f}")
+        report.append(
+            f"[{t0:g}, {t1:g}] s: rmse {p['rmse']:.6f}, first 1 s {first:.6f}, last 2 s {last2:.6f}, "
+            f"peak |e| {peak:.6f}; fixed model last 2 s {ct['phases'][i]['rmse_last2']:.6f}"
+        )
         assert last2 <= peak / 4, report[-1]
         assert last2 < 0.005, report[-1]
         if i > 0:  # after an event

@@ -79,8 +79,12 @@ def test_a_doubled_step_estimate_near_the_warning_level_is_decided_by_the_halved
     # estimate is above half the warning level, so the halved step is run and decides.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "two_link.yaml", ["simulation.dt=0.004", "simulation.duration=8",
-                                                                  "controller.type=computed_torque", "compare=[]"]))
+        prep = prepare(
+            load_scenario(
+                SCENARIOS / "two_link.yaml",
+                ["simulation.dt=0.004", "simulation.duration=8", "controller.type=computed_torque", "compare=[]"],
+            )
+        )
     result = prep.simulations[0].run()
     doubled = integration_accuracy(prep.refine[0], result, method="double")
     assert "doubled" in doubled["method"] and max(doubled["q_ratio"], doubled["dq_ratio"]) > 0.05
@@ -94,11 +98,29 @@ def test_a_doubled_step_estimate_near_the_warning_level_is_decided_by_the_halved
 def test_warns_when_the_tracking_error_is_integration_error(tmp_path):
     # Computed torque on the exact model: after the start-up transient the tracking error is the
     # integration error itself, so the estimate is about 100 % of it and the run says so.
-    proc = subprocess.run([sys.executable, "-m", "adaptrack", "run", SCENARIOS / "two_link.yaml", "--out", tmp_path,
-                           "--no-plots", "--no-report", "--set", "simulation.dt=0.008", "--set",
-                           "simulation.duration=8",
-                           "--set", "controller.type=computed_torque", "--set", "compare=[]"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "adaptrack",
+            "run",
+            SCENARIOS / "two_link.yaml",
+            "--out",
+            tmp_path,
+            "--no-plots",
+            "--no-report",
+            "--set",
+            "simulation.dt=0.008",
+            "--set",
+            "simulation.duration=8",
+            "--set",
+            "controller.type=computed_torque",
+            "--set",
+            "compare=[]",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     import json
 

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from adaptrack.outputs.run_outputs import summary
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
-from adaptrack.outputs.run_outputs import summary
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -63,10 +63,18 @@ def test_V_is_computed_when_only_unseen_parameters_differ(book_on_half_model):
 def test_V_absent_says_why(tmp_path):
     # Adapting only the forearm's mass cannot represent a payload with an offset centre of mass and
     # its own inertia: V absent, with the reason.
-    outcome = prepare(load_scenario(SCENARIOS / "two_link.yaml", [
-        "simulation.duration=0.2", "compare=[]", "controller.parameterization.kind=subset",
-        "controller.parameterization.parameters=[forearm.m]",
-        "payloads=[{frame: tool, mass: 1.0, com: [0.05, 0, 0], inertia: [0.01, 0.01, 0.01]}]"])).execute()
+    outcome = prepare(
+        load_scenario(
+            SCENARIOS / "two_link.yaml",
+            [
+                "simulation.duration=0.2",
+                "compare=[]",
+                "controller.parameterization.kind=subset",
+                "controller.parameterization.parameters=[forearm.m]",
+                "payloads=[{frame: tool, mass: 1.0, com: [0.05, 0, 0], inertia: [0.01, 0.01, 0.01]}]",
+            ],
+        )
+    ).execute()
     result = outcome.main
     assert result.V is None
     entry = summary(outcome)["controllers"]["slotine_li"]["lyapunov"]
@@ -93,9 +101,18 @@ def test_divergence_time_is_one_instant_and_phase_rows_stop_there(tmp_path):
     text = (SCENARIOS / "lesson.yaml").read_text()
     path = tmp_path / "lesson.yaml"
     path.write_text(text)
-    proc = _cli("run", path, "--out", tmp_path / "out", "--no-plots", "--no-report",
-                "--set", "controller.adaptation.gamma=1e9",
-                "--set", "payloads=[{frame: link, mass: 1.0, inertia: [0.01, 0.01, 0.01], attach: 1.0}]")
+    proc = _cli(
+        "run",
+        path,
+        "--out",
+        tmp_path / "out",
+        "--no-plots",
+        "--no-report",
+        "--set",
+        "controller.adaptation.gamma=1e9",
+        "--set",
+        "payloads=[{frame: link, mass: 1.0, inertia: [0.01, 0.01, 0.01], attach: 1.0}]",
+    )
     assert proc.returncode == 3, proc.stderr
     error = next(line for line in proc.stderr.splitlines() if "diverged at t =" in line)
     when = error.split("diverged at t = ")[1].split(" s")[0]
@@ -110,10 +127,20 @@ def test_divergence_time_is_one_instant_and_phase_rows_stop_there(tmp_path):
 @pytest.fixture(scope="module")
 def swap(tmp_path_factory):
     out = tmp_path_factory.mktemp("swap")
-    proc = _cli("run", SCENARIOS / "two_link.yaml", "--out", out, "--no-plots", "--no-report",
-                "--set", "simulation.duration=4.0",
-                "--set", "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
-                "--set", "compare=[fixed_model, computed_torque, {type: computed_torque, name: ct_08, model: {scaled: 0.8}}]")
+    proc = _cli(
+        "run",
+        SCENARIOS / "two_link.yaml",
+        "--out",
+        out,
+        "--no-plots",
+        "--no-report",
+        "--set",
+        "simulation.duration=4.0",
+        "--set",
+        "payloads=[{frame: tool, mass: 1.5, inertia: [0.002, 0.002, 0.002], attach: 1.5, detach: 3.0}]",
+        "--set",
+        "compare=[fixed_model, computed_torque, {type: computed_torque, name: ct_08, model: {scaled: 0.8}}]",
+    )
     assert proc.returncode == 0, proc.stderr
     return proc, out, json.loads((out / "summary.json").read_text())
 
@@ -137,7 +164,10 @@ def test_every_controller_gets_phases_effort_and_recovery(swap):
         q_d = data[:, [col[h] for h in header if h.startswith("q_d_")]]
         amplitude = float(np.max((q_d.max(axis=0) - q_d.min(axis=0)) / 2))
         assert rule["amplitude"] == pytest.approx(amplitude, rel=1e-3)
-        assert rule["threshold"] == pytest.approx(rule["fraction"] * rule["amplitude"], rel=1e-12) and rule["fraction"] == 0.05
+        assert (
+            rule["threshold"] == pytest.approx(rule["fraction"] * rule["amplitude"], rel=1e-12)
+            and rule["fraction"] == 0.05
+        )
         norm = np.linalg.norm(e, axis=1)
         for event, stop in zip(entry["recovery"], (3.0, 4.0 + 1e-9)):
             t0 = event["t_event"]
@@ -160,7 +190,10 @@ def test_every_controller_gets_phases_effort_and_recovery(swap):
         times = [controllers[n]["recovery"][k]["recovery_time"] for n in ranked]
         recovered = [t for t in times if t is not None]
         assert recovered == times[: len(recovered)], (k, ranked, times)  # the recovered ones first
-        assert controllers["slotine_li"]["recovery"][k]["recovered"] and not controllers["ct_08"]["recovery"][k]["recovered"]
+        assert (
+            controllers["slotine_li"]["recovery"][k]["recovered"]
+            and not controllers["ct_08"]["recovery"][k]["recovered"]
+        )
     for name in record["controllers"]:  # the terminal's phase table covers every controller
         assert sum(line.strip().startswith(name + " ") for line in proc.stdout.splitlines()) >= 3, proc.stdout
 

@@ -42,8 +42,12 @@ def _engine_usable(name):
 # (control every 2 steps) with sensor and torque noise and saturation.
 CASES = {
     "continuous_columns": ("two_link.yaml", "simulation.duration=0.2"),
-    "continuous_swap": ("panda_payload_swap.yaml", "simulation.duration=0.3", "payloads.0.attach=0.031",
-                        "payloads.1.attach=0.117"),
+    "continuous_swap": (
+        "panda_payload_swap.yaml",
+        "simulation.duration=0.3",
+        "payloads.0.attach=0.031",
+        "payloads.1.attach=0.117",
+    ),
     "sampled_noisy": ("ur5_realistic.yaml", "simulation.duration=0.25", "simulation.control_rate=500"),
 }
 
@@ -101,8 +105,9 @@ def test_fourier_sampling_does_not_depend_on_how_many_instants_are_sampled_at_on
     # The series itself (independently: the matrix form of the sums).
     wl = 2 * np.pi * 0.1 * np.arange(1, 6)
     arg = t[:, None] * wl
-    np.testing.assert_allclose(q, np.array(trajectory.offsets) + (np.sin(arg) / wl) @ a.T - (np.cos(arg) / wl) @ b.T,
-                               rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        q, np.array(trajectory.offsets) + (np.sin(arg) / wl) @ a.T - (np.cos(arg) / wl) @ b.T, rtol=0, atol=1e-13
+    )
     np.testing.assert_allclose(dq, np.cos(arg) @ a.T + np.sin(arg) @ b.T, rtol=0, atol=1e-13)
     np.testing.assert_allclose(ddq, (-np.sin(arg) * wl) @ a.T + (np.cos(arg) * wl) @ b.T, rtol=0, atol=1e-12)
     for size in (1, 2, 3, 5, 17, 4096):
@@ -135,9 +140,13 @@ def _output_stage_peaks(duration, tmp_path, monkeypatch):
     monkeypatch.setattr(run_signals, "BLOCK_ROWS", 500)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        prep = prepare(load_scenario(SCENARIOS / "panda_payload.yaml",
-                                     ["compare=[]", f"simulation.duration={duration}", "outputs.diagnostics=false"]),
-                       tmp_path / f"run{duration:g}")
+        prep = prepare(
+            load_scenario(
+                SCENARIOS / "panda_payload.yaml",
+                ["compare=[]", f"simulation.duration={duration}", "outputs.diagnostics=false"],
+            ),
+            tmp_path / f"run{duration:g}",
+        )
     outcome = prep.execute()
     write_outputs(outcome, plots=False)  # once first: imports and caches are not the run's
     peaks = []
@@ -197,7 +206,7 @@ def test_result_signals_are_the_derived_arrays_of_the_log():
     np.testing.assert_array_equal(result.e[result.time > 0.4], e[result.time > 0.4])
     np.testing.assert_array_equal(result.e[[5, 1, -2]], e[[5, 1, -2]])
     assert result.e.shape == e.shape and len(result.e) == n
-    np.testing.assert_array_equal(result.e ** 2, e ** 2)
+    np.testing.assert_array_equal(result.e**2, e**2)
     assert result.e.max() == e.max()
     np.testing.assert_array_equal(result.columns()[1], np.asarray(result.table()[1]))
     with pytest.raises(IndexError):
@@ -219,5 +228,7 @@ def test_check_defers_the_fourier_optimisation_and_says_so(capsys):
     assert main(args) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].endswith("ok (lesson_link, 1 DOF; controllers: slotine_li)")
-    assert out[1].startswith("note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
-                             "at most 100000 evaluations, time budget 3600 s)")
+    assert out[1].startswith(
+        "note: trajectory.optimize not run by check (run optimises the Fourier coefficients: "
+        "at most 100000 evaluations, time budget 3600 s)"
+    )

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from adaptrack.outputs.run_outputs import summary, write_outputs
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import _simulate, prepare
-from adaptrack.outputs.run_outputs import summary, write_outputs
 from adaptrack.sim.jobs import Cancelled, RunJobs, default_threads
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,8 +34,12 @@ CASES = {  # two or three controllers each, on the native / numba and the refere
     "panda_payload": ["simulation.duration=2.0"],
     "two_link": ["simulation.duration=3.0"],
     "ur5_realistic": ["simulation.duration=2.0"],  # seeded sensor and torque noise, saturation, sampled
-    "lesson_sampled": ["simulation.duration=3.0", "compare=[fixed_model, computed_torque]",
-                       "simulation.mode=sampled", "simulation.control_rate=500"],
+    "lesson_sampled": [
+        "simulation.duration=3.0",
+        "compare=[fixed_model, computed_torque]",
+        "simulation.mode=sampled",
+        "simulation.control_rate=500",
+    ],
 }
 
 
@@ -148,8 +152,12 @@ def test_one_thread_runs_the_jobs_in_order_when_asked():
 
 
 def test_a_diverging_controller_beside_a_running_one(tmp_path):
-    prepared = prepare(load_scenario(SCENARIOS / "lesson.yaml", ["simulation.duration=4", "compare=[fixed_model]",
-                                                                "controller.adaptation.gamma=1e9"]))
+    prepared = prepare(
+        load_scenario(
+            SCENARIOS / "lesson.yaml",
+            ["simulation.duration=4", "compare=[fixed_model]", "controller.adaptation.gamma=1e9"],
+        )
+    )
     outcome = prepared.execute(threads=2)
     assert list(outcome.diverged) == ["slotine_li"]
     assert outcome.results["fixed_model"].completed
@@ -161,9 +169,28 @@ def test_a_signal_while_two_controllers_simulate_ends_the_run_at_once(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "adaptrack", "run", "two_link", "--no-plots", "--quiet", "--threads", "2",
-         "--set", "simulation.duration=400", "--out", str(out)],
-        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True)
+        [
+            sys.executable,
+            "-m",
+            "adaptrack",
+            "run",
+            "two_link",
+            "--no-plots",
+            "--quiet",
+            "--threads",
+            "2",
+            "--set",
+            "simulation.duration=400",
+            "--out",
+            str(out),
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while not any(".out.staging-" in p.name for p in tmp_path.iterdir()):  # the simulations are starting
         assert proc.poll() is None and time.monotonic() < deadline, (

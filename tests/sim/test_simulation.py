@@ -158,8 +158,10 @@ def test_panda_adaptive_beats_the_nominal_fixed_model(panda_runs):
         assert result.completed and np.isfinite(result.e).all()
     adaptive = runs["slotine_li"].metrics().rmse_last
     nominal = runs["fixed_model"].metrics().rmse_last
-    print(f"\npanda + 2 kg: last-5-s RMSE adaptive {adaptive:.6g} rad, nominal fixed model {nominal:.6g} rad, "
-          f"ratio {nominal / adaptive:.3g}")
+    print(
+        f"\npanda + 2 kg: last-5-s RMSE adaptive {adaptive:.6g} rad, nominal fixed model {nominal:.6g} rad, "
+        f"ratio {nominal / adaptive:.3g}"
+    )
     assert adaptive * 5.0 <= nominal
     # The adapted mass moved towards the truth.
     result = runs["slotine_li"]

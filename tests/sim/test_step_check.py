@@ -65,17 +65,30 @@ def test_undamped_plant_damping_is_seen_and_the_run_that_old_check_passed_is_ref
         warnings.simplefilter("error", StiffnessWarning)
         old = check_step(0.0015, Dynamics(prep.robot.model).mass_matrix(sim.q0), sim.controller.gains)
     assert old < 0.5
-    fast = Simulation(prep.robot, sim.controller, prep.trajectory, dt=0.0015, duration=0.3, payloads=prep.payloads,
-                      q0=sim.q0, check_stiffness=False)
+    fast = Simulation(
+        prep.robot,
+        sim.controller,
+        prep.trajectory,
+        dt=0.0015,
+        duration=0.3,
+        payloads=prep.payloads,
+        q0=sim.q0,
+        check_stiffness=False,
+    )
     with pytest.raises(SimulationDiverged):
         fast.run()
     # At dt = 1 ms it is stable and stiff: the run's accuracy estimate judges it (no warning before the run);
     # without one (outputs.diagnostics: false) a warning names the mode and the step that fixes it.
     assert not prep.warnings, prep.warnings
-    blind = prepare(load_scenario(SCENARIOS / "xarm7_payload.yaml", [*overrides[1:], "simulation.dt=0.001",
-                                                                     "outputs.diagnostics=false"]))
-    assert any("dt * |lambda| = 2.0" in w and "no accuracy estimate follows" in w and "use dt <= 0.000246 s" in w
-               for w in blind.warnings), blind.warnings
+    blind = prepare(
+        load_scenario(
+            SCENARIOS / "xarm7_payload.yaml", [*overrides[1:], "simulation.dt=0.001", "outputs.diagnostics=false"]
+        )
+    )
+    assert any(
+        "dt * |lambda| = 2.0" in w and "no accuracy estimate follows" in w and "use dt <= 0.000246 s" in w
+        for w in blind.warnings
+    ), blind.warnings
 
 
 def test_payload_phase_with_the_fastest_mode_is_named(get_robot):

@@ -41,8 +41,10 @@ grid:
 
 
 def _digests(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(folder.rglob("*"))}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +52,9 @@ def finished(tmp_path_factory) -> Path:
     """A complete four-run sweep folder (and its sweep file beside it)."""
     base = tmp_path_factory.mktemp("sweep")
     (base / "sweep.yaml").write_text(SWEEP)
-    code = main(["sweep", str(base / "sweep.yaml"), "--out", str(base / "out"), "--workers", "1", "--quiet",
-                 "--no-plots"])
+    code = main(
+        ["sweep", str(base / "sweep.yaml"), "--out", str(base / "out"), "--workers", "1", "--quiet", "--no-plots"]
+    )
     assert code == 0
     return base
 
@@ -93,15 +96,23 @@ TAMPERING = {
     "sweep-json-not-json": (lambda out: (out / "sweep.json").write_bytes(b"\xff{"), ["sweep.json", "cannot be read"]),
     "fabricated-row-99": (lambda out: _append_row(out, 99), ["results.csv", "run 99", "4 runs"]),
     "row-twice": (lambda out: _append_row(out, 1, source=1), ["results.csv", "run 1 is there twice"]),
-    "row-of-another-variant": (lambda out: _replace_row(out, 2, "controller.adaptation.gamma", "7.0"),
-                               ["results.csv", "run 2", "controller.adaptation.gamma=7.0"]),
+    "row-of-another-variant": (
+        lambda out: _replace_row(out, 2, "controller.adaptation.gamma", "7.0"),
+        ["results.csv", "run 2", "controller.adaptation.gamma=7.0"],
+    ),
     "row-cut-in-the-middle": (lambda out: _cut_line(out, 2), ["results.csv", "line 3 has"]),
-    "results-not-utf8": (lambda out: (out / "results.csv").write_bytes(b"run,\xff\xfe\n"),
-                         ["results.csv", "cannot be read"]),
-    "results-is-a-folder": (lambda out: ((out / "results.csv").unlink(), (out / "results.csv").mkdir()),
-                            ["results.csv", "a folder"]),
-    "results-is-a-fifo": (lambda out: ((out / "results.csv").unlink(), os.mkfifo(out / "results.csv")),
-                          ["results.csv", "a FIFO"]),
+    "results-not-utf8": (
+        lambda out: (out / "results.csv").write_bytes(b"run,\xff\xfe\n"),
+        ["results.csv", "cannot be read"],
+    ),
+    "results-is-a-folder": (
+        lambda out: ((out / "results.csv").unlink(), (out / "results.csv").mkdir()),
+        ["results.csv", "a folder"],
+    ),
+    "results-is-a-fifo": (
+        lambda out: ((out / "results.csv").unlink(), os.mkfifo(out / "results.csv")),
+        ["results.csv", "a FIFO"],
+    ),
 }
 
 
@@ -115,8 +126,11 @@ def test_resume_refuses_a_table_it_cannot_prove(finished, tmp_path, capsys, case
     code = main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--quiet", "--no-plots", "--resume"])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert err.count("\n") == 1 and err.startswith("adaptrack: error: --resume: ") or err.startswith(
-        "adaptrack: error: sweep output"), err
+    assert (
+        err.count("\n") == 1
+        and err.startswith("adaptrack: error: --resume: ")
+        or err.startswith("adaptrack: error: sweep output")
+    ), err
     for word in words:
         assert word in err, (word, err)
     assert _digests(out) == before, "the folder was changed"
@@ -197,8 +211,19 @@ def test_a_full_disk_during_resume_is_one_line_and_the_table_stays(finished, sma
     before = _digests(out)
     monkeypatch.chdir(small_tmpfs.parent)
     capsys.readouterr()
-    code = main(["sweep", str(small_tmpfs.parent / "sweep.yaml"), "--out", str(out), "--workers", "1", "--quiet",
-                 "--no-plots", "--resume"])
+    code = main(
+        [
+            "sweep",
+            str(small_tmpfs.parent / "sweep.yaml"),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+            "--no-plots",
+            "--resume",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2, err
     assert err.count("\n") == 1 and "No space left on device" in err and "--resume" in err, err

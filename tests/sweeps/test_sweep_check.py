@@ -42,8 +42,10 @@ def folder(tmp_path: Path) -> Path:
 def test_check_validates_the_bundled_sweep_and_counts_its_variants(argument, capsys):
     code, out, err = run(["check", argument], capsys)
     assert code == 0, err
-    assert out.startswith(f"{BUNDLED_SWEEP}: ok (16 variants of panda_payload.yaml, each valid; panda, 7 DOF; "
-                          "controllers: slotine_li, fixed_model; output folder ")
+    assert out.startswith(
+        f"{BUNDLED_SWEEP}: ok (16 variants of panda_payload.yaml, each valid; panda, 7 DOF; "
+        "controllers: slotine_li, fixed_model; output folder "
+    )
 
 
 def test_the_worked_example_checks_as_the_page_says(folder, capsys):
@@ -57,7 +59,11 @@ def test_the_worked_example_checks_as_the_page_says(folder, capsys):
     assert list(runs[0].values) == ["payloads.0.mass", "controller.adaptation.gamma.mass", "payloads.0.com.2"]
     # row-major grid, the last grid key fastest, `runs` draws per grid point
     assert [(r.values["payloads.0.mass"], r.values["controller.adaptation.gamma.mass"]) for r in runs[:4]] == [
-        (0.5, 5.0), (0.5, 5.0), (0.5, 20.0), (0.5, 20.0)]
+        (0.5, 5.0),
+        (0.5, 5.0),
+        (0.5, 20.0),
+        (0.5, 20.0),
+    ]
     draws = [r.values["payloads.0.com.2"] for r in runs]
     assert len(set(draws)) == 16 and all(0.0 <= d < 0.08 for d in draws)
     assert draws == [r.values["payloads.0.com.2"] for r in expand(load_sweep(path).sweep)]  # seeded
@@ -103,8 +109,9 @@ def test_a_sweep_that_cannot_reach_its_scheduler_leaves_no_folder(folder, capsys
         port = probe.getsockname()[1]
     path = folder / "s.yaml"
     path.write_text("base: panda_payload.yaml\nset: {simulation.duration: 0.1}\ngrid:\n  payloads.0.mass: [1.0]\n")
-    code, _, err = run(["sweep", path, "--out", folder / "out", "--quiet", "--scheduler", f"tcp://127.0.0.1:{port}"],
-                       capsys)
+    code, _, err = run(
+        ["sweep", path, "--out", folder / "out", "--quiet", "--scheduler", f"tcp://127.0.0.1:{port}"], capsys
+    )
     assert code == 2, err
     assert err.startswith(f"adaptrack: error: --scheduler tcp://127.0.0.1:{port}: cannot connect to a Dask scheduler")
     assert err.rstrip().endswith("nothing was run or written") and err.count("\n") == 1

@@ -55,9 +55,25 @@ def test_sigint_leaves_a_consistent_table_and_resume_finishes_it(tmp_path: Path,
     sweep_path = tmp_path / "resumable.yaml"
     sweep_path.write_text(SWEEP)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "adaptrack", "sweep", str(sweep_path), "--out", str(out),
-                             "--workers", "1", "--quiet", "--no-plots"], env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "adaptrack",
+            "sweep",
+            str(sweep_path),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+            "--no-plots",
+        ],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     table = out / "results.csv"
     deadline = time.monotonic() + 600
     while time.monotonic() < deadline and proc.poll() is None:
@@ -114,8 +130,11 @@ def test_resume_refuses_a_folder_of_another_sweep(tmp_path: Path, capsys):
 
 def test_strict_exits_3_when_a_run_diverged(tmp_path: Path, capsys):
     path = tmp_path / "strict.yaml"
-    path.write_text(SWEEP.replace("[0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25]", "[1.0, 1.0e12]")
-                    .replace("simulation.duration: 2.0", "simulation.duration: 0.5"))
+    path.write_text(
+        SWEEP.replace("[0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25]", "[1.0, 1.0e12]").replace(
+            "simulation.duration: 2.0", "simulation.duration: 0.5"
+        )
+    )
     args = ["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1", "--quiet", "--no-plots"]
     assert main(args) == 0  # without --strict a diverged run is reported, not an error
     capsys.readouterr()

@@ -19,9 +19,15 @@ from adaptrack.viz import RobotScene, ViewerServer, record_animation, show_run, 
 from adaptrack.viz.meshes import _bvh_arrays, geometry_mesh, load_collada
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--no-first-run"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts" / "screenshots"
 DURATION = 4.0  # s
 SWITCH = 2.0  # s: the ghost offset ends, the payload is attached from 1.0 to 3.0 s
@@ -76,17 +82,21 @@ class Page:
         return "viewer.scene_tree.find(" + repr([p for p in path.split("/") if p]) + ").object"
 
     def seek(self, t: float):
-        self.js("(t) => { const a = viewer.animator; a.play(); a.pause(); a.seek(t);"
-                " viewer.scene.updateMatrixWorld(true); }", t)
+        self.js(
+            "(t) => { const a = viewer.animator; a.play(); a.pause(); a.seek(t);"
+            " viewer.scene.updateMatrixWorld(true); }",
+            t,
+        )
 
     def world(self, path: str) -> np.ndarray:
-        m = self.js(f"() => {{ const o = {self.node(path)}; o.updateMatrixWorld(true);"
-                    " return Array.from(o.matrixWorld.elements); }")
+        m = self.js(
+            f"() => {{ const o = {self.node(path)}; o.updateMatrixWorld(true);"
+            " return Array.from(o.matrixWorld.elements); }"
+        )
         return np.array(m).reshape(4, 4).T
 
     def visible(self, path: str) -> bool:
-        return bool(self.js(f"() => {self.node(path)}.visible && "
-                            f"{self.node(path + '/shape')}.visible"))
+        return bool(self.js(f"() => {self.node(path)}.visible && {self.node(path + '/shape')}.visible"))
 
     def mesh_stats(self, paths: list[str]) -> list[dict]:
         return self.js(
@@ -102,7 +112,9 @@ class Page:
                                   v => v.toFixed(2)).join(','));
                  } });
                  return {meshes, tris, colors: colors.size};
-               })""", paths)
+               })""",
+            paths,
+        )
 
     def screenshot_pixels(self, path=None) -> np.ndarray:
         from PIL import Image
@@ -132,9 +144,11 @@ def payload_for(robot):
 
 
 def robot_geometry_paths(root: str, scene: RobotScene):
-    return ([f"{root}/{n}" for n in scene.robot_nodes],
-            [f"{root}/{n}" for n in scene.ghost_nodes],
-            [f"{root}/{n}" for n in scene.payload_nodes])
+    return (
+        [f"{root}/{n}" for n in scene.robot_nodes],
+        [f"{root}/{n}" for n in scene.ghost_nodes],
+        [f"{root}/{n}" for n in scene.payload_nodes],
+    )
 
 
 def check_scene(pg: Page, robot, robot_paths, ghost_paths, payload_paths, tag: str):
@@ -170,15 +184,15 @@ def check_scene(pg: Page, robot, robot_paths, ghost_paths, payload_paths, tag: s
 
     # the robot is drawn: hiding it changes many pixels
     pg.seek(1.5)
-    pg.js("() => { viewer.scene_tree.find(['meshcat','adaptrack','ghost']).object.visible ="
-          " false; }")
+    pg.js("() => { viewer.scene_tree.find(['meshcat','adaptrack','ghost']).object.visible = false; }")
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     shown = pg.screenshot_pixels(str(ARTIFACTS / f"{tag}.png"))
-    pg.js("() => { viewer.scene_tree.find(['meshcat','adaptrack','robot']).object.visible ="
-          " false; }")
+    pg.js("() => { viewer.scene_tree.find(['meshcat','adaptrack','robot']).object.visible = false; }")
     hidden = pg.screenshot_pixels()
-    pg.js("() => { for (const p of ['robot', 'ghost']) "
-          "viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible = true; }")
+    pg.js(
+        "() => { for (const p of ['robot', 'ghost']) "
+        "viewer.scene_tree.find(['meshcat','adaptrack',p]).object.visible = true; }"
+    )
     changed = int((np.abs(shown - hidden).sum(axis=2) > 30).sum())
     assert changed > 0.01 * VIEW["width"] * VIEW["height"], changed
     assert pg.errors == [], pg.errors
@@ -193,8 +207,7 @@ def test_import_does_not_load_meshcat():
     import subprocess
 
     code = "import adaptrack, adaptrack.viz, sys; print('meshcat' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
@@ -211,8 +224,7 @@ def test_collada_parser_matches_pinocchio_meshes():
         assert np.allclose(mesh.vertices.max(0), verts.max(0), atol=1e-5)
         multi += len({s.color for s in mesh.submeshes}) > 1
         text = Path(gobj.meshPath).read_text()
-        declared = sum(int(x.split('"')[0]) for x in text.split('<triangles ')[1:]
-                       for x in [x.split('count="')[1]])
+        declared = sum(int(x.split('"')[0]) for x in text.split("<triangles ")[1:] for x in [x.split('count="')[1]])
         raw = load_collada(gobj.meshPath)
         assert declared >= raw.n_triangles >= 0.95 * declared
     assert multi >= 5  # UR5 links carry several materials (the ones meshcat drops)
@@ -228,17 +240,14 @@ def test_collada_parser_matches_pinocchio_meshes():
 def test_exported_html(browser, tmp_path, name):
     robot = load_robot(name)
     t, q, q_d = trajectory(robot)
-    out = write_html(tmp_path / f"{name}.html", robot, t, q, q_d,
-                     [(payload_for(robot), 1.0, 3.0)], fps=30)
+    out = write_html(tmp_path / f"{name}.html", robot, t, q, q_d, [(payload_for(robot), 1.0, 3.0)], fps=30)
     assert out.exists() and not list(tmp_path.glob(".*.tmp"))
     pg = Page(browser)
     pg.page.goto(out.as_uri())
     pg.page.wait_for_function("window.adaptrack && window.adaptrack.loaded", timeout=60000)
     meta = pg.js("() => window.adaptrack")
-    check_scene(pg, robot, meta["robot_nodes"], meta["ghost_nodes"], meta["payload_nodes"],
-                f"html_{name}")
-    assert all(u == out.as_uri() or u.startswith(("data:", "about:blank"))
-               for u in pg.requests), pg.requests
+    check_scene(pg, robot, meta["robot_nodes"], meta["ghost_nodes"], meta["payload_nodes"], f"html_{name}")
+    assert all(u == out.as_uri() or u.startswith(("data:", "about:blank")) for u in pg.requests), pg.requests
     pg.page.close()
 
 
@@ -270,8 +279,7 @@ def test_live_viewer(browser, name):
     with ViewerServer() as server:
         port = int(server.url.rsplit(":", 1)[1].split("/")[0])
         assert _listening_addresses(port) == {"0100007F"}  # 127.0.0.1 only
-        scene = RobotScene(server.vis, robot, payload_schedule=[(payload_for(robot), 1.0, 3.0)],
-                           frame_q=q[::20])
+        scene = RobotScene(server.vis, robot, payload_schedule=[(payload_for(robot), 1.0, 3.0)], frame_q=q[::20])
         scene.set_paths(q, q_d)
         record_animation(scene, t, q, q_d, fps=30)
         root = "/meshcat/adaptrack"
@@ -286,7 +294,9 @@ def test_live_viewer(browser, name):
                  viewer.scene_tree.find(['meshcat','adaptrack','paths']).object.traverse(
                      c => { if (c.isLine) lines++; });
                  return k === n && lines === 2 && viewer.animator.actions.length > 0; }""",
-            arg=robot.visual_model.ngeoms, timeout=60000)
+            arg=robot.visual_model.ngeoms,
+            timeout=60000,
+        )
         pg.page.wait_for_timeout(500)  # the paths are the last nodes the server sends
         check_scene(pg, robot, *paths, f"live_{name}")
         # live updates reach the page: set a state directly
@@ -310,8 +320,10 @@ def test_screenshots_of_every_arm(browser, tmp_path):
         out = write_html(tmp_path / f"{name}.html", robot, t, q, None, ghost=False, fps=2)
         pg.page.goto(out.as_uri())
         pg.page.wait_for_function("window.adaptrack && window.adaptrack.loaded", timeout=60000)
-        n = pg.js("() => { let k = 0; viewer.scene_tree.find(['meshcat','adaptrack','robot'])"
-                  ".object.traverse(c => { if (c.isMesh) k++; }); return k; }")
+        n = pg.js(
+            "() => { let k = 0; viewer.scene_tree.find(['meshcat','adaptrack','robot'])"
+            ".object.traverse(c => { if (c.isMesh) k++; }); return k; }"
+        )
         assert n == robot.visual_model.ngeoms, name
         pg.screenshot_pixels(str(ARTIFACTS / f"{name}.png"))
     assert pg.errors == [], pg.errors
@@ -367,8 +379,17 @@ def test_show_run_returns_after_timeout(tmp_path, capsys):
     q = np.column_stack([np.sin(t), np.cos(t)])
     payload = Payload.sphere(robot.end_effector, 0.5, 0.04)
     start = time.monotonic()
-    how = show_run(robot, t, q, q + 0.1, [(payload, 0.2, math.inf)], open_browser=False,
-                   speed=10.0, timeout=0.5, html=tmp_path / "run.html")
+    how = show_run(
+        robot,
+        t,
+        q,
+        q + 0.1,
+        [(payload, 0.2, math.inf)],
+        open_browser=False,
+        speed=10.0,
+        timeout=0.5,
+        html=tmp_path / "run.html",
+    )
     assert how == "timeout"
     assert time.monotonic() - start < 20
     assert (tmp_path / "run.html").stat().st_size > 100_000
@@ -386,8 +407,7 @@ def test_bad_inputs_raise():
     with pytest.raises(AdaptrackError):
         record_animation(scene, [0.0, 1.0], np.zeros((3, 2)))
     with pytest.raises(AdaptrackError):
-        RobotScene(offline_visualizer(), robot,
-                   payload_schedule=[(Payload.sphere("no_such_frame", 1.0, 0.1), 0, 1)])
+        RobotScene(offline_visualizer(), robot, payload_schedule=[(Payload.sphere("no_such_frame", 1.0, 0.1), 0, 1)])
 
 
 @pytest.mark.skipif(shutil.which("true") is None, reason="posix only")

@@ -40,13 +40,24 @@ def test_viz_and_html_on_the_lesson(tmp_path):
     out = tmp_path / "out"
     html = tmp_path / "lesson.html"
     done = _run(
-        "run", "scenarios/lesson.yaml", "--out", str(out), "--no-plots", "--viz", "--no-browser",
-        "--speed", "40", "--viz-timeout", "1", "--html", str(html),
+        "run",
+        "scenarios/lesson.yaml",
+        "--out",
+        str(out),
+        "--no-plots",
+        "--viz",
+        "--no-browser",
+        "--speed",
+        "40",
+        "--viz-timeout",
+        "1",
+        "--html",
+        str(html),
     )
     assert done.returncode == 0, done.stderr
     assert "http://127.0.0.1:" in done.stdout  # bound to loopback unless --viz-host says otherwise
     assert html.stat().st_size > 100_000
     page = html.read_text()
-    assert "<script" in page and "src=\"http" not in page  # self-contained: no external script
+    assert "<script" in page and 'src="http' not in page  # self-contained: no external script
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is True

@@ -48,7 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario", type=Path)
     add_run_options(check)
 
-    show = sub.add_parser("show", help="print the scenario with every default as it resolves (fields that do not apply left out)")
+    show = sub.add_parser(
+        "show", help="print the scenario with every default as it resolves (fields that do not apply left out)"
+    )
     show.add_argument("scenario", type=Path)
     show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
@@ -67,8 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=None, help="output folder (overrides outputs.folder)")
     sweep.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    sweep.add_argument("--resume", action="store_true",
-                       help="keep the finished runs of an interrupted sweep in the output folder, run the others")
+    sweep.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the finished runs of an interrupted sweep in the output folder, run the others",
+    )
     sweep.add_argument("--strict", action="store_true", help="exit 3 when any run diverged, was invalid or failed")
     native = sub.add_parser("native", help="status of the native loop (adaptrack.engines.native); --build compiles it")
     native.add_argument("--build", action="store_true", help="compile it now if it is not built (about 10 s of CPU)")
@@ -132,9 +137,19 @@ def main(argv: list[str] | None = None) -> int:
             from adaptrack.engines.native import mode
 
             mode()
-        code = {"run": _run, "check": _check, "show": _show, "robots": _robots, "sweep": _sweep,
-                "native": _native, "scenarios": _scenarios, "init": _init, "engines": _engines,
-                "export": _export, "identify": _identify}[args.command](args)
+        code = {
+            "run": _run,
+            "check": _check,
+            "show": _show,
+            "robots": _robots,
+            "sweep": _sweep,
+            "native": _native,
+            "scenarios": _scenarios,
+            "init": _init,
+            "engines": _engines,
+            "export": _export,
+            "identify": _identify,
+        }[args.command](args)
         return code
     except AdaptrackError as exc:
         print(f"adaptrack: error: {exc}", file=sys.stderr)
@@ -250,8 +265,10 @@ def _check_sweep(args, path: Path) -> int:
     for message in first.warnings:
         print(f"warning: {message}", file=sys.stderr)
     names = ", ".join(c.name for c in first.controllers)
-    print(f"{file.path}: ok ({count} variants of {file.base.name}, each valid; {first.robot.name}, "
-          f"{first.robot.nv} DOF; controllers: {names}; output folder {file.out_dir()})")
+    print(
+        f"{file.path}: ok ({count} variants of {file.base.name}, each valid; {first.robot.name}, "
+        f"{first.robot.nv} DOF; controllers: {names}; output folder {file.out_dir()})"
+    )
     return EXIT_OK
 
 
@@ -363,8 +380,10 @@ def _init(args) -> int:
         print(f"wrote {path}")
     sweep = args.name in {e.name for e in bundled_scenarios() if e.kind == "sweep"}
     out = f"out/sweeps/{written[0].stem}" if sweep else f"out/{written[0].stem}"
-    print(f"edit it, then: adaptrack {'sweep' if sweep else 'run'} {written[0]} (writes {out}/, "
-          f"not the bundled {args.name}'s out folder)")
+    print(
+        f"edit it, then: adaptrack {'sweep' if sweep else 'run'} {written[0]} (writes {out}/, "
+        f"not the bundled {args.name}'s out folder)"
+    )
     return EXIT_OK
 
 
@@ -417,8 +436,13 @@ def _run(args) -> int:
             raise
         finally:
             close()
-        written = write_outputs(outcome, plots=not args.no_plots, report=not (args.no_plots or args.no_report),
-                                folder=folder, workers=workers if workers.count else None)
+        written = write_outputs(
+            outcome,
+            plots=not args.no_plots,
+            report=not (args.no_plots or args.no_report),
+            folder=folder,
+            workers=workers if workers.count else None,
+        )
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")
@@ -449,10 +473,15 @@ def _bad(message: str):
 
 
 def _print_summary(outcome) -> None:
-    from adaptrack.sim.results import RMSE_DEFINITION
-    from adaptrack.outputs.run_outputs import clipping_notes, estimate_notes, shown_parameters
+    from adaptrack.outputs.run_outputs import (
+        clipping_notes,
+        estimate_notes,
+        phase_table,
+        recovery_threshold,
+        shown_parameters,
+    )
     from adaptrack.sim.accuracy import controller_status
-    from adaptrack.outputs.run_outputs import phase_table, recovery_threshold
+    from adaptrack.sim.results import RMSE_DEFINITION
 
     main = outcome.main
     main_name = outcome.prepared.controllers[0].name
@@ -463,7 +492,10 @@ def _print_summary(outcome) -> None:
         )
     else:
         simulated = f"{main.time[-1] if main.time.size else 0:g} s simulated"
-    print(f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, {simulated} in {outcome.wall_time:.2f} s")
+    print(
+        f"scenario {outcome.prepared.file.name}: {outcome.prepared.robot.name}, "
+        f"{simulated} in {outcome.wall_time:.2f} s"
+    )
     if stopped is None:
         print(f"Tracking RMSE: {main.metrics().rmse:.6f} rad")
     else:  # an RMSE of a diverged run means nothing (it may read 1e26): none is printed
@@ -485,8 +517,10 @@ def _print_summary(outcome) -> None:
         if status == "diverged":
             print(f"{name:<18} {'-':>12} {'-':>{width}} {'-':>14} {'-':>14}  DIVERGED")
         else:
-            print(f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>{width}.6f} {m.max_abs_error:>14.6f} {effort:>14.4g}  "
-                  f"{'ok' if status == 'ok' else status.upper()}")
+            print(
+                f"{name:<18} {m.rmse:>12.6f} {m.rmse_last:>{width}.6f} {m.max_abs_error:>14.6f} {effort:>14.4g}  "
+                f"{'ok' if status == 'ok' else status.upper()}"
+            )
         if reason and status != "diverged":
             reasons.append(f"  {name}: {status}: {reason}")
     short = f"; the run is short: last {window:g} s is its last half" if window < 5.0 else ""
@@ -502,8 +536,10 @@ def _print_summary(outcome) -> None:
                 continue
             recovery = {round(r["t_event"], 9): r for r in result.recovery_times(recovery_rule["threshold"])}
             for row in phase_table(outcome, result):
-                line = (f"  {name:<18} {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, "
-                        f"last 2 s {row['rmse_last2']:.6f} rad, tau RMS {row['torque_rms']:.4g} N m")
+                line = (
+                    f"  {name:<18} {row['t_start']:7.3f} - {row['t_end']:7.3f} s: RMSE {row['rmse']:.6f}, "
+                    f"last 2 s {row['rmse_last2']:.6f} rad, tau RMS {row['torque_rms']:.4g} N m"
+                )
                 event = recovery.get(round(row["t_start"], 9))
                 if event is not None:
                     line += (
@@ -522,8 +558,10 @@ def _print_summary(outcome) -> None:
         true_head = "true (last phase)" if phased else "true"
         print(f"\n{'parameter':<28} {true_head:>{len(true_head) if phased else 12}} {'initial':>12} {'final':>12}")
         for i in index:
-            print(f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>{len(true_head) if phased else 12}.6g} "
-                  f"{main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}")
+            print(
+                f"{main.parameter_names[i]:<28} {main.theta_true[-1, i]:>{len(true_head) if phased else 12}.6g} "
+                f"{main.theta_hat[0, i]:>12.6g} {main.theta_hat[-1, i]:>12.6g}"
+            )
         if len(index) < main.theta_hat.shape[1]:
             print(f"  ({main.theta_hat.shape[1] - len(index)} more in summary.json)")
         if phased:

@@ -47,20 +47,35 @@ def _thread_count(text: str) -> int:
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``run``; ``check`` takes them too and validates them the same way."""
     parser.add_argument("--out", type=_path_argument, default=None, help="output folder (overrides outputs.folder)")
-    parser.add_argument("--plots", action="store_true",
-                        help="also write the PNG figures (all seven unless outputs.plots lists some)")
+    parser.add_argument(
+        "--plots", action="store_true", help="also write the PNG figures (all seven unless outputs.plots lists some)"
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
     parser.add_argument("--no-report", action="store_true", help="skip report.html (outputs.report: false in YAML)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field, e.g. --set payloads.0.mass=3.5 (repeatable)",
+    )
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
-    parser.add_argument("--threads", type=_thread_count, default=None, metavar="N",
-                        help="run the controllers' simulations side by side on N threads (default: the usable "
-                             "cores, at most one per controller; 1: one after another)")
+    parser.add_argument(
+        "--threads",
+        type=_thread_count,
+        default=None,
+        metavar="N",
+        help="run the controllers' simulations side by side on N threads (default: the usable "
+        "cores, at most one per controller; 1: one after another)",
+    )
     viz = parser.add_argument_group("viewer")
     viz.add_argument("--viz", action="store_true", help="play the run in meshcat (browser tab)")
-    viz.add_argument("--viz-host", default="127.0.0.1",
-                     help="meshcat server address (default 127.0.0.1; any other address is reachable from the network)")
+    viz.add_argument(
+        "--viz-host",
+        default="127.0.0.1",
+        help="meshcat server address (default 127.0.0.1; any other address is reachable from the network)",
+    )
     viz.add_argument("--no-browser", action="store_true", help="do not open a browser tab")
     viz.add_argument("--speed", type=_finite_positive, default=1.0, help="playback speed factor (default 1)")
     viz.add_argument(

@@ -17,6 +17,13 @@ def visualize(outcome, args) -> None:
         print(f"wrote {args.html}")
     if args.viz:
         viz.show_run(
-            robot, main.time, main.q, main.q_d, schedule,
-            host=args.viz_host, open_browser=not args.no_browser, speed=args.speed, timeout=args.viz_timeout,
+            robot,
+            main.time,
+            main.q,
+            main.q_d,
+            schedule,
+            host=args.viz_host,
+            open_browser=not args.no_browser,
+            speed=args.speed,
+            timeout=args.viz_timeout,
         )

@@ -182,8 +182,7 @@ class Controller(ABC):
         tau_out[:] = tau
         rate_out[:] = rate
 
-    def stepper(self, trajectory, control_rate: float, *, adaptation_integrator: str = "euler",
-                timing: bool = True):
+    def stepper(self, trajectory, control_rate: float, *, adaptation_integrator: str = "euler", timing: bool = True):
         """This controller one sample at a time (:class:`~adaptrack.control.step.StepController`).
 
         Args:
@@ -197,8 +196,9 @@ class Controller(ABC):
         """
         from adaptrack.control.step import StepController
 
-        return StepController(self, trajectory, control_rate, adaptation_integrator=adaptation_integrator,
-                              timing=timing)
+        return StepController(
+            self, trajectory, control_rate, adaptation_integrator=adaptation_integrator, timing=timing
+        )
 
     # -- the controller's model, possibly one per plant payload phase --------------------------
 

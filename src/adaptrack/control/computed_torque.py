@@ -44,8 +44,9 @@ class PDGains:
         K_p = np.array(K_p, dtype=float)
         K_v = np.array(K_v, dtype=float)
         if K_p.ndim != 2 or K_p.shape[0] != K_p.shape[1] or K_v.shape != K_p.shape:
-            raise InvalidParameter(f"K_p and K_v: expected two square matrices of one size, got shapes "
-                                   f"{K_p.shape} and {K_v.shape}")
+            raise InvalidParameter(
+                f"K_p and K_v: expected two square matrices of one size, got shapes {K_p.shape} and {K_v.shape}"
+            )
         if not (np.all(np.isfinite(K_p)) and np.all(np.isfinite(K_v))):
             raise InvalidParameter("K_p and K_v: entries must be finite")
         self.K_p, self.K_v, self.source = K_p, K_v, source
@@ -70,8 +71,10 @@ def default_gains(gains: Gains) -> PDGains:
 
 
 #: How the default gains were chosen, as summary.json records it.
-DEFAULT_GAINS_SOURCE = ("default: K_v = 2 Lambda, K_p = Lambda^2 (both error poles at Lambda, critically damped; "
-                        "independent of the controller's model)")
+DEFAULT_GAINS_SOURCE = (
+    "default: K_v = 2 Lambda, K_p = Lambda^2 (both error poles at Lambda, critically damped; "
+    "independent of the controller's model)"
+)
 
 
 class ComputedTorque(Controller):
@@ -88,8 +91,16 @@ class ComputedTorque(Controller):
 
     form = "computed_torque"
 
-    def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, pd_gains: PDGains | None = None, *,
-                 q0: np.ndarray | None = None, name: str = "computed_torque", **legacy):
+    def __init__(
+        self,
+        model: pin.Model | Sequence[pin.Model],
+        gains: Gains,
+        pd_gains: PDGains | None = None,
+        *,
+        q0: np.ndarray | None = None,
+        name: str = "computed_torque",
+        **legacy,
+    ):
         if "jit" in legacy:  # the 0.2 signature: that controller is FixedModel now
             raise InvalidParameter(
                 "ComputedTorque(..., jit=) is the 0.2 frozen Slotine-Li baseline, renamed FixedModel "

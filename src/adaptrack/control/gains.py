@@ -52,9 +52,7 @@ def as_spd(name: str, value, n: int) -> np.ndarray:
         raise InvalidParameter(f"{name}: matrix must be symmetric")
     eigenvalues = np.linalg.eigvalsh(matrix)
     if eigenvalues[0] <= 0.0:
-        raise InvalidParameter(
-            f"{name}: must be positive definite (smallest eigenvalue {eigenvalues[0]:.6g})"
-        )
+        raise InvalidParameter(f"{name}: must be positive definite (smallest eigenvalue {eigenvalues[0]:.6g})")
     return matrix
 
 

@@ -43,8 +43,14 @@ class PD(Controller):
     form = "pd"
     _gravity = False
 
-    def __init__(self, model: pin.Model | Sequence[pin.Model], gains: Gains, pd_gains: PDGains | None = None, *,
-                 name: str | None = None):
+    def __init__(
+        self,
+        model: pin.Model | Sequence[pin.Model],
+        gains: Gains,
+        pd_gains: PDGains | None = None,
+        *,
+        name: str | None = None,
+    ):
         super().__init__(gains)
         self.name = name or ("pd_gravity" if self._gravity else "pd")
         self._set_models(model)

@@ -108,9 +108,7 @@ class SlotineLi(Controller):
         if torque_limits is not None:
             torque_limits = np.asarray(torque_limits, dtype=float)
             if torque_limits.shape != (nv,) or np.any(~(torque_limits > 0)):
-                raise InvalidParameter(
-                    f"torque_limits: expected {nv} positive values, got {torque_limits}"
-                )
+                raise InvalidParameter(f"torque_limits: expected {nv} positive values, got {torque_limits}")
         self.torque_limits = torque_limits
         self.saturation_aware = bool(saturation_aware)
         self.robust = robust if robust is not None and robust.active else None
@@ -120,26 +118,29 @@ class SlotineLi(Controller):
         check = getattr(law, "check_initial", None)
         if check is not None:
             check(phi0)
-        self._fast = not (
-            law.needs_context or law.n_internal or self.robust is not None or self.saturation_aware
-        )
+        self._fast = not (law.needs_context or law.n_internal or self.robust is not None or self.saturation_aware)
         # Payload-only (whole bodies adapted, gradient-type law): the cheaper exact kernels.
         self._bodies = BodyRegressor.for_parameterization(model, parameterization) if self._fast else None
-        self._ctx = LawContext(
-            s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool)
-        )
+        self._ctx = LawContext(s=np.empty(nv), tau_applied=np.empty(nv), saturated=np.zeros(nv, dtype=bool))
 
     @property
     def declaration(self) -> ControllerDeclaration:
         """Slotine–Li with its law's declaration and the active modifications."""
-        modifications = tuple(sorted(name for name, on in (("robust", self.robust is not None),
-                                                           ("saturation_aware", self.saturation_aware)) if on))
+        modifications = tuple(
+            sorted(
+                name
+                for name, on in (("robust", self.robust is not None), ("saturation_aware", self.saturation_aware))
+                if on
+            )
+        )
         settings: dict = {}
         if self.robust is not None:
             robust = self.robust
             assert robust.center is not None  # set to the initial estimates at construction
             settings.update(
-                sigma=float(robust.sigma), deadzone=float(robust.deadzone), center=robust.center.copy(),
+                sigma=float(robust.sigma),
+                deadzone=float(robust.deadzone),
+                center=robust.center.copy(),
                 lower=None if robust.lower is None else robust.lower.copy(),
                 upper=None if robust.upper is None else robust.upper.copy(),
                 physical_floor=robust.physical_floor,

@@ -121,10 +121,21 @@ class StepController:
     nv: int
     state: np.ndarray
 
-    def __init__(self, controller: Controller, trajectory, control_rate: float, *,
-                 adaptation_integrator: str = "euler", timing: bool = True):
-        if not (isinstance(control_rate, numbers.Real) and not isinstance(control_rate, (bool, np.bool_))
-                and math.isfinite(control_rate) and control_rate > 0):  # (a bool is not a rate)
+    def __init__(
+        self,
+        controller: Controller,
+        trajectory,
+        control_rate: float,
+        *,
+        adaptation_integrator: str = "euler",
+        timing: bool = True,
+    ):
+        if not (
+            isinstance(control_rate, numbers.Real)
+            and not isinstance(control_rate, (bool, np.bool_))
+            and math.isfinite(control_rate)
+            and control_rate > 0
+        ):  # (a bool is not a rate)
             raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
         nv = controller.gains.Lambda.shape[0]
         if trajectory.nv != nv:
@@ -214,13 +225,16 @@ class StepController:
         q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
         tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
         if not _all_finite(tau):
-            raise InvalidParameter(f"step(t={t!r}): the torque is not finite ({_first_bad(tau)}) for finite inputs "
-                                   "(a state or gain too large); the estimates were not changed")
+            raise InvalidParameter(
+                f"step(t={t!r}): the torque is not finite ({_first_bad(tau)}) for finite inputs "
+                "(a state or gain too large); the estimates were not changed"
+            )
         if self.state.size:
             pending = self._digital.pending
             if not _all_finite(pending):
-                raise InvalidParameter(f"step(t={t!r}): the new estimates are not finite ({_first_bad(pending)}); "
-                                       "they were not changed")
+                raise InvalidParameter(
+                    f"step(t={t!r}): the new estimates are not finite ({_first_bad(pending)}); they were not changed"
+                )
             self.state[...] = pending
         tau = tau.copy()
         if self.timing:
@@ -237,8 +251,9 @@ class StepController:
     def _checked(self, t, q, dq) -> tuple[float, np.ndarray, np.ndarray]:
         """The inputs of :meth:`step` as floats, or :class:`InvalidParameter` naming what breaks the contract."""
         kind = type(t)
-        if not (kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))) \
-                or not math.isfinite(t):
+        if not (
+            kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))
+        ) or not math.isfinite(t):
             raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
         arrays = []
         for name, value in (("q", q), ("dq", dq)):
@@ -248,14 +263,18 @@ class StepController:
                 try:
                     array = np.asarray(value, dtype=float)
                 except (TypeError, ValueError):
-                    raise InvalidParameter(f"step: {name} must be {self.nv} real numbers, got {value!r}; "
-                                           "nothing was changed") from None
+                    raise InvalidParameter(
+                        f"step: {name} must be {self.nv} real numbers, got {value!r}; nothing was changed"
+                    ) from None
             if array.shape != (self.nv,):
-                raise InvalidParameter(f"step: {name}: expected shape ({self.nv},), got {array.shape}; "
-                                       "nothing was changed")
+                raise InvalidParameter(
+                    f"step: {name}: expected shape ({self.nv},), got {array.shape}; nothing was changed"
+                )
             if not _all_finite(array):
-                raise InvalidParameter(f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
-                                       "(the estimates are as they were)")
+                raise InvalidParameter(
+                    f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
+                    "(the estimates are as they were)"
+                )
             arrays.append(array)
         return float(t), arrays[0], arrays[1]
 

@@ -95,10 +95,16 @@ class SineSum(Trajectory):
         """
         plan = self.__dict__.get("_plan")
         if plan is None:
-            terms = [(j, a, w, p) for j in range(self.nv)
-                     for a, w, p in zip(self.amplitudes[j], self.omegas[j], self.phases[j])]
-            plan = (np.array([w for _, _, w, _ in terms], float), np.array([p for *_, p in terms], float),
-                    [(j, a, a * w, a * w * w) for j, a, w, _ in terms])
+            terms = [
+                (j, a, w, p)
+                for j in range(self.nv)
+                for a, w, p in zip(self.amplitudes[j], self.omegas[j], self.phases[j])
+            ]
+            plan = (
+                np.array([w for _, _, w, _ in terms], float),
+                np.array([p for *_, p in terms], float),
+                [(j, a, a * w, a * w * w) for j, a, w, _ in terms],
+            )
             object.__setattr__(self, "_plan", plan)
         omegas, phases, terms = plan
         arg = omegas * float(t) + phases
@@ -263,8 +269,12 @@ class Fourier(Trajectory):
     def extremes(self, points: int = 2000) -> dict[str, np.ndarray]:
         """Min/max of position and max |velocity| per joint over one period (dense sampling)."""
         q, dq, ddq = self.sample(np.linspace(0.0, self.period, points, endpoint=False))
-        return {"q_min": q.min(axis=0), "q_max": q.max(axis=0), "dq_max": np.abs(dq).max(axis=0),
-                "ddq_max": np.abs(ddq).max(axis=0)}
+        return {
+            "q_min": q.min(axis=0),
+            "q_max": q.max(axis=0),
+            "dq_max": np.abs(dq).max(axis=0),
+            "ddq_max": np.abs(ddq).max(axis=0),
+        }
 
     def check_limits(self, lower, upper, velocity, joint_names: Sequence[str] | None = None) -> None:
         """Raise :class:`InvalidParameter` naming the first joint whose limits the motion leaves."""
@@ -326,8 +336,10 @@ def optimize_fourier(
     from adaptrack.model.regressor import Dynamics
 
     if harmonics < 1 or iterations < 1 or samples < 4 or not (0 < margin <= 1) or base_frequency <= 0:
-        raise InvalidParameter("optimize_fourier: harmonics >= 1, iterations >= 1, samples >= 4, 0 < margin <= 1, "
-                               "base_frequency > 0 required")
+        raise InvalidParameter(
+            "optimize_fourier: harmonics >= 1, iterations >= 1, samples >= 4, 0 < margin <= 1, "
+            "base_frequency > 0 required"
+        )
     model = robot.model
     nv = int(model.nv)
     space = ParameterSpace.for_robot(robot) if space is None else space
@@ -398,8 +410,14 @@ def optimize_fourier(
         if state["evals"] + 2 * dim > iterations:  # not enough left for another start
             break
     offsets, a, b = build(state["x"])
-    trajectory = Fourier(float(base_frequency), tuple(map(float, offsets)), tuple(map(tuple, a.tolist())),
-                         tuple(map(tuple, b.tolist())))
-    info = {"cond": float(np.exp(state["best"])), "evaluations": state["evals"],
-            "seconds": _time.perf_counter() - started, "stopped": state["stopped"], "base_rank": base.rank}
+    trajectory = Fourier(
+        float(base_frequency), tuple(map(float, offsets)), tuple(map(tuple, a.tolist())), tuple(map(tuple, b.tolist()))
+    )
+    info = {
+        "cond": float(np.exp(state["best"])),
+        "evaluations": state["evals"],
+        "seconds": _time.perf_counter() - started,
+        "stopped": state["stopped"],
+        "base_rank": base.rank,
+    }
     return trajectory, info

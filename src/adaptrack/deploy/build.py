@@ -20,8 +20,12 @@ __all__ = ["DEFINES", "build", "command"]
 
 #: Pinocchio's interface definitions (its CMake config's), as for the native bridge.
 DEFINES = (
-    "NDEBUG", "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZE=30",
-    "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+    "NDEBUG",
+    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
+    "BOOST_MPL_LIMIT_LIST_SIZE=30",
+    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
 )
 
 
@@ -41,10 +45,26 @@ def command(folder: Path, output: Path, extra: tuple[str, ...] = ()) -> list[str
 
     chain = toolchain()
     includes = [i for i in chain.includes if "python" not in Path(i).name.lower()]
-    return [chain.compiler, "-O2", "-ffp-contract=off", "-std=c++17", "-fPIC", "-w", "-shared", *extra,
-            *(f"-D{d}" for d in DEFINES), f"-I{folder / 'include'}", *(f"-I{i}" for i in includes),
-            str(folder / "src" / "adaptrack_controller.cpp"), "-o", str(output), f"-L{chain.libdir}",
-            "-lpinocchio_default", f"-Wl,-rpath,{chain.libdir}", *NO_UNDEFINED]
+    return [
+        chain.compiler,
+        "-O2",
+        "-ffp-contract=off",
+        "-std=c++17",
+        "-fPIC",
+        "-w",
+        "-shared",
+        *extra,
+        *(f"-D{d}" for d in DEFINES),
+        f"-I{folder / 'include'}",
+        *(f"-I{i}" for i in includes),
+        str(folder / "src" / "adaptrack_controller.cpp"),
+        "-o",
+        str(output),
+        f"-L{chain.libdir}",
+        "-lpinocchio_default",
+        f"-Wl,-rpath,{chain.libdir}",
+        *NO_UNDEFINED,
+    ]
 
 
 def build(folder: str | Path, *, output: str | Path | None = None, extra: tuple[str, ...] = ()) -> Path:
@@ -73,8 +93,9 @@ def build(folder: str | Path, *, output: str | Path | None = None, extra: tuple[
         done = subprocess.run(command(folder, Path(tmp), tuple(extra)), capture_output=True, text=True)
         if done.returncode != 0:
             lines = [line for line in done.stderr.splitlines() if "error" in line] or done.stderr.splitlines()[-3:]
-            raise InvalidParameter(f"{folder}: the controller library did not compile (exit {done.returncode}): "
-                                   f"{' | '.join(lines)[-400:]}")
+            raise InvalidParameter(
+                f"{folder}: the controller library did not compile (exit {done.returncode}): {' | '.join(lines)[-400:]}"
+            )
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):

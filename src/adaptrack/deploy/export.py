@@ -39,8 +39,16 @@ from adaptrack.errors import InvalidParameter
 __all__ = ["JOINT_TYPES", "export", "export_command", "export_prepared"]
 
 #: Joint types the library builds (Pinocchio's names), coded as in the data file's ``joint_types``.
-JOINT_TYPES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
-               "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
+JOINT_TYPES = {
+    "JointModelRX": 0,
+    "JointModelRY": 1,
+    "JointModelRZ": 2,
+    "JointModelPX": 3,
+    "JointModelPY": 4,
+    "JointModelPZ": 5,
+    "JointModelRevoluteUnaligned": 6,
+    "JointModelPrismaticUnaligned": 7,
+}
 PLANS = {"body": 0, "columns": 1, "basis": 2, "known": 3}
 LAWS = {"gradient": 0, "physically_consistent": 1}
 FORMS = ("slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd")
@@ -81,8 +89,10 @@ class _Models:
 
 def _write_model(w: DataWriter, name: str, model) -> None:
     if model.nq != model.nv:
-        raise InvalidParameter(f"export: model '{name}' has nq = {model.nq} != nv = {model.nv} (continuous or "
-                               "free joints): not supported by the exported library")
+        raise InvalidParameter(
+            f"export: model '{name}' has nq = {model.nq} != nv = {model.nv} (continuous or "
+            "free joints): not supported by the exported library"
+        )
     types: list[int] = []
     axes: list[float] = []
     placements: list[float] = []
@@ -91,16 +101,19 @@ def _write_model(w: DataWriter, name: str, model) -> None:
         joint = model.joints[i]
         kind = joint.shortname()
         if kind not in JOINT_TYPES:
-            raise InvalidParameter(f"export: joint '{model.names[i]}' is a {kind}; the exported library builds "
-                                   f"{', '.join(sorted(JOINT_TYPES))}")
+            raise InvalidParameter(
+                f"export: joint '{model.names[i]}' is a {kind}; the exported library builds "
+                f"{', '.join(sorted(JOINT_TYPES))}"
+            )
         types.append(JOINT_TYPES[kind])
         axes.extend(np.asarray(joint.extract().axis, float) if "Unaligned" in kind else (0.0, 0.0, 0.0))
         placement = model.jointPlacements[i]
         placements.extend([*np.asarray(placement.rotation).reshape(-1), *np.asarray(placement.translation)])
         inertia = model.inertias[i]
         Ic = np.asarray(inertia.inertia)  # about the centre of mass
-        inertias.extend([inertia.mass, *np.asarray(inertia.lever), Ic[0, 0], Ic[1, 0], Ic[1, 1], Ic[2, 0], Ic[2, 1],
-                         Ic[2, 2]])
+        inertias.extend(
+            [inertia.mass, *np.asarray(inertia.lever), Ic[0, 0], Ic[1, 0], Ic[1, 1], Ic[2, 0], Ic[2, 1], Ic[2, 2]]
+        )
     w.begin("model", name)
     w.integers("nv", model.nv)
     w.integers("parents", [model.parents[i] for i in range(1, model.njoints)])
@@ -123,8 +136,11 @@ def _write_trajectory(w: DataWriter, trajectory) -> str:
     from adaptrack.control.trajectories import Fourier, Setpoint, SineSum
 
     if isinstance(trajectory, SineSum):
-        terms = [(j, a, w_, p) for j in range(trajectory.nv)
-                 for a, w_, p in zip(trajectory.amplitudes[j], trajectory.omegas[j], trajectory.phases[j])]
+        terms = [
+            (j, a, w_, p)
+            for j in range(trajectory.nv)
+            for a, w_, p in zip(trajectory.amplitudes[j], trajectory.omegas[j], trajectory.phases[j])
+        ]
         w.word("trajectory", "sines")
         w.numbers("offsets", trajectory.offsets)
         w.integers("term_joint", [j for j, *_ in terms])
@@ -154,14 +170,18 @@ def _slotine_li(w: DataWriter, controller, models: _Models) -> dict:
     law = controller.law
     declared = controller.declaration
     if "robust" in declared.modifications:
-        raise Refused("controller.adaptation.robust", f"export: controller '{controller.name}' has robust "
-                               "modifications; the exported "
-                               "library runs the gradient and physically consistent laws (optionally saturation "
-                               "aware)")
+        raise Refused(
+            "controller.adaptation.robust",
+            f"export: controller '{controller.name}' has robust "
+            "modifications; the exported "
+            "library runs the gradient and physically consistent laws (optionally saturation "
+            "aware)",
+        )
     if declared.law.form not in LAWS:
-        raise Refused("controller.adaptation.law", f"law '{law.name}' of controller '{controller.name}' is not "
-                               "exported "
-                               f"(exported: {', '.join(LAWS)})")
+        raise Refused(
+            "controller.adaptation.law",
+            f"law '{law.name}' of controller '{controller.name}' is not exported (exported: {', '.join(LAWS)})",
+        )
     param = controller.parameterization
     space = param.space
     dyn = controller.dynamics
@@ -250,9 +270,12 @@ def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
         rate, source = 1.0 / sim.dt, "1/dt of the continuous scenario"
         integrator = "euler"
     if integrator != "euler":
-        raise Refused("simulation.adaptation_integrator", "the exported library integrates the estimates by explicit "
-                               "Euler over a sample "
-                               f"(adaptation_integrator: euler); the scenario asks for {integrator!r}")
+        raise Refused(
+            "simulation.adaptation_integrator",
+            "the exported library integrates the estimates by explicit "
+            "Euler over a sample "
+            f"(adaptation_integrator: euler); the scenario asks for {integrator!r}",
+        )
     robot = prepared.robot
     w = DataWriter()
     w.comment(f"adaptrack export of {prepared.file.path.name} ({prepared.file.name}); docs/deploy.md lists the keys")
@@ -276,8 +299,10 @@ def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
     for controller in prepared.controllers:
         form = controller.declaration.form
         if form not in FORMS:
-            raise Refused("controller.type", f"controller '{controller.name}' ({form}) is not exported "
-                                   f"(exported: {', '.join(FORMS)})")
+            raise Refused(
+                "controller.type",
+                f"controller '{controller.name}' ({form}) is not exported (exported: {', '.join(FORMS)})",
+            )
         body.begin("controller", controller.name)
         body.word("form", form)
         body.numbers("lambda", controller.gains.Lambda)
@@ -301,10 +326,16 @@ def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
         _write_model(w, f"m{i}", model)
     w.lines.extend(body.lines)
     manifest = {
-        "format": "adaptrack-controller 1", "scenario": str(prepared.file.path), "robot": robot.name,
-        "nv": robot.nv, "joints": [robot.model.names[i] for i in range(1, robot.model.njoints)],
-        "rate": rate, "trajectory": trajectory, "controllers": described,
-        "library": "build/libadaptrack_controller.so", "data": "controller.dat",
+        "format": "adaptrack-controller 1",
+        "scenario": str(prepared.file.path),
+        "robot": robot.name,
+        "nv": robot.nv,
+        "joints": [robot.model.names[i] for i in range(1, robot.model.njoints)],
+        "rate": rate,
+        "trajectory": trajectory,
+        "controllers": described,
+        "library": "build/libadaptrack_controller.so",
+        "data": "controller.dat",
     }
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
@@ -314,8 +345,13 @@ def _export_prepared(prepared, out: Path, overwrite: bool) -> Path:
         (staging / "src").mkdir()
         for header in ("controller.hpp", "pinocchio_calls.hpp"):
             shutil.copyfile(CPP_INCLUDE / header, staging / "include" / "adaptrack" / header)
-        for name, where in (("adaptrack_controller.h", "include"), ("adaptrack_controller.hpp", "include"),
-                            ("adaptrack_controller.cpp", "src"), ("CMakeLists.txt", "."), ("Makefile", ".")):
+        for name, where in (
+            ("adaptrack_controller.h", "include"),
+            ("adaptrack_controller.hpp", "include"),
+            ("adaptrack_controller.cpp", "src"),
+            ("CMakeLists.txt", "."),
+            ("Makefile", "."),
+        ):
             shutil.copyfile(TEMPLATES / name, staging / where / name)
         shutil.copyfile(robot.urdf_path, staging / "robot.urdf")
         (staging / "controller.dat").write_text(w.text())
@@ -344,7 +380,6 @@ def export(scenario: str | Path, out: str | Path, overrides=()) -> Path:
     return export_prepared(prepared, out)
 
 
-
 def export_command(prepared, out: str | Path, build: bool = False) -> list[str]:
     """What ``adaptrack export`` does after loading the scenario: write (and build); the lines to print."""
     from adaptrack.deploy.build import build as compile_package
@@ -354,6 +389,7 @@ def export_command(prepared, out: str | Path, build: bool = False) -> list[str]:
     if build:
         lines.append(f"built {compile_package(folder)}")
     else:
-        lines.append(f"build it: make -C {folder}  (or cmake -S {folder} -B {folder}/build && cmake --build "
-                     f"{folder}/build)")
+        lines.append(
+            f"build it: make -C {folder}  (or cmake -S {folder} -B {folder}/build && cmake --build {folder}/build)"
+        )
     return lines

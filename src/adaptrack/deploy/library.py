@@ -25,8 +25,14 @@ __all__ = ["DeployedController", "STATUS", "load", "status_names"]
 
 #: The status flags of ``adaptrack_controller.h`` by name.
 STATUS = {
-    "first_call": 0x1, "effort_clamped": 0x2, "rate_limited": 0x4, "first_zero": 0x8,
-    "nonfinite_input": 0x100, "out_of_range": 0x200, "nonfinite_torque": 0x400, "no_trajectory": 0x800,
+    "first_call": 0x1,
+    "effort_clamped": 0x2,
+    "rate_limited": 0x4,
+    "first_zero": 0x8,
+    "nonfinite_input": 0x100,
+    "out_of_range": 0x200,
+    "nonfinite_torque": 0x400,
+    "no_trajectory": 0x800,
     "bad_argument": 0x1000,
 }
 ERROR = 0x100
@@ -115,19 +121,26 @@ class DeployedController:
         """:meth:`step` with the desired motion given (``adaptrack_step_desired``); a new array."""
         self._q[...], self._dq[...] = q, dq
         self._qd[...], self._dqd[...], self._ddqd[...] = q_d, dq_d, ddq_d
-        self.status = self._lib.adaptrack_step_desired(self._handle, float(t), self._pq, self._pdq, self._pqd,
-                                                       self._pdqd, self._pddqd, self._ptau)
+        self.status = self._lib.adaptrack_step_desired(
+            self._handle, float(t), self._pq, self._pdq, self._pqd, self._pdqd, self._pddqd, self._ptau
+        )
         return self._tau.copy()
 
     def reset(self) -> None:
         """Back to the initial estimates; the next step is a first call."""
         self._lib.adaptrack_reset(self._handle)
 
-    def set_safety(self, clamp_effort: bool = False, torque_rate_limit: float = 0.0, first_command_zero: bool = False,
-                   safe_last: bool = False) -> None:
+    def set_safety(
+        self,
+        clamp_effort: bool = False,
+        torque_rate_limit: float = 0.0,
+        first_command_zero: bool = False,
+        safe_last: bool = False,
+    ) -> None:
         """The run-time safety options (``adaptrack_set_safety``; docs/deploy.md)."""
-        self._lib.adaptrack_set_safety(self._handle, int(clamp_effort), float(torque_rate_limit),
-                                       int(first_command_zero), int(safe_last))
+        self._lib.adaptrack_set_safety(
+            self._handle, int(clamp_effort), float(torque_rate_limit), int(first_command_zero), int(safe_last)
+        )
 
     @property
     def estimates(self) -> np.ndarray:

@@ -51,10 +51,18 @@ def write_plant(sim, folder: str | Path) -> Path:
         mujoco.mj_saveModel(model, str(folder / f"phase_{i}.mjb"))
     problem = sim.problem()
     rows = {
-        "nv": [len(problem.q0)], "dt": [sim.dt], "substeps": [int(round(sim.dt / plant.settings.timestep))],
-        "control_steps": [sim.control_steps], "samples": [problem.n_samples], "q0": problem.q0, "dq0": problem.dq0,
-        "qpos_index": plant.qpos_index, "dof_index": plant.dof_index, "actuator_index": plant.actuator_index,
-        "phase_steps": list(sim.plant.phase_steps) or [0], "torque_limits": plant.torque_limits,
+        "nv": [len(problem.q0)],
+        "dt": [sim.dt],
+        "substeps": [int(round(sim.dt / plant.settings.timestep))],
+        "control_steps": [sim.control_steps],
+        "samples": [problem.n_samples],
+        "q0": problem.q0,
+        "dq0": problem.dq0,
+        "qpos_index": plant.qpos_index,
+        "dof_index": plant.dof_index,
+        "actuator_index": plant.actuator_index,
+        "phase_steps": list(sim.plant.phase_steps) or [0],
+        "torque_limits": plant.torque_limits,
     }
     lines = ["adaptrack-mujoco-plant 1"]
     for key, values in rows.items():
@@ -73,9 +81,21 @@ def build_loop(source: str | Path, package: str | Path, output: str | Path, libr
     include, libmujoco = mujoco_library()
     chain = toolchain()
     output = Path(output)
-    command = [chain.compiler, "-O2", "-std=c++17", f"-I{package / 'include'}", f"-I{include}", str(source), "-o",
-               str(output), str(library), str(libmujoco), f"-Wl,-rpath,{library.parent}",
-               f"-Wl,-rpath,{libmujoco.parent}", f"-Wl,-rpath,{chain.libdir}"]
+    command = [
+        chain.compiler,
+        "-O2",
+        "-std=c++17",
+        f"-I{package / 'include'}",
+        f"-I{include}",
+        str(source),
+        "-o",
+        str(output),
+        str(library),
+        str(libmujoco),
+        f"-Wl,-rpath,{library.parent}",
+        f"-Wl,-rpath,{libmujoco.parent}",
+        f"-Wl,-rpath,{chain.libdir}",
+    ]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         raise InvalidParameter(f"{source}: did not compile: {done.stderr[-400:]}")

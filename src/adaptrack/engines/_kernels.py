@@ -91,6 +91,7 @@ def reference(ws, q, dq, q_d, dq_d, ddq_d):
         ws[v1 + i] = (dq[i] + quarter) * INV_SQRT2
         ws[v2 + i] = dq[i] - quarter
 
+
 @njit
 def rate_and_feedback(ws, tau, rate):
     """tau -= K_D s; rate = -Gamma P^T g with g = Y^T s in ws[O_G] (full-space layout)."""
@@ -125,6 +126,7 @@ def rate_and_feedback(ws, tau, rate):
             for b in range(p):
                 acc += ws[gam + a * p + b] * projected[b]
             rate[a] = -acc
+
 
 @njit
 def terms_regressor(ws, y1, y2, phi, tau, rate):
@@ -173,6 +175,7 @@ def terms_regressor(ws, y1, y2, phi, tau, rate):
         tau[i] = acc
     rate_and_feedback(ws, tau, rate)
 
+
 @njit
 def terms_body(ws, t1, a1, t2, a2, jac, phi, tau, rate):
     """The same for one adapted body: Y_p = J^T (2 A1 - A2), known part 2 t1 - t2 + B_k dq."""
@@ -205,6 +208,7 @@ def terms_body(ws, t1, a1, t2, a2, jac, phi, tau, rate):
         tau[i] = acc + (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i]
     rate_and_feedback(ws, tau, rate)
 
+
 @njit
 def terms_known(ws, t1, t2, tau):
     """Computed torque on the fixed model: tau = 2 t1 - t2 + B dq - K_D s (two polarized RNEAs)."""
@@ -213,6 +217,7 @@ def terms_known(ws, t1, t2, tau):
     for i in range(n):
         tau[i] = (2.0 * t1[i] - t2[i]) + ws[bkn + i] * ws[dqm + i]
     rate_and_feedback(ws, tau, tau[:0])  # (nothing adapted: only the feedback)
+
 
 @njit
 def plant_effort(ws, dq, tau):
@@ -226,7 +231,9 @@ def plant_effort(ws, dq, tau):
             friction += ws[fcpl + i] * math.tanh(dq[i] / eps)
         ws[eff + i] = tau[i] - friction
 
+
 # -- RK4 stage entries (the simulation loop) ----------------------------------------------------
+
 
 @njit
 def rk4_pre(ws, table, ddq, k, stage):
@@ -246,8 +253,10 @@ def rk4_pre(ws, table, ddq, k, stage):
         for i in range(m):
             ws[xs + i] = ws[x + i] + ws[prev + i] * h
         row = 2 * k + 1 if stage < 3 else 2 * k + 2
-    reference(ws, ws[xs : xs + n], ws[xs + n : xs + 2 * n], table[row, :n], table[row, n : 2 * n],
-              table[row, 2 * n : 3 * n])
+    reference(
+        ws, ws[xs : xs + n], ws[xs + n : xs + 2 * n], table[row, :n], table[row, n : 2 * n], table[row, 2 * n : 3 * n]
+    )
+
 
 @njit
 def _post(ws, stage):
@@ -262,6 +271,7 @@ def _post(ws, stage):
             ws[t0 + i] = ws[tau + i]
     plant_effort(ws, ws[xs + n : xs + 2 * n], ws[tau : tau + n])
 
+
 @njit
 def rk4_post_regressor(ws, y1, y2, stage):
     n, p = int(ws[H_NV]), int(ws[H_P])
@@ -269,6 +279,7 @@ def rk4_post_regressor(ws, y1, y2, stage):
     xs, kc, tau = int(ws[O_XS]), int(ws[O_K]) + stage * m, int(ws[O_TAU])
     terms_regressor(ws, y1, y2, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
     _post(ws, stage)
+
 
 @njit
 def rk4_post_body(ws, t1, a1, t2, a2, jac, stage):
@@ -278,11 +289,13 @@ def rk4_post_body(ws, t1, a1, t2, a2, jac, stage):
     terms_body(ws, t1, a1, t2, a2, jac, ws[xs + 2 * n : xs + m], ws[tau : tau + n], ws[kc + 2 * n : kc + m])
     _post(ws, stage)
 
+
 @njit
 def rk4_post_known(ws, t1, t2, stage):
     n, tau = int(ws[H_NV]), int(ws[O_TAU])
     terms_known(ws, t1, t2, ws[tau : tau + n])
     _post(ws, stage)
+
 
 @njit
 def rk4_step(ws, table, ddq, states, torques, k):
@@ -317,7 +330,9 @@ def rk4_step(ws, table, ddq, states, torques, k):
         rk4_pre(ws, table, ddq, k, 0)
     return finite
 
+
 # -- sampled (digital) control entries: ZOH torque, Euler adaptation over the period ---------------
+
 
 @njit
 def plant_pre(ws, ddq, stage):
@@ -340,6 +355,7 @@ def plant_pre(ws, ddq, stage):
         ws[kc + i] = ws[xs + n + i]
     tapp = int(ws[O_TAPP])
     plant_effort(ws, ws[xs + n : xs + 2 * n], ws[tapp : tapp + n])
+
 
 @njit
 def sampled_step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k, control):
@@ -385,11 +401,18 @@ def sampled_step(ws, table, ddq, states, torques, commands, noise_q, noise_dq, k
         for j in range(n):
             ws[mq + j] = ws[x + j] + (noise_q[i, j] if noise_q.shape[0] else 0.0)
             ws[mdq + j] = ws[x + n + j] + (noise_dq[i, j] if noise_dq.shape[0] else 0.0)
-        reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[2 * k, :n], table[2 * k, n : 2 * n],
-                  table[2 * k, 2 * n : 3 * n])
+        reference(
+            ws,
+            ws[mq : mq + n],
+            ws[mdq : mdq + n],
+            table[2 * k, :n],
+            table[2 * k, n : 2 * n],
+            table[2 * k, 2 * n : 3 * n],
+        )
     else:
         plant_pre(ws, ddq, 0)
     return ok
+
 
 @njit
 def _sampled_close(ws, noise_tau, i):
@@ -413,12 +436,14 @@ def _sampled_close(ws, noise_tau, i):
         ws[tapp + j] = value
     plant_pre(ws, ws[tapp : tapp + n], 0)  # (ddq is not read at stage 0)
 
+
 @njit
 def sampled_regressor(ws, y1, y2, noise_tau, i):
     n, p = int(ws[H_NV]), int(ws[H_P])
     x, tau, rate = int(ws[O_X]), int(ws[O_TAU]), int(ws[O_RATE])
     terms_regressor(ws, y1, y2, ws[x + 2 * n : x + 2 * n + p], ws[tau : tau + n], ws[rate : rate + p])
     _sampled_close(ws, noise_tau, i)
+
 
 @njit
 def sampled_body(ws, t1, a1, t2, a2, jac, noise_tau, i):
@@ -427,7 +452,9 @@ def sampled_body(ws, t1, a1, t2, a2, jac, noise_tau, i):
     terms_body(ws, t1, a1, t2, a2, jac, ws[x + 2 * n : x + 2 * n + p], ws[tau : tau + n], ws[rate : rate + p])
     _sampled_close(ws, noise_tau, i)
 
+
 # -- the 1-DOF closed form (the numba engine's scalar plan) --------------------------------------------
+
 
 @njit
 def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, start, stop):
@@ -451,8 +478,13 @@ def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, s
     for k in range(start, stop):
         while phase + 1 < switches.size and k >= switches[phase + 1]:
             phase += 1
-        inv_m, damping, gc, gs, g0 = (plants[phase, 0], plants[phase, 1], plants[phase, 2], plants[phase, 3],
-                                      plants[phase, 4])
+        inv_m, damping, gc, gs, g0 = (
+            plants[phase, 0],
+            plants[phase, 1],
+            plants[phase, 2],
+            plants[phase, 3],
+            plants[phase, 4],
+        )
         for stage in range(4):
             if stage == 0:
                 for i in range(2 + p):
@@ -488,6 +520,7 @@ def scalar_rk4(x, rows, known, plants, switches, gains, desired, states, taus, s
         if not finite:
             return k
     return -1
+
 
 KERNELS = {
     "scalar_rk4": scalar_rk4,

@@ -158,8 +158,14 @@ def composite_rate(ws, lw, state, rate):
     q1 = p + 1
     ypf, ybf, tauf, gain = p, p + n * q1, p + 2 * n * q1, p + 2 * n * q1 + n
     lf = lw[L_LF]
-    baug, ypm, ybm, ypa, yba, w = (int(lw[Q_BAUG]), int(lw[Q_YPM]), int(lw[Q_YBM]), int(lw[Q_YPA]),
-                                   int(lw[Q_YBA]), int(lw[Q_W]))
+    baug, ypm, ybm, ypa, yba, w = (
+        int(lw[Q_BAUG]),
+        int(lw[Q_YPM]),
+        int(lw[Q_YBM]),
+        int(lw[Q_YPA]),
+        int(lw[Q_YBA]),
+        int(lw[Q_W]),
+    )
     eps, weight, psym, pw, g = int(lw[Q_EPS]), int(lw[Q_R]), int(lw[Q_PSYM]), int(lw[Q_PW]), int(lw[Q_G])
     yp, sl, tlaw, dqm = int(lw[Q_YP]), int(lw[Q_SL]), int(lw[Q_TLAW]), int(ws[O_DQ])
     viscous = f > nin

@@ -301,8 +301,7 @@ def general_pre(ws, lw, table, ddq, noise_q, noise_dq, k, stage):
     for j in range(n):
         ws[mq + j] = ws[xs + j] + noise_q[k, j] if noise_q.shape[0] else ws[xs + j]
         ws[mdq + j] = ws[xs + n + j] + noise_dq[k, j] if noise_dq.shape[0] else ws[xs + n + j]
-    reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[row, :n], table[row, n : 2 * n],
-              table[row, 2 * n : 3 * n])
+    reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[row, :n], table[row, n : 2 * n], table[row, 2 * n : 3 * n])
 
 
 @njit
@@ -437,8 +436,14 @@ def general_sampled_step(ws, lw, table, ddq, states, torques, commands, noise_q,
         for j in range(n):
             ws[mq + j] = ws[x + j] + (noise_q[i, j] if noise_q.shape[0] else 0.0)
             ws[mdq + j] = ws[x + n + j] + (noise_dq[i, j] if noise_dq.shape[0] else 0.0)
-        reference(ws, ws[mq : mq + n], ws[mdq : mdq + n], table[2 * k, :n], table[2 * k, n : 2 * n],
-                  table[2 * k, 2 * n : 3 * n])
+        reference(
+            ws,
+            ws[mq : mq + n],
+            ws[mdq : mdq + n],
+            table[2 * k, :n],
+            table[2 * k, n : 2 * n],
+            table[2 * k, 2 * n : 3 * n],
+        )
     else:
         plant_pre(ws, ddq, 0)
     return ok

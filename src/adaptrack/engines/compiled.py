@@ -171,8 +171,22 @@ def chunk_plan(steps: int, size: int, control_steps: int = 1):
         base += size
 
 
-def sampled_python_loop(step, control, plant_pre, plant_args, desired, states, torques, commands, noise_q, noise_dq,
-                        phases, control_steps, progress, chunk) -> int:
+def sampled_python_loop(
+    step,
+    control,
+    plant_pre,
+    plant_args,
+    desired,
+    states,
+    torques,
+    commands,
+    noise_q,
+    noise_dq,
+    phases,
+    control_steps,
+    progress,
+    chunk,
+) -> int:
     """The sampled loop driven from Python (``numba`` engine), shared by both workspaces' ``run_sampled``.
 
     ``step(table, ddq, states, torques, commands, noise_q, noise_dq, k, sample)`` (closes step
@@ -288,13 +302,29 @@ class CompiledGradient:
             plan, selection = PLAN_COLUMNS, p
         else:
             plan, selection = PLAN_BASIS, space.size * p
-        layout = Layout(nv, p, space.size, space.n_inertial, selection, p * p if gamma_full else p,
-                        controller.declaration.law.internal_states)
-        ws = _workspace(layout, controller.gains, {
-            H_NV: nv, H_P: p, H_F: space.size, H_NIN: space.n_inertial, H_PLAN: plan,
-            H_GAMMA_FULL: int(gamma_full), H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
-            H_ARMATURE: int(space.armature),
-        })
+        layout = Layout(
+            nv,
+            p,
+            space.size,
+            space.n_inertial,
+            selection,
+            p * p if gamma_full else p,
+            controller.declaration.law.internal_states,
+        )
+        ws = _workspace(
+            layout,
+            controller.gains,
+            {
+                H_NV: nv,
+                H_P: p,
+                H_F: space.size,
+                H_NIN: space.n_inertial,
+                H_PLAN: plan,
+                H_GAMMA_FULL: int(gamma_full),
+                H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
+                H_ARMATURE: int(space.armature),
+            },
+        )
         layout.view(ws, O_GAM)[:] = gamma.reshape(-1) if gamma_full else -np.diag(gamma)
         layout.view(ws, O_KNOWN)[:] = param.known
         if plan == PLAN_COLUMNS:
@@ -432,8 +462,20 @@ class CompiledGradient:
             return n - 2
         return -1
 
-    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
-                    bridge=None, chunk=4096) -> int:
+    def run_sampled(
+        self,
+        x0,
+        desired,
+        states,
+        torques,
+        commands,
+        phases,
+        control_steps,
+        noise,
+        progress=None,
+        bridge=None,
+        chunk=4096,
+    ) -> int:
         """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
 
         Args:
@@ -453,8 +495,18 @@ class CompiledGradient:
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         self.x[:] = x0
         if bridge is not None:
-            return self._run_native(bridge, "sampled", desired, states, torques, phases, progress,
-                                    (commands, noise_q, noise_dq, noise_tau), control_steps, chunk)
+            return self._run_native(
+                bridge,
+                "sampled",
+                desired,
+                states,
+                torques,
+                phases,
+                progress,
+                (commands, noise_q, noise_dq, noise_tau),
+                control_steps,
+                chunk,
+            )
         kernels_ = self._k
         step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
         ws = self.ws
@@ -478,14 +530,30 @@ class CompiledGradient:
                 t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
                 t2 = rnea(model, data, mq, v2, a)
                 close(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, mq, j), noise_tau, i)
+
         plant = (self.stage_q, self.stage_dq, self.effort)
-        return sampled_python_loop(partial(step, ws), control, partial(plant_pre, ws), plant, desired, states,
-                                   torques, commands, noise_q, noise_dq, phases, control_steps, progress, chunk)
+        return sampled_python_loop(
+            partial(step, ws),
+            control,
+            partial(plant_pre, ws),
+            plant,
+            desired,
+            states,
+            torques,
+            commands,
+            noise_q,
+            noise_dq,
+            phases,
+            control_steps,
+            progress,
+            chunk,
+        )
 
     # -- the same loops with no Python inside (adaptrack.engines.native) --------------------------------------
 
-    def _run_native(self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1,
-                    chunk=4096) -> int:
+    def _run_native(
+        self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1, chunk=4096
+    ) -> int:
         """``run_rk4`` / ``run_sampled`` as the bridge's C++ loops, one call per chunk (``_native.cpp``).
 
         Each chunk of :func:`chunk_plan` is one call of the loop on views from row ``base``
@@ -499,17 +567,44 @@ class CompiledGradient:
         joint = -1 if self.joint is None else int(self.joint)
         ddq = np.zeros(self.nv)
         if kind == "rk4":
+
             def loop(table, base, start, stop):
-                return bridge.rk4(self.ws, table, states[base:], torques[base:], robot, plants, switches - base,
-                                  joint, ddq, start, stop)
+                return bridge.rk4(
+                    self.ws,
+                    table,
+                    states[base:],
+                    torques[base:],
+                    robot,
+                    plants,
+                    switches - base,
+                    joint,
+                    ddq,
+                    start,
+                    stop,
+                )
         else:
             commands, noise_q, noise_dq, noise_tau = sampled
 
             def loop(table, base, start, stop):
                 i0 = base // control_steps
                 noise = (noise_q[i0:], noise_dq[i0:], noise_tau[i0:])
-                return bridge.sampled(self.ws, table, states[base:], torques[base:], commands[base:], noise, robot,
-                                      plants, switches - base, joint, control_steps, ddq, start, stop)
+                return bridge.sampled(
+                    self.ws,
+                    table,
+                    states[base:],
+                    torques[base:],
+                    commands[base:],
+                    noise,
+                    robot,
+                    plants,
+                    switches - base,
+                    joint,
+                    control_steps,
+                    ddq,
+                    start,
+                    stop,
+                )
+
         n = states.shape[0]
         if progress is not None:  # about 50 reports over the run
             chunk = min(chunk, max(control_steps, (n - 1) // 50))

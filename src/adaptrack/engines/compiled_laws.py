@@ -142,9 +142,15 @@ class GeneralLoop:
         constants = law.constants
         n_bodies = len(constants.get("body_index", ()))
         n_viscous = len(constants.get("viscous_index", ()))
-        layout = LawLayout(nv, p, workspace.layout.sizes[O_KNOWN], n_bodies, n_viscous,
-                           10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
-                           law.internal_states)
+        layout = LawLayout(
+            nv,
+            p,
+            workspace.layout.sizes[O_KNOWN],
+            n_bodies,
+            n_viscous,
+            10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
+            law.internal_states,
+        )
         lw = np.zeros(layout.size)
         for slot, offset in layout.offsets.items():
             lw[slot] = offset
@@ -211,8 +217,9 @@ class GeneralLoop:
             wl.view(ws, O_LIM)[:] = limits
         ws[H_BOUND] = np.inf if bound is None else bound
 
-    def run_rk4(self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096,
-                bridge=None) -> int:
+    def run_rk4(
+        self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096, bridge=None
+    ) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``, ``commands``.
 
         Args:
@@ -236,8 +243,9 @@ class GeneralLoop:
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
         if bridge is not None:
-            return self._run_native(bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau),
-                                    0, progress, chunk)
+            return self._run_native(
+                bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau), 0, progress, chunk
+            )
         kernels_ = self._k
         pre, step = kernels_["general_pre"], kernels_["general_step"]
         q, dq, v1, v2, a, effort = w.stage_q, w.stage_dq, w.v1, w.v2, w.ddq_r, w.effort
@@ -307,8 +315,20 @@ class GeneralLoop:
             return n - 2
         return -1
 
-    def run_sampled(self, x0, desired, states, torques, commands, phases, control_steps, noise, progress=None,
-                    chunk=4096, bridge=None) -> int:
+    def run_sampled(
+        self,
+        x0,
+        desired,
+        states,
+        torques,
+        commands,
+        phases,
+        control_steps,
+        noise,
+        progress=None,
+        chunk=4096,
+        bridge=None,
+    ) -> int:
         """The sampled loop: the law every ``control_steps`` steps (ZOH torque, Euler over the period), plant RK4.
 
         The arithmetic of the reference's sampled loop (:func:`~adaptrack.engines.reference.sampled_loop`
@@ -330,8 +350,18 @@ class GeneralLoop:
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
         if bridge is not None:
-            return self._run_native(bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau),
-                                    control_steps, progress, chunk)
+            return self._run_native(
+                bridge,
+                desired,
+                states,
+                torques,
+                commands,
+                phases,
+                (noise_q, noise_dq, noise_tau),
+                control_steps,
+                progress,
+                chunk,
+            )
         kernels_ = self._k
         step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
         q, dq, effort = w.stage_q, w.stage_dq, w.effort
@@ -363,12 +393,26 @@ class GeneralLoop:
                     momentum()
                 close(ws, lw, t1, a1, t2, a2, jm, noise_tau, i)
 
-        return sampled_python_loop(partial(step, ws, lw), control, partial(plant_pre, ws), (q, dq, effort), desired,
-                                   states, torques, commands, noise_q, noise_dq, phases, control_steps, progress,
-                                   chunk)
+        return sampled_python_loop(
+            partial(step, ws, lw),
+            control,
+            partial(plant_pre, ws),
+            (q, dq, effort),
+            desired,
+            states,
+            torques,
+            commands,
+            noise_q,
+            noise_dq,
+            phases,
+            control_steps,
+            progress,
+            chunk,
+        )
 
-    def _run_native(self, bridge, desired, states, torques, commands, phases, noise, control_steps, progress,
-                    chunk) -> int:
+    def _run_native(
+        self, bridge, desired, states, torques, commands, phases, noise, control_steps, progress, chunk
+    ) -> int:
         """``run_rk4`` (``control_steps`` 0) / ``run_sampled`` as the bridge's C++ loop, one call per chunk.
 
         Each chunk of :func:`~adaptrack.engines.compiled.chunk_plan` is one call on views from row
@@ -389,9 +433,24 @@ class GeneralLoop:
 
         def loop(table, base, start, stop):
             i0 = base // per
-            return bridge.general(w.ws, self.lw, table, states[base:], torques[base:], commands[base:],
-                                  tuple(a[i0:] for a in noise), robot, plants, switches - base, joint, momentum,
-                                  control_steps, ddq, start, stop)
+            return bridge.general(
+                w.ws,
+                self.lw,
+                table,
+                states[base:],
+                torques[base:],
+                commands[base:],
+                tuple(a[i0:] for a in noise),
+                robot,
+                plants,
+                switches - base,
+                joint,
+                momentum,
+                control_steps,
+                ddq,
+                start,
+                stop,
+            )
 
         n = states.shape[0]
         if progress is not None:  # about 50 reports over the run

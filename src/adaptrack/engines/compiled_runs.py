@@ -42,9 +42,19 @@ from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
 from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["CompiledEngineFailed", "compiled_refusal", "compiled_unavailable", "foreign_cache_entry", "general_refusal",
-           "guarded", "plan_name", "run_compiled_continuous", "run_compiled_general", "run_compiled_general_sampled",
-           "run_compiled_sampled"]
+__all__ = [
+    "CompiledEngineFailed",
+    "compiled_refusal",
+    "compiled_unavailable",
+    "foreign_cache_entry",
+    "general_refusal",
+    "guarded",
+    "plan_name",
+    "run_compiled_continuous",
+    "run_compiled_general",
+    "run_compiled_general_sampled",
+    "run_compiled_sampled",
+]
 
 _BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
 
@@ -124,8 +134,10 @@ def guarded(run, *args):
 
 def _mark_broken(reason: str) -> None:
     folder = Path(__file__).resolve().parents[1] / "__pycache__"
-    _BROKEN.append(f"Numba's cache of the compiled kernels did not load ({reason}); "
-                   f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR")
+    _BROKEN.append(
+        f"Numba's cache of the compiled kernels did not load ({reason}); "
+        f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR"
+    )
 
 
 def compiled_refusal(problem: Problem) -> str | None:
@@ -200,8 +212,9 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     states = np.empty((n, x0.size))
     torques = np.empty((n, nv))
     states[0] = x0
-    bad = workspace.run_rk4(x0, _desired(problem, True), states, torques, _phases(problem), progress, bridge,
-                            CHUNK_STEPS)
+    bad = workspace.run_rk4(
+        x0, _desired(problem, True), states, torques, _phases(problem), progress, bridge, CHUNK_STEPS
+    )
     if bad >= 0:
         return LoopOutcome(states, torques, None, Divergence(bad, states[bad + 1].copy(), torques[bad].copy()))
     x = states[-1]
@@ -235,8 +248,19 @@ def _sampled_start(problem: Problem):
 def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome:
     """The sampled loop (ZOH, Euler adaptation) on the workspace; the reference sampled loop's arithmetic."""
     workspace, x0, states, torques, commands = _sampled_start(problem)
-    bad = workspace.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),
-                                problem.control_steps, problem.noise, progress, bridge, CHUNK_STEPS)
+    bad = workspace.run_sampled(
+        x0,
+        _desired(problem, False),
+        states,
+        torques,
+        commands,
+        _phases(problem),
+        problem.control_steps,
+        problem.noise,
+        progress,
+        bridge,
+        CHUNK_STEPS,
+    )
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
@@ -257,12 +281,23 @@ def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOu
     x0 = problem.initial_state()
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
     states[0] = x0
-    bad = loop.run_rk4(x0, _desired(problem, True), states, torques, commands, _phases(problem), problem.noise,
-                       progress, CHUNK_STEPS, bridge=bridge)
+    bad = loop.run_rk4(
+        x0,
+        _desired(problem, True),
+        states,
+        torques,
+        commands,
+        _phases(problem),
+        problem.noise,
+        progress,
+        CHUNK_STEPS,
+        bridge=bridge,
+    )
     logged = None if problem.ideal else commands
     if bad >= 0:
-        return LoopOutcome(states, torques, logged,
-                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
+        return LoopOutcome(
+            states, torques, logged, Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound)
+        )
     last, x = n - 1, states[-1]
     noise_q, noise_dq, noise_tau = problem.noise
     mq = x[:nv] + noise_q[last] if noise_q is not None else x[:nv]
@@ -288,8 +323,19 @@ def run_compiled_general_sampled(problem: Problem, progress=None, bridge=None) -
     """
     workspace, x0, states, torques, commands = _sampled_start(problem)
     loop = general_loop_for(problem.controller, workspace)
-    bad = loop.run_sampled(x0, _desired(problem, False), states, torques, commands, _phases(problem),
-                           problem.control_steps, problem.noise, progress, CHUNK_STEPS, bridge=bridge)
+    bad = loop.run_sampled(
+        x0,
+        _desired(problem, False),
+        states,
+        torques,
+        commands,
+        _phases(problem),
+        problem.control_steps,
+        problem.noise,
+        progress,
+        CHUNK_STEPS,
+        bridge=bridge,
+    )
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
@@ -302,8 +348,9 @@ def _sampled_outcome(problem: Problem, bad: int, states, torques, commands, prog
     nv, n, m = problem.nv, problem.n_samples, problem.control_steps
     noise, limits, controller = problem.noise, problem.torque_limits, problem.controller
     if bad >= 0:
-        return LoopOutcome(states, torques, commands,
-                           Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound))
+        return LoopOutcome(
+            states, torques, commands, Divergence(bad, states[bad + 1].copy(), commands[bad].copy(), problem.bound)
+        )
     last = n - 1
     x = states[-1]
     if last % m == 0:  # the last sample is a control instant: the torque there

@@ -60,7 +60,8 @@ class MujocoOptions(Strict):
     damping: Vector | None = Field(None, description="mujoco: joint damping [N m s/rad] per joint (default the URDF's)")
     frictionloss: Vector | None = Field(None, description="mujoco: dry joint friction [N m] per joint (default none)")
     ctrlrange: Flag | None = Field(
-        None, description="mujoco: clip the motors at the URDF effort limits (default: as plant.saturation, off)")
+        None, description="mujoco: clip the motors at the URDF effort limits (default: as plant.saturation, off)"
+    )
     contacts: Flag | None = Field(None, description="mujoco: keep MuJoCo's contact solver on (default false)")
 
     _check_finite = field_validator("timestep", "damping", "frictionloss", mode="before")(finite)
@@ -85,8 +86,11 @@ def _plant_keywords(request: PlantRequest) -> dict:
     try:
         import mujoco  # noqa: F401
     except ImportError:
-        raise PlantOptionError("plant.engine", "'mujoco' needs the mujoco package, which is not installed: "
-                               "pip install 'adaptrack[mujoco]' (or use engine 'pinocchio')") from None
+        raise PlantOptionError(
+            "plant.engine",
+            "'mujoco' needs the mujoco package, which is not installed: "
+            "pip install 'adaptrack[mujoco]' (or use engine 'pinocchio')",
+        ) from None
     nv = robot.nv
     for key in ("damping", "frictionloss"):
         value = getattr(options, key)
@@ -96,19 +100,25 @@ def _plant_keywords(request: PlantRequest) -> dict:
             if any(v < 0 for v in value):
                 raise PlantOptionError(f"plant.{key}", f"values must be >= 0, got {value}")
     if plant.coulomb is not None and options.frictionloss is not None:
-        raise PlantOptionError("plant.frictionloss",
-                               "give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both")
+        raise PlantOptionError(
+            "plant.frictionloss", "give 'frictionloss' or 'coulomb' (MuJoCo's frictionloss then), not both"
+        )
     frictionloss = options.frictionloss
     if plant.coulomb is not None:
         frictionloss = np.asarray(robot.model.friction, float) if plant.coulomb == "urdf" else plant.coulomb
     timestep = float(options.timestep) if options.timestep is not None else float(sim.dt)
     ratio = sim.dt / timestep
     if not ratio <= MAX_MUJOCO_SUBSTEPS:  # (a denormal step: dt / timestep overflows)
-        raise PlantOptionError("plant.timestep", f"{timestep:g} s is more than {MAX_MUJOCO_SUBSTEPS:g} MuJoCo steps "
-                               f"per simulation.dt = {sim.dt:g} s (choose dt / k with k <= {MAX_MUJOCO_SUBSTEPS:g})")
+        raise PlantOptionError(
+            "plant.timestep",
+            f"{timestep:g} s is more than {MAX_MUJOCO_SUBSTEPS:g} MuJoCo steps "
+            f"per simulation.dt = {sim.dt:g} s (choose dt / k with k <= {MAX_MUJOCO_SUBSTEPS:g})",
+        )
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
-        raise PlantOptionError("plant.timestep", f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s "
-                               f"(choose dt / k, e.g. {sim.dt / 2:g})")
+        raise PlantOptionError(
+            "plant.timestep",
+            f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s (choose dt / k, e.g. {sim.dt / 2:g})",
+        )
     settings = MujocoSettings(
         integrator=options.integrator or "implicitfast",
         timestep=timestep,
@@ -129,5 +139,12 @@ def _plant_keywords(request: PlantRequest) -> dict:
     }
 
 
-register_plant(PlantEntry("mujoco", _plant_keywords, options=MujocoOptions, order=10,
-                          summary="MuJoCo's own compile of the URDF and its integrator; the controller sampled"))
+register_plant(
+    PlantEntry(
+        "mujoco",
+        _plant_keywords,
+        options=MujocoOptions,
+        order=10,
+        summary="MuJoCo's own compile of the URDF and its integrator; the controller sampled",
+    )
+)

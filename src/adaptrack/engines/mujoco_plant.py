@@ -117,9 +117,15 @@ class MujocoSettings:
             version = importlib.metadata.version("mujoco")
         except importlib.metadata.PackageNotFoundError:
             version = "not installed"
-        return {"plant": "mujoco", "mujoco": version, **self.as_dict(), "control": "sampled",
-                "control_rate": sim.control_rate, "log_step": sim.dt,
-                "payloads": "one model per payload phase, payload bodies welded to their frames"}
+        return {
+            "plant": "mujoco",
+            "mujoco": version,
+            **self.as_dict(),
+            "control": "sampled",
+            "control_rate": sim.control_rate,
+            "log_step": sim.dt,
+            "payloads": "one model per payload phase, payload bodies welded to their frames",
+        }
 
     def as_dict(self) -> dict:
         """The settings as plain JSON values (for ``summary.json``)."""
@@ -156,8 +162,10 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     r, p, y = rpy
-    return _rotation(np.array([0.0, 0.0, 1.0]), y) @ _rotation(np.array([0.0, 1.0, 0.0]), p) @ _rotation(
-        np.array([1.0, 0.0, 0.0]), r
+    return (
+        _rotation(np.array([0.0, 0.0, 1.0]), y)
+        @ _rotation(np.array([0.0, 1.0, 0.0]), p)
+        @ _rotation(np.array([1.0, 0.0, 0.0]), r)
     )
 
 
@@ -188,8 +196,9 @@ def _lock(joint: ET.Element, value: float) -> None:
     if value == 0.0:
         return
     axis_el = joint.find("axis")
-    axis = np.array(_numbers(None if axis_el is None else axis_el.get("xyz"), 3, 0.0) if axis_el is not None
-                    else [1.0, 0.0, 0.0])  # URDF's default axis
+    axis = np.array(
+        _numbers(None if axis_el is None else axis_el.get("xyz"), 3, 0.0) if axis_el is not None else [1.0, 0.0, 0.0]
+    )  # URDF's default axis
     origin = joint.find("origin")
     if origin is None:
         origin = ET.SubElement(joint, "origin")
@@ -279,8 +288,13 @@ class MujocoPlant:
     engine: ClassVar[str] = "mujoco"
     label: ClassVar[str] = "MuJoCo's"
 
-    def __init__(self, robot: Robot, payloads=(), settings: MujocoSettings | None = None,
-                 event_times: Sequence[float] | None = None):
+    def __init__(
+        self,
+        robot: Robot,
+        payloads=(),
+        settings: MujocoSettings | None = None,
+        event_times: Sequence[float] | None = None,
+    ):
         import mujoco
 
         self._mj = mujoco
@@ -355,8 +369,14 @@ class MujocoPlant:
             body.explicitinertial = True
             body.mass = float(payload.mass)
             body.ipos = list(payload.com)
-            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
-                                inertia[1, 2]]
+            body.fullinertia = [
+                inertia[0, 0],
+                inertia[1, 1],
+                inertia[2, 2],
+                inertia[0, 1],
+                inertia[0, 2],
+                inertia[1, 2],
+            ]
         for k, name in enumerate(self.robot.joint_names):
             joint = spec.joint(name)
             if self._armature is not None:

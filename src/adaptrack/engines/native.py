@@ -96,8 +96,17 @@ class Toolchain:
         # (macOS: Python's own symbols resolve when the interpreter loads the bridge)
         platform = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
         return [
-            self.compiler, *FLAGS, *platform, *(f"-D{d}" for d in DEFINES), *(f"-I{i}" for i in self.includes),
-            f"-I{INCLUDE}", str(SOURCE), "-o", str(output), f"-L{self.libdir}", *(f"-l{lib}" for lib in self.libraries),
+            self.compiler,
+            *FLAGS,
+            *platform,
+            *(f"-D{d}" for d in DEFINES),
+            *(f"-I{i}" for i in self.includes),
+            f"-I{INCLUDE}",
+            str(SOURCE),
+            "-o",
+            str(output),
+            f"-L{self.libdir}",
+            *(f"-l{lib}" for lib in self.libraries),
             f"-Wl,-rpath,{self.libdir}",
         ]
 
@@ -163,8 +172,7 @@ def _locate_toolchain(check: bool = True) -> Toolchain:
 
     if fcntl is None:
         raise NativeUnavailable(f"the native loop is not supported on {sys.platform} (it needs POSIX file locks)")
-    compiler = os.environ.get("CXX") or next(
-        (c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
+    compiler = os.environ.get("CXX") or next((c for c in ("c++", "g++", "clang++") if shutil.which(c)), None)
     if compiler is None:
         raise NativeUnavailable("no C++ compiler (c++, g++ or clang++; or set CXX)")
     if check:
@@ -198,8 +206,9 @@ def _check_compiler(compiler: str) -> None:
     except subprocess.TimeoutExpired:
         raise NativeUnavailable(f"the C++ compiler {compiler!r} did not answer `--version` within 30 s") from None
     if done.returncode != 0:
-        raise NativeUnavailable(f"the C++ compiler {compiler!r} does not work (`{compiler} --version` exited "
-                                f"{done.returncode})")
+        raise NativeUnavailable(
+            f"the C++ compiler {compiler!r} does not work (`{compiler} --version` exited {done.returncode})"
+        )
 
 
 def library_path(chain: Toolchain | None = None) -> Path:
@@ -231,8 +240,10 @@ def verify(library: Path) -> None:
     try:
         _verify(library)
     except OSError as exc:
-        raise NativeUnavailable(f"{exc.filename or library}: cannot be checked ({exc.strerror or exc}); not "
-                                "loaded (rebuild it with `adaptrack native --build`)") from None
+        raise NativeUnavailable(
+            f"{exc.filename or library}: cannot be checked ({exc.strerror or exc}); not "
+            "loaded (rebuild it with `adaptrack native --build`)"
+        ) from None
 
 
 def _verify(library: Path) -> None:
@@ -241,18 +252,23 @@ def _verify(library: Path) -> None:
         if hasattr(os, "getuid") and info.st_uid != os.getuid():
             raise NativeUnavailable(f"{item} belongs to another user (uid {info.st_uid}); not loaded")
         if info.st_mode & 0o022:
-            raise NativeUnavailable(f"{item} is writable by group or others (mode {info.st_mode & 0o777:o}); not "
-                                    "loaded (chmod go-w it, or rebuild)")
+            raise NativeUnavailable(
+                f"{item} is writable by group or others (mode {info.st_mode & 0o777:o}); not "
+                "loaded (chmod go-w it, or rebuild)"
+            )
     record = digest_path(library)
     if not record.is_file():
-        raise NativeUnavailable(f"{library} has no recorded sha256 ({record.name}); rebuild it with "
-                                "`adaptrack native --build`")
+        raise NativeUnavailable(
+            f"{library} has no recorded sha256 ({record.name}); rebuild it with `adaptrack native --build`"
+        )
     expected = _recorded_digest(record)
     _check_shared_library(library)
     actual = _sha256(library)
     if actual != expected:
-        raise NativeUnavailable(f"{library} does not match its recorded sha256 (truncated or replaced); rebuild it "
-                                "with `adaptrack native --build`")
+        raise NativeUnavailable(
+            f"{library} does not match its recorded sha256 (truncated or replaced); rebuild it "
+            "with `adaptrack native --build`"
+        )
 
 
 def _recorded_digest(record: Path) -> str:
@@ -265,8 +281,10 @@ def _recorded_digest(record: Path) -> str:
     fields = data.split()
     digest = fields[0] if fields else b""
     if len(digest) != 64 or not all(c in b"0123456789abcdef" for c in digest):
-        raise NativeUnavailable(f"{record} does not hold a sha256 (64 hex digits): corrupt or cut short; rebuild "
-                                "with `adaptrack native --build`")
+        raise NativeUnavailable(
+            f"{record} does not hold a sha256 (64 hex digits): corrupt or cut short; rebuild "
+            "with `adaptrack native --build`"
+        )
     return digest.decode("ascii")
 
 
@@ -317,8 +335,12 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
                 pass  # not trusted: built again below
         marker = _running_marker(folder)
         marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
-        print(f"adaptrack: compiling the native loop into {folder}, once for this installation "
-              f"({HINT_COST.removeprefix('measured: ')}: about a minute)", file=sys.stderr, flush=True)
+        print(
+            f"adaptrack: compiling the native loop into {folder}, once for this installation "
+            f"({HINT_COST.removeprefix('measured: ')}: about a minute)",
+            file=sys.stderr,
+            flush=True,
+        )
         try:
             _compile(chain, target)
         except NativeUnavailable as exc:
@@ -472,7 +494,12 @@ def run_compiler(command: list[str], partial: Path, marker: Path) -> tuple[int, 
         raise FileNotFoundError(2, "not found", command[0] if command else "")
     supervisor = subprocess.Popen(
         [sys.executable, "-I", "-S", "-c", _SUPERVISOR, str(os.getpid()), str(partial), str(marker), *command],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace")
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        errors="replace",
+    )
     _SUPERVISORS.append(supervisor)
     try:
         _, stderr = supervisor.communicate()
@@ -643,8 +670,7 @@ def build_running(folder: Path) -> dict | None:
 #: Panda step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
 #: benchmarks/results_native_step.json) and the first step of a process (0.99 / 0.47 s = 2.1x,
 #: section f, benchmarks/results.json). docs/architecture.md.
-HINT = ("adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); "
-        "then {gain}")
+HINT = "adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); then {gain}"
 HINT_COST = "measured: 9 s of CPU, 0.65 GB of memory"
 HINT_GAIN = "the Panda step runs about 1.7x faster and a run reaches its first step about 2x sooner"
 
@@ -675,8 +701,9 @@ def status() -> dict:
         out["reason"] = str(exc)
         return out
     path = library_path(chain)
-    out.update(available=True, compiler=chain.compiler, pinocchio=chain.pinocchio, library=str(path),
-               built=path.is_file())
+    out.update(
+        available=True, compiler=chain.compiler, pinocchio=chain.pinocchio, library=str(path), built=path.is_file()
+    )
     if path.is_file():
         try:
             verify(path)

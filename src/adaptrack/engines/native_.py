@@ -51,9 +51,12 @@ class NativeEngine(Engine):
         if any(dyn.model.nq != dyn.model.nv for dyn in problem.plant.dynamics):
             return "joints whose configuration is not their velocity's size (nq != nv)"
         if general:
-            return Plan(self.name, plan_name(problem), rank=20,
-                        note="one C++ loop, Pinocchio's C++ called directly "
-                             "(general loop: modified law, realistic plant)")
+            return Plan(
+                self.name,
+                plan_name(problem),
+                rank=20,
+                note="one C++ loop, Pinocchio's C++ called directly (general loop: modified law, realistic plant)",
+            )
         if problem.nv == 1 and scalar_model(problem) is not None:
             return Plan(self.name, "scalar", rank=9, note="1-DOF closed form in C++, no Pinocchio call per step")
         return Plan(self.name, plan_name(problem), rank=20, note="one C++ loop, Pinocchio's C++ called directly")

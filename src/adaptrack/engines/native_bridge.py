@@ -34,27 +34,33 @@ def _ptr(array: np.ndarray, kind: str = "f") -> int:
     strided view or a float32 array must never reach them.
     """
     if array.dtype != _DTYPES[kind] or not array.flags.c_contiguous:
-        raise ValueError(f"the native loops take C-contiguous {_DTYPES[kind]} arrays, got {array.dtype} "
-                         f"{'contiguous' if array.flags.c_contiguous else 'strided'} of shape {array.shape}")
+        raise ValueError(
+            f"the native loops take C-contiguous {_DTYPES[kind]} arrays, got {array.dtype} "
+            f"{'contiguous' if array.flags.c_contiguous else 'strided'} of shape {array.shape}"
+        )
     return array.ctypes.data
 
 
 def _layout() -> tuple[int, ...]:
     """The workspace layout as ``adaptrack_layout`` reports it: header slots, field slots, HEADER, plans."""
-    names = ("H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
-             "H_BOUND O_X O_XS O_K O_E O_DE O_DQ O_S O_DQR O_DDQR O_V1 O_V2 O_TAU O_TAU0 O_EFF O_LAM O_KD O_GAM "
-             "O_KNOWN O_SEL O_BPL O_FCPL O_TH O_G O_JS O_BKN O_AS O_MQ O_MDQ O_TAPP O_PEND O_RATE O_LIM HEADER "
-             "PLAN_BODY PLAN_COLUMNS PLAN_BASIS PLAN_KNOWN").split()
+    names = (
+        "H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
+        "H_BOUND O_X O_XS O_K O_E O_DE O_DQ O_S O_DQR O_DDQR O_V1 O_V2 O_TAU O_TAU0 O_EFF O_LAM O_KD O_GAM "
+        "O_KNOWN O_SEL O_BPL O_FCPL O_TH O_G O_JS O_BKN O_AS O_MQ O_MDQ O_TAPP O_PEND O_RATE O_LIM HEADER "
+        "PLAN_BODY PLAN_COLUMNS PLAN_BASIS PLAN_KNOWN"
+    ).split()
     return tuple(int(getattr(compiled_layout, name)) for name in names)
 
 
 def _law_layout() -> tuple[int, ...]:
     """The law workspace layout as ``adaptrack_law_layout`` reports it: header slots, field slots, LAW_HEADER, laws."""
-    names = ("L_LAW L_GAMMA_FULL L_SIGMA L_DEADZONE L_BOUNDS L_SAT_AWARE L_NB L_NVISC L_VGAMMA L_VLOG L_NI L_LF "
-             "L_FORGET L_KBOUND L_CSEL Q_YP Q_TK Q_SL Q_G Q_T1 Q_T2 Q_GAMMA Q_CENTER Q_LOWER Q_UPPER Q_SATLIM "
-             "Q_TCMD0 Q_TAPP0 Q_BIDX Q_BGAM Q_VIDX Q_EB Q_PINV Q_M Q_YF Q_BAUG Q_YPM Q_YBM Q_YPA Q_YBA Q_W Q_EPS Q_R "
-             "Q_PSYM Q_PW Q_CSEL Q_TLAW Q_PEND Q_RATE Q_SUP Q_GRAV LAW_HEADER LAW_GRADIENT LAW_PHYSICAL "
-             "LAW_COMPOSITE").split()
+    names = (
+        "L_LAW L_GAMMA_FULL L_SIGMA L_DEADZONE L_BOUNDS L_SAT_AWARE L_NB L_NVISC L_VGAMMA L_VLOG L_NI L_LF "
+        "L_FORGET L_KBOUND L_CSEL Q_YP Q_TK Q_SL Q_G Q_T1 Q_T2 Q_GAMMA Q_CENTER Q_LOWER Q_UPPER Q_SATLIM "
+        "Q_TCMD0 Q_TAPP0 Q_BIDX Q_BGAM Q_VIDX Q_EB Q_PINV Q_M Q_YF Q_BAUG Q_YPM Q_YBM Q_YPA Q_YBA Q_W Q_EPS Q_R "
+        "Q_PSYM Q_PW Q_CSEL Q_TLAW Q_PEND Q_RATE Q_SUP Q_GRAV LAW_HEADER LAW_GRADIENT LAW_PHYSICAL "
+        "LAW_COMPOSITE"
+    ).split()
     return tuple(int(getattr(compiled_layout, name)) for name in names)
 
 
@@ -85,15 +91,19 @@ class Bridge:
         self._lib.adaptrack_layout.restype = ctypes.c_int64
         count = self._lib.adaptrack_layout(layout)
         if tuple(layout[:count]) != expected:
-            raise NativeUnavailable(f"{path} reads another workspace layout than adaptrack.engines.compiled_layout's; "
-                                    "rebuild it with `adaptrack native --build`")
+            raise NativeUnavailable(
+                f"{path} reads another workspace layout than adaptrack.engines.compiled_layout's; "
+                "rebuild it with `adaptrack native --build`"
+            )
         law_layout = (ctypes.c_int64 * 64)()
         self._lib.adaptrack_law_layout.restype = ctypes.c_int64
         count = self._lib.adaptrack_law_layout(law_layout)
         if tuple(law_layout[:count]) != _law_layout():
-            raise NativeUnavailable(f"{path} reads another law workspace layout than "
-                                    "adaptrack.engines.compiled_layout's; "
-                                    "rebuild it with `adaptrack native --build`")
+            raise NativeUnavailable(
+                f"{path} reads another law workspace layout than "
+                "adaptrack.engines.compiled_layout's; "
+                "rebuild it with `adaptrack native --build`"
+            )
         p, i = ctypes.c_void_p, ctypes.c_int64
         signatures = {
             "general_loop": [p, p, p, i, p, i, i, p, p, p, p, p, p, p, p, i, i, p, i, p, i, i],
@@ -119,8 +129,10 @@ class Bridge:
         sizes = (ctypes.c_int64 * 3)()
         self._lib.adaptrack_model_sizes(m, sizes)
         if tuple(sizes) != (model.nq, model.nv, model.njoints):
-            raise NativeUnavailable(f"the bridge reads the model as (nq, nv, njoints) = {tuple(sizes)}, "
-                                    f"Python as {(model.nq, model.nv, model.njoints)}: built for another Pinocchio")
+            raise NativeUnavailable(
+                f"the bridge reads the model as (nq, nv, njoints) = {tuple(sizes)}, "
+                f"Python as {(model.nq, model.nv, model.njoints)}: built for another Pinocchio"
+            )
         return m, d
 
     def models(self, pairs) -> np.ndarray:
@@ -154,13 +166,41 @@ class Bridge:
         Returns:
             ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite.
         """
-        return self._rk4_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
-                              states.shape[0], states.shape[1], _ptr(torques), _ptr(robot, "u"),
-                              _ptr(plants, "u"), _ptr(switches, "i"), switches.size, joint, _ptr(ddq),
-                              start, stop)
+        return self._rk4_loop(
+            _ptr(ws),
+            _ptr(table),
+            table.shape[1],
+            _ptr(states),
+            states.shape[0],
+            states.shape[1],
+            _ptr(torques),
+            _ptr(robot, "u"),
+            _ptr(plants, "u"),
+            _ptr(switches, "i"),
+            switches.size,
+            joint,
+            _ptr(ddq),
+            start,
+            stop,
+        )
 
-    def sampled(self, ws, table, states, torques, commands, noise, robot, plants, switches, joint, control_steps,
-                ddq, start, stop) -> int:
+    def sampled(
+        self,
+        ws,
+        table,
+        states,
+        torques,
+        commands,
+        noise,
+        robot,
+        plants,
+        switches,
+        joint,
+        control_steps,
+        ddq,
+        start,
+        stop,
+    ) -> int:
         """Steps ``start .. stop - 1`` of the sampled loop (``adaptrack_sampled_loop``).
 
         Args:
@@ -174,14 +214,48 @@ class Bridge:
             ``-1``, or ``k - 1`` for the first step ``k`` whose closing left the bound.
         """
         noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else _ptr(a) for a in noise)
-        return self._sampled_loop(_ptr(ws), _ptr(table), table.shape[1], _ptr(states),
-                                  states.shape[0], states.shape[1], _ptr(torques), _ptr(commands),
-                                  noise_q, noise_dq, noise_tau, _ptr(robot, "u"), _ptr(plants, "u"),
-                                  _ptr(switches, "i"), switches.size, joint, control_steps, _ptr(ddq),
-                                  start, stop)
+        return self._sampled_loop(
+            _ptr(ws),
+            _ptr(table),
+            table.shape[1],
+            _ptr(states),
+            states.shape[0],
+            states.shape[1],
+            _ptr(torques),
+            _ptr(commands),
+            noise_q,
+            noise_dq,
+            noise_tau,
+            _ptr(robot, "u"),
+            _ptr(plants, "u"),
+            _ptr(switches, "i"),
+            switches.size,
+            joint,
+            control_steps,
+            _ptr(ddq),
+            start,
+            stop,
+        )
 
-    def general(self, ws, lw, table, states, torques, commands, noise, robot, plants, switches, joint, momentum,
-                control_steps, ddq, start, stop) -> int:
+    def general(
+        self,
+        ws,
+        lw,
+        table,
+        states,
+        torques,
+        commands,
+        noise,
+        robot,
+        plants,
+        switches,
+        joint,
+        momentum,
+        control_steps,
+        ddq,
+        start,
+        stop,
+    ) -> int:
         """Steps ``start .. stop - 1`` of the general loop (``adaptrack_general_loop``, adaptrack/general_loop.hpp).
 
         Args:
@@ -197,11 +271,30 @@ class Bridge:
             ``-1``, or ``k - 1`` for the first step ``k`` whose closing was not finite or left the bound.
         """
         noise_q, noise_dq, noise_tau = (None if a is None or a.shape[0] == 0 else _ptr(a) for a in noise)
-        return self._general_loop(_ptr(ws), _ptr(lw), _ptr(table), table.shape[1], _ptr(states), states.shape[0],
-                                  states.shape[1], _ptr(torques), _ptr(commands), noise_q, noise_dq, noise_tau,
-                                  _ptr(robot, "u"), _ptr(plants, "u"), _ptr(switches, "i"), switches.size, joint,
-                                  None if momentum is None else _ptr(momentum, "u"), control_steps, _ptr(ddq),
-                                  start, stop)
+        return self._general_loop(
+            _ptr(ws),
+            _ptr(lw),
+            _ptr(table),
+            table.shape[1],
+            _ptr(states),
+            states.shape[0],
+            states.shape[1],
+            _ptr(torques),
+            _ptr(commands),
+            noise_q,
+            noise_dq,
+            noise_tau,
+            _ptr(robot, "u"),
+            _ptr(plants, "u"),
+            _ptr(switches, "i"),
+            switches.size,
+            joint,
+            None if momentum is None else _ptr(momentum, "u"),
+            control_steps,
+            _ptr(ddq),
+            start,
+            stop,
+        )
 
     def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
         """Steps ``start .. stop - 1`` of the 1-DOF closed form (:mod:`adaptrack.engines.scalar`).
@@ -209,10 +302,22 @@ class Bridge:
         The arguments are those of ``adaptrack.engines._kernels.scalar_rk4`` (float64, int64 ``switches``).
         Returns the first non-finite step, or ``-1``.
         """
-        return self._scalar_loop(_ptr(x), _ptr(rows), rows.shape[1], _ptr(known),
-                                 _ptr(plants), _ptr(switches, "i"), switches.size, _ptr(gains),
-                                 _ptr(desired), desired.shape[1], _ptr(states), _ptr(taus),
-                                 start, stop)
+        return self._scalar_loop(
+            _ptr(x),
+            _ptr(rows),
+            rows.shape[1],
+            _ptr(known),
+            _ptr(plants),
+            _ptr(switches, "i"),
+            switches.size,
+            _ptr(gains),
+            _ptr(desired),
+            desired.shape[1],
+            _ptr(states),
+            _ptr(taus),
+            start,
+            stop,
+        )
 
     def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
         """The Pinocchio calls of ``q.shape[0]`` steps alone (benchmarks/bench.py's floor).
@@ -223,8 +328,18 @@ class Bridge:
             q, v, a: Rows of arguments, shapes (count, nq), (count, nv), (count, nv).
             controller_stages, stages: The plan's calls and ABA's per step.
         """
-        self._floor_loop(_ptr(robot, "u"), _ptr(plant, "u"), plan, joint, _ptr(q), _ptr(v),
-                         _ptr(a), q.shape[0], controller_stages, stages)
+        self._floor_loop(
+            _ptr(robot, "u"),
+            _ptr(plant, "u"),
+            plan,
+            joint,
+            _ptr(q),
+            _ptr(v),
+            _ptr(a),
+            q.shape[0],
+            controller_stages,
+            stages,
+        )
 
     def frame_positions(self, model, data, q: np.ndarray, frame: int) -> np.ndarray:
         """World position of frame ``frame`` at each row of ``q`` (forward kinematics), shape (rows, 3).
@@ -234,7 +349,7 @@ class Bridge:
             q: Configurations, shape (rows, nq); converted to C-contiguous float64.
             frame: The frame's index in ``model``.
         """
-        (m, d), = self.models([(model, data)])
+        ((m, d),) = self.models([(model, data)])
         if not 0 <= frame < model.nframes:
             raise NativeUnavailable(f"frame index {frame} out of range (the model has {model.nframes} frames)")
         q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, model.nq)

@@ -34,8 +34,10 @@ class NumbaEngine(Engine):
 
     name = "numba"
     order = 10
-    description = ("Numba kernels between Pinocchio's Python calls; the 1-DOF closed form; a general loop for "
-                   "the composite, physically consistent and robust laws and the realistic plant")
+    description = (
+        "Numba kernels between Pinocchio's Python calls; the 1-DOF closed form; a general loop for "
+        "the composite, physically consistent and robust laws and the realistic plant"
+    )
 
     def unavailable(self) -> str | None:
         return compiled_unavailable()

@@ -25,7 +25,11 @@ __all__ = ["COMPILE_COST", "announce_compile", "cached"]
 COMPILE_COST = {"gradient": "about 5-10 s", "general": "about 15-30 s", "scalar": "about 1-2 s"}
 
 #: Per set: its module, and the kernel-name prefix of its cached files (``!`` before it: any but those).
-_SETS = {"gradient": ("_kernels", "!scalar_rk4-"), "general": ("_kernels_laws", ""), "scalar": ("_kernels", "scalar_rk4-")}
+_SETS = {
+    "gradient": ("_kernels", "!scalar_rk4-"),
+    "general": ("_kernels_laws", ""),
+    "scalar": ("_kernels", "scalar_rk4-"),
+}
 _WHAT = {"gradient": "the numba engine's", "general": "the general loop's", "scalar": "the 1-DOF closed form's"}
 _ANNOUNCED: set[str] = set()
 _LOCK = threading.Lock()
@@ -57,5 +61,9 @@ def announce_compile(which: str = "gradient") -> None:
             return
         _ANNOUNCED.add(which)
         if not cached(*_SETS[which]):
-            print(f"adaptrack: compiling {_WHAT[which]} kernels, once for this installation ({COMPILE_COST[which]}; "
-                  "later runs load them from Numba's cache)", file=sys.stderr, flush=True)
+            print(
+                f"adaptrack: compiling {_WHAT[which]} kernels, once for this installation ({COMPILE_COST[which]}; "
+                "later runs load them from Numba's cache)",
+                file=sys.stderr,
+                flush=True,
+            )

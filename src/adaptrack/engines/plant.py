@@ -120,7 +120,8 @@ class Plant:
         first = self.dynamics[0]
         for dyn in self.dynamics[1:]:
             same_coulomb = (dyn.coulomb is None) == (first.coulomb is None) and (
-                dyn.coulomb is None or (first.coulomb is not None and np.array_equal(dyn.coulomb, first.coulomb)))
+                dyn.coulomb is None or (first.coulomb is not None and np.array_equal(dyn.coulomb, first.coulomb))
+            )
             if not (np.array_equal(dyn.damping, first.damping) and same_coulomb):
                 return None
         return first.damping, first.coulomb, first.coulomb_smoothing

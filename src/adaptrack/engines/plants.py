@@ -34,8 +34,15 @@ from pydantic import BaseModel
 
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["PlantEntry", "PlantOptionError", "PlantRequest", "plant_entries", "plant_entry", "plant_names",
-           "register_plant"]
+__all__ = [
+    "PlantEntry",
+    "PlantOptionError",
+    "PlantRequest",
+    "plant_entries",
+    "plant_entry",
+    "plant_names",
+    "register_plant",
+]
 
 
 class PlantOptionError(InvalidParameter):
@@ -126,5 +133,11 @@ def plant_entry(name: str) -> PlantEntry:
     return plant_entries()[name]
 
 
-register_plant(PlantEntry("pinocchio", lambda request: {}, order=0,
-                          summary="Pinocchio's ABA on the URDF and its payloads, integrated with RK4 by the engines"))
+register_plant(
+    PlantEntry(
+        "pinocchio",
+        lambda request: {},
+        order=0,
+        summary="Pinocchio's ABA on the URDF and its payloads, integrated with RK4 by the engines",
+    )
+)

@@ -106,8 +106,14 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
         if plain:
             evaluate_into(q, dq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
         else:
-            mq, mdq = measure(q, dq, None if noise_q is None else noise_q[i],
-                              None if noise_dq is None else noise_dq[i], meas_q, meas_dq)
+            mq, mdq = measure(
+                q,
+                dq,
+                None if noise_q is None else noise_q[i],
+                None if noise_dq is None else noise_dq[i],
+                meas_q,
+                meas_dq,
+            )
             evaluate_into(mq, mdq, qd, dqd, ddqd, state[2 * nv :], tau_cmd, out[2 * nv :])
             apply_torque(tau_cmd, None if noise_tau is None else noise_tau[i], limits, tau_app)
         out[:nv] = dq
@@ -144,8 +150,14 @@ def continuous_loop(problem: Problem, progress: Callable[[int, int], None] | Non
         if progress is not None and k % report_every == 0:
             progress(k, n - 1)
     last = n - 1
-    mq, mdq = measure(x[:nv], x[nv : 2 * nv], None if noise_q is None else noise_q[last],
-                      None if noise_dq is None else noise_dq[last], meas_q, meas_dq)
+    mq, mdq = measure(
+        x[:nv],
+        x[nv : 2 * nv],
+        None if noise_q is None else noise_q[last],
+        None if noise_dq is None else noise_dq[last],
+        meas_q,
+        meas_dq,
+    )
     q_d, dq_d, ddq_d = problem.desired(last, n)
     evaluate_into(mq, mdq, q_d[0], dq_d[0], ddq_d[0], x[2 * nv :], tau_cmd, np.empty(x.size - 2 * nv))
     if not plain:
@@ -175,10 +187,17 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
     phase = 0
     forward = plant.dynamics[0].forward_dynamics
     problem.controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
-    digital = StepController(problem.controller, problem.trajectory, 1.0 / (m * dt),
-                             adaptation_integrator=problem.adaptation_integrator, timing=False)
+    digital = StepController(
+        problem.controller,
+        problem.trajectory,
+        1.0 / (m * dt),
+        adaptation_integrator=problem.adaptation_integrator,
+        timing=False,
+    )
     digital.period = m * dt  # the plant's own grid: the same bits as the compiled loops' period
-    digital.reset(x[2 * nv :].copy())  # the run's initial states (the composite law's filters: consistent with the start)
+    digital.reset(
+        x[2 * nv :].copy()
+    )  # the run's initial states (the composite law's filters: consistent with the start)
     tau_cmd, tau_app = np.empty(nv), np.empty(nv)
     meas_q, meas_dq = np.empty(nv), np.empty(nv)
     p_state = x[: 2 * nv]  # plant state view
@@ -194,8 +213,14 @@ def sampled_loop(problem: Problem, progress: Callable[[int, int], None] | None =
 
     def control(k, i):
         """The sample at step k: torque from the measurement; the controller's next states in ``digital``."""
-        mq, mdq = measure(p_state[:nv], p_state[nv:], None if noise_q is None else noise_q[i],
-                          None if noise_dq is None else noise_dq[i], meas_q, meas_dq)
+        mq, mdq = measure(
+            p_state[:nv],
+            p_state[nv:],
+            None if noise_q is None else noise_q[i],
+            None if noise_dq is None else noise_dq[i],
+            meas_q,
+            meas_dq,
+        )
         if not window[0] <= k < window[1]:
             window[0], window[1] = k, min(k + CHUNK_STEPS, n)
             window[2] = problem.desired(window[0], window[1])
@@ -256,8 +281,12 @@ class ReferenceEngine(Engine):
         if problem.external_plant is not None:
             plant = problem.external_plant
             return f"the plant is {plant.label} (engine '{plant.engine}')"
-        return Plan(self.name, "sampled" if problem.sampled else "continuous", rank=100,
-                    note="the controller's own NumPy equations, stage by stage")
+        return Plan(
+            self.name,
+            "sampled" if problem.sampled else "continuous",
+            rank=100,
+            note="the controller's own NumPy equations, stage by stage",
+        )
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         loop = sampled_loop if problem.sampled else continuous_loop

@@ -22,8 +22,16 @@ from adaptrack.engines.base import Engine, Plan, Problem
 from adaptrack.engines.reference import ReferenceEngine
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["EngineStatus", "available_engines", "choose", "engine", "engine_names", "mark_first_loop", "register",
-           "unregister"]
+__all__ = [
+    "EngineStatus",
+    "available_engines",
+    "choose",
+    "engine",
+    "engine_names",
+    "mark_first_loop",
+    "register",
+    "unregister",
+]
 
 _REGISTERED: dict[str, Engine] = {}
 _DISCOVERED = False

@@ -52,17 +52,23 @@ class ScalarModel:
         states = np.empty((n, x.size))
         states[0] = x
         taus = np.zeros(n)
-        args = (np.array(rows, float).reshape(5, -1), np.array(known_terms, float), np.array(plants, float),
-                np.array(problem.plant.phase_steps, dtype=np.int64), np.array([lam, kd, *self.neg_gamma, dt], float),
-                desired)
+        args = (
+            np.array(rows, float).reshape(5, -1),
+            np.array(known_terms, float),
+            np.array(plants, float),
+            np.array(problem.plant.phase_steps, dtype=np.int64),
+            np.array([lam, kd, *self.neg_gamma, dt], float),
+            desired,
+        )
         loop = kernels()["scalar_rk4"] if bridge is None else bridge.scalar
         chunk = max(1, (n - 1) // 20) if progress is not None else n - 1
         for start in range(0, n - 1, chunk):
             stop = min(n - 1, start + chunk)
             bad = loop(x, *args, states, taus, start, stop)
             if bad >= 0:
-                return LoopOutcome(states, taus[:, None], None,
-                                   Divergence(bad, states[bad + 1].copy(), taus[bad : bad + 1].copy()))
+                return LoopOutcome(
+                    states, taus[:, None], None, Divergence(bad, states[bad + 1].copy(), taus[bad : bad + 1].copy())
+                )
             if progress is not None:
                 progress(stop - 1, n - 1)
         # The torque at the last sample: the same closed form, evaluated once more in Python.

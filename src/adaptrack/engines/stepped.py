@@ -133,16 +133,26 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
 
 def step_timing(ctrl) -> dict:
     """Timing of a :class:`~adaptrack.control.step.StepController`'s calls [us] (for summaries)."""
-    return {"calls": ctrl.call_count, "first_us": 1e6 * ctrl.first_call_time, "mean_us": 1e6 * ctrl.mean_call_time,
-            "worst_us": 1e6 * ctrl.worst_call_time}
+    return {
+        "calls": ctrl.call_count,
+        "first_us": 1e6 * ctrl.first_call_time,
+        "mean_us": 1e6 * ctrl.mean_call_time,
+        "worst_us": 1e6 * ctrl.worst_call_time,
+    }
 
 
 def run_stepped(problem: Problem, progress=None) -> LoopOutcome:
     """An engine's ``run`` for ``problem.external_plant`` (a :class:`SteppedPlant`): :func:`stepped_loop`."""
     run = SimpleNamespace(
-        controller=problem.controller, dt=problem.dt, n_samples=problem.n_samples, q0=problem.q0,
-        dq0=problem.dq0, control_steps=problem.control_steps,
-        adaptation_integrator=problem.adaptation_integrator, noise=problem.noise, bound=problem.bound,
+        controller=problem.controller,
+        dt=problem.dt,
+        n_samples=problem.n_samples,
+        q0=problem.q0,
+        dq0=problem.dq0,
+        control_steps=problem.control_steps,
+        adaptation_integrator=problem.adaptation_integrator,
+        noise=problem.noise,
+        bound=problem.bound,
         phase_steps=problem.plant.phase_steps,
     )
     rate = problem.control_rate

@@ -84,9 +84,21 @@ class ConsistentFit:
     options: dict
 
 
-def consistent_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray, residual_floor: float,
-                   y_norm: float, *, prior: str | None = None, distance: str = "logdet", weight: float = 1e-3,
-                   margin: float = 1e-6, mass_bounds: float | None = None, solver: str | None = None) -> ConsistentFit:
+def consistent_fit(
+    problem: Problem,
+    K: np.ndarray,
+    R: np.ndarray,
+    z: np.ndarray,
+    residual_floor: float,
+    y_norm: float,
+    *,
+    prior: str | None = None,
+    distance: str = "logdet",
+    weight: float = 1e-3,
+    margin: float = 1e-6,
+    mass_bounds: float | None = None,
+    solver: str | None = None,
+) -> ConsistentFit:
     r"""The LMI-constrained fit (cvxpy).
 
     Args:
@@ -118,8 +130,9 @@ def consistent_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray
     if problem.payload_frame is None and prior == "urdf" and distance == "logdet":
         for i, label in enumerate(problem.body_labels):
             if np.linalg.eigvalsh(pseudo_inertia(problem.prior[problem.body_slices[i]]))[0] <= 0:
-                raise AdaptrackError(f"--prior urdf: the URDF's body {label} is not strictly physical; "
-                                     f"use --prior-distance euclidean")
+                raise AdaptrackError(
+                    f"--prior urdf: the URDF's body {label} is not strictly physical; use --prior-distance euclidean"
+                )
     A, b = R @ K, z
     # The data term relative to the least-squares residual (floored at 1e-3 of the torque), so
     # that lambda weighs the prior against what the data can still explain.
@@ -171,13 +184,20 @@ def consistent_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray
             break
     seconds = _time.perf_counter() - started
     if used is None:
-        raise AdaptrackError(f"physically consistent fit: no solver succeeded ({', '.join(order)}; status {status}"
-                             f"{'; ' + str(last) if last else ''})")
+        raise AdaptrackError(
+            f"physically consistent fit: no solver succeeded ({', '.join(order)}; status {status}"
+            f"{'; ' + str(last) if last else ''})"
+        )
     xv = np.asarray(u.value, float) / col
     rel = _relative_error(A * scale, b * scale, xv, residual_floor, y_norm)
     mins = np.array([np.linalg.eigvalsh(pseudo_inertia(xv[sl]))[0] for sl in problem.body_slices])
-    options = {"prior": prior or "none", "distance": distance if use_prior else "euclidean (tie-breaker)",
-               "weight": lam, "lmi_margin": margin, "mass_bounds": mass_bounds}
+    options = {
+        "prior": prior or "none",
+        "distance": distance if use_prior else "euclidean (tie-breaker)",
+        "weight": lam,
+        "lmi_margin": margin,
+        "mass_bounds": mass_bounds,
+    }
     return ConsistentFit(xv, rel, mins, used, status, seconds, options)
 
 
@@ -210,8 +230,17 @@ def _from_cholesky(alpha: np.ndarray, margin: float = 0.0) -> np.ndarray:
     return from_pseudo_inertia(L @ L.T + margin * np.eye(4))
 
 
-def payload_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray, residual_floor: float,
-                y_norm: float, x_ls: np.ndarray, *, margin: float = 1e-6) -> ConsistentFit:
+def payload_fit(
+    problem: Problem,
+    K: np.ndarray,
+    R: np.ndarray,
+    z: np.ndarray,
+    residual_floor: float,
+    y_norm: float,
+    x_ls: np.ndarray,
+    *,
+    margin: float = 1e-6,
+) -> ConsistentFit:
     r"""The payload as a rigid body by construction (log-Cholesky), fitted by nonlinear least squares.
 
     Args:
@@ -245,11 +274,19 @@ def payload_fit(problem: Problem, K: np.ndarray, R: np.ndarray, z: np.ndarray, r
     started = _time.perf_counter()
     v0 = np.concatenate([alpha0, start[10:]])
     bounds = (np.concatenate([np.full(10, -np.inf), lower[10:]]), np.full(10 + n_f, np.inf))
-    out = nonlinear_least_squares(residual, v0, bounds=bounds, method="trf", x_scale="jac",
-                                  xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    out = nonlinear_least_squares(
+        residual, v0, bounds=bounds, method="trf", x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000
+    )
     x = unknowns(out.x)
     seconds = _time.perf_counter() - started
     rel = _relative_error(A, b, x, residual_floor, y_norm)
     mins = np.array([np.linalg.eigvalsh(pseudo_inertia(x[:10]))[0]])
-    return ConsistentFit(x, rel, mins, "log-cholesky", "converged" if out.success else out.message, seconds,
-                         {"parameterization": "log-Cholesky J = L L^T + eps 1", "lmi_margin": margin})
+    return ConsistentFit(
+        x,
+        rel,
+        mins,
+        "log-cholesky",
+        "converged" if out.success else out.message,
+        seconds,
+        {"parameterization": "log-Cholesky J = L L^T + eps 1", "lmi_margin": margin},
+    )

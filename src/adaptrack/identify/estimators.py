@@ -100,8 +100,15 @@ def unexcited(R: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
     return np.flatnonzero(~alive | (diag <= tolerance))
 
 
-def least_squares(Wb: np.ndarray, y: np.ndarray, nv: int, *, weighted: bool = False,
-                  factor: tuple[np.ndarray, np.ndarray, float] | None = None, block: int = 1) -> LeastSquares:
+def least_squares(
+    Wb: np.ndarray,
+    y: np.ndarray,
+    nv: int,
+    *,
+    weighted: bool = False,
+    factor: tuple[np.ndarray, np.ndarray, float] | None = None,
+    block: int = 1,
+) -> LeastSquares:
     """OLS (or WLS) on the base regressor.
 
     Args:
@@ -152,9 +159,17 @@ def least_squares(Wb: np.ndarray, y: np.ndarray, nv: int, *, weighted: bool = Fa
     norms = np.linalg.norm(R, axis=0)
     sv_scaled = np.linalg.svd(R / np.where(norms > 0, norms, 1.0), compute_uv=False) if r else np.ones(1)
     return LeastSquares(
-        phi=phi, std=std, relative_std=rel, covariance=cov,
+        phi=phi,
+        std=std,
+        relative_std=rel,
+        covariance=cov,
         condition_number=float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
         condition_number_scaled=float(sv_scaled[0] / sv_scaled[-1]) if sv_scaled[-1] > 0 else float("inf"),
-        sigma=sigma, weights=weights, R=R, z=z, residual_norm=residual, y_norm=y_norm,
+        sigma=sigma,
+        weights=weights,
+        R=R,
+        z=z,
+        residual_norm=residual,
+        y_norm=y_norm,
         block=int(block) if block > 1 and n_samples // block > r else 1,
     )

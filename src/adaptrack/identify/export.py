@@ -41,8 +41,13 @@ def body_summary(theta10) -> dict:
     xx, xy, yy, xz, yz, zz = t[4:]
     I_o = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
     I_c = I_o - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
-    return {"mass": m, "com": c.tolist(), "inertia_com": I_c.tolist(),
-            "pseudo_inertia_min_eigenvalue": float(min_eigenvalue(t)), "physical": bool(min_eigenvalue(t) > 0)}
+    return {
+        "mass": m,
+        "com": c.tolist(),
+        "inertia_com": I_c.tolist(),
+        "pseudo_inertia_min_eigenvalue": float(min_eigenvalue(t)),
+        "physical": bool(min_eigenvalue(t) > 0),
+    }
 
 
 def _finite(value):
@@ -74,8 +79,11 @@ def identification_dict(result) -> dict:
         entry: dict[str, object] = {"least_squares": body_summary(result.x_ls[sl])}
         if consistent is not None:
             entry["consistent"] = body_summary(consistent.x[sl])
-        entry["frame"] = (problem.payload_frame if problem.payload_frame
-                          else f"joint frame of {robot.joint_names[problem.unknown_bodies[i]]}")
+        entry["frame"] = (
+            problem.payload_frame
+            if problem.payload_frame
+            else f"joint frame of {robot.joint_names[problem.unknown_bodies[i]]}"
+        )
         bodies[label] = entry
     friction = {}
     for term in problem.friction.terms:
@@ -89,29 +97,44 @@ def identification_dict(result) -> dict:
     model = {
         "estimate": best,
         "bodies": {name: theta[10 * j : 10 * j + 10].tolist() for j, name in enumerate(robot.body_names)},
-        "friction": {term: dict(zip(robot.joint_names, x[problem.friction_slice(term)].tolist()))
-                     for term in problem.friction.terms},
+        "friction": {
+            term: dict(zip(robot.joint_names, x[problem.friction_slice(term)].tolist()))
+            for term in problem.friction.terms
+        },
         "coulomb_smoothing": problem.friction.smoothing,
     }
     rate = result.fits[0].processed.log.rate
     out = {
         "format": FORMAT,
-        "robot": {"name": robot.name, "urdf": str(robot.urdf_path), "joints": list(robot.joint_names),
-                  "bodies": list(robot.body_names), "locked_joints": list(robot.locked_joints)},
+        "robot": {
+            "name": robot.name,
+            "urdf": str(robot.urdf_path),
+            "joints": list(robot.joint_names),
+            "bodies": list(robot.body_names),
+            "locked_joints": list(robot.locked_joints),
+        },
         "options": result.options,
         "processing": result.processing.as_dict(rate),
-        "logs": [{"role": f.role, **f.processed.log.describe(), "samples_used": int(f.processed.q.shape[0])}
-                 for f in result.fits],
+        "logs": [
+            {"role": f.role, **f.processed.log.describe(), "samples_used": int(f.processed.q.shape[0])}
+            for f in result.fits
+        ],
         "unknowns": list(names),
         "base": {
             "rank": base.rank,
             "estimator": "wls" if ls.weights is not None else "ols",
             "parameters": [
-                {"name": n, "value": float(ls.phi[k]), "std": float(ls.std[k]),
-                 "relative_std_percent": float(ls.relative_std[k]), "terms": base.terms(k, names)}
+                {
+                    "name": n,
+                    "value": float(ls.phi[k]),
+                    "std": float(ls.std[k]),
+                    "relative_std_percent": float(ls.relative_std[k]),
+                    "terms": base.terms(k, names),
+                }
                 for k, n in enumerate(base.names)
             ],
-            "covariance": f"batch-means sandwich (HAC), blocks of {ls.block} samples" if ls.block > 1
+            "covariance": f"batch-means sandwich (HAC), blocks of {ls.block} samples"
+            if ls.block > 1
             else "white residuals (too few blocks for the batch-means sandwich)",
             "condition_number": ls.condition_number,
             "condition_number_scaled": ls.condition_number_scaled,
@@ -122,18 +145,27 @@ def identification_dict(result) -> dict:
         "bodies": bodies,
         "friction": friction,
         "relative_error": result.relative_error,
-        "residuals": [{"log": str(f.processed.log.path), "role": f.role, "least_squares": f.stats("least_squares"),
-                       **({"consistent": f.stats("consistent")} if f.tau_consistent is not None else {})}
-                      for f in result.fits],
+        "residuals": [
+            {
+                "log": str(f.processed.log.path),
+                "role": f.role,
+                "least_squares": f.stats("least_squares"),
+                **({"consistent": f.stats("consistent")} if f.tau_consistent is not None else {}),
+            }
+            for f in result.fits
+        ],
         "mass_matrix_positive_definite": result.pd_counts,
         "timings_s": result.timings,
         "model": model,
     }
     if consistent is not None:
-        out["consistent_fit"] = {"solver": consistent.solver, "status": consistent.status,
-                                 "seconds": consistent.seconds, "options": consistent.options,
-                                 "min_pseudo_inertia_eigenvalues": dict(zip(problem.body_labels,
-                                                                            consistent.min_eigenvalues.tolist()))}
+        out["consistent_fit"] = {
+            "solver": consistent.solver,
+            "status": consistent.status,
+            "seconds": consistent.seconds,
+            "options": consistent.options,
+            "min_pseudo_inertia_eigenvalues": dict(zip(problem.body_labels, consistent.min_eigenvalues.tolist())),
+        }
     if problem.payload_frame is not None:
         out["payload"] = {"frame": problem.payload_frame, "estimate": best, **body_summary(x[:10])}
     return _finite(out)
@@ -151,8 +183,16 @@ def _set_inertial(link: ET.Element, theta_link: np.ndarray) -> None:
     ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.12g}" for v in s["com"]), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{s['mass']:.12g}")
     Ic = np.array(s["inertia_com"])
-    ET.SubElement(inertial, "inertia", ixx=f"{Ic[0, 0]:.12g}", ixy=f"{Ic[0, 1]:.12g}", ixz=f"{Ic[0, 2]:.12g}",
-                  iyy=f"{Ic[1, 1]:.12g}", iyz=f"{Ic[1, 2]:.12g}", izz=f"{Ic[2, 2]:.12g}")
+    ET.SubElement(
+        inertial,
+        "inertia",
+        ixx=f"{Ic[0, 0]:.12g}",
+        ixy=f"{Ic[0, 1]:.12g}",
+        ixz=f"{Ic[0, 2]:.12g}",
+        iyy=f"{Ic[1, 1]:.12g}",
+        iyz=f"{Ic[1, 2]:.12g}",
+        izz=f"{Ic[2, 2]:.12g}",
+    )
 
 
 def identified_urdf(result) -> bytes:
@@ -173,8 +213,12 @@ def identified_urdf(result) -> bytes:
         joint = ET.SubElement(root, "joint", name="identified_payload_joint", type="fixed")
         ET.SubElement(joint, "parent", link=parent)
         ET.SubElement(joint, "child", link="identified_payload")
-        ET.SubElement(joint, "origin", xyz=" ".join(f"{v:.12g}" for v in placement.translation),
-                      rpy=" ".join(f"{v:.12g}" for v in _rpy(placement.rotation)))
+        ET.SubElement(
+            joint,
+            "origin",
+            xyz=" ".join(f"{v:.12g}" for v in placement.translation),
+            rpy=" ".join(f"{v:.12g}" for v in _rpy(placement.rotation)),
+        )
     else:
         theta = result.theta()
         for b in problem.unknown_bodies:
@@ -201,16 +245,20 @@ def scenario_block(result, data: dict) -> str:
     """A scenario's ``payloads:`` entry (payload-only) or ``model:`` entry."""
     if result.problem.payload_frame is not None:
         p = data["payload"]
-        return (f"# identified by adaptrack identify ({p['estimate']} estimate); paste under a scenario's top level\n"
-                f"payloads:\n  - name: identified_payload\n    frame: {p['frame']}\n    mass: {p['mass']:.9g}\n"
-                f"    com: [{', '.join(f'{v:.9g}' for v in p['com'])}]\n"
-                f"    inertia: {_yaml_matrix(p['inertia_com'])}\n")
-    return ("# identified by adaptrack identify; a controller (or compare entry) that believes the identified model:\n"
-            "#   model: {identified: path/to/identification.json}\n"
-            "# the adaptive controller started from it:\n"
-            "#   initial_estimates: {from: path/to/identification.json}\n"
-            "controller:\n  model: {identified: identification.json}\n"
-            "  initial_estimates: {from: identification.json}\n")
+        return (
+            f"# identified by adaptrack identify ({p['estimate']} estimate); paste under a scenario's top level\n"
+            f"payloads:\n  - name: identified_payload\n    frame: {p['frame']}\n    mass: {p['mass']:.9g}\n"
+            f"    com: [{', '.join(f'{v:.9g}' for v in p['com'])}]\n"
+            f"    inertia: {_yaml_matrix(p['inertia_com'])}\n"
+        )
+    return (
+        "# identified by adaptrack identify; a controller (or compare entry) that believes the identified model:\n"
+        "#   model: {identified: path/to/identification.json}\n"
+        "# the adaptive controller started from it:\n"
+        "#   initial_estimates: {from: path/to/identification.json}\n"
+        "controller:\n  model: {identified: identification.json}\n"
+        "  initial_estimates: {from: identification.json}\n"
+    )
 
 
 def vendor_load(data: dict) -> dict:
@@ -220,15 +268,27 @@ def vendor_load(data: dict) -> dict:
     return {
         "frame": p["frame"],
         "note": "CoM in the frame's coordinates [m], inertia about the CoM in the frame's axes [kg m^2]; give the "
-                "frame the controller calls the flange (Franka: F_x_Cload in the flange frame; UR: tool flange)",
+        "frame the controller calls the flange (Franka: F_x_Cload in the flange frame; UR: tool flange)",
         "mass_kg": p["mass"],
         "com_m": p["com"],
-        "inertia_kgm2": {"Ixx": Ic[0, 0], "Iyy": Ic[1, 1], "Izz": Ic[2, 2],
-                         "Ixy": Ic[0, 1], "Ixz": Ic[0, 2], "Iyz": Ic[1, 2]},
-        "franka_setLoad": {"load_mass": p["mass"], "F_x_Cload": p["com"],
-                           "load_inertia_column_major": Ic.T.reshape(-1).tolist()},
-        "ur_set_target_payload": {"mass": p["mass"], "cog": p["com"],
-                                  "inertia": [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]},
+        "inertia_kgm2": {
+            "Ixx": Ic[0, 0],
+            "Iyy": Ic[1, 1],
+            "Izz": Ic[2, 2],
+            "Ixy": Ic[0, 1],
+            "Ixz": Ic[0, 2],
+            "Iyz": Ic[1, 2],
+        },
+        "franka_setLoad": {
+            "load_mass": p["mass"],
+            "F_x_Cload": p["com"],
+            "load_inertia_column_major": Ic.T.reshape(-1).tolist(),
+        },
+        "ur_set_target_payload": {
+            "mass": p["mass"],
+            "cog": p["com"],
+            "inertia": [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]],
+        },
         "physical": p["physical"],
     }
 
@@ -244,7 +304,7 @@ def open_folder(out: Path) -> RunFolder:
 def write_outputs(result, out: Path, *, plots: bool = True, folder: RunFolder | None = None) -> Path:
     """Write the folder ``out`` as one transaction (in ``folder`` when already opened); returns it."""
     data = identification_dict(result)
-    with (folder or open_folder(out)) as folder:
+    with folder or open_folder(out) as folder:
         folder.path("identification.json").write_text(json.dumps(data, indent=1) + "\n")
         folder.path("identified.urdf").write_bytes(identified_urdf(result))
         folder.path("scenario_block.yaml").write_text(scenario_block(result, data))
@@ -263,8 +323,13 @@ def write_outputs(result, out: Path, *, plots: bool = True, folder: RunFolder | 
 
             figures = write_figures(result, folder, [_stem(f, i) for i, f in enumerate(result.fits)])
             write_report(result, data, folder, figures)
-        summary = {"kind": "identification", "format": FORMAT, "robot": result.robot.name,
-                   "relative_error": data["relative_error"], "files": folder.manifest()}
+        summary = {
+            "kind": "identification",
+            "format": FORMAT,
+            "robot": result.robot.name,
+            "relative_error": data["relative_error"],
+            "files": folder.manifest(),
+        }
         folder.path("summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         folder.commit()
     return out

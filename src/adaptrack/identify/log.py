@@ -181,8 +181,9 @@ class _Columns:
             import pyarrow as pa
 
             column = self.table.column(name)
-            numeric = (pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
-                       or pa.types.is_null(column.type))
+            numeric = (
+                pa.types.is_floating(column.type) or pa.types.is_integer(column.type) or pa.types.is_null(column.type)
+            )
             self.cache[name] = column.to_numpy(zero_copy_only=False).astype(float) if numeric else None
         return self.cache[name]
 
@@ -222,8 +223,10 @@ def read_log(
     has_dq = "dq" in wanted and all(c in table for c in wanted["dq"])
     if "dq" in wanted and not has_dq and any(c in table for c in wanted["dq"]):
         missing = next(c for c in wanted["dq"] if c not in table)
-        raise LogError(f"{path}: column '{missing}' missing (the velocities are logged for some joints only; "
-                       f"log every joint's or none)")
+        raise LogError(
+            f"{path}: column '{missing}' missing (the velocities are logged for some joints only; "
+            f"log every joint's or none)"
+        )
     if not has_dq:
         wanted.pop("dq", None)
     for cols in wanted.values():
@@ -236,8 +239,10 @@ def read_log(
                 )
             if table[c] is None:
                 raise LogError(f"{path}: column '{c}' is not numeric")
-    data = {key: np.column_stack([cast(np.ndarray, table[c]) for c in cols])  # each checked not None above
-            for key, cols in wanted.items()}
+    data = {
+        key: np.column_stack([cast(np.ndarray, table[c]) for c in cols])  # each checked not None above
+        for key, cols in wanted.items()
+    }
     time = data["time"][:, 0]
     rows = time.size
     used = np.column_stack([data[k] for k in data])
@@ -266,8 +271,9 @@ def read_log(
     return log
 
 
-def _check_joint_columns(path: Path, names: Sequence[str], joints: tuple[str, ...], columns: ColumnMap,
-                         robot_name: str) -> None:
+def _check_joint_columns(
+    path: Path, names: Sequence[str], joints: tuple[str, ...], columns: ColumnMap, robot_name: str
+) -> None:
     """Refuse a log whose per-joint columns name joints the robot does not have."""
     pattern = columns.q
     if "{joint}" not in pattern:

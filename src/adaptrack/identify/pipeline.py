@@ -107,8 +107,7 @@ class Identification:
 
     def theta(self, which: str = "best") -> np.ndarray:
         """Every body's ten parameters (joint frames) of an estimate, shape (10 n,)."""
-        x = self.x if which == "best" else (
-            self.x_ls if which == "least_squares" else self.consistent.x)  # type: ignore[union-attr]  # None: raises
+        x = self.x if which == "best" else (self.x_ls if which == "least_squares" else self.consistent.x)  # type: ignore[union-attr]  # None: raises
         return self.problem.full_theta(x)
 
     def write(self, out: str | os.PathLike, *, plots: bool = True, folder=None) -> Path:
@@ -199,16 +198,20 @@ def identify_logs(
     paths = ", ".join(str(b[1].log.path) for b in ident)
     if rows <= r:
         n = rows // problem.nv
-        raise LogError(f"{paths}: too few samples: {n} samples x {problem.nv} joints = {rows} equations after "
-                       f"processing, for {r} base parameters; log longer (or decimate less)")
+        raise LogError(
+            f"{paths}: too few samples: {n} samples x {problem.nv} joints = {rows} equations after "
+            f"processing, for {r} base parameters; log longer (or decimate less)"
+        )
     t = _time.perf_counter()
     factor = triangular(Wb, y)
     missing = unexcited(factor[0])
     if missing.size:
         names = [base.names[i] for i in missing]
         shown = ", ".join(names[:8]) + (f", ... ({len(names) - 8} more)" if len(names) > 8 else "")
-        raise LogError(f"{paths}: not excited: {len(names)} of {r} base parameter directions are not excited "
-                       f"independently ({shown}); excite every joint over its range (e.g. a Fourier trajectory)")
+        raise LogError(
+            f"{paths}: not excited: {len(names)} of {r} base parameter directions are not excited "
+            f"independently ({shown}); excite every joint over its range (e.g. a Fourier trajectory)"
+        )
     rate = ident[0][1].rate
     block = covariance_block(processing, rate)
     ls = least_squares(Wb, y, problem.nv, weighted=estimator == "wls", factor=factor, block=block)
@@ -222,9 +225,20 @@ def identify_logs(
         if problem.payload_frame is not None:
             fit = payload_fit(problem, K, ls.R, ls.z, ls.residual_norm, ls.y_norm, x_ls, margin=lmi_margin)
         else:
-            fit = consistent_fit(problem, K, ls.R, ls.z, ls.residual_norm, ls.y_norm, prior=prior,
-                                 distance=prior_distance, weight=prior_weight, margin=lmi_margin,
-                                 mass_bounds=mass_bounds, solver=solver)
+            fit = consistent_fit(
+                problem,
+                K,
+                ls.R,
+                ls.z,
+                ls.residual_norm,
+                ls.y_norm,
+                prior=prior,
+                distance=prior_distance,
+                weight=prior_weight,
+                margin=lmi_margin,
+                mass_bounds=mass_bounds,
+                solver=solver,
+            )
         timings["consistent"] = _time.perf_counter() - t
     fits = []
     for role, proc, W, known, _ in blocks:
@@ -235,10 +249,12 @@ def identify_logs(
     ident_fits = [f for f in fits if f.role == "identification"]
     tau_sq = sum(float(np.sum(f.tau**2)) for f in ident_fits)
     relative = {
-        "least_squares": float(np.sqrt(sum(float(np.sum((f.tau - f.tau_ls) ** 2)) for f in ident_fits) / tau_sq))}
+        "least_squares": float(np.sqrt(sum(float(np.sum((f.tau - f.tau_ls) ** 2)) for f in ident_fits) / tau_sq))
+    }
     if fit is not None:
         relative["consistent"] = fit.relative_error = float(
-            np.sqrt(sum(float(np.sum((f.tau - f.tau_consistent) ** 2)) for f in ident_fits) / tau_sq))
+            np.sqrt(sum(float(np.sum((f.tau - f.tau_consistent) ** 2)) for f in ident_fits) / tau_sq)
+        )
     t = _time.perf_counter()
     pd_counts = {"samples": int(pd_samples)}
     if pd_samples:
@@ -249,15 +265,24 @@ def identify_logs(
     timings["mass_matrix_check"] = _time.perf_counter() - t
     timings["total"] = _time.perf_counter() - started
     options = {
-        "robot": robot.name, "estimator": estimator, "columns": columns.as_dict(),
-        "friction": list(friction.terms), "coulomb_smoothing": friction.smoothing,
-        "payload_only": payload_only, "bodies": list(problem.body_labels) if payload_only is None else None,
-        "prior": prior or "none", "prior_distance": prior_distance, "prior_weight": prior_weight,
-        "mass_bounds": mass_bounds, "lmi_margin": lmi_margin, "solver": solver or "CLARABEL (SCS fallback)",
+        "robot": robot.name,
+        "estimator": estimator,
+        "columns": columns.as_dict(),
+        "friction": list(friction.terms),
+        "coulomb_smoothing": friction.smoothing,
+        "payload_only": payload_only,
+        "bodies": list(problem.body_labels) if payload_only is None else None,
+        "prior": prior or "none",
+        "prior_distance": prior_distance,
+        "prior_weight": prior_weight,
+        "mass_bounds": mass_bounds,
+        "lmi_margin": lmi_margin,
+        "solver": solver or "CLARABEL (SCS fallback)",
         "seed": seed,
     }
-    return Identification(robot, problem, base, processing, estimator, ls, x_ls, fit, fits, pd_counts, timings,
-                          options, relative)
+    return Identification(
+        robot, problem, base, processing, estimator, ls, x_ls, fit, fits, pd_counts, timings, options, relative
+    )
 
 
 def covariance_block(processing: Processing, rate: float) -> int:

@@ -135,8 +135,14 @@ class Problem:
         prior: The URDF's values of the unknowns (payload and friction: zero), shape (p,).
     """
 
-    def __init__(self, robot, friction: Friction = Friction(), *, bodies: Sequence[str] | None = None,
-                 payload_frame: str | None = None):
+    def __init__(
+        self,
+        robot,
+        friction: Friction = Friction(),
+        *,
+        bodies: Sequence[str] | None = None,
+        payload_frame: str | None = None,
+    ):
         self.robot = robot
         self.model = robot.model
         self.nv = int(self.model.nv)
@@ -155,7 +161,8 @@ class Problem:
             self.payload_joint = int(frame.parentJoint)
             H = frame.placement.homogeneous
             self.transform = np.column_stack(
-                [from_pseudo_inertia(H @ PSEUDO_INERTIA_BASIS[a] @ H.T) for a in range(10)])
+                [from_pseudo_inertia(H @ PSEUDO_INERTIA_BASIS[a] @ H.T) for a in range(10)]
+            )
             self.unknown_bodies: tuple[int, ...] = (self.payload_joint - 1,)
             inertial_names = [f"payload.{p}" for p in INERTIAL_NAMES]
             self.body_labels = ("payload",)
@@ -173,7 +180,8 @@ class Problem:
             inertial_names = [f"{robot.body_names[b]}.{p}" for b in self.unknown_bodies for p in INERTIAL_NAMES]
         self.n_inertial = len(inertial_names)
         self.names = tuple(inertial_names) + tuple(
-            f"{joint}.{term}" for term in friction.terms for joint in robot.joint_names)
+            f"{joint}.{term}" for term in friction.terms for joint in robot.joint_names
+        )
         self.body_slices = tuple(slice(10 * i, 10 * i + 10) for i in range(len(self.body_labels)))
         unknown_cols = np.concatenate([np.arange(10 * b, 10 * b + 10) for b in self.unknown_bodies])
         known = self.theta_urdf.copy()
@@ -243,12 +251,15 @@ class Problem:
         still = [j for j, name in enumerate(self.robot.joint_names) if np.ptp(q[:, j]) <= STILL_RANGE]
         if still:
             names = ", ".join(self.robot.joint_names[j] for j in still)
-            raise LogError(f"{path}: not excited: joint(s) {names} never move (range of q <= {STILL_RANGE:g}); "
-                           f"excite every joint (e.g. a Fourier trajectory)")
+            raise LogError(
+                f"{path}: not excited: joint(s) {names} never move (range of q <= {STILL_RANGE:g}); "
+                f"excite every joint (e.g. a Fourier trajectory)"
+            )
 
 
-def structural_base(problem: Problem, *, seed: int = 0, samples: int | None = None,
-                    tolerance: float = RANK_TOLERANCE) -> Base:
+def structural_base(
+    problem: Problem, *, seed: int = 0, samples: int | None = None, tolerance: float = RANK_TOLERANCE
+) -> Base:
     """The base parameters of a problem's columns, from random states (independent of any log).
 
     Raises:
@@ -273,8 +284,9 @@ def structural_base(problem: Problem, *, seed: int = 0, samples: int | None = No
     K = np.zeros((independent.size, p))
     K[np.arange(independent.size), independent] = 1.0
     K[:, dependent] = beta
-    names = tuple(f"{problem.names[i]}R" if np.count_nonzero(K[k]) > 1 else problem.names[i]
-                  for k, i in enumerate(independent))
+    names = tuple(
+        f"{problem.names[i]}R" if np.count_nonzero(K[k]) > 1 else problem.names[i] for k, i in enumerate(independent)
+    )
     return Base(independent, K, names)
 
 
@@ -293,8 +305,11 @@ def _qr_columns(W: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray
     diag[:m] = np.abs(np.diag(R))[:m]
     independent = np.flatnonzero(alive & (diag > tolerance))
     dependent = np.setdiff1d(np.arange(W.shape[1]), independent)
-    beta = (np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0] if dependent.size
-            else np.zeros((independent.size, 0)))
+    beta = (
+        np.linalg.lstsq(W[:, independent], W[:, dependent], rcond=None)[0]
+        if dependent.size
+        else np.zeros((independent.size, 0))
+    )
     return independent, beta, alive
 
 

@@ -69,9 +69,12 @@ class Processing:
     def as_dict(self, rate: float | None = None) -> dict:
         """The options as recorded (with the edge samples resolved at ``rate``)."""
         out: dict[str, object] = {
-               "cutoff_hz": self.cutoff, "order": int(self.order), "filter": "butterworth, zero-phase (sosfiltfilt)"
-               if self.cutoff else "none", "decimate": int(self.decimate),
-               "differentiation": "4th-order central differences (ddq from the filtered dq; dq from q if not logged)"}
+            "cutoff_hz": self.cutoff,
+            "order": int(self.order),
+            "filter": "butterworth, zero-phase (sosfiltfilt)" if self.cutoff else "none",
+            "decimate": int(self.decimate),
+            "differentiation": "4th-order central differences (ddq from the filtered dq; dq from q if not logged)",
+        }
         out["edge_samples"] = self.edge_samples(rate) if rate is not None else self.edge
         return out
 
@@ -122,8 +125,10 @@ def process(log: Log, options: Processing) -> Processed:
     dt = 1.0 / rate
     nyquist = 0.5 * rate
     if options.cutoff >= nyquist:
-        raise LogError(f"{log.path}: --cutoff {options.cutoff:g} Hz must be below the Nyquist frequency "
-                       f"{nyquist:g} Hz of the log (sampled at {rate:g} Hz)")
+        raise LogError(
+            f"{log.path}: --cutoff {options.cutoff:g} Hz must be below the Nyquist frequency "
+            f"{nyquist:g} Hz of the log (sampled at {rate:g} Hz)"
+        )
     if options.cutoff and options.decimate > 1 and options.cutoff >= nyquist / options.decimate:
         raise LogError(
             f"{log.path}: --decimate {options.decimate} keeps {rate / options.decimate:g} Hz, whose Nyquist frequency "
@@ -131,8 +136,10 @@ def process(log: Log, options: Processing) -> Processed:
         )
     edge = options.edge_samples(rate)
     if log.time.size <= 2 * edge + 5:
-        raise LogError(f"{log.path}: {log.time.size} samples, but {edge} are dropped at each end "
-                       f"(3 time constants of the {options.cutoff:g} Hz filter); log longer or raise --cutoff")
+        raise LogError(
+            f"{log.path}: {log.time.size} samples, but {edge} are dropped at each end "
+            f"(3 time constants of the {options.cutoff:g} Hz filter); log longer or raise --cutoff"
+        )
     if options.cutoff:
         from scipy.signal import butter, sosfiltfilt
 
@@ -141,6 +148,7 @@ def process(log: Log, options: Processing) -> Processed:
         def smooth(x):
             return sosfiltfilt(sos, x, axis=0)
     else:
+
         def smooth(x):
             return x
 

@@ -40,13 +40,17 @@ def path_length_problem(path: Path) -> str | None:
     for part in absolute.parts:
         size = len(os.fsencode(part))
         if size > NAME_MAX:
-            return (f"the name {part[:24]}... is {size} bytes, longer than a file name may be "
-                    f"({NAME_MAX} bytes); choose a shorter one")
+            return (
+                f"the name {part[:24]}... is {size} bytes, longer than a file name may be "
+                f"({NAME_MAX} bytes); choose a shorter one"
+            )
     size = len(os.fsencode(str(absolute)))
     limit = os.pathconf("/", "PC_PATH_MAX") if hasattr(os, "pathconf") else 4096
     if size > limit - _PATH_ROOM:
-        return (f"the path is {size} bytes; the files inside it would pass the system's limit of {limit} bytes "
-                f"(at most {limit - _PATH_ROOM}); choose a shorter one")
+        return (
+            f"the path is {size} bytes; the files inside it would pass the system's limit of {limit} bytes "
+            f"(at most {limit - _PATH_ROOM}); choose a shorter one"
+        )
     return None
 
 
@@ -61,8 +65,10 @@ def mount_point_problem(folder: Path) -> str | None:
     except OSError:
         return None
     if os.path.ismount(folder) or own != parent:
-        return (f"is a mount point (another file system than its parent's); a run replaces its folder as a "
-                f"whole, so give a folder inside it (e.g. {folder / 'run'})")
+        return (
+            f"is a mount point (another file system than its parent's); a run replaces its folder as a "
+            f"whole, so give a folder inside it (e.g. {folder / 'run'})"
+        )
     return None
 
 
@@ -74,9 +80,15 @@ def path_kind(path: Path) -> str:
         mode = os.lstat(path).st_mode
     except OSError:
         return "missing"
-    for test, word in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a folder"),
-                       (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+    for test, word in (
+        (stat.S_ISLNK, "a symbolic link"),
+        (stat.S_ISREG, "a regular file"),
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             if word == "a symbolic link":
                 target = os.path.realpath(path)
@@ -104,5 +116,7 @@ def check_output_file(path: Path, what: str) -> None:
         return
     kind = path_kind(path)
     if kind != "a regular file":
-        raise OutputError(f"{what} {path}: is {kind}; only a regular file or a new path is written (it would be "
-                          "replaced by one); nothing was written")
+        raise OutputError(
+            f"{what} {path}: is {kind}; only a regular file or a new path is written (it would be "
+            "replaced by one); nothing was written"
+        )

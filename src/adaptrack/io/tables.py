@@ -92,8 +92,14 @@ def csv_bytes(header: Sequence[str], data: np.ndarray) -> bytes:
     return head + buffer.getvalue()
 
 
-def write_table_file(path, header: Sequence[str], data: np.ndarray, fmt: str, metadata: Mapping[str, Any] | None = None,
-                     rows: np.ndarray | None = None) -> None:
+def write_table_file(
+    path,
+    header: Sequence[str],
+    data: np.ndarray,
+    fmt: str,
+    metadata: Mapping[str, Any] | None = None,
+    rows: np.ndarray | None = None,
+) -> None:
     """Write a table to ``path`` as :func:`encode_table` would, a chunk of rows at a time.
 
     The CSV is formatted :data:`CHUNK_ROWS` rows at a time straight into the file, so writing

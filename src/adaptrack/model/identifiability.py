@@ -225,9 +225,7 @@ def base_parameters(
     sv = np.linalg.svd(Wn, compute_uv=False)
     rank_svd = int(np.sum(sv > tolerance * sv[0] * max(1.0, np.sqrt(len(columns)))))
     if rank_svd != rank:
-        raise InvalidParameter(
-            f"base parameters: QR rank {rank} disagrees with SVD rank {rank_svd}; increase samples"
-        )
+        raise InvalidParameter(f"base parameters: QR rank {rank} disagrees with SVD rank {rank_svd}; increase samples")
     dependent_local = np.setdiff1d(np.arange(len(columns)), independent_local)
     Wb = W[:, independent_local]
     beta, *_ = np.linalg.lstsq(Wb, W[:, dependent_local], rcond=None)  # W_d = W_b beta
@@ -274,8 +272,10 @@ def _model_key(model) -> bytes:
     parts = [np.array([model.nq, model.nv, model.njoints], float), np.asarray(model.gravity.linear, float)]
     for placement, inertia in zip(model.jointPlacements, model.inertias):
         parts += [placement.homogeneous.ravel(), inertia.toDynamicParameters()]
-    parts += [np.asarray(getattr(model, name), float) for name in
-              ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "damping", "armature", "friction")]
+    parts += [
+        np.asarray(getattr(model, name), float)
+        for name in ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "damping", "armature", "friction")
+    ]
     return (
         "|".join(model.joints[i].shortname() for i in range(model.njoints)).encode() + np.concatenate(parts).tobytes()
     )

@@ -34,8 +34,16 @@ import pinocchio as pin
 from adaptrack.errors import InvalidParameter, ModelError
 from adaptrack.model.physical import from_pseudo_inertia, min_eigenvalue, pseudo_inertia
 
-__all__ = ["IDENTIFICATION_FORMAT", "PERTURBED_MARGIN", "ModelChoice", "ModelKind", "identified_model", "perturbed_model",
-           "read_identification", "scaled_model"]
+__all__ = [
+    "IDENTIFICATION_FORMAT",
+    "PERTURBED_MARGIN",
+    "ModelChoice",
+    "ModelKind",
+    "identified_model",
+    "perturbed_model",
+    "read_identification",
+    "scaled_model",
+]
 
 
 class ModelKind(enum.Enum):
@@ -137,8 +145,9 @@ def scaled_model(model: pin.Model, factor: float) -> pin.Model:
 PERTURBED_MARGIN = 0.25
 
 
-def perturbed_model(model: pin.Model, relative: float, seed: int, *, margin: float = PERTURBED_MARGIN,
-                    floor: float = 1e-6) -> pin.Model:
+def perturbed_model(
+    model: pin.Model, relative: float, seed: int, *, margin: float = PERTURBED_MARGIN, floor: float = 1e-6
+) -> pin.Model:
     r"""A copy with each parameter times :math:`(1 + r\xi)`, projected well inside the physical bodies.
 
     Per body, with the nominal pseudo-inertia :math:`J_0 = LL^T` (Cholesky), the drawn
@@ -182,14 +191,14 @@ def _urdf_model(robot, path: Path) -> pin.Model:
 
     other = load_robot(path, list(robot.locked_joints), lock_positions=_lock_positions(robot))
     if other.joint_names != robot.joint_names:
-        raise ModelError(
-            f"{path}: joints {list(other.joint_names)} differ from the robot's {list(robot.joint_names)}"
-        )
+        raise ModelError(f"{path}: joints {list(other.joint_names)} differ from the robot's {list(robot.joint_names)}")
     kinds, own = _joint_kinds(other.model), _joint_kinds(robot.model)
     for name, kind, expected in zip(robot.joint_names, kinds, own):
         if kind != expected:
-            raise ModelError(f"{path}: joint '{name}' is {kind} here but {expected} in the robot's URDF "
-                             f"{robot.urdf_path}: the model must describe the same arm")
+            raise ModelError(
+                f"{path}: joint '{name}' is {kind} here but {expected} in the robot's URDF "
+                f"{robot.urdf_path}: the model must describe the same arm"
+            )
     model = other.model
     model.gravity = robot.model.gravity
     return model
@@ -235,8 +244,9 @@ def read_identification(path: str | Path) -> dict:
     except (OSError, ValueError) as exc:
         raise ModelError(f"{path}: not a readable JSON file ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != IDENTIFICATION_FORMAT or "model" not in data:
-        raise ModelError(f"{path}: not an identification.json "
-                         f"(expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)")
+        raise ModelError(
+            f"{path}: not an identification.json (expected format '{IDENTIFICATION_FORMAT}' with a 'model' section)"
+        )
     return data
 
 

@@ -152,9 +152,7 @@ class ParameterSpace:
             Shape (size,).
         """
         if model.njoints - 1 != self.n_bodies:
-            raise InvalidParameter(
-                f"model has {model.njoints - 1} bodies, parameter space {self.n_bodies}"
-            )
+            raise InvalidParameter(f"model has {model.njoints - 1} bodies, parameter space {self.n_bodies}")
         theta = np.empty(self.size)
         for j in range(self.n_bodies):
             theta[10 * j : 10 * j + 10] = model.inertias[j + 1].toDynamicParameters()
@@ -284,9 +282,7 @@ class Parameterization:
             for full_name, coefficient in terms.items():
                 i = space.index(full_name)
                 if not np.isfinite(coefficient) or coefficient == 0.0:
-                    raise InvalidParameter(
-                        f"coefficient of '{full_name}' in '{name}' must be finite and non-zero"
-                    )
+                    raise InvalidParameter(f"coefficient of '{full_name}' in '{name}' must be finite and non-zero")
                 reading[k, i] = float(coefficient)
         gram = reading @ reading.T
         if np.count_nonzero(gram - np.diag(np.diag(gram))) == 0:
@@ -332,8 +328,16 @@ class Parameterization:
         columns = np.asarray(base.independent, dtype=int)
         basis = np.zeros((space.size, columns.size))
         basis[columns, np.arange(columns.size)] = 1.0
-        return cls(space, tuple(base.names), basis, held, np.asarray(base.K, float).copy(), columns, "base",
-                   np.asarray(base.null_basis, float).copy())
+        return cls(
+            space,
+            tuple(base.names),
+            basis,
+            held,
+            np.asarray(base.K, float).copy(),
+            columns,
+            "base",
+            np.asarray(base.null_basis, float).copy(),
+        )
 
     @classmethod
     def _selection(cls, space: ParameterSpace, names: list[str], held: np.ndarray, kind: str):

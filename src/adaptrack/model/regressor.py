@@ -326,8 +326,11 @@ class BodyRegressor:
         bodies = []
         for i in range(0, columns.size, 10):
             start = int(columns[i])
-            if start % 10 or start >= space.n_inertial or not np.array_equal(columns[i : i + 10],
-                                                                             np.arange(start, start + 10)):
+            if (
+                start % 10
+                or start >= space.n_inertial
+                or not np.array_equal(columns[i : i + 10], np.arange(start, start + 10))
+            ):
                 return None
             bodies.append(start // 10)
         if not np.all(param.known[columns] == 0.0):

@@ -57,8 +57,7 @@ def check_rigid_body(name: str, mass: float, inertia_com: np.ndarray, *, rtol: f
     if a + b < c - tol:
         raise InvalidInertia(
             name,
-            f"principal moments {_fmt(moments)} violate the triangle inequality "
-            f"({a:.6g} + {b:.6g} < {c:.6g})",
+            f"principal moments {_fmt(moments)} violate the triangle inequality ({a:.6g} + {b:.6g} < {c:.6g})",
         )
 
 
@@ -160,7 +159,7 @@ def check_urdf_axes(urdf_path: Path, root) -> None:
         if len(values) != 3 or not all(math.isfinite(v) for v in values):
             raise ModelError(f"{where}: expected three finite numbers")
         if math.sqrt(sum(v * v for v in values)) < 1e-9:
-            raise ModelError(f"{where}: the axis is the zero vector; give a direction (e.g. \"0 0 1\")")
+            raise ModelError(f'{where}: the axis is the zero vector; give a direction (e.g. "0 0 1")')
 
 
 def check_model_inertias(model: pin.Model, body_names: Sequence[str]) -> None:
@@ -168,7 +167,6 @@ def check_model_inertias(model: pin.Model, body_names: Sequence[str]) -> None:
     for joint_id in range(1, model.njoints):
         inertia = model.inertias[joint_id]
         check_rigid_body(body_names[joint_id - 1], inertia.mass, inertia.inertia)
-
 
 
 @dataclass(frozen=True)
@@ -219,9 +217,7 @@ class Payload:
         return cls(frame, mass, com, inertia, ("sphere", (float(radius),)), name)
 
     @classmethod
-    def cylinder(
-        cls, frame: str, mass: float, radius: float, length: float, com=(0.0, 0.0, 0.0), name="payload"
-    ):
+    def cylinder(cls, frame: str, mass: float, radius: float, length: float, com=(0.0, 0.0, 0.0), name="payload"):
         """A solid cylinder, axis along the frame's z, centred at ``com``."""
         _positive(name, "radius/length", (float(radius), float(length)), 2)
         inertia = (

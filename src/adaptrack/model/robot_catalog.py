@@ -41,31 +41,19 @@ ERD_ARMS: dict[str, ErdArm] = {
     "ur5": ErdArm("ur_description/urdf/ur5_robot.urdf", (), "tool0", "Universal Robots UR5"),
     "ur10": ErdArm("ur_description/urdf/ur10_robot.urdf", (), "tool0", "Universal Robots UR10"),
     "xarm7": ErdArm("xarm_description/urdf/xarm7.urdf", (), "link7", "UFactory xArm7"),
-    "z1": ErdArm(
-        "z1_description/urdf/z1.urdf", ("jointGripper",), "gripperStator", "Unitree Z1"
-    ),
-    "so100": ErdArm(
-        "so_arm_description/urdf/so100.urdf", ("gripper",), "", "SO-ARM100, gripper locked"
-    ),
-    "so101": ErdArm(
-        "so_arm_description/urdf/so101.urdf", ("gripper",), "", "SO-ARM101, gripper locked"
-    ),
+    "z1": ErdArm("z1_description/urdf/z1.urdf", ("jointGripper",), "gripperStator", "Unitree Z1"),
+    "so100": ErdArm("so_arm_description/urdf/so100.urdf", ("gripper",), "", "SO-ARM100, gripper locked"),
+    "so101": ErdArm("so_arm_description/urdf/so101.urdf", ("gripper",), "", "SO-ARM101, gripper locked"),
     "talos_left_arm": ErdArm(
         "talos_data/robots/talos_left_arm.urdf",
         ("gripper_left_joint",),
         "",
         "PAL TALOS left arm, gripper locked",
     ),
-    "double_pendulum": ErdArm(
-        "double_pendulum_description/urdf/double_pendulum.urdf", (), "", "Double pendulum"
-    ),
+    "double_pendulum": ErdArm("double_pendulum_description/urdf/double_pendulum.urdf", (), "", "Double pendulum"),
     "asr_twodof": ErdArm("asr_twodof_description/urdf/TwoDofs.urdf", (), "", "ASR two-DOF arm"),
-    "finger_edu": ErdArm(
-        "finger_edu_description/robots/finger_edu.urdf", (), "", "TriFinger finger (edu)"
-    ),
-    "kinova": ErdArm(
-        "kinova_description/robots/kinova.urdf", (), "", "Kinova Jaco2 (continuous joints)"
-    ),
+    "finger_edu": ErdArm("finger_edu_description/robots/finger_edu.urdf", (), "", "TriFinger finger (edu)"),
+    "kinova": ErdArm("kinova_description/robots/kinova.urdf", (), "", "Kinova Jaco2 (continuous joints)"),
 }
 
 
@@ -79,8 +67,7 @@ def example_robot_data_dir() -> Path:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:
-        raise ModelError("example-robot-data is not installed (pip install example-robot-data)")\
-            from exc
+        raise ModelError("example-robot-data is not installed (pip install example-robot-data)") from exc
     # The RECORD's lines as text (``dist.files`` makes a path object of each of its thousands of
     # mesh entries: ~20 ms of a run's start); the first URDF under example-robot-data/ will do.
     for line in (dist.read_text("RECORD") or "").splitlines():

@@ -122,10 +122,7 @@ def _check_joints(model: pin.Model) -> None:
         if kind in SUPPORTED_JOINTS:
             continue
         if kind.startswith("JointModelRUB"):
-            reason = (
-                f"continuous joint (nq={joint.nq}, nv={joint.nv}); give it limits "
-                "(type 'revolute') or lock it"
-            )
+            reason = f"continuous joint (nq={joint.nq}, nv={joint.nv}); give it limits (type 'revolute') or lock it"
         else:
             reason = f"joint type not supported (nq={joint.nq}, nv={joint.nv}); lock it"
         raise UnsupportedJoint(name, kind, reason)
@@ -234,8 +231,9 @@ class Robot:
                     ids = [full.getJointId(j) for j in self.locked_joints]
                     _, (visual, collision) = lock_joints(full, ids, self.lock_reference, [visual, collision])
             except (RuntimeError, ValueError) as exc:
-                raise ModelError(f"{self.urdf_path}: Pinocchio could not load its geometry "
-                                 f"({_parser_reason(exc, chatter)})") from exc
+                raise ModelError(
+                    f"{self.urdf_path}: Pinocchio could not load its geometry ({_parser_reason(exc, chatter)})"
+                ) from exc
             self._geometry = (visual, collision)
         return self._geometry
 

@@ -12,8 +12,20 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["DECIMATION_CHUNK", "MAX_POINTS", "Event", "FigureSpec", "PanelSpec", "TraceSpec", "controller_colors",
-           "decimate", "decimate_columns", "payload_events", "positive", "signal_rows"]
+__all__ = [
+    "DECIMATION_CHUNK",
+    "MAX_POINTS",
+    "Event",
+    "FigureSpec",
+    "PanelSpec",
+    "TraceSpec",
+    "controller_colors",
+    "decimate",
+    "decimate_columns",
+    "payload_events",
+    "positive",
+    "signal_rows",
+]
 
 #: Points per plotted series at most (twice the number of min/max buckets); the CSVs keep all.
 MAX_POINTS = 2400
@@ -114,6 +126,7 @@ class FigureSpec:
         The report's charts are the PNG figures' series decimated further (a few thousand
         points each, so this costs microseconds): the figures are computed once per run.
         """
+
         def thinner(tr: TraceSpec) -> TraceSpec:
             if tr.x.size <= max_points:
                 return tr
@@ -135,8 +148,9 @@ def positive(y: np.ndarray) -> np.ndarray:
     return np.where(y > 0, y, np.nan)
 
 
-def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,
-             chunk: int = DECIMATION_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+def decimate(
+    x: np.ndarray, y, max_points: int = MAX_POINTS, *, chunk: int = DECIMATION_CHUNK
+) -> tuple[np.ndarray, np.ndarray]:
     """Min/max decimation: each of ``max_points/2`` buckets keeps its extreme samples.
 
     Peaks survive (a plain stride would skip them); NaNs are kept as gaps (the first
@@ -159,8 +173,9 @@ def decimate(x: np.ndarray, y, max_points: int = MAX_POINTS, *,
     return decimate_columns(x, lambda a, b: np.asarray(rows(a, b), float)[:, None], max_points, chunk=chunk)[0]
 
 
-def decimate_columns(x: np.ndarray, rows, max_points: int = MAX_POINTS, *,
-                     chunk: int = DECIMATION_CHUNK) -> list[tuple[np.ndarray, np.ndarray]]:
+def decimate_columns(
+    x: np.ndarray, rows, max_points: int = MAX_POINTS, *, chunk: int = DECIMATION_CHUNK
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`decimate` of every column of a table read once, chunk by chunk.
 
     Args:
@@ -269,5 +284,7 @@ def payload_events(payloads, t_end: float) -> list[Event]:
         if math.isfinite(item.t_off) and item.t_off <= t_end + 1e-12:
             at.setdefault(round(float(item.t_off), 9), []).append(f"{name} detached")
     order = {"detached": 0, "attached": 1}
-    return [Event(t, ", ".join(sorted(labels, key=lambda s: order[s.rsplit(" ", 1)[1]])))
-            for t, labels in sorted(at.items())]
+    return [
+        Event(t, ", ".join(sorted(labels, key=lambda s: order[s.rsplit(" ", 1)[1]])))
+        for t, labels in sorted(at.items())
+    ]

@@ -54,6 +54,7 @@ def cartesian_figure(results, robot, colors, name, events, max_points) -> Figure
                 desired[a, b] = positions(np.asarray(result.q_d[a:b]))
             error_mm = 1e3 * (positions(result.q[a:b]) - desired[a, b])
             return np.column_stack([error_mm, np.linalg.norm(error_mm, axis=1)])
+
         return rows
 
     axes = ["x", "y", "z"]
@@ -68,5 +69,10 @@ def cartesian_figure(results, robot, colors, name, events, max_points) -> Figure
             panels[a].traces.append(TraceSpec(label, t, y, colors[label], group=label))
         t, y = series[3]
         panels[3].traces.append(TraceSpec(label, t, positive(y), colors[label], group=label))
-    return FigureSpec("cartesian", f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
-                      panels, events, caption="world frame, millimetres; forward kinematics of the nominal model")
+    return FigureSpec(
+        "cartesian",
+        f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
+        panels,
+        events,
+        caption="world frame, millimetres; forward kinematics of the nominal model",
+    )

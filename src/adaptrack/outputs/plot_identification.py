@@ -13,7 +13,9 @@ from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec, TraceSpec, deci
 __all__ = ["adapted_ranks", "identification_figure"]
 
 
-def adapted_ranks(parameterization, robot, information: np.ndarray | None, *, seed: int = 0) -> tuple[int | None, int | None]:
+def adapted_ranks(
+    parameterization, robot, information: np.ndarray | None, *, seed: int = 0
+) -> tuple[int | None, int | None]:
     r"""Ranks of the adapted parameterization: identifiable at all, and excited by this run.
 
     The identification figure's errors :math:`\|K\tilde\theta\|` and :math:`\|\Pi\tilde\theta\|`
@@ -80,21 +82,31 @@ def identification_figure(main, name, events, max_points, parameterization=None,
     of = f" of {p}" if p is not None else ""
     err = PanelSpec("parameter error [SI, mixed]", log=True)
     for label, y, color in (
-        ("‖K θ̃‖ identifiable" + (f" (rank {identifiable}{of})" if identifiable is not None else ""),
-         d.identifiable_error, "#1f77b4"),
-        ("‖Π θ̃‖ excited by this run" + (f" (rank {excited}{of})" if excited is not None else ""),
-         d.excited_error, "#ff7f0e"),
+        (
+            "‖K θ̃‖ identifiable" + (f" (rank {identifiable}{of})" if identifiable is not None else ""),
+            d.identifiable_error,
+            "#1f77b4",
+        ),
+        (
+            "‖Π θ̃‖ excited by this run" + (f" (rank {excited}{of})" if excited is not None else ""),
+            d.excited_error,
+            "#ff7f0e",
+        ),
     ):
         x, yd = decimate(d.time, positive(y), max_points)
         err.traces.append(TraceSpec(label, x, yd, color, width=1.3, role="estimate"))
     exc = PanelSpec("lambda_min(int (YP)^T(YP) dt) [SI]", log=True)
     x, y = decimate(d.time, positive(d.excitation_min_eig), max_points)
-    exc.traces.append(TraceSpec(f"lambda_min, {d.window:g} s window", x, y, "#2ca02c",
-                                width=1.3, role="estimate"))
+    exc.traces.append(TraceSpec(f"lambda_min, {d.window:g} s window", x, y, "#2ca02c", width=1.3, role="estimate"))
     if d.time.size and d.time[-1] > d.window:
         exc.note = f"the first {d.window:g} s fill the window"
-    return FigureSpec("identification", f"{name}: parameter error and excitation", [err, exc], events,
-                      caption="θ̃ = θ̂ − θ: the error of the estimates in the robot's full parameter vector;"
-                              " K: the robot's base-parameter map (what any motion shows in the torques);"
-                              " Π: projector on the row space of this run's regressor (what this run shows);"
-                              + (f" ranks: of the {p} adapted parameters' regressor YP" if p is not None else ""))
+    return FigureSpec(
+        "identification",
+        f"{name}: parameter error and excitation",
+        [err, exc],
+        events,
+        caption="θ̃ = θ̂ − θ: the error of the estimates in the robot's full parameter vector;"
+        " K: the robot's base-parameter map (what any motion shows in the torques);"
+        " Π: projector on the row space of this run's regressor (what this run shows);"
+        + (f" ranks: of the {p} adapted parameters' regressor YP" if p is not None else ""),
+    )

@@ -15,8 +15,9 @@ __all__ = ["LIMIT_NEAR", "torque_panel"]
 LIMIT_NEAR = 0.5
 
 
-def torque_panel(joint: str, unit: str, traces: list[TraceSpec], limit: float, t_end: float,
-                  with_robot: bool) -> PanelSpec:
+def torque_panel(
+    joint: str, unit: str, traces: list[TraceSpec], limit: float, t_end: float, with_robot: bool
+) -> PanelSpec:
     """One joint's torques, scaled to the data, with the effort limit where the data come near it.
 
     Args:
@@ -39,12 +40,22 @@ def torque_panel(joint: str, unit: str, traces: list[TraceSpec], limit: float, t
         share = f"peak {100 * peak / limit:.0f} %"
         drawn = [sign for sign in (1.0, -1.0) if sign * (hi if sign > 0 else lo) >= LIMIT_NEAR * limit]
         for k, sign in enumerate(drawn):
-            panel.traces.append(TraceSpec(f"effort limit +-{limit:g} {unit} ({share})" if k == 0 else "",
-                                          np.array([0.0, t_end]), np.array([sign * limit, sign * limit]), "#000000",
-                                          dash=True, width=1.0, role="limit"))
+            panel.traces.append(
+                TraceSpec(
+                    f"effort limit +-{limit:g} {unit} ({share})" if k == 0 else "",
+                    np.array([0.0, t_end]),
+                    np.array([sign * limit, sign * limit]),
+                    "#000000",
+                    dash=True,
+                    width=1.0,
+                    role="limit",
+                )
+            )
             lo, hi = (min(lo, -limit), hi) if sign < 0 else (lo, max(hi, limit))
         if not drawn:
-            panel.note = f"effort limit +-{limit:g} {unit} not drawn: the peak |tau| is {100 * peak / limit:.0f} % of it"
+            panel.note = (
+                f"effort limit +-{limit:g} {unit} not drawn: the peak |tau| is {100 * peak / limit:.0f} % of it"
+            )
     if hi > lo:
         margin = 0.06 * (hi - lo)
         panel.y_range = (lo - margin, hi + margin)

@@ -96,10 +96,15 @@ def _joint_unit(model, j: int, derivative: int = 0) -> str:
 
 _KINDS = {  # suffix -> (group, unit)
     "m": ("mass", "kg"),
-    "mc_x": ("first moments m c", "kg m"), "mc_y": ("first moments m c", "kg m"),
+    "mc_x": ("first moments m c", "kg m"),
+    "mc_y": ("first moments m c", "kg m"),
     "mc_z": ("first moments m c", "kg m"),
-    "I_xx": ("inertias", "kg m^2"), "I_xy": ("inertias", "kg m^2"), "I_yy": ("inertias", "kg m^2"),
-    "I_xz": ("inertias", "kg m^2"), "I_yz": ("inertias", "kg m^2"), "I_zz": ("inertias", "kg m^2"),
+    "I_xx": ("inertias", "kg m^2"),
+    "I_xy": ("inertias", "kg m^2"),
+    "I_yy": ("inertias", "kg m^2"),
+    "I_xz": ("inertias", "kg m^2"),
+    "I_yz": ("inertias", "kg m^2"),
+    "I_zz": ("inertias", "kg m^2"),
     "viscous": ("viscous friction", "N m s/rad"),
     "coulomb": ("Coulomb friction", "N m"),
     "armature": ("armature", "kg m^2"),
@@ -153,12 +158,12 @@ def _fixed_links(robot, body: str) -> list[str]:
     joint = next((f.parentJoint for f in model.frames if f.name == body and f.type == pin.FrameType.BODY), None)
     if joint is None:
         return []
-    return [f.name for f in model.frames
-            if f.parentJoint == joint and f.type == pin.FrameType.BODY and f.name != body]
+    return [f.name for f in model.frames if f.parentJoint == joint and f.type == pin.FrameType.BODY and f.name != body]
 
 
-def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray | None, duration: float,
-                              share: float = 0.25) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def adaptation_time_constants(
+    information: np.ndarray | None, gamma: np.ndarray | None, duration: float, share: float = 0.25
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     r"""Time constants of the adaptation, per mode and per estimate.
 
     With the closed loop settled, :math:`s \approx K_D^{-1} YP\tilde\phi`, and the gradient law
@@ -216,8 +221,17 @@ def adaptation_time_constants(information: np.ndarray | None, gamma: np.ndarray 
 # ----------------------------------------------------------------------------------------------
 
 
-def figure_specs(results, *, robot=None, payloads=(), parameterization=None, name: str = "run",
-                 which=ALL_PLOTS, max_points: int = MAX_POINTS, gamma=None) -> list[FigureSpec]:
+def figure_specs(
+    results,
+    *,
+    robot=None,
+    payloads=(),
+    parameterization=None,
+    name: str = "run",
+    which=ALL_PLOTS,
+    max_points: int = MAX_POINTS,
+    gamma=None,
+) -> list[FigureSpec]:
     """The figures of a run, computed once for every renderer.
 
     Args:
@@ -281,17 +295,37 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
             x, y = joint_series(main, "q_d", j)
             desired = TraceSpec("desired q_d", x, y, "#b0b0b0", width=4.0, role="desired")
             panels.append(PanelSpec(f"{joint} [{_joint_unit(model, j)}]", [desired, *controller_traces("q", j)]))
-        out.append(FigureSpec("tracking", f"{name}: joint positions q against the desired q_d", panels, events,
-                              caption="grey band: desired q_d; lines: actual q of each controller"))
+        out.append(
+            FigureSpec(
+                "tracking",
+                f"{name}: joint positions q against the desired q_d",
+                panels,
+                events,
+                caption="grey band: desired q_d; lines: actual q of each controller",
+            )
+        )
     if "error" in which:
-        panels = [PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
-                  for j, joint in enumerate(joints)]
+        panels = [
+            PanelSpec(f"e {joint} [{_joint_unit(model, j)}]", controller_traces("e", j))
+            for j, joint in enumerate(joints)
+        ]
         unit = _joint_unit(model, 0) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
-        panels.append(PanelSpec(f"||e|| [{unit}]",
-                                controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))),
-                                log=True))
-        out.append(FigureSpec("error", f"{name}: tracking error e = q - q_d", panels, events,
-                              caption="per joint, then its Euclidean norm on a log scale"))
+        panels.append(
+            PanelSpec(
+                f"||e|| [{unit}]",
+                controller_traces("e", transform=lambda e: positive(np.linalg.norm(e, axis=1))),
+                log=True,
+            )
+        )
+        out.append(
+            FigureSpec(
+                "error",
+                f"{name}: tracking error e = q - q_d",
+                panels,
+                events,
+                caption="per joint, then its Euclidean norm on a log scale",
+            )
+        )
     if "lyapunov" in which:
         unit = _joint_unit(model, 0, 1) if len({_joint_unit(model, j) for j in range(len(joints))}) == 1 else "SI"
         s_panel = PanelSpec(
@@ -314,18 +348,39 @@ def figure_specs(results, *, robot=None, payloads=(), parameterization=None, nam
         full = parameterization is None or parameterization.kind == "full"
         tilde = "θ̃ = θ̂ − θ" if full else "φ̃ = φ̂ − φ, the error of the adapted parameters φ"
         symbol = tilde.split(" ", 1)[0]
-        out.append(FigureSpec("lyapunov", f"{name}: sliding variable s = de + Lambda e and Lyapunov function V", [s_panel, v_panel],
-                              events, caption=f"V = 1/2 s^T M s + 1/2 {symbol}^T Gamma^-1 {symbol}, {tilde}"))
+        out.append(
+            FigureSpec(
+                "lyapunov",
+                f"{name}: sliding variable s = de + Lambda e and Lyapunov function V",
+                [s_panel, v_panel],
+                events,
+                caption=f"V = 1/2 s^T M s + 1/2 {symbol}^T Gamma^-1 {symbol}, {tilde}",
+            )
+        )
     if "torque" in which:
         limits = np.asarray(model.effortLimit, float) if model is not None else None
-        panels = [torque_panel(joint, _joint_unit(model, j, 2), controller_traces("tau", j),
-                                float(limits[j]) if limits is not None and j < limits.size else math.nan,
-                                t_end, robot is not None)
-                  for j, joint in enumerate(joints)]
-        out.append(FigureSpec("torque", f"{name}: applied joint torques", panels, events,
-                              caption="scaled to the torques; dashed: the URDF effort limit, drawn on a side where a"
-                                      f" torque reaches {100 * LIMIT_NEAR:.0f} % of it (peak: largest |tau| of any controller,"
-                                      " % of the limit)"))
+        panels = [
+            torque_panel(
+                joint,
+                _joint_unit(model, j, 2),
+                controller_traces("tau", j),
+                float(limits[j]) if limits is not None and j < limits.size else math.nan,
+                t_end,
+                robot is not None,
+            )
+            for j, joint in enumerate(joints)
+        ]
+        out.append(
+            FigureSpec(
+                "torque",
+                f"{name}: applied joint torques",
+                panels,
+                events,
+                caption="scaled to the torques; dashed: the URDF effort limit, drawn on a side where a"
+                f" torque reaches {100 * LIMIT_NEAR:.0f} % of it (peak: largest |tau| of any controller,"
+                " % of the limit)",
+            )
+        )
     if "cartesian" in which:
         spec = cartesian_figure(results, robot, colors, name, events, max_points)
         if spec is not None:
@@ -357,21 +412,31 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
         units[group] = unit
     diagnostics = main.diagnostics
     duration = float(main.time[-1] - main.time[0]) if main.time.size else 0.0
-    constants = (adaptation_time_constants(getattr(diagnostics, "information_matrix", None), gamma, duration)
-                 if diagnostics is not None else None)
+    constants = (
+        adaptation_time_constants(getattr(diagnostics, "information_matrix", None), gamma, duration)
+        if diagnostics is not None
+        else None
+    )
     bounds = [0.0, *[t for t in main.event_times if 0 < t < duration], duration]
     longest_phase = max(b - a for a, b in zip(bounds[:-1], bounds[1:])) if duration > 0 else 0.0
     marks = None
     if constants is not None:
-        marks = ["not excited" if u > 0.999 or not math.isfinite(t) else "not determined alone" if u >= 0.25
-                 else f"slow: tau {_seconds(t)}" if t > longest_phase / 3 else ""
-                 for t, u in zip(constants[0], constants[2])]
+        marks = [
+            "not excited"
+            if u > 0.999 or not math.isfinite(t)
+            else "not determined alone"
+            if u >= 0.25
+            else f"slow: tau {_seconds(t)}"
+            if t > longest_phase / 3
+            else ""
+            for t, u in zip(constants[0], constants[2])
+        ]
     bodies = {n.split(".", 1)[0] for n in names if "." in n}
     short = len(bodies) == 1 and all("." in n for n in names)
     panels = []
     for group, members in groups.items():
         for start in range(0, len(members), _LINES_PER_PANEL):
-            chunk = members[start:start + _LINES_PER_PANEL]
+            chunk = members[start : start + _LINES_PER_PANEL]
             unit = units[group]
             panel = PanelSpec(f"{group} [{unit}]" if unit else f"{group} [mixed units]")
             for c, k in enumerate(chunk):
@@ -384,11 +449,15 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
                 panel.traces.append(TraceSpec(f"{label}{mark}", x, y, color, width=1.4, role="estimate"))
                 if main.theta_true is not None:
                     x, y = decimate(main.time, signal_rows(main, "theta_true", k), max_points)
-                    panel.traces.append(TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth",
-                                                  legend=False))
+                    panel.traces.append(
+                        TraceSpec(f"{label} true", x, y, color, dash=True, width=1.0, role="truth", legend=False)
+                    )
             if main.theta_true is not None:
-                panel.traces.append(TraceSpec("true values (dashed)", np.zeros(0), np.zeros(0), "#555555", dash=True,
-                                              width=1.0, role="key"))
+                panel.traces.append(
+                    TraceSpec(
+                        "true values (dashed)", np.zeros(0), np.zeros(0), "#555555", dash=True, width=1.0, role="key"
+                    )
+                )
             panels.append(panel)
     caption = ["solid: estimate, dashed: true value; inertias about the joint frame origin"]
     if constants is not None:
@@ -402,8 +471,12 @@ def _estimates(main, parameterization, robot, name, events, max_points, gamma=No
                 else f" the run ({longest_phase:.3g} s)"
             )
         )
-    if (short and robot is not None and parameterization is not None
-            and parameterization.kind in ("payload_only", "subset", "full")):
+    if (
+        short
+        and robot is not None
+        and parameterization is not None
+        and parameterization.kind in ("payload_only", "subset", "full")
+    ):
         body = next(iter(bodies))
         fixed = [f for f in _fixed_links(robot, body) if f != body]
         if fixed:
@@ -419,7 +492,7 @@ MAIN_ONLY_PLOTS = ("estimates", "identification")
 
 
 def outcome_specs(outcome, which=ALL_PLOTS, max_points: int = MAX_POINTS, *, reuse: bool = False) -> list[FigureSpec]:
-    """:func:`figure_specs` of a :class:`~adaptrack.scenario.runner.RunOutcome` (``reuse``: as :func:`prepared_specs`)."""
+    """:func:`figure_specs` of a :class:`~adaptrack.scenario.runner.RunOutcome` (``reuse``: see `prepared_specs`)."""
     return prepared_specs(outcome.prepared, outcome.results, which, max_points, reuse=reuse)
 
 
@@ -444,8 +517,9 @@ def _figure_cache(main) -> dict:
     return cache
 
 
-def prepared_specs(prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS, *,
-                   reuse: bool = False) -> list[FigureSpec]:
+def prepared_specs(
+    prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS, *, reuse: bool = False
+) -> list[FigureSpec]:
     """:func:`figure_specs` of the results of a :class:`~adaptrack.scenario.runner.PreparedRun`.
 
     Given only the controller under test's result, the figures of :data:`MAIN_ONLY_PLOTS` are
@@ -478,10 +552,19 @@ def prepared_specs(prep, results, which=ALL_PLOTS, max_points: int = MAX_POINTS,
     if missing:
         controller = prep.controllers[0]
         law = getattr(controller, "law", None)
-        computed = {spec.key: spec for spec in figure_specs(
-            results, robot=prep.robot, payloads=prep.payloads,
-            parameterization=getattr(controller, "parameterization", None),
-            name=prep.file.name, which=missing, max_points=max_points, gamma=getattr(law, "gamma", None))}
+        computed = {
+            spec.key: spec
+            for spec in figure_specs(
+                results,
+                robot=prep.robot,
+                payloads=prep.payloads,
+                parameterization=getattr(controller, "parameterization", None),
+                name=prep.file.name,
+                which=missing,
+                max_points=max_points,
+                gamma=getattr(law, "gamma", None),
+            )
+        }
         for key in missing:  # None: the figure does not apply to this run
             cache[key, max_points] = (tuple(weakref.ref(r) for r in shown(key)), computed.get(key))
     return [hit[1] for key in wanted for hit in [cached(key)] if hit is not None and hit[1] is not None]
@@ -497,8 +580,16 @@ def render_plots(outcome, which=ALL_PLOTS) -> dict[str, bytes]:
     return {spec.filename: png_bytes(render_matplotlib(spec)) for spec in outcome_specs(outcome, which)}
 
 
-def plot_result(result, which=None, *, robot=None, payloads=(), parameterization=None, name: str | None = None,
-                max_points: int | None = None) -> dict:
+def plot_result(
+    result,
+    which=None,
+    *,
+    robot=None,
+    payloads=(),
+    parameterization=None,
+    name: str | None = None,
+    max_points: int | None = None,
+) -> dict:
     """One run's figures as matplotlib figures, e.g. in a notebook.
 
     :meth:`RunOutcome.plot <adaptrack.scenario.runner.RunOutcome.plot>` draws every controller of a
@@ -518,7 +609,13 @@ def plot_result(result, which=None, *, robot=None, payloads=(), parameterization
     Returns:
         ``{stem: matplotlib.figure.Figure}`` in drawing order.
     """
-    specs = figure_specs({result.controller: result}, robot=robot, payloads=payloads,
-                         parameterization=parameterization, name=name or f"{result.robot} / {result.controller}",
-                         which=which or ALL_PLOTS, max_points=max_points or MAX_POINTS)
+    specs = figure_specs(
+        {result.controller: result},
+        robot=robot,
+        payloads=payloads,
+        parameterization=parameterization,
+        name=name or f"{result.robot} / {result.controller}",
+        which=which or ALL_PLOTS,
+        max_points=max_points or MAX_POINTS,
+    )
     return {spec.key: render_matplotlib(spec) for spec in specs}

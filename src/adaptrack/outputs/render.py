@@ -70,19 +70,37 @@ def render_matplotlib(spec: FigureSpec):
     height = sum(heights) + _GAP_IN * (rows - 1) + top_in + 0.5
     fig = Figure(figsize=(_WIDTH, height))
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})[:, 0]
-    fig.subplots_adjust(left=_LEFT / _WIDTH, right=1 - _RIGHT / _WIDTH, top=1 - top_in / height,
-                        bottom=0.5 / height, hspace=_GAP_IN * rows / max(sum(heights), 1e-9))
+    fig.subplots_adjust(
+        left=_LEFT / _WIDTH,
+        right=1 - _RIGHT / _WIDTH,
+        top=1 - top_in / height,
+        bottom=0.5 / height,
+        hspace=_GAP_IN * rows / max(sum(heights), 1e-9),
+    )
     fig.suptitle(spec.title, y=1 - 0.1 / height, va="top", fontsize=11)
     if spec.caption:
         # wrapped here, not by matplotlib's wrap=True (which measures the text once per word)
-        fig.text(0.5, 1 - 0.42 / height, textwrap.fill(spec.caption, _CAPTION_CHARS), ha="center", va="top",
-                 fontsize=7.5, color="0.3")
+        fig.text(
+            0.5,
+            1 - 0.42 / height,
+            textwrap.fill(spec.caption, _CAPTION_CHARS),
+            ha="center",
+            va="top",
+            fontsize=7.5,
+            color="0.3",
+        )
     t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
     for ax, panel in zip(axes, spec.panels):
         for tr in panel.traces:
-            ax.plot(tr.x, tr.y, color=tr.color, lw=tr.width, ls="--" if tr.dash else "-",
-                    label=tr.label if tr.label and tr.legend else "_nolegend_",
-                    alpha=0.9 if tr.role != "desired" else 1.0)
+            ax.plot(
+                tr.x,
+                tr.y,
+                color=tr.color,
+                lw=tr.width,
+                ls="--" if tr.dash else "-",
+                label=tr.label if tr.label and tr.legend else "_nolegend_",
+                alpha=0.9 if tr.role != "desired" else 1.0,
+            )
         y_range = log_axis(panel)
         if y_range is not None:
             ax.set_yscale("log")
@@ -98,14 +116,31 @@ def render_matplotlib(spec: FigureSpec):
         for ev in spec.events:
             ax.axvline(ev.time, color="0.35", ls=":", lw=1.1)
         if panel.note:  # in the right margin, below the legend: a note never hides data
-            ax.text(1.01, 0.0, textwrap.fill(panel.note, 48), transform=ax.transAxes, fontsize=6.5, color="0.25",
-                    va="bottom", ha="left")
+            ax.text(
+                1.01,
+                0.0,
+                textwrap.fill(panel.note, 48),
+                transform=ax.transAxes,
+                fontsize=6.5,
+                color="0.25",
+                va="bottom",
+                ha="left",
+            )
         if any(tr.label and tr.legend for tr in panel.traces):
             ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
     axes[0].set_xlim(-0.01 * t_max, t_max * 1.005)
     for ev in spec.events:
-        axes[0].annotate(ev.label, xy=(ev.time, 1.0), xycoords=("data", "axes fraction"), xytext=(2, 3),
-                         textcoords="offset points", fontsize=7, color="0.2", rotation=0, va="bottom")
+        axes[0].annotate(
+            ev.label,
+            xy=(ev.time, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(2, 3),
+            textcoords="offset points",
+            fontsize=7,
+            color="0.2",
+            rotation=0,
+            va="bottom",
+        )
     axes[-1].set_xlabel(spec.xlabel, fontsize=8.5)
     return fig
 
@@ -146,6 +181,7 @@ PNG_COMPRESS_LEVEL = 3
 def png_bytes(fig, dpi: int = 100) -> bytes:
     """PNG of a matplotlib figure (no timestamp metadata, so equal figures give equal bytes)."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None},
-                pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    fig.savefig(
+        buffer, format="png", dpi=dpi, metadata={"Software": None}, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL}
+    )
     return buffer.getvalue()

@@ -43,9 +43,23 @@ from adaptrack.outputs.report_tables import (
     scenario_table,
 )
 
-__all__ = ["LOADER", "REPORT_POINTS", "SceneJob", "arm_poses", "blob", "chart_data", "metrics_tables", "packed",
-           "packed_asset", "page", "report_figures", "rotation_quaternions", "run_report_html", "series_b64",
-           "write_run_report"]
+__all__ = [
+    "LOADER",
+    "REPORT_POINTS",
+    "SceneJob",
+    "arm_poses",
+    "blob",
+    "chart_data",
+    "metrics_tables",
+    "packed",
+    "packed_asset",
+    "page",
+    "report_figures",
+    "rotation_quaternions",
+    "run_report_html",
+    "series_b64",
+    "write_run_report",
+]
 
 #: Points per plotted series in a report (the PNGs use :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 REPORT_POINTS = 1000
@@ -110,18 +124,38 @@ def chart_data(spec: FigureSpec) -> dict:
     panels = []
     for panel in spec.panels:
         y_log = log_axis(panel)
-        panels.append({
-            "ylabel": html.escape(panel.ylabel), "note": html.escape(panel.note),
-            "log": [math.log10(y_log[0]), math.log10(y_log[1])] if y_log else None,
-            "range": [float(panel.y_range[0]), float(panel.y_range[1])] if panel.y_range and not y_log else None,
-            "traces": [{"label": html.escape(tr.label), "color": tr.color, "dash": bool(tr.dash), "width": tr.width,
-                        "group": tr.group, "role": tr.role, "legend": bool(tr.label and tr.legend),
-                        "x": series_b64(tr.x), "y": series_b64(tr.y)} for tr in panel.traces],
-        })
+        panels.append(
+            {
+                "ylabel": html.escape(panel.ylabel),
+                "note": html.escape(panel.note),
+                "log": [math.log10(y_log[0]), math.log10(y_log[1])] if y_log else None,
+                "range": [float(panel.y_range[0]), float(panel.y_range[1])] if panel.y_range and not y_log else None,
+                "traces": [
+                    {
+                        "label": html.escape(tr.label),
+                        "color": tr.color,
+                        "dash": bool(tr.dash),
+                        "width": tr.width,
+                        "group": tr.group,
+                        "role": tr.role,
+                        "legend": bool(tr.label and tr.legend),
+                        "x": series_b64(tr.x),
+                        "y": series_b64(tr.y),
+                    }
+                    for tr in panel.traces
+                ],
+            }
+        )
     t_max = max((float(np.nanmax(tr.x)) for p in spec.panels for tr in p.traces if tr.x.size), default=1.0)
-    return {"key": spec.key, "title": html.escape(spec.title), "caption": html.escape(spec.caption),
-            "xlabel": html.escape(spec.xlabel), "t_max": t_max,
-            "events": [[ev.time, html.escape(ev.label)] for ev in spec.events], "panels": panels}
+    return {
+        "key": spec.key,
+        "title": html.escape(spec.title),
+        "caption": html.escape(spec.caption),
+        "xlabel": html.escape(spec.xlabel),
+        "t_max": t_max,
+        "events": [[ev.time, html.escape(ev.label)] for ev in spec.events],
+        "panels": panels,
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -148,7 +182,8 @@ table.summary td { text-align: left; } table.summary thead { display: none; }
 #plots { flex: 1 1 auto; min-width: 0; }
 #viewer-box { flex: 0 0 460px; position: sticky; top: 52px; }
 #arms { font-size: 13px; margin: 4px 0; } #arms label { margin-right: 10px; }
-.estimate-note { font-size: 13px; max-width: 70em; background: #fff8e6; border-left: 3px solid #e0a000; padding: 6px 10px; }
+.estimate-note { font-size: 13px; max-width: 70em; background: #fff8e6; border-left: 3px solid #e0a000;
+  padding: 6px 10px; }
 details { margin: 4px 0; } details > summary { cursor: pointer; font-weight: 600; font-size: 14px; padding: 3px 0; }
 #viewer { width: 460px; height: 420px; border: 1px solid #ccc; position: relative; overflow: hidden; }
 .plot { margin-bottom: 14px; border: 1px solid #eee; }
@@ -172,10 +207,13 @@ async function adaptrackScript(b64) {
 }
 """
 
+
 def page(title: str, header: str, body: str, scripts: str) -> str:
     """A whole HTML page: ``title`` (escaped here), then ``header``, ``body`` and ``scripts`` as given (HTML)."""
-    return (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n<title>{html.escape(title)}</title>\n'
-            f"<style>{_STYLE}</style>\n</head>\n<body>\n<header>{header}</header>\n{body}\n{scripts}\n</body>\n</html>\n")
+    return (
+        f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n<title>{html.escape(title)}</title>\n'
+        f"<style>{_STYLE}</style>\n</head>\n<body>\n<header>{header}</header>\n{body}\n{scripts}\n</body>\n</html>\n"
+    )
 
 
 def blob(element_id: str, payload: str) -> str:
@@ -216,8 +254,9 @@ class SceneJob:
     def render(self) -> bytes:
         from adaptrack.viz.offline import build_offline_scene
 
-        window, scene, meta = build_offline_scene(self.robot, self.times, self.q, self.q_d, self.schedule, fps=self.fps,
-                                                  autoplay=False)
+        window, scene, meta = build_offline_scene(
+            self.robot, self.times, self.q, self.q_d, self.schedule, fps=self.fps, autoplay=False
+        )
         meta["arm"] = scene.arm_layout()
         # meshes and key frames are floats: a harder gzip level gains little and costs seconds
         blob_text = packed(json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()]), level=1)
@@ -244,9 +283,16 @@ def _adapted_ranks(outcome) -> tuple[int | None, int | None, int | None]:
     return int(main.theta_hat.shape[1]), identifiable, excited
 
 
-def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
-                    animation: bool = True, fps: float = 10.0, scene: bytes | None = None,
-                    figures: list[dict] | None = None) -> str:
+def run_report_html(
+    outcome,
+    summary: dict,
+    *,
+    points: int = REPORT_POINTS,
+    animation: bool = True,
+    fps: float = 10.0,
+    scene: bytes | None = None,
+    figures: list[dict] | None = None,
+) -> str:
     """The report page of one run, as a string (see :func:`write_run_report`).
 
     Read top-down: the headline (per controller: RMSE, last-N-s RMSE, max |e|, torque RMS,
@@ -268,9 +314,13 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
     main = outcome.main
     # the longest run's end: the slider reaches every controller's samples (the one under test may have diverged)
     duration = max((float(r.time[-1]) for r in outcome.results.values() if r.time.size), default=0.0)
-    data: dict[str, Any] = {"name": prep.file.name, "duration": duration, "main": main.controller,
-                            "figures": report_figures(outcome, points) if figures is None else figures,
-                            "controllers": list(outcome.results)}
+    data: dict[str, Any] = {
+        "name": prep.file.name,
+        "duration": duration,
+        "main": main.controller,
+        "figures": report_figures(outcome, points) if figures is None else figures,
+        "controllers": list(outcome.results),
+    }
     scene_note, scene_blob, arms = "", "", ""
     if animation and main.time.size >= 2:
         built = json.loads(scene if scene is not None else SceneJob(prep, main, fps).render())
@@ -280,53 +330,71 @@ def run_report_html(outcome, summary: dict, *, points: int = REPORT_POINTS,
             data["arms"] = arm_poses(outcome, built["meta"]["arm"], fps)
             arms = "arm: " + " ".join(
                 f'<label><input type="radio" name="arm" value="{html.escape(name)}"'
-                f'{" checked" if name == main.controller else ""}> {html.escape(name)}</label>'
-                for name in outcome.results if name in data["arms"]["poses"])
-        scene_note = ("translucent ghost: the desired motion; payloads shown while attached; the blue path: the"
-                      f" end effector of {html.escape(main.controller)}")
+                f"{' checked' if name == main.controller else ''}> {html.escape(name)}</label>"
+                for name in outcome.results
+                if name in data["arms"]["poses"]
+            )
+        scene_note = (
+            "translucent ghost: the desired motion; payloads shown while attached; the blue path: the"
+            f" end effector of {html.escape(main.controller)}"
+        )
     colors = controller_colors(outcome.results)
     toggles = " ".join(
         f'<label style="color:{colors[name]}"><input type="checkbox" class="controller" value="{html.escape(name)}" '
-        f'checked> {html.escape(name)}</label>' for name in outcome.results)
-    controls = (f'<div id="controls"><button id="play">play</button>'
-                f'<input type="range" id="time" min="0" max="{duration:g}" value="0" step="any">'
-                f'<span id="time-label">0.00 s</span><span>controllers: {toggles}</span>'
-                f'<span id="status" class="bad"></span></div>')
+        f"checked> {html.escape(name)}</label>"
+        for name in outcome.results
+    )
+    controls = (
+        f'<div id="controls"><button id="play">play</button>'
+        f'<input type="range" id="time" min="0" max="{duration:g}" value="0" step="any">'
+        f'<span id="time-label">0.00 s</span><span>controllers: {toggles}</span>'
+        f'<span id="status" class="bad"></span></div>'
+    )
     sc = prep.file.scenario
     status = "complete" if outcome.complete else '<b class="bad">incomplete: a controller diverged</b>'
     robot = summary.get("robot", {})
-    header = (f"<h1>adaptrack report: {html.escape(prep.file.name)}</h1>"
-              f'<div class="note">{html.escape(sc.description or "")} &mdash; {status}<br>'
-              f"{html.escape(str(robot.get('name', prep.robot.name)))}, {robot.get('dof', prep.robot.nv)} DOF;"
-              f" {html.escape(main.controller)} under test against"
-              f" {html.escape(', '.join(c.name for c in prep.controllers[1:]) or 'no baseline')};"
-              f" {sc.simulation.duration:g} s at dt = {sc.simulation.dt:g} s</div>")
-    viewer = (f'<div id="viewer-box"><div id="viewer"></div><div id="arms">{arms}</div>'
-              f'<div class="note"><span id="arm-note" class="bad"></span>{scene_note}<br>'
-              "drag the slider, press play or click a chart to move the time cursor</div></div>"
-              if "scene" in data else "")
+    header = (
+        f"<h1>adaptrack report: {html.escape(prep.file.name)}</h1>"
+        f'<div class="note">{html.escape(sc.description or "")} &mdash; {status}<br>'
+        f"{html.escape(str(robot.get('name', prep.robot.name)))}, {robot.get('dof', prep.robot.nv)} DOF;"
+        f" {html.escape(main.controller)} under test against"
+        f" {html.escape(', '.join(c.name for c in prep.controllers[1:]) or 'no baseline')};"
+        f" {sc.simulation.duration:g} s at dt = {sc.simulation.dt:g} s</div>"
+    )
+    viewer = (
+        f'<div id="viewer-box"><div id="viewer"></div><div id="arms">{arms}</div>'
+        f'<div class="note"><span id="arm-note" class="bad"></span>{scene_note}<br>'
+        "drag the slider, press play or click a chart to move the time cursor</div></div>"
+        if "scene" in data
+        else ""
+    )
     adapted, identifiable, excited = _adapted_ranks(outcome)
     notes = estimate_notes(summary, adapted, identifiable, excited)
     sections, omitted = detail_sections(summary)
     estimates = estimates_table(summary, heading=False)
     sections = [("Scenario", scenario_table(outcome, summary)), *sections] + (
-        [("Estimates (controller under test)", estimates)] if estimates else [])
+        [("Estimates (controller under test)", estimates)] if estimates else []
+    )
     details = "".join(f"<details><summary>{html.escape(title)}</summary>{table}</details>" for title, table in sections)
     if omitted:
         details += '<p class="note">Not shown: ' + "; ".join(html.escape(o) for o in omitted) + ".</p>"
-    body = (controls + "<main>"
-            f"<h2>Results</h2>{headline_table(summary)}"
-            '<p class="note">RMSE: root mean square of the joint position error e = q &minus; q_d over every joint'
-            " and sample; torque RMS likewise over the applied torques.</p>"
-            + ("".join(f'<p class="estimate-note">{n}</p>' for n in notes))
-            + '<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
-            ' checkboxes above show or hide a controller on every chart; a legend click hides one trace.</p>'
-            f'<div id="layout"><div id="plots"></div>{viewer}</div>'
-            f'<h2>Details</h2><div id="details">{details}</div></main>')
-    scripts = (blob("plotly-js", packed_asset("plotly"))
-               + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
-               + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
-               + f"<script>{LOADER}{RUN_JS}</script>")
+    body = (
+        controls + "<main>"
+        f"<h2>Results</h2>{headline_table(summary)}"
+        '<p class="note">RMSE: root mean square of the joint position error e = q &minus; q_d over every joint'
+        " and sample; torque RMS likewise over the applied torques.</p>"
+        + ("".join(f'<p class="estimate-note">{n}</p>' for n in notes))
+        + '<h2>Plots</h2><p class="note">Zoom: drag on a chart (double-click resets); hover for values; the'
+        " checkboxes above show or hide a controller on every chart; a legend click hides one trace.</p>"
+        f'<div id="layout"><div id="plots"></div>{viewer}</div>'
+        f'<h2>Details</h2><div id="details">{details}</div></main>'
+    )
+    scripts = (
+        blob("plotly-js", packed_asset("plotly"))
+        + (blob("meshcat-js", packed_asset("meshcat")) + blob("scene-data", scene_blob) if "scene" in data else "")
+        + blob("report-data", packed(json.dumps(data, separators=(",", ":"))))
+        + f"<script>{LOADER}{RUN_JS}</script>"
+    )
     return page(f"adaptrack report - {prep.file.name}", header, body, scripts)
 
 

@@ -37,12 +37,15 @@ def rotation_quaternions(R: np.ndarray) -> np.ndarray:
     half = 0.5 / root
     d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
     s21, s02, s10 = R[..., 2, 1] + R[..., 1, 2], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 0] + R[..., 0, 1]
-    options = np.stack([
-        np.stack([d21 * half, d02 * half, d10 * half, 0.5 * root], -1),  # from the trace: w largest
-        np.stack([0.5 * root, s10 * half, s02 * half, d21 * half], -1),  # x largest
-        np.stack([s10 * half, 0.5 * root, s21 * half, d02 * half], -1),  # y largest
-        np.stack([s02 * half, s21 * half, 0.5 * root, d10 * half], -1),  # z largest
-    ], -2)
+    options = np.stack(
+        [
+            np.stack([d21 * half, d02 * half, d10 * half, 0.5 * root], -1),  # from the trace: w largest
+            np.stack([0.5 * root, s10 * half, s02 * half, d21 * half], -1),  # x largest
+            np.stack([s10 * half, 0.5 * root, s21 * half, d02 * half], -1),  # y largest
+            np.stack([s02 * half, s21 * half, 0.5 * root, d10 * half], -1),  # z largest
+        ],
+        -2,
+    )
     quat = np.take_along_axis(options, which[..., None, None], -2)[..., 0, :]
     return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
 
@@ -94,5 +97,9 @@ def arm_poses(outcome, layout: dict, fps: float) -> dict:
         nodes = joint_frames @ placements  # (frames, nodes, 4, 4)
         frames = np.concatenate([nodes[..., :3, 3], rotation_quaternions(nodes[..., :3, :3])], axis=-1)
         poses[name] = series_b64(frames.ravel())
-    return {"times": series_b64(times - start), "nodes": [node[0] for node in layout["nodes"]],
-            "poses": poses, "held": held}
+    return {
+        "times": series_b64(times - start),
+        "nodes": [node[0] for node in layout["nodes"]],
+        "poses": poses,
+        "held": held,
+    }

@@ -224,4 +224,4 @@ RUN_JS = """
   }
   R.showController = showController;
 })();
-""" % {"panel_px": PANEL_PX, "cursor": CURSOR}
+""" % {"panel_px": PANEL_PX, "cursor": CURSOR}  # noqa: UP031 (a JavaScript template: its braces would all need escaping for format)

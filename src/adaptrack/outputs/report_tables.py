@@ -13,8 +13,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["UNITS", "column_label", "controller_status", "detail_sections", "estimates_table", "format_value",
-           "estimate_notes", "headline_table", "html_table", "is_number", "metrics_tables", "scenario_table"]
+__all__ = [
+    "UNITS",
+    "column_label",
+    "controller_status",
+    "detail_sections",
+    "estimates_table",
+    "format_value",
+    "estimate_notes",
+    "headline_table",
+    "html_table",
+    "is_number",
+    "metrics_tables",
+    "scenario_table",
+]
 
 # ----------------------------------------------------------------------------------------------
 # tables
@@ -81,8 +93,10 @@ def _is_scalar(value: Any) -> bool:
 
 def _is_flat(value: dict) -> bool:
     """A mapping whose flattened leaves are scalars, number lists or matrices (one row of a table)."""
-    return all(_is_scalar(v) or _matrix(v) is not None or (isinstance(v, list) and all(is_number(x) for x in v))
-               for v in _flatten(value).values())
+    return all(
+        _is_scalar(v) or _matrix(v) is not None or (isinstance(v, list) and all(is_number(x) for x in v))
+        for v in _flatten(value).values()
+    )
 
 
 def _columns(value: Any) -> dict:
@@ -92,20 +106,41 @@ def _columns(value: Any) -> dict:
     return _flatten(value) if isinstance(value, dict) else {"": value}
 
 
-def html_table(columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id: str = "",
-           raw: bool = False) -> str:
+def html_table(
+    columns: list[str], rows: list[list[Any]], *, cls: str = "", table_id: str = "", raw: bool = False
+) -> str:
     """An HTML table of ``columns`` and ``rows`` (cells through :func:`format_value` unless ``raw``)."""
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = "".join("<tr>" + "".join(f"<td>{v if raw else format_value(v)}</td>" for v in row) + "</tr>" for row in rows)
     ident = f' id="{table_id}"' if table_id else ""
-    return (f'<div class="scroll"><table class="{cls}"{ident}><thead><tr>{head}</tr></thead>'
-            f"<tbody>{body}</tbody></table></div>")
+    return (
+        f'<div class="scroll"><table class="{cls}"{ident}><thead><tr>{head}</tr></thead>'
+        f"<tbody>{body}</tbody></table></div>"
+    )
 
 
-UNITS = {"rmse": "rad", "rmse_last5": "rad", "max_abs_error": "rad", "wall_time": "s", "t_start": "s", "t_end": "s",
-          "rmse_last2": "rad", "torque_rms": "N m", "torque_rms_per_joint": "N m", "recovery_time": "s", "t_event": "s",
-          "level_before": "rad", "threshold": "rad", "Lambda": "1/s", "K_D": "N m s/rad", "K_p": "N m/rad",
-          "K_v": "N m s/rad", "effort_rms": "N m", "rmse_per_joint": "rad", "rmse_last5_per_joint": "rad"}
+UNITS = {
+    "rmse": "rad",
+    "rmse_last5": "rad",
+    "max_abs_error": "rad",
+    "wall_time": "s",
+    "t_start": "s",
+    "t_end": "s",
+    "rmse_last2": "rad",
+    "torque_rms": "N m",
+    "torque_rms_per_joint": "N m",
+    "recovery_time": "s",
+    "t_event": "s",
+    "level_before": "rad",
+    "threshold": "rad",
+    "Lambda": "1/s",
+    "K_D": "N m s/rad",
+    "K_p": "N m/rad",
+    "K_v": "N m s/rad",
+    "effort_rms": "N m",
+    "rmse_per_joint": "rad",
+    "rmse_last5_per_joint": "rad",
+}
 
 
 def column_label(column: str) -> str:
@@ -172,9 +207,12 @@ def headline_table(summary: dict) -> str:
     if not controllers:
         return "<p>No controller results.</p>"
     last = next((k for e in controllers.values() for k in [_last_window_key(e)] if k), None)
-    window = last[len("rmse_last"):] if last else ""
-    columns = ["controller", "RMSE [rad]"] + ([f"RMSE, last {window} s [rad]"] if last else []) + [
-        "max |e| [rad]", "torque RMS [N m]", "status"]
+    window = last[len("rmse_last") :] if last else ""
+    columns = (
+        ["controller", "RMSE [rad]"]
+        + ([f"RMSE, last {window} s [rad]"] if last else [])
+        + ["max |e| [rad]", "torque RMS [N m]", "status"]
+    )
     rows = []
     for name, entry in controllers.items():
         text, bad = controller_status(entry)
@@ -201,12 +239,18 @@ def _joint_table(controllers: dict, key: str, unit: str | None) -> str:
 
 
 _INTEGRATION = {  # key -> (label, unit)
-    "dt": ("dt", "s"), "reference_dt": ("compared with dt", "s"), "compared_over": ("compared over", "s"),
-    "window": ("window", "s"), "q_error": ("q error", "rad"), "dq_error": ("dq error", "rad/s"),
-    "q_error_max": ("max q error", "rad"), "dq_error_max": ("max dq error", "rad/s"),
+    "dt": ("dt", "s"),
+    "reference_dt": ("compared with dt", "s"),
+    "compared_over": ("compared over", "s"),
+    "window": ("window", "s"),
+    "q_error": ("q error", "rad"),
+    "dq_error": ("dq error", "rad/s"),
+    "q_error_max": ("max q error", "rad"),
+    "dq_error_max": ("max dq error", "rad/s"),
     "tracking_error": ("tracking error it is compared with", "rad"),
     "velocity_error": ("velocity error it is compared with", "rad/s"),
-    "q_ratio": ("q error / tracking error", ""), "dq_ratio": ("dq error / velocity error", ""),
+    "q_ratio": ("q error / tracking error", ""),
+    "dq_ratio": ("dq error / velocity error", ""),
     "warning": ("warning", ""),
 }
 
@@ -228,12 +272,24 @@ def _integration_table(controllers: dict) -> str:
     for k in keys:
         label, unit = _INTEGRATION.get(k, (k, UNITS.get(k, "")))
         heads.append(f"{label} [{unit}]" if unit else label)
-    rows = [[html.escape(name), *[_interval(value.get(k)) if k not in ("warning",) else
-                                  (html.escape(str(value.get(k))) if value.get(k) else "none") for k in keys]]
-            for name, value in entries.items()]
-    note = ('<p class="note">How: ' + html.escape("; ".join(sorted(methods))) + ". The errors are the integration"
-            " error of the simulated state, to be small beside the tracking error it is compared with.</p>"
-            if methods else "")
+    rows = [
+        [
+            html.escape(name),
+            *[
+                _interval(value.get(k))
+                if k not in ("warning",)
+                else (html.escape(str(value.get(k))) if value.get(k) else "none")
+                for k in keys
+            ],
+        ]
+        for name, value in entries.items()
+    ]
+    note = (
+        '<p class="note">How: ' + html.escape("; ".join(sorted(methods))) + ". The errors are the integration"
+        " error of the simulated state, to be small beside the tracking error it is compared with.</p>"
+        if methods
+        else ""
+    )
     return note + html_table(["controller", *heads], rows, cls="metrics", raw=True)
 
 
@@ -243,17 +299,26 @@ def _rows_table(controllers: dict, key: str) -> str:
         for row in entry.get(key) or []:
             if isinstance(row, dict):
                 cols.extend(c for c in row if c not in cols)
-    rows = [[name, *[row.get(c) for c in cols]] for name, entry in controllers.items()
-            for row in entry.get(key) or [] if isinstance(row, dict)]
+    rows = [
+        [name, *[row.get(c) for c in cols]]
+        for name, entry in controllers.items()
+        for row in entry.get(key) or []
+        if isinstance(row, dict)
+    ]
     return html_table(["controller", *[_label(c) for c in cols]], rows, cls="metrics")
 
 
 #: Titles of summary.json's per-controller entries in the report's details.
 _TITLES = {
-    "phases": "Per payload phase", "rmse_per_joint": "RMSE per joint",
-    "rmse_last5_per_joint": "RMSE over the last 5 s, per joint", "rmse_last_per_joint": "RMSE over the last window, per joint",
-    "recovery": "Recovery after payload events", "gains": "Gains", "lyapunov": "Lyapunov function V",
-    "integration": "Integration accuracy", "model": "Model of each controller",
+    "phases": "Per payload phase",
+    "rmse_per_joint": "RMSE per joint",
+    "rmse_last5_per_joint": "RMSE over the last 5 s, per joint",
+    "rmse_last_per_joint": "RMSE over the last window, per joint",
+    "recovery": "Recovery after payload events",
+    "gains": "Gains",
+    "lyapunov": "Lyapunov function V",
+    "integration": "Integration accuracy",
+    "model": "Model of each controller",
 }
 
 
@@ -279,29 +344,48 @@ def detail_sections(summary: dict) -> tuple[list[tuple[str, str]], list[str]]:
     sections: list[tuple[str, str]] = []
     omitted: list[str] = []
     if scalars:
-        sections.append(("Per controller", html_table(
-            ["controller", *[_label(k) for k in scalars]],
-            [[name, *[entry.get(k) for k in scalars]] for name, entry in controllers.items()], cls="metrics")))
+        sections.append(
+            (
+                "Per controller",
+                html_table(
+                    ["controller", *[_label(k) for k in scalars]],
+                    [[name, *[entry.get(k) for k in scalars]] for name, entry in controllers.items()],
+                    cls="metrics",
+                ),
+            )
+        )
     for key in keys:
         if key in scalars:
             continue
         values = [e.get(key) for e in controllers.values()]
         title = _TITLES.get(key, key.replace("_", " "))
         if all(v in (None, [], {}) for v in values):
-            omitted.append(f"{title}: " + ("no payload event after the start, so nothing to recover from"
-                                           if key == "recovery" else "empty for every controller"))
+            omitted.append(
+                f"{title}: "
+                + (
+                    "no payload event after the start, so nothing to recover from"
+                    if key == "recovery"
+                    else "empty for every controller"
+                )
+            )
             continue
         if key == "effort":
-            total = html_table(["controller", "torque RMS, all joints [N m]"],
-                               [[n, (e.get(key) or {}).get("torque_rms")] for n, e in controllers.items()], cls="metrics")
-            per_joint = {n: {"per_joint": (e.get(key) or {}).get("torque_rms_per_joint") or {}}
-                         for n, e in controllers.items()}
+            total = html_table(
+                ["controller", "torque RMS, all joints [N m]"],
+                [[n, (e.get(key) or {}).get("torque_rms")] for n, e in controllers.items()],
+                cls="metrics",
+            )
+            per_joint = {
+                n: {"per_joint": (e.get(key) or {}).get("torque_rms_per_joint") or {}} for n, e in controllers.items()
+            }
             sections.append(("Torque RMS", total + _joint_table(per_joint, "per_joint", "N m")))
         elif key == "integration":
             sections.append((title, _integration_table(controllers)))
         elif key == "lyapunov":
-            rows = [[n, "yes" if (e.get(key) or {}).get("computed") else "no",
-                     (e.get(key) or {}).get("reason") or ""] for n, e in controllers.items()]
+            rows = [
+                [n, "yes" if (e.get(key) or {}).get("computed") else "no", (e.get(key) or {}).get("reason") or ""]
+                for n, e in controllers.items()
+            ]
             sections.append((title, html_table(["controller", "V computed", "why not"], rows, cls="metrics")))
         elif all(isinstance(v, list) and all(isinstance(r, dict) for r in v) for v in values if v is not None):
             sections.append((title, _rows_table(controllers, key)))
@@ -313,8 +397,13 @@ def detail_sections(summary: dict) -> tuple[list[tuple[str, str]], list[str]]:
                 cols: list[str] = []
                 for v in values:
                     cols.extend(c for c in _flatten(v or {}) if c not in cols)
-                rows = [[name, *[_flatten(entry.get(key) or {}).get(c) for c in cols]] for name, entry in controllers.items()]
-                sections.append((title, html_table(["controller", *[_label(c, key) for c in cols]], rows, cls="metrics")))
+                rows = [
+                    [name, *[_flatten(entry.get(key) or {}).get(c) for c in cols]]
+                    for name, entry in controllers.items()
+                ]
+                sections.append(
+                    (title, html_table(["controller", *[_label(c, key) for c in cols]], rows, cls="metrics"))
+                )
         else:  # mixed shapes (a name for one controller, a mapping for another): one cell each
             rows = [[name, entry.get(key)] for name, entry in controllers.items()]
             sections.append((title, html_table(["controller", key], rows, cls="metrics")))
@@ -330,8 +419,11 @@ def metrics_tables(summary: dict) -> str:
     parts = [f"<h3>{html.escape(title)}</h3>{table}" for title, table in sections]
     if omitted:
         parts.append('<p class="note">Not shown: ' + "; ".join(html.escape(o) for o in omitted) + ".</p>")
-    diverged = [[name, entry["diverged"].get("message", "")] for name, entry in controllers.items()
-                if isinstance(entry.get("diverged"), dict)]
+    diverged = [
+        [name, entry["diverged"].get("message", "")]
+        for name, entry in controllers.items()
+        if isinstance(entry.get("diverged"), dict)
+    ]
     if diverged:
         parts += ['<h3 class="bad">Diverged</h3>', html_table(["controller", "message"], diverged, cls="metrics bad")]
     return "\n".join(parts)
@@ -348,23 +440,34 @@ def scenario_table(outcome, summary: dict) -> str:
     rows = [
         ["scenario", f"{prep.file.name} ({html.escape(str(prep.file.path))})"],
         ["description", html.escape(sc.description or "")],
-        ["robot", f"{html.escape(str(robot.get('name')))}, {robot.get('dof')} DOF, joints "
-                  f"{html.escape(', '.join(robot.get('joints', [])))}"
-                  + (f"; locked: {html.escape(', '.join(robot['locked_joints']))}"
-                     if robot.get("locked_joints") else "")],
-        ["controller under test", html.escape(controller.name)
-         + (f"; parameterization {html.escape(param.kind)} ({param.size} estimates)" if param is not None else "")
-         + (f"; law {html.escape(type(law).__name__)}" if law is not None else "")],
+        [
+            "robot",
+            f"{html.escape(str(robot.get('name')))}, {robot.get('dof')} DOF, joints "
+            f"{html.escape(', '.join(robot.get('joints', [])))}"
+            + (f"; locked: {html.escape(', '.join(robot['locked_joints']))}" if robot.get("locked_joints") else ""),
+        ],
+        [
+            "controller under test",
+            html.escape(controller.name)
+            + (f"; parameterization {html.escape(param.kind)} ({param.size} estimates)" if param is not None else "")
+            + (f"; law {html.escape(type(law).__name__)}" if law is not None else ""),
+        ],
         ["baselines", html.escape(", ".join(c.name for c in prep.controllers[1:]) or "none")],
-        ["simulation", f"dt = {sc.simulation.dt:g} s, duration = {sc.simulation.duration:g} s, "
-                       f"integrator {html.escape(str(sc.simulation.integrator))}"
-                       + (f", sampled at {sc.simulation.control_rate:g} Hz"
-                          if sc.simulation.mode == "sampled" else "")],
-        ["payloads", "<br>".join(
-            f"{html.escape(p['name'])}: {p['mass']:g} kg at {html.escape(p['frame'])}, attached {p['t_on']:g} s"
-            + (f", detached {p['t_off']:g} s" if p.get("t_off") is not None else "")
-            for p in summary.get("payloads", []))
-         or "none"],
+        [
+            "simulation",
+            f"dt = {sc.simulation.dt:g} s, duration = {sc.simulation.duration:g} s, "
+            f"integrator {html.escape(str(sc.simulation.integrator))}"
+            + (f", sampled at {sc.simulation.control_rate:g} Hz" if sc.simulation.mode == "sampled" else ""),
+        ],
+        [
+            "payloads",
+            "<br>".join(
+                f"{html.escape(p['name'])}: {p['mass']:g} kg at {html.escape(p['frame'])}, attached {p['t_on']:g} s"
+                + (f", detached {p['t_off']:g} s" if p.get("t_off") is not None else "")
+                for p in summary.get("payloads", [])
+            )
+            or "none",
+        ],
         ["seed", str(summary.get("seed"))],
         ["complete", "yes" if summary.get("complete") else '<b class="bad">no (a controller diverged)</b>'],
         ["scenario sha256", f"<code>{html.escape(str(summary.get('scenario_sha256', '')))}</code>"],
@@ -379,8 +482,9 @@ def estimates_table(summary: dict, heading: bool = True) -> str:
     if not params:
         return ""
     rows = [[name, v.get("initial"), v.get("final"), v.get("true")] for name, v in params.items()]
-    return (("<h3>Estimates (controller under test)</h3>" if heading else "")
-            + html_table(["parameter", "initial", "final", "true (last phase)"], rows, cls="metrics"))
+    return ("<h3>Estimates (controller under test)</h3>" if heading else "") + html_table(
+        ["parameter", "initial", "final", "true (last phase)"], rows, cls="metrics"
+    )
 
 
 def is_number(value: Any) -> bool:
@@ -399,7 +503,7 @@ def estimate_notes(summary: dict, adapted: int | None, identifiable: int | None,
         excited: How many this run determines (rank over the run), or ``None``.
     """
     notes: list[str] = []
-    physical = ((summary.get("diagnostics") or {}).get("physical") or {})
+    physical = (summary.get("diagnostics") or {}).get("physical") or {}
     for body, entry in physical.items():
         if not isinstance(entry, dict) or not is_number(entry.get("min_eig_final")):
             continue
@@ -416,14 +520,16 @@ def estimate_notes(summary: dict, adapted: int | None, identifiable: int | None,
                 " indefinite mass matrix. <i>What to do</i>: adapt with <code>controller.adaptation.law:"
                 " physically_consistent</code>, which keeps every adapted body physical (see"
                 " <code>scenarios/panda_physically_consistent.yaml</code>), or drive a trajectory that excites the"
-                " body more (<code>trajectory.optimize</code>), so that the estimates approach the truth.")
+                " body more (<code>trajectory.optimize</code>), so that the estimates approach the truth."
+            )
         elif entry.get("always_physical") is False:
             low_run = entry.get("min_eig_min")
             notes.append(
                 f"The estimates of {name} left the physically realizable set during the run (smallest"
                 f" pseudo-inertia eigenvalue {format_value(low_run)} kg m&sup2;) and are physical again at the end:"
                 " read the estimates of the earlier part of the run as numbers that fit the torques, not as a body;"
-                " <code>controller.adaptation.law: physically_consistent</code> keeps them physical throughout.")
+                " <code>controller.adaptation.law: physically_consistent</code> keeps them physical throughout."
+            )
     if adapted is not None and identifiable is not None and identifiable < adapted:
         notes.append(
             f"<b>Only {identifiable} combinations of the {adapted} adapted parameters act on the joint torques</b>"
@@ -431,13 +537,16 @@ def estimate_notes(summary: dict, adapted: int | None, identifiable: int | None,
             f" {adapted - identifiable} directions of the estimates stay wherever the adaptation leaves them; their"
             " error does not affect any torque. <i>What to do</i>: adapt base parameters"
             " (<code>controller.parameterization.kind: base</code>, see"
-            " <code>scenarios/panda_base_parameters.yaml</code>) and read them as the combinations they are.")
+            " <code>scenarios/panda_base_parameters.yaml</code>) and read them as the combinations they are."
+        )
     elif adapted is not None and excited is not None and excited < adapted:
         notes.append(
-            f"<b>This run excites {excited} of the {adapted} adapted directions</b>: {adapted - excited} combinations of"
+            f"<b>This run excites {excited} of the {adapted} adapted directions</b>: "
+            f"{adapted - excited} combinations of"
             " the estimates are not determined by its data, and need not approach the truth. <i>What it means</i>:"
             " the tracking on this motion is unaffected, but those estimates are not measurements; another motion"
             " may show their error in the torques. <i>What to do</i>: use an exciting trajectory"
             " (<code>trajectory.optimize</code>, see <code>scenarios/lesson_excitation.yaml</code>), a longer run, or"
-            " adapt only what the motion determines (<code>controller.parameterization.kind: base</code>).")
+            " adapt only what the motion determines (<code>controller.parameterization.kind: base</code>)."
+        )
     return notes

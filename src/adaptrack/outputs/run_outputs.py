@@ -15,18 +15,27 @@ import numpy as np
 from adaptrack.io.atomic import atomic_write_bytes, atomic_write_text
 from adaptrack.io.tables import TABLE_FORMATS, csv_bytes, decimation, encode_table, write_table_file
 from adaptrack.model.parameters import Parameterization
+from adaptrack.outputs.run_folder import RunFolder
 from adaptrack.sim.accuracy import INACCURATE_FRACTION, controller_status
 from adaptrack.sim.diagnostics import clipping_record
 from adaptrack.sim.results import HEADLINE_WINDOW, RMSE_DEFINITION, Result
-from adaptrack.outputs.run_folder import RunFolder
 
 if TYPE_CHECKING:
     from adaptrack.control.trajectories import Fourier
     from adaptrack.outputs.workers import PlotWorkers
     from adaptrack.scenario.runner import PreparedRun, RunOutcome
 
-__all__ = ["csv_name", "estimate_output_bytes", "lesson_csv", "lesson_table", "open_run_folder", "phase_table",
-           "recovery_threshold", "summary", "write_outputs"]
+__all__ = [
+    "csv_name",
+    "estimate_output_bytes",
+    "lesson_csv",
+    "lesson_table",
+    "open_run_folder",
+    "phase_table",
+    "recovery_threshold",
+    "summary",
+    "write_outputs",
+]
 
 
 def _versions() -> dict[str, str]:
@@ -52,8 +61,14 @@ def csv_name(outcome: RunOutcome, controller: str) -> str:
 def _table_file(path: Path, header: list[str], data: np.ndarray, outputs, metadata: dict) -> Path:
     """One table, decimated by ``outputs.every``, as ``outputs.format``, streamed into the staging folder."""
     rows = decimation(len(data), outputs.every)
-    write_table_file(path, header, data, outputs.format, {**metadata, "every": outputs.every, "rows": len(rows)},
-                     rows=None if outputs.every == 1 else rows)
+    write_table_file(
+        path,
+        header,
+        data,
+        outputs.format,
+        {**metadata, "every": outputs.every, "rows": len(rows)},
+        rows=None if outputs.every == 1 else rows,
+    )
     return path
 
 
@@ -72,8 +87,13 @@ def phase_table(outcome: RunOutcome, result: Result) -> list[dict]:
     for t0, t1 in zip(times[:-1], times[1:]):
         settled = max(t0, t1 - 2.0)
         rows.append(
-            {"t_start": t0, "t_end": min(t1, end), "rmse": result.rmse_between(t0, t1),
-             "rmse_last2": result.rmse_between(settled, t1), "torque_rms": result.torque_rms_between(t0, t1)}
+            {
+                "t_start": t0,
+                "t_end": min(t1, end),
+                "rmse": result.rmse_between(t0, t1),
+                "rmse_last2": result.rmse_between(settled, t1),
+                "torque_rms": result.torque_rms_between(t0, t1),
+            }
         )
     return rows
 
@@ -96,13 +116,25 @@ def recovery_threshold(prep: PreparedRun) -> dict:
     amplitude = motion_amplitude(prep.trajectory.sample(np.linspace(0.0, duration, 10_001))[0])
     if outputs.recovery_tolerance is not None:
         tolerance = float(outputs.recovery_tolerance)
-        return {"threshold": tolerance, "amplitude": amplitude, "fraction": None, "tolerance": tolerance,
-                "rule": f"|e| within {tolerance:g} rad (outputs.recovery_tolerance), every controller alike"}
+        return {
+            "threshold": tolerance,
+            "amplitude": amplitude,
+            "fraction": None,
+            "tolerance": tolerance,
+            "rule": f"|e| within {tolerance:g} rad (outputs.recovery_tolerance), every controller alike",
+        }
     fraction = float(outputs.recovery_fraction)
     threshold = max(fraction * amplitude, 1e-9)
-    return {"threshold": threshold, "amplitude": amplitude, "fraction": fraction, "tolerance": None,
-            "rule": (f"|e| within {fraction:.3g} x the desired motion's amplitude {amplitude:.4g} rad "
-                     f"= {threshold:.3g} rad (outputs.recovery_fraction), every controller alike, to the end of the phase")}
+    return {
+        "threshold": threshold,
+        "amplitude": amplitude,
+        "fraction": fraction,
+        "tolerance": None,
+        "rule": (
+            f"|e| within {fraction:.3g} x the desired motion's amplitude {amplitude:.4g} rad "
+            f"= {threshold:.3g} rad (outputs.recovery_fraction), every controller alike, to the end of the phase"
+        ),
+    }
 
 
 def summary(outcome: RunOutcome) -> dict:
@@ -162,10 +194,16 @@ def summary(outcome: RunOutcome) -> dict:
     for item in prep.payloads:
         p = item.payload
         payloads.append(
-            {"name": p.name, "frame": p.frame, "mass": p.mass, "com": list(p.com),
-             "inertia": [list(r) for r in p.inertia],
-             "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
-             "t_on": item.t_on, "t_off": None if math.isinf(item.t_off) else item.t_off}
+            {
+                "name": p.name,
+                "frame": p.frame,
+                "mass": p.mass,
+                "com": list(p.com),
+                "inertia": [list(r) for r in p.inertia],
+                "shape": None if p.shape is None else {p.shape[0]: list(p.shape[1])},
+                "t_on": item.t_on,
+                "t_off": None if math.isinf(item.t_off) else item.t_off,
+            }
         )
     return {
         "scenario": str(prep.file.path),
@@ -173,31 +211,51 @@ def summary(outcome: RunOutcome) -> dict:
         "scenario_sha256": prep.file.sha256,
         "seed": sc.seed,
         "complete": outcome.complete,
-        "outputs": {"format": sc.outputs.format, "every": sc.outputs.every,
-                    "rows_written": int(len(decimation(len(main.time), sc.outputs.every)))},
+        "outputs": {
+            "format": sc.outputs.format,
+            "every": sc.outputs.every,
+            "rows_written": int(len(decimation(len(main.time), sc.outputs.every))),
+        },
         "versions": _versions(),
         "robot": {
-            "name": robot.name, "source": robot.source, "urdf": str(robot.urdf_path),
-            "locked_joints": list(robot.locked_joints), "dof": robot.nv, "joints": list(robot.joint_names),
+            "name": robot.name,
+            "source": robot.source,
+            "urdf": str(robot.urdf_path),
+            "locked_joints": list(robot.locked_joints),
+            "dof": robot.nv,
+            "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {"dt": sc.simulation.dt, "duration": sc.simulation.duration,
-                       "integrator": sc.simulation.integrator,
-                       "gravity": list(sc.simulation.gravity),
-                       **({"mode": "sampled", "control_rate": sc.simulation.control_rate,
-                           "adaptation_integrator": sc.simulation.adaptation_integrator}
-                          if sc.simulation.mode == "sampled" else {})},
+        "simulation": {
+            "dt": sc.simulation.dt,
+            "duration": sc.simulation.duration,
+            "integrator": sc.simulation.integrator,
+            "gravity": list(sc.simulation.gravity),
+            **(
+                {
+                    "mode": "sampled",
+                    "control_rate": sc.simulation.control_rate,
+                    "adaptation_integrator": sc.simulation.adaptation_integrator,
+                }
+                if sc.simulation.mode == "sampled"
+                else {}
+            ),
+        },
         "plant": sc.plant.model_dump(mode="json"),
         "engine": _engine_summary(prep),
         "controller_under_test": prep.controllers[0].name,
         "metrics": {
             "rmse": RMSE_DEFINITION,
             "last_window": main.metrics().window,
-            "last_window_rule": (f"the run's last {HEADLINE_WINDOW:g} s (rmse_last{HEADLINE_WINDOW:g}), or its last half "
-                                 f"when it is shorter than {2 * HEADLINE_WINDOW:g} s (labelled rmse_last<seconds>)"),
+            "last_window_rule": (
+                f"the run's last {HEADLINE_WINDOW:g} s (rmse_last{HEADLINE_WINDOW:g}), or its last half "
+                f"when it is shorter than {2 * HEADLINE_WINDOW:g} s (labelled rmse_last<seconds>)"
+            ),
             "recovery": recovery,
-            "status": (f"ok; inaccurate: the integration error estimate is at least {INACCURATE_FRACTION:.0%} of the "
-                       "tracking (or velocity) error reported; diverged: no error metric (partial_until_divergence)"),
+            "status": (
+                f"ok; inaccurate: the integration error estimate is at least {INACCURATE_FRACTION:.0%} of the "
+                "tracking (or velocity) error reported; diverged: no error metric (partial_until_divergence)"
+            ),
         },
         "controllers": controllers,
         "parameters": parameters,
@@ -229,8 +287,12 @@ def _engine_summary(prep: PreparedRun) -> dict:
     sim = prep.simulations[0]
     model = getattr(sim, "plant_model", None)
     if model is None:
-        return {"plant": "pinocchio", "integrator": "rk4", "step": sim.dt,
-                "control": sim.mode if sim.mode == "sampled" else "continuous"}
+        return {
+            "plant": "pinocchio",
+            "integrator": "rk4",
+            "step": sim.dt,
+            "control": sim.mode if sim.mode == "sampled" else "continuous",
+        }
     return model.summary(sim)
 
 
@@ -241,8 +303,13 @@ def _controller_record(prep: PreparedRun, name: str) -> dict:
     controller = next((c for c in prep.controllers if c.name == name), None)
     if controller is None:
         return {}
-    kinds = {SlotineLi: "slotine_li", FixedModel: "fixed_model", ComputedTorque: "computed_torque",
-             PDGravity: "pd_gravity", PD: "pd"}
+    kinds = {
+        SlotineLi: "slotine_li",
+        FixedModel: "fixed_model",
+        ComputedTorque: "computed_torque",
+        PDGravity: "pd_gravity",
+        PD: "pd",
+    }
     choice = getattr(controller, "model_choice", None)
     gains = {"Lambda": controller.gains.Lambda.tolist(), "K_D": controller.gains.K_D.tolist()}
     pd = getattr(controller, "pd_gains", None)
@@ -263,8 +330,11 @@ def _identification_summary(prep: PreparedRun, main: Result) -> dict:
     if info is not None:
         traj = cast("Fourier", prep.trajectory)  # the optimised trajectory
         out["trajectory_optimization"] = {
-            **info, "base_frequency": traj.base_frequency, "offsets": list(traj.offsets),
-            "a": [list(r) for r in traj.a], "b": [list(r) for r in traj.b],
+            **info,
+            "base_frequency": traj.base_frequency,
+            "offsets": list(traj.offsets),
+            "a": [list(r) for r in traj.a],
+            "b": [list(r) for r in traj.b],
         }
     controller = prep.controllers[0]
     param = getattr(controller, "parameterization", None)
@@ -318,8 +388,10 @@ def lesson_table(result: Result):
     names = [n.split(".")[-1] for n in result.parameter_names]
     header = ["time", "q", "q_d", "error", "s", "torque", *[f"{n}_hat" for n in names]]
     columns = [lambda r: result.time[r][:, None]]
-    columns += [lambda r, signal=signal: np.asarray(getattr(result, signal)[r])[:, :1]
-                for signal in ("q", "q_d", "e", "s", "tau")]
+    columns += [
+        lambda r, signal=signal: np.asarray(getattr(result, signal)[r])[:, :1]
+        for signal in ("q", "q_d", "e", "s", "tau")
+    ]
     theta_hat = result.theta_hat
     assert theta_hat is not None  # the lesson's controller adapts
     columns.append(lambda r: theta_hat[r])
@@ -379,7 +451,11 @@ def open_run_folder(prep: PreparedRun, *, plots: bool = True, report: bool | Non
 
 
 def write_outputs(
-    outcome: RunOutcome, *, plots: bool = True, report: bool | None = None, folder: RunFolder | None = None,
+    outcome: RunOutcome,
+    *,
+    plots: bool = True,
+    report: bool | None = None,
+    folder: RunFolder | None = None,
     workers: PlotWorkers | None = None,
 ) -> list[Path]:
     """Write CSVs, plots, ``report.html`` and summary.json as one transaction (:mod:`adaptrack.outputs.run_folder`).
@@ -439,8 +515,9 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
         if outputs.lesson_csv:  # the lesson's own layout is a CSV whatever outputs.format says
             header, rows = lesson_table(outcome.main)
             every = decimation(len(rows), outputs.every)
-            write_table_file(folder.path("lesson_results.csv"), header, rows, "csv",
-                             rows=None if outputs.every == 1 else every)
+            write_table_file(
+                folder.path("lesson_results.csv"), header, rows, "csv", rows=None if outputs.every == 1 else every
+            )
         report_on = (plots if report is None else report) and prep.file.scenario.outputs.report
         charts = None
         if report_on and workers is not None and workers.submitted:  # while the workers draw
@@ -464,8 +541,9 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
             from adaptrack.outputs.report import SceneJob, write_run_report
 
             # the 3-D animation built by a worker meanwhile, when it was submitted (cli: on_result)
-            write_run_report(outcome, folder.path("report.html"), content, scene=drawn.get(SceneJob.filename),
-                             figures=charts)
+            write_run_report(
+                outcome, folder.path("report.html"), content, scene=drawn.get(SceneJob.filename), figures=charts
+            )
         content["manifest"] = folder.manifest()
         atomic_write_text(folder.path("summary.json"), json.dumps(content, indent=2) + "\n")
         folder.commit()
@@ -473,8 +551,14 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
 
 #: The MuJoCo plant's options and what each is when the scenario leaves it out (the plant's
 #: :class:`~adaptrack.engines.mujoco_plant.MujocoSettings`; ``timestep`` is ``simulation.dt``).
-_MUJOCO_DEFAULTS = {"integrator": "implicitfast", "timestep": None, "damping": None, "frictionloss": None,
-                    "ctrlrange": None, "contacts": False}
+_MUJOCO_DEFAULTS = {
+    "integrator": "implicitfast",
+    "timestep": None,
+    "damping": None,
+    "frictionloss": None,
+    "ctrlrange": None,
+    "contacts": False,
+}
 
 
 def shown_defaults(data: dict, prepared) -> dict:
@@ -489,8 +573,13 @@ def shown_defaults(data: dict, prepared) -> dict:
     if plant.get("engine") == "mujoco":
         for key, default in _MUJOCO_DEFAULTS.items():
             if plant.get(key) is None:
-                plant[key] = (data["simulation"]["dt"] if key == "timestep"
-                              else bool(plant.get("saturation")) if key == "ctrlrange" else default)
+                plant[key] = (
+                    data["simulation"]["dt"]
+                    if key == "timestep"
+                    else bool(plant.get("saturation"))
+                    if key == "ctrlrange"
+                    else default
+                )
     else:
         for key in _MUJOCO_DEFAULTS:
             plant.pop(key, None)
@@ -507,6 +596,8 @@ def shown_defaults(data: dict, prepared) -> dict:
         return value
 
     return pruned(data)
+
+
 def clipping_notes(outcome: RunOutcome) -> list[str]:
     """The terminal's notes on the controllers whose torque the plant clipped (samples per joint)."""
     notes = []
@@ -515,8 +606,10 @@ def clipping_notes(outcome: RunOutcome) -> list[str]:
         clipped = {j: c for j, c in clipping.get("samples_clipped", {}).items() if c}
         if clipped:
             joints = ", ".join(f"{j} {c}" for j, c in clipped.items())
-            notes.append(f"{name}: torque clipped at the effort limits ({clipping['by']}), samples per joint: {joints} "
-                         f"(of {clipping['samples']})")
+            notes.append(
+                f"{name}: torque clipped at the effort limits ({clipping['by']}), samples per joint: {joints} "
+                f"(of {clipping['samples']})"
+            )
     return notes
 
 
@@ -528,11 +621,15 @@ def estimate_notes(result) -> list[str]:
         final = diag.pseudo_inertia_min_eig[-1]
         for body, value in zip(diag.bodies, final):
             if not value > 0:
-                notes.append(f"the final estimates of {body} are not a realizable rigid body "
-                             f"(pseudo-inertia eigenvalue {value:.3g} < 0)")
+                notes.append(
+                    f"the final estimates of {body} are not a realizable rigid body "
+                    f"(pseudo-inertia eigenvalue {value:.3g} < 0)"
+                )
     if diag is not None and result.theta_hat is not None and diag.excited_rank < result.theta_hat.shape[1]:
-        notes.append(f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
-                     "the final estimates are not identified by this run (they need not approach the truth)")
+        notes.append(
+            f"the trajectory excites {diag.excited_rank} of the {result.theta_hat.shape[1]} adapted directions: "
+            "the final estimates are not identified by this run (they need not approach the truth)"
+        )
     if result.theta_hat is not None and result.V is None and result.V_note:
         notes.append(f"V not computed: {result.V_note}")
     return notes

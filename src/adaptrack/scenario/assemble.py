@@ -51,8 +51,9 @@ def resolve_payload(file: ScenarioFile, robot: Robot, index: int) -> ScheduledPa
                 payload = Payload.sphere(spec.frame, spec.mass, shape.sphere, spec.com, spec.name)
             else:
                 assert shape.cylinder is not None  # exactly one primitive (ShapeSpec)
-                payload = Payload.cylinder(spec.frame, spec.mass, shape.cylinder[0], shape.cylinder[1], spec.com,
-                                           spec.name)
+                payload = Payload.cylinder(
+                    spec.frame, spec.mass, shape.cylinder[0], shape.cylinder[1], spec.com, spec.name
+                )
         else:
             try:
                 inertia = np.asarray(spec.inertia, dtype=float)
@@ -146,9 +147,15 @@ def _fourier(file: ScenarioFile, robot: Robot | None, optimize: bool = True) -> 
             robot, coulomb=pspec.coulomb, armature=pspec.armature, coulomb_epsilon=pspec.coulomb_smoothing
         )
         trajectory, info = optimize_fourier(
-            robot, harmonics=opt.harmonics, base_frequency=spec.base_frequency,
-            seed=file.scenario.seed if opt.seed is None else opt.seed, iterations=opt.iterations if optimize else 1,
-            time_budget=opt.time_budget, margin=opt.margin, max_velocity=opt.max_velocity, space=space,
+            robot,
+            harmonics=opt.harmonics,
+            base_frequency=spec.base_frequency,
+            seed=file.scenario.seed if opt.seed is None else opt.seed,
+            iterations=opt.iterations if optimize else 1,
+            time_budget=opt.time_budget,
+            margin=opt.margin,
+            max_velocity=opt.max_velocity,
+            space=space,
         )
         if not optimize:
             info = {**info, "deferred": True}
@@ -255,9 +262,19 @@ def pd_gains_of(file: ScenarioFile, where: str, K_p, K_v, nv: int) -> PDGains:
     return PDGains(matrices[0], matrices[1], source="given")
 
 
-def resolve_controller(file: ScenarioFile, robot: Robot, payloads, gains: Gains, kind: str, model_spec="nominal",
-                       model_where: str = "controller.model", plant_models=(), q0=None,
-                       pd_gains: PDGains | None = None, name: str | None = None) -> Controller:
+def resolve_controller(
+    file: ScenarioFile,
+    robot: Robot,
+    payloads,
+    gains: Gains,
+    kind: str,
+    model_spec="nominal",
+    model_where: str = "controller.model",
+    plant_models=(),
+    q0=None,
+    pd_gains: PDGains | None = None,
+    name: str | None = None,
+) -> Controller:
     """The controller ``kind`` (the one under test or a baseline) on its model, with its law and estimates.
 
     Args:
@@ -315,8 +332,17 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
             "controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
         )
     try:
-        return SlotineLi(believed, param, law, gains, phi0, torque_limits=limits if spec.saturation_aware else None,
-                         saturation_aware=spec.saturation_aware, robust=robust, name=label)
+        return SlotineLi(
+            believed,
+            param,
+            law,
+            gains,
+            phi0,
+            torque_limits=limits if spec.saturation_aware else None,
+            saturation_aware=spec.saturation_aware,
+            robust=robust,
+            name=label,
+        )
     except AdaptrackError as exc:
         where = {"physically_consistent": "controller.adaptation.law"}.get(law.name, "controller")
         if robust is not None and "projection" in str(exc):
@@ -374,8 +400,15 @@ def _robust(file: ScenarioFile, param: Parameterization, law) -> Robust | None:
                 raise file.error(f"{where}.projection.physical_floor", str(exc)) from None
             floor, layer = proj.physical_floor, proj.physical_layer
     try:
-        return Robust(sigma=spec.sigma, deadzone=spec.deadzone, lower=lower, upper=upper,
-                      physical_floor=floor, physical_layer=layer, body_index=body_index)
+        return Robust(
+            sigma=spec.sigma,
+            deadzone=spec.deadzone,
+            lower=lower,
+            upper=upper,
+            physical_floor=floor,
+            physical_layer=layer,
+            body_index=body_index,
+        )
     except InvalidParameter as exc:
         raise file.error(where, str(exc)) from None
 

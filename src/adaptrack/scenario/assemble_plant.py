@@ -8,7 +8,6 @@ checked against the robot, as the keywords of :class:`~adaptrack.sim.simulation.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from adaptrack.engines.plants import PlantOptionError, PlantRequest, plant_entry
@@ -24,8 +23,14 @@ def plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:
     """The plant's true model of each payload phase (what ``model: true`` believes)."""
     realism_ = realism(file, robot)
     try:
-        plant = Plant(robot, payloads, file.scenario.simulation.dt, coulomb=realism_["coulomb"],
-                      coulomb_epsilon=realism_["coulomb_epsilon"], armature=realism_["armature"])
+        plant = Plant(
+            robot,
+            payloads,
+            file.scenario.simulation.dt,
+            coulomb=realism_["coulomb"],
+            coulomb_epsilon=realism_["coulomb_epsilon"],
+            armature=realism_["armature"],
+        )
     except AdaptrackError as exc:
         raise file.error(realism_field(str(exc)), str(exc)) from None
     return tuple(dyn.model for dyn in plant.dynamics)
@@ -46,12 +51,16 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
     if plant.saturation:
         limits = np.asarray(robot.model.effortLimit, float)
         if not np.all((limits > 0) & np.isfinite(limits)):
-            raise file.error("plant.saturation",
-                             f"needs positive URDF effort limits on every joint, got {limits.tolist()}")
+            raise file.error(
+                "plant.saturation", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
+            )
     window = sc.outputs.diagnostics_window
     if "diagnostics_window" in sc.outputs.model_fields_set and window > sim.duration:
-        raise file.error("outputs.diagnostics_window", f"{window:g} s is longer than the run "
-                         f"(simulation.duration = {sim.duration:g} s); give at most the duration")
+        raise file.error(
+            "outputs.diagnostics_window",
+            f"{window:g} s is longer than the run "
+            f"(simulation.duration = {sim.duration:g} s); give at most the duration",
+        )
     noise = plant.sensor_noise
     options = {
         "mode": sim.mode,
@@ -82,11 +91,14 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
 
 def realism_field(message: str) -> str:
     """The scenario field a plant option's error message is about."""
-    for key, field_name in (("control period", "simulation.control_rate"), ("control_rate", "simulation.control_rate"),
-                            ("coulomb", "plant.coulomb"), ("armature", "plant.armature"),
-                            ("saturation", "plant.saturation"), ("diagnostics", "outputs.diagnostics_window")):
+    for key, field_name in (
+        ("control period", "simulation.control_rate"),
+        ("control_rate", "simulation.control_rate"),
+        ("coulomb", "plant.coulomb"),
+        ("armature", "plant.armature"),
+        ("saturation", "plant.saturation"),
+        ("diagnostics", "outputs.diagnostics_window"),
+    ):
         if key in message:
             return field_name
     return "simulation"
-
-

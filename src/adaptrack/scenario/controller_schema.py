@@ -102,7 +102,8 @@ class ModelSpec(Strict):
     perturbed: PerturbedSpec | None = None
     urdf: Text | None = Field(None, description="another URDF of the same arm, relative to the scenario")
     identified: Text | None = Field(
-        None, description="an identification.json of `adaptrack identify`, relative to the scenario")
+        None, description="an identification.json of `adaptrack identify`, relative to the scenario"
+    )
 
     _check_finite = field_validator("scaled", mode="before")(finite)
 
@@ -115,8 +116,10 @@ class ModelSpec(Strict):
 
 
 #: Every form a ``model:`` entry may take (the error of a value that is none of them lists them).
-MODEL_FORMS = ("'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}, "
-               "{identified: identification.json}")
+MODEL_FORMS = (
+    "'nominal', 'true', {scaled: f}, {perturbed: {relative: r, seed: k}}, {urdf: PATH}, "
+    "{identified: identification.json}"
+)
 
 
 def _model_word(value: Any) -> Any:
@@ -179,8 +182,10 @@ class ParameterizationSpec(Strict):
                 finite(coefficient)
                 low, high = LUMPED_COEFFICIENT_RANGE
                 if coefficient != 0 and not low <= abs(coefficient) <= high:
-                    raise ValueError(f"{name}.{parameter}: coefficient {coefficient:g} is outside "
-                                     f"{low:g} <= |c| <= {high:g} (or 0): its inverse overflows the estimates")
+                    raise ValueError(
+                        f"{name}.{parameter}: coefficient {coefficient:g} is outside "
+                        f"{low:g} <= |c| <= {high:g} (or 0): its inverse overflows the estimates"
+                    )
         return value
 
     @model_validator(mode="after")
@@ -272,9 +277,13 @@ def _adaptation_spec() -> type[AdaptationBase]:
     for name, entry in entries.items():
         if entry.options is not None:
             fields[name] = (entry.options | None, Field(None, description=f"options of law '{name}'"))
-    return create_model("AdaptationSpec", __base__=AdaptationBase, __module__=__name__,
-                        __doc__="The update law (one of adaptrack.control.laws.registry's), its gain Γ and options.",
-                        **fields)
+    return create_model(
+        "AdaptationSpec",
+        __base__=AdaptationBase,
+        __module__=__name__,
+        __doc__="The update law (one of adaptrack.control.laws.registry's), its gain Γ and options.",
+        **fields,
+    )
 
 
 #: ``controller.adaptation``, built from the law registry (:mod:`adaptrack.control.laws.registry`).

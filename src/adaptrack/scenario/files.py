@@ -150,8 +150,7 @@ def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
             elif isinstance(node, dict):
                 if part not in node and parts[depth + 1].isdigit():
                     raise ScenarioError(
-                        f"{path}: --set {key}: '{where}' is not in the scenario, so it has no entry "
-                        f"{parts[depth + 1]}"
+                        f"{path}: --set {key}: '{where}' is not in the scenario, so it has no entry {parts[depth + 1]}"
                     )
                 node = node.setdefault(part, {})
             else:
@@ -159,9 +158,7 @@ def apply_overrides(raw: dict, overrides: list[str], path: Path) -> dict:
         last = parts[-1]
         if isinstance(node, list):
             if not last.isdigit() or int(last) >= len(node):
-                raise ScenarioError(
-                    f"{path}: --set {key}: '{last}' is not a valid list index ({len(node)} entries)"
-                )
+                raise ScenarioError(f"{path}: --set {key}: '{last}' is not a valid list index ({len(node)} entries)")
             node[int(last)] = value
         elif isinstance(node, dict):
             node[last] = value
@@ -253,8 +250,14 @@ def _is_union_tag(part: Any) -> bool:
 #: Errors about the value itself (as opposed to "not a number", "not a list" from the branches of
 #: a union that were never meant): these name the actual mistake.
 _CONSTRAINTS = (
-    "greater_than", "greater_than_equal", "less_than", "less_than_equal", "too_short", "too_long",
-    "finite_number", "multiple_of",
+    "greater_than",
+    "greater_than_equal",
+    "less_than",
+    "less_than_equal",
+    "too_short",
+    "too_long",
+    "finite_number",
+    "multiple_of",
 )
 
 

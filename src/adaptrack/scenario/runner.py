@@ -81,9 +81,14 @@ class PreparedRun:
     refine: list = field(default_factory=list)
     out_source: str = "output folder"
 
-    def execute(self, progress: Callable[[str, int, int], None] | None = None,
-                on_result: Callable[[str, Result], None] | None = None, *, settle: bool = True,
-                threads: int | None = None) -> RunOutcome:
+    def execute(
+        self,
+        progress: Callable[[str, int, int], None] | None = None,
+        on_result: Callable[[str, Result], None] | None = None,
+        *,
+        settle: bool = True,
+        threads: int | None = None,
+    ) -> RunOutcome:
         """Run every simulation; a diverged run is kept (partial) and the others still run.
 
         The simulations, and each controller's integration-accuracy estimate
@@ -301,8 +306,18 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
                 f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'",
             )
         main_pd = pd_gains_of(file, "controller.gains", spec_gains.K_p, spec_gains.K_v, nv)
-    main = resolve_controller(file, robot, payloads, gains, sc.controller.type, sc.controller.model, "controller.model",
-                              plant_models, q0, main_pd)
+    main = resolve_controller(
+        file,
+        robot,
+        payloads,
+        gains,
+        sc.controller.type,
+        sc.controller.model,
+        "controller.model",
+        plant_models,
+        q0,
+        main_pd,
+    )
     controllers: list[Controller] = [main]
     for i, entry in enumerate(sc.compare):
         kind, label = (entry, entry) if isinstance(entry, str) else (entry.type, entry.name or entry.type)
@@ -314,8 +329,11 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
         pd = None
         if isinstance(entry, BaselineSpec) and entry.gains is not None:
             pd = pd_gains_of(file, f"compare.{i}.gains", entry.gains.K_p, entry.gains.K_v, nv)
-        controllers.append(resolve_controller(file, robot, payloads, gains, kind, model, f"compare.{i}.model",
-                                              plant_models, q0, pd, name=label))
+        controllers.append(
+            resolve_controller(
+                file, robot, payloads, gains, kind, model, f"compare.{i}.model", plant_models, q0, pd, name=label
+            )
+        )
 
     realism = realism_options(file, robot)
     simulations = []
@@ -348,8 +366,18 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
         out_source = f"{file.path}: outputs.folder"
     else:
         out_source = "output folder (default out/<name>)"
-    return PreparedRun(file, robot, payloads, trajectory, controllers, simulations, _out_dir(file, out_dir), messages,
-                       refine, out_source)
+    return PreparedRun(
+        file,
+        robot,
+        payloads,
+        trajectory,
+        controllers,
+        simulations,
+        _out_dir(file, out_dir),
+        messages,
+        refine,
+        out_source,
+    )
 
 
 def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq0, realism):
@@ -362,8 +390,19 @@ def _refiner(file: ScenarioFile, robot, controller, trajectory, payloads, q0, dq
     options = {**realism, "diagnostics": False}
 
     def refine(dt: float, duration: float) -> Simulation:
-        return Simulation(robot, controller, trajectory, dt=dt, duration=duration, payloads=payloads, q0=q0, dq0=dq0,
-                          check_stiffness=False, lyapunov=False, **options)
+        return Simulation(
+            robot,
+            controller,
+            trajectory,
+            dt=dt,
+            duration=duration,
+            payloads=payloads,
+            q0=q0,
+            dq0=dq0,
+            check_stiffness=False,
+            lyapunov=False,
+            **options,
+        )
 
     return refine
 
@@ -387,8 +426,17 @@ def _step_checks(file: ScenarioFile, simulations, trajectory, q0, dq0, refine) -
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StiffnessWarning)
             try:
-                check_closed_loop_step(dt, sim.controller, sim.plant, trajectory, q0, dq0, duration=sim_spec.duration,
-                                       warn=not estimated, context=sim.controller.name)
+                check_closed_loop_step(
+                    dt,
+                    sim.controller,
+                    sim.plant,
+                    trajectory,
+                    q0,
+                    dq0,
+                    duration=sim_spec.duration,
+                    warn=not estimated,
+                    context=sim.controller.name,
+                )
             except StiffnessError as exc:
                 raise file.error("controller.gains.K_D" if i == 0 else where, f"{exc} (simulation.dt = {dt})") from None
         messages += [f"{file.path}: {where}: {w.message}" for w in caught]

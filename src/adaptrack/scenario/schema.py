@@ -91,7 +91,6 @@ __all__ = [
 ]
 
 
-
 class RobotSpec(Strict):
     """``robot``: which arm, and which joints to lock."""
 
@@ -100,7 +99,9 @@ class RobotSpec(Strict):
     locked_joints: list[str] | None = Field(None, description="joints to lock (default: the arm's)")
     lock_positions: dict[str, Real] = Field(default_factory=dict, description="[rad] or [m]")
     initial_q: Vector | None = Field(None, description="initial positions [rad]; default q_d(0)")
-    initial_dq: Vector | None = Field(None, description="initial velocities [rad/s]; default q̇_d(0) (on the desired trajectory)")
+    initial_dq: Vector | None = Field(
+        None, description="initial velocities [rad/s]; default q̇_d(0) (on the desired trajectory)"
+    )
     end_effector: Text | None = Field(None, description="tool frame for paths (default: the arm's)")
 
     _check_finite = field_validator("lock_positions", "initial_q", "initial_dq")(finite)
@@ -196,8 +197,12 @@ class TrajectorySpec(Strict):
 
     @model_validator(mode="after")
     def _fields_for_type(self) -> TrajectorySpec:
-        need = {"sines": ("sines",), "quintic": ("times", "waypoints"), "setpoint": ("position",),
-                "fourier": ("base_frequency",)}
+        need = {
+            "sines": ("sines",),
+            "quintic": ("times", "waypoints"),
+            "setpoint": ("position",),
+            "fourier": ("base_frequency",),
+        }
         for key in need[self.type]:
             if getattr(self, key) is None:
                 raise ValueError(f"type '{self.type}' needs '{key}'")
@@ -316,9 +321,13 @@ def _plant_spec() -> type[PlantBase]:
                 if key in fields or key in PlantBase.model_fields:
                     raise TypeError(f"plant '{entry.name}' redefines the plant field '{key}'")
                 fields[key] = (info.annotation, info)
-    return create_model("PlantSpec", __base__=PlantBase, __module__=__name__,
-                        __doc__="``plant``: what the true arm has beyond the URDF and payloads, and who simulates it.",
-                        **fields)
+    return create_model(
+        "PlantSpec",
+        __base__=PlantBase,
+        __module__=__name__,
+        __doc__="``plant``: what the true arm has beyond the URDF and payloads, and who simulates it.",
+        **fields,
+    )
 
 
 #: ``plant``, built from the plant registry (:mod:`adaptrack.engines.plants`).
@@ -338,17 +347,33 @@ class OutputsSpec(Strict):
     )
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal[tuple(TABLE_FORMATS)] = Field(  # type: ignore[valid-type]  # adaptrack.io.tables's encodings
-        "csv", description="trajectory and diagnostics tables")
-    every: Annotated[Integer, BeforeValidator(not_bool),
-                     Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)")] = 1
+        "csv", description="trajectory and diagnostics tables"
+    )
+    every: Annotated[
+        Integer,
+        BeforeValidator(not_bool),
+        Field(ge=1, le=1_000_000, description="write one sample in `every` (and the last)"),
+    ] = 1
     lesson_csv: Flag = Field(False, description="also write the lesson's CSV layout (1 DOF)")
     diagnostics: Flag = Field(True, description="excitation, identifiable error, physical consistency")
     diagnostics_window: Annotated[Real, Field(gt=0, description="[s]")] = 2.0
-    recovery_fraction: Annotated[Real, Field(gt=0, le=1, description=(
-        "recovery after a payload event: |e| back within this fraction of the desired motion's amplitude "
-        "(the same threshold for every controller)"))] = 0.05
-    recovery_tolerance: Annotated[Real, Field(gt=0, description=(
-        "[rad] an absolute recovery threshold on |e| instead of recovery_fraction"))] | None = None
+    recovery_fraction: Annotated[
+        Real,
+        Field(
+            gt=0,
+            le=1,
+            description=(
+                "recovery after a payload event: |e| back within this fraction of the desired motion's amplitude "
+                "(the same threshold for every controller)"
+            ),
+        ),
+    ] = 0.05
+    recovery_tolerance: (
+        Annotated[
+            Real, Field(gt=0, description=("[rad] an absolute recovery threshold on |e| instead of recovery_fraction"))
+        ]
+        | None
+    ) = None
 
 
 class Scenario(Strict):

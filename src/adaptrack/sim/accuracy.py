@@ -38,8 +38,15 @@ import numpy as np
 
 from adaptrack.errors import InvalidParameter, SimulationDiverged
 
-__all__ = ["ACCURACY_FLOOR", "ACCURACY_FRACTION", "INACCURATE_FRACTION", "ORDER_BAND", "controller_status",
-           "integration_accuracy", "suggested_step"]
+__all__ = [
+    "ACCURACY_FLOOR",
+    "ACCURACY_FRACTION",
+    "INACCURATE_FRACTION",
+    "ORDER_BAND",
+    "controller_status",
+    "integration_accuracy",
+    "suggested_step",
+]
 
 #: The estimate warns above this fraction of the tracking error.
 ACCURACY_FRACTION = 0.1
@@ -63,9 +70,17 @@ def suggested_step(dt: float, ratio: float, target: float = ACCURACY_FRACTION / 
     return suggest_step(dt * (target / ratio) ** 0.25, margin=1.0)
 
 
-def integration_accuracy(make_simulation, result, *, window: float | None = None, compare: float | None = None,
-                         method: str = "auto", progress=None, exclusive=None,
-                         floor: tuple[float, float] = (ACCURACY_FLOOR, ACCURACY_FLOOR)) -> dict:
+def integration_accuracy(
+    make_simulation,
+    result,
+    *,
+    window: float | None = None,
+    compare: float | None = None,
+    method: str = "auto",
+    progress=None,
+    exclusive=None,
+    floor: tuple[float, float] = (ACCURACY_FLOOR, ACCURACY_FLOOR),
+) -> dict:
     r"""Step-doubling estimate of the integration error of ``result`` over ``[0, window]``.
 
     Args:
@@ -114,19 +129,31 @@ def integration_accuracy(make_simulation, result, *, window: float | None = None
             rows = slice(0, 2 * pairs + 1, 2)
             diff_q = np.asarray(doubled.q) - result.q[rows]
             diff_dq = np.asarray(doubled.dq) - result.dq[rows]
-            rho = 16.0
+            rho: float | None = 16.0
             if method == "auto":
                 quadrupled = _coarse(make_simulation, 4 * dt, pairs // 2, progress, exclusive)
-                rho = None if quadrupled is None else _observed_ratio(result, rows, pairs, compare, doubled, quadrupled,
-                                                                      diff_q, diff_dq)
+                rho = (
+                    None
+                    if quadrupled is None
+                    else _observed_ratio(result, rows, pairs, compare, doubled, quadrupled, diff_q, diff_dq)
+                )
                 observed = rho
             if rho is not None and 16.0 / ORDER_BAND <= rho <= 16.0 * ORDER_BAND:
-                estimate = _estimate(result, dt, 2 * pairs, rows, diff_q / (rho - 1.0), diff_dq / (rho - 1.0), 2 * dt,
-                                     f"step doubling, Richardson with the observed order, doubled step (RK4: error ~ "
-                                     f"(x_2dt - x_dt)/(rho - 1), rho = {rho:.3g} from a 4 dt run)"
-                                     if method == "auto" else
-                                     "step doubling, Richardson, doubled step (RK4: error ~ (x_2dt - x_dt)/15)",
-                                     compare, floor)
+                estimate = _estimate(
+                    result,
+                    dt,
+                    2 * pairs,
+                    rows,
+                    diff_q / (rho - 1.0),
+                    diff_dq / (rho - 1.0),
+                    2 * dt,
+                    f"step doubling, Richardson with the observed order, doubled step (RK4: error ~ "
+                    f"(x_2dt - x_dt)/(rho - 1), rho = {rho:.3g} from a 4 dt run)"
+                    if method == "auto"
+                    else "step doubling, Richardson, doubled step (RK4: error ~ (x_2dt - x_dt)/15)",
+                    compare,
+                    floor,
+                )
                 estimate["observed_ratio"] = observed
                 if method == "double" or _worst(estimate) <= ACCURACY_FRACTION / 2:
                     return estimate
@@ -137,8 +164,18 @@ def integration_accuracy(make_simulation, result, *, window: float | None = None
     rows = slice(0, steps + 1)
     q_diff = (result.q[rows] - np.asarray(fine.q)[::2][: steps + 1]) * 16.0 / 15.0
     dq_diff = (result.dq[rows] - np.asarray(fine.dq)[::2][: steps + 1]) * 16.0 / 15.0
-    estimate = _estimate(result, dt, steps, rows, q_diff, dq_diff, dt / 2,
-                         "step doubling, Richardson, halved step (RK4: error ~ 16/15 (x_dt - x_dt/2))", compare, floor)
+    estimate = _estimate(
+        result,
+        dt,
+        steps,
+        rows,
+        q_diff,
+        dq_diff,
+        dt / 2,
+        "step doubling, Richardson, halved step (RK4: error ~ 16/15 (x_dt - x_dt/2))",
+        compare,
+        floor,
+    )
     estimate["observed_ratio"] = observed
     return estimate
 
@@ -155,7 +192,10 @@ def _coarse(make_simulation, step: float, count: int, progress, exclusive):
 
 
 def _observed_ratio(result, rows, pairs, compare, doubled, quadrupled, diff_q, diff_dq) -> float | None:
-    r""":math:`\rho = \|x_{4dt} - x_{2dt}\| / \|x_{2dt} - x_{dt}\|` over the compared span (q and q̇ together, each scaled by its own RMS)."""
+    r""":math:`\rho = \|x_{4dt} - x_{2dt}\| / \|x_{2dt} - x_{dt}\|` over the compared span.
+
+    q and q̇ are taken together, each scaled by its own RMS.
+    """
     time = result.time[rows]
     last = time >= float(time[-1]) - compare - 1e-9
     last4 = last[::2]
@@ -175,8 +215,10 @@ def _observed_ratio(result, rows, pairs, compare, doubled, quadrupled, diff_q, d
 def _worst(estimate: dict) -> float:
     """The larger of an estimate's two ratios, each counted only above its floor."""
     floor_q, floor_dq = estimate["floor"]
-    return max(estimate["q_ratio"] if estimate["q_error"] > floor_q else 0.0,
-               estimate["dq_ratio"] if estimate["dq_error"] > floor_dq else 0.0)
+    return max(
+        estimate["q_ratio"] if estimate["q_error"] > floor_q else 0.0,
+        estimate["dq_ratio"] if estimate["dq_error"] > floor_dq else 0.0,
+    )
 
 
 def _estimate(result, dt, steps, rows, q_diff, dq_diff, reference_dt, method, compare, floor) -> dict:
@@ -208,17 +250,32 @@ def _estimate(result, dt, steps, rows, q_diff, dq_diff, reference_dt, method, co
     span = f"{max(0.0, end - compare):g}-{end:g} s"
     warning = None
     if worst > ACCURACY_FRACTION:
-        which = (f"q {q_error:.3g} rad against a tracking error of {tracking:.3g} rad" if worst == q_ratio
-                 else f"dq {dq_error:.3g} rad/s against a velocity error of {velocity:.3g} rad/s")
-        warning = (f"integration error estimate over {span} ({which}, RMS, {worst:.0%}) exceeds "
-                   f"{ACCURACY_FRACTION:.0%}: the tracking numbers are partly numerical; use simulation.dt <= "
-                   f"{suggested_step(dt, worst):g} s (RK4's error ~ dt^4)")
+        which = (
+            f"q {q_error:.3g} rad against a tracking error of {tracking:.3g} rad"
+            if worst == q_ratio
+            else f"dq {dq_error:.3g} rad/s against a velocity error of {velocity:.3g} rad/s"
+        )
+        warning = (
+            f"integration error estimate over {span} ({which}, RMS, {worst:.0%}) exceeds "
+            f"{ACCURACY_FRACTION:.0%}: the tracking numbers are partly numerical; use simulation.dt <= "
+            f"{suggested_step(dt, worst):g} s (RK4's error ~ dt^4)"
+        )
     return {
-        "window": [0.0, steps * dt], "compared_over": [max(0.0, end - compare), end],
-        "dt": dt, "reference_dt": reference_dt, "method": method,
-        "q_error": q_error, "dq_error": dq_error, "q_error_max": float(np.max(np.abs(q_diff))),
-        "dq_error_max": float(np.max(np.abs(dq_diff))), "tracking_error": tracking, "velocity_error": velocity,
-        "q_ratio": q_ratio, "dq_ratio": dq_ratio, "floor": list(floor), "warning": warning,
+        "window": [0.0, steps * dt],
+        "compared_over": [max(0.0, end - compare), end],
+        "dt": dt,
+        "reference_dt": reference_dt,
+        "method": method,
+        "q_error": q_error,
+        "dq_error": dq_error,
+        "q_error_max": float(np.max(np.abs(q_diff))),
+        "dq_error_max": float(np.max(np.abs(dq_diff))),
+        "tracking_error": tracking,
+        "velocity_error": velocity,
+        "q_ratio": q_ratio,
+        "dq_ratio": dq_ratio,
+        "floor": list(floor),
+        "warning": warning,
     }
 
 
@@ -239,12 +296,16 @@ def controller_status(result, diverged: bool) -> tuple[str, str | None]:
     if "absent" in info or not info:
         return "ok", None
     floor_q, floor_dq = info.get("floor", (0.0, 0.0))
-    for key, label, unit, floor, tracking in (("q_error", "q", "rad", floor_q, "tracking_error"),
-                                              ("dq_error", "dq", "rad/s", floor_dq, "velocity_error")):
+    for key, label, unit, floor, tracking in (
+        ("q_error", "q", "rad", floor_q, "tracking_error"),
+        ("dq_error", "dq", "rad/s", floor_dq, "velocity_error"),
+    ):
         value, reference = info.get(key), info.get(tracking)
         if value is not None and reference is not None and value > floor and value >= INACCURATE_FRACTION * reference:
-            return "inaccurate", (f"integration error estimate of {label} {value:.3g} {unit} is "
-                                  f"{value / reference if reference > 0 else math.inf:.0%} of the "
-                                  f"{'tracking' if label == 'q' else 'velocity'} error {reference:.3g} {unit} it reports "
-                                  f"(use a smaller simulation.dt)")
+            return "inaccurate", (
+                f"integration error estimate of {label} {value:.3g} {unit} is "
+                f"{value / reference if reference > 0 else math.inf:.0%} of the "
+                f"{'tracking' if label == 'q' else 'velocity'} error {reference:.3g} {unit} it reports "
+                f"(use a smaller simulation.dt)"
+            )
     return "ok", None

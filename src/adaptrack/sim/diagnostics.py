@@ -8,7 +8,6 @@ within the identifiable and the excited subspaces, and the pseudo-inertia of eve
 from __future__ import annotations
 
 import math
-
 from typing import cast
 
 import numpy as np
@@ -56,8 +55,9 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         # Only bodies whose ten parameters are all estimated (the adapted coordinates determine
         # them): the pseudo-inertia of a body of which only combinations are estimated depends on
         # an arbitrary lift (the least-norm one of lumped), not on the estimates.
-        adapted_bodies = [b for b in range(space.n_bodies)
-                          if np.linalg.matrix_rank(param.basis[space.body_slice(b)]) == 10]
+        adapted_bodies = [
+            b for b in range(space.n_bodies) if np.linalg.matrix_rank(param.basis[space.body_slice(b)]) == 10
+        ]
     truth = np.array(sim.plant.theta)
     w = max(1, int(round(sim.diagnostics_window / h)))
     # One pass over the run, a block of diagnostic instants at a time: nothing of the length of
@@ -110,7 +110,8 @@ def compute_diagnostics(sim, result: Result, stride: float = 0.01) -> Diagnostic
         identifiable[b0 : b0 + at.size] = np.linalg.norm(error_full @ K.T, axis=1)
         if phys is not None:
             phys[b0 : b0 + at.size] = np.column_stack(
-                [min_eigenvalue(theta_hat_full[:, space.body_slice(b)]) for b in adapted_bodies])
+                [min_eigenvalue(theta_hat_full[:, space.body_slice(b)]) for b in adapted_bodies]
+            )
     projector = row_space_projector(triangular)
     excited = np.empty(m)
     for b0 in range(0, m, block):  # the excited part needs the run's whole row space: a second, cheap pass
@@ -169,6 +170,10 @@ def clipping_record(sim, result) -> dict:
         tau, command = np.asarray(result.tau), np.asarray(result.tau_command)[: result.time.size]
         at_limit = np.abs(tau) >= limits * (1 - 1e-12)
         counts = np.count_nonzero(at_limit & (tau != command), axis=0)
-    return {"clips": True, "by": by,
-            "limits": {j: (float(v) if math.isfinite(v) else None) for j, v in zip(names, limits)},
-            "samples_clipped": {j: int(c) for j, c in zip(names, counts)}, "samples": int(result.time.size)}
+    return {
+        "clips": True,
+        "by": by,
+        "limits": {j: (float(v) if math.isfinite(v) else None) for j, v in zip(names, limits)},
+        "samples_clipped": {j: int(c) for j, c in zip(names, counts)},
+        "samples": int(result.time.size),
+    }

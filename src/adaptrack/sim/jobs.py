@@ -138,4 +138,3 @@ def progress_with_check(check: Callable[[int, int], None] | None, progress: Call
         progress(done, total)
 
     return both
-

@@ -20,18 +20,27 @@ from adaptrack.io.atomic import atomic_write_by, atomic_write_bytes
 from adaptrack.io.tables import csv_bytes
 from adaptrack.sim import signals as run_signals
 
-__all__ = ["HEADLINE_WINDOW", "RMSE_DEFINITION", "Diagnostics", "Metrics", "Result", "headline_window",
-           "motion_amplitude"]
+__all__ = [
+    "HEADLINE_WINDOW",
+    "RMSE_DEFINITION",
+    "Diagnostics",
+    "Metrics",
+    "Result",
+    "headline_window",
+    "motion_amplitude",
+]
 
 #: The final window of the headline metric (``rmse_last5``) [s], for runs of at least twice its length.
 HEADLINE_WINDOW = 5.0
 #: How every RMSE of the toolkit averages (summary.json, the terminal, the report, docs).
-RMSE_DEFINITION = ("RMSE = sqrt(mean over the samples k and the joints j of e_j(t_k)^2) [rad], e = q - q_d; "
-                   "the samples of the span (every logged step), every joint weighted alike")
+RMSE_DEFINITION = (
+    "RMSE = sqrt(mean over the samples k and the joints j of e_j(t_k)^2) [rad], e = q - q_d; "
+    "the samples of the span (every logged step), every joint weighted alike"
+)
 
 
 def headline_window(duration: float) -> float:
-    """The final window [s] of the headline metric: :data:`HEADLINE_WINDOW`, or half the run when it is shorter than twice that.
+    """The final window [s] of the headline metric: :data:`HEADLINE_WINDOW`, or half a run shorter than twice that.
 
     A 3 s run's "last 5 s" would silently be the whole run; its window is the last 1.5 s,
     and the metric is labelled so (``rmse_last1.5``); the half is rounded to 3 digits.
@@ -48,8 +57,6 @@ def motion_amplitude(q_d: np.ndarray) -> float:
     if q_d.size == 0:
         return 0.0
     return float(np.max((np.max(q_d, axis=0) - np.min(q_d, axis=0)) / 2))
-
-
 
 
 @dataclass(frozen=True)
@@ -165,9 +172,11 @@ class Diagnostics:
         }
         if self.pseudo_inertia_min_eig is not None:
             out["physical"] = {
-                body: {"min_eig_min": f(np.min(self.pseudo_inertia_min_eig[:, i])),
-                       "min_eig_final": f(self.pseudo_inertia_min_eig[-1, i]),
-                       "always_physical": bool(np.all(self.pseudo_inertia_min_eig[:, i] > 0))}
+                body: {
+                    "min_eig_min": f(np.min(self.pseudo_inertia_min_eig[:, i])),
+                    "min_eig_final": f(self.pseudo_inertia_min_eig[-1, i]),
+                    "always_physical": bool(np.all(self.pseudo_inertia_min_eig[:, i] > 0)),
+                }
                 for i, body in enumerate(self.bodies)
             }
         else:
@@ -347,8 +356,13 @@ class Result:
             stop = events[i + 1] if i + 1 < len(events) else end + 1e-9
             after = np.flatnonzero((self.time >= t_event) & (self.time < stop))
             above = np.flatnonzero(norm[after] > threshold)
-            entry: dict[str, Any] = {"t_event": t_event, "t_phase_end": min(stop, end), "threshold": float(threshold),
-                     "level_before": level, "peak": float(np.max(norm[after])) if after.size else None}
+            entry: dict[str, Any] = {
+                "t_event": t_event,
+                "t_phase_end": min(stop, end),
+                "threshold": float(threshold),
+                "level_before": level,
+                "peak": float(np.max(norm[after])) if after.size else None,
+            }
             if above.size == 0:
                 entry.update(recovered=True, recovery_time=0.0)
             elif above[-1] + 1 < after.size:
@@ -416,8 +430,14 @@ def _count(rows) -> int:
 
 def _joint_columns(result: Result, rows) -> np.ndarray:
     """Per joint ``q, dq, q_d, e, s, tau`` at ``rows``, interleaved joint by joint, shape (rows, 6 nv)."""
-    blocks = [np.asarray(result.q[rows]), np.asarray(result.dq[rows]), np.asarray(result.q_d[rows]),
-              np.asarray(result.e[rows]), np.asarray(result.s[rows]), np.asarray(result.tau[rows])]
+    blocks = [
+        np.asarray(result.q[rows]),
+        np.asarray(result.dq[rows]),
+        np.asarray(result.q_d[rows]),
+        np.asarray(result.e[rows]),
+        np.asarray(result.s[rows]),
+        np.asarray(result.tau[rows]),
+    ]
     nv = len(result.joint_names)
     out = np.empty((_count(rows), 6 * nv))
     for i, block in enumerate(blocks):

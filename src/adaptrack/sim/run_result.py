@@ -48,6 +48,7 @@ def raise_diverged(sim, k, x, tau, states, torques, started, bound=None):
     label = names[index] if index < len(names) else str(index)
     raise SimulationDiverged(time, quantity, label, partial, bound=bound)
 
+
 def result_of_run(sim, states, torques, count, started, *, completed) -> Result:
     """The :class:`~adaptrack.sim.results.Result` of the first ``count`` logged samples of ``sim``.
 
@@ -83,8 +84,16 @@ def result_of_run(sim, states, torques, count, started, *, completed) -> Result:
             for a in range(0, count, BLOCK_ROWS):  # by blocks: every term is a function of its row
                 rows = slice(a, min(a + BLOCK_ROWS, count))
                 phi_hat = theta_hat[rows]
-                lyap[rows] = lyapunov_along_run(sim, q[rows], s[rows], phi_hat - truth[rows], phase[rows],
-                                                controller, states[rows, 2 * nv + p :], phi_hat)
+                lyap[rows] = lyapunov_along_run(
+                    sim,
+                    q[rows],
+                    s[rows],
+                    phi_hat - truth[rows],
+                    phase[rows],
+                    controller,
+                    states[rows, 2 * nv + p :],
+                    phi_hat,
+                )
     else:
         note = f"not an adaptive controller ({controller.name})"
     return Result(
@@ -138,8 +147,10 @@ def lyapunov_note(sim, controller: SlotineLi) -> str | None:
                 shown = ", ".join(unexplained[:5]) + (
                     f" (+{len(unexplained) - 5} more)" if len(unexplained) > 5 else ""
                 )
-                note = (f"the controller's parameterization cannot represent the plant of payload phase {index} "
-                        f"(from t = {when:g} s): {shown} differ from their held values in ways the torque shows")
+                note = (
+                    f"the controller's parameterization cannot represent the plant of payload phase {index} "
+                    f"(from t = {when:g} s): {shown} differ from their held values in ways the torque shows"
+                )
                 break
     _NOTES[sim] = (note,)
     return note

@@ -152,9 +152,7 @@ class Simulation:
         self.plant = Plant(
             robot, payloads, dt, space=space, coulomb=coulomb, coulomb_epsilon=coulomb_epsilon, armature=armature
         )
-        self._configure_realism(
-            mode, control_rate, adaptation_integrator, saturation, sensor_noise, torque_noise, seed
-        )
+        self._configure_realism(mode, control_rate, adaptation_integrator, saturation, sensor_noise, torque_noise, seed)
         if not (math.isfinite(diagnostics_window) and diagnostics_window > 0):
             raise InvalidParameter(f"diagnostics_window must be > 0 s, got {diagnostics_window}")
         self.diagnostics = bool(diagnostics)
@@ -175,8 +173,16 @@ class Simulation:
         if check_stiffness:  # the closed loop actually simulated: plant per phase, this controller
             from adaptrack.sim.step_check import check_closed_loop_step
 
-            self.step_report = check_closed_loop_step(self.dt, controller, self.plant, trajectory, self.q0, self.dq0,
-                                                      duration=self.duration, context=controller.name)
+            self.step_report = check_closed_loop_step(
+                self.dt,
+                controller,
+                self.plant,
+                trajectory,
+                self.q0,
+                self.dq0,
+                duration=self.duration,
+                context=controller.name,
+            )
 
     def _configure_realism(self, mode, control_rate, integrator, saturation, sensor_noise, torque_noise, seed):
         if mode not in ("continuous", "sampled"):
@@ -241,11 +247,23 @@ class Simulation:
         sampled = self.mode == "sampled"
         noise = self._noise((n - 1) // self.control_steps + 1 if sampled else n) if not self._ideal else (None,) * 3
         return Problem(
-            self.controller, self.plant, self.trajectory, tuple(self.robot.joint_names), dt, n, self.q0, self.dq0,
-            mode=self.mode, control_steps=self.control_steps, control_rate=self.control_rate,
+            self.controller,
+            self.plant,
+            self.trajectory,
+            tuple(self.robot.joint_names),
+            dt,
+            n,
+            self.q0,
+            self.dq0,
+            mode=self.mode,
+            control_steps=self.control_steps,
+            control_rate=self.control_rate,
             adaptation_integrator=self.adaptation_integrator,
-            torque_limits=self.torque_limits if self.saturation else None, noise=noise, ideal=self._ideal,
-            bound=None if self._ideal else DIVERGENCE_BOUND, external_plant=self.external_plant,
+            torque_limits=self.torque_limits if self.saturation else None,
+            noise=noise,
+            ideal=self._ideal,
+            bound=None if self._ideal else DIVERGENCE_BOUND,
+            external_plant=self.external_plant,
         )
 
     @property
@@ -312,6 +330,7 @@ class Simulation:
         from adaptrack.sim.diagnostics import compute_diagnostics
 
         return compute_diagnostics(self, result, stride)
+
 
 def simulate(robot: Robot, controller: Controller, trajectory: Trajectory, **kwargs) -> Result:
     """Build a :class:`Simulation` and run it (keyword arguments as for the class)."""

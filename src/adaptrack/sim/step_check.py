@@ -36,8 +36,15 @@ import numpy as np
 from adaptrack.control.gains import RK4_ACCURACY_LIMIT, StiffnessWarning
 from adaptrack.errors import StiffnessError
 
-__all__ = ["SAMPLES", "STABILITY_MARGIN", "StepReport", "check_closed_loop_step", "closed_loop_modes",
-           "rk4_amplification", "suggest_step"]
+__all__ = [
+    "SAMPLES",
+    "STABILITY_MARGIN",
+    "StepReport",
+    "check_closed_loop_step",
+    "closed_loop_modes",
+    "rk4_amplification",
+    "suggest_step",
+]
 
 #: Instants of the desired trajectory at which the closed loop is linearized (spread over the run,
 #: at least 4 per payload phase), besides the initial state.
@@ -130,14 +137,20 @@ class StepReport:
             where.append(f"payload phase {self.phase}")
         if self.at_truth:
             where.append("estimates at the truth")
-        head = (f"{prefix}fastest closed-loop mode lambda = {mode} along the run ({', '.join(where)}), "
-                f"dt * |lambda| = {_ratio(self.ratio, RK4_ACCURACY_LIMIT)}")
+        head = (
+            f"{prefix}fastest closed-loop mode lambda = {mode} along the run ({', '.join(where)}), "
+            f"dt * |lambda| = {_ratio(self.ratio, RK4_ACCURACY_LIMIT)}"
+        )
         if not self.stable:
-            return (f"{head}: RK4 is unstable at dt = {self.dt:g} s (growth {self.growth:.3g} per step) and the run "
-                    f"would diverge; use dt <= {self.suggested_dt:g} s (stability needs dt < {self.stable_dt:.3g} s), "
-                    "or lower the gains")
-        return (f"{head} > {RK4_ACCURACY_LIMIT}: the closed loop is stiff for RK4 at this step and no accuracy "
-                f"estimate follows; results may lose accuracy; use dt <= {self.accurate_dt:.3g} s")
+            return (
+                f"{head}: RK4 is unstable at dt = {self.dt:g} s (growth {self.growth:.3g} per step) and the run "
+                f"would diverge; use dt <= {self.suggested_dt:g} s (stability needs dt < {self.stable_dt:.3g} s), "
+                "or lower the gains"
+            )
+        return (
+            f"{head} > {RK4_ACCURACY_LIMIT}: the closed loop is stiff for RK4 at this step and no accuracy "
+            f"estimate follows; results may lose accuracy; use dt <= {self.accurate_dt:.3g} s"
+        )
 
 
 def _ratio(value: float, limit: float) -> str:
@@ -210,8 +223,19 @@ def _truth_state(controller, plant, phase: int, initial: np.ndarray) -> np.ndarr
     return state
 
 
-def check_closed_loop_step(dt: float, controller, plant, trajectory, q0, dq0, *, duration: float | None = None,
-                           samples: int = SAMPLES, warn: bool = True, context: str = "") -> StepReport:
+def check_closed_loop_step(
+    dt: float,
+    controller,
+    plant,
+    trajectory,
+    q0,
+    dq0,
+    *,
+    duration: float | None = None,
+    samples: int = SAMPLES,
+    warn: bool = True,
+    context: str = "",
+) -> StepReport:
     r"""Check ``dt`` against the closed loop's fastest modes along the run; refuse (or warn).
 
     Args:
@@ -273,10 +297,17 @@ def check_closed_loop_step(dt: float, controller, plant, trajectory, q0, dq0, *,
     lam, phase, t, at_truth = worst
     stable_dt = _stable_dt(damped, dt)
     report = StepReport(
-        dt=float(dt), mode=complex(lam), phase=phase, ratio=float(dt * abs(lam)),
-        growth=float(np.max(rk4_amplification(damped * dt))), stable_dt=stable_dt,
-        accurate_dt=RK4_ACCURACY_LIMIT / abs(lam), time=float(t), at_truth=bool(at_truth),
-        suggested_dt=suggest_step(stable_dt), instants=count,
+        dt=float(dt),
+        mode=complex(lam),
+        phase=phase,
+        ratio=float(dt * abs(lam)),
+        growth=float(np.max(rk4_amplification(damped * dt))),
+        stable_dt=stable_dt,
+        accurate_dt=RK4_ACCURACY_LIMIT / abs(lam),
+        time=float(t),
+        at_truth=bool(at_truth),
+        suggested_dt=suggest_step(stable_dt),
+        instants=count,
     )
     if not report.stable:
         raise StiffnessError(report.describe(context))

@@ -72,18 +72,38 @@ _SWEEP_JS = """
 """
 
 
-def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[str, list[tuple[float, float]]],
-                  failed: list[tuple[float, str]], colors: dict[str, str], connect: bool) -> dict:
+def _sweep_figure(
+    key: str,
+    title: str,
+    x_name: str,
+    y_name: str,
+    series: dict[str, list[tuple[float, float]]],
+    failed: list[tuple[float, str]],
+    colors: dict[str, str],
+    connect: bool,
+) -> dict:
     data: list[dict[str, Any]] = []
     for controller, points in series.items():
         points = sorted(points)
-        data.append({"type": "scatter", "mode": "lines+markers" if connect else "markers",
-                     "x": [p[0] for p in points], "y": [p[1] for p in points], "name": html.escape(controller),
-                     "meta": controller, "marker": {"color": colors[controller], "size": 7},
-                     "line": {"color": colors[controller], "width": 1.5}})
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "lines+markers" if connect else "markers",
+                "x": [p[0] for p in points],
+                "y": [p[1] for p in points],
+                "name": html.escape(controller),
+                "meta": controller,
+                "marker": {"color": colors[controller], "size": 7},
+                "line": {"color": colors[controller], "width": 1.5},
+            }
+        )
     xs = [p[0] for points in series.values() for p in points]
-    xaxis: dict[str, Any] = {"title": {"text": html.escape(x_name)}, "gridcolor": "#eee", "linecolor": "#444",
-                             "mirror": True}
+    xaxis: dict[str, Any] = {
+        "title": {"text": html.escape(x_name)},
+        "gridcolor": "#eee",
+        "linecolor": "#444",
+        "mirror": True,
+    }
     note = ""
     if xs:
         lo, hi = min(xs), max(xs)
@@ -101,27 +121,64 @@ def _sweep_figure(key: str, title: str, x_name: str, y_name: str, series: dict[s
             else:
                 pad = 0.05 * (hi - lo)
                 xaxis["range"] = [lo - pad, hi + pad]
-    shapes = [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
-               "line": {"color": "rgba(200,0,0,0.35)", "width": 2}} for x, _ in failed]
+    shapes = [
+        {
+            "type": "line",
+            "xref": "x",
+            "yref": "paper",
+            "x0": x,
+            "x1": x,
+            "y0": 0,
+            "y1": 1,
+            "line": {"color": "rgba(200,0,0,0.35)", "width": 2},
+        }
+        for x, _ in failed
+    ]
     if failed:
-        data.append({"type": "scatter", "mode": "markers", "x": [x for x, _ in failed], "y": [None] * len(failed),
-                     "name": "failed / diverged runs (red lines)", "meta": "", "marker": {"color": "#c00"},
-                     "visible": "legendonly"})
-    layout = {"title": {"text": html.escape(title), "x": 0.01, "xanchor": "left", "font": {"size": 14}},
-              "height": 360, "margin": {"l": 80, "r": 230, "t": 50, "b": 50}, "plot_bgcolor": "white",
-              "xaxis": xaxis,
-              "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444",
-                        "mirror": True},
-              "shapes": shapes, "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"},
-              "hovermode": "closest",
-              "annotations": [{"text": html.escape(note), "xref": "paper", "yref": "paper", "x": 1.01, "y": 0.0,
-                               "xanchor": "left", "yanchor": "bottom", "showarrow": False,
-                               "font": {"size": 10, "color": "#b00020"}}] if note else []}
+        data.append(
+            {
+                "type": "scatter",
+                "mode": "markers",
+                "x": [x for x, _ in failed],
+                "y": [None] * len(failed),
+                "name": "failed / diverged runs (red lines)",
+                "meta": "",
+                "marker": {"color": "#c00"},
+                "visible": "legendonly",
+            }
+        )
+    layout = {
+        "title": {"text": html.escape(title), "x": 0.01, "xanchor": "left", "font": {"size": 14}},
+        "height": 360,
+        "margin": {"l": 80, "r": 230, "t": 50, "b": 50},
+        "plot_bgcolor": "white",
+        "xaxis": xaxis,
+        "yaxis": {"title": {"text": html.escape(y_name)}, "gridcolor": "#eee", "linecolor": "#444", "mirror": True},
+        "shapes": shapes,
+        "legend": {"x": 1.01, "xanchor": "left", "y": 1, "yanchor": "top"},
+        "hovermode": "closest",
+        "annotations": [
+            {
+                "text": html.escape(note),
+                "xref": "paper",
+                "yref": "paper",
+                "x": 1.01,
+                "y": 0.0,
+                "xanchor": "left",
+                "yanchor": "bottom",
+                "showarrow": False,
+                "font": {"size": 10, "color": "#b00020"},
+            }
+        ]
+        if note
+        else [],
+    }
     return {"key": key, "data": data, "layout": layout}
 
 
-def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "sweep", meta: dict | None = None,
-                      monte_carlo: bool = False) -> str:
+def sweep_report_html(
+    table: list[dict], varied: list[str], *, name: str = "sweep", meta: dict | None = None, monte_carlo: bool = False
+) -> str:
     """The report page of a sweep, as a string (see :func:`write_sweep_report`).
 
     Args:
@@ -147,18 +204,41 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
         for metric in METRICS:
             if metric == "completed":
                 continue
-            series = {c: [(float(r[x_name]), float(r[f"{c}.{metric}"])) for r in table
-                          if r.get("status") == "ok" and r.get(f"{c}.completed") is not False
-                          and is_number(r.get(f"{c}.{metric}"))] for c in controllers}
+            series = {
+                c: [
+                    (float(r[x_name]), float(r[f"{c}.{metric}"]))
+                    for r in table
+                    if r.get("status") == "ok"
+                    and r.get(f"{c}.completed") is not False
+                    and is_number(r.get(f"{c}.{metric}"))
+                ]
+                for c in controllers
+            }
             series = {c: pts for c, pts in series.items() if pts}
             unit = UNITS.get(metric, "")
-            figures.append(_sweep_figure(f"{metric}-vs-{x_name}", f"{metric} against {x_name}", x_name,
-                                         f"{metric} [{unit}]" if unit else metric, series, failed, colors,
-                                         not monte_carlo))
+            figures.append(
+                _sweep_figure(
+                    f"{metric}-vs-{x_name}",
+                    f"{metric} against {x_name}",
+                    x_name,
+                    f"{metric} [{unit}]" if unit else metric,
+                    series,
+                    failed,
+                    colors,
+                    not monte_carlo,
+                )
+            )
     bad = [r for r in table if r.get("status") != "ok" or any(r.get(f"{c}.completed") is False for c in controllers)]
-    bad_rows = [[r.get("run"), *[r.get(k) for k in varied], r.get("status"),
-                 ", ".join(c for c in controllers if r.get(f"{c}.completed") is False) or "&ndash;",
-                 str(r.get("message") or "")] for r in bad]
+    bad_rows = [
+        [
+            r.get("run"),
+            *[r.get(k) for k in varied],
+            r.get("status"),
+            ", ".join(c for c in controllers if r.get(f"{c}.completed") is False) or "&ndash;",
+            str(r.get("message") or ""),
+        ]
+        for r in bad
+    ]
     body_rows = []
     for r in table:
         cells = []
@@ -168,17 +248,27 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
             cells.append(f'<td data-v="{sort_key}">{format_value(v)}</td>')
         body_rows.append(f'<tr class="{"bad" if r in bad else ""}">' + "".join(cells) + "</tr>")
     head = "".join(f"<th>{html.escape(column_label(c))}</th>" for c in columns)
-    runs_table = (f'<div class="scroll"><table class="metrics sortable" id="runs"><thead><tr>{head}</tr></thead>'
-                  f'<tbody>{"".join(body_rows)}</tbody></table></div>')
+    runs_table = (
+        f'<div class="scroll"><table class="metrics sortable" id="runs"><thead><tr>{head}</tr></thead>'
+        f"<tbody>{''.join(body_rows)}</tbody></table></div>"
+    )
     meta = meta or {}
     status = ", ".join(f"{n} {s}" for s, n in (meta.get("status") or {}).items())
-    header = (f"<h1>adaptrack sweep report: {html.escape(name)}</h1>"
-              f'<div class="note">{len(table)} runs of {html.escape(str(meta.get("base", "")))}; {html.escape(status)}'
-              + (f"; {meta['workers']} workers, {meta['wall_time']:.1f} s" if "workers" in meta and "wall_time" in meta
-                 else "") + "</div>")
+    header = (
+        f"<h1>adaptrack sweep report: {html.escape(name)}</h1>"
+        f'<div class="note">{len(table)} runs of {html.escape(str(meta.get("base", "")))}; {html.escape(status)}'
+        + (
+            f"; {meta['workers']} workers, {meta['wall_time']:.1f} s"
+            if "workers" in meta and "wall_time" in meta
+            else ""
+        )
+        + "</div>"
+    )
     toggles = " ".join(
         f'<label style="color:{colors[c]}"><input type="checkbox" class="controller" value="{html.escape(c)}" checked>'
-        f" {html.escape(c)}</label>" for c in controllers)
+        f" {html.escape(c)}</label>"
+        for c in controllers
+    )
     failed_html = (
         html_table(
             ["run", *varied, "status", "diverged controllers", "message"], bad_rows, cls="metrics bad", raw=False
@@ -198,8 +288,11 @@ def sweep_report_html(table: list[dict], varied: list[str], *, name: str = "swee
         f'<h2>All runs</h2><p class="note">Click a column header to sort by it (again: reverse).</p>{runs_table}</main>'
     )
     data = {"name": name, "figures": figures}
-    scripts = (blob("plotly-js", packed_asset("plotly")) + blob("report-data", packed(json.dumps(data)))
-               + f"<script>{LOADER}{_SWEEP_JS}</script>")
+    scripts = (
+        blob("plotly-js", packed_asset("plotly"))
+        + blob("report-data", packed(json.dumps(data)))
+        + f"<script>{LOADER}{_SWEEP_JS}</script>"
+    )
     return page(f"adaptrack sweep report - {name}", header, body, scripts)
 
 

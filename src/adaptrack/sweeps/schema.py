@@ -7,8 +7,17 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["MAX_SWEEP_RUNS", "METRICS", "Distribution", "Linspace", "MonteCarlo", "PlotSpec", "RunSpec", "Sweep",
-           "SweepOutputs"]
+__all__ = [
+    "MAX_SWEEP_RUNS",
+    "METRICS",
+    "Distribution",
+    "Linspace",
+    "MonteCarlo",
+    "PlotSpec",
+    "RunSpec",
+    "Sweep",
+    "SweepOutputs",
+]
 
 METRICS = ("rmse", "rmse_last5", "max_abs_error", "completed")
 #: Most runs a sweep may have (grid points times Monte-Carlo draws).
@@ -128,8 +137,9 @@ class Sweep(_Strict):
         runs *= self.monte_carlo.runs if self.monte_carlo else 1
         if runs > MAX_SWEEP_RUNS:
             raise ValueError(f"the sweep has {runs} runs; the limit is {MAX_SWEEP_RUNS} runs")
-        if self.name is not None and (not self.name.strip() or any(c in self.name for c in "/\\\0")
-                                      or self.name in (".", "..")):
+        if self.name is not None and (
+            not self.name.strip() or any(c in self.name for c in "/\\\0") or self.name in (".", "..")
+        ):
             raise ValueError(f"name: must be a plain name (no path separators, not empty), got {self.name!r}")
         if self.outputs.plots:
             varied = set(self.grid) | set(self.monte_carlo.vary if self.monte_carlo else ())

@@ -69,8 +69,19 @@ from adaptrack.sweeps.table import (
     write_rows,
 )
 
-__all__ = ["RunSpec", "Sweep", "SweepFile", "check_outputs", "check_sweep", "expand", "load_sweep", "run_one",
-           "run_sweep"]
+__all__ = [
+    "RunSpec",
+    "Sweep",
+    "SweepFile",
+    "check_outputs",
+    "check_sweep",
+    "expand",
+    "load_sweep",
+    "run_one",
+    "run_sweep",
+]
+
+
 class SweepFile:
     """A validated sweep file and its path."""
 
@@ -233,7 +244,11 @@ def local_cluster(workers: int | None = None):
         ) from None
     n = workers or os.cpu_count() or 1
     return LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        host="127.0.0.1",
         silence_logs=logging.ERROR,
         env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"},
     )
@@ -277,8 +292,10 @@ def _client(scheduler: str | None, workers: int | None):
             return Client(scheduler, timeout=CONNECT_TIMEOUT), None
         except (OSError, ValueError, TypeError) as exc:  # refused, timed out, or not an address
             message = str(exc).splitlines()[0] if str(exc) else ""
-            raise AdaptrackError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
-                                 f"({type(exc).__name__}: {message}); nothing was run or written") from None
+            raise AdaptrackError(
+                f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                f"({type(exc).__name__}: {message}); nothing was run or written"
+            ) from None
     cluster = local_cluster(workers)
     return Client(cluster), cluster
 
@@ -339,9 +356,15 @@ def run_sweep(
     # Connect first: a sweep that cannot start (no scheduler) leaves no folder behind.
     client, cluster = _client(scheduler, workers) if todo else (None, None)
     meta = {
-        "name": name, "base": base, "runs": len(runs), "complete": False, "runs_sha256": fingerprint,
-        "resumed": len(kept), "scheduler": scheduler or "local",
-        "sweep": sweep.model_dump(mode="json"), "overrides": [r.overrides for r in runs],
+        "name": name,
+        "base": base,
+        "runs": len(runs),
+        "complete": False,
+        "runs_sha256": fingerprint,
+        "resumed": len(kept),
+        "scheduler": scheduler or "local",
+        "sweep": sweep.model_dump(mode="json"),
+        "overrides": [r.overrides for r in runs],
     }
     rows: dict[int, dict] = {}
     log = None
@@ -391,17 +414,22 @@ def run_sweep(
     table = [rows[i] if i in rows else resumed[i] for i in sorted({*rows, *resumed})]
     cells = {**kept, **{i: row_cells(columns, row) for i, row in rows.items()}}
     write_rows(out / "results.csv", columns, [cells[i] for i in sorted(cells)])
-    meta.update({
-        "complete": True, "workers": n_workers, "wall_time": _time.perf_counter() - started,
-        "status": {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})},
-    })
+    meta.update(
+        {
+            "complete": True,
+            "workers": n_workers,
+            "wall_time": _time.perf_counter() - started,
+            "status": {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})},
+        }
+    )
     atomic_write_text(out / "sweep.json", json.dumps(meta, indent=2) + "\n")
     if plots:
         plot_table(out, table, sweep)
         from adaptrack.sweeps.report import write_sweep_report
 
-        write_sweep_report(out / "report.html", table, sweep.varied, name=name, meta=meta,
-                           monte_carlo=sweep.monte_carlo is not None)
+        write_sweep_report(
+            out / "report.html", table, sweep.varied, name=name, meta=meta, monte_carlo=sweep.monte_carlo is not None
+        )
     return table
 
 
@@ -425,19 +453,19 @@ def _resumable(out: Path, fingerprint: str, columns: list[str], runs: list[RunSp
     if not table_path.exists():
         return {}  # nothing finished: every run is run
     if not meta_path.exists():
-        raise AdaptrackError(f"--resume: {table_path} has no sweep.json beside it, so nothing proves its rows are this "
-                             f"sweep's; {fresh}")
+        raise AdaptrackError(
+            f"--resume: {table_path} has no sweep.json beside it, so nothing proves its rows are this sweep's; {fresh}"
+        )
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise AdaptrackError(f"--resume: {meta_path} cannot be read ({exc}); {fresh}") from None
     if not isinstance(meta, dict):
-        raise AdaptrackError(f"--resume: {meta_path} is not a sweep's record (a JSON {type(meta).__name__}, not an "
-                             f"object); {fresh}")
-    if meta.get("runs_sha256") != fingerprint or meta.get("runs") != len(runs):
         raise AdaptrackError(
-            f"--resume: {out} holds a different sweep (other base scenario or runs); {fresh}"
+            f"--resume: {meta_path} is not a sweep's record (a JSON {type(meta).__name__}, not an object); {fresh}"
         )
+    if meta.get("runs_sha256") != fingerprint or meta.get("runs") != len(runs):
+        raise AdaptrackError(f"--resume: {out} holds a different sweep (other base scenario or runs); {fresh}")
     try:
         rows = finished_rows(table_path, columns)
     except (OSError, ValueError) as exc:  # (UnicodeDecodeError is a ValueError)
@@ -446,13 +474,17 @@ def _resumable(out: Path, fingerprint: str, columns: list[str], runs: list[RunSp
         raise AdaptrackError(f"--resume: {table_path} has other columns than this sweep; {fresh}")
     for index, cells in rows.items():
         if index >= len(runs):
-            raise AdaptrackError(f"--resume: {table_path} has a row for run {index}, "
-                                 f"but this sweep has {len(runs)} runs "
-                                 f"(0 to {len(runs) - 1}); {fresh}")
+            raise AdaptrackError(
+                f"--resume: {table_path} has a row for run {index}, "
+                f"but this sweep has {len(runs)} runs "
+                f"(0 to {len(runs) - 1}); {fresh}"
+            )
         for key, value in runs[index].values.items():
             if cells[columns.index(key)] != row_cells([key], {key: value})[0]:
-                raise AdaptrackError(f"--resume: {table_path}: run {index} has {key}={cells[columns.index(key)]}, but "
-                                     f"this sweep's run {index} has {key}={value!r}; {fresh}")
+                raise AdaptrackError(
+                    f"--resume: {table_path}: run {index} has {key}={cells[columns.index(key)]}, but "
+                    f"this sweep's run {index} has {key}={value!r}; {fresh}"
+                )
     return {i: cells for i, cells in rows.items() if cells[columns.index("status")] != "failed"}
 
 
@@ -465,8 +497,9 @@ def check_outputs(out: Path, plots: bool) -> None:
     from adaptrack.io.paths import check_output_file, path_kind
 
     if os.path.lexists(out) and not out.is_dir():
-        raise AdaptrackError(f"sweep output folder {out}: is {path_kind(out)}, not a folder; "
-                             "nothing was run or written")
+        raise AdaptrackError(
+            f"sweep output folder {out}: is {path_kind(out)}, not a folder; nothing was run or written"
+        )
     for name in ("sweep.json", "results.csv", *(("report.html",) if plots else ())):
         check_output_file(out / name, "sweep output")
 
@@ -533,13 +566,23 @@ def main(args) -> int:
         where = args.scheduler or f"local cluster, {args.workers or os.cpu_count()} worker processes"
         print(f"sweep {file.name}: {len(runs)} runs of {file.base.name} on {where}", file=sys.stderr)
     try:
-        table = run_sweep(file.sweep, out, base_dir=file.path.parent, scheduler=args.scheduler, workers=args.workers,
-                          progress=None if not args.quiet else False, plots=not args.no_plots, name=file.name,
-                          resume=args.resume)
+        table = run_sweep(
+            file.sweep,
+            out,
+            base_dir=file.path.parent,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=None if not args.quiet else False,
+            plots=not args.no_plots,
+            name=file.name,
+            resume=args.resume,
+        )
     except OSError as exc:  # a full disk, a read-only folder: the table holds whole rows only (TableLog)
         reason = exc.strerror or str(exc)
-        raise AdaptrackError(f"sweep {file.name}: cannot write to {out} ({reason}); results.csv holds whole rows of "
-                             "the runs that finished, `adaptrack sweep --resume` continues") from None
+        raise AdaptrackError(
+            f"sweep {file.name}: cannot write to {out} ({reason}); results.csv holds whole rows of "
+            "the runs that finished, `adaptrack sweep --resume` continues"
+        ) from None
     status = {s: sum(1 for r in table if r["status"] == s) for s in sorted({r["status"] for r in table})}
     print(f"sweep {file.name}: {len(table)} runs: " + ", ".join(f"{n} {s}" for s, n in status.items()))
     for row in table:

@@ -214,7 +214,8 @@ def plot_table(out: Path, table: list[dict], sweep: Sweep) -> list[Path]:
             points = sorted(
                 (float(r[spec.x]), float(r[f"{controller}.{spec.y}"]))
                 for r in table
-                if _is_number(r.get(spec.x)) and _is_number(r.get(f"{controller}.{spec.y}"))
+                if _is_number(r.get(spec.x))
+                and _is_number(r.get(f"{controller}.{spec.y}"))
                 and r.get(f"{controller}.completed")
             )
             if points:

@@ -99,8 +99,9 @@ def show_run(
         out(f"wrote {path}")
     with ViewerServer(host=host, port=port) as server:
         out(f"meshcat viewer: {server.url}")
-        scene = RobotScene(server.vis, robot, ghost=ghost, payload_schedule=payload_schedule,
-                           frame_q=frame_samples(q, q_d))
+        scene = RobotScene(
+            server.vis, robot, ghost=ghost, payload_schedule=payload_schedule, frame_q=frame_samples(q, q_d)
+        )
         scene.set_paths(q, q_d)
         if open_browser and server.open_browser():
             time.sleep(1.5)  # let the page connect before live playback
@@ -111,6 +112,9 @@ def show_run(
                 raise  # SIGTERM / SIGHUP turned into an exception by the CLI: the run must end
             return "interrupt"
         record_animation(scene, times, q, q_d, fps=fps, play=True)
-        how = "Enter or Ctrl-C" if timeout is None else (
-            f"Enter, Ctrl-C or {timeout:g} s" if math.isfinite(timeout) else "Enter or Ctrl-C")
+        how = (
+            "Enter or Ctrl-C"
+            if timeout is None
+            else (f"Enter, Ctrl-C or {timeout:g} s" if math.isfinite(timeout) else "Enter or Ctrl-C")
+        )
         return server.wait(timeout, prompt=f"animation loaded; press {how} to stop the viewer")

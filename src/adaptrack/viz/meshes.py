@@ -224,17 +224,13 @@ class _Collada:
                 if kind == "polylist":
                     # A missing element raises here: the caller falls back to the plain mesh.
                     counts = _ints(_child(prim, "vcount").text)  # type: ignore[union-attr]
-                    polys_idx = p_split(_ints(_child(prim, "p").text).reshape(-1, stride)[:, voff],  # type: ignore[union-attr]
-                                        counts)
+                    polys_idx = p_split(
+                        _ints(_child(prim, "p").text).reshape(-1, stride)[:, voff],  # type: ignore[union-attr]
+                        counts,
+                    )
                 else:
-                    polys_idx = [
-                        _ints(pe.text).reshape(-1, stride)[:, voff] for pe in _children(prim, "p")
-                    ]
-                fan = [
-                    (poly[0], poly[k], poly[k + 1])
-                    for poly in polys_idx
-                    for k in range(1, len(poly) - 1)
-                ]
+                    polys_idx = [_ints(pe.text).reshape(-1, stride)[:, voff] for pe in _children(prim, "p")]
+                fan = [(poly[0], poly[k], poly[k + 1]) for poly in polys_idx for k in range(1, len(poly) - 1)]
                 tris = np.array(fan, dtype=np.int64).reshape(-1, 3)
             yield prim.get("material", ""), positions, tris
 
@@ -397,8 +393,7 @@ def geometry_mesh(geometry_object) -> MeshData | None:
         try:
             parsed = load_collada(mesh_path, tuple(geometry_object.meshScale))
         except Exception as exc:  # noqa: BLE001 - fall back to the BVH below
-            warnings.warn(f"{mesh_path}: cannot parse Collada ({exc}); using plain mesh",
-                          stacklevel=2)
+            warnings.warn(f"{mesh_path}: cannot parse Collada ({exc}); using plain mesh", stacklevel=2)
         if parsed is not None and arrays is not None and not _matches(parsed, *arrays):
             warnings.warn(
                 f"{mesh_path}: parsed Collada differs from Pinocchio's mesh; using plain mesh",

@@ -18,8 +18,7 @@ from pathlib import Path
 from adaptrack.viz.playback import check_trajectory, record_animation
 from adaptrack.viz.scene import RobotScene
 
-__all__ = ["RecordingWindow", "notebook_viewer", "scene_html", "write_html", "export_html",
-           "offline_visualizer"]
+__all__ = ["RecordingWindow", "notebook_viewer", "scene_html", "write_html", "export_html", "offline_visualizer"]
 
 
 class RecordingWindow:
@@ -135,8 +134,9 @@ def _html_from_window(window: RecordingWindow, title: str, meta: dict) -> str:
     )
 
 
-def build_offline_scene(robot, times, q, q_d=None, payload_schedule=(), *, fps=30.0,
-                        ghost=True, paths=True, autoplay=True):
+def build_offline_scene(
+    robot, times, q, q_d=None, payload_schedule=(), *, fps=30.0, ghost=True, paths=True, autoplay=True
+):
     """Build the animated scene in a recording visualizer.
 
     Returns:
@@ -146,8 +146,7 @@ def build_offline_scene(robot, times, q, q_d=None, payload_schedule=(), *, fps=3
     """
     times, q, q_d = check_trajectory(times, q, q_d, robot.model.nv)
     vis = offline_visualizer()
-    scene = RobotScene(vis, robot, ghost=ghost, payload_schedule=payload_schedule,
-                       frame_q=frame_samples(q, q_d))
+    scene = RobotScene(vis, robot, ghost=ghost, payload_schedule=payload_schedule, frame_q=frame_samples(q, q_d))
     if paths:
         scene.set_paths(q, q_d)
     scene.set_state(float(times[0]), q[0], None if q_d is None else q_d[0])
@@ -185,16 +184,38 @@ def scene_meta(scene: RobotScene, times) -> dict:
     }
 
 
-def scene_html(robot, times, q, q_d=None, payload_schedule=(), *, fps: float = 30.0,
-               ghost: bool = True, title: str | None = None, autoplay: bool = True) -> str:
+def scene_html(
+    robot,
+    times,
+    q,
+    q_d=None,
+    payload_schedule=(),
+    *,
+    fps: float = 30.0,
+    ghost: bool = True,
+    title: str | None = None,
+    autoplay: bool = True,
+) -> str:
     """Self-contained HTML page of the animated run (see :func:`write_html`)."""
-    window, _, meta = build_offline_scene(robot, times, q, q_d, payload_schedule, fps=fps,
-                                          ghost=ghost, autoplay=autoplay)
+    window, _, meta = build_offline_scene(
+        robot, times, q, q_d, payload_schedule, fps=fps, ghost=ghost, autoplay=autoplay
+    )
     return _html_from_window(window, title or f"adaptrack - {robot.name}", meta)
 
 
-def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: float = 30.0,
-               ghost: bool = True, title: str | None = None, autoplay: bool = True) -> Path:
+def write_html(
+    path,
+    robot,
+    times,
+    q,
+    q_d=None,
+    payload_schedule=(),
+    *,
+    fps: float = 30.0,
+    ghost: bool = True,
+    title: str | None = None,
+    autoplay: bool = True,
+) -> Path:
     """Write a self-contained, offline HTML file of the animated run.
 
     The page inlines meshcat's viewer (three.js included) and the whole scene; it needs no
@@ -217,8 +238,7 @@ def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: flo
     Returns:
         The path written.
     """
-    text = scene_html(robot, times, q, q_d, payload_schedule, fps=fps, ghost=ghost,
-                      title=title, autoplay=autoplay)
+    text = scene_html(robot, times, q, q_d, payload_schedule, fps=fps, ghost=ghost, title=title, autoplay=autoplay)
     from adaptrack.io.atomic import atomic_write_text
 
     path = Path(path)
@@ -230,8 +250,9 @@ def write_html(path, robot, times, q, q_d=None, payload_schedule=(), *, fps: flo
 export_html = write_html
 
 
-def notebook_viewer(robot, times, q, q_d=None, payload_schedule=(), *, height: int = 480,
-                    fps: float = 30.0, ghost: bool = True):
+def notebook_viewer(
+    robot, times, q, q_d=None, payload_schedule=(), *, height: int = 480, fps: float = 30.0, ghost: bool = True
+):
     """Inline, offline viewer for Jupyter: an ``<iframe srcdoc>`` of :func:`scene_html`.
 
     Make it the last expression of a cell (or pass it to ``IPython.display.display``).

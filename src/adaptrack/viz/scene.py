@@ -241,9 +241,7 @@ class RobotScene:
             if mesh is not None:
                 geometry = mg.TriangularMeshGeometry(mesh.vertices, mesh.faces, mesh.colors)
                 plain = mg.TriangularMeshGeometry(mesh.vertices, mesh.faces)
-                material = mg.MeshPhongMaterial(
-                    color=0xFFFFFF, vertexColors=True, flatShading=True, shininess=30
-                )
+                material = mg.MeshPhongMaterial(color=0xFFFFFF, vertexColors=True, flatShading=True, shininess=30)
                 self.triangle_counts.append(mesh.n_triangles)
             else:
                 geometry = _primitive_geometry(gobj.geometry)
@@ -327,12 +325,12 @@ class RobotScene:
         pts: Any = []  # corners, then stacked
         meshes = self._meshes
         for q in np.atleast_2d(np.asarray(q_samples, dtype=float)):
-            for mesh, gobj, m in zip(meshes, self.visual_model.geometryObjects,
-                                     self.placements(q)):
+            for mesh, gobj, m in zip(meshes, self.visual_model.geometryObjects, self.placements(q)):
                 if mesh is not None:
                     lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
-                    corners = np.array([[x, y, z] for x in (lo[0], hi[0])
-                                        for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+                    corners = np.array(
+                        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+                    )
                 else:
                     r = _primitive_radius(gobj.geometry)
                     corners = np.array([[-r, -r, -r], [r, r, r]])
@@ -438,8 +436,7 @@ class RobotScene:
         """Draw the end-effector paths of trajectories ``q`` and ``q_d`` (N, nv) as lines."""
         import meshcat.geometry as mg
 
-        for name, traj, color in (("actual", q, ACTUAL_PATH_COLOR),
-                                  ("desired", q_d, DESIRED_PATH_COLOR)):
+        for name, traj, color in (("actual", q, ACTUAL_PATH_COLOR), ("desired", q_d, DESIRED_PATH_COLOR)):
             if traj is None or len(traj) < 2:
                 continue
             pts = self.end_effector_positions(traj).T.astype(np.float32)
@@ -459,8 +456,9 @@ def _primitive_radius(geom) -> float:
     if isinstance(geom, coal.Sphere):
         return float(geom.radius)
     if isinstance(geom, (coal.Cylinder, coal.Capsule, coal.Cone)):
-        return float(math.hypot(geom.radius, geom.halfLength) + (
-            geom.radius if isinstance(geom, coal.Capsule) else 0.0))
+        return float(
+            math.hypot(geom.radius, geom.halfLength) + (geom.radius if isinstance(geom, coal.Capsule) else 0.0)
+        )
     if isinstance(geom, coal.Ellipsoid):
         return float(np.max(geom.radii))
     return 0.1

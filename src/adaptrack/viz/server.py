@@ -44,8 +44,14 @@ class ViewerServer:
         pid: Process id of the server.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int | None = None, *,
-                 startup_timeout: float = 30.0, request_timeout: float = 60.0):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int | None = None,
+        *,
+        startup_timeout: float = 30.0,
+        request_timeout: float = 60.0,
+    ):
         self.host = host
         self.port = port
         self.startup_timeout = startup_timeout
@@ -65,13 +71,15 @@ class ViewerServer:
         """Start the server and connect a visualizer. Idempotent."""
         if self.proc is not None:
             return self
-        args = [sys.executable, "-u", "-m", "adaptrack.viz._bridge", "--host", self.host,
-                "--parent", str(os.getpid())]
+        args = [sys.executable, "-u", "-m", "adaptrack.viz._bridge", "--host", self.host, "--parent", str(os.getpid())]
         if self.port is not None:
             args += ["--port", str(int(self.port))]
         self._stderr = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
-            args, stdout=subprocess.PIPE, stderr=self._stderr, stdin=subprocess.DEVNULL,
+            args,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            stdin=subprocess.DEVNULL,
         )
         atexit.register(self.close)
         try:
@@ -94,8 +102,7 @@ class ViewerServer:
             if remaining <= 0 or self.proc.poll() is not None:
                 self._stderr.seek(0)
                 err = self._stderr.read().decode("utf-8", "replace")[-2000:]
-                raise VizError(f"meshcat server did not start (exit code {self.proc.poll()})\n"
-                               f"{err}")
+                raise VizError(f"meshcat server did not start (exit code {self.proc.poll()})\n{err}")
             ready, _, _ = select.select([out], [], [], min(remaining, 0.2))
             if not ready:
                 continue
@@ -180,8 +187,7 @@ class ViewerServer:
         self.close()
 
 
-def wait_for_user(timeout: float | None = None, *, prompt: str | None = None,
-                  stream=None) -> str:
+def wait_for_user(timeout: float | None = None, *, prompt: str | None = None, stream=None) -> str:
     """Block until the user presses Enter, hits Ctrl-C, or ``timeout`` seconds pass.
 
     When standard input is not readable (closed, at end of file, or captured as under
@@ -215,8 +221,7 @@ def wait_for_user(timeout: float | None = None, *, prompt: str | None = None,
                 assert remaining is not None  # a deadline
                 time.sleep(min(remaining, 0.2))
                 continue
-            ready, _, _ = select.select([fd], [], [], 0.2 if remaining is None
-                                        else min(remaining, 0.2))
+            ready, _, _ = select.select([fd], [], [], 0.2 if remaining is None else min(remaining, 0.2))
             if ready:
                 line = stream.readline()
                 if line:

@@ -124,9 +124,7 @@ class AdaptationLaw(ABC):
         """What this law is (:class:`LawDeclaration`)."""
         return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None)
 
-    def lyapunov_along(
-        self, phi_error: np.ndarray, internal: np.ndarray, phi_hat: np.ndarray
-    ) -> np.ndarray:
+    def lyapunov_along(self, phi_error: np.ndarray, internal: np.ndarray, phi_hat: np.ndarray) -> np.ndarray:
         """:meth:`lyapunov` along a run, passing the internal states only to laws that take them.
 
         Laws written against the one-argument form ``lyapunov(phi_error)`` keep working.
@@ -146,9 +144,7 @@ class AdaptationLaw(ABC):
 
         """
 
-    def rate_into(
-        self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray, out: np.ndarray
-    ) -> None:
+    def rate_into(self, regressor: np.ndarray, s: np.ndarray, phi_hat: np.ndarray, out: np.ndarray) -> None:
         """:meth:`rate` into ``out`` (the simulation's hot path); override to avoid copies."""
         out[:] = self.rate(regressor, s, phi_hat)
 

@@ -112,8 +112,7 @@ class Composite(AdaptationLaw):
                 raise InvalidParameter("forgetting > 0 needs gain_bound (k0, the bound on ||P||_F)")
             if not gain_bound >= np.linalg.norm(self.gamma):
                 raise InvalidParameter(
-                    f"gain_bound ({gain_bound:g}) must be at least "
-                    f"||Gamma||_F = {np.linalg.norm(self.gamma):.6g}"
+                    f"gain_bound ({gain_bound:g}) must be at least ||Gamma||_F = {np.linalg.norm(self.gamma):.6g}"
                 )
         self.gain_bound = None if gain_bound is None else float(gain_bound)
         self.parameterization = parameterization
@@ -123,9 +122,7 @@ class Composite(AdaptationLaw):
         n_theta = parameterization.space.size
         self._Yp_full = np.zeros((nv, n_theta))
         self._Yb_full = np.zeros((nv, n_theta))
-        self._visc_diag = (
-            self._Yb_full.reshape(-1)[n_in :: n_theta + 1][:nv] if n_theta > n_in else None
-        )
+        self._visc_diag = self._Yb_full.reshape(-1)[n_in :: n_theta + 1][:nv] if n_theta > n_in else None
         m = nv * (p + 1)
         self._slices = (
             slice(0, m),
@@ -138,11 +135,14 @@ class Composite(AdaptationLaw):
     @property
     def declaration(self) -> LawDeclaration:
         """The composite law with its constants (copies): λ_f, R, λ₀, k₀, and −g of its momentum regressors [m/s²]."""
-        constants = {"filter_bandwidth": self.filter_bandwidth, "weight": self.weight.copy(),
-                     "forgetting": self.forgetting, "gain_bound": self.gain_bound,
-                     "gravity": self.momentum.gravity_motion[:3].copy()}
-        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None,
-                              constants)
+        constants = {
+            "filter_bandwidth": self.filter_bandwidth,
+            "weight": self.weight.copy(),
+            "forgetting": self.forgetting,
+            "gain_bound": self.gain_bound,
+            "gravity": self.momentum.gravity_motion[:3].copy(),
+        }
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None, constants)
 
     # -- state layout -------------------------------------------------------------------------
 
@@ -222,9 +222,7 @@ class Composite(AdaptationLaw):
         d_P[...] = dP
 
     def rate(self, regressor, s, phi_hat):
-        raise InvalidParameter(
-            "the composite law needs the controller's context (rate_context_into)"
-        )
+        raise InvalidParameter("the composite law needs the controller's context (rate_context_into)")
 
     def gain_times(self, ctx, vector):
         return self.gain_matrix(ctx.internal) @ vector
@@ -233,9 +231,7 @@ class Composite(AdaptationLaw):
         r""":math:`\tfrac12\tilde\phi^TP(t)^{-1}\tilde\phi` per sample (P(t) from ``internal``)."""
         phi_error = np.atleast_2d(phi_error)
         if internal is None:
-            raise InvalidParameter(
-                "the composite law's Lyapunov function needs P(t) (internal states)"
-            )
+            raise InvalidParameter("the composite law's Lyapunov function needs P(t) (internal states)")
         internal = np.atleast_2d(internal)
         p = self.size
         out = np.empty(phi_error.shape[0])
@@ -244,9 +240,7 @@ class Composite(AdaptationLaw):
             P = internal[start : start + chunk, self._slices[3]].reshape(-1, p, p)
             P = 0.5 * (P + np.swapaxes(P, 1, 2))
             e = phi_error[start : start + chunk]
-            out[start : start + chunk] = 0.5 * np.einsum(
-                "ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]
-            )
+            out[start : start + chunk] = 0.5 * np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])
         return out
 
 
@@ -276,12 +270,25 @@ def _build(request: LawRequest) -> Composite:
     if isinstance(options.weight, list) and len(options.weight) != nv:
         raise LawOptionError("composite.weight", f"expected one value per joint ({nv}), got {len(options.weight)}")
     try:
-        return Composite(request.model, request.parameterization, gamma, filter_bandwidth=options.filter_bandwidth,
-                         weight=options.weight, forgetting=options.forgetting, gain_bound=options.gain_bound)
+        return Composite(
+            request.model,
+            request.parameterization,
+            gamma,
+            filter_bandwidth=options.filter_bandwidth,
+            weight=options.weight,
+            forgetting=options.forgetting,
+            gain_bound=options.gain_bound,
+        )
     except InvalidParameter as exc:
         raise LawOptionError("composite.gain_bound" if "gain_bound" in str(exc) else "composite", str(exc)) from None
 
 
-register_law(LawEntry("composite", _build, options=CompositeSpec, order=1,
-                      summary="Slotine & Li (1989): tracking plus filtered-torque prediction error, "
-                              "least-squares gain"))
+register_law(
+    LawEntry(
+        "composite",
+        _build,
+        options=CompositeSpec,
+        order=1,
+        summary="Slotine & Li (1989): tracking plus filtered-torque prediction error, least-squares gain",
+    )
+)

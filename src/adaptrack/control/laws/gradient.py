@@ -36,8 +36,9 @@ class Gradient(AdaptationLaw):
     @property
     def declaration(self) -> LawDeclaration:
         """A gradient law with the constant gain :attr:`gamma` (a copy)."""
-        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context,
-                              self.gamma.copy())
+        return LawDeclaration(
+            self.name, self.form, "continuous", self.n_internal, self.needs_context, self.gamma.copy()
+        )
 
     def rate(self, regressor, s, phi_hat):
         projected = regressor.T @ s

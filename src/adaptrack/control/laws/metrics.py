@@ -22,9 +22,7 @@ from adaptrack.model.regressor import Dynamics
 __all__ = ["identifiable_basis", "identifiable_error", "settling_time"]
 
 
-def identifiable_basis(
-    model, parameterization, trajectory, times, rtol: float = 1e-6
-) -> np.ndarray:
+def identifiable_basis(model, parameterization, trajectory, times, rtol: float = 1e-6) -> np.ndarray:
     """:math:`V_r`, shape (p, r): an orthonormal basis of the identifiable adapted directions.
 
     Args:
@@ -37,19 +35,14 @@ def identifiable_basis(
     """
     dyn = Dynamics(model)
     q, dq, ddq = trajectory.sample(np.asarray(times, float))
-    rows = [
-        parameterization.adapted_regressor(dyn.standard_regressor(q[k], dq[k], ddq[k]))
-        for k in range(len(q))
-    ]
+    rows = [parameterization.adapted_regressor(dyn.standard_regressor(q[k], dq[k], ddq[k])) for k in range(len(q))]
     stacked = np.vstack(rows)
     _, sv, vt = np.linalg.svd(stacked, full_matrices=False)
     rank = int(np.sum(sv > rtol * sv[0]))
     return vt[:rank].T
 
 
-def identifiable_error(
-    theta_hat: np.ndarray, theta_true: np.ndarray, basis: np.ndarray
-) -> np.ndarray:
+def identifiable_error(theta_hat: np.ndarray, theta_true: np.ndarray, basis: np.ndarray) -> np.ndarray:
     """Relative identifiable error per sample, shape (N,)."""
     err = (np.atleast_2d(theta_hat) - np.atleast_2d(theta_true)) @ basis
     ref = np.atleast_2d(theta_true) @ basis

@@ -118,12 +118,8 @@ class MomentumRegressors:
         self.data = model.createData()
         self.nv = int(model.nv)
         self.n_bodies = model.njoints - 1
-        if self.nv != self.n_bodies or any(
-            model.joints[i].nv != 1 for i in range(1, model.njoints)
-        ):
-            raise InvalidParameter(
-                "momentum regressors need 1-DOF joints only (revolute or prismatic)"
-            )
+        if self.nv != self.n_bodies or any(model.joints[i].nv != 1 for i in range(1, model.njoints)):
+            raise InvalidParameter("momentum regressors need 1-DOF joints only (revolute or prismatic)")
         self._gravity = np.concatenate([-np.asarray(model.gravity.linear), np.zeros(3)])
         #: The gravity "acceleration" of RNEA in world axes, [-g; 0], shape (6,).
         self.gravity_motion = self._gravity

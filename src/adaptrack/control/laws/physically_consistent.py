@@ -79,9 +79,7 @@ def body_groups(parameterization):
             continue
         if not all(present):
             missing = [f"{body}.{INERTIAL_NAMES[k]}" for k, ok in enumerate(present) if not ok]
-            raise InvalidParameter(
-                f"the physically consistent law adapts whole bodies: body '{body}' misses {missing}"
-            )
+            raise InvalidParameter(f"the physically consistent law adapts whole bodies: body '{body}' misses {missing}")
         bodies.append(body)
         rows.append([where[c] for c in cols])
     for c, i in where.items():
@@ -108,9 +106,7 @@ class PhysicallyConsistent(AdaptationLaw):
     form = "physically_consistent"
     needs_context = True
 
-    def __init__(
-        self, parameterization, gamma=1.0, *, viscous_gamma: float = 0.1, viscous_rule: str = "log"
-    ):
+    def __init__(self, parameterization, gamma=1.0, *, viscous_gamma: float = 0.1, viscous_rule: str = "log"):
         self.parameterization = parameterization
         self.size = parameterization.size
         self.bodies, self.body_index, self.viscous_index = body_groups(parameterization)
@@ -118,9 +114,7 @@ class PhysicallyConsistent(AdaptationLaw):
             default = gamma.get("default")
             unknown = [k for k in gamma if k != "default" and k not in self.bodies]
             if unknown:
-                raise InvalidParameter(
-                    f"gamma: unknown adapted bodies {unknown} (adapted: {list(self.bodies)})"
-                )
+                raise InvalidParameter(f"gamma: unknown adapted bodies {unknown} (adapted: {list(self.bodies)})")
             values = [gamma.get(b, default) for b in self.bodies]
             if any(v is None for v in values):
                 raise InvalidParameter(
@@ -136,9 +130,7 @@ class PhysicallyConsistent(AdaptationLaw):
         if not (np.isfinite(viscous_gamma) and viscous_gamma > 0):
             raise InvalidParameter(f"viscous_gamma must be > 0, got {viscous_gamma}")
         if viscous_rule not in ("log", "gradient"):
-            raise InvalidParameter(
-                f"viscous_rule must be 'log' or 'gradient', got {viscous_rule!r}"
-            )
+            raise InvalidParameter(f"viscous_rule must be 'log' or 'gradient', got {viscous_rule!r}")
         self.viscous_gamma = float(viscous_gamma)
         self.viscous_rule = viscous_rule
 
@@ -154,8 +146,7 @@ class PhysicallyConsistent(AdaptationLaw):
                 )
         if self.viscous_rule == "log" and np.any(phi0[self.viscous_index] <= 0):
             raise InvalidParameter(
-                "physically consistent law, viscous_rule 'log': "
-                "initial viscous estimates must be > 0"
+                "physically consistent law, viscous_rule 'log': initial viscous estimates must be > 0"
             )
 
     def _natural(self, phi_hat, vector):
@@ -173,11 +164,14 @@ class PhysicallyConsistent(AdaptationLaw):
     @property
     def declaration(self) -> LawDeclaration:
         """The natural-gradient law with its constants (copies): bodies, γ per body, viscous rule."""
-        constants = {"body_index": self.body_index.copy(), "gamma": self.gamma.copy(),
-                     "viscous_index": self.viscous_index.copy(), "viscous_gamma": self.viscous_gamma,
-                     "viscous_rule": self.viscous_rule}
-        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None,
-                              constants)
+        constants = {
+            "body_index": self.body_index.copy(),
+            "gamma": self.gamma.copy(),
+            "viscous_index": self.viscous_index.copy(),
+            "viscous_gamma": self.viscous_gamma,
+            "viscous_rule": self.viscous_rule,
+        }
+        return LawDeclaration(self.name, self.form, "continuous", self.n_internal, self.needs_context, None, constants)
 
     def rate(self, regressor, s, phi_hat):
         return -self._natural(phi_hat, regressor.T @ s)
@@ -191,14 +185,10 @@ class PhysicallyConsistent(AdaptationLaw):
     def lyapunov(self, phi_error, internal=None, phi_hat=None):
         r""":math:`\sum_b \gamma_b^{-1}D_\psi(\theta_b\|\hat\theta_b)` + friction, per sample."""
         if phi_hat is None:
-            raise InvalidParameter(
-                "the physically consistent law's Lyapunov function needs the estimates"
-            )
+            raise InvalidParameter("the physically consistent law's Lyapunov function needs the estimates")
         phi_hat = np.atleast_2d(phi_hat)
         truth = phi_hat - np.atleast_2d(phi_error)
-        D = physical.logdet_divergence(
-            truth[:, self.body_index], phi_hat[:, self.body_index]
-        )  # (N, nb)
+        D = physical.logdet_divergence(truth[:, self.body_index], phi_hat[:, self.body_index])  # (N, nb)
         V = np.sum(np.atleast_2d(D) / self.gamma, axis=1)
         if self.viscous_index.size:
             b, bh = truth[:, self.viscous_index], phi_hat[:, self.viscous_index]
@@ -230,8 +220,9 @@ def _build(request: LawRequest) -> PhysicallyConsistent:
             "physically_consistent.viscous_gamma",
         )
     try:
-        return PhysicallyConsistent(request.parameterization, gamma, viscous_gamma=options.viscous_gamma,
-                                    viscous_rule=options.viscous_rule)
+        return PhysicallyConsistent(
+            request.parameterization, gamma, viscous_gamma=options.viscous_gamma, viscous_rule=options.viscous_rule
+        )
     except InvalidParameter as exc:
         if str(exc).startswith("gamma"):
             raise LawOptionError("gamma", f"law 'physically_consistent': {exc}") from None
@@ -239,5 +230,12 @@ def _build(request: LawRequest) -> PhysicallyConsistent:
         raise LawOptionError("controller.parameterization", message, absolute=True) from None
 
 
-register_law(LawEntry("physically_consistent", _build, options=PhysicalLawSpec, order=2,
-                      summary="natural gradient in each body's log-det geometry: estimates stay realizable"))
+register_law(
+    LawEntry(
+        "physically_consistent",
+        _build,
+        options=PhysicalLawSpec,
+        order=2,
+        summary="natural gradient in each body's log-det geometry: estimates stay realizable",
+    )
+)

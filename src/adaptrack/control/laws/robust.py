@@ -84,21 +84,14 @@ class Robust:
                 raise InvalidParameter("every lower bound must be below its upper bound")
         if self.physical_floor is not None:
             if not (np.isfinite(self.physical_floor) and self.physical_floor >= 0):
-                raise InvalidParameter(
-                    f"physical projection floor must be >= 0, got {self.physical_floor}"
-                )
+                raise InvalidParameter(f"physical projection floor must be >= 0, got {self.physical_floor}")
             if self.body_index is None or len(self.body_index) == 0:
                 raise InvalidParameter("physical projection needs whole adapted bodies")
 
     @property
     def active(self) -> bool:
         """Whether any modification is on."""
-        return bool(
-            self.sigma > 0
-            or self.deadzone > 0
-            or self.lower is not None
-            or self.physical_floor is not None
-        )
+        return bool(self.sigma > 0 or self.deadzone > 0 or self.lower is not None or self.physical_floor is not None)
 
     def check_initial(self, phi0: np.ndarray, names) -> None:
         """Initial estimates must satisfy the projection constraints."""
@@ -145,19 +138,13 @@ class Robust:
             normals: list[np.ndarray] = []
             targets: Any = []  # floats, then their array
             weights: Any = []
-            layer = (
-                self.physical_layer
-                if self.physical_layer is not None
-                else max(self.physical_floor, 1e-12)
-            )
+            layer = self.physical_layer if self.physical_layer is not None else max(self.physical_floor, 1e-12)
             for b, k in zip(
                 *np.nonzero(values <= self.physical_floor + layer), strict=True
             ):  # eigenvalues near the floor
                 u = vectors[b, :, k]
                 normal = np.zeros_like(phi)
-                normal[self.body_index[b]] = np.einsum(
-                    "i,aij,j->a", u, physical.PSEUDO_INERTIA_BASIS, u
-                )
+                normal[self.body_index[b]] = np.einsum("i,aij,j->a", u, physical.PSEUDO_INERTIA_BASIS, u)
                 normals.append(normal)
                 # Below the floor (a discrete step overshot it) the rate also restores the
                 # floor with time constant ``restore_time``: dλ/dt = (ε − λ)/t_r along G n.
