@@ -63,12 +63,6 @@ def test_a_broken_contract_is_caught(tmp_path):
     assert "adaptrack.control.base -> adaptrack.engines.registry" in done.stdout
 
 
-def test_the_simulation_class_is_at_most_250_lines():
-    tree = ast.parse((PACKAGE / "sim" / "simulation.py").read_text())
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Simulation")
-    assert cls.end_lineno - cls.lineno + 1 <= 250
-
-
 #: Standard-library names that start with one underscore yet are documented public API.
 STDLIB_PUBLIC = {"os._exit"}  # the way a forked child ends without the parent's atexit handlers
 

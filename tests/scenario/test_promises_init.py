@@ -47,7 +47,7 @@ def _destination_is_a_file(work: Path) -> Path:
 
 def _dangling_link_as_the_scenario(work: Path) -> Path:
     (work / "dest").mkdir()
-    os.symlink(work / "outside.yaml", work / "dest" / "lesson.yaml")  # writing through it lands outside
+    os.symlink(work / "outside.yaml", work / "dest" / "my_lesson.yaml")  # writing through it lands outside
     return work / "dest"
 
 
@@ -66,7 +66,7 @@ def _under_a_file(work: Path) -> Path:
 CASES = {
     "file-named-robots": (_file_named_robots, ["robots", "not a folder"]),
     "destination-is-a-file": (_destination_is_a_file, ["dest", "is a regular file, not a folder"]),
-    "dangling-link-inside": (_dangling_link_as_the_scenario, ["lesson.yaml", "exists already", "symbolic link"]),
+    "dangling-link-inside": (_dangling_link_as_the_scenario, ["my_lesson.yaml", "exists already", "symbolic link"]),
     "robots-links-outside": (_robots_links_outside, ["robots", "symbolic link", "only inside the destination"]),
     "destination-under-a-file": (_under_a_file, ["blocker", "not a folder"]),
 }
@@ -136,9 +136,9 @@ def test_init_writes_the_copy_when_all_is_well(tmp_path: Path, capsys):
     assert code == 0, err
     assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == [
         "copy",
-        "copy/lesson.yaml",
+        "copy/my_lesson.yaml",
         "copy/robots",
         "copy/robots/lesson_link.urdf",
     ]
-    code, _, err = main(["check", str(tmp_path / "copy" / "lesson.yaml")]), None, None
+    code, _, err = main(["check", str(tmp_path / "copy" / "my_lesson.yaml")]), None, None
     assert code == 0
