@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "tests" / "identify"))  # identify_support: the analytic log
 
 
 def make_log(path: Path) -> Path:
@@ -98,7 +98,7 @@ def timed(args: list[str], out: Path) -> tuple[float, float, dict]:
 def cutoff_study(cutoffs=(0.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0), seed: int = 11) -> list[dict]:
     """How the cut-off moves the result, on a simulated noisy log with known truth.
 
-    The log: the excitation run of ``tests/identify_support.py`` (Panda + 2 kg tool, Coulomb
+    The log: the excitation run of ``tests/identify/identify_support.py`` (Panda + 2 kg tool, Coulomb
     friction, sensor noise on q and dq, 2 % torque noise; the commanded torque and the noisy
     measurements are logged). Per cut-off: the payload's mass and CoM errors, the residual,
     and the whole arm's base-parameter error against the truth.

@@ -133,7 +133,7 @@ def _sweep_copy(tmp_path: Path) -> Path:
     """The bundled sweep, shrunk (2 masses, 2 s): copied by `adaptrack init` as a user would, then edited."""
     proc = _cli("init", "panda_payload_mass", tmp_path / "sweep")
     assert proc.returncode == 0, proc.stderr
-    path = tmp_path / "sweep" / "panda_payload_mass.yaml"
+    path = tmp_path / "sweep" / "my_panda_payload_mass.yaml"  # init names its copy my_<name>
     text = path.read_text().replace("simulation.duration: 10.0", "simulation.duration: 2.0")
     text = text.replace("{linspace: [0.5, 4.0, 16]}", "{linspace: [0.5, 4.0, 2]}")
     assert "linspace: [0.5, 4.0, 2]" in text and "duration: 2.0" in text
@@ -220,8 +220,8 @@ def test_each_docs_and_readme_command_runs_to_a_complete_folder(name, tmp_path):
 def test_readme_init_then_run_the_copy(tmp_path):
     proc = _cli("init", "lesson", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    proc = _cli("run", "lesson.yaml", "--quiet", cwd=tmp_path)
-    assert_complete(proc, tmp_path / "out" / "lesson")
+    proc = _cli("run", "my_lesson.yaml", "--quiet", cwd=tmp_path)
+    assert_complete(proc, tmp_path / "out" / "my_lesson")
 
 
 @pytest.mark.slow
