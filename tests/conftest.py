@@ -96,15 +96,16 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
 
 
-#: ``ADAPTRACK_TEST_NATIVE=build`` lets the tests compile the opt-in native library (about a
-#: minute of CPU and 3 GB of memory, into ``~/.cache/adaptrack`` or ``$ADAPTRACK_CACHE``);
-#: ``.ci/run`` sets it. Without it the native tests use a library already built (``adaptrack
-#: native --build``) and skip, saying why, when there is none.
+#: The native engine is built on first use (about 10 s of CPU and 0.65 GB, once per installation,
+#: into ``~/.cache/adaptrack`` or ``$ADAPTRACK_CACHE``): after the quick start's first command it
+#: is there, and the tests build it otherwise, as any first run would. Where it cannot be built
+#: (no C++ compiler) the tests that need it skip, saying why, unless ``ADAPTRACK_TEST_NATIVE=build``
+#: (``.ci/run`` sets it): then it must build.
 NATIVE_BUILD_VARIABLE = "ADAPTRACK_TEST_NATIVE"
 
 
 def native_bridge_or_skip():
-    """The loaded native bridge: built now only with ``ADAPTRACK_TEST_NATIVE=build``, else skip.
+    """The loaded native bridge (built now if needed); skip where it cannot be built, unless CI.
 
     Raises:
         adaptrack.engines.native.NativeUnavailable: With ``ADAPTRACK_TEST_NATIVE=build``, when it cannot
@@ -115,13 +116,10 @@ def native_bridge_or_skip():
     if os.environ.get(NATIVE_BUILD_VARIABLE) == "build":
         return native.bridge(wait=True)
     try:
-        bridge = native.bridge(wait=False)
+        bridge = native.bridge()
         reason = None if bridge is not None else native.unavailable()
     except native.NativeUnavailable as exc:
         bridge, reason = None, str(exc)
     if bridge is None:
-        pytest.skip(
-            f"native library not used ({reason}); it is opt-in: {NATIVE_BUILD_VARIABLE}=build lets the "
-            "tests build it (.ci/run sets it), or `adaptrack native --build`"
-        )
+        pytest.skip(f"the native engine cannot be built here ({reason}); {NATIVE_BUILD_VARIABLE}=build requires it")
     return bridge

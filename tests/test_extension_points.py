@@ -323,7 +323,7 @@ def test_every_built_in_plant_and_engine_is_registered_by_its_module():
     from adaptrack.scenario.schema import PlantSpec
 
     assert list(plant_entries()) == ["pinocchio", "mujoco"]
-    assert engine_names() == ("reference", "numba", "native", "mujoco")
+    assert engine_names() == ("reference", "native", "mujoco")
     engine = PlantSpec.model_fields["engine"].annotation
     assert set(engine.__args__) == {"pinocchio", "mujoco"}
     assert plant_entries()["mujoco"].build.__module__ == "adaptrack.engines.mujoco_"

@@ -4,8 +4,9 @@
   installed) and Dask are never even looked for, by the run's process or by its forked figure
   workers. The check records every *attempt* to import them (a finder first on
   ``sys.meta_path``), so it holds whether or not they are installed here.
-- The first run of a fresh installation, which compiles Numba's kernels, says so once on stderr
-  before it waits; a later run (the kernels cached) says nothing of it.
+- The first run of a fresh installation, which builds the native engine, says so once on stderr
+  before it waits, and a later run says nothing of it:
+  ``tests/engines/test_native.py::test_first_use_builds_once_with_a_progress_line``.
 """
 
 from __future__ import annotations
@@ -69,70 +70,6 @@ def test_a_run_never_looks_for_pandas_or_dask(tmp_path, outputs):
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "out" / "summary.json").is_file()
     assert not record.exists(), record.read_text()
-
-
-def test_the_first_compile_is_announced_once_and_later_runs_are_silent(tmp_path):
-    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "numba"), ADAPTRACK_NATIVE="off")
-    args = [
-        sys.executable,
-        "-m",
-        "adaptrack",
-        "run",
-        "lesson",
-        "--no-plots",
-        "--no-report",
-        "--quiet",
-        "--set",
-        "simulation.duration=1.0",
-    ]
-    first = subprocess.run(
-        [*args, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600
-    )
-    assert first.returncode == 0, first.stderr
-    lines = [line for line in first.stderr.splitlines() if "compiling" in line]
-    assert lines == [
-        "adaptrack: compiling the 1-DOF closed form's kernels, once for this installation "
-        "(about 1-2 s; later runs load them from Numba's cache)"
-    ], first.stderr
-    assert list((tmp_path / "numba").rglob("*.nbi"))  # it was compiled, and cached
-    later = subprocess.run(
-        [*args, "--out", str(tmp_path / "b")], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600
-    )
-    assert later.returncode == 0 and "compiling" not in later.stderr, later.stderr
-
-
-@pytest.mark.slow
-def test_the_gradient_kernels_first_compile_is_announced(tmp_path):
-    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "numba"), ADAPTRACK_NATIVE="off")
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "adaptrack",
-            "run",
-            "two_link",
-            "--no-plots",
-            "--no-report",
-            "--quiet",
-            "--set",
-            "simulation.duration=0.2",
-            "--set",
-            "compare=[]",
-            "--out",
-            str(tmp_path / "a"),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env=env,
-        timeout=900,
-    )
-    assert done.returncode == 0, done.stderr
-    lines = [line for line in done.stderr.splitlines() if "compiling" in line]
-    assert lines == [
-        "adaptrack: compiling the numba engine's kernels, once for this installation "
-        "(about 5-10 s; later runs load them from Numba's cache)"
-    ], done.stderr
 
 
 def test_png_figures_only_on_request(tmp_path):

@@ -101,8 +101,8 @@ def test_the_venv_imports_the_wheel_and_its_dependencies_not_the_base_interprete
             str(built["python"]),
             "-c",
             "import adaptrack, adaptrack.bundled as b, pinocchio, "
-            "ruamel.yaml, numba; print(adaptrack.__file__); print(b.bundled_dir('robots')); "
-            "print(pinocchio.__file__); print(ruamel.yaml.__file__); print(numba.__file__)",
+            "ruamel.yaml, pyarrow; print(adaptrack.__file__); print(b.bundled_dir('robots')); "
+            "print(pinocchio.__file__); print(ruamel.yaml.__file__); print(pyarrow.__file__)",
         ],
         capture_output=True,
         text=True,

@@ -9,7 +9,7 @@ Scenario files and the command line live in :mod:`adaptrack.scenario.files`, :mo
 and :mod:`adaptrack.cli.main`; the meshcat viewer in :mod:`adaptrack.viz` (imported on demand).
 
 The names are imported on first use (PEP 562), so ``import adaptrack.cli.main`` or
-``import adaptrack.errors`` does not pay for Pinocchio, Numba and pydantic until a command
+``import adaptrack.errors`` does not pay for Pinocchio and pydantic until a command
 needs them.
 """
 

@@ -514,7 +514,7 @@ def test_gradient_general_path_equals_fast_path(two_link_setup):
     assert np.array_equal(r1.theta_hat, r2.theta_hat) and np.array_equal(r1.V, r2.V)
     # The compiled plain loop (fast) and the compiled general loop (saturation aware) to rounding.
     for controller in (fast, general):
-        r3 = Simulation(robot, controller, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="numba").run()
+        r3 = Simulation(robot, controller, TWO_LINK_TRAJ, dt=1e-3, duration=0.5, engine="native").run()
         assert np.abs(r3.theta_hat - r1.theta_hat).max() <= 1e-12 * np.abs(r1.theta_hat).max()
         assert np.abs(r3.V - r1.V).max() <= 1e-12 * r1.V.max()
 

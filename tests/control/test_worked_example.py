@@ -86,8 +86,8 @@ def test_a_new_law_runs_on_the_reference_engine_only():
     assert law.declaration.form == "custom" and ctrl.declaration.law.internal_states == param.size**2
     sim = Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.05)
     assert sim.plan.engine == "reference"
-    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'least_squares_gain'"):
-        Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.05, engine="numba").run()
+    with pytest.raises(InvalidParameter, match="engine 'native' cannot run this simulation: law 'least_squares_gain'"):
+        Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.05, engine="native").run()
 
 
 def test_with_beta_zero_it_is_the_gradient_law():

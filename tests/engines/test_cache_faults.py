@@ -1,10 +1,8 @@
 """Caches under faults (issue 15, item 4): nothing is loaded unverified, nothing ends in a traceback.
 
 The native bridge's cache: a truncated library, a foreign ELF, a folder others can write; each
-is refused or fails to load, the run goes on on the numba engine with one warning line, and
-``adaptrack native`` says why. Numba's cache of the compiled kernels: truncated cache files make
-the compiled engines unusable for the process with one warning line; the run goes on on the
-reference engine with the same results to rounding.
+is refused or fails to load, the run goes on on the reference engine with one warning line
+(the same results to rounding), and ``adaptrack native`` says why.
 """
 
 from __future__ import annotations
@@ -12,7 +10,6 @@ from __future__ import annotations
 import _ctypes
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -69,7 +66,8 @@ def _run_falls_back(tmp_path, env, reason):
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     warnings_ = [line for line in done.stderr.splitlines() if "warning" in line]
-    assert len(warnings_) == 1 and warnings_[0].startswith("adaptrack: warning: native loop not used: ")
+    assert len(warnings_) == 1, done.stderr
+    assert warnings_[0].startswith("adaptrack: warning: native engine not used, the reference engine runs")
     assert reason in warnings_[0]
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["complete"] is True
     status = _adaptrack("native", env=env)
@@ -117,45 +115,3 @@ def test_verified_library_loads(built, tmp_path, monkeypatch):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env={**os.environ, **env}, timeout=600
     )
     assert done.returncode == 0 and done.stdout.split() == ["native"] and done.stderr == "", done.stderr
-
-
-def test_truncated_numba_cache_falls_back_to_the_reference_engine(tmp_path):
-    env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "ADAPTRACK_NATIVE": "off"}
-    args = ("run", "scenarios/lesson.yaml", "--no-plots", "--set", "simulation.duration=2.0")
-    first = _adaptrack(*args, "--out", str(tmp_path / "a"), env=env)  # fills the cache
-    assert first.returncode == 0, first.stderr
-    files = [p for p in (tmp_path / "numba").rglob("*") if p.suffix in (".nbi", ".nbc")]
-    assert files
-    for path in files:
-        data = path.read_bytes()
-        path.write_bytes(data[: max(1, len(data) // 2)])
-    second = _adaptrack(*args, "--out", str(tmp_path / "b"), env=env)
-    assert second.returncode == 0, second.stderr
-    assert "Traceback" not in second.stderr
-    lines = [line for line in second.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("adaptrack: warning: compiled engines not used: Numba's cache")
-    a = json.loads((tmp_path / "a" / "summary.json").read_text())["controllers"]["slotine_li"]["rmse"]
-    b = json.loads((tmp_path / "b" / "summary.json").read_text())["controllers"]["slotine_li"]["rmse"]
-    assert abs(a - b) <= 1e-12 * a  # the reference engine: the same run to rounding
-    shutil.rmtree(tmp_path / "numba")
-
-
-def test_unusable_numba_cache_folder_still_runs(tmp_path):
-    # A cache folder that cannot be created (under a regular file: root cannot write there
-    # either, unlike a read-only folder): Numba keeps the kernels in memory, the run completes.
-    blocker = tmp_path / "file"
-    blocker.write_text("")
-    env = {"NUMBA_CACHE_DIR": str(blocker / "numba"), "ADAPTRACK_NATIVE": "off"}
-    done = _adaptrack(
-        "run",
-        "scenarios/lesson.yaml",
-        "--no-plots",
-        "--set",
-        "simulation.duration=1.0",
-        "--out",
-        str(tmp_path / "out"),
-        env=env,
-    )
-    assert done.returncode == 0, done.stderr
-    assert "Traceback" not in done.stderr
-    assert json.loads((tmp_path / "out" / "summary.json").read_text())["complete"] is True

@@ -1,4 +1,4 @@
-"""The numba engine (adaptrack.engines.compiled's kernels) against the reference engine (NumPy loops).
+"""The native engine (adaptrack.engines.compiled's workspace, the C++ loops) against the reference engine (NumPy loops).
 
 Both compute the same formulas in a different order of floating-point operations (the
 compiled one with plain loops, the reference with NumPy/BLAS), so agreement to ~1e-12 over
@@ -30,7 +30,7 @@ TWO_LINK_TRAJ = sines([-0.6, 0.8], [[(0.7, 1.1, 0.0), (0.3, 2.3, 0.4)], [(0.8, 1
 
 
 #: The compiled side and the reference side of each comparison.
-ENGINE = {True: "numba", False: "reference"}
+ENGINE = {True: "native", False: "reference"}
 
 
 def _close(a, b, rel=1e-12):
@@ -40,7 +40,7 @@ def _close(a, b, rel=1e-12):
 
 def _compare_runs(make_sim, fields=("q", "dq", "theta_hat", "tau", "V")):
     compiled_sim, reference_sim = make_sim(True), make_sim(False)
-    assert compiled_sim.plan.engine == "numba" and reference_sim.plan.engine == "reference"
+    assert compiled_sim.plan.engine == "native" and reference_sim.plan.engine == "reference"
     a, b = compiled_sim.run(), reference_sim.run()
     for field in fields:
         if getattr(b, field) is None:
@@ -97,7 +97,7 @@ def test_bundled_scenarios_compiled_equals_reference(name, plan):
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]", "simulation.duration=1.0"]))
     sim = prep.simulations[0]
-    sim.engine = "numba"
+    sim.engine = "native"
     assert sim.plan.name == plan
     compiled = sim.run()
     sim.engine = "reference"  # the same controller object, on the reference engine
@@ -183,13 +183,10 @@ def test_other_laws_stay_off_the_plain_loops():
     phi0 = param.from_full(space.theta_of(robot.model))
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     # Not the plain loops' (refusal); the general loop holds it
-    # (tests/engines/test_compiled_laws.py, test_native_laws.py):
-    # the native one once built, else the numba one.
-    from adaptrack.engines import native
-
+    # (tests/engines/test_compiled_laws.py, test_native_laws.py).
     assert composite.declaration.law.form == "composite" and refusal(composite) is not None
     sim = Simulation(robot, composite, TWO_LINK_TRAJ, dt=1e-3, duration=0.01)
-    assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
+    assert sim.plan.engine == "native"
     assert "general loop" in sim.plan.note
 
     class Custom(SlotineLi):  # a subclass redefining the update must not be bypassed
@@ -206,8 +203,8 @@ def test_other_laws_stay_off_the_plain_loops():
     teaching = SlotineLi(robot.model, param, TeachingGradient(0.5, param.size), gains, phi0)
     assert teaching.declaration.law.form == "custom" and refusal(teaching) is not None
     assert Simulation(robot, teaching, TWO_LINK_TRAJ, dt=1e-3, duration=0.01).plan.engine == "reference"
-    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'gradient' .custom."):
-        Simulation(robot, teaching, TWO_LINK_TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
+    with pytest.raises(InvalidParameter, match="engine .native. cannot run this simulation: law 'gradient' .custom."):
+        Simulation(robot, teaching, TWO_LINK_TRAJ, dt=1e-3, duration=0.01, engine="native").run()
 
 
 def _sampled(*overrides):
@@ -232,9 +229,9 @@ def _sampled(*overrides):
 )
 def test_sampled_loop_compiled_equals_reference(overrides):
     sim = _sampled(*overrides)
-    sim.engine = "numba"
+    sim.engine = "native"
     compiled = sim.run()
-    assert sim.last_plan.engine == "numba"
+    assert sim.last_plan.engine == "native"
     sim.engine = "reference"
     reference = sim.run()
     for field in ("q", "dq", "theta_hat", "tau", "tau_command"):
@@ -294,7 +291,7 @@ def test_fixed_model_compiled_equals_reference(name, overrides):
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, overrides))
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
-    sim.engine = "numba"
+    sim.engine = "native"
     assert sim.plan.name == "known"
     compiled = sim.run()
     sim.engine = "reference"

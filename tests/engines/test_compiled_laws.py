@@ -1,9 +1,9 @@
-"""The numba engine's general loop (adaptrack.engines.compiled_laws) against the reference engine.
+"""The native engine's general loop (adaptrack.engines.compiled_laws and its C++ loop) against the reference engine.
 
 The modified laws (physically consistent, dead-zone, σ-modification, parameter bounds,
 saturation awareness) and the continuous realistic plant (sensor and torque noise,
 saturation) coded twice: the controller's NumPy equations on the reference loop, and plain
-loops in Numba kernels between Pinocchio's calls. Agreement over a few hundred steps to 1e-10
+loops in C++ around Pinocchio's calls. Agreement over a few hundred steps to 1e-10
 relative is a comparison between the two codings, not of one with itself.
 """
 
@@ -41,7 +41,7 @@ def _close(a, b, rel=1e-10):
 
 def _both(sim, fields=FIELDS):
     """The same simulation on the numba engine (its general loop) and on the reference engine."""
-    sim.engine = "numba"
+    sim.engine = "native"
     assert "general loop" in sim.plan.note, sim.plan
     compiled = sim.run()
     sim.engine = "reference"
@@ -64,7 +64,7 @@ def test_bundled_law_scenarios_compiled_equal_reference(name, duration, plan):
         warnings.simplefilter("ignore")
         prep = prepare(load_scenario(SCENARIOS / name, ["compare=[]", f"simulation.duration={duration}"]))
     sim = prep.simulations[0]
-    sim.engine = "numba"
+    sim.engine = "native"
     assert sim.plan.name == plan
     compiled, _ = _both(sim)
     if name.startswith("panda"):  # the options are exercised: saturation reached, noise on the torque
@@ -149,7 +149,7 @@ def test_each_option_compiled_equals_reference(case):
         sim = _sim(_gradient(), saturation_aware=True, saturation=True, q0=np.array([0.6, 0.8]))
     elif case == "basis_noise":
         sim = _sim(_gradient(), kind="lumped", robust=Robust(sigma=0.2), **noisy)
-        sim.engine = "numba"
+        sim.engine = "native"
         assert sim.plan.name == "basis"
     else:
         sim = _sim(
@@ -170,7 +170,7 @@ def test_bounds_projection_holds_the_estimates():
     phi0 = param.from_full(theta) * 0.7
     lower, upper = phi0 - 0.02 * np.abs(phi0) - 1e-3, phi0 + 0.02 * np.abs(phi0) + 1e-3
     compiled, _ = _both(_sim(_gradient(2.0), robust=Robust(lower=lower, upper=upper)))
-    free = _sim(_gradient(2.0), engine="numba").run()
+    free = _sim(_gradient(2.0), engine="native").run()
 
     def excursion(phi):
         return float(np.max(np.maximum(phi - upper, lower - phi)))
@@ -184,7 +184,7 @@ def test_physically_consistent_law_compiled_equals_reference(rule):
         return PhysicallyConsistent(param, {"upper_arm": 0.5, "default": 1.5}, viscous_gamma=0.2, viscous_rule=rule)
 
     sim = _sim(law, duration=0.6)
-    sim.engine = "numba"
+    sim.engine = "native"
     assert sim.plan.name == "columns"
     _both(sim)
     _both(
@@ -204,7 +204,7 @@ def test_physically_consistent_law_compiled_equals_reference(rule):
 
 def test_divergence_with_noise_is_reported_like_the_reference():
     reports = []
-    for name in ("numba", "reference"):
+    for name in ("native", "reference"):
         sim = _sim(_gradient(1e9), sensor_noise=(1e-4, 1e-3), seed=1, duration=1.0)
         sim.engine = name
         with pytest.raises(SimulationDiverged) as info:
@@ -228,19 +228,18 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
     teaching = SlotineLi(robot.model, param, TeachingGradient(0.5, param.size), gains, phi0, robust=Robust(sigma=0.3))
     sim = Simulation(robot, teaching, TRAJ, dt=1e-3, duration=0.01)
     assert sim.plan.engine == "reference"
-    with pytest.raises(InvalidParameter, match="engine 'numba' cannot run this simulation: law 'gradient' .custom."):
-        Simulation(robot, teaching, TRAJ, dt=1e-3, duration=0.01, engine="numba").run()
+    with pytest.raises(InvalidParameter, match="engine .native. cannot run this simulation: law 'gradient' .custom."):
+        Simulation(robot, teaching, TRAJ, dt=1e-3, duration=0.01, engine="native").run()
     body_index = PhysicallyConsistent(param).body_index
     floor = _sim(_gradient(), robust=Robust(physical_floor=1e-6, body_index=body_index), scale=1.0)
     assert floor.plan.engine == "reference"
-    assert "physical-floor projection" in engine("numba").plan(floor.problem())
+    assert "physical-floor projection" in engine("native").plan(floor.problem())
     sampled = _sim(
         _gradient(), robust=Robust(sigma=0.3), mode="sampled", control_rate=1000.0, adaptation_integrator="rk4"
     )
     assert sampled.plan.engine == "reference"
-    assert "with Euler only" in engine("numba").plan(sampled.problem())
+    assert "with Euler only" in engine("native").plan(sampled.problem())
     # The native engine holds the general loop too (adaptrack/general_loop.hpp): auto takes it once built.
-    from adaptrack.engines import native
 
     composite = SlotineLi(robot.model, param, Composite(robot.model, param, 0.5, filter_bandwidth=10.0), gains, phi0)
     for sim in (
@@ -250,7 +249,7 @@ def test_what_stays_refused_says_why_and_auto_falls_back():
         Simulation(robot, composite, TRAJ, dt=1e-3, duration=0.01),
     ):
         assert "general loop" in engine("native").plan(sim.problem()).note
-        assert sim.plan.engine == ("native" if native.unavailable() is None else "numba")
+        assert sim.plan.engine == "native"
 
 
 def test_logdet_hessian_solve_is_the_inverse_metric():
@@ -296,7 +295,7 @@ def test_the_general_loop_in_tiny_chunks_equals_one_chunk_bit_for_bit(name, over
         for module in (base, compiled_runs):
             monkeypatch.setattr(module, "CHUNK_STEPS", chunk)
         problem = sim.problem()
-        chosen, plan = choose(problem, "numba")
+        chosen, plan = choose(problem, "native")
         return chosen.run(problem, plan)
 
     whole = outcome(10**9)
@@ -349,7 +348,7 @@ def test_composite_law_compiled_equals_reference(name, overrides, plan):
         warnings.simplefilter("ignore")
         sim = prepare(load_scenario(SCENARIOS / name, ["compare=[]", *overrides])).simulations[0]
     assert sim.controller.declaration.law.form == "composite"
-    sim.engine = "numba"
+    sim.engine = "native"
     assert sim.plan.name == plan
     compiled, reference = _both(sim)
     assert compiled.V is not None and np.all(np.diff(reference.V) <= 1e-9 * reference.V[0])
@@ -373,7 +372,7 @@ def test_composite_law_with_every_option_compiled_equals_reference():
     compiled, _ = _both(sim)
     assert np.any(np.abs(compiled.tau_command[:, 0]) > 60.0)  # saturated: the filter is fed the clipped torque
     basis = _sim(_composite(forgetting=0.5, gain_bound=40.0), kind="lumped", duration=0.4)
-    basis.engine = "numba"
+    basis.engine = "native"
     assert basis.plan.name == "basis"
     _both(basis)
 
@@ -401,7 +400,7 @@ def test_sampled_general_loop_compiled_equals_reference(name, overrides):
 
 def test_sampled_divergence_on_the_general_loop_is_reported_like_the_reference():
     reports = []
-    for name in ("numba", "reference"):
+    for name in ("native", "reference"):
         sim = _sim(
             _gradient(),
             robust=Robust(sigma=0.3),

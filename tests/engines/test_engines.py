@@ -36,7 +36,7 @@ def _adaptive():
 
 def test_registry_lists_every_engine_with_a_reason_when_not_usable():
     names = engine_names()
-    assert {"reference", "numba", "native", "mujoco"} <= set(names)
+    assert {"reference", "native", "mujoco"} <= set(names) and "numba" not in names
     for status in available_engines():
         assert status.usable == (status.reason is None)
         assert status.description
@@ -45,7 +45,7 @@ def test_registry_lists_every_engine_with_a_reason_when_not_usable():
 
 def test_unknown_engine_names_the_known_ones():
     robot, ctrl, _ = _adaptive()
-    with pytest.raises(InvalidParameter, match=r"engine 'fast' is not known; allowed values: auto, reference, numba"):
+    with pytest.raises(InvalidParameter, match=r"engine 'fast' is not known; allowed values: auto, reference, native"):
         Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.01, engine="fast")
 
 
@@ -53,8 +53,7 @@ def test_auto_takes_the_lowest_rank_and_a_fixed_controller_without_plan_runs_on_
     robot, ctrl, gains = _adaptive()
     sim = Simulation(robot, ctrl, TRAJ, dt=1e-3, duration=0.01)
     engine, plan = choose(sim.problem())
-    usable = [s.name for s in available_engines() if s.usable]
-    assert plan.engine == ("native" if "native" in usable else "numba")
+    assert plan.engine == "native"
     pd = Simulation(robot, PDGravity(robot.model, gains), TRAJ, dt=1e-3, duration=0.01)
     assert pd.plan.engine == "reference" and pd.plan.name == "continuous"
 

@@ -1,11 +1,11 @@
 """The native engine (adaptrack.engines.native): the C++ bridge and its loops.
 
-The bridge's C++ loops (``_native.cpp``) do the arithmetic of the numba engine's kernels
-(:mod:`adaptrack.engines._kernels`) operation for operation in the same order, compiled without
-contraction or fast-math, and its Pinocchio calls are the library's own instantiations, so the
-two engines must agree to the last bit: every native-against-numba comparison here is exact
-(``np.array_equal``). Each plan is also compared with the reference engine (NumPy, another
-order of operations) at 1e-12, and a native run is checked not to import Numba at all.
+The bridge's Pinocchio calls are the library's own instantiations, so each equals the Python
+binding's to the last bit. Its loops (``_native.cpp``) compute the reference engine's formulas
+(NumPy, :mod:`adaptrack.engines.reference`: the readable specification) in plain loops, another
+order of floating-point operations: every plan and bundled scenario is compared with the
+reference engine at 1e-12 (relative to the field's scale), divergences are reported at the same
+step, and a native run is checked to be the same to the last bit when repeated and chunked.
 """
 
 from __future__ import annotations
@@ -40,15 +40,39 @@ def bridge():
 
 
 def _both(sim):
-    """The run on the native engine and on the numba engine (the Python loop of the same kernels)."""
+    """The run on the native engine and on the reference engine (the NumPy loops: the specification)."""
     try:
         sim.engine = "native"
         a = sim.run()
-        sim.engine = "numba"
+        sim.engine = "reference"
         b = sim.run()
     finally:
         sim.engine = "auto"
     return a, b
+
+
+def _agree(a, b, fields=FIELDS, rel=1e-12):
+    """Each field of two runs equal to ``rel`` of its scale (another order of operations)."""
+    for field in fields:
+        x, y = getattr(a, field, None), getattr(b, field, None)
+        if x is None and y is None:
+            continue
+        assert x.shape == y.shape, field
+        scale = max(1.0, float(np.max(np.abs(y))))
+        assert float(np.max(np.abs(x - y))) <= rel * scale, (field, float(np.max(np.abs(x - y))))
+
+
+def _agree_until_divergence(a, b):
+    """Two diverged runs: the same step and quantity, and the first half of the samples to 1e-6.
+
+    (Gains that make a run diverge also amplify the rounding differences of the two orders of
+    operations from the start: 1e-7 of the motion's scale by 90 % of the run at Gamma = 1e9.)
+    """
+    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+    keep = len(a.result.time) // 2
+    for field in ("q", "dq", "theta_hat", "tau"):
+        x, y = getattr(a.result, field)[:keep], getattr(b.result, field)[:keep]
+        assert float(np.max(np.abs(x - y))) <= 1e-6 * max(1.0, float(np.max(np.abs(y)))), field
 
 
 def _identical(a, b, fields=FIELDS):
@@ -148,9 +172,9 @@ def test_addresses_are_checked(bridge, get_robot):
         "panda_base_parameters.yaml",
     ],
 )
-def test_bundled_scenarios_native_equals_python_loop(bridge, name):
+def test_bundled_scenarios_native_equals_reference(bridge, name):
     a, b = _both(_scenario_sim(name, "simulation.duration=1.0"))
-    _identical(a, b)
+    _agree(a, b)
 
 
 def test_payload_phases_on_both_plans(bridge):
@@ -166,7 +190,7 @@ def test_payload_phases_on_both_plans(bridge):
         )
     )
     assert list(np.unique(a.phase)) == [0, 1, 2]
-    _identical(a, b)
+    _agree(a, b)
     from adaptrack.model.robots import Payload
     from adaptrack.sim.simulation import ScheduledPayload
 
@@ -174,11 +198,11 @@ def test_payload_phases_on_both_plans(bridge):
     sim = _two_link("full", coulomb=[0.4, 0.1], payloads=[ScheduledPayload(box, t_on=0.4, t_off=1.1)])(True)
     a, b = _both(sim)
     assert list(np.unique(a.phase)) == [0, 1, 2]
-    _identical(a, b)
+    _agree(a, b)
 
 
 @pytest.mark.parametrize("variant", ["lumped", "full_gamma", "coulomb_armature"])
-def test_parameterizations_native_equals_python_loop(bridge, variant):
+def test_parameterizations_native_equals_reference(bridge, variant):
     if variant == "lumped":
         make = _two_link("lumped")
     elif variant == "full_gamma":
@@ -188,7 +212,7 @@ def test_parameterizations_native_equals_python_loop(bridge, variant):
         make = _two_link(
             "full", space_kwargs={"coulomb": True, "armature": True}, coulomb=[0.3, 0.2], armature=[0.01, 0.02]
         )
-    _identical(*_both(make(True)))
+    _agree(*_both(make(True)))
 
 
 def test_one_dof_regressor_plan(bridge, get_robot):
@@ -212,8 +236,9 @@ def test_one_dof_regressor_plan(bridge, get_robot):
         param.from_full(space.theta_of(robot.model)) * 0.5,
     )
     sim = Simulation(robot, ctrl, sines([0.0], [[(1.0, 1.0, 0.0)]]), dt=1e-3, duration=1.0)
-    _identical(*_both(sim))
-    assert sim.last_plan.name == "columns"
+    sim.engine = "native"
+    assert sim.plan.name == "columns"
+    _agree(*_both(sim))
 
 
 @pytest.mark.parametrize(
@@ -229,8 +254,8 @@ def test_one_dof_regressor_plan(bridge, get_robot):
         ],
     ],
 )
-def test_sampled_native_equals_python_loop(bridge, overrides):
-    _identical(*_both(_sampled(*overrides)))
+def test_sampled_native_equals_reference(bridge, overrides):
+    _agree(*_both(_sampled(*overrides)))
 
 
 def test_sampled_saturated_and_body_plan(bridge):
@@ -245,7 +270,7 @@ def test_sampled_saturated_and_body_plan(bridge):
         q0=np.array([0.6, 0.8]),
         coulomb=[0.3, 0.1],
     )
-    _identical(*_both(make(True)))
+    _agree(*_both(make(True)))
     sim = _scenario_sim(
         "panda_payload.yaml",
         "simulation.duration=1.0",
@@ -256,26 +281,25 @@ def test_sampled_saturated_and_body_plan(bridge):
     )
     sim.engine = "native"
     assert sim.plan.name == "body"
-    _identical(*_both(sim))
+    _agree(*_both(sim))
 
 
 def test_divergence_reported_at_the_same_step(bridge):
     reports = []
     for use_native in (True, False):
         sim = _two_link("full", gamma=1e9)(True)
-        sim.engine = "native" if use_native else "numba"
+        sim.engine = "native" if use_native else "reference"
         with pytest.raises(SimulationDiverged) as info:
             sim.run()
         reports.append(info.value)
     for use_native in (True, False):
         sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
-        sim.engine = "native" if use_native else "numba"
+        sim.engine = "native" if use_native else "reference"
         with pytest.raises(SimulationDiverged) as info:
             sim.run()
         reports.append(info.value)
     for a, b in (reports[:2], reports[2:]):
-        assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
-        _identical(a.result, b.result, ("q", "dq", "theta_hat", "tau"))
+        _agree_until_divergence(a, b)
 
 
 def test_progress_is_reported_in_order(bridge):
@@ -288,7 +312,7 @@ def test_progress_is_reported_in_order(bridge):
     assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1] == (total, total)
 
 
-def test_native_is_used_by_default_once_built(bridge):
+def test_native_is_the_default(bridge):
     sim = _scenario_sim("two_link.yaml", "simulation.duration=0.2")
     assert sim.plan.engine == "native" and native.bridge() is bridge
 
@@ -338,14 +362,17 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
     done = _short_run(tmp_path, "a", env)
     assert done.returncode == 2, done.stderr
     progress, line = done.stderr.strip().split("\n")  # the build's progress line, then the error
-    assert progress.startswith("adaptrack: compiling the native loop into ")
+    assert progress.startswith(f"adaptrack: {native.BUILD_NOTICE} into ")
     assert "the native bridge did not compile" in line and "build.log" in line
     assert not (tmp_path / "a").exists()
-    # auto: nothing is built unasked; the run goes on on the numba engine and says nothing.
+    # auto: the failed build is not retried; the reference engine runs, saying why in one line.
     done = _short_run(tmp_path, "b", {**env, "ADAPTRACK_NATIVE": "auto"})
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "b" / "summary.json").is_file()
-    assert "native" not in done.stderr, done.stderr  # a build that failed is not hinted at again
+    warnings_ = [li for li in done.stderr.splitlines() if "native" in li]
+    assert len(warnings_) == 1 and "the reference engine runs" in warnings_[0], done.stderr
+    assert "its last build failed" in warnings_[0] and "adaptrack native --build" in warnings_[0]
+    assert "building" not in done.stderr
     status = _adaptrack("native", env={**env, "ADAPTRACK_NATIVE": "auto"})
     assert status.returncode == 0 and "built: False" in status.stdout
     assert "last_failure: the native bridge did not compile" in status.stdout
@@ -353,13 +380,15 @@ def test_failed_build_is_one_line_exit_2_and_auto_falls_back(tmp_path):
     assert build.returncode == 2 and build.stderr.count("\n") == 2 and "did not compile" in build.stderr
 
 
-def test_broken_compiler_is_refused_before_any_build(tmp_path):
+def test_broken_compiler_falls_back_before_any_build(tmp_path):
     env = {"ADAPTRACK_CACHE": str(tmp_path / "cache"), "CXX": "false"}
     status = _adaptrack("native", env=env)
     assert status.returncode == 0 and "available: False" in status.stdout
     assert "reason: the C++ compiler 'false' does not work" in status.stdout
     done = _short_run(tmp_path, "a", env)
-    assert done.returncode == 0 and "hint" not in done.stderr and "native" not in done.stderr, done.stderr
+    lines = [li for li in done.stderr.splitlines() if "native" in li]
+    assert done.returncode == 0 and len(lines) == 1, done.stderr
+    assert "the reference engine runs" in lines[0] and "the C++ compiler 'false' does not work" in lines[0]
     build = _adaptrack("native", "--build", env=env)
     assert build.returncode == 2
     assert build.stderr.strip() == (
@@ -368,16 +397,19 @@ def test_broken_compiler_is_refused_before_any_build(tmp_path):
     assert not list((tmp_path / "cache").glob("native-*/build.running"))
 
 
-def test_hint_only_where_the_native_loop_would_serve(tmp_path):
+@pytest.mark.slow  # (a whole build into an empty cache: about 10 s of CPU)
+def test_first_use_builds_once_with_a_progress_line(tmp_path):
     env = {"ADAPTRACK_CACHE": str(tmp_path / "cache")}  # an empty cache, a working compiler
-    done = _short_run(tmp_path, "a", env)
-    hints = [line for line in done.stderr.splitlines() if "hint" in line]
-    assert done.returncode == 0 and hints == [native.HINT.format(cost=native.HINT_COST, gain=native.HINT_GAIN)]
-    assert not list((tmp_path / "cache").glob("native-*/*.so"))  # nothing was built
-    done = _short_run(tmp_path, "b", env, scenario="scenarios/lesson.yaml")  # the 1-DOF closed form: no gain
-    assert done.returncode == 0 and "hint" not in done.stderr
+    done = _short_run(tmp_path, "a", env, scenario="scenarios/lesson.yaml")
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.splitlines()
+    assert lines[0].startswith(f"adaptrack: {native.BUILD_NOTICE} into {tmp_path / 'cache'}")
+    assert lines[1].startswith("adaptrack: native engine built in ") and lines[1].endswith(" s")
+    assert len(list((tmp_path / "cache").glob("native-*/*.so"))) == 1
+    done = _short_run(tmp_path, "b", env, scenario="scenarios/lesson.yaml")  # built: not again, nothing said
+    assert done.returncode == 0 and "native" not in done.stderr, done.stderr
     done = _short_run(tmp_path, "c", {**env, "ADAPTRACK_NATIVE": "off"})
-    assert done.returncode == 0 and "hint" not in done.stderr
+    assert done.returncode == 0 and "native" not in done.stderr, done.stderr
 
 
 def test_status_shows_a_running_build(tmp_path, monkeypatch):
@@ -401,8 +433,6 @@ def test_status_shows_a_running_build(tmp_path, monkeypatch):
         status = _adaptrack("native", env={"ADAPTRACK_CACHE": str(tmp_path / "cache")})
         line = next(li for li in status.stdout.splitlines() if li.startswith("build_running:"))
         assert line.endswith(f"(pid {holder.pid})") and " since 20" in line
-        done = _short_run(tmp_path, "a", {"ADAPTRACK_CACHE": str(tmp_path / "cache")})
-        assert done.returncode == 0 and "hint" not in done.stderr  # a build is on its way
     finally:
         holder.kill()
         holder.wait()
@@ -443,10 +473,10 @@ def test_off_mode_and_status(bridge):
         env={**os.environ, "ADAPTRACK_NATIVE": "off"},
         timeout=120,
     )
-    assert done.returncode == 0 and done.stdout.split() == ["True", "numba"], done.stderr
+    assert done.returncode == 0 and done.stdout.split() == ["True", "reference"], done.stderr
 
 
-def test_fixed_model_native_equals_python_loop(bridge):
+def test_fixed_model_native_equals_reference(bridge):
     from adaptrack.control import FixedModel
 
     with warnings.catch_warnings():
@@ -460,21 +490,34 @@ def test_fixed_model_native_equals_python_loop(bridge):
     sim = next(s for s in prep.simulations if isinstance(s.controller, FixedModel))
     a, b = _both(sim)
     assert list(np.unique(a.phase)) == [0, 1, 2]
-    _identical(a, b, ("q", "dq", "tau"))
+    _agree(a, b, ("q", "dq", "tau"))
 
 
-# -- the C++ loops: the 1-DOF closed form, the reference engine, no Numba in the process -----------
+# -- the C++ loops: the 1-DOF closed form, chunks, repeats, the reference engine, the process -------
 
 
-def test_lesson_closed_form_native_equals_numba(bridge):
+def test_lesson_closed_form_native_equals_reference(bridge):
     sim = _scenario_sim("lesson.yaml", "simulation.duration=3.0")
     assert sim.plan.engine == "native" and sim.plan.name == "scalar"  # auto: the C++ closed form
     a, b = _both(sim)
-    assert sim.last_plan.name == "scalar"
-    _identical(a, b)
+    _agree(a, b)
 
 
-def test_chunked_native_run_equals_numba(bridge):
+def test_a_native_run_is_the_same_to_the_last_bit_when_repeated_and_chunked(bridge):
+    # One call per chunk of the desired motion (~50 with a progress callback, else CHUNK_STEPS):
+    # the state carried across calls, the results those of one call, to the last bit.
+    for sim in (
+        _scenario_sim("panda_payload.yaml", "simulation.duration=1.0"),
+        _sampled("simulation.duration=1.0", "plant.torque_noise=0.05"),
+        _scenario_sim("two_link_composite.yaml", "simulation.duration=1.0"),
+    ):
+        sim.engine = "native"
+        a, b = sim.run(), sim.run(progress=lambda done, total: None)
+        sim.engine = "auto"
+        _identical(a, b)
+
+
+def test_chunked_native_run_equals_reference(bridge):
     # With a progress callback the C++ loop runs in ~50 calls, the last ABA result carried across.
     sim = _scenario_sim(
         "panda_payload_swap.yaml",
@@ -485,11 +528,11 @@ def test_chunked_native_run_equals_numba(bridge):
     )
     sim.engine = "native"
     a = sim.run(progress=lambda done, total: None)
-    sim.engine = "numba"
+    sim.engine = "reference"
     b = sim.run()
     sim.engine = "auto"
     assert list(np.unique(a.phase)) == [0, 1, 2]
-    _identical(a, b)
+    _agree(a, b)
 
 
 def _plan_cases():
@@ -537,7 +580,7 @@ def test_every_native_plan_against_the_reference_engine(bridge, case):
 
 
 @pytest.mark.parametrize("scenario", ["panda_payload", "lesson", "two_link_sampled"])
-def test_a_native_run_imports_neither_numba_nor_scipy(bridge, scenario, tmp_path):
+def test_a_native_run_imports_neither_scipy_nor_pandas(bridge, scenario, tmp_path):
     code = (
         "import sys, runpy\n"
         f"sys.argv = ['adaptrack', 'run', {scenario!r}, '--set', 'simulation.duration=0.05', '--set', 'compare=[]', "
@@ -545,7 +588,7 @@ def test_a_native_run_imports_neither_numba_nor_scipy(bridge, scenario, tmp_path
         "try:\n    runpy.run_module('adaptrack', run_name='__main__')\nexcept SystemExit as exc:\n    code = exc.code\n"
         "else:\n    code = 0\n"
         "import json\n"
-        "loaded = sorted(m for m in ('numba', 'llvmlite', 'scipy') if m in sys.modules)\n"
+        "loaded = sorted(m for m in ('scipy', 'pandas') if m in sys.modules)\n"
         "from adaptrack.scenario.runner import prepare\nfrom adaptrack.scenario.files import load_scenario\n"
         f"sim = prepare(load_scenario({str(SCENARIOS / (scenario + '.yaml'))!r}, ['compare=[]'])).simulations[0]\n"
         "print(json.dumps({'code': code, 'engine': sim.plan.engine, 'loaded': loaded}))\n"
@@ -590,7 +633,7 @@ def test_divergence_in_a_later_chunk_is_reported_at_the_same_step(bridge):
     # With a progress callback the loops run in ~50 chunks: the step of a late divergence is
     # the chunk's base plus the loop's local step, as one call would report it.
     reports = []
-    for engine_name in ("native", "numba"):
+    for engine_name in ("native", "reference"):
         sim = _sampled("simulation.control_rate=50", "simulation.duration=10.0")
         sim.engine = engine_name
         with pytest.raises(SimulationDiverged) as info:
@@ -598,5 +641,4 @@ def test_divergence_in_a_later_chunk_is_reported_at_the_same_step(bridge):
         reports.append(info.value)
     a, b = reports
     assert a.time > 0.5  # not in the first of the ~50 chunks
-    assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
-    _identical(a.result, b.result, ("q", "dq", "theta_hat", "tau"))
+    _agree_until_divergence(a, b)

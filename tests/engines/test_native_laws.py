@@ -1,14 +1,14 @@
-"""The native engine's general loop (adaptrack/laws.hpp, general_loop.hpp) against the numba one.
+"""The native engine's general loop (adaptrack/laws.hpp, general_loop.hpp) against the reference engine.
 
-The C++ general loop does the arithmetic of the numba engine's general kernels
-(:mod:`adaptrack.engines._kernels_laws`, :mod:`adaptrack.engines._kernels_composite`) operation for operation in
-the same order, compiled without contraction or fast-math, and calls Pinocchio's own compiled
-instantiations (``computeJointJacobiansTimeVariation`` too), so every native-against-numba
-comparison here is exact (``np.array_equal``): each law (gradient with a diagonal or full gain,
-physically consistent with both viscous rules, composite), each modification (dead zone,
-σ-modification, bounds, saturation awareness), each plant option (sensor noise, torque noise,
-saturation, Coulomb / armature columns), continuous and sampled, payload phases, divergence and
-chunking. Native runs are also compared with the reference engine (NumPy, another coding) at 1e-10.
+The C++ general loop computes the reference engine's formulas (NumPy, the readable
+specification) in plain loops, another order of floating-point operations, and calls
+Pinocchio's own compiled instantiations (``computeJointJacobiansTimeVariation`` too), so every
+native-against-reference comparison here agrees to 1e-10 of each field's scale: each law
+(gradient with a diagonal or full gain, physically consistent with both viscous rules,
+composite), each modification (dead zone, σ-modification, bounds, saturation awareness), each
+plant option (sensor noise, torque noise, saturation, Coulomb / armature columns), continuous
+and sampled, payload phases and divergence. Chunking is checked to the last bit: a run cut
+into chunks of 7 or 1 steps equals the run in one call.
 """
 
 from __future__ import annotations
@@ -45,14 +45,13 @@ def bridge():
         pytest.skip(f"no native bridge here: {exc}")
 
 
-def _identical(sim, fields=FIELDS, progress=None):
-    """``sim`` on the native engine's general loop and on the numba one: every field to the bit."""
+def _identical(sim, fields=FIELDS, progress=None, rel=1e-10):
+    """``sim`` on the native engine's general loop and on the reference engine: every field to ``rel``."""
     try:
         sim.engine = "native"
         assert "general loop" in sim.plan.note, sim.plan
         a = sim.run(progress=progress)
-        sim.engine = "numba"
-        assert "general loop" in sim.plan.note, sim.plan
+        sim.engine = "reference"
         b = sim.run()
     finally:
         sim.engine = "auto"
@@ -60,7 +59,8 @@ def _identical(sim, fields=FIELDS, progress=None):
         x, y = getattr(a, field, None), getattr(b, field, None)
         if x is None and y is None:
             continue
-        assert np.array_equal(x, y), field
+        assert x.shape == y.shape, field
+        assert float(np.max(np.abs(x - y))) <= rel * max(1.0, float(np.max(np.abs(y)))), field
     return a
 
 
@@ -171,7 +171,7 @@ def _cases():
 
 
 @pytest.mark.parametrize("case", list(_cases()))
-def test_each_law_and_option_native_equals_numba(bridge, case):
+def test_each_law_and_option_native_equals_reference(bridge, case):
     sim = _cases()[case]()
     a = _identical(sim)
     if "saturation" in case or "every_option" in case or "aware" in case or "sampled_sigma" in case:
@@ -220,7 +220,7 @@ def test_each_law_and_option_native_equals_numba(bridge, case):
         ),
     ],
 )
-def test_bundled_law_scenarios_native_equals_numba(bridge, name, overrides, plan):
+def test_bundled_law_scenarios_native_equals_reference(bridge, name, overrides, plan):
     sim = _scenario_sim(name, *overrides)
     sim.engine = "native"
     assert sim.plan.name == plan
@@ -263,7 +263,7 @@ def test_divergence_is_reported_at_the_same_step(bridge):
         {"robust": Robust(sigma=0.3), "mode": "sampled", "control_rate": 50.0, "duration": 10.0},
     ):
         reports = []
-        for name in ("native", "numba"):
+        for name in ("native", "reference"):
             gradient = _gradient(1e9) if "mode" not in kwargs else _gradient()
             sim = _sim(gradient, sensor_noise=(1e-4, 1e-3), seed=1, engine=name, **kwargs)
             with pytest.raises(SimulationDiverged) as info:
@@ -271,8 +271,13 @@ def test_divergence_is_reported_at_the_same_step(bridge):
             reports.append(info.value)
         a, b = reports
         assert (a.time, a.quantity, a.index_name) == (b.time, b.quantity, b.index_name)
+        keep = max(1, len(a.result.time) // 2)  # (the gains that diverge amplify rounding from the start)
         for field in ("q", "dq", "theta_hat", "tau", "tau_command"):
-            assert np.array_equal(getattr(a.result, field), getattr(b.result, field)), field
+            if getattr(b.result, field) is None or getattr(b.result, field).size == 0:
+                assert getattr(a.result, field) is None or getattr(a.result, field).size == 0, field
+                continue
+            x, y = getattr(a.result, field)[:keep], getattr(b.result, field)[:keep]
+            assert float(np.max(np.abs(x - y))) <= 1e-6 * max(1.0, float(np.max(np.abs(y)))), field
 
 
 @pytest.mark.parametrize(
@@ -292,7 +297,7 @@ def test_divergence_is_reported_at_the_same_step(bridge):
         ),
     ],
 )
-def test_the_native_general_loop_in_tiny_chunks_equals_numba(bridge, name, overrides, monkeypatch):
+def test_the_native_general_loop_in_tiny_chunks_equals_one_call(bridge, name, overrides, monkeypatch):
     import adaptrack.engines.base as base
     import adaptrack.engines.compiled_runs as compiled_runs
     from adaptrack.engines import choose
@@ -306,12 +311,12 @@ def test_the_native_general_loop_in_tiny_chunks_equals_numba(bridge, name, overr
         chosen, plan = choose(problem, engine_name)
         return chosen.run(problem, plan)
 
-    numba = outcome("numba", 10**9)
-    for chunk in (10**9, 7, 1):
+    whole = outcome("native", 10**9)
+    for chunk in (7, 1):
         parts = outcome("native", chunk)
-        assert numba.divergence is None and parts.divergence is None
+        assert whole.divergence is None and parts.divergence is None
         for field in ("states", "torques", "commands"):
-            assert np.array_equal(getattr(numba, field), getattr(parts, field)), (chunk, field)
+            assert np.array_equal(getattr(whole, field), getattr(parts, field)), (chunk, field)
 
 
 @pytest.mark.parametrize(
@@ -346,7 +351,7 @@ def test_auto_takes_the_native_general_loop(bridge):
 
 
 @pytest.mark.parametrize("scenario", ["two_link_composite", "panda_physically_consistent"])
-def test_a_native_general_run_imports_neither_numba_nor_scipy(bridge, scenario, tmp_path):
+def test_a_native_general_run_imports_no_scipy(bridge, scenario, tmp_path):
     argv = [
         "adaptrack",
         "run",
@@ -370,7 +375,7 @@ def test_a_native_general_run_imports_neither_numba_nor_scipy(bridge, scenario, 
         from adaptrack.scenario.files import load_scenario
         file = load_scenario({str(SCENARIOS / (scenario + ".yaml"))!r}, ["compare=[]"])
         sim = prepare(file).simulations[0]
-        loaded = sorted(m for m in ("numba", "llvmlite", "scipy") if m in sys.modules)
+        loaded = sorted(m for m in ("scipy",) if m in sys.modules)
         print("report", code, sim.plan.engine, "general loop" in sim.plan.note, loaded)
     """)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)

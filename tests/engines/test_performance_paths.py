@@ -40,8 +40,8 @@ def test_body_regressor_matches_full_regressor(name):
 def test_payload_fast_path_matches_standard_controller():
     prep = _prepared("panda_payload.yaml", "simulation.duration=0.3")
     sim = prep.simulations[0]
-    sim.engine = "numba"
-    assert sim.plan.name == "body"  # compiled, payload-only kernels
+    sim.engine = "native"
+    assert sim.plan.name == "body"  # compiled, payload-only plan
     fast = sim.run()
     sim.engine = "reference"
     numpy_bodies = sim.run()  # NumPy, payload-only kernels
@@ -56,9 +56,8 @@ def test_payload_fast_path_matches_standard_controller():
 def test_scalar_lesson_path_matches_general_loop():
     prep = _prepared("lesson.yaml", "simulation.duration=3.0")
     sim = prep.simulations[0]
-    sim.engine = "numba"  # (auto takes the native engine's C++ closed form once built: tests/engines/test_native.py)
     fast = sim.run()
-    assert sim.last_plan.engine == "numba" and sim.last_plan.name == "scalar"
+    assert sim.last_plan.engine == "native" and sim.last_plan.name == "scalar"
     again = sim.run()
     assert np.array_equal(again.q, fast.q) and np.array_equal(again.tau, fast.tau)  # reproducible
     sim.engine = "reference"

@@ -141,7 +141,7 @@ def test_the_command_line_imports_nothing_heavy_before_it_needs_to_and_uses_one_
 
     code = (
         "import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import adaptrack.cli.main as cli; "
-        "heavy = sorted(m for m in ('numpy', 'pinocchio', 'numba', 'pydantic') if m in sys.modules); "
+        "heavy = sorted(m for m in ('numpy', 'pinocchio', 'pydantic') if m in sys.modules); "
         "cli.main(['scenarios']); print(heavy, os.environ['OPENBLAS_NUM_THREADS'])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)

@@ -64,7 +64,7 @@ def _outcome(sim, engine_name, monkeypatch, chunk):
     return engine.run(problem, plan)
 
 
-@pytest.mark.parametrize("engine_name", ["reference", "numba", "native"])
+@pytest.mark.parametrize("engine_name", ["reference", "native"])
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_run_in_tiny_chunks_equals_the_run_in_one_chunk_bit_for_bit(case, engine_name, monkeypatch):
     _engine_usable(engine_name)

@@ -30,7 +30,7 @@ from adaptrack.sim.jobs import Cancelled, RunJobs, default_threads
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 
-CASES = {  # two or three controllers each, on the native / numba and the reference engines
+CASES = {  # two or three controllers each, on the native and the reference engines
     "panda_payload": ["simulation.duration=2.0"],
     "two_link": ["simulation.duration=3.0"],
     "ur5_realistic": ["simulation.duration=2.0"],  # seeded sensor and torque noise, saturation, sampled
@@ -212,7 +212,7 @@ def test_loops_that_hold_the_gil_run_one_at_a_time():
     """two_link's baselines run on the reference engine (Python per step): never side by side."""
     prepared = _prepared("two_link")
     engines = {sim.controller.name: sim.plan.engine for sim in prepared.simulations}
-    held = [name for name, engine in engines.items() if engine in ("reference", "numba")]
+    held = [name for name, engine in engines.items() if engine == "reference"]
     assert len(held) >= 2, engines
     spans: dict[str, list[float]] = {}
 

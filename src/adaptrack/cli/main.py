@@ -282,17 +282,6 @@ def _engines(args) -> int:
     return EXIT_OK
 
 
-def _native_hint(prepared) -> None:
-    """After a run that the numba engine served in a loop the native engine also has: the build hint."""
-    plans = [sim.last_plan for sim in prepared.simulations if sim.last_plan is not None]
-    if any(plan.engine == "numba" and plan.name != "scalar" for plan in plans):
-        from adaptrack.engines.native import hint
-
-        line = hint()
-        if line:
-            print(line, file=sys.stderr)
-
-
 def _run_option_warnings(args, prepared) -> list[str]:
     from adaptrack.cli.options import check_run_options
 
@@ -446,7 +435,6 @@ def _run(args) -> int:
     _print_summary(outcome)
     if not args.quiet:
         print(f"wrote {len(written)} files to {prepared.out_dir}")
-        _native_hint(prepared)
     if outcome.diverged:
         for exc in outcome.diverged.values():
             print(f"adaptrack: error: {exc} (run incomplete; partial results kept)", file=sys.stderr)

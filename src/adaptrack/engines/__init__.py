@@ -6,11 +6,12 @@ laws declare what they are, :attr:`~adaptrack.control.Controller.declaration`) a
 the runs (:class:`~adaptrack.sim.simulation.Simulation` builds a :class:`Problem`, picks an engine
 with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 
-* ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller;
-* ``numba``: Numba kernels between Pinocchio's Python calls, and the 1-DOF closed form; a
-  general loop for the composite, physically consistent and robust laws and the realistic plant;
-* ``native``: the step loop in C++ calling Pinocchio's C++ through the bridge (built on request):
-  the plain loops and the general one, everything ``numba`` runs, to the bit.
+* ``reference``: the NumPy loops (continuous RK4, sampled ZOH); every controller, the readable
+  specification every compiled loop is tested against;
+* ``native`` (the default where it applies): the step loop in C++ calling Pinocchio's C++
+  through the bridge (built on first use): the plain loops, the 1-DOF closed form, and a general
+  loop for the composite, physically consistent and robust laws and the realistic plant;
+* ``mujoco``: MuJoCo integrates the plant, the controller sampled through its step API.
 """
 
 from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem

@@ -1,8 +1,7 @@
 // adaptrack's native engine: the whole Slotine-Li step loop in C++, calling Pinocchio's C++.
 //
-// Compiled on request (`adaptrack native --build`, adaptrack.engines.native) against the installed
-// Pinocchio's headers and libraries, loaded by ctypes (no Numba, no LLVM at run time). Three
-// groups of C functions:
+// Compiled on first use (or `adaptrack native --build`; adaptrack.engines.native) against the
+// installed Pinocchio's headers and libraries, loaded by ctypes. Three groups of C functions:
 //
 // * the Pinocchio calls of one step (ABA, RNEA, the joint-torque and body regressors, the joint
 //   Jacobian) on a Model and Data given by address (adaptrack_model_address / _data_address),
@@ -11,21 +10,21 @@
 //   pinocchio_calls.hpp) and linked from the explicit template instantiations of
 //   libpinocchio_default (the ones the Python bindings use), so the results equal the Python
 //   calls' to the last bit and the build costs seconds, not a minute (tests/test_native.py);
-// * the loops of the numba engine in C++: the continuous RK4 loop (adaptrack_rk4_loop), the
+// * the step loops: the continuous RK4 loop (adaptrack_rk4_loop), the
 //   sampled ZOH loop (adaptrack_sampled_loop), the 1-DOF closed form (adaptrack_scalar_loop).
 //   They read and write the workspace of adaptrack.engines.compiled (one double array; header slots and
 //   field offsets of adaptrack.engines.compiled_layout, checked at load through adaptrack_layout); the
 //   controller's part of a stage or sample is adaptrack/controller.hpp, the same source as the
 //   exported controller library's step (adaptrack.deploy), on a typed view of the workspace
-//   (Slots); the arithmetic is that of adaptrack.engines._kernels operation for operation, in the same
-//   order, compiled with -ffp-contract=off and no fast-math, so that the runs equal the numba
-//   engine's to the last bit (tests/test_native.py);
-// * the general loop of the numba engine in C++ (adaptrack_general_loop; adaptrack/laws.hpp and
+//   (Slots); the arithmetic is the NumPy reference's (adaptrack.engines.reference) in plain loops,
+//   compiled with -ffp-contract=off and no fast-math, so that a run is the same to the last bit
+//   on every build and equals the reference engine's to rounding (tests/engines/test_native.py);
+// * the general loop (adaptrack_general_loop; adaptrack/laws.hpp and
 //   adaptrack/general_loop.hpp): the gradient, physically consistent and composite laws, the
 //   robust modifications, saturation awareness and the realistic plant, continuous and sampled,
 //   on the workspace and the law workspace of adaptrack.engines.compiled_laws (layout checked at load
-//   through adaptrack_law_layout); adaptrack.engines._kernels_laws / _kernels_composite operation for
-//   operation, equal to the numba engine's runs to the last bit (tests/test_native_laws.py);
+//   through adaptrack_law_layout); equal to the reference engine's runs to rounding
+//   (tests/engines/test_native_laws.py);
 // * adaptrack_floor_loop: the Pinocchio calls of a step alone, for benchmarks/bench.py's floor.
 // * adaptrack_frame_positions: one frame's world position at each row of q (forward kinematics),
 //   for the Cartesian figure (adaptrack.outputs.plots), the same calls as Python's, without Python per row.
@@ -384,7 +383,7 @@ i64 adaptrack_law_layout(i64 *out) {
 // workspace `lw` of adaptrack.engines.compiled_laws.GeneralLoop. `momentum`: the composite law's
 // [model, data] (its own Data), else null. Logs: states (rows x cols), the applied torques and
 // the commanded ones (rows x nv). Returns -1, or k - 1 for the first step k whose closing was not
-// finite or left the bound (as adaptrack.engines._kernels_laws.general_step / general_sampled_step).
+// finite or left the bound.
 i64 adaptrack_general_loop(double *ws, double *lw, const double *table, i64 table_cols, double *states, i64 rows,
                            i64 cols, double *torques, double *commands, const double *noise_q,
                            const double *noise_dq, const double *noise_tau, const void *const *robot,
@@ -432,7 +431,7 @@ void adaptrack_joint_jacobian(const void *model, void *data, const double *q, i6
 // closes the last step). Per stage: the plan's calls on `robot` ([model, data]), the terms, ABA
 // on the plant of the phase (`plants`, phases x [model, data], entered at the steps
 // `switches`). `ddq` (nv): the last ABA result, kept across calls. Returns -1, or k - 1 for the
-// first step k whose closing was not finite (as adaptrack.engines._kernels.rk4_step).
+// first step k whose closing was not finite.
 i64 adaptrack_rk4_loop(double *ws, const double *table, i64 table_cols, double *states, i64 rows, i64 cols,
                        double *torques, const void *const *robot, const void *const *plants, const i64 *switches,
                        i64 phases, i64 joint, double *ddq, i64 start, i64 stop) {
@@ -469,7 +468,7 @@ i64 adaptrack_rk4_loop(double *ws, const double *table, i64 table_cols, double *
 // Sampled control (ZOH, Euler adaptation), plant on RK4: steps start .. stop - 1 as
 // adaptrack_rk4_loop; control every `control_steps` steps on the measured state; `noise_q`,
 // `noise_dq`, `noise_tau` (samples x nv) or null. Returns -1, or k - 1 for the first step k whose
-// closing left the bound (as adaptrack.engines._kernels.sampled_step).
+// closing left the bound.
 i64 adaptrack_sampled_loop(double *ws, const double *table, i64 table_cols, double *states, i64 rows, i64 cols,
                            double *torques, double *commands, const double *noise_q, const double *noise_dq,
                            const double *noise_tau, const void *const *robot, const void *const *plants,
@@ -512,8 +511,7 @@ i64 adaptrack_sampled_loop(double *ws, const double *table, i64 table_cols, doub
   return -1;
 }
 
-// The 1-DOF closed form (adaptrack.engines.scalar; adaptrack.engines._kernels.scalar_rk4 operation for
-// operation): steps start .. stop - 1; returns the first non-finite step, or -1. `rows` (5 x p)
+// The 1-DOF closed form (adaptrack.engines.scalar): steps start .. stop - 1; returns the first non-finite step, or -1. `rows` (5 x p)
 // and `known` (5): the regressor row and the known torque as ddq_r A + cos q U + sin q W + dq B
 // + C0; `plants` (phases x 5): 1/M, b, g_c, g_s, g_0; `gains`: [lambda, k_D, -gamma_1..p, dt];
 // `desired` (6 x n): q_d, dq_d, ddq_d at the grid points, then at the midpoints; `x` (2 + p)

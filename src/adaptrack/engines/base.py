@@ -222,8 +222,12 @@ class Engine(ABC):
     order: int = 100
 
     def unavailable(self) -> str | None:
-        """Why this engine cannot run on this machine, or ``None`` when it can (cheap, cached)."""
+        """Why this engine cannot run on this machine, or ``None`` when it can (cached; may load or build it)."""
         return None
+
+    def listed_reason(self) -> str | None:
+        """:meth:`unavailable` for listings (``adaptrack engines``): never loads or builds anything."""
+        return self.unavailable()
 
     @abstractmethod
     def plan(self, problem: Problem) -> Plan | str:

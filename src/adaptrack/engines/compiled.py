@@ -1,12 +1,12 @@
-r"""Compiled glue of the gradient-law Slotine–Li loop (Numba), around Pinocchio's kernels.
+r"""The compiled workspace of the gradient-law Slotine–Li loop, and the drivers of the native loops.
 
 The hot path of an adaptive run is, per RK4 stage: the tracking errors and the polarized
 velocities, two Pinocchio regressor (or RNEA) passes, the torque
 :math:`\tau = Y\hat\theta - K_D s`, the rate :math:`\dot{\hat\phi} = -\Gamma (YP)^T s`, the
 plant's effort and ABA, and the RK4 bookkeeping. Written with NumPy that is some 25 small array
-operations per stage at ~0.4 µs each, more than the Pinocchio work itself on a 7-DOF arm. Here
-everything between two Pinocchio calls is one compiled function, so a stage costs its Pinocchio
-calls plus two short dispatches.
+operations per stage at ~0.4 µs each, more than the Pinocchio work itself on a 7-DOF arm. The
+native engine runs the whole loop in C++ (``_native.cpp``, ``adaptrack/controller.hpp``), calling
+Pinocchio's C++ directly; this module builds what that loop reads and drives it chunk by chunk.
 
 The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` in the loops of
 :mod:`adaptrack.engines.reference`): the same formulas, the same polarization
@@ -14,21 +14,21 @@ The arithmetic is the NumPy reference's (:meth:`SlotineLi.evaluate_into` in the 
 to rounding (tests compare the two at 1e-12). Matrix–vector products are plain loops, so the
 results do not depend on the BLAS build either.
 
-Everything the kernels touch lives in one float64 array, the *workspace*, whose first slots
-hold its sizes, flags and offsets (:class:`Layout`): a compiled call costs ~0.13 µs per array
-argument, so each kernel takes the workspace plus the arrays that Pinocchio has just returned.
+Everything the loop touches lives in one float64 array, the *workspace*, whose first slots
+hold its sizes, flags and offsets (:class:`Layout`, checked against the C++ side's when the
+bridge loads); the C++ side reads it through a typed view (``Slots`` in
+``adaptrack/controller.hpp``).
 
 Applies to :class:`~adaptrack.control.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
 parameterization (column selection or general basis; Coulomb / armature columns), in three
-loops (run by :mod:`adaptrack.engines.numba_` and :mod:`adaptrack.engines.native_`): the ideal
-continuous RK4 loop, the sampled
+loops (run by :mod:`adaptrack.engines.native_`): the ideal continuous RK4 loop, the sampled
 loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-DOF closed form
-(:func:`kernels` ``["scalar_rk4"]``, no Pinocchio call per step). The same workspace and plans
-also serve the general loop of :mod:`adaptrack.engines.compiled_laws` on both engines (the
+(:mod:`adaptrack.engines.scalar`, no Pinocchio call per step). The same workspace and plans
+also serve the general loop of :mod:`adaptrack.engines.compiled_laws` (the
 composite and physically consistent laws, the robust modifications, saturation awareness, the
 continuous realistic plant; the law's internal states ride after the estimates,
-``Layout(..., n_internal)``). Two Pinocchio plans:
+``Layout(..., n_internal)``). The Pinocchio plans:
 
 * ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
@@ -36,24 +36,13 @@ continuous realistic plant; the law's internal states ride after the estimates,
 * ``regressor``: 2 ``computeJointTorqueRegressor`` (everything else);
 * ``known``: :class:`~adaptrack.control.FixedModel` (nothing adapted): 2 ``rnea`` on
   its fixed model, in the continuous loop.
-
-Given the native bridge (:mod:`adaptrack.engines.native`), :meth:`CompiledGradient.run_rk4` and
-:meth:`CompiledGradient.run_sampled` run the same workspace through the bridge's C++ loops
-instead (``_native.cpp``: the kernels of :mod:`adaptrack.engines._kernels` written out in C++ operation
-for operation, calling Pinocchio's C++ directly): no Python per step and no Numba in the
-process, results identical to the last bit. The workspace and its layout are shared by both;
-the Numba kernels are imported only when a Python loop runs. Which loop runs is the engines'
-choice (:mod:`adaptrack.engines`: ``numba`` the Python loop, ``native`` the bridge); a
-controller never knows.
 """
 
 from __future__ import annotations
 
 import weakref
-from functools import partial
 
 import numpy as np
-import pinocchio as pin
 
 from adaptrack.engines.compiled_layout import (
     H_ARMATURE,
@@ -79,7 +68,6 @@ from adaptrack.engines.compiled_layout import (
     O_KNOWN,
     O_LAM,
     O_LIM,
-    O_MQ,
     O_SEL,
     O_TAU,
     O_V1,
@@ -93,25 +81,7 @@ from adaptrack.engines.compiled_layout import (
     Layout,
 )
 
-__all__ = ["CompiledGradient", "Layout", "chunk_plan", "kernels", "refusal", "workspace_for"]
-
-
-# -- kernels ----------------------------------------------------------------------------------------
-# Numba is imported, and the kernels compiled or loaded from its on-disk cache (``cache=True``:
-# next to this file, in __pycache__), on the first call of ``kernels()``; runs that never reach
-# this path (the other laws, the fixed controllers) do not pay for it.
-
-_KERNELS = None
-
-
-def kernels() -> dict:
-    """The compiled kernels by name (compiled, or loaded from Numba's on-disk cache, on first call)."""
-    global _KERNELS
-    if _KERNELS is None:
-        from adaptrack.engines._kernels import KERNELS
-
-        _KERNELS = KERNELS
-    return _KERNELS
+__all__ = ["CompiledGradient", "Layout", "chunk_plan", "refusal", "workspace_for"]
 
 
 def refusal(controller) -> str | None:
@@ -171,68 +141,6 @@ def chunk_plan(steps: int, size: int, control_steps: int = 1):
         base += size
 
 
-def sampled_python_loop(
-    step,
-    control,
-    plant_pre,
-    plant_args,
-    desired,
-    states,
-    torques,
-    commands,
-    noise_q,
-    noise_dq,
-    phases,
-    control_steps,
-    progress,
-    chunk,
-) -> int:
-    """The sampled loop driven from Python (``numba`` engine), shared by both workspaces' ``run_sampled``.
-
-    ``step(table, ddq, states, torques, commands, noise_q, noise_dq, k, sample)`` (closes step
-    k - 1, logs, opens step k; ``False`` out of bound), ``control(i)`` (control sample i) and
-    ``plant_pre(ddq, stage)`` are the kernels bound to their workspace(s); ``plant_args`` is
-    ``(q, dq, effort)``, what ABA reads; the rest as for :meth:`CompiledGradient.run_sampled`
-    (noise with 0 rows: none). Returns ``-1``, or the step k whose update left the bound.
-    """
-    q, dq, effort = plant_args
-    aba = pin.aba
-    n = states.shape[0]
-    report_every = max(1, n // 200)
-    switches = [first for first, _, _ in phases[1:]] + [n]
-    phase, next_switch = 0, switches[0]
-    _, plant_model, plant_data = phases[0]
-    ddq = effort
-    table = None
-    for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
-        table = desired(base, base + stop)
-        st, tq, cm = states[base:], torques[base:], commands[base:]
-        nq, ndq = noise_q[base // control_steps :], noise_dq[base // control_steps :]
-        for kl in range(start, stop):
-            k = base + kl
-            if k == next_switch:
-                phase += 1
-                _, plant_model, plant_data = phases[phase]
-                next_switch = switches[phase]
-            sample = k % control_steps == 0
-            if not step(table, ddq, st, tq, cm, nq, ndq, kl, sample):
-                return k - 1
-            if sample:
-                control(k // control_steps)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ddq, 1)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ddq, 2)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            plant_pre(ddq, 3)
-            ddq = aba(plant_model, plant_data, q, dq, effort)
-            if progress is not None and k % report_every == 0:
-                progress(k, n - 1)
-    if not step(table, ddq, states, torques, commands, noise_q, noise_dq, n - 1, (n - 1) % control_steps == 0):
-        return n - 2
-    return -1
-
-
 def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
     """A zeroed workspace with its header (the given slots; the others 0), offsets and gains."""
     ws = np.zeros(layout.size)
@@ -249,7 +157,7 @@ class CompiledGradient:
     """The compiled evaluation of one :class:`~adaptrack.control.SlotineLi` (gradient law).
 
     Owns the workspace and the Pinocchio call plan; :meth:`bind_plant` and the RK4 entries
-    (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``numba`` and ``native`` engines.
+    (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``native`` engine.
     """
 
     joint: int | None  # the body plan's one joint, else None
@@ -266,11 +174,6 @@ class CompiledGradient:
         self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
         self.x = view(O_X)
         self._shape = (1,) if nv == 1 else None
-
-    @property
-    def _k(self) -> dict:
-        """The Numba kernels (imported on first use: the native loops need none of them)."""
-        return kernels()
 
     def _init_known(self, controller) -> None:
         """Computed torque: no adapted parameter; the fixed model's damping as the known term."""
@@ -354,10 +257,12 @@ class CompiledGradient:
             layout.view(ws, O_FCPL)[:] = 0.0
             ws[H_PLANT_EPS] = 0.0
 
-    def run_rk4(self, x0, desired, states, torques, phases, progress=None, bridge=None, chunk=4096) -> int:
+    def run_rk4(self, bridge, x0, desired, states, torques, phases, progress=None, chunk=4096) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
 
         Args:
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`), whose
+                C++ loop runs each chunk.
             x0: Initial state [q, dq, phi_hat].
             desired: ``desired(base, stop)``: the desired motion from grid point ``base`` to
                 ``stop`` (inclusive), shape (2 (stop - base) + 1, 3 nv): grid point base + i
@@ -367,103 +272,17 @@ class CompiledGradient:
             states, torques: Logs, shapes (n, 2 nv + p) and (n, nv); row 0 of ``states`` is set.
             phases: ``[(first step, plant model, plant data), ...]``, sorted, from step 0.
             progress: ``progress(k, total)`` now and then.
-            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): the same
-                kernels in one compiled loop per chunk; ``None``: the Python loop below.
             chunk: Steps per chunk of desired motion.
 
         Returns:
             ``-1`` when every step stayed finite, else the step k whose update was not finite.
         """
         self.x[:] = x0
-        if bridge is not None:
-            return self._run_native(bridge, "rk4", desired, states, torques, phases, progress, chunk=chunk)
-        kernels_ = self._k
-        pre, step = kernels_["rk4_pre"], kernels_["rk4_step"]
-        ws = self.ws
-        q, dq, v1, v2, a, effort = self.stage_q, self.stage_dq, self.v1, self.v2, self.ddq_r, self.effort
-        model, data, j = self.model, self.data, self.joint
-        aba = pin.aba
-        n = states.shape[0]
-        report_every = max(1, n // 200)
-        switches = [first for first, _, _ in phases[1:]] + [n]
-        phase, next_switch = 0, switches[0]
-        _, plant_model, plant_data = phases[0]
-        ddq = effort  # not read when opening step 0
-        table = None
-        # The plans' loops, written out: a stage is its Pinocchio calls and two dispatches; the
-        # kernels index the chunk's views locally (kl), phases and progress go by the step k.
-        if j is None:  # two calls per stage: polarized regressors, or the fixed model's RNEAs
-            if self.plan == PLAN_KNOWN:
-                post, call = kernels_["rk4_post_known"], pin.rnea
-            else:
-                post, call = kernels_["rk4_post_regressor"], pin.computeJointTorqueRegressor
-                if self._shape is not None:  # 1 DOF: the binding returns the 1 x k matrix as 1-D
-                    reg_1d = call
-                    call = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-            for base, start, stop in chunk_plan(n - 1, chunk):
-                table = desired(base, base + stop)
-                st, tq = states[base:], torques[base:]
-                for kl in range(start, stop):
-                    k = base + kl
-                    if k == next_switch:
-                        phase += 1
-                        _, plant_model, plant_data = phases[phase]
-                        next_switch = switches[phase]
-                    if not step(ws, table, ddq, st, tq, kl):
-                        return k - 1
-                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 0)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 1)
-                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 1)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 2)
-                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 2)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 3)
-                    post(ws, call(model, data, q, v1, a), call(model, data, q, v2, a), 3)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    if progress is not None and k % report_every == 0:
-                        progress(k, n - 1)
-        else:
-            post = kernels_["rk4_post_body"]
-            rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
-            if self._shape is not None:
-                jac_1d = jac
-                jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
-            for base, start, stop in chunk_plan(n - 1, chunk):
-                table = desired(base, base + stop)
-                st, tq = states[base:], torques[base:]
-                for kl in range(start, stop):
-                    k = base + kl
-                    if k == next_switch:
-                        phase += 1
-                        _, plant_model, plant_data = phases[phase]
-                        next_switch = switches[phase]
-                    if not step(ws, table, ddq, st, tq, kl):
-                        return k - 1
-                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 0)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 1)
-                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 1)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 2)
-                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 2)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    pre(ws, table, ddq, kl, 3)
-                    t1, a1 = rnea(model, data, q, v1, a), jbr(model, data, j)
-                    post(ws, t1, a1, rnea(model, data, q, v2, a), jbr(model, data, j), jac(model, data, q, j), 3)
-                    ddq = aba(plant_model, plant_data, q, dq, effort)
-                    if progress is not None and k % report_every == 0:
-                        progress(k, n - 1)
-        if not step(ws, table, ddq, states, torques, n - 1):  # closes the last step (reads no desired row)
-            return n - 2
-        return -1
+        return self._run_native(bridge, "rk4", desired, states, torques, phases, progress, chunk=chunk)
 
     def run_sampled(
         self,
+        bridge,
         x0,
         desired,
         states,
@@ -473,18 +292,16 @@ class CompiledGradient:
         control_steps,
         noise,
         progress=None,
-        bridge=None,
         chunk=4096,
     ) -> int:
         """The sampled loop: control every ``control_steps`` steps (ZOH, Euler adaptation), plant RK4.
 
         Args:
-            x0, desired, states, torques, phases, progress, chunk: As for :meth:`run_rk4` (the
+            bridge, x0, desired, states, torques, phases, progress, chunk: As for :meth:`run_rk4` (the
                 midpoint rows of the desired motion are not read).
             commands: Log of the commanded torque, shape (n, nv).
             control_steps: Steps dt per control period.
             noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
-            bridge: As for :meth:`run_rk4`.
 
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
@@ -494,62 +311,18 @@ class CompiledGradient:
         empty = np.zeros((0, self.nv))
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         self.x[:] = x0
-        if bridge is not None:
-            return self._run_native(
-                bridge,
-                "sampled",
-                desired,
-                states,
-                torques,
-                phases,
-                progress,
-                (commands, noise_q, noise_dq, noise_tau),
-                control_steps,
-                chunk,
-            )
-        kernels_ = self._k
-        step, plant_pre = kernels_["sampled_step"], kernels_["plant_pre"]
-        ws = self.ws
-        mq = self.layout.view(ws, O_MQ)
-        v1, v2, a = self.v1, self.v2, self.ddq_r
-        model, data, j = self.model, self.data, self.joint
-        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
-        if self._shape is not None:
-            reg_1d, jac_1d = reg, jac
-            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
-        if j is None:
-            close = kernels_["sampled_regressor"]
-
-            def control(i):
-                close(ws, reg(model, data, mq, v1, a), reg(model, data, mq, v2, a), noise_tau, i)
-        else:
-            close, rnea, jbr = kernels_["sampled_body"], pin.rnea, pin.jointBodyRegressor
-
-            def control(i):
-                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
-                t2 = rnea(model, data, mq, v2, a)
-                close(ws, t1, a1, t2, jbr(model, data, j), jac(model, data, mq, j), noise_tau, i)
-
-        plant = (self.stage_q, self.stage_dq, self.effort)
-        return sampled_python_loop(
-            partial(step, ws),
-            control,
-            partial(plant_pre, ws),
-            plant,
+        return self._run_native(
+            bridge,
+            "sampled",
             desired,
             states,
             torques,
-            commands,
-            noise_q,
-            noise_dq,
             phases,
-            control_steps,
             progress,
+            (commands, noise_q, noise_dq, noise_tau),
+            control_steps,
             chunk,
         )
-
-    # -- the same loops with no Python inside (adaptrack.engines.native) --------------------------------------
 
     def _run_native(
         self, bridge, kind, desired, states, torques, phases, progress, sampled=(), control_steps=1, chunk=4096

@@ -1,9 +1,9 @@
-r"""The general loop of the compiled engines: modified laws and the realistic plant.
+r"""The general loop of the native engine: modified laws and the realistic plant.
 
 The plain compiled loop (:class:`~adaptrack.engines.compiled.CompiledGradient.run_rk4`) is the lesson's:
 the gradient law, the controller reading the true state, the plant receiving the commanded
 torque. This loop adds, with the same workspace and Pinocchio plans (``columns``, ``basis``,
-``body``) and the kernels of :mod:`adaptrack.engines._kernels_laws`:
+``body``) and a second workspace, the law's (:class:`~adaptrack.engines.compiled_layout.LawLayout`):
 
 * the continuous **realistic plant**: sensor noise on :math:`q`, :math:`\dot q` (the
   controller's regressor evaluated at the measurement) and torque noise and saturation
@@ -14,8 +14,7 @@ torque. This loop adds, with the same workspace and Pinocchio plans (``columns``
   (:func:`~adaptrack.model.physical.logdet_hessian_solve`: :math:`S \mapsto JSJ`, two 4×4 products);
 * the **composite** law (:class:`~adaptrack.control.laws.Composite`): per stage one
   ``computeJointJacobiansTimeVariation`` at the measurement, whose joint Jacobians, their time
-  variation and the bodies' placements :mod:`adaptrack.engines._kernels_composite` turns into the
-  generalized-momentum regressors; it also holds the filters, the
+  variation and the bodies' placements give the generalized-momentum regressors; it also holds the filters, the
   prediction error and the Riccati equation of P(t) (the law's internal states ride in the
   RK4 state after the estimates);
 * the **robust modifications** (:class:`~adaptrack.control.laws.Robust`) except the physical-floor
@@ -30,22 +29,19 @@ What it reads is the controller's declaration (the law's ``gain`` / ``constants`
 modifications' ``settings``), never the law's code. The arithmetic is the reference's in plain
 loops; results agree with the reference engine to rounding (``tests/engines/test_compiled_laws.py``).
 
-Given the native bridge (``bridge=``, :mod:`adaptrack.engines.native`), :meth:`GeneralLoop.run_rk4` and
-:meth:`GeneralLoop.run_sampled` run the same two workspaces through the bridge's C++ loop instead
-(``adaptrack/laws.hpp``, ``adaptrack/general_loop.hpp``: these kernels operation for operation,
-``computeJointJacobiansTimeVariation`` called in C++): no Python per step, no Numba imported,
-results identical to the last bit (``tests/engines/test_native_laws.py``).
+This module builds the two workspaces; :meth:`GeneralLoop.run_rk4` and
+:meth:`GeneralLoop.run_sampled` run them through the bridge's C++ loop (:mod:`adaptrack.engines.native`;
+``adaptrack/laws.hpp``, ``adaptrack/general_loop.hpp``, ``computeJointJacobiansTimeVariation``
+called in C++), chunk by chunk: no Python per step (``tests/engines/test_native_laws.py``).
 """
 
 from __future__ import annotations
 
 import weakref
-from functools import partial
 
 import numpy as np
-import pinocchio as pin
 
-from adaptrack.engines.compiled import chunk_plan, sampled_python_loop
+from adaptrack.engines.compiled import chunk_plan
 from adaptrack.engines.compiled_layout import (
     H_BOUND,
     H_SATURATION,
@@ -69,8 +65,6 @@ from adaptrack.engines.compiled_layout import (
     LAW_PHYSICAL,
     O_KNOWN,
     O_LIM,
-    O_MDQ,
-    O_MQ,
     PLAN_KNOWN,
     Q_BAUG,
     Q_BGAM,
@@ -202,13 +196,6 @@ class GeneralLoop:
             layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
         self.lw, self.layout, self.workspace = lw, layout, workspace
 
-    @property
-    def _k(self) -> dict:
-        """The Numba kernels (imported on first use: the native loop needs none of them)."""
-        from adaptrack.engines._kernels_laws import KERNELS
-
-        return KERNELS
-
     def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
         """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
         ws, wl = self.workspace.ws, self.workspace.layout
@@ -217,18 +204,15 @@ class GeneralLoop:
             wl.view(ws, O_LIM)[:] = limits
         ws[H_BOUND] = np.inf if bound is None else bound
 
-    def run_rk4(
-        self, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096, bridge=None
-    ) -> int:
+    def run_rk4(self, bridge, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``, ``commands``.
 
         Args:
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`), whose C++
+                loop (adaptrack/general_loop.hpp) runs each chunk.
             x0, desired, phases, progress, chunk: As for
                 :meth:`~adaptrack.engines.compiled.CompiledGradient.run_rk4` (the desired motion asked
                 for chunk by chunk, :func:`~adaptrack.engines.compiled.chunk_plan`).
-            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): the same loop
-                in C++ (adaptrack/general_loop.hpp), results identical to the last bit; ``None``:
-                the Python loop of the Numba kernels.
             states, torques, commands: Logs, shapes (n, 2 nv + p), (n, nv) (applied), (n, nv)
                 (commanded); row 0 of ``states`` is set.
             noise: ``(q [rad], dq [rad/s], torque factor)`` per step, each (n, nv) or ``None``.
@@ -238,85 +222,17 @@ class GeneralLoop:
             update (or commanded torque) left it.
         """
         w = self.workspace
-        ws, lw, nv = w.ws, self.lw, w.nv
+        nv = w.nv
         empty = np.zeros((0, nv))
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
-        if bridge is not None:
-            return self._run_native(
-                bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau), 0, progress, chunk
-            )
-        kernels_ = self._k
-        pre, step = kernels_["general_pre"], kernels_["general_step"]
-        q, dq, v1, v2, a, effort = w.stage_q, w.stage_dq, w.v1, w.v2, w.ddq_r, w.effort
-        mq = w.layout.view(ws, O_MQ)  # the controller's Pinocchio calls take the measurement
-        model, data, j = w.model, w.data, w.joint
-        aba = pin.aba
-        n = states.shape[0]
-        report_every = max(1, n // 200)
-        switches = [first for first, _, _ in phases[1:]] + [n]
-        phase, next_switch = 0, switches[0]
-        _, plant_model, plant_data = phases[0]
-        ddq = effort  # not read when opening step 0
-        mdq = w.layout.view(ws, O_MDQ)
-        momentum = self._momentum_stage(mq, mdq)
-        if j is None:
-            post, reg = kernels_["general_post_regressor"], pin.computeJointTorqueRegressor
-            if nv == 1:  # the binding returns the 1 x k matrix as 1-D
-                reg_1d = reg
-                reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-
-            def stage(nt, k, i):
-                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
-                if momentum is not None:
-                    momentum()
-                post(ws, lw, y1, y2, nt, k, i)
-        else:
-            post = kernels_["general_post_body"]
-            rnea, jbr, jac = pin.rnea, pin.jointBodyRegressor, pin.computeJointJacobian
-            if nv == 1:
-                jac_1d = jac
-                jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
-
-            def stage(nt, k, i):
-                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
-                t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
-                jm = jac(model, data, mq, j)
-                if momentum is not None:
-                    momentum()
-                post(ws, lw, t1, a1, t2, a2, jm, nt, k, i)
-
-        table = None
-        for base, start, stop in chunk_plan(n - 1, chunk):  # the drivers' chunk contract (engines.compiled_runs)
-            table = desired(base, base + stop)
-            st, tq, cm, nq, ndq, nt = (a[base:] for a in (states, torques, commands, noise_q, noise_dq, noise_tau))
-            for kl in range(start, stop):
-                k = base + kl
-                if k == next_switch:
-                    phase += 1
-                    _, plant_model, plant_data = phases[phase]
-                    next_switch = switches[phase]
-                if not step(ws, lw, table, ddq, st, tq, cm, nq, ndq, kl):
-                    return k - 1
-                stage(nt, kl, 0)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, lw, table, ddq, nq, ndq, kl, 1)
-                stage(nt, kl, 1)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, lw, table, ddq, nq, ndq, kl, 2)
-                stage(nt, kl, 2)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                pre(ws, lw, table, ddq, nq, ndq, kl, 3)
-                stage(nt, kl, 3)
-                ddq = aba(plant_model, plant_data, q, dq, effort)
-                if progress is not None and k % report_every == 0:
-                    progress(k, n - 1)
-        if not step(ws, lw, table, ddq, states, torques, commands, noise_q, noise_dq, n - 1):
-            return n - 2
-        return -1
+        return self._run_native(
+            bridge, desired, states, torques, commands, phases, (noise_q, noise_dq, noise_tau), 0, progress, chunk
+        )
 
     def run_sampled(
         self,
+        bridge,
         x0,
         desired,
         states,
@@ -327,7 +243,6 @@ class GeneralLoop:
         noise,
         progress=None,
         chunk=4096,
-        bridge=None,
     ) -> int:
         """The sampled loop: the law every ``control_steps`` steps (ZOH torque, Euler over the period), plant RK4.
 
@@ -336,75 +251,26 @@ class GeneralLoop:
         :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
 
         Args:
-            x0, desired, states, torques, commands, phases, control_steps, progress, chunk: As for
-                :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
+            bridge, x0, desired, states, torques, commands, phases, control_steps, progress, chunk: As
+                for :meth:`~adaptrack.engines.compiled.CompiledGradient.run_sampled`.
             noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
-            bridge: As for :meth:`run_rk4`.
 
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
         """
         w = self.workspace
-        ws, lw, nv = w.ws, self.lw, w.nv
+        nv = w.nv
         empty = np.zeros((0, nv))
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
         w.x[:] = x0
-        if bridge is not None:
-            return self._run_native(
-                bridge,
-                desired,
-                states,
-                torques,
-                commands,
-                phases,
-                (noise_q, noise_dq, noise_tau),
-                control_steps,
-                progress,
-                chunk,
-            )
-        kernels_ = self._k
-        step, plant_pre = kernels_["general_sampled_step"], kernels_["plant_pre"]
-        q, dq, effort = w.stage_q, w.stage_dq, w.effort
-        mq, mdq = w.layout.view(ws, O_MQ), w.layout.view(ws, O_MDQ)
-        v1, v2, a = w.v1, w.v2, w.ddq_r
-        model, data, j = w.model, w.data, w.joint
-        momentum = self._momentum_stage(mq, mdq)
-        reg, jac = pin.computeJointTorqueRegressor, pin.computeJointJacobian
-        if nv == 1:  # the bindings return 1 x k and 6 x 1 matrices as 1-D arrays
-            reg_1d, jac_1d = reg, jac
-            reg = lambda *args: reg_1d(*args).reshape(1, -1)  # noqa: E731
-            jac = lambda *args: jac_1d(*args).reshape(6, 1)  # noqa: E731
-        if j is None:
-            close = kernels_["general_sampled_regressor"]
-
-            def control(i):
-                y1, y2 = reg(model, data, mq, v1, a), reg(model, data, mq, v2, a)
-                if momentum is not None:
-                    momentum()
-                close(ws, lw, y1, y2, noise_tau, i)
-        else:
-            close, rnea, jbr = kernels_["general_sampled_body"], pin.rnea, pin.jointBodyRegressor
-
-            def control(i):
-                t1, a1 = rnea(model, data, mq, v1, a), jbr(model, data, j)
-                t2, a2 = rnea(model, data, mq, v2, a), jbr(model, data, j)
-                jm = jac(model, data, mq, j)
-                if momentum is not None:
-                    momentum()
-                close(ws, lw, t1, a1, t2, a2, jm, noise_tau, i)
-
-        return sampled_python_loop(
-            partial(step, ws, lw),
-            control,
-            partial(plant_pre, ws),
-            (q, dq, effort),
+        return self._run_native(
+            bridge,
             desired,
             states,
             torques,
             commands,
-            noise_q,
-            noise_dq,
             phases,
+            (noise_q, noise_dq, noise_tau),
             control_steps,
             progress,
             chunk,
@@ -464,31 +330,3 @@ class GeneralLoop:
             if progress is not None:
                 progress(base + stop - 1, n - 1)
         return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
-
-    def _momentum_stage(self, mq, mdq):
-        """The composite law's Pinocchio calls of one stage (``None`` for the other laws).
-
-        ``computeJointJacobiansTimeVariation`` at the measurement, then the joint Jacobians and
-        their time variation (world axes) and every body's placement into
-        :func:`~adaptrack.engines._kernels_composite.momentum_regressors`.
-        """
-        if self.momentum_model is None:
-            return None
-        model, data, ws, lw = self.momentum_model, self.momentum_data, self.workspace.ws, self.lw
-        from adaptrack.engines._kernels_composite import momentum_regressors as kernel
-
-        jjtv = pin.computeJointJacobiansTimeVariation
-        joints = range(1, model.njoints)
-        placements = data.oMi
-        if model.nv == 1:  # the bindings return the 6 x 1 matrices as 1-D arrays
-
-            def momentum():
-                jjtv(model, data, mq, mdq)
-                kernel(ws, lw, data.J.reshape(6, 1), data.dJ.reshape(6, 1), (placements[1].homogeneous,))
-        else:
-
-            def momentum():
-                jjtv(model, data, mq, mdq)
-                kernel(ws, lw, data.J, data.dJ, tuple([placements[joint].homogeneous for joint in joints]))
-
-        return momentum

@@ -1,6 +1,6 @@
 """The compiled workspace's layout: header slots, field offsets and plan codes.
 
-One float64 array (the *workspace*) holds everything the kernels of :mod:`adaptrack.engines._kernels`
+One float64 array (the *workspace*) holds everything the native loops (``_native.cpp``)
 touch; its first slots hold its sizes, flags and offsets (the ``H_*`` and ``O_*`` indices
 below). :mod:`adaptrack.engines.compiled` builds it, the kernels read it.
 """

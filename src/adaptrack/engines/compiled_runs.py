@@ -1,10 +1,11 @@
-"""The runs shared by the ``numba`` and ``native`` engines: a problem through a compiled workspace.
+"""The runs of the ``native`` engine: a problem through a compiled workspace and the bridge's C++ loops.
 
-Both engines hold the same kernels (:mod:`adaptrack.engines._kernels`) and workspace
-(:class:`~adaptrack.engines.compiled.CompiledGradient`); ``numba`` drives them from a Python loop of
-Pinocchio's bindings, ``native`` from one compiled loop through the C++ bridge. Which
-declarations they accept is :func:`compiled_refusal`'s answer; what they return is the
-reference loops' :class:`~adaptrack.engines.base.LoopOutcome`, the same arrays to rounding.
+The workspace (:class:`~adaptrack.engines.compiled.CompiledGradient`, and the law workspace of
+:class:`~adaptrack.engines.compiled_laws.GeneralLoop`) is built here in Python; the loops run in
+C++ (``_native.cpp``, ``adaptrack/general_loop.hpp``). Which declarations they accept is
+:func:`compiled_refusal`'s answer (the plain loops) and :func:`general_refusal`'s (the general
+loop); what they return is the reference loops' :class:`~adaptrack.engines.base.LoopOutcome`,
+the same arrays to rounding (the reference engine is the specification they are tested against).
 
 **Chunks (the drivers' contract).** The desired motion is never built for the whole run: the
 drivers (:meth:`CompiledGradient.run_rk4 <adaptrack.engines.compiled.CompiledGradient.run_rk4>`,
@@ -20,124 +21,28 @@ the control period, so control instants and noise indices are the same locally).
 carries across chunks in the workspace (plant and controller states alike), so the results
 are those of one call to the last bit. A new loop (e.g. a C++ one) keeps this contract:
 a table for steps ``base .. stop`` and the state at ``base`` where the last chunk left it.
-Both engines also run what :func:`general_refusal` accepts (modified laws, the continuous
-realistic plant) on the general loop of :mod:`adaptrack.engines.compiled_laws`
-(:func:`run_compiled_general`, :func:`run_compiled_general_sampled`): ``numba`` its Python loop
-of the kernels of :mod:`adaptrack.engines._kernels_laws`, ``native`` the same loop in C++
-(``adaptrack/general_loop.hpp``), under the same chunk contract.
+The general loop (:func:`run_compiled_general`, :func:`run_compiled_general_sampled`: modified
+laws, the continuous realistic plant) keeps the same contract.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-import traceback
-from pathlib import Path
-
 import numpy as np
 
 from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
-from adaptrack.engines.compiled import kernels, refusal, workspace_for
+from adaptrack.engines.compiled import refusal, workspace_for
 from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
 from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
-from adaptrack.errors import InvalidParameter
 
 __all__ = [
-    "CompiledEngineFailed",
     "compiled_refusal",
-    "compiled_unavailable",
-    "foreign_cache_entry",
     "general_refusal",
-    "guarded",
     "plan_name",
     "run_compiled_continuous",
     "run_compiled_general",
     "run_compiled_general_sampled",
     "run_compiled_sampled",
 ]
-
-_BROKEN: list[str] = []  # why the compiled kernels cannot be used in this process (set once)
-
-
-class CompiledEngineFailed(InvalidParameter):
-    """The compiled kernels could not be loaded (a corrupt or unusable Numba cache): the message says why."""
-
-
-def compiled_unavailable() -> str | None:
-    """Why the compiled kernels cannot be used in this process, or ``None`` (imports them once)."""
-    if _BROKEN:
-        return _BROKEN[0]
-    if importlib.util.find_spec("numba") is None:
-        return "numba is not installed"
-    try:
-        kernels()
-    except Exception as exc:  # e.g. RuntimeError: Numba found no writable cache folder
-        _BROKEN.append(f"the compiled kernels did not load ({type(exc).__name__}: {exc})")
-        print(f"adaptrack: warning: compiled engines not used: {_BROKEN[0]}", file=sys.stderr)
-        return _BROKEN[0]
-    return None
-
-
-def _from_numba_cache(exc: BaseException) -> bool:
-    """Whether ``exc`` was raised while Numba loaded its on-disk cache."""
-    frames = traceback.extract_tb(exc.__traceback__)
-    return any("numba" in frame.filename and "caching" in frame.filename for frame in frames)
-
-
-def foreign_cache_entry() -> str | None:
-    """A compiled kernel whose code, loaded from Numba's cache, is another function's; or ``None``.
-
-    Numba's on-disk cache (``.nbi`` index, ``.nbc`` data) does not record which function a data
-    file holds: a valid entry of another kernel copied over one (a stale or tampered cache)
-    loads as that other function. Each loaded overload's own qualified name is compared with
-    its dispatcher's Python function (every ``adaptrack.engines._kernels*`` module loaded so far).
-    """
-    for module_name, module in list(sys.modules.items()):
-        if not module_name.startswith(("adaptrack.engines._kernels", "adaptrack._native_kernels")) or module is None:
-            continue
-        for attribute, value in list(vars(module).items()):
-            py_func, overloads = getattr(value, "py_func", None), getattr(value, "overloads", None)
-            if py_func is None or not isinstance(overloads, dict):
-                continue
-            for result in list(overloads.values()):
-                loaded = getattr(getattr(result, "fndesc", None), "qualname", None)
-                if loaded is not None and loaded != py_func.__qualname__:
-                    return f"{module_name}.{attribute} holds the code of {loaded}"
-    return None
-
-
-def guarded(run, *args):
-    """``run(*args)``; a failure of Numba's cache marks the kernels unusable for the process.
-
-    A failure inside Numba's cache loading, or a kernel whose cached code is another function's
-    (:func:`foreign_cache_entry`, checked after any error and after the run: a foreign kernel
-    of the same signature would compute something else), raises so that the caller falls back
-    to the reference engine and reruns.
-
-    Raises:
-        CompiledEngineFailed: Naming the cache folder to delete (the caller falls back).
-    """
-    try:
-        result = run(*args)
-    except Exception as exc:
-        foreign = foreign_cache_entry()
-        if not (_from_numba_cache(exc) or foreign):
-            raise
-        _mark_broken(foreign or f"{type(exc).__name__}: {exc}")
-        raise CompiledEngineFailed(_BROKEN[-1]) from None
-    foreign = foreign_cache_entry()
-    if foreign:
-        _mark_broken(foreign)
-        raise CompiledEngineFailed(_BROKEN[-1])
-    return result
-
-
-def _mark_broken(reason: str) -> None:
-    folder = Path(__file__).resolve().parents[1] / "__pycache__"
-    _BROKEN.append(
-        f"Numba's cache of the compiled kernels did not load ({reason}); "
-        f"delete its files (_kernels*.nbi/.nbc) in {folder} or in $NUMBA_CACHE_DIR"
-    )
 
 
 def compiled_refusal(problem: Problem) -> str | None:
@@ -160,7 +65,7 @@ def compiled_refusal(problem: Problem) -> str | None:
 
 
 def general_refusal(problem: Problem) -> str | None:
-    """Why the general loop (:mod:`adaptrack.engines.compiled_laws`; ``numba`` and ``native``) cannot run ``problem``.
+    """Why the general loop (:mod:`adaptrack.engines.compiled_laws`) cannot run ``problem``.
 
     That loop holds what :func:`compiled_refusal` leaves out of the plain loops: the composite and
     physically consistent laws, the robust modifications but the physical-floor projection,
@@ -201,7 +106,7 @@ def _phases(problem: Problem):
 
 
 def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutcome:
-    """The ideal continuous RK4 loop on the workspace (``bridge``: the native loop, else the Python one)."""
+    """The ideal continuous RK4 loop on the workspace, in the bridge's C++ loop."""
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
     workspace = workspace_for(controller)
@@ -212,9 +117,8 @@ def run_compiled_continuous(problem: Problem, bridge, progress=None) -> LoopOutc
     states = np.empty((n, x0.size))
     torques = np.empty((n, nv))
     states[0] = x0
-    bad = workspace.run_rk4(
-        x0, _desired(problem, True), states, torques, _phases(problem), progress, bridge, CHUNK_STEPS
-    )
+    desired, phases = _desired(problem, True), _phases(problem)
+    bad = workspace.run_rk4(bridge, x0, desired, states, torques, phases, progress, CHUNK_STEPS)
     if bad >= 0:
         return LoopOutcome(states, torques, None, Divergence(bad, states[bad + 1].copy(), torques[bad].copy()))
     x = states[-1]
@@ -249,6 +153,7 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
     """The sampled loop (ZOH, Euler adaptation) on the workspace; the reference sampled loop's arithmetic."""
     workspace, x0, states, torques, commands = _sampled_start(problem)
     bad = workspace.run_sampled(
+        bridge,
         x0,
         _desired(problem, False),
         states,
@@ -258,17 +163,15 @@ def run_compiled_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome
         problem.control_steps,
         problem.noise,
         progress,
-        bridge,
         CHUNK_STEPS,
     )
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 
 
-def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
+def run_compiled_general(problem: Problem, bridge, progress=None) -> LoopOutcome:
     """The general continuous loop: modified laws, realistic plant.
 
-    :class:`~adaptrack.engines.compiled_laws.GeneralLoop`; ``bridge``: the native loop (adaptrack/general_loop.hpp),
-    else the Python loop of the Numba kernels.
+    :class:`~adaptrack.engines.compiled_laws.GeneralLoop` in the bridge's C++ loop (adaptrack/general_loop.hpp).
     """
     nv, n = problem.nv, problem.n_samples
     controller = problem.controller
@@ -282,6 +185,7 @@ def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOu
     states, torques, commands = np.empty((n, x0.size)), np.empty((n, nv)), np.empty((n, nv))
     states[0] = x0
     bad = loop.run_rk4(
+        bridge,
         x0,
         _desired(problem, True),
         states,
@@ -291,7 +195,6 @@ def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOu
         problem.noise,
         progress,
         CHUNK_STEPS,
-        bridge=bridge,
     )
     logged = None if problem.ideal else commands
     if bad >= 0:
@@ -316,14 +219,12 @@ def run_compiled_general(problem: Problem, progress=None, bridge=None) -> LoopOu
     return LoopOutcome(states, torques, logged)
 
 
-def run_compiled_general_sampled(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
-    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`).
-
-    ``bridge`` as for :func:`run_compiled_general`.
-    """
+def run_compiled_general_sampled(problem: Problem, bridge, progress=None) -> LoopOutcome:
+    """The general loop in the sampled mode (:meth:`~adaptrack.engines.compiled_laws.GeneralLoop.run_sampled`)."""
     workspace, x0, states, torques, commands = _sampled_start(problem)
     loop = general_loop_for(problem.controller, workspace)
     bad = loop.run_sampled(
+        bridge,
         x0,
         _desired(problem, False),
         states,
@@ -334,7 +235,6 @@ def run_compiled_general_sampled(problem: Problem, progress=None, bridge=None) -
         problem.noise,
         progress,
         CHUNK_STEPS,
-        bridge=bridge,
     )
     return _sampled_outcome(problem, bad, states, torques, commands, progress)
 

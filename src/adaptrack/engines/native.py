@@ -1,32 +1,32 @@
-r"""The native loop: Pinocchio's C++ algorithms called from the compiled (Numba) loop itself.
+r"""The native engine's library: the step loops in C++, calling Pinocchio's C++ directly.
 
-:mod:`adaptrack.engines.compiled` runs one RK4 step as a Python loop of Pinocchio calls and compiled
-kernels; what remains is the Python in between (the call into each binding, the NumPy array
-each binding returns, the dispatch into each kernel). This module removes it: a small C++
-bridge (``_native.cpp``, shipped with the package) exposes the step's Pinocchio calls (ABA,
-RNEA, the joint-torque and body regressors, the joint Jacobian) as C functions, and the loops
-of :mod:`adaptrack._native_kernels` call them straight from Numba, once per simulation chunk.
+A small C++ bridge (``_native.cpp`` and the headers under ``adaptrack/cpp``, shipped with the
+package) holds the whole step loop of every plan (continuous RK4, sampled, the general loop of
+the modified laws and the realistic plant, the 1-DOF closed form) on the workspace that
+:mod:`adaptrack.engines.compiled` builds in Python; :class:`adaptrack.engines.native_bridge.Bridge`
+loads it with ctypes.
 
-The bridge is compiled on request (``adaptrack native --build``, or ``ADAPTRACK_NATIVE=build``)
-with the machine's C++ compiler against the installed Pinocchio's own headers and libraries,
-once per installation, cached under ``$ADAPTRACK_CACHE`` (default ``~/.cache/adaptrack``), keyed
-by the source's bytes, the Pinocchio and Python versions and the flags. Nothing is built
-unasked: until it exists the ``numba`` engine runs (:mod:`adaptrack.engines`), with results
-equal to the last bit (``tests/engines/test_native.py``).
+It is compiled on first use, with the machine's C++ compiler against the installed Pinocchio's
+own headers and its compiled instantiations (``libpinocchio_default``), once per installation:
+the first run that needs it says so on one line and waits for the build (about 10 s of CPU and
+0.65 GB of memory). The result is cached under ``$ADAPTRACK_CACHE`` (default
+``~/.cache/adaptrack``), keyed by the sources' bytes, the Pinocchio and Python versions and the
+flags. ``adaptrack native --build`` builds it ahead (e.g. in an image).
 
 The cache is verified before anything is loaded from it: the library's sha256, recorded at
 build time beside it, must match, and neither the library nor its folder may be writable by
 others than their owner (whoever can write there would run code in every process that loads
-it). Any failure to verify or load falls back to the ``numba`` engine with one warning line,
-and ``adaptrack native`` says why.
+it). When it cannot be built (no C++ compiler, Pinocchio's headers missing) or does not verify
+or load, runs go to the reference engine (the NumPy loops: the same results to rounding,
+several times slower) with one warning line saying why, and ``adaptrack native`` says why too.
+A failed build is not retried by every run: ``adaptrack native --build`` retries it.
 
 ``ADAPTRACK_NATIVE`` selects the behaviour:
 
-- ``auto`` (default): use the bridge when it is built and verifies; never build it unasked;
-- ``build``: build it now if needed (blocking) and use it; an error if it cannot be built;
-- ``off``: never use it.
-
-The loaded library is :class:`adaptrack.engines.native_bridge.Bridge` (ctypes: no Numba, no LLVM).
+- ``auto`` (default): use the bridge, building it first if needed; the reference engine when
+  it cannot be built or loaded;
+- ``build``: the same, but an error when it cannot be built or loaded;
+- ``off``: never use it (the reference engine runs).
 
 ``adaptrack native`` prints the status (built, verified, a build running since when and in
 which process, the last failure); ``adaptrack native --build`` builds it, or says that it
@@ -77,7 +77,7 @@ DEFINES = (
     "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
     "BOOST_FUSION_INVOKE_MAX_ARITY=12",
 )
-# -ffp-contract=off and no fast-math: the loops do the numba kernels' arithmetic to the last bit.
+# -ffp-contract=off and no fast-math: the same results on every machine and build, to the last bit.
 FLAGS = ("-O2", "-ffp-contract=off", "-std=c++17", "-shared", "-fPIC", "-w")
 
 
@@ -335,12 +335,8 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
                 pass  # not trusted: built again below
         marker = _running_marker(folder)
         marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
-        print(
-            f"adaptrack: compiling the native loop into {folder}, once for this installation "
-            f"({HINT_COST.removeprefix('measured: ')}: about a minute)",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(f"adaptrack: {BUILD_NOTICE} into {folder} ...", file=sys.stderr, flush=True)
+        started = time.perf_counter()
         try:
             _compile(chain, target)
         except NativeUnavailable as exc:
@@ -348,6 +344,7 @@ def build(chain: Toolchain | None = None) -> tuple[Path, bool]:
             raise
         finally:
             marker.unlink(missing_ok=True)
+        print(f"adaptrack: native engine built in {time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)
     (folder / "build.failed").unlink(missing_ok=True)
     return target, True
 
@@ -578,13 +575,14 @@ def _load(path: Path) -> Bridge:
 
 
 def bridge(wait: bool | None = None) -> Bridge | None:
-    """The loaded bridge, or ``None`` when it is off, not built, or does not verify/load.
+    """The loaded bridge (built first if needed), or ``None`` when it is off or cannot be built or loaded.
 
-    A library that is there but does not verify or load is reported once, as one warning
-    line on stderr; :func:`status` keeps the reason.
+    A bridge that cannot be built, verified or loaded is reported once, as one warning line on
+    stderr (the reference engine runs instead); :func:`status` keeps the reason.
 
     Args:
-        wait: Build now if needed (as ``ADAPTRACK_NATIVE=build``); ``None`` follows the mode.
+        wait: ``True``: build now if needed and raise when that fails (as ``ADAPTRACK_NATIVE=build``);
+            ``False``: only load a library already built, never build; ``None`` follows the mode.
 
     Raises:
         NativeUnavailable: with ``wait`` (or mode ``build``) when it cannot be built or loaded.
@@ -602,30 +600,34 @@ def _bridge_locked(wait: bool | None) -> Bridge | None:
     current = mode()
     if current == "off" and not wait:
         return None
-    wait = current == "build" if wait is None else wait
-    if _failure is not None and not wait:
+    must = current == "build" if wait is None else wait
+    if _failure is not None and not must:
         return None
     path = None
     try:
-        chain = toolchain(check=wait)  # (loading a built library needs no working compiler)
+        chain = toolchain(check=False)  # (loading a built library needs no working compiler)
         path = library_path(chain)
-        if wait:
-            build(chain)
-        elif not path.is_file():
-            return None  # not built: nothing to say (``hint`` says it after a run)
+        failed = path.parent / "build.failed"
+        if wait is False and not path.is_file():
+            return None  # (only a library already built was asked for)
+        if must or not path.is_file():
+            if not must and failed.is_file():  # (auto: a failed build is not retried by every run)
+                raise NativeUnavailable(
+                    f"its last build failed ({failed.read_text().strip()}); `adaptrack native --build` retries it"
+                )
+            build(toolchain(check=True))
         _bridge = _load(path)
     except (NativeUnavailable, OSError) as exc:
         _failure = str(exc)
-        if wait:
+        if must:
             raise NativeUnavailable(str(exc)) from None
-        if path is not None and path.is_file():  # there, but not trusted or not loadable
-            print(f"adaptrack: warning: native loop not used: {exc}", file=sys.stderr)
+        print(f"adaptrack: warning: {FALLBACK.format(reason=exc)}", file=sys.stderr)
         return None
     return _bridge
 
 
 def unavailable() -> str | None:
-    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded).
+    """Why the native engine cannot run here now, or ``None`` (the bridge is loaded, built first if needed).
 
     Raises:
         NativeUnavailable: In mode ``build``, when the bridge cannot be built or loaded.
@@ -640,9 +642,34 @@ def unavailable() -> str | None:
         if current == "build":
             raise
         return str(exc)
+    return _failure or "not loaded"
+
+
+def pending() -> str | None:
+    """Without building anything: why the native engine will not run here, or ``None`` (it can).
+
+    For listings (``adaptrack engines``): a bridge not built yet but buildable counts as usable
+    (the first run that needs it builds it).
+    """
+    try:
+        current = mode()
+    except NativeUnavailable as exc:
+        return str(exc)
+    if current == "off":
+        return "ADAPTRACK_NATIVE=off"
+    if _bridge is not None:
+        return None
     if _failure is not None:
         return _failure
-    return "not built (`adaptrack native --build` compiles it once)"
+    try:
+        chain = toolchain(check=False)
+    except NativeUnavailable as exc:
+        return str(exc)
+    path = library_path(chain)
+    failed = path.parent / "build.failed"
+    if not path.is_file() and failed.is_file():
+        return f"its last build failed ({failed.read_text().strip()}); `adaptrack native --build` retries it"
+    return None
 
 
 def build_running(folder: Path) -> dict | None:
@@ -662,33 +689,17 @@ def build_running(folder: Path) -> dict | None:
         return info
 
 
-#: The one-line hint after a run that the native loop would have served, when it is not built
-#: and a build can start. Cost: ``adaptrack native --build`` under /usr/bin/time -v on the 2-core
-#: development machine (the bridge that declares Pinocchio's algorithms and links their compiled
-#: instantiations, adaptrack/pinocchio_calls.hpp: 8.5 s user+system CPU, 0.64 GB peak RSS, 25 s
-#: wall at load average ~6; the one that included the algorithm headers: 74 s, 3.0 GB); gain: the
-#: Panda step of the numba engine over the native one (65.6 / 38.5 us = 1.70x, bench.py section b,
-#: benchmarks/results_native_step.json) and the first step of a process (0.99 / 0.47 s = 2.1x,
-#: section f, benchmarks/results.json). docs/architecture.md.
-HINT = "adaptrack: hint: `adaptrack native --build` compiles the native loop once ({cost}); then {gain}"
-HINT_COST = "measured: 9 s of CPU, 0.65 GB of memory"
-HINT_GAIN = "the Panda step runs about 1.7x faster and a run reaches its first step about 2x sooner"
-
-
-def hint() -> str | None:
-    """The hint line, or ``None`` when it does not apply (built, off, failed, running, cannot start)."""
-    try:
-        if mode() != "auto":
-            return None
-        chain = toolchain()
-    except NativeUnavailable:
-        return None
-    path = library_path(chain)
-    if path.is_file() or _failure is not None or (path.parent / "build.failed").exists():
-        return None
-    if path.parent.is_dir() and build_running(path.parent) is not None:
-        return None
-    return HINT.format(cost=HINT_COST, gain=HINT_GAIN)
+#: The line a first run prints before it waits for the build. Cost: ``adaptrack native --build``
+#: under /usr/bin/time -v on the 2-core development machine (the bridge that declares Pinocchio's
+#: algorithms and links their compiled instantiations, adaptrack/pinocchio_calls.hpp: 8.5 s
+#: user+system CPU, 0.64 GB peak RSS, 25 s wall at load average ~6; the one that included the
+#: algorithm headers: 74 s, 3.0 GB). docs/engines.md.
+BUILD_NOTICE = (
+    "building the native engine, once for this installation (about 10 s of CPU and 0.65 GB of memory; "
+    "`adaptrack native --build` does it ahead)"
+)
+#: The warning when the native engine cannot run and the reference engine does instead.
+FALLBACK = "native engine not used, the reference engine runs (same results, slower): {reason}"
 
 
 def status() -> dict:

@@ -1,14 +1,13 @@
-"""The ``native`` engine: the whole step loop in C++, calling Pinocchio's C++ directly.
+"""The ``native`` engine, the default: the whole step loop in C++, calling Pinocchio's C++ directly.
 
-The loops of the bridge (``_native.cpp``, built on request: ``adaptrack native --build``; loaded
-by :mod:`adaptrack.engines.native`) on the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient`:
+The loops of the bridge (``_native.cpp``, built on first use; loaded by
+:mod:`adaptrack.engines.native`) on the workspace of :class:`~adaptrack.engines.compiled.CompiledGradient`:
 the continuous RK4 loop, the sampled loop (ZOH, noise, saturation), every Pinocchio plan
 (``known``, ``body``, ``columns``, ``basis``), the 1-DOF closed form of
 :mod:`adaptrack.engines.scalar`, and the general loop (``adaptrack/general_loop.hpp``: the
 composite and physically consistent laws, the robust modifications, saturation awareness, the
-continuous realistic plant; continuous and sampled). No Python per step and no Numba in the process; the
-arithmetic of the ``numba`` engine's kernels in the same order, results identical to the last
-bit (``tests/engines/test_native.py``).
+continuous realistic plant; continuous and sampled). No Python per step; the reference engine's
+results to rounding (``tests/engines/test_native.py``, ``tests/engines/test_native_laws.py``).
 """
 
 from __future__ import annotations
@@ -30,17 +29,22 @@ __all__ = ["NativeEngine"]
 
 
 class NativeEngine(Engine):
-    """The C++ loops of the bridge (needs the built bridge; not Numba)."""
+    """The C++ loops of the bridge (built on first use)."""
 
     name = "native"
     order = 20
-    description = "the step loop in C++, calling Pinocchio's C++ (the bridge: adaptrack native --build)"
+    description = "the step loop in C++, calling Pinocchio's C++ (built on first use: adaptrack native)"
     releases_gil = True  # (ctypes releases it for each call of the C++ loop)
 
     def unavailable(self) -> str | None:
         from adaptrack.engines import native
 
         return native.unavailable()
+
+    def listed_reason(self) -> str | None:
+        from adaptrack.engines import native
+
+        return native.pending()
 
     def plan(self, problem: Problem) -> Plan | str:
         general = compiled_refusal(problem) is not None
@@ -64,14 +68,15 @@ class NativeEngine(Engine):
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
         from adaptrack.engines import native
 
-        bridge = native.bridge(wait=False)
+        bridge = native.bridge()
+        assert bridge is not None  # (run only after unavailable() said None: it is loaded)
         if plan.name == "scalar":
             scalar = scalar_model(problem)
             assert scalar is not None  # the plan says it applies
-            return scalar.run(problem, progress, bridge)
+            return scalar.run(problem, bridge, progress)
         if compiled_refusal(problem) is not None:
             run = run_compiled_general_sampled if problem.sampled else run_compiled_general
-            return run(problem, progress, bridge)
+            return run(problem, bridge, progress)
         if problem.sampled:
             return run_compiled_sampled(problem, bridge, progress)
         return run_compiled_continuous(problem, bridge, progress)

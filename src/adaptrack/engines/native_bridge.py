@@ -1,4 +1,4 @@
-"""The loaded native bridge: ``_native.cpp``'s C functions through ctypes (no Numba, no LLVM).
+"""The loaded native bridge: ``_native.cpp``'s C functions through ctypes.
 
 :mod:`adaptrack.engines.native` builds, verifies and loads the library; :class:`Bridge` is what it
 loads: the C++ addresses behind ``pinocchio.Model`` / ``pinocchio.Data`` objects, and the
@@ -299,7 +299,8 @@ class Bridge:
     def scalar(self, x, rows, known, plants, switches, gains, desired, states, taus, start, stop) -> int:
         """Steps ``start .. stop - 1`` of the 1-DOF closed form (:mod:`adaptrack.engines.scalar`).
 
-        The arguments are those of ``adaptrack.engines._kernels.scalar_rk4`` (float64, int64 ``switches``).
+        The arguments are :meth:`ScalarModel.run <adaptrack.engines.scalar.ScalarModel.run>`'s arrays
+        (float64, int64 ``switches``).
         Returns the first non-finite step, or ``-1``.
         """
         return self._scalar_loop(

@@ -1,8 +1,8 @@
 """The engines known to adaptrack, which of them are usable here, and the choice for a problem.
 
 One module per engine: the reference engine (:mod:`~adaptrack.engines.reference`, built in) and
-every module of this package named ``<name>_.py`` (:mod:`~adaptrack.engines.numba_`,
-:mod:`~adaptrack.engines.native_`, :mod:`~adaptrack.engines.mujoco_`), which registers its
+every module of this package named ``<name>_.py`` (:mod:`~adaptrack.engines.native_`,
+:mod:`~adaptrack.engines.mujoco_`), which registers its
 engine with :func:`register` when it is imported; the registry imports them on first use, so a
 new engine is one new module. Engines are listed by their ``order``. ``engine="auto"`` takes,
 among the usable engines whose plan applies, the plan of
@@ -114,7 +114,7 @@ def available_engines() -> tuple[EngineStatus, ...]:
     """Every registered engine with whether it is usable here, and why not."""
     out = []
     for item in _ENGINES.values():
-        reason = item.unavailable()
+        reason = item.listed_reason()
         out.append(EngineStatus(item.name, reason is None, reason, item.description))
     return tuple(out)
 
@@ -136,7 +136,7 @@ def choose(problem: Problem, name: str = "auto") -> tuple[Engine, Plan]:
             reason = plan
         raise InvalidParameter(f"engine {name!r} cannot run this simulation: {reason}")
     # Plans first (cheap, no engine loaded), then availability in order of rank, so that an
-    # engine that loses anyway is never loaded (a native run does not import Numba).
+    # engine that loses anyway is never loaded (nor built: the native engine's first use builds it).
     offers = []
     for order, item in enumerate(_ENGINES.values()):
         plan = item.plan(problem)

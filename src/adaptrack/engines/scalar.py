@@ -1,12 +1,12 @@
-r"""The 1-DOF closed form of the ``numba`` and ``native`` engines (the lesson's link): no Pinocchio call per step.
+r"""The 1-DOF closed form of the ``native`` engine (the lesson's link): no Pinocchio call per step.
 
 With one joint, :math:`M` is constant and :math:`C = 0`, so the Slotine–Li regressor row is
 :math:`\ddot q_r A + \cos q\,U + \sin q\,W + \dot q B + C_0` and the plant
 :math:`\ddot q = (\tau - b\dot q - g_c\cos q - g_s\sin q - g_0)/M`. The coefficients are read
 off Pinocchio once and checked at random states (relative 1e-12); when the check fails the
 plan does not apply. Applies to the gradient law with a diagonal gain on the ideal continuous
-loop, on a plant without Coulomb friction. The loop is ``_kernels.scalar_rk4`` (Numba) or the
-bridge's ``adaptrack_scalar_loop`` (C++, the same operations in the same order).
+loop, on a plant without Coulomb friction. The loop is the bridge's ``adaptrack_scalar_loop``
+(C++); the torque at the last sample is evaluated here once more, in the same order.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from adaptrack.engines.base import Divergence, LoopOutcome, Problem
-from adaptrack.engines.compiled import kernels
 
 if TYPE_CHECKING:
     from adaptrack.control import SlotineLi
@@ -32,14 +31,14 @@ class ScalarModel:
         self.rows, self.known_terms, self.plants = rows, known_terms, plants
         self.lam, self.kd, self.neg_gamma = lam, kd, neg_gamma
 
-    def run(self, problem: Problem, progress=None, bridge=None) -> LoopOutcome:
+    def run(self, problem: Problem, bridge, progress=None) -> LoopOutcome:
         """The ideal continuous RK4 loop of the 1-DOF closed form.
 
         Args:
             problem: The run.
+            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`), whose C++
+                loop runs the steps.
             progress: ``progress(done, total)`` now and then.
-            bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`): its C++ loop
-                (the same arithmetic, no Numba); ``None``: the Numba kernel.
         """
         rows, known_terms, plants, lam, kd = self.rows, self.known_terms, self.plants, self.lam, self.kd
         n, dt = problem.n_samples, problem.dt
@@ -60,7 +59,7 @@ class ScalarModel:
             np.array([lam, kd, *self.neg_gamma, dt], float),
             desired,
         )
-        loop = kernels()["scalar_rk4"] if bridge is None else bridge.scalar
+        loop = bridge.scalar
         chunk = max(1, (n - 1) // 20) if progress is not None else n - 1
         for start in range(0, n - 1, chunk):
             stop = min(n - 1, start + chunk)

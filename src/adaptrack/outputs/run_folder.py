@@ -76,9 +76,9 @@ class Terminated(KeyboardInterrupt):
 
 #: Signals received by the handlers of :func:`install_signal_handlers` (numbers, in order).
 _RECEIVED: list[int] = []
-#: Code whose frames must not see an exception from a signal handler: a ctypes callback
-#: (Numba's compiler calls back into Python through llvmlite) prints and drops it.
-_FOREIGN_CALLBACKS = ("llvmlite", "numba", "ctypes")
+#: Code whose frames must not see an exception from a signal handler: a ctypes callback prints
+#: and drops it.
+_FOREIGN_CALLBACKS = ("ctypes",)
 
 
 def _on_signal(signum, frame) -> None:
@@ -297,7 +297,7 @@ class RunFolder:
         """
         previous = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
         try:
-            raise_if_signalled()  # a signal swallowed on its way (e.g. in a Numba callback) ends the run here
+            raise_if_signalled()  # a signal swallowed on its way (e.g. in a ctypes callback) ends the run here
             self._swap()
             self.committed = True
             self._created = []

@@ -11,11 +11,11 @@ threads (every job computes the same operations on its own arrays; tests compare
 With ``threads=1`` no thread is started: each job runs on the caller's thread when its result
 is first asked for, in submission order (the behaviour of earlier versions).
 
-Loops that hold the GIL (the ``numba`` engine's Python loop, the reference engine: Python per
-step, and Pinocchio's bindings release and retake the GIL on each call) gain nothing from a
-second thread and lose much when two of them alternate (the Panda pair on ``numba``: 5.7 s
-side by side against 4.2 s one after the other), so they take :attr:`RunJobs.exclusive` and
-run one at a time, beside any loop that releases the GIL.
+Loops that hold the GIL (the reference engine and the MuJoCo plant: Python per step, and
+Pinocchio's bindings release and retake the GIL on each call) gain nothing from a second thread
+and lose much when two of them alternate (the Panda pair on a Python loop: 5.7 s side by side
+against 4.2 s one after the other), so they take :attr:`RunJobs.exclusive` and run one at a
+time, beside any loop that releases the GIL (the native engine's).
 
 Stopping: a job receives ``check(done, total)`` to call now and then (the simulations pass it
 as their ``progress`` callback: at most ~50 calls per run); after :meth:`RunJobs.close` with

@@ -46,7 +46,6 @@ unstable sampled loop grows geometrically long before it overflows).
 from __future__ import annotations
 
 import math
-import sys
 import time as _time
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
@@ -56,7 +55,6 @@ import numpy as np
 from adaptrack.control import Controller, SlotineLi
 from adaptrack.control.trajectories import Trajectory
 from adaptrack.engines import Plan, Plant, Problem, ScheduledPayload, choose, engine as engine_named
-from adaptrack.engines.compiled_runs import CompiledEngineFailed
 from adaptrack.engines.registry import mark_first_loop
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.parameters import DEFAULT_COULOMB_EPSILON
@@ -295,14 +293,7 @@ class Simulation:
         # A diverging run overflows before the check catches it: report the divergence (time,
         # quantity, joint), not numpy's overflow warnings.
         with hold, np.errstate(over="ignore", invalid="ignore"):
-            try:
-                outcome = engine.run(problem, plan, progress)
-            except CompiledEngineFailed as exc:  # e.g. a corrupt Numba cache: say so once, go on
-                if self.engine != "auto":
-                    raise
-                print(f"adaptrack: warning: compiled engines not used: {exc}", file=sys.stderr)
-                engine, plan = choose(problem, self.engine)
-                outcome = engine.run(problem, plan, progress)
+            outcome = engine.run(problem, plan, progress)
         mark_first_loop()  # (ADAPTRACK_FIRST_STEP_FILE: the benchmark's time to the first step)
         self.last_plan = plan
         self.step_timing = outcome.info.get("step_timing")

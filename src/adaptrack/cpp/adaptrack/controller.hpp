@@ -22,10 +22,10 @@
 // (natural gradient in each body's log-det geometry, adaptrack.control.laws.physically_consistent).
 // The baselines that are not Slotine-Li's law (computed torque, PD + gravity, PD) are `Baseline`.
 //
-// The arithmetic of reference(), rate_and_feedback(), terms_*() is that of the numba engine's
-// kernels (adaptrack.engines._kernels) operation for operation, in the same order; compiled with
-// -ffp-contract=off and no fast-math, the native engine equals the numba one to the last bit
-// (tests/test_native.py). `Slots` is a typed view of the controller's numbers: the native engine
+// The arithmetic of reference(), rate_and_feedback(), terms_*() is the NumPy reference's
+// (adaptrack.control.slotine_li, adaptrack.engines.reference) in plain loops, in a fixed order;
+// compiled with -ffp-contract=off and no fast-math, a run is the same to the last bit on every
+// build and equals the reference engine's to rounding (tests/engines/test_native.py). `Slots` is a typed view of the controller's numbers: the native engine
 // points it into the shared workspace of adaptrack.engines.compiled, the exported library into its own
 // arrays (allocated once, at create). Nothing below allocates after construction.
 
@@ -297,7 +297,7 @@ struct Plan {
     }
   }
 
-  // The Pinocchio calls at (q, v1, v2, a), in the numba engine's order.
+  // The Pinocchio calls at (q, v1, v2, a), in a fixed order.
   void calls(const double *q, const double *v1, const double *v2, const double *a) {
     const pin::Model &m = *model;
     pin::Data &d = *data;

@@ -2,10 +2,9 @@
 // plant (sensor noise, torque noise and saturation) in the continuous RK4 mode and in the sampled
 // one (the law at the samples, the controller's states advanced by Euler over the period, ZOH).
 //
-// The stage and step glue of the numba engine's adaptrack.engines._kernels_laws (general_pre,
-// _general_close, general_step, general_sampled_step, _general_sampled_close) operation for
-// operation, and the drivers of adaptrack.engines.compiled_laws.GeneralLoop (run_rk4, run_sampled)
-// with their Pinocchio calls in the same order. Included by _native.cpp inside its anonymous
+// The stage and step glue of the loop (the reference engine's continuous_loop / sampled_loop,
+// adaptrack.engines.reference, with the workspaces of adaptrack.engines.compiled_laws.GeneralLoop),
+// chunk by chunk as GeneralLoop.run_rk4 / run_sampled drive it. Included by _native.cpp inside its anonymous
 // namespace, after the workspace layout (Header, Field, at), plant_effort, plant_pre, Table,
 // Logs, Noise and Run it uses; the law workspace's layout (adaptrack.engines.compiled_layout's L_* and
 // Q_*) is below, checked at load through adaptrack_law_layout.

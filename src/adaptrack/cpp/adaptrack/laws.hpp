@@ -4,11 +4,10 @@
 // the robust modifications (dead zone, sigma-modification, parameter bounds) and saturation
 // awareness.
 //
-// The arithmetic is that of the numba engine's kernels adaptrack.engines._kernels_laws (gain_times,
-// law_terms, adapted_regressor, adapted_body) and adaptrack.engines._kernels_composite
-// (momentum_regressors, composite_gain_times, composite_rate) operation for operation, in the
-// same order; compiled with -ffp-contract=off and no fast-math the native engine's general loop
-// equals the numba one to the last bit (tests/test_native_laws.py). `LawSlots` is a typed view
+// The arithmetic is the NumPy reference's (adaptrack.control.laws, adaptrack.control.slotine_li)
+// in plain loops, in a fixed order; compiled with -ffp-contract=off and no fast-math, a run is
+// the same to the last bit on every build and equals the reference engine's to rounding
+// (tests/engines/test_native_laws.py). `LawSlots` is a typed view
 // of the two workspaces of adaptrack.engines.compiled_laws.GeneralLoop: the controller's (ws,
 // adaptrack.engines.compiled_layout.Layout) and the law's (lw, LawLayout), resolved once per loop call.
 // Nothing below allocates.
