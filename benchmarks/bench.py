@@ -12,9 +12,8 @@ b. one step of the bundled scenarios' adaptive controller (lesson_link, two_link
    else (continuous: 4 stages x (the controller's plan + aba); sampled at 1 kHz: one controller
    evaluation + 4 aba). Plans: 2 computeJointTorqueRegressor, or for one adapted body
    2 rnea + 2 jointBodyRegressor + computeJointJacobian (see adaptrack.engines.compiled). Timed: the
-   default engine (``auto``: the native engine, adaptrack.engines.native, built first if needed) and,
-   interleaved, the numba engine (the Python loop of the same compiled kernels), profiled call
-   by call;
+   default engine (``auto``: the native engine, adaptrack.engines.native, built first if needed),
+   its step split into Pinocchio's C++ calls and the rest of the loop;
 c. latency of one SlotineLi.evaluate on Panda (panda_payload's controller): median and p99;
 d. real-time factor of Panda with its payload (panda_payload.yaml, main controller), 20 s at 1 kHz;
 e. a 16-run sweep on running local Dask clusters of 1 and 2 workers (needs dask[distributed]);
@@ -27,7 +26,7 @@ g. the real-time factor of every bundled scenario's controller under test (each 
 ``--with-numpy`` also times the reference engine (``engine="reference"``, the NumPy loop) in b
 and d, interleaved with the default one. c times the controller's own update (its NumPy
 equations: controllers are not accelerated, engines are).
-``--no-native`` runs everything with ``ADAPTRACK_NATIVE=off`` (the Python loop).
+``--no-native`` runs everything with ``ADAPTRACK_NATIVE=off`` (the reference engine).
 """
 
 from __future__ import annotations
@@ -54,7 +53,7 @@ sys.path.insert(0, str(HERE))
 
 import lesson_numpy  # noqa: E402
 
-from adaptrack.engines.compiled import kernels, workspace_for  # noqa: E402
+from adaptrack.engines.compiled import workspace_for  # noqa: E402
 from adaptrack.outputs.run_outputs import write_outputs  # noqa: E402
 from adaptrack.scenario.files import load_scenario  # noqa: E402
 from adaptrack.scenario.runner import prepare  # noqa: E402
@@ -122,7 +121,7 @@ def bench_lesson(reps: int) -> dict:
 def _workspace(sim):
     """The compiled workspace of ``sim``'s plan, or ``None`` (reference engine, 1-DOF closed form)."""
     plan = sim.plan
-    if plan.engine in ("numba", "native") and plan.name != "scalar":
+    if plan.engine == "native" and plan.name != "scalar":
         return workspace_for(sim.controller)
     return None
 
@@ -197,83 +196,6 @@ def _native_floor(model, samples, workspace, controller_stages: int, stages: int
     return median(times)
 
 
-def profile_step(sim, step_us: float) -> dict:
-    """Where one step's time goes: each call of the compiled loop timed alone, times its count.
-
-    The loop's calls (the Pinocchio plan, aba, the compiled kernels) are timed one by one on
-    the workspace the run left behind; their sum per step is set against the measured step;
-    the rest is the Python loop itself (call overhead, locals) and what isolation hides
-    (caches shared by the calls in turn).
-    """
-    import timeit
-
-    compiled = workspace_for(sim.controller)
-    k, ws, nv = kernels(), compiled.ws, compiled.nv
-    q, dq, v1, v2, a, effort = (
-        compiled.stage_q,
-        compiled.stage_dq,
-        compiled.v1,
-        compiled.v2,
-        compiled.ddq_r,
-        compiled.effort,
-    )
-    model, data, j = compiled.model, compiled.data, compiled.joint
-    plant = sim.plant.dynamics[0]
-    n = 8
-    table = np.zeros((2 * n - 1, 3 * nv))
-    states, torques = np.zeros((n, compiled.layout.n_state)), np.zeros((n, nv))
-    ddq = pin.aba(plant.model, plant.data, q, dq, effort)
-    scope = {
-        "pin": pin,
-        "k": k,
-        "ws": ws,
-        "q": q,
-        "dq": dq,
-        "v1": v1,
-        "v2": v2,
-        "a": a,
-        "effort": effort,
-        "m": model,
-        "d": data,
-        "j": j,
-        "pm": plant.model,
-        "pd": plant.data,
-        "table": table,
-        "ddq": ddq,
-        "states": states,
-        "torques": torques,
-    }
-    if j is None:
-        scope["y"] = pin.computeJointTorqueRegressor(model, data, q, v1, a)
-        calls = {
-            "computeJointTorqueRegressor": ("pin.computeJointTorqueRegressor(m, d, q, v1, a)", 8, "pinocchio"),
-            "rk4_post_regressor": ("k['rk4_post_regressor'](ws, y, y, 1)", 4, "compiled"),
-        }
-    else:
-        scope["t"], scope["A"] = pin.rnea(model, data, q, v1, a), pin.jointBodyRegressor(model, data, j)
-        scope["J"] = pin.computeJointJacobian(model, data, q, j)
-        calls = {
-            "rnea": ("pin.rnea(m, d, q, v1, a)", 8, "pinocchio"),
-            "jointBodyRegressor": ("pin.jointBodyRegressor(m, d, j)", 8, "pinocchio"),
-            "computeJointJacobian": ("pin.computeJointJacobian(m, d, q, j)", 4, "pinocchio"),
-            "rk4_post_body": ("k['rk4_post_body'](ws, t, A, t, A, J, 1)", 4, "compiled"),
-        }
-    calls["aba"] = ("pin.aba(pm, pd, q, dq, effort)", 4, "pinocchio")
-    calls["rk4_pre"] = ("k['rk4_pre'](ws, table, ddq, 2, 1)", 3, "compiled")
-    calls["rk4_step"] = ("k['rk4_step'](ws, table, ddq, states, torques, 2)", 1, "compiled")
-    saved = ws.copy()
-    out: dict = {"calls": {}}
-    totals = {"pinocchio": 0.0, "compiled": 0.0}
-    for name, (stmt, count, kind) in calls.items():
-        each = min(timeit.repeat(stmt, number=2000, repeat=5, globals=scope)) / 2000 * 1e6
-        out["calls"][name] = {"us": each, "per_step": count, "kind": kind}
-        totals[kind] += each * count
-        ws[:] = saved  # (the kernels write the workspace; keep it a visited state)
-    out["pinocchio_us"], out["compiled_us"] = totals["pinocchio"], totals["compiled"]
-    out["rest_us"] = step_us - totals["pinocchio"] - totals["compiled"]
-    return out
-
-
 def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
     """Step cost against the floor; with ``with_numpy`` also the reference engine (the NumPy loop)."""
     out = {}
@@ -293,7 +215,7 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
         if sampled:
             per_period = 4 if getattr(sim, "adaptation_integrator", "euler") == "rk4" else 1
             kernel_stages = max(1, round(per_period / sim.control_steps))  # exact at 1 kHz, dt = 1 ms
-        steps, floors, numpy_steps, loop_steps = [], [], [], []
+        steps, floors, numpy_steps = [], [], []
         compiled = _workspace(sim)
         scalar = sim.plan.name == "scalar"
         native = sim.plan.engine == "native"
@@ -302,12 +224,6 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
             sim.run()
             steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
             floors.append(_floor(model, data, samples, workspace=compiled, controller_stages=kernel_stages))
-            if native:  # the Python loop of the same kernels
-                sim.engine = "numba"
-                started = time.perf_counter()
-                sim.run()
-                loop_steps.append((time.perf_counter() - started) / (sim.n_samples - 1))
-                sim.engine = "auto"
             if with_numpy:
                 sim.engine = "reference"
                 started = time.perf_counter()
@@ -331,16 +247,8 @@ def bench_steps(reps: int, duration: float, with_numpy: bool = False) -> dict:
             "scenario": name,
             "parameterization": prepared.file.scenario.controller.parameterization.kind,
         }
-        if native:
-            if compiled is not None:  # (the closed form has no Pinocchio call to floor)
-                out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
-            out[robot]["loop_step_us"] = median(loop_steps) * 1e6
-            out[robot]["loop_ratio"] = median([a / b for a, b in zip(loop_steps, floors)])
-            if not sampled and compiled is not None:  # where the Python loop's time goes (why the native loop exists)
-                sim.engine = "numba"
-                sim.run()  # (leaves the workspace at a visited state)
-                sim.engine = "auto"
-                out[robot]["profile"] = profile_step(sim, median(loop_steps) * 1e6)
+        if native and compiled is not None:  # (the closed form has no Pinocchio call to floor)
+            out[robot]["native_floor_us"] = _native_floor(model, samples, compiled, kernel_stages) * 1e6
         if with_numpy:
             out[robot]["numpy_step_us"] = median(numpy_steps) * 1e6
             out[robot]["numpy_ratio"] = median([a / b for a, b in zip(numpy_steps, floors)])
@@ -391,16 +299,14 @@ def bench_update(calls: int, with_numpy: bool = False) -> dict:
 
 
 def bench_rtf(reps: int, with_numpy: bool = False) -> dict:
-    """Panda + payload, the whole Simulation.run: default path, Python loop, (NumPy path)."""
-    from adaptrack.engines import native
-
-    paths = ["default"] + (["loop"] if native.bridge() is not None else []) + (["numpy"] if with_numpy else [])
+    """Panda + payload, the whole Simulation.run: default path (NumPy path)."""
+    paths = ["default"] + (["numpy"] if with_numpy else [])
     walls: dict[str, list[float]] = {path: [] for path in paths}
     for _ in range(reps):
         for path in paths:  # interleaved
             prepared = _prepared("panda_payload.yaml", [])
             sim = prepared.simulations[0]
-            sim.engine = {"default": "auto", "loop": "numba", "numpy": "reference"}[path]
+            sim.engine = {"default": "auto", "numpy": "reference"}[path]
             started = time.perf_counter()
             sim.run()
             walls[path].append(time.perf_counter() - started)
@@ -488,7 +394,7 @@ def bench_process(reps: int, first_step: bool = True) -> dict:
     sizes: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
-        for argv in cases.values():  # warm-up: file caches, Numba's on-disk cache, the bridge
+        for argv in cases.values():  # warm-up: file caches, the bridge
             _process_wall(argv, cwd)
         # The loops of the very run the processes do: the scenario's own controller and baseline.
         own_pair = lambda: prepare(load_scenario(SCENARIOS / "panda_payload.yaml", []))  # noqa: E731
@@ -587,19 +493,18 @@ def _first_step(argv: list[str], cwd: Path, native_mode: str) -> tuple[float, fl
 
 
 def bench_first_step(reps: int) -> dict:
-    """A process's time to its first simulated step (issue 16: <= 0.5 s), native and numba engines.
+    """A process's time to its first simulated step (issue 16: <= 0.5 s), native and reference engines.
 
     ``adaptrack run`` of one 1 ms step, Panda and the lesson, in fresh processes, each on the
-    native engine (the bridge built) and with ``ADAPTRACK_NATIVE=off`` (the numba engine: what
-    a user without the build has), alternated within each repetition; medians over ``reps``.
-    Before timing, the package's bytecode is compiled (as ``pip install`` does; this machine's
-    environment may set PYTHONDONTWRITEBYTECODE) and every case runs once (file caches,
-    Numba's on-disk cache).
+    native engine (the bridge built) and with ``ADAPTRACK_NATIVE=off`` (the reference engine:
+    what a machine without a C++ compiler runs), alternated within each repetition; medians over
+    ``reps``. Before timing, the package's bytecode is compiled (as ``pip install`` does; this
+    machine's environment may set PYTHONDONTWRITEBYTECODE) and every case runs once (file caches).
     """
     import compileall
 
     compileall.compile_dir(str(ROOT / "src" / "adaptrack"), quiet=1)
-    modes = {"native": "auto", "numba": "off"}
+    modes = {"native": "auto", "reference": "off"}
     first: dict[str, list[float]] = {f"{e}_{c}": [] for e in modes for c in FIRST_STEP_CASES}
     whole: dict[str, list[float]] = {name: [] for name in first}
     with tempfile.TemporaryDirectory() as tmp:
@@ -617,15 +522,15 @@ def bench_first_step(reps: int) -> dict:
     return {
         "first_step_s": m["native_panda"],
         "first_step_lesson_s": m["native_lesson"],
-        "first_step_numba_s": m["numba_panda"],
-        "first_step_numba_lesson_s": m["numba_lesson"],
+        "first_step_reference_s": m["reference_panda"],
+        "first_step_reference_lesson_s": m["reference_lesson"],
         "first_step_median_s": m,
         "first_step_all_s": first,
         "first_step_process_median_s": {name: median(values) for name, values in whole.items()},
         "first_step_what": (
             "process start (time.time() before it is spawned) to the end of its first simulated step "
             "(ADAPTRACK_FIRST_STEP_FILE), a 1-step `adaptrack run`; native engine (bridge built) and "
-            "numba engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"
+            "reference engine (ADAPTRACK_NATIVE=off); whole-process walls of the same runs beside"
         ),
     }
 
@@ -839,7 +744,7 @@ def main() -> int:
         metavar="RESULTS_JSON",
         help="print the README's table rows from a results file, run nothing",
     )
-    parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: the Python loop throughout")
+    parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: reference engine")
     parser.add_argument(
         "--first-step-only",
         action="store_true",
@@ -863,7 +768,7 @@ def main() -> int:
         os.environ["ADAPTRACK_NATIVE"] = "off"
         bridge = None
     else:
-        bridge = native.bridge(wait=True)  # built now if needed (about a minute, once), not timed
+        bridge = native.bridge(wait=True)  # built now if needed (once), not timed
 
     results: dict = {
         "machine": {
@@ -921,7 +826,7 @@ def main() -> int:
 
 
 def markdown(r: dict) -> str:
-    """The README's table rows (default path, Python loop, NumPy path, target) from a results dict."""
+    """The table rows (default path, reference engine's first step, NumPy path, target) from a results dict."""
     t, lines = r["targets"], []
 
     def line(what, default, loop, numpy, target):
@@ -937,7 +842,7 @@ def markdown(r: dict) -> str:
             f"≤ {t['lesson_ratio_max']:g}×",
         )
     for robot, x in r.get("step", {}).items():
-        loop = f"{x['loop_step_us']:.1f} µs, {x['loop_ratio']:.2f}×" if "loop_step_us" in x else ""
+        loop = f"C++ calls {x['native_floor_us']:.1f} µs" if "native_floor_us" in x else ""
         numpy = f"{x['numpy_step_us']:.0f} µs, {x['numpy_ratio']:.1f}×" if "numpy_step_us" in x else ""
         line(
             f"step / floor, {robot}",
@@ -958,7 +863,7 @@ def markdown(r: dict) -> str:
         )
     if "rtf" in r:
         x = r["rtf"]
-        loop = f"{x['loop_rtf']:.1f}×" if "loop_rtf" in x else ""
+        loop = ""
         numpy = f"{x['numpy_rtf']:.1f}×" if "numpy_rtf" in x else ""
         line(
             "Panda + payload, 20 s at 1 kHz, real-time factor",
@@ -969,9 +874,9 @@ def markdown(r: dict) -> str:
         )
     if "process" in r:
         x, pt, m = r["process"], r["process"]["targets"], r["process"]["median_s"]
-        numba = (
-            f"{x['first_step_numba_s']:.2f} s ({x['first_step_numba_lesson_s']:.2f} s)"
-            if "first_step_numba_s" in x
+        reference = (
+            f"{x['first_step_reference_s']:.2f} s ({x['first_step_reference_lesson_s']:.2f} s)"
+            if "first_step_reference_s" in x
             else ""
         )
         what = (
@@ -982,7 +887,7 @@ def markdown(r: dict) -> str:
         line(
             f"{what}, Panda (lesson)",
             f"{x['first_step_s']:.2f} s ({x['first_step_lesson_s']:.2f} s)",
-            numba,
+            reference,
             "",
             f"≤ {pt['first_step_max_s']:g} s",
         )
@@ -1098,11 +1003,9 @@ def report(r: dict) -> None:
         return f"  [NumPy path: {text.format(**x)}]" if any(k.startswith("numpy") for k in x) else ""
 
     for robot, x in r.get("step", {}).items():
-        loop = f"  [Python loop: {x['loop_step_us']:.1f} us: {x['loop_ratio']:.2f}x]" if "loop_step_us" in x else ""
         row(
             f"b. step {robot} ({x['nv']} DOF)",
             f"{x['step_us']:.1f} us, floor {x['floor_us']:.1f} us: {x['ratio']:.2f}x"
-            + loop
             + numpy(x, "{numpy_step_us:.1f} us: {numpy_ratio:.2f}x"),
             f"<= {t['step_over_floor_max']}x",
             x["ratio"] <= t["step_over_floor_max"],
@@ -1114,18 +1017,6 @@ def report(r: dict) -> None:
                     f"   native step, {robot}",
                     f"Pinocchio C++ calls {x['native_floor_us']:.1f} us + kernels and "
                     f"loop {x['step_us'] - x['native_floor_us']:.1f} us",
-                    "",
-                    "",
-                )
-            )
-    for robot, x in r.get("step", {}).items():
-        if "profile" in x:
-            f = x["profile"]
-            rows.append(
-                (
-                    f"   profile of a Python-loop step, {robot}",
-                    f"Pinocchio {f['pinocchio_us']:.1f} us + compiled kernels {f['compiled_us']:.1f} us "
-                    f"+ Python loop and the rest {f['rest_us']:.1f} us",
                     "",
                     "",
                 )
@@ -1144,7 +1035,6 @@ def report(r: dict) -> None:
         row(
             "d. Panda + payload, 20 s at 1 kHz",
             f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
-            + (f"  [Python loop: RTF {x['loop_rtf']:.1f}x]" if "loop_rtf" in x else "")
             + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
             f">= {t['panda_rtf_min']}x",
             x["rtf"] >= t["panda_rtf_min"],

@@ -6,10 +6,9 @@
   ``panda_payload.yaml`` and runs one step (``simulation.duration`` = ``dt``) on the named
   engine; the wall time from the interpreter's start to the end of that step, median of
   ``--reps`` processes, the engines interleaved. It holds what a first run pays before its
-  loop is at speed: imports, loading Numba's cached kernels (``numba``, ``native``) and the
-  bridge (``native``).
-* **Install size**: the bytes on disk of what each engine needs beyond the reference (Numba
-  and llvmlite's installed files; the bridge library).
+  loop is at speed: imports and loading the bridge (``native``).
+* **Install size**: the bytes on disk of what each engine needs beyond the reference (the
+  bridge library; Eigen's headers, cmeel-eigen, to build it).
 * **Lines of code** of each engine's own modules (non-blank lines).
 
 The step/floor ratios are benchmarks/bench.py's (``step`` in results.json).
@@ -42,15 +41,21 @@ FIRST_STEP = (
 #: Each engine's own modules (the reference engine's are shared by all: they are the loop's contract).
 MODULES = {
     "reference": ["engines/reference.py", "engines/base.py", "engines/plant.py", "engines/registry.py"],
-    "numba": [
-        "engines/numba_.py",
+    "native": [
+        "engines/native_.py",
+        "engines/native.py",
+        "engines/native_bridge.py",
+        "engines/_native.cpp",
+        "engines/compiled.py",
+        "engines/compiled_laws.py",
+        "engines/compiled_layout.py",
         "engines/compiled_runs.py",
         "engines/scalar.py",
-        "compiled.py",
-        "compiled_layout.py",
-        "_kernels.py",
+        "cpp/adaptrack/controller.hpp",
+        "cpp/adaptrack/laws.hpp",
+        "cpp/adaptrack/general_loop.hpp",
+        "cpp/adaptrack/pinocchio_calls.hpp",
     ],
-    "native": ["engines/native_.py", "native.py", "native_bridge.py", "_native.cpp"],
 }
 
 
@@ -92,9 +97,9 @@ def main() -> int:
     from adaptrack.engines import native
 
     bridge = native.bridge()
-    engines = ["reference", "numba"] + (["native"] if bridge is not None else [])
+    engines = ["reference"] + (["native"] if bridge is not None else [])
     scenario = ROOT / "scenarios" / "panda_payload.yaml"
-    for engine in engines:  # warm the caches once (Numba's compiled kernels on disk), not timed
+    for engine in engines:  # warm the file caches once, not timed
         first_step(engine, scenario)
     times: dict[str, list[float]] = {e: [] for e in engines}
     for _ in range(args.reps):
@@ -104,7 +109,7 @@ def main() -> int:
         "first_step_s": {e: statistics.median(t) for e, t in times.items()},
         "first_step_all_s": times,
         "install_bytes": {
-            "numba+llvmlite": distribution_bytes("numba") + distribution_bytes("llvmlite"),
+            "cmeel-eigen": distribution_bytes("cmeel-eigen"),
             "bridge": bridge.path.stat().st_size if bridge is not None else None,
         },
         "lines": {e: lines(m) for e, m in MODULES.items()},
@@ -116,7 +121,7 @@ def main() -> int:
     for e in engines:
         print(f"first step, {e:<9}: {out['first_step_s'][e]:.2f} s")
     print(
-        f"install: numba+llvmlite {out['install_bytes']['numba+llvmlite'] / 2**20:.1f} MiB, "
+        f"install: cmeel-eigen {out['install_bytes']['cmeel-eigen'] / 2**20:.1f} MiB, "
         f"bridge {(out['install_bytes']['bridge'] or 0) / 2**10:.0f} KiB"
     )
     print("lines: " + ", ".join(f"{e} {n}" for e, n in out["lines"].items()))

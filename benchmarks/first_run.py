@@ -1,16 +1,15 @@
 """The first run of a fresh installation against the later ones.
 
-A fresh installation has no bytecode of adaptrack's sources, no Numba cache (Numba caches the
-compiled kernels next to the sources, in ``__pycache__``) and no native library. Each
+A fresh installation has no bytecode of adaptrack's sources and no native library. Each
 repetition makes one: a copy of ``src/`` in a new temporary folder, run through ``PYTHONPATH``
-with an empty ``ADAPTRACK_CACHE`` (so the run takes the ``numba`` engine, as after the quick
+with an empty ``ADAPTRACK_CACHE`` (so the first run builds the native engine, as after the quick
 start's install), then runs the same command ``--later`` more times. With ``--venv`` it instead
 creates a new virtualenv and installs the checkout into it (``pip install -e``) once, as the
 quick start does, and times its runs (slower to set up: about two minutes here).
 
 Reports per repetition the first run's wall and CPU time and the median of the later runs, the
-ratio (the target is ≤ 1.5×, or the run says why: the progress line it prints before Numba
-compiles), and the progress lines the first run printed. Writes benchmarks/first_run.json.
+ratio (the target is ≤ 1.5×, or the run says why: the progress line it prints before the native
+engine is built), and the progress lines the first run printed. Writes benchmarks/first_run.json.
 
     python benchmarks/first_run.py [--reps 3] [--later 3] [--scenario panda_payload] [--venv]
 """
@@ -43,12 +42,12 @@ def timed(command: list[str], env: dict, cwd: Path) -> dict:
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    progress = [line for line in done.stderr.splitlines() if "compiling" in line]
+    progress = [line for line in done.stderr.splitlines() if "building" in line or " built in " in line]
     return {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "progress_lines": progress}
 
 
 def fresh_copy(work: Path) -> tuple[list[str], dict]:
-    """A copy of src/ (no bytecode, no Numba cache) and the environment that runs it."""
+    """A copy of src/ (no bytecode) and the environment that runs it."""
     shutil.copytree(ROOT / "src", work / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "_bundled"))
     for folder in ("robots", "scenarios"):  # the bundled data, found beside src/ as in a checkout
         shutil.copytree(ROOT / folder, work / folder)
@@ -58,7 +57,6 @@ def fresh_copy(work: Path) -> tuple[list[str], dict]:
         "ADAPTRACK_CACHE": str(work / "adaptrack-cache"),
         "MPLBACKEND": "Agg",
     }
-    env.pop("NUMBA_CACHE_DIR", None)
     return [sys.executable, "-m", "adaptrack"], env
 
 
@@ -76,7 +74,7 @@ def fresh_venv(work: Path) -> tuple[list[str], dict]:
         shutil.copy2(ROOT / name.decode(), target)
     subprocess.run([sys.executable, "-m", "venv", str(work / "venv")], check=True)
     python = work / "venv" / "bin" / "python"
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env.update(ADAPTRACK_CACHE=str(work / "adaptrack-cache"), MPLBACKEND="Agg")
     start = time.perf_counter()
     subprocess.run([str(python), "-m", "pip", "install", "-q", "-e", str(work / "checkout")], check=True, env=env)

@@ -180,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--native",
         choices=["auto", "off"],
-        default="off",
-        help="off: the numba engine, what the quick start's install gives (default)",
+        default="auto",
+        help="auto: the native engine, what the quick start gives (default); off: the reference engine",
     )
     parser.add_argument("--split", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--markdown", action="store_true", help="print the tables of the results file, run nothing")
