@@ -86,10 +86,11 @@ def split(out: Path) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401
 
-    from adaptrack.outputs.plots import ALL_PLOTS, render_plots
+    from adaptrack.outputs.figures.registry import figure_names
+    from adaptrack.outputs.plots import render_plots
 
     lap("matplotlib import (--plots)")
-    for stem in ALL_PLOTS:  # each PNG figure, as `--plots` writes them (the quick start writes none)
+    for stem in figure_names():  # each PNG figure, as `--plots` writes them (the quick start writes none)
         for name, png in render_plots(outcome, [stem]).items():
             (out / name).write_bytes(png)
         lap(f"figure {stem} (--plots)")

@@ -161,9 +161,9 @@ def test_png_figures_only_on_request(tmp_path):
         timeout=600,
     )
     assert asked.returncode == 0, asked.stderr
-    from adaptrack.outputs.plots import ALL_PLOTS
+    from adaptrack.outputs.figures.registry import figure_names
 
-    assert sorted(p.stem for p in (tmp_path / "b").glob("*.png")) == sorted(ALL_PLOTS)
+    assert sorted(p.stem for p in (tmp_path / "b").glob("*.png")) == sorted(figure_names())
 
 
 def test_a_sweeps_runs_compute_only_what_its_table_uses(monkeypatch):

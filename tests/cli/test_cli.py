@@ -455,9 +455,9 @@ def test_summary_of_a_payload_run(panda_run):
     m = summary["parameters"]["panda_link7.m"]
     assert m["true"] == pytest.approx(m["initial"] + 2.0, abs=1e-9)
     # figures were requested (--plots): one PNG per figure, and the report page
-    from adaptrack.outputs.plots import ALL_PLOTS
+    from adaptrack.outputs.figures.registry import figure_names
 
-    assert {p.name for p in out.glob("*.png")} == {f"{k}.png" for k in ALL_PLOTS}
+    assert {p.name for p in out.glob("*.png")} == {f"{k}.png" for k in figure_names()}
     assert (out / "report.html").stat().st_size > 1_000_000
 
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
+from adaptrack.outputs.figures.registry import figure_names
+from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.render import png_bytes, render_matplotlib
 from adaptrack.outputs.workers import PlotWorkers, usable_cores
 from adaptrack.scenario.files import load_scenario
@@ -141,8 +142,10 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
     """What the run hands its workers while it still simulates (the controller under test's own
     figures after its run, the others after the last controller's) is what it would draw at the
     end; the run's files are those of a run drawn in its own process."""
-    from adaptrack.outputs.plots import MAIN_ONLY_PLOTS
+    from adaptrack.outputs.figures.registry import figure_entries
     from adaptrack.outputs.run_outputs import write_outputs
+
+    main_only = {k for k, entry in figure_entries().items() if entry.main_only}
 
     class Recording(PlotWorkers):
         def __init__(self, count):
@@ -157,7 +160,7 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
         return prepare(
             load_scenario(
                 ROOT / "scenarios" / "panda_payload.yaml",
-                ["simulation.duration=3", f"outputs.plots=[{','.join(ALL_PLOTS)}]"],
+                ["simulation.duration=3", f"outputs.plots=[{','.join(figure_names())}]"],
             ),
             tmp_path / out,
         )
@@ -167,7 +170,7 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
         outcome = prepared.execute(on_result=workers.on_result(prepared))
         assert len(outcome.results) == 2
         first, rest = ({s.key for s in batch} for batch in workers.batches)
-        assert first == set(MAIN_ONLY_PLOTS) and rest == set(ALL_PLOTS) - set(MAIN_ONLY_PLOTS)
+        assert first == main_only and rest == set(figure_names()) - main_only
         late = {s.key: s for s in outcome_specs(outcome)}
         early = [s for batch in workers.batches for s in batch]
         assert all(_same_spec(s, late[s.key]) for s in early)
@@ -180,7 +183,7 @@ def test_figures_drawn_early_are_those_of_the_whole_run(tmp_path):
     assert (
         [p.name for p in pngs]
         == [p.name for p in written_serial if p.suffix == ".png"]
-        == [f"{k}.png" for k in ALL_PLOTS]
+        == [f"{k}.png" for k in figure_names()]
     )
     for mine, theirs in zip(pngs, (p for p in written_serial if p.suffix == ".png")):
         assert mine.read_bytes() == theirs.read_bytes(), mine.name

@@ -9,7 +9,9 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.outputs.figure_spec import Event, FigureSpec, decimate, payload_events
-from adaptrack.outputs.plots import ALL_PLOTS, adaptation_time_constants, outcome_specs
+from adaptrack.outputs.figures.estimates import adaptation_time_constants
+from adaptrack.outputs.figures.registry import figure_names
+from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.render import render_matplotlib
 from adaptrack.scenario.files import load_scenario
 from adaptrack.scenario.runner import prepare
@@ -38,7 +40,7 @@ def _legend_texts(ax) -> list[str]:
 
 def test_every_figure_of_the_swap_is_there(swap):
     _, specs = swap
-    assert list(specs) == list(ALL_PLOTS)
+    assert list(specs) == list(figure_names())
 
 
 @pytest.mark.parametrize("key", ["tracking", "error", "lyapunov", "torque", "cartesian"])
@@ -83,7 +85,7 @@ def test_units_in_the_labels(swap):
     ]
 
 
-@pytest.mark.parametrize("key", ALL_PLOTS)
+@pytest.mark.parametrize("key", figure_names())
 def test_payload_events_are_labelled_lines_on_every_panel(swap, key):
     _, specs = swap
     spec = specs[key]
@@ -120,7 +122,7 @@ def test_torque_panels_are_scaled_to_the_data_with_the_limits_drawn_where_near(s
         # the axis holds every torque and is no more than about twice the largest of them
         assert lo <= lo_data and hi >= hi_data, (j, lo, hi, lo_data, hi_data)
         assert max(abs(lo), abs(hi)) <= 2.2 * peak, (j, lo, hi, peak, limits[j])
-        from adaptrack.outputs.plot_torque import LIMIT_NEAR
+        from adaptrack.outputs.figures.torque import LIMIT_NEAR
 
         dashed = sorted(
             float(ln.get_ydata()[0])

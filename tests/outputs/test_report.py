@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from adaptrack.outputs.figure_spec import controller_colors
-from adaptrack.outputs.plots import ALL_PLOTS
+from adaptrack.outputs.figures.registry import figure_names
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -146,10 +146,10 @@ def test_run_report_is_offline_and_loads_without_errors(swap_run, swap_page):
 def test_every_plot_is_drawn(swap_page):
     pg = swap_page
     keys = pg.js("() => window.report.plots.map(d => d.id)")
-    assert keys == [f"plot-{k}" for k in ALL_PLOTS]
+    assert keys == [f"plot-{k}" for k in figure_names()]
     colors = controller_colors(pg.js("() => window.report.data.controllers"))
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    for key in ALL_PLOTS:
+    for key in figure_names():
         image = pg.pixels(f"#plot-{key}", str(ARTIFACTS / f"report_plot_{key}.png"))
         assert _ink(image) > 0.01, key
         if key not in ("estimates", "identification"):  # these draw the controller under test only
@@ -207,7 +207,7 @@ def test_the_time_cursor_moves_the_arm_to_the_logged_pose(swap_run, swap_page, g
         pg.page.locator("#time").fill(f"{t}")
         assert pg.js("() => window.report.time") == pytest.approx(t, abs=1e-9)
         cursors = pg.js("() => window.report.plots.map(gd => gd.layout.shapes[0].x0)")
-        assert cursors == pytest.approx([t] * len(ALL_PLOTS), abs=1e-9)
+        assert cursors == pytest.approx([t] * len(figure_names()), abs=1e-9)
         root = (
             np.array(
                 pg.js(

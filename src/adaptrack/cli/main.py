@@ -198,9 +198,9 @@ def _load(args, optimize: bool = True):
     path = resolve_scenario(args.scenario)
     file = load_scenario(path, args.overrides)
     if getattr(args, "plots", False) and not getattr(args, "no_plots", False) and not file.scenario.outputs.plots:
-        from adaptrack.outputs.plots import ALL_PLOTS
+        from adaptrack.outputs.figures.registry import figure_names
 
-        file = load_scenario(path, [*args.overrides, f"outputs.plots=[{','.join(ALL_PLOTS)}]"])  # --plots: all seven
+        file = load_scenario(path, [*args.overrides, f"outputs.plots=[{','.join(figure_names())}]"])
     return prepare(file, getattr(args, "out", None), optimize=optimize)
 
 

@@ -48,7 +48,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``run``; ``check`` takes them too and validates them the same way."""
     parser.add_argument("--out", type=_path_argument, default=None, help="output folder (overrides outputs.folder)")
     parser.add_argument(
-        "--plots", action="store_true", help="also write the PNG figures (all seven unless outputs.plots lists some)"
+        "--plots", action="store_true", help="also write the PNG figures (every one unless outputs.plots lists some)"
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and report.html")
     parser.add_argument("--no-report", action="store_true", help="skip report.html (outputs.report: false in YAML)")

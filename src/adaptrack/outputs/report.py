@@ -29,7 +29,7 @@ import numpy as np
 
 from adaptrack.io.atomic import atomic_write_text
 from adaptrack.outputs.figure_spec import FigureSpec, controller_colors
-from adaptrack.outputs.plot_identification import adapted_ranks
+from adaptrack.outputs.figures.identification import adapted_ranks
 from adaptrack.outputs.plots import outcome_specs
 from adaptrack.outputs.render import log_axis
 from adaptrack.outputs.report_arms import arm_poses, rotation_quaternions, series_b64

@@ -496,11 +496,12 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
     with folder:
         specs, order = [], []
         if plots and outputs.plots:
-            from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
+            from adaptrack.outputs.figures.registry import figure_names
+            from adaptrack.outputs.plots import outcome_specs
 
             submitted = workers.submitted if workers is not None else set()  # already being drawn
             specs = outcome_specs(outcome, [key for key in outputs.plots if f"{key}.png" not in submitted])
-            order = [f"{key}.png" for key in ALL_PLOTS]
+            order = [f"{key}.png" for key in figure_names()]
             if workers is not None:  # drawn while the tables below are written
                 workers.submit(specs)
         for name, result in outcome.results.items():  # rows computed as they are written

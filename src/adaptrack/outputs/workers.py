@@ -228,7 +228,8 @@ class PlotWorkers:
         """
         if not self.count:
             return None
-        from adaptrack.outputs.plots import MAIN_ONLY_PLOTS, prepared_specs
+        from adaptrack.outputs.figures.registry import figure_entries
+        from adaptrack.outputs.plots import prepared_specs
 
         wanted = list(prepared.file.scenario.outputs.plots)
         first, last = prepared.controllers[0].name, prepared.controllers[-1].name
@@ -243,7 +244,7 @@ class PlotWorkers:
             if name == last:
                 self.submit(prepared_specs(prepared, finished, [k for k in wanted if f"{k}.png" not in self.submitted]))
             elif name == first:
-                self.submit(prepared_specs(prepared, finished, [k for k in wanted if k in MAIN_ONLY_PLOTS]))
+                self.submit(prepared_specs(prepared, finished, [k for k in wanted if figure_entries()[k].main_only]))
 
         return on_result
 

@@ -200,17 +200,17 @@ class RunOutcome:
         """The run's figures (:mod:`adaptrack.outputs.plots`) as matplotlib figures, for a notebook.
 
         Args:
-            which: Figure stems (default: all of :data:`adaptrack.outputs.plots.ALL_PLOTS` that apply).
+            which: Figure stems (default: every one of :mod:`adaptrack.outputs.figures.registry` that applies).
             max_points: Points per series at most (default :data:`adaptrack.outputs.figure_spec.MAX_POINTS`).
 
         Returns:
             ``{stem: matplotlib.figure.Figure}``, in drawing order (the same figures as the PNGs).
         """
         from adaptrack.outputs.figure_spec import MAX_POINTS
-        from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
+        from adaptrack.outputs.plots import outcome_specs
         from adaptrack.outputs.render import render_matplotlib
 
-        specs = outcome_specs(self, which or ALL_PLOTS, max_points or MAX_POINTS)
+        specs = outcome_specs(self, which or None, max_points or MAX_POINTS)
         return {spec.key: render_matplotlib(spec) for spec in specs}
 
     def report(self, path: str | Path, **options) -> Path:

@@ -14,7 +14,7 @@ from pydantic import BeforeValidator, Field, create_model, field_validator, mode
 
 from adaptrack.engines.plants import plant_entries
 from adaptrack.io.tables import TABLE_FORMATS
-from adaptrack.outputs.plots import ALL_PLOTS
+from adaptrack.outputs.figures.registry import figure_names
 from adaptrack.scenario.controller_schema import (
     AdaptationSpec,
     BaselineSpec,
@@ -341,9 +341,9 @@ class OutputsSpec(Strict):
     """What to write, and where (relative to the scenario file unless absolute)."""
 
     folder: Text | None = Field(None, description="default: out/<scenario name> in the cwd")
-    plots: list[Literal[ALL_PLOTS]] = Field(  # type: ignore[valid-type]  # the figures of adaptrack.outputs.plots
+    plots: list[Literal[figure_names()]] = Field(  # type: ignore[valid-type]  # the figure registry's stems
         default_factory=list,
-        description="PNG figures to write (default none: report.html shows them all; `run --plots` writes all seven)",
+        description="PNG figures to write (default none: report.html shows them all; `run --plots` writes every one)",
     )
     report: Flag = Field(True, description="write report.html (interactive plots, tables, 3-D animation)")
     format: Literal[tuple(TABLE_FORMATS)] = Field(  # type: ignore[valid-type]  # adaptrack.io.tables's encodings

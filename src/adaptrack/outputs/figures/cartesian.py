@@ -11,22 +11,25 @@ from __future__ import annotations
 import numpy as np
 
 from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec, TraceSpec, decimate_columns, positive
+from adaptrack.outputs.figures.registry import FigureContext, FigureEntry, register_figure
 
 __all__ = ["cartesian_figure"]
 
 
-def cartesian_figure(results, robot, colors, name, events, max_points) -> FigureSpec | None:
+def cartesian_figure(context: FigureContext) -> FigureSpec | str:
     """End-effector position error [mm] of each controller's run, from forward kinematics of q and q_d.
 
-    ``None`` without a robot, or for joints whose configuration is not their velocity's size.
+    The reason it does not apply without a robot, or for joints whose configuration is not
+    their velocity's size.
     """
+    robot, results, colors, max_points = context.robot, context.results, context.colors, context.max_points
     if robot is None:
-        return None
+        return "the end-effector kinematics need the robot"
     import pinocchio as pin
 
     model = robot.model
-    if model.nq != model.nv:
-        return None  # joints with nq != nv (continuous, free) would need their own embedding
+    if model.nq != model.nv:  # joints with nq != nv (continuous, free) would need their own embedding
+        return "joints whose configuration is not their velocity's size (nq != nv)"
     data = model.createData()
     frame = model.getFrameId(robot.end_effector)
 
@@ -71,8 +74,13 @@ def cartesian_figure(results, robot, colors, name, events, max_points) -> Figure
         panels[3].traces.append(TraceSpec(label, t, positive(y), colors[label], group=label))
     return FigureSpec(
         "cartesian",
-        f"{name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
+        f"{context.name}: end-effector position error p(q) - p(q_d) at {robot.end_effector}",
         panels,
-        events,
+        context.events,
         caption="world frame, millimetres; forward kinematics of the nominal model",
     )
+
+
+register_figure(
+    FigureEntry("cartesian", cartesian_figure, order=50, description="end-effector position error p(q) - p(q_d)")
+)

@@ -1,4 +1,8 @@
-"""The torque figure's panels: each joint's torques scaled to the data, its effort limit drawn where near."""
+r"""The torque figure: :math:`\tau_j` per joint, scaled to the data, against the URDF effort limits.
+
+An effort limit :math:`\pm\tau_{\max,j}` is drawn on a side where a torque comes near it
+(:data:`LIMIT_NEAR`); the panel's note gives the share otherwise.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +10,10 @@ import math
 
 import numpy as np
 
-from adaptrack.outputs.figure_spec import PanelSpec, TraceSpec
+from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec, TraceSpec
+from adaptrack.outputs.figures.registry import FigureContext, FigureEntry, register_figure
 
-__all__ = ["LIMIT_NEAR", "torque_panel"]
+__all__ = ["LIMIT_NEAR", "torque_figure", "torque_panel"]
 
 #: An effort limit is drawn when a torque reaches this share of it (else the panel would be a
 #: flat line between two far limits); the panel's note gives the share otherwise.
@@ -60,3 +65,32 @@ def torque_panel(
         margin = 0.06 * (hi - lo)
         panel.y_range = (lo - margin, hi + margin)
     return panel
+
+
+def torque_figure(context: FigureContext) -> FigureSpec:
+    """Applied torques of every controller per joint, with the URDF effort limits (:func:`torque_panel`)."""
+    model = context.model
+    limits = np.asarray(model.effortLimit, float) if model is not None else None
+    panels = [
+        torque_panel(
+            joint,
+            context.joint_unit(j, 2),
+            context.controller_traces("tau", j),
+            float(limits[j]) if limits is not None and j < limits.size else math.nan,
+            context.t_end,
+            context.robot is not None,
+        )
+        for j, joint in enumerate(context.joints)
+    ]
+    return FigureSpec(
+        "torque",
+        f"{context.name}: applied joint torques",
+        panels,
+        context.events,
+        caption="scaled to the torques; dashed: the URDF effort limit, drawn on a side where a"
+        f" torque reaches {100 * LIMIT_NEAR:.0f} % of it (peak: largest |tau| of any controller,"
+        " % of the limit)",
+    )
+
+
+register_figure(FigureEntry("torque", torque_figure, order=40, description="applied torques against the effort limits"))

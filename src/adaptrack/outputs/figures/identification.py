@@ -1,4 +1,8 @@
-"""The identification figure: the parameter error where the data can see it, and the excitation.
+r"""The identification figure: the parameter error where the data can see it, and the excitation.
+
+Parameter-error norms in the identifiable subspace and in what the run excited (log), and the
+excitation :math:`\lambda_{\min}` of the windowed :math:`\int Y^TY\,dt` (log), of the
+controller under test alone.
 
 Its ranks are those of the adapted parameterization (:func:`adapted_ranks`), which the report's
 notes on the estimates use too.
@@ -9,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec, TraceSpec, decimate, positive
+from adaptrack.outputs.figures.registry import FigureContext, FigureEntry, register_figure
 
 __all__ = ["adapted_ranks", "identification_figure"]
 
@@ -65,20 +70,18 @@ def adapted_ranks(
     return identifiable, excited
 
 
-def identification_figure(main, name, events, max_points, parameterization=None, robot=None) -> FigureSpec:
+def identification_figure(context: FigureContext) -> FigureSpec | str:
     """Parameter error (identifiable, excited) and excitation of the controller under test's run.
 
-    Args:
-        main: Its :class:`~adaptrack.sim.results.Result` (with ``diagnostics``).
-        name: Scenario name (the title).
-        events: Payload :class:`~adaptrack.outputs.figure_spec.Event` lines.
-        max_points: Points per series at most.
-        parameterization: The adapted parameterization (the legend's ranks), or ``None``.
-        robot: The nominal robot (the identifiable rank), or ``None``.
+    The ranks in the legend are those of the context's parameterization and robot
+    (:func:`adapted_ranks`); the reason it does not apply when the run has no diagnostics.
     """
+    main, max_points, parameterization = context.main, context.max_points, context.parameterization
     d = main.diagnostics
+    if d is None:
+        return "no diagnostics (outputs.diagnostics is off)"
     p = main.theta_hat.shape[1] if main.theta_hat is not None else None
-    identifiable, excited = adapted_ranks(parameterization, robot, d.information_matrix)
+    identifiable, excited = adapted_ranks(parameterization, context.robot, d.information_matrix)
     of = f" of {p}" if p is not None else ""
     err = PanelSpec("parameter error [SI, mixed]", log=True)
     for label, y, color in (
@@ -102,11 +105,22 @@ def identification_figure(main, name, events, max_points, parameterization=None,
         exc.note = f"the first {d.window:g} s fill the window"
     return FigureSpec(
         "identification",
-        f"{name}: parameter error and excitation",
+        f"{context.name}: parameter error and excitation",
         [err, exc],
-        events,
+        context.events,
         caption="θ̃ = θ̂ − θ: the error of the estimates in the robot's full parameter vector;"
         " K: the robot's base-parameter map (what any motion shows in the torques);"
         " Π: projector on the row space of this run's regressor (what this run shows);"
         + (f" ranks: of the {p} adapted parameters' regressor YP" if p is not None else ""),
     )
+
+
+register_figure(
+    FigureEntry(
+        "identification",
+        identification_figure,
+        order=70,
+        description="parameter error where the data see it, and the excitation",
+        main_only=True,
+    )
+)
