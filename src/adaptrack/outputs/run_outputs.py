@@ -226,21 +226,7 @@ def summary(outcome: RunOutcome) -> dict:
             "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {
-            "dt": sc.simulation.dt,
-            "duration": sc.simulation.duration,
-            "integrator": sc.simulation.integrator,
-            "gravity": list(sc.simulation.gravity),
-            **(
-                {
-                    "mode": "sampled",
-                    "control_rate": sc.simulation.control_rate,
-                    "adaptation_integrator": sc.simulation.adaptation_integrator,
-                }
-                if sc.simulation.mode == "sampled"
-                else {}
-            ),
-        },
+        "simulation": sc.simulation.summary(),
         "plant": sc.plant.model_dump(mode="json"),
         "engine": _engine_summary(prep),
         "controller_under_test": prep.controllers[0].name,

@@ -2,7 +2,7 @@
 
 Part of :func:`adaptrack.scenario.runner.prepare`'s second validation pass: the ``plant`` section (joint
 friction, armature, saturation, noise, and the options of the plant that simulates the arm, built by
-its entry of :mod:`adaptrack.engines.plants`) and the simulation's mode,
+its entry of :mod:`adaptrack.engines.plants`) and the options of the ``simulation`` section,
 checked against the robot, as the keywords of :class:`~adaptrack.sim.simulation.Simulation`.
 """
 
@@ -37,7 +37,11 @@ def plant_models(file: ScenarioFile, robot: Robot, payloads) -> tuple:
 
 
 def realism(file: ScenarioFile, robot: Robot) -> dict:
-    """Simulation keywords of the ``plant``, ``simulation`` (mode) and ``outputs.diagnostics`` sections."""
+    """Simulation keywords of the ``plant``, ``simulation`` and ``outputs.diagnostics`` sections.
+
+    The ``simulation`` section's are its fields by name
+    (:meth:`~adaptrack.scenario.schema.SimulationSpec.simulation_keywords`).
+    """
     sc = file.scenario
     plant, sim = sc.plant, sc.simulation
     nv = robot.nv
@@ -63,9 +67,7 @@ def realism(file: ScenarioFile, robot: Robot) -> dict:
         )
     noise = plant.sensor_noise
     options = {
-        "mode": sim.mode,
-        "control_rate": sim.control_rate,
-        "adaptation_integrator": sim.adaptation_integrator,
+        **sim.simulation_keywords(),
         "saturation": plant.saturation,
         "sensor_noise": None if noise is None else (noise.q, noise.dq),
         "torque_noise": plant.torque_noise,

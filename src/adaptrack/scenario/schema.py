@@ -8,7 +8,7 @@ numbers and messages live in :mod:`adaptrack.scenario.files`; the field-by-field
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_validator
 
@@ -227,7 +227,23 @@ class TrajectorySpec(Strict):
 
 
 class SimulationSpec(Strict):
-    """Integration: step [s], duration [s], integrator."""
+    """Integration: step [s], duration [s], integrator, and the options of the simulation.
+
+    Every field but those of :attr:`SCENARIO_FIELDS` is a keyword of
+    :class:`~adaptrack.sim.simulation.Simulation` by its name
+    (:meth:`simulation_keywords`), and the run's summary shows every field but those of
+    :attr:`UNSUMMARIZED`, the :attr:`SAMPLED_FIELDS` only in the sampled mode (:meth:`summary`):
+    a new option of the simulation is its field here and its keyword of ``Simulation``.
+    """
+
+    #: Read by the scenario itself: the step and length (``Simulation``'s own arguments, a
+    #: refined run changes them), the integrator (RK4 only), the sample cap, the gravity (set on
+    #: the robot before any model is derived).
+    SCENARIO_FIELDS: ClassVar[tuple[str, ...]] = ("dt", "duration", "integrator", "max_samples", "gravity")
+    #: Shown in the summary only when ``mode`` is ``sampled``, after the others.
+    SAMPLED_FIELDS: ClassVar[tuple[str, ...]] = ("mode", "control_rate", "adaptation_integrator")
+    #: Never shown in the summary (a cap on the run, not what it is).
+    UNSUMMARIZED: ClassVar[tuple[str, ...]] = ("max_samples",)
 
     dt: Annotated[Real, Field(gt=0, le=0.1)] = 1e-3
     duration: Annotated[Real, Field(gt=0, le=3600)]
@@ -249,6 +265,18 @@ class SimulationSpec(Strict):
     def n_samples(self) -> int:
         """Number of logged samples, ``round(duration / dt) + 1`` (the loop's own count)."""
         return int(round(self.duration / self.dt)) + 1
+
+    def simulation_keywords(self) -> dict[str, Any]:
+        """The keywords of :class:`~adaptrack.sim.simulation.Simulation` of this section, by field name."""
+        return {key: getattr(self, key) for key in type(self).model_fields if key not in self.SCENARIO_FIELDS}
+
+    def summary(self) -> dict[str, Any]:
+        """The section as the run's summary shows it: every run's fields, then the sampled mode's."""
+        hidden = self.UNSUMMARIZED + self.SAMPLED_FIELDS
+        shown = {key: getattr(self, key) for key in type(self).model_fields if key not in hidden}
+        if self.mode == "sampled":
+            shown.update((key, getattr(self, key)) for key in self.SAMPLED_FIELDS)
+        return {key: list(value) if isinstance(value, list) else value for key, value in shown.items()}
 
     @model_validator(mode="after")
     def _rate_for_mode(self) -> SimulationSpec:
