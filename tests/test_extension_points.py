@@ -2,8 +2,10 @@
 
 Each example copies the package into a temporary folder, adds the extension there and nothing
 else, and runs the real command line on that copy (``PYTHONPATH`` first). The file count of the
-addition is checked against docs/architecture.md's targets: a new adaptation law selectable
-from YAML is one module (plus its test and its docs: three files).
+addition is checked against docs/architecture.md's targets: a new adaptation law, plant or
+figure selectable from YAML is one module (plus its test and its docs: three files); a new
+option of the simulation itself is its schema field and its keyword of ``Simulation`` (plus its
+test and its docs: four files).
 """
 
 from __future__ import annotations
@@ -327,3 +329,149 @@ def test_every_built_in_plant_and_engine_is_registered_by_its_module():
     engine = PlantSpec.model_fields["engine"].annotation
     assert set(engine.__args__) == {"pinocchio", "mujoco"}
     assert plant_entries()["mujoco"].build.__module__ == "adaptrack.engines.mujoco_"
+
+
+VELOCITY_FIGURE = '''
+"""The velocity figure: the joint velocities of every controller, one panel per joint."""
+
+from __future__ import annotations
+
+from adaptrack.outputs.figure_spec import FigureSpec, PanelSpec
+from adaptrack.outputs.figures.registry import FigureContext, FigureEntry, register_figure
+
+
+def velocity_figure(context: FigureContext) -> FigureSpec | str:
+    if context.main.dq is None:
+        return "the run logged no velocities"
+    panels = [
+        PanelSpec(f"dq {joint} [{context.joint_unit(j, 1)}]", context.controller_traces("dq", j))
+        for j, joint in enumerate(context.joints)
+    ]
+    return FigureSpec("velocity", f"{context.name}: joint velocities", panels, context.events, caption="dq")
+
+
+register_figure(FigureEntry("velocity", velocity_figure, order=15, description="joint velocities dq"))
+'''
+
+FIGURE_SCENARIO = """
+name: velocity
+robot: {name: two_link_planar}
+controller:
+  type: slotine_li
+  gains: {Lambda: [6.0, 6.0], K_D: [12.0, 4.0]}
+  parameterization: {kind: full}
+  initial_estimates: {scale: 0.5}
+  adaptation: {law: gradient, gamma: 0.5}
+trajectory:
+  type: sines
+  offsets: [-0.6, 0.8]
+  sines:
+    - [{amplitude: 0.7, omega: 1.1}]
+    - [{amplitude: 0.8, omega: 1.7, phase: 1.0}]
+simulation: {dt: 1e-3, duration: 0.5}
+outputs: {plots: PLOTS, report: false, diagnostics: false}
+compare: []
+"""
+
+
+@pytest.mark.slow
+def test_a_new_figure_is_one_module(tmp_path):
+    copy = _copy_package(tmp_path)
+    (copy / "outputs" / "figures" / "velocity.py").write_text(textwrap.dedent(VELOCITY_FIGURE))
+    assert _added_or_changed(copy) == ["outputs/figures/velocity.py"]
+
+    # Named in outputs.plots, it is drawn alone.
+    (tmp_path / "velocity.yaml").write_text(FIGURE_SCENARIO.replace("PLOTS", "[velocity]"))
+    done = _run(copy, "run", "velocity.yaml", "--out", "alone", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert sorted(p.name for p in (tmp_path / "alone").glob("*.png")) == ["velocity.png"]
+    # `run --plots` draws it with the others; the figures that do not apply (no diagnostics: no
+    # identification figure) stay absent.
+    (tmp_path / "velocity.yaml").write_text(FIGURE_SCENARIO.replace("PLOTS", "[]"))
+    done = _run(copy, "run", "velocity.yaml", "--out", "every", "--plots", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    drawn = {p.stem for p in (tmp_path / "every").glob("*.png")}
+    assert drawn == {"tracking", "velocity", "error", "lyapunov", "torque", "cartesian", "estimates"}
+
+    # `adaptrack check` accepts its stem and refuses an unknown one, listing the allowed stems.
+    (tmp_path / "velocity.yaml").write_text(FIGURE_SCENARIO.replace("PLOTS", "[velocity, tracking]"))
+    good = _run(copy, "check", "velocity.yaml", cwd=tmp_path)
+    assert good.returncode == 0, good.stderr
+    (tmp_path / "velocity.yaml").write_text(FIGURE_SCENARIO.replace("PLOTS", "[velocty]"))
+    bad = _run(copy, "check", "velocity.yaml", cwd=tmp_path)
+    assert bad.returncode == 2 and "outputs.plots" in bad.stderr, bad.stderr
+    assert "'velocity'" in bad.stderr and "'tracking'" in bad.stderr, bad.stderr
+
+
+def test_every_built_in_figure_is_registered_by_its_module():
+    from adaptrack.outputs.figures.registry import figure_entries
+    from adaptrack.scenario.schema import OutputsSpec
+
+    entries = figure_entries()
+    assert list(entries) == ["tracking", "error", "lyapunov", "torque", "cartesian", "estimates", "identification"]
+    for name, entry in entries.items():
+        assert entry.build.__module__ == f"adaptrack.outputs.figures.{name}"
+        assert entry.description
+    assert {name for name, entry in entries.items() if entry.main_only} == {"estimates", "identification"}
+    plots = OutputsSpec.model_fields["plots"].annotation
+    assert plots.__args__[0].__args__ == tuple(entries)
+
+
+INITIAL_ERROR_FIELD = (
+    '    adaptation_integrator: Literal["euler", "rk4"] = "euler"\n',
+    '    initial_error: Annotated[Real, Field(ge=-1, le=1, description="[rad] added to q0 on every joint")] = 0.0\n',
+)
+INITIAL_ERROR_KEYWORD = ('        engine: str = "auto",\n    ):\n', "        initial_error: float = 0.0,\n")
+INITIAL_ERROR_USE = (
+    "        self.dq0 = np.zeros(robot.nv) if dq0 is None else np.array(dq0, dtype=float)\n",
+    "        self.q0 = self.q0 + float(initial_error)\n",
+)
+
+
+def _insert(path: Path, anchor: str, text: str, *, before: str | None = None) -> None:
+    """Insert ``text`` after ``anchor`` (or before the part ``before`` of it) in ``path``, found once."""
+    source = path.read_text()
+    assert source.count(anchor) == 1, anchor
+    at = source.index(anchor) + (anchor.index(before) if before is not None else len(anchor))
+    path.write_text(source[:at] + text + source[at:])
+
+
+@pytest.mark.slow
+def test_a_new_simulation_field_is_its_field_and_its_keyword(tmp_path):
+    copy = _copy_package(tmp_path)
+    _insert(copy / "scenario" / "schema.py", *INITIAL_ERROR_FIELD)
+    _insert(copy / "sim" / "simulation.py", *INITIAL_ERROR_KEYWORD, before="    ):")
+    _insert(copy / "sim" / "simulation.py", *INITIAL_ERROR_USE)
+    assert _added_or_changed(copy) == ["scenario/schema.py", "sim/simulation.py"]
+
+    (tmp_path / "start.yaml").write_text(FIGURE_SCENARIO.replace("PLOTS", "[]"))
+    done = _run(
+        copy, "run", "start.yaml", "--out", "offset", "--quiet", "--set", "simulation.initial_error=0.05", cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "offset" / "summary.json").read_text())
+    assert summary["simulation"]["initial_error"] == 0.05  # the summary shows it, as every field
+    header, first = (tmp_path / "offset" / "trajectory.csv").read_text().splitlines()[:2]
+    row = dict(zip(header.split(","), map(float, first.split(","))))
+    errors = [value for key, value in row.items() if key.startswith("e_")]
+    assert len(errors) == 2 and errors == pytest.approx([0.05, 0.05], abs=1e-12)  # Simulation read it
+    done = _run(copy, "run", "start.yaml", "--out", "default", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((tmp_path / "default" / "summary.json").read_text())["simulation"]["initial_error"] == 0.0
+
+    # It is validated and located like every field of the section.
+    bad = _run(copy, "check", "start.yaml", "--set", "simulation.initial_error=2", cwd=tmp_path)
+    assert bad.returncode == 2 and "simulation.initial_error" in bad.stderr, bad.stderr
+
+
+def test_every_simulation_field_is_read_by_the_scenario_or_simulation():
+    import inspect
+
+    from adaptrack.scenario.schema import SimulationSpec
+    from adaptrack.sim.simulation import Simulation
+
+    keywords = inspect.signature(Simulation).parameters
+    passed = [key for key in SimulationSpec.model_fields if key not in SimulationSpec.SCENARIO_FIELDS]
+    assert passed == ["mode", "control_rate", "adaptation_integrator"]
+    assert all(keywords[key].kind is inspect.Parameter.KEYWORD_ONLY for key in passed)
+    assert set(SimulationSpec.SAMPLED_FIELDS) <= set(SimulationSpec.model_fields)
