@@ -226,21 +226,7 @@ def summary(outcome: RunOutcome) -> dict:
             "joints": list(robot.joint_names),
         },
         "payloads": payloads,
-        "simulation": {
-            "dt": sc.simulation.dt,
-            "duration": sc.simulation.duration,
-            "integrator": sc.simulation.integrator,
-            "gravity": list(sc.simulation.gravity),
-            **(
-                {
-                    "mode": "sampled",
-                    "control_rate": sc.simulation.control_rate,
-                    "adaptation_integrator": sc.simulation.adaptation_integrator,
-                }
-                if sc.simulation.mode == "sampled"
-                else {}
-            ),
-        },
+        "simulation": sc.simulation.summary(),
         "plant": sc.plant.model_dump(mode="json"),
         "engine": _engine_summary(prep),
         "controller_under_test": prep.controllers[0].name,
@@ -496,11 +482,12 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
     with folder:
         specs, order = [], []
         if plots and outputs.plots:
-            from adaptrack.outputs.plots import ALL_PLOTS, outcome_specs
+            from adaptrack.outputs.figures.registry import figure_names
+            from adaptrack.outputs.plots import outcome_specs
 
             submitted = workers.submitted if workers is not None else set()  # already being drawn
             specs = outcome_specs(outcome, [key for key in outputs.plots if f"{key}.png" not in submitted])
-            order = [f"{key}.png" for key in ALL_PLOTS]
+            order = [f"{key}.png" for key in figure_names()]
             if workers is not None:  # drawn while the tables below are written
                 workers.submit(specs)
         for name, result in outcome.results.items():  # rows computed as they are written
