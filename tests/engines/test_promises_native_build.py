@@ -1,6 +1,6 @@
 """Promise: a native build is a child that dies with its parent and leaves nothing half-made.
 
-The real build (``adaptrack native --build``, and ``ADAPTRACK_NATIVE=build adaptrack run``) is
+The real build (``adaptrack native --build``, and a first ``adaptrack run``, which builds it) is
 started into an empty cache folder and signalled once the compiler proper (``cc1plus``, a
 grandchild of the supervisor) runs: SIGTERM, SIGINT and SIGHUP end it with 128 + the signal and
 one line; SIGKILL of the parent is answered by the kernel (``PR_SET_PDEATHSIG``). Afterwards no
@@ -114,17 +114,17 @@ def test_a_signal_during_native_build_stops_the_compiler_and_leaves_nothing(comp
     assert proc.returncode == 128 + signum, stderr
     lines = stderr.strip().splitlines()
     assert lines[-1] == f"adaptrack: interrupted ({signal.Signals(signum).name})", stderr
-    assert all(line.startswith("adaptrack: compiling the native loop") for line in lines[:-1]), stderr  # progress
+    assert all(line.startswith(f"adaptrack: {native.BUILD_NOTICE}") for line in lines[:-1]), stderr  # progress
     assert _running(family) == [], {pid: family[pid] for pid in _running(family)}
     assert _leftovers(cache) == []
     assert time.monotonic() - started < 120  # (the whole build takes about a minute of CPU)
 
 
 def test_sigterm_during_a_build_for_a_run_stops_it(compiler, tmp_path):
-    """``ADAPTRACK_NATIVE=build adaptrack run``: the build may run on a simulation's thread."""
+    """A first ``adaptrack run`` builds the native engine: the build may run on a simulation's thread."""
     cache = tmp_path / "cache"
     args = ["run", "scenarios/two_link.yaml", "--no-plots", "--quiet", "--out", str(tmp_path / "out")]
-    proc, family, stderr = _signalled_build(args, _env(cache, ADAPTRACK_NATIVE="build"), signal.SIGTERM)
+    proc, family, stderr = _signalled_build(args, _env(cache), signal.SIGTERM)
     assert proc.returncode == 128 + signal.SIGTERM, stderr
     assert "adaptrack: interrupted (SIGTERM)" in stderr and "Traceback" not in stderr, stderr
     assert _running(family) == []
