@@ -136,5 +136,8 @@ def check_run_options(args, prepared) -> list[str]:
             raise AdaptrackError(f"--html {html}: folder {html.parent} does not exist")
         check_output_file(html, "--html")  # a device, a FIFO, a symbolic link: never replaced
     if args.viz or args.html is not None:
+        from adaptrack.viz.meshes import announce_mesh_load
+
+        announce_mesh_load(prepared.robot)  # (one line when it takes a second or more)
         prepared.robot.visual_model  # noqa: B018 - loads the meshes now: a missing one fails before the run
     return messages

@@ -30,9 +30,63 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshData", "SubMesh", "geometry_mesh", "load_collada", "coal_module"]
+__all__ = ["MeshData", "SubMesh", "announce_mesh_load", "coal_module", "geometry_mesh", "load_collada", "mesh_files"]
 
 _DEFAULT_GRAY = (0.75, 0.75, 0.75)
+
+#: What loading an arm's meshes costs, for the estimate of :func:`announce_mesh_load`: Pinocchio's
+#: geometry (coal reading each file) and this module's parse, on the 2-core development machine
+#: (Panda: 10 files, 10.5 MB, 1.6 s; UR5: 7 files, 6.7 MB, 1.3 s; xArm7: 8 files, 2.1 MB, 0.7 s;
+#: at load average ~2): about 0.3 s plus 7 MB/s of the visual meshes.
+MESH_LOAD_FIXED_S = 0.3
+MESH_LOAD_BYTES_PER_S = 7e6
+
+
+def mesh_files(robot) -> list[Path]:
+    """The mesh files the URDF of ``robot`` names (``package://`` resolved against its package dirs)."""
+    import re
+
+    text = Path(robot.urdf_path).read_text(errors="replace")
+    found: dict[str, Path] = {}
+    for name in re.findall(r"<mesh\b[^>]*\bfilename\s*=\s*[\"']([^\"']+)[\"']", text):
+        if name in found:
+            continue
+        if name.startswith("package://"):
+            rest = name[len("package://") :]
+            candidates = [Path(d) / rest for d in robot.package_dirs]
+            candidates += [Path(d) / rest.split("/", 1)[-1] for d in robot.package_dirs]
+        elif name.startswith("file://"):
+            candidates = [Path(name[len("file://") :])]
+        else:
+            candidates = [Path(robot.urdf_path).parent / name]
+        hit = next((c for c in candidates if c.is_file()), None)
+        if hit is not None:
+            found[name] = hit
+    return list(found.values())
+
+
+def announce_mesh_load(robot, out=None, threshold_s: float = 1.0) -> float:
+    """Before the meshes of ``robot`` are loaded: one line saying so, when it will take ``threshold_s`` or more.
+
+    Returns:
+        The estimate [s] (:data:`MESH_LOAD_FIXED_S` plus the files' bytes at
+        :data:`MESH_LOAD_BYTES_PER_S`; 0 when the URDF names no mesh file).
+    """
+    import sys
+
+    files = mesh_files(robot)
+    if not files:
+        return 0.0
+    size = sum(f.stat().st_size for f in files)
+    estimate = MESH_LOAD_FIXED_S + size / MESH_LOAD_BYTES_PER_S
+    if estimate >= threshold_s:
+        print(
+            f"adaptrack: loading {robot.name}'s meshes for the viewer ({len(files)} files, {size / 1e6:.1f} MB; "
+            f"about {estimate:.0f} s) ...",
+            file=out or sys.stderr,
+            flush=True,
+        )
+    return estimate
 
 
 @dataclass
