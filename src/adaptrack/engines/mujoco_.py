@@ -120,7 +120,7 @@ def _plant_keywords(request: PlantRequest) -> dict:
             f"{timestep:g} s must divide simulation.dt = {sim.dt:g} s (choose dt / k, e.g. {sim.dt / 2:g})",
         )
     settings = MujocoSettings(
-        integrator=options.integrator or "implicitfast",
+        integrator=options.integrator or "implicitfast",  # (the defaults as _shown_defaults says them)
         timestep=timestep,
         armature=None if plant.armature is None else tuple(plant.armature),
         damping=None if options.damping is None else tuple(options.damping),
@@ -139,11 +139,22 @@ def _plant_keywords(request: PlantRequest) -> dict:
     }
 
 
+def _shown_defaults(scenario: dict) -> dict:
+    """Each MuJoCo option as :func:`_plant_keywords` resolves it when the scenario leaves it out."""
+    return {
+        "integrator": "implicitfast",
+        "timestep": scenario["simulation"]["dt"],
+        "ctrlrange": bool((scenario.get("plant") or {}).get("saturation")),
+        "contacts": False,
+    }
+
+
 register_plant(
     PlantEntry(
         "mujoco",
         _plant_keywords,
         options=MujocoOptions,
+        defaults=_shown_defaults,
         order=10,
         summary="MuJoCo's own compile of the URDF and its integrator; the controller sampled",
     )

@@ -84,12 +84,16 @@ class PlantEntry:
             raises :class:`PlantOptionError` for a bad value.
         options: The pydantic model of the plant's own fields in the ``plant`` section, or ``None``.
         summary: One line for docs and messages.
+        defaults: ``defaults(scenario) -> {option: value}``: what each of its options resolves to
+            when the scenario leaves it out (``scenario``: the scenario's ``model_dump``), for
+            ``adaptrack show``; ``None`` (an unset option shows nothing, as a field that does not apply).
     """
 
     name: str
     build: Callable[[PlantRequest], dict]
     options: type[BaseModel] | None = None
     summary: str = ""
+    defaults: Callable[[dict], dict] | None = None
     order: int = field(default=100, compare=False)
 
 

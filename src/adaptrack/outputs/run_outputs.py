@@ -536,40 +536,29 @@ def _write_into(outcome: RunOutcome, folder: RunFolder, plots: bool, report: boo
         folder.commit()
 
 
-#: The MuJoCo plant's options and what each is when the scenario leaves it out (the plant's
-#: :class:`~adaptrack.engines.mujoco_plant.MujocoSettings`; ``timestep`` is ``simulation.dt``).
-_MUJOCO_DEFAULTS = {
-    "integrator": "implicitfast",
-    "timestep": None,
-    "damping": None,
-    "frictionloss": None,
-    "ctrlrange": None,
-    "contacts": False,
-}
-
-
 def shown_defaults(data: dict, prepared) -> dict:
     """What ``adaptrack show`` prints of the scenario (``model_dump`` of it): each default as it resolves, no ``null``.
 
-    A field left unset whose default is computed (the output folder, MuJoCo's step, the adapted
-    body) shows the value it resolves to; a field that does not apply (the MuJoCo options on the
-    Pinocchio plant, a payload never detached, no noise) is left out.
+    A field left unset whose default is computed (the output folder, a plant option such as
+    MuJoCo's step, the adapted body) shows the value it resolves to (a plant's from its registry
+    entry's ``defaults``); a field that does not apply (another plant's options, a payload never
+    detached, no noise) is left out.
     """
+    from adaptrack.engines.plants import plant_entries
+
     data["outputs"]["folder"] = str(prepared.out_dir)
     plant = data.get("plant") or {}
-    if plant.get("engine") == "mujoco":
-        for key, default in _MUJOCO_DEFAULTS.items():
+    entries = plant_entries()
+    chosen = entries.get(plant.get("engine") or "pinocchio")
+    own = set(chosen.options.model_fields) if chosen is not None and chosen.options is not None else set()
+    for entry in entries.values():  # the options of the other plants do not apply
+        for key in entry.options.model_fields if entry.options is not None else ():
+            if key not in own:
+                plant.pop(key, None)
+    if chosen is not None and chosen.defaults is not None:
+        for key, value in chosen.defaults(data).items():
             if plant.get(key) is None:
-                plant[key] = (
-                    data["simulation"]["dt"]
-                    if key == "timestep"
-                    else bool(plant.get("saturation"))
-                    if key == "ctrlrange"
-                    else default
-                )
-    else:
-        for key in _MUJOCO_DEFAULTS:
-            plant.pop(key, None)
+                plant[key] = value
     parameterization = (data.get("controller") or {}).get("parameterization") or {}
     names = list(prepared.controllers[0].parameter_names)
     if parameterization.get("kind") == "payload_only" and parameterization.get("body") is None and names:
