@@ -87,7 +87,7 @@ def main() -> int:
 
     from adaptrack.bundled import resolve_scenario
     from adaptrack.deploy import export_prepared, load
-    from adaptrack.deploy.build import command
+    from adaptrack.deploy.compiler import command
     from adaptrack.engines.native import toolchain
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare

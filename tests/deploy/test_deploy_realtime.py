@@ -302,7 +302,7 @@ def test_external_trajectory_needs_the_desired_state(tmp_path):
     # A quintic trajectory is not exported: the package says `trajectory external`.
     from adaptrack.control.trajectories import Quintic
     from adaptrack.deploy.datafile import DataWriter
-    from adaptrack.deploy.export import _write_trajectory
+    from adaptrack.deploy.package import _write_trajectory
 
     w = DataWriter()
     assert _write_trajectory(w, Quintic.__new__(Quintic)) == "external"

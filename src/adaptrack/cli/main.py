@@ -206,7 +206,7 @@ def _load(args, optimize: bool = True):
 
 def _export(args) -> int:
     """``adaptrack export SCENARIO --out DIR [--build]``: the C++ package (adaptrack.deploy)."""
-    from adaptrack.deploy.export import export_command
+    from adaptrack.deploy.package import export_command
 
     print("\n".join(export_command(_load(args), args.out, args.build)))
     return EXIT_OK

@@ -382,7 +382,7 @@ def export(scenario: str | Path, out: str | Path, overrides=()) -> Path:
 
 def export_command(prepared, out: str | Path, build: bool = False) -> list[str]:
     """What ``adaptrack export`` does after loading the scenario: write (and build); the lines to print."""
-    from adaptrack.deploy.build import build as compile_package
+    from adaptrack.deploy.compiler import build as compile_package
 
     folder = export_prepared(prepared, out)
     lines = [f"wrote {folder} (controllers: {', '.join(c.name for c in prepared.controllers)})"]
