@@ -14,19 +14,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from adaptrack.engines.native import DEFINES  # Pinocchio's interface definitions, as for the native bridge
 from adaptrack.errors import InvalidParameter
 
-__all__ = ["DEFINES", "build", "command"]
-
-#: Pinocchio's interface definitions (its CMake config's), as for the native bridge.
-DEFINES = (
-    "NDEBUG",
-    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
-    "BOOST_MPL_LIMIT_LIST_SIZE=30",
-    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
-    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
-    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
-)
+__all__ = ["build", "command"]
 
 
 #: Every symbol resolved at link time (Linux): a Pinocchio without one of the instantiations that

@@ -24,8 +24,6 @@ is one such module (its plant model, its engine and its entry).
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +31,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from adaptrack.errors import InvalidParameter
+from adaptrack.registry import Registry
 
 __all__ = [
     "PlantEntry",
@@ -97,39 +96,25 @@ class PlantEntry:
     order: int = field(default=100, compare=False)
 
 
-_PLANTS: dict[str, PlantEntry] = {}
-_DISCOVERED = False
+#: (engines/<name>_.py modules: each registers its plant, if it brings one)
+_PLANTS: Registry[PlantEntry] = Registry(
+    "plant", "adaptrack.engines", keep=lambda name: name.endswith("_") and not name.startswith("_")
+)
 
 
 def register_plant(entry: PlantEntry) -> PlantEntry:
     """Add ``entry`` to the registry (called by the plant's module at import); returns it."""
-    if not entry.name.isidentifier():
-        raise ValueError(f"a plant's name must be an identifier, got {entry.name!r}")
-    _PLANTS[entry.name] = entry
-    return entry
-
-
-def _discover() -> None:
-    """Import the engine modules (``<name>_.py``): each registers its plant, if it brings one."""
-    global _DISCOVERED
-    if _DISCOVERED:
-        return
-    package = importlib.import_module("adaptrack.engines")
-    for info in pkgutil.iter_modules(package.__path__):
-        if info.name.endswith("_") and not info.name.startswith("_"):
-            importlib.import_module(f"adaptrack.engines.{info.name}")
-    _DISCOVERED = True
+    return _PLANTS.register(entry)
 
 
 def plant_entries() -> dict[str, PlantEntry]:
     """Every registered plant by name, the default (``pinocchio``) first."""
-    _discover()
-    return dict(sorted(_PLANTS.items(), key=lambda item: (item[1].order, item[0])))
+    return _PLANTS.entries()
 
 
 def plant_names() -> tuple[str, ...]:
     """The names a scenario may give as ``plant.engine``."""
-    return tuple(plant_entries())
+    return _PLANTS.names()
 
 
 def plant_entry(name: str) -> PlantEntry:

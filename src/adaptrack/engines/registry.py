@@ -11,9 +11,7 @@ lowest rank; the reference engine applies to everything, so ``auto`` always find
 
 from __future__ import annotations
 
-import importlib
 import os
-import pkgutil
 import threading
 import time
 from dataclasses import dataclass
@@ -21,6 +19,7 @@ from dataclasses import dataclass
 from adaptrack.engines.base import Engine, Plan, Problem
 from adaptrack.engines.reference import ReferenceEngine
 from adaptrack.errors import InvalidParameter
+from adaptrack.registry import import_modules
 
 __all__ = [
     "EngineStatus",
@@ -44,10 +43,7 @@ class _Engines:
         global _DISCOVERED
         if not _DISCOVERED:
             _DISCOVERED = True
-            package = importlib.import_module("adaptrack.engines")
-            for info in pkgutil.iter_modules(package.__path__):
-                if info.name.endswith("_") and not info.name.startswith("_"):
-                    importlib.import_module(f"adaptrack.engines.{info.name}")
+            import_modules("adaptrack.engines", lambda name: name.endswith("_") and not name.startswith("_"))
         return dict(sorted(_REGISTERED.items(), key=lambda item: getattr(item[1], "order", 100)))
 
     def __getitem__(self, name: str) -> Engine:

@@ -15,8 +15,6 @@ A builder raises :class:`LawOptionError` for a bad value, naming the field below
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +22,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from adaptrack.errors import InvalidParameter
+from adaptrack.registry import Registry
 
 __all__ = ["LawEntry", "LawOptionError", "LawRequest", "law_entries", "law_entry", "law_names", "register_law"]
 
@@ -77,38 +76,22 @@ class LawEntry:
     order: int = field(default=100, compare=False)
 
 
-_LAWS: dict[str, LawEntry] = {}
-_DISCOVERED = False
+_LAWS: Registry[LawEntry] = Registry("law", "adaptrack.control.laws")
 
 
 def register_law(entry: LawEntry) -> LawEntry:
     """Add ``entry`` to the registry (called by the law's module at import); returns it."""
-    if not entry.name.isidentifier():
-        raise ValueError(f"a law's name must be an identifier, got {entry.name!r}")
-    _LAWS[entry.name] = entry
-    return entry
-
-
-def _discover() -> None:
-    global _DISCOVERED
-    if _DISCOVERED:
-        return
-    package = importlib.import_module("adaptrack.control.laws")
-    for info in pkgutil.iter_modules(package.__path__):
-        if not info.name.startswith("_") and info.name != "registry":
-            importlib.import_module(f"adaptrack.control.laws.{info.name}")
-    _DISCOVERED = True
+    return _LAWS.register(entry)
 
 
 def law_entries() -> dict[str, LawEntry]:
     """Every registered law by name, the default (``gradient``) first, then by ``order`` and name."""
-    _discover()
-    return dict(sorted(_LAWS.items(), key=lambda item: (item[1].order, item[0])))
+    return _LAWS.entries()
 
 
 def law_names() -> tuple[str, ...]:
     """The names a scenario may give as ``controller.adaptation.law``."""
-    return tuple(law_entries())
+    return _LAWS.names()
 
 
 def law_entry(name: str) -> LawEntry:

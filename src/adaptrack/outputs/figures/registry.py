@@ -12,8 +12,6 @@ figure.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,6 +29,7 @@ from adaptrack.outputs.figure_spec import (
     payload_events,
     signal_rows,
 )
+from adaptrack.registry import Registry
 
 __all__ = ["FigureContext", "FigureEntry", "figure_entries", "figure_names", "register_figure"]
 
@@ -139,35 +138,19 @@ class FigureEntry:
     main_only: bool = False
 
 
-_FIGURES: dict[str, FigureEntry] = {}
-_DISCOVERED = False
+_FIGURES: Registry[FigureEntry] = Registry("figure", "adaptrack.outputs.figures")
 
 
 def register_figure(entry: FigureEntry) -> FigureEntry:
     """Add ``entry`` to the registry (called by the figure's module at import); returns it."""
-    if not entry.name.isidentifier():
-        raise ValueError(f"a figure's name must be an identifier, got {entry.name!r}")
-    _FIGURES[entry.name] = entry
-    return entry
-
-
-def _discover() -> None:
-    global _DISCOVERED
-    if _DISCOVERED:
-        return
-    package = importlib.import_module("adaptrack.outputs.figures")
-    for info in pkgutil.iter_modules(package.__path__):
-        if not info.name.startswith("_") and info.name != "registry":
-            importlib.import_module(f"adaptrack.outputs.figures.{info.name}")
-    _DISCOVERED = True
+    return _FIGURES.register(entry)
 
 
 def figure_entries() -> dict[str, FigureEntry]:
     """Every registered figure by stem, in drawing order (``order``, then name)."""
-    _discover()
-    return dict(sorted(_FIGURES.items(), key=lambda item: (item[1].order, item[0])))
+    return _FIGURES.entries()
 
 
 def figure_names() -> tuple[str, ...]:
     """The figure stems in drawing order (the names ``outputs.plots`` accepts)."""
-    return tuple(figure_entries())
+    return _FIGURES.names()
