@@ -119,7 +119,27 @@ def run(model: pin.Model, adapt: bool, duration: float) -> dict:
         theta[block] -= dt * gamma * (y[:, block].T @ s)
         state.qfrc_applied[:] = tau
         mujoco.mj_step(plant, state)
+        if k == 0:
+            _mark_first_step()
     return {"q": log_q, "q_d": log_qd, "tau": log_tau, "theta": log_theta}
+
+
+def _mark_first_step() -> None:
+    """The benchmark's hook: ``time.time()`` into ``$ADAPTRACK_FIRST_STEP_FILE`` after the process's first step, once.
+
+    (The same protocol as adaptrack's runs, so that benchmarks/quickstart_vs_peer.py times both
+    processes to their first simulated step alike.)
+    """
+    import os
+
+    path = os.environ.get("ADAPTRACK_FIRST_STEP_FILE")
+    if path and not _MARKED:
+        _MARKED.append(True)
+        with open(path, "a") as handle:
+            handle.write(f"{time.time():.6f}\n")
+
+
+_MARKED: list[bool] = []
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,6 +8,12 @@ Each repetition runs, one after the other in this order (so that load drifts hit
 - ``quickstart``: ``adaptrack run scenarios/panda_payload.yaml`` with every default output;
 - ``quickstart --no-plots``: the same without report.html (tables, summary, diagnostics), and
   ``quickstart --plots``: with the seven PNG figures too (every output there is);
+- ``first step``: each side's process from its start to the end of its first simulated step
+  (``ADAPTRACK_FIRST_STEP_FILE``: adaptrack's runs and the peer script write ``time.time()``
+  there after their first step), a one-step run of each (the peer ``--duration 0.001``,
+  adaptrack ``--set simulation.duration=0.001``, its baseline left out);
+- ``loops``: the peer's two loops as it prints them, against the quick start's two loops (the
+  split below);
 - ``split``: one process that does the quick start's work part by part, one after another on
   one thread, timing each part: imports, ``prepare``, the controller's loop, the baseline's
   loop, each integration-accuracy estimate, the tables (``write_outputs`` without figures),
@@ -99,6 +105,15 @@ def split(out: Path) -> dict:
     return parts
 
 
+def _first_step(command: list[str], env: dict, cwd: Path) -> float:
+    """Seconds from spawning ``command`` to the end of its first simulated step (its mark file)."""
+    mark = cwd / "first_step.mark"
+    mark.unlink(missing_ok=True)
+    started = time.time()
+    _timed(command, {**env, "ADAPTRACK_FIRST_STEP_FILE": str(mark)}, cwd)
+    return float(mark.read_text().split()[0]) - started
+
+
 def run(reps: int, native: str) -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg", "ADAPTRACK_NATIVE": native}
     python = sys.executable
@@ -110,6 +125,19 @@ def run(reps: int, native: str) -> dict:
         "quickstart --plots": [python, "-m", "adaptrack", "run", str(SCENARIO), "--quiet", "--plots"],
     }
     times: dict[str, list[dict]] = {name: [] for name in commands}
+    first_step_commands = {
+        "peer": [*commands["peer"], "--duration", "0.001"],
+        "quickstart": [
+            *commands["quickstart --no-plots"],
+            "--no-report",
+            "--set",
+            "simulation.duration=0.001",
+            "--set",
+            "compare=[]",
+        ],
+    }
+    first_steps: dict[str, list[float]] = {name: [] for name in first_step_commands}
+    peer_loops: list[float] = []
     splits = []
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="adaptrack-vs-peer-") as tmp:
@@ -120,6 +148,10 @@ def run(reps: int, native: str) -> dict:
             for name, command in commands.items():
                 target = work / f"{name.replace(' ', '_')}_{rep}"
                 times[name].append(_timed([*command, "--out", str(target)], env, work))
+                if name == "peer":  # "(X s for both loops)"
+                    peer_loops.append(float(times[name][-1]["stdout"].split(" s for both loops")[0].rsplit("(", 1)[1]))
+            for name, command in first_step_commands.items():
+                first_steps[name].append(_first_step([*command, "--out", str(work / f"first_{name}_{rep}")], env, work))
             done = _timed([python, __file__, "--split", str(work / f"split_{rep}")], env, work)
             splits.append(json.loads(done["stdout"].strip().splitlines()[-1]))
             print(f"rep {rep + 1}: " + ", ".join(f"{n} {t[-1]['wall_s']:.2f} s" for n, t in times.items()), flush=True)
@@ -135,11 +167,19 @@ def run(reps: int, native: str) -> dict:
         row["vs_peer"] = round(row["wall_s"] / peer, 2)
     keys = [k for k in splits[0] if k != "engine"]
     parts = {k: round(statistics.median(s[k] for s in splits), 3) for k in keys}
+    ours = [s["loop (controller under test)"] + s["loop (baseline fixed_model)"] for s in splits]
+    first = {name: round(statistics.median(values), 3) for name, values in first_steps.items()}
     return {
         "reps": reps,
         "native": native,
         "engine": splits[0]["engine"],
         "processes": medians,
+        "first_step_s": {**first, "quickstart / peer": round(first["quickstart"] / first["peer"], 2)},
+        "loops_s": {
+            "peer (MuJoCo RK4 + Python Slotine-Li, both controllers)": round(statistics.median(peer_loops), 3),
+            "quickstart (both controllers)": round(statistics.median(ours), 3),
+            "peer / quickstart": round(statistics.median(peer_loops) / statistics.median(ours), 2),
+        },
         "parts": parts,
         "machine": {
             "cores": os.cpu_count(),
@@ -162,6 +202,14 @@ def markdown(report: dict) -> str:
     ]
     for name, row in report["processes"].items():
         lines.append(f"| `{name}` | {row['wall_s']:.2f} | {row['cpu_s']:.2f} | {row['vs_peer']:.2f}× |")
+    if "first_step_s" in report:
+        f, loops = report["first_step_s"], report["loops_s"]
+        lines += [
+            "",
+            f"Time to the first simulated step (process start to the end of its first step, medians): "
+            f"peer {f['peer']:.2f} s, quick start {f['quickstart']:.2f} s ({f['quickstart / peer']:.2f}× the peer's).",
+            "The loops alone (medians): " + ", ".join(f"{k} {v:.2f}" for k, v in loops.items()) + " (× for the ratio).",
+        ]
     total = sum(report["parts"].values())
     lines += [
         "",
