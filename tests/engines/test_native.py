@@ -603,16 +603,19 @@ def test_a_native_run_imports_neither_scipy_nor_pandas(bridge, scenario, tmp_pat
 
 
 def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatch):
+    import dataclasses
+
     from adaptrack.engines import compiled_layout, native_bridge
 
-    assert native_bridge._layout()[-5:] == (compiled_layout.HEADER, 0, 1, 2, 3)  # noqa: SLF001 (test)
+    spec = compiled_layout.Workspace.spec
+    assert native_bridge._layout()[-5:] == (spec.header, 0, 1, 2, 3)  # noqa: SLF001 (test)
     native_bridge.Bridge(bridge.path)  # the built one reads this layout
-    swapped = list(native_bridge._layout())  # noqa: SLF001 (test)
-    swapped[compiled_layout.H_DT], swapped[compiled_layout.H_PERIOD] = (
-        swapped[compiled_layout.H_PERIOD],
-        swapped[compiled_layout.H_DT],
-    )
-    monkeypatch.setattr(native_bridge, "_layout", lambda: tuple(swapped))
+    scalars = list(spec.scalars)  # a declaration with two header scalars swapped, by name
+    i, j = spec.slot("dt"), spec.slot("period")
+    scalars[i], scalars[j] = scalars[j], scalars[i]
+    swapped = dataclasses.replace(spec, scalars=tuple(scalars))
+    assert swapped.slot("dt") == j and swapped.slot("period") == i
+    monkeypatch.setattr(compiled_layout.Workspace, "spec", swapped)
     with pytest.raises(native.NativeUnavailable, match="another workspace layout"):
         native_bridge.Bridge(bridge.path)
 

@@ -384,16 +384,18 @@ def test_a_native_general_run_imports_no_scipy(bridge, scenario, tmp_path):
 
 
 def test_a_bridge_reading_another_law_layout_is_refused(bridge, monkeypatch):
+    import dataclasses
+
     from adaptrack.engines import compiled_layout, native_bridge
 
+    spec = compiled_layout.LawWorkspace.spec
     expected = native_bridge._law_layout()  # noqa: SLF001 (test)
-    assert expected[-4:] == (compiled_layout.LAW_HEADER, 0, 1, 2)
+    assert expected[-4:] == (spec.header, 0, 1, 2)
     native_bridge.Bridge(bridge.path)  # the built one reads this layout
-    swapped = list(expected)
-    swapped[compiled_layout.L_SIGMA], swapped[compiled_layout.L_DEADZONE] = (
-        expected[compiled_layout.L_DEADZONE],
-        expected[compiled_layout.L_SIGMA],
-    )
-    monkeypatch.setattr(native_bridge, "_law_layout", lambda: tuple(swapped))
+    scalars = list(spec.scalars)  # a declaration with two header scalars swapped, by name
+    i, j = spec.slot("sigma"), spec.slot("deadzone")
+    scalars[i], scalars[j] = scalars[j], scalars[i]
+    monkeypatch.setattr(compiled_layout.LawWorkspace, "spec", dataclasses.replace(spec, scalars=tuple(scalars)))
+    assert native_bridge._law_layout() != expected  # noqa: SLF001 (test)
     with pytest.raises(native.NativeUnavailable, match="another law workspace layout"):
         native_bridge.Bridge(bridge.path)

@@ -15,9 +15,10 @@ to rounding (tests compare the two at 1e-12). Matrix–vector products are plain
 results do not depend on the BLAS build either.
 
 Everything the loop touches lives in one float64 array, the *workspace*, whose first slots
-hold its sizes, flags and offsets (:class:`Layout`, checked against the C++ side's when the
-bridge loads); the C++ side reads it through a typed view (``Slots`` in
-``adaptrack/controller.hpp``).
+hold its sizes, flags and offsets. Python builds it through a typed structure,
+:class:`~adaptrack.engines.compiled_layout.Workspace` (declared once: its header scalars and
+fields, in order; checked against the C++ side's numbering when the bridge loads), the C++
+side reads it through a typed view (``Slots`` in ``adaptrack/controller.hpp``).
 
 Applies to :class:`~adaptrack.control.SlotineLi` with the plain gradient law (scalar,
 diagonal or full :math:`\Gamma`), no robust modification, no saturation awareness, and any
@@ -28,7 +29,7 @@ loop (zero-order hold, Euler adaptation; with noise and saturation), and the 1-D
 also serve the general loop of :mod:`adaptrack.engines.compiled_laws` (the
 composite and physically consistent laws, the robust modifications, saturation awareness, the
 continuous realistic plant; the law's internal states ride after the estimates,
-``Layout(..., n_internal)``). The Pinocchio plans:
+``WorkspaceDims(..., n_internal)``). The Pinocchio plans:
 
 * ``body``: one whole body adapted (payload-only): per stage 2 ``rnea`` + 2
   ``jointBodyRegressor`` + 1 ``computeJointJacobian`` on a model carrying the known inertias
@@ -40,48 +41,14 @@ continuous realistic plant; the law's internal states ride after the estimates,
 
 from __future__ import annotations
 
+import math
 import weakref
 
 import numpy as np
 
-from adaptrack.engines.compiled_layout import (
-    H_ARMATURE,
-    H_BOUND,
-    H_COUL_EPS,
-    H_DT,
-    H_F,
-    H_GAMMA_FULL,
-    H_NIN,
-    H_NV,
-    H_P,
-    H_PERIOD,
-    H_PLAN,
-    H_PLANT_EPS,
-    H_SATURATION,
-    O_BKN,
-    O_BPL,
-    O_DDQR,
-    O_EFF,
-    O_FCPL,
-    O_GAM,
-    O_KD,
-    O_KNOWN,
-    O_LAM,
-    O_LIM,
-    O_SEL,
-    O_TAU,
-    O_V1,
-    O_V2,
-    O_X,
-    O_XS,
-    PLAN_BASIS,
-    PLAN_BODY,
-    PLAN_COLUMNS,
-    PLAN_KNOWN,
-    Layout,
-)
+from adaptrack.engines.compiled_layout import Plan, Workspace, WorkspaceDims
 
-__all__ = ["CompiledGradient", "Layout", "chunk_plan", "refusal", "workspace_for"]
+__all__ = ["CompiledGradient", "chunk_plan", "refusal", "workspace_for"]
 
 
 def refusal(controller) -> str | None:
@@ -141,24 +108,24 @@ def chunk_plan(steps: int, size: int, control_steps: int = 1):
         base += size
 
 
-def _workspace(layout: Layout, gains, header: dict) -> np.ndarray:
-    """A zeroed workspace with its header (the given slots; the others 0), offsets and gains."""
-    ws = np.zeros(layout.size)
-    for slot, value in header.items():
-        ws[slot] = value
-    for slot, offset in layout.offsets.items():
-        ws[slot] = offset
-    layout.view(ws, O_LAM)[:] = gains.Lambda.reshape(-1)
-    layout.view(ws, O_KD)[:] = gains.K_D.reshape(-1)
-    return ws
+def _workspace(dims: WorkspaceDims, gains) -> Workspace:
+    """A zeroed workspace with its offsets and gains (the header scalars 0 until set)."""
+    w = Workspace(dims)
+    w.lam[:] = np.reshape(gains.Lambda, w.lam.shape)
+    w.kd[:] = np.reshape(gains.K_D, w.kd.shape)
+    return w
 
 
 class CompiledGradient:
     """The compiled evaluation of one :class:`~adaptrack.control.SlotineLi` (gradient law).
 
-    Owns the workspace and the Pinocchio call plan; :meth:`bind_plant` and the RK4 entries
-    (:meth:`run_rk4`, :meth:`run_sampled`) serve the ``native`` engine.
+    Owns the workspace (:attr:`ws`, a :class:`~adaptrack.engines.compiled_layout.Workspace`) and
+    the Pinocchio call plan; :meth:`bind_plant` and the RK4 entries (:meth:`run_rk4`,
+    :meth:`run_sampled`) serve the ``native`` engine.
     """
+
+    ws: Workspace
+    plan: Plan
 
     joint: int | None  # the body plan's one joint, else None
 
@@ -167,22 +134,16 @@ class CompiledGradient:
             self._init_known(controller)
         else:
             self._init_adaptive(controller)
-        layout, ws, nv = self.layout, self.ws, self.nv
-        view = lambda slot: layout.view(ws, slot)  # noqa: E731
-        self.v1, self.v2, self.ddq_r, self.tau, self.effort = (view(s) for s in (O_V1, O_V2, O_DDQR, O_TAU, O_EFF))
-        xs = view(O_XS)
-        self.stage_q, self.stage_dq = xs[:nv], xs[nv : 2 * nv]
-        self.x = view(O_X)
-        self._shape = (1,) if nv == 1 else None
+        self.x = self.ws.x
 
     def _init_known(self, controller) -> None:
         """Computed torque: no adapted parameter; the fixed model's damping as the known term."""
         dyn = controller.dynamics
         nv = dyn.nv
-        layout = Layout(nv, 0, 0, 0, 0, 0)
-        ws = _workspace(layout, controller.gains, {H_NV: nv, H_P: 0, H_F: 0, H_NIN: 0, H_PLAN: PLAN_KNOWN})
-        layout.view(ws, O_BKN)[:] = dyn.damping
-        self.layout, self.ws, self.plan, self.nv, self.p = layout, ws, PLAN_KNOWN, nv, 0
+        w = _workspace(WorkspaceDims(nv, 0, 0, 0, 0), controller.gains)
+        w.nv, w.p, w.f, w.nin, w.plan = nv, 0, 0, 0, Plan.KNOWN
+        w.bkn[:] = dyn.damping
+        self.ws, self.plan, self.nv, self.p = w, Plan.KNOWN, nv, 0
         self.model, self.data, self.joint = dyn.model, dyn.data, None
 
     def _init_adaptive(self, controller) -> None:
@@ -200,45 +161,30 @@ class CompiledGradient:
         if bodies is not None and len(bodies.joints) != 1:
             bodies = None
         if bodies is not None:
-            plan, selection = PLAN_BODY, 0
+            plan, selection = Plan.BODY, 0
         elif param.columns is not None:
-            plan, selection = PLAN_COLUMNS, p
+            plan, selection = Plan.COLUMNS, p
         else:
-            plan, selection = PLAN_BASIS, space.size * p
-        layout = Layout(
-            nv,
-            p,
-            space.size,
-            space.n_inertial,
-            selection,
-            p * p if gamma_full else p,
-            controller.declaration.law.internal_states,
+            plan, selection = Plan.BASIS, space.size * p
+        dims = WorkspaceDims(
+            nv, p, space.size, selection, p * p if gamma_full else p, controller.declaration.law.internal_states
         )
-        ws = _workspace(
-            layout,
-            controller.gains,
-            {
-                H_NV: nv,
-                H_P: p,
-                H_F: space.size,
-                H_NIN: space.n_inertial,
-                H_PLAN: plan,
-                H_GAMMA_FULL: int(gamma_full),
-                H_COUL_EPS: space.coulomb_epsilon if space.coulomb else 0.0,
-                H_ARMATURE: int(space.armature),
-            },
-        )
-        layout.view(ws, O_GAM)[:] = gamma.reshape(-1) if gamma_full else -np.diag(gamma)
-        layout.view(ws, O_KNOWN)[:] = param.known
-        if plan == PLAN_COLUMNS:
-            layout.view(ws, O_SEL)[:] = param.columns
-        elif plan == PLAN_BASIS:
-            layout.view(ws, O_SEL)[:] = param.basis.reshape(-1)
-        if bodies is not None:  # plan == PLAN_BODY
-            layout.view(ws, O_BKN)[:] = bodies.viscous
-        self.layout, self.ws, self.plan = layout, ws, plan
+        w = _workspace(dims, controller.gains)
+        w.nv, w.p, w.f, w.nin, w.plan = nv, p, space.size, space.n_inertial, plan
+        w.gamma_full = gamma_full
+        w.coul_eps = space.coulomb_epsilon if space.coulomb else 0.0
+        w.armature = space.armature
+        w.gam[:] = gamma.reshape(-1) if gamma_full else -np.diag(gamma)
+        w.known[:] = param.known
+        if plan == Plan.COLUMNS:
+            w.sel[:] = param.columns
+        elif plan == Plan.BASIS:
+            w.sel[:] = param.basis.reshape(-1)
+        if bodies is not None:  # plan == Plan.BODY
+            w.bkn[:] = bodies.viscous
+        self.ws, self.plan = w, plan
         self.nv, self.p = nv, p
-        if bodies is not None:  # plan == PLAN_BODY
+        if bodies is not None:  # plan == Plan.BODY
             self.model, self.data, self.joint = bodies.model, bodies.data, bodies.joints[0]
         else:
             self.model, self.data, self.joint = dyn.model, dyn.data, None
@@ -247,15 +193,15 @@ class CompiledGradient:
 
     def bind_plant(self, dt: float, damping: np.ndarray, coulomb: np.ndarray | None, epsilon: float) -> None:
         """Set the step and the plant's joint friction (the same in every payload phase)."""
-        ws, layout = self.ws, self.layout
-        ws[H_DT] = dt
-        layout.view(ws, O_BPL)[:] = damping
+        w = self.ws
+        w.dt = dt
+        w.bpl[:] = damping
         if coulomb is not None and np.any(coulomb != 0.0):
-            layout.view(ws, O_FCPL)[:] = coulomb
-            ws[H_PLANT_EPS] = epsilon
+            w.fcpl[:] = coulomb
+            w.plant_eps = epsilon
         else:
-            layout.view(ws, O_FCPL)[:] = 0.0
-            ws[H_PLANT_EPS] = 0.0
+            w.fcpl[:] = 0.0
+            w.plant_eps = 0.0
 
     def run_rk4(self, bridge, x0, desired, states, torques, phases, progress=None, chunk=4096) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``.
@@ -306,7 +252,7 @@ class CompiledGradient:
         Returns:
             ``-1`` when the run stayed within the bound, else the step k whose update left it.
         """
-        if self.plan == PLAN_KNOWN:
+        if self.plan == Plan.KNOWN:
             raise ValueError("the compiled sampled loop is for the adaptive controller (see Simulation)")
         empty = np.zeros((0, self.nv))
         noise_q, noise_dq, noise_tau = (empty if a is None else np.ascontiguousarray(a, dtype=float) for a in noise)
@@ -343,7 +289,7 @@ class CompiledGradient:
 
             def loop(table, base, start, stop):
                 return bridge.rk4(
-                    self.ws,
+                    self.ws.array,
                     table,
                     states[base:],
                     torques[base:],
@@ -362,7 +308,7 @@ class CompiledGradient:
                 i0 = base // control_steps
                 noise = (noise_q[i0:], noise_dq[i0:], noise_tau[i0:])
                 return bridge.sampled(
-                    self.ws,
+                    self.ws.array,
                     table,
                     states[base:],
                     torques[base:],
@@ -393,9 +339,9 @@ class CompiledGradient:
 
     def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float | None) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""
-        ws = self.ws
-        ws[H_PERIOD] = period
-        ws[H_SATURATION] = float(limits is not None)
+        w = self.ws
+        w.period = period
+        w.saturation = limits is not None
         if limits is not None:
-            self.layout.view(ws, O_LIM)[:] = limits
-        ws[H_BOUND] = bound
+            w.lim[:] = limits
+        w.bound = math.nan if bound is None else bound  # (NumPy's float of None, as before)

@@ -3,7 +3,7 @@ r"""The general loop of the native engine: modified laws and the realistic plant
 The plain compiled loop (:class:`~adaptrack.engines.compiled.CompiledGradient.run_rk4`) is the lesson's:
 the gradient law, the controller reading the true state, the plant receiving the commanded
 torque. This loop adds, with the same workspace and Pinocchio plans (``columns``, ``basis``,
-``body``) and a second workspace, the law's (:class:`~adaptrack.engines.compiled_layout.LawLayout`):
+``body``) and a second workspace, the law's (:class:`~adaptrack.engines.compiled_layout.LawWorkspace`):
 
 * the continuous **realistic plant**: sensor noise on :math:`q`, :math:`\dot q` (the
   controller's regressor evaluated at the measurement) and torque noise and saturation
@@ -42,53 +42,13 @@ import weakref
 import numpy as np
 
 from adaptrack.engines.compiled import chunk_plan
-from adaptrack.engines.compiled_layout import (
-    H_BOUND,
-    H_SATURATION,
-    L_BOUNDS,
-    L_CSEL,
-    L_DEADZONE,
-    L_FORGET,
-    L_GAMMA_FULL,
-    L_KBOUND,
-    L_LAW,
-    L_LF,
-    L_NB,
-    L_NI,
-    L_NVISC,
-    L_SAT_AWARE,
-    L_SIGMA,
-    L_VGAMMA,
-    L_VLOG,
-    LAW_COMPOSITE,
-    LAW_GRADIENT,
-    LAW_PHYSICAL,
-    O_KNOWN,
-    O_LIM,
-    PLAN_KNOWN,
-    Q_BAUG,
-    Q_BGAM,
-    Q_BIDX,
-    Q_CENTER,
-    Q_CSEL,
-    Q_EB,
-    Q_GAMMA,
-    Q_GRAV,
-    Q_LOWER,
-    Q_PINV,
-    Q_R,
-    Q_SATLIM,
-    Q_SUP,
-    Q_UPPER,
-    Q_VIDX,
-    LawLayout,
-)
+from adaptrack.engines.compiled_layout import LawDims, LawForm, LawWorkspace, Plan
 from adaptrack.model import physical
 
 __all__ = ["GeneralLoop", "general_loop_for", "law_refusal"]
 
 #: Laws the general loop holds (declared ``form``).
-LAW_FORMS = {"gradient": LAW_GRADIENT, "physically_consistent": LAW_PHYSICAL, "composite": LAW_COMPOSITE}
+LAW_FORMS = {"gradient": LawForm.GRADIENT, "physically_consistent": LawForm.PHYSICAL, "composite": LawForm.COMPOSITE}
 
 
 def law_refusal(controller) -> str | None:
@@ -128,7 +88,7 @@ class GeneralLoop:
     """
 
     def __init__(self, controller, workspace):
-        if workspace.plan == PLAN_KNOWN:
+        if workspace.plan == Plan.KNOWN:
             raise ValueError("the general loop is the adaptive controller's")
         declared = controller.declaration
         law, settings = declared.law, declared.settings
@@ -136,73 +96,71 @@ class GeneralLoop:
         constants = law.constants
         n_bodies = len(constants.get("body_index", ()))
         n_viscous = len(constants.get("viscous_index", ()))
-        layout = LawLayout(
-            nv,
-            p,
-            workspace.layout.sizes[O_KNOWN],
-            n_bodies,
-            n_viscous,
-            10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
-            law.internal_states,
+        lw = LawWorkspace(
+            LawDims(
+                nv,
+                p,
+                workspace.ws.known.size,
+                n_bodies,
+                n_viscous,
+                10 * (controller.dynamics.model.njoints - 1) if law.form == "composite" else 0,
+                law.internal_states,
+            )
         )
-        lw = np.zeros(layout.size)
-        for slot, offset in layout.offsets.items():
-            lw[slot] = offset
-        lw[L_LAW] = LAW_FORMS[law.form]
+        lw.law = LAW_FORMS[law.form]
         self.momentum_model = None
         if law.form == "composite":  # the momentum regressors' kinematics: the controller's model, own data
             self.momentum_model = controller.dynamics.model
             self.momentum_data = self.momentum_model.createData()
         if law.form == "gradient":
             gamma = np.asarray(law.gain, dtype=float)
-            lw[L_GAMMA_FULL] = float(np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0)
-            layout.view(lw, Q_GAMMA)[:] = gamma.reshape(-1)
+            lw.gamma_full = np.count_nonzero(gamma - np.diag(np.diag(gamma))) != 0
+            lw.gamma[:] = np.reshape(gamma, lw.gamma.shape)
         elif law.form == "composite":
-            lw[L_NI] = law.internal_states
-            lw[L_LF], lw[L_FORGET] = constants["filter_bandwidth"], constants["forgetting"]
-            lw[L_KBOUND] = constants["gain_bound"] if constants["gain_bound"] is not None else np.inf
-            layout.view(lw, Q_R)[:] = constants["weight"]
-            layout.view(lw, Q_GRAV)[:] = constants["gravity"]
+            lw.ni = law.internal_states
+            lw.lf, lw.forget = constants["filter_bandwidth"], constants["forgetting"]
+            lw.kbound = constants["gain_bound"] if constants["gain_bound"] is not None else np.inf
+            lw.r[:] = constants["weight"]
+            lw.grav[:] = constants["gravity"]
             model = controller.dynamics.model  # which joints (velocity columns) support each body
-            support = np.zeros((model.njoints - 1, nv))
+            support = lw.sup  # (bodies, nv), zeroed
             for joint in range(1, model.njoints):
                 for ancestor in model.supports[joint]:
                     if ancestor > 0:
                         support[joint - 1, model.joints[ancestor].idx_v] = 1.0
-            layout.view(lw, Q_SUP)[:] = support.reshape(-1)
             param = controller.parameterization  # [P_phi | theta_k]: the known part as one more column
-            layout.view(lw, Q_BAUG)[:] = np.hstack([param.basis, param.known[:, None]]).reshape(-1)
+            lw.baug[:] = np.hstack([param.basis, param.known[:, None]])
             if param.columns is not None:
-                lw[L_CSEL] = 1.0
-                layout.view(lw, Q_CSEL)[:] = param.columns
+                lw.selection = True
+                lw.csel[:] = param.columns
         elif law.form == "physically_consistent":
-            lw[L_NB], lw[L_NVISC] = n_bodies, n_viscous
-            lw[L_VGAMMA] = constants["viscous_gamma"]
-            lw[L_VLOG] = float(constants["viscous_rule"] == "log")
-            layout.view(lw, Q_BIDX)[:] = np.asarray(constants["body_index"]).reshape(-1)
-            layout.view(lw, Q_BGAM)[:] = constants["gamma"]
-            layout.view(lw, Q_VIDX)[:] = constants["viscous_index"]
-            layout.view(lw, Q_EB)[:] = physical.PSEUDO_INERTIA_BASIS.reshape(-1)
-            layout.view(lw, Q_PINV)[:] = physical.DUAL_INVERSE_FLAT.reshape(-1)
+            lw.nb, lw.nvisc = n_bodies, n_viscous
+            lw.vgamma = constants["viscous_gamma"]
+            lw.vlog = constants["viscous_rule"] == "log"
+            lw.bidx[:] = np.reshape(constants["body_index"], lw.bidx.shape)
+            lw.bgam[:] = constants["gamma"]
+            lw.vidx[:] = constants["viscous_index"]
+            lw.eb[:] = physical.PSEUDO_INERTIA_BASIS.reshape(lw.eb.shape)
+            lw.pinv[:] = physical.DUAL_INVERSE_FLAT.reshape(lw.pinv.shape)
         if "robust" in declared.modifications:
-            lw[L_SIGMA], lw[L_DEADZONE] = settings["sigma"], settings["deadzone"]
-            layout.view(lw, Q_CENTER)[:] = settings["center"]
+            lw.sigma, lw.deadzone = settings["sigma"], settings["deadzone"]
+            lw.center[:] = settings["center"]
             if settings["lower"] is not None:
-                lw[L_BOUNDS] = 1.0
-                layout.view(lw, Q_LOWER)[:] = settings["lower"]
-                layout.view(lw, Q_UPPER)[:] = settings["upper"]
+                lw.bounds = True
+                lw.lower[:] = settings["lower"]
+                lw.upper[:] = settings["upper"]
         if "saturation_aware" in declared.modifications:
-            lw[L_SAT_AWARE] = 1.0
-            layout.view(lw, Q_SATLIM)[:] = settings["torque_limits"]
-        self.lw, self.layout, self.workspace = lw, layout, workspace
+            lw.sat_aware = True
+            lw.satlim[:] = settings["torque_limits"]
+        self.lw, self.workspace = lw, workspace
 
     def bind_realistic(self, limits: np.ndarray | None, bound: float | None) -> None:
         """Torque limits of the saturated plant (or ``None``) and the divergence bound (``None``: finiteness only)."""
-        ws, wl = self.workspace.ws, self.workspace.layout
-        ws[H_SATURATION] = float(limits is not None)
+        w = self.workspace.ws
+        w.saturation = limits is not None
         if limits is not None:
-            wl.view(ws, O_LIM)[:] = limits
-        ws[H_BOUND] = np.inf if bound is None else bound
+            w.lim[:] = limits
+        w.bound = np.inf if bound is None else bound
 
     def run_rk4(self, bridge, x0, desired, states, torques, commands, phases, noise, progress=None, chunk=4096) -> int:
         """Integrate ``states.shape[0] - 1`` RK4 steps from ``x0``; logs into ``states``, ``torques``, ``commands``.
@@ -300,8 +258,8 @@ class GeneralLoop:
         def loop(table, base, start, stop):
             i0 = base // per
             return bridge.general(
-                w.ws,
-                self.lw,
+                w.ws.array,
+                self.lw.array,
                 table,
                 states[base:],
                 torques[base:],

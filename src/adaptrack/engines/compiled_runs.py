@@ -32,7 +32,7 @@ import numpy as np
 from adaptrack.engines.base import CHUNK_STEPS, Divergence, LoopOutcome, Problem
 from adaptrack.engines.compiled import refusal, workspace_for
 from adaptrack.engines.compiled_laws import general_loop_for, law_refusal
-from adaptrack.engines.compiled_layout import PLAN_BASIS, PLAN_BODY, PLAN_COLUMNS, PLAN_KNOWN
+from adaptrack.engines.compiled_layout import Plan
 
 __all__ = [
     "compiled_refusal",
@@ -92,7 +92,7 @@ def plan_name(problem: Problem) -> str:
     the adapted parameters a column selection or a general basis.
     """
     plan = workspace_for(problem.controller).plan
-    return {PLAN_KNOWN: "known", PLAN_BODY: "body", PLAN_COLUMNS: "columns", PLAN_BASIS: "basis"}[plan]
+    return {Plan.KNOWN: "known", Plan.BODY: "body", Plan.COLUMNS: "columns", Plan.BASIS: "basis"}[plan]
 
 
 def _desired(problem: Problem, midpoints: bool):

@@ -41,27 +41,45 @@ def _ptr(array: np.ndarray, kind: str = "f") -> int:
     return array.ctypes.data
 
 
+#: The numbering ``adaptrack_layout`` reports, by name (``_native.cpp``'s ``enum Header`` / ``enum Field``, in
+#: its order): the header scalars and the fields of :class:`~adaptrack.engines.compiled_layout.Workspace`.
+_LAYOUT_NAMES = (
+    "nv p f nin plan gamma_full coul_eps armature plant_eps dt period saturation bound "
+    "x xs k e de dq s dqr ddqr v1 v2 tau tau0 eff lam kd gam known sel bpl fcpl th g js bkn as mq mdq tapp pend rate "
+    "lim"
+).split()
+#: The same for ``adaptrack_law_layout`` and :class:`~adaptrack.engines.compiled_layout.LawWorkspace`
+#: (``adaptrack/general_loop.hpp``'s enums).
+_LAW_LAYOUT_NAMES = (
+    "law gamma_full sigma deadzone bounds sat_aware nb nvisc vgamma vlog ni lf forget kbound selection "
+    "yp tk sl g t1 t2 gamma center lower upper satlim tcmd0 tapp0 bidx bgam vidx eb pinv m yf baug ypm ybm ypa yba "
+    "w eps r psym pw csel tlaw pend rate sup grav"
+).split()
+
+
+def _expected(spec: compiled_layout.WorkspaceSpec, names: list[str]) -> tuple[int, ...]:
+    """What the library should report for ``spec``: each name's header slot in the declaration, the header, the codes.
+
+    A name the declaration lacks maps to -1 (never a slot), so the check fails rather than raising.
+    """
+
+    def slot(name: str) -> int:
+        try:
+            return spec.slot(name)
+        except KeyError:
+            return -1
+
+    return (*(slot(name) for name in names), spec.header, *spec.codes)
+
+
 def _layout() -> tuple[int, ...]:
-    """The workspace layout as ``adaptrack_layout`` reports it: header slots, field slots, HEADER, plans."""
-    names = (
-        "H_NV H_P H_F H_NIN H_PLAN H_GAMMA_FULL H_COUL_EPS H_ARMATURE H_PLANT_EPS H_DT H_PERIOD H_SATURATION "
-        "H_BOUND O_X O_XS O_K O_E O_DE O_DQ O_S O_DQR O_DDQR O_V1 O_V2 O_TAU O_TAU0 O_EFF O_LAM O_KD O_GAM "
-        "O_KNOWN O_SEL O_BPL O_FCPL O_TH O_G O_JS O_BKN O_AS O_MQ O_MDQ O_TAPP O_PEND O_RATE O_LIM HEADER "
-        "PLAN_BODY PLAN_COLUMNS PLAN_BASIS PLAN_KNOWN"
-    ).split()
-    return tuple(int(getattr(compiled_layout, name)) for name in names)
+    """The workspace layout as ``adaptrack_layout`` should report it: header slots, field slots, HEADER, plans."""
+    return _expected(compiled_layout.Workspace.spec, _LAYOUT_NAMES)
 
 
 def _law_layout() -> tuple[int, ...]:
-    """The law workspace layout as ``adaptrack_law_layout`` reports it: header slots, field slots, LAW_HEADER, laws."""
-    names = (
-        "L_LAW L_GAMMA_FULL L_SIGMA L_DEADZONE L_BOUNDS L_SAT_AWARE L_NB L_NVISC L_VGAMMA L_VLOG L_NI L_LF "
-        "L_FORGET L_KBOUND L_CSEL Q_YP Q_TK Q_SL Q_G Q_T1 Q_T2 Q_GAMMA Q_CENTER Q_LOWER Q_UPPER Q_SATLIM "
-        "Q_TCMD0 Q_TAPP0 Q_BIDX Q_BGAM Q_VIDX Q_EB Q_PINV Q_M Q_YF Q_BAUG Q_YPM Q_YBM Q_YPA Q_YBA Q_W Q_EPS Q_R "
-        "Q_PSYM Q_PW Q_CSEL Q_TLAW Q_PEND Q_RATE Q_SUP Q_GRAV LAW_HEADER LAW_GRADIENT LAW_PHYSICAL "
-        "LAW_COMPOSITE"
-    ).split()
-    return tuple(int(getattr(compiled_layout, name)) for name in names)
+    """The law workspace layout as ``adaptrack_law_layout`` should report it: slots, LAW_HEADER, law codes."""
+    return _expected(compiled_layout.LawWorkspace.spec, _LAW_LAYOUT_NAMES)
 
 
 class Bridge:
@@ -325,7 +343,7 @@ class Bridge:
 
         Args:
             robot, plant: (model, data) addresses, shape (1, 2) each (:meth:`models`).
-            plan: The workspace's ``PLAN_*``; ``joint`` its body (or -1).
+            plan: The workspace's plan (:class:`~adaptrack.engines.compiled_layout.Plan`); ``joint`` its body (or -1).
             q, v, a: Rows of arguments, shapes (count, nq), (count, nv), (count, nv).
             controller_stages, stages: The plan's calls and ABA's per step.
         """
