@@ -602,6 +602,28 @@ def test_a_native_run_imports_neither_scipy_nor_pandas(bridge, scenario, tmp_pat
     assert report["loaded"] == [], report
 
 
+def test_the_workspace_is_a_typed_structure_over_one_flat_array():
+    from adaptrack.engines.compiled_layout import LawDims, LawWorkspace, Plan, Workspace, WorkspaceDims
+
+    spec = Workspace.spec  # the numbering the C++ reads: 13 header scalars, 32 field offsets
+    assert (len(spec.scalars), len(spec.fields), spec.header) == (13, 32, 45)
+    assert spec.slot("nv") == 0 and spec.slot("dt") == 9 and spec.slot("x") == 13 and spec.slot("lim") == 44
+    assert LawWorkspace.spec.header == 51 and LawWorkspace.spec.slot("yp") == 15
+    w = Workspace(WorkspaceDims(nv=2, p=3, n_full=20, selection=3, gamma=3))
+    assert w.array.dtype == np.float64 and w.array.size == w.size
+    assert w.array[spec.slot("x")] == spec.header and w.x.size == 2 * 2 + 3  # offsets in the header
+    w.dt, w.plan, w.gamma_full = 1e-3, Plan.BASIS, True
+    assert w.array[spec.slot("dt")] == 1e-3 and w.plan is Plan.BASIS and w.gamma_full is True
+    w.lam[:] = [[1.0, 2.0], [3.0, 4.0]]  # a view of the array, (nv, nv) row-major
+    start = w.offsets["lam"]
+    assert w.lam.shape == (2, 2) and list(w.array[start : start + 4]) == [1.0, 2.0, 3.0, 4.0]
+    assert w.k.shape == (4, 7) and np.shares_memory(w.k, w.array)
+    with pytest.raises(AttributeError, match="view of the workspace"):
+        w.gam = np.zeros(3)
+    lw = LawWorkspace(LawDims(nv=2, p=3, n_full=20, n_bodies=0, n_viscous=0, n_inertial=20))
+    assert lw.baug.shape == (20, 4) and lw.sup.shape == (2, 2) and lw.array[51 - 36] == 51
+
+
 def test_a_bridge_reading_another_workspace_layout_is_refused(bridge, monkeypatch):
     import dataclasses
 
