@@ -115,6 +115,11 @@ def _first_step(command: list[str], env: dict, cwd: Path) -> float:
 
 
 def run(reps: int, native: str) -> dict:
+    import compileall
+
+    # The package's bytecode first, as `pip install` compiles it (this machine's environment may
+    # set PYTHONDONTWRITEBYTECODE, and every process would compile adaptrack's sources again).
+    compileall.compile_dir(str(ROOT / "src" / "adaptrack"), quiet=1)
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg", "ADAPTRACK_NATIVE": native}
     python = sys.executable
     commands = {
