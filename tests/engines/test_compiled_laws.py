@@ -40,7 +40,7 @@ def _close(a, b, rel=1e-10):
 
 
 def _both(sim, fields=FIELDS):
-    """The same simulation on the numba engine (its general loop) and on the reference engine."""
+    """The same simulation on the native engine (its general loop) and on the reference engine."""
     sim.engine = "native"
     assert "general loop" in sim.plan.note, sim.plan
     compiled = sim.run()
