@@ -25,6 +25,8 @@
 //   on the workspace and the law workspace of adaptrack.engines.compiled_laws (layout checked at load
 //   through adaptrack_law_layout); equal to the reference engine's runs to rounding
 //   (tests/engines/test_native_laws.py);
+// * adaptrack_sample (with adaptrack_sampler_new / _free): one control sample of the plain loops'
+//   controllers for a loop outside (the MuJoCo plant's stepped loop, adaptrack.engines.native_step);
 // * adaptrack_floor_loop: the Pinocchio calls of a step alone, for benchmarks/bench.py's floor.
 // * adaptrack_frame_positions: one frame's world position at each row of q (forward kinematics),
 //   for the Cartesian figure (adaptrack.outputs.plots), the same calls as Python's, without Python per row.
@@ -589,6 +591,41 @@ void adaptrack_floor_loop(const void *const *robot, const void *const *plant, i6
     for (i64 c = 0; c < controller_stages; ++c) run.plan.calls(qk, vk, ak, ak);
     for (i64 s = 0; s < stages; ++s) call_aba(pm, pd, qk, vk, ak, out.data());
   }
+}
+
+// -- one control sample for a loop outside: the stepped plants' (adaptrack.engines.native_step) --
+
+// The controller's Pinocchio plan of adaptrack_sample on `robot` ([model, data]; the body plan:
+// the model of the known inertias), its scratch sized here once. Free with adaptrack_sampler_free.
+void *adaptrack_sampler_new(const void *const *robot, i64 plan, i64 joint) {
+  return new adaptrack::Plan(static_cast<const Model *>(robot[0]), static_cast<Data *>(const_cast<void *>(robot[1])),
+                             plan, joint);
+}
+
+void adaptrack_sampler_free(void *sampler) { delete static_cast<adaptrack::Plan *>(sampler); }
+
+// One control sample of the plain loops' controllers (adaptrack/controller.hpp), the step API's
+// semantics (adaptrack.control.step.StepController, Euler): tau from the measured q, dq, the
+// desired row [q_d, dq_d, ddq_d] (3 nv) and the estimates `phi` (p), then phi advanced in place
+// by explicit Euler over `period`. Returns 0; or 1 (q or dq not finite), 2 (tau not finite),
+// 3 (the new estimates not finite), and then `phi` is left as it was (tau is written for 2, 3).
+i64 adaptrack_sample(double *ws, void *sampler, const double *q, const double *dq, const double *desired,
+                     double period, double *phi, double *tau) {
+  adaptrack::Plan &plan = *static_cast<adaptrack::Plan *>(sampler);
+  const Slots w = slots_of(ws);
+  const i64 n = w.nv, p = w.p;
+  for (i64 i = 0; i < n; ++i)
+    if (!std::isfinite(q[i]) || !std::isfinite(dq[i])) return 1;
+  double *rate = ws + at(ws, O_RATE), *pend = ws + at(ws, O_PEND);
+  adaptrack::slotine_li_sample(w, plan, q, dq, desired, desired + n, desired + 2 * n, phi, tau, rate);
+  for (i64 i = 0; i < n; ++i)
+    if (!std::isfinite(tau[i])) return 2;
+  if (p == 0) return 0;
+  adaptrack::euler_update(p, phi, rate, period, pend);
+  for (i64 a = 0; a < p; ++a)
+    if (!std::isfinite(pend[a])) return 3;
+  for (i64 a = 0; a < p; ++a) phi[a] = pend[a];
+  return 0;
 }
 
 // The world position of frame `frame` at each of `count` rows of `q` (count, nq): row k of

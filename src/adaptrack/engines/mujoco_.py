@@ -39,10 +39,48 @@ class MujocoEngine(Engine):
     def plan(self, problem: Problem) -> Plan | str:
         if problem.external_plant is None or problem.external_plant.engine != self.name:
             return "the plant is not MuJoCo's (the MuJoCo plant is chosen by plant.engine: mujoco)"
-        return Plan(self.name, "step_api", rank=0, note="MuJoCo steps the plant; StepController.step each sample")
+        reason = native_step_refusal(problem)
+        if reason is None:
+            return Plan(
+                self.name,
+                "native_step",
+                rank=0,
+                note="MuJoCo steps the plant; the controller's sample in C++ (the native bridge) each sample",
+            )
+        return Plan(
+            self.name,
+            "step_api",
+            rank=0,
+            note=f"MuJoCo steps the plant; StepController.step each sample (not native: {reason})",
+        )
 
     def run(self, problem: Problem, plan: Plan, progress=None) -> LoopOutcome:
-        return run_stepped(problem, progress)
+        bridge = None
+        if plan.name == "native_step":
+            from adaptrack.engines import native
+
+            bridge = native.bridge()
+            assert bridge is not None  # (the plan said it is loaded)
+        return run_stepped(problem, progress, bridge)
+
+
+def native_step_refusal(problem: Problem) -> str | None:
+    """Why the MuJoCo loop keeps the Python step API for ``problem`` (``None``: the native sample applies).
+
+    The native sample (:mod:`adaptrack.engines.native_step`) holds the plain native loops'
+    controllers with Euler adaptation, when the native bridge is loaded (built first if needed;
+    ``ADAPTRACK_NATIVE=off``: never; ``build``: an error when it cannot be built).
+    """
+    from adaptrack.engines import native
+    from adaptrack.engines.native_step import refusal
+
+    reason = refusal(problem.controller, problem.adaptation_integrator)
+    if reason is not None:
+        return reason
+    unavailable = native.unavailable()  # (raises with ADAPTRACK_NATIVE=build when it cannot be built)
+    if unavailable is not None:
+        return f"native bridge unavailable: {unavailable}"
+    return None
 
 
 register(MujocoEngine())

@@ -119,6 +119,15 @@ class Bridge:
         self._floor_loop.restype, self._floor_loop.argtypes = None, [p, p, i, i, p, p, p, i, i, i]
         self._frame_positions = loops.adaptrack_frame_positions
         self._frame_positions.restype, self._frame_positions.argtypes = None, [p, p, p, i, i, p]
+        self._sampler_new = loops.adaptrack_sampler_new
+        self._sampler_new.restype, self._sampler_new.argtypes = p, [p, i, i]
+        self._sampler_free = loops.adaptrack_sampler_free
+        self._sampler_free.restype, self._sampler_free.argtypes = None, [p]
+        #: ``adaptrack_sample`` itself, for a caller that keeps its arrays' addresses (the stepped
+        #: loop's hot path, :mod:`adaptrack.engines.native_step`): (ws, sampler, q, dq, desired,
+        #: period, phi, tau) as addresses and a float; returns the code of :meth:`sample`.
+        self.sample_at = loops.adaptrack_sample
+        self.sample_at.restype, self.sample_at.argtypes = i, [p, p, p, p, p, ctypes.c_double, p, p]
 
     def address(self, model, data) -> tuple[int, int]:
         """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
@@ -319,6 +328,44 @@ class Bridge:
             start,
             stop,
         )
+
+    def sampler(self, robot: np.ndarray, plan: int, joint: int) -> int:
+        """A controller's Pinocchio plan for :meth:`sample` (``adaptrack_sampler_new``): its handle.
+
+        Args:
+            robot: The controller's (model, data) addresses, shape (1, 2) (:meth:`models`); the
+                caller keeps the Python objects alive while the handle is used.
+            plan: The workspace's ``PLAN_*``; ``joint`` the body plan's joint (or -1).
+
+        Returns:
+            The handle (free it with :meth:`free_sampler`).
+        """
+        handle = self._sampler_new(_ptr(robot, "u"), plan, joint)
+        if not handle:
+            raise NativeUnavailable("adaptrack_sampler_new returned no plan")
+        return int(handle)
+
+    def free_sampler(self, handle: int) -> None:
+        """Free a handle of :meth:`sampler`."""
+        self._sampler_free(handle)
+
+    def sample(self, ws, sampler: int, q, dq, desired, period: float, phi, tau) -> int:
+        """One control sample on the workspace (``adaptrack_sample``): ``tau``, ``phi`` advanced by Euler.
+
+        Args:
+            ws: The workspace of :class:`~adaptrack.engines.compiled.CompiledGradient`.
+            sampler: A handle of :meth:`sampler` on the workspace's plan.
+            q, dq: The measured state, shape (nv,).
+            desired: ``[q_d, dq_d, ddq_d]``, shape (3 nv,).
+            period: :math:`T_c` [s] of the Euler update.
+            phi: The estimates, shape (p,), advanced in place (unless the code is not 0).
+            tau: Out: the commanded torque, shape (nv,).
+
+        Returns:
+            0; 1 (``q`` or ``dq`` not finite), 2 (the torque not finite), 3 (the new estimates
+            not finite): ``phi`` unchanged.
+        """
+        return self.sample_at(_ptr(ws), sampler, _ptr(q), _ptr(dq), _ptr(desired), period, _ptr(phi), _ptr(tau))
 
     def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
         """The Pinocchio calls of ``q.shape[0]`` steps alone (benchmarks/bench.py's floor).

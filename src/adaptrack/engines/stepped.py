@@ -49,7 +49,7 @@ class SteppedPlant(Protocol):
         """Integrate ``count`` of its own steps."""
 
 
-def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None):
+def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None, bridge=None):
     r"""The closed loop on a plant that steps itself (MuJoCo's), written as a robot driver would write it.
 
     Every ``problem.control_steps`` logged steps of ``problem.dt``: read the (noisy) state,
@@ -67,6 +67,10 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
         trajectory: Desired motion, evaluated by the step API at each sample time.
         control_rate: f_c [Hz].
         progress: ``progress(done, total)`` now and then.
+        bridge: The native bridge: the controller's sample in C++
+            (:class:`~adaptrack.engines.native_step.NativeStepper`, the desired motion sampled in
+            chunks), for a controller :func:`adaptrack.engines.native_step.refusal` accepts;
+            ``None``: the Python step API.
 
     Returns:
         ``(states, torques, commands, bad)``: logged ``[q, dq, estimates]`` (n, 2 nv + n_states),
@@ -78,7 +82,14 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
     substeps = int(round(dt / plant.timestep))
     noise_q, noise_dq, noise_tau = problem.noise
     bound = problem.bound if problem.bound is not None else math.inf
-    ctrl = controller.stepper(trajectory, control_rate, adaptation_integrator=problem.adaptation_integrator)
+    if bridge is not None:
+        from adaptrack.engines.native_step import NativeStepper
+
+        ctrl = NativeStepper(controller, trajectory, control_rate, bridge)
+        step_at = ctrl.step_at
+    else:
+        ctrl = controller.stepper(trajectory, control_rate, adaptation_integrator=problem.adaptation_integrator)
+        step_at = None
     problem.step_controller = ctrl  # the caller reads its timing
     ctrl.reset(controller.initial_state_at(problem.q0, problem.dq0))  # filters consistent with the start
     plant.reset(problem.q0, problem.dq0)
@@ -107,7 +118,7 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None)
                 q = q + noise_q[i]
             if noise_dq is not None:
                 dq = dq + noise_dq[i]
-            tau_cmd = ctrl.step(k * dt, q, dq)
+            tau_cmd = ctrl.step(k * dt, q, dq) if step_at is None else step_at(k, dt, m, q, dq)
             tau_app = tau_cmd * noise_tau[i] if noise_tau is not None else tau_cmd
             plant.set_torque(tau_app)
             tau_app = plant.applied_torque(tau_app)
@@ -141,8 +152,11 @@ def step_timing(ctrl) -> dict:
     }
 
 
-def run_stepped(problem: Problem, progress=None) -> LoopOutcome:
-    """An engine's ``run`` for ``problem.external_plant`` (a :class:`SteppedPlant`): :func:`stepped_loop`."""
+def run_stepped(problem: Problem, progress=None, bridge=None) -> LoopOutcome:
+    """An engine's ``run`` for ``problem.external_plant`` (a :class:`SteppedPlant`): :func:`stepped_loop`.
+
+    ``bridge``: the native bridge for the controller's sample in C++ (see :func:`stepped_loop`), or ``None``.
+    """
     run = SimpleNamespace(
         controller=problem.controller,
         dt=problem.dt,
@@ -158,7 +172,8 @@ def run_stepped(problem: Problem, progress=None) -> LoopOutcome:
     rate = problem.control_rate
     if rate is None:  # a stepped plant always runs the controller sampled (its plant model's bind checks it)
         raise ValueError("a stepped plant needs the sampled mode's control rate")
-    states, torques, commands, bad = stepped_loop(run, problem.external_plant, problem.trajectory, rate, progress)
+    plant, trajectory = problem.external_plant, problem.trajectory
+    states, torques, commands, bad = stepped_loop(run, plant, trajectory, rate, progress, bridge)
     info = {"step_timing": step_timing(run.step_controller)}
     if bad >= 0:
         n = problem.n_samples

@@ -1,0 +1,247 @@
+r"""The controller's sample in C++ for a plant that steps itself: the native stepper of the MuJoCo loop.
+
+:func:`~adaptrack.engines.stepped.stepped_loop` calls its controller once per control sample;
+with the Python step API (:class:`~adaptrack.control.step.StepController`) that sample is some
+60-100 µs of NumPy on a 7-DOF arm (the regressor's arithmetic, the desired motion, the checks),
+several times MuJoCo's own step. :class:`NativeStepper` does the same sample in one call of the
+native bridge (``adaptrack_sample`` in ``_native.cpp``: ``slotine_li_sample`` and
+``euler_update`` of ``adaptrack/controller.hpp``, the code of the native engine's sampled loop)
+on the controller's compiled workspace (:func:`~adaptrack.engines.compiled.workspace_for`).
+
+It keeps :class:`StepController`'s semantics with ``adaptation_integrator="euler"``: the torque
+from the current estimates, then the estimates advanced by explicit Euler over :math:`T_c`; the
+same input contract (a non-finite ``q`` or ``dq``, a non-finite torque or new estimates raise
+:class:`~adaptrack.errors.InvalidParameter` and change nothing), the same timing attributes. Its
+results equal the Python step API's to rounding (``tests/engines/test_native_step.py``: 1e-12
+relative over whole runs). It applies to what the plain native loops hold (:func:`refusal`):
+Slotine–Li with the plain gradient law (the ``body``, ``columns`` and ``basis`` plans) and the
+fixed-model baseline (``known``); anything else keeps the Python step API.
+
+In the stepped loop the desired motion comes from :meth:`NativeStepper.step_at` (grid point
+``k``), sampled in chunks by the trajectory's vectorized :meth:`~adaptrack.control.trajectories.Trajectory.sample`
+(the same doubles as one :meth:`evaluate` per sample: the trajectories guarantee it).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time as _time
+
+import numpy as np
+
+from adaptrack.engines.compiled import refusal as compiled_refusal
+from adaptrack.engines.compiled import workspace_for
+from adaptrack.errors import InvalidParameter
+
+__all__ = ["NativeStepper", "refusal"]
+
+#: Control samples of desired motion sampled at once by :meth:`NativeStepper.step_at`.
+CHUNK_SAMPLES = 2048
+
+
+def refusal(controller, adaptation_integrator: str = "euler") -> str | None:
+    """Why :class:`NativeStepper` cannot sample ``controller`` (``None``: it can).
+
+    The plain native loops' controllers (:func:`adaptrack.engines.compiled.refusal`), the
+    estimates integrated by Euler, on a model whose configuration is its velocity's size.
+    """
+    reason = compiled_refusal(controller)
+    if reason is not None:
+        return reason
+    if adaptation_integrator != "euler":
+        return f"the native sample integrates the estimates with Euler only (adaptation_integrator: {adaptation_integrator})"
+    model = controller.dynamics.model
+    if model.nq != model.nv:
+        return "joints whose configuration is not their velocity's size (nq != nv)"
+    return None
+
+
+def _first_bad(values: np.ndarray) -> str:
+    bad = np.flatnonzero(~np.isfinite(values))
+    return f"[{bad[0]}] = {values[bad[0]]}" if bad.size else "all finite"
+
+
+class NativeStepper:
+    r"""A controller sampled at ``control_rate`` by the native bridge: :class:`StepController`'s API.
+
+    Args:
+        controller: A controller :func:`refusal` accepts.
+        trajectory: Desired motion (a :class:`~adaptrack.control.trajectories.Trajectory`).
+        control_rate: :math:`f_c` [Hz]; the Euler update covers :math:`T_c = 1/f_c`.
+        bridge: The loaded native bridge (:func:`adaptrack.engines.native.bridge`).
+        timing: Record the time of every call (as :class:`StepController`).
+
+    Attributes:
+        state: The estimates, shape (n_states,) (advanced in place by each call).
+        first_call_time, worst_call_time, total_call_time, call_count: As :class:`StepController`'s.
+    """
+
+    adaptation_integrator = "euler"
+
+    def __init__(self, controller, trajectory, control_rate: float, bridge, *, timing: bool = True):
+        if not (
+            isinstance(control_rate, numbers.Real)
+            and not isinstance(control_rate, (bool, np.bool_))
+            and math.isfinite(control_rate)
+            and control_rate > 0
+        ):
+            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
+        reason = refusal(controller)
+        if reason is not None:
+            raise InvalidParameter(f"the native stepper does not apply: {reason}")
+        nv = controller.gains.Lambda.shape[0]
+        if trajectory.nv != nv:
+            raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
+        self.controller, self.trajectory, self.nv = controller, trajectory, nv
+        self.control_rate = float(control_rate)
+        self.period = 1.0 / self.control_rate
+        self.timing = bool(timing)
+        workspace = workspace_for(controller)
+        self._workspace = workspace  # (keeps the model, data and workspace alive with the handle)
+        self._bridge = bridge
+        self._robot = bridge.models([(workspace.model, workspace.data)])
+        joint = -1 if workspace.joint is None else int(workspace.joint)
+        self._sampler = bridge.sampler(self._robot, int(workspace.plan), joint)
+        self.state = np.zeros(controller.n_states)
+        self._q, self._dq, self._tau = np.zeros(nv), np.zeros(nv), np.zeros(nv)
+        self._row = np.zeros(3 * nv)  # the desired motion of one step() call
+        self._table = np.zeros((0, 3 * nv))  # step_at's chunk of desired rows
+        self._grid = (0.0, 1, 0, 0)  # (dt, control steps, first grid point, stop) of the chunk
+        address = lambda a: a.ctypes.data  # noqa: E731
+        self._addresses = (address(workspace.ws), self._sampler, address(self._q), address(self._dq))
+        self._phi, self._tau_at, self._row_at = address(self.state), address(self._tau), address(self._row)
+        self.reset()
+
+    def __del__(self):
+        sampler = getattr(self, "_sampler", None)
+        if sampler:
+            self._bridge.free_sampler(sampler)
+            self._sampler = None
+
+    # -- StepController's API ----------------------------------------------------------------------
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts."""
+        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
+        if initial.shape != self.state.shape:
+            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
+        if not np.all(np.isfinite(initial)):
+            raise InvalidParameter(f"state: must be finite, got {_first_bad(initial)}")
+        self.state[...] = initial  # (in place: the bridge holds its address)
+        self._start_pending = state is None
+        self.first_call_time = 0.0
+        self.worst_call_time = 0.0
+        self.total_call_time = 0.0
+        self.call_count = 0
+
+    @property
+    def estimates(self) -> np.ndarray:
+        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy)."""
+        return self.state[: len(self.controller.parameter_names)].copy()
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`estimates`."""
+        return self.controller.parameter_names
+
+    @property
+    def mean_call_time(self) -> float:
+        """Mean time of the calls after the first [s] (0 before the second)."""
+        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
+
+    def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """One control sample at time ``t``: :meth:`StepController.step <adaptrack.control.step.StepController.step>`.
+
+        Returns:
+            The commanded torque [N m], shape (nv,) (a new array); the estimates advanced.
+
+        Raises:
+            InvalidParameter: As :class:`StepController` (nothing is changed).
+        """
+        started = _time.perf_counter() if self.timing else 0.0
+        kind = type(t)
+        if not (
+            kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))
+        ) or not math.isfinite(t):
+            raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
+        t = float(t)
+        self._load(q, dq)
+        nv, row = self.nv, self._row
+        q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
+        row[:nv], row[nv : 2 * nv], row[2 * nv :] = q_d, dq_d, ddq_d
+        return self._sample(t, self._row_at, started)
+
+    def step_at(self, k: int, dt: float, control_steps: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """:meth:`step` at ``t = k dt`` of a loop on a grid of ``dt`` controlled every ``control_steps`` steps.
+
+        The desired motion of the next :data:`CHUNK_SAMPLES` samples is sampled at once (the
+        trajectory's vectorized ``sample`` at ``k dt``: the same doubles as ``evaluate``).
+        ``q`` and ``dq`` must be float64 arrays of shape (nv,) (the loop's own).
+        """
+        started = _time.perf_counter() if self.timing else 0.0
+        self._q[...] = q
+        self._dq[...] = dq
+        grid_dt, steps, first, stop = self._grid
+        if not (grid_dt == dt and steps == control_steps and first <= k < stop and (k - first) % steps == 0):
+            first, stop = k, k + CHUNK_SAMPLES * control_steps
+            self._table = np.ascontiguousarray(
+                np.hstack(self.trajectory.sample(np.arange(first, stop, control_steps) * dt))
+            )
+            self._grid = (dt, control_steps, first, stop)
+        table = self._table
+        address = table.ctypes.data + ((k - first) // control_steps) * table.strides[0]
+        return self._sample(k * dt, address, started)
+
+    def _load(self, q, dq) -> None:
+        """``q``, ``dq`` into the bridge's input arrays, or :class:`InvalidParameter` naming what is wrong."""
+        for name, value, target in (("q", q, self._q), ("dq", dq, self._dq)):
+            try:
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidParameter(
+                    f"step: {name} must be {self.nv} real numbers, got {value!r}; nothing was changed"
+                ) from None
+            if array.shape != (self.nv,):
+                raise InvalidParameter(
+                    f"step: {name}: expected shape ({self.nv},), got {array.shape}; nothing was changed"
+                )
+            target[...] = array
+
+    def _sample(self, t: float, desired: int, started: float) -> np.ndarray:
+        """The bridge's sample on the loaded inputs and the desired row at address ``desired``."""
+        if self._start_pending:  # the first call: the start is known now
+            self._start_pending = False
+            if self.state.size:
+                self.state[...] = self.controller.initial_state_at(self._q, self._dq)
+        ws, sampler, q, dq = self._addresses
+        code = self._bridge.sample_at(ws, sampler, q, dq, desired, self.period, self._phi, self._tau_at)
+        if code:
+            self._raise(code, t)
+        tau = self._tau.copy()
+        if self.timing:
+            elapsed = _time.perf_counter() - started
+            self.call_count += 1
+            if self.call_count == 1:
+                self.first_call_time = elapsed
+                return tau
+            self.total_call_time += elapsed
+            if elapsed > self.worst_call_time:
+                self.worst_call_time = elapsed
+        return tau
+
+    def _raise(self, code: int, t: float):
+        """The :class:`StepController` error of a bridge code (1 input, 2 torque, 3 estimates)."""
+        if code == 1:
+            for name, array in (("q", self._q), ("dq", self._dq)):
+                if not np.all(np.isfinite(array)):
+                    raise InvalidParameter(
+                        f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
+                        "(the estimates are as they were)"
+                    )
+        if code == 2:
+            raise InvalidParameter(
+                f"step(t={t!r}): the torque is not finite ({_first_bad(self._tau)}) for finite inputs "
+                "(a state or gain too large); the estimates were not changed"
+            )
+        raise InvalidParameter(f"step(t={t!r}): the new estimates are not finite; they were not changed")
