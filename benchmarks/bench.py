@@ -1034,8 +1034,7 @@ def report(r: dict) -> None:
         x = r["rtf"]
         row(
             "d. Panda + payload, 20 s at 1 kHz",
-            f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x"
-            + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
+            f"{x['wall_s']:.2f} s wall, RTF {x['rtf']:.1f}x" + numpy(x, "{numpy_wall_s:.2f} s, RTF {numpy_rtf:.1f}x"),
             f">= {t['panda_rtf_min']}x",
             x["rtf"] >= t["panda_rtf_min"],
         )

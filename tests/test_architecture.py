@@ -94,9 +94,7 @@ def test_the_privacy_rule_finds_what_it_should():
     ]
     assert private_reads("class A:\n    def f(self):\n        return self._x, cls._y\n") == []
     assert private_reads("from adaptrack.viz import _bridge\nfrom adaptrack.viz._bridge import K\n") == []
-    assert private_reads("from adaptrack.viz._bridge import _k\n") == [
-        "line 1: from adaptrack.viz._bridge import _k"
-    ]
+    assert private_reads("from adaptrack.viz._bridge import _k\n") == ["line 1: from adaptrack.viz._bridge import _k"]
     assert private_reads("import os\nos._exit(0)\nos._environ\n") == ["line 3: os._environ"]
 
 

@@ -457,7 +457,8 @@ class MujocoPlant:
 
     def applied_torque(self, tau: np.ndarray) -> np.ndarray:
         """The torque the motors apply for a command ``tau``: clipped at :attr:`torque_limits`."""
-        return np.clip(tau, -self.torque_limits, self.torque_limits)
+        limits = self.torque_limits
+        return np.minimum(np.maximum(tau, -limits), limits)  # (np.clip's result, a third of its cost)
 
     def step(self, count: int = 1) -> None:
         """Advance MuJoCo by ``count`` steps of ``timestep`` with the held command."""

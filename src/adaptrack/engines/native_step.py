@@ -106,8 +106,9 @@ class NativeStepper:
         self.state = np.zeros(controller.n_states)
         self._q, self._dq, self._tau = np.zeros(nv), np.zeros(nv), np.zeros(nv)
         self._row = np.zeros(3 * nv)  # the desired motion of one step() call
-        self._table = np.zeros((0, 3 * nv))  # step_at's chunk of desired rows
-        self._grid = (0.0, 1, 0, 0)  # (dt, control steps, first grid point, stop) of the chunk
+        self._table = np.zeros((0, 3 * nv))  # step_at's chunk of desired rows: from grid point _first,
+        self._first, self._span, self._grid = 0, 0, (0.0, 1)  # _span grid points, (dt, control steps)
+        self._table_at, self._row_bytes = 0, 0
         address = lambda a: a.ctypes.data  # noqa: E731
         self._addresses = (address(workspace.ws), self._sampler, address(self._q), address(self._dq))
         self._phi, self._tau_at, self._row_at = address(self.state), address(self._tau), address(self._row)
@@ -182,16 +183,18 @@ class NativeStepper:
         started = _time.perf_counter() if self.timing else 0.0
         self._q[...] = q
         self._dq[...] = dq
-        grid_dt, steps, first, stop = self._grid
-        if not (grid_dt == dt and steps == control_steps and first <= k < stop and (k - first) % steps == 0):
-            first, stop = k, k + CHUNK_SAMPLES * control_steps
-            self._table = np.ascontiguousarray(
-                np.hstack(self.trajectory.sample(np.arange(first, stop, control_steps) * dt))
-            )
-            self._grid = (dt, control_steps, first, stop)
-        table = self._table
-        address = table.ctypes.data + ((k - first) // control_steps) * table.strides[0]
-        return self._sample(k * dt, address, started)
+        offset = k - self._first
+        if not (0 <= offset < self._span and offset % control_steps == 0 and self._grid == (dt, control_steps)):
+            self._refill(k, dt, control_steps)
+            offset = 0
+        return self._sample(k * dt, self._table_at + (offset // control_steps) * self._row_bytes, started)
+
+    def _refill(self, k: int, dt: float, control_steps: int) -> None:
+        """The desired rows of the :data:`CHUNK_SAMPLES` samples from grid point ``k`` (``step_at``'s chunk)."""
+        times = np.arange(k, k + CHUNK_SAMPLES * control_steps, control_steps) * dt
+        self._table = np.ascontiguousarray(np.hstack(self.trajectory.sample(times)))
+        self._table_at, self._row_bytes = self._table.ctypes.data, self._table.strides[0]
+        self._first, self._span, self._grid = k, CHUNK_SAMPLES * control_steps, (dt, control_steps)
 
     def _load(self, q, dq) -> None:
         """``q``, ``dq`` into the bridge's input arrays, or :class:`InvalidParameter` naming what is wrong."""

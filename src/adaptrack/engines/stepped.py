@@ -113,7 +113,7 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
             controller.enter_phase(phase)
         if k % m == 0:
             i = k // m
-            q, dq = plant.q, plant.dq
+            q, dq = x[:nv], x[nv : 2 * nv]  # the state logged at k: the plant's (read once per step)
             if noise_q is not None:
                 q = q + noise_q[i]
             if noise_dq is not None:
@@ -122,7 +122,7 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
             tau_app = tau_cmd * noise_tau[i] if noise_tau is not None else tau_cmd
             plant.set_torque(tau_app)
             tau_app = plant.applied_torque(tau_app)
-            if not np.all(np.abs(tau_cmd) <= bound):
+            if not np.abs(tau_cmd).max() <= bound:  # (NaN fails too)
                 torques[k], commands[k] = tau_app, tau_cmd
                 return states, torques, commands, k
         torques[k], commands[k] = tau_app, tau_cmd
@@ -131,9 +131,9 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
         plant.step(substeps)
         if (k + 1) % m == 0:
             held = ctrl.state.copy()
-        row = states[k + 1]
-        row[:nv], row[nv : 2 * nv], row[2 * nv :] = plant.q, plant.dq, held
-        if not np.all(np.abs(row) <= bound):
+        x = states[k + 1]
+        x[:nv], x[nv : 2 * nv], x[2 * nv :] = plant.q, plant.dq, held
+        if not np.abs(x).max() <= bound:  # (NaN fails too)
             return states, torques, commands, k
         if progress is not None and k % report_every == 0:
             progress(k, n - 1)
