@@ -132,7 +132,8 @@ def test_native_stepper_on_replayed_states_step_for_step(name, bridge):
                 worst_state = max(worst_state, _relative(ours.state, python.state))
                 assert np.array_equal(ours.state, grid.state)
         print(
-            f"\n{name} {controller.declaration.form}: replayed, max relative tau {worst_tau:.2e}, state {worst_state:.2e}"
+            f"\n{name} {controller.declaration.form}: replayed, max relative tau {worst_tau:.2e}, "
+            f"state {worst_state:.2e}"
         )
         assert worst_tau <= TOLERANCE and worst_state <= TOLERANCE
         assert ours.call_count == len(result.time) and 0 < ours.mean_call_time <= ours.worst_call_time

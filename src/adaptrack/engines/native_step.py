@@ -27,11 +27,11 @@ from __future__ import annotations
 import math
 import numbers
 import time as _time
+from typing import Any
 
 import numpy as np
 
-from adaptrack.engines.compiled import refusal as compiled_refusal
-from adaptrack.engines.compiled import workspace_for
+from adaptrack.engines.compiled import refusal as compiled_refusal, workspace_for
 from adaptrack.errors import InvalidParameter
 
 __all__ = ["NativeStepper", "refusal"]
@@ -50,7 +50,7 @@ def refusal(controller, adaptation_integrator: str = "euler") -> str | None:
     if reason is not None:
         return reason
     if adaptation_integrator != "euler":
-        return f"the native sample integrates the estimates with Euler only (adaptation_integrator: {adaptation_integrator})"
+        return f"the native sample integrates the estimates with Euler only, not {adaptation_integrator}"
     model = controller.dynamics.model
     if model.nq != model.nv:
         return "joints whose configuration is not their velocity's size (nq != nv)"
@@ -78,6 +78,29 @@ class NativeStepper:
     """
 
     adaptation_integrator = "euler"
+    controller: Any
+    trajectory: Any
+    nv: int
+    control_rate: float
+    period: float
+    timing: bool
+    state: np.ndarray
+    _q: np.ndarray
+    _dq: np.ndarray
+    _tau: np.ndarray
+    _row: np.ndarray
+    _table: np.ndarray
+    _first: int
+    _span: int
+    _grid: tuple[float, int]
+    _table_at: int
+    _row_bytes: int
+    _start_pending: bool
+    _bridge: Any
+    _addresses: tuple[int, int, int, int]
+    _phi: int
+    _tau_at: int
+    _row_at: int
 
     def __init__(self, controller, trajectory, control_rate: float, bridge, *, timing: bool = True):
         if not (
