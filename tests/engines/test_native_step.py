@@ -184,3 +184,52 @@ def test_adaptrack_native_off_keeps_the_python_step_api(monkeypatch):
         assert (engine.name, plan.name) == ("mujoco", "step_api")
         assert "ADAPTRACK_NATIVE=off" in plan.note
         assert sim.run().completed
+
+
+class _PythonSteppedPlant:
+    """The MuJoCo plant without ``native_io``: the Python loop with the native sample."""
+
+    def __init__(self, plant):
+        self._plant = plant
+
+    def __getattr__(self, name):
+        if name == "native_io":
+            raise AttributeError(name)
+        return getattr(self._plant, name)
+
+
+def test_the_python_loop_with_the_native_sample_equals_the_loop_in_cpp(bridge):
+    prepared = _prepared("ur5_realistic", "simulation.duration=1.0")
+    sim = prepared.simulations[0]
+    ours = run_stepped(sim.problem(), None, bridge)
+    problem = sim.problem()
+    problem.external_plant = _PythonSteppedPlant(problem.external_plant)
+    mixed = run_stepped(problem, None, bridge)
+    worst = max(_relative(ours.states, mixed.states), _relative(ours.commands, mixed.commands))
+    assert worst <= TOLERANCE
+    assert mixed.info["step_timing"]["calls"] == ours.info["step_timing"]["calls"] == 1001
+
+
+@pytest.mark.parametrize("fraction", [0.9, 0.99])
+def test_the_divergence_bound_stops_every_loop_at_the_same_step(fraction, bridge):
+    """A bound the command crosses (a fraction of its peak): the same step, the same logs up to it."""
+    prepared = _prepared("panda_payload", "simulation.duration=1.0")
+    sim = prepared.simulations[0]
+    bound = fraction * float(np.max(np.abs(run_stepped(sim.problem()).commands)))
+    outcomes = []
+    for use, wrap in ((None, False), (bridge, False), (bridge, True)):
+        problem = sim.problem()
+        problem.bound = bound
+        if wrap:
+            problem.external_plant = _PythonSteppedPlant(problem.external_plant)
+        outcomes.append(run_stepped(problem, None, use))
+    steps = {o.divergence.k for o in outcomes if o.divergence is not None}
+    assert len(steps) == 1 and all(o.divergence is not None for o in outcomes), steps
+    (k,) = steps
+    print(f"\nbound {bound}: every loop stops at step {k}")
+    python = outcomes[0]
+    assert k > 0
+    for other in outcomes[1:]:
+        assert _relative(other.divergence.tau, python.divergence.tau) <= TOLERANCE
+        assert _relative(other.states[: k + 1], python.states[: k + 1]) <= TOLERANCE
+        assert _relative(other.commands[: k + 1], python.commands[: k + 1]) <= TOLERANCE

@@ -27,6 +27,8 @@
 //   (tests/engines/test_native_laws.py);
 // * adaptrack_sample (with adaptrack_sampler_new / _free): one control sample of the plain loops'
 //   controllers for a loop outside (the MuJoCo plant's stepped loop, adaptrack.engines.native_step);
+// * adaptrack_stepped_loop: the MuJoCo plant's stepped loop with that sample and mj_step called
+//   from C++ (no Python per step);
 // * adaptrack_floor_loop: the Pinocchio calls of a step alone, for benchmarks/bench.py's floor.
 // * adaptrack_frame_positions: one frame's world position at each row of q (forward kinematics),
 //   for the Cartesian figure (adaptrack.outputs.plots), the same calls as Python's, without Python per row.
@@ -35,6 +37,7 @@
 
 #include <boost/python/object/find_instance.hpp>
 #include <boost/python/type_id.hpp>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -626,6 +629,88 @@ i64 adaptrack_sample(double *ws, void *sampler, const double *q, const double *d
     if (!std::isfinite(pend[a])) return 3;
   for (i64 a = 0; a < p; ++a) phi[a] = pend[a];
   return 0;
+}
+
+// The stepped loop of a plant that steps itself through a C function (the MuJoCo plant's mj_step):
+// adaptrack.engines.stepped.stepped_loop's arithmetic, steps start .. stop - 1 of one payload
+// phase, with no Python per step. `io` (10 addresses): mj_step (void (*)(const void *, void *)),
+// its model, its data, the data's qpos, qvel and ctrl arrays, the int64 indices of the arm's
+// joints in qpos, in qvel and of its motors in ctrl (nv each), the applied-torque limits (nv,
+// inf: none). Per step k: at a control instant (k % control_steps == 0, sample i) the measured
+// state (the logged row k plus the noise rows i, or null), adaptrack_sample on desired row
+// (k - first) / control_steps of `table` (3 nv per row), the command times the torque noise
+// into ctrl, the applied torque clipped at the limits, the command's bound check; the logs of
+// step k; then `substeps` plant steps, the estimates made visible in `held` at the next sample
+// boundary, row k + 1 of `states` (cols = 2 nv + p) and its bound check. `tau_cmd`, `tau_app`,
+// `held` carry across calls; `timing` (4): calls, first, total and worst time of the samples [s].
+// Returns -1 (done, or the last step rows - 1 logged), k (the command or the state after step k
+// left the bound), or -2 - code for a sample's error code (adaptrack_sample), its step in *failed.
+i64 adaptrack_stepped_loop(double *ws, void *sampler, const void *const *io, const double *table, i64 first,
+                           double *states, i64 rows, i64 cols, double *torques, double *commands,
+                           const double *noise_q, const double *noise_dq, const double *noise_tau,
+                           i64 control_steps, i64 substeps, double period, double bound, double *phi, double *held,
+                           double *tau_cmd, double *tau_app, double *timing, i64 start, i64 stop, i64 *failed) {
+  using MjStep = void (*)(const void *, void *);
+  const MjStep mj_step = reinterpret_cast<MjStep>(const_cast<void *>(io[0]));
+  const void *mj_model = io[1];
+  void *mj_data = const_cast<void *>(io[2]);
+  const double *qpos = static_cast<const double *>(io[3]), *qvel = static_cast<const double *>(io[4]);
+  double *ctrl = static_cast<double *>(const_cast<void *>(io[5]));
+  const i64 *qidx = static_cast<const i64 *>(io[6]), *didx = static_cast<const i64 *>(io[7]);
+  const i64 *aidx = static_cast<const i64 *>(io[8]);
+  const double *limits = static_cast<const double *>(io[9]);
+  const i64 n = at(ws, H_NV), p = cols - 2 * n;
+  std::vector<double> mq(n), mdq(n);
+  for (i64 k = start; k < stop; ++k) {
+    double *x = states + k * cols;
+    if (k % control_steps == 0) {
+      const i64 i = k / control_steps;
+      for (i64 j = 0; j < n; ++j) {
+        mq[j] = noise_q != nullptr ? x[j] + noise_q[i * n + j] : x[j];
+        mdq[j] = noise_dq != nullptr ? x[n + j] + noise_dq[i * n + j] : x[n + j];
+      }
+      const auto began = std::chrono::steady_clock::now();
+      const i64 code = adaptrack_sample(ws, sampler, mq.data(), mdq.data(), table + ((k - first) / control_steps) * 3 * n,
+                                        period, phi, tau_cmd);
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - began).count();
+      if (code != 0) {
+        *failed = k;
+        return -2 - code;
+      }
+      timing[0] += 1.0;
+      if (timing[0] == 1.0) {
+        timing[1] = elapsed;
+      } else {
+        timing[2] += elapsed;
+        if (elapsed > timing[3]) timing[3] = elapsed;
+      }
+      bool within = true;
+      for (i64 j = 0; j < n; ++j) {
+        double value = noise_tau != nullptr ? tau_cmd[j] * noise_tau[i * n + j] : tau_cmd[j];
+        ctrl[aidx[j]] = value;
+        if (value < -limits[j]) value = -limits[j];  // (np.minimum(np.maximum(value, -limit), limit))
+        if (value > limits[j]) value = limits[j];
+        tau_app[j] = value;
+        within = within && std::fabs(tau_cmd[j]) <= bound;
+      }
+      if (!within) {
+        for (i64 j = 0; j < n; ++j) torques[k * n + j] = tau_app[j], commands[k * n + j] = tau_cmd[j];
+        return k;
+      }
+    }
+    for (i64 j = 0; j < n; ++j) torques[k * n + j] = tau_app[j], commands[k * n + j] = tau_cmd[j];
+    if (k == rows - 1) return -1;
+    for (i64 s = 0; s < substeps; ++s) mj_step(mj_model, mj_data);
+    if ((k + 1) % control_steps == 0)
+      for (i64 a = 0; a < p; ++a) held[a] = phi[a];
+    double *next = x + cols;
+    bool within = true;
+    for (i64 j = 0; j < n; ++j) next[j] = qpos[qidx[j]], next[n + j] = qvel[didx[j]];
+    for (i64 a = 0; a < p; ++a) next[2 * n + a] = held[a];
+    for (i64 c = 0; c < cols; ++c) within = within && std::fabs(next[c]) <= bound;
+    if (!within) return k;
+  }
+  return -1;
 }
 
 // The world position of frame `frame` at each of `count` rows of `q` (count, nq): row k of

@@ -466,6 +466,35 @@ class MujocoPlant:
         for _ in range(count):
             mj_step(model, data)
 
+    def native_io(self) -> np.ndarray | None:
+        """The addresses a C++ loop steps this plant by in the current phase, or ``None`` (not found).
+
+        ``[mj_step, model, data, qpos, qvel, ctrl, qpos index, dof index, actuator index, torque
+        limits]`` (dtype uintp; ``adaptrack_stepped_loop`` in ``_native.cpp``): MuJoCo's own
+        ``mj_step`` from its shared library, the current phase's ``MjModel`` / ``MjData`` and
+        the data's arrays; valid until the next :meth:`set_phase` (the plant keeps the arrays).
+        """
+        step = _mj_step_address()
+        if step is None:
+            return None
+        data = self.data
+        keep = self.__dict__.get("_io_arrays")
+        if keep is None:
+            keep = self._io_arrays = tuple(
+                np.ascontiguousarray(a, dtype=t)
+                for a, t in (
+                    (self.qpos_index, np.int64),
+                    (self.dof_index, np.int64),
+                    (self.actuator_index, np.int64),
+                    (self.torque_limits, np.float64),
+                )
+            )
+        arrays = [data.qpos, data.qvel, data.ctrl]
+        if any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays):
+            return None
+        addresses = [step, self.model._address, data._address, *(a.ctypes.data for a in arrays)]
+        return np.array(addresses + [a.ctypes.data for a in keep], dtype=np.uintp)
+
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, phase: int | None = None) -> np.ndarray:
         r"""MuJoCo's :math:`\ddot q` [rad/s^2] at a state for a motor command (``mj_forward``), shape (nv,).
 
@@ -481,6 +510,32 @@ class MujocoPlant:
         scratch.ctrl[self.actuator_index] = tau
         self._mj.mj_forward(model, scratch)
         return scratch.qacc[self.dof_index].copy()
+
+
+_MJ_STEP: list[int | None] = []
+
+
+def _mj_step_address() -> int | None:
+    """The address of ``mj_step`` in the shared library of the installed mujoco package (``None``: not found)."""
+    if not _MJ_STEP:
+        import ctypes
+        from pathlib import Path
+
+        import mujoco
+
+        found = None
+        folder = Path(mujoco.__file__).parent
+        for path in sorted(
+            [*folder.glob("libmujoco.so*"), *folder.glob("libmujoco*.dylib"), *folder.glob("mujoco.dll")]
+        ):
+            try:
+                found = ctypes.cast(ctypes.CDLL(str(path)).mj_step, ctypes.c_void_p).value
+            except (OSError, AttributeError):
+                continue
+            if found:
+                break
+        _MJ_STEP.append(found)
+    return _MJ_STEP[0]
 
 
 def mujoco_plant_for(sim, settings, coulomb):

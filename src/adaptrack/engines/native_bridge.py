@@ -128,6 +128,10 @@ class Bridge:
         #: period, phi, tau) as addresses and a float; returns the code of :meth:`sample`.
         self.sample_at = loops.adaptrack_sample
         self.sample_at.restype, self.sample_at.argtypes = i, [p, p, p, p, p, ctypes.c_double, p, p]
+        d = ctypes.c_double
+        self._stepped_loop = loops.adaptrack_stepped_loop
+        self._stepped_loop.restype = i
+        self._stepped_loop.argtypes = [p, p, p, p, i, p, i, i, p, p, p, p, p, i, i, d, d, p, p, p, p, p, i, i, p]
 
     def address(self, model, data) -> tuple[int, int]:
         """The C++ addresses behind a ``pinocchio.Model`` and its ``pinocchio.Data``, checked."""
@@ -366,6 +370,70 @@ class Bridge:
             not finite): ``phi`` unchanged.
         """
         return self.sample_at(_ptr(ws), sampler, _ptr(q), _ptr(dq), _ptr(desired), period, _ptr(phi), _ptr(tau))
+
+    def stepped(
+        self,
+        ws,
+        sampler: int,
+        io: np.ndarray,
+        table: np.ndarray,
+        first: int,
+        logs: tuple[np.ndarray, np.ndarray, np.ndarray],
+        noise,
+        control_steps: int,
+        substeps: int,
+        period: float,
+        bound: float,
+        carried: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        start: int,
+        stop: int,
+    ) -> tuple[int, int]:
+        """Steps ``start .. stop - 1`` of the stepped loop in C++ (``adaptrack_stepped_loop``, one payload phase).
+
+        Args:
+            ws, sampler: The workspace and a handle of :meth:`sampler`.
+            io: The plant's 10 addresses (``_native.cpp``), dtype uintp.
+            table: Desired rows ``[q_d, dq_d, ddq_d]`` of the samples from grid step ``first``.
+            logs: ``(states, torques, commands)``, shapes (n, 2 nv + p), (n, nv), (n, nv).
+            noise: ``(q, dq, tau factor)`` per control sample, each (samples, nv) or ``None``.
+            carried: ``(phi, held, tau_cmd, tau_app, timing)``, kept across calls.
+
+        Returns:
+            ``(status, step)``: status -1 (done), ``k`` (left the bound after step k) or
+            ``-2 - code`` (a sample's error code of :meth:`sample`, at ``step``).
+        """
+        states, torques, commands = logs
+        noise_q, noise_dq, noise_tau = (None if a is None else _ptr(a) for a in noise)
+        phi, held, tau_cmd, tau_app, timing = carried
+        failed = np.zeros(1, dtype=np.int64)
+        status = self._stepped_loop(
+            _ptr(ws),
+            sampler,
+            _ptr(io, "u"),
+            _ptr(table),
+            first,
+            _ptr(states),
+            states.shape[0],
+            states.shape[1],
+            _ptr(torques),
+            _ptr(commands),
+            noise_q,
+            noise_dq,
+            noise_tau,
+            control_steps,
+            substeps,
+            period,
+            bound,
+            _ptr(phi),
+            _ptr(held),
+            _ptr(tau_cmd),
+            _ptr(tau_app),
+            _ptr(timing),
+            start,
+            stop,
+            _ptr(failed, "i"),
+        )
+        return int(status), int(failed[0])
 
     def floor(self, robot, plant, plan, joint, q, v, a, controller_stages, stages) -> None:
         """The Pinocchio calls of ``q.shape[0]`` steps alone (benchmarks/bench.py's floor).

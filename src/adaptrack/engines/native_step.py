@@ -101,6 +101,8 @@ class NativeStepper:
     _phi: int
     _tau_at: int
     _row_at: int
+    _workspace: Any
+    _sampler: Any
 
     def __init__(self, controller, trajectory, control_rate: float, bridge, *, timing: bool = True):
         if not (
@@ -243,7 +245,7 @@ class NativeStepper:
         ws, sampler, q, dq = self._addresses
         code = self._bridge.sample_at(ws, sampler, q, dq, desired, self.period, self._phi, self._tau_at)
         if code:
-            self._raise(code, t)
+            self.raise_code(code, t)
         tau = self._tau.copy()
         if self.timing:
             elapsed = _time.perf_counter() - started
@@ -256,8 +258,18 @@ class NativeStepper:
                 self.worst_call_time = elapsed
         return tau
 
-    def _raise(self, code: int, t: float):
-        """The :class:`StepController` error of a bridge code (1 input, 2 torque, 3 estimates)."""
+    @property
+    def workspace(self):
+        """The controller's compiled workspace (:class:`~adaptrack.engines.compiled.CompiledGradient`)."""
+        return self._workspace
+
+    @property
+    def sampler(self) -> int:
+        """The bridge's handle of the controller's Pinocchio plan (:meth:`Bridge.sampler`)."""
+        return self._sampler
+
+    def raise_code(self, code: int, t: float):
+        """Raise the :class:`StepController` error of a bridge code (1 input, 2 torque, 3 estimates) at ``t``."""
         if code == 1:
             for name, array in (("q", self._q), ("dq", self._dq)):
                 if not np.all(np.isfinite(array)):
@@ -265,6 +277,10 @@ class NativeStepper:
                         f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
                         "(the estimates are as they were)"
                     )
+            raise InvalidParameter(
+                f"step(t={t!r}): the measured q or dq is not finite; nothing was changed "
+                "(the estimates are as they were)"
+            )
         if code == 2:
             raise InvalidParameter(
                 f"step(t={t!r}): the torque is not finite ({_first_bad(self._tau)}) for finite inputs "

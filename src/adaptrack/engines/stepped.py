@@ -103,6 +103,9 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
     phase_steps = list(problem.phase_steps[1:]) + [n + 1]
     phase = 0
     controller.enter_phase(0)  # a controller on the true model follows the plant's payload phase
+    if step_at is not None and getattr(plant, "native_io", None) is not None and plant.native_io() is not None:
+        logs = (states, torques, commands)
+        return _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, substeps, progress)
     tau_cmd = np.zeros(nv)
     tau_app = np.zeros(nv)
     report_every = max(1, n // 200)
@@ -139,6 +142,70 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
             progress(k, n - 1)
     if progress is not None:
         progress(n - 1, n - 1)
+    return states, torques, commands, -1
+
+
+#: Steps per call of the C++ stepped loop (:func:`_native_loop`; a progress report after each).
+NATIVE_CHUNK_STEPS = 4000
+
+
+def _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, substeps, progress):
+    """:func:`stepped_loop`'s loop in C++ (``adaptrack_stepped_loop``): the plant's own step function called from there.
+
+    For a plant with ``native_io()`` (the MuJoCo plant: ``mj_step`` and its arrays' addresses)
+    and the native stepper ``ctrl``; the same arithmetic as the Python loop, in chunks of
+    :data:`NATIVE_CHUNK_STEPS` steps that end at the payload phase switches (made in Python:
+    the plant's :meth:`~SteppedPlant.set_phase`); the desired motion of each chunk's samples
+    sampled at once. ``ctrl``'s timing is the C++ sample's (clock reads around each sample).
+    """
+    states, torques, commands = logs
+    controller = problem.controller
+    nv, n, dt, m = len(problem.q0), problem.n_samples, problem.dt, problem.control_steps
+    noise = tuple(None if a is None else np.ascontiguousarray(a, dtype=np.float64) for a in problem.noise)
+    phase_steps = list(problem.phase_steps[1:]) + [n + 1]
+    phase = 0
+    timing = np.zeros(4)
+    carried = (ctrl.state, held, np.zeros(nv), np.zeros(nv), timing)
+    k = 0
+    while k < n:
+        while k >= phase_steps[phase]:
+            phase += 1
+            plant.set_phase(phase)
+            controller.enter_phase(phase)
+        io = plant.native_io()
+        stop = min(n, phase_steps[phase], k + NATIVE_CHUNK_STEPS)
+        first = -(-k // m) * m  # the chunk's first control instant
+        times = np.arange(first, stop, m) * dt
+        table = np.ascontiguousarray(np.hstack(trajectory.sample(times))) if times.size else np.zeros((1, 3 * nv))
+        status, failed = bridge.stepped(
+            ctrl.workspace.ws,
+            ctrl.sampler,
+            io,
+            table,
+            first,
+            logs,
+            noise,
+            m,
+            substeps,
+            ctrl.period,
+            bound,
+            carried,
+            k,
+            stop,
+        )
+        ctrl.call_count, ctrl.first_call_time, ctrl.total_call_time, ctrl.worst_call_time = (
+            int(timing[0]),
+            float(timing[1]),
+            float(timing[2]),
+            float(timing[3]),
+        )
+        if status <= -2:
+            ctrl.raise_code(-2 - status, failed * dt)
+        if status >= 0:
+            return states, torques, commands, status
+        k = stop
+        if progress is not None:
+            progress(k - 1, n - 1)
     return states, torques, commands, -1
 
 
