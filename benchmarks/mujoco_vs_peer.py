@@ -8,9 +8,10 @@ Each repetition runs, one after the other (so that load drifts hit every side):
 - ``adaptrack``: ``adaptrack run scenarios/panda_payload.yaml --set plant.engine=mujoco --set
   plant.integrator=rk4 --set plant.timestep=0.001 --no-plots`` (the same job: both controllers,
   the tables and summary written), whole process;
-- ``loops``: one process that prepares that run and times ``Simulation.run`` of both
-  controllers (the in-process loop time, the figure the peer's compares with), with the
-  native bridge (the MuJoCo loop in C++) and with ``ADAPTRACK_NATIVE=off`` (the Python step API).
+- ``loops``: one process that prepares that run and times, for both controllers, the engine's
+  loop alone (``engine.run``: the in-process loop time, the figure the peer's compares with)
+  and ``Simulation.run`` (the loop plus the result's diagnostics), with the native bridge (the
+  MuJoCo loop in C++) and with ``ADAPTRACK_NATIVE=off`` (the Python step API).
 
 Whole processes are timed from outside (wall, and CPU of the process and its children); the
 tables give medians over the repetitions and the ratio to the peer. Results go to
@@ -57,23 +58,30 @@ def _timed(command: list[str], env: dict, cwd: Path) -> dict:
 
 
 def loops() -> dict:
-    """In this process: prepare the run, then ``Simulation.run`` of both controllers, timed (seconds)."""
+    """In this process: prepare the run, then per controller its engine's loop alone and ``Simulation.run``, timed.
+
+    ``loop``: ``engine.run`` of the simulation's problem (the closed loop, what the peer's loop
+    time covers); ``run``: ``Simulation.run`` (the loop again, plus the result and its
+    diagnostics: excitation, identifiability, the peer computes none of these). Seconds.
+    """
+    from adaptrack.engines.registry import choose
     from adaptrack.scenario.files import load_scenario
     from adaptrack.scenario.runner import prepare
 
     prepared = prepare(load_scenario(SCENARIO, OVERRIDES))
-    out: dict = {"plans": {}, "rmse": {}}
-    total = 0.0
+    out: dict = {"plans": {}, "rmse": {}, "loop": 0.0, "run": 0.0}
     for sim in prepared.simulations:
+        name = sim.controller.name
+        problem = sim.problem()
+        engine, plan = choose(problem, sim.engine)
+        start = time.perf_counter()
+        engine.run(problem, plan)
+        out["loop"] += time.perf_counter() - start
         start = time.perf_counter()
         result = sim.run()
-        elapsed = time.perf_counter() - start
-        total += elapsed
-        name = sim.controller.name
-        out[name] = elapsed
+        out["run"] += time.perf_counter() - start
         out["plans"][name] = f"{sim.last_plan.engine}/{sim.last_plan.name}"
         out["rmse"][name] = float(result.metrics().rmse)
-    out["both"] = total
     return out
 
 
@@ -87,7 +95,11 @@ def run(reps: int) -> dict:
     for item in OVERRIDES:
         ours += ["--set", item]
     rows: dict[str, list[float]] = {k: [] for k in ("peer", "adaptrack", "peer_cpu", "adaptrack_cpu")}
-    loop_rows: dict[str, list[float]] = {"peer": [], "adaptrack (native)": [], "adaptrack (ADAPTRACK_NATIVE=off)": []}
+    labels = ("adaptrack (native)", "adaptrack (ADAPTRACK_NATIVE=off)")
+    loop_rows: dict[str, list[float]] = {"peer": []}
+    for label in labels:
+        loop_rows[f"{label}: engine loop"] = []
+        loop_rows[f"{label}: Simulation.run"] = []
     plans: dict = {}
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="adaptrack-mujoco-vs-peer-") as tmp:
@@ -101,15 +113,15 @@ def run(reps: int) -> dict:
             done = _timed([*ours, "--out", str(work / f"ours_{rep}")], env, work)
             rows["adaptrack"].append(done["wall_s"])
             rows["adaptrack_cpu"].append(done["cpu_s"])
-            for label, environment in (("adaptrack (native)", env), ("adaptrack (ADAPTRACK_NATIVE=off)", off)):
+            for label, environment in zip(labels, (env, off)):
                 done = _timed([python, __file__, "--loops"], environment, work)
                 timed = json.loads(done["stdout"].strip().splitlines()[-1])
-                loop_rows[label].append(timed["both"])
+                loop_rows[f"{label}: engine loop"].append(timed["loop"])
+                loop_rows[f"{label}: Simulation.run"].append(timed["run"])
                 plans[label] = {"plans": timed["plans"], "rmse": timed["rmse"]}
             print(
-                f"rep {rep + 1}: peer {rows['peer'][-1]:.2f} s (loops {loop_rows['peer'][-1]:.2f} s), "
-                f"adaptrack {rows['adaptrack'][-1]:.2f} s (loops {loop_rows['adaptrack (native)'][-1]:.2f} s, "
-                f"Python step API {loop_rows['adaptrack (ADAPTRACK_NATIVE=off)'][-1]:.2f} s)",
+                f"rep {rep + 1}: peer {rows['peer'][-1]:.2f} s, adaptrack {rows['adaptrack'][-1]:.2f} s; loops: "
+                + ", ".join(f"{name} {values[-1]:.2f} s" for name, values in loop_rows.items()),
                 flush=True,
             )
     median = lambda values: round(statistics.median(values), 3)  # noqa: E731
@@ -143,7 +155,7 @@ def markdown(report: dict) -> str:
         f"Medians of {report['reps']} alternated repetitions (load average {machine['load_average_start'][0]} "
         f"at the start, {machine['load_average_end'][0]} at the end, {machine['cpus']} cores):",
         "",
-        "| loops of both controllers, in process | s | / peer's |",
+        "| both controllers' loops, in process | s | / peer's |",
         "|---|---|---|",
     ]
     for name, row in report["loops"].items():

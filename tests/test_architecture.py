@@ -64,7 +64,11 @@ def test_a_broken_contract_is_caught(tmp_path):
 
 
 #: Standard-library names that start with one underscore yet are documented public API.
-STDLIB_PUBLIC = {"os._exit"}  # the way a forked child ends without the parent's atexit handlers
+STDLIB_PUBLIC = {
+    "os._exit",  # the way a forked child ends without the parent's atexit handlers
+    "model._address",  # MuJoCo's bindings: the wrapped mjModel's / mjData's address, for foreign code
+    "data._address",  # (engines/mujoco_plant.py hands them to the C++ stepped loop)
+}
 
 
 def private_reads(source: str) -> list[str]:

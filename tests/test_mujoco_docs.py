@@ -61,3 +61,10 @@ def test_comparison_table_is_the_committed_benchmark():
     rows = json.loads((ROOT / "benchmarks" / "mujoco_comparison.json").read_text())["rows"]
     assert _benchmark("mujoco_comparison").table(rows) in DOC
     assert all(row["completed"] for row in rows)
+
+
+def test_mujoco_vs_peer_tables_are_the_committed_benchmark():
+    report = json.loads((ROOT / "benchmarks" / "mujoco_vs_peer.json").read_text())
+    assert _benchmark("mujoco_vs_peer").markdown(report) in DOC
+    assert set(report["plans"]["adaptrack (native)"]["plans"].values()) == {"mujoco/native_step"}
+    assert set(report["plans"]["adaptrack (ADAPTRACK_NATIVE=off)"]["plans"].values()) == {"mujoco/step_api"}

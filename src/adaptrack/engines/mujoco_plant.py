@@ -477,7 +477,7 @@ class MujocoPlant:
         step = _mj_step_address()
         if step is None:
             return None
-        data = self.data
+        model, data = self.model, self.data
         keep = self.__dict__.get("_io_arrays")
         if keep is None:
             keep = self._io_arrays = tuple(
@@ -492,7 +492,8 @@ class MujocoPlant:
         arrays = [data.qpos, data.qvel, data.ctrl]
         if any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays):
             return None
-        addresses = [step, self.model._address, data._address, *(a.ctypes.data for a in arrays)]
+        # (``_address``: the bindings' address of the wrapped mjModel / mjData, for foreign code)
+        addresses = [step, model._address, data._address, *(a.ctypes.data for a in arrays)]
         return np.array(addresses + [a.ctypes.data for a in keep], dtype=np.uintp)
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, phase: int | None = None) -> np.ndarray:
