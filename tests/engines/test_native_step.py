@@ -233,3 +233,17 @@ def test_the_divergence_bound_stops_every_loop_at_the_same_step(fraction, bridge
         assert _relative(other.divergence.tau, python.divergence.tau) <= TOLERANCE
         assert _relative(other.states[: k + 1], python.states[: k + 1]) <= TOLERANCE
         assert _relative(other.commands[: k + 1], python.commands[: k + 1]) <= TOLERANCE
+
+
+def test_chunks_of_the_cpp_loop_do_not_change_a_bit(bridge):
+    """With progress (about 50 chunks) or without (chunks of 4000 steps): the same arrays, bit for bit."""
+    prepared = _prepared(
+        "panda_payload_swap", "simulation.duration=6.0", "payloads.0.detach=5.0", "payloads.1.attach=5.0"
+    )
+    sim = prepared.simulations[0]
+    reports = []
+    chunked = run_stepped(sim.problem(), lambda done, total: reports.append(done), bridge)
+    whole = run_stepped(sim.problem(), None, bridge)
+    assert 45 <= len(reports) <= 60 and reports[-1] == len(whole.states) - 1
+    for a, b in ((chunked.states, whole.states), (chunked.torques, whole.torques), (chunked.commands, whole.commands)):
+        np.testing.assert_array_equal(a, b)

@@ -3,6 +3,12 @@
 The MuJoCo plant is one such plant (:mod:`adaptrack.engines.mujoco_`); any plant with the
 :class:`SteppedPlant` interface runs in the same loop, so a new one needs its plant and an
 engine whose ``run`` calls :func:`stepped_loop` (:mod:`adaptrack.engines.plants`).
+
+Given the native bridge, a controller of the plain native loops is sampled in C++
+(:class:`~adaptrack.engines.native_step.NativeStepper`), and a plant that also offers
+``native_io()`` (the MuJoCo plant: its step function and arrays' addresses) is stepped from
+C++ too: the whole loop is then ``adaptrack_stepped_loop`` (:func:`_native_loop`), the same
+arithmetic with no Python per step. Otherwise the loop below, in Python.
 """
 
 from __future__ import annotations
@@ -145,7 +151,7 @@ def stepped_loop(problem, plant, trajectory, control_rate: float, progress=None,
     return states, torques, commands, -1
 
 
-#: Steps per call of the C++ stepped loop (:func:`_native_loop`; a progress report after each).
+#: Steps per call of the C++ stepped loop (:func:`_native_loop`; with progress, about 50 calls per run).
 NATIVE_CHUNK_STEPS = 4000
 
 
@@ -154,9 +160,10 @@ def _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, su
 
     For a plant with ``native_io()`` (the MuJoCo plant: ``mj_step`` and its arrays' addresses)
     and the native stepper ``ctrl``; the same arithmetic as the Python loop, in chunks of
-    :data:`NATIVE_CHUNK_STEPS` steps that end at the payload phase switches (made in Python:
-    the plant's :meth:`~SteppedPlant.set_phase`); the desired motion of each chunk's samples
-    sampled at once. ``ctrl``'s timing is the C++ sample's (clock reads around each sample).
+    :data:`NATIVE_CHUNK_STEPS` steps (with ``progress``, about 50 chunks, a report after each)
+    that end at the payload phase switches (made in Python: the plant's
+    :meth:`~SteppedPlant.set_phase`); the desired motion of each chunk's samples sampled at
+    once. ``ctrl``'s timing is the C++ sample's (clock reads around each sample).
     """
     states, torques, commands = logs
     controller = problem.controller
@@ -166,6 +173,7 @@ def _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, su
     phase = 0
     timing = np.zeros(4)
     carried = (ctrl.state, held, np.zeros(nv), np.zeros(nv), timing)
+    chunk = NATIVE_CHUNK_STEPS if progress is None else min(NATIVE_CHUNK_STEPS, max(m, (n - 1) // 50))
     k = 0
     while k < n:
         while k >= phase_steps[phase]:
@@ -173,7 +181,7 @@ def _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, su
             plant.set_phase(phase)
             controller.enter_phase(phase)
         io = plant.native_io()
-        stop = min(n, phase_steps[phase], k + NATIVE_CHUNK_STEPS)
+        stop = min(n, phase_steps[phase], k + chunk)
         first = -(-k // m) * m  # the chunk's first control instant
         times = np.arange(first, stop, m) * dt
         table = np.ascontiguousarray(np.hstack(trajectory.sample(times))) if times.size else np.zeros((1, 3 * nv))
