@@ -135,7 +135,7 @@ class NativeStepper:
         self._first, self._span, self._grid = 0, 0, (0.0, 1)  # _span grid points, (dt, control steps)
         self._table_at, self._row_bytes = 0, 0
         address = lambda a: a.ctypes.data  # noqa: E731
-        self._addresses = (address(workspace.ws), self._sampler, address(self._q), address(self._dq))
+        self._addresses = (address(workspace.ws.array), self._sampler, address(self._q), address(self._dq))
         self._phi, self._tau_at, self._row_at = address(self.state), address(self._tau), address(self._row)
         self.reset()
 

@@ -186,7 +186,7 @@ def _native_loop(problem, plant, trajectory, ctrl, bridge, logs, held, bound, su
         times = np.arange(first, stop, m) * dt
         table = np.ascontiguousarray(np.hstack(trajectory.sample(times))) if times.size else np.zeros((1, 3 * nv))
         status, failed = bridge.stepped(
-            ctrl.workspace.ws,
+            ctrl.workspace.ws.array,
             ctrl.sampler,
             io,
             table,
