@@ -25,6 +25,7 @@ import pinocchio as pin
 
 from adaptrack.control.base import Controller
 from adaptrack.control.gains import Gains
+from adaptrack.control.registry import ControllerEntry, ControllerRequest, register_controller
 from adaptrack.errors import InvalidParameter
 
 __all__ = ["ComputedTorque", "PDGains", "default_gains"]
@@ -134,3 +135,20 @@ class ComputedTorque(Controller):
         acc -= np.matmul(self.pd_gains.K_p, e, out=self._scratch)
         tau_out[...] = pin.rnea(dyn.model, dyn.data, q, dq, acc)  # M a + C(q, q̇) q̇ + g
         dyn.add_joint_friction(dq, tau_out, self._scratch)
+
+
+def _build(request: ControllerRequest) -> ComputedTorque:
+    pd = request.pd_gains or default_gains(request.gains)
+    return ComputedTorque(request.model, request.gains, pd, name=request.label)
+
+
+register_controller(
+    ControllerEntry(
+        "computed_torque",
+        _build,
+        builds=ComputedTorque,
+        takes_pd_gains=True,
+        order=20,
+        summary="inverse dynamics of the controller's model plus PD on e, de (K_p [1/s^2], K_v [1/s])",
+    )
+)

@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from adaptrack.control.base import Controller
 from adaptrack.control.gains import Gains
+from adaptrack.control.registry import ControllerEntry, ControllerRequest, register_controller
 
 __all__ = ["FixedModel"]
 
@@ -53,3 +54,18 @@ class FixedModel(Controller):
         err = self.errors_into(q, dq, q_d, dq_d, ddq_d)
         self.dynamics.reference_torque(q, dq, err.dq_r, err.ddq_r, out=tau_out)
         tau_out -= np.matmul(self.gains.K_D, err.s, out=self._kd_s)
+
+
+def _build(request: ControllerRequest) -> FixedModel:
+    return FixedModel(request.model, request.gains, name=request.label)
+
+
+register_controller(
+    ControllerEntry(
+        "fixed_model",
+        _build,
+        builds=FixedModel,
+        order=10,
+        summary="Slotine-Li's law on a fixed model (adaptation frozen): same Lambda, K_D",
+    )
+)

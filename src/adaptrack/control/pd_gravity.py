@@ -19,6 +19,7 @@ import pinocchio as pin
 from adaptrack.control.base import Controller
 from adaptrack.control.computed_torque import PDGains
 from adaptrack.control.gains import Gains
+from adaptrack.control.registry import ControllerEntry, ControllerRequest, register_controller
 
 __all__ = ["PD", "PDGravity", "default_pd_gains"]
 
@@ -79,3 +80,28 @@ class PDGravity(PD):
 
     form = "pd_gravity"
     _gravity = True
+
+
+def _build_pd_gravity(request: ControllerRequest) -> PDGravity:
+    return PDGravity(request.model, request.gains, request.pd_gains, name=request.label)
+
+
+def _build_pd(request: ControllerRequest) -> PD:
+    return PD(request.model, request.gains, request.pd_gains, name=request.label)
+
+
+register_controller(
+    ControllerEntry(
+        "pd_gravity",
+        _build_pd_gravity,
+        builds=PDGravity,
+        takes_pd_gains=True,
+        order=30,
+        summary="PD plus the model's gravity torque (K_p [N m/rad], K_v [N m s/rad])",
+    )
+)
+register_controller(
+    ControllerEntry(
+        "pd", _build_pd, builds=PD, takes_pd_gains=True, order=40, summary="PD on the joint errors, no model"
+    )
+)

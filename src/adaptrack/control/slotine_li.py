@@ -37,6 +37,7 @@ import pinocchio as pin
 from adaptrack.control.base import Controller, ControllerDeclaration
 from adaptrack.control.gains import Gains
 from adaptrack.control.laws import AdaptationLaw, LawContext, Robust
+from adaptrack.control.registry import ControllerEntry, ControllerRequest, register_controller
 from adaptrack.errors import InvalidParameter
 from adaptrack.model.parameters import Parameterization
 from adaptrack.model.regressor import BodyRegressor, Dynamics
@@ -221,3 +222,34 @@ class SlotineLi(Controller):
     def full_estimates(self, phi_hat: np.ndarray) -> np.ndarray:
         """The full parameter vector implied by the adapted estimates."""
         return self.parameterization.to_full(phi_hat)
+
+
+def _build(request: ControllerRequest) -> SlotineLi:
+    """The scenario's adaptive controller on the model it believes at t = 0 (its adaptation resolved)."""
+    parts = request.adaptive
+    if parts is None:
+        raise InvalidParameter("slotine_li needs its adaptation: parameterization, law and initial estimates")
+    return SlotineLi(
+        request.models[0],  # the model at t = 0 gives the initial estimates and the known part
+        parts.parameterization,
+        parts.law,
+        request.gains,
+        parts.initial_estimates,
+        torque_limits=parts.torque_limits,
+        saturation_aware=parts.saturation_aware,
+        robust=parts.robust,
+        name=request.label,
+    )
+
+
+register_controller(
+    ControllerEntry(
+        "slotine_li",
+        _build,
+        builds=SlotineLi,
+        baseline=False,
+        adapts=True,
+        order=0,
+        summary="Slotine-Li adaptive control: tau = Y theta_hat - K_D s, theta_hat by the adaptation law",
+    )
+)

@@ -51,6 +51,8 @@ JOINT_TYPES = {
 }
 PLANS = {"body": 0, "columns": 1, "basis": 2, "known": 3}
 LAWS = {"gradient": 0, "physically_consistent": 1}
+#: The controller forms the exported C++ implements (``cpp/adaptrack``): what this exporter can write,
+#: not which controllers exist (those are adaptrack.control.registry's); any other form is refused.
 FORMS = ("slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd")
 TEMPLATES = Path(__file__).with_name("templates")
 CPP_INCLUDE = Path(__file__).resolve().parents[1] / "cpp" / "adaptrack"

@@ -284,25 +284,18 @@ def _engine_summary(prep: PreparedRun) -> dict:
 
 def _controller_record(prep: PreparedRun, name: str) -> dict:
     """``type``, ``model`` and ``gains`` of one controller for summary.json (what the comparison compares)."""
-    from adaptrack.control import PD, ComputedTorque, FixedModel, PDGravity, SlotineLi
+    from adaptrack.control.registry import controller_type_of
 
     controller = next((c for c in prep.controllers if c.name == name), None)
     if controller is None:
         return {}
-    kinds = {
-        SlotineLi: "slotine_li",
-        FixedModel: "fixed_model",
-        ComputedTorque: "computed_torque",
-        PDGravity: "pd_gravity",
-        PD: "pd",
-    }
     choice = getattr(controller, "model_choice", None)
     gains = {"Lambda": controller.gains.Lambda.tolist(), "K_D": controller.gains.K_D.tolist()}
     pd = getattr(controller, "pd_gains", None)
     if pd is not None:
         gains = pd.as_dict()
     return {
-        "type": kinds.get(type(controller), type(controller).__name__),
+        "type": controller_type_of(controller),
         "model": choice.as_dict() if choice is not None else "nominal",
         "gains": gains,
         **({"law": law.name} if (law := getattr(controller, "law", None)) is not None else {}),

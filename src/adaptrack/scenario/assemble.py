@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptrack.control import PD, ComputedTorque, Controller, FixedModel, PDGains, PDGravity, SlotineLi, default_gains
+from adaptrack.control import Controller, PDGains
 from adaptrack.control.gains import Gains
 from adaptrack.control.laws import Robust, body_groups
 from adaptrack.control.laws.registry import LawOptionError, LawRequest, law_entry
+from adaptrack.control.registry import AdaptiveParts, ControllerRequest, controller_entry
 from adaptrack.control.trajectories import Fourier, Quintic, Setpoint, SineSum, Trajectory, optimize_fourier
 from adaptrack.errors import AdaptrackError, InvalidInertia, InvalidParameter, NameNotFound
 from adaptrack.model.model_choice import ModelChoice, ModelKind, identified_model
@@ -292,22 +293,31 @@ def resolve_controller(
 
 
 def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, label) -> Controller:
-    model = models if len(models) > 1 else models[0]
-    if kind == "fixed_model":
-        return FixedModel(model, gains, name=label)
-    if kind == "computed_torque":
-        pd = pd_gains or default_gains(gains)
-        return ComputedTorque(model, gains, pd, name=label)
-    if kind == "pd_gravity":
-        return PDGravity(model, gains, pd_gains, name=label)
-    if kind == "pd":
-        return PD(model, gains, pd_gains, name=label)
+    """The registry's entry ``kind`` built on ``models`` (an adaptive one with its adaptation resolved)."""
+    entry = controller_entry(kind)
+    adaptive = _adaptation(file, robot, payloads, models[0]) if entry.adapts else None
+    request = ControllerRequest(tuple(models), gains, pd_gains, q0, label, adaptive)
+    if adaptive is None:
+        return entry.build(request)
+    try:
+        return entry.build(request)
+    except AdaptrackError as exc:
+        where = {"physically_consistent": "controller.adaptation.law"}.get(adaptive.law.name, "controller")
+        if adaptive.robust is not None and "projection" in str(exc):
+            where = "controller.adaptation.robust.projection"
+        raise file.error(where, str(exc)) from None
+
+
+def _adaptation(file: ScenarioFile, robot: Robot, payloads, believed) -> AdaptiveParts:
+    """``controller.parameterization``, ``adaptation``, ``initial_estimates``, ``saturation_aware`` resolved.
+
+    ``believed``: the model the controller believes at t = 0 (its initial estimates and known part).
+    """
     spec = file.scenario.controller
     pspec = spec.parameterization
     space = ParameterSpace.for_robot(
         robot, coulomb=pspec.coulomb, armature=pspec.armature, coulomb_epsilon=pspec.coulomb_smoothing
     )
-    believed = models[0]  # adaptive: the model at t = 0 gives the initial estimates and the known part
     nominal = space.theta_of(believed)
     param = _parameterization(file, robot, space, nominal, payloads)
     law = _law(file, robot, param)
@@ -331,23 +341,14 @@ def _build_controller(file, robot, payloads, gains, kind, models, q0, pd_gains, 
         raise file.error(
             "controller.saturation_aware", f"needs positive URDF effort limits on every joint, got {limits.tolist()}"
         )
-    try:
-        return SlotineLi(
-            believed,
-            param,
-            law,
-            gains,
-            phi0,
-            torque_limits=limits if spec.saturation_aware else None,
-            saturation_aware=spec.saturation_aware,
-            robust=robust,
-            name=label,
-        )
-    except AdaptrackError as exc:
-        where = {"physically_consistent": "controller.adaptation.law"}.get(law.name, "controller")
-        if robust is not None and "projection" in str(exc):
-            where = "controller.adaptation.robust.projection"
-        raise file.error(where, str(exc)) from None
+    return AdaptiveParts(
+        param,
+        law,
+        phi0,
+        robust=robust,
+        torque_limits=limits if spec.saturation_aware else None,
+        saturation_aware=spec.saturation_aware,
+    )
 
 
 def _estimates_model(file: ScenarioFile, robot: Robot, text: str):

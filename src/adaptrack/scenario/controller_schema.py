@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, create_model, field_validator, model_serializer, model_validator
 
 from adaptrack.control.laws.registry import law_entries
+from adaptrack.control.registry import baseline_names, controller_entries, controller_entry, controller_names
 from adaptrack.schema_types import (
     GAIN_LIMIT,
     RATE_LIMIT,
@@ -133,9 +134,14 @@ def _model_word(value: Any) -> Any:
 #: The controller's model: ``nominal``, ``true``, or a :class:`ModelSpec` mapping.
 ModelField = Annotated[Literal["nominal", "true"] | ModelSpec, BeforeValidator(_model_word)]
 
-#: Controller types (``fixed_model`` is Slotine–Li frozen; ``computed_torque`` inverse dynamics).
-ControllerType = Literal["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]
-BaselineType = Literal["fixed_model", "computed_torque", "pd_gravity", "pd"]
+#: Controller types (``controller.type``) and baselines (``compare``): the registry's names
+#: (:mod:`adaptrack.control.registry`), built at import.
+if TYPE_CHECKING:  # type checkers see a name; the registry's are checked at run time
+    ControllerType = str
+    BaselineType = str
+else:
+    ControllerType = Literal[controller_names()]
+    BaselineType = Literal[baseline_names()]
 
 
 class BaselineSpec(Strict):
@@ -148,8 +154,8 @@ class BaselineSpec(Strict):
 
     @model_validator(mode="after")
     def _gains_for_type(self) -> BaselineSpec:
-        if self.gains is not None and self.type == "fixed_model":
-            raise ValueError("'gains' (K_p, K_v) do not apply to 'fixed_model' (it uses controller.gains Lambda, K_D)")
+        if self.gains is not None and not controller_entry(self.type).takes_pd_gains:
+            raise ValueError(f"'gains' (K_p, K_v) do not apply to '{self.type}' (it uses controller.gains Lambda, K_D)")
         return self
 
 
@@ -318,7 +324,7 @@ class InitialEstimates(Strict):
 class ControllerSpec(Strict):
     """The controller under test."""
 
-    type: ControllerType = "slotine_li"
+    type: ControllerType = controller_names()[0]  # the registry's first: slotine_li
     gains: GainsSpec
     model: ModelField = Field(
         "nominal", description="the model the controller believes (initial estimates of slotine_li)"
@@ -332,6 +338,7 @@ class ControllerSpec(Strict):
 
     @model_validator(mode="after")
     def _options_for_type(self) -> ControllerSpec:
-        if self.saturation_aware and self.type != "slotine_li":
-            raise ValueError(f"'saturation_aware' only applies to type 'slotine_li', not '{self.type}'")
+        if self.saturation_aware and not controller_entry(self.type).adapts:
+            adaptive = " or ".join(f"'{name}'" for name, entry in controller_entries().items() if entry.adapts)
+            raise ValueError(f"'saturation_aware' only applies to type {adaptive}, not '{self.type}'")
         return self

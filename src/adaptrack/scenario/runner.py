@@ -21,6 +21,7 @@ import numpy as np
 
 from adaptrack.control import Controller
 from adaptrack.control.gains import Gains, StiffnessWarning
+from adaptrack.control.registry import controller_entries, controller_entry
 from adaptrack.errors import AdaptrackError, NameNotFound, SimulationDiverged, StiffnessError
 from adaptrack.model.regressor import Dynamics
 from adaptrack.model.robots import Robot, load_robot
@@ -300,10 +301,11 @@ def prepare(file: ScenarioFile, out_dir: str | Path | None = None, *, optimize: 
     spec_gains = sc.controller.gains
     main_pd = None
     if spec_gains.K_p is not None:
-        if sc.controller.type not in ("computed_torque", "pd", "pd_gravity"):
+        if not controller_entry(sc.controller.type).takes_pd_gains:
+            takers = sorted(name for name, entry in controller_entries().items() if entry.takes_pd_gains)
             raise err(
                 "controller.gains.K_p",
-                f"K_p, K_v apply to computed_torque, pd and pd_gravity, not '{sc.controller.type}'",
+                f"K_p, K_v apply to {', '.join(takers[:-1])} and {takers[-1]}, not '{sc.controller.type}'",
             )
         main_pd = pd_gains_of(file, "controller.gains", spec_gains.K_p, spec_gains.K_v, nv)
     main = resolve_controller(
