@@ -2,8 +2,8 @@
 
 Each example copies the package into a temporary folder, adds the extension there and nothing
 else, and runs the real command line on that copy (``PYTHONPATH`` first). The file count of the
-addition is checked against docs/architecture.md's targets: a new adaptation law, plant or
-figure selectable from YAML is one module (plus its test and its docs: three files); a new
+addition is checked against docs/architecture.md's targets: a new adaptation law, controller,
+plant or figure selectable from YAML is one module (plus its test and its docs: three files); a new
 option of the simulation itself is its schema field and its keyword of ``Simulation`` (plus its
 test and its docs: four files).
 """
@@ -415,6 +415,127 @@ def test_every_built_in_figure_is_registered_by_its_module():
     assert {name for name, entry in entries.items() if entry.main_only} == {"estimates", "identification"}
     plots = OutputsSpec.model_fields["plots"].annotation
     assert plots.__args__[0].__args__ == tuple(entries)
+
+
+PD_FEEDFORWARD = """
+r\"\"\"PD plus feed-forward: the model's inverse dynamics of the desired motion, PD on the errors.
+
+tau = M(q_d) ddq_d + C(q_d, dq_d) dq_d + g(q_d) - K_p e - K_v de
+\"\"\"
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from adaptrack.control.base import Controller
+from adaptrack.control.pd_gravity import default_pd_gains
+from adaptrack.control.registry import ControllerEntry, ControllerRequest, register_controller
+
+
+class PDFeedforward(Controller):
+    def __init__(self, model, gains, pd_gains=None, *, name="pd_feedforward"):
+        super().__init__(gains)
+        self.name = name
+        self._set_models(model)
+        self.pd_gains = default_pd_gains(gains) if pd_gains is None else pd_gains
+        self._empty = np.zeros(0)
+
+    def evaluate(self, q, dq, q_d, dq_d, ddq_d, state):
+        dyn = self.dynamics
+        desired = (np.asarray(v, dtype=float) for v in (q_d, dq_d, ddq_d))
+        tau = pin.rnea(dyn.model, dyn.data, *desired).copy()
+        tau -= self.pd_gains.K_p @ (np.asarray(q) - q_d) + self.pd_gains.K_v @ (np.asarray(dq) - dq_d)
+        return tau, self._empty
+
+
+def _build(request: ControllerRequest) -> PDFeedforward:
+    return PDFeedforward(request.model, request.gains, request.pd_gains, name=request.label)
+
+
+register_controller(
+    ControllerEntry(
+        "pd_feedforward", _build, builds=PDFeedforward, takes_pd_gains=True, order=50, summary="PD + feed-forward"
+    )
+)
+"""
+
+CONTROLLER_SCENARIO = """
+name: feedforward
+robot: {name: two_link_planar}
+controller:
+  type: slotine_li
+  gains: {Lambda: [6.0, 6.0], K_D: [12.0, 4.0]}
+  parameterization: {kind: full}
+  initial_estimates: {scale: 0.5}
+  adaptation: {law: gradient, gamma: 0.5}
+trajectory:
+  type: sines
+  offsets: [-0.6, 0.8]
+  sines:
+    - [{amplitude: 0.7, omega: 1.1}]
+    - [{amplitude: 0.8, omega: 1.7, phase: 1.0}]
+simulation: {dt: 1e-3, duration: 1.0}
+outputs: {plots: [], report: false, diagnostics: false}
+compare: []
+"""
+
+
+@pytest.mark.slow
+def test_a_new_controller_is_one_module(tmp_path):
+    copy = _copy_package(tmp_path)
+    (copy / "control" / "pd_feedforward.py").write_text(textwrap.dedent(PD_FEEDFORWARD))
+    assert _added_or_changed(copy) == ["control/pd_feedforward.py"]
+    (tmp_path / "ff.yaml").write_text(CONTROLLER_SCENARIO)
+
+    # As a baseline (`compare`), next to plain PD with the same gains: its trajectory file, its
+    # type in summary.json, and the feed-forward of the (nominal = true) model tracks better.
+    both = ("--set", "compare=[pd_feedforward, pd]")
+    done = _run(copy, "run", "ff.yaml", "--out", "out", "--quiet", *both, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = tmp_path / "out"
+    assert (out / "trajectory_pd_feedforward.csv").is_file() and (out / "trajectory_pd.csv").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    controllers = summary["controllers"]
+    assert controllers["pd_feedforward"]["type"] == "pd_feedforward"
+    assert controllers["pd_feedforward"]["gains"] == controllers["pd"]["gains"]
+    assert controllers["pd_feedforward"]["rmse"] < 0.5 * controllers["pd"]["rmse"]
+
+    # As the controller under test, with its own K_p, K_v (it declares it takes PD gains).
+    given = ("--set", "controller.gains.K_p=100", "--set", "controller.gains.K_v=20")
+    args = ("--set", "controller.type=pd_feedforward", *given)
+    done = _run(copy, "run", "ff.yaml", "--out", "main", "--quiet", *args, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "main" / "summary.json").read_text())
+    assert summary["controllers"]["pd_feedforward"]["gains"]["source"] == "given"
+    assert (tmp_path / "main" / "trajectory.csv").is_file()
+
+    # `adaptrack check` refuses an unknown name, listing the allowed ones (the new one with them).
+    for field, where in (("compare=[pd_feedfwd]", "compare.0"), ("controller.type=pd_feedfwd", "controller.type")):
+        bad = _run(copy, "check", "ff.yaml", "--set", field, cwd=tmp_path)
+        assert bad.returncode == 2 and where in bad.stderr, bad.stderr
+        assert "'pd_feedforward'" in bad.stderr and "'fixed_model'" in bad.stderr, bad.stderr
+    # Its declarations are honoured: no adaptation, so no `saturation_aware`.
+    bad = _run(copy, "check", "ff.yaml", *args, "--set", "controller.saturation_aware=true", cwd=tmp_path)
+    assert bad.returncode == 2 and "only applies to type 'slotine_li'" in bad.stderr, bad.stderr
+
+
+def test_every_built_in_controller_is_registered_by_its_module():
+    from adaptrack.control.registry import baseline_names, controller_entries
+    from adaptrack.scenario.controller_schema import BaselineSpec, ControllerSpec
+
+    entries = controller_entries()
+    assert list(entries) == ["slotine_li", "fixed_model", "computed_torque", "pd_gravity", "pd"]
+    modules = {"pd": "pd_gravity"}
+    for name, entry in entries.items():
+        assert entry.build.__module__ == f"adaptrack.control.{modules.get(name, name)}"
+        assert entry.builds is not None and entry.builds.form == name and entry.summary
+    assert {name for name, entry in entries.items() if entry.adapts} == {"slotine_li"}
+    assert {name for name, entry in entries.items() if entry.takes_pd_gains} == {"computed_torque", "pd_gravity", "pd"}
+    assert baseline_names() == ("fixed_model", "computed_torque", "pd_gravity", "pd")
+    assert ControllerSpec.model_fields["type"].annotation.__args__ == tuple(entries)
+    assert ControllerSpec.model_fields["type"].default == "slotine_li"
+    assert BaselineSpec.model_fields["type"].annotation.__args__ == baseline_names()
 
 
 INITIAL_ERROR_FIELD = (
