@@ -1,6 +1,7 @@
 """Control: the controllers, their adaptation laws, gains, desired trajectories and the step API.
 
 Controllers share one interface (Slotine–Li, its fixed-model variant, computed torque, PD (+ gravity));
+each registers the entry a scenario names it by (:mod:`adaptrack.control.registry`);
 their adaptation laws (:mod:`adaptrack.control.laws`), gains, desired trajectories and the step API.
 
 Imports only model and the floor, and no accelerator: the code reads like the equations.
