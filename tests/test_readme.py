@@ -124,7 +124,7 @@ def test_every_command_is_run_by_a_test_or_ci():
         assert command.startswith("adaptrack "), f"README command not run by any test: {command!r}"
         assert command.split()[1] in help_text, command
     # .ci/run runs the quick start's block itself, taken from this README, and then the slow tests.
-    assert '"## Quick start"' in CI and "```bash" in CI and 'bash -euxo pipefail "$WORK/quickstart.sh"' in CI
+    assert '"## Quick start"' in CI and "```bash" in CI and 'set -x; . "$1"' in CI and '"$WORK/quickstart.sh"' in CI
     assert "python3 -m pytest -q -m slow" in CI
 
 
