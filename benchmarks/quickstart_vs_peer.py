@@ -12,8 +12,9 @@ Each repetition runs, one after the other in this order (so that load drifts hit
   (``ADAPTRACK_FIRST_STEP_FILE``: adaptrack's runs and the peer script write ``time.time()``
   there after their first step), a one-step run of each (the peer ``--duration 0.001``,
   adaptrack ``--set simulation.duration=0.001``, its baseline left out);
-- ``loops``: the peer's two loops as it prints them, against the quick start's two loops (the
-  split below);
+- ``loops``: the peer's two loops as it prints them, against the quick start's two closed loops
+  alone (``engine.run`` of each simulation's problem, in the split's process; ``Simulation.run``
+  adds the result, V and the diagnostics: the split's loop rows);
 - ``split``: one process that does the quick start's work part by part, one after another on
   one thread, timing each part: imports, ``prepare``, the controller's loop, the baseline's
   loop, each integration-accuracy estimate, the tables (``write_outputs`` without figures),
@@ -76,11 +77,22 @@ def split(out: Path) -> dict:
     lap("imports")
     prepared = prepare(load_scenario(SCENARIO), out / "run")
     lap("prepare")
+    from adaptrack.engines import choose
+
+    engine_loops = 0.0  # the closed loops alone (engine.run: what the peer's printed loop time holds)
+    for sim in prepared.simulations:
+        problem = sim.problem()
+        engine, plan = choose(problem, sim.engine)
+        started = time.perf_counter()
+        engine.run(problem, plan)
+        engine_loops += time.perf_counter() - started
+    clock = time.perf_counter()  # (not a part of the quick start's work: measured beside it)
     results = {}
     for index, sim in enumerate(prepared.simulations):
         results[sim.controller.name] = sim.run()
         lap("loop (controller under test)" if index == 0 else f"loop (baseline {sim.controller.name})")
     parts["engine"] = prepared.simulations[0].last_plan.engine
+    parts["engine_loops"] = round(engine_loops, 4)
     for index, sim in enumerate(prepared.simulations):
         results[sim.controller.name].integration = prepared._accuracy(index, results[sim.controller.name])
         lap(f"accuracy estimate ({sim.controller.name})")
@@ -170,9 +182,9 @@ def run(reps: int, native: str) -> dict:
     peer = medians["peer"]["wall_s"]
     for row in medians.values():
         row["vs_peer"] = round(row["wall_s"] / peer, 2)
-    keys = [k for k in splits[0] if k != "engine"]
+    keys = [k for k in splits[0] if k not in ("engine", "engine_loops")]
     parts = {k: round(statistics.median(s[k] for s in splits), 3) for k in keys}
-    ours = [s["loop (controller under test)"] + s["loop (baseline fixed_model)"] for s in splits]
+    ours = [s["engine_loops"] for s in splits]
     first = {name: round(statistics.median(values), 3) for name, values in first_steps.items()}
     return {
         "reps": reps,
@@ -182,7 +194,7 @@ def run(reps: int, native: str) -> dict:
         "first_step_s": {**first, "quickstart / peer": round(first["quickstart"] / first["peer"], 2)},
         "loops_s": {
             "peer (MuJoCo RK4 + Python Slotine-Li, both controllers)": round(statistics.median(peer_loops), 3),
-            "quickstart (both controllers)": round(statistics.median(ours), 3),
+            "quickstart (both controllers, engine.run)": round(statistics.median(ours), 3),
             "peer / quickstart": round(statistics.median(peer_loops) / statistics.median(ours), 2),
         },
         "parts": parts,
