@@ -744,6 +744,12 @@ def main() -> int:
         metavar="RESULTS_JSON",
         help="print the README's table rows from a results file, run nothing",
     )
+    parser.add_argument(
+        "--compare",
+        type=Path,
+        metavar="OLD",
+        help="with --markdown: the targets of results file OLD beside those of the --markdown file",
+    )
     parser.add_argument("--no-native", action="store_true", help="ADAPTRACK_NATIVE=off: reference engine")
     parser.add_argument(
         "--first-step-only",
@@ -758,7 +764,8 @@ def main() -> int:
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # stiffness warnings of the bundled scenarios' gains are known
     if args.markdown:
-        print(markdown(json.loads(args.markdown.read_text())))
+        new = json.loads(args.markdown.read_text())
+        print(compare_markdown(json.loads(args.compare.read_text()), new) if args.compare else markdown(new))
         return 0
     reps = 3 if args.quick else 7
     import adaptrack
@@ -823,6 +830,47 @@ def main() -> int:
     report(results)
     print(f"\nwrote {args.out}")
     return 0
+
+
+def compare_markdown(old: dict, new: dict) -> str:
+    """The speed targets of an earlier results file beside this one's (the figures each became).
+
+    ``old``: a results file of the two-compiled-engine era (its ``loop_*`` entries are the
+    ``numba`` engine's, the quick start's default then); ``new``: one of today's.
+    """
+    lines = [
+        "| figure | before (2026-12-21: native built / numba, the quick start's default then) "
+        "| now (native, the default) | target |",
+        "|---|---|---|---|",
+    ]
+    for robot, b in new.get("step", {}).items():
+        a = old.get("step", {}).get(robot)
+        if a is None:
+            continue
+        before = f"{a['ratio']:.2f}×" + (f" / {a['loop_ratio']:.2f}×" if "loop_ratio" in a else "")
+        lines.append(f"| step / floor, {robot} | {before} | {b['ratio']:.2f}× | ≤ 1.5× |")
+    if "rtf" in old and "rtf" in new:
+        a, b = old["rtf"], new["rtf"]
+        before = f"{a['rtf']:.1f}×" + (f" / {a['loop_rtf']:.1f}×" if "loop_rtf" in a else "")
+        lines.append(f"| Panda + payload, 20 s at 1 kHz, real-time factor | {before} | {b['rtf']:.1f}× | ≥ 10× |")
+    if "process" in old and "process" in new:
+        a, b = old["process"], new["process"]
+        before = f"{a['first_step_s']:.2f} s ({a['first_step_lesson_s']:.2f} s)"
+        if "first_step_numba_s" in a:
+            before += f" / {a['first_step_numba_s']:.2f} s ({a['first_step_numba_lesson_s']:.2f} s)"
+        lines.append(
+            f"| first simulated step, Panda (lesson) | {before} | "
+            f"{b['first_step_s']:.2f} s ({b['first_step_lesson_s']:.2f} s) | ≤ 0.5 s |"
+        )
+    for name, b in new.get("options", {}).items():
+        a = old.get("options", {}).get(name)
+        if a is not None:
+            target = "≥ 10×" if name.startswith("two_link") else "≥ 5×"
+            lines.append(
+                f"| {name}, real-time factor | {a['rtf']:.1f}× ({a['loop_engine']}) | "
+                f"{b['rtf']:.1f}× ({b['loop_engine']}) | {target} |"
+            )
+    return "\n".join(lines)
 
 
 def markdown(r: dict) -> str:

@@ -248,8 +248,13 @@ def test_benchmark_table_is_the_committed_results():
         import bench
     finally:
         sys.path.pop(0)
-    table = bench.markdown(json.loads((ROOT / "benchmarks" / "results.json").read_text()))
-    assert table and table in (ROOT / "benchmarks" / "README.md").read_text()
+    new = json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    table = bench.markdown(new)
+    assert table and table in text
+    # ... and so is the table of what each figure became (the earlier results file beside it)
+    before = bench.compare_markdown(json.loads((ROOT / "benchmarks" / "results_2026-12-21.json").read_text()), new)
+    assert before.count("\n") > 10 and before in text
 
 
 def test_first_hour_tables_are_the_committed_results():
