@@ -11,7 +11,9 @@ with :func:`choose`, and turns the :class:`LoopOutcome` into a Result).
 * ``native`` (the default where it applies): the step loop in C++ calling Pinocchio's C++
   through the bridge (built on first use): the plain loops, the 1-DOF closed form, and a general
   loop for the composite, physically consistent and robust laws and the realistic plant;
-* ``mujoco``: MuJoCo integrates the plant, the controller sampled through its step API.
+* ``mujoco``: MuJoCo integrates the plant, the controller sampled: MuJoCo's step and the
+  controller's native sample in one C++ loop where the native engine holds the controller,
+  else the controller's step API.
 """
 
 from adaptrack.engines.base import Divergence, Engine, LoopOutcome, Plan, Problem

@@ -1,10 +1,13 @@
-"""The ``mujoco`` engine: the plant integrated by MuJoCo, the controller through its step API.
+"""The ``mujoco`` engine: the plant integrated by MuJoCo, the controller sampled (natively where it can).
 
 The MuJoCo plant (:mod:`adaptrack.engines.mujoco_plant`, built from the same URDF) is another plant,
 not another way of integrating the Pinocchio one, so this engine applies exactly to the
 problems that carry one (``Simulation(..., plant=MujocoSettings(...))``, ``plant.engine: mujoco``), and
 the other engines refuse those. The loop is :func:`~adaptrack.engines.stepped.stepped_loop`: a robot
-driver's loop of :meth:`StepController.step` at the control rate.
+driver's loop at the control rate — plan ``native_step``: the controller's sample
+(:mod:`adaptrack.engines.native_step`) and MuJoCo's ``mj_step`` in one C++ loop, where the native
+engine holds the controller; plan ``step_api``: :meth:`StepController.step` from Python, the
+plan's note saying why.
 """
 
 from __future__ import annotations
@@ -25,11 +28,14 @@ __all__ = ["MujocoEngine", "MujocoOptions"]
 
 
 class MujocoEngine(Engine):
-    """MuJoCo's integrator on the MuJoCo plant; the controller sampled through its step API."""
+    """MuJoCo's integrator on the MuJoCo plant; the controller sampled (its native sample, else its step API)."""
 
     name = "mujoco"
     order = 30
-    description = "the MuJoCo plant (plant.engine: mujoco), the controller through its step API"
+    description = (
+        "the MuJoCo plant (plant.engine: mujoco): MuJoCo's step and the controller's sample in one C++ loop "
+        "where the native engine holds the controller, else the controller's step API"
+    )
 
     def unavailable(self) -> str | None:
         if importlib.util.find_spec("mujoco") is None:
