@@ -61,7 +61,7 @@ RUN_ELSEWHERE = {
     "python3 -m pytest -q -m slow": (".ci/run", "python3 -m pytest -q -m slow"),
     "python3 -m build": ("tests/test_wheel.py", '[sys.executable, "-m", "build"'),
     "python3 -m pip install dist/adaptrack-0.1.0-py3-none-any.whl": ("tests/test_wheel.py", "_readme_wheel_commands()"),
-    "adaptrack native --build": ("tests/engines/test_native.py", '_adaptrack("native", "--build")'),  # opt-in
+    "adaptrack native --build": ("tests/engines/test_native.py", '_adaptrack("native", "--build")'),
 }
 #: Commands run here that take whole Panda runs: the slow test runs them.
 SLOW = ("adaptrack run scenarios/panda_payload.yaml", "adaptrack run panda_payload --set payloads.0.mass=3.5")
