@@ -66,7 +66,7 @@ def replay(prep, folder: Path, library: Path, simulation_index: int = 0):
             worst_tau = max(worst_tau, float(np.linalg.norm(a - b) / max(np.linalg.norm(a), 1e-300)))
             if controller.n_states:
                 ea, eb = py.estimates, lib.estimates
-                worst_est = max(worst_est, float(np.linalg.norm(ea - eb) / np.linalg.norm(ea)))
+                worst_est = max(worst_est, float(np.linalg.norm(ea - eb) / max(np.linalg.norm(ea), 1e-300)))
             samples += 1
         controller.enter_phase(0)
         out[controller.name] = (worst_tau, worst_est, samples)
