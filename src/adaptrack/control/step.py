@@ -30,7 +30,93 @@ if TYPE_CHECKING:
     from adaptrack.control.base import Controller
     from adaptrack.control.trajectories import Trajectory
 
-__all__ = ["SampledController", "StepController"]
+__all__ = ["SampledController", "StepController", "Stepper", "checked_rate", "checked_time", "first_bad"]
+
+
+def checked_rate(control_rate: float) -> float:
+    """``control_rate`` [Hz] as a float, or :class:`InvalidParameter` (a finite number > 0, not a bool)."""
+    if not (
+        isinstance(control_rate, numbers.Real)
+        and not isinstance(control_rate, (bool, np.bool_))
+        and math.isfinite(control_rate)
+        and control_rate > 0
+    ):  # (a bool is not a rate)
+        raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
+    return float(control_rate)
+
+
+def checked_time(t: float) -> float:
+    """A sample's ``t`` [s] as a float, or :class:`InvalidParameter` (a finite real number, not a bool)."""
+    kind = type(t)
+    if not (
+        kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))
+    ) or not math.isfinite(t):
+        raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
+    return float(t)
+
+
+class Stepper:
+    """What every stepper of a controller shares: its state's reset, its estimates and its call timing.
+
+    A stepper sets ``controller``, ``timing`` and ``state`` (shape (n_states,), kept in place:
+    a compiled stepper holds its address), then calls :meth:`reset`; each call of its ``step``
+    ends with :meth:`_timed`.
+
+    Attributes:
+        first_call_time: Time of the first call [s] (it may load compiled kernels).
+        worst_call_time: The longest call after the first [s].
+        total_call_time, call_count: Their sum and the number of calls.
+    """
+
+    controller: Controller
+    timing: bool
+    state: np.ndarray
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts.
+
+        Without ``state``, the law's start-dependent states (the composite law's filters) are set
+        at the first call from the measured state then (``controller.initial_state_at``).
+        """
+        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
+        if initial.shape != self.state.shape:
+            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
+        if not np.all(np.isfinite(initial)):
+            raise InvalidParameter(f"state: must be finite, got {first_bad(initial)}")
+        self.state[...] = initial
+        self._start_pending = state is None
+        self.first_call_time = 0.0
+        self.worst_call_time = 0.0
+        self.total_call_time = 0.0
+        self.call_count = 0
+
+    @property
+    def estimates(self) -> np.ndarray:
+        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy; empty for fixed controllers)."""
+        return self.state[: len(self.controller.parameter_names)].copy()
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :attr:`estimates`."""
+        return self.controller.parameter_names
+
+    @property
+    def mean_call_time(self) -> float:
+        """Mean time of the calls after the first [s] (0 before the second)."""
+        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
+
+    def _timed(self, started: float, tau: np.ndarray) -> np.ndarray:
+        """``tau``, the call (begun at ``started``, :func:`time.perf_counter`) counted when timing."""
+        if self.timing:
+            elapsed = _time.perf_counter() - started
+            self.call_count += 1
+            if self.call_count == 1:  # may load or compile kernels: reported on its own
+                self.first_call_time = elapsed
+                return tau
+            self.total_call_time += elapsed
+            if elapsed > self.worst_call_time:
+                self.worst_call_time = elapsed
+        return tau
 
 
 class SampledController:
@@ -95,7 +181,7 @@ class SampledController:
         return tau
 
 
-class StepController:
+class StepController(Stepper):
     r"""A controller sampled at ``control_rate`` with its states advanced by itself.
 
     Args:
@@ -130,43 +216,19 @@ class StepController:
         adaptation_integrator: str = "euler",
         timing: bool = True,
     ):
-        if not (
-            isinstance(control_rate, numbers.Real)
-            and not isinstance(control_rate, (bool, np.bool_))
-            and math.isfinite(control_rate)
-            and control_rate > 0
-        ):  # (a bool is not a rate)
-            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
+        rate = checked_rate(control_rate)
         nv = controller.gains.Lambda.shape[0]
         if trajectory.nv != nv:
             raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
         self.controller = controller
         self.trajectory = trajectory
-        self.control_rate = float(control_rate)
+        self.control_rate = rate
         self._digital = SampledController(controller, 1.0 / self.control_rate, adaptation_integrator)
         self.adaptation_integrator = adaptation_integrator
         self.timing = bool(timing)
         self.nv = nv
         self.state = np.empty(controller.n_states)
         self.reset()
-
-    def reset(self, state: np.ndarray | None = None) -> None:
-        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts.
-
-        Without ``state``, the law's start-dependent states (the composite law's filters) are set
-        at the first call from the measured state then (``controller.initial_state_at``).
-        """
-        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
-        if initial.shape != self.state.shape:
-            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
-        if not np.all(np.isfinite(initial)):
-            raise InvalidParameter(f"state: must be finite, got {_first_bad(initial)}")
-        self.state[...] = initial
-        self._start_pending = state is None
-        self.first_call_time = 0.0
-        self.worst_call_time = 0.0
-        self.total_call_time = 0.0
-        self.call_count = 0
 
     @property
     def period(self) -> float:
@@ -176,21 +238,6 @@ class StepController:
     @period.setter
     def period(self, value: float) -> None:
         self._digital.period = float(value)
-
-    @property
-    def estimates(self) -> np.ndarray:
-        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy; empty for fixed controllers)."""
-        return self.state[: len(self.controller.parameter_names)].copy()
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """Names of :attr:`estimates`."""
-        return self.controller.parameter_names
-
-    @property
-    def mean_call_time(self) -> float:
-        """Mean time of the :meth:`step` calls after the first [s] (0 before the second)."""
-        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """One control sample: the torque to hold until the next one.
@@ -226,35 +273,21 @@ class StepController:
         tau = self._digital.update(q, dq, q_d, dq_d, ddq_d, self.state)
         if not _all_finite(tau):
             raise InvalidParameter(
-                f"step(t={t!r}): the torque is not finite ({_first_bad(tau)}) for finite inputs "
+                f"step(t={t!r}): the torque is not finite ({first_bad(tau)}) for finite inputs "
                 "(a state or gain too large); the estimates were not changed"
             )
         if self.state.size:
             pending = self._digital.pending
             if not _all_finite(pending):
                 raise InvalidParameter(
-                    f"step(t={t!r}): the new estimates are not finite ({_first_bad(pending)}); they were not changed"
+                    f"step(t={t!r}): the new estimates are not finite ({first_bad(pending)}); they were not changed"
                 )
             self.state[...] = pending
-        tau = tau.copy()
-        if self.timing:
-            elapsed = _time.perf_counter() - started
-            self.call_count += 1
-            if self.call_count == 1:  # may load or compile kernels: reported on its own
-                self.first_call_time = elapsed
-                return tau
-            self.total_call_time += elapsed
-            if elapsed > self.worst_call_time:
-                self.worst_call_time = elapsed
-        return tau
+        return self._timed(started, tau.copy())
 
     def _checked(self, t, q, dq) -> tuple[float, np.ndarray, np.ndarray]:
         """The inputs of :meth:`step` as floats, or :class:`InvalidParameter` naming what breaks the contract."""
-        kind = type(t)
-        if not (
-            kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))
-        ) or not math.isfinite(t):
-            raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
+        t = checked_time(t)
         arrays = []
         for name, value in (("q", q), ("dq", dq)):
             if type(value) is np.ndarray and value.dtype == np.float64:  # the usual case: no conversion
@@ -272,11 +305,11 @@ class StepController:
                 )
             if not _all_finite(array):
                 raise InvalidParameter(
-                    f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
+                    f"step: {name} must be finite, got {first_bad(array)}; nothing was changed "
                     "(the estimates are as they were)"
                 )
             arrays.append(array)
-        return float(t), arrays[0], arrays[1]
+        return t, arrays[0], arrays[1]
 
     def update(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """:meth:`step` with the desired motion given (no trajectory evaluation, no timing).
@@ -302,7 +335,7 @@ def _all_finite(values: np.ndarray) -> bool:
     return total - total == 0.0 or bool(np.isfinite(values).all())
 
 
-def _first_bad(values: np.ndarray) -> str:
+def first_bad(values: np.ndarray) -> str:
     """``[i] = nan`` for the first entry of ``values`` that is not finite."""
     flat = np.asarray(values, dtype=float).ravel()
     bad = np.flatnonzero(~np.isfinite(flat))

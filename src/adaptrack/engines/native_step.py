@@ -24,13 +24,12 @@ In the stepped loop the desired motion comes from :meth:`NativeStepper.step_at` 
 
 from __future__ import annotations
 
-import math
-import numbers
 import time as _time
 from typing import Any
 
 import numpy as np
 
+from adaptrack.control.step import Stepper, checked_rate, checked_time, first_bad
 from adaptrack.engines.compiled import refusal as compiled_refusal, workspace_for
 from adaptrack.errors import InvalidParameter
 
@@ -57,12 +56,7 @@ def refusal(controller, adaptation_integrator: str = "euler") -> str | None:
     return None
 
 
-def _first_bad(values: np.ndarray) -> str:
-    bad = np.flatnonzero(~np.isfinite(values))
-    return f"[{bad[0]}] = {values[bad[0]]}" if bad.size else "all finite"
-
-
-class NativeStepper:
+class NativeStepper(Stepper):
     r"""A controller sampled at ``control_rate`` by the native bridge: :class:`StepController`'s API.
 
     Args:
@@ -105,13 +99,7 @@ class NativeStepper:
     _sampler: Any
 
     def __init__(self, controller, trajectory, control_rate: float, bridge, *, timing: bool = True):
-        if not (
-            isinstance(control_rate, numbers.Real)
-            and not isinstance(control_rate, (bool, np.bool_))
-            and math.isfinite(control_rate)
-            and control_rate > 0
-        ):
-            raise InvalidParameter(f"control_rate must be > 0 Hz, got {control_rate!r} (a finite number, not a bool)")
+        rate = checked_rate(control_rate)
         reason = refusal(controller)
         if reason is not None:
             raise InvalidParameter(f"the native stepper does not apply: {reason}")
@@ -119,7 +107,7 @@ class NativeStepper:
         if trajectory.nv != nv:
             raise InvalidParameter(f"trajectory has {trajectory.nv} joints, the controller {nv}")
         self.controller, self.trajectory, self.nv = controller, trajectory, nv
-        self.control_rate = float(control_rate)
+        self.control_rate = rate
         self.period = 1.0 / self.control_rate
         self.timing = bool(timing)
         workspace = workspace_for(controller)
@@ -147,35 +135,6 @@ class NativeStepper:
 
     # -- StepController's API ----------------------------------------------------------------------
 
-    def reset(self, state: np.ndarray | None = None) -> None:
-        """Back to the initial estimates (or ``state``, shape (n_states,)); the timing restarts."""
-        initial = self.controller.initial_state() if state is None else np.asarray(state, dtype=float)
-        if initial.shape != self.state.shape:
-            raise InvalidParameter(f"state: expected shape {self.state.shape}, got {initial.shape}")
-        if not np.all(np.isfinite(initial)):
-            raise InvalidParameter(f"state: must be finite, got {_first_bad(initial)}")
-        self.state[...] = initial  # (in place: the bridge holds its address)
-        self._start_pending = state is None
-        self.first_call_time = 0.0
-        self.worst_call_time = 0.0
-        self.total_call_time = 0.0
-        self.call_count = 0
-
-    @property
-    def estimates(self) -> np.ndarray:
-        r"""The adapted parameters :math:`\hat\phi` now, shape (p,) (a copy)."""
-        return self.state[: len(self.controller.parameter_names)].copy()
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """Names of :attr:`estimates`."""
-        return self.controller.parameter_names
-
-    @property
-    def mean_call_time(self) -> float:
-        """Mean time of the calls after the first [s] (0 before the second)."""
-        return self.total_call_time / (self.call_count - 1) if self.call_count > 1 else 0.0
-
     def step(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """One control sample at time ``t``: :meth:`StepController.step <adaptrack.control.step.StepController.step>`.
 
@@ -186,12 +145,7 @@ class NativeStepper:
             InvalidParameter: As :class:`StepController` (nothing is changed).
         """
         started = _time.perf_counter() if self.timing else 0.0
-        kind = type(t)
-        if not (
-            kind is float or kind is int or (isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)))
-        ) or not math.isfinite(t):
-            raise InvalidParameter(f"step: t must be a finite number of seconds, got {t!r}; nothing was changed")
-        t = float(t)
+        t = checked_time(t)
         self._load(q, dq)
         nv, row = self.nv, self._row
         q_d, dq_d, ddq_d = self.trajectory.evaluate(t)
@@ -246,17 +200,7 @@ class NativeStepper:
         code = self._bridge.sample_at(ws, sampler, q, dq, desired, self.period, self._phi, self._tau_at)
         if code:
             self.raise_code(code, t)
-        tau = self._tau.copy()
-        if self.timing:
-            elapsed = _time.perf_counter() - started
-            self.call_count += 1
-            if self.call_count == 1:
-                self.first_call_time = elapsed
-                return tau
-            self.total_call_time += elapsed
-            if elapsed > self.worst_call_time:
-                self.worst_call_time = elapsed
-        return tau
+        return self._timed(started, self._tau.copy())
 
     @property
     def workspace(self):
@@ -274,7 +218,7 @@ class NativeStepper:
             for name, array in (("q", self._q), ("dq", self._dq)):
                 if not np.all(np.isfinite(array)):
                     raise InvalidParameter(
-                        f"step: {name} must be finite, got {_first_bad(array)}; nothing was changed "
+                        f"step: {name} must be finite, got {first_bad(array)}; nothing was changed "
                         "(the estimates are as they were)"
                     )
             raise InvalidParameter(
@@ -283,7 +227,7 @@ class NativeStepper:
             )
         if code == 2:
             raise InvalidParameter(
-                f"step(t={t!r}): the torque is not finite ({_first_bad(self._tau)}) for finite inputs "
+                f"step(t={t!r}): the torque is not finite ({first_bad(self._tau)}) for finite inputs "
                 "(a state or gain too large); the estimates were not changed"
             )
         raise InvalidParameter(f"step(t={t!r}): the new estimates are not finite; they were not changed")
