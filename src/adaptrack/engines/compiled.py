@@ -48,7 +48,7 @@ import numpy as np
 
 from adaptrack.engines.compiled_layout import Plan, Workspace, WorkspaceDims
 
-__all__ = ["CompiledGradient", "chunk_plan", "refusal", "workspace_for"]
+__all__ = ["CompiledGradient", "chunk_plan", "drive_chunks", "refusal", "workspace_for"]
 
 
 def refusal(controller) -> str | None:
@@ -106,6 +106,26 @@ def chunk_plan(steps: int, size: int, control_steps: int = 1):
             return
         yield base, start, stop
         base += size
+
+
+def drive_chunks(loop, desired, n: int, chunk: int, control_steps: int, progress=None) -> int:
+    """Run ``n - 1`` steps as ``loop(table, base, start, stop)`` calls, one per chunk of :func:`chunk_plan`.
+
+    ``desired(base, stop)`` gives each chunk's table; with ``progress`` the chunks are cut to about
+    50 over the run and ``progress(done, n - 1)`` is called after each. A last call closes the
+    final step (it reads no desired row). Returns ``-1``, or the step whose update left the bound.
+    """
+    if progress is not None:  # about 50 reports over the run
+        chunk = min(chunk, max(control_steps, (n - 1) // 50))
+    table = None
+    for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
+        table = desired(base, base + stop)
+        bad = loop(table, base, start, stop)
+        if bad >= 0:
+            return base + bad
+        if progress is not None:
+            progress(base + stop - 1, n - 1)
+    return loop(table, 0, n - 1, n)
 
 
 def _workspace(dims: WorkspaceDims, gains) -> Workspace:
@@ -324,18 +344,7 @@ class CompiledGradient:
                     stop,
                 )
 
-        n = states.shape[0]
-        if progress is not None:  # about 50 reports over the run
-            chunk = min(chunk, max(control_steps, (n - 1) // 50))
-        table = None
-        for base, start, stop in chunk_plan(n - 1, chunk, control_steps):
-            table = desired(base, base + stop)
-            bad = loop(table, base, start, stop)
-            if bad >= 0:
-                return base + bad
-            if progress is not None:
-                progress(base + stop - 1, n - 1)
-        return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
+        return drive_chunks(loop, desired, states.shape[0], chunk, control_steps, progress)
 
     def bind_sampled(self, period: float, limits: np.ndarray | None, bound: float | None) -> None:
         """Control period, torque limits of the saturated plant (or ``None``) and divergence bound."""

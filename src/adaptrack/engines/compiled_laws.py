@@ -41,7 +41,7 @@ import weakref
 
 import numpy as np
 
-from adaptrack.engines.compiled import chunk_plan
+from adaptrack.engines.compiled import drive_chunks
 from adaptrack.engines.compiled_layout import LawDims, LawForm, LawWorkspace, Plan
 from adaptrack.model import physical
 
@@ -276,15 +276,4 @@ class GeneralLoop:
                 stop,
             )
 
-        n = states.shape[0]
-        if progress is not None:  # about 50 reports over the run
-            chunk = min(chunk, max(per, (n - 1) // 50))
-        table = None
-        for base, start, stop in chunk_plan(n - 1, chunk, per):
-            table = desired(base, base + stop)
-            bad = loop(table, base, start, stop)
-            if bad >= 0:
-                return base + bad
-            if progress is not None:
-                progress(base + stop - 1, n - 1)
-        return loop(table, 0, n - 1, n)  # the last step's closing only (reads no desired row)
+        return drive_chunks(loop, desired, states.shape[0], chunk, per, progress)
